@@ -1,0 +1,56 @@
+"""Example 1 of the paper: a two-link arm in the horizontal plane (G = 0)."""
+import math
+
+import numpy as np
+
+from arm_ftc.core.models.base import ArmModel
+
+
+class TwoLinkArm(ArmModel):
+    """M, C and Y exactly as the paper's Example 1 gives them; theta = (a1, a2, a3)."""
+
+    parameter_names = ("a1", "a2", "a3")
+
+    def __init__(self, I1=0.52, I2=0.41, m1=1.6, m2=1.7, L1=2.0, L2=1.8, Lc1=1.1, Lc2=1.2,
+                 joint_names=("joint1", "joint2")):
+        # L2 does not enter the dynamics; it is kept so the arm's geometry is complete.
+        self.link_length = (L1, L2)
+        self.joint_names = tuple(joint_names)
+        a1 = I1 + m1 * Lc1 ** 2 + m2 * L1 ** 2 + I2 + m2 * Lc2 ** 2
+        a2 = m2 * L1 * Lc2
+        a3 = I2 + m2 * Lc2 ** 2
+        self.theta = np.array([a1, a2, a3])
+
+    def mass_matrix(self, q):
+        a1, a2, a3 = self.theta
+        c2 = math.cos(q[1])
+        return np.array([[a1 + 2.0 * a2 * c2, a3 + a2 * c2],
+                         [a3 + a2 * c2, a3]])
+
+    def coriolis_matrix(self, q, qd):
+        a2 = self.theta[1]
+        h = a2 * math.sin(q[1])
+        return np.array([[-h * qd[1], -h * (qd[0] + qd[1])],
+                         [h * qd[0], 0.0]])
+
+    def gravity_torque(self, q):
+        return np.zeros(2)
+
+    def regressor(self, q, qd, v, a):
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        return np.array([
+            [a[0], 2.0 * c2 * a[0] + c2 * a[1] - s2 * qd[1] * v[0] - s2 * (qd[0] + qd[1]) * v[1], a[1]],
+            [0.0, c2 * a[0] + s2 * qd[0] * v[0], a[0] + a[1]],
+        ])
+
+    def forward_dynamics(self, q, qd, torque):
+        # Closed-form 2x2 solve: the plant calls this 4 times per RK4 substep, and numpy's
+        # general solver costs more than the arithmetic on arrays this small.
+        a1, a2, a3 = self.theta
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        m11, m12, m22 = a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3
+        h = a2 * s2
+        r1 = torque[0] + h * qd[1] * qd[0] + h * (qd[0] + qd[1]) * qd[1]
+        r2 = torque[1] - h * qd[0] * qd[0]
+        det = m11 * m22 - m12 * m12
+        return np.array([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
