@@ -1,14 +1,9 @@
 """Arm models behind one interface (`ArmModel`); `MODELS` maps the `model` parameter to a class."""
 from arm_ftc.core.models.base import ArmModel
+from arm_ftc.core.models.puma560 import Puma560ShoulderElbow
 from arm_ftc.core.models.two_link import TwoLinkArm
 
-MODELS = {"two_link": TwoLinkArm}
-
-try:  # the PUMA 560 model lands in its own module
-    from arm_ftc.core.models.puma560 import Puma560ShoulderElbow
-    MODELS["puma560"] = Puma560ShoulderElbow
-except ImportError:  # pragma: no cover - removed once puma560.py exists
-    pass
+MODELS = {"two_link": TwoLinkArm, "puma560": Puma560ShoulderElbow}
 
 
 def make_model(name: str) -> ArmModel:
@@ -18,4 +13,4 @@ def make_model(name: str) -> ArmModel:
         raise ValueError(f"unknown model {name!r}; known models: {', '.join(sorted(MODELS))}") from None
 
 
-__all__ = ["ArmModel", "MODELS", "TwoLinkArm", "make_model"]
+__all__ = ["ArmModel", "MODELS", "Puma560ShoulderElbow", "TwoLinkArm", "make_model"]

@@ -1,0 +1,204 @@
+"""The command filter (15): Levant's first-order finite-time sliding-mode differentiator.
+
+Per joint, with input alpha (the virtual control alpha1) and gains r1, r2 > 0:
+
+    phi1' = l1
+    l1    = -r1 sig^(1/2)(phi1 - alpha) + phi2
+    phi2' = -r2 sign(phi2 - l1)
+
+Outputs: x2c = phi1 and x2c' = l1. Levant (1998, "Robust exact differentiation via sliding mode
+technique", Automatica 34(3)) shows exact differentiation after a finite time when |alpha''| <= C,
+r2 > C and r1^2 >= 4 C (r2 + C) / (r2 - C); under input noise of amplitude eps the errors are
+O(eps) on x2c and O(eps^(1/2)) on x2c' (the paper's Lemma 4).
+
+The filter runs inside a digital controller of period h: alpha is held over each period (zero-order
+hold) and the ODE is integrated in `substeps` equal substeps s = h / substeps, either by forward
+Euler ("explicit") or by the implicit Euler scheme below ("implicit"), which does not chatter.
+Note that the held input is a staircase: it acts like an input perturbation of size ~|alpha'| h,
+which bounds the accuracy at the sampling instants (x2c to O(h), x2c' to O(r1 (|alpha'| h)^(1/2))
+when substeps > 1).
+
+Implicit (backward) Euler, after Acary & Brogliato (2010, "Implicit Euler numerical scheme and
+chattering-free implementation of sliding mode systems", Systems & Control Letters 59) and its
+application to differentiators by Mojallizadeh, Brogliato & Acary (2021, "Time-discretizations
+of differentiators: design of implicit algorithms and comparative analysis", Int. J. Robust
+Nonlinear Control). One substep, step s, held input a, Sgn the set-valued sign (Sgn(0) = [-1, 1]):
+
+    phi1+ = phi1 + s l1+,   l1+ = -r1 sig^(1/2)(e+) + phi2+,   phi2+ in phi2 - s r2 Sgn(phi2+ - l1+)
+
+with e+ = phi1+ - a. Since phi2+ - l1+ = r1 sig^(1/2)(e+) and r1 > 0, Sgn(phi2+ - l1+) = Sgn(e+).
+Substituting phi2+ into phi1+ - a = (phi1 - a) + s l1+ gives, with w = phi1 - a + s phi2,
+
+    e+ + s r1 sig^(1/2)(e+) + s^2 r2 Sgn(e+)  contains  w.
+
+The left side is a maximal monotone (strictly increasing) map of e+, so the solution is unique:
+  * |w| <= s^2 r2: e+ = 0, the selection of Sgn is w / (s^2 r2), hence phi2+ = phi2 - w / s;
+  * otherwise e+ has the sign of w and x = |e+|^(1/2) is the positive root of
+    x^2 + s r1 x - (|w| - s^2 r2) = 0, i.e. x = 2c / (s r1 + sqrt(s^2 r1^2 + 4c)) with
+    c = |w| - s^2 r2 > 0 (the form without cancellation); phi2+ = phi2 - s r2 sign(w).
+Then phi1+ = a + e+. Both cases in one branch-free expression, with v = w / s:
+    t = max(|v| - s r2, 0),  c = s t,  phi2+ = sign(v) t - (phi1 - a) / s,  e+ = sign(v) x^2,
+since the first case has t = 0 (x = 0) and the second has phi2 - s r2 sign(w) = sign(v) t - (v - phi2).
+With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
+"""
+import numpy as np
+
+from arm_ftc.core.signal import sig
+
+DISCRETISATIONS = ("explicit", "implicit")
+
+
+def _positive_gain(name, value):
+    arr = np.array(value, dtype=float)
+    if arr.ndim > 1:
+        raise ValueError(f"{name} must be a scalar or a 1-D per-joint array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or not np.all(arr > 0.0):
+        raise ValueError(f"{name} must be finite and > 0 for every joint, got {value!r}")
+    return arr
+
+
+class CommandFilter:
+    """Levant's differentiator (15) for n joints, held input over each control period.
+
+    CommandFilter(r1, r2, period, substeps, discretisation="explicit", n=None)
+
+    r1, r2: per-joint gains (scalars are broadcast to n; n is taken from the arrays when not given).
+    period: the control period h > 0. substeps: integer >= 1, the number of equal substeps per
+    period. discretisation: "explicit" (forward Euler) or "implicit" (chattering-free, see the
+    module docstring). The state (phi1, phi2) starts at zero; set it with `reset`.
+
+    Contract, at control step k: `step(alpha_k)` returns (x2c, x2c') computed from the state at
+    t_k and alpha_k, then advances the state to t_{k+1} with alpha_k held.
+    """
+
+    def __init__(self, r1, r2, period, substeps, discretisation="explicit", n=None):
+        if discretisation not in DISCRETISATIONS:
+            raise ValueError(f"unknown discretisation {discretisation!r}; use one of {DISCRETISATIONS}")
+        r1 = _positive_gain("r1", r1)
+        r2 = _positive_gain("r2", r2)
+        try:
+            period = float(period)
+        except (TypeError, ValueError):
+            raise ValueError(f"period must be a positive number, got {period!r}") from None
+        if not (np.isfinite(period) and period > 0.0):
+            raise ValueError(f"period must be finite and > 0, got {period!r}")
+        if isinstance(substeps, (bool, np.bool_)) or not isinstance(substeps, (int, np.integer)) \
+                or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if n is None:
+            sizes = {a.size for a in (r1, r2) if a.ndim == 1}
+            if not sizes:
+                raise ValueError("n is required when r1 and r2 are both scalars")
+            if len(sizes) > 1:
+                raise ValueError(f"r1 and r2 have different lengths {r1.shape}, {r2.shape}")
+            n = sizes.pop()
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        n = int(n)
+        for name, arr in (("r1", r1), ("r2", r2)):
+            if arr.ndim == 1 and arr.size != n:
+                raise ValueError(f"{name} has {arr.size} entries but n = {n}")
+
+        self._n = n
+        self._r1 = np.broadcast_to(r1, (n,)).copy()
+        self._r2 = np.broadcast_to(r2, (n,)).copy()
+        self._period = period
+        self._substeps = int(substeps)
+        self._discretisation = discretisation
+        s = period / self._substeps
+        self._s = s
+        # Constants and work buffers of the substep loop (no allocation inside it).
+        self._sr1 = s * self._r1
+        self._sr2 = s * self._r2
+        self._sr1_sq = self._sr1 ** 2
+        self._buf = [np.empty(n) for _ in range(4)]
+        self._phi1 = np.zeros(n)
+        self._phi2 = np.zeros(n)
+        self._advance = self._advance_implicit if discretisation == "implicit" else self._advance_explicit
+
+    # -- read-only configuration -------------------------------------------------------------
+    n = property(lambda self: self._n)
+    r1 = property(lambda self: self._r1.copy())
+    r2 = property(lambda self: self._r2.copy())
+    period = property(lambda self: self._period)
+    substeps = property(lambda self: self._substeps)
+    discretisation = property(lambda self: self._discretisation)
+
+    # -- state -------------------------------------------------------------------------------
+    @property
+    def phi1(self):
+        return self._phi1.copy()
+
+    @property
+    def phi2(self):
+        return self._phi2.copy()
+
+    @property
+    def state(self):
+        """(phi1, phi2) as copies."""
+        return self._phi1.copy(), self._phi2.copy()
+
+    def reset(self, phi1, phi2=None):
+        """Set phi1 (and phi2, default 0); scalars broadcast to n."""
+        self._phi1[...] = self._vector(phi1, "phi1")
+        self._phi2[...] = 0.0 if phi2 is None else self._vector(phi2, "phi2")
+
+    # -- filter ------------------------------------------------------------------------------
+    def output(self, alpha):
+        """(x2c, x2c') = (phi1, -r1 sig^(1/2)(phi1 - alpha) + phi2) at the current state."""
+        a = self._vector(alpha, "alpha")
+        return self._phi1.copy(), self._phi2 - self._r1 * sig(self._phi1 - a, 0.5)
+
+    def step(self, alpha):
+        """Return output(alpha) at t_k, then advance the state over one period with alpha held."""
+        a = self._vector(alpha, "alpha")
+        out = self.output(a)
+        self._advance(a)
+        return out
+
+    def _vector(self, x, name):
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self._n,):
+            try:
+                x = np.broadcast_to(x, (self._n,))
+            except ValueError:
+                raise ValueError(f"{name} must have shape ({self._n},), got {x.shape}") from None
+        return x
+
+    def _advance_explicit(self, a):
+        phi1, phi2, s, sr1, sr2 = self._phi1, self._phi2, self._s, self._sr1, self._sr2
+        d, t, u, _ = self._buf
+        for _ in range(self._substeps):
+            np.subtract(phi1, a, out=d)              # d = phi1 - a
+            np.abs(d, out=t)
+            np.sqrt(t, out=t)
+            np.copysign(t, d, out=t)
+            t *= sr1                                 # s r1 sig^(1/2)(d)
+            np.multiply(phi2, s, out=u)
+            u -= t                                   # s l1
+            phi1 += u
+            np.sign(d, out=d)
+            d *= sr2
+            phi2 -= d                                # phi2 - s r2 sign(phi2 - l1)
+
+    def _advance_implicit(self, a):
+        phi1, phi2, s, sr2, sr1, sr1_sq = self._phi1, self._phi2, self._s, self._sr2, self._sr1, self._sr1_sq
+        d, v, t, u = self._buf
+        for _ in range(self._substeps):
+            np.subtract(phi1, a, out=d)
+            d /= s                                   # d = (phi1 - a) / s
+            np.add(d, phi2, out=v)                   # v = w / s
+            np.abs(v, out=t)
+            t -= sr2
+            np.maximum(t, 0.0, out=t)                # t = max(|v| - s r2, 0); c = s t
+            np.copysign(t, v, out=phi2)
+            phi2 -= d                                # phi2+ (both cases)
+            np.multiply(t, 4.0 * s, out=u)
+            u += sr1_sq
+            np.sqrt(u, out=u)
+            u += sr1                                 # s r1 + sqrt(s^2 r1^2 + 4c)
+            t *= 2.0 * s
+            t /= u                                   # x = |e+|^(1/2)
+            t *= t
+            np.copysign(t, v, out=t)                 # e+
+            np.add(a, t, out=phi1)                   # phi1+ = a + e+

@@ -1,0 +1,94 @@
+"""The adaptive finite-time command-filtered backstepping controller, (14) and (16)-(19).
+
+One control period has two halves because the command filter sits between them:
+
+    alpha1 = virtual_control(q, xd, xd')                       (16, first line)
+    x2c, x2c' = command filter(alpha1)                         (15, another block)
+    tau    = step(q, q', alpha1, x2c, x2c')                    (16, second line)
+
+`step` also advances the controller's own states over the period: the compensation xi1 (19) and
+the estimate theta^ (17). The traditional command-filtered baseline of the paper is this class
+with phi1 = phi2 = kappa1 = 0.
+"""
+from fractions import Fraction
+
+import numpy as np
+
+from arm_ftc.core.signal import sig
+
+
+class BacksteppingController:
+    def __init__(self, model, *, k1, k2, phi1, phi2, kappa1, gamma, adaptation_gain, rho,
+                 initial_estimate, period, substeps=10):
+        """gamma is the pair of odd integers (g1, g2) of the exponent g1/g2 in (1/2, 1).
+
+        adaptation_gain is Gamma, p x p symmetric positive definite (p = model.p).
+        """
+        self.model = model
+        self.k1, self.k2 = float(k1), float(k2)
+        self.phi1, self.phi2, self.kappa1 = float(phi1), float(phi2), float(kappa1)
+        self.gamma = float(Fraction(int(gamma[0]), int(gamma[1])))
+        self.rho = float(rho)
+        self.period = float(period)
+        self.substeps = int(substeps)
+        gain = np.asarray(adaptation_gain, dtype=float)
+        self.estimate_transition, self.estimate_input = _exact_adaptation_update(gain, self.rho, self.period)
+        self.theta_hat = np.array(initial_estimate, dtype=float)
+        self.xi1 = np.zeros(model.n)
+        # Diagnostics of the last step, for the /controller/state topic.
+        self.x1_tilde = np.zeros(model.n)
+        self.v1 = np.zeros(model.n)
+        self.v2 = np.zeros(model.n)
+
+    def virtual_control(self, q, xd, xd_dot):
+        """alpha1 = -k1 x1~ + xd' - phi1 sig^gamma(v1), with v1 = x1~ - xi1 (14), (16), (18)."""
+        x1_tilde = q - xd
+        v1 = x1_tilde - self.xi1
+        self.x1_tilde, self.v1 = x1_tilde, v1
+        return -self.k1 * x1_tilde + xd_dot - self.phi1 * sig(v1, self.gamma)
+
+    def step(self, q, qd, alpha1, x2c, x2c_dot):
+        """tau = -k2 x2~ - phi2 sig^gamma(v2) + Y(q, q', x2c, x2c') theta^; then advance xi1, theta^.
+
+        Call after virtual_control for the same sample, with the command filter's answer to it.
+        """
+        x2_tilde = qd - x2c
+        v2 = x2_tilde  # (18)
+        self.v2 = v2
+        regressor = self.model.regressor(q, qd, x2c, x2c_dot)
+        tau = -self.k2 * x2_tilde - self.phi2 * sig(v2, self.gamma) + regressor @ self.theta_hat
+        self._advance_compensation(x2c - alpha1)
+        self.theta_hat = self.estimate_transition @ self.theta_hat + self.estimate_input @ (regressor.T @ v2)
+        return tau
+
+    def _advance_compensation(self, filter_error):
+        """(19): xi1' = -k1 xi1 + (x2c - alpha1) - kappa1 sig^gamma(xi1), filter error held.
+
+        Forward Euler in substeps: the finite-time term's slope is unbounded at xi1 = 0, so a
+        single Euler step of a whole period would leave a limit cycle of amplitude about
+        (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
+        """
+        h = self.period / self.substeps
+        xi1 = self.xi1
+        for _ in range(self.substeps):
+            xi1 = xi1 + h * (-self.k1 * xi1 + filter_error - self.kappa1 * sig(xi1, self.gamma))
+        self.xi1 = xi1
+
+
+def _exact_adaptation_update(gain, rho, period):
+    """Zero-order-hold discretisation of (17), exact for Y and v2 held over the period.
+
+    theta^' = -Gamma (Y^T v2 + 2 rho theta^) is linear in theta^ with constant input, so
+        theta^_{k+1} = A theta^_k + B (Y^T v2),  A = exp(-2 rho Gamma h),
+        B = -(integral_0^h exp(-2 rho Gamma s) ds) Gamma.
+    Gamma is symmetric positive definite, so both follow from its eigendecomposition, and the
+    rho = 0 limit (B = -h Gamma) is taken per eigenvalue.
+    """
+    eigenvalues, vectors = np.linalg.eigh(gain)
+    decay = 2.0 * rho * eigenvalues
+    transition = np.exp(-decay * period)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        integral = np.where(decay > 0.0, (1.0 - transition) / np.where(decay > 0, decay, 1.0), period)
+    a = (vectors * transition) @ vectors.T
+    b = -(vectors * (integral * eigenvalues)) @ vectors.T
+    return a, b

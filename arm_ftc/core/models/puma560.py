@@ -1,0 +1,148 @@
+"""Shoulder and elbow (joints 2 and 3) of the PUMA 560 under gravity.
+
+Parameters are those of Armstrong, Khatib and Burdick (1986) as tabulated in Corke's Robotics
+Toolbox (standard DH, theta_i = q_i, no offsets).
+
+Derivation assumptions
+----------------------
+* Joint 1 and the wrist joints 4-6 are locked at zero; links 4-6 ride rigidly on the forearm
+  (link 3) in their zero poses, so the model is the shoulder-elbow block of the six-joint model
+  at q1 = q4 = q5 = q6 = 0 with zero rates and accelerations of the locked joints.
+* With joint 1 at zero, z1 = z2 = -y0 and all centres of mass move in the x0-z0 plane; only the
+  link inertia about the axis parallel to y0 enters (Izz of links 2 and 4, Iyy of 3, 5 and 6).
+* Motor inertia is reflected as G^2 Jm on the diagonal of M (constant, no gyroscopic coupling),
+  as Corke's toolbox does.  Gravity g acts along -z0.  No friction.
+
+In the planar picture, with u = (c2, s2), w = (c23, s23) and their left normals u', w', the
+centre of mass of link 2 is  (a2 + r2x) u + r2y u'  and of link k = 3..6  a2 u + alpha_k w + beta_k w'
+with alpha_3 = a3 + r3x, beta_3 = r3z;  alpha_4 = a3, beta_4 = d4 + r4y;  alpha_5 = a3, beta_5 = d4;
+alpha_6 = a3, beta_6 = d4 + r6z.
+
+Parameters theta (7 base parameters; a2 and g are known geometry and enter Y directly, so the
+forearm first moments are shared by the coupling and the gravity terms):
+  m11_const = Izz2 + m2 ((a2 + r2x)^2 + r2y^2) + (m3+..+m6) a2^2 + Ip + G2^2 Jm
+  m12_const = Ip = sum_k (m_k (alpha_k^2 + beta_k^2) + I_k)      (k = 3..6)
+  m22       = Ip + G3^2 Jm
+  upper_mx  = m2 (a2 + r2x) + (m3+..+m6) a2,   upper_my = m2 r2y
+  fore_mx   = sum_k m_k alpha_k,               fore_mz  = sum_k m_k beta_k
+
+With h = a2 (fore_mx c3 - fore_mz s3) and k = a2 (fore_mx s3 + fore_mz c3) = -dh/dq3:
+  M = [[m11_const + 2 h, m12_const + h],
+       [m12_const + h,   m22          ]]
+  C = [[-k q3', -k (q2' + q3')],
+       [ k q2',  0            ]]                      (Christoffel symbols of M)
+  G = [g (upper_mx c2 - upper_my s2) + g3,  g3],  g3 = g (fore_mx c23 - fore_mz s23)
+  U = g (upper_mx s2 + upper_my c2 + fore_mx s23 + fore_mz c23),  so dU/dq = G.
+"""
+import math
+
+import numpy as np
+
+from arm_ftc.core.models.base import ArmModel
+
+
+class Puma560ShoulderElbow(ArmModel):
+    """PUMA 560 joints 2 and 3 with gravity; see the module docstring for M, C, G and theta."""
+
+    parameter_names = ("m11_const", "m12_const", "m22", "upper_mx", "upper_my", "fore_mx", "fore_mz")
+
+    def __init__(self, a2=0.4318, a3=0.0203, d3=0.15005, d4=0.4318,
+                 m2=17.4, m3=4.8, m4=0.82, m5=0.34, m6=0.09,
+                 r2=(-0.3638, 0.006, 0.2275), r3=(-0.0203, -0.0141, 0.070), r4=(0.0, 0.019, 0.0),
+                 r5=(0.0, 0.0, 0.0), r6=(0.0, 0.0, 0.032),
+                 I2=(0.130, 0.524, 0.539), I3=(0.066, 0.086, 0.0125), I4=(1.8e-3, 1.3e-3, 1.8e-3),
+                 I5=(0.3e-3, 0.4e-3, 0.3e-3), I6=(0.15e-3, 0.15e-3, 0.04e-3),
+                 Jm=200e-6, G2=107.815, G3=-53.7063, g=9.81,
+                 joint_names=("joint2", "joint3")):
+        self.joint_names = tuple(joint_names)
+        # d3 only shifts the forearm along the joint axes and does not enter the dynamics; it is
+        # kept so the geometry is complete.
+        self.dh = dict(a2=a2, a3=a3, d3=d3, d4=d4)
+        self.a2 = float(a2)
+        self.g = float(g)
+
+        # Forearm and wrist links: (mass, offset along x3, offset along z3, inertia about y0 axis).
+        # Link 4's z4 and links 3, 5, 6's y axes are the ones parallel to y0 in the locked pose.
+        distal = [
+            (m3, a3 + r3[0], r3[2], I3[1]),
+            (m4, a3, d4 + r4[1], I4[2]),
+            (m5, a3 + r5[0], d4 + r5[2], I5[1]),
+            (m6, a3 + r6[0], d4 + r6[2], I6[1]),
+        ]
+        m_distal = sum(m for m, _, _, _ in distal)
+        ip = sum(m * (al ** 2 + be ** 2) + i for m, al, be, i in distal)
+        fore_mx = sum(m * al for m, al, _, _ in distal)
+        fore_mz = sum(m * be for m, _, be, _ in distal)
+        upper_x, upper_y = a2 + r2[0], r2[1]
+
+        m11_const = (I2[2] + m2 * (upper_x ** 2 + upper_y ** 2) + m_distal * a2 ** 2 + ip
+                     + G2 ** 2 * Jm)
+        m22 = ip + G3 ** 2 * Jm
+        upper_mx = m2 * upper_x + m_distal * a2
+        upper_my = m2 * upper_y
+        self.theta = np.array([m11_const, ip, m22, upper_mx, upper_my, fore_mx, fore_mz])
+
+    def mass_matrix(self, q):
+        p11, p12, p22, _, _, fx, fz = self.theta.tolist()
+        c3, s3 = math.cos(q[1]), math.sin(q[1])
+        h = self.a2 * (fx * c3 - fz * s3)
+        return np.array([[p11 + 2.0 * h, p12 + h],
+                         [p12 + h, p22]])
+
+    def coriolis_matrix(self, q, qd):
+        fx, fz = self.theta[5], self.theta[6]
+        c3, s3 = math.cos(q[1]), math.sin(q[1])
+        k = self.a2 * (fx * s3 + fz * c3)
+        return np.array([[-k * qd[1], -k * (qd[0] + qd[1])],
+                         [k * qd[0], 0.0]])
+
+    def gravity_torque(self, q):
+        _, _, _, ux, uy, fx, fz = self.theta.tolist()
+        g = self.g
+        q23 = q[0] + q[1]
+        g3 = g * (fx * math.cos(q23) - fz * math.sin(q23))
+        return np.array([g * (ux * math.cos(q[0]) - uy * math.sin(q[0])) + g3, g3])
+
+    def potential_energy(self, q):
+        _, _, _, ux, uy, fx, fz = self.theta.tolist()
+        q23 = q[0] + q[1]
+        return self.g * (ux * math.sin(q[0]) + uy * math.cos(q[0])
+                         + fx * math.sin(q23) + fz * math.cos(q23))
+
+    def regressor(self, q, qd, v, a):
+        a2, g = self.a2, self.g
+        c2, s2 = math.cos(q[0]), math.sin(q[0])
+        c3, s3 = math.cos(q[1]), math.sin(q[1])
+        q23 = q[0] + q[1]
+        c23, s23 = math.cos(q23), math.sin(q23)
+        # Velocity products that multiply k in C v, row by row.
+        w1 = qd[1] * v[0] + (qd[0] + qd[1]) * v[1]
+        w2 = qd[0] * v[0]
+        acc1 = 2.0 * a[0] + a[1]
+        return np.array([
+            [a[0], a[1], 0.0, g * c2, -g * s2,
+             a2 * (c3 * acc1 - s3 * w1) + g * c23,
+             -a2 * (s3 * acc1 + c3 * w1) - g * s23],
+            [0.0, a[0], a[1], 0.0, 0.0,
+             a2 * (c3 * a[0] + s3 * w2) + g * c23,
+             a2 * (c3 * w2 - s3 * a[0]) - g * s23],
+        ])
+
+    def forward_dynamics(self, q, qd, torque):
+        # Closed-form 2x2 solve: the plant calls this 4 times per RK4 substep, and numpy's
+        # general solver costs more than the arithmetic on arrays this small.
+        p11, p12, p22, ux, uy, fx, fz = self.theta.tolist()
+        a2, g = self.a2, self.g
+        q2, q3 = q[0], q[1]
+        qd2, qd3 = qd[0], qd[1]
+        c3, s3 = math.cos(q3), math.sin(q3)
+        q23 = q2 + q3
+        h = a2 * (fx * c3 - fz * s3)
+        k = a2 * (fx * s3 + fz * c3)
+        m11, m12 = p11 + 2.0 * h, p12 + h
+        g3 = g * (fx * math.cos(q23) - fz * math.sin(q23))
+        g2 = g * (ux * math.cos(q2) - uy * math.sin(q2)) + g3
+        r1 = torque[0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2
+        r2 = torque[1] - k * qd2 * qd2 - g3
+        det = m11 * p22 - m12 * m12
+        return np.array([(p22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])

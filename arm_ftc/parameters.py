@@ -1,0 +1,315 @@
+"""Every run parameter, declared once: name, default, description, rule, and who reads it.
+
+The same ROS 2 parameter YAML files drive the nodes (through `--ros-args --params-file`) and the
+ROS-free closed loop (through `load_parameter_file`); both validate through `resolve`, so a file
+that one accepts the other accepts too. A parameter that breaks its rule raises `ConfigError`,
+whose one-line message names the parameter, the value given and the rule.
+"""
+import difflib
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+import yaml
+
+from arm_ftc.core.models import MODELS, make_model
+
+# Parameters ROS itself may put into any node's file; they are not ours to reject.
+ROS_OWNED_PREFIXES = ("use_sim_time", "qos_overrides.", "start_type_description_service")
+
+
+class ConfigError(ValueError):
+    """A bad parameter or parameter file; str() is the one line a user sees."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    name: str
+    default: object
+    description: str
+    kind: str  # "string", "double", "integer", "bool", "per_joint", "per_parameter", "gain_matrix"
+    rule: str = ""  # "positive", "nonnegative", "negative", "positive_odd", or "a|b|c" choices
+    section: str = "run"
+
+    @property
+    def required(self):
+        return self.default is None
+
+
+_RUN = [
+    Parameter("model", "two_link", "Arm model: " + ", ".join(sorted(MODELS)) + ".", "string",
+              "|".join(sorted(MODELS))),
+    Parameter("control_period", 0.001, "Control period h in s; every node steps at this period.",
+              "double", "positive"),
+    Parameter("duration", 20.0, "Simulated time of a run in s.", "double", "positive"),
+    Parameter("lockstep", True, "True: the plant waits for each step's torque (deterministic). "
+              "False: the plant runs on a wall-clock timer and holds the latest torque.", "bool"),
+    Parameter("real_time_factor", 1.0, "With lockstep false: simulated seconds per wall second.",
+              "double", "positive"),
+    Parameter("peer_timeout", 5.0, "Wall seconds a node waits in lockstep for a peer's message "
+              "before it reports the missing topic and stops.", "double", "positive"),
+]
+
+_PLANT = [
+    Parameter("plant.substeps", 2, "RK4 steps per control period.", "integer", "positive", "plant"),
+    Parameter("plant.initial_position", None, "q(0) in rad.", "per_joint", "", "plant"),
+    Parameter("plant.initial_velocity", [], "q'(0) in rad/s; empty means zero.", "per_joint", "",
+              "plant"),
+    Parameter("plant.backlash.slope", None, "Backlash slope D > 0 per joint.", "per_joint",
+              "positive", "plant"),
+    Parameter("plant.backlash.right", None, "Backlash right crossing Sr > 0 per joint, N m.",
+              "per_joint", "positive", "plant"),
+    Parameter("plant.backlash.left", None, "Backlash left crossing Sl < 0 per joint, N m.",
+              "per_joint", "negative", "plant"),
+    Parameter("plant.backlash.initial_output", [], "phi(0) per joint, N m; the paper gives none, "
+              "empty means 0 (the gear in the middle of its play).", "per_joint", "", "plant"),
+]
+
+_REFERENCE = [
+    Parameter("reference.type", "sinusoid", "sinusoid: offset + amplitude sin(frequency t + phase); "
+              "setpoint: the constant offset.", "string", "sinusoid|setpoint", "reference"),
+    Parameter("reference.amplitude", [], "Per joint, rad; empty means 0.", "per_joint", "", "reference"),
+    Parameter("reference.frequency", [], "Per joint, rad/s; empty means 0.", "per_joint", "", "reference"),
+    Parameter("reference.phase", [], "Per joint, rad; empty means 0.", "per_joint", "", "reference"),
+    Parameter("reference.offset", [], "Per joint, rad; empty means 0.", "per_joint", "", "reference"),
+]
+
+_COMMAND_FILTER = [
+    Parameter("command_filter.r1", None, "Levant differentiator gain r1 per joint (15).",
+              "per_joint", "positive", "command_filter"),
+    Parameter("command_filter.r2", None, "Levant differentiator gain r2 per joint (15).",
+              "per_joint", "positive", "command_filter"),
+    Parameter("command_filter.discretisation", "explicit", "explicit: forward Euler in substeps; "
+              "implicit: backward Euler, chattering-free (Acary-Brogliato).", "string",
+              "explicit|implicit", "command_filter"),
+    Parameter("command_filter.substeps", 10, "Filter steps per control period.", "integer",
+              "positive", "command_filter"),
+]
+
+_CONTROLLER = [
+    Parameter("controller.k1", None, "Gain k1 of alpha1 and of the compensation (16), (19).",
+              "double", "nonnegative", "controller"),
+    Parameter("controller.k2", None, "Gain k2 of tau (16).", "double", "nonnegative", "controller"),
+    Parameter("controller.phi1", None, "Finite-time gain phi1 of alpha1 (16); 0 in the baseline.",
+              "double", "nonnegative", "controller"),
+    Parameter("controller.phi2", None, "Finite-time gain phi2 of tau (16); 0 in the baseline.",
+              "double", "nonnegative", "controller"),
+    Parameter("controller.kappa1", None, "Finite-time gain kappa1 of the compensation (19); 0 in "
+              "the baseline.", "double", "nonnegative", "controller"),
+    Parameter("controller.gamma_numerator", 3, "g1 of gamma = g1/g2, odd, 1/2 < gamma < 1.",
+              "integer", "positive_odd", "controller"),
+    Parameter("controller.gamma_denominator", 5, "g2 of gamma = g1/g2, odd.", "integer",
+              "positive_odd", "controller"),
+    Parameter("controller.adaptation_gain", None, "Gamma of (17): p diagonal entries, or p*p "
+              "entries row by row; symmetric positive definite.", "gain_matrix", "", "controller"),
+    Parameter("controller.rho", None, "Leakage rho of the adaptive law (17).", "double",
+              "nonnegative", "controller"),
+    Parameter("controller.initial_estimate", None, "theta^(0), one entry per model parameter.",
+              "per_parameter", "", "controller"),
+    Parameter("controller.substeps", 10, "Euler steps per period for the compensation xi1 (19).",
+              "integer", "positive", "controller"),
+]
+
+SCHEMA = {p.name: p for p in _RUN + _PLANT + _REFERENCE + _COMMAND_FILTER + _CONTROLLER}
+SECTIONS = ("run", "plant", "reference", "command_filter", "controller")
+
+
+def parameters_of(*sections):
+    """The declarations a node reads: the shared run parameters plus its own sections."""
+    wanted = {"run", *sections}
+    return [p for p in SCHEMA.values() if p.section in wanted]
+
+
+class Config(dict):
+    """Validated parameters by full name, plus the model they were checked against."""
+
+    def __init__(self, values, model, warnings):
+        super().__init__(values)
+        self.model = model
+        self.warnings = warnings
+
+    @property
+    def gamma(self):
+        return Fraction(self["controller.gamma_numerator"], self["controller.gamma_denominator"])
+
+    @property
+    def period_ns(self):
+        return round(self["control_period"] * 1e9)
+
+    @property
+    def steps(self):
+        return int(round(self["duration"] / self["control_period"]))
+
+
+def load_parameter_file(path):
+    """Read a ROS 2 parameter YAML file into {full name: value}.
+
+    Sections for `/**` and for node names are merged, as every node of the graph would read them;
+    the same parameter set to two different values in two sections is an error, since the nodes
+    would then disagree about the run.
+    """
+    try:
+        with open(path, encoding="utf-8") as stream:
+            document = yaml.safe_load(stream)
+    except FileNotFoundError:
+        raise ConfigError(f"parameter file {path!r} does not exist") from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"parameter file {path!r} is not valid YAML{where}") from None
+    if not isinstance(document, dict):
+        raise ConfigError(f"parameter file {path!r} must map node names (or '/**') to 'ros__parameters'")
+    values, origin = {}, {}
+    for node, body in document.items():
+        if not isinstance(body, dict) or "ros__parameters" not in body:
+            raise ConfigError(f"parameter file {path!r}: section {node!r} has no 'ros__parameters'")
+        for name, value in _flatten(body["ros__parameters"] or {}):
+            if isinstance(value, list) and len({type(v) for v in value}) > 1:
+                raise ConfigError(f"parameter {name!r} = {value}: ROS 2 needs every element of a "
+                                  f"list to have one type (write 1.0, not 1, among floats)")
+            if name in values and values[name] != value:
+                raise ConfigError(f"parameter {name!r} is {values[name]!r} in section {origin[name]!r} "
+                                  f"but {value!r} in section {node!r}")
+            values[name], origin[name] = value, node
+    return values
+
+
+def _flatten(mapping, prefix=""):
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            yield from _flatten(value, name + ".")
+        else:
+            yield name, value
+
+
+def resolve(given, sections=SECTIONS):
+    """Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
+
+    Only the parameters of `sections` (and the shared run parameters) are checked and returned,
+    so each node validates what it uses; names that belong to no section are always an error.
+    """
+    for name in given:
+        if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES):
+            close = difflib.get_close_matches(name, SCHEMA, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ConfigError(f"unknown parameter {name!r}{hint}")
+    declared = parameters_of(*sections)
+    model_name = given.get("model", SCHEMA["model"].default)
+    _check_choice(SCHEMA["model"], model_name)
+    model = make_model(model_name)
+    values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    warnings = []
+    if "controller" in sections:
+        _check_controller(values, model, warnings)
+    return Config(values, model, warnings)
+
+
+def _coerce(parameter, value, model):
+    name = parameter.name
+
+    def fail(rule):
+        raise ConfigError(f"parameter {name!r} = {value!r}: {rule}")
+
+    if value is None:
+        fail(f"is required ({parameter.description})")
+    if parameter.kind == "string":
+        if not isinstance(value, str):
+            fail("must be a string")
+        _check_choice(parameter, value)
+        return value
+    if parameter.kind == "bool":
+        if not isinstance(value, bool):
+            fail("must be true or false")
+        return value
+    if parameter.kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail("must be an integer")
+        _check_sign(parameter, np.array([value]), fail)
+        if parameter.rule == "positive_odd" and value % 2 == 0:
+            fail("must be an odd positive integer")
+        return int(value)
+    if parameter.kind == "double":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fail("must be a number")
+        if not math.isfinite(value):
+            fail("must be finite")
+        _check_sign(parameter, np.array([value]), fail)
+        return float(value)
+    # Arrays from YAML arrive as lists, from rclpy as lists or array.array.
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        fail("must be a list of numbers")
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        fail("must be a list of numbers")
+    array = np.array(value, dtype=float)
+    if not np.all(np.isfinite(array)):
+        fail("must be finite")
+    n, p = model.n, model.p
+    if parameter.kind == "per_joint":
+        if len(array) == 0 and not parameter.required:
+            return np.zeros(n)
+        if len(array) != n:
+            fail(f"must have one entry per joint ({n} for model {type(model).__name__})")
+        _check_sign(parameter, array, fail)
+        return array
+    if parameter.kind == "per_parameter":
+        if len(array) != p:
+            fail(f"must have one entry per model parameter ({p}: {', '.join(model.parameter_names)})")
+        return array
+    if parameter.kind == "gain_matrix":
+        if len(array) == p:
+            matrix = np.diag(array)
+        elif len(array) == p * p:
+            matrix = array.reshape(p, p)
+        else:
+            fail(f"must have {p} (diagonal) or {p * p} (full) entries for the model's {p} parameters")
+        if not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12 * max(1.0, np.abs(matrix).max())):
+            fail("must be symmetric")
+        if np.linalg.eigvalsh(matrix).min() <= 0:
+            fail("must be positive definite")
+        return matrix
+    raise AssertionError(f"unknown parameter kind {parameter.kind}")  # a schema bug, not input
+
+
+def _check_choice(parameter, value):
+    choices = parameter.rule.split("|")
+    if "|" in parameter.rule and value not in choices:
+        raise ConfigError(f"parameter {parameter.name!r} = {value!r}: must be one of {', '.join(choices)}")
+
+
+def _check_sign(parameter, array, fail):
+    rule = parameter.rule
+    if rule in ("positive", "positive_odd") and np.any(array <= 0):
+        fail("must be > 0")
+    if rule == "nonnegative" and np.any(array < 0):
+        fail("must be >= 0")
+    if rule == "negative" and np.any(array >= 0):
+        fail("must be < 0")
+
+
+def _check_controller(values, model, warnings):
+    g1, g2 = values["controller.gamma_numerator"], values["controller.gamma_denominator"]
+    if not Fraction(1, 2) < Fraction(g1, g2) < 1:
+        raise ConfigError(f"parameters 'controller.gamma_numerator'/'controller.gamma_denominator' = "
+                          f"{g1}/{g2}: gamma must lie strictly between 1/2 and 1")
+    gamma = g1 / g2
+    k1, k2 = values["controller.k1"], values["controller.k2"]
+    kappa1, phi1 = values["controller.kappa1"], values["controller.phi1"]
+    # Remark 3 (42) is sufficient, not necessary; the paper's own baselines break it on purpose.
+    for broken, text in ((k1 <= 1, f"k1 = {k1} <= 1"), (k2 <= 0.5, f"k2 = {k2} <= 1/2"),
+                         (kappa1 <= 0.5, f"kappa1 = {kappa1} <= 1/2"),
+                         (phi1 <= kappa1 / (1 + gamma), f"phi1 = {phi1} <= kappa1/(1+gamma) = "
+                          f"{kappa1 / (1 + gamma):.4g}")):
+        if broken:
+            warnings.append(f"Remark 3 condition not met: {text}; finite-time convergence is not guaranteed")
+
+
+def describe_markdown():
+    """The README's parameter reference, generated from SCHEMA so that it cannot drift."""
+    lines = ["| parameter | node | default | description |", "| --- | --- | --- | --- |"]
+    for p in SCHEMA.values():
+        default = "required" if p.required else f"`{p.default}`"
+        node = "all" if p.section == "run" else p.section
+        lines.append(f"| `{p.name}` | {node} | {default} | {p.description} |")
+    return "\n".join(lines)
