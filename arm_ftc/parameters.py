@@ -49,6 +49,8 @@ _RUN = [
               "double", "positive"),
     Parameter("peer_timeout", 5.0, "Wall seconds a node waits in lockstep for a peer's message "
               "before it reports the missing topic and stops.", "double", "positive"),
+    Parameter("wait_for_recorder", False, "The plant starts only once a recorder subscribes to "
+              "every topic (the runner and the launch file set it when they record).", "bool"),
 ]
 
 _PLANT = [

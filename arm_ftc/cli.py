@@ -1,0 +1,90 @@
+"""`arm-ftc`: the user-facing command. Each subcommand is a thin shell over a library function."""
+import argparse
+import sys
+
+from arm_ftc.parameters import ConfigError
+
+
+def _progress_printer(stream=sys.stderr):
+    if not stream.isatty():
+        return None
+
+    def show(step, steps):
+        stream.write(f"\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)")
+        stream.flush()
+    return show
+
+
+def cmd_sim(args):
+    from arm_ftc.runner import run_graph
+    overrides = {"duration": args.duration} if args.duration is not None else {}
+    result = run_graph(args.params_file, overrides, join_network=args.join_network,
+                       executor=args.executor, progress=_progress_printer())
+    if sys.stderr.isatty():
+        sys.stderr.write("\n")
+    print(result.summary())
+    return 1 if result.fault else 0
+
+
+def cmd_loop(args):
+    """The ROS-free closed loop, for comparison and for users without ROS."""
+    import time
+    import numpy as np
+    from arm_ftc.blocks import simulate
+    from arm_ftc.parameters import load_parameter_file, resolve
+    given = load_parameter_file(args.params_file)
+    if args.duration is not None:
+        given["duration"] = args.duration
+    config = resolve(given)
+    start = time.perf_counter()
+    trajectory = simulate(config)
+    wall = time.perf_counter() - start
+    ote = trajectory.ote
+    print(f"steps {len(trajectory.t)}  sim time {len(trajectory.t) * config['control_period']:.3f} s  "
+          f"wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  "
+          f"RMS OTE after 5 s {np.sqrt(np.mean(ote[trajectory.t >= 5] ** 2)) if trajectory.t[-1] >= 5 else float('nan'):.3g} rad"
+          + (f"  STOPPED: {trajectory.stop_reason}" if trajectory.stop_reason else ""))
+    return 1 if trajectory.stop_reason else 0
+
+
+def cmd_params(args):
+    from arm_ftc.parameters import describe_markdown
+    print(describe_markdown())
+    return 0
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(prog="arm-ftc", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("sim", help="run the node graph in one process")
+    sim.add_argument("--params-file", required=True)
+    sim.add_argument("--duration", type=float, help="override the configured duration, s")
+    sim.add_argument("--join-network", action="store_true",
+                     help="use the environment's ROS network instead of an isolated graph")
+    sim.add_argument("--executor", choices=("events", "single"), default="events")
+    sim.set_defaults(func=cmd_sim)
+
+    loop = sub.add_parser("loop", help="run the ROS-free closed loop")
+    loop.add_argument("--params-file", required=True)
+    loop.add_argument("--duration", type=float)
+    loop.set_defaults(func=cmd_loop)
+
+    params = sub.add_parser("params", help="print the parameter reference (Markdown)")
+    params.set_defaults(func=cmd_params)
+    return parser
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as error:
+        print(f"arm-ftc {args.command}: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,38 @@
+"""The command filter node: Levant's differentiator (15) on alpha1, one answer per input."""
+from std_msgs.msg import Float64MultiArray
+
+from arm_ftc import topics
+from arm_ftc.blocks import make_command_filter
+from arm_ftc.messages import MessageError, codecs
+from arm_ftc.nodes.common import GraphNode, run_node
+
+
+class CommandFilterNode(GraphNode):
+    node_name = "command_filter"
+    section = "command_filter"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.node_name, **kwargs)
+        self.filter = make_command_filter(self.config)
+        table = codecs(self.config.model)
+        self.input_codec, self.output_codec = table[topics.FILTER_INPUT], table[topics.FILTER_OUTPUT]
+        self.steps = self.config.steps
+        self.answered = 0
+        self.publisher = self.create_publisher(Float64MultiArray, topics.FILTER_OUTPUT.name, topics.GRAPH_QOS)
+        self.create_subscription(Float64MultiArray, topics.FILTER_INPUT.name, self._on_input, topics.GRAPH_QOS)
+
+    def _on_input(self, msg):
+        try:
+            alpha1 = self.input_codec.decode(msg, topics.FILTER_INPUT.name)
+        except MessageError as error:
+            self.reject(error)
+            return
+        x2c, x2c_dot = self.filter.step(alpha1)
+        self.publisher.publish(self.output_codec.encode(x2c, x2c_dot))
+        self.answered += 1
+        if self.answered >= self.steps:
+            self.done = True
+
+
+def main(args=None):
+    return run_node(CommandFilterNode, args)

@@ -1,0 +1,96 @@
+"""What every node of the graph shares: parameter declaration, input rejection, faults, main()."""
+import sys
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from arm_ftc.messages import MessageError
+from arm_ftc.parameters import ROS_OWNED_PREFIXES, SCHEMA, ConfigError, parameters_of, resolve
+
+
+class GraphNode(Node):
+    """A node of the arm_ftc graph. `section` names its parameter section in the schema.
+
+    `done` turns true when the node has answered its last step; `fault` holds the reason when
+    the node stopped the run (a bad message in lockstep, a peer that never answered).
+    """
+
+    section = None
+
+    def __init__(self, name, sections=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.config = declare_and_resolve(self, sections or (self.section,))
+        for warning in self.config.warnings:
+            self.get_logger().warning(warning)
+        self._done = False
+        self.fault = None
+        self.rejected = 0
+        self.done_callbacks = []
+
+    @property
+    def done(self):
+        return self._done
+
+    @done.setter
+    def done(self, value):
+        self._done = value
+        if value:
+            for callback in self.done_callbacks:
+                callback(self)
+
+    def reject(self, error: MessageError):
+        """Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run."""
+        self.rejected += 1
+        self.get_logger().error(f"rejected message: {error}", throttle_duration_sec=1.0)
+        if self.config["lockstep"]:
+            self.stop(f"{self.get_name()}: rejected message in lockstep: {error}")
+
+    def stop(self, reason):
+        if self.fault is None:
+            self.fault = reason
+            self.get_logger().error(reason)
+        self.done = True
+
+
+def declare_and_resolve(node, sections):
+    """Declare the node's parameters from the schema, then validate them as the core does."""
+    declared = parameters_of(*sections)
+    unknown = [name for name in getattr(node, "_parameter_overrides", {})
+               if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES)]
+    if unknown:
+        resolve({unknown[0]: None})  # raises the same one-line error as the YAML loader
+    given = {}
+    for parameter in declared:
+        descriptor = ParameterDescriptor(description=parameter.description, dynamic_typing=True,
+                                          read_only=True)
+        value = node.declare_parameter(parameter.name, parameter.default, descriptor).value
+        if value is not None:
+            given[parameter.name] = value
+    return resolve(given, sections)
+
+
+def run_node(node_class, args=None):
+    """main() of a node started on its own (`ros2 run arm_ftc <node>`): exit 2 on bad parameters,
+    1 on a fault during the run, 0 when the run completes."""
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = node_class()
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if node.fault:
+            status = 1
+    except ConfigError as error:
+        print(f"{node_class.node_name}: {error}", file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return status

@@ -1,0 +1,111 @@
+"""The plant node: the arm with backlash, and the graph's time master."""
+import time
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm_ftc import topics
+from arm_ftc.blocks import make_plant
+from arm_ftc.messages import JointStateCodec, MessageError, clock_message, codecs
+from arm_ftc.nodes.common import GraphNode, run_node
+
+
+class PlantNode(GraphNode):
+    """Publishes /clock and joint_states for step k at t_k = k h, then waits for tau_k (lockstep)
+    or integrates on a wall-clock timer with the latest tau held (lockstep: false).
+
+    Before step 0 it waits until every topic of the graph has its publisher and subscribers
+    (and the recorder, with wait_for_recorder), so that no step is published into the void.
+    """
+
+    node_name = "plant"
+    section = "plant"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.node_name, **kwargs)
+        cfg = self.config
+        self.plant = make_plant(cfg)
+        self.steps, self.period_ns = cfg.steps, cfg.period_ns
+        self.step_index = 0
+        self.joint_codec = JointStateCodec(cfg.model.joint_names)
+        self.command_codec = codecs(cfg.model)[topics.EFFORT_COMMANDS]
+        self.latest_torque = np.zeros(cfg.model.n)
+        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK.name, topics.GRAPH_QOS)
+        self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES.name, topics.GRAPH_QOS)
+        self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS.name, self._on_command,
+                                 topics.GRAPH_QOS)
+        self.started = False
+        self._last_progress = time.monotonic()
+        self._watchdog = self.create_timer(0.02, self._check_peers)
+
+    def missing_peers(self):
+        """Topics still lacking their publisher or a subscriber, as 'topic (node)' strings."""
+        extra = 1 if self.config["wait_for_recorder"] else 0
+        missing = []
+        for topic in topics.TOPICS:
+            if self.count_publishers(topic.name) < 1:
+                missing.append(f"{topic.name} (publisher {topic.publisher})")
+            if self.count_subscribers(topic.name) < len(topic.subscribers) + extra:
+                readers = ", ".join(topic.subscribers + (("recorder",) if extra else ()))
+                missing.append(f"{topic.name} (subscriber {readers})")
+        return missing
+
+    def _check_peers(self):
+        waited = time.monotonic() - self._last_progress
+        if not self.started:
+            missing = self.missing_peers()
+            if not missing:
+                self._start()
+            elif waited > self.config["peer_timeout"]:
+                self.stop(f"plant: no peer after {waited:.1f} s on " + "; ".join(missing))
+        elif self.config["lockstep"] and not self.done and waited > self.config["peer_timeout"]:
+            self.stop(f"plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} "
+                      f"(controller) at step {self.step_index}")
+
+    def _start(self):
+        self.started = True
+        self._last_progress = time.monotonic()
+        if not self.config["lockstep"]:
+            period = self.config["control_period"] / self.config["real_time_factor"]
+            self.create_timer(period, self._on_tick)
+        self._publish_state()
+
+    def _publish_state(self):
+        ns = self.step_index * self.period_ns
+        self.clock_publisher.publish(clock_message(ns))
+        self.state_publisher.publish(self.joint_codec.encode(ns, self.plant.q, self.plant.qd, self.plant.effort))
+
+    def _on_command(self, msg):
+        try:
+            torque = self.command_codec.decode(msg, topics.EFFORT_COMMANDS.name)
+        except MessageError as error:
+            self.reject(error)
+            return
+        if not self.config["lockstep"]:
+            self.latest_torque = torque
+            return
+        if not self.started or self.done:
+            self.stop(f"plant: a command arrived outside a step (step {self.step_index})")
+            return
+        self._advance(torque)
+
+    def _on_tick(self):
+        if not self.done:
+            self._advance(self.latest_torque)
+
+    def _advance(self, torque):
+        self.plant.step(torque)
+        self.step_index += 1
+        self._last_progress = time.monotonic()
+        if not (np.all(np.isfinite(self.plant.q)) and np.all(np.isfinite(self.plant.qd))):
+            self.stop(f"plant: state diverged (non-finite) after step {self.step_index - 1}")
+        elif self.step_index >= self.steps:
+            self.done = True
+        else:
+            self._publish_state()
+
+
+def main(args=None):
+    return run_node(PlantNode, args)

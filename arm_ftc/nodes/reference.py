@@ -1,0 +1,35 @@
+"""The reference node: xd(t_k), xd'(t_k) for every /clock tick."""
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from arm_ftc import topics
+from arm_ftc.blocks import make_reference
+from arm_ftc.messages import JointStateCodec, stamp_ns
+from arm_ftc.nodes.common import GraphNode, run_node
+
+
+class ReferenceNode(GraphNode):
+    node_name = "reference"
+    section = "reference"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.node_name, **kwargs)
+        self.reference = make_reference(self.config)
+        self.codec = JointStateCodec(self.config.model.joint_names)
+        self.steps = self.config.steps
+        self.answered = 0
+        self.publisher = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES.name, topics.GRAPH_QOS)
+        self.create_subscription(Clock, topics.CLOCK.name, self._on_clock, topics.GRAPH_QOS)
+
+    def _on_clock(self, msg):
+        ns = stamp_ns(msg.clock)
+        # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the bit.
+        position, velocity = self.reference.evaluate(ns / 1e9)
+        self.publisher.publish(self.codec.encode(ns, position, velocity))
+        self.answered += 1
+        if self.answered >= self.steps:
+            self.done = True
+
+
+def main(args=None):
+    return run_node(ReferenceNode, args)

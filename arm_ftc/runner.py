@@ -1,0 +1,164 @@
+"""The whole graph in one process: `arm-ftc sim` and `ros2 run arm_ftc sim`.
+
+All nodes share one rclpy context and one executor (the EventsExecutor where rclpy has it). By
+default the graph is isolated: its context uses ROS_AUTOMATIC_DISCOVERY_RANGE=OFF, under which
+nodes of the same process still match and nothing outside the process does, so two runs on one
+machine, or a run beside a user's ROS system, never hear each other. `join_network=True` uses
+the environment's ROS_DOMAIN_ID and discovery range instead, to show the run to `ros2 topic`.
+"""
+import os
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.task import Future
+
+from arm_ftc.nodes.command_filter import CommandFilterNode
+from arm_ftc.nodes.controller import ControllerNode
+from arm_ftc.nodes.plant import PlantNode
+from arm_ftc.nodes.reference import ReferenceNode
+from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
+
+GRAPH_NODES = (PlantNode, ReferenceNode, CommandFilterNode, ControllerNode)
+
+
+@dataclass
+class RunResult:
+    steps: int
+    sim_time: float
+    wall_time: float
+    final_ote: float
+    fault: str = ""
+    nodes: dict = field(default_factory=dict)
+    executor: str = ""
+
+    @property
+    def real_time_factor(self):
+        return self.sim_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def summary(self):
+        status = f"FAULT: {self.fault}" if self.fault else "ok"
+        return (f"steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  "
+                f"real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  "
+                f"executor {self.executor}  {status}")
+
+
+def make_executor(context, kind="events"):
+    if kind == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor(context=context), "EventsExecutor"
+        except (ImportError, AttributeError):  # older rclpy: fall back, same results, slower
+            pass
+    return SingleThreadedExecutor(context=context), "SingleThreadedExecutor"
+
+
+@contextmanager
+def graph_context(ros_args, join_network=False):
+    """An initialised rclpy context for one graph; isolated unless join_network."""
+    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    if not join_network:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    context = rclpy.Context()
+    try:
+        rclpy.init(args=["arm_ftc_sim", "--ros-args", *ros_args], context=context)
+    finally:
+        if not join_network:
+            if saved is None:
+                os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+            else:
+                os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+    try:
+        yield context
+    finally:
+        if context.ok():
+            rclpy.shutdown(context=context)
+
+
+def ros_arguments(params_file, overrides=None):
+    args = ["--params-file", str(params_file)]
+    for name, value in (overrides or {}).items():
+        args += ["-p", f"{name}:={_ros_literal(value)}"]
+    return args
+
+
+def _ros_literal(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ",".join(_ros_literal(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def check_parameter_file(params_file, overrides=None):
+    """Validate before starting ROS, so a bad file is one clear line, not an rcl traceback."""
+    given = load_parameter_file(params_file)
+    given.update(overrides or {})
+    return resolve(given)
+
+
+def run_graph(params_file, overrides=None, *, join_network=False, executor="events",
+              extra_nodes=(), progress=None):
+    """Run the graph to its duration (or to the first fault); return a RunResult.
+
+    `extra_nodes` are callables taking the context and returning a node to spin with the graph
+    (the recorder, test probes). `progress(step, steps)` is called about once a second.
+    """
+    config = check_parameter_file(params_file, overrides)
+    with graph_context(ros_arguments(params_file, overrides), join_network) as context:
+        nodes = {cls.node_name: cls(context=context) for cls in GRAPH_NODES}
+        extras = [make(context) for make in extra_nodes]
+        spinner, executor_name = make_executor(context, executor)
+        finished = Future()
+
+        def on_done(_node):
+            if any(n.fault for n in nodes.values()) or all(n.done for n in nodes.values()):
+                finished.set_result(True)
+
+        for node in list(nodes.values()) + extras:
+            if hasattr(node, "done_callbacks"):
+                node.done_callbacks.append(on_done)
+            spinner.add_node(node)
+        plant = nodes["plant"]
+        start = time.perf_counter()
+        try:
+            while not finished.done():
+                spinner.spin_until_future_complete(finished, timeout_sec=1.0)
+                if progress is not None:
+                    progress(plant.step_index, config.steps)
+        finally:
+            wall = time.perf_counter() - start
+            for node in extras:
+                finish = getattr(node, "finish", None)
+                if finish is not None:
+                    finish()
+            fault = next((n.fault for n in nodes.values() if n.fault), "")
+            controller = nodes["controller"].controller
+            result = RunResult(plant.step_index, plant.step_index * config.period_ns / 1e9, wall,
+                               float(np.linalg.norm(controller.x1_tilde)), fault,
+                               dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
+                               executor_name)
+            for node in list(nodes.values()) + extras:
+                spinner.remove_node(node)
+                node.destroy_node()
+            spinner.shutdown()
+    return result
+
+
+def main(argv=None):
+    """`ros2 run arm_ftc sim --ros-args --params-file FILE`: the runner behind ROS's CLI."""
+    from arm_ftc.cli import main as cli_main
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--ros-args" in argv:
+        ros = argv[argv.index("--ros-args") + 1:]
+        if "--params-file" not in ros:
+            print("sim: give --ros-args --params-file FILE", file=sys.stderr)
+            return 2
+        argv = argv[:argv.index("--ros-args")] + ["--params-file", ros[ros.index("--params-file") + 1]]
+    return cli_main(["sim", *argv])

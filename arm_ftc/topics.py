@@ -1,0 +1,53 @@
+"""The graph's public interface: every topic, its type, who publishes it and who waits for it.
+
+Names are relative (except /clock) so that a namespace or a remap moves the whole graph, as ROS
+users expect; `/effort_controller/commands` and `/joint_states` follow ros2_control's forward
+effort command controller and joint state broadcaster.
+"""
+from dataclasses import dataclass
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    type_name: str  # as in a bag: pkg/msg/Type
+    publisher: str
+    subscribers: tuple  # nodes of the graph that need it (the recorder takes all)
+    content: str
+
+
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "plant", ("reference",),
+              "Simulation time t_k = k h, one message per step.")
+JOINT_STATES = Topic("joint_states", "sensor_msgs/msg/JointState", "plant", ("controller",),
+                     "q, q', effort = psi (the torque after backlash applied over the last period).")
+DESIRED_JOINT_STATES = Topic("desired_joint_states", "sensor_msgs/msg/JointState", "reference",
+                             ("controller",), "position xd, velocity xd'.")
+FILTER_INPUT = Topic("command_filter/input", "std_msgs/msg/Float64MultiArray", "controller",
+                     ("command_filter",), "alpha1, the virtual control (n values).")
+FILTER_OUTPUT = Topic("command_filter/output", "std_msgs/msg/Float64MultiArray", "command_filter",
+                      ("controller",), "x2c then x2c' (2n values).")
+EFFORT_COMMANDS = Topic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", "controller",
+                        ("plant",), "tau, the commanded joint torque (n values).")
+PARAMETER_ESTIMATES = Topic("controller/parameter_estimates", "std_msgs/msg/Float64MultiArray",
+                            "controller", (), "theta^ used for this step's torque (p values).")
+CONTROLLER_STATE = Topic("controller/state", "std_msgs/msg/Float64MultiArray", "controller", (),
+                         "x1~, v1, v2, xi1 (4n values).")
+
+TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, EFFORT_COMMANDS,
+          PARAMETER_ESTIMATES, CONTROLLER_STATE)
+
+# Reliable so no step is dropped; KEEP_ALL so a slow reader (the recorder) applies back-pressure
+# instead of losing samples; volatile because the plant starts only once every reader is matched,
+# and transient-local history would grow for the whole run. In lockstep at most one message per
+# topic is in flight, so the queues stay short and order per topic is the publication order.
+GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def markdown_table():
+    lines = ["| topic | type | publisher | waits for it | content |", "| --- | --- | --- | --- | --- |"]
+    for t in TOPICS:
+        lines.append(f"| `{t.name}` | `{t.type_name}` | {t.publisher} | {', '.join(t.subscribers) or '(recorder)'} | {t.content} |")
+    return "\n".join(lines)
