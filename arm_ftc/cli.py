@@ -18,12 +18,21 @@ def _progress_printer(stream=sys.stderr):
 def cmd_sim(args):
     from arm_ftc.runner import run_graph
     overrides = {"duration": args.duration} if args.duration is not None else {}
-    result = run_graph(args.params_file, overrides, join_network=args.join_network,
-                       executor=args.executor, progress=_progress_printer())
+    output = None if args.no_record else (args.output or default_output(args.params_file))
+    result = run_graph(args.params_file, overrides, output=output, overwrite=True,
+                       join_network=args.join_network, executor=args.executor,
+                       progress=_progress_printer())
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     print(result.summary())
+    if output is not None:
+        print(f"bag: {output}")
     return 1 if result.fault else 0
+
+
+def default_output(params_file):
+    from pathlib import Path
+    return str(Path("output") / Path(params_file).stem)
 
 
 def cmd_loop(args):
@@ -60,6 +69,8 @@ def build_parser():
     sim = sub.add_parser("sim", help="run the node graph in one process")
     sim.add_argument("--params-file", required=True)
     sim.add_argument("--duration", type=float, help="override the configured duration, s")
+    sim.add_argument("--output", help="bag directory (default output/<params file name>)")
+    sim.add_argument("--no-record", action="store_true", help="run without recording a bag")
     sim.add_argument("--join-network", action="store_true",
                      help="use the environment's ROS network instead of an isolated graph")
     sim.add_argument("--executor", choices=("events", "single"), default="events")

@@ -113,8 +113,17 @@ _CONTROLLER = [
               "integer", "positive", "controller"),
 ]
 
-SCHEMA = {p.name: p for p in _RUN + _PLANT + _REFERENCE + _COMMAND_FILTER + _CONTROLLER}
-SECTIONS = ("run", "plant", "reference", "command_filter", "controller")
+_RECORDER = [
+    Parameter("recorder.output", "output/run", "Bag directory the recorder writes (rosbag2 layout: "
+              "metadata.yaml and one .mcap file).", "string", "", "recorder"),
+    Parameter("recorder.overwrite", False, "Replace an existing bag in recorder.output.", "bool", "",
+              "recorder"),
+]
+
+SCHEMA = {p.name: p for p in _RUN + _PLANT + _REFERENCE + _COMMAND_FILTER + _CONTROLLER + _RECORDER}
+SECTIONS = ("run", "plant", "reference", "command_filter", "controller", "recorder")
+# The sections that describe the simulated run itself (what a bag must carry to be re-run).
+RUN_SECTIONS = ("run", "plant", "reference", "command_filter", "controller")
 
 
 def parameters_of(*sections):
@@ -305,6 +314,22 @@ def _check_controller(values, model, warnings):
                           f"{kappa1 / (1 + gamma):.4g}")):
         if broken:
             warnings.append(f"Remark 3 condition not met: {text}; finite-time convergence is not guaranteed")
+
+
+def to_parameter_file(config, sections=RUN_SECTIONS):
+    """The ROS 2 parameter YAML of a resolved config: a file that reproduces the run."""
+    nested = {}
+    for name, value in config.items():
+        if SCHEMA[name].section not in sections:
+            continue
+        if isinstance(value, np.ndarray):
+            value = value.ravel().tolist()
+        node = nested
+        *parents, leaf = name.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return yaml.safe_dump({"/**": {"ros__parameters": nested}}, sort_keys=False)
 
 
 def describe_markdown():

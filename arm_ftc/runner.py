@@ -20,6 +20,7 @@ from rclpy.task import Future
 from arm_ftc.nodes.command_filter import CommandFilterNode
 from arm_ftc.nodes.controller import ControllerNode
 from arm_ftc.nodes.plant import PlantNode
+from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
 from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
 
@@ -103,16 +104,31 @@ def check_parameter_file(params_file, overrides=None):
     return resolve(given)
 
 
-def run_graph(params_file, overrides=None, *, join_network=False, executor="events",
-              extra_nodes=(), progress=None):
+def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
+              executor="events", extra_nodes=(), progress=None, leave_out=()):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
+    With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
-    (the recorder, test probes). `progress(step, steps)` is called about once a second.
+    (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
+    graph nodes not to start (to test how the others report a missing peer).
     """
+    overrides = dict(overrides or {})
+    if output is not None:
+        overrides.update({"recorder.output": str(output), "recorder.overwrite": bool(overwrite),
+                          "wait_for_recorder": True})
     config = check_parameter_file(params_file, overrides)
     with graph_context(ros_arguments(params_file, overrides), join_network) as context:
-        nodes = {cls.node_name: cls(context=context) for cls in GRAPH_NODES}
+        node_classes = GRAPH_NODES + ((RecorderNode,) if output is not None else ())
+        nodes = {}
+        try:
+            for cls in node_classes:
+                if cls.node_name not in leave_out:
+                    nodes[cls.node_name] = cls(context=context)
+        except BaseException:
+            for node in nodes.values():
+                node.destroy_node()
+            raise
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
         finished = Future()
@@ -125,23 +141,25 @@ def run_graph(params_file, overrides=None, *, join_network=False, executor="even
             if hasattr(node, "done_callbacks"):
                 node.done_callbacks.append(on_done)
             spinner.add_node(node)
-        plant = nodes["plant"]
+        plant = nodes.get("plant")
         start = time.perf_counter()
         try:
             while not finished.done():
                 spinner.spin_until_future_complete(finished, timeout_sec=1.0)
-                if progress is not None:
+                if progress is not None and plant is not None:
                     progress(plant.step_index, config.steps)
         finally:
             wall = time.perf_counter() - start
-            for node in extras:
-                finish = getattr(node, "finish", None)
-                if finish is not None:
-                    finish()
+            if "recorder" in nodes:
+                done = plant.step_index if plant is not None else 0
+                nodes["recorder"].finish({"wall_time_s": f"{wall:.6f}",
+                                          "steps_per_second": f"{done / wall:.1f}" if wall > 0 else "inf",
+                                          "executor": executor_name})
             fault = next((n.fault for n in nodes.values() if n.fault), "")
-            controller = nodes["controller"].controller
-            result = RunResult(plant.step_index, plant.step_index * config.period_ns / 1e9, wall,
-                               float(np.linalg.norm(controller.x1_tilde)), fault,
+            steps = plant.step_index if plant is not None else 0
+            controller = nodes.get("controller")
+            final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
+            result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
                                dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
                                executor_name)
             for node in list(nodes.values()) + extras:

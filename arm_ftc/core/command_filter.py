@@ -14,9 +14,10 @@ O(eps) on x2c and O(eps^(1/2)) on x2c' (the paper's Lemma 4).
 The filter runs inside a digital controller of period h: alpha is held over each period (zero-order
 hold) and the ODE is integrated in `substeps` equal substeps s = h / substeps, either by forward
 Euler ("explicit") or by the implicit Euler scheme below ("implicit"), which does not chatter.
-Note that the held input is a staircase: it acts like an input perturbation of size ~|alpha'| h,
-which bounds the accuracy at the sampling instants (x2c to O(h), x2c' to O(r1 (|alpha'| h)^(1/2))
-when substeps > 1).
+The held input is a staircase, an input perturbation of size ~|alpha'| h, which bounds the
+accuracy at the sampling instants: x2c to O(|alpha'| h) and x2c' (read right after the jump of the
+staircase) to about r1 (|alpha'| h / 2)^(1/2), i.e. O(h^(1/2)), for either scheme with substeps > 1
+(for the implicit scheme with one substep, r1 (|alpha'| h)^(1/2) on a ramp).
 
 Implicit (backward) Euler, after Acary & Brogliato (2010, "Implicit Euler numerical scheme and
 chattering-free implementation of sliding mode systems", Systems & Control Letters 59) and its

@@ -1,0 +1,100 @@
+"""The recorder node: every topic of the graph, as received, into a rosbag2 MCAP bag."""
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm_ftc import topics
+from arm_ftc.bag.writer import BagWriter
+from arm_ftc.nodes.common import GraphNode, run_node
+from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
+
+MESSAGE_TYPES = {"rosgraph_msgs/msg/Clock": Clock, "sensor_msgs/msg/JointState": JointState,
+                 "std_msgs/msg/Float64MultiArray": Float64MultiArray}
+CONFIG_RECORD = "arm_ftc.parameters"
+
+
+class RecorderNode(GraphNode):
+    """Subscribes raw (serialized) to every topic and writes the bytes as they came.
+
+    Raw subscriptions deliver exactly the CDR bytes on the wire; re-serialising a message with
+    rclpy would add uninitialised padding. In lockstep every topic carries one message per step,
+    so the i-th message of a topic belongs to step i: it is logged at t_i = i h, and the messages
+    of a step are written in the fixed order of topics.TOPICS once the step is complete, so the
+    same run gives the same bytes whatever order the executor delivered them in. With lockstep
+    false, messages are written as they come, at the latest /clock time.
+    """
+
+    node_name = "recorder"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.node_name, sections=SECTIONS, **kwargs)
+        cfg = self.config
+        self.steps, self.period_ns = cfg.steps, cfg.period_ns
+        self.bag = BagWriter(cfg["recorder.output"], overwrite=cfg["recorder.overwrite"])
+        self.bag.add_metadata(CONFIG_RECORD, {"parameters_yaml": to_parameter_file(cfg, RUN_SECTIONS)})
+        self.queues = {}
+        self.written = {}
+        self.clock_ns = 0
+        self.names = []
+        for topic in topics.TOPICS:
+            name = self.resolve_topic_name(topic.name)
+            self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
+                                     lambda data, name=name: self._on_message(name, data),
+                                     topics.GRAPH_QOS, raw=True)
+            self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
+            self.names.append(name)
+            self.queues[name] = []
+            self.written[name] = 0
+        self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
+
+    def _on_message(self, name, data):
+        if not self.config["lockstep"]:
+            if name == self.clock_name:
+                self.clock_ns = _clock_ns(data)
+            self.bag.write(name, data, self.clock_ns)
+            self.written[name] += 1
+            self._check_done()
+            return
+        self.queues[name].append(data)
+        if all(self.queues[n] for n in self.names):
+            step_ns = self.written[self.clock_name] * self.period_ns
+            for n in self.names:
+                self.bag.write(n, self.queues[n].pop(0), step_ns)
+                self.written[n] += 1
+            self._check_done()
+
+    def _check_done(self):
+        if not self.done and all(count >= self.steps for count in self.written.values()):
+            self.done = True
+
+    @property
+    def message_count(self):
+        return sum(self.written.values())
+
+    def finish(self, custom_data=None):
+        """Write what an interrupted step left queued, then close the bag (idempotent)."""
+        if self.bag.closed:
+            return
+        for n in self.names:
+            for data in self.queues[n]:
+                self.bag.write(n, data, self.written[n] * self.period_ns)
+                self.written[n] += 1
+            self.queues[n].clear()
+        if custom_data:
+            self.bag.info.custom_data.update({str(k): str(v) for k, v in custom_data.items()})
+        self.bag.close()
+
+    def destroy_node(self):
+        self.finish()
+        super().destroy_node()
+
+
+def _clock_ns(data):
+    # Clock CDR: 4-byte encapsulation header, then int32 sec and uint32 nanosec.
+    sec, nanosec = np.frombuffer(data, dtype="<i4", count=2, offset=4)
+    return int(sec) * 1_000_000_000 + int(np.uint32(nanosec))
+
+
+def main(args=None):
+    return run_node(RecorderNode, args)
