@@ -86,8 +86,18 @@ def build_parser():
     return parser
 
 
+def _interrupt_on_sigterm():
+    """SIGTERM ends a run the way Ctrl-C does, so the bag is closed and indexed either way."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    _interrupt_on_sigterm()
     try:
         return args.func(args)
     except ConfigError as error:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
 from arm_ftc.nodes.command_filter import CommandFilterNode
@@ -46,6 +46,10 @@ class RunResult:
         return (f"steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  "
                 f"real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  "
                 f"executor {self.executor}  {status}")
+
+
+def fault_of(nodes):
+    return next((n.fault for n in nodes.values() if n.fault), "")
 
 
 def make_executor(context, kind="events"):
@@ -144,18 +148,20 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         plant = nodes.get("plant")
         start = time.perf_counter()
         try:
-            while not finished.done():
+            while not finished.done() and context.ok():
                 spinner.spin_until_future_complete(finished, timeout_sec=1.0)
                 if progress is not None and plant is not None:
                     progress(plant.step_index, config.steps)
+        except ExternalShutdownException:
+            pass  # Ctrl-C or SIGTERM through rclpy's handlers: close the bag like a normal end
         finally:
             wall = time.perf_counter() - start
             if "recorder" in nodes:
                 done = plant.step_index if plant is not None else 0
-                nodes["recorder"].finish({"wall_time_s": f"{wall:.6f}",
-                                          "steps_per_second": f"{done / wall:.1f}" if wall > 0 else "inf",
-                                          "executor": executor_name})
-            fault = next((n.fault for n in nodes.values() if n.fault), "")
+                nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": done,
+                                          "steps_per_second": round(done / wall, 1) if wall > 0 else None,
+                                          "executor": executor_name, "fault": fault_of(nodes)})
+            fault = fault_of(nodes)
             steps = plant.step_index if plant is not None else 0
             controller = nodes.get("controller")
             final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")

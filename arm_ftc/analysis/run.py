@@ -52,11 +52,8 @@ def run_parameters(bag):
 
 
 def run_info(bag):
-    """custom_data of metadata.yaml (wall-clock figures of the run), or {}."""
+    """The wall-clock figures the runner left beside the bag (run_info.yaml), or {}."""
+    from arm_ftc.nodes.recorder import RUN_INFO_FILE
     path = Path(bag)
-    path = path if path.is_dir() else path.parent
-    meta = path / "metadata.yaml"
-    if not meta.exists():
-        return {}
-    info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
-    return dict(info.get("custom_data") or {})
+    path = (path if path.is_dir() else path.parent) / RUN_INFO_FILE
+    return yaml.safe_load(path.read_text()) if path.exists() else {}

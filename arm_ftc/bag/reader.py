@@ -97,9 +97,22 @@ def _message_class(type_name: str) -> type:
     return cls
 
 
+def _summary(reader, path: Path):
+    """The summary of an MCAP file, or a clear error for a file whose writer never finished."""
+    try:
+        summary = reader.get_summary()
+    except Exception as exc:  # no footer: torn tail or killed writer
+        raise ValueError(f"{path} is not a finished MCAP file ({exc}); "
+                         "recover it with arm_ftc.bag.recover") from exc
+    if summary is None:
+        raise ValueError(f"{path} has no summary section; recover it with arm_ftc.bag.recover")
+    return summary
+
+
 def _iter_file(path: Path, topics: Optional[Iterable[str]]):
     with open(path, "rb") as f:
         reader = make_reader(f)
+        _summary(reader, path)
         yield from reader.iter_messages(topics=None if topics is None else list(topics),
                                         log_time_order=True)
 
@@ -144,9 +157,7 @@ def bag_topics(path: PathLike) -> Dict[str, Dict[str, Any]]:
     out: Dict[str, Dict[str, Any]] = {}
     for file in bag_files(path):
         with open(file, "rb") as f:
-            summary = make_reader(f).get_summary()
-        if summary is None:
-            raise ValueError(f"{file} has no summary (unfinished bag?) - see arm_ftc.bag.recover")
+            summary = _summary(make_reader(f), file)
         counts = summary.statistics.channel_message_counts if summary.statistics else {}
         for cid, ch in summary.channels.items():
             schema = summary.schemas.get(ch.schema_id)
@@ -392,9 +403,7 @@ def read_topic_arrays(path: PathLike, topic: str) -> TopicArrays:
 
     for file in bag_files(path):
         with open(file, "rb") as f:
-            summary = make_reader(f).get_summary()
-            if summary is None:
-                raise ValueError(f"{file} has no summary (unfinished bag?) - recover it first")
+            summary = _summary(make_reader(f), file)
             channel_ids = [cid for cid, ch in summary.channels.items() if ch.topic == topic]
             if not channel_ids:
                 continue

@@ -58,6 +58,7 @@ class RecoveryResult:
     bytes_dropped: int = 0            # bytes not read: torn tail, or a finished file's summary
     data_end_seen: bool = False       # the data section was complete (DataEnd read)
     orphan_messages: int = 0          # messages whose channel record was lost (dropped)
+    stop_reason: str = ""             # set if reading stopped at an unparsable record
 
     def as_dict(self) -> Dict[str, object]:
         d = dict(self.__dict__)
@@ -169,23 +170,28 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
 
         reader = StreamReader(io.BufferedReader(_Limited(f, prefix), 1 << 20),
                               emit_chunks=True, validate_crcs=False)
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Chunk):
-                    try:
-                        inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception:  # damaged chunk: decompression or CRC failure
-                        result.bad_chunks += 1
-                        continue
-                    result.chunks += 1
-                    for r in inner:
-                        on_record(r)
-                elif isinstance(rec, (DataEnd, Footer)):
-                    break
-                else:
-                    on_record(rec)
-        except EndOfFile:
-            pass  # end of the complete prefix: the normal end of an unfinished file
+        records = reader.records
+        while True:
+            try:
+                rec = next(records)
+            except (StopIteration, EndOfFile):
+                break  # end of the complete prefix: the normal end of an unfinished file
+            except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
+                result.stop_reason = f"unreadable record: {exc}"
+                break
+            if isinstance(rec, Chunk):
+                try:
+                    inner = breakup_chunk(rec, validate_crc=True)
+                except Exception:  # damaged chunk: decompression or CRC failure
+                    result.bad_chunks += 1
+                    continue
+                result.chunks += 1
+                for r in inner:
+                    on_record(r)
+            elif isinstance(rec, (DataEnd, Footer)):
+                break
+            else:
+                on_record(rec)
         for topic in writer.topics:
             result.topics.setdefault(topic, 0)
     finally:

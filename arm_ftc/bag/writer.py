@@ -43,7 +43,7 @@ import os
 import threading
 import warnings
 from pathlib import Path
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Union
+from typing import Dict, Iterable, Mapping, Optional, Union
 
 from mcap.exceptions import UnsupportedCompressionError
 from mcap.writer import CompressionType, IndexType
@@ -333,7 +333,3 @@ class BagWriter:
             with open(tmp, "w", encoding="utf-8", newline="\n") as f:
                 f.write(text)
             os.replace(tmp, self.metadata_path)
-
-    def __del__(self) -> None:  # pragma: no cover - best effort only
-        # Deliberately no close(): a writer that was never closed models a crashed recorder.
-        pass

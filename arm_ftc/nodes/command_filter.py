@@ -20,6 +20,7 @@ class CommandFilterNode(GraphNode):
         self.answered = 0
         self.publisher = self.create_publisher(Float64MultiArray, topics.FILTER_OUTPUT.name, topics.GRAPH_QOS)
         self.create_subscription(Float64MultiArray, topics.FILTER_INPUT.name, self._on_input, topics.GRAPH_QOS)
+        self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
 
     def _on_input(self, msg):
         try:
@@ -30,6 +31,7 @@ class CommandFilterNode(GraphNode):
         x2c, x2c_dot = self.filter.step(alpha1)
         self.publisher.publish(self.output_codec.encode(x2c, x2c_dot))
         self.answered += 1
+        self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
         if self.answered >= self.steps:
             self.done = True
 

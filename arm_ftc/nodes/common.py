@@ -1,5 +1,6 @@
 """What every node of the graph shares: parameter declaration, input rejection, faults, main()."""
 import sys
+import time
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
@@ -28,6 +29,29 @@ class GraphNode(Node):
         self.fault = None
         self.rejected = 0
         self.done_callbacks = []
+        self.expecting = None
+        self._heard_any = False
+        self._since = time.monotonic()
+
+    def wait_for(self, expecting):
+        """Say which input the node waits for next, as 'topic (publisher)', and restart the
+        lockstep watchdog; called whenever an awaited input arrived."""
+        if self.expecting is None:
+            self._watchdog = self.create_timer(0.1, self._check_waiting)
+        else:
+            self._heard_any = True
+        self.expecting = expecting
+        self._since = time.monotonic()
+
+    def _check_waiting(self):
+        if self.done or not self.config["lockstep"]:
+            return
+        # Before the first input the plant is still gathering its peers and reports them itself,
+        # so the others give it twice the time.
+        limit = self.config["peer_timeout"] * (1 if self._heard_any else 2)
+        waited = time.monotonic() - self._since
+        if waited > limit:
+            self.stop(f"{self.get_name()}: waited {waited:.1f} s for {self.expecting}")
 
     @property
     def done(self):

@@ -34,6 +34,13 @@ class ControllerNode(GraphNode):
         self.measured = None  # (stamp, q, q')
         self.desired = None   # (stamp, xd, xd')
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
+        self._wait_for_inputs()
+
+    def _wait_for_inputs(self):
+        missing = [f"{topic.name} ({topic.publisher})" for topic, have in
+                   ((topics.JOINT_STATES, self.measured), (topics.DESIRED_JOINT_STATES, self.desired))
+                   if have is None]
+        self.wait_for(" and ".join(missing) or "matching stamps on joint_states and desired_joint_states")
 
     def _on_joint_states(self, msg):
         try:
@@ -43,6 +50,8 @@ class ControllerNode(GraphNode):
             return
         self.measured = (stamp, q, qd)
         self._try_virtual_control()
+        if self.pending is None:
+            self._wait_for_inputs()
 
     def _on_desired(self, msg):
         try:
@@ -52,6 +61,8 @@ class ControllerNode(GraphNode):
             return
         self.desired = (stamp, xd, xd_dot)
         self._try_virtual_control()
+        if self.pending is None:
+            self._wait_for_inputs()
 
     def _try_virtual_control(self):
         if self.pending is not None or self.measured is None or self.desired is None:
@@ -63,6 +74,7 @@ class ControllerNode(GraphNode):
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
         alpha1 = self.controller.virtual_control(q, xd, xd_dot)
         self.pending = (q, qd, alpha1, theta_hat, xi1)
+        self.wait_for(f"{topics.FILTER_OUTPUT.name} (command_filter)")
         self.publishers_[topics.FILTER_INPUT].publish(self.codec[topics.FILTER_INPUT].encode(alpha1))
 
     def _on_filter(self, msg):
@@ -88,6 +100,8 @@ class ControllerNode(GraphNode):
             self.done = True
         else:
             self._try_virtual_control()
+            if self.pending is None:
+                self._wait_for_inputs()
 
 
 def main(args=None):

@@ -47,9 +47,10 @@ class PlantNode(GraphNode):
         for topic in topics.TOPICS:
             if self.count_publishers(topic.name) < 1:
                 missing.append(f"{topic.name} (publisher {topic.publisher})")
-            if self.count_subscribers(topic.name) < len(topic.subscribers) + extra:
+            need, have = len(topic.subscribers) + extra, self.count_subscribers(topic.name)
+            if have < need:
                 readers = ", ".join(topic.subscribers + (("recorder",) if extra else ()))
-                missing.append(f"{topic.name} (subscriber {readers})")
+                missing.append(f"{topic.name} ({have} of {need} subscribers: {readers})")
         return missing
 
     def _check_peers(self):

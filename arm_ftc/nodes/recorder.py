@@ -1,5 +1,8 @@
 """The recorder node: every topic of the graph, as received, into a rosbag2 MCAP bag."""
+from pathlib import Path
+
 import numpy as np
+import yaml
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -12,6 +15,7 @@ from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
 MESSAGE_TYPES = {"rosgraph_msgs/msg/Clock": Clock, "sensor_msgs/msg/JointState": JointState,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray}
 CONFIG_RECORD = "arm_ftc.parameters"
+RUN_INFO_FILE = "run_info.yaml"
 
 
 class RecorderNode(GraphNode):
@@ -72,8 +76,12 @@ class RecorderNode(GraphNode):
     def message_count(self):
         return sum(self.written.values())
 
-    def finish(self, custom_data=None):
-        """Write what an interrupted step left queued, then close the bag (idempotent)."""
+    def finish(self, run_info=None):
+        """Write what an interrupted step left queued, then close the bag (idempotent).
+
+        `run_info` (wall-clock figures) goes to run_info.yaml beside the bag, not into it, so
+        that the same configuration still gives the same bag, byte for byte.
+        """
         if self.bag.closed:
             return
         for n in self.names:
@@ -81,9 +89,9 @@ class RecorderNode(GraphNode):
                 self.bag.write(n, data, self.written[n] * self.period_ns)
                 self.written[n] += 1
             self.queues[n].clear()
-        if custom_data:
-            self.bag.info.custom_data.update({str(k): str(v) for k, v in custom_data.items()})
         self.bag.close()
+        if run_info:
+            (Path(self.config["recorder.output"]) / RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
 
     def destroy_node(self):
         self.finish()

@@ -20,6 +20,7 @@ class ReferenceNode(GraphNode):
         self.answered = 0
         self.publisher = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES.name, topics.GRAPH_QOS)
         self.create_subscription(Clock, topics.CLOCK.name, self._on_clock, topics.GRAPH_QOS)
+        self.wait_for(f"{topics.CLOCK.name} (plant)")
 
     def _on_clock(self, msg):
         ns = stamp_ns(msg.clock)
@@ -27,6 +28,7 @@ class ReferenceNode(GraphNode):
         position, velocity = self.reference.evaluate(ns / 1e9)
         self.publisher.publish(self.codec.encode(ns, position, velocity))
         self.answered += 1
+        self.wait_for(f"{topics.CLOCK.name} (plant)")
         if self.answered >= self.steps:
             self.done = True
 
