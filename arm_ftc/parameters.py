@@ -211,6 +211,7 @@ def resolve(given, sections=SECTIONS):
     _check_choice(SCHEMA["model"], model_name)
     model = make_model(model_name)
     values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    _check_timing(values)
     warnings = []
     if "controller" in sections:
         _check_controller(values, model, warnings)
@@ -297,6 +298,17 @@ def _check_sign(parameter, array, fail):
         fail("must be >= 0")
     if rule == "negative" and np.any(array >= 0):
         fail("must be < 0")
+
+
+def _check_timing(values):
+    period, duration = values["control_period"], values["duration"]
+    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
+    if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
+        raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
+                          f"nanoseconds, at least 1 ns")
+    if duration < period:
+        raise ConfigError(f"parameter 'duration' = {duration!r}: must be at least one control period "
+                          f"({period!r} s)")
 
 
 def _check_controller(values, model, warnings):

@@ -8,7 +8,8 @@
     duration: 20.0
     # The paper gives no initial state, theta^(0) or backlash for this example. We start at the
     # reference (from Example 1's start the paper's gains drive alpha1 to ~180 rad/s and the loop
-    # diverges within milliseconds), with theta^(0) = theta/2 and Example 1's backlash.
+    # diverges after 0.1-0.25 s, baseline case I excepted), with theta^(0) = theta/2 and
+    # Example 1's backlash.
     plant:
       substeps: 2
       initial_position: [0.0, 2.0]   # the paper gives none: start at the reference, q(0) = xd(0)

@@ -1,0 +1,169 @@
+"""The paper's closed-loop claims, as our issue states them, on the ROS-free closed loop.
+
+Every full 20 s run is made once per module (`run` below memoises by name); the whole file takes
+~40 s on two cores.
+
+Measured at the time of writing (h = 1 ms, steady RMS = RMS of OTE over 5-20 s):
+  Example 1: proposed 0.0197; baselines I 0.142, II 0.0693, III 0.0400 rad.
+  Example 2: proposed 0.00229; baselines I 0.00637, II 0.00279, III 0.00186 rad;
+             proposed with r1 = r2 = 200: 0.00032 rad.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arm_ftc.blocks import simulate
+from arm_ftc.parameters import load_parameter_file, resolve
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi)
+
+
+def config(name, **overrides):
+    given = load_parameter_file(CONFIG / f"{name}.yaml")
+    for key, value in overrides.items():
+        given[key.replace("__", ".")] = value
+    return resolve(given)
+
+
+def steady_rms(trajectory, start=5.0, end=20.0):
+    window = (trajectory.t >= start) & (trajectory.t <= end)
+    assert window.sum() > 1000
+    return float(np.sqrt(np.mean(trajectory.ote[window] ** 2)))
+
+
+_RUNS = {}
+
+
+@pytest.fixture(scope="module")
+def run():
+    """run(key) -> Trajectory, each distinct run simulated once per module."""
+    variants = {
+        "example2_proposed_r200": ("example2_proposed", {"command_filter__r1": [200.0, 200.0],
+                                                         "command_filter__r2": [200.0, 200.0]}),
+    }
+
+    def get(key):
+        if key not in _RUNS:
+            name, overrides = variants.get(key, (key, {}))
+            cfg = config(name, **overrides)
+            trajectory = simulate(cfg)
+            assert trajectory.stop_reason == "", (key, trajectory.stop_reason)
+            assert len(trajectory.t) == cfg.steps
+            _RUNS[key] = trajectory
+        return _RUNS[key]
+
+    yield get
+    _RUNS.clear()
+
+
+# -- Example 1: the two-link arm ---------------------------------------------------------------
+
+def test_example1_proposed_tracks_within_3_s(run):
+    tr = run("example1_proposed")
+    assert tr.ote[0] > 3.0                     # starts far away: ||(0.43 pi, -0.52 pi - 2)||
+    assert tr.ote[tr.t >= 3.0].max() < 0.1     # below 0.1 rad by 3 s, never above afterwards
+
+
+@pytest.mark.parametrize("case", [1, 2, 3])
+def test_example1_proposed_beats_baseline(run, case):
+    proposed = steady_rms(run("example1_proposed"))
+    baseline = steady_rms(run(f"example1_baseline_case{case}"))
+    assert proposed < baseline, (proposed, baseline)
+
+
+# -- Example 2: PUMA 560 shoulder and elbow ----------------------------------------------------
+
+def test_example2_proposed_tracks(run):
+    tr = run("example2_proposed")
+    assert steady_rms(tr) < 0.005
+    assert tr.ote[tr.t >= 1.0].max() < 0.02
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_example2_proposed_beats_baseline(run, case):
+    proposed = steady_rms(run("example2_proposed"))
+    baseline = steady_rms(run(f"example2_baseline_case{case}"))
+    assert proposed < baseline, (proposed, baseline)
+
+
+def test_example2_known_gap_case3_beats_proposed_at_paper_filter_gains(run):
+    """KNOWN GAP, asserted as measured: at the paper's r1 = r2 = 80, baseline case III
+    (k1 = k2 = 100) has a lower steady RMS (~0.00186 rad) than the proposed controller (~0.00229).
+
+    The paper claims the proposed controller beats every baseline. Ours loses to case III; the
+    issue's analysis attributes this to ~20 Hz error bursts near the reference's velocity
+    reversals, caused by the command filter's lag behind alpha1. With r1 = r2 = 200 the bursts vanish (see
+    the next test). The proposed RMS is also far from converged in the control period: 0.00229,
+    0.00207, 0.00188, 0.00188 rad at h = 1, 0.5, 0.25, 0.125 ms, while case III stays at
+    0.00186-0.00188; in the h -> 0 limit the two tie. If this test fails, the behaviour changed: either the gap closed (update the
+    issue and turn this into "proposed < case III") or something else moved the numbers.
+    """
+    proposed = steady_rms(run("example2_proposed"))
+    case3 = steady_rms(run("example2_baseline_case3"))
+    assert proposed > case3, (proposed, case3)
+    assert proposed < 1.5 * case3, (proposed, case3)   # a gap, not a breakdown
+
+
+def test_example2_faster_filter_beats_case3(run):
+    """With r1 = r2 = 200 (not the paper's 80) the proposed controller beats baseline case III."""
+    proposed = steady_rms(run("example2_proposed_r200"))
+    case3 = steady_rms(run("example2_baseline_case3"))
+    assert proposed < case3, (proposed, case3)
+    assert proposed < 0.5 * steady_rms(run("example2_proposed"))
+
+
+def test_example2_diverges_from_example1_start():
+    """From Example 1's initial state, Example 2's gains drive alpha1 to ~180 rad/s; the loop
+    diverges (measured: non-finite plant state after step 235, t = 0.235 s) and the run ends early
+    with a stop reason, keeping only finite rows."""
+    cfg = config("example2_proposed", plant__initial_position=EXAMPLE1_START)
+    with np.errstate(all="ignore"):
+        tr = simulate(cfg)
+    assert tr.stop_reason.startswith("non-finite"), tr.stop_reason
+    assert 0 < len(tr.t) < 1000 < cfg.steps
+    assert np.abs(tr["alpha1"][0]).max() > 150.0
+    for name, values in tr.signals.items():
+        assert len(values) == len(tr.t), name
+        assert np.all(np.isfinite(values)), name
+    assert tr.ote[-1] > 10 * tr.ote[0]          # it was running away when it stopped
+
+
+def test_determinism(run):
+    """Two runs of one configuration are bit-identical, and equal to the prefix of a longer run."""
+    cfg = config("example2_proposed", duration=3.0)
+    a, b = simulate(cfg), simulate(cfg)
+    full = run("example2_proposed")
+    k = len(a.t)
+    assert k == 3000
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in a.signals:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+        np.testing.assert_array_equal(a[name], full[name][:k], err_msg=name)
+
+
+def test_step_size_convergence_example1(run):
+    """Halving the control period with every substep count fixed halves every internal step
+    (plant RK4, command filter, compensation); the steady RMS (5-10 s of a 10 s run) must change
+    by a shrinking amount over h = 2, 1, 0.5, 0.25 ms.
+
+    Measured: 0.01015, 0.01127, 0.01216, 0.01296 rad, differences 1.12e-3, 8.9e-4, 8.1e-4:
+    shrinking, but slowly (~h^(1/2)). Over the full 5-20 s window of a 20 s run the changes are
+    not monotone (-3.1e-4, -2e-7, +4.1e-4; see tools/convergence_study.py), so only the 10 s
+    study the issue asks for is asserted.
+    """
+    rms = []
+    for h in (0.002, 0.001, 0.0005, 0.00025):
+        if h == 0.001:
+            tr = run("example1_proposed")      # the 10 s run is the prefix of the 20 s one
+            tr_rms = steady_rms(tr, 5.0, 10.0 - 1e-9)
+        else:
+            cfg = config("example1_proposed", control_period=h, duration=10.0)
+            tr = simulate(cfg)
+            assert tr.stop_reason == "" and len(tr.t) == cfg.steps
+            tr_rms = steady_rms(tr, 5.0, 10.0)
+        rms.append(tr_rms)
+    diffs = np.abs(np.diff(rms))
+    assert np.all(diffs[1:] < diffs[:-1]), (rms, diffs)
+    assert diffs[-1] < 0.1 * rms[-1], (rms, diffs)   # and small against the value itself
