@@ -62,6 +62,92 @@ def cmd_params(args):
     return 0
 
 
+def _analysis_errors(command):
+    """Run an analysis command; a ReportError is one line on stderr and exit status 2."""
+    from arm_ftc.analysis.report import ReportError
+
+    def run(args):
+        try:
+            return command(args)
+        except ReportError as error:
+            print(f"arm-ftc {args.command}: {error}", file=sys.stderr)
+            return 2
+    return run
+
+
+def cmd_report(args):
+    import json
+    from arm_ftc.analysis.report import format_run, report
+    run, paths = report(args.bag, args.out, band=args.band, start=args.start)
+    if args.json:
+        print(json.dumps(dict(run.metrics.to_dict(), bag=str(run.bag),
+                              figures={k: str(p) for k, p in paths.items()}), indent=2))
+    else:
+        print(format_run(run.metrics))
+        print()
+        print("figures: " + "  ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def cmd_compare(args):
+    import json
+    from arm_ftc.analysis.report import compare, format_compare, lowest_steady_rms
+    runs, path = compare(args.bags, args.out, band=args.band, start=args.start)
+    if args.json:
+        best = lowest_steady_rms(runs)
+        print(json.dumps({"runs": [dict(r.metrics.to_dict(), bag=str(r.bag)) for r in runs],
+                          "lowest_steady_rms": best.name if best else None, "figure": str(path)}, indent=2))
+    else:
+        print(format_compare(runs))
+        print()
+        print(f"figure: {path}")
+    return 0
+
+
+def cmd_reproduce(args):
+    from arm_ftc.analysis.report import EXAMPLES, format_compare, reproduce
+    path, loaded, faults = reproduce(args.out, duration=args.duration, band=args.band, start=args.start,
+                                     config_dir=args.config_dir, executor=args.executor)
+    for example, names in EXAMPLES.items():
+        print(f"{example}")
+        print(format_compare([loaded[n] for n in names]))
+        print()
+    print(f"report: {path}")
+    return 1 if any(faults.values()) else 0
+
+
+def _analysis_options(parser):
+    from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START
+    parser.add_argument("--band", type=float, default=DEFAULT_BAND,
+                        help=f"settling band on the OTE, rad (default {DEFAULT_BAND:g})")
+    parser.add_argument("--start", type=float, default=DEFAULT_START,
+                        help=f"start of the steady-state window, s (default {DEFAULT_START:g})")
+
+
+def add_analysis_commands(sub):
+    report = sub.add_parser("report", help="metrics table and figures of one recorded run")
+    report.add_argument("bag", metavar="BAG", help="bag directory (or its .mcap file)")
+    report.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    report.add_argument("--out", help="figure directory (default BAG/report)")
+    _analysis_options(report)
+    report.set_defaults(func=_analysis_errors(cmd_report))
+
+    compare = sub.add_parser("compare", help="metrics of several runs side by side, OTE overlay")
+    compare.add_argument("bags", metavar="BAG", nargs="+")
+    compare.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    compare.add_argument("--out", help="figure directory (default <first BAG's parent>/compare)")
+    _analysis_options(compare)
+    compare.set_defaults(func=_analysis_errors(cmd_compare))
+
+    reproduce = sub.add_parser("reproduce", help="run the paper's eight runs and write OUT/report.md")
+    reproduce.add_argument("--out", default="output/reproduce", help="output directory (default output/reproduce)")
+    reproduce.add_argument("--duration", type=float, help="override every run's duration, s (the paper: 20)")
+    reproduce.add_argument("--config-dir", help="directory of the example*.yaml files (default: the package's)")
+    reproduce.add_argument("--executor", choices=("events", "single"), default="events")
+    _analysis_options(reproduce)
+    reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog="arm-ftc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -83,6 +169,7 @@ def build_parser():
 
     params = sub.add_parser("params", help="print the parameter reference (Markdown)")
     params.set_defaults(func=cmd_params)
+    add_analysis_commands(sub)
     return parser
 
 
@@ -106,6 +193,14 @@ def main(argv=None):
     except KeyboardInterrupt:
         return 130
 
+
+
+def report_main(argv=None):
+    """`ros2 run arm_ftc report BAG [options]`: the same as `arm-ftc report BAG [options]`."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--ros-args" in argv:  # ros2 run may append ROS arguments; the report takes none
+        argv = argv[:argv.index("--ros-args")]
+    return main(["report", *argv])
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -48,6 +48,17 @@ class RunResult:
                 f"executor {self.executor}  {status}")
 
 
+def _drain(spinner, recorder, quiet=0.05, limit=2.0):
+    """After a fault, let messages already in flight reach the recorder before the bag closes,
+    so a stopped run loses none of the steps it made."""
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        before = recorder.message_count + sum(len(q) for q in recorder.queues.values())
+        spinner.spin_until_future_complete(Future(), timeout_sec=quiet)
+        if recorder.message_count + sum(len(q) for q in recorder.queues.values()) == before:
+            return
+
+
 def fault_of(nodes):
     return next((n.fault for n in nodes.values() if n.fault), "")
 
@@ -156,6 +167,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             pass  # Ctrl-C or SIGTERM through rclpy's handlers: close the bag like a normal end
         finally:
             wall = time.perf_counter() - start
+            if "recorder" in nodes and context.ok():
+                _drain(spinner, nodes["recorder"])
             if "recorder" in nodes:
                 done = plant.step_index if plant is not None else 0
                 nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": done,

@@ -90,20 +90,22 @@ def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
 
 
 class BadCommandPublisher:
-    """Publishes one torque command of the wrong length once the run is under way."""
+    """Publishes one bad torque command after the plant's 50th joint state."""
 
     def __init__(self, context, data):
         import rclpy
+        from sensor_msgs.msg import JointState
         self.node = rclpy.create_node("bad_publisher", context=context)
         self.publisher = self.node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS.name,
                                                     topics.GRAPH_QOS)
+        self.node.create_subscription(JointState, topics.JOINT_STATES.name, self.count, topics.GRAPH_QOS)
         self.data = data
-        self.timer = self.node.create_timer(0.05, self.fire)
+        self.seen = 0
 
-    def fire(self):
-        if self.publisher.get_subscription_count() >= 2:  # the plant and the recorder
+    def count(self, _msg):
+        self.seen += 1
+        if self.seen == 50:
             self.publisher.publish(Float64MultiArray(data=self.data))
-            self.timer.cancel()
 
 
 @pytest.mark.parametrize("data, reason", [([1.0, 2.0, 3.0], "3 values, expected 2"),
@@ -115,9 +117,11 @@ def test_a_bad_command_stops_the_lockstep_run(data, reason, config_path, tmp_pat
     # The bag keeps what was on the wire, the bad command included, and every step before it.
     from arm_ftc.bag.reader import read_bag, read_topic_arrays
     states = read_topic_arrays(tmp_path / "bag", "/joint_states")
+    assert result.steps >= 49
     assert len(states) == result.steps + 1 and np.all(np.isfinite(states["position"]))
     commands = [m.message.data.tolist() for m in read_bag(tmp_path / "bag", ["/effort_controller/commands"])]
-    assert len(commands) == result.steps + 1
+    # tau_0 .. tau_k (the controller answers the last state too) and the bad one.
+    assert len(commands) == result.steps + 2
     assert any(len(c) != 2 or not np.all(np.isfinite(c)) for c in commands)
 
 

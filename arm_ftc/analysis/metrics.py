@@ -1,0 +1,175 @@
+"""Figures of merit of one run, as pure functions on a `Trajectory`.
+
+They need nothing but the arrays, so they work alike on a recorded run (`analysis.run.load_run`)
+and on the ROS-free closed loop (`blocks.simulate`).
+
+Conventions:
+
+* OTE(t) = ||q(t) - xd(t)|| (Euclidean, over the joints), rad -- the paper's output tracking error;
+* the settling time is the time of the first sample after which OTE never leaves the band
+  (OTE <= band from that sample to the end): 0 if OTE is inside the band throughout, inf if the
+  last sample is still outside;
+* the steady-state window is t >= start. A run that ends before `start` has no sample in it:
+  its steady figures are NaN and `steady_complete` is False, with `steady_note` saying why;
+* torques: peak |.| and RMS per joint over the whole run, of tau (the controller's command,
+  before the backlash) and psi (after it; NaN entries -- the last row of a recorded run -- are
+  ignored).
+
+`RunMetrics.to_dict()` is strict JSON: non-finite numbers become null (the `settled` and
+`steady_complete` flags tell "never settled" and "too short" apart).
+"""
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+DEFAULT_BAND = 0.1   # rad
+DEFAULT_START = 5.0  # s
+
+
+def ote(trajectory):
+    """OTE(t) = ||q - xd|| per sample, rad."""
+    return np.linalg.norm(np.asarray(trajectory["q"]) - np.asarray(trajectory["xd"]), axis=1)
+
+
+def settling_time(t, error, band=DEFAULT_BAND):
+    """First sample time after which `error` stays <= band; 0 if always inside, inf if never.
+
+    NaN counts as outside the band.
+    """
+    t, error = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
+    if len(t) == 0:
+        return math.inf
+    outside = np.flatnonzero(~(error <= band))
+    if len(outside) == 0:
+        return 0.0
+    last = outside[-1]
+    return math.inf if last + 1 >= len(t) else float(t[last + 1])
+
+
+def steady_window(t, start=DEFAULT_START):
+    """Boolean mask of the samples with t >= start."""
+    return np.asarray(t, dtype=float) >= start
+
+
+def rms(x, axis=None):
+    """Root mean square (over all entries, or along `axis`); callers pass non-empty arrays."""
+    x = np.asarray(x, dtype=float)
+    return np.sqrt(np.mean(x ** 2, axis=axis))
+
+
+def nan_peak_rms(x):
+    """(peak |x|, RMS x) per column, ignoring NaN; NaN for a column with no finite entry."""
+    x = np.asarray(x, dtype=float)
+    peak, root = np.full(x.shape[1], np.nan), np.full(x.shape[1], np.nan)
+    for j in range(x.shape[1]):
+        column = x[:, j][~np.isnan(x[:, j])]
+        if column.size:
+            peak[j] = np.max(np.abs(column))
+            root[j] = np.sqrt(np.mean(column ** 2))
+    return peak, root
+
+
+@dataclass
+class RunMetrics:
+    name: str
+    steps: int
+    end_time: float                 # t of the last sample, s
+    band: float                     # rad
+    start: float                    # s, start of the steady-state window
+    settling_time: float            # s; inf if never settled
+    settled: bool
+    steady_complete: bool           # False: the run ends before `start`
+    steady_note: str
+    steady_rms: float               # rad, RMS OTE over t >= start
+    steady_max: float               # rad, max OTE over t >= start
+    max_ote: float                  # rad, over the whole run
+    final_ote: float                # rad
+    joint_names: list
+    joint_rms: list                 # rad, RMS of q_j - xd_j over t >= start
+    tau_peak: list                  # N m, per joint
+    tau_rms: list
+    psi_peak: list
+    psi_rms: list
+    parameter_names: list
+    theta_hat_final: dict           # name -> value
+    wall: dict = field(default_factory=dict)  # wall_time_s, steps_per_second, real_time_factor, ...
+    stop_reason: str = ""
+    model: str = ""
+
+    @property
+    def peak_tau(self):
+        """max over joints of the peak |tau|, N m."""
+        return float(np.nanmax(self.tau_peak)) if len(self.tau_peak) else math.nan
+
+    @property
+    def peak_psi(self):
+        values = [v for v in self.psi_peak if not math.isnan(v)]
+        return max(values) if values else math.nan
+
+    def to_dict(self):
+        out = asdict(self)
+        out["peak_tau"] = self.peak_tau
+        out["peak_psi"] = self.peak_psi
+        return _json_safe(out)
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name="", joint_names=None,
+                parameter_names=None, run_info=None, model=""):
+    """All figures of merit of one run. `run_info` is analysis.run.run_info's dict (or None)."""
+    t = np.asarray(trajectory.t, dtype=float)
+    q, xd = np.asarray(trajectory["q"]), np.asarray(trajectory["xd"])
+    n = q.shape[1]
+    theta_hat = np.asarray(trajectory["theta_hat"])
+    joint_names = list(joint_names) if joint_names is not None else [f"joint{j + 1}" for j in range(n)]
+    parameter_names = (list(parameter_names) if parameter_names is not None
+                       else [f"theta{i + 1}" for i in range(theta_hat.shape[1])])
+    error = ote(trajectory)
+    settle = settling_time(t, error, band)
+    window = steady_window(t, start)
+    complete = bool(window.any())
+    if complete:
+        steady_rms, steady_max = float(rms(error[window])), float(np.max(error[window]))
+        joint_rms = rms((q - xd)[window], axis=0).tolist()
+        note = ""
+    else:
+        steady_rms = steady_max = math.nan
+        joint_rms = [math.nan] * n
+        end = f"{t[-1]:.6g} s" if len(t) else "its start (no samples)"
+        note = f"run ends at t = {end}, before the steady-state window t >= {start:g} s"
+    tau_peak, tau_rms = nan_peak_rms(trajectory["tau"])
+    psi_peak, psi_rms = nan_peak_rms(trajectory["psi"])
+    final_theta = theta_hat[-1] if len(theta_hat) else np.full(len(parameter_names), np.nan)
+    wall = {}
+    if run_info:
+        wall = {k: run_info[k] for k in ("wall_time_s", "steps", "steps_per_second", "executor", "fault")
+                if k in run_info}
+        wall_time = run_info.get("wall_time_s")
+        if wall_time and len(t) > 1:
+            dt = float(np.median(np.diff(t)))
+            wall["real_time_factor"] = round(len(t) * dt / wall_time, 3)
+    return RunMetrics(
+        name=name, steps=len(t), end_time=float(t[-1]) if len(t) else math.nan, band=float(band),
+        start=float(start), settling_time=settle, settled=math.isfinite(settle),
+        steady_complete=complete, steady_note=note, steady_rms=steady_rms, steady_max=steady_max,
+        max_ote=float(np.max(error)) if len(error) else math.nan,
+        final_ote=float(error[-1]) if len(error) else math.nan,
+        joint_names=joint_names, joint_rms=list(joint_rms), tau_peak=tau_peak.tolist(),
+        tau_rms=tau_rms.tolist(), psi_peak=psi_peak.tolist(), psi_rms=psi_rms.tolist(),
+        parameter_names=parameter_names,
+        theta_hat_final={k: float(v) for k, v in zip(parameter_names, final_theta)},
+        wall=wall, stop_reason=getattr(trajectory, "stop_reason", "") or "", model=model)
