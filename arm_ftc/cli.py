@@ -27,6 +27,8 @@ def cmd_sim(args):
     print(result.summary())
     if output is not None:
         print(f"bag: {output}")
+    if result.interrupted:
+        return 128 + int(getattr(__import__("signal"), result.interrupted))
     return 1 if result.fault else 0
 
 
@@ -109,9 +111,14 @@ def cmd_reproduce(args):
     path, loaded, faults = reproduce(args.out, duration=args.duration, band=args.band, start=args.start,
                                      config_dir=args.config_dir, executor=args.executor)
     for example, names in EXAMPLES.items():
-        print(f"{example}")
-        print(format_compare([loaded[n] for n in names]))
-        print()
+        runs = [loaded[n] for n in names if n in loaded]
+        if runs:
+            print(f"{example}")
+            print(format_compare(runs))
+            print()
+    for name, fault in faults.items():
+        if fault:
+            print(f"{name}: {fault}", file=sys.stderr)
     print(f"report: {path}")
     return 1 if any(faults.values()) else 0
 
@@ -173,18 +180,8 @@ def build_parser():
     return parser
 
 
-def _interrupt_on_sigterm():
-    """SIGTERM ends a run the way Ctrl-C does, so the bag is closed and indexed either way."""
-    import signal
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, handler)
-
-
 def main(argv=None):
     args = build_parser().parse_args(argv)
-    _interrupt_on_sigterm()
     try:
         return args.func(args)
     except ConfigError as error:

@@ -54,7 +54,7 @@ _RUN = [
 ]
 
 _PLANT = [
-    Parameter("plant.substeps", 2, "RK4 steps per control period.", "integer", "positive", "plant"),
+    Parameter("plant.substeps", 1, "RK4 steps per control period.", "integer", "positive", "plant"),
     Parameter("plant.initial_position", None, "q(0) in rad.", "per_joint", "", "plant"),
     Parameter("plant.initial_velocity", [], "q'(0) in rad/s; empty means zero.", "per_joint", "",
               "plant"),

@@ -7,7 +7,9 @@ machine, or a run beside a user's ROS system, never hear each other. `join_netwo
 the environment's ROS_DOMAIN_ID and discovery range instead, to show the run to `ros2 topic`.
 """
 import os
+import signal
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -15,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from arm_ftc.nodes.command_filter import CommandFilterNode
@@ -36,21 +39,63 @@ class RunResult:
     fault: str = ""
     nodes: dict = field(default_factory=dict)
     executor: str = ""
+    interrupted: str = ""  # the signal that ended the run early, if one did
 
     @property
     def real_time_factor(self):
         return self.sim_time / self.wall_time if self.wall_time > 0 else float("inf")
 
     def summary(self):
-        status = f"FAULT: {self.fault}" if self.fault else "ok"
+        status = (f"FAULT: {self.fault}" if self.fault else
+                  f"interrupted by {self.interrupted}" if self.interrupted else "ok")
         return (f"steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  "
                 f"real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  "
                 f"executor {self.executor}  {status}")
 
 
-def _drain(spinner, recorder, quiet=0.05, limit=2.0):
-    """After a fault, let messages already in flight reach the recorder before the bag closes,
-    so a stopped run loses none of the steps it made."""
+def _spin_graph(spinner, finished, plant, interrupted, progress, steps, period=0.1):
+    """Spin until `finished` completes (set inside a callback when the graph is done or faults)
+    or a signal arrives; return the signal's name or "".
+
+    The executor spins in a worker thread so that the main thread stays in Python, where
+    signal handlers run. On a signal the plant is halted: the graph then falls idle within a
+    few hops, and only an idle EventsExecutor honours the timeout of its spin, which lets the
+    worker see the request and return.
+    """
+    failure = []
+    stop = threading.Event()
+
+    def spin():
+        try:
+            while not finished.done() and not stop.is_set():
+                spinner.spin_until_future_complete(finished, timeout_sec=period)
+        except BaseException as error:  # handed to the main thread below
+            failure.append(error)
+
+    worker = threading.Thread(target=spin, name="arm_ftc_spin", daemon=True)
+    worker.start()
+    shown = time.monotonic()
+    while worker.is_alive():
+        worker.join(period)
+        if interrupted and not stop.is_set():
+            if plant is not None:
+                plant.halt()
+            stop.set()
+        if progress is not None and plant is not None and time.monotonic() - shown >= 1.0:
+            progress(plant.step_index, steps)
+            shown = time.monotonic()
+    if progress is not None and plant is not None:
+        progress(plant.step_index, steps)
+    if failure:
+        raise failure[0]
+
+
+def _drain(spinner, plant, recorder, quiet=0.05, limit=2.0):
+    """After the run stops, let messages already in flight reach the recorder before the bag
+    closes, so a stopped run loses none of the steps it made. The plant is halted, so the graph
+    falls idle and each timed spin returns; it ends when a spin brought the recorder nothing."""
+    if plant is not None:
+        plant.halt()
     deadline = time.monotonic() + limit
     while time.monotonic() < deadline:
         before = recorder.message_count + sum(len(q) for q in recorder.queues.values())
@@ -81,7 +126,10 @@ def graph_context(ros_args, join_network=False):
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
     context = rclpy.Context()
     try:
-        rclpy.init(args=["arm_ftc_sim", "--ros-args", *ros_args], context=context)
+        # The runner handles SIGINT and SIGTERM itself (see run_graph), so that an interrupted
+        # run ends like a finished one, with its bag closed and indexed.
+        rclpy.init(args=["arm_ftc_sim", "--ros-args", *ros_args], context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
     finally:
         if not join_network:
             if saved is None:
@@ -146,41 +194,51 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             raise
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
-        finished = Future()
+        plant = nodes.get("plant")
+        finished, interrupted = Future(), []
 
         def on_done(_node):
-            if any(n.fault for n in nodes.values()) or all(n.done for n in nodes.values()):
+            if not finished.done() and (any(n.fault for n in nodes.values())
+                                        or all(n.done for n in nodes.values())):
                 finished.set_result(True)
 
         for node in list(nodes.values()) + extras:
             if hasattr(node, "done_callbacks"):
                 node.done_callbacks.append(on_done)
             spinner.add_node(node)
-        plant = nodes.get("plant")
+
+        def request_stop(signum, _frame):
+            # Only notes the signal; _spin_graph ends the run. Raising here would unwind
+            # through the executor's C++ frames.
+            interrupted.append(signal.Signals(signum).name)
+
+        saved_handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            saved_handlers = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
         start = time.perf_counter()
         try:
-            while not finished.done() and context.ok():
-                spinner.spin_until_future_complete(finished, timeout_sec=1.0)
-                if progress is not None and plant is not None:
-                    progress(plant.step_index, config.steps)
+            _spin_graph(spinner, finished, plant, interrupted, progress, config.steps)
         except ExternalShutdownException:
-            pass  # Ctrl-C or SIGTERM through rclpy's handlers: close the bag like a normal end
+            pass  # the context was shut down from outside: close the bag like a normal end
         finally:
             wall = time.perf_counter() - start
+            for signum, handler in saved_handlers.items():
+                signal.signal(signum, handler)
             if "recorder" in nodes and context.ok():
-                _drain(spinner, nodes["recorder"])
+                _drain(spinner, plant, nodes["recorder"])
             if "recorder" in nodes:
                 done = plant.step_index if plant is not None else 0
                 nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": done,
                                           "steps_per_second": round(done / wall, 1) if wall > 0 else None,
-                                          "executor": executor_name, "fault": fault_of(nodes)})
+                                          "executor": executor_name, "fault": fault_of(nodes),
+                                          "interrupted": interrupted[0] if interrupted else ""})
             fault = fault_of(nodes)
             steps = plant.step_index if plant is not None else 0
             controller = nodes.get("controller")
             final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
             result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
                                dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
-                               executor_name)
+                               executor_name, interrupted[0] if interrupted else "")
             for node in list(nodes.values()) + extras:
                 spinner.remove_node(node)
                 node.destroy_node()

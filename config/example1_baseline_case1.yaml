@@ -7,7 +7,7 @@
     control_period: 0.001
     duration: 20.0
     plant:
-      substeps: 2
+      substeps: 1                  # RK4 at 1 ms: local error ~1e-13, far below the rest
       initial_position: [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi), the paper's
       initial_velocity: [0.0, 0.0]
       backlash:

@@ -11,7 +11,7 @@
     # diverges after 0.1-0.25 s, baseline case I excepted), with theta^(0) = theta/2 and
     # Example 1's backlash.
     plant:
-      substeps: 2
+      substeps: 1                  # RK4 at 1 ms: local error ~1e-13, far below the rest
       initial_position: [0.0, 2.0]   # the paper gives none: start at the reference, q(0) = xd(0)
       initial_velocity: [0.0, 0.0]
       backlash:

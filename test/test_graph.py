@@ -130,9 +130,14 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
     run = subprocess.Popen([sys.executable, "-m", "arm_ftc.cli", "sim", "--params-file",
                             config_path("example1_proposed"), "--duration", "600", "--output", str(bag)],
                            env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    time.sleep(4.0)
-    run.send_signal(signal.SIGTERM)
-    run.communicate(timeout=60)
+    try:
+        time.sleep(4.0)
+        run.send_signal(signal.SIGTERM)
+        out, _ = run.communicate(timeout=60)
+    finally:
+        run.kill()
+    assert run.returncode == 128 + signal.SIGTERM
+    assert b"interrupted by SIGTERM" in out
     recorded = load_run(bag)
     assert len(recorded.t) > 100
     oracle = simulate(resolve(run_parameters(bag)), steps=len(recorded.t))

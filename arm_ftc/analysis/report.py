@@ -305,7 +305,10 @@ def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, con
                            executor=executor, progress=progress)
         faults[name] = result.fault
         progress.done(result.summary())
-        loaded[name] = load(bag, band=band, start=start)
+        try:
+            loaded[name] = load(bag, band=band, start=start)
+        except ReportError as error:  # e.g. a run that faulted before its first step: report it, go on
+            faults[name] = f"{result.fault or 'no data'}; not analysed: {error}"
     total = time.perf_counter() - started
     path = write_reproduce_report(out, loaded, faults, duration=duration, band=band, start=start,
                                   total_wall=total)
@@ -365,11 +368,14 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
               f"{band:g} rad. Steady-state figures: over t >= {start:g} s.",
               f"* Duration: {'overridden to ' + format(duration, 'g') + ' s for every run (the paper runs 20 s)' if duration is not None else 'as configured (20 s, as in the paper)'}."]
     if total_wall is not None:
-        lines.append(f"* Total wall-clock time of the {len(loaded)} runs (with recording and analysis): "
-                     f"{total_wall:.1f} s.")
+        lines.append(f"* Wall-clock time of the {len(loaded)} runs (simulation, recording and reading the "
+                     f"bags back; figures not included): {total_wall:.1f} s.")
     lines.append("")
     groups = [(example, [loaded[n] for n in names if n in loaded]) for example, names in EXAMPLES.items()]
+    missing = [n for n in faults if n not in loaded]
     groups = [(e, runs) for e, runs in groups if runs]
+    if missing:
+        lines += ["> **Runs that could not be analysed:** " + "; ".join(f"`{n}`: {faults[n]}" for n in missing), ""]
     lines += ["## Summary", ""]
     for example, runs in groups:
         lines.append("* " + verdict(example, runs, start))

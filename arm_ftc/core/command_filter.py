@@ -42,6 +42,8 @@ Then phi1+ = a + e+. Both cases in one branch-free expression, with v = w / s:
 since the first case has t = 0 (x = 0) and the second has phi2 - s r2 sign(w) = sign(v) t - (v - phi2).
 With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
 """
+from math import copysign, sqrt
+
 import numpy as np
 
 from arm_ftc.core.signal import sig
@@ -108,11 +110,10 @@ class CommandFilter:
         self._discretisation = discretisation
         s = period / self._substeps
         self._s = s
-        # Constants and work buffers of the substep loop (no allocation inside it).
+        # Constants of the substep loop.
         self._sr1 = s * self._r1
         self._sr2 = s * self._r2
         self._sr1_sq = self._sr1 ** 2
-        self._buf = [np.empty(n) for _ in range(4)]
         self._phi1 = np.zeros(n)
         self._phi2 = np.zeros(n)
         self._advance = self._advance_implicit if discretisation == "implicit" else self._advance_explicit
@@ -166,40 +167,40 @@ class CommandFilter:
                 raise ValueError(f"{name} must have shape ({self._n},), got {x.shape}") from None
         return x
 
+    # The substep loops run on Python floats, joint by joint: they are sequential in time, and
+    # for arm-sized n the per-call overhead of numpy on tiny arrays costs several times the
+    # arithmetic. One loop per discretisation keeps one definition of each update.
     def _advance_explicit(self, a):
-        phi1, phi2, s, sr1, sr2 = self._phi1, self._phi2, self._s, self._sr1, self._sr2
-        d, t, u, _ = self._buf
-        for _ in range(self._substeps):
-            np.subtract(phi1, a, out=d)              # d = phi1 - a
-            np.abs(d, out=t)
-            np.sqrt(t, out=t)
-            np.copysign(t, d, out=t)
-            t *= sr1                                 # s r1 sig^(1/2)(d)
-            np.multiply(phi2, s, out=u)
-            u -= t                                   # s l1
-            phi1 += u
-            np.sign(d, out=d)
-            d *= sr2
-            phi2 -= d                                # phi2 - s r2 sign(phi2 - l1)
+        s, substeps = self._s, self._substeps
+        phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
+        for j, (aj, sr1, sr2) in enumerate(zip(a.tolist(), self._sr1.tolist(), self._sr2.tolist())):
+            p1, p2 = phi1[j], phi2[j]
+            for _ in range(substeps):
+                d = p1 - aj                                   # phi1 - alpha
+                p1 += s * p2 - sr1 * copysign(sqrt(abs(d)), d)  # phi1 + s l1
+                # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
+                if d > 0.0:
+                    p2 -= sr2
+                elif d < 0.0:
+                    p2 += sr2
+            phi1[j], phi2[j] = p1, p2
+        self._phi1[:] = phi1
+        self._phi2[:] = phi2
 
     def _advance_implicit(self, a):
-        phi1, phi2, s, sr2, sr1, sr1_sq = self._phi1, self._phi2, self._s, self._sr2, self._sr1, self._sr1_sq
-        d, v, t, u = self._buf
-        for _ in range(self._substeps):
-            np.subtract(phi1, a, out=d)
-            d /= s                                   # d = (phi1 - a) / s
-            np.add(d, phi2, out=v)                   # v = w / s
-            np.abs(v, out=t)
-            t -= sr2
-            np.maximum(t, 0.0, out=t)                # t = max(|v| - s r2, 0); c = s t
-            np.copysign(t, v, out=phi2)
-            phi2 -= d                                # phi2+ (both cases)
-            np.multiply(t, 4.0 * s, out=u)
-            u += sr1_sq
-            np.sqrt(u, out=u)
-            u += sr1                                 # s r1 + sqrt(s^2 r1^2 + 4c)
-            t *= 2.0 * s
-            t /= u                                   # x = |e+|^(1/2)
-            t *= t
-            np.copysign(t, v, out=t)                 # e+
-            np.add(a, t, out=phi1)                   # phi1+ = a + e+
+        s, substeps = self._s, self._substeps
+        phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
+        for j, (aj, sr1, sr2, sr1_sq) in enumerate(zip(a.tolist(), self._sr1.tolist(), self._sr2.tolist(),
+                                                       self._sr1_sq.tolist())):
+            p1, p2 = phi1[j], phi2[j]
+            for _ in range(substeps):
+                d = (p1 - aj) / s
+                v = d + p2                                    # w / s
+                t = abs(v) - sr2
+                t = t if t > 0.0 else 0.0                     # c = s t
+                p2 = copysign(t, v) - d                       # phi2+ (both cases)
+                x = 2.0 * s * t / (sr1 + sqrt(sr1_sq + 4.0 * s * t))  # |e+|^(1/2)
+                p1 = aj + copysign(x * x, v)                  # phi1+ = alpha + e+
+            phi1[j], phi2[j] = p1, p2
+        self._phi1[:] = phi1
+        self._phi2[:] = phi2

@@ -11,6 +11,7 @@ the estimate theta^ (17). The traditional command-filtered baseline of the paper
 with phi1 = phi2 = kappa1 = 0.
 """
 from fractions import Fraction
+from math import copysign
 
 import numpy as np
 
@@ -68,11 +69,16 @@ class BacksteppingController:
         single Euler step of a whole period would leave a limit cycle of amplitude about
         (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
         """
-        h = self.period / self.substeps
-        xi1 = self.xi1
-        for _ in range(self.substeps):
-            xi1 = xi1 + h * (-self.k1 * xi1 + filter_error - self.kappa1 * sig(xi1, self.gamma))
-        self.xi1 = xi1
+        h, k1, kappa1, gamma = self.period / self.substeps, self.k1, self.kappa1, self.gamma
+        # Python floats, joint by joint: a sequential loop on arm-sized vectors, where numpy's
+        # per-call overhead would cost several times the arithmetic.
+        xi1 = self.xi1.tolist()
+        for j, error in enumerate(filter_error.tolist()):
+            x = xi1[j]
+            for _ in range(self.substeps):
+                x += h * (-k1 * x + error - kappa1 * copysign(abs(x) ** gamma, x))
+            xi1[j] = x
+        self.xi1 = np.array(xi1)
 
 
 def _exact_adaptation_update(gain, rho, period):

@@ -37,6 +37,7 @@ class PlantNode(GraphNode):
         self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS.name, self._on_command,
                                  topics.GRAPH_QOS)
         self.started = False
+        self.halted = False
         self._last_progress = time.monotonic()
         self._watchdog = self.create_timer(0.02, self._check_peers)
 
@@ -78,7 +79,13 @@ class PlantNode(GraphNode):
         self.clock_publisher.publish(clock_message(ns))
         self.state_publisher.publish(self.joint_codec.encode(ns, self.plant.q, self.plant.qd, self.plant.effort))
 
+    def halt(self):
+        """Publish no further step: the run is being stopped and its last messages drained."""
+        self.halted = True
+
     def _on_command(self, msg):
+        if self.halted:
+            return
         try:
             torque = self.command_codec.decode(msg, topics.EFFORT_COMMANDS.name)
         except MessageError as error:
@@ -93,7 +100,7 @@ class PlantNode(GraphNode):
         self._advance(torque)
 
     def _on_tick(self):
-        if not self.done:
+        if not self.done and not self.halted:
             self._advance(self.latest_torque)
 
     def _advance(self, torque):
