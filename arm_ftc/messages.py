@@ -35,16 +35,21 @@ def _doubles(values):
 
 
 class JointStateCodec:
-    """Builds and checks JointState messages for one arm's joint names."""
+    """Builds and checks JointState messages for one arm's joint names.
+
+    `encode` refills one message object: publish() serialises it at once, so reuse is safe, and
+    it saves building the message, its header and its name list on every step.
+    """
 
     def __init__(self, joint_names):
         self.joint_names = list(joint_names)
         self.n = len(self.joint_names)
+        self._msg = JointState()
+        self._msg.name = self.joint_names
 
     def encode(self, ns, position, velocity, effort=None):
-        msg = JointState()
-        msg.header.stamp = to_stamp(ns)
-        msg.name = self.joint_names
+        msg = self._msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         msg.position = _doubles(position)
         msg.velocity = _doubles(velocity)
         if effort is not None:
@@ -79,13 +84,13 @@ class ArrayCodec:
         if len(self.rows) > 1:
             dims.append(MultiArrayDimension(label=",".join(self.rows), size=len(self.rows), stride=self.size))
         dims.append(MultiArrayDimension(label=",".join(self.columns), size=cols, stride=cols))
-        self._dims = dims
+        # One message refilled per call (see JointStateCodec): the layout is built once.
+        self._msg = Float64MultiArray()
+        self._msg.layout.dim = dims
 
     def encode(self, *rows):
-        msg = Float64MultiArray()
-        msg.layout.dim = self._dims
-        msg.data = _doubles(np.concatenate(rows) if len(rows) > 1 else rows[0])
-        return msg
+        self._msg.data = _doubles(np.concatenate(rows) if len(rows) > 1 else rows[0])
+        return self._msg
 
     def decode(self, msg, topic):
         data = np.frombuffer(msg.data, dtype=float) if len(msg.data) else np.empty(0)

@@ -38,3 +38,8 @@ class CommandFilterNode(GraphNode):
 
 def main(args=None):
     return run_node(CommandFilterNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -106,3 +106,8 @@ class ControllerNode(GraphNode):
 
 def main(args=None):
     return run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -117,3 +117,8 @@ class PlantNode(GraphNode):
 
 def main(args=None):
     return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

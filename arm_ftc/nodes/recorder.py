@@ -1,4 +1,5 @@
 """The recorder node: every topic of the graph, as received, into a rosbag2 MCAP bag."""
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +49,7 @@ class RecorderNode(GraphNode):
                                      topics.GRAPH_QOS, raw=True)
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.names.append(name)
-            self.queues[name] = []
+            self.queues[name] = deque()
             self.written[name] = 0
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
 
@@ -63,8 +64,8 @@ class RecorderNode(GraphNode):
         self.queues[name].append(data)
         if all(self.queues[n] for n in self.names):
             step_ns = self.written[self.clock_name] * self.period_ns
+            self.bag.write_many([(n, self.queues[n].popleft(), step_ns) for n in self.names])
             for n in self.names:
-                self.bag.write(n, self.queues[n].pop(0), step_ns)
                 self.written[n] += 1
             self._check_done()
 
@@ -106,3 +107,8 @@ def _clock_ns(data):
 
 def main(args=None):
     return run_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())

@@ -35,3 +35,8 @@ class ReferenceNode(GraphNode):
 
 def main(args=None):
     return run_node(ReferenceNode, args)
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())
