@@ -18,7 +18,7 @@ class CommandFilterNode(GraphNode):
         self.input_codec, self.output_codec = table[topics.FILTER_INPUT], table[topics.FILTER_OUTPUT]
         self.steps = self.config.steps
         self.answered = 0
-        self.publisher = self.create_publisher(Float64MultiArray, topics.FILTER_OUTPUT.name, topics.GRAPH_QOS)
+        self.publisher = self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT)
         self.create_subscription(Float64MultiArray, topics.FILTER_INPUT.name, self._on_input, topics.GRAPH_QOS)
         self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
 

@@ -5,9 +5,11 @@ import time
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from arm_ftc.messages import MessageError
+from arm_ftc.topics import GRAPH_QOS
 from arm_ftc.parameters import ROS_OWNED_PREFIXES, SCHEMA, ConfigError, parameters_of, resolve
 
 
@@ -32,6 +34,24 @@ class GraphNode(Node):
         self.expecting = None
         self._heard_any = False
         self._since = time.monotonic()
+
+    def graph_publisher(self, msg_type, topic):
+        """A publisher for a graph topic that, before its first message, waits until the readers
+        the graph expects (and the recorder, with wait_for_recorder) have matched it.
+
+        Seeing a reader in the graph is not enough across processes: the reader may be known to
+        the plant's participant before this publisher has matched it, and a reliable volatile
+        publisher drops what it sends before that.
+        """
+        extra = 1 if self.config["wait_for_recorder"] else 0
+        return GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS),
+                              topic, len(topic.subscribers) + extra)
+
+    def flush_publishers(self, timeout_sec=2.0):
+        """Wait until every subscriber has acknowledged what this node published, so a node that
+        exits right after its last message does not take that message with it."""
+        for publisher in self.publishers:
+            publisher.wait_for_all_acked(Duration(seconds=timeout_sec))
 
     def wait_for(self, expecting):
         """Say which input the node waits for next, as 'topic (publisher)', and restart the
@@ -78,6 +98,25 @@ class GraphNode(Node):
         self.done = True
 
 
+class GraphPublisher:
+    def __init__(self, node, publisher, topic, expected_readers):
+        self.node, self.publisher, self.topic, self.expected = node, publisher, topic, expected_readers
+        self.matched = expected_readers == 0
+
+    def publish(self, msg):
+        if not self.matched:
+            deadline = time.monotonic() + self.node.config["peer_timeout"]
+            while self.publisher.get_subscription_count() < self.expected:
+                if time.monotonic() > deadline:
+                    self.node.stop(f"{self.node.get_name()}: {self.topic.name} has "
+                                   f"{self.publisher.get_subscription_count()} of {self.expected} "
+                                   f"subscribers after {self.node.config['peer_timeout']} s")
+                    return
+                time.sleep(0.001)  # matching happens in the middleware's threads
+            self.matched = True
+        self.publisher.publish(msg)
+
+
 def declare_and_resolve(node, sections):
     """Declare the node's parameters from the schema, then validate them as the core does."""
     declared = parameters_of(*sections)
@@ -105,6 +144,7 @@ def run_node(node_class, args=None):
         node = node_class()
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.1)
+        node.flush_publishers()
         if node.fault:
             status = 1
     except ConfigError as error:

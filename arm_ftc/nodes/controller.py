@@ -23,7 +23,7 @@ class ControllerNode(GraphNode):
         table = codecs(cfg.model)
         self.codec = {topic: table[topic] for topic in (topics.FILTER_INPUT, topics.FILTER_OUTPUT,
                       topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)}
-        self.publishers_ = {topic: self.create_publisher(Float64MultiArray, topic.name, topics.GRAPH_QOS)
+        self.publishers_ = {topic: self.graph_publisher(Float64MultiArray, topic)
                             for topic in (topics.FILTER_INPUT, topics.EFFORT_COMMANDS,
                                           topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)}
         self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joint_states, topics.GRAPH_QOS)

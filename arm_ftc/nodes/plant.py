@@ -8,6 +8,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_ftc import topics
 from arm_ftc.blocks import make_plant
+from arm_ftc.core.plant import divergence
 from arm_ftc.messages import JointStateCodec, MessageError, clock_message, codecs
 from arm_ftc.nodes.common import GraphNode, run_node
 
@@ -18,6 +19,13 @@ class PlantNode(GraphNode):
 
     Before step 0 it waits until every topic of the graph has its publisher and subscribers
     (and the recorder, with wait_for_recorder), so that no step is published into the void.
+
+    It checks every command against controller.torque_bound before applying it and the state it
+    reaches against plant.state_bound (`core.plant.divergence`, as the closed loop does); a
+    divergence stops the run with that reason before the bad step is applied or published, so a
+    bag ends with the last good state. Drive saturation (plant.effort_limit) changes only the
+    torque the arm gets: joint_states' effort stays psi, and `saturated_steps` counts the steps
+    on which the limit clipped a joint (logged at most once a second).
     """
 
     node_name = "plant"
@@ -29,11 +37,13 @@ class PlantNode(GraphNode):
         self.plant = make_plant(cfg)
         self.steps, self.period_ns = cfg.steps, cfg.period_ns
         self.step_index = 0
+        self.state_bound, self.torque_bound = cfg["plant.state_bound"], cfg["controller.torque_bound"]
+        self.saturated_steps = 0
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
         self.command_codec = codecs(cfg.model)[topics.EFFORT_COMMANDS]
         self.latest_torque = np.zeros(cfg.model.n)
-        self.clock_publisher = self.create_publisher(Clock, topics.CLOCK.name, topics.GRAPH_QOS)
-        self.state_publisher = self.create_publisher(JointState, topics.JOINT_STATES.name, topics.GRAPH_QOS)
+        self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
+        self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS.name, self._on_command,
                                  topics.GRAPH_QOS)
         self.started = False
@@ -104,11 +114,23 @@ class PlantNode(GraphNode):
             self._advance(self.latest_torque)
 
     def _advance(self, torque):
+        k, names = self.step_index, self.plant.model.joint_names
+        reason = divergence(k, k * self.period_ns / 1e9, names, tau=torque, torque_bound=self.torque_bound)
+        if reason:
+            self.stop(f"plant: {reason}")
+            return
         self.plant.step(torque)
+        if self.plant.saturated.any():
+            self.saturated_steps += 1
+            joints = ", ".join(n for n, s in zip(names, self.plant.saturated) if s)
+            self.get_logger().warning(f"effort limit clips {joints} (step {k}; {self.saturated_steps} "
+                                      f"steps so far)", throttle_duration_sec=1.0)
         self.step_index += 1
         self._last_progress = time.monotonic()
-        if not (np.all(np.isfinite(self.plant.q)) and np.all(np.isfinite(self.plant.qd))):
-            self.stop(f"plant: state diverged (non-finite) after step {self.step_index - 1}")
+        reason = divergence(k, self.step_index * self.period_ns / 1e9, names, q=self.plant.q,
+                            qd=self.plant.qd, state_bound=self.state_bound)
+        if reason:
+            self.stop(f"plant: {reason}")
         elif self.step_index >= self.steps:
             self.done = True
         else:

@@ -52,8 +52,10 @@ class RecorderNode(GraphNode):
             self.queues[name] = deque()
             self.written[name] = 0
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
+        self.wait_for("every topic of the graph (all nodes)")
 
     def _on_message(self, name, data):
+        self.wait_for(f"{name} and the other topics (all nodes)")
         if not self.config["lockstep"]:
             if name == self.clock_name:
                 self.clock_ns = _clock_ns(data)

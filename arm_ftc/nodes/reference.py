@@ -18,7 +18,7 @@ class ReferenceNode(GraphNode):
         self.codec = JointStateCodec(self.config.model.joint_names)
         self.steps = self.config.steps
         self.answered = 0
-        self.publisher = self.create_publisher(JointState, topics.DESIRED_JOINT_STATES.name, topics.GRAPH_QOS)
+        self.publisher = self.graph_publisher(JointState, topics.DESIRED_JOINT_STATES)
         self.create_subscription(Clock, topics.CLOCK.name, self._on_clock, topics.GRAPH_QOS)
         self.wait_for(f"{topics.CLOCK.name} (plant)")
 
