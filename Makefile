@@ -26,7 +26,8 @@ sim: $(STAMP)
 	$(BIN)/arm-ftc sim --params-file $(PARAMS)
 
 reproduce: $(STAMP)
-	$(BIN)/arm-ftc reproduce --out output/reproduce
+	$(BIN)/arm-ftc reproduce --out docs/results
+	$(BIN)/python tools/update_readme.py
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test

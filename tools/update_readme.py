@@ -15,7 +15,31 @@ sys.path.insert(0, str(ROOT))
 from arm_ftc.parameters import describe_markdown  # noqa: E402
 from arm_ftc.topics import markdown_table  # noqa: E402
 
-SECTIONS = {"topics": markdown_table, "parameters": describe_markdown}
+RESULTS = ROOT / "docs" / "results" / "report.md"
+
+
+def results_summary():
+    """The summary and the comparison tables of the last `make reproduce` (docs/results)."""
+    if not RESULTS.exists():
+        return "Run `make reproduce` to produce docs/results/report.md."
+    lines = RESULTS.read_text().splitlines()
+    out, keep = [], False
+    for line in lines:
+        if line.startswith("## "):
+            keep = line.startswith(("## Summary", "## Example"))
+            if keep:
+                out += ["", "#" + line] if out else ["#" + line]
+            continue
+        if keep and (line.startswith("* ") or line.startswith("|")):
+            if line.startswith("* ") and out and not out[-1].startswith("* "):
+                out.append("")
+            if line.startswith("|") and out and not out[-1].startswith("|"):
+                out.append("")
+            out.append(line)
+    return "\n".join(out).strip()
+
+
+SECTIONS = {"topics": markdown_table, "parameters": describe_markdown, "results": results_summary}
 
 
 def regenerate(text):
