@@ -89,40 +89,73 @@ def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
     assert result.fault and named in result.fault
 
 
-class BadCommandPublisher:
-    """Publishes one bad torque command after the plant's 50th joint state."""
+class BadMessagePublisher:
+    """Publishes one bad message on a graph topic after the plant's 50th joint state."""
 
-    def __init__(self, context, data):
+    def __init__(self, context, topic, message):
         import rclpy
         from sensor_msgs.msg import JointState
         self.node = rclpy.create_node("bad_publisher", context=context)
-        self.publisher = self.node.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS.name,
-                                                    topics.GRAPH_QOS)
+        self.publisher = self.node.create_publisher(type(message), topic.name, topics.GRAPH_QOS)
         self.node.create_subscription(JointState, topics.JOINT_STATES.name, self.count, topics.GRAPH_QOS)
-        self.data = data
+        self.message = message
         self.seen = 0
 
     def count(self, _msg):
         self.seen += 1
         if self.seen == 50:
-            self.publisher.publish(Float64MultiArray(data=self.data))
+            self.publisher.publish(self.message)
 
 
-@pytest.mark.parametrize("data, reason", [([1.0, 2.0, 3.0], "3 values, expected 2"),
-                                          ([float("nan"), 0.0], "non-finite")])
-def test_a_bad_command_stops_the_lockstep_run(data, reason, config_path, tmp_path):
+def joint_state(names, position, velocity):
+    from sensor_msgs.msg import JointState
+    msg = JointState(name=names, position=position, velocity=velocity)
+    msg.header.stamp.nanosec = 49_000_000
+    return msg
+
+
+BAD_MESSAGES = [
+    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[1.0, 2.0, 3.0]), "plant", "3 values, expected 2"),
+    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[float("nan"), 0.0]), "plant", "non-finite"),
+    (topics.JOINT_STATES, joint_state(["shoulder", "elbow"], [0.0, 0.0], [0.0, 0.0]), "controller",
+     "joint names ['shoulder', 'elbow'] do not match"),
+    (topics.DESIRED_JOINT_STATES, joint_state(["joint1", "joint2"], [float("inf"), 0.0], [0.0, 0.0]),
+     "controller", "position holds a non-finite value"),
+    (topics.DESIRED_JOINT_STATES, joint_state(["joint1", "joint2"], [0.0], [0.0, 0.0]),
+     "controller", "position has 1 values, expected 2"),
+    (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), "command_filter", "1 values, expected 2"),
+    (topics.FILTER_OUTPUT, Float64MultiArray(data=[0.0, 0.0, float("nan"), 0.0]), "controller", "non-finite"),
+]
+
+
+@pytest.mark.parametrize("topic, message, node, reason", BAD_MESSAGES,
+                         ids=[f"{t.name}-{r}" for t, _, _, r in BAD_MESSAGES])
+def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, config_path, tmp_path):
+    """Every input is checked; in lockstep a rejected message is a fault the run reports, and the
+    bag keeps every step made before it (the plant never integrates a bad value)."""
     result = run_graph(config_path("example1_proposed"), {"duration": 30.0}, output=tmp_path / "bag",
-                       extra_nodes=[lambda context: BadCommandPublisher(context, data).node])
-    assert "rejected message" in result.fault and reason in result.fault
-    # The bag keeps what was on the wire, the bad command included, and every step before it.
-    from arm_ftc.bag.reader import read_bag, read_topic_arrays
-    states = read_topic_arrays(tmp_path / "bag", "/joint_states")
+                       extra_nodes=[lambda context: BadMessagePublisher(context, topic, message).node])
+    assert result.fault.startswith(f"{node}: rejected message") and reason in result.fault
     assert result.steps >= 49
-    assert len(states) == result.steps + 1 and np.all(np.isfinite(states["position"]))
-    commands = [m.message.data.tolist() for m in read_bag(tmp_path / "bag", ["/effort_controller/commands"])]
-    # tau_0 .. tau_k (the controller answers the last state too) and the bad one.
-    assert len(commands) == result.steps + 2
-    assert any(len(c) != 2 or not np.all(np.isfinite(c)) for c in commands)
+    from arm_ftc.bag.reader import bag_topics, read_bag
+    counts = {name: info["message_count"] for name, info in bag_topics(tmp_path / "bag").items()}
+    injected = 1 if topic is topics.JOINT_STATES else 0
+    assert counts["/joint_states"] == result.steps + 1 + injected  # every step the plant made
+    # What the plant published stayed finite: it never integrated the bad value.
+    for message in read_bag(tmp_path / "bag", ["/joint_states"]):
+        if list(message.message.name) == ["joint1", "joint2"]:
+            assert np.all(np.isfinite(message.message.position))
+
+
+def test_free_running_mode_holds_the_last_valid_command(config_path):
+    """With lockstep false a bad command is logged and dropped, and the run goes on."""
+    result = run_graph(config_path("example2_proposed"),
+                       {"duration": 0.5, "lockstep": False, "real_time_factor": 1.0},
+                       extra_nodes=[lambda context: BadMessagePublisher(
+                           context, topics.EFFORT_COMMANDS, Float64MultiArray(data=[1.0])).node])
+    assert not result.fault and result.steps == 500
+    assert result.nodes["plant"].rejected == 1
+    assert result.final_ote < 0.05
 
 
 def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
