@@ -5,12 +5,14 @@ import time
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.node import Node
 
 from arm_ftc.messages import MessageError
 from arm_ftc.topics import GRAPH_QOS
-from arm_ftc.parameters import ROS_OWNED_PREFIXES, SCHEMA, ConfigError, parameters_of, resolve
+from arm_ftc.parameters import (ROS_OWNED_PREFIXES, SCHEMA, ConfigError, load_parameter_file,
+                                parameters_of, resolve)
 
 
 class GraphNode(Node):
@@ -134,13 +136,19 @@ def declare_and_resolve(node, sections):
     return resolve(given, sections)
 
 
+def _params_files(argv):
+    return [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--params-file"]
+
+
 def run_node(node_class, args=None):
     """main() of a node started on its own (`ros2 run arm_ftc <node>`): exit 2 on bad parameters,
     1 on a fault during the run, 0 when the run completes."""
-    rclpy.init(args=args)
     node = None
     status = 0
     try:
+        for params_file in _params_files(sys.argv if args is None else args):
+            load_parameter_file(params_file)  # a clear line for a missing or broken file
+        rclpy.init(args=args)
         node = node_class()
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -149,6 +157,9 @@ def run_node(node_class, args=None):
             status = 1
     except ConfigError as error:
         print(f"{node_class.node_name}: {error}", file=sys.stderr)
+        status = 2
+    except RCLError as error:  # rcl rejected the arguments or the parameter file
+        print(f"{node_class.node_name}: {str(error).splitlines()[0]}", file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
