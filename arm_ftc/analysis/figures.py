@@ -72,20 +72,26 @@ def _title(kind, name):
     return f"{kind} -- {name}" if name else kind
 
 
-def tracking_figure(trajectory, path, *, name="", joint_names=None):
-    """q_j and xd_j against t, one panel per joint (Figs 1 and 8)."""
+def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name="", joint_names=None):
+    """One panel per joint with two signals; `signals` is ((key, style, TeX label), (key, style, label))."""
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
-        t, y = decimate(trajectory.t, np.column_stack([trajectory["q"][:, j], trajectory["xd"][:, j]]))
-        ax.plot(t, y[:, 1], "k--", lw=1.2, label=f"$x_d$ ({joint})")
-        ax.plot(t, y[:, 0], "C0", lw=1.0, label=f"$q$ ({joint})")
-        ax.set_ylabel(f"{joint} (rad)")
+        t, y = decimate(trajectory.t, np.column_stack([trajectory[key][:, j] for key, _, _ in signals]))
+        for i, (_, style, label) in enumerate(signals):
+            ax.plot(t, y[:, i], style, lw=1.1 if style.endswith("--") else 1.0, label=f"{label} ({joint})")
+        ax.set_ylabel(f"{joint} ({unit})")
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(_title("Joint position q and reference $x_d$", name))
+    axes[0].set_title(_title(title, name))
     return _save(figure, path)
+
+
+def tracking_figure(trajectory, path, *, name="", joint_names=None):
+    """q_j and xd_j against t, one panel per joint (Figs 1 and 8)."""
+    return _joint_pairs_figure(trajectory, path, (("xd", "k--", "$x_d$"), ("q", "C0", "$q$")), "rad",
+                               "Joint position q and reference $x_d$", name=name, joint_names=joint_names)
 
 
 def theta_hat_figure(trajectory, path, *, name="", parameter_names=None, theta_true=None):
@@ -111,18 +117,9 @@ def theta_hat_figure(trajectory, path, *, name="", parameter_names=None, theta_t
 
 def filter_figure(trajectory, path, *, name="", joint_names=None):
     """alpha1_j (filter input) against x2c_j (filter output) per joint (Fig 3)."""
-    names = _joint_names(trajectory, joint_names)
-    figure, axes = _figure(len(names))
-    for j, (ax, joint) in enumerate(zip(axes, names)):
-        t, y = decimate(trajectory.t, np.column_stack([trajectory["alpha1"][:, j], trajectory["x2c"][:, j]]))
-        ax.plot(t, y[:, 0], "C1", lw=1.0, label=f"$\\alpha_1$ ({joint})")
-        ax.plot(t, y[:, 1], "C0--", lw=1.0, label=f"$x_{{2c}}$ ({joint})")
-        ax.set_ylabel(f"{joint} (rad/s)")
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(_title("Virtual control $\\alpha_1$ and command-filter output $x_{2c}$", name))
-    return _save(figure, path)
+    return _joint_pairs_figure(trajectory, path, (("alpha1", "C1", "$\\alpha_1$"), ("x2c", "C0--", "$x_{2c}$")),
+                               "rad/s", "Virtual control $\\alpha_1$ and command-filter output $x_{2c}$",
+                               name=name, joint_names=joint_names)
 
 
 def _positive(y):

@@ -16,8 +16,6 @@ class CommandFilterNode(GraphNode):
         self.filter = make_command_filter(self.config)
         table = codecs(self.config.model)
         self.input_codec, self.output_codec = table[topics.FILTER_INPUT], table[topics.FILTER_OUTPUT]
-        self.steps = self.config.steps
-        self.answered = 0
         self.publisher = self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT)
         self.create_subscription(Float64MultiArray, topics.FILTER_INPUT.name, self._on_input, topics.GRAPH_QOS)
         self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
@@ -30,10 +28,7 @@ class CommandFilterNode(GraphNode):
             return
         x2c, x2c_dot = self.filter.step(alpha1)
         self.publisher.publish(self.output_codec.encode(x2c, x2c_dot))
-        self.answered += 1
-        self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
-        if self.answered >= self.steps:
-            self.done = True
+        self.answered(f"{topics.FILTER_INPUT.name} (controller)")
 
 
 def main(args=None):

@@ -33,9 +33,18 @@ class GraphNode(Node):
         self.fault = None
         self.rejected = 0
         self.done_callbacks = []
+        self.steps_answered = 0
         self.expecting = None
         self._heard_any = False
         self._since = time.monotonic()
+
+    def answered(self, expecting):
+        """Count one answered step; then wait for `expecting`, or finish after the last step."""
+        self.steps_answered += 1
+        if self.steps_answered >= self.config.steps:
+            self.done = True
+        else:
+            self.wait_for(expecting)
 
     def graph_publisher(self, msg_type, topic):
         """A publisher for a graph topic that, before its first message, waits until the readers

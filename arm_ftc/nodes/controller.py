@@ -29,8 +29,6 @@ class ControllerNode(GraphNode):
         self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joint_states, topics.GRAPH_QOS)
         self.create_subscription(JointState, topics.DESIRED_JOINT_STATES.name, self._on_desired, topics.GRAPH_QOS)
         self.create_subscription(Float64MultiArray, topics.FILTER_OUTPUT.name, self._on_filter, topics.GRAPH_QOS)
-        self.steps = cfg.steps
-        self.answered = 0
         self.measured = None  # (stamp, q, q')
         self.desired = None   # (stamp, xd, xd')
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
@@ -95,8 +93,8 @@ class ControllerNode(GraphNode):
             self.codec[topics.PARAMETER_ESTIMATES].encode(theta_hat))
         self.publishers_[topics.CONTROLLER_STATE].publish(
             self.codec[topics.CONTROLLER_STATE].encode(c.x1_tilde, c.v1, c.v2, xi1))
-        self.answered += 1
-        if self.answered >= self.steps:
+        self.steps_answered += 1
+        if self.steps_answered >= self.config.steps:
             self.done = True
         else:
             self._try_virtual_control()

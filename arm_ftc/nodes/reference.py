@@ -16,8 +16,6 @@ class ReferenceNode(GraphNode):
         super().__init__(self.node_name, **kwargs)
         self.reference = make_reference(self.config)
         self.codec = JointStateCodec(self.config.model.joint_names)
-        self.steps = self.config.steps
-        self.answered = 0
         self.publisher = self.graph_publisher(JointState, topics.DESIRED_JOINT_STATES)
         self.create_subscription(Clock, topics.CLOCK.name, self._on_clock, topics.GRAPH_QOS)
         self.wait_for(f"{topics.CLOCK.name} (plant)")
@@ -27,10 +25,7 @@ class ReferenceNode(GraphNode):
         # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the bit.
         position, velocity = self.reference.evaluate(ns / 1e9)
         self.publisher.publish(self.codec.encode(ns, position, velocity))
-        self.answered += 1
-        self.wait_for(f"{topics.CLOCK.name} (plant)")
-        if self.answered >= self.steps:
-            self.done = True
+        self.answered(f"{topics.CLOCK.name} (plant)")
 
 
 def main(args=None):
