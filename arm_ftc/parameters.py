@@ -28,9 +28,11 @@ class Parameter:
     name: str
     default: object
     description: str
-    kind: str  # "string", "double", "integer", "bool", "per_joint", "per_parameter", "gain_matrix"
+    kind: str  # "string", "double", "integer", "bool", "per_joint", "optional_per_joint",
+    #            "per_parameter", "gain_matrix"; optional_per_joint: empty stays empty (= off)
     rule: str = ""  # "positive", "nonnegative", "negative", "positive_odd", or "a|b|c" choices
     section: str = "run"
+    readers: tuple = ()  # further sections whose node declares and reads it too
 
     @property
     def required(self):
@@ -66,6 +68,17 @@ _PLANT = [
               "per_joint", "negative", "plant"),
     Parameter("plant.backlash.initial_output", [], "phi(0) per joint, N m; the paper gives none, "
               "empty means 0 (the gear in the middle of its play).", "per_joint", "", "plant"),
+    Parameter("plant.effort_limit", [], "Drive saturation per joint, N m > 0: the commanded tau is "
+              "clipped to [-limit, limit] before the backlash; empty means off (the paper's "
+              "unlimited drive).", "optional_per_joint", "positive", "plant"),
+    Parameter("plant.position_limit_lower", [], "Hard stop per joint, rad: q is held at it and the "
+              "velocity into it zeroed (inelastic); below plant.position_limit_upper, at most q(0); "
+              "empty means off.", "optional_per_joint", "", "plant"),
+    Parameter("plant.position_limit_upper", [], "Hard stop per joint, rad, as "
+              "plant.position_limit_lower; at least q(0); empty means off.", "optional_per_joint", "",
+              "plant"),
+    Parameter("plant.state_bound", 1e3, "The run stops with a fault when a joint's q (rad) or q' "
+              "(rad/s) is non-finite or beyond +-this bound.", "double", "positive", "plant"),
 ]
 
 _REFERENCE = [
@@ -111,6 +124,14 @@ _CONTROLLER = [
               "per_parameter", "", "controller"),
     Parameter("controller.substeps", 10, "Euler steps per period for the compensation xi1 (19).",
               "integer", "positive", "controller"),
+    Parameter("controller.effort_limit", [], "The torque limit the controller knows, N m > 0 per "
+              "joint: it clips its tau to [-limit, limit] and freezes theta^ (17) on every step it "
+              "clipped (conditional-integration anti-windup, a per-arm trade: see "
+              "blocks.SaturatingController); empty means off.",
+              "optional_per_joint", "positive", "controller"),
+    Parameter("controller.torque_bound", 1e6, "The run stops with a fault when a joint's commanded "
+              "tau (N m) is non-finite or beyond +-this bound; the plant checks it on every command.",
+              "double", "positive", "controller", ("plant",)),
 ]
 
 _RECORDER = [
@@ -127,9 +148,10 @@ RUN_SECTIONS = ("run", "plant", "reference", "command_filter", "controller")
 
 
 def parameters_of(*sections):
-    """The declarations a node reads: the shared run parameters plus its own sections."""
+    """The declarations a node reads: the shared run parameters, its own sections, and those of
+    other sections that name one of its sections among their `readers`."""
     wanted = {"run", *sections}
-    return [p for p in SCHEMA.values() if p.section in wanted]
+    return [p for p in SCHEMA.values() if p.section in wanted or wanted.intersection(p.readers)]
 
 
 class Config(dict):
@@ -212,6 +234,8 @@ def resolve(given, sections=SECTIONS):
     model = make_model(model_name)
     values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
     _check_timing(values)
+    if "plant" in sections:
+        _check_plant(values)
     warnings = []
     if "controller" in sections:
         _check_controller(values, model, warnings)
@@ -258,9 +282,9 @@ def _coerce(parameter, value, model):
     if not np.all(np.isfinite(array)):
         fail("must be finite")
     n, p = model.n, model.p
-    if parameter.kind == "per_joint":
+    if parameter.kind in ("per_joint", "optional_per_joint"):
         if len(array) == 0 and not parameter.required:
-            return np.zeros(n)
+            return np.zeros(n) if parameter.kind == "per_joint" else np.zeros(0)
         if len(array) != n:
             fail(f"must have one entry per joint ({n} for model {type(model).__name__})")
         _check_sign(parameter, array, fail)
@@ -311,6 +335,24 @@ def _check_timing(values):
                           f"({period!r} s)")
 
 
+def _check_plant(values):
+    lower, upper = values["plant.position_limit_lower"], values["plant.position_limit_upper"]
+    q0, bound = values["plant.initial_position"], values["plant.state_bound"]
+    if len(lower) and len(upper) and np.any(lower >= upper):
+        raise ConfigError(f"parameters 'plant.position_limit_lower' = {lower.tolist()} and "
+                          f"'plant.position_limit_upper' = {upper.tolist()}: lower must be < upper "
+                          f"on every joint")
+    for name, limit, sign in (("plant.position_limit_lower", lower, 1.0),
+                              ("plant.position_limit_upper", upper, -1.0)):
+        if len(limit) and np.any(sign * (q0 - limit) < 0):
+            raise ConfigError(f"parameter {name!r} = {limit.tolist()}: 'plant.initial_position' = "
+                              f"{q0.tolist()} lies beyond it")
+    for name in ("plant.initial_position", "plant.initial_velocity"):
+        if np.any(np.abs(values[name]) > bound):
+            raise ConfigError(f"parameter {name!r} = {values[name].tolist()}: beyond "
+                              f"'plant.state_bound' = {bound!r}")
+
+
 def _check_controller(values, model, warnings):
     g1, g2 = values["controller.gamma_numerator"], values["controller.gamma_denominator"]
     if not Fraction(1, 2) < Fraction(g1, g2) < 1:
@@ -349,6 +391,6 @@ def describe_markdown():
     lines = ["| parameter | node | default | description |", "| --- | --- | --- | --- |"]
     for p in SCHEMA.values():
         default = "required" if p.required else f"`{p.default}`"
-        node = "all" if p.section == "run" else p.section
+        node = "all" if p.section == "run" else ", ".join((p.section,) + p.readers)
         lines.append(f"| `{p.name}` | {node} | {default} | {p.description} |")
     return "\n".join(lines)

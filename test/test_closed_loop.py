@@ -116,18 +116,20 @@ def test_example2_faster_filter_beats_case3(run):
 
 def test_example2_diverges_from_example1_start():
     """From Example 1's initial state, Example 2's gains drive alpha1 to ~180 rad/s; the loop
-    diverges (measured: non-finite plant state after step 235, t = 0.235 s) and the run ends early
-    with a stop reason, keeping only finite rows."""
+    diverges and the run ends at the step where the state leaves plant.state_bound (measured:
+    after step 223, t = 0.224 s, 13 steps before it would turn non-finite), with a stop reason
+    and only finite rows (but psi of the last row, never applied)."""
     cfg = config("example2_proposed", plant__initial_position=EXAMPLE1_START)
     with np.errstate(all="ignore"):
         tr = simulate(cfg)
-    assert tr.stop_reason.startswith("non-finite"), tr.stop_reason
+    assert tr.stop_reason.startswith("out-of-bounds plant state after step"), tr.stop_reason
+    assert "exceeds plant.state_bound" in tr.stop_reason
     assert 0 < len(tr.t) < 1000 < cfg.steps
     assert np.abs(tr["alpha1"][0]).max() > 150.0
     for name, values in tr.signals.items():
         assert len(values) == len(tr.t), name
-        assert np.all(np.isfinite(values)), name
-    assert tr.ote[-1] > 10 * tr.ote[0]          # it was running away when it stopped
+        assert np.all(np.isfinite(values[:-1])), name
+    assert np.abs(tr["tau"][-1]).max() > 100 * np.abs(tr["tau"][0]).max()  # running away
 
 
 def test_determinism(run):

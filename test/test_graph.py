@@ -164,7 +164,11 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
                             config_path("example1_proposed"), "--duration", "600", "--output", str(bag)],
                            env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        time.sleep(4.0)
+        # Signal only once the run is under way (its bag exists), whatever the machine's load.
+        deadline = time.monotonic() + 60
+        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.5)
         run.send_signal(signal.SIGTERM)
         out, _ = run.communicate(timeout=60)
     finally:

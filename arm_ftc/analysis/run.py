@@ -38,6 +38,11 @@ def load_run(bag):
         width = data.shape[1] // len(names)
         for i, name in enumerate(names):
             signals[name] = data[:, i * width:(i + 1) * width]
+    # No topic carries the torque after the plant's effort limit; it is tau clipped by the limit
+    # the run was configured with (the plant's saturation is exactly that clip).
+    limit = run_parameters(bag).get("plant.effort_limit") or []
+    signals["tau_applied"] = np.clip(signals["tau"], -np.asarray(limit), np.asarray(limit)) if len(limit) \
+        else signals["tau"]
     return Trajectory(t[:steps], {name: a[:steps] for name, a in signals.items()})
 
 

@@ -7,27 +7,46 @@ Per control step k, at t_k = k h (h in integer nanoseconds, as the graph's /cloc
       -> controller.step -> tau_k -> plant.step (backlash, then RK4 over [t_k, t_k+1])
 
 It is the oracle the node graph is tested against and the baseline of the benchmarks.
+
+The run ends early, with `Trajectory.stop_reason`, when `plant.divergence` finds tau_k
+non-finite or beyond `torque_bound` (row k is kept, with the offending tau and NaN for psi and
+tau_applied, which were never applied -- a bag of the graph holds the same row), or the state
+q_k+1, q'_k+1 non-finite or beyond `state_bound` (rows 0..k are kept, all finite). The plant node
+makes the same check with the same function, so the graph stops at the same step.
 """
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from arm_ftc.core.plant import divergence
+
 # Signals recorded per step, with their width: "n" joints or "p" model parameters.
 SIGNALS = (("q", "n"), ("qd", "n"), ("xd", "n"), ("xd_dot", "n"), ("alpha1", "n"), ("x2c", "n"),
            ("x2c_dot", "n"), ("tau", "n"), ("psi", "n"), ("theta_hat", "p"), ("x1_tilde", "n"),
-           ("v1", "n"), ("v2", "n"), ("xi1", "n"))
+           ("v1", "n"), ("v2", "n"), ("xi1", "n"), ("tau_applied", "n"))
 
 
 @dataclass
 class Trajectory:
     """Time series of one run: `t` (s) and one (steps, width) array per name in SIGNALS.
 
-    Row k holds the values used at step k: q_k, the tau_k computed from it, the psi_k = phi(tau_k)
-    applied over [t_k, t_k+1], and theta^_k, xi1_k as they were when tau_k was computed.
+    Row k holds the values used at step k: q_k, the tau_k computed from it, the torque tau_applied_k
+    the drive passed on (tau_k clipped to plant.effort_limit; tau_k itself when that is off), the
+    psi_k = phi(tau_applied_k) applied over [t_k, t_k+1], and theta^_k, xi1_k as they were when
+    tau_k was computed.
+
+    No topic carries tau_applied (the plant node's joint_states effort is psi), so a Trajectory
+    built without it (`analysis.run.load_run` from a bag) gets tau_applied = tau: exact for a run
+    without plant.effort_limit; with one, clip tau by the run's limit.
     """
     t: np.ndarray
     signals: dict
     stop_reason: str = ""
+
+    def __post_init__(self):
+        if "tau_applied" not in self.signals and "tau" in self.signals:
+            self.signals["tau_applied"] = self.signals["tau"]
 
     def __getitem__(self, name):
         return self.t if name == "t" else self.signals[name]
@@ -38,12 +57,17 @@ class Trajectory:
 
 
 class ClosedLoop:
-    def __init__(self, plant, reference, command_filter, controller, period_ns):
+    def __init__(self, plant, reference, command_filter, controller, period_ns, *,
+                 state_bound=math.inf, torque_bound=math.inf):
+        """The bounds (plant.state_bound, controller.torque_bound) default to none: only a
+        non-finite state or torque stops a run then."""
         self.plant = plant
         self.reference = reference
         self.command_filter = command_filter
         self.controller = controller
         self.period_ns = int(period_ns)
+        self.state_bound = float(state_bound)
+        self.torque_bound = float(torque_bound)
 
     def run(self, steps):
         n, p = self.plant.model.n, self.plant.model.p
@@ -51,6 +75,9 @@ class ClosedLoop:
         out = {name: np.empty((steps, widths[w])) for name, w in SIGNALS}
         t = np.arange(steps) * self.period_ns / 1e9
         plant, controller = self.plant, self.controller
+        names = plant.model.joint_names
+        state_bound, torque_bound = self.state_bound, self.torque_bound
+        not_applied = np.full(n, np.nan)
         stop_reason = ""
         for k in range(steps):
             q, qd = plant.q, plant.qd
@@ -59,18 +86,22 @@ class ClosedLoop:
             alpha1 = controller.virtual_control(q, xd, xd_dot)
             x2c, x2c_dot = self.command_filter.step(alpha1)
             tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
-            if not np.all(np.isfinite(tau)):
-                stop_reason = f"non-finite torque at step {k} (t = {t[k]:.6f} s)"
-                steps = k
-                break
-            psi = plant.step(tau)
+            stop_reason = divergence(k, t[k], names, tau=tau, torque_bound=torque_bound)
+            if stop_reason:
+                psi = tau_applied = not_applied
+            else:
+                psi = plant.step(tau)
+                tau_applied = plant.tau_applied
             for name, value in (("q", q), ("qd", qd), ("xd", xd), ("xd_dot", xd_dot), ("alpha1", alpha1),
                                 ("x2c", x2c), ("x2c_dot", x2c_dot), ("tau", tau), ("psi", psi),
                                 ("theta_hat", theta_hat), ("x1_tilde", controller.x1_tilde),
-                                ("v1", controller.v1), ("v2", controller.v2), ("xi1", xi1)):
+                                ("v1", controller.v1), ("v2", controller.v2), ("xi1", xi1),
+                                ("tau_applied", tau_applied)):
                 out[name][k] = value
-            if not (np.all(np.isfinite(plant.q)) and np.all(np.isfinite(plant.qd))):
-                stop_reason = f"non-finite plant state after step {k} (t = {t[k]:.6f} s)"
+            if not stop_reason:
+                stop_reason = divergence(k, ((k + 1) * self.period_ns) / 1e9, names, q=plant.q,
+                                         qd=plant.qd, state_bound=state_bound)
+            if stop_reason:
                 steps = k + 1
                 break
         return Trajectory(t[:steps], {name: a[:steps] for name, a in out.items()}, stop_reason)
