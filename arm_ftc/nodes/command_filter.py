@@ -17,7 +17,7 @@ class CommandFilterNode(GraphNode):
         table = codecs(self.config.model)
         self.input_codec, self.output_codec = table[topics.FILTER_INPUT], table[topics.FILTER_OUTPUT]
         self.publisher = self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT)
-        self.create_subscription(Float64MultiArray, topics.FILTER_INPUT.name, self._on_input, topics.GRAPH_QOS)
+        self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
         self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
 
     def _on_input(self, msg):

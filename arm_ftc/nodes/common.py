@@ -46,6 +46,10 @@ class GraphNode(Node):
         else:
             self.wait_for(expecting)
 
+    def graph_subscription(self, msg_type, topic, callback):
+        """A raw subscription to a graph topic: the callback gets the CDR bytes (see messages)."""
+        return self.create_subscription(msg_type, topic.name, callback, GRAPH_QOS, raw=True)
+
     def graph_publisher(self, msg_type, topic):
         """A publisher for a graph topic that, before its first message, waits until the readers
         the graph expects (and the recorder, with wait_for_recorder) have matched it.

@@ -26,9 +26,9 @@ class ControllerNode(GraphNode):
         self.publishers_ = {topic: self.graph_publisher(Float64MultiArray, topic)
                             for topic in (topics.FILTER_INPUT, topics.EFFORT_COMMANDS,
                                           topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)}
-        self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joint_states, topics.GRAPH_QOS)
-        self.create_subscription(JointState, topics.DESIRED_JOINT_STATES.name, self._on_desired, topics.GRAPH_QOS)
-        self.create_subscription(Float64MultiArray, topics.FILTER_OUTPUT.name, self._on_filter, topics.GRAPH_QOS)
+        self.graph_subscription(JointState, topics.JOINT_STATES, self._on_joint_states)
+        self.graph_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_desired)
+        self.graph_subscription(Float64MultiArray, topics.FILTER_OUTPUT, self._on_filter)
         self.measured = None  # (stamp, q, q')
         self.desired = None   # (stamp, xd, xd')
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)

@@ -44,8 +44,7 @@ class PlantNode(GraphNode):
         self.latest_torque = np.zeros(cfg.model.n)
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
-        self.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS.name, self._on_command,
-                                 topics.GRAPH_QOS)
+        self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
         self.started = False
         self.halted = False
         self._last_progress = time.monotonic()

@@ -10,6 +10,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_ftc import topics
 from arm_ftc.bag.writer import BagWriter
+from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
 
@@ -58,7 +59,7 @@ class RecorderNode(GraphNode):
         self.wait_for(f"{name} and the other topics (all nodes)")
         if not self.config["lockstep"]:
             if name == self.clock_name:
-                self.clock_ns = _clock_ns(data)
+                self.clock_ns = clock_ns(data)
             self.bag.write(name, data, self.clock_ns)
             self.written[name] += 1
             self._check_done()
@@ -99,12 +100,6 @@ class RecorderNode(GraphNode):
     def destroy_node(self):
         self.finish()
         super().destroy_node()
-
-
-def _clock_ns(data):
-    # Clock CDR: 4-byte encapsulation header, then int32 sec and uint32 nanosec.
-    sec, nanosec = np.frombuffer(data, dtype="<i4", count=2, offset=4)
-    return int(sec) * 1_000_000_000 + int(np.uint32(nanosec))
 
 
 def main(args=None):

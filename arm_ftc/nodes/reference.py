@@ -4,7 +4,7 @@ from sensor_msgs.msg import JointState
 
 from arm_ftc import topics
 from arm_ftc.blocks import make_reference
-from arm_ftc.messages import JointStateCodec, stamp_ns
+from arm_ftc.messages import JointStateCodec, clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
 
 
@@ -17,11 +17,11 @@ class ReferenceNode(GraphNode):
         self.reference = make_reference(self.config)
         self.codec = JointStateCodec(self.config.model.joint_names)
         self.publisher = self.graph_publisher(JointState, topics.DESIRED_JOINT_STATES)
-        self.create_subscription(Clock, topics.CLOCK.name, self._on_clock, topics.GRAPH_QOS)
+        self.graph_subscription(Clock, topics.CLOCK, self._on_clock)
         self.wait_for(f"{topics.CLOCK.name} (plant)")
 
     def _on_clock(self, msg):
-        ns = stamp_ns(msg.clock)
+        ns = clock_ns(msg)
         # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the bit.
         position, velocity = self.reference.evaluate(ns / 1e9)
         self.publisher.publish(self.codec.encode(ns, position, velocity))
