@@ -2,6 +2,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import CONFIG, subprocess_env
@@ -53,3 +54,19 @@ def test_a_node_rejects_bad_configuration(node, text, message, tmp_path):
     status, lines = run("-m", f"arm_ftc.nodes.{node}", "--ros-args", "--params-file", bad_file(tmp_path, text))
     assert status == 2
     assert len(lines) == 1 and message in lines[0] and lines[0].startswith(node), lines
+
+
+def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
+    """A recorder killed with SIGKILL leaves no summary; `arm-ftc recover` keeps every complete
+    chunk, and the result loads like any bag."""
+    from arm_ftc.analysis.run import load_run
+    from arm_ftc.runner import run_graph
+    run_graph(str(CONFIG / "example1_proposed.yaml"), {"duration": 2.0}, output=tmp_path / "bag")
+    whole = next((tmp_path / "bag").glob("*.mcap")).read_bytes()
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(whole[:len(whole) * 2 // 3])  # what SIGKILL leaves: no summary, a torn end
+    status, lines = run("-m", "arm_ftc.cli", "recover", str(broken), str(tmp_path / "recovered"))
+    assert status == 0 and lines == []
+    recovered, original = load_run(tmp_path / "recovered"), load_run(tmp_path / "bag")
+    assert 0 < len(recovered.t) < len(original.t)
+    np.testing.assert_array_equal(recovered["q"], original["q"][:len(recovered.t)])

@@ -1,0 +1,118 @@
+"""Where the runs execute: a local process pool, or a Dask distributed cluster.
+
+Both look the same to `run_study`: `submit(task)` returns a concurrent.futures.Future of
+`execute.run_task(task)`, `stop()` abandons what has not started. The runs themselves are
+the same child processes either way (see `execute`), so the engine changes only where and
+how many at once, never a row of the table.
+
+Why Dask and not Ray: Dask distributed is pure Python, installs as two small wheels
+(dask, distributed) with no daemon, object store or native runtime of its own; it gives a
+`LocalCluster` in-process for tests and laptops and connects to a cluster started with
+`dask scheduler` / `dask worker tcp://host:8786` (or dask-jobqueue, dask-kubernetes, ...) by
+address, and its `Client.get_executor()` is a plain concurrent.futures Executor, so the study
+code is the same for both engines. Ray would bring a large binary wheel, its own raylet and
+object store, none of which a study of independent, few-kilobyte results needs.
+"""
+import multiprocessing
+import os
+import signal
+import threading
+from concurrent.futures import ProcessPoolExecutor
+
+from arm_ftc.study.execute import run_task, worker_initializer
+from arm_ftc.study.spec import StudyError
+
+ENGINES = ("local", "dask")
+
+
+def default_workers():
+    return os.cpu_count() or 1
+
+
+class LocalEngine:
+    """concurrent.futures.ProcessPoolExecutor with the 'spawn' context (no fork of a process
+    that may hold ROS or Dask threads)."""
+
+    def __init__(self, workers=None):
+        self.workers = max(1, workers or default_workers())
+        self.executor = ProcessPoolExecutor(max_workers=self.workers,
+                                            mp_context=multiprocessing.get_context("spawn"),
+                                            initializer=worker_initializer)
+        self.description = f"local process pool, {self.workers} worker{'s' if self.workers > 1 else ''}"
+
+    def submit(self, task):
+        return self.executor.submit(run_task, task)
+
+    def stop(self):
+        """Cancel what has not started; SIGTERM the workers, whose run_task then stops its run."""
+        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            try:
+                if process.is_alive():
+                    os.kill(process.pid, signal.SIGTERM)
+            except (OSError, ValueError):
+                pass
+
+    def close(self):
+        self.executor.shutdown(wait=True)
+
+
+class DaskEngine:
+    """A Dask distributed Client: on the cluster at `address`, else on a LocalCluster of
+    `workers` single-threaded worker processes."""
+
+    def __init__(self, workers=None, address=None):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise StudyError("--engine dask needs Dask distributed: pip install dask distributed "
+                             "(the versions pinned in requirements.txt)") from None
+        self.cluster = None
+        if address:
+            try:
+                self.client = Client(address, timeout="30s")
+            except (OSError, TimeoutError) as error:
+                raise StudyError(f"--address {address}: cannot reach a Dask scheduler ({error})") from None
+            threads = sum(w.get("nthreads", 1) for w in self.client.scheduler_info().get("workers", {}).values())
+            self.description = f"Dask cluster at {address}, {threads} worker threads"
+        else:
+            import logging
+            workers = max(1, workers or default_workers())
+            # One thread per worker process: each task supervises one run's process. The
+            # workers start with Ctrl-C ignored (they inherit it): the study handles it and
+            # closes the cluster, instead of every worker printing its KeyboardInterrupt.
+            main_thread = threading.current_thread() is threading.main_thread()
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+            try:
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.ERROR)
+            finally:
+                if main_thread:
+                    signal.signal(signal.SIGINT, previous)
+            self.client = Client(self.cluster)
+            self.description = f"Dask LocalCluster, {workers} worker process{'es' if workers > 1 else ''}"
+        self.executor = self.client.get_executor(pure=False)
+
+    def submit(self, task):
+        return self.executor.submit(run_task, task)
+
+    def stop(self):
+        self.executor.shutdown(wait=False)
+
+    def close(self):
+        try:
+            self.client.close()
+        finally:
+            if self.cluster is not None:
+                self.cluster.close()
+
+
+def open_engine(engine="local", workers=None, address=None):
+    if engine == "local":
+        if address:
+            raise StudyError("--address is for --engine dask")
+        return LocalEngine(workers)
+    if engine == "dask":
+        return DaskEngine(workers, address)
+    raise StudyError(f"unknown engine {engine!r}; one of {', '.join(ENGINES)}")
