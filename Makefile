@@ -33,7 +33,8 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 bench: $(STAMP)
-	$(BIN)/arm-ftc bench
+	$(BIN)/arm-ftc bench --json docs/bench.json
+	$(BIN)/python tools/update_readme.py
 
 clean:
 	rm -rf $(VENV) build install log *.egg-info

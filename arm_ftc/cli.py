@@ -123,6 +123,30 @@ def cmd_reproduce(args):
     return 1 if any(faults.values()) else 0
 
 
+def recover_main(argv):
+    from arm_ftc.bag.recover import main
+    return main(argv)
+
+
+def cmd_bench(args):
+    from arm_ftc.bench import main as bench_main
+    if args.repeats < 1:
+        print("arm-ftc bench: --repeats must be at least 1", file=sys.stderr)
+        return 2
+    return bench_main(args.json, repeats=args.repeats, quick=args.quick, config_dir=args.config_dir)
+
+
+def add_bench_command(sub):
+    bench = sub.add_parser("bench", help="benchmark: loop speed in each placement, recording, report, memory")
+    bench.add_argument("--json", default="output/bench.json", metavar="FILE",
+                       help="where to write the figures (default output/bench.json)")
+    bench.add_argument("--repeats", type=int, default=3, metavar="N",
+                       help="runs per timed figure, the median is reported (default 3)")
+    bench.add_argument("--quick", action="store_true", help="short runs: a smoke test, figures not meaningful")
+    bench.add_argument("--config-dir", help="directory of example1/2_proposed.yaml (default: the package's)")
+    bench.set_defaults(func=cmd_bench)
+
+
 def _analysis_options(parser):
     from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START
     parser.add_argument("--band", type=float, default=DEFAULT_BAND,
@@ -177,6 +201,13 @@ def build_parser():
     params = sub.add_parser("params", help="print the parameter reference (Markdown)")
     params.set_defaults(func=cmd_params)
     add_analysis_commands(sub)
+    add_bench_command(sub)
+    from arm_ftc.study import add_study_parser
+    add_study_parser(sub)
+    recover = sub.add_parser("recover", add_help=False,
+                             help="rewrite the complete chunks of a killed recording as a valid bag")
+    recover.set_defaults(func=lambda args: recover_main(args.rest))
+    recover.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 
 

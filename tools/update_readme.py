@@ -39,7 +39,40 @@ def results_summary():
     return "\n".join(out).strip()
 
 
-SECTIONS = {"topics": markdown_table, "parameters": describe_markdown, "results": results_summary}
+BENCH = ROOT / "docs" / "bench.json"
+
+
+def bench_summary():
+    """The figures and targets of the last `make bench` (docs/bench.json)."""
+    import json
+    if not BENCH.exists():
+        return "Run `make bench` to measure."
+    bench = json.loads(BENCH.read_text())
+    lines = ["| figure | example 1 | example 2 |", "| --- | --- | --- |"]
+    examples = [bench["examples"][name] for name in ("example1_proposed", "example2_proposed")]
+
+    def row(label, get, fmt="{:,.0f}"):
+        lines.append(f"| {label} | " + " | ".join(fmt.format(get(e)) for e in examples) + " |")
+
+    row("core closed loop, steps/s", lambda e: e["core"]["steps_per_second"])
+    row("one-process graph with recording, steps/s", lambda e: e["graph"]["steps_per_second"])
+    row("graph time per step / core time per step", lambda e: e["graph"]["time_per_step_ratio_to_core"], "{:.2f}")
+    row("one node per process, steps/s", lambda e: e["processes"]["steps_per_second"])
+    row("peak RSS 200 s run / 20 s run", lambda e: e["memory"]["ratio"], "{:.3f}")
+    recorder, report = bench["recorder"], bench["report"]
+    lines += ["", f"Recorder alone: {recorder['messages_per_second']:,.0f} messages/s. "
+              f"`arm-ftc report` on {report['messages']:,} messages: {report['seconds']:.2f} s, "
+              f"peak {report['peak_rss_mib']:.0f} MiB. Load average at start "
+              f"{bench['load_average_start'][0]:.1f} on {bench['cpus']} cores.", "",
+              "| target | example | value | limit | met |", "| --- | --- | --- | --- | --- |"]
+    for target in bench["targets"]:
+        lines.append(f"| {target['target']} | {target['example'] or '-'} | {target['value']:,.2f} | "
+                     f"{target['limit']} | {'yes' if target['pass'] else '**no**'} |")
+    return "\n".join(lines)
+
+
+SECTIONS = {"topics": markdown_table, "parameters": describe_markdown, "results": results_summary,
+            "bench": bench_summary}
 
 
 def regenerate(text):

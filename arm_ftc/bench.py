@@ -1,0 +1,655 @@
+"""`arm-ftc bench`: how fast the loop runs, in each placement, and what recording and analysis cost.
+
+A benchmark, not a test: it prints a table with the targets beside the figures and writes the
+figures to JSON. Every timed figure is the median of `repeats` runs; the ratios of one placement
+to another are taken from runs made side by side (interleaved), so a noisy machine shifts both.
+
+1. core      the ROS-free closed loop (`blocks.simulate`): steps per second.
+2. graph     the node graph in one process, recording (`runner.run_graph(..., output=)`): steps
+             per second, real-time factor, time per step over the core loop's.
+3. processes one node per process (plant, reference, command_filter, controller, recorder), on a
+             ROS domain of the bench's own with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The wall
+             time from starting the five processes to the exit of the last one includes start-up
+             and discovery; a short and a long run cancel it: time per step =
+             (T_long - T_short) / (steps_long - steps_short). Each bag must hold every step, and
+             the long run's q must equal the one-process graph's, bit for bit.
+4. recorder  BagWriter.write_many alone, one call of 8 messages per step as the recorder makes
+             it, with the CDR bytes of a real recorded run: messages per second.
+5. report    `arm-ftc report` in a subprocess on a synthetic bag of a million messages or more
+             (a real short run's messages repeated with increasing times and stamps): seconds
+             and peak resident memory.
+6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
+"""
+import json
+import math
+import os
+import platform
+import signal
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+EXAMPLES = ("example1_proposed", "example2_proposed")
+NODE_PROCESSES = ("plant", "reference", "command_filter", "controller", "recorder")
+ROOT = Path(__file__).resolve().parent.parent  # the directory that holds the arm_ftc package
+
+# Durations in simulated seconds (at the configured 1 ms period) and sizes.
+FULL = dict(core_duration=20.0, graph_duration=20.0, process_short=1.0, process_long=3.0,
+            writer_steps=50_000, template_duration=1.0, report_messages=1_000_000,
+            memory_short=20.0, memory_long=200.0)
+QUICK = dict(core_duration=0.2, graph_duration=0.2, process_short=0.05, process_long=0.25,
+             writer_steps=2_000, template_duration=0.1, report_messages=16_000,
+             memory_short=0.1, memory_long=0.5)
+
+TARGETS = {
+    "graph_steps_per_second": (">=", 5000.0, "one-process graph with recording, steps/s"),
+    "graph_to_core_time_per_step": ("<=", 2.5, "one-process graph's time per step / core loop's"),
+    "processes_steps_per_second": (">=", 1000.0, "one node per process, steps/s"),
+    "memory_ratio": ("<=", 1.2, "peak RSS of a 200 s run / a 20 s run"),
+    "report_seconds": ("<", 10.0, "report on the million-message bag, s"),
+}
+
+
+# ----------------------------------------------------------------------------------- helpers
+def _median(values):
+    values = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return statistics.median(values) if values else None
+
+
+def _child_env(**extra):
+    """The environment of a child Python that imports this arm_ftc, whether installed or not."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+RECORDER_GRACE = 10.0  # s the recorder may take to finish after the loop's four nodes ended
+
+
+def domain_id(pid=None):
+    """The bench's own ROS domain, from its pid, in 0..101 (the ids Fast DDS's ports allow on
+    every host)."""
+    return (os.getpid() if pid is None else pid) % 102
+
+
+def free_domain(first, tries=6, listen=1.0):
+    """The first of first, first+1, ... (mod 102) on which no node is seen on this host within
+    `listen` s; `first` when every one tried is busy. Another run on the same domain would mix
+    its messages with the bench's (the nodes have the same names and topics)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    try:
+        for i in range(tries):
+            domain = (first + i) % 102
+            context = rclpy.Context()
+            rclpy.init(args=[], context=context, domain_id=domain,
+                       signal_handler_options=SignalHandlerOptions.NO)
+            try:
+                node = rclpy.create_node(f"arm_ftc_bench_probe_{os.getpid()}", context=context)
+                time.sleep(listen)
+                others = [n for n, _ns in node.get_node_names_and_namespaces() if n != node.get_name()]
+                node.destroy_node()
+            finally:
+                rclpy.shutdown(context=context)
+            if not others:
+                return domain
+        return first
+    finally:
+        if saved is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+
+
+def _load(config_path, duration):
+    from arm_ftc.parameters import load_parameter_file, resolve
+    given = load_parameter_file(config_path)
+    given["duration"] = duration
+    return resolve(given)
+
+
+def _kill(process, grace=5.0):
+    """SIGINT first (a recorder then closes its bag), then SIGKILL."""
+    if process.poll() is not None:
+        return
+    try:
+        process.send_signal(signal.SIGINT)
+        process.wait(grace)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+    except ProcessLookupError:
+        pass
+
+
+# Runs a command and writes "exit-status wall-s peak-RSS-KiB" to argv[1]. A child's ru_maxrss
+# counts the memory of the process it was exec'd from (Linux keeps the larger of the old and the
+# new image's peak), so a child started straight from the bench, large after its runs, would
+# report the bench's peak: this small launcher stands in between.
+_LAUNCHER = r"""
+import os, signal, sys, time
+out, timeout, argv = sys.argv[1], float(sys.argv[2]), sys.argv[3:]
+start = time.perf_counter()
+pid = os.posix_spawn(argv[0], argv, os.environ)
+def stop(signum, frame):
+    os.kill(pid, signal.SIGINT if signum == signal.SIGALRM else signum)
+    signal.signal(signal.SIGALRM, lambda *a: os.kill(pid, signal.SIGKILL))
+    signal.alarm(5)
+for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM):
+    signal.signal(signum, stop)
+signal.alarm(max(1, int(timeout)))
+_, status, usage = os.wait4(pid, 0)
+wall = time.perf_counter() - start
+with open(out, "w") as f:
+    f.write(f"{os.waitstatus_to_exitcode(status)} {wall!r} {usage.ru_maxrss}\n")
+"""
+
+
+def run_measured(argv, env, cwd, timeout):
+    """Run a child to its end; (exit status, wall s, peak RSS in MiB, stdout, stderr).
+
+    The peak RSS is the child's own (os.wait4 in a small launcher, see _LAUNCHER), not the
+    largest of all children that getrusage(RUSAGE_CHILDREN) gives; the wall time is taken by the
+    launcher from the child's spawn to its exit. A child still running after `timeout` s gets
+    SIGINT, 5 s later SIGKILL, and the exit status None."""
+    cwd = Path(cwd)
+    result = cwd / "child.measure"
+    result.unlink(missing_ok=True)
+    out, err = open(cwd / "child.stdout", "w+"), open(cwd / "child.stderr", "w+")
+    try:
+        launcher = [sys.executable, "-c", _LAUNCHER, str(result), repr(float(timeout)), *argv]
+        subprocess.run(launcher, env=env, cwd=cwd, stdout=out, stderr=err, timeout=timeout + 30)
+        out.seek(0)
+        err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    finally:
+        out.close()
+        err.close()
+    if not result.exists():
+        return None, None, None, stdout, stderr
+    status, wall, rss_kib = result.read_text().split()
+    status = int(status)
+    timed_out = float(wall) >= timeout and status != 0
+    # ru_maxrss is in KiB on Linux
+    return (None if timed_out else status), float(wall), int(rss_kib) / 1024.0, stdout, stderr
+
+
+def _tail(text, lines=4):
+    return " | ".join(text.strip().splitlines()[-lines:])
+
+
+# ------------------------------------------------------------------------ 1. and 2.: in process
+def time_core(config_path, duration):
+    from arm_ftc.blocks import simulate
+    config = _load(config_path, duration)
+    start = time.perf_counter()
+    trajectory = simulate(config)
+    wall = time.perf_counter() - start
+    return len(trajectory.t), wall, trajectory.stop_reason
+
+
+def time_graph(config_path, duration, output):
+    from arm_ftc.runner import run_graph
+    result = run_graph(config_path, {"duration": duration}, output=output, overwrite=True)
+    return result.steps, result.wall_time, result.fault or result.interrupted
+
+
+def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
+    """Core loop and one-process graph, interleaved so that each pair ran side by side."""
+    core, graph, ratios, problems = [], [], [], []
+    period = _load(config_path, duration_graph)["control_period"]
+    for repeat in range(repeats):
+        steps_c, wall_c, stop = time_core(config_path, duration_core)
+        steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
+        core.append(steps_c / wall_c)
+        graph.append(steps_g / wall_g)
+        ratios.append((wall_g / steps_g) / (wall_c / steps_c))
+        problems += [p for p in (stop, fault) if p]
+    graph_rate = _median(graph)
+    return ({"duration_s": duration_core, "steps": steps_c, "steps_per_second": _median(core),
+             "runs_steps_per_second": core},
+            {"duration_s": duration_graph, "steps": steps_g, "steps_per_second": graph_rate,
+             "real_time_factor": graph_rate * period if graph_rate else None,
+             "time_per_step_ratio_to_core": _median(ratios), "runs_ratio_to_core": ratios,
+             "runs_steps_per_second": graph, "problems": problems})
+
+
+# ------------------------------------------------------------------- 3.: one node per process
+def run_processes(config_path, duration, bag, env, cwd, timeout):
+    """Start the five node processes at once; (wall s to the last exit, {node: status}, errors)."""
+    cwd = Path(cwd)
+    cwd.mkdir(parents=True, exist_ok=True)
+    processes, logs = {}, {}
+    start = time.perf_counter()
+    for name in NODE_PROCESSES:
+        argv = [sys.executable, "-m", f"arm_ftc.nodes.{name}", "--ros-args", "--params-file",
+                str(config_path), "-p", f"duration:={duration!r}", "-p", "wait_for_recorder:=true",
+                "-p", f"recorder.output:={bag}", "-p", "recorder.overwrite:=true"]
+        logs[name] = open(cwd / f"{name}.stderr", "w+")
+        processes[name] = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
+                                           stderr=logs[name], start_new_session=True)
+    deadline = start + timeout
+    ended = {}
+    graph_ended = None  # when the four nodes of the loop had all ended
+    while len(ended) < len(processes):
+        now = time.perf_counter()
+        for name, process in processes.items():
+            if name not in ended and process.poll() is not None:
+                ended[name] = now
+        if any(processes[n].returncode for n in ended) or now > deadline:
+            break  # one failed or the run hangs: the others wait for it in vain
+        if graph_ended is None and all(n in ended for n in NODE_PROCESSES if n != "recorder"):
+            graph_ended = now
+        if graph_ended is not None and now - graph_ended > RECORDER_GRACE:
+            break  # the recorder waits for messages that will not come any more
+        time.sleep(0.005)
+    wall = max(ended.values()) - start if len(ended) == len(processes) else None
+    for process in processes.values():
+        _kill(process)  # SIGINT: a recorder still running closes its bag
+    statuses, errors = {}, {}
+    for name, process in processes.items():
+        statuses[name] = process.returncode if name in ended else None
+        logs[name].seek(0)
+        text = logs[name].read()
+        logs[name].close()
+        if statuses[name] is None:
+            errors[name] = ("stopped: still waiting %.0f s after the loop's nodes ended%s"
+                            % (RECORDER_GRACE, (": " + _tail(text)) if text.strip() else "")
+                            if graph_ended is not None and name == "recorder" else
+                            f"stopped by the bench{': ' + _tail(text) if text.strip() else ''}")
+        elif statuses[name] != 0:
+            errors[name] = f"exit {statuses[name]}: {_tail(text)}"
+    return wall, statuses, errors
+
+
+def bag_complete(bag, steps):
+    """True when every one of the 8 topics holds `steps` messages and the bag is closed."""
+    from arm_ftc import topics
+    from arm_ftc.bag.reader import bag_topics
+    try:
+        counts = {name: entry["message_count"] for name, entry in bag_topics(bag).items()}
+    except Exception:  # unfinished or missing bag
+        return False
+    return len(counts) == len(topics.TOPICS) and all(c == steps for c in counts.values())
+
+
+def same_q(bag_a, bag_b):
+    from arm_ftc.analysis.run import load_run
+    try:
+        a, b = load_run(bag_a)["q"], load_run(bag_b)["q"]
+    except Exception:
+        return False
+    return a.shape == b.shape and bool(np.array_equal(a, b))
+
+
+def bench_processes(config_path, short, long, repeats, work, domain):
+    config_s, config_l = _load(config_path, short), _load(config_path, long)
+    period, steps_s, steps_l = config_l["control_period"], config_s.steps, config_l.steps
+    env = _child_env(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                     ROS_LOG_DIR=work / "ros_log")
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; rmw warns when both are set
+    walls = {"short": [], "long": []}
+    per_step, complete, errors = [], True, {}
+    last_long = None
+    for repeat in range(repeats):
+        pair = {}
+        for kind, duration, steps in (("short", short, steps_s), ("long", long, steps_l)):
+            bag = work / f"processes_{kind}_{repeat}"
+            timeout = 60.0 + 0.05 * steps  # start-up plus 50 ms a step: a hang, not a slow run
+            wall, statuses, failed = run_processes(config_path, duration, bag, env,
+                                                   work / f"logs_{kind}_{repeat}", timeout)
+            ok = wall is not None and not failed and bag_complete(bag, steps)
+            complete = complete and ok
+            if failed:
+                errors.update({f"{kind} {repeat}: {n}": e for n, e in failed.items()})
+            elif not ok:
+                errors[f"{kind} {repeat}"] = "the bag does not hold every step"
+            walls[kind].append(wall)
+            pair[kind] = wall if ok else None
+            if kind == "long" and ok:
+                last_long = bag
+        if pair["short"] is not None and pair["long"] is not None:
+            per_step.append((pair["long"] - pair["short"]) / (steps_l - steps_s))
+    time_per_step = _median(per_step)
+    placement = False
+    if last_long is not None:
+        # the same parameters in one process, recorded: the q of both bags must be equal
+        try:
+            _steps, _wall, fault = time_graph(config_path, long, work / "processes_reference_graph")
+        except Exception as error:  # noted; the timings above stand
+            fault = f"{type(error).__name__}: {error}"
+        if fault:
+            errors["one-process reference run"] = _tail(str(fault), 2)
+        placement = not fault and same_q(last_long, work / "processes_reference_graph")
+    valid = time_per_step is not None and time_per_step > 0
+    return {"short_duration_s": short, "long_duration_s": long, "short_steps": steps_s,
+            "long_steps": steps_l, "runs_short_wall_s": walls["short"], "runs_long_wall_s": walls["long"],
+            "runs_time_per_step_s": per_step, "time_per_step_s": time_per_step,
+            "steps_per_second": 1.0 / time_per_step if valid else None,
+            "real_time_factor": period / time_per_step if valid else None,
+            "start_up_s": (_median(walls["short"]) - steps_s * time_per_step) if valid and
+            _median(walls["short"]) is not None else None,
+            "complete": complete, "placement_independent": placement, "ros_domain_id": domain,
+            "errors": errors}
+
+
+# ----------------------------------------------------------------------------- 4.: recorder
+def record_template(config_path, duration, bag):
+    """A short real run's bag; [(topic, data)] per step, in the recorder's topic order."""
+    from arm_ftc.bag.reader import read_raw
+    steps, _wall, fault = time_graph(config_path, duration, bag)
+    if fault:
+        raise RuntimeError(f"template run failed: {fault}")
+    by_time = {}
+    types = {}
+    for message in read_raw(bag):
+        by_time.setdefault(message.log_time_ns, []).append((message.topic, message.data))
+        types[message.topic] = message.type_name
+    rows = [by_time[t] for t in sorted(by_time)]
+    return rows, types
+
+
+def _add_topics(writer, types):
+    from arm_ftc import topics
+    for name, type_name in types.items():
+        writer.add_topic(name, type_name, [topics.GRAPH_QOS])
+
+
+def bench_writer(template, types, steps, period_ns, repeats, work):
+    """BagWriter.write_many, one call of 8 rows per step (as the recorder writes), then close."""
+    from arm_ftc.bag.writer import BagWriter
+    # the rows are made beforehand: the figure is the writer's alone
+    step_rows = [[(topic, data, i * period_ns) for topic, data in template[i % len(template)]]
+                 for i in range(steps)]
+    messages = sum(len(r) for r in step_rows)
+    rates, size = [], 0
+    for repeat in range(repeats):
+        directory = work / f"writer_{repeat}"
+        writer = BagWriter(directory, overwrite=True)
+        _add_topics(writer, types)
+        start = time.perf_counter()
+        write_many = writer.write_many
+        for rows in step_rows:
+            write_many(rows)
+        writer.close()
+        wall = time.perf_counter() - start
+        rates.append(messages / wall)
+        size = sum(f.stat().st_size for f in directory.glob("*.mcap"))
+    return {"topics": len(types), "steps": steps, "messages": messages,
+            "cdr_bytes_per_step": sum(len(d) for _t, d in template[0]),
+            "bag_bytes": size, "messages_per_second": _median(rates),
+            "steps_per_second": _median(rates) / len(types) if rates else None,
+            "runs_messages_per_second": rates}
+
+
+# ------------------------------------------------------------------------------- 5.: report
+_STAMPED = ("sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock")
+_STAMP = struct.Struct("<iI")  # after the 4-byte CDR header: sec, nanosec (Header.stamp / Clock)
+
+
+def write_long_bag(template, types, template_bag, steps, period_ns, directory):
+    """A bag of `steps` synthetic steps: the template's steps repeated with increasing log times,
+    the stamps of JointState and Clock rewritten to match, and the template's parameter record
+    with the duration of the long run."""
+    from arm_ftc.bag.reader import bag_metadata
+    from arm_ftc.bag.writer import BagWriter
+    from arm_ftc.nodes.recorder import CONFIG_RECORD
+    record = bag_metadata(template_bag)[CONFIG_RECORD]
+    document = yaml.safe_load(record["parameters_yaml"])
+    document["/**"]["ros__parameters"]["duration"] = steps * period_ns / 1e9
+    # which messages carry a stamp equal to their log time (patch those, and only those)
+    stamped = [[types[topic] in _STAMPED and len(data) >= 12
+                and _STAMP.unpack_from(data, 4) == divmod(k * period_ns, 1_000_000_000)
+                for topic, data in rows] for k, rows in enumerate(template)]
+    with BagWriter(directory, overwrite=True) as writer:
+        _add_topics(writer, types)
+        writer.add_metadata(CONFIG_RECORD, {"parameters_yaml": yaml.safe_dump(document, sort_keys=False)})
+        for i in range(steps):
+            k = i % len(template)
+            t = i * period_ns
+            stamp = divmod(t, 1_000_000_000)
+            rows = []
+            for (topic, data), patch in zip(template[k], stamped[k]):
+                if patch:
+                    data = bytearray(data)
+                    _STAMP.pack_into(data, 4, *stamp)
+                rows.append((topic, data, t))
+            writer.write_many(rows)
+    return sum(len(r) for r in template[:1]) * steps
+
+
+def bench_report(bag, repeats, work):
+    argv = [sys.executable, "-m", "arm_ftc.cli", "report", str(bag), "--out", str(work / "report_figures")]
+    walls, peaks, errors = [], [], []
+    for _ in range(repeats):
+        status, wall, rss, _out, err = run_measured(argv, _child_env(MPLBACKEND="Agg"), work, timeout=600)
+        if status != 0:
+            errors.append(f"exit {status}: {_tail(err)}")
+            continue
+        walls.append(wall)
+        peaks.append(rss)
+    return {"seconds": _median(walls), "peak_rss_mib": max(peaks) if peaks else None,
+            "runs_seconds": walls, "runs_peak_rss_mib": peaks, "errors": errors}
+
+
+# ------------------------------------------------------------------------------- 6.: memory
+def peak_rss_of_sim(config_path, duration, work):
+    work.mkdir(parents=True, exist_ok=True)
+    argv = [sys.executable, "-m", "arm_ftc.cli", "sim", "--params-file", str(config_path),
+            "--duration", repr(duration), "--output", str(work / "bag")]
+    status, wall, rss, _out, err = run_measured(argv, _child_env(), work, timeout=120 + 0.05 * duration * 1000)
+    return rss, wall, (f"exit {status}: {_tail(err)}" if status != 0 else "")
+
+
+def bench_memory(config_path, short, long, work):
+    rss_s, wall_s, err_s = peak_rss_of_sim(config_path, short, work / "memory_short")
+    rss_l, wall_l, err_l = peak_rss_of_sim(config_path, long, work / "memory_long")
+    ok = rss_s and rss_l and not err_s and not err_l
+    return {"short_duration_s": short, "long_duration_s": long, "short_peak_rss_mib": rss_s,
+            "long_peak_rss_mib": rss_l, "short_wall_s": wall_s, "long_wall_s": wall_l,
+            "ratio": rss_l / rss_s if ok else None, "errors": [e for e in (err_s, err_l) if e]}
+
+
+# ------------------------------------------------------------------------------------ bench
+# the fields of each section, None when the section failed (its "error" says why)
+SECTION_FIELDS = {
+    "core": ("duration_s", "steps", "steps_per_second"),
+    "graph": ("duration_s", "steps", "steps_per_second", "real_time_factor", "time_per_step_ratio_to_core"),
+    "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "start_up_s", "complete",
+                  "placement_independent", "ros_domain_id", "errors"),
+    "memory": ("short_duration_s", "long_duration_s", "short_peak_rss_mib", "long_peak_rss_mib", "ratio",
+               "errors"),
+    "recorder": ("topics", "messages", "messages_per_second"),
+    "report": ("messages", "seconds", "peak_rss_mib", "errors"),
+}
+
+
+def _guarded(log, what, function, *args):
+    """function(*args), or, when it raises, a dict of every section field as None and the error:
+    one broken section (a graph that crashes, a missing file) must not cost the others."""
+    try:
+        return function(*args)
+    except Exception as error:  # reported in the table and the JSON, not raised
+        text = f"{type(error).__name__}: {_tail(str(error), 2)}"
+        log(f"[bench] {what} failed: {text}")
+        fields = {k for keys in SECTION_FIELDS.values() for k in keys}
+        return dict({k: None for k in fields}, errors={"exception": text}, error=text)
+
+
+def _check(key, value):
+    op, limit, _label = TARGETS[key]
+    if value is None:
+        return False
+    return {">=": value >= limit, "<=": value <= limit, "<": value < limit}[op]
+
+
+def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
+    """Run every measurement; return the results as a JSON-ready dict."""
+    from arm_ftc.analysis.report import config_directory
+    log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+    sizes = QUICK if quick else FULL
+    config_dir = Path(config_dir) if config_dir else config_directory()
+    domain = free_domain(domain_id())
+    results = {"quick": quick, "repeats": repeats, "sizes": dict(sizes), "python": sys.version.split()[0],
+               "platform": platform.platform(), "cpus": os.cpu_count(),
+               "load_average_start": list(os.getloadavg()), "ros_domain_id": domain, "examples": {}}
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="arm_ftc_bench_") as tmp:
+        tmp = Path(tmp)
+        for example in examples:
+            config_path = config_dir / f"{example}.yaml"
+            period = _load(config_path, 1.0)["control_period"]
+            work = tmp / example
+            work.mkdir()
+            log(f"[bench] {example}: core loop and one-process graph ({repeats} x)")
+            both = _guarded(log, f"{example} in process", bench_in_process, config_path,
+                            sizes["core_duration"], sizes["graph_duration"], repeats, work)
+            core, graph = (both, both) if isinstance(both, dict) else both
+            log(f"[bench] {example}: one node per process ({repeats} x short + long)")
+            processes = _guarded(log, f"{example} processes", bench_processes, config_path,
+                                 sizes["process_short"], sizes["process_long"], repeats, work, domain)
+            log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
+                f"{sizes['memory_long']:g} s runs")
+            memory = _guarded(log, f"{example} memory", bench_memory, config_path, sizes["memory_short"],
+                              sizes["memory_long"], work)
+            results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
+                                            "processes": processes, "memory": memory}
+
+        config_path = config_dir / f"{examples[0]}.yaml"
+        period_ns = round(_load(config_path, 1.0)["control_period"] * 1e9)
+        log(f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, {repeats} x)")
+        template = _guarded(log, "template run", record_template, config_path, sizes["template_duration"],
+                            tmp / "template")
+        if isinstance(template, dict):  # no real messages to write: both figures are missing
+            results["recorder"] = dict(template, source=examples[0])
+            results["report"] = dict(template, source=examples[0])
+        else:
+            template, types = template
+            results["recorder"] = dict(_guarded(log, "recorder", bench_writer, template, types,
+                                                sizes["writer_steps"], period_ns, repeats, tmp),
+                                       source=examples[0])
+            steps = math.ceil(sizes["report_messages"] / len(types))
+            log(f"[bench] report on a {steps * len(types):,}-message bag")
+
+            def long_bag_report():
+                messages = write_long_bag(template, types, tmp / "template", steps, period_ns,
+                                          tmp / "long_bag")
+                bag_bytes = sum(f.stat().st_size for f in (tmp / "long_bag").glob("*.mcap"))
+                return dict(bench_report(tmp / "long_bag", min(repeats, 3), tmp), messages=messages,
+                            steps=steps, bag_bytes=bag_bytes, simulated_duration_s=steps * period_ns / 1e9)
+            results["report"] = dict(_guarded(log, "report", long_bag_report), source=examples[0])
+
+    results["wall_s"] = time.perf_counter() - started
+    results["load_average_end"] = list(os.getloadavg())
+    checks = []
+    for example, r in results["examples"].items():
+        for key, value in (("graph_steps_per_second", r["graph"].get("steps_per_second")),
+                           ("graph_to_core_time_per_step", r["graph"].get("time_per_step_ratio_to_core")),
+                           ("processes_steps_per_second", r["processes"].get("steps_per_second")),
+                           ("memory_ratio", r["memory"].get("ratio"))):
+            checks.append({"example": example, "target": key, "value": value,
+                           "limit": f"{TARGETS[key][0]} {TARGETS[key][1]:g}", "pass": _check(key, value)})
+    seconds = results["report"].get("seconds")
+    checks.append({"example": "", "target": "report_seconds", "value": seconds,
+                   "limit": f"< {TARGETS['report_seconds'][1]:g}", "pass": _check("report_seconds", seconds)})
+    results["targets"] = checks
+    return results
+
+
+# ------------------------------------------------------------------------------------ table
+def _num(value, digits=0, unit=""):
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if digits == 0:
+        return f"{value:,.0f}{unit}"
+    return f"{value:,.{digits}f}{unit}"
+
+
+def format_table(results):
+    examples = list(results["examples"])
+    passed = {(c["example"], c["target"]): c["pass"] for c in results["targets"]}
+
+    def verdict(example, key):
+        return " PASS" if passed.get((example, key)) else " FAIL"
+
+    rows = []
+
+    def row(label, cells, target=""):
+        rows.append([label] + cells + [target])
+
+    ex = results["examples"]
+    row("core loop (simulate), steps/s", [_num(ex[e]["core"].get("steps_per_second")) for e in examples])
+    row("one-process graph + bag, steps/s",
+        [_num(ex[e]["graph"].get("steps_per_second")) + verdict(e, "graph_steps_per_second") for e in examples],
+        ">= 5,000")
+    row("  real-time factor", [_num(ex[e]["graph"].get("real_time_factor"), 2) for e in examples])
+    row("  time per step / core loop's",
+        [_num(ex[e]["graph"].get("time_per_step_ratio_to_core"), 2, "x")
+         + verdict(e, "graph_to_core_time_per_step") for e in examples], "<= 2.5x")
+    row("one node per process + bag, steps/s",
+        [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
+         for e in examples], ">= 1,000")
+    row("  real-time factor", [_num(ex[e]["processes"].get("real_time_factor"), 2) for e in examples])
+    row("  start-up + discovery, s", [_num(ex[e]["processes"].get("start_up_s"), 2) for e in examples])
+    row("  every step recorded", [_num(ex[e]["processes"].get("complete")) for e in examples])
+    row("  q equals one-process run's", [_num(ex[e]["processes"].get("placement_independent")) for e in examples])
+    sizes = results["sizes"]
+    row(f"peak RSS, {sizes['memory_short']:g} s sim run, MiB",
+        [_num(ex[e]["memory"].get("short_peak_rss_mib"), 1) for e in examples])
+    row(f"peak RSS, {sizes['memory_long']:g} s sim run, MiB",
+        [_num(ex[e]["memory"].get("long_peak_rss_mib"), 1) for e in examples])
+    row("  ratio", [_num(ex[e]["memory"].get("ratio"), 3) + verdict(e, "memory_ratio") for e in examples],
+        "<= 1.2")
+    rec, rep = results["recorder"], results["report"]
+    row("recorder alone (write_many, 8 topics), msg/s",
+        [_num(rec.get("messages_per_second"))] + [""] * (len(examples) - 1))
+    row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
+        [_num(rep.get("seconds"), 2) + verdict("", "report_seconds")] + [""] * (len(examples) - 1), "< 10")
+    row("  peak RSS, MiB", [_num(rep.get("peak_rss_mib"), 1)] + [""] * (len(examples) - 1))
+
+    header = ["figure (median of %d)" % results["repeats"]] + examples + ["target"]
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+    line = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) if i <= len(examples) else c
+                                   for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+    out = [line(header), line(["-" * w for w in widths])] + [line(r) for r in rows]
+    la = results["load_average_start"]
+    out.append("")
+    out.append(f"{'quick (smoke test: figures not meaningful), ' if results['quick'] else ''}"
+               f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
+               f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
+    sections = [(f"{e} {name}", ex[e][name]) for e in examples for name in ("core", "graph", "processes", "memory")]
+    for what, section in sections + [("recorder", rec), ("report", rep)]:
+        out += [f"{what}: {text}" for text in _problems(section)]
+    return "\n".join(out)
+
+
+def _problems(section):
+    """The problems a section noted, as lines (its errors are a dict or a list)."""
+    errors = section.get("errors") or {}
+    lines = [f"{k}: {v}" for k, v in errors.items()] if isinstance(errors, dict) else list(errors)
+    lines += list(section.get("problems") or ())
+    if section.get("error") and not lines:
+        lines.append(section["error"])
+    return list(dict.fromkeys(lines))
+
+
+def main(json_path="output/bench.json", repeats=3, quick=False, config_dir=None):
+    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir)
+    print(format_table(results))
+    path = Path(json_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"json: {path}")
+    return 0
