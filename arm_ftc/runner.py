@@ -25,7 +25,7 @@ from arm_ftc.nodes.controller import ControllerNode
 from arm_ftc.nodes.plant import PlantNode
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
-from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
+from arm_ftc.parameters import load_parameter_file, resolve
 
 GRAPH_NODES = (PlantNode, ReferenceNode, CommandFilterNode, ControllerNode)
 

@@ -20,3 +20,20 @@ def subprocess_env(**extra):
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env.update(extra)
     return env
+
+
+def sigkill_writer(script, directory):
+    """Run `script` (Python source that writes a bag into argv[1] and prints READY) in a child,
+    SIGKILL it once it is ready, and return the unfinished .mcap it leaves."""
+    import signal
+    import subprocess
+    proc = subprocess.Popen([sys.executable, "-c", script, str(directory)], stdout=subprocess.PIPE,
+                            env=subprocess_env(), text=True)
+    try:
+        assert proc.stdout.readline().strip() == "READY"
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    assert not (Path(directory) / "metadata.yaml").exists()
+    return Path(directory) / f"{Path(directory).name}_0.mcap"

@@ -1,8 +1,5 @@
 """arm_ftc.bag: rosbag2 (Jazzy, MCAP) writing, reading, recovery and exact CDR bytes."""
 import os
-import signal
-import subprocess
-import sys
 import textwrap
 import time
 import uuid
@@ -30,6 +27,7 @@ from arm_ftc.bag import (
 )
 from arm_ftc.bag.metadata import INT64_MAX, parse_qos_profiles
 from arm_ftc.bag.recover import main as recover_main
+from conftest import sigkill_writer
 
 REPO = Path(__file__).resolve().parents[1]
 JS, FMA, CLK = "sensor_msgs/msg/JointState", "std_msgs/msg/Float64MultiArray", "rosgraph_msgs/msg/Clock"
@@ -490,17 +488,7 @@ time.sleep(120)
 
 
 def test_recover_after_sigkill(tmp_path):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path / "live")],
-                            stdout=subprocess.PIPE, env=env, text=True)
-    try:
-        assert proc.stdout.readline().strip() == "READY"
-    finally:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    assert proc.returncode == -signal.SIGKILL
-    broken = tmp_path / "live" / "live_0.mcap"
-    assert not (tmp_path / "live" / "metadata.yaml").exists()
+    broken = sigkill_writer(CHILD, tmp_path / "live")
     with pytest.raises(ValueError, match="recover"):
         next(read_raw(broken))
     res = recover(broken, tmp_path / "fixed")

@@ -1,10 +1,6 @@
 """The BagWriter fast write path: the same MCAP as mcap's own Writer, read back by every reader."""
 import io
-import os
-import signal
 import struct
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,6 +17,7 @@ from mcap.writer import Writer as McapWriter
 from arm_ftc.bag import BagWriter, bag_metadata, cdr, read_raw, read_topic_arrays, recover
 from arm_ftc.bag.reader import _decompress
 from arm_ftc.bag.writer import LIBRARY, PROFILE
+from conftest import sigkill_writer
 
 REPO = Path(__file__).resolve().parents[1]
 JS, CLK = "sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock"
@@ -320,17 +317,7 @@ time.sleep(120)
 
 
 def test_recover_fast_path_after_sigkill(tmp_path):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path / "live")],
-                            stdout=subprocess.PIPE, env=env, text=True)
-    try:
-        assert proc.stdout.readline().strip() == "READY"
-    finally:
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    assert proc.returncode == -signal.SIGKILL
-    broken = tmp_path / "live" / "live_0.mcap"
-    assert not (tmp_path / "live" / "metadata.yaml").exists()
+    broken = sigkill_writer(CHILD, tmp_path / "live")
     # also cut it mid-record: the torn tail is dropped
     data = broken.read_bytes()
     torn = tmp_path / "torn.mcap"

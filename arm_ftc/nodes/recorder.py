@@ -2,7 +2,6 @@
 from collections import deque
 from pathlib import Path
 
-import numpy as np
 import yaml
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
