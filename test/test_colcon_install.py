@@ -237,8 +237,9 @@ def test_placements_give_the_same_bag(workspace, tmp_path):
     params = workspace.config / CONFIG
     (tmp_path / "in_process").mkdir()
     (tmp_path / "processes").mkdir()
-    sim = subprocess.run([str(resolve_executable(env, PACKAGE, "sim")), "--params-file", str(params),
-                          "--duration", str(DURATION), "--output", str(tmp_path / "in_process/bag")],
+    # As `ros2 run arm_ftc sim --duration D --output DIR --ros-args --params-file F` would start it.
+    sim = subprocess.run([str(resolve_executable(env, PACKAGE, "sim")), "--duration", str(DURATION),
+                          "--output", str(tmp_path / "in_process/bag"), "--ros-args", "--params-file", str(params)],
                          env=env, cwd=tmp_path, capture_output=True, text=True, timeout=RUN_TIMEOUT)
     assert sim.returncode == 0, sim.stdout + sim.stderr
     # As the launch file starts them: every node with wait_for_recorder:=true (which run_graph
