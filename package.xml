@@ -27,7 +27,7 @@
   <!-- The mcap Python library; where rosdep lacks this key, `pip install mcap==1.6.0`. -->
   <exec_depend>python3-mcap</exec_depend>
 
-  <!-- Optional: `arm-ftc study --engine dask` needs python3-distributed (dask); the local pool needs nothing. -->
+  <!-- Optional: studies on the Dask engine need python3-distributed; the local pool needs nothing. -->
 
   <test_depend>python3-pytest</test_depend>
 
