@@ -127,7 +127,7 @@ _CONTROLLER = [
     Parameter("controller.effort_limit", [], "The torque limit the controller knows, N m > 0 per "
               "joint: it clips its tau to [-limit, limit] and freezes theta^ (17) on every step it "
               "clipped (conditional-integration anti-windup, a per-arm trade: see "
-              "blocks.SaturatingController); empty means off.",
+              "core.controller.SaturatingController); empty means off.",
               "optional_per_joint", "positive", "controller"),
     Parameter("controller.torque_bound", 1e6, "The run stops with a fault when a joint's commanded "
               "tau (N m) is non-finite or beyond +-this bound; the plant checks it on every command.",

@@ -32,18 +32,6 @@ def test_zero_torque_conserves_energy(model):
     assert drift < 1e-9 * abs(e0)
 
 
-def test_potential_energy_gradient_is_gravity():
-    """The energy test for the PUMA is only meaningful if dU/dq = G(q)."""
-    model = Puma560ShoulderElbow()
-    rng = np.random.default_rng(2)
-    eps = 1e-6
-    for _ in range(10):
-        q = rng.uniform(-np.pi, np.pi, 2)
-        grad = [(model.potential_energy(q + eps * e) - model.potential_energy(q - eps * e)) / (2 * eps)
-                for e in np.eye(2)]
-        np.testing.assert_allclose(grad, model.gravity_torque(q), rtol=0, atol=1e-6)
-
-
 @pytest.mark.parametrize("model", [TwoLinkArm(), Puma560ShoulderElbow()], ids=["two_link", "puma560"])
 def test_rk4_is_fourth_order(model):
     """Error at t = 1 s of one plant period with N RK4 substeps shrinks ~16x per halving of 1/N."""

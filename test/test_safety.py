@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from arm_ftc.analysis.run import load_run
-from arm_ftc.blocks import (SaturatingController, make_command_filter, make_controller, make_plant,
+from arm_ftc.core.controller import SaturatingController
+from arm_ftc.blocks import (make_command_filter, make_controller, make_plant,
                             make_reference, simulate)
 from arm_ftc.core.backlash import Backlash
 from arm_ftc.core.closed_loop import SIGNALS

@@ -98,3 +98,42 @@ def _exact_adaptation_update(gain, rho, period):
     a = (vectors * transition) @ vectors.T
     b = -(vectors * (integral * eigenvalues)) @ vectors.T
     return a, b
+
+
+class SaturatingController(BacksteppingController):
+    """The controller of (16)-(19) with an effort limit it knows, and anti-windup.
+
+    The paper's controller assumes its tau is applied. A saturating drive (plant.effort_limit)
+    breaks that, and the plant cannot tell the controller, so then the adaptive law (17) keeps
+    integrating on the tracking error that its unapplied torque leaves (windup): theta^ drifts
+    away to explain an error the parameters did not cause. Given the limit
+    (controller.effort_limit), this controller clips its own tau to [-limit, limit] and, on every
+    step where it clipped any joint, holds theta^ where it was (theta^_k+1 = theta^_k, leakage
+    included): conditional integration, the simplest standard anti-windup. Everything else --
+    alpha1, the compensation xi1 (19), which answers the command filter's error and not the
+    saturation -- is unchanged, and saturation then shows up only as tracking error.
+    `saturated` holds the joints clipped in the last step.
+
+    It is off by default because it is a trade, not a fix (measured in test/test_safety.py).
+    Example 1 with a 600-800 N m drive limit, which its start-up transient hits: theta^ stays
+    within 9.3 of theta^(0) instead of winding up to 29-961, and at 700 N m the loop tracks where
+    without it the torque runs away (beyond 1e6 N m at 5 s); but with theta^ learning less, its
+    steady error is up to twice as large. Example 2 with (300, 90) N m: its start-up saturation
+    is where the paper's controller adapts theta^ away from theta/2; frozen there, the loop loses
+    the reference (RMS error 47 rad against 0.002). The leakage rho of (17) already bounds the
+    windup; the anti-windup helps where the error during saturation is not the parameters' fault.
+    """
+
+    def __init__(self, model, *, effort_limit, **gains):
+        super().__init__(model, **gains)
+        self.effort_limit = np.array(effort_limit, dtype=float)
+        self.saturated = np.zeros(model.n, dtype=bool)
+
+    def step(self, q, qd, alpha1, x2c, x2c_dot):
+        theta_hat = self.theta_hat
+        tau = super().step(q, qd, alpha1, x2c, x2c_dot)
+        limited = np.minimum(np.maximum(tau, -self.effort_limit), self.effort_limit)
+        self.saturated = limited != tau
+        if self.saturated.any():
+            self.theta_hat = theta_hat  # step() rebinds theta_hat, so this is the value before it
+        return limited

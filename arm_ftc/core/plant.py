@@ -20,7 +20,7 @@ class Plant:
     - `effort_limit` (N m per joint): the drive saturates, so the commanded torque is clipped to
       [-limit, limit] *before* the backlash; `tau_applied` holds the clipped torque of the last
       step and `saturated` the joints it clipped. The controller is not told: unless it is given
-      its own `controller.effort_limit` (see `blocks.SaturatingController`), its adaptive law (17)
+      its own `controller.effort_limit` (see `core.controller.SaturatingController`), its adaptive law (17)
       keeps integrating as if its unclipped tau had been applied, and the saturation only shows
       up to it as tracking error (windup).
     - `position_lower`, `position_upper` (rad per joint): hard stops. After every RK4 substep a
