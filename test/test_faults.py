@@ -17,7 +17,7 @@ NODES = ("recorder", "reference", "command_filter", "controller", "plant")
 def start(node, params, bag, env):
     return subprocess.Popen(
         [sys.executable, "-m", f"arm_ftc.nodes.{node}", "--ros-args", "--params-file", params,
-         "-p", "duration:=600.0", "-p", "peer_timeout:=2.0", "-p", "wait_for_recorder:=true",
+         "-p", "duration:=600.0", "-p", "peer_timeout:=10.0", "-p", "wait_for_recorder:=true",
          "-p", f"recorder.output:={bag}", "-p", "recorder.overwrite:=true"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -27,10 +27,11 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
     env = subprocess_env(ROS_DOMAIN_ID=str(40 + os.getpid() % 50), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     processes = {node: start(node, str(CONFIG / "example1_proposed.yaml"), bag, env) for node in NODES}
     try:
+        # Kill only once the run is under way: chunks of steps are on disk. Five processes can
+        # take several seconds to discover each other on a loaded machine, hence the timeout.
         deadline = time.monotonic() + 60
-        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
+        while time.monotonic() < deadline and sum(f.stat().st_size for f in bag.glob("*.mcap")) < 200_000:
             time.sleep(0.1)
-        time.sleep(3.0)  # well under way
         processes["controller"].send_signal(signal.SIGKILL)
         results = {node: p.communicate(timeout=60) for node, p in processes.items() if node != "controller"}
     finally:
