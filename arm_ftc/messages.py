@@ -11,6 +11,7 @@ A message of the wrong length, with a non-finite value or with the wrong joint n
 `MessageError`; the node logs it and keeps its last valid input (see `arm_ftc.nodes.common`).
 """
 import struct
+from math import isfinite
 
 import numpy as np
 
@@ -58,7 +59,8 @@ def _read_doubles(data, offset):
     offset = _align(offset, 8)
     end = offset + 8 * count
     if end > len(data):
-        raise MessageError(f"truncated message: {count} doubles do not fit in {len(data)} bytes")
+        # Not yet a MessageError: the decoder that called it names the topic and the type.
+        raise ValueError(f"truncated: {count} doubles do not fit in {len(data)} bytes")
     return np.frombuffer(data, dtype="<f8", count=count, offset=offset), end
 
 
@@ -73,17 +75,39 @@ def _double_offsets(data, offset, sequences):
 
 
 class JointStateCodec:
-    """JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks."""
+    """JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
+
+    A template is the message cut at its numbers: fixed segments (the encapsulation header,
+    frame_id and names, the sequence lengths and their padding) between the stamp and the n
+    doubles of position, velocity and effort. Encoding joins the segments and the numbers;
+    decoding takes the fast path when the segments of a message equal the template's (either
+    layout: with effort, or with an empty effort as the reference sends), which also proves its
+    names and sequence lengths; anything else is parsed in full.
+    """
 
     def __init__(self, joint_names):
         self.joint_names = list(joint_names)
         self.n = len(self.joint_names)
         zeros = np.zeros(self.n)
-        self._with_effort = bytearray(cdr.joint_state(0, self.joint_names, zeros, zeros, zeros))
-        self._without_effort = bytearray(cdr.joint_state(0, self.joint_names, zeros, zeros))
-        names_end = self._names_end(self._with_effort)
-        self._offsets = _double_offsets(self._with_effort, names_end, 3)
-        self._prefix = bytes(self._with_effort[_BODY + 8:names_end])  # frame_id and names
+        with_effort = cdr.joint_state(0, self.joint_names, zeros, zeros, zeros)
+        without_effort = cdr.joint_state(0, self.joint_names, zeros, zeros)
+        names_end = self._names_end(with_effort)
+        p, v, e = _double_offsets(with_effort, names_end, 3)
+        self._width = width = 8 * self.n
+        self._spans = (slice(p, p + width), slice(v, v + width), slice(e, e + width))
+        self._header = with_effort[:_BODY]
+        # Both layouts share everything up to the velocity's numbers; they differ in the tail.
+        self._to_position = with_effort[_BODY + 8:p]
+        self._to_velocity = with_effort[p + width:v]
+        self._tails = {True: (with_effort[v + width:e], with_effort[e + width:]),
+                       False: (without_effort[v + width:], b"")}
+        self._lengths = {len(with_effort): True, len(without_effort): False}
+        self._head_span, self._middle_span = slice(_BODY + 8, p), slice(p + width, v)
+        self._tail_spans = {True: (slice(v + width, e), slice(e + width, None)),
+                            False: (slice(v + width, None), slice(0, 0))}
+        # Python floats per message: for arm-sized n, struct and math cost a fraction of numpy's
+        # per-call overhead on tiny arrays (profiled: the numpy decode took 40 us a message).
+        self._doubles = struct.Struct(f"<{self.n}d")
 
     @staticmethod
     def _names_end(data):
@@ -94,40 +118,46 @@ class JointStateCodec:
             _, offset = _read_string(data, offset)
         return offset
 
+    def _numbers(self, values):
+        data = np.asarray(values, dtype="<f8").tobytes()
+        if len(data) != self._width:
+            raise ValueError(f"{len(data) // 8} values for {self.n} joints")
+        return data
+
     def encode(self, ns, position, velocity, effort=None):
-        template = self._with_effort if effort is not None else self._without_effort
-        buffer = bytearray(template)
-        _STAMP.pack_into(buffer, _BODY, *divmod(ns, 1_000_000_000))
-        p, v, e = self._offsets
-        width = 8 * self.n
-        buffer[p:p + width] = np.ascontiguousarray(position, dtype="<f8").tobytes()
-        buffer[v:v + width] = np.ascontiguousarray(velocity, dtype="<f8").tobytes()
-        if effort is not None:
-            buffer[e:e + width] = np.ascontiguousarray(effort, dtype="<f8").tobytes()
-        return bytes(buffer)
+        with_effort = effort is not None
+        before_effort, tail = self._tails[with_effort]
+        parts = [self._header, _STAMP.pack(*divmod(ns, 1_000_000_000)), self._to_position,
+                 self._numbers(position), self._to_velocity, self._numbers(velocity), before_effort]
+        if with_effort:
+            parts += [self._numbers(effort), tail]
+        return b"".join(parts)
 
     def decode(self, data, topic):
         """(stamp_ns, position, velocity, effort or None), checked."""
         try:
             stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
-            if len(data) == len(self._with_effort) and data[_BODY + 8:_BODY + 8 + len(self._prefix)] == self._prefix:
-                p, v, e = self._offsets
-                position = np.frombuffer(data, "<f8", self.n, p)
-                velocity = np.frombuffer(data, "<f8", self.n, v)
-                effort = np.frombuffer(data, "<f8", self.n, e)
-            else:
-                offset = _BODY + 8
-                _, offset = _read_string(data, offset)
-                count, offset = _read_count(data, offset)
-                names = []
-                for _ in range(count):
-                    name, offset = _read_string(data, offset)
-                    names.append(name)
-                if names != self.joint_names:
-                    raise MessageError(f"{topic}: joint names {names} do not match {self.joint_names}")
-                position, offset = _read_doubles(data, offset)
-                velocity, offset = _read_doubles(data, offset)
-                effort, offset = _read_doubles(data, offset)
+            with_effort = self._lengths.get(len(data))
+            if with_effort is not None and self._in_template(data, with_effort):
+                p, v, e = self._spans
+                unpack = self._doubles.unpack
+                position, velocity = unpack(data[p]), unpack(data[v])
+                if not all(map(isfinite, position + velocity)):
+                    self._check_finite(topic, np.array(position), np.array(velocity))
+                effort = np.array(unpack(data[e])) if with_effort else None
+                return stamp, np.array(position), np.array(velocity), effort
+            offset = _BODY + 8
+            _, offset = _read_string(data, offset)
+            count, offset = _read_count(data, offset)
+            names = []
+            for _ in range(count):
+                name, offset = _read_string(data, offset)
+                names.append(name)
+            if names != self.joint_names:
+                raise MessageError(f"{topic}: joint names {names} do not match {self.joint_names}")
+            position, offset = _read_doubles(data, offset)
+            velocity, offset = _read_doubles(data, offset)
+            effort, offset = _read_doubles(data, offset)
         except (struct.error, ValueError) as error:
             if isinstance(error, MessageError):
                 raise
@@ -135,9 +165,20 @@ class JointStateCodec:
         for field, values in (("position", position), ("velocity", velocity)):
             if len(values) != self.n:
                 raise MessageError(f"{topic}: {field} has {len(values)} values, expected {self.n}")
-            if not np.all(np.isfinite(values)):
-                raise MessageError(f"{topic}: {field} holds a non-finite value {values.tolist()}")
+        self._check_finite(topic, position, velocity)
         return stamp, position.copy(), velocity.copy(), (effort.copy() if len(effort) == self.n else None)
+
+    def _in_template(self, data, with_effort):
+        before_effort, tail = self._tails[with_effort]
+        before_span, tail_span = self._tail_spans[with_effort]
+        return (data[self._head_span] == self._to_position and data[self._middle_span] == self._to_velocity
+                and data[before_span] == before_effort and data[tail_span] == tail)
+
+    @staticmethod
+    def _check_finite(topic, position, velocity):
+        for field, values in (("position", position), ("velocity", velocity)):
+            if not np.isfinite(values).all():
+                raise MessageError(f"{topic}: {field} holds a non-finite value {values.tolist()}")
 
 
 class ArrayCodec:
@@ -156,20 +197,30 @@ class ArrayCodec:
         self._template = cdr.float64_multi_array(np.zeros(self.size), dims)
         self._data_offset = len(self._template) - 8 * self.size
         self._head = self._template[:self._data_offset]
+        self._head_span = slice(0, self._data_offset)
+        self._length = len(self._template)
+        self._values = struct.Struct(f"<{self.size}d")  # decoded to Python floats: see JointStateCodec
 
     def encode(self, *rows):
-        values = np.concatenate(rows) if len(rows) > 1 else rows[0]
-        return self._head + np.ascontiguousarray(values, dtype="<f8").tobytes()
+        data = b"".join([np.asarray(row, dtype="<f8").tobytes() for row in rows])
+        if len(data) != 8 * self.size:
+            raise ValueError(f"{len(data) // 8} values for {' then '.join(self.rows)} of "
+                             f"{', '.join(self.columns)} ({self.size} expected)")
+        return self._head + data
 
     def decode(self, data, topic):
-        if len(data) == len(self._template) and data[:self._data_offset] == self._head:
-            values = np.frombuffer(data, "<f8", self.size, self._data_offset)
+        if len(data) == self._length and data[self._head_span] == self._head:
+            values = self._values.unpack_from(data, self._data_offset)
+            if all(map(isfinite, values)):
+                values = np.array(values)
+                return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values
+            values = np.array(values)
         else:
             values = self._parse(data, topic)
         if len(values) != self.size:
             raise MessageError(f"{topic}: {len(values)} values, expected {self.size} "
                                f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
-        if not np.all(np.isfinite(values)):
+        if not np.isfinite(values).all():
             raise MessageError(f"{topic}: non-finite value in {values.tolist()}")
         return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values.copy()
 

@@ -7,16 +7,14 @@ machine, or a run beside a user's ROS system, never hear each other. `join_netwo
 the environment's ROS_DOMAIN_ID and discovery range instead, to show the run to `ros2 topic`.
 """
 import os
-import signal
 import sys
-import threading
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
@@ -25,6 +23,7 @@ from arm_ftc.nodes.controller import ControllerNode
 from arm_ftc.nodes.plant import PlantNode
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
+from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
 from arm_ftc.parameters import load_parameter_file, resolve
 
 GRAPH_NODES = (PlantNode, ReferenceNode, CommandFilterNode, ControllerNode)
@@ -53,69 +52,8 @@ class RunResult:
                 f"executor {self.executor}  {status}")
 
 
-def _spin_graph(spinner, finished, plant, interrupted, progress, steps, period=0.1):
-    """Spin until `finished` completes (set inside a callback when the graph is done or faults)
-    or a signal arrives; return the signal's name or "".
-
-    The executor spins in a worker thread so that the main thread stays in Python, where
-    signal handlers run. On a signal the plant is halted: the graph then falls idle within a
-    few hops, and only an idle EventsExecutor honours the timeout of its spin, which lets the
-    worker see the request and return.
-    """
-    failure = []
-    stop = threading.Event()
-
-    def spin():
-        try:
-            while not finished.done() and not stop.is_set():
-                spinner.spin_until_future_complete(finished, timeout_sec=period)
-        except BaseException as error:  # handed to the main thread below
-            failure.append(error)
-
-    worker = threading.Thread(target=spin, name="arm_ftc_spin", daemon=True)
-    worker.start()
-    shown = time.monotonic()
-    while worker.is_alive():
-        worker.join(period)
-        if interrupted and not stop.is_set():
-            if plant is not None:
-                plant.halt()
-            stop.set()
-        if progress is not None and plant is not None and time.monotonic() - shown >= 1.0:
-            progress(plant.step_index, steps)
-            shown = time.monotonic()
-    if progress is not None and plant is not None:
-        progress(plant.step_index, steps)
-    if failure:
-        raise failure[0]
-
-
-def _drain(spinner, plant, recorder, quiet=0.05, limit=2.0):
-    """After the run stops, let messages already in flight reach the recorder before the bag
-    closes, so a stopped run loses none of the steps it made. The plant is halted, so the graph
-    falls idle and each timed spin returns; it ends when a spin brought the recorder nothing."""
-    if plant is not None:
-        plant.halt()
-    deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
-        before = recorder.message_count + sum(len(q) for q in recorder.queues.values())
-        spinner.spin_until_future_complete(Future(), timeout_sec=quiet)
-        if recorder.message_count + sum(len(q) for q in recorder.queues.values()) == before:
-            return
-
-
 def fault_of(nodes):
     return next((n.fault for n in nodes.values() if n.fault), "")
-
-
-def make_executor(context, kind="events"):
-    if kind == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-            return EventsExecutor(context=context), "EventsExecutor"
-        except (ImportError, AttributeError):  # older rclpy: fall back, same results, slower
-            pass
-    return SingleThreadedExecutor(context=context), "SingleThreadedExecutor"
 
 
 @contextmanager
@@ -167,15 +105,25 @@ def check_parameter_file(params_file, overrides=None):
     return resolve(given)
 
 
+RECORDINGS = ("in_process", "dds")
+
+
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
-              executor="events", extra_nodes=(), progress=None, leave_out=()):
+              executor="events", extra_nodes=(), progress=None, leave_out=(), recording="in_process"):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
-    graph nodes not to start (to test how the others report a missing peer).
+    graph nodes not to start (to test how the others report a missing peer). `recording`:
+    "in_process", the recorder takes every message from the publishing node directly
+    (GraphNode.record_in_process), or "dds", it subscribes like any other node, as it does in
+    a graph of several processes. Both write the same bag; the first is the faster by about a
+    third. Messages from outside the graph (extra_nodes, other processes) reach only a "dds"
+    recorder.
     """
+    if recording not in RECORDINGS:
+        raise ValueError(f"recording must be one of {RECORDINGS}, got {recording!r}")
     overrides = dict(overrides or {})
     if output is not None:
         overrides.update({"recorder.output": str(output), "recorder.overwrite": bool(overwrite),
@@ -187,7 +135,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         try:
             for cls in node_classes:
                 if cls.node_name not in leave_out:
-                    nodes[cls.node_name] = cls(context=context)
+                    extra = {"subscribe": False} if cls is RecorderNode and recording == "in_process" else {}
+                    nodes[cls.node_name] = cls(context=context, **extra)
+            if "recorder" in nodes and recording == "in_process":
+                for name, node in nodes.items():
+                    if name != "recorder":
+                        node.record_in_process(nodes["recorder"])
         except BaseException:
             for node in nodes.values():
                 node.destroy_node()
@@ -195,7 +148,7 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
         plant = nodes.get("plant")
-        finished, interrupted = Future(), []
+        finished = Future()
 
         def on_done(_node):
             if not finished.done() and (any(n.fault for n in nodes.values())
@@ -207,42 +160,36 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 node.done_callbacks.append(on_done)
             spinner.add_node(node)
 
-        def request_stop(signum, _frame):
-            # Only notes the signal; _spin_graph ends the run. Raising here would unwind
-            # through the executor's C++ frames.
-            interrupted.append(signal.Signals(signum).name)
-
-        saved_handlers = {}
-        if threading.current_thread() is threading.main_thread():
-            saved_handlers = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+        halt = plant.halt if plant is not None else None
+        every_second = (lambda: progress(plant.step_index, config.steps)) \
+            if progress is not None and plant is not None else None
         start = time.perf_counter()
-        try:
-            _spin_graph(spinner, finished, plant, interrupted, progress, config.steps)
-        except ExternalShutdownException:
-            pass  # the context was shut down from outside: close the bag like a normal end
-        finally:
-            wall = time.perf_counter() - start
-            for signum, handler in saved_handlers.items():
-                signal.signal(signum, handler)
-            if "recorder" in nodes and context.ok():
-                _drain(spinner, plant, nodes["recorder"])
-            if "recorder" in nodes:
-                done = plant.step_index if plant is not None else 0
-                nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": done,
-                                          "steps_per_second": round(done / wall, 1) if wall > 0 else None,
-                                          "executor": executor_name, "fault": fault_of(nodes),
-                                          "interrupted": interrupted[0] if interrupted else ""})
-            fault = fault_of(nodes)
-            steps = plant.step_index if plant is not None else 0
-            controller = nodes.get("controller")
-            final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
-            result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
-                               dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
-                               executor_name, interrupted[0] if interrupted else "")
-            for node in list(nodes.values()) + extras:
-                spinner.remove_node(node)
-                node.destroy_node()
-            spinner.shutdown()
+        with stop_signals() as interrupted:
+            try:
+                spin_until(spinner, finished, interrupted, halt, every_second)
+            except ExternalShutdownException:
+                pass  # the context was shut down from outside: close the bag like a normal end
+            finally:
+                wall = time.perf_counter() - start
+                if "recorder" in nodes and context.ok():
+                    drain(spinner, nodes["recorder"], halt)
+                if "recorder" in nodes:
+                    done = plant.step_index if plant is not None else 0
+                    nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": done,
+                                              "steps_per_second": round(done / wall, 1) if wall > 0 else None,
+                                              "executor": executor_name, "fault": fault_of(nodes),
+                                              "interrupted": interrupted[0] if interrupted else ""})
+                fault = fault_of(nodes)
+                steps = plant.step_index if plant is not None else 0
+                controller = nodes.get("controller")
+                final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
+                result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
+                                   dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
+                                   executor_name, interrupted[0] if interrupted else "")
+                for node in list(nodes.values()) + extras:
+                    spinner.remove_node(node)
+                    node.destroy_node()
+                spinner.shutdown()
     return result
 
 

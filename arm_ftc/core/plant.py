@@ -115,11 +115,12 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
         out-of-bounds plant state after step 223 (t = 0.224000 s): qd[joint_3] = 1043.21 exceeds
         plant.state_bound = 1000
     """
-    # The common case first, cheaply (max is NaN, and the comparison False, if any value is NaN).
+    # The common case first, cheaply: on Python floats (numpy's per-call overhead dominates at
+    # arm-sized n), and `abs(x) <= bound` is False for NaN as for too large a value.
     if tau is not None:
-        if np.abs(tau).max() <= torque_bound:
+        if all(abs(x) <= torque_bound for x in tau.tolist()):
             return ""
-    elif np.abs(q).max() <= state_bound and np.abs(qd).max() <= state_bound:
+    elif all(abs(x) <= state_bound for x in q.tolist() + qd.tolist()):
         return ""
     if tau is not None:
         checks, what, when = (("tau", tau, torque_bound, "controller.torque_bound"),), "torque", "at"

@@ -8,8 +8,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from arm_ftc.messages import MessageError
+from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
 from arm_ftc.topics import GRAPH_QOS
 from arm_ftc.parameters import (ROS_OWNED_PREFIXES, SCHEMA, ConfigError, load_parameter_file,
                                 parameters_of, resolve)
@@ -37,6 +40,10 @@ class GraphNode(Node):
         self.expecting = None
         self._heard_any = False
         self._since = time.monotonic()
+        self.graph_publishers = []
+        # Readers a recorder adds to every topic: one over DDS with wait_for_recorder, none when
+        # the recorder takes the messages in-process (record_in_process).
+        self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0
 
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
@@ -58,9 +65,19 @@ class GraphNode(Node):
         the plant's participant before this publisher has matched it, and a reliable volatile
         publisher drops what it sends before that.
         """
-        extra = 1 if self.config["wait_for_recorder"] else 0
-        return GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS),
-                              topic, len(topic.subscribers) + extra)
+        publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
+        self.graph_publishers.append(publisher)
+        return publisher
+
+    def record_in_process(self, recorder):
+        """Hand every message this node publishes to `recorder` (a RecorderNode of this process
+        made with subscribe=False) as well as to DDS. The bytes are those a raw subscription
+        would deliver, so the bag is the same; what is saved is the recorder's DDS reader per
+        topic and an executor callback per message, about a third of a step's cost in one
+        process (`arm-ftc bench`). rclcpp's intra-process communication makes the same trade."""
+        for publisher in self.graph_publishers:
+            publisher.taps.append(recorder.intake(publisher.topic))
+        self.recorder_readers = 0
 
     def flush_publishers(self, timeout_sec=2.0):
         """Wait until every subscriber has acknowledged what this node published, so a node that
@@ -114,9 +131,14 @@ class GraphNode(Node):
 
 
 class GraphPublisher:
-    def __init__(self, node, publisher, topic, expected_readers):
-        self.node, self.publisher, self.topic, self.expected = node, publisher, topic, expected_readers
-        self.matched = expected_readers == 0
+    def __init__(self, node, publisher, topic):
+        self.node, self.publisher, self.topic = node, publisher, topic
+        self.matched = False
+        self.taps = []  # in-process readers: callables taking the message bytes
+
+    @property
+    def expected(self):
+        return len(self.topic.subscribers) + self.node.recorder_readers
 
     def publish(self, msg):
         if not self.matched:
@@ -129,7 +151,27 @@ class GraphPublisher:
                     return
                 time.sleep(0.001)  # matching happens in the middleware's threads
             self.matched = True
+            # The graph publishes only CDR bytes (arm_ftc.messages), so from here on go straight
+            # to the raw publish of rclpy's handle: its Publisher.publish adds a type dispatch and
+            # a handle guard per message (about 2 us of the ~10 us a publish costs). The guard
+            # protects against destruction during the call, which cannot happen here: nodes are
+            # destroyed only after the executor stopped calling them.
+            if isinstance(msg, bytes):
+                self.publish = self._fast_publish()
         self.publisher.publish(msg)
+        for tap in self.taps:
+            tap(msg)
+
+    def _fast_publish(self):
+        publish_raw, taps = self.publisher.handle.publish_raw, tuple(self.taps)
+        if not taps:
+            return publish_raw
+
+        def publish_and_tap(data):
+            publish_raw(data)
+            for tap in taps:
+                tap(data)
+        return publish_and_tap
 
 
 def declare_and_resolve(node, sections):
@@ -155,16 +197,34 @@ def _params_files(argv):
 
 def run_node(node_class, args=None):
     """main() of a node started on its own (`ros2 run arm_ftc <node>`): exit 2 on bad parameters,
-    1 on a fault during the run, 0 when the run completes."""
+    1 on a fault during the run, 0 when the run completes or a signal (SIGINT, SIGTERM) ends it.
+
+    Spun like the one-process runner spins the graph (arm_ftc.nodes.spinning): EventsExecutor in
+    a worker thread, signals noted in the main thread, the plant halted and the recorder's last
+    messages drained before its bag closes."""
     node = None
     status = 0
     try:
         for params_file in _params_files(sys.argv if args is None else args):
             load_parameter_file(params_file)  # a clear line for a missing or broken file
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = node_class()
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
+        spinner, _ = make_executor(node.context)
+        finished = Future()
+        node.done_callbacks.append(lambda _node: finished.done() or finished.set_result(True))
+        if node.done:
+            finished.set_result(True)
+        spinner.add_node(node)
+        halt = getattr(node, "halt", None)
+        try:
+            with stop_signals() as interrupted:
+                spin_until(spinner, finished, interrupted, halt)
+        except ExternalShutdownException:
+            pass
+        if hasattr(node, "received") and rclpy.ok():
+            drain(spinner, node, halt)
+        spinner.remove_node(node)
+        spinner.shutdown()
         node.flush_publishers()
         if node.fault:
             status = 1

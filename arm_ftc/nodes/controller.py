@@ -1,4 +1,6 @@
 """The controller node: alpha1 out to the filter, then tau out to the plant, per step."""
+from collections import deque
+
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -6,6 +8,15 @@ from arm_ftc import topics
 from arm_ftc.blocks import make_controller
 from arm_ftc.messages import JointStateCodec, MessageError, codecs
 from arm_ftc.nodes.common import GraphNode, run_node
+
+AWAIT_FILTER = f"{topics.FILTER_OUTPUT.name} ({topics.FILTER_OUTPUT.publisher})"
+AWAIT_INPUTS = {  # what the step waits for, by (have joint_states, have desired_joint_states)
+    (False, False): f"{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher}) and "
+                    f"{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})",
+    (False, True): f"{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher})",
+    (True, False): f"{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})",
+    (True, True): "matching stamps on joint_states and desired_joint_states",
+}
 
 
 class ControllerNode(GraphNode):
@@ -21,24 +32,24 @@ class ControllerNode(GraphNode):
         self.controller = make_controller(cfg)
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
         table = codecs(cfg.model)
-        self.codec = {topic: table[topic] for topic in (topics.FILTER_INPUT, topics.FILTER_OUTPUT,
-                      topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)}
-        self.publishers_ = {topic: self.graph_publisher(Float64MultiArray, topic)
-                            for topic in (topics.FILTER_INPUT, topics.EFFORT_COMMANDS,
-                                          topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)}
+        self.filter_codec = table[topics.FILTER_OUTPUT]
+        # (publisher, codec) per output, looked up once: the step path runs thousands of times a second
+        self.alpha1_out, self.tau_out, self.estimate_out, self.state_out = (
+            (self.graph_publisher(Float64MultiArray, topic), table[topic])
+            for topic in (topics.FILTER_INPUT, topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES,
+                          topics.CONTROLLER_STATE))
         self.graph_subscription(JointState, topics.JOINT_STATES, self._on_joint_states)
         self.graph_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_desired)
         self.graph_subscription(Float64MultiArray, topics.FILTER_OUTPUT, self._on_filter)
-        self.measured = None  # (stamp, q, q')
-        self.desired = None   # (stamp, xd, xd')
+        self.measured = None   # (stamp, q, q')
+        # (stamp, xd, xd') in stamp order: the reference runs a step ahead, so the next step's
+        # may be here before this step's joint_states (bounded: only a free-running graph lags).
+        self.desired = deque(maxlen=16)
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
         self._wait_for_inputs()
 
     def _wait_for_inputs(self):
-        missing = [f"{topic.name} ({topic.publisher})" for topic, have in
-                   ((topics.JOINT_STATES, self.measured), (topics.DESIRED_JOINT_STATES, self.desired))
-                   if have is None]
-        self.wait_for(" and ".join(missing) or "matching stamps on joint_states and desired_joint_states")
+        self.wait_for(AWAIT_INPUTS[self.measured is not None, bool(self.desired)])
 
     def _on_joint_states(self, msg):
         try:
@@ -48,8 +59,6 @@ class ControllerNode(GraphNode):
             return
         self.measured = (stamp, q, qd)
         self._try_virtual_control()
-        if self.pending is None:
-            self._wait_for_inputs()
 
     def _on_desired(self, msg):
         try:
@@ -57,27 +66,34 @@ class ControllerNode(GraphNode):
         except MessageError as error:
             self.reject(error)
             return
-        self.desired = (stamp, xd, xd_dot)
+        self.desired.append((stamp, xd, xd_dot))
         self._try_virtual_control()
-        if self.pending is None:
-            self._wait_for_inputs()
 
     def _try_virtual_control(self):
-        if self.pending is not None or self.measured is None or self.desired is None:
+        """Start the step if both inputs of one stamp are here; else say what is awaited."""
+        if self.pending is not None:
             return
-        if self.measured[0] != self.desired[0]:
-            return  # the other input of this stamp is still on its way
-        (_, q, qd), (_, xd, xd_dot) = self.measured, self.desired
-        self.measured = self.desired = None
+        if self.measured is None:
+            self._wait_for_inputs()
+            return
+        stamp, desired = self.measured[0], self.desired
+        while desired and desired[0][0] < stamp:
+            desired.popleft()  # a step the state has passed (free-running graph only)
+        if not desired or desired[0][0] != stamp:
+            self._wait_for_inputs()  # the other input of this stamp is still on its way
+            return
+        (_, q, qd), (_, xd, xd_dot) = self.measured, desired.popleft()
+        self.measured = None
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
         alpha1 = self.controller.virtual_control(q, xd, xd_dot)
         self.pending = (q, qd, alpha1, theta_hat, xi1)
-        self.wait_for(f"{topics.FILTER_OUTPUT.name} (command_filter)")
-        self.publishers_[topics.FILTER_INPUT].publish(self.codec[topics.FILTER_INPUT].encode(alpha1))
+        self.wait_for(AWAIT_FILTER)
+        publisher, codec = self.alpha1_out
+        publisher.publish(codec.encode(alpha1))
 
     def _on_filter(self, msg):
         try:
-            x2c, x2c_dot = self.codec[topics.FILTER_OUTPUT].decode(msg, topics.FILTER_OUTPUT.name)
+            x2c, x2c_dot = self.filter_codec.decode(msg, topics.FILTER_OUTPUT.name)
         except MessageError as error:
             self.reject(error)
             return
@@ -88,18 +104,14 @@ class ControllerNode(GraphNode):
         self.pending = None
         c = self.controller
         tau = c.step(q, qd, alpha1, x2c, x2c_dot)
-        self.publishers_[topics.EFFORT_COMMANDS].publish(self.codec[topics.EFFORT_COMMANDS].encode(tau))
-        self.publishers_[topics.PARAMETER_ESTIMATES].publish(
-            self.codec[topics.PARAMETER_ESTIMATES].encode(theta_hat))
-        self.publishers_[topics.CONTROLLER_STATE].publish(
-            self.codec[topics.CONTROLLER_STATE].encode(c.x1_tilde, c.v1, c.v2, xi1))
+        for (publisher, codec), rows in ((self.tau_out, (tau,)), (self.estimate_out, (theta_hat,)),
+                                         (self.state_out, (c.x1_tilde, c.v1, c.v2, xi1))):
+            publisher.publish(codec.encode(*rows))
         self.steps_answered += 1
         if self.steps_answered >= self.config.steps:
             self.done = True
         else:
             self._try_virtual_control()
-            if self.pending is None:
-                self._wait_for_inputs()
 
 
 def main(args=None):

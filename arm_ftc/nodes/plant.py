@@ -52,7 +52,7 @@ class PlantNode(GraphNode):
 
     def missing_peers(self):
         """Topics still lacking their publisher or a subscriber, as 'topic (node)' strings."""
-        extra = 1 if self.config["wait_for_recorder"] else 0
+        extra = self.recorder_readers
         missing = []
         for topic in topics.TOPICS:
             if self.count_publishers(topic.name) < 1:

@@ -32,7 +32,9 @@ class RecorderNode(GraphNode):
 
     node_name = "recorder"
 
-    def __init__(self, **kwargs):
+    def __init__(self, subscribe=True, **kwargs):
+        """subscribe=False: no DDS subscriptions; the nodes of this process hand their messages
+        over with GraphNode.record_in_process (the one-process runner)."""
         super().__init__(self.node_name, sections=SECTIONS, **kwargs)
         cfg = self.config
         self.steps, self.period_ns = cfg.steps, cfg.period_ns
@@ -44,32 +46,46 @@ class RecorderNode(GraphNode):
         self.names = []
         for topic in topics.TOPICS:
             name = self.resolve_topic_name(topic.name)
-            self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
-                                     lambda data, name=name: self._on_message(name, data),
-                                     topics.GRAPH_QOS, raw=True)
+            if subscribe:
+                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name, self.intake(topic),
+                                         topics.GRAPH_QOS, raw=True)
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.names.append(name)
             self.queues[name] = deque()
             self.written[name] = 0
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
+        self.lockstep = self.config["lockstep"]
+        self.awaited = {name: f"{name} and the other topics (all nodes)" for name in self.names}
+        self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
         self.wait_for("every topic of the graph (all nodes)")
 
+    def intake(self, topic):
+        """The callable that records one message (CDR bytes) of `topic`."""
+        name = self.resolve_topic_name(topic.name)
+        return lambda data: self._on_message(name, data)
+
     def _on_message(self, name, data):
-        self.wait_for(f"{name} and the other topics (all nodes)")
-        if not self.config["lockstep"]:
+        self.wait_for(self.awaited[name])
+        if not self.lockstep:
             if name == self.clock_name:
                 self.clock_ns = clock_ns(data)
             self.bag.write(name, data, self.clock_ns)
             self.written[name] += 1
             self._check_done()
             return
-        self.queues[name].append(data)
-        if all(self.queues[n] for n in self.names):
+        queues = self.queues
+        queues[name].append(data)
+        self.empty.discard(name)
+        if not self.empty:
             step_ns = self.written[self.clock_name] * self.period_ns
-            self.bag.write_many([(n, self.queues[n].popleft(), step_ns) for n in self.names])
+            self.bag.write_many([(n, queues[n].popleft(), step_ns) for n in self.names])
+            written = self.written
             for n in self.names:
-                self.written[n] += 1
-            self._check_done()
+                written[n] += 1
+                if not queues[n]:
+                    self.empty.add(n)
+            if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
+                self._check_done()
 
     def _check_done(self):
         if not self.done and all(count >= self.steps for count in self.written.values()):
@@ -78,6 +94,11 @@ class RecorderNode(GraphNode):
     @property
     def message_count(self):
         return sum(self.written.values())
+
+    @property
+    def received(self):
+        """Messages taken so far, written or still queued for their step."""
+        return self.message_count + sum(len(q) for q in self.queues.values())
 
     def finish(self, run_info=None):
         """Write what an interrupted step left queued, then close the bag (idempotent).
@@ -92,6 +113,7 @@ class RecorderNode(GraphNode):
                 self.bag.write(n, data, self.written[n] * self.period_ns)
                 self.written[n] += 1
             self.queues[n].clear()
+        self.empty = set(self.names)
         self.bag.close()
         if run_info:
             (Path(self.config["recorder.output"]) / RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
