@@ -43,6 +43,7 @@ def make_controller(config):
         kappa1=config["controller.kappa1"],
         gamma=(config["controller.gamma_numerator"], config["controller.gamma_denominator"]),
         adaptation_gain=config["controller.adaptation_gain"], rho=config["controller.rho"],
+        leakage=config["controller.leakage"],
         initial_estimate=config["controller.initial_estimate"], period=config["control_period"],
         substeps=config["controller.substeps"])
     if len(config["controller.effort_limit"]):

@@ -120,6 +120,10 @@ _CONTROLLER = [
               "entries row by row; symmetric positive definite.", "gain_matrix", "", "controller"),
     Parameter("controller.rho", None, "Leakage rho of the adaptive law (17).", "double",
               "nonnegative", "controller"),
+    Parameter("controller.leakage", "gamma", "Where Gamma acts in (17), lost from the paper's "
+              "text: gamma, theta^' = -Gamma (Y^T v2 + 2 rho theta^), as the proof's (32) needs; "
+              "identity, theta^' = -Gamma Y^T v2 - 2 rho theta^ (the other reading).", "string",
+              "gamma|identity", "controller"),
     Parameter("controller.initial_estimate", None, "theta^(0), one entry per model parameter.",
               "per_parameter", "", "controller"),
     Parameter("controller.substeps", 10, "Euler steps per period for the compensation xi1 (19).",

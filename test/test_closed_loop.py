@@ -5,7 +5,7 @@ Every full 20 s run is made once per module (`run` below memoises by name); the 
 
 Measured at the time of writing (h = 1 ms, steady RMS = RMS of OTE over 5-20 s):
   Example 1: proposed 0.0197; baselines I 0.142, II 0.0693, III 0.0400 rad.
-  Example 2: proposed 0.00229; baselines I 0.00637, II 0.00279, III 0.00186 rad;
+  Example 2: proposed 0.00228; baselines I 0.00637, II 0.00279, III 0.00186 rad;
              proposed with r1 = r2 = 200: 0.00032 rad.
 """
 from pathlib import Path
@@ -90,20 +90,40 @@ def test_example2_proposed_beats_baseline(run, case):
 
 def test_example2_known_gap_case3_beats_proposed_at_paper_filter_gains(run):
     """KNOWN GAP, asserted as measured: at the paper's r1 = r2 = 80, baseline case III
-    (k1 = k2 = 100) has a lower steady RMS (~0.00186 rad) than the proposed controller (~0.00229).
+    (k1 = k2 = 100) has a lower steady RMS (~0.00186 rad) than the proposed controller (~0.00228).
 
-    The paper claims the proposed controller beats every baseline. Ours loses to case III; the
-    issue's analysis attributes this to ~20 Hz error bursts near the reference's velocity
-    reversals, caused by the command filter's lag behind alpha1. With r1 = r2 = 200 the bursts vanish (see
-    the next test). The proposed RMS is also far from converged in the control period: 0.00229,
-    0.00207, 0.00188, 0.00188 rad at h = 1, 0.5, 0.25, 0.125 ms, while case III stays at
-    0.00186-0.00188; in the h -> 0 limit the two tie. If this test fails, the behaviour changed: either the gap closed (update the
-    issue and turn this into "proposed < case III") or something else moved the numbers.
+    The paper claims the proposed controller beats every baseline; the issue's monolithic
+    explicit-Euler run gave 0.0014 against 0.009, 0.0036, 0.0023. What we found:
+    - test_oracle.py: an independent monolithic loop with our discretisation agrees with ours
+      to 1e-13 rad, so the figures are not a wiring error.
+    - The issue's baseline figures are those of the other reading of (17), Gamma on the
+      regressor term only (controller.leakage: identity; next test). With that law the proposed
+      controller gets 0.009, so no single reading gives all four of the issue's figures.
+    - The proposed figure moves with the discretisation, the baselines do not (within 5 %): a
+      plain Euler loop gives 0.0030, a semi-implicit plant with x2c' read before alpha1's jump
+      0.0013. As h -> 0 every variant tends to ~0.0018 (ours: 0.00228, 0.00206, 0.00191, 0.00187,
+      0.00178 at h = 1, 0.5, 0.25, 0.1, 0.05 ms) against case III's ~0.0019: a tie in the
+      continuous-time limit, a loss at 1 ms.
+    - Most of the proposed error is 13-40 Hz bursts at the reference's velocity reversals, where
+      the paper's filter (r = 80) lags the fast finite-time alpha1; with r1 = r2 = 200 the
+      proposed controller wins clearly (test_example2_faster_filter_beats_case3).
+    If this test fails, the behaviour changed: either the gap closed (update the issue and turn
+    this into "proposed < case III") or something else moved the numbers.
     """
     proposed = steady_rms(run("example2_proposed"))
     case3 = steady_rms(run("example2_baseline_case3"))
     assert proposed > case3, (proposed, case3)
     assert proposed < 1.5 * case3, (proposed, case3)   # a gap, not a breakdown
+
+
+@pytest.mark.parametrize("case, issue_figure", [(1, 0.009), (3, 0.0023)])
+def test_example2_issue_baseline_figures_follow_the_identity_leakage(case, issue_figure):
+    """The issue's Example 2 baseline figures (I 0.009, II 0.0036, III 0.0023 rad, from a
+    monolithic explicit-Euler run) are reproduced by theta^' = -Gamma Y^T v2 - 2 rho theta^
+    (measured: 0.0086, 0.00229), not by the default reading of (17) (0.00637, 0.00186)."""
+    trajectory = simulate(config(f"example2_baseline_case{case}", controller__leakage="identity"))
+    assert trajectory.stop_reason == ""
+    assert abs(steady_rms(trajectory) / issue_figure - 1) < 0.1, steady_rms(trajectory)
 
 
 def test_example2_faster_filter_beats_case3(run):

@@ -138,9 +138,11 @@ def test_baseline_reduces_to_the_linear_law(model):
         np.testing.assert_allclose(c.xi1, expected, rtol=1e-11, atol=1e-14)
 
 
+@pytest.mark.parametrize("leakage", ["gamma", "identity"])
 @pytest.mark.parametrize("rho", [1.0, 0.0])
-def test_exact_adaptation_equals_fine_euler(model, rho):
-    """theta^' = -Gamma (Y^T v2 + 2 rho theta^), Y and v2 held: exact update vs fine-step Euler.
+def test_exact_adaptation_equals_fine_euler(model, rho, leakage):
+    """theta^' = -Gamma (Y^T v2 + 2 rho theta^) (leakage "gamma", the default) or
+    -Gamma Y^T v2 - 2 rho theta^ ("identity"), Y and v2 held: exact update vs fine-step Euler.
 
     A long period (0.5 s) and a full, non-diagonal SPD Gamma make the test sensitive to the
     placement of Gamma, to exp(-2 rho Gamma h) versus its transpose or its diagonal, and to the
@@ -151,7 +153,8 @@ def test_exact_adaptation_equals_fine_euler(model, rho):
     gain = L @ L.T + 0.5 * np.eye(3)         # SPD, strongly non-diagonal
     assert np.abs(gain - np.diag(np.diag(gain))).max() > 0.3
     h = 0.5
-    c = make(model, gain=gain, period=h, substeps=1000, rho=rho, k1=1.0, kappa1=1.0, phi1=0.0)
+    c = make(model, gain=gain, period=h, substeps=1000, rho=rho, k1=1.0, kappa1=1.0, phi1=0.0,
+             leakage=leakage)
     x = random_inputs(rng)
     theta0 = x["theta_hat"].copy()
     c.theta_hat = theta0.copy()
@@ -163,7 +166,8 @@ def test_exact_adaptation_equals_fine_euler(model, rho):
     def euler(steps):
         theta, dt = theta0.copy(), h / steps
         for _ in range(steps):
-            theta = theta - dt * (gain @ (u + 2 * rho * theta))
+            leak = 2 * rho * (gain @ theta if leakage == "gamma" else theta)
+            theta = theta - dt * (gain @ u + leak)
         return theta
 
     coarse, fine = euler(20000), euler(40000)
@@ -175,6 +179,11 @@ def test_exact_adaptation_equals_fine_euler(model, rho):
     if rho == 0.0:
         # Constant right-hand side: theta^+ = theta^ - h Gamma Y^T v2 exactly.
         np.testing.assert_allclose(c.theta_hat, theta0 - h * gain @ u, rtol=1e-12, atol=1e-12)
+
+
+def test_unknown_leakage_is_refused(model):
+    with pytest.raises(ValueError, match="leakage must be one of"):
+        make(model, leakage="Gamma^-1")
 
 
 def test_compensation_converges_in_finite_time(model):

@@ -20,11 +20,23 @@ from arm_ftc.core.signal import sig
 
 class BacksteppingController:
     def __init__(self, model, *, k1, k2, phi1, phi2, kappa1, gamma, adaptation_gain, rho,
-                 initial_estimate, period, substeps=10):
+                 initial_estimate, period, substeps=10, leakage="gamma"):
         """gamma is the pair of odd integers (g1, g2) of the exponent g1/g2 in (1/2, 1).
 
-        adaptation_gain is Gamma, p x p symmetric positive definite (p = model.p).
+        adaptation_gain is Gamma, p x p symmetric positive definite (p = model.p). leakage says
+        where Gamma acts in (17), which the paper's extracted text lost:
+
+            "gamma"     theta^' = -Gamma (Y^T v2 + 2 rho theta^)   (default)
+            "identity"  theta^' = -Gamma Y^T v2 - 2 rho theta^
+
+        The proof decides it: with V containing theta~^T Gamma^-1 theta~ / 2, only the first
+        gives the term 2 rho sum(theta~_s theta^_s) of (32). The two differ unless Gamma = I; in
+        the examples (Gamma = 0.1 I) "identity" leaks ten times faster. It is offered because the
+        extracted "-2 rho theta^ - Y^T v2" reads naturally that way, and because it reproduces
+        the Example 2 baseline figures of the project's issue (test/test_closed_loop.py).
         """
+        if leakage not in LEAKAGES:
+            raise ValueError(f"leakage must be one of {LEAKAGES}, got {leakage!r}")
         self.model = model
         self.k1, self.k2 = float(k1), float(k2)
         self.phi1, self.phi2, self.kappa1 = float(phi1), float(phi2), float(kappa1)
@@ -33,7 +45,9 @@ class BacksteppingController:
         self.period = float(period)
         self.substeps = int(substeps)
         gain = np.asarray(adaptation_gain, dtype=float)
-        self.estimate_transition, self.estimate_input = _exact_adaptation_update(gain, self.rho, self.period)
+        self.leakage = leakage
+        self.estimate_transition, self.estimate_input = _exact_adaptation_update(
+            gain, self.rho, self.period, leakage)
         self.theta_hat = np.array(initial_estimate, dtype=float)
         self.xi1 = np.zeros(model.n)
         # Diagnostics of the last step, for the /controller/state topic.
@@ -81,17 +95,21 @@ class BacksteppingController:
         self.xi1 = np.array(xi1)
 
 
-def _exact_adaptation_update(gain, rho, period):
+LEAKAGES = ("gamma", "identity")
+
+
+def _exact_adaptation_update(gain, rho, period, leakage="gamma"):
     """Zero-order-hold discretisation of (17), exact for Y and v2 held over the period.
 
-    theta^' = -Gamma (Y^T v2 + 2 rho theta^) is linear in theta^ with constant input, so
-        theta^_{k+1} = A theta^_k + B (Y^T v2),  A = exp(-2 rho Gamma h),
-        B = -(integral_0^h exp(-2 rho Gamma s) ds) Gamma.
-    Gamma is symmetric positive definite, so both follow from its eigendecomposition, and the
-    rho = 0 limit (B = -h Gamma) is taken per eigenvalue.
+    theta^' = -L theta^ - Gamma Y^T v2, with L = 2 rho Gamma ("gamma") or 2 rho I ("identity"),
+    is linear in theta^ with constant input, so
+        theta^_{k+1} = A theta^_k + B (Y^T v2),  A = exp(-L h),
+        B = -(integral_0^h exp(-L s) ds) Gamma.
+    L and Gamma share eigenvectors (Gamma is symmetric positive definite), so both follow from
+    Gamma's eigendecomposition, and the rho = 0 limit (B = -h Gamma) is taken per eigenvalue.
     """
     eigenvalues, vectors = np.linalg.eigh(gain)
-    decay = 2.0 * rho * eigenvalues
+    decay = 2.0 * rho * (eigenvalues if leakage == "gamma" else np.ones_like(eigenvalues))
     transition = np.exp(-decay * period)
     with np.errstate(divide="ignore", invalid="ignore"):
         integral = np.where(decay > 0.0, (1.0 - transition) / np.where(decay > 0, decay, 1.0), period)
