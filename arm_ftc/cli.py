@@ -123,11 +123,6 @@ def cmd_reproduce(args):
     return 1 if any(faults.values()) else 0
 
 
-def recover_main(argv):
-    from arm_ftc.bag.recover import main
-    return main(argv)
-
-
 def cmd_bench(args):
     from arm_ftc.bench import main as bench_main
     if args.repeats < 1:
@@ -204,10 +199,11 @@ def build_parser():
     add_bench_command(sub)
     from arm_ftc.study import add_study_parser
     add_study_parser(sub)
-    recover = sub.add_parser("recover", add_help=False,
-                             help="rewrite the complete chunks of a killed recording as a valid bag")
-    recover.set_defaults(func=lambda args: recover_main(args.rest))
-    recover.add_argument("rest", nargs=argparse.REMAINDER)
+    from arm_ftc.bag.recover import DESCRIPTION, add_arguments, run as run_recover
+    recover = sub.add_parser("recover", help="rewrite the complete chunks of a killed recording as a valid bag",
+                             description=DESCRIPTION)
+    add_arguments(recover)
+    recover.set_defaults(func=run_recover)
     return parser
 
 

@@ -70,3 +70,13 @@ def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
     recovered, original = load_run(tmp_path / "recovered"), load_run(tmp_path / "bag")
     assert 0 < len(recovered.t) < len(original.t)
     np.testing.assert_array_equal(recovered["q"], original["q"][:len(recovered.t)])
+
+
+def test_every_command_has_its_own_help():
+    from arm_ftc.cli import build_parser
+    commands = build_parser()._subparsers._group_actions[0].choices
+    for name, parser in commands.items():
+        assert parser.prog.endswith(name), name
+        text = parser.format_help()
+        assert text.startswith(f"usage: {parser.prog}"), name
+    assert "broken" in commands["recover"].format_help()

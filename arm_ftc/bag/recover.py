@@ -200,17 +200,18 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
     return result
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``arm-ftc recover BROKEN OUT``: recover a killed recording into a new bag directory."""
-    parser = argparse.ArgumentParser(
-        prog="arm-ftc recover",
-        description="Rewrite the complete chunks of an unfinished MCAP bag as a valid bag.")
+DESCRIPTION = "Rewrite the complete chunks of an unfinished MCAP bag as a valid bag."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("broken", help="the .mcap file (or its bag directory) to recover")
     parser.add_argument("out", help="new bag directory to write")
     parser.add_argument("--compression", default="zstd", choices=["lz4", "zstd", "none"])
     parser.add_argument("--overwrite", action="store_true",
                         help="replace a bag already in OUT")
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
     try:
         res = recover(args.broken, args.out, compression=args.compression,
                       overwrite=args.overwrite)
@@ -224,6 +225,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for topic, n in res.topics.items():
         print(f"  {topic}: {n}")
     return 0
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """``arm-ftc recover BROKEN OUT``: recover a killed recording into a new bag directory."""
+    parser = argparse.ArgumentParser(prog="arm-ftc recover", description=DESCRIPTION)
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
 
 
 if __name__ == "__main__":  # pragma: no cover
