@@ -12,14 +12,13 @@ The run ends early, with `Trajectory.stop_reason`, when `plant.divergence` finds
 non-finite or beyond `torque_bound` (row k is kept, with the offending tau and NaN for psi and
 tau_applied, which were never applied -- a bag of the graph holds the same row), or the state
 q_k+1, q'_k+1 non-finite or beyond `state_bound` (rows 0..k are kept, all finite). The plant node
-makes the same check with the same function, so the graph stops at the same step.
+steps with the same `Plant.guarded_step`, so the graph stops at the same step.
 """
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from arm_ftc.core.plant import divergence
 
 # Signals recorded per step, with their width: "n" joints or "p" model parameters.
 SIGNALS = (("q", "n"), ("qd", "n"), ("xd", "n"), ("xd_dot", "n"), ("alpha1", "n"), ("x2c", "n"),
@@ -75,7 +74,6 @@ class ClosedLoop:
         out = {name: np.empty((steps, widths[w])) for name, w in SIGNALS}
         t = np.arange(steps) * self.period_ns / 1e9
         plant, controller = self.plant, self.controller
-        names = plant.model.joint_names
         state_bound, torque_bound = self.state_bound, self.torque_bound
         not_applied = np.full(n, np.nan)
         stop_reason = ""
@@ -86,11 +84,11 @@ class ClosedLoop:
             alpha1 = controller.virtual_control(q, xd, xd_dot)
             x2c, x2c_dot = self.command_filter.step(alpha1)
             tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
-            stop_reason = divergence(k, t[k], names, tau=tau, torque_bound=torque_bound)
-            if stop_reason:
+            psi, stop_reason = plant.guarded_step(k, tau, t[k], ((k + 1) * self.period_ns) / 1e9,
+                                                  torque_bound=torque_bound, state_bound=state_bound)
+            if psi is None:
                 psi = tau_applied = not_applied
             else:
-                psi = plant.step(tau)
                 tau_applied = plant.tau_applied
             for name, value in (("q", q), ("qd", qd), ("xd", xd), ("xd_dot", xd_dot), ("alpha1", alpha1),
                                 ("x2c", x2c), ("x2c_dot", x2c_dot), ("tau", tau), ("psi", psi),
@@ -98,9 +96,6 @@ class ClosedLoop:
                                 ("v1", controller.v1), ("v2", controller.v2), ("xi1", xi1),
                                 ("tau_applied", tau_applied)):
                 out[name][k] = value
-            if not stop_reason:
-                stop_reason = divergence(k, ((k + 1) * self.period_ns) / 1e9, names, q=plant.q,
-                                         qd=plant.qd, state_bound=state_bound)
             if stop_reason:
                 steps = k + 1
                 break

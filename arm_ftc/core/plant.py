@@ -65,6 +65,17 @@ class Plant:
         self.effort = psi
         return psi
 
+    def guarded_step(self, k, torque, t_k, t_next, *, torque_bound=math.inf, state_bound=math.inf):
+        """Step k as the closed loop and the plant node both make it: check tau_k, step, check
+        the state reached (`divergence`). Returns (psi, reason): reason is "" or why the run
+        must stop now; psi is None when tau_k failed its check and nothing was applied."""
+        names = self.model.joint_names
+        reason = divergence(k, t_k, names, tau=torque, torque_bound=torque_bound)
+        if reason:
+            return None, reason
+        psi = self.step(torque)
+        return psi, divergence(k, t_next, names, q=self.q, qd=self.qd, state_bound=state_bound)
+
     def _hard_stop(self, q, qd):
         if self.position_lower is not None:
             below = q < self.position_lower

@@ -8,7 +8,6 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_ftc import topics
 from arm_ftc.blocks import make_plant
-from arm_ftc.core.plant import divergence
 from arm_ftc.messages import JointStateCodec, MessageError, clock_message, codecs
 from arm_ftc.nodes.common import GraphNode, run_node
 
@@ -21,7 +20,7 @@ class PlantNode(GraphNode):
     (and the recorder, with wait_for_recorder), so that no step is published into the void.
 
     It checks every command against controller.torque_bound before applying it and the state it
-    reaches against plant.state_bound (`core.plant.divergence`, as the closed loop does); a
+    reaches against plant.state_bound (`core.plant.Plant.guarded_step`, as the closed loop does); a
     divergence stops the run with that reason before the bad step is applied or published, so a
     bag ends with the last good state. Drive saturation (plant.effort_limit) changes only the
     torque the arm gets: joint_states' effort stays psi, and `saturated_steps` counts the steps
@@ -113,21 +112,18 @@ class PlantNode(GraphNode):
             self._advance(self.latest_torque)
 
     def _advance(self, torque):
-        k, names = self.step_index, self.plant.model.joint_names
-        reason = divergence(k, k * self.period_ns / 1e9, names, tau=torque, torque_bound=self.torque_bound)
-        if reason:
-            self.stop(f"plant: {reason}")
-            return
-        self.plant.step(torque)
-        if self.plant.saturated.any():
-            self.saturated_steps += 1
-            joints = ", ".join(n for n, s in zip(names, self.plant.saturated) if s)
-            self.get_logger().warning(f"effort limit clips {joints} (step {k}; {self.saturated_steps} "
-                                      f"steps so far)", throttle_duration_sec=1.0)
-        self.step_index += 1
-        self._last_progress = time.monotonic()
-        reason = divergence(k, self.step_index * self.period_ns / 1e9, names, q=self.plant.q,
-                            qd=self.plant.qd, state_bound=self.state_bound)
+        k = self.step_index
+        psi, reason = self.plant.guarded_step(k, torque, k * self.period_ns / 1e9,
+                                              (k + 1) * self.period_ns / 1e9,
+                                              torque_bound=self.torque_bound, state_bound=self.state_bound)
+        if psi is not None:
+            self.step_index += 1
+            self._last_progress = time.monotonic()
+            if self.plant.saturated.any():
+                self.saturated_steps += 1
+                joints = ", ".join(n for n, s in zip(self.plant.model.joint_names, self.plant.saturated) if s)
+                self.get_logger().warning(f"effort limit clips {joints} (step {k}; {self.saturated_steps} "
+                                          f"steps so far)", throttle_duration_sec=1.0)
         if reason:
             self.stop(f"plant: {reason}")
         elif self.step_index >= self.steps:
