@@ -79,11 +79,27 @@ class GraphNode(Node):
             publisher.taps.append(recorder.intake(publisher.topic))
         self.recorder_readers = 0
 
+    def after_run(self):
+        """Called by run_node once the node stopped spinning, before it is destroyed."""
+        self.flush_publishers()
+
     def flush_publishers(self, timeout_sec=2.0):
-        """Wait until every subscriber has acknowledged what this node published, so a node that
-        exits right after its last message does not take that message with it."""
-        for publisher in self.publishers:
-            publisher.wait_for_all_acked(Duration(seconds=timeout_sec))
+        """Before exiting, wait until a recorder has what this node published (its reader
+        acknowledged it, or it left the graph, which it does only once its bag is complete), so
+        that a node exiting right after its last message does not take that message with it.
+
+        Only the recorder is waited for: in lockstep every graph reader has consumed this node's
+        last messages before the run could end. Waiting for all acknowledgements instead costs
+        up to Fast DDS's heartbeat period (measured: 1.5-1.8 s at every exit), because readers
+        acknowledge on heartbeats.
+        """
+        deadline = time.monotonic() + timeout_sec
+        waiting = [p for p in self.graph_publishers if p.matched]
+        while waiting and time.monotonic() < deadline:
+            waiting = [p for p in waiting if p.recorder_reads() and
+                       not p.publisher.wait_for_all_acked(Duration(nanoseconds=0))]
+            if waiting:
+                time.sleep(0.01)
 
     def wait_for(self, expecting):
         """Say which input the node waits for next, as 'topic (publisher)', and restart the
@@ -139,6 +155,12 @@ class GraphPublisher:
     @property
     def expected(self):
         return len(self.topic.subscribers) + self.node.recorder_readers
+
+    def recorder_reads(self):
+        """Whether a recorder node (by its default name) still subscribes to this topic."""
+        from arm_ftc.nodes.recorder import RecorderNode
+        infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
+        return any(info.node_name == RecorderNode.node_name for info in infos)
 
     def publish(self, msg):
         if not self.matched:
@@ -225,7 +247,7 @@ def run_node(node_class, args=None):
             drain(spinner, node, halt)
         spinner.remove_node(node)
         spinner.shutdown()
-        node.flush_publishers()
+        node.after_run()
         if node.fault:
             status = 1
     except ConfigError as error:

@@ -118,6 +118,11 @@ class RecorderNode(GraphNode):
         if run_info:
             (Path(self.config["recorder.output"]) / RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
 
+    def after_run(self):
+        """Close the bag and leave: the nodes that wait in flush_publishers take the recorder's
+        leaving as the sign that it has everything."""
+        self.finish()
+
     def destroy_node(self):
         self.finish()
         super().destroy_node()
