@@ -111,6 +111,10 @@ class GraphNode(Node):
         self.expecting = expecting
         self._since = time.monotonic()
 
+    def awaited_inputs(self):
+        """What the node waits for, as 'topic (publisher)', for the watchdog's report."""
+        return self.expecting
+
     def _check_waiting(self):
         if self.done or not self.config["lockstep"]:
             return
@@ -119,7 +123,7 @@ class GraphNode(Node):
         limit = self.config["peer_timeout"] * (1 if self._heard_any else 2)
         waited = time.monotonic() - self._since
         if waited > limit:
-            self.stop(f"{self.get_name()}: waited {waited:.1f} s for {self.expecting}")
+            self.stop(f"{self.get_name()}: waited {waited:.1f} s for {self.awaited_inputs()}")
 
     @property
     def done(self):

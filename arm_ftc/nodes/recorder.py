@@ -55,7 +55,7 @@ class RecorderNode(GraphNode):
             self.written[name] = 0
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
         self.lockstep = self.config["lockstep"]
-        self.awaited = {name: f"{name} and the other topics (all nodes)" for name in self.names}
+        self.publisher_of = {self.resolve_topic_name(t.name): t.publisher for t in topics.TOPICS}
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
         self.wait_for("every topic of the graph (all nodes)")
 
@@ -64,9 +64,14 @@ class RecorderNode(GraphNode):
         name = self.resolve_topic_name(topic.name)
         return lambda data: self._on_message(name, data)
 
+    def awaited_inputs(self):
+        step = self.written[self.clock_name]
+        missing = [f"{n} ({self.publisher_of[n]})" for n in self.names if n in self.empty]
+        return f"step {step} on " + ", ".join(missing)
+
     def _on_message(self, name, data):
-        self.wait_for(self.awaited[name])
         if not self.lockstep:
+            self.wait_for("any topic of the graph")
             if name == self.clock_name:
                 self.clock_ns = clock_ns(data)
             self.bag.write(name, data, self.clock_ns)
@@ -77,6 +82,7 @@ class RecorderNode(GraphNode):
         queues[name].append(data)
         self.empty.discard(name)
         if not self.empty:
+            self.wait_for("the next step")  # the watchdog restarts once a step is complete
             step_ns = self.written[self.clock_name] * self.period_ns
             self.bag.write_many([(n, queues[n].popleft(), step_ns) for n in self.names])
             written = self.written
