@@ -51,8 +51,6 @@ QUICK = dict(core_duration=0.2, graph_duration=0.2, process_short=0.05, process_
 TARGETS = {
     "graph_steps_per_second": (">=", 5000.0, "one-process graph with recording, steps/s"),
     "graph_to_core_time_per_step": ("<=", 2.5, "one-process graph's time per step / core loop's"),
-    "graph_pinned_steps_per_second": (">=", 5000.0, "the same, pinned to one CPU (sim --cpu), steps/s"),
-    "graph_pinned_to_core_time_per_step": ("<=", 2.5, "the same, pinned: time per step / core loop's"),
     "processes_steps_per_second": (">=", 1000.0, "one node per process, steps/s"),
     "memory_ratio": ("<=", 1.2, "peak RSS of a 200 s run / a 20 s run"),
     "report_seconds": ("<", 10.0, "report on the million-message bag, s"),
@@ -200,18 +198,16 @@ def time_core(config_path, duration):
     return len(trajectory.t), wall, trajectory.stop_reason
 
 
-def time_graph(config_path, duration, output, cpu=None):
+def time_graph(config_path, duration, output):
     from arm_ftc.runner import run_graph
-    result = run_graph(config_path, {"duration": duration}, output=output, overwrite=True, cpu=cpu)
+    result = run_graph(config_path, {"duration": duration}, output=output, overwrite=True)
     return result.steps, result.wall_time, result.fault or result.interrupted
 
 
 def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
-    """Core loop, one-process graph, and the graph pinned to one CPU, interleaved so that each
-    triple ran side by side. The pinned runs use the first CPU this process may use."""
-    core, graph, ratios, pinned, pinned_ratios, problems = [], [], [], [], [], []
+    """Core loop and one-process graph, interleaved so that each pair ran side by side."""
+    core, graph, ratios, problems = [], [], [], []
     period = _load(config_path, duration_graph)["control_period"]
-    cpu = min(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     for repeat in range(repeats):
         steps_c, wall_c, stop = time_core(config_path, duration_core)
         steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
@@ -219,22 +215,13 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
         graph.append(steps_g / wall_g)
         ratios.append((wall_g / steps_g) / (wall_c / steps_c))
         problems += [p for p in (stop, fault) if p]
-        if cpu is not None:
-            steps_p, wall_p, fault = time_graph(config_path, duration_graph, work / f"pinned_{repeat}", cpu)
-            pinned.append(steps_p / wall_p)
-            pinned_ratios.append((wall_p / steps_p) / (wall_c / steps_c))
-            problems += [p for p in (fault,) if p]
-    graph_rate, pinned_rate = _median(graph), _median(pinned)
+    graph_rate = _median(graph)
     return ({"duration_s": duration_core, "steps": steps_c, "steps_per_second": _median(core),
              "runs_steps_per_second": core},
             {"duration_s": duration_graph, "steps": steps_g, "steps_per_second": graph_rate,
              "real_time_factor": graph_rate * period if graph_rate else None,
              "time_per_step_ratio_to_core": _median(ratios), "runs_ratio_to_core": ratios,
-             "runs_steps_per_second": graph, "pinned_cpu": cpu, "pinned_steps_per_second": pinned_rate,
-             "pinned_real_time_factor": pinned_rate * period if pinned_rate else None,
-             "pinned_time_per_step_ratio_to_core": _median(pinned_ratios),
-             "runs_pinned_steps_per_second": pinned, "runs_pinned_ratio_to_core": pinned_ratios,
-             "problems": problems})
+             "runs_steps_per_second": graph, "problems": problems})
 
 
 # ------------------------------------------------------------------- 3.: one node per process
@@ -568,9 +555,6 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
     for example, r in results["examples"].items():
         for key, value in (("graph_steps_per_second", r["graph"].get("steps_per_second")),
                            ("graph_to_core_time_per_step", r["graph"].get("time_per_step_ratio_to_core")),
-                           ("graph_pinned_steps_per_second", r["graph"].get("pinned_steps_per_second")),
-                           ("graph_pinned_to_core_time_per_step",
-                            r["graph"].get("pinned_time_per_step_ratio_to_core")),
                            ("processes_steps_per_second", r["processes"].get("steps_per_second")),
                            ("memory_ratio", r["memory"].get("ratio"))):
             checks.append({"example": example, "target": key, "value": value,
@@ -614,12 +598,6 @@ def format_table(results):
     row("  time per step / core loop's",
         [_num(ex[e]["graph"].get("time_per_step_ratio_to_core"), 2, "x")
          + verdict(e, "graph_to_core_time_per_step") for e in examples], "<= 2.5x")
-    row("  pinned to one CPU (sim --cpu), steps/s",
-        [_num(ex[e]["graph"].get("pinned_steps_per_second")) + verdict(e, "graph_pinned_steps_per_second")
-         for e in examples], ">= 5,000")
-    row("  pinned: time per step / core loop's",
-        [_num(ex[e]["graph"].get("pinned_time_per_step_ratio_to_core"), 2, "x")
-         + verdict(e, "graph_pinned_to_core_time_per_step") for e in examples], "<= 2.5x")
     row("one node per process + bag, steps/s",
         [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
          for e in examples], ">= 1,000")

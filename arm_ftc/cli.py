@@ -17,16 +17,11 @@ def _progress_printer(stream=sys.stderr):
 
 def cmd_sim(args):
     from arm_ftc.runner import run_graph
-    import os
-    if args.cpu is not None and args.cpu not in getattr(os, "sched_getaffinity", lambda _: {args.cpu})(0):
-        print(f"arm-ftc sim: --cpu {args.cpu} is not available to this process "
-              f"(it may use {sorted(os.sched_getaffinity(0))})", file=sys.stderr)
-        return 2
     overrides = {"duration": args.duration} if args.duration is not None else {}
     output = None if args.no_record else (args.output or default_output(args.params_file))
     result = run_graph(args.params_file, overrides, output=output, overwrite=True,
                        join_network=args.join_network, executor=args.executor,
-                       progress=_progress_printer(), cpu=args.cpu)
+                       progress=_progress_printer())
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     print(result.summary())
@@ -191,8 +186,6 @@ def build_parser():
     sim.add_argument("--join-network", action="store_true",
                      help="use the environment's ROS network instead of an isolated graph")
     sim.add_argument("--executor", choices=("events", "single"), default="events")
-    sim.add_argument("--cpu", type=int, help="pin the run to this CPU (faster: the lockstep "
-                     "graph never runs two callbacks at once)")
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser("loop", help="run the ROS-free closed loop")

@@ -108,32 +108,8 @@ def check_parameter_file(params_file, overrides=None):
 RECORDINGS = ("in_process", "dds")
 
 
-@contextmanager
-def pinned_to(cpu):
-    """Run the block with this process's threads, and every thread started in it, on one CPU
-    (None: leave the affinity alone). The lockstep graph is a chain of callbacks that never run
-    at once, so a second core only adds cross-core wake-ups between the executor and the
-    middleware's threads: pinned, the one-process graph ran 29 % faster (medians of 5
-    interleaved runs, 2 cores). Opt-in, because parallel runs (`arm-ftc study`) each need a core
-    of their own."""
-    if cpu is None:
-        yield
-        return
-    if not hasattr(os, "sched_setaffinity"):
-        raise ValueError("pinning to a CPU needs os.sched_setaffinity (Linux)")
-    saved = os.sched_getaffinity(0)
-    if cpu not in saved:
-        raise ValueError(f"cpu {cpu} is not available to this process (it may use {sorted(saved)})")
-    os.sched_setaffinity(0, {cpu})
-    try:
-        yield
-    finally:
-        os.sched_setaffinity(0, saved)
-
-
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
-              executor="events", extra_nodes=(), progress=None, leave_out=(), recording="in_process",
-              cpu=None):
+              executor="events", extra_nodes=(), progress=None, leave_out=(), recording="in_process"):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
@@ -144,15 +120,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     (GraphNode.record_in_process), or "dds", it subscribes like any other node, as it does in
     a graph of several processes. Both write the same bag; the first is the faster by about a
     third. Messages from outside the graph (extra_nodes, other processes) reach only a "dds"
-    recorder. `cpu` pins the run to one CPU (see pinned_to).
+    recorder.
     """
-    with pinned_to(cpu):
-        return _run_graph(params_file, overrides, output, overwrite, join_network, executor,
-                          extra_nodes, progress, leave_out, recording)
-
-
-def _run_graph(params_file, overrides, output, overwrite, join_network, executor, extra_nodes,
-               progress, leave_out, recording):
     if recording not in RECORDINGS:
         raise ValueError(f"recording must be one of {RECORDINGS}, got {recording!r}")
     overrides = dict(overrides or {})

@@ -8,15 +8,13 @@ from conftest import subprocess_env
 EXAMPLES = ("example1_proposed", "example2_proposed")
 PER_EXAMPLE = {
     "core": ("steps_per_second",),
-    "graph": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core",
-              "pinned_steps_per_second", "pinned_time_per_step_ratio_to_core"),
+    "graph": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core"),
     "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "complete",
                   "placement_independent", "ros_domain_id"),
     "memory": ("short_peak_rss_mib", "long_peak_rss_mib", "ratio"),
 }
-TARGETS = {"graph_steps_per_second", "graph_to_core_time_per_step", "graph_pinned_steps_per_second",
-           "graph_pinned_to_core_time_per_step", "processes_steps_per_second", "memory_ratio",
-           "report_seconds"}
+TARGETS = {"graph_steps_per_second", "graph_to_core_time_per_step", "processes_steps_per_second",
+           "memory_ratio", "report_seconds"}
 
 
 def test_quick_bench_writes_every_field(tmp_path):

@@ -80,10 +80,3 @@ def test_every_command_has_its_own_help():
         text = parser.format_help()
         assert text.startswith(f"usage: {parser.prog}"), name
     assert "broken" in commands["recover"].format_help()
-
-
-def test_sim_rejects_a_cpu_it_cannot_use():
-    status, lines = run("-m", "arm_ftc.cli", "sim", "--params-file", str(CONFIG / "example1_proposed.yaml"),
-                        "--no-record", "--cpu", "4096")
-    assert status == 2
-    assert len(lines) == 1 and "--cpu 4096 is not available" in lines[0], lines

@@ -1,7 +1,6 @@
 """The node graph: faithful to the ROS-free closed loop, deterministic, isolated, and loud when a
 peer is missing. Graphs run in-process on an executor (no launch_testing)."""
 import signal
-import os
 import subprocess
 import sys
 import time
@@ -188,14 +187,3 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
     assert len(recorded.t) > 100
     oracle = simulate(resolve(run_parameters(bag)), steps=len(recorded.t))
     np.testing.assert_array_equal(recorded["q"], oracle["q"])
-
-
-def test_a_run_pinned_to_one_cpu_gives_the_same_bag_and_restores_the_affinity(config_path, tmp_path):
-    cpus = os.sched_getaffinity(0)
-    run_graph(config_path("example1_proposed"), {"duration": 0.3}, output=tmp_path / "a" / "bag")
-    run_graph(config_path("example1_proposed"), {"duration": 0.3}, output=tmp_path / "b" / "bag",
-              cpu=min(cpus))
-    assert os.sched_getaffinity(0) == cpus
-    assert mcap_bytes(tmp_path / "a" / "bag") == mcap_bytes(tmp_path / "b" / "bag")
-    with pytest.raises(ValueError, match="cpu 4096 is not available"):
-        run_graph(config_path("example1_proposed"), {"duration": 0.1}, cpu=4096)

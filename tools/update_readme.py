@@ -57,9 +57,6 @@ def bench_summary():
     row("core closed loop, steps/s", lambda e: e["core"]["steps_per_second"])
     row("one-process graph with recording, steps/s", lambda e: e["graph"]["steps_per_second"])
     row("graph time per step / core time per step", lambda e: e["graph"]["time_per_step_ratio_to_core"], "{:.2f}")
-    row("the graph pinned to one CPU (`sim --cpu`), steps/s", lambda e: e["graph"]["pinned_steps_per_second"])
-    row("pinned graph time per step / core time per step",
-        lambda e: e["graph"]["pinned_time_per_step_ratio_to_core"], "{:.2f}")
     row("one node per process, steps/s", lambda e: e["processes"]["steps_per_second"])
     row("peak RSS 200 s run / 20 s run", lambda e: e["memory"]["ratio"], "{:.3f}")
     recorder, report = bench["recorder"], bench["report"]
