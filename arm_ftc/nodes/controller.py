@@ -42,8 +42,9 @@ class ControllerNode(GraphNode):
         self.graph_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_desired)
         self.graph_subscription(Float64MultiArray, topics.FILTER_OUTPUT, self._on_filter)
         self.measured = None   # (stamp, q, q')
-        # (stamp, xd, xd') in stamp order: the reference runs a step ahead, so the next step's
-        # may be here before this step's joint_states (bounded: only a free-running graph lags).
+        # (stamp, xd, xd') in stamp order: in a free-running graph (lockstep: false) the
+        # reference's may run ahead of joint_states; bounded, so a stalled controller keeps
+        # only the latest.
         self.desired = deque(maxlen=16)
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
         self._wait_for_inputs()
