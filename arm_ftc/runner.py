@@ -105,25 +105,19 @@ def check_parameter_file(params_file, overrides=None):
     return resolve(given)
 
 
-RECORDINGS = ("in_process", "dds")
-
-
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
-              executor="events", extra_nodes=(), progress=None, leave_out=(), recording="in_process"):
+              executor="events", extra_nodes=(), progress=None, leave_out=()):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
-    graph nodes not to start (to test how the others report a missing peer). `recording`:
-    "in_process", the recorder takes every message from the publishing node directly
-    (GraphNode.record_in_process), or "dds", it subscribes like any other node, as it does in
-    a graph of several processes. Both write the same bag; the first is the faster by about a
-    third. Messages from outside the graph (extra_nodes, other processes) reach only a "dds"
-    recorder.
+    graph nodes not to start (to test how the others report a missing peer).
+
+    The recorder subscribes like any other node. Handing it each message in-process instead
+    (as rclcpp's intra-process communication would) was tried and measured no faster: 4,083
+    against 4,220 steps/s (medians of 6 runs in rotated order; no recorder at all: 4,835).
     """
-    if recording not in RECORDINGS:
-        raise ValueError(f"recording must be one of {RECORDINGS}, got {recording!r}")
     overrides = dict(overrides or {})
     if output is not None:
         overrides.update({"recorder.output": str(output), "recorder.overwrite": bool(overwrite),
@@ -135,12 +129,7 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         try:
             for cls in node_classes:
                 if cls.node_name not in leave_out:
-                    extra = {"subscribe": False} if cls is RecorderNode and recording == "in_process" else {}
-                    nodes[cls.node_name] = cls(context=context, **extra)
-            if "recorder" in nodes and recording == "in_process":
-                for name, node in nodes.items():
-                    if name != "recorder":
-                        node.record_in_process(nodes["recorder"])
+                    nodes[cls.node_name] = cls(context=context)
         except BaseException:
             for node in nodes.values():
                 node.destroy_node()

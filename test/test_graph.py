@@ -39,14 +39,10 @@ def test_graph_equals_closed_loop(example, config_path, tmp_path):
 
 def test_same_configuration_same_bag(config_path, tmp_path):
     # Bags are named after their folder (as rosbag2 does), so both are called "bag".
-    # Executors and the recorder's intake (in-process from the nodes, or DDS) change nothing.
     run_graph(config_path("example1_proposed"), {"duration": 0.5}, output=tmp_path / "a" / "bag")
     run_graph(config_path("example1_proposed"), {"duration": 0.5}, output=tmp_path / "b" / "bag",
-              executor="single", recording="dds")
-    run_graph(config_path("example1_proposed"), {"duration": 0.5}, output=tmp_path / "c" / "bag",
-              recording="dds")
+              executor="single")
     assert mcap_bytes(tmp_path / "a" / "bag") == mcap_bytes(tmp_path / "b" / "bag")
-    assert mcap_bytes(tmp_path / "a" / "bag") == mcap_bytes(tmp_path / "c" / "bag")
 
 
 def test_bag_holds_every_message_of_every_step(config_path, tmp_path):
@@ -134,20 +130,16 @@ BAD_MESSAGES = [
 
 @pytest.mark.parametrize("topic, message, node, reason", BAD_MESSAGES,
                          ids=[f"{t.name}-{r}" for t, _, _, r in BAD_MESSAGES])
-@pytest.mark.parametrize("recording", ["dds", "in_process"])
-def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, recording, config_path, tmp_path):
+def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, config_path, tmp_path):
     """Every input is checked; in lockstep a rejected message is a fault the run reports, and the
-    bag keeps every step made before it (the plant never integrates a bad value). A recorder
-    that subscribes over DDS records the foreign message too; one fed in-process by the graph's
-    own nodes has only theirs."""
+    bag keeps every step made before it (the plant never integrates a bad value)."""
     result = run_graph(config_path("example1_proposed"), {"duration": 30.0}, output=tmp_path / "bag",
-                       extra_nodes=[lambda context: BadMessagePublisher(context, topic, message).node],
-                       recording=recording)
+                       extra_nodes=[lambda context: BadMessagePublisher(context, topic, message).node])
     assert result.fault.startswith(f"{node}: rejected message") and reason in result.fault
     assert result.steps >= 49
     from arm_ftc.bag.reader import bag_topics, read_bag
     counts = {name: info["message_count"] for name, info in bag_topics(tmp_path / "bag").items()}
-    injected = 1 if topic is topics.JOINT_STATES and recording == "dds" else 0
+    injected = 1 if topic is topics.JOINT_STATES else 0
     assert counts["/joint_states"] == result.steps + 1 + injected  # every step the plant made
     # What the plant published stayed finite: it never integrated the bad value.
     for message in read_bag(tmp_path / "bag", ["/joint_states"]):

@@ -41,9 +41,7 @@ class GraphNode(Node):
         self._heard_any = False
         self._since = time.monotonic()
         self.graph_publishers = []
-        # Readers a recorder adds to every topic: one over DDS with wait_for_recorder, none when
-        # the recorder takes the messages in-process (record_in_process).
-        self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0
+        self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0  # on every topic
 
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
@@ -68,16 +66,6 @@ class GraphNode(Node):
         publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
         self.graph_publishers.append(publisher)
         return publisher
-
-    def record_in_process(self, recorder):
-        """Hand every message this node publishes to `recorder` (a RecorderNode of this process
-        made with subscribe=False) as well as to DDS. The bytes are those a raw subscription
-        would deliver, so the bag is the same; what is saved is the recorder's DDS reader per
-        topic and an executor callback per message, about a third of a step's cost in one
-        process (`arm-ftc bench`). rclcpp's intra-process communication makes the same trade."""
-        for publisher in self.graph_publishers:
-            publisher.taps.append(recorder.intake(publisher.topic))
-        self.recorder_readers = 0
 
     def after_run(self):
         """Called by run_node once the node stopped spinning, before it is destroyed."""
@@ -154,7 +142,6 @@ class GraphPublisher:
     def __init__(self, node, publisher, topic):
         self.node, self.publisher, self.topic = node, publisher, topic
         self.matched = False
-        self.taps = []  # in-process readers: callables taking the message bytes
 
     @property
     def expected(self):
@@ -183,21 +170,8 @@ class GraphPublisher:
             # protects against destruction during the call, which cannot happen here: nodes are
             # destroyed only after the executor stopped calling them.
             if isinstance(msg, bytes):
-                self.publish = self._fast_publish()
+                self.publish = self.publisher.handle.publish_raw
         self.publisher.publish(msg)
-        for tap in self.taps:
-            tap(msg)
-
-    def _fast_publish(self):
-        publish_raw, taps = self.publisher.handle.publish_raw, tuple(self.taps)
-        if not taps:
-            return publish_raw
-
-        def publish_and_tap(data):
-            publish_raw(data)
-            for tap in taps:
-                tap(data)
-        return publish_and_tap
 
 
 def declare_and_resolve(node, sections):

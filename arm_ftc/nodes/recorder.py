@@ -32,9 +32,7 @@ class RecorderNode(GraphNode):
 
     node_name = "recorder"
 
-    def __init__(self, subscribe=True, **kwargs):
-        """subscribe=False: no DDS subscriptions; the nodes of this process hand their messages
-        over with GraphNode.record_in_process (the one-process runner)."""
+    def __init__(self, **kwargs):
         super().__init__(self.node_name, sections=SECTIONS, **kwargs)
         cfg = self.config
         self.steps, self.period_ns = cfg.steps, cfg.period_ns
@@ -46,9 +44,8 @@ class RecorderNode(GraphNode):
         self.names = []
         for topic in topics.TOPICS:
             name = self.resolve_topic_name(topic.name)
-            if subscribe:
-                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name, self.intake(topic),
-                                         topics.GRAPH_QOS, raw=True)
+            self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name, self.intake(topic),
+                                     topics.GRAPH_QOS, raw=True)
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.names.append(name)
             self.queues[name] = deque()
