@@ -43,3 +43,29 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
     recorded = load_run(bag)
     assert len(recorded.t) > 100
     assert np.all(np.isfinite(recorded["q"]))
+
+
+def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
+    """What `ros2 launch` does on Ctrl-C: SIGINT to every node. Each exits 0 within seconds (it
+    notes the signal, the plant publishes no further step), and the recorder drains what is in
+    flight, so its bag holds whole steps only: every topic the same number of messages."""
+    from arm_ftc.bag.reader import bag_topics
+    bag = tmp_path / "bag"
+    env = subprocess_env(ROS_DOMAIN_ID=str(40 + (os.getpid() + 7) % 50), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    processes = {node: start(node, str(CONFIG / "example1_proposed.yaml"), bag, env) for node in NODES}
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and sum(f.stat().st_size for f in bag.glob("*.mcap")) < 200_000:
+            time.sleep(0.1)
+        for p in processes.values():
+            p.send_signal(signal.SIGINT)
+        ended = time.monotonic()
+        results = {node: p.communicate(timeout=30) for node, p in processes.items()}
+        took = time.monotonic() - ended
+    finally:
+        for p in processes.values():
+            p.kill()
+    assert {node: p.returncode for node, p in processes.items()} == {node: 0 for node in NODES}, results
+    assert took < 15, took
+    counts = {name: info["message_count"] for name, info in bag_topics(bag).items()}
+    assert len(set(counts.values())) == 1 and min(counts.values()) > 100, counts

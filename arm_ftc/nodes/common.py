@@ -43,6 +43,10 @@ class GraphNode(Node):
         self.graph_publishers = []
         self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0  # on every topic
 
+    def progress(self):
+        """A count that grows with every input the node answered (drain watches it)."""
+        return self.steps_answered
+
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
         self.steps_answered += 1
@@ -216,13 +220,17 @@ def run_node(node_class, args=None):
             finished.set_result(True)
         spinner.add_node(node)
         halt = getattr(node, "halt", None)
+        interrupted = []
         try:
             with stop_signals() as interrupted:
                 spin_until(spinner, finished, interrupted, halt)
         except ExternalShutdownException:
             pass
-        if hasattr(node, "received") and rclpy.ok():
-            drain(spinner, node, halt)
+        # A signal reaches every node of a launch at once: all but the halted plant go on
+        # answering what is in flight, so the step under way completes in the bag. The recorder
+        # also drains after a normal end, for the last messages of the others.
+        if rclpy.ok() and (interrupted or node.node_name == "recorder"):
+            drain(spinner, node, halt, quiet=0.2)
         spinner.remove_node(node)
         spinner.shutdown()
         node.after_run()

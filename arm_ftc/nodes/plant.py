@@ -87,6 +87,9 @@ class PlantNode(GraphNode):
         self.clock_publisher.publish(clock_message(ns))
         self.state_publisher.publish(self.joint_codec.encode(ns, self.plant.q, self.plant.qd, self.plant.effort))
 
+    def progress(self):
+        return self.step_index
+
     def halt(self):
         """Publish no further step: the run is being stopped and its last messages drained."""
         self.halted = True

@@ -98,8 +98,7 @@ class RecorderNode(GraphNode):
     def message_count(self):
         return sum(self.written.values())
 
-    @property
-    def received(self):
+    def progress(self):
         """Messages taken so far, written or still queued for their step."""
         return self.message_count + sum(len(q) for q in self.queues.values())
 

@@ -87,15 +87,17 @@ def spin_until(spinner, finished, interrupted, halt=None, every_second=None, per
         raise failure[0]
 
 
-def drain(spinner, recorder, halt=None, quiet=0.05, limit=2.0):
-    """After a run stops, let messages already in flight reach the recorder before its bag
-    closes, so a stopped run loses none of the steps it made. With the plant halted the graph
-    falls idle and each timed spin returns; draining ends when a spin brought nothing new."""
+def drain(spinner, node, halt=None, quiet=0.05, limit=2.0):
+    """After a run stops, keep `node` answering the messages already in flight, so that the step
+    under way completes and reaches the recorder before its bag closes: a stopped run loses none
+    of the steps it made. With the plant halted the graph falls idle and each timed spin
+    returns; draining ends when a spin of `quiet` s brought the node (its `progress()`) nothing
+    new."""
     if halt is not None:
         halt()
     deadline = time.monotonic() + limit
     while time.monotonic() < deadline:
-        before = recorder.received
+        before = node.progress()
         spinner.spin_until_future_complete(Future(), timeout_sec=quiet)
-        if recorder.received == before:
+        if node.progress() == before:
             return
