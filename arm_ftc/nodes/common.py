@@ -204,8 +204,9 @@ def run_node(node_class, args=None):
     1 on a fault during the run, 0 when the run completes or a signal (SIGINT, SIGTERM) ends it.
 
     Spun like the one-process runner spins the graph (arm_ftc.nodes.spinning): EventsExecutor in
-    a worker thread, signals noted in the main thread, the plant halted and the recorder's last
-    messages drained before its bag closes."""
+    a worker thread, signals noted in the main thread; after a signal the plant publishes no
+    further step and the other nodes answer what is in flight before they exit, the recorder
+    last, with its bag closed."""
     node = None
     status = 0
     try:
