@@ -36,5 +36,6 @@
       gamma_denominator: 5
       adaptation_gain: [0.1, 0.1, 0.1]   # Gamma, diagonal
       rho: 1.0
+      leakage: gamma                 # (17) as -Gamma (Y^T v2 + 2 rho theta^), the form (32) needs; Gamma was lost from the text
       initial_estimate: [1.6, 1.2, 2.0]   # the paper's theta^(0); the true theta is (12.114, 4.08, 2.858)
       substeps: 10

@@ -40,5 +40,6 @@
       gamma_denominator: 5
       adaptation_gain: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]   # Gamma, diagonal
       rho: 1.0
+      leakage: gamma                 # (17) as -Gamma (Y^T v2 + 2 rho theta^), the form (32) needs; Gamma was lost from the text
       initial_estimate: [2.2173541227, 0.18088969925, 0.4693263652, 1.897795, 0.0522, 0.0126875, 0.447105]   # theta/2
       substeps: 10

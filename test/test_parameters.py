@@ -179,6 +179,7 @@ BAD_VALUES = [
     ("example1_proposed", {"model": "three_link"}, "model", "'three_link'"),
     ("example1_proposed", {"reference__type": "ramp"}, "reference.type", "'ramp'"),
     ("example1_proposed", {"command_filter__discretisation": "rk4"}, "command_filter.discretisation", "'rk4'"),
+    ("example1_proposed", {"controller__leakage": "Gamma"}, "controller.leakage", "'Gamma'"),
     # not numbers / not finite (as dictionaries; the YAML spelling is tested below)
     ("example1_proposed", {"controller__k1": "ten"}, "controller.k1", "'ten'"),
     ("example1_proposed", {"controller__k1": True}, "controller.k1", "True"),
@@ -300,7 +301,7 @@ PAPER_PARAMETERS = [
     "command_filter.r1", "command_filter.r2", "command_filter.discretisation", "command_filter.substeps",
     "controller.k1", "controller.k2", "controller.phi1", "controller.phi2", "controller.kappa1",
     "controller.gamma_numerator", "controller.gamma_denominator", "controller.adaptation_gain",
-    "controller.rho", "controller.initial_estimate", "controller.substeps",
+    "controller.rho", "controller.leakage", "controller.initial_estimate", "controller.substeps",
 ]
 
 
