@@ -41,7 +41,7 @@ NODE_PROCESSES = ("plant", "reference", "command_filter", "controller", "recorde
 ROOT = Path(__file__).resolve().parent.parent  # the directory that holds the arm_ftc package
 
 # Durations in simulated seconds (at the configured 1 ms period) and sizes.
-FULL = dict(core_duration=20.0, graph_duration=20.0, process_short=1.0, process_long=3.0,
+FULL = dict(core_duration=20.0, graph_duration=20.0, process_short=1.0, process_long=6.0,
             writer_steps=50_000, template_duration=1.0, report_messages=1_000_000,
             memory_short=20.0, memory_long=200.0)
 QUICK = dict(core_duration=0.2, graph_duration=0.2, process_short=0.05, process_long=0.25,
