@@ -32,7 +32,8 @@ def make_reference(config):
 def make_command_filter(config):
     return CommandFilter(config["command_filter.r1"], config["command_filter.r2"],
                          config["control_period"], config["command_filter.substeps"],
-                         config["command_filter.discretisation"])
+                         config["command_filter.discretisation"],
+                         x2c_dot_sample=config["command_filter.x2c_dot_sample"])
 
 
 def make_controller(config):

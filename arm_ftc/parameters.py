@@ -100,6 +100,10 @@ _COMMAND_FILTER = [
               "explicit|implicit", "command_filter"),
     Parameter("command_filter.substeps", 10, "Filter steps per control period.", "integer",
               "positive", "command_filter"),
+    Parameter("command_filter.x2c_dot_sample", "new_input", "x2c' = l1 at t_k, where the held "
+              "alpha1 jumps: new_input evaluates l1 with alpha1_k (as (15) reads), held_input with "
+              "alpha1_k-1 (the filter's derivative at the end of the last period).", "string",
+              "new_input|held_input", "command_filter"),
 ]
 
 _CONTROLLER = [

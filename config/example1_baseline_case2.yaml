@@ -25,6 +25,7 @@
       r1: [30.0, 30.0]
       r2: [30.0, 30.0]
       discretisation: explicit
+      x2c_dot_sample: new_input      # x2c' = l1 with alpha1_k, as (15) reads; held_input: with alpha1_k-1
       substeps: 10
     controller:
       k1: 15.0

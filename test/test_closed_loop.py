@@ -104,6 +104,8 @@ def test_example2_known_gap_case3_beats_proposed_at_paper_filter_gains(run):
       0.0013. As h -> 0 every variant tends to ~0.0018 (ours: 0.00228, 0.00206, 0.00191, 0.00187,
       0.00178 at h = 1, 0.5, 0.25, 0.1, 0.05 ms) against case III's ~0.0019: a tie in the
       continuous-time limit, a loss at 1 ms.
+    - Reading x2c' before alpha1's jump (command_filter.x2c_dot_sample: held_input) gives
+      0.00175, which beats case III (0.00193): see the test below for why it is not the default.
     - Most of the proposed error is 13-40 Hz bursts at the reference's velocity reversals, where
       the paper's filter (r = 80) lags the fast finite-time alpha1; with r1 = r2 = 200 the
       proposed controller wins clearly (test_example2_faster_filter_beats_case3).
@@ -124,6 +126,24 @@ def test_example2_issue_baseline_figures_follow_the_identity_leakage(case, issue
     trajectory = simulate(config(f"example2_baseline_case{case}", controller__leakage="identity"))
     assert trajectory.stop_reason == ""
     assert abs(steady_rms(trajectory) / issue_figure - 1) < 0.1, steady_rms(trajectory)
+
+
+@pytest.mark.parametrize("example", [1, 2])
+def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseline(example):
+    """command_filter.x2c_dot_sample: held_input (x2c' = l1 with alpha1_k-1). At h = 1 ms the two
+    readings of x2c' bracket the h -> 0 limit from opposite sides, and neither is the closer in
+    both examples (measured, steady RMS at h = 1, 0.25, 0.1 ms):
+      Ex1 proposed  new_input 0.0195 0.0201 0.0204   held_input 0.0236 0.0224 0.0216
+      Ex1 case III  new_input 0.0400 0.0443 0.0457   held_input 0.0562 0.0524 0.0509
+      Ex2 proposed  new_input 0.00228 0.00191 0.00187  held_input 0.00175 0.00175 0.00178
+      Ex2 case III  new_input 0.00186 0.00188 0.00189  held_input 0.00193 0.00191 0.00191
+    so the default stays the literal reading of (15). With held_input the paper's ordering holds
+    in Example 2 too (measured 0.00175 against 0.00667, 0.00289, 0.00193)."""
+    sample = {"command_filter__x2c_dot_sample": "held_input"}
+    proposed = steady_rms(simulate(config(f"example{example}_proposed", **sample)))
+    for case in (1, 2, 3):
+        baseline = steady_rms(simulate(config(f"example{example}_baseline_case{case}", **sample)))
+        assert proposed < baseline, (example, case, proposed, baseline)
 
 
 def test_example2_faster_filter_beats_case3(run):

@@ -187,6 +187,33 @@ def test_output_is_pure_and_step_returns_pre_step_output(discretisation):
     np.testing.assert_array_equal(cf.phi2, [0.0, 0.0])
 
 
+@pytest.mark.parametrize("discretisation", ["explicit", "implicit"])
+def test_held_input_sample_reads_x2c_dot_with_the_last_periods_input(discretisation):
+    """x2c_dot_sample="held_input": x2c' at t_k is l1 with alpha_{k-1} (alpha_0 at k = 0); the
+    state, and so x2c, evolve exactly as with the default "new_input"."""
+    new = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation)
+    held = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation, x2c_dot_sample="held_input")
+    assert held.x2c_dot_sample == "held_input" and new.x2c_dot_sample == "new_input"
+    rng = np.random.default_rng(5)
+    previous = None
+    for k in range(40):
+        alpha = rng.uniform(-1, 1, 2)
+        expected = held.output(alpha if previous is None else previous)
+        x2c_new, dot_new = new.step(alpha)
+        x2c_held, dot_held = held.step(alpha)
+        np.testing.assert_array_equal(x2c_held, x2c_new)
+        np.testing.assert_array_equal(dot_held, expected[1])
+        if k == 0:
+            np.testing.assert_array_equal(dot_held, dot_new)
+        else:
+            assert not np.array_equal(dot_held, dot_new)
+        previous = alpha
+    held.reset([0.0, 0.0])  # a reset forgets the held input: the next step reads alpha_0 again
+    alpha = np.array([0.4, -0.4])
+    np.testing.assert_array_equal(held.step(alpha)[1], CommandFilter(
+        [30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation).step(alpha)[1])
+
+
 def test_explicit_and_implicit_agree_at_small_step():
     def diff(substeps):
         t = np.arange(int(0.3 / H)) * H
@@ -259,6 +286,7 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
     dict(n=3),
     dict(r1=30.0, r2=30.0, n=None),
     dict(r1=[30.0, 30.0, 30.0], n=None),
+    dict(x2c_dot_sample="midpoint"),
 ])
 def test_bad_arguments(kwargs):
     args = dict(r1=[30.0, 30.0], r2=[30.0, 30.0], period=H, substeps=SUBSTEPS,

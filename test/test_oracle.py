@@ -58,6 +58,7 @@ def monolithic(cfg, steps):
     psi = floats(cfg["plant.backlash.initial_output"])
     theta = floats(cfg["controller.initial_estimate"])
     phi1, phi2, xi1 = [0.0] * n, [0.0] * n, [0.0] * n
+    held = None  # alpha1 of the last period, for x2c_dot_sample: held_input
     period_ns = cfg.period_ns
     out = np.empty((steps, n))
     for k in range(steps):
@@ -69,7 +70,9 @@ def monolithic(cfg, steps):
         e1 = [q[j] - xd[j] for j in range(n)]
         alpha = [-k1 * e1[j] + xd_dot[j] - phi1g * sig(e1[j] - xi1[j], gamma) for j in range(n)]
         x2c = list(phi1)
-        x2c_dot = [phi2[j] - r1[j] * sig(phi1[j] - alpha[j], 0.5) for j in range(n)]
+        read = alpha if cfg["command_filter.x2c_dot_sample"] == "new_input" or held is None else held
+        x2c_dot = [phi2[j] - r1[j] * sig(phi1[j] - read[j], 0.5) for j in range(n)]
+        held = alpha
         s = h / fsub
         for j in range(n):
             for _ in range(fsub):
@@ -103,11 +106,15 @@ def monolithic(cfg, steps):
     return out
 
 
-@pytest.mark.parametrize("name", ["example1_proposed", "example1_baseline_case1",
-                                  "example2_proposed", "example2_baseline_case3"])
-def test_monolithic_loop_agrees_with_the_closed_loop(name):
+@pytest.mark.parametrize("name, sample", [("example1_proposed", "new_input"),
+                                          ("example1_baseline_case1", "new_input"),
+                                          ("example2_proposed", "new_input"),
+                                          ("example2_baseline_case3", "new_input"),
+                                          ("example2_proposed", "held_input")])
+def test_monolithic_loop_agrees_with_the_closed_loop(name, sample):
     given = load_parameter_file(CONFIG / f"{name}.yaml")
     given["duration"] = 2.0
+    given["command_filter.x2c_dot_sample"] = sample
     cfg = resolve(given)
     ours = simulate(cfg)
     theirs = monolithic(cfg, cfg.steps)

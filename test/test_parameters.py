@@ -180,6 +180,8 @@ BAD_VALUES = [
     ("example1_proposed", {"reference__type": "ramp"}, "reference.type", "'ramp'"),
     ("example1_proposed", {"command_filter__discretisation": "rk4"}, "command_filter.discretisation", "'rk4'"),
     ("example1_proposed", {"controller__leakage": "Gamma"}, "controller.leakage", "'Gamma'"),
+    ("example1_proposed", {"command_filter__x2c_dot_sample": "midpoint"}, "command_filter.x2c_dot_sample",
+     "'midpoint'"),
     # not numbers / not finite (as dictionaries; the YAML spelling is tested below)
     ("example1_proposed", {"controller__k1": "ten"}, "controller.k1", "'ten'"),
     ("example1_proposed", {"controller__k1": True}, "controller.k1", "True"),
@@ -299,6 +301,7 @@ PAPER_PARAMETERS = [
     "plant.backlash.right", "plant.backlash.left", "plant.backlash.initial_output",
     "reference.type", "reference.amplitude", "reference.frequency", "reference.phase", "reference.offset",
     "command_filter.r1", "command_filter.r2", "command_filter.discretisation", "command_filter.substeps",
+    "command_filter.x2c_dot_sample",
     "controller.k1", "controller.k2", "controller.phi1", "controller.phi2", "controller.kappa1",
     "controller.gamma_numerator", "controller.gamma_denominator", "controller.adaptation_gain",
     "controller.rho", "controller.leakage", "controller.initial_estimate", "controller.substeps",

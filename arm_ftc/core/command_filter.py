@@ -49,6 +49,10 @@ import numpy as np
 from arm_ftc.core.signal import sig
 
 DISCRETISATIONS = ("explicit", "implicit")
+# Which input x2c' = l1 is evaluated with at t_k, where the held input jumps from alpha_{k-1} to
+# alpha_k: "new_input" (alpha_k, the right limit) or "held_input" (alpha_{k-1}, the left limit:
+# the derivative the filter had at the end of the last period).
+X2C_DOT_SAMPLES = ("new_input", "held_input")
 
 
 def _positive_gain(name, value):
@@ -74,9 +78,12 @@ class CommandFilter:
     t_k and alpha_k, then advances the state to t_{k+1} with alpha_k held.
     """
 
-    def __init__(self, r1, r2, period, substeps, discretisation="explicit", n=None):
+    def __init__(self, r1, r2, period, substeps, discretisation="explicit", n=None,
+                 x2c_dot_sample="new_input"):
         if discretisation not in DISCRETISATIONS:
             raise ValueError(f"unknown discretisation {discretisation!r}; use one of {DISCRETISATIONS}")
+        if x2c_dot_sample not in X2C_DOT_SAMPLES:
+            raise ValueError(f"unknown x2c_dot_sample {x2c_dot_sample!r}; use one of {X2C_DOT_SAMPLES}")
         r1 = _positive_gain("r1", r1)
         r2 = _positive_gain("r2", r2)
         try:
@@ -116,6 +123,8 @@ class CommandFilter:
         self._sr1_sq = self._sr1 ** 2
         self._phi1 = np.zeros(n)
         self._phi2 = np.zeros(n)
+        self._x2c_dot_sample = x2c_dot_sample
+        self._held = None  # the input held over the last period
         self._advance = self._advance_implicit if discretisation == "implicit" else self._advance_explicit
 
     # -- read-only configuration -------------------------------------------------------------
@@ -125,6 +134,7 @@ class CommandFilter:
     period = property(lambda self: self._period)
     substeps = property(lambda self: self._substeps)
     discretisation = property(lambda self: self._discretisation)
+    x2c_dot_sample = property(lambda self: self._x2c_dot_sample)
 
     # -- state -------------------------------------------------------------------------------
     @property
@@ -144,6 +154,7 @@ class CommandFilter:
         """Set phi1 (and phi2, default 0); scalars broadcast to n."""
         self._phi1[...] = self._vector(phi1, "phi1")
         self._phi2[...] = 0.0 if phi2 is None else self._vector(phi2, "phi2")
+        self._held = None
 
     # -- filter ------------------------------------------------------------------------------
     def output(self, alpha):
@@ -152,10 +163,15 @@ class CommandFilter:
         return self._phi1.copy(), self._phi2 - self._r1 * sig(self._phi1 - a, 0.5)
 
     def step(self, alpha):
-        """Return output(alpha) at t_k, then advance the state over one period with alpha held."""
+        """Return (x2c, x2c') at t_k, then advance the state over one period with alpha held.
+
+        x2c' is l1 with alpha_k ("new_input") or with the input of the last period
+        ("held_input"; at k = 0, which has none, with alpha_0)."""
         a = self._vector(alpha, "alpha")
-        out = self.output(a)
+        held = self._held if self._x2c_dot_sample == "held_input" and self._held is not None else a
+        out = self.output(held)
         self._advance(a)
+        self._held = a.copy()
         return out
 
     def _vector(self, x, name):
