@@ -12,7 +12,9 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              time from starting the five processes to the exit of the last one includes start-up
              and discovery; a short and a long run cancel it: time per step =
              (T_long - T_short) / (steps_long - steps_short). Each bag must hold every step, and
-             the long run's q must equal the one-process graph's, bit for bit.
+             the long run's q must equal the one-process graph's, bit for bit. Measured again
+             with the filter sending each output a step ahead (AHEAD: x2c' read before alpha1's
+             jump, which changes the numbers, so it is shown beside the target, not for it).
 4. recorder  BagWriter.write_many alone, one call of 8 messages per step as the recorder makes
              it, with the CDR bytes of a real recorded run: messages per second.
 5. report    `arm-ftc report` in a subprocess on a synthetic bag of a million messages or more
@@ -70,6 +72,10 @@ def _child_env(**extra):
     env.update({k: str(v) for k, v in extra.items()})
     return env
 
+
+# The variant whose command filter sends each output a step ahead (x2c' read before alpha1's
+# jump): not the paper's configuration, but the graph's fastest distributed protocol.
+AHEAD = {"command_filter.x2c_dot_sample": "held_input"}
 
 RECORDER_GRACE = 10.0  # s the recorder may take to finish after the loop's four nodes ended
 
@@ -198,9 +204,10 @@ def time_core(config_path, duration):
     return len(trajectory.t), wall, trajectory.stop_reason
 
 
-def time_graph(config_path, duration, output):
+def time_graph(config_path, duration, output, overrides=None):
     from arm_ftc.runner import run_graph
-    result = run_graph(config_path, {"duration": duration}, output=output, overwrite=True)
+    result = run_graph(config_path, {"duration": duration, **(overrides or {})}, output=output,
+                       overwrite=True)
     return result.steps, result.wall_time, result.fault or result.interrupted
 
 
@@ -225,7 +232,7 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
 
 
 # ------------------------------------------------------------------- 3.: one node per process
-def run_processes(config_path, duration, bag, env, cwd, timeout):
+def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None):
     """Start the five node processes at once; (wall s to the last exit, {node: status}, errors)."""
     cwd = Path(cwd)
     cwd.mkdir(parents=True, exist_ok=True)
@@ -235,6 +242,8 @@ def run_processes(config_path, duration, bag, env, cwd, timeout):
         argv = [sys.executable, "-m", f"arm_ftc.nodes.{name}", "--ros-args", "--params-file",
                 str(config_path), "-p", f"duration:={duration!r}", "-p", "wait_for_recorder:=true",
                 "-p", f"recorder.output:={bag}", "-p", "recorder.overwrite:=true"]
+        for key, value in (overrides or {}).items():
+            argv += ["-p", f"{key}:={value}"]
         logs[name] = open(cwd / f"{name}.stderr", "w+")
         processes[name] = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
                                            stderr=logs[name], start_new_session=True)
@@ -292,7 +301,7 @@ def same_q(bag_a, bag_b):
     return a.shape == b.shape and bool(np.array_equal(a, b))
 
 
-def bench_processes(config_path, short, long, repeats, work, domain):
+def bench_processes(config_path, short, long, repeats, work, domain, overrides=None, tag="processes"):
     config_s, config_l = _load(config_path, short), _load(config_path, long)
     period, steps_s, steps_l = config_l["control_period"], config_s.steps, config_l.steps
     env = _child_env(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -304,10 +313,10 @@ def bench_processes(config_path, short, long, repeats, work, domain):
     for repeat in range(repeats):
         pair = {}
         for kind, duration, steps in (("short", short, steps_s), ("long", long, steps_l)):
-            bag = work / f"processes_{kind}_{repeat}"
+            bag = work / f"{tag}_{kind}_{repeat}"
             timeout = 60.0 + 0.05 * steps  # start-up plus 50 ms a step: a hang, not a slow run
             wall, statuses, failed = run_processes(config_path, duration, bag, env,
-                                                   work / f"logs_{kind}_{repeat}", timeout)
+                                                   work / f"{tag}_logs_{kind}_{repeat}", timeout, overrides)
             ok = wall is not None and not failed and bag_complete(bag, steps)
             complete = complete and ok
             if failed:
@@ -325,12 +334,12 @@ def bench_processes(config_path, short, long, repeats, work, domain):
     if last_long is not None:
         # the same parameters in one process, recorded: the q of both bags must be equal
         try:
-            _steps, _wall, fault = time_graph(config_path, long, work / "processes_reference_graph")
+            _steps, _wall, fault = time_graph(config_path, long, work / f"{tag}_reference_graph", overrides)
         except Exception as error:  # noted; the timings above stand
             fault = f"{type(error).__name__}: {error}"
         if fault:
             errors["one-process reference run"] = _tail(str(fault), 2)
-        placement = not fault and same_q(last_long, work / "processes_reference_graph")
+        placement = not fault and same_q(last_long, work / f"{tag}_reference_graph")
     valid = time_per_step is not None and time_per_step > 0
     return {"short_duration_s": short, "long_duration_s": long, "short_steps": steps_s,
             "long_steps": steps_l, "runs_short_wall_s": walls["short"], "runs_long_wall_s": walls["long"],
@@ -518,12 +527,17 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
             log(f"[bench] {example}: one node per process ({repeats} x short + long)")
             processes = _guarded(log, f"{example} processes", bench_processes, config_path,
                                  sizes["process_short"], sizes["process_long"], repeats, work, domain)
+            log(f"[bench] {example}: one node per process, filter a step ahead ({repeats} x short + long)")
+            ahead = _guarded(log, f"{example} processes ahead", bench_processes, config_path,
+                             sizes["process_short"], sizes["process_long"], repeats, work, domain,
+                             AHEAD, "ahead")
             log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
                 f"{sizes['memory_long']:g} s runs")
             memory = _guarded(log, f"{example} memory", bench_memory, config_path, sizes["memory_short"],
                               sizes["memory_long"], work)
             results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
-                                            "processes": processes, "memory": memory}
+                                            "processes": processes, "processes_ahead": ahead,
+                                            "memory": memory}
 
         config_path = config_dir / f"{examples[0]}.yaml"
         period_ns = round(_load(config_path, 1.0)["control_period"] * 1e9)
@@ -602,6 +616,8 @@ def format_table(results):
         [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
          for e in examples], ">= 1,000")
     row("  real-time factor", [_num(ex[e]["processes"].get("real_time_factor"), 2) for e in examples])
+    row("  filter a step ahead (x2c_dot_sample: held_input)",
+        [_num(ex[e].get("processes_ahead", {}).get("steps_per_second")) for e in examples], "(not a target)")
     row("  start-up + discovery, s", [_num(ex[e]["processes"].get("start_up_s"), 2) for e in examples])
     row("  every step recorded", [_num(ex[e]["processes"].get("complete")) for e in examples])
     row("  q equals one-process run's", [_num(ex[e]["processes"].get("placement_independent")) for e in examples])
@@ -629,7 +645,8 @@ def format_table(results):
     out.append(f"{'quick (smoke test: figures not meaningful), ' if results['quick'] else ''}"
                f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
                f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
-    sections = [(f"{e} {name}", ex[e][name]) for e in examples for name in ("core", "graph", "processes", "memory")]
+    sections = [(f"{e} {name}", ex[e][name]) for e in examples
+                for name in ("core", "graph", "processes", "processes_ahead", "memory") if name in ex[e]]
     for what, section in sections + [("recorder", rec), ("report", rep)]:
         out += [f"{what}: {text}" for text in _problems(section)]
     return "\n".join(out)

@@ -102,8 +102,9 @@ _COMMAND_FILTER = [
               "positive", "command_filter"),
     Parameter("command_filter.x2c_dot_sample", "new_input", "x2c' = l1 at t_k, where the held "
               "alpha1 jumps: new_input evaluates l1 with alpha1_k (as (15) reads), held_input with "
-              "alpha1_k-1 (the filter's derivative at the end of the last period).", "string",
-              "new_input|held_input", "command_filter"),
+              "alpha1_k-1 (the filter's derivative at the end of the last period; the graph then "
+              "sends each output a step ahead).", "string", "new_input|held_input", "command_filter",
+              ("controller",)),
 ]
 
 _CONTROLLER = [

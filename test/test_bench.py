@@ -11,6 +11,7 @@ PER_EXAMPLE = {
     "graph": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core"),
     "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "complete",
                   "placement_independent", "ros_domain_id"),
+    "processes_ahead": ("steps_per_second", "complete", "placement_independent"),
     "memory": ("short_peak_rss_mib", "long_peak_rss_mib", "ratio"),
 }
 TARGETS = {"graph_steps_per_second", "graph_to_core_time_per_step", "processes_steps_per_second",

@@ -23,9 +23,13 @@ def mcap_bytes(bag):
     return next(Path(bag).glob("*.mcap")).read_bytes()
 
 
-@pytest.mark.parametrize("example", ["example1_proposed", "example2_proposed"])
-def test_graph_equals_closed_loop(example, config_path, tmp_path):
-    result = run_graph(config_path(example), {"duration": 3.0}, output=tmp_path / "bag")
+@pytest.mark.parametrize("example, sample", [("example1_proposed", "new_input"),
+                                             ("example2_proposed", "new_input"),
+                                             ("example2_proposed", "held_input")])
+def test_graph_equals_closed_loop(example, sample, config_path, tmp_path):
+    """held_input also changes the protocol: the filter sends each output a step ahead."""
+    result = run_graph(config_path(example), {"duration": 3.0, "command_filter.x2c_dot_sample": sample},
+                       output=tmp_path / "bag")
     assert not result.fault and result.steps == 3000
     recorded = load_run(tmp_path / "bag")
     oracle = simulate(resolve(run_parameters(tmp_path / "bag")))

@@ -58,6 +58,8 @@ def bench_summary():
     row("one-process graph with recording, steps/s", lambda e: e["graph"]["steps_per_second"])
     row("graph time per step / core time per step", lambda e: e["graph"]["time_per_step_ratio_to_core"], "{:.2f}")
     row("one node per process, steps/s", lambda e: e["processes"]["steps_per_second"])
+    row("one node per process, filter a step ahead (`x2c_dot_sample: held_input`), steps/s",
+        lambda e: e.get("processes_ahead", {}).get("steps_per_second") or float("nan"))
     row("peak RSS 200 s run / 20 s run", lambda e: e["memory"]["ratio"], "{:.3f}")
     recorder, report = bench["recorder"], bench["report"]
     lines += ["", f"Recorder alone: {recorder['messages_per_second']:,.0f} messages/s. "

@@ -174,6 +174,14 @@ class CommandFilter:
         self._held = a.copy()
         return out
 
+    def next_output(self):
+        """With x2c_dot_sample "held_input", after a first step: what the next `step` returns,
+        whatever its input (it reads x2c' with the input held over the period just integrated).
+        A filter in a graph can so send step k+1's output as soon as it has alpha_k."""
+        if self._x2c_dot_sample != "held_input" or self._held is None:
+            raise ValueError("next_output needs x2c_dot_sample='held_input' and a first step")
+        return self.output(self._held)
+
     def _vector(self, x, name):
         x = np.asarray(x, dtype=float)
         if x.shape != (self._n,):

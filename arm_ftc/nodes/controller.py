@@ -20,8 +20,11 @@ AWAIT_INPUTS = {  # what the step waits for, by (have joint_states, have desired
 
 
 class ControllerNode(GraphNode):
-    """Waits for joint_states and desired_joint_states of the same stamp, publishes alpha1, waits
-    for the filter's x2c, x2c', then publishes tau, theta^ and its state for that step."""
+    """Waits for joint_states and desired_joint_states of the same stamp, publishes alpha1, takes
+    the filter's x2c, x2c' for the step, then publishes tau, theta^ and its state for that step.
+
+    The i-th filter output belongs to step i. It comes after alpha1_i (x2c_dot_sample
+    new_input), or a step ahead, from alpha1_i-1 (held_input; step 0's after alpha1_0)."""
 
     node_name = "controller"
     section = "controller"
@@ -47,6 +50,8 @@ class ControllerNode(GraphNode):
         # only the latest.
         self.desired = deque(maxlen=16)
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
+        self.filter_outputs = deque()  # (x2c, x2c') not yet used, in step order
+        self.ahead = cfg["command_filter.x2c_dot_sample"] == "held_input"
         self._wait_for_inputs()
 
     def _wait_for_inputs(self):
@@ -88,9 +93,12 @@ class ControllerNode(GraphNode):
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
         alpha1 = self.controller.virtual_control(q, xd, xd_dot)
         self.pending = (q, qd, alpha1, theta_hat, xi1)
-        self.wait_for(AWAIT_FILTER)
         publisher, codec = self.alpha1_out
         publisher.publish(codec.encode(alpha1))
+        if self.filter_outputs:
+            self._torque(*self.filter_outputs.popleft())
+        else:
+            self.wait_for(AWAIT_FILTER)
 
     def _on_filter(self, msg):
         try:
@@ -98,9 +106,14 @@ class ControllerNode(GraphNode):
         except MessageError as error:
             self.reject(error)
             return
-        if self.pending is None:
+        if self.pending is not None:
+            self._torque(x2c, x2c_dot)
+        elif self.ahead and not self.filter_outputs:
+            self.filter_outputs.append((x2c, x2c_dot))  # the next step's, sent a step ahead
+        else:
             self.stop("controller: a command filter output arrived with no step waiting for it")
-            return
+
+    def _torque(self, x2c, x2c_dot):
         q, qd, alpha1, theta_hat, xi1 = self.pending
         self.pending = None
         c = self.controller
