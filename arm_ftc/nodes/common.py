@@ -41,6 +41,10 @@ class GraphNode(Node):
         self._heard_any = False
         self._since = time.monotonic()
         self.graph_publishers = []
+        # Topics whose last message no graph reader still needs: it was answered (the node got
+        # the reply to it), or the run is over when it would be used. At exit only the recorder
+        # is waited for on these.
+        self.answered_topics = set()
         self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0  # on every topic
 
     def progress(self):
@@ -76,20 +80,21 @@ class GraphNode(Node):
         self.flush_publishers()
 
     def flush_publishers(self, timeout_sec=2.0):
-        """Before exiting, wait until a recorder has what this node published (its reader
-        acknowledged it, or it left the graph, which it does only once its bag is complete), so
-        that a node exiting right after its last message does not take that message with it.
+        """Before exiting, wait until the readers have what this node published, so that a node
+        exiting right after its last message (the controller after the last tau) does not take
+        it with it: until each reader acknowledged it or left the graph.
 
-        Only the recorder is waited for: in lockstep every graph reader has consumed this node's
-        last messages before the run could end. Waiting for all acknowledgements instead costs
-        up to Fast DDS's heartbeat period (measured: 1.5-1.8 s at every exit), because readers
-        acknowledge on heartbeats.
+        Readers acknowledge on Fast DDS's heartbeats, which took 1.5-1.8 s at every exit, but
+        they leave as soon as they are done, and in lockstep the exits then cascade: the
+        recorder leaves once its bag is complete; the plant, whose last messages were answered
+        (`answered_topics`), waits only for the recorder; the controller for the plant and the
+        recorder; the reference and the filter for the controller. (Waiting only for the
+        recorder lost the last tau now and then when no recorder ran.)
         """
         deadline = time.monotonic() + timeout_sec
         waiting = [p for p in self.graph_publishers if p.matched]
         while waiting and time.monotonic() < deadline:
-            waiting = [p for p in waiting if p.recorder_reads() and
-                       not p.publisher.wait_for_all_acked(Duration(nanoseconds=0))]
+            waiting = [p for p in waiting if p.unacknowledged(p.topic in self.answered_topics)]
             if waiting:
                 time.sleep(0.01)
 
@@ -151,11 +156,13 @@ class GraphPublisher:
     def expected(self):
         return len(self.topic.subscribers) + self.node.recorder_readers
 
-    def recorder_reads(self):
-        """Whether a recorder node (by its default name) still subscribes to this topic."""
+    def unacknowledged(self, recorder_only=False):
+        """Whether a reader still subscribed (only a recorder, by its default name, with
+        recorder_only) may lack a message of this publisher."""
         from arm_ftc.nodes.recorder import RecorderNode
         infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
-        return any(info.node_name == RecorderNode.node_name for info in infos)
+        readers = [i for i in infos if not recorder_only or i.node_name == RecorderNode.node_name]
+        return bool(readers) and not self.publisher.wait_for_all_acked(Duration(nanoseconds=0))
 
     def publish(self, msg):
         if not self.matched:

@@ -52,6 +52,10 @@ class ControllerNode(GraphNode):
         self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
         self.filter_outputs = deque()  # (x2c, x2c') not yet used, in step order
         self.ahead = cfg["command_filter.x2c_dot_sample"] == "held_input"
+        if cfg["lockstep"]:
+            # The filter's output answered every alpha1 but the last (held_input), which only
+            # the recorder needs: the run is over when the filter would use it.
+            self.answered_topics = {topics.FILTER_INPUT}
         self._wait_for_inputs()
 
     def _wait_for_inputs(self):

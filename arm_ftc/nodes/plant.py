@@ -44,6 +44,8 @@ class PlantNode(GraphNode):
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
+        if cfg["lockstep"]:  # each step's tau answers its /clock and joint_states
+            self.answered_topics = {topics.CLOCK, topics.JOINT_STATES}
         self.started = False
         self.halted = False
         self._last_progress = time.monotonic()
