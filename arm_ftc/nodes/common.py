@@ -42,8 +42,8 @@ class GraphNode(Node):
         self._since = time.monotonic()
         self.graph_publishers = []
         # Topics whose last message no graph reader still needs: it was answered (the node got
-        # the reply to it), or the run is over when it would be used. At exit only the recorder
-        # is waited for on these.
+        # the reply to it), or the run is over when it would be used. At exit only readers from
+        # outside the graph (the recorder) are waited for on these.
         self.answered_topics = set()
         self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0  # on every topic
 
@@ -87,8 +87,9 @@ class GraphNode(Node):
         Readers acknowledge on Fast DDS's heartbeats, which took 1.5-1.8 s at every exit, but
         they leave as soon as they are done, and in lockstep the exits then cascade: the
         recorder leaves once its bag is complete; the plant, whose last messages were answered
-        (`answered_topics`), waits only for the recorder; the controller for the plant and the
-        recorder; the reference and the filter for the controller. (Waiting only for the
+        (`answered_topics`), waits only for readers from outside the graph (the recorder); the
+        controller for the plant and the recorder; the reference and the filter for the
+        controller. (Waiting only for the
         recorder lost the last tau now and then when no recorder ran.)
         """
         deadline = time.monotonic() + timeout_sec
@@ -156,12 +157,12 @@ class GraphPublisher:
     def expected(self):
         return len(self.topic.subscribers) + self.node.recorder_readers
 
-    def unacknowledged(self, recorder_only=False):
-        """Whether a reader still subscribed (only a recorder, by its default name, with
-        recorder_only) may lack a message of this publisher."""
-        from arm_ftc.nodes.recorder import RecorderNode
+    def unacknowledged(self, answered=False):
+        """Whether a reader still subscribed may lack a message of this publisher. With
+        `answered`, the graph's own readers of the topic (topic.subscribers, by node name) are
+        known to have it, and only the others count: a recorder, `ros2 bag record`, a probe."""
         infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
-        readers = [i for i in infos if not recorder_only or i.node_name == RecorderNode.node_name]
+        readers = [i for i in infos if not (answered and i.node_name in self.topic.subscribers)]
         return bool(readers) and not self.publisher.wait_for_all_acked(Duration(nanoseconds=0))
 
     def publish(self, msg):
