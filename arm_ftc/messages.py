@@ -12,6 +12,7 @@ A message of the wrong length, with a non-finite value or with the wrong joint n
 """
 import struct
 from math import isfinite
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,6 +65,17 @@ def _read_doubles(data, offset):
     return np.frombuffer(data, dtype="<f8", count=count, offset=offset), end
 
 
+def _read_names(data):
+    """The joint names of a JointState, after its stamp and frame_id, and the offset past them."""
+    _, offset = _read_string(data, _BODY + 8)  # frame_id
+    count, offset = _read_count(data, offset)
+    names = []
+    for _ in range(count):
+        name, offset = _read_string(data, offset)
+        names.append(name)
+    return names, offset
+
+
 def _double_offsets(data, offset, sequences):
     """Byte offsets of the data of `sequences` consecutive float64 sequences starting at offset."""
     offsets = []
@@ -74,13 +86,19 @@ def _double_offsets(data, offset, sequences):
     return offsets
 
 
+class _Layout(NamedTuple):
+    with_effort: bool
+    numbers: list   # slices of position, velocity (and effort) doubles
+    fixed: list     # (slice, bytes): the bytes around the stamp and the numbers, in order
+
+
 class JointStateCodec:
     """JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
 
-    A template is the message cut at its numbers: fixed segments (the encapsulation header,
-    frame_id and names, the sequence lengths and their padding) between the stamp and the n
-    doubles of position, velocity and effort. Encoding joins the segments and the numbers;
-    decoding takes the fast path when the segments of a message equal the template's (either
+    A template is the message cut at its stamp and numbers: fixed segments (the encapsulation
+    header, frame_id and names, the sequence lengths and their padding) around the stamp and the
+    n doubles of position, velocity and effort. Encoding joins the segments and the numbers;
+    decoding takes the fast path when the segments of a message equal a template's (either
     layout: with effort, or with an empty effort as the reference sends), which also proves its
     names and sequence lengths; anything else is parsed in full.
     """
@@ -88,35 +106,22 @@ class JointStateCodec:
     def __init__(self, joint_names):
         self.joint_names = list(joint_names)
         self.n = len(self.joint_names)
-        zeros = np.zeros(self.n)
-        with_effort = cdr.joint_state(0, self.joint_names, zeros, zeros, zeros)
-        without_effort = cdr.joint_state(0, self.joint_names, zeros, zeros)
-        names_end = self._names_end(with_effort)
-        p, v, e = _double_offsets(with_effort, names_end, 3)
-        self._width = width = 8 * self.n
-        self._spans = (slice(p, p + width), slice(v, v + width), slice(e, e + width))
-        self._header = with_effort[:_BODY]
-        # Both layouts share everything up to the velocity's numbers; they differ in the tail.
-        self._to_position = with_effort[_BODY + 8:p]
-        self._to_velocity = with_effort[p + width:v]
-        self._tails = {True: (with_effort[v + width:e], with_effort[e + width:]),
-                       False: (without_effort[v + width:], b"")}
-        self._lengths = {len(with_effort): True, len(without_effort): False}
-        self._head_span, self._middle_span = slice(_BODY + 8, p), slice(p + width, v)
-        self._tail_spans = {True: (slice(v + width, e), slice(e + width, None)),
-                            False: (slice(v + width, None), slice(0, 0))}
+        self._width = 8 * self.n
         # Python floats per message: for arm-sized n, struct and math cost a fraction of numpy's
         # per-call overhead on tiny arrays (profiled: the numpy decode took 40 us a message).
         self._doubles = struct.Struct(f"<{self.n}d")
-
-    @staticmethod
-    def _names_end(data):
-        offset = _BODY + 8
-        _, offset = _read_string(data, offset)  # frame_id
-        count, offset = _read_count(data, offset)
-        for _ in range(count):
-            _, offset = _read_string(data, offset)
-        return offset
+        zeros = np.zeros(self.n)
+        self._layouts = {}  # by message length
+        for sequences in (3, 2):
+            template = cdr.joint_state(0, self.joint_names, *[zeros] * sequences)
+            _, names_end = _read_names(template)
+            numbers = [slice(start, start + self._width)
+                       for start in _double_offsets(template, names_end, sequences)]
+            bounds = [0] + [x for cut in [slice(_BODY, _BODY + 8)] + numbers
+                            for x in (cut.start, cut.stop)] + [len(template)]
+            fixed = [(slice(a, b), template[a:b]) for a, b in zip(bounds[::2], bounds[1::2])]
+            self._layouts[len(template)] = _Layout(sequences == 3, numbers, fixed)
+        self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
 
     def _numbers(self, values):
         data = np.asarray(values, dtype="<f8").tobytes()
@@ -125,34 +130,27 @@ class JointStateCodec:
         return data
 
     def encode(self, ns, position, velocity, effort=None):
-        with_effort = effort is not None
-        before_effort, tail = self._tails[with_effort]
-        parts = [self._header, _STAMP.pack(*divmod(ns, 1_000_000_000)), self._to_position,
-                 self._numbers(position), self._to_velocity, self._numbers(velocity), before_effort]
-        if with_effort:
-            parts += [self._numbers(effort), tail]
+        fixed = self._by_effort[effort is not None].fixed
+        variable = [_STAMP.pack(*divmod(ns, 1_000_000_000)), self._numbers(position),
+                    self._numbers(velocity)] + ([self._numbers(effort)] if effort is not None else [])
+        parts = [fixed[0][1]]
+        for value, (_, segment) in zip(variable, fixed[1:]):
+            parts += [value, segment]
         return b"".join(parts)
 
     def decode(self, data, topic):
         """(stamp_ns, position, velocity, effort or None), checked."""
         try:
             stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
-            with_effort = self._lengths.get(len(data))
-            if with_effort is not None and self._in_template(data, with_effort):
-                p, v, e = self._spans
+            layout = self._layouts.get(len(data))
+            if layout is not None and all(data[span] == segment for span, segment in layout.fixed[1:]):
                 unpack = self._doubles.unpack
-                position, velocity = unpack(data[p]), unpack(data[v])
+                position, velocity = unpack(data[layout.numbers[0]]), unpack(data[layout.numbers[1]])
                 if not all(map(isfinite, position + velocity)):
                     self._check_finite(topic, np.array(position), np.array(velocity))
-                effort = np.array(unpack(data[e])) if with_effort else None
+                effort = np.array(unpack(data[layout.numbers[2]])) if layout.with_effort else None
                 return stamp, np.array(position), np.array(velocity), effort
-            offset = _BODY + 8
-            _, offset = _read_string(data, offset)
-            count, offset = _read_count(data, offset)
-            names = []
-            for _ in range(count):
-                name, offset = _read_string(data, offset)
-                names.append(name)
+            names, offset = _read_names(data)
             if names != self.joint_names:
                 raise MessageError(f"{topic}: joint names {names} do not match {self.joint_names}")
             position, offset = _read_doubles(data, offset)
@@ -167,12 +165,6 @@ class JointStateCodec:
                 raise MessageError(f"{topic}: {field} has {len(values)} values, expected {self.n}")
         self._check_finite(topic, position, velocity)
         return stamp, position.copy(), velocity.copy(), (effort.copy() if len(effort) == self.n else None)
-
-    def _in_template(self, data, with_effort):
-        before_effort, tail = self._tails[with_effort]
-        before_span, tail_span = self._tail_spans[with_effort]
-        return (data[self._head_span] == self._to_position and data[self._middle_span] == self._to_velocity
-                and data[before_span] == before_effort and data[tail_span] == tail)
 
     @staticmethod
     def _check_finite(topic, position, velocity):
@@ -197,7 +189,6 @@ class ArrayCodec:
         self._template = cdr.float64_multi_array(np.zeros(self.size), dims)
         self._data_offset = len(self._template) - 8 * self.size
         self._head = self._template[:self._data_offset]
-        self._head_span = slice(0, self._data_offset)
         self._length = len(self._template)
         self._values = struct.Struct(f"<{self.size}d")  # decoded to Python floats: see JointStateCodec
 
@@ -209,20 +200,19 @@ class ArrayCodec:
         return self._head + data
 
     def decode(self, data, topic):
-        if len(data) == self._length and data[self._head_span] == self._head:
+        if len(data) == self._length and data[:self._data_offset] == self._head:
             values = self._values.unpack_from(data, self._data_offset)
-            if all(map(isfinite, values)):
-                values = np.array(values)
-                return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values
+            finite = all(map(isfinite, values))
             values = np.array(values)
         else:
-            values = self._parse(data, topic)
-        if len(values) != self.size:
-            raise MessageError(f"{topic}: {len(values)} values, expected {self.size} "
-                               f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
-        if not np.isfinite(values).all():
+            values = self._parse(data, topic).copy()
+            if len(values) != self.size:
+                raise MessageError(f"{topic}: {len(values)} values, expected {self.size} "
+                                   f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
+            finite = np.isfinite(values).all()
+        if not finite:
             raise MessageError(f"{topic}: non-finite value in {values.tolist()}")
-        return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values.copy()
+        return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values
 
     @staticmethod
     def _parse(data, topic):

@@ -168,8 +168,11 @@ class CommandFilter:
         x2c' is l1 with alpha_k ("new_input") or with the input of the last period
         ("held_input"; at k = 0, which has none, with alpha_0)."""
         a = self._vector(alpha, "alpha")
-        held = self._held if self._x2c_dot_sample == "held_input" and self._held is not None else a
-        out = self.output(held)
+        if self._x2c_dot_sample == "new_input":
+            out = self.output(a)
+            self._advance(a)
+            return out
+        out = self.output(a if self._held is None else self._held)
         self._advance(a)
         self._held = a.copy()
         return out

@@ -45,7 +45,6 @@ class GraphNode(Node):
         # the reply to it), or the run is over when it would be used. At exit only readers from
         # outside the graph (the recorder) are waited for on these.
         self.answered_topics = set()
-        self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0  # on every topic
 
     def progress(self):
         """A count that grows with every input the node answered (drain watches it)."""
@@ -71,7 +70,9 @@ class GraphNode(Node):
         the plant's participant before this publisher has matched it, and a reliable volatile
         publisher drops what it sends before that.
         """
-        publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
+        readers = len(topic.subscribers) + (1 if self.config["wait_for_recorder"] else 0)
+        publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic,
+                                   readers)
         self.graph_publishers.append(publisher)
         return publisher
 
@@ -149,13 +150,9 @@ class GraphNode(Node):
 
 
 class GraphPublisher:
-    def __init__(self, node, publisher, topic):
-        self.node, self.publisher, self.topic = node, publisher, topic
-        self.matched = False
-
-    @property
-    def expected(self):
-        return len(self.topic.subscribers) + self.node.recorder_readers
+    def __init__(self, node, publisher, topic, expected_readers):
+        self.node, self.publisher, self.topic, self.expected = node, publisher, topic, expected_readers
+        self.matched = False  # set by the first publish, once the expected readers matched
 
     def unacknowledged(self, answered=False):
         """Whether a reader still subscribed may lack a message of this publisher. With

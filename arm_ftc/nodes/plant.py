@@ -53,7 +53,7 @@ class PlantNode(GraphNode):
 
     def missing_peers(self):
         """Topics still lacking their publisher or a subscriber, as 'topic (node)' strings."""
-        extra = self.recorder_readers
+        extra = 1 if self.config["wait_for_recorder"] else 0
         missing = []
         for topic in topics.TOPICS:
             if self.count_publishers(topic.name) < 1:

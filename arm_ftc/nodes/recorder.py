@@ -42,24 +42,21 @@ class RecorderNode(GraphNode):
         self.written = {}
         self.clock_ns = 0
         self.names = []
+        self.publisher_of = {}
         for topic in topics.TOPICS:
             name = self.resolve_topic_name(topic.name)
-            self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name, self.intake(topic),
+            self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
+                                     lambda data, name=name: self._on_message(name, data),
                                      topics.GRAPH_QOS, raw=True)
+            self.publisher_of[name] = topic.publisher
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.names.append(name)
             self.queues[name] = deque()
             self.written[name] = 0
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
         self.lockstep = self.config["lockstep"]
-        self.publisher_of = {self.resolve_topic_name(t.name): t.publisher for t in topics.TOPICS}
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
         self.wait_for("every topic of the graph (all nodes)")
-
-    def intake(self, topic):
-        """The callable that records one message (CDR bytes) of `topic`."""
-        name = self.resolve_topic_name(topic.name)
-        return lambda data: self._on_message(name, data)
 
     def awaited_inputs(self):
         step = self.written[self.clock_name]
