@@ -7,6 +7,8 @@ Measured at the time of writing (h = 1 ms, steady RMS = RMS of OTE over 5-20 s):
   Example 1: proposed 0.0197; baselines I 0.142, II 0.0693, III 0.0400 rad.
   Example 2: proposed 0.00228; baselines I 0.00637, II 0.00279, III 0.00186 rad;
              proposed with r1 = r2 = 200: 0.00032 rad.
+  Example 2 at h = 0.1 ms (converged: 0.05 ms changes it by < 0.4 %): proposed 0.001874;
+             baselines I 0.00650, II 0.00282, III 0.001885 rad.
 """
 from pathlib import Path
 
@@ -88,9 +90,36 @@ def test_example2_proposed_beats_baseline(run, case):
     assert proposed < baseline, (proposed, baseline)
 
 
-def test_example2_known_gap_case3_beats_proposed_at_paper_filter_gains(run):
-    """KNOWN GAP, asserted as measured: at the paper's r1 = r2 = 80, baseline case III
-    (k1 = k2 = 100) has a lower steady RMS (~0.00186 rad) than the proposed controller (~0.00228).
+def _example2_steady_rms(name, control_period):
+    trajectory = simulate(config(name, control_period=control_period))
+    assert trajectory.stop_reason == "", (name, trajectory.stop_reason)
+    return steady_rms(trajectory)
+
+
+def test_example2_proposed_beats_case3_in_the_step_size_limit():
+    """The paper's Example 2 ordering holds for the continuous-time loop, which is what the paper
+    analyses and simulates, but barely: at h = 0.1 ms, where the metric has converged (h = 0.05 ms
+    gives 0.001867 and 0.001887), the proposed controller's steady RMS is 0.001874 against case
+    III's 0.001885 rad (I 0.00650, II 0.00282). Over a longer horizon the margin is clearer but
+    not uniform: per reference period (2 pi s) of a 63 s run at 0.1 ms, the proposed RMS moves
+    between 0.0014 and 0.0022 while case III's stays at 0.00199; over periods 2-10 it is 0.00180
+    against 0.00198 (9 % lower). At 1 ms case III wins (next test), and per period it wins every
+    one (0.0024 against 0.00197): the sampling, not the window, makes the gap.
+
+    Cases I and II are beaten at 1 ms already (test_example2_proposed_beats_baseline). The two
+    0.1 ms runs (200,000 steps each) run side by side in two processes."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+    names = ("example2_proposed", "example2_baseline_case3")
+    with ProcessPoolExecutor(max_workers=2, mp_context=get_context("spawn")) as pool:
+        proposed, case3 = pool.map(_example2_steady_rms, names, (1e-4, 1e-4))
+    assert proposed < case3, (proposed, case3)
+
+
+def test_example2_known_gap_case3_beats_proposed_at_1_ms(run):
+    """KNOWN GAP at the default h = 1 ms, asserted as measured: at the paper's r1 = r2 = 80,
+    baseline case III (k1 = k2 = 100) has a lower steady RMS (~0.00186 rad) than the proposed
+    controller (~0.00228); in the step-size limit the order turns (previous test).
 
     The paper claims the proposed controller beats every baseline; the issue's monolithic
     explicit-Euler run gave 0.0014 against 0.009, 0.0036, 0.0023. What we found:
@@ -101,16 +130,21 @@ def test_example2_known_gap_case3_beats_proposed_at_paper_filter_gains(run):
       controller gets 0.009, so no single reading gives all four of the issue's figures.
     - The proposed figure moves with the discretisation, the baselines do not (within 5 %): a
       plain Euler loop gives 0.0030, a semi-implicit plant with x2c' read before alpha1's jump
-      0.0013. As h -> 0 every variant tends to ~0.0018 (ours: 0.00228, 0.00206, 0.00191, 0.00187,
-      0.00178 at h = 1, 0.5, 0.25, 0.1, 0.05 ms) against case III's ~0.0019: a tie in the
-      continuous-time limit, a loss at 1 ms.
+      0.0013. As h -> 0 every variant tends to ~0.0019 (ours: 0.00228, 0.00206, 0.00191, 0.00187,
+      0.00187 at h = 1, 0.5, 0.25, 0.1, 0.05 ms) against case III's 0.00186-0.00189: a loss at
+      1 ms, a narrow win in the continuous-time limit.
     - Reading x2c' before alpha1's jump (command_filter.x2c_dot_sample: held_input) gives
       0.00175, which beats case III (0.00193): see the test below for why it is not the default.
     - Most of the proposed error is 13-40 Hz bursts at the reference's velocity reversals, where
       the paper's filter (r = 80) lags the fast finite-time alpha1; with r1 = r2 = 200 the
       proposed controller wins clearly (test_example2_faster_filter_beats_case3).
-    If this test fails, the behaviour changed: either the gap closed (update the issue and turn
-    this into "proposed < case III") or something else moved the numbers.
+    - The 1 ms excess comes with alpha1's finite-time term phi1 sig^gamma(v1), which is not
+      Lipschitz at v1 = 0 and so is what a 1 ms sample resolves worst: with phi1 = 0 (phi2 =
+      kappa1 = 50) the 1 ms and 0.1 ms runs agree (0.00260, 0.00263); with phi1 = 50 the 1 ms
+      run is 16 % above the 0.1 ms one with phi2 = 0 (0.00244, 0.00210), 22 % with the paper's
+      gains (0.00228, 0.00187) and 115 % with kappa1 = 0 (0.00202, 0.00094).
+    If this test fails, the behaviour changed: either the gap closed at 1 ms (turn this into
+    "proposed < case III") or something else moved the numbers.
     """
     proposed = steady_rms(run("example2_proposed"))
     case3 = steady_rms(run("example2_baseline_case3"))

@@ -50,13 +50,16 @@ def test_shipped_study_parses_and_expands(name):
     assert len(runs) == EXPECTED_RUNS[name]
     assert [r.index for r in runs] == list(range(len(runs)))
     assert not [r.error for r in runs if r.error]
-    assert set(study.controllers) == {"proposed", "baseline_case1"}
     example = "example1" if name.endswith("example1") else "example2"
-    baseline = resolve(load_parameter_file(CONFIG / f"{example}_baseline_case1.yaml"))
+    # Example 2's step-size study compares with case III, the baseline that beats the proposed
+    # controller at 1 ms; the others with case I.
+    case = "baseline_case3" if name == "control_period_example2" else "baseline_case1"
+    assert set(study.controllers) == {"proposed", case}
+    baseline = resolve(load_parameter_file(CONFIG / f"{example}_{case}.yaml"))
     for run in runs:
         config = resolve(yaml_to_given(run.params_yaml))
         assert config["duration"] == 20.0  # the paper's
-        if run.controller == "baseline_case1":  # exactly the paper's baseline case I gains
+        if run.controller == case:  # exactly the paper's gains of that baseline case
             for gain in ("k1", "k2", "phi1", "phi2", "kappa1"):
                 assert config[f"controller.{gain}"] == baseline[f"controller.{gain}"]
         else:

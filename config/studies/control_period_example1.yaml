@@ -1,6 +1,7 @@
-# Control period, Example 1 (two-link arm), from 0.25 to 4 ms (the paper's runs use 1 ms). Every node
-# steps at this period; the plant's RK4, the filter's and the compensation's substeps stay at
-# their per-period counts. At 0.25 ms a 20 s run is 80000 steps (about 1.5 min of wall time).
+# Control period, Example 1 (two-link arm), from 0.25 to 4 ms. The paper gives no period; our
+# configurations of its runs use 1 ms. Every node steps at this period; the plant's RK4, the
+# filter's and the compensation's substeps stay at their per-period counts. At 0.25 ms a 20 s run
+# is 80000 steps (about 1.5 min of wall time).
 # Run:  arm-ftc study config/studies/control_period_example1.yaml [--duration 10]
 name: control_period_example1
 description: >-

@@ -1,14 +1,18 @@
-# Control period, Example 2 (PUMA 560 shoulder and elbow), from 0.25 to 4 ms (the paper's runs use 1 ms). Every node
-# steps at this period; the plant's RK4, the filter's and the compensation's substeps stay at
-# their per-period counts. At 0.25 ms a 20 s run is 80000 steps (about 1.5 min of wall time).
+# Control period, Example 2 (PUMA 560 shoulder and elbow), from 0.25 to 4 ms. The paper gives no
+# period; our configurations of its runs use 1 ms. Every node steps at this period; the plant's
+# RK4, the filter's and the compensation's substeps stay at their per-period counts. At 0.25 ms a
+# 20 s run is 80000 steps (about 1.5 min of wall time).
 # Run:  arm-ftc study config/studies/control_period_example2.yaml [--duration 10]
 name: control_period_example2
 description: >-
-  Example 2, control period h from 0.25 to 4 ms: proposed controller vs baseline case I.
+  Example 2, control period h from 0.25 to 4 ms: proposed controller vs baseline case III, the
+  baseline that beats it at 1 ms and ties with it as h shrinks.
 base: ../example2_proposed.yaml
 controllers:
   proposed: {}
-  baseline_case1:
+  baseline_case3:
+    controller.k1: 100.0
+    controller.k2: 100.0
     controller.phi1: 0.0
     controller.phi2: 0.0
     controller.kappa1: 0.0
