@@ -212,12 +212,20 @@ def time_graph(config_path, duration, output, overrides=None):
 
 
 def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
-    """Core loop and one-process graph, interleaved so that each pair ran side by side."""
+    """Core loop and one-process graph, interleaved so that each pair ran side by side.
+
+    The order alternates between pairs: in one process the second of two back-to-back runs
+    tends to be the faster (warm caches and allocator), which a fixed order would credit to
+    one side of the ratio."""
     core, graph, ratios, problems = [], [], [], []
     period = _load(config_path, duration_graph)["control_period"]
     for repeat in range(repeats):
-        steps_c, wall_c, stop = time_core(config_path, duration_core)
-        steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
+        if repeat % 2:
+            steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
+            steps_c, wall_c, stop = time_core(config_path, duration_core)
+        else:
+            steps_c, wall_c, stop = time_core(config_path, duration_core)
+            steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
         core.append(steps_c / wall_c)
         graph.append(steps_g / wall_g)
         ratios.append((wall_g / steps_g) / (wall_c / steps_c))
