@@ -96,32 +96,42 @@ def _example2_steady_rms(name, control_period):
     return steady_rms(trajectory)
 
 
-def test_example2_proposed_and_case3_tie_in_the_step_size_limit():
-    """In the step-size limit, the continuous-time loop the paper analyses, the proposed
-    controller and case III tie on Example 2: steady RMS (5-20 s) of proposed / case III at
-    h = 0.5, 0.25, 0.125, 0.1, 0.05 ms: 0.00206 / 0.00187, 0.00178 / 0.00188, 0.00188 / 0.00188,
-    0.001874 / 0.001885, 0.001867 / 0.001887 rad (I 0.00650, II 0.00282 at 0.1 ms). The proposed
-    controller's error comes in irregular bursts: moving q(0) by 1e-12 to 1e-10 rad moves its RMS
-    by 2 % at 1 ms (0.00228-0.00233), 8 % at 0.25 ms (0.00178-0.00193) and 0.7 % at 0.1 ms
-    (0.001869-0.001883, all below case III's 0.001885, which does not move). Per reference period
-    (2 pi s) of a 63 s run at 0.1 ms it moves between 0.0014 and 0.0022 while case III's stays at
-    0.00199 (over periods 2-10: 0.00180 against 0.00198). So for case III the paper's claim is
-    neither confirmed nor refuted in the limit; at 1 ms it is refuted (next test: case III is
-    lower in every period, 0.00197 against 0.0024).
+def test_example2_proposed_beats_case3_in_the_step_size_limit():
+    """The paper's Example 2 ordering holds for the continuous-time loop, the one the paper
+    analyses, but the proposed controller converges slowly in h and only pulls ahead of case III
+    well below 1 ms. Steady RMS (5-20 s), proposed / case III, in rad:
 
-    Asserted: a tie within 5 % at 0.1 ms. The two runs (200,000 steps each) run side by side."""
+        h = 1 ms     0.00228 / 0.00186        h = 0.1 ms      0.00187 / 0.00189
+            0.5 ms   0.00206 / 0.00187            0.05 ms     0.00187 / 0.00189
+            0.25 ms  0.00178-0.00193 / 0.00188    0.025 ms    0.00184 / 0.00189
+            0.125 ms 0.00188 / 0.00188            0.0125 ms   0.00176-0.00183 / 0.00189
+                                                  0.00625 ms  0.00176 / -
+
+    (I 0.00650 and II 0.00282 at 0.1 ms.) Ranges are over runs with q(0) moved by 1e-12 to
+    1e-10 rad: the proposed controller's error comes in irregular bursts, so such a change moves
+    its RMS by 2 % at 1 ms, 8 % at 0.25 ms, 0.7 % at 0.1 ms and 4 % at 0.0125 ms; case III's
+    does not move. At 0.1 ms the proposed RMS is below case III's in all five runs, by 0.1-0.8 %;
+    at 0.0125 ms in all three, by 3-7 %. At 6.25 us the two readings of x2c' (held_input,
+    new_input) give the same 0.00176: the limit is about 7 % below case III. The slow
+    convergence is that of x2c' read right after alpha1's jump, an error of about
+    r1 (|alpha1'| h / 2)^(1/2) (core/command_filter.py), large where the finite-time term
+    phi1 sig^gamma(v1) makes alpha1 steep.
+
+    Asserted at 0.1 ms, the smallest step the suite can afford (two runs of 200,000 steps, side
+    by side): proposed below case III. Its margin there is small; should a change of the
+    floating-point order flip it by well under 1 %, check at 0.0125 ms before concluding."""
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
     names = ("example2_proposed", "example2_baseline_case3")
     with ProcessPoolExecutor(max_workers=2, mp_context=get_context("spawn")) as pool:
         proposed, case3 = pool.map(_example2_steady_rms, names, (1e-4, 1e-4))
-    assert abs(proposed / case3 - 1) < 0.05, (proposed, case3)
+    assert proposed < case3, (proposed, case3)
 
 
 def test_example2_known_gap_case3_beats_proposed_at_1_ms(run):
     """KNOWN GAP at the default h = 1 ms, asserted as measured: at the paper's r1 = r2 = 80,
     baseline case III (k1 = k2 = 100) has a lower steady RMS (~0.00186 rad) than the proposed
-    controller (~0.00228), 1.22 times; in the step-size limit they tie (previous test).
+    controller (~0.00228), 1.22 times; in the step-size limit the order turns (previous test).
 
     The paper claims the proposed controller beats every baseline; the issue's monolithic
     explicit-Euler run gave 0.0014 against 0.009, 0.0036, 0.0023. What we found:
@@ -132,9 +142,9 @@ def test_example2_known_gap_case3_beats_proposed_at_1_ms(run):
       controller gets 0.009, so no single reading gives all four of the issue's figures.
     - The proposed figure moves with the discretisation, the baselines do not (within 5 %): a
       plain Euler loop gives 0.0030, a semi-implicit plant with x2c' read before alpha1's jump
-      0.0013. As h -> 0 every variant tends to ~0.0019 (ours: 0.00228, 0.00206, 0.00178, 0.00188,
-      0.00187 at h = 1, 0.5, 0.25, 0.125, 0.05 ms) against case III's 0.00186-0.00189: a loss at
-      1 ms, a tie in the continuous-time limit.
+      0.0013. As h -> 0 every variant tends to ~0.00176 (ours: 0.00228, 0.00206, 0.00188, 0.00187,
+      0.00176 at h = 1, 0.5, 0.125, 0.05, 0.0125 ms) against case III's 0.00186-0.00189: a loss
+      at 1 ms, a win by ~7 % in the continuous-time limit (previous test).
     - Reading x2c' before alpha1's jump (command_filter.x2c_dot_sample: held_input) gives
       0.00175, which beats case III (0.00193): see the test below for why it is not the default.
     - Most of the proposed error is 13-40 Hz bursts at the reference's velocity reversals, where
@@ -173,7 +183,7 @@ def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseli
       Ex1 case III  new_input 0.0400 0.0443 0.0457   held_input 0.0562 0.0524 0.0509
       Ex2 proposed  new_input 0.00228 0.00178 0.00187  held_input 0.00175 0.00174 0.00175
       Ex2 case III  new_input 0.00186 0.00188 0.00189  held_input 0.00193 0.00191 0.00191
-    so the default stays the literal reading of (15). With held_input the paper's ordering holds
+    (Ex2 proposed at 6.25 us: 0.00176 with either reading), so the default stays the literal reading of (15). With held_input the paper's ordering holds
     in Example 2 too (measured 0.00175 against 0.00667, 0.00289, 0.00193)."""
     sample = {"command_filter__x2c_dot_sample": "held_input"}
     proposed = steady_rms(simulate(config(f"example{example}_proposed", **sample)))
