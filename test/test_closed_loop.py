@@ -99,22 +99,20 @@ def _example2_steady_rms(name, control_period):
 def test_example2_proposed_beats_case3_in_the_step_size_limit():
     """The paper's Example 2 ordering holds for the continuous-time loop, the one the paper
     analyses, but the proposed controller converges slowly in h and only pulls ahead of case III
-    well below 1 ms. Steady RMS (5-20 s), proposed / case III, in rad:
+    well below 1 ms. Steady RMS (5-20 s) in rad, proposed / case III, a range over q(0) as given
+    and moved by 1e-12 and 1e-10 rad (tools/convergence_study.py, README "Results"):
 
-        h = 1 ms     0.00228 / 0.00186        h = 0.1 ms      0.00187 / 0.00189
-            0.5 ms   0.00206 / 0.00187            0.05 ms     0.00187 / 0.00189
-            0.25 ms  0.00178-0.00193 / 0.00188    0.025 ms    0.00184 / 0.00189
-            0.125 ms 0.00188 / 0.00188            0.0125 ms   0.00176-0.00183 / 0.00189
-                                                  0.00625 ms  0.00176 / -
+        h = 1 ms     0.00228-0.00230 / 0.00186    h = 0.1 ms    0.00187-0.00188 / 0.00189
+            0.5 ms   0.00204-0.00206 / 0.00187        0.05 ms   0.00185-0.00187 / 0.00189
+            0.25 ms  0.00178-0.00191 / 0.00188        0.025 ms  0.00178-0.00185 / 0.00189
+            0.125 ms 0.00188-0.00190 / 0.00188        0.0125 ms 0.00176-0.00183 / 0.00189
 
-    (I 0.00650 and II 0.00282 at 0.1 ms.) Ranges are over runs with q(0) moved by 1e-12 to
-    1e-10 rad: the proposed controller's error comes in irregular bursts, so such a change moves
-    its RMS by 2 % at 1 ms, 8 % at 0.25 ms, 0.7 % at 0.1 ms and 4 % at 0.0125 ms; case III's
-    does not move. At 0.1 ms the proposed RMS is below case III's in all five runs, by 0.1-0.8 %;
-    at 0.0125 ms in all three, by 3-7 %. At 6.25 us the two readings of x2c' (held_input,
-    new_input) give the same 0.00176: the limit is about 7 % below case III. The slow
-    convergence is that of x2c' read right after alpha1's jump, an error of about
-    r1 (|alpha1'| h / 2)^(1/2) (core/command_filter.py), large where the finite-time term
+    (I 0.00650 and II 0.00282 at 0.1 ms; at 6.25 us either reading of x2c' gives 0.00176.) The
+    proposed controller's error comes in irregular bursts, so a 1e-12 change moves its RMS by up
+    to 7 %; case III's does not move. From 0.1 ms down the proposed RMS is below case III's in
+    every run: by 0.4-0.6 % at 0.1 ms (and in two more starts, 2e-12 and 1e-11), by 3-7 % at
+    0.0125 ms. The slow convergence is that of x2c' read right after alpha1's jump, an error of
+    about r1 (|alpha1'| h / 2)^(1/2) (core/command_filter.py), large where the finite-time term
     phi1 sig^gamma(v1) makes alpha1 steep.
 
     Asserted at 0.1 ms, the smallest step the suite can afford (two runs of 200,000 steps, side
