@@ -215,7 +215,7 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
     """Core loop and one-process graph, interleaved so that each pair ran side by side.
 
     The order alternates between pairs: in one process the second of two back-to-back runs
-    tends to be the faster (warm caches and allocator), which a fixed order would credit to
+    tends to be the faster (measured, cause unknown), which a fixed order would credit to
     one side of the ratio."""
     core, graph, ratios, problems = [], [], [], []
     period = _load(config_path, duration_graph)["control_period"]
