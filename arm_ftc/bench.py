@@ -220,12 +220,12 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
     core, graph, ratios, problems = [], [], [], []
     period = _load(config_path, duration_graph)["control_period"]
     for repeat in range(repeats):
-        if repeat % 2:
-            steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
+        core_first = repeat % 2 == 0
+        if core_first:
             steps_c, wall_c, stop = time_core(config_path, duration_core)
-        else:
+        steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
+        if not core_first:
             steps_c, wall_c, stop = time_core(config_path, duration_core)
-            steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
         core.append(steps_c / wall_c)
         graph.append(steps_g / wall_g)
         ratios.append((wall_g / steps_g) / (wall_c / steps_c))

@@ -163,12 +163,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 if "recorder" in nodes and context.ok():
                     drain(spinner, nodes["recorder"], halt)
                 steps = plant.step_index if plant is not None else 0
+                fault = fault_of(nodes)
                 if "recorder" in nodes:
                     nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": steps,
                                               "steps_per_second": round(steps / wall, 1) if wall > 0 else None,
-                                              "executor": executor_name, "fault": fault_of(nodes),
+                                              "executor": executor_name, "fault": fault,
                                               "interrupted": interrupted[0] if interrupted else ""})
-                fault = fault_of(nodes)
                 controller = nodes.get("controller")
                 final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
                 result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,

@@ -78,10 +78,6 @@ def run_one(name, period, duration, steady_from, perturbation=0.0):
     return result
 
 
-def _run_packed(args):
-    return run_one(*args)
-
-
 def study(configs, periods, duration, steady_from, perturbations=(), workers=1, out=print):
     """Run every (configuration, period, perturbation) and print one table per configuration.
     Returns {(name, period): [results]}, the unperturbed run first."""
@@ -89,7 +85,7 @@ def study(configs, periods, duration, steady_from, perturbations=(), workers=1, 
             for eps in (0.0, *perturbations)]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            results = list(pool.map(_run_packed, jobs))
+            results = list(pool.map(run_one, *zip(*jobs)))
     else:
         results = [run_one(*job) for job in jobs]
     table = {}

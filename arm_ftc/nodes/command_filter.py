@@ -37,7 +37,7 @@ class CommandFilterNode(GraphNode):
         k = self.steps_answered
         if not self.ahead or k == 0:
             self.publisher.publish(self.output_codec.encode(x2c, x2c_dot))
-        if self.ahead and k + 1 < self.config.steps:
+        if self.ahead and k + 1 < self.steps:
             self.publisher.publish(self.output_codec.encode(*self.filter.next_output()))
         self.answered(f"{topics.FILTER_INPUT.name} (controller)")
 

@@ -30,6 +30,8 @@ class GraphNode(Node):
     def __init__(self, name, sections=None, **kwargs):
         super().__init__(name, **kwargs)
         self.config = declare_and_resolve(self, sections or (self.section,))
+        # Derived from the parameters once: the step path reads them thousands of times a second.
+        self.steps, self.period_ns = self.config.steps, self.config.period_ns
         for warning in self.config.warnings:
             self.get_logger().warning(warning)
         self._done = False
@@ -53,7 +55,7 @@ class GraphNode(Node):
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
         self.steps_answered += 1
-        if self.steps_answered >= self.config.steps:
+        if self.steps_answered >= self.steps:
             self.done = True
         else:
             self.wait_for(expecting)

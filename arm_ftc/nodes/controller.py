@@ -126,7 +126,7 @@ class ControllerNode(GraphNode):
                                          (self.state_out, (c.x1_tilde, c.v1, c.v2, xi1))):
             publisher.publish(codec.encode(*rows))
         self.steps_answered += 1
-        if self.steps_answered >= self.config.steps:
+        if self.steps_answered >= self.steps:
             self.done = True
         else:
             self._try_virtual_control()

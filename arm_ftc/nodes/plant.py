@@ -34,7 +34,6 @@ class PlantNode(GraphNode):
         super().__init__(self.node_name, **kwargs)
         cfg = self.config
         self.plant = make_plant(cfg)
-        self.steps, self.period_ns = cfg.steps, cfg.period_ns
         self.step_index = 0
         self.state_bound, self.torque_bound = cfg["plant.state_bound"], cfg["controller.torque_bound"]
         self.saturated_steps = 0

@@ -35,7 +35,6 @@ class RecorderNode(GraphNode):
     def __init__(self, **kwargs):
         super().__init__(self.node_name, sections=SECTIONS, **kwargs)
         cfg = self.config
-        self.steps, self.period_ns = cfg.steps, cfg.period_ns
         self.bag = BagWriter(cfg["recorder.output"], overwrite=cfg["recorder.overwrite"])
         self.bag.add_metadata(CONFIG_RECORD, {"parameters_yaml": to_parameter_file(cfg, RUN_SECTIONS)})
         self.queues = {}
