@@ -21,6 +21,10 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              (a real short run's messages repeated with increasing times and stamps): seconds
              and peak resident memory.
 6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
+7. floor     the graph's messages with empty callbacks (arm_ftc.bench_floor), in one process and
+             one stand-in per process: what rclpy and the rmw cost a step before any of our code
+             runs. It bounds the targets on this machine: the one-process graph's time per step
+             over the core's is at least (floor + core) / core.
 """
 import json
 import math
@@ -45,10 +49,10 @@ ROOT = Path(__file__).resolve().parent.parent  # the directory that holds the ar
 # Durations in simulated seconds (at the configured 1 ms period) and sizes.
 FULL = dict(core_duration=20.0, graph_duration=20.0, process_short=1.0, process_long=6.0,
             writer_steps=50_000, template_duration=1.0, report_messages=1_000_000,
-            memory_short=20.0, memory_long=200.0)
+            memory_short=20.0, memory_long=200.0, floor_steps=20_000, floor_process_steps=6_000)
 QUICK = dict(core_duration=0.2, graph_duration=0.2, process_short=0.05, process_long=0.25,
              writer_steps=2_000, template_duration=0.1, report_messages=16_000,
-             memory_short=0.1, memory_long=0.5)
+             memory_short=0.1, memory_long=0.5, floor_steps=400, floor_process_steps=400)
 
 TARGETS = {
     "graph_steps_per_second": (">=", 5000.0, "one-process graph with recording, steps/s"),
@@ -309,12 +313,17 @@ def same_q(bag_a, bag_b):
     return a.shape == b.shape and bool(np.array_equal(a, b))
 
 
-def bench_processes(config_path, short, long, repeats, work, domain, overrides=None, tag="processes"):
-    config_s, config_l = _load(config_path, short), _load(config_path, long)
-    period, steps_s, steps_l = config_l["control_period"], config_s.steps, config_l.steps
+def _processes_env(domain, work):
     env = _child_env(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                      ROS_LOG_DIR=work / "ros_log")
     env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; rmw warns when both are set
+    return env
+
+
+def bench_processes(config_path, short, long, repeats, work, domain, overrides=None, tag="processes"):
+    config_s, config_l = _load(config_path, short), _load(config_path, long)
+    period, steps_s, steps_l = config_l["control_period"], config_s.steps, config_l.steps
+    env = _processes_env(domain, work)
     walls = {"short": [], "long": []}
     per_step, complete, errors = [], True, {}
     last_long = None
@@ -358,6 +367,18 @@ def bench_processes(config_path, short, long, repeats, work, domain, overrides=N
             _median(walls["short"]) is not None else None,
             "complete": complete, "placement_independent": placement, "ros_domain_id": domain,
             "errors": errors}
+
+
+# --------------------------------------------------------------------------------- 7.: floor
+def bench_floor(config_path, steps, process_steps, repeats, env):
+    """The message pattern's floor in one process and across processes (medians)."""
+    from arm_ftc import bench_floor as floor
+    model = _load(config_path, 1.0).model
+    in_process = [floor.measure_in_process(model, steps)["steps_per_second"] for _ in range(repeats)]
+    processes = [floor.measure_processes(config_path, process_steps, env) for _ in range(repeats)]
+    return {"steps": steps, "process_steps": process_steps,
+            "in_process_steps_per_second": _median(in_process), "runs_in_process": in_process,
+            "processes_steps_per_second": _median(processes), "runs_processes": processes}
 
 
 # ----------------------------------------------------------------------------- 4.: recorder
@@ -486,6 +507,7 @@ SECTION_FIELDS = {
                   "placement_independent", "ros_domain_id", "errors"),
     "memory": ("short_duration_s", "long_duration_s", "short_peak_rss_mib", "long_peak_rss_mib", "ratio",
                "errors"),
+    "floor": ("in_process_steps_per_second", "processes_steps_per_second", "ratio_to_core_bound"),
     "recorder": ("topics", "messages", "messages_per_second"),
     "report": ("messages", "seconds", "peak_rss_mib", "errors"),
 }
@@ -539,13 +561,20 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
             ahead = _guarded(log, f"{example} processes ahead", bench_processes, config_path,
                              sizes["process_short"], sizes["process_long"], repeats, work, domain,
                              AHEAD, "ahead")
+            log(f"[bench] {example}: the middleware's floor, empty callbacks ({repeats} x in one "
+                "process, one per process)")
+            floor = _guarded(log, f"{example} floor", bench_floor, config_path, sizes["floor_steps"],
+                             sizes["floor_process_steps"], repeats, _processes_env(domain, work))
+            if floor.get("in_process_steps_per_second") and core.get("steps_per_second"):
+                # the one-process graph can be no faster than its messages plus its math
+                floor["ratio_to_core_bound"] = 1.0 + core["steps_per_second"] / floor["in_process_steps_per_second"]
             log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
                 f"{sizes['memory_long']:g} s runs")
             memory = _guarded(log, f"{example} memory", bench_memory, config_path, sizes["memory_short"],
                               sizes["memory_long"], work)
             results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
                                             "processes": processes, "processes_ahead": ahead,
-                                            "memory": memory}
+                                            "floor": floor, "memory": memory}
 
         config_path = config_dir / f"{examples[0]}.yaml"
         period_ns = round(_load(config_path, 1.0)["control_period"] * 1e9)
@@ -620,10 +649,16 @@ def format_table(results):
     row("  time per step / core loop's",
         [_num(ex[e]["graph"].get("time_per_step_ratio_to_core"), 2, "x")
          + verdict(e, "graph_to_core_time_per_step") for e in examples], "<= 2.5x")
+    row("  floor: its messages, empty callbacks, steps/s",
+        [_num(ex[e].get("floor", {}).get("in_process_steps_per_second")) for e in examples])
+    row("  lowest reachable ratio: (floor + core) / core",
+        [_num(ex[e].get("floor", {}).get("ratio_to_core_bound"), 2, "x") for e in examples])
     row("one node per process + bag, steps/s",
         [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
          for e in examples], ">= 1,000")
     row("  real-time factor", [_num(ex[e]["processes"].get("real_time_factor"), 2) for e in examples])
+    row("  floor: its messages, empty callbacks, steps/s",
+        [_num(ex[e].get("floor", {}).get("processes_steps_per_second")) for e in examples])
     row("  filter a step ahead (x2c_dot_sample: held_input)",
         [_num(ex[e].get("processes_ahead", {}).get("steps_per_second")) for e in examples], "(not a target)")
     row("  start-up + discovery, s", [_num(ex[e]["processes"].get("start_up_s"), 2) for e in examples])
@@ -654,7 +689,7 @@ def format_table(results):
                f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
                f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
     sections = [(f"{e} {name}", ex[e][name]) for e in examples
-                for name in ("core", "graph", "processes", "processes_ahead", "memory") if name in ex[e]]
+                for name in ("core", "graph", "processes", "processes_ahead", "floor", "memory") if name in ex[e]]
     for what, section in sections + [("recorder", rec), ("report", rep)]:
         out += [f"{what}: {text}" for text in _problems(section)]
     return "\n".join(out)

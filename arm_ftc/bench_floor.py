@@ -1,0 +1,237 @@
+"""The graph's message pattern with empty callbacks: what rclpy and the rmw cost a step before
+any arm_ftc code runs, in one process and with one node per process.
+
+Each stand-in node answers as the real one does (STEP_PATTERN: the same topics, types, QoS,
+readers and byte sizes, the lockstep order of one step) and computes nothing; a sink takes every
+topic as the recorder does and writes nothing. So the floor bounds what the graph can reach here:
+the one-process graph's time per step is at least the floor's plus the core loop's (its math),
+and the graph with one node per process runs no faster than its floor. `arm-ftc bench` prints
+both beside the targets.
+
+    python -m arm_ftc.bench_floor CONFIG [--steps N] [--processes]
+"""
+import argparse
+import json
+import subprocess
+import sys
+import time
+
+from arm_ftc import topics
+
+# One step, in order: (node, the topics it waits for, all of the same step; what it publishes
+# then). The plant's answer to the last tau starts the next step.
+STEP_PATTERN = (
+    ("plant", (topics.EFFORT_COMMANDS,), (topics.CLOCK, topics.JOINT_STATES)),
+    ("reference", (topics.CLOCK,), (topics.DESIRED_JOINT_STATES,)),
+    ("controller", (topics.JOINT_STATES, topics.DESIRED_JOINT_STATES), (topics.FILTER_INPUT,)),
+    ("command_filter", (topics.FILTER_INPUT,), (topics.FILTER_OUTPUT,)),
+    ("controller", (topics.FILTER_OUTPUT,),
+     (topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)),
+)
+SINK = "recorder"
+NODES = ("plant", "reference", "command_filter", "controller", SINK)
+WARM_UP_STEPS = 200  # not timed: the first steps pay for allocation and matching
+
+
+def payloads(model):
+    """Bytes of every topic, sized as the graph sends them for `model` (the values are zeros)."""
+    import numpy as np
+    from arm_ftc.messages import JointStateCodec, clock_message, codecs
+    zeros = np.zeros(model.n)
+    joint_states = JointStateCodec(model.joint_names)
+    data = {topics.CLOCK: clock_message(0),
+            topics.JOINT_STATES: joint_states.encode(0, zeros, zeros, zeros),
+            topics.DESIRED_JOINT_STATES: joint_states.encode(0, zeros, zeros)}
+    for topic, codec in codecs(model).items():
+        data[topic] = codec.encode(*np.zeros((len(codec.rows), len(codec.columns))))
+    return data
+
+
+def _message_types():
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    return {"rosgraph_msgs/msg/Clock": Clock, "sensor_msgs/msg/JointState": JointState,
+            "std_msgs/msg/Float64MultiArray": Float64MultiArray}
+
+
+def make_node(name, data, steps, context, finished):
+    """The stand-in for node `name`; `finished` gets the plant's timing, or True for the others,
+    once the node has answered `steps` steps."""
+    if steps <= WARM_UP_STEPS:
+        raise ValueError(f"steps must exceed the {WARM_UP_STEPS} untimed warm-up steps, not {steps}")
+    from rclpy.node import Node
+    types = _message_types()
+    node = Node(name, context=context)
+    rules = [(wait, answer) for who, wait, answer in STEP_PATTERN if who == name]
+    state = {"answered": 0, "timed_from": None, "arrived": [set() for _ in rules]}
+    publishers = {}
+    for _, answer in rules:
+        for topic in answer:
+            # the graph's readers and the sink must be matched before the first message
+            publishers[topic] = (node.create_publisher(types[topic.type_name], topic.name, topics.GRAPH_QOS),
+                                 len(topic.subscribers) + 1)
+
+    def publish(topic):
+        publisher, readers = publishers[topic]
+        while publisher.get_subscription_count() < readers:
+            time.sleep(0.001)
+        publisher.handle.publish_raw(data[topic])
+
+    def step_done():
+        state["answered"] += 1
+        if name == "plant" and state["answered"] == WARM_UP_STEPS:
+            state["timed_from"] = time.perf_counter()
+        if state["answered"] >= steps and not finished.done():
+            finished.set_result(True if name != "plant" else
+                                (steps - WARM_UP_STEPS, time.perf_counter() - state["timed_from"]))
+            return True
+        return False
+
+    def on_message(index, topic):
+        arrived = state["arrived"][index]
+        arrived.add(topic)
+        wait, answer = rules[index]
+        if len(arrived) < len(wait):
+            return
+        arrived.clear()
+        last_rule = index == len(rules) - 1
+        if name == "plant":  # its answer starts the next step: count the step first
+            if step_done():
+                return
+        for topic in answer:
+            publish(topic)
+        if last_rule and name != "plant":
+            step_done()
+
+    for index, (wait, _) in enumerate(rules):
+        for topic in wait:
+            node.create_subscription(types[topic.type_name], topic.name,
+                                     lambda _msg, i=index, t=topic: on_message(i, t), topics.GRAPH_QOS,
+                                     raw=True)
+    if name == SINK:
+        counts = node.messages_taken = dict.fromkeys(topics.TOPICS, 0)
+
+        def on_any(topic):
+            counts[topic] += 1
+            if topic is topics.CONTROLLER_STATE and counts[topic] >= steps and not finished.done():
+                finished.set_result(True)
+        for topic in topics.TOPICS:
+            node.create_subscription(types[topic.type_name], topic.name, lambda _msg, t=topic: on_any(t),
+                                     topics.GRAPH_QOS, raw=True)
+
+    def start():
+        """The plant's first step, once every topic has its publisher and readers."""
+        for topic in topics.TOPICS:
+            if node.count_publishers(topic.name) < 1 or \
+                    node.count_subscribers(topic.name) < len(topic.subscribers) + 1:
+                return False
+        for topic in rules[0][1]:
+            publish(topic)
+        return True
+    return node, start
+
+
+def _spin(executor, finished, start=None, timeout=120.0):
+    from rclpy.task import Future
+    deadline = time.monotonic() + timeout
+    while start is not None and not start():
+        executor.spin_until_future_complete(Future(), timeout_sec=0.01)
+        if time.monotonic() > deadline:
+            raise TimeoutError("the floor's peers never matched")
+    while not finished.done():
+        executor.spin_until_future_complete(finished, timeout_sec=0.1)
+        if time.monotonic() > deadline:
+            raise TimeoutError("the floor's run did not finish")
+
+
+def measure_in_process(model, steps):
+    """Steps per second of the five stand-ins in one process on one executor, isolated from the
+    network, as the runner spins the graph; and the messages the sink took, by topic."""
+    from rclpy.task import Future
+    from arm_ftc.nodes.spinning import make_executor
+    from arm_ftc.runner import graph_context
+    with graph_context([]) as context:
+        executor, _ = make_executor(context)
+        data = payloads(model)
+        futures, nodes, start = {}, [], None
+        for name in NODES:
+            futures[name] = Future()
+            node, node_start = make_node(name, data, steps, context, futures[name])
+            nodes.append(node)
+            executor.add_node(node)
+            if name == "plant":
+                start = node_start
+        try:
+            _spin(executor, futures["plant"], start)
+            _spin(executor, futures[SINK])
+            taken = {topic.name: count for topic, count in nodes[NODES.index(SINK)].messages_taken.items()}
+        finally:
+            executor.shutdown()
+            for node in nodes:
+                node.destroy_node()
+    timed_steps, seconds = futures["plant"].result()
+    return {"steps_per_second": timed_steps / seconds, "messages": taken}
+
+
+def run_node_process(config_path, name, steps):
+    """One stand-in in this process (what --node runs); the plant prints its steps per second."""
+    import rclpy
+    from rclpy.task import Future
+    from arm_ftc.bench import _load
+    from arm_ftc.nodes.spinning import make_executor
+    rclpy.init()
+    executor, _ = make_executor(rclpy.get_default_context())
+    finished = Future()
+    node, start = make_node(name, payloads(_load(config_path, 1.0).model), steps, rclpy.get_default_context(),
+                            finished)
+    executor.add_node(node)
+    _spin(executor, finished, start if name == "plant" else None)
+    if name == "plant":
+        timed_steps, seconds = finished.result()
+        print(json.dumps({"steps_per_second": timed_steps / seconds}), flush=True)
+    # Let the readers have the last messages before this participant leaves.
+    executor.spin_until_future_complete(Future(), timeout_sec=0.2)
+    rclpy.shutdown()
+
+
+def measure_processes(config_path, steps, env=None, timeout=120.0):
+    """Steps per second of the five stand-ins, one per process (as `bench` runs the graph)."""
+    processes = {name: subprocess.Popen(
+        [sys.executable, "-m", "arm_ftc.bench_floor", str(config_path), "--node", name, "--steps", str(steps)],
+        env=env, stdout=subprocess.PIPE if name == "plant" else subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True) for name in NODES}
+    try:
+        out, err = processes["plant"].communicate(timeout=timeout)
+        if processes["plant"].returncode != 0:
+            raise RuntimeError(f"floor plant exited {processes['plant'].returncode}: "
+                               f"{(err.strip().splitlines() or [''])[-1]}")
+        return json.loads(out.strip().splitlines()[-1])["steps_per_second"]
+    finally:
+        for process in processes.values():
+            if process.poll() is None:
+                process.kill()
+            process.communicate()
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="python -m arm_ftc.bench_floor", description=__doc__.split("\n\n")[0])
+    parser.add_argument("config", help="a parameter file (its arm sets the message sizes)")
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--processes", action="store_true", help="one stand-in per process")
+    parser.add_argument("--node", choices=NODES, help=argparse.SUPPRESS)  # a child of --processes
+    args = parser.parse_args(argv)
+    if args.node:
+        run_node_process(args.config, args.node, args.steps)
+        return 0
+    if args.processes:
+        rate = measure_processes(args.config, args.steps)
+    else:
+        from arm_ftc.bench import _load
+        rate = measure_in_process(_load(args.config, 1.0).model, args.steps)["steps_per_second"]
+    print(f"{rate:,.0f} steps/s ({1e6 / rate:.0f} us a step)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
