@@ -21,10 +21,11 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              (a real short run's messages repeated with increasing times and stamps): seconds
              and peak resident memory.
 6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
-7. floor     the graph's messages with empty callbacks (arm_ftc.bench_floor), in one process and
-             one stand-in per process: what rclpy and the rmw cost a step before any of our code
-             runs. It bounds the targets on this machine: the one-process graph's time per step
-             over the core's is at least (floor + core) / core.
+7. split     a step split in two (arm_ftc.bench_split): the middleware's floor, the graph's
+             messages with empty callbacks, in one process and one stand-in per process (what
+             rclpy and the rmw cost before any of our code runs), and our nodes called directly
+             with no middleware. The floor bounds the targets on this machine: the one-process
+             graph's time per step over the core's is at least (floor + core) / core.
 """
 import json
 import math
@@ -369,15 +370,24 @@ def bench_processes(config_path, short, long, repeats, work, domain, overrides=N
             "errors": errors}
 
 
-# --------------------------------------------------------------------------------- 7.: floor
-def bench_floor(config_path, steps, process_steps, repeats, env):
-    """The message pattern's floor in one process and across processes (medians)."""
-    from arm_ftc import bench_floor as floor
+# --------------------------------------------------------------------------------- 7.: split
+def bench_step_split(config_path, steps, process_steps, direct_duration, repeats, work, env):
+    """The middleware's floor (in one process, then across processes) and our nodes with no
+    middleware (direct), medians of `repeats`; see arm_ftc.bench_split."""
+    from arm_ftc import bench_split as split
     model = _load(config_path, 1.0).model
-    in_process = [floor.measure_in_process(model, steps)["steps_per_second"] for _ in range(repeats)]
-    processes = [floor.measure_processes(config_path, process_steps, env) for _ in range(repeats)]
-    return {"steps": steps, "process_steps": process_steps,
-            "in_process_steps_per_second": _median(in_process), "runs_in_process": in_process,
+    floor, direct = [], []
+    for repeat in range(repeats):
+        floor.append(split.measure_in_process(model, steps)["steps_per_second"])
+        done, seconds = split.measure_direct(config_path, direct_duration, work / f"direct_{repeat}")
+        direct.append(done / seconds)
+    processes = [split.measure_processes(config_path, process_steps, env) for _ in range(repeats)]
+    floor_rate, direct_rate = _median(floor), _median(direct)
+    return {"floor_steps": steps, "floor_process_steps": process_steps, "direct_duration_s": direct_duration,
+            "in_process_steps_per_second": floor_rate, "runs_in_process": floor,
+            "direct_steps_per_second": direct_rate, "runs_direct": direct,
+            # what the one-process graph would run if its two halves simply added
+            "added_steps_per_second": 1.0 / (1.0 / floor_rate + 1.0 / direct_rate),
             "processes_steps_per_second": _median(processes), "runs_processes": processes}
 
 
@@ -507,7 +517,8 @@ SECTION_FIELDS = {
                   "placement_independent", "ros_domain_id", "errors"),
     "memory": ("short_duration_s", "long_duration_s", "short_peak_rss_mib", "long_peak_rss_mib", "ratio",
                "errors"),
-    "floor": ("in_process_steps_per_second", "processes_steps_per_second", "ratio_to_core_bound"),
+    "split": ("in_process_steps_per_second", "direct_steps_per_second", "added_steps_per_second",
+              "processes_steps_per_second", "ratio_to_core_bound"),
     "recorder": ("topics", "messages", "messages_per_second"),
     "report": ("messages", "seconds", "peak_rss_mib", "errors"),
 }
@@ -561,20 +572,20 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
             ahead = _guarded(log, f"{example} processes ahead", bench_processes, config_path,
                              sizes["process_short"], sizes["process_long"], repeats, work, domain,
                              AHEAD, "ahead")
-            log(f"[bench] {example}: the middleware's floor, empty callbacks ({repeats} x in one "
-                "process, one per process)")
-            floor = _guarded(log, f"{example} floor", bench_floor, config_path, sizes["floor_steps"],
-                             sizes["floor_process_steps"], repeats, _processes_env(domain, work))
-            if floor.get("in_process_steps_per_second") and core.get("steps_per_second"):
+            log(f"[bench] {example}: the middleware's floor and our nodes without it ({repeats} x)")
+            split = _guarded(log, f"{example} split", bench_step_split, config_path, sizes["floor_steps"],
+                             sizes["floor_process_steps"], sizes["graph_duration"], repeats, work,
+                             _processes_env(domain, work))
+            if split.get("in_process_steps_per_second") and core.get("steps_per_second"):
                 # the one-process graph can be no faster than its messages plus its math
-                floor["ratio_to_core_bound"] = 1.0 + core["steps_per_second"] / floor["in_process_steps_per_second"]
+                split["ratio_to_core_bound"] = 1.0 + core["steps_per_second"] / split["in_process_steps_per_second"]
             log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
                 f"{sizes['memory_long']:g} s runs")
             memory = _guarded(log, f"{example} memory", bench_memory, config_path, sizes["memory_short"],
                               sizes["memory_long"], work)
             results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
                                             "processes": processes, "processes_ahead": ahead,
-                                            "floor": floor, "memory": memory}
+                                            "split": split, "memory": memory}
 
         config_path = config_dir / f"{examples[0]}.yaml"
         period_ns = round(_load(config_path, 1.0)["control_period"] * 1e9)
@@ -649,16 +660,20 @@ def format_table(results):
     row("  time per step / core loop's",
         [_num(ex[e]["graph"].get("time_per_step_ratio_to_core"), 2, "x")
          + verdict(e, "graph_to_core_time_per_step") for e in examples], "<= 2.5x")
-    row("  floor: its messages, empty callbacks, steps/s",
-        [_num(ex[e].get("floor", {}).get("in_process_steps_per_second")) for e in examples])
+    row("  split: our nodes, no middleware, steps/s",
+        [_num(ex[e].get("split", {}).get("direct_steps_per_second")) for e in examples])
+    row("  split: middleware floor, empty nodes, steps/s",
+        [_num(ex[e].get("split", {}).get("in_process_steps_per_second")) for e in examples])
+    row("  split: the two added, steps/s",
+        [_num(ex[e].get("split", {}).get("added_steps_per_second")) for e in examples])
     row("  lowest reachable ratio: (floor + core) / core",
-        [_num(ex[e].get("floor", {}).get("ratio_to_core_bound"), 2, "x") for e in examples])
+        [_num(ex[e].get("split", {}).get("ratio_to_core_bound"), 2, "x") for e in examples])
     row("one node per process + bag, steps/s",
         [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
          for e in examples], ">= 1,000")
     row("  real-time factor", [_num(ex[e]["processes"].get("real_time_factor"), 2) for e in examples])
-    row("  floor: its messages, empty callbacks, steps/s",
-        [_num(ex[e].get("floor", {}).get("processes_steps_per_second")) for e in examples])
+    row("  middleware floor, empty nodes, steps/s",
+        [_num(ex[e].get("split", {}).get("processes_steps_per_second")) for e in examples])
     row("  filter a step ahead (x2c_dot_sample: held_input)",
         [_num(ex[e].get("processes_ahead", {}).get("steps_per_second")) for e in examples], "(not a target)")
     row("  start-up + discovery, s", [_num(ex[e]["processes"].get("start_up_s"), 2) for e in examples])
@@ -689,7 +704,7 @@ def format_table(results):
                f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
                f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
     sections = [(f"{e} {name}", ex[e][name]) for e in examples
-                for name in ("core", "graph", "processes", "processes_ahead", "floor", "memory") if name in ex[e]]
+                for name in ("core", "graph", "processes", "processes_ahead", "split", "memory") if name in ex[e]]
     for what, section in sections + [("recorder", rec), ("report", rep)]:
         out += [f"{what}: {text}" for text in _problems(section)]
     return "\n".join(out)

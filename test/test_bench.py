@@ -12,7 +12,8 @@ PER_EXAMPLE = {
     "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "complete",
                   "placement_independent", "ros_domain_id"),
     "processes_ahead": ("steps_per_second", "complete", "placement_independent"),
-    "floor": ("in_process_steps_per_second", "processes_steps_per_second", "ratio_to_core_bound"),
+    "split": ("in_process_steps_per_second", "direct_steps_per_second", "added_steps_per_second",
+              "processes_steps_per_second", "ratio_to_core_bound"),
     "memory": ("short_peak_rss_mib", "long_peak_rss_mib", "ratio"),
 }
 TARGETS = {"graph_steps_per_second", "graph_to_core_time_per_step", "processes_steps_per_second",
@@ -38,9 +39,10 @@ def test_quick_bench_writes_every_field(tmp_path):
                 assert key in figures[section], (example, section, key)
         assert isinstance(figures["processes"]["complete"], bool)
         assert isinstance(figures["processes"]["placement_independent"], bool)
-        floor = figures["floor"]
-        assert floor["in_process_steps_per_second"] > 0 and floor["processes_steps_per_second"] > 0, floor
-        assert floor["ratio_to_core_bound"] > 1
+        split = figures["split"]
+        for key in ("in_process_steps_per_second", "direct_steps_per_second", "processes_steps_per_second"):
+            assert split[key] > 0, (key, split)
+        assert split["ratio_to_core_bound"] > 1
     for key in ("messages_per_second", "messages", "topics"):
         assert key in results["recorder"], key
     assert results["recorder"]["topics"] == 8

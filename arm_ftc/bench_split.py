@@ -1,14 +1,20 @@
-"""The graph's message pattern with empty callbacks: what rclpy and the rmw cost a step before
-any arm_ftc code runs, in one process and with one node per process.
+"""A graph step split in two: the middleware with empty nodes, and our nodes with no middleware.
 
-Each stand-in node answers as the real one does (STEP_PATTERN: the same topics, types, QoS,
-readers and byte sizes, the lockstep order of one step) and computes nothing; a sink takes every
-topic as the recorder does and writes nothing. So the floor bounds what the graph can reach here:
-the one-process graph's time per step is at least the floor's plus the core loop's (its math),
-and the graph with one node per process runs no faster than its floor. `arm-ftc bench` prints
-both beside the targets.
+- floor: the graph's message pattern with empty callbacks, in one process and one stand-in per
+  process. Each stand-in answers as the real node does (STEP_PATTERN: the same topics, types,
+  QoS, readers and byte sizes, the lockstep order of one step) and computes nothing; a sink takes
+  every topic as the recorder does and writes nothing. This is what rclpy and the rmw cost a step
+  before any arm_ftc code runs, so it bounds the graph: in one process its time per step is at
+  least the floor's plus the core loop's (the math), and across processes it runs no faster than
+  the floor.
+- direct: the real nodes, recorder included, built as the runner builds them, with every
+  publication handed straight to the subscribers' callbacks in publication order: the time our
+  node code takes (math, codecs, bookkeeping, bag), with no middleware at all. It writes the same
+  bag as the graph (tested).
 
-    python -m arm_ftc.bench_floor CONFIG [--steps N] [--processes]
+`arm-ftc bench` prints both beside the targets.
+
+    python -m arm_ftc.bench_split CONFIG [--steps N] [--processes | --direct]
 """
 import argparse
 import json
@@ -174,6 +180,47 @@ def measure_in_process(model, steps):
     return {"steps_per_second": timed_steps / seconds, "messages": taken}
 
 
+def measure_direct(config_path, duration, output):
+    """(steps, seconds) of the graph's own nodes called directly (see the module's docstring),
+    recording into the bag `output`."""
+    from collections import deque
+    from arm_ftc.nodes.recorder import RecorderNode
+    from arm_ftc.runner import GRAPH_NODES, check_parameter_file, graph_context, ros_arguments
+    overrides = {"duration": duration, "recorder.output": str(output), "recorder.overwrite": True,
+                 "wait_for_recorder": True, "lockstep": True}
+    check_parameter_file(config_path, overrides)
+    with graph_context(ros_arguments(config_path, overrides)) as context:
+        nodes = [cls(context=context) for cls in GRAPH_NODES + (RecorderNode,)]
+        try:
+            readers = {}
+            for node in nodes:
+                for subscription in node.subscriptions:
+                    readers.setdefault(subscription.topic_name, []).append(subscription.callback)
+            pending = deque()  # (callback, bytes): delivered in publication order, as one executor would
+            for node in nodes:
+                for publisher in node.graph_publishers:
+                    callbacks = readers[publisher.publisher.topic_name]
+                    publisher.publish = lambda data, callbacks=callbacks: pending.extend(
+                        (callback, data) for callback in callbacks)
+            plant, recorder = nodes[0], nodes[-1]
+            start = time.perf_counter()
+            plant._start()
+            take = pending.popleft
+            while pending:
+                callback, data = take()
+                callback(data)
+            seconds = time.perf_counter() - start
+            faults = [n.fault for n in nodes if n.fault]
+            if faults or not recorder.done:
+                raise RuntimeError(f"direct run stopped at step {plant.step_index}: "
+                                   f"{faults[0] if faults else 'the recorder lacks steps'}")
+            recorder.finish()
+            return plant.step_index, seconds
+        finally:
+            for node in nodes:
+                node.destroy_node()
+
+
 def run_node_process(config_path, name, steps):
     """One stand-in in this process (what --node runs); the plant prints its steps per second."""
     import rclpy
@@ -198,7 +245,7 @@ def run_node_process(config_path, name, steps):
 def measure_processes(config_path, steps, env=None, timeout=120.0):
     """Steps per second of the five stand-ins, one per process (as `bench` runs the graph)."""
     processes = {name: subprocess.Popen(
-        [sys.executable, "-m", "arm_ftc.bench_floor", str(config_path), "--node", name, "--steps", str(steps)],
+        [sys.executable, "-m", "arm_ftc.bench_split", str(config_path), "--node", name, "--steps", str(steps)],
         env=env, stdout=subprocess.PIPE if name == "plant" else subprocess.DEVNULL,
         stderr=subprocess.PIPE, text=True) for name in NODES}
     try:
@@ -215,16 +262,23 @@ def measure_processes(config_path, steps, env=None, timeout=120.0):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m arm_ftc.bench_floor", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m arm_ftc.bench_split", description=__doc__.split("\n\n")[0])
     parser.add_argument("config", help="a parameter file (its arm sets the message sizes)")
     parser.add_argument("--steps", type=int, default=5000)
-    parser.add_argument("--processes", action="store_true", help="one stand-in per process")
+    how = parser.add_mutually_exclusive_group()
+    how.add_argument("--processes", action="store_true", help="the floor with one stand-in per process")
+    how.add_argument("--direct", metavar="BAG", help="our nodes with no middleware, recording into BAG")
     parser.add_argument("--node", choices=NODES, help=argparse.SUPPRESS)  # a child of --processes
     args = parser.parse_args(argv)
     if args.node:
         run_node_process(args.config, args.node, args.steps)
         return 0
-    if args.processes:
+    if args.direct:
+        from arm_ftc.bench import _load
+        steps = args.steps
+        steps, seconds = measure_direct(args.config, steps * _load(args.config, 1.0)["control_period"], args.direct)
+        rate = steps / seconds
+    elif args.processes:
         rate = measure_processes(args.config, args.steps)
     else:
         from arm_ftc.bench import _load
