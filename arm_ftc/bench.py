@@ -5,8 +5,9 @@ figures to JSON. Every timed figure is the median of `repeats` runs; the ratios 
 to another are taken from runs made side by side (interleaved), so a noisy machine shifts both.
 
 1. core      the ROS-free closed loop (`blocks.simulate`): steps per second.
-2. graph     the node graph in one process, recording (`runner.run_graph(..., output=)`): steps
-             per second, real-time factor, time per step over the core loop's.
+2. graph     the node graph in one process, recording (`runner.run_graph(..., output=)`, the
+             recorder fed in-process): steps per second, real-time factor, time per step over
+             the core loop's.
 3. processes one node per process (plant, reference, command_filter, controller, recorder), on a
              ROS domain of the bench's own with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The wall
              time from starting the five processes to the exit of the last one includes start-up
@@ -22,10 +23,11 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              and peak resident memory.
 6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
 7. split     a step split in two (arm_ftc.bench_split): the middleware's floor, the graph's
-             messages with empty callbacks, in one process and one stand-in per process (what
-             rclpy and the rmw cost before any of our code runs), and our nodes called directly
-             with no middleware. The floor bounds the targets on this machine: the one-process
-             graph's time per step over the core's is at least (floor + core) / core.
+             messages with empty callbacks (in one process with the recorder's messages handed
+             over in-process, as the runner records; one stand-in per process with a subscribed
+             stand-in recorder), and our nodes called directly with no middleware. The one-process
+             graph's time per step is about their sum, so the floor bounds it: its time per step
+             over the core's is at least (floor + core) / core.
 """
 import json
 import math

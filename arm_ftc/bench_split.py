@@ -1,20 +1,22 @@
 """A graph step split in two: the middleware with empty nodes, and our nodes with no middleware.
 
-- floor: the graph's message pattern with empty callbacks, in one process and one stand-in per
-  process. Each stand-in answers as the real node does (STEP_PATTERN: the same topics, types,
-  QoS, readers and byte sizes, the lockstep order of one step) and computes nothing; a sink takes
-  every topic as the recorder does and writes nothing. This is what rclpy and the rmw cost a step
-  before any arm_ftc code runs, so it bounds the graph: in one process its time per step is at
-  least the floor's plus the core loop's (the math), and across processes it runs no faster than
-  the floor.
+- floor: the graph's message pattern with empty callbacks. Each stand-in node answers as the
+  real one does (STEP_PATTERN: the same topics, types, QoS, readers and byte sizes, the lockstep
+  order of one step) and computes nothing; with `sink`, a stand-in recorder subscribes to every
+  topic and writes nothing. This is what rclpy and the rmw cost a step before any arm_ftc code
+  runs. In one process it is measured as the runner records, with the recorder's messages
+  handed over in-process (GraphNode.record_in_process), so no sink; with one stand-in per
+  process, with the sink, as the recorder process subscribes.
 - direct: the real nodes, recorder included, built as the runner builds them, with every
   publication handed straight to the subscribers' callbacks in publication order: the time our
   node code takes (math, codecs, bookkeeping, bag), with no middleware at all. It writes the same
   bag as the graph (tested).
 
-`arm-ftc bench` prints both beside the targets.
+In one process the graph's time per step is close to the sum of the two (measured side by side),
+so the floor bounds it: at least floor + core loop (the math). Across processes the graph runs
+no faster than its floor. `arm-ftc bench` prints both beside the targets.
 
-    python -m arm_ftc.bench_split CONFIG [--steps N] [--processes | --direct]
+    python -m arm_ftc.bench_split CONFIG [--steps N] [--sink] [--processes | --direct BAG]
 """
 import argparse
 import json
@@ -61,9 +63,9 @@ def _message_types():
             "std_msgs/msg/Float64MultiArray": Float64MultiArray}
 
 
-def make_node(name, data, steps, context, finished):
+def make_node(name, data, steps, context, finished, sink=True):
     """The stand-in for node `name`; `finished` gets the plant's timing, or True for the others,
-    once the node has answered `steps` steps."""
+    once the node has answered `steps` steps. Without `sink` no recorder reads the topics."""
     if steps <= WARM_UP_STEPS:
         raise ValueError(f"steps must exceed the {WARM_UP_STEPS} untimed warm-up steps, not {steps}")
     from rclpy.node import Node
@@ -76,7 +78,7 @@ def make_node(name, data, steps, context, finished):
         for topic in answer:
             # the graph's readers and the sink must be matched before the first message
             publishers[topic] = (node.create_publisher(types[topic.type_name], topic.name, topics.GRAPH_QOS),
-                                 len(topic.subscribers) + 1)
+                                 len(topic.subscribers) + int(sink))
 
     def publish(topic):
         publisher, readers = publishers[topic]
@@ -130,7 +132,7 @@ def make_node(name, data, steps, context, finished):
         """The plant's first step, once every topic has its publisher and readers."""
         for topic in topics.TOPICS:
             if node.count_publishers(topic.name) < 1 or \
-                    node.count_subscribers(topic.name) < len(topic.subscribers) + 1:
+                    node.count_subscribers(topic.name) < len(topic.subscribers) + int(sink):
                 return False
         for topic in rules[0][1]:
             publish(topic)
@@ -151,9 +153,9 @@ def _spin(executor, finished, start=None, timeout=120.0):
             raise TimeoutError("the floor's run did not finish")
 
 
-def measure_in_process(model, steps):
-    """Steps per second of the five stand-ins in one process on one executor, isolated from the
-    network, as the runner spins the graph; and the messages the sink took, by topic."""
+def measure_in_process(model, steps, sink=False):
+    """Steps per second of the stand-ins in one process on one executor, isolated from the
+    network, as the runner spins the graph; and, with `sink`, the messages it took, by topic."""
     from rclpy.task import Future
     from arm_ftc.nodes.spinning import make_executor
     from arm_ftc.runner import graph_context
@@ -161,17 +163,19 @@ def measure_in_process(model, steps):
         executor, _ = make_executor(context)
         data = payloads(model)
         futures, nodes, start = {}, [], None
-        for name in NODES:
+        for name in NODES if sink else NODES[:-1]:
             futures[name] = Future()
-            node, node_start = make_node(name, data, steps, context, futures[name])
+            node, node_start = make_node(name, data, steps, context, futures[name], sink)
             nodes.append(node)
             executor.add_node(node)
             if name == "plant":
                 start = node_start
         try:
             _spin(executor, futures["plant"], start)
-            _spin(executor, futures[SINK])
-            taken = {topic.name: count for topic, count in nodes[NODES.index(SINK)].messages_taken.items()}
+            taken = None
+            if sink:
+                _spin(executor, futures[SINK])
+                taken = {topic.name: count for topic, count in nodes[-1].messages_taken.items()}
         finally:
             executor.shutdown()
             for node in nodes:
@@ -265,6 +269,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m arm_ftc.bench_split", description=__doc__.split("\n\n")[0])
     parser.add_argument("config", help="a parameter file (its arm sets the message sizes)")
     parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--sink", action="store_true",
+                        help="in one process, a stand-in recorder subscribed to every topic")
     how = parser.add_mutually_exclusive_group()
     how.add_argument("--processes", action="store_true", help="the floor with one stand-in per process")
     how.add_argument("--direct", metavar="BAG", help="our nodes with no middleware, recording into BAG")
@@ -282,7 +288,7 @@ def main(argv=None):
         rate = measure_processes(args.config, args.steps)
     else:
         from arm_ftc.bench import _load
-        rate = measure_in_process(_load(args.config, 1.0).model, args.steps)["steps_per_second"]
+        rate = measure_in_process(_load(args.config, 1.0).model, args.steps, args.sink)["steps_per_second"]
     print(f"{rate:,.0f} steps/s ({1e6 / rate:.0f} us a step)")
     return 0
 

@@ -39,6 +39,7 @@ class RunResult:
     nodes: dict = field(default_factory=dict)
     executor: str = ""
     interrupted: str = ""  # the signal that ended the run early, if one did
+    recording: str = ""  # how the recorder took the messages (run_graph's `recording`), "" with no bag
 
     @property
     def real_time_factor(self):
@@ -105,8 +106,11 @@ def check_parameter_file(params_file, overrides=None):
     return resolve(given)
 
 
+RECORDINGS = ("in_process", "dds")
+
+
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
-              executor="events", extra_nodes=(), progress=None, leave_out=()):
+              executor="events", extra_nodes=(), progress=None, leave_out=(), recording=None):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
@@ -114,10 +118,17 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
     graph nodes not to start (to test how the others report a missing peer).
 
-    The recorder subscribes like any other node. Handing it each message in-process instead
-    (as rclcpp's intra-process communication would) was tried and measured no faster: 4,083
-    against 4,220 steps/s (medians of 6 runs in rotated order; no recorder at all: 4,835).
+    `recording`: "in_process", the recorder takes each message from the node that publishes it
+    (GraphNode.record_in_process: the same bytes, the same bag, half the middleware's cost a
+    step in one process), or "dds", it subscribes to every topic like any other node, as it
+    does in a graph of several processes. By default "in_process" for an isolated graph, and
+    "dds" when messages may come from elsewhere (`join_network`, `extra_nodes`), so that the bag
+    holds everything that was on the topics.
     """
+    if recording is None:
+        recording = "dds" if join_network or extra_nodes else "in_process"
+    if recording not in RECORDINGS:
+        raise ValueError(f"recording must be one of {RECORDINGS}, got {recording!r}")
     overrides = dict(overrides or {})
     if output is not None:
         overrides.update({"recorder.output": str(output), "recorder.overwrite": bool(overwrite),
@@ -127,9 +138,15 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         node_classes = GRAPH_NODES + ((RecorderNode,) if output is not None else ())
         nodes = {}
         try:
+            tap = recording == "in_process"
             for cls in node_classes:
                 if cls.node_name not in leave_out:
-                    nodes[cls.node_name] = cls(context=context)
+                    extra = {"subscribe": False} if cls is RecorderNode and tap else {}
+                    nodes[cls.node_name] = cls(context=context, **extra)
+            if "recorder" in nodes and tap:
+                for name, node in nodes.items():
+                    if name != "recorder":
+                        node.record_in_process(nodes["recorder"])
         except BaseException:
             for node in nodes.values():
                 node.destroy_node()
@@ -167,13 +184,15 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 if "recorder" in nodes:
                     nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": steps,
                                               "steps_per_second": round(steps / wall, 1) if wall > 0 else None,
-                                              "executor": executor_name, "fault": fault,
+                                              "executor": executor_name, "recording": recording,
+                                              "fault": fault,
                                               "interrupted": interrupted[0] if interrupted else ""})
                 controller = nodes.get("controller")
                 final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
                 result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
                                    dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
-                                   executor_name, interrupted[0] if interrupted else "")
+                                   executor_name, interrupted[0] if interrupted else "",
+                                   recording if "recorder" in nodes else "")
                 for node in list(nodes.values()) + extras:
                     spinner.remove_node(node)
                     node.destroy_node()

@@ -39,9 +39,10 @@ def test_payloads_are_valid_graph_messages(config_path, config):
 def test_in_process_floor_carries_every_message_of_every_step(config_path):
     model = _load(config_path(CONFIGS[0]), 1.0).model
     steps = bench_split.WARM_UP_STEPS + 100
-    result = bench_split.measure_in_process(model, steps)
+    result = bench_split.measure_in_process(model, steps, sink=True)
     assert result["messages"] == {t.name: steps for t in topics.TOPICS}
     assert result["steps_per_second"] > 0
+    assert bench_split.measure_in_process(model, steps)["steps_per_second"] > 0  # as the runner records
 
 
 def test_direct_run_writes_the_graphs_bag(config_path, tmp_path):

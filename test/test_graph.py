@@ -49,6 +49,36 @@ def test_same_configuration_same_bag(config_path, tmp_path):
     assert mcap_bytes(tmp_path / "a" / "bag") == mcap_bytes(tmp_path / "b" / "bag")
 
 
+@pytest.mark.parametrize("example", ["example1_proposed", "example2_proposed"])
+def test_in_process_recording_writes_the_dds_recorders_bag(example, config_path, tmp_path):
+    """The one-process runner hands the recorder each message in-process; a recorder that
+    subscribes over DDS, as in a graph of several processes, writes the same file, byte for byte."""
+    for recording in ("in_process", "dds"):
+        result = run_graph(config_path(example), {"duration": 0.5}, output=tmp_path / recording / "bag",
+                           recording=recording)
+        assert not result.fault and result.steps == 500 and result.recording == recording
+    assert mcap_bytes(tmp_path / "in_process" / "bag") == mcap_bytes(tmp_path / "dds" / "bag")
+
+
+def test_recording_is_over_dds_when_others_may_publish(config_path, tmp_path):
+    """With probes in the graph or the network joined, only a subscribing recorder would hold
+    what others put on the topics; an isolated graph taps in-process."""
+    isolated = run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "a")
+    assert isolated.recording == "in_process"
+    probed = run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "b",
+                       extra_nodes=[lambda context: rclpy_node(context, "probe")])
+    assert probed.recording == "dds"
+    assert run_graph(config_path("example1_proposed"), {"duration": 0.05}).recording == ""
+    with pytest.raises(ValueError, match="recording must be one of"):
+        run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "c",
+                  recording="shared_memory")
+
+
+def rclpy_node(context, name):
+    from rclpy.node import Node
+    return Node(name, context=context)
+
+
 def test_bag_holds_every_message_of_every_step(config_path, tmp_path):
     from arm_ftc.bag.reader import bag_topics
     result = run_graph(config_path("example2_proposed"), {"duration": 0.25}, output=tmp_path / "bag")

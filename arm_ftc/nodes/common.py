@@ -43,6 +43,9 @@ class GraphNode(Node):
         self._heard_any = False
         self._since = time.monotonic()
         self.graph_publishers = []
+        # Readers a recorder adds to each topic: one over DDS with wait_for_recorder, none once
+        # the recorder takes this node's messages in-process (record_in_process).
+        self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0
         # Topics whose last message no graph reader still needs: it was answered (the node got
         # the reply to it), or the run is over when it would be used. At exit only readers from
         # outside the graph (the recorder) are waited for on these.
@@ -72,11 +75,23 @@ class GraphNode(Node):
         the plant's participant before this publisher has matched it, and a reliable volatile
         publisher drops what it sends before that.
         """
-        readers = len(topic.subscribers) + (1 if self.config["wait_for_recorder"] else 0)
-        publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic,
-                                   readers)
+        publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
         self.graph_publishers.append(publisher)
         return publisher
+
+    def record_in_process(self, recorder):
+        """Hand every message this node publishes to `recorder`, a RecorderNode of this process
+        made with subscribe=False, as well as to DDS; call before the first publish.
+
+        The bytes are those a raw subscription delivers, so the bag is the same (tested). What
+        is saved is the recorder's DDS reader on each topic: its 8 deliveries a step were about
+        half of what rclpy and Fast DDS cost a step in one process (`python -m
+        arm_ftc.bench_split`), as rclcpp's intra-process communication saves the same for C++.
+        Only the graph's own messages reach the bag this way, so the runner does it only for an
+        isolated graph with no other publishers (run_graph's `recording`)."""
+        self.recorder_readers = 0
+        for publisher in self.graph_publishers:
+            publisher.taps.append(recorder.intake[publisher.topic])
 
     def after_run(self):
         """Called by run_node once the node stopped spinning, before it is destroyed."""
@@ -152,9 +167,15 @@ class GraphNode(Node):
 
 
 class GraphPublisher:
-    def __init__(self, node, publisher, topic, expected_readers):
-        self.node, self.publisher, self.topic, self.expected = node, publisher, topic, expected_readers
+    def __init__(self, node, publisher, topic):
+        self.node, self.publisher, self.topic = node, publisher, topic
         self.matched = False  # set by the first publish, once the expected readers matched
+        self.taps = []  # in-process readers (GraphNode.record_in_process): callables taking the bytes
+
+    @property
+    def expected(self):
+        """The DDS readers to wait for before the first message: the graph's, and a recorder's."""
+        return len(self.topic.subscribers) + self.node.recorder_readers
 
     def unacknowledged(self, answered=False):
         """Whether a reader still subscribed may lack a message of this publisher. With
@@ -181,8 +202,21 @@ class GraphPublisher:
             # protects against destruction during the call, which cannot happen here: nodes are
             # destroyed only after the executor stopped calling them.
             if isinstance(msg, bytes):
-                self.publish = self.publisher.handle.publish_raw
+                self.publish = self._raw_publish()
         self.publisher.publish(msg)
+        for tap in self.taps:
+            tap(msg)
+
+    def _raw_publish(self):
+        publish_raw, taps = self.publisher.handle.publish_raw, tuple(self.taps)
+        if not taps:
+            return publish_raw
+
+        def publish_and_tap(data):
+            publish_raw(data)
+            for tap in taps:
+                tap(data)
+        return publish_and_tap
 
 
 def declare_and_resolve(node, sections):

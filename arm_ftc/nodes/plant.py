@@ -52,7 +52,7 @@ class PlantNode(GraphNode):
 
     def missing_peers(self):
         """Topics still lacking their publisher or a subscriber, as 'topic (node)' strings."""
-        extra = 1 if self.config["wait_for_recorder"] else 0
+        extra = self.recorder_readers
         missing = []
         for topic in topics.TOPICS:
             if self.count_publishers(topic.name) < 1:
@@ -123,7 +123,7 @@ class PlantNode(GraphNode):
         if psi is not None:
             self.step_index += 1
             self._last_progress = time.monotonic()
-            if self.plant.saturated.any():
+            if self.plant.effort_limit is not None and self.plant.saturated.any():
                 self.saturated_steps += 1
                 joints = ", ".join(n for n, s in zip(self.plant.model.joint_names, self.plant.saturated) if s)
                 self.get_logger().warning(f"effort limit clips {joints} (step {k}; {self.saturated_steps} "

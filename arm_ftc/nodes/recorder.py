@@ -1,5 +1,6 @@
 """The recorder node: every topic of the graph, as received, into a rosbag2 MCAP bag."""
 from collections import deque
+from functools import partial
 from pathlib import Path
 
 import yaml
@@ -32,7 +33,9 @@ class RecorderNode(GraphNode):
 
     node_name = "recorder"
 
-    def __init__(self, **kwargs):
+    def __init__(self, subscribe=True, **kwargs):
+        """subscribe=False: no DDS subscriptions; the nodes of this process hand their messages
+        to `intake` (GraphNode.record_in_process, the one-process runner)."""
         super().__init__(self.node_name, sections=SECTIONS, **kwargs)
         cfg = self.config
         self.bag = BagWriter(cfg["recorder.output"], overwrite=cfg["recorder.overwrite"])
@@ -42,11 +45,13 @@ class RecorderNode(GraphNode):
         self.clock_ns = 0
         self.names = []
         self.publisher_of = {}
+        self.intake = {}  # by topic: takes the bytes of one message, as a raw subscription would
         for topic in topics.TOPICS:
             name = self.resolve_topic_name(topic.name)
-            self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
-                                     lambda data, name=name: self._on_message(name, data),
-                                     topics.GRAPH_QOS, raw=True)
+            self.intake[topic] = partial(self._on_message, name)
+            if subscribe:
+                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name, self.intake[topic],
+                                         topics.GRAPH_QOS, raw=True)
             self.publisher_of[name] = topic.publisher
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.names.append(name)
