@@ -12,6 +12,7 @@ A message of the wrong length, with a non-finite value or with the wrong joint n
 """
 import struct
 from math import isfinite
+from operator import itemgetter
 from typing import NamedTuple
 
 import numpy as np
@@ -88,8 +89,11 @@ def _double_offsets(data, offset, sequences):
 
 class _Layout(NamedTuple):
     with_effort: bool
-    numbers: list   # slices of position, velocity (and effort) doubles
-    fixed: list     # (slice, bytes): the bytes around the stamp and the numbers, in order
+    head: bytes           # the encapsulation header, as the graph writes it (not checked on input)
+    whole: struct.Struct  # the message: fixed segments ("Ns"), the stamp ("iI"), the numbers ("nd")
+    fixed: tuple          # the fixed segments but the encapsulation header, as in a message
+    fixed_of: object      # values of `whole` -> the fixed segments but the first
+    numbers_of: tuple     # values of `whole` -> position, velocity (, effort), one getter each
 
 
 class JointStateCodec:
@@ -97,7 +101,7 @@ class JointStateCodec:
 
     A template is the message cut at its stamp and numbers: fixed segments (the encapsulation
     header, frame_id and names, the sequence lengths and their padding) around the stamp and the
-    n doubles of position, velocity and effort. Encoding joins the segments and the numbers;
+    n doubles of position, velocity and effort. Encoding packs the segments and the numbers;
     decoding takes the fast path when the segments of a message equal a template's (either
     layout: with effort, or with an empty effort as the reference sends), which also proves its
     names and sequence lengths; anything else is parsed in full.
@@ -107,9 +111,6 @@ class JointStateCodec:
         self.joint_names = list(joint_names)
         self.n = len(self.joint_names)
         self._width = 8 * self.n
-        # Python floats per message: for arm-sized n, struct and math cost a fraction of numpy's
-        # per-call overhead on tiny arrays (profiled: the numpy decode took 40 us a message).
-        self._doubles = struct.Struct(f"<{self.n}d")
         zeros = np.zeros(self.n)
         self._layouts = {}  # by message length
         for sequences in (3, 2):
@@ -117,39 +118,61 @@ class JointStateCodec:
             _, names_end = _read_names(template)
             numbers = [slice(start, start + self._width)
                        for start in _double_offsets(template, names_end, sequences)]
-            bounds = [0] + [x for cut in [slice(_BODY, _BODY + 8)] + numbers
-                            for x in (cut.start, cut.stop)] + [len(template)]
-            fixed = [(slice(a, b), template[a:b]) for a, b in zip(bounds[::2], bounds[1::2])]
-            self._layouts[len(template)] = _Layout(sequences == 3, numbers, fixed)
+            cuts = [slice(_BODY, _BODY + 8)] + numbers  # the stamp, then each sequence's doubles
+            bounds = [0] + [x for cut in cuts for x in (cut.start, cut.stop)] + [len(template)]
+            segments = [template[a:b] for a, b in zip(bounds[::2], bounds[1::2])]
+            # One struct for the whole message, so that a single C call packs or unpacks it: for
+            # arm-sized n, struct and Python floats cost a fraction of numpy's per-call overhead
+            # on tiny arrays (profiled: a numpy decode took 40 us a message, a slice-by-slice
+            # struct one 3 us, this one about half that).
+            fields, index, segment_at, number_at = "<", 0, [], []
+            for i, segment in enumerate(segments):
+                fields += f"{len(segment)}s"
+                segment_at.append(index)
+                index += 1
+                if i < len(cuts):
+                    width = 2 if i == 0 else self.n
+                    fields += "iI" if i == 0 else f"{self.n}d"
+                    if i > 0:
+                        number_at.append(slice(index, index + width))
+                    index += width
+            whole = struct.Struct(fields)
+            assert whole.size == len(template)
+            self._layouts[len(template)] = _Layout(
+                sequences == 3, segments[0], whole, tuple(segments[1:]), itemgetter(*segment_at[1:]),
+                tuple(itemgetter(span) for span in number_at))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
 
-    def _numbers(self, values):
-        data = np.asarray(values, dtype="<f8").tobytes()
-        if len(data) != self._width:
-            raise ValueError(f"{len(data) // 8} values for {self.n} joints")
-        return data
-
     def encode(self, ns, position, velocity, effort=None):
-        fixed = self._by_effort[effort is not None].fixed
-        variable = [_STAMP.pack(*divmod(ns, 1_000_000_000)), self._numbers(position),
-                    self._numbers(velocity)] + ([self._numbers(effort)] if effort is not None else [])
-        parts = [fixed[0][1]]
-        for value, (_, segment) in zip(variable, fixed[1:]):
-            parts += [value, segment]
-        return b"".join(parts)
+        layout = self._by_effort[effort is not None]
+        fixed = layout.fixed
+        sec, nsec = divmod(ns, 1_000_000_000)
+        values = [layout.head, sec, nsec, fixed[0], *self._floats(position), fixed[1], *self._floats(velocity), fixed[2]]
+        if effort is not None:
+            values += [*self._floats(effort), fixed[3]]
+        return layout.whole.pack(*values)
+
+    def _floats(self, values):
+        values = values.tolist() if isinstance(values, np.ndarray) else list(values)
+        if len(values) != self.n:
+            raise ValueError(f"{len(values)} values for {self.n} joints")
+        return values
 
     def decode(self, data, topic):
         """(stamp_ns, position, velocity, effort or None), checked."""
         try:
-            stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
             layout = self._layouts.get(len(data))
-            if layout is not None and all(data[span] == segment for span, segment in layout.fixed[1:]):
-                unpack = self._doubles.unpack
-                position, velocity = unpack(data[layout.numbers[0]]), unpack(data[layout.numbers[1]])
-                if not all(map(isfinite, position + velocity)):
-                    self._check_finite(topic, np.array(position), np.array(velocity))
-                effort = np.array(unpack(data[layout.numbers[2]])) if layout.with_effort else None
-                return stamp, np.array(position), np.array(velocity), effort
+            if layout is not None:
+                values = layout.whole.unpack(data)
+                if layout.fixed_of(values) == layout.fixed:  # proves the names and sequence lengths
+                    stamp = stamp_ns(values[1], values[2])
+                    numbers = layout.numbers_of
+                    position, velocity = numbers[0](values), numbers[1](values)
+                    if not all(map(isfinite, position + velocity)):
+                        self._check_finite(topic, np.array(position), np.array(velocity))
+                    effort = np.array(numbers[2](values)) if layout.with_effort else None
+                    return stamp, np.array(position), np.array(velocity), effort
+            stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
             names, offset = _read_names(data)
             if names != self.joint_names:
                 raise MessageError(f"{topic}: joint names {names} do not match {self.joint_names}")
@@ -193,11 +216,13 @@ class ArrayCodec:
         self._values = struct.Struct(f"<{self.size}d")  # decoded to Python floats: see JointStateCodec
 
     def encode(self, *rows):
-        data = b"".join([np.asarray(row, dtype="<f8").tobytes() for row in rows])
-        if len(data) != 8 * self.size:
-            raise ValueError(f"{len(data) // 8} values for {' then '.join(self.rows)} of "
+        values = []
+        for row in rows:
+            values += row.ravel().tolist() if isinstance(row, np.ndarray) else row
+        if len(values) != self.size:
+            raise ValueError(f"{len(values)} values for {' then '.join(self.rows)} of "
                              f"{', '.join(self.columns)} ({self.size} expected)")
-        return self._head + data
+        return self._head + self._values.pack(*values)
 
     def decode(self, data, topic):
         if len(data) == self._length and data[:self._data_offset] == self._head:
