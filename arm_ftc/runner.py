@@ -156,9 +156,15 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         plant = nodes.get("plant")
         finished = Future()
 
+        # In lockstep every node answers every step, so the run ends when all have answered the
+        # last. Free-running, a node that falls behind skips what it has passed (the controller
+        # takes the newest joint_states), so it may never count the last step: the plant's end
+        # is the run's, and the recorder drains what is in flight.
+        ends_run = (lambda: all(n.done for n in nodes.values())) if config["lockstep"] or plant is None \
+            else (lambda: plant.done)
+
         def on_done(_node):
-            if not finished.done() and (any(n.fault for n in nodes.values())
-                                        or all(n.done for n in nodes.values())):
+            if not finished.done() and (any(n.fault for n in nodes.values()) or ends_run()):
                 finished.set_result(True)
 
         for node in list(nodes.values()) + extras:
@@ -177,8 +183,10 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 pass  # the context was shut down from outside: close the bag like a normal end
             finally:
                 wall = time.perf_counter() - start
-                if "recorder" in nodes and context.ok():
-                    drain(spinner, nodes["recorder"], halt)
+                # the last node a step reaches answers what is still in flight
+                last = nodes.get("recorder") or (nodes.get("controller") if not config["lockstep"] else None)
+                if last is not None and context.ok():
+                    drain(spinner, last, halt)
                 steps = plant.step_index if plant is not None else 0
                 fault = fault_of(nodes)
                 if "recorder" in nodes:

@@ -112,6 +112,22 @@ def test_free_running_mode_runs_and_tracks(config_path):
     assert result.final_ote < 0.05  # started at the reference, it stays near it
 
 
+@pytest.mark.parametrize("record", [False, True])
+def test_free_running_run_ends_with_the_plant(record, config_path, tmp_path):
+    """Free-running, a node that falls behind skips the steps it has passed, so it may never
+    count the last one: the plant's end ends the run, and what is in flight is answered. The
+    plant's timer stops with it (at 10,000x it fires without pause, and an executor that never
+    falls idle never returns from the drain)."""
+    from arm_ftc.bag.reader import bag_topics
+    result = run_graph(config_path("example2_proposed"),
+                       {"duration": 0.2, "lockstep": False, "real_time_factor": 10000.0},
+                       output=tmp_path / "bag" if record else None)
+    assert not result.fault and result.steps == 200
+    assert 0 < result.nodes["controller"].steps_answered <= 200
+    if record:
+        assert bag_topics(tmp_path / "bag")["/joint_states"]["message_count"] == 200
+
+
 @pytest.mark.parametrize("left_out, named", [
     ("plant", "/clock (plant)"), ("reference", "desired_joint_states (publisher reference)"),
     ("command_filter", "command_filter/output (publisher command_filter)"),

@@ -80,7 +80,7 @@ class PlantNode(GraphNode):
         self._last_progress = time.monotonic()
         if not self.config["lockstep"]:
             period = self.config["control_period"] / self.config["real_time_factor"]
-            self.create_timer(period, self._on_tick)
+            self._ticks = self.create_timer(period, self._on_tick)
         self._publish_state()
 
     def _publish_state(self):
@@ -114,6 +114,10 @@ class PlantNode(GraphNode):
     def _on_tick(self):
         if not self.done and not self.halted:
             self._advance(self.latest_torque)
+        if self.done or self.halted:
+            # A timer that keeps firing keeps the EventsExecutor from ever falling idle, and
+            # only an idle one returns from the timed spins that drain the run (spinning.py).
+            self._ticks.cancel()
 
     def _advance(self, torque):
         k = self.step_index
