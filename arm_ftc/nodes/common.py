@@ -8,6 +8,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
@@ -204,8 +205,10 @@ class GraphPublisher:
             if isinstance(msg, bytes):
                 self.publish = self._raw_publish()
         self.publisher.publish(msg)
-        for tap in self.taps:
-            tap(msg)
+        if self.taps:
+            data = msg if isinstance(msg, bytes) else serialize_message(msg)  # what a raw reader gets
+            for tap in self.taps:
+                tap(data)
 
     def _raw_publish(self):
         publish_raw, taps = self.publisher.handle.publish_raw, tuple(self.taps)
