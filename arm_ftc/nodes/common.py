@@ -98,7 +98,7 @@ class GraphNode(Node):
         """Called by run_node once the node stopped spinning, before it is destroyed."""
         self.flush_publishers()
 
-    def flush_publishers(self, timeout_sec=2.0):
+    def flush_publishers(self, timeout_sec=10.0):
         """Before exiting, wait until the readers have what this node published, so that a node
         exiting right after its last message (the controller after the last tau) does not take
         it with it: until each reader acknowledged it or left the graph.
@@ -110,6 +110,13 @@ class GraphNode(Node):
         controller for the plant and the recorder; the reference and the filter for the
         controller. (Waiting only for the
         recorder lost the last tau now and then when no recorder ran.)
+
+        The limit is longer than Fast DDS's heartbeat period (3 s): a sample the reader missed
+        is sent again only after a heartbeat and its negative acknowledgement, so a writer that
+        leaves sooner takes it with it. With a 2 s limit, one multi-process bench run in ~40
+        ended with the recorder still waiting for a message (not reproduced since; this is the
+        likely way it was lost). A reader that stays (`ros2 topic echo`)
+        acknowledges at the next heartbeat, so it costs at most that period, not the limit.
         """
         deadline = time.monotonic() + timeout_sec
         waiting = [p for p in self.graph_publishers if p.matched]
