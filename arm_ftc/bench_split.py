@@ -80,10 +80,14 @@ def make_node(name, data, steps, context, finished, sink=True):
             publishers[topic] = (node.create_publisher(types[topic.type_name], topic.name, topics.GRAPH_QOS),
                                  len(topic.subscribers) + int(sink))
 
+    matched = set()
+
     def publish(topic):
         publisher, readers = publishers[topic]
-        while publisher.get_subscription_count() < readers:
-            time.sleep(0.001)
+        if topic not in matched:  # as GraphPublisher: checked until matched, then not again
+            while publisher.get_subscription_count() < readers:
+                time.sleep(0.001)
+            matched.add(topic)
         publisher.handle.publish_raw(data[topic])
 
     def step_done():
