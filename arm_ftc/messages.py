@@ -125,17 +125,18 @@ class JointStateCodec:
             # arm-sized n, struct and Python floats cost a fraction of numpy's per-call overhead
             # on tiny arrays (profiled: a numpy decode took 40 us a message, a slice-by-slice
             # struct one 3 us, this one about half that).
-            fields, index, segment_at, number_at = "<", 0, [], []
+            fields, at, segment_at, number_at = "<", 0, [], []  # `at`: index in the unpacked tuple
             for i, segment in enumerate(segments):
                 fields += f"{len(segment)}s"
-                segment_at.append(index)
-                index += 1
-                if i < len(cuts):
-                    width = 2 if i == 0 else self.n
-                    fields += "iI" if i == 0 else f"{self.n}d"
-                    if i > 0:
-                        number_at.append(slice(index, index + width))
-                    index += width
+                segment_at.append(at)
+                at += 1
+                if i == 0:  # the stamp follows the encapsulation header
+                    fields += "iI"
+                    at += 2
+                elif i < len(cuts):  # then each sequence's doubles follow its fixed segment
+                    fields += f"{self.n}d"
+                    number_at.append(slice(at, at + self.n))
+                    at += self.n
             whole = struct.Struct(fields)
             assert whole.size == len(template)
             self._layouts[len(template)] = _Layout(

@@ -108,15 +108,15 @@ class GraphNode(Node):
         recorder leaves once its bag is complete; the plant, whose last messages were answered
         (`answered_topics`), waits only for readers from outside the graph (the recorder); the
         controller for the plant and the recorder; the reference and the filter for the
-        controller. (Waiting only for the
-        recorder lost the last tau now and then when no recorder ran.)
+        controller. (Waiting only for the recorder lost the last tau now and then when no
+        recorder ran.)
 
         The limit is longer than Fast DDS's heartbeat period (3 s): a sample the reader missed
         is sent again only after a heartbeat and its negative acknowledgement, so a writer that
         leaves sooner takes it with it. With a 2 s limit, one multi-process bench run in ~40
         ended with the recorder still waiting for a message (not reproduced since; this is the
-        likely way it was lost). A reader that stays (`ros2 topic echo`)
-        acknowledges at the next heartbeat, so it costs at most that period, not the limit.
+        likely way it was lost). A reader that stays (`ros2 topic echo`) acknowledges at the
+        next heartbeat, so it costs at most that period, not the limit.
         """
         deadline = time.monotonic() + timeout_sec
         waiting = [p for p in self.graph_publishers if p.matched]
@@ -211,6 +211,8 @@ class GraphPublisher:
             # destroyed only after the executor stopped calling them.
             if isinstance(msg, bytes):
                 self.publish = self._raw_publish()
+                self.publish(msg)
+                return
         self.publisher.publish(msg)
         if self.taps:
             data = msg if isinstance(msg, bytes) else serialize_message(msg)  # what a raw reader gets
