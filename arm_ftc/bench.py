@@ -5,9 +5,11 @@ figures to JSON. Every timed figure is the median of `repeats` runs; the ratios 
 to another are taken from runs made side by side (interleaved), so a noisy machine shifts both.
 
 1. core      the ROS-free closed loop (`blocks.simulate`): steps per second.
-2. graph     the node graph in one process, recording (`runner.run_graph(..., output=)`, the
-             recorder fed in-process): steps per second, real-time factor, time per step over
-             the core loop's.
+2. graph     the node graph in one process, recording (`runner.run_graph(..., output=)`, as
+             `arm-ftc sim` runs it: the nodes and the recorder handed their messages in-process,
+             nodes.in_process): steps per second, real-time factor, time per step over the core
+             loop's. Measured again with every message over DDS (`transport="dds"`), as in
+             `--join-network` runs, side by side (`graph_dds`; not a target).
 3. processes one node per process (plant, reference, command_filter, controller, recorder), on a
              ROS domain of the bench's own with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The wall
              time from starting the five processes to the exit of the last one includes start-up
@@ -23,11 +25,12 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              and peak resident memory.
 6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
 7. split     a step split in two (arm_ftc.bench_split): the middleware's floor, the graph's
-             messages with empty callbacks (in one process with the recorder's messages handed
-             over in-process, as the runner records; one stand-in per process with a subscribed
-             stand-in recorder), and our nodes called directly with no middleware. The one-process
-             graph's time per step is about their sum, so the floor bounds it: its time per step
-             over the core's is at least (floor + core) / core.
+             messages over DDS with empty callbacks (in one process with the recorder's messages
+             handed over in-process; one stand-in per process with a subscribed stand-in
+             recorder), and our nodes called directly with no middleware. The one-process graph
+             over DDS takes about their sum a step, so the floor bounds it: its time per step over
+             the core's is at least (floor + core) / core. The in-process graph runs close to
+             `direct` (the executor's dispatch is what it adds).
 """
 import json
 import math
@@ -211,39 +214,46 @@ def time_core(config_path, duration):
     return len(trajectory.t), wall, trajectory.stop_reason
 
 
-def time_graph(config_path, duration, output, overrides=None):
+def time_graph(config_path, duration, output, overrides=None, transport=None):
     from arm_ftc.runner import run_graph
     result = run_graph(config_path, {"duration": duration, **(overrides or {})}, output=output,
-                       overwrite=True)
+                       overwrite=True, transport=transport)
     return result.steps, result.wall_time, result.fault or result.interrupted
 
 
 def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
-    """Core loop and one-process graph, interleaved so that each pair ran side by side.
+    """Core loop, one-process graph (its messages in-process, as the runner runs an isolated
+    graph) and the same graph over DDS, interleaved so that each trio ran side by side.
 
-    The order alternates between pairs: in one process the second of two back-to-back runs
-    tends to be the faster (measured, cause unknown), which a fixed order would credit to
-    one side of the ratio."""
-    core, graph, ratios, problems = [], [], [], []
+    The order rotates between trios: in one process the later of back-to-back runs tends to be
+    the faster (measured, cause unknown), which a fixed order would credit to one side of a
+    ratio."""
+    runs = {"core": [], "in_process": [], "dds": []}
+    ratios = {"in_process": [], "dds": []}
+    steps, problems = {}, []
     period = _load(config_path, duration_graph)["control_period"]
     for repeat in range(repeats):
-        core_first = repeat % 2 == 0
-        if core_first:
-            steps_c, wall_c, stop = time_core(config_path, duration_core)
-        steps_g, wall_g, fault = time_graph(config_path, duration_graph, work / f"graph_{repeat}")
-        if not core_first:
-            steps_c, wall_c, stop = time_core(config_path, duration_core)
-        core.append(steps_c / wall_c)
-        graph.append(steps_g / wall_g)
-        ratios.append((wall_g / steps_g) / (wall_c / steps_c))
-        problems += [p for p in (stop, fault) if p]
-    graph_rate = _median(graph)
-    return ({"duration_s": duration_core, "steps": steps_c, "steps_per_second": _median(core),
-             "runs_steps_per_second": core},
-            {"duration_s": duration_graph, "steps": steps_g, "steps_per_second": graph_rate,
-             "real_time_factor": graph_rate * period if graph_rate else None,
-             "time_per_step_ratio_to_core": _median(ratios), "runs_ratio_to_core": ratios,
-             "runs_steps_per_second": graph, "problems": problems})
+        order = list(runs)[repeat % 3:] + list(runs)[:repeat % 3]
+        walls = {}
+        for what in order:
+            if what == "core":
+                steps[what], walls[what], problem = time_core(config_path, duration_core)
+            else:
+                steps[what], walls[what], problem = time_graph(config_path, duration_graph,
+                                                               work / f"graph_{what}_{repeat}", transport=what)
+            runs[what].append(steps[what] / walls[what])
+            problems += [problem] if problem else []
+        for what in ratios:
+            ratios[what].append((walls[what] / steps[what]) / (walls["core"] / steps["core"]))
+
+    def graph(what):
+        rate = _median(runs[what])
+        return {"duration_s": duration_graph, "steps": steps[what], "transport": what,
+                "steps_per_second": rate, "real_time_factor": rate * period if rate else None,
+                "time_per_step_ratio_to_core": _median(ratios[what]), "runs_ratio_to_core": ratios[what],
+                "runs_steps_per_second": runs[what], "problems": problems}
+    return ({"duration_s": duration_core, "steps": steps["core"], "steps_per_second": _median(runs["core"]),
+             "runs_steps_per_second": runs["core"]}, graph("in_process"), graph("dds"))
 
 
 # ------------------------------------------------------------------- 3.: one node per process
@@ -563,10 +573,10 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
             period = _load(config_path, 1.0)["control_period"]
             work = tmp / example
             work.mkdir()
-            log(f"[bench] {example}: core loop and one-process graph ({repeats} x)")
-            both = _guarded(log, f"{example} in process", bench_in_process, config_path,
+            log(f"[bench] {example}: core loop and one-process graph, in-process and over DDS ({repeats} x)")
+            trio = _guarded(log, f"{example} in process", bench_in_process, config_path,
                             sizes["core_duration"], sizes["graph_duration"], repeats, work)
-            core, graph = (both, both) if isinstance(both, dict) else both
+            core, graph, graph_dds = (trio, trio, trio) if isinstance(trio, dict) else trio
             log(f"[bench] {example}: one node per process ({repeats} x short + long)")
             processes = _guarded(log, f"{example} processes", bench_processes, config_path,
                                  sizes["process_short"], sizes["process_long"], repeats, work, domain)
@@ -579,13 +589,14 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
                              sizes["floor_process_steps"], sizes["graph_duration"], repeats, work,
                              _processes_env(domain, work))
             if split.get("in_process_steps_per_second") and core.get("steps_per_second"):
-                # the one-process graph can be no faster than its messages plus its math
+                # the one-process graph over DDS can be no faster than its messages plus its math
                 split["ratio_to_core_bound"] = 1.0 + core["steps_per_second"] / split["in_process_steps_per_second"]
             log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
                 f"{sizes['memory_long']:g} s runs")
             memory = _guarded(log, f"{example} memory", bench_memory, config_path, sizes["memory_short"],
                               sizes["memory_long"], work)
             results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
+                                            "graph_dds": graph_dds,
                                             "processes": processes, "processes_ahead": ahead,
                                             "split": split, "memory": memory}
 
@@ -662,13 +673,17 @@ def format_table(results):
     row("  time per step / core loop's",
         [_num(ex[e]["graph"].get("time_per_step_ratio_to_core"), 2, "x")
          + verdict(e, "graph_to_core_time_per_step") for e in examples], "<= 2.5x")
+    row("one-process graph over DDS + bag, steps/s",
+        [_num(ex[e].get("graph_dds", {}).get("steps_per_second")) for e in examples], "(not a target)")
+    row("  time per step / core loop's",
+        [_num(ex[e].get("graph_dds", {}).get("time_per_step_ratio_to_core"), 2, "x") for e in examples])
     row("  split: our nodes, no middleware, steps/s",
         [_num(ex[e].get("split", {}).get("direct_steps_per_second")) for e in examples])
     row("  split: middleware floor, empty nodes, steps/s",
         [_num(ex[e].get("split", {}).get("in_process_steps_per_second")) for e in examples])
     row("  split: the two added, steps/s",
         [_num(ex[e].get("split", {}).get("added_steps_per_second")) for e in examples])
-    row("  lowest reachable ratio: (floor + core) / core",
+    row("  lowest reachable over DDS: (floor + core) / core",
         [_num(ex[e].get("split", {}).get("ratio_to_core_bound"), 2, "x") for e in examples])
     row("one node per process + bag, steps/s",
         [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
@@ -706,7 +721,8 @@ def format_table(results):
                f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
                f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
     sections = [(f"{e} {name}", ex[e][name]) for e in examples
-                for name in ("core", "graph", "processes", "processes_ahead", "split", "memory") if name in ex[e]]
+                for name in ("core", "graph", "graph_dds", "processes", "processes_ahead", "split", "memory")
+                if name in ex[e]]
     for what, section in sections + [("recorder", rec), ("report", rep)]:
         out += [f"{what}: {text}" for text in _problems(section)]
     return "\n".join(out)

@@ -19,9 +19,13 @@ def cmd_sim(args):
     from arm_ftc.runner import run_graph
     overrides = {"duration": args.duration} if args.duration is not None else {}
     output = None if args.no_record else (args.output or default_output(args.params_file))
+    if args.join_network and args.transport == "in_process":
+        print("arm-ftc sim: --transport in_process keeps every message inside the process; "
+              "--join-network needs dds", file=sys.stderr)
+        return 2
     result = run_graph(args.params_file, overrides, output=output, overwrite=True,
                        join_network=args.join_network, executor=args.executor,
-                       progress=_progress_printer())
+                       transport=args.transport, progress=_progress_printer())
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     print(result.summary())
@@ -186,6 +190,9 @@ def build_parser():
     sim.add_argument("--join-network", action="store_true",
                      help="use the environment's ROS network instead of an isolated graph")
     sim.add_argument("--executor", choices=("events", "single"), default="events")
+    sim.add_argument("--transport", choices=("in_process", "dds"),
+                     help="how the nodes exchange messages: in_process (the default for an "
+                          "isolated graph) or dds (as between processes; always with --join-network)")
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser("loop", help="run the ROS-free closed loop")

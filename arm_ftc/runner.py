@@ -5,6 +5,10 @@ default the graph is isolated: its context uses ROS_AUTOMATIC_DISCOVERY_RANGE=OF
 nodes of the same process still match and nothing outside the process does, so two runs on one
 machine, or a run beside a user's ROS system, never hear each other. `join_network=True` uses
 the environment's ROS_DOMAIN_ID and discovery range instead, to show the run to `ros2 topic`.
+
+An isolated graph has nobody to talk to outside the process, so its nodes hand each other their
+messages in-process (nodes.in_process, `transport`), and the recorder too (`recording`): the
+same bytes, callbacks and bag as over DDS, at about half the time per step.
 """
 import os
 import sys
@@ -18,6 +22,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from arm_ftc.nodes import in_process
 from arm_ftc.nodes.command_filter import CommandFilterNode
 from arm_ftc.nodes.controller import ControllerNode
 from arm_ftc.nodes.plant import PlantNode
@@ -40,6 +45,7 @@ class RunResult:
     executor: str = ""
     interrupted: str = ""  # the signal that ended the run early, if one did
     recording: str = ""  # how the recorder took the messages (run_graph's `recording`), "" with no bag
+    transport: str = ""  # how the nodes exchanged them (run_graph's `transport`)
 
     @property
     def real_time_factor(self):
@@ -50,7 +56,7 @@ class RunResult:
                   f"interrupted by {self.interrupted}" if self.interrupted else "ok")
         return (f"steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  "
                 f"real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  "
-                f"executor {self.executor}  {status}")
+                f"executor {self.executor}  transport {self.transport}  {status}")
 
 
 def fault_of(nodes):
@@ -106,11 +112,12 @@ def check_parameter_file(params_file, overrides=None):
     return resolve(given)
 
 
-RECORDINGS = ("in_process", "dds")
+TRANSPORTS = RECORDINGS = ("in_process", "dds")
 
 
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
-              executor="events", extra_nodes=(), progress=None, leave_out=(), recording=None):
+              executor="events", extra_nodes=(), progress=None, leave_out=(), transport=None,
+              recording=None):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
@@ -118,17 +125,28 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
     graph nodes not to start (to test how the others report a missing peer).
 
-    `recording`: "in_process", the recorder takes each message from the node that publishes it
-    (GraphNode.record_in_process: the same bytes, the same bag, half the middleware's cost a
-    step in one process), or "dds", it subscribes to every topic like any other node, as it
-    does in a graph of several processes. By default "in_process" for an isolated graph, and
-    "dds" when messages may come from elsewhere (`join_network`, `extra_nodes`), so that the bag
-    holds everything that was on the topics.
+    `transport`: "in_process", the nodes hand each other their messages inside the process
+    (nodes.in_process: the bytes DDS would deliver, from the executor, in publication order), or
+    "dds", every message goes through rclpy and Fast DDS as between processes. `recording`:
+    "in_process", the recorder takes each message from the node that publishes it
+    (GraphNode.record_in_process), or "dds", it subscribes to every topic like any other node.
+    Either way the bag is the same, byte for byte (tested). By default both are "in_process" for
+    an isolated graph, where nothing outside the process can subscribe, and "dds" when messages
+    may come from elsewhere or be watched (`join_network`, `extra_nodes`), so that the bag holds
+    everything that was on the topics; in_process then is refused.
     """
-    if recording is None:
-        recording = "dds" if join_network or extra_nodes else "in_process"
+    others = [name for name, given in (("join_network", join_network), ("extra_nodes", extra_nodes)) if given]
+    default = "dds" if others else "in_process"
+    transport = default if transport is None else transport
+    recording = default if recording is None else recording
+    if transport not in TRANSPORTS:
+        raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
     if recording not in RECORDINGS:
         raise ValueError(f"recording must be one of {RECORDINGS}, got {recording!r}")
+    if transport == "in_process" and others:
+        raise ValueError(f"transport='in_process' cuts the graph off from DDS: not with {others[0]}")
+    if transport == "in_process" and recording == "dds":
+        raise ValueError("recording='dds' needs transport='dds': in-process, no message reaches DDS")
     overrides = dict(overrides or {})
     if output is not None:
         overrides.update({"recorder.output": str(output), "recorder.overwrite": bool(overwrite),
@@ -147,6 +165,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 for name, node in nodes.items():
                     if name != "recorder":
                         node.record_in_process(nodes["recorder"])
+            if transport == "in_process" and nodes:
+                in_process.connect(nodes.values())
         except BaseException:
             for node in nodes.values():
                 node.destroy_node()
@@ -192,7 +212,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 if "recorder" in nodes:
                     nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": steps,
                                               "steps_per_second": round(steps / wall, 1) if wall > 0 else None,
-                                              "executor": executor_name, "recording": recording,
+                                              "executor": executor_name, "transport": transport,
+                                              "recording": recording,
                                               "fault": fault,
                                               "interrupted": interrupted[0] if interrupted else ""})
                 controller = nodes.get("controller")
@@ -200,7 +221,7 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
                                    dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
                                    executor_name, interrupted[0] if interrupted else "",
-                                   recording if "recorder" in nodes else "")
+                                   recording if "recorder" in nodes else "", transport)
                 for node in list(nodes.values()) + extras:
                     spinner.remove_node(node)
                     node.destroy_node()

@@ -8,7 +8,8 @@ from conftest import subprocess_env
 EXAMPLES = ("example1_proposed", "example2_proposed")
 PER_EXAMPLE = {
     "core": ("steps_per_second",),
-    "graph": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core"),
+    "graph": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core", "transport"),
+    "graph_dds": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core", "transport"),
     "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "complete",
                   "placement_independent", "ros_domain_id"),
     "processes_ahead": ("steps_per_second", "complete", "placement_independent"),
@@ -37,6 +38,7 @@ def test_quick_bench_writes_every_field(tmp_path):
         for section, keys in PER_EXAMPLE.items():
             for key in keys:
                 assert key in figures[section], (example, section, key)
+        assert (figures["graph"]["transport"], figures["graph_dds"]["transport"]) == ("in_process", "dds")
         assert isinstance(figures["processes"]["complete"], bool)
         assert isinstance(figures["processes"]["placement_independent"], bool)
         split = figures["split"]

@@ -41,6 +41,13 @@ def test_sim_rejects_bad_configuration(make, message, tmp_path):
     assert len(lines) == 1 and message in lines[0], lines
 
 
+def test_sim_refuses_in_process_transport_on_the_network():
+    status, lines = run("-m", "arm_ftc.cli", "sim", "--params-file", str(CONFIG / "example1_proposed.yaml"),
+                        "--no-record", "--join-network", "--transport", "in_process")
+    assert status == 2
+    assert len(lines) == 1 and "--join-network needs dds" in lines[0], lines
+
+
 @pytest.mark.parametrize("node, text, message", [
     ("controller", "/**:\n  ros__parameters: [unclosed\n", "is not valid YAML"),
     ("plant", GOOD.replace("left: [-1.0, -1.0]", "left: [-1.0, 1.0]"), "'plant.backlash.left'"),

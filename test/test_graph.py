@@ -49,29 +49,46 @@ def test_same_configuration_same_bag(config_path, tmp_path):
     assert mcap_bytes(tmp_path / "a" / "bag") == mcap_bytes(tmp_path / "b" / "bag")
 
 
+PLACEMENTS = (("in_process", "in_process"), ("dds", "in_process"), ("dds", "dds"))  # (transport, recording)
+
+
 @pytest.mark.parametrize("example", ["example1_proposed", "example2_proposed"])
-def test_in_process_recording_writes_the_dds_recorders_bag(example, config_path, tmp_path):
-    """The one-process runner hands the recorder each message in-process; a recorder that
-    subscribes over DDS, as in a graph of several processes, writes the same file, byte for byte."""
-    for recording in ("in_process", "dds"):
-        result = run_graph(config_path(example), {"duration": 0.5}, output=tmp_path / recording / "bag",
-                           recording=recording)
-        assert not result.fault and result.steps == 500 and result.recording == recording
-    assert mcap_bytes(tmp_path / "in_process" / "bag") == mcap_bytes(tmp_path / "dds" / "bag")
+def test_in_process_delivery_writes_the_bag_dds_does(example, config_path, tmp_path):
+    """The one-process runner hands the nodes their messages in-process, and the recorder too;
+    over DDS, with the recorder fed in-process or subscribing as in a graph of several processes,
+    the same file is written, byte for byte."""
+    for transport, recording in PLACEMENTS:
+        result = run_graph(config_path(example), {"duration": 0.5},
+                           output=tmp_path / f"{transport}_{recording}" / "bag",
+                           transport=transport, recording=recording)
+        assert not result.fault and result.steps == 500
+        assert (result.transport, result.recording) == (transport, recording)
+    bags = {mcap_bytes(tmp_path / f"{t}_{r}" / "bag") for t, r in PLACEMENTS}
+    assert len(bags) == 1
 
 
-def test_recording_is_over_dds_when_others_may_publish(config_path, tmp_path):
-    """With probes in the graph or the network joined, only a subscribing recorder would hold
-    what others put on the topics; an isolated graph taps in-process."""
+def test_messages_go_over_dds_when_others_may_publish(config_path, tmp_path):
+    """With probes in the graph or the network joined, only nodes and a recorder on DDS hear or
+    hold what others put on the topics; an isolated graph is wired in-process, and says so."""
     isolated = run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "a")
-    assert isolated.recording == "in_process"
+    assert (isolated.transport, isolated.recording) == ("in_process", "in_process")
     probed = run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "b",
                        extra_nodes=[lambda context: rclpy_node(context, "probe")])
-    assert probed.recording == "dds"
-    assert run_graph(config_path("example1_proposed"), {"duration": 0.05}).recording == ""
+    assert (probed.transport, probed.recording) == ("dds", "dds")
+    unrecorded = run_graph(config_path("example1_proposed"), {"duration": 0.05})
+    assert (unrecorded.transport, unrecorded.recording) == ("in_process", "")
+    assert not unrecorded.fault and unrecorded.steps == 50
     with pytest.raises(ValueError, match="recording must be one of"):
         run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "c",
                   recording="shared_memory")
+    with pytest.raises(ValueError, match="transport must be one of"):
+        run_graph(config_path("example1_proposed"), {"duration": 0.05}, transport="shm")
+    with pytest.raises(ValueError, match="not with extra_nodes"):
+        run_graph(config_path("example1_proposed"), {"duration": 0.05}, transport="in_process",
+                  extra_nodes=[lambda context: rclpy_node(context, "probe")])
+    with pytest.raises(ValueError, match="recording='dds' needs transport='dds'"):
+        run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "d",
+                  transport="in_process", recording="dds")
 
 
 def rclpy_node(context, name):

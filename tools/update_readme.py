@@ -57,12 +57,16 @@ def bench_summary():
     row("core closed loop, steps/s", lambda e: e["core"]["steps_per_second"])
     row("one-process graph with recording, steps/s", lambda e: e["graph"]["steps_per_second"])
     row("graph time per step / core time per step", lambda e: e["graph"]["time_per_step_ratio_to_core"], "{:.2f}")
+    over_dds = lambda e, key: e.get("graph_dds", {}).get(key) or float("nan")
+    row("one-process graph with every message over DDS (`--transport dds`), steps/s",
+        lambda e: over_dds(e, "steps_per_second"))
+    row("  its time per step / core time per step", lambda e: over_dds(e, "time_per_step_ratio_to_core"), "{:.2f}")
     split = lambda e, key: e.get("split", {}).get(key) or float("nan")
     row("one process, our nodes with no middleware (direct), steps/s", lambda e: split(e, "direct_steps_per_second"))
     row("one process, the middleware's floor (the same messages, empty nodes), steps/s",
         lambda e: split(e, "in_process_steps_per_second"))
     row("one process, direct and floor added, steps/s", lambda e: split(e, "added_steps_per_second"))
-    row("lowest reachable graph time per step / core's, (floor + core) / core",
+    row("lowest reachable over DDS, time per step / core's: (floor + core) / core",
         lambda e: split(e, "ratio_to_core_bound"), "{:.2f}")
     row("one node per process, steps/s", lambda e: e["processes"]["steps_per_second"])
     row("one node per process, the middleware's floor (empty nodes), steps/s",

@@ -44,6 +44,8 @@ class GraphNode(Node):
         self._heard_any = False
         self._since = time.monotonic()
         self.graph_publishers = []
+        self.graph_subscriptions = []  # (subscription, callback): what in_process.connect moves
+        self.bus = None  # the InProcessBus once in_process.connect wired this node
         # Readers a recorder adds to each topic: one over DDS with wait_for_recorder, none once
         # the recorder takes this node's messages in-process (record_in_process).
         self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0
@@ -66,7 +68,16 @@ class GraphNode(Node):
 
     def graph_subscription(self, msg_type, topic, callback):
         """A raw subscription to a graph topic: the callback gets the CDR bytes (see messages)."""
-        return self.create_subscription(msg_type, topic.name, callback, GRAPH_QOS, raw=True)
+        subscription = self.create_subscription(msg_type, topic.name, callback, GRAPH_QOS, raw=True)
+        self.graph_subscriptions.append((subscription, callback))
+        return subscription
+
+    def peer_counts(self, topic):
+        """(publishers, subscribers) of a graph topic: over DDS, or on the in-process bus once
+        the node is connected to one (nodes.in_process)."""
+        if self.bus is not None:
+            return self.bus.counts(self.resolve_topic_name(topic.name))
+        return self.count_publishers(topic.name), self.count_subscribers(topic.name)
 
     def graph_publisher(self, msg_type, topic):
         """A publisher for a graph topic that, before its first message, waits until the readers
@@ -82,7 +93,7 @@ class GraphNode(Node):
 
     def record_in_process(self, recorder):
         """Hand every message this node publishes to `recorder`, a RecorderNode of this process
-        made with subscribe=False, as well as to DDS; call before the first publish.
+        made with subscribe=False, besides its other readers; call before the first publish.
 
         The bytes are those a raw subscription delivers, so the bag is the same (tested). What
         is saved is the recorder's DDS reader on each topic: its 8 deliveries a step were about
@@ -119,7 +130,7 @@ class GraphNode(Node):
         next heartbeat, so it costs at most that period, not the limit.
         """
         deadline = time.monotonic() + timeout_sec
-        waiting = [p for p in self.graph_publishers if p.matched]
+        waiting = [p for p in self.graph_publishers if p.matched and p.dds]
         while waiting and time.monotonic() < deadline:
             waiting = [p for p in waiting if p.unacknowledged(p.topic in self.answered_topics)]
             if waiting:
@@ -178,7 +189,10 @@ class GraphPublisher:
     def __init__(self, node, publisher, topic):
         self.node, self.publisher, self.topic = node, publisher, topic
         self.matched = False  # set by the first publish, once the expected readers matched
-        self.taps = []  # in-process readers (GraphNode.record_in_process): callables taking the bytes
+        # In-process readers, callables taking the bytes: the recorder (GraphNode.record_in_process)
+        # and the in-process bus (nodes.in_process).
+        self.taps = []
+        self.dds = True  # False once in_process.connect carries the messages: no DDS publish
 
     @property
     def expected(self):
@@ -194,7 +208,7 @@ class GraphPublisher:
         return bool(readers) and not self.publisher.wait_for_all_acked(Duration(nanoseconds=0))
 
     def publish(self, msg):
-        if not self.matched:
+        if not self.matched and self.dds:
             deadline = time.monotonic() + self.node.config["peer_timeout"]
             while self.publisher.get_subscription_count() < self.expected:
                 if time.monotonic() > deadline:
@@ -203,6 +217,7 @@ class GraphPublisher:
                                    f"subscribers after {self.node.config['peer_timeout']} s")
                     return
                 time.sleep(0.001)  # matching happens in the middleware's threads
+        if not self.matched:
             self.matched = True
             # The graph publishes only CDR bytes (arm_ftc.messages), so from here on go straight
             # to the raw publish of rclpy's handle: its Publisher.publish adds a type dispatch and
@@ -213,22 +228,24 @@ class GraphPublisher:
                 self.publish = self._raw_publish()
                 self.publish(msg)
                 return
-        self.publisher.publish(msg)
+        if self.dds:
+            self.publisher.publish(msg)
         if self.taps:
             data = msg if isinstance(msg, bytes) else serialize_message(msg)  # what a raw reader gets
             for tap in self.taps:
                 tap(data)
 
     def _raw_publish(self):
-        publish_raw, taps = self.publisher.handle.publish_raw, tuple(self.taps)
-        if not taps:
-            return publish_raw
+        sends = tuple(self.taps)
+        if self.dds:
+            sends = (self.publisher.handle.publish_raw,) + sends
+        if len(sends) == 1:
+            return sends[0]
 
-        def publish_and_tap(data):
-            publish_raw(data)
-            for tap in taps:
-                tap(data)
-        return publish_and_tap
+        def publish_all(data):
+            for send in sends:
+                send(data)
+        return publish_all
 
 
 def declare_and_resolve(node, sections):

@@ -55,9 +55,10 @@ class PlantNode(GraphNode):
         extra = self.recorder_readers
         missing = []
         for topic in topics.TOPICS:
-            if self.count_publishers(topic.name) < 1:
+            publishers, have = self.peer_counts(topic)
+            if publishers < 1:
                 missing.append(f"{topic.name} (publisher {topic.publisher})")
-            need, have = len(topic.subscribers) + extra, self.count_subscribers(topic.name)
+            need = len(topic.subscribers) + extra
             if have < need:
                 readers = ", ".join(topic.subscribers + (("recorder",) if extra else ()))
                 missing.append(f"{topic.name} ({have} of {need} subscribers: {readers})")

@@ -1,0 +1,90 @@
+"""The graph's messages handed from node to node inside one process, with no middleware.
+
+rclpy has no intra-process communication (rclcpp's `use_intra_process_comms`), so every message
+between two nodes of one process goes through Fast DDS: serialised, queued, taken and dispatched
+by the executor. In the one-process runner's isolated graph nobody outside the process can
+subscribe (ROS_AUTOMATIC_DISCOVERY_RANGE=OFF), so that trip buys nothing, and it was 40-50 us of
+a step of ~185 us (`python -m arm_ftc.bench_split`: the middleware's floor). `connect` replaces
+it: each graph publisher hands its CDR bytes to the callbacks of the raw subscriptions on the
+same resolved topic name, the same bytes DDS would deliver, so the nodes run the same code on
+the same input and the bag is the same, byte for byte (tested).
+
+Delivery keeps what the executor gave the nodes: callbacks run from the executor, never inside
+the publish that sent their message (a node is never re-entered mid-callback), one at a time, in
+publication order (as KEEP_ALL reliable delivery per topic, and FIFO across topics as the
+EventsExecutor dispatches one process's events). A zero-period timer, armed when a message is
+queued, delivers up to BATCH messages and re-arms itself while more are queued, so the executor
+still runs the nodes' timers (watchdogs, the free-running plant's ticks) and a halted plant
+stops the run within a batch.
+"""
+from collections import Counter, defaultdict, deque
+
+BATCH = 512  # messages delivered per timer callback: ~85 lockstep steps, ~15 ms at 5,000 steps/s
+
+
+class InProcessBus:
+    def __init__(self, host):
+        """`host`: the node whose timer delivers (any node of the graph; it lives as long)."""
+        self.queue = deque()
+        self.subscribers = defaultdict(list)  # resolved topic name -> callbacks taking the bytes
+        self.publishers = Counter()  # resolved topic name -> graph publishers on it
+        self._armed = self._delivering = False
+        self._timer = host.create_timer(0.0, self._deliver)
+        self._timer.cancel()
+
+    def counts(self, name):
+        """(publishers, subscribers) on a resolved topic name, as the plant checks its peers."""
+        return self.publishers[name], len(self.subscribers[name])
+
+    def sender(self, name):
+        """What a publisher of `name` calls with each message's bytes: queues one delivery per
+        subscriber. Call once every node is connected: it binds the subscribers there are."""
+        callbacks = tuple(self.subscribers[name])
+        queue = self.queue
+
+        def send(data):
+            for callback in callbacks:
+                queue.append((callback, data))
+            if not (self._armed or self._delivering):
+                self._armed = True
+                self._timer.reset()
+        return send
+
+    def _deliver(self):
+        self._timer.cancel()
+        self._armed = False
+        self._delivering = True
+        queue = self.queue
+        try:
+            for _ in range(BATCH):
+                if not queue:
+                    break
+                callback, data = queue.popleft()
+                callback(data)
+        finally:
+            self._delivering = False
+        if queue:
+            self._armed = True
+            self._timer.reset()
+
+
+def connect(nodes):
+    """Wire the GraphNodes `nodes` (all of one process, built but not yet spun) to each other
+    in-process: their graph subscriptions leave DDS for the bus, and their graph publishers
+    publish to the bus only. Nodes outside `nodes` then neither hear the graph nor reach it,
+    so the runner does this only for an isolated graph with no other nodes."""
+    nodes = list(nodes)
+    bus = InProcessBus(nodes[0])
+    for node in nodes:
+        for subscription, callback in node.graph_subscriptions:
+            bus.subscribers[subscription.topic_name].append(callback)
+            node.destroy_subscription(subscription)
+        node.graph_subscriptions = []
+        for publisher in node.graph_publishers:
+            bus.publishers[publisher.publisher.topic_name] += 1
+    for node in nodes:
+        node.bus = bus
+        for publisher in node.graph_publishers:
+            publisher.taps.append(bus.sender(publisher.publisher.topic_name))
+            publisher.dds = False
+    return bus
