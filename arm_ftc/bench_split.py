@@ -7,14 +7,15 @@
   runs. In one process it is measured as the runner records, with the recorder's messages
   handed over in-process (GraphNode.record_in_process), so no sink; with one stand-in per
   process, with the sink, as the recorder process subscribes.
-- direct: the real nodes, recorder included, built as the runner builds them, with every
-  publication handed straight to the subscribers' callbacks in publication order: the time our
-  node code takes (math, codecs, bookkeeping, bag), with no middleware at all. It writes the same
-  bag as the graph (tested).
+- direct: the real nodes, recorder included, built and wired in-process as the runner builds
+  them (runner.make_nodes, nodes.in_process), with the bus's deliveries run here, in
+  publication order, with no executor: the time our node code takes (math, codecs,
+  bookkeeping, bag), with no middleware at all. It writes the same bag as the graph (tested).
 
-In one process the graph's time per step is close to the sum of the two (measured side by side),
-so the floor bounds it: at least floor + core loop (the math). Across processes the graph runs
-no faster than its floor. `arm-ftc bench` prints both beside the targets.
+Over DDS the one-process graph's time per step is close to the sum of the two (measured side by
+side), so the floor bounds it: at least floor + core loop (the math); in-process it is direct
+plus the executor's dispatch of the bus's batches. Across processes the graph runs no faster
+than its floor. `arm-ftc bench` prints both beside the targets.
 
     python -m arm_ftc.bench_split CONFIG [--steps N] [--sink] [--processes | --direct BAG]
 """
@@ -36,6 +37,8 @@ STEP_PATTERN = (
     ("controller", (topics.FILTER_OUTPUT,),
      (topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)),
 )
+# Answers sent a step ahead (nodes/reference.py): twice at the first step, not at the last.
+AHEAD = (topics.DESIRED_JOINT_STATES,)
 SINK = "recorder"
 NODES = ("plant", "reference", "command_filter", "controller", SINK)
 WARM_UP_STEPS = 200  # not timed: the first steps pay for allocation and matching
@@ -72,7 +75,8 @@ def make_node(name, data, steps, context, finished, sink=True):
     types = _message_types()
     node = Node(name, context=context)
     rules = [(wait, answer) for who, wait, answer in STEP_PATTERN if who == name]
-    state = {"answered": 0, "timed_from": None, "arrived": [set() for _ in rules]}
+    # per rule, messages taken and not yet answered, by topic: a step-ahead answer waits there
+    state = {"answered": 0, "timed_from": None, "arrived": [dict.fromkeys(wait, 0) for wait, _ in rules]}
     publishers = {}
     for _, answer in rules:
         for topic in answer:
@@ -102,17 +106,24 @@ def make_node(name, data, steps, context, finished, sink=True):
 
     def on_message(index, topic):
         arrived = state["arrived"][index]
-        arrived.add(topic)
+        arrived[topic] += 1
         wait, answer = rules[index]
-        if len(arrived) < len(wait):
+        if not all(arrived.values()):
             return
-        arrived.clear()
+        for waited in wait:
+            arrived[waited] -= 1
         last_rule = index == len(rules) - 1
         if name == "plant":  # its answer starts the next step: count the step first
             if step_done():
                 return
         for topic in answer:
-            publish(topic)
+            if topic not in AHEAD:
+                publish(topic)
+                continue
+            if state["answered"] == 0:
+                publish(topic)
+            if state["answered"] + 1 < steps:
+                publish(topic)
         if last_rule and name != "plant":
             step_done()
 
@@ -191,41 +202,26 @@ def measure_in_process(model, steps, sink=False):
 def measure_direct(config_path, duration, output):
     """(steps, seconds) of the graph's own nodes called directly (see the module's docstring),
     recording into the bag `output`."""
-    from collections import deque
-    from arm_ftc.nodes.recorder import RecorderNode
-    from arm_ftc.runner import GRAPH_NODES, check_parameter_file, graph_context, ros_arguments
+    from arm_ftc.runner import check_parameter_file, graph_context, make_nodes, ros_arguments
     overrides = {"duration": duration, "recorder.output": str(output), "recorder.overwrite": True,
                  "wait_for_recorder": True, "lockstep": True}
     check_parameter_file(config_path, overrides)
     with graph_context(ros_arguments(config_path, overrides)) as context:
-        nodes = [cls(context=context) for cls in GRAPH_NODES + (RecorderNode,)]
+        nodes = make_nodes(context, "in_process", "in_process")
         try:
-            readers = {}
-            for node in nodes:
-                for subscription in node.subscriptions:
-                    readers.setdefault(subscription.topic_name, []).append(subscription.callback)
-            pending = deque()  # (callback, bytes): delivered in publication order, as one executor would
-            for node in nodes:
-                for publisher in node.graph_publishers:
-                    callbacks = readers[publisher.publisher.topic_name]
-                    publisher.publish = lambda data, callbacks=callbacks: pending.extend(
-                        (callback, data) for callback in callbacks)
-            plant, recorder = nodes[0], nodes[-1]
+            plant, recorder = nodes["plant"], nodes["recorder"]
             start = time.perf_counter()
             plant._start()
-            take = pending.popleft
-            while pending:
-                callback, data = take()
-                callback(data)
+            plant.bus.deliver_all()
             seconds = time.perf_counter() - start
-            faults = [n.fault for n in nodes if n.fault]
+            faults = [n.fault for n in nodes.values() if n.fault]
             if faults or not recorder.done:
                 raise RuntimeError(f"direct run stopped at step {plant.step_index}: "
                                    f"{faults[0] if faults else 'the recorder lacks steps'}")
             recorder.finish()
             return plant.step_index, seconds
         finally:
-            for node in nodes:
+            for node in nodes.values():
                 node.destroy_node()
 
 

@@ -115,6 +115,30 @@ def check_parameter_file(params_file, overrides=None):
 TRANSPORTS = RECORDINGS = ("in_process", "dds")
 
 
+def make_nodes(context, transport, recording, recorder=True, leave_out=()):
+    """The graph's nodes in `context` by name, the recorder among them if `recorder`, wired as
+    `transport` and `recording` say (see run_graph); not yet spun."""
+    node_classes = GRAPH_NODES + ((RecorderNode,) if recorder else ())
+    nodes = {}
+    try:
+        tap = recording == "in_process"
+        for cls in node_classes:
+            if cls.node_name not in leave_out:
+                extra = {"subscribe": False} if cls is RecorderNode and tap else {}
+                nodes[cls.node_name] = cls(context=context, **extra)
+        if "recorder" in nodes and tap:
+            for name, node in nodes.items():
+                if name != "recorder":
+                    node.record_in_process(nodes["recorder"])
+        if transport == "in_process" and nodes:
+            in_process.connect(nodes.values())
+    except BaseException:
+        for node in nodes.values():
+            node.destroy_node()
+        raise
+    return nodes
+
+
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
               executor="events", extra_nodes=(), progress=None, leave_out=(), transport=None,
               recording=None):
@@ -153,24 +177,7 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                           "wait_for_recorder": True})
     config = check_parameter_file(params_file, overrides)
     with graph_context(ros_arguments(params_file, overrides), join_network) as context:
-        node_classes = GRAPH_NODES + ((RecorderNode,) if output is not None else ())
-        nodes = {}
-        try:
-            tap = recording == "in_process"
-            for cls in node_classes:
-                if cls.node_name not in leave_out:
-                    extra = {"subscribe": False} if cls is RecorderNode and tap else {}
-                    nodes[cls.node_name] = cls(context=context, **extra)
-            if "recorder" in nodes and tap:
-                for name, node in nodes.items():
-                    if name != "recorder":
-                        node.record_in_process(nodes["recorder"])
-            if transport == "in_process" and nodes:
-                in_process.connect(nodes.values())
-        except BaseException:
-            for node in nodes.values():
-                node.destroy_node()
-            raise
+        nodes = make_nodes(context, transport, recording, output is not None, leave_out)
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
         plant = nodes.get("plant")

@@ -23,7 +23,7 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "plant", ("reference",),
 JOINT_STATES = Topic("joint_states", "sensor_msgs/msg/JointState", "plant", ("controller",),
                      "q, q', effort = psi (the torque after backlash applied over the last period).")
 DESIRED_JOINT_STATES = Topic("desired_joint_states", "sensor_msgs/msg/JointState", "reference",
-                             ("controller",), "position xd, velocity xd'.")
+                             ("controller",), "position xd, velocity xd' (step k+1's answers step k's /clock).")
 FILTER_INPUT = Topic("command_filter/input", "std_msgs/msg/Float64MultiArray", "controller",
                      ("command_filter",), "alpha1, the virtual control (n values).")
 FILTER_OUTPUT = Topic("command_filter/output", "std_msgs/msg/Float64MultiArray", "command_filter",

@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from arm_ftc import topics
 from arm_ftc.analysis.run import load_run
 from conftest import CONFIG, subprocess_env
 
@@ -48,7 +49,8 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
 def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
     """What `ros2 launch` does on Ctrl-C: SIGINT to every node. Each exits 0 within seconds (it
     notes the signal, the plant publishes no further step), and the recorder drains what is in
-    flight, so its bag holds whole steps only: every topic the same number of messages."""
+    flight, so its bag holds whole steps: every topic the same number of messages, but for the
+    reference's, which may hold one more (the next step's, sent ahead: nodes/reference.py)."""
     from arm_ftc.bag.reader import bag_topics
     bag = tmp_path / "bag"
     env = subprocess_env(ROS_DOMAIN_ID=str(40 + (os.getpid() + 7) % 50), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -68,4 +70,6 @@ def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
     assert {node: p.returncode for node, p in processes.items()} == {node: 0 for node in NODES}, results
     assert took < 15, took
     counts = {name: info["message_count"] for name, info in bag_topics(bag).items()}
+    ahead = counts.pop("/" + topics.DESIRED_JOINT_STATES.name)
     assert len(set(counts.values())) == 1 and min(counts.values()) > 100, counts
+    assert ahead - counts["/joint_states"] in (0, 1), (ahead, counts)

@@ -246,3 +246,33 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
     assert len(recorded.t) > 100
     oracle = simulate(resolve(run_parameters(bag)), steps=len(recorded.t))
     np.testing.assert_array_equal(recorded["q"], oracle["q"])
+
+
+def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
+    """/clock at t_k is answered with xd(t_k+1) (and, first, step 0's), the values the closed
+    loop uses at t_k+1, so each step's reference waits for the controller; none past the run."""
+    from arm_ftc.blocks import make_reference
+    from arm_ftc.messages import JointStateCodec, clock_message
+    from arm_ftc.nodes.reference import ReferenceNode
+    from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
+    path, overrides = config_path("example1_proposed"), {"duration": 0.003}
+    config = check_parameter_file(path, overrides)
+    with graph_context(ros_arguments(path, overrides)) as context:
+        node = ReferenceNode(context=context)
+        try:
+            sent = []
+            node.publisher.publish = sent.append
+            replies = []
+            for k in range(3):
+                node._on_clock(clock_message(k * config.period_ns))
+                replies.append(len(sent))
+            codec = JointStateCodec(config.model.joint_names)
+            decoded = [codec.decode(data, "desired_joint_states") for data in sent]
+        finally:
+            node.destroy_node()
+    assert replies == [2, 3, 3] and node.done
+    reference = make_reference(config)
+    for k, (stamp, position, velocity, _) in enumerate(decoded):
+        assert stamp == k * config.period_ns
+        xd, xd_dot = reference.evaluate((k * config.period_ns) / 1e9)
+        assert list(position) == list(xd) and list(velocity) == list(xd_dot)

@@ -50,6 +50,12 @@ class InProcessBus:
                 self._timer.reset()
         return send
 
+    def deliver_all(self):
+        """Deliver until nothing is queued, here and now, with no executor: how
+        `python -m arm_ftc.bench_split --direct` times the nodes alone."""
+        while self.queue:
+            self._deliver()
+
     def _deliver(self):
         self._timer.cancel()
         self._armed = False

@@ -1,4 +1,12 @@
-"""The reference node: xd(t_k), xd'(t_k) for every /clock tick."""
+"""The reference node: xd, xd' a step ahead of /clock.
+
+The reference is a function of time alone and time advances by h a step, so the node answers
+/clock at t_k with step k+1's xd(t_k + h), xd'(t_k + h) (and, at k = 0, with step 0's first):
+the controller finds each step's reference waiting when joint_states arrive, and a step's
+critical path is one hop shorter (plant -> controller -> filter -> controller -> plant), which
+is what a graph across processes pays for (`arm-ftc bench`). The values are the ones the
+closed loop uses, to the bit: t_k + h is taken in integer nanoseconds, (k + 1) h, as there.
+"""
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -22,10 +30,16 @@ class ReferenceNode(GraphNode):
 
     def _on_clock(self, msg):
         ns = clock_ns(msg)
+        if self.steps_answered == 0:
+            self._publish(ns)
+        if self.steps_answered + 1 < self.steps:
+            self._publish(ns + self.period_ns)
+        self.answered(f"{topics.CLOCK.name} (plant)")
+
+    def _publish(self, ns):
         # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the bit.
         position, velocity = self.reference.evaluate(ns / 1e9)
         self.publisher.publish(self.codec.encode(ns, position, velocity))
-        self.answered(f"{topics.CLOCK.name} (plant)")
 
 
 def main(args=None):
