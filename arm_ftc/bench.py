@@ -15,10 +15,8 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              time from starting the five processes to the exit of the last one includes start-up
              and discovery; a short and a long run cancel it: time per step =
              (T_long - T_short) / (steps_long - steps_short). Each bag must hold every step, and
-             the long run's q must equal the one-process graph's, bit for bit. Measured again
-             with the filter sending each output a step ahead (AHEAD: x2c' read before alpha1's
-             jump, which changes the numbers, so it is shown beside the target, not for it).
-4. recorder  BagWriter.write_many alone, one call of 8 messages per step as the recorder makes
+             the long run's q must equal the one-process graph's, bit for bit.
+4. recorder  BagWriter.write_many alone, one call of 9 messages per step as the recorder makes
              it, with the CDR bytes of a real recorded run: messages per second.
 5. report    `arm-ftc report` in a subprocess on a synthetic bag of a million messages or more
              (a real short run's messages repeated with increasing times and stamps): seconds
@@ -82,10 +80,6 @@ def _child_env(**extra):
     env.update({k: str(v) for k, v in extra.items()})
     return env
 
-
-# The variant whose command filter sends each output a step ahead (x2c' read before alpha1's
-# jump): not the paper's configuration, but the graph's fastest distributed protocol.
-AHEAD = {"command_filter.x2c_dot_sample": "held_input"}
 
 RECORDER_GRACE = 10.0  # s the recorder may take to finish after the loop's four nodes ended
 
@@ -307,7 +301,7 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
 
 
 def bag_complete(bag, steps):
-    """True when every one of the 8 topics holds `steps` messages and the bag is closed."""
+    """True when every topic of the graph holds `steps` messages and the bag is closed."""
     from arm_ftc import topics
     from arm_ftc.bag.reader import bag_topics
     try:
@@ -580,10 +574,6 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
             log(f"[bench] {example}: one node per process ({repeats} x short + long)")
             processes = _guarded(log, f"{example} processes", bench_processes, config_path,
                                  sizes["process_short"], sizes["process_long"], repeats, work, domain)
-            log(f"[bench] {example}: one node per process, filter a step ahead ({repeats} x short + long)")
-            ahead = _guarded(log, f"{example} processes ahead", bench_processes, config_path,
-                             sizes["process_short"], sizes["process_long"], repeats, work, domain,
-                             AHEAD, "ahead")
             log(f"[bench] {example}: the middleware's floor and our nodes without it ({repeats} x)")
             split = _guarded(log, f"{example} split", bench_step_split, config_path, sizes["floor_steps"],
                              sizes["floor_process_steps"], sizes["graph_duration"], repeats, work,
@@ -597,7 +587,7 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
                               sizes["memory_long"], work)
             results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
                                             "graph_dds": graph_dds,
-                                            "processes": processes, "processes_ahead": ahead,
+                                            "processes": processes,
                                             "split": split, "memory": memory}
 
         config_path = config_dir / f"{examples[0]}.yaml"
@@ -691,8 +681,6 @@ def format_table(results):
     row("  real-time factor", [_num(ex[e]["processes"].get("real_time_factor"), 2) for e in examples])
     row("  middleware floor, empty nodes, steps/s",
         [_num(ex[e].get("split", {}).get("processes_steps_per_second")) for e in examples])
-    row("  filter a step ahead (x2c_dot_sample: held_input)",
-        [_num(ex[e].get("processes_ahead", {}).get("steps_per_second")) for e in examples], "(not a target)")
     row("  start-up + discovery, s", [_num(ex[e]["processes"].get("start_up_s"), 2) for e in examples])
     row("  every step recorded", [_num(ex[e]["processes"].get("complete")) for e in examples])
     row("  q equals one-process run's", [_num(ex[e]["processes"].get("placement_independent")) for e in examples])
@@ -704,7 +692,7 @@ def format_table(results):
     row("  ratio", [_num(ex[e]["memory"].get("ratio"), 3) + verdict(e, "memory_ratio") for e in examples],
         "<= 1.2")
     rec, rep = results["recorder"], results["report"]
-    row("recorder alone (write_many, 8 topics), msg/s",
+    row(f"recorder alone (write_many, {rec.get('topics', '-')} topics), msg/s",
         [_num(rec.get("messages_per_second"))] + [""] * (len(examples) - 1))
     row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
         [_num(rep.get("seconds"), 2) + verdict("", "report_seconds")] + [""] * (len(examples) - 1), "< 10")
@@ -721,7 +709,7 @@ def format_table(results):
                f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
                f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
     sections = [(f"{e} {name}", ex[e][name]) for e in examples
-                for name in ("core", "graph", "graph_dds", "processes", "processes_ahead", "split", "memory")
+                for name in ("core", "graph", "graph_dds", "processes", "split", "memory")
                 if name in ex[e]]
     for what, section in sections + [("recorder", rec), ("report", rep)]:
         out += [f"{what}: {text}" for text in _problems(section)]

@@ -32,13 +32,15 @@ from arm_ftc import topics
 STEP_PATTERN = (
     ("plant", (topics.EFFORT_COMMANDS,), (topics.CLOCK, topics.JOINT_STATES)),
     ("reference", (topics.CLOCK,), (topics.DESIRED_JOINT_STATES,)),
-    ("controller", (topics.JOINT_STATES, topics.DESIRED_JOINT_STATES), (topics.FILTER_INPUT,)),
-    ("command_filter", (topics.FILTER_INPUT,), (topics.FILTER_OUTPUT,)),
-    ("controller", (topics.FILTER_OUTPUT,),
-     (topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)),
+    ("controller", (topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, topics.FILTER_STATE),
+     (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)),
+    ("command_filter", (topics.FILTER_INPUT,), (topics.FILTER_STATE, topics.FILTER_OUTPUT)),
 )
 # Answers sent a step ahead (nodes/reference.py): twice at the first step, not at the last.
 AHEAD = (topics.DESIRED_JOINT_STATES,)
+# What a node has for step 0 without a message: the controller, the filter's initial state
+# (nodes/command_filter.py), so each filter state it takes is the next step's.
+PRIMED = (topics.FILTER_STATE,)
 SINK = "recorder"
 NODES = ("plant", "reference", "command_filter", "controller", SINK)
 WARM_UP_STEPS = 200  # not timed: the first steps pay for allocation and matching
@@ -76,7 +78,8 @@ def make_node(name, data, steps, context, finished, sink=True):
     node = Node(name, context=context)
     rules = [(wait, answer) for who, wait, answer in STEP_PATTERN if who == name]
     # per rule, messages taken and not yet answered, by topic: a step-ahead answer waits there
-    state = {"answered": 0, "timed_from": None, "arrived": [dict.fromkeys(wait, 0) for wait, _ in rules]}
+    state = {"answered": 0, "timed_from": None,
+             "arrived": [{topic: int(topic in PRIMED) for topic in wait} for wait, _ in rules]}
     publishers = {}
     for _, answer in rules:
         for topic in answer:
@@ -137,7 +140,7 @@ def make_node(name, data, steps, context, finished, sink=True):
 
         def on_any(topic):
             counts[topic] += 1
-            if topic is topics.CONTROLLER_STATE and counts[topic] >= steps and not finished.done():
+            if counts[topic] == steps and min(counts.values()) >= steps and not finished.done():
                 finished.set_result(True)
         for topic in topics.TOPICS:
             node.create_subscription(types[topic.type_name], topic.name, lambda _msg, t=topic: on_any(t),

@@ -264,6 +264,7 @@ def codecs(model):
     return {
         topics.FILTER_INPUT: ArrayCodec(["alpha1"], joints),
         topics.FILTER_OUTPUT: ArrayCodec(["x2c", "x2c_dot"], joints),
+        topics.FILTER_STATE: ArrayCodec(["phi1", "phi2"], joints),
         topics.EFFORT_COMMANDS: ArrayCodec(["tau"], joints),
         topics.PARAMETER_ESTIMATES: ArrayCodec(["theta_hat"], model.parameter_names),
         topics.CONTROLLER_STATE: ArrayCodec(["x1_tilde", "v1", "v2", "xi1"], joints),

@@ -92,19 +92,18 @@ _REFERENCE = [
 
 _COMMAND_FILTER = [
     Parameter("command_filter.r1", None, "Levant differentiator gain r1 per joint (15).",
-              "per_joint", "positive", "command_filter"),
+              "per_joint", "positive", "command_filter", ("controller",)),
     Parameter("command_filter.r2", None, "Levant differentiator gain r2 per joint (15).",
-              "per_joint", "positive", "command_filter"),
+              "per_joint", "positive", "command_filter", ("controller",)),
     Parameter("command_filter.discretisation", "explicit", "explicit: forward Euler in substeps; "
               "implicit: backward Euler, chattering-free (Acary-Brogliato).", "string",
-              "explicit|implicit", "command_filter"),
+              "explicit|implicit", "command_filter", ("controller",)),
     Parameter("command_filter.substeps", 10, "Filter steps per control period.", "integer",
-              "positive", "command_filter"),
+              "positive", "command_filter", ("controller",)),
     Parameter("command_filter.x2c_dot_sample", "new_input", "x2c' = l1 at t_k, where the held "
               "alpha1 jumps: new_input evaluates l1 with alpha1_k (as (15) reads), held_input with "
-              "alpha1_k-1 (the filter's derivative at the end of the last period; the graph then "
-              "sends each output a step ahead).", "string", "new_input|held_input", "command_filter",
-              ("controller",)),
+              "alpha1_k-1 (the filter's derivative at the end of the last period).", "string",
+              "new_input|held_input", "command_filter", ("controller",)),
 ]
 
 _CONTROLLER = [

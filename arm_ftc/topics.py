@@ -27,7 +27,9 @@ DESIRED_JOINT_STATES = Topic("desired_joint_states", "sensor_msgs/msg/JointState
 FILTER_INPUT = Topic("command_filter/input", "std_msgs/msg/Float64MultiArray", "controller",
                      ("command_filter",), "alpha1, the virtual control (n values).")
 FILTER_OUTPUT = Topic("command_filter/output", "std_msgs/msg/Float64MultiArray", "command_filter",
-                      ("controller",), "x2c then x2c' (2n values).")
+                      (), "x2c then x2c' of the step (2n values).")
+FILTER_STATE = Topic("command_filter/state", "std_msgs/msg/Float64MultiArray", "command_filter",
+                     ("controller",), "phi1 then phi2 at t_k+1, integrated with alpha1_k held (2n values).")
 EFFORT_COMMANDS = Topic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", "controller",
                         ("plant",), "tau, the commanded joint torque (n values).")
 PARAMETER_ESTIMATES = Topic("controller/parameter_estimates", "std_msgs/msg/Float64MultiArray",
@@ -35,8 +37,8 @@ PARAMETER_ESTIMATES = Topic("controller/parameter_estimates", "std_msgs/msg/Floa
 CONTROLLER_STATE = Topic("controller/state", "std_msgs/msg/Float64MultiArray", "controller", (),
                          "x1~, v1, v2, xi1 (4n values).")
 
-TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, EFFORT_COMMANDS,
-          PARAMETER_ESTIMATES, CONTROLLER_STATE)
+TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, FILTER_STATE,
+          EFFORT_COMMANDS, PARAMETER_ESTIMATES, CONTROLLER_STATE)
 
 # Reliable so no step is dropped; KEEP_ALL so a slow reader (the recorder) applies back-pressure
 # instead of losing samples; volatile because the plant starts only once every reader is matched,

@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 
+from arm_ftc import topics
 from conftest import subprocess_env
 
 EXAMPLES = ("example1_proposed", "example2_proposed")
@@ -12,7 +13,6 @@ PER_EXAMPLE = {
     "graph_dds": ("steps_per_second", "real_time_factor", "time_per_step_ratio_to_core", "transport"),
     "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "complete",
                   "placement_independent", "ros_domain_id"),
-    "processes_ahead": ("steps_per_second", "complete", "placement_independent"),
     "split": ("in_process_steps_per_second", "direct_steps_per_second", "added_steps_per_second",
               "processes_steps_per_second", "ratio_to_core_bound"),
     "memory": ("short_peak_rss_mib", "long_peak_rss_mib", "ratio"),
@@ -47,7 +47,7 @@ def test_quick_bench_writes_every_field(tmp_path):
         assert split["ratio_to_core_bound"] > 1
     for key in ("messages_per_second", "messages", "topics"):
         assert key in results["recorder"], key
-    assert results["recorder"]["topics"] == 8
+    assert results["recorder"]["topics"] == len(topics.TOPICS)
     for key in ("seconds", "peak_rss_mib", "messages"):
         assert key in results["report"], key
     assert {t["target"] for t in results["targets"]} == TARGETS

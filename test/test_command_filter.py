@@ -305,3 +305,22 @@ def test_bad_shapes():
     with pytest.raises(ValueError):
         cf.reset([1.0, 2.0, 3.0])
     cf.step(0.5)                                   # a scalar input is broadcast to the joints
+
+
+@pytest.mark.parametrize("sample", ["new_input", "held_input"])
+def test_the_output_map_alone_gives_the_filters_output_from_its_state(sample):
+    """What the controller node does: with the state at t_k (sent by the filter node once it had
+    alpha_k-1) and alpha_k, output_from returns exactly what step(alpha_k) returns."""
+    make = lambda: CommandFilter([30.0, 80.0], [25.0, 60.0], H, SUBSTEPS, "implicit", x2c_dot_sample=sample)
+    filter_, output_map = make(), make()
+    rng = np.random.default_rng(11)
+    previous = None
+    for _ in range(50):
+        alpha = rng.uniform(-1, 1, 2)
+        state = filter_.state
+        x2c, x2c_dot = filter_.step(alpha)
+        mapped = output_map.output_from(state, alpha, previous)
+        np.testing.assert_array_equal(mapped[0], x2c)
+        np.testing.assert_array_equal(mapped[1], x2c_dot)
+        previous = alpha
+    assert np.array_equal(output_map.phi1, np.zeros(2))  # the map never touches its own state

@@ -191,7 +191,7 @@ BAD_MESSAGES = [
     (topics.DESIRED_JOINT_STATES, joint_state(["joint1", "joint2"], [0.0], [0.0, 0.0]),
      "controller", "position has 1 values, expected 2"),
     (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), "command_filter", "1 values, expected 2"),
-    (topics.FILTER_OUTPUT, Float64MultiArray(data=[0.0, 0.0, float("nan"), 0.0]), "controller", "non-finite"),
+    (topics.FILTER_STATE, Float64MultiArray(data=[0.0, 0.0, float("nan"), 0.0]), "controller", "non-finite"),
 ]
 
 
@@ -276,3 +276,41 @@ def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
         assert stamp == k * config.period_ns
         xd, xd_dot = reference.evaluate((k * config.period_ns) / 1e9)
         assert list(position) == list(xd) and list(velocity) == list(xd_dot)
+
+
+@pytest.mark.parametrize("sample", ["new_input", "held_input"])
+def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output(sample, config_path):
+    """alpha1_k is answered with the state at t_k+1 (first: the controller needs it next) and
+    x2c, x2c' of step k; the controller's output map on the state before gives the same x2c'."""
+    from arm_ftc.blocks import make_command_filter
+    from arm_ftc.messages import codecs
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
+    path, overrides = config_path("example2_proposed"), {"duration": 0.005,
+                                                        "command_filter.x2c_dot_sample": sample}
+    config = check_parameter_file(path, overrides)
+    table = codecs(config.model)
+    sent = []
+    with graph_context(ros_arguments(path, overrides)) as context:
+        node = CommandFilterNode(context=context)
+        try:
+            for publisher, _ in (node.state_out, node.output_out):
+                publisher.publish = lambda data, topic=publisher.topic: sent.append((topic, data))
+            alphas = [np.array([0.3, -0.2]) * (k + 1) for k in range(5)]
+            for alpha in alphas:
+                node._on_input(table[topics.FILTER_INPUT].encode(alpha))
+        finally:
+            node.destroy_node()
+    assert node.done
+    assert [topic for topic, _ in sent] == [topics.FILTER_STATE, topics.FILTER_OUTPUT] * 5
+    oracle, output_map = make_command_filter(config), make_command_filter(config)
+    state, held = oracle.state, None
+    for k, alpha in enumerate(alphas):
+        x2c, x2c_dot = oracle.step(alpha)
+        sent_state = table[topics.FILTER_STATE].decode(sent[2 * k][1], "state")
+        sent_output = table[topics.FILTER_OUTPUT].decode(sent[2 * k + 1][1], "output")
+        np.testing.assert_array_equal(sent_state, np.array(oracle.state))
+        np.testing.assert_array_equal(sent_output, [x2c, x2c_dot])
+        mapped = output_map.output_from(state, alpha, held)  # what the controller computes
+        np.testing.assert_array_equal(np.array(mapped), [x2c, x2c_dot])
+        state, held = tuple(sent_state), alpha

@@ -71,8 +71,6 @@ def bench_summary():
     row("one node per process, steps/s", lambda e: e["processes"]["steps_per_second"])
     row("one node per process, the middleware's floor (empty nodes), steps/s",
         lambda e: split(e, "processes_steps_per_second"))
-    row("one node per process, filter a step ahead (`x2c_dot_sample: held_input`), steps/s",
-        lambda e: e.get("processes_ahead", {}).get("steps_per_second") or float("nan"))
     row("peak RSS 200 s run / 20 s run", lambda e: e["memory"]["ratio"], "{:.3f}")
     recorder, report = bench["recorder"], bench["report"]
     lines += ["", f"Recorder alone: {recorder['messages_per_second']:,.0f} messages/s. "

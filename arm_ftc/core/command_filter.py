@@ -159,8 +159,20 @@ class CommandFilter:
     # -- filter ------------------------------------------------------------------------------
     def output(self, alpha):
         """(x2c, x2c') = (phi1, -r1 sig^(1/2)(phi1 - alpha) + phi2) at the current state."""
+        return self.output_from((self._phi1, self._phi2), alpha)
+
+    def output_from(self, state, alpha, held=None):
+        """(x2c, x2c') at the filter state `state` = (phi1, phi2) with input alpha_k, x2c' read
+        as x2c_dot_sample says (`held`: the input of the last period, None at k = 0): the output
+        map alone, for a node that gets the state from elsewhere (nodes/controller.py).
+
+        The map is the filter's direct feedthrough: x2c' = l1 depends on alpha_k itself, while
+        the state at t_k depends only on inputs before it."""
+        phi1, phi2 = state
         a = self._vector(alpha, "alpha")
-        return self._phi1.copy(), self._phi2 - self._r1 * sig(self._phi1 - a, 0.5)
+        if self._x2c_dot_sample == "held_input" and held is not None:
+            a = held
+        return phi1.copy(), phi2 - self._r1 * sig(phi1 - a, 0.5)
 
     def step(self, alpha):
         """Return (x2c, x2c') at t_k, then advance the state over one period with alpha held.
@@ -168,22 +180,10 @@ class CommandFilter:
         x2c' is l1 with alpha_k ("new_input") or with the input of the last period
         ("held_input"; at k = 0, which has none, with alpha_0)."""
         a = self._vector(alpha, "alpha")
-        if self._x2c_dot_sample == "new_input":
-            out = self.output(a)
-            self._advance(a)
-            return out
-        out = self.output(a if self._held is None else self._held)
+        out = self.output_from((self._phi1, self._phi2), a, self._held)
         self._advance(a)
         self._held = a.copy()
         return out
-
-    def next_output(self):
-        """With x2c_dot_sample "held_input", after a first step: what the next `step` returns,
-        whatever its input (it reads x2c' with the input held over the period just integrated).
-        A filter in a graph can so send step k+1's output as soon as it has alpha_k."""
-        if self._x2c_dot_sample != "held_input" or self._held is None:
-            raise ValueError("next_output needs x2c_dot_sample='held_input' and a first step")
-        return self.output(self._held)
 
     def _vector(self, x, name):
         x = np.asarray(x, dtype=float)

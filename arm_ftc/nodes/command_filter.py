@@ -1,9 +1,16 @@
 """The command filter node: Levant's differentiator (15) on alpha1, one answer per step.
 
-With command_filter.x2c_dot_sample: new_input the output of step k needs alpha1_k, so the node
-answers each alpha1_k with step k's output. With held_input the output of step k+1 is known once
-alpha1_k is in, so the node sends it then (and step 0's first): the filter works while the
-plant steps, and the controller finds x2c, x2c' waiting instead of a round trip per step.
+The filter has a direct feedthrough: its output x2c' = l1 at t_k depends on alpha1_k itself,
+while its state (phi1, phi2) at t_k depends only on the inputs before. So the node answers
+alpha1_k with the state at t_k+1 (command_filter/state, integrated with alpha1_k held), and the
+controller evaluates the output map on it with alpha1_k+1 (CommandFilter.output_from, the same
+function this node's CommandFilter uses, so the numbers are the same to the bit). The state is
+there before the controller needs it: the filter integrates while the plant steps, and a step
+makes one round trip, controller -> plant -> controller, instead of two. Step 0's state is the
+filter's initial one, which the controller builds from the same parameters.
+
+The node also sends x2c, x2c' of step k (command_filter/output), for the bag and for any other
+reader: the filter's output as (15) defines it, read as command_filter.x2c_dot_sample says.
 """
 from std_msgs.msg import Float64MultiArray
 
@@ -21,9 +28,10 @@ class CommandFilterNode(GraphNode):
         super().__init__(self.node_name, **kwargs)
         self.filter = make_command_filter(self.config)
         table = codecs(self.config.model)
-        self.input_codec, self.output_codec = table[topics.FILTER_INPUT], table[topics.FILTER_OUTPUT]
-        self.publisher = self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT)
-        self.ahead = self.config["command_filter.x2c_dot_sample"] == "held_input"
+        self.input_codec = table[topics.FILTER_INPUT]
+        self.state_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_STATE), table[topics.FILTER_STATE])
+        self.output_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT),
+                           table[topics.FILTER_OUTPUT])
         self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
         self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
 
@@ -33,12 +41,9 @@ class CommandFilterNode(GraphNode):
         except MessageError as error:
             self.reject(error)
             return
-        x2c, x2c_dot = self.filter.step(alpha1)
-        k = self.steps_answered
-        if not self.ahead or k == 0:
-            self.publisher.publish(self.output_codec.encode(x2c, x2c_dot))
-        if self.ahead and k + 1 < self.steps:
-            self.publisher.publish(self.output_codec.encode(*self.filter.next_output()))
+        output = self.filter.step(alpha1)
+        for (publisher, codec), rows in ((self.state_out, self.filter.state), (self.output_out, output)):
+            publisher.publish(codec.encode(*rows))
         self.answered(f"{topics.FILTER_INPUT.name} (controller)")
 
 

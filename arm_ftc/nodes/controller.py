@@ -1,15 +1,15 @@
-"""The controller node: alpha1 out to the filter, then tau out to the plant, per step."""
+"""The controller node: per step, tau out to the plant and alpha1 out to the filter."""
 from collections import deque
 
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from arm_ftc import topics
-from arm_ftc.blocks import make_controller
+from arm_ftc.blocks import make_command_filter, make_controller
 from arm_ftc.messages import JointStateCodec, MessageError, codecs
 from arm_ftc.nodes.common import GraphNode, run_node
 
-AWAIT_FILTER = f"{topics.FILTER_OUTPUT.name} ({topics.FILTER_OUTPUT.publisher})"
+AWAIT_FILTER = f"{topics.FILTER_STATE.name} ({topics.FILTER_STATE.publisher})"
 AWAIT_INPUTS = {  # what the step waits for, by (have joint_states, have desired_joint_states)
     (False, False): f"{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher}) and "
                     f"{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})",
@@ -20,11 +20,13 @@ AWAIT_INPUTS = {  # what the step waits for, by (have joint_states, have desired
 
 
 class ControllerNode(GraphNode):
-    """Waits for joint_states and desired_joint_states of the same stamp, publishes alpha1, takes
-    the filter's x2c, x2c' for the step, then publishes tau, theta^ and its state for that step.
+    """Waits for joint_states and desired_joint_states of the same stamp, computes alpha1, reads
+    the command filter's output from its state at t_k (the filter's answer to alpha1_k-1; at
+    k = 0 its initial state), then publishes tau, alpha1, theta^ and its state for that step.
 
-    The i-th filter output belongs to step i. It comes after alpha1_i (x2c_dot_sample
-    new_input), or a step ahead, from alpha1_i-1 (held_input; step 0's after alpha1_0)."""
+    The filter's output map is evaluated here (CommandFilter.output_from, see
+    nodes/command_filter.py): it needs alpha1_k, which is computed here, so waiting for the
+    filter node to apply it would cost every step a round trip."""
 
     node_name = "controller"
     section = "controller"
@@ -33,28 +35,29 @@ class ControllerNode(GraphNode):
         super().__init__(self.node_name, **kwargs)
         cfg = self.config
         self.controller = make_controller(cfg)
+        self.output_map = make_command_filter(cfg)  # its state is never advanced: the filter node does that
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
         table = codecs(cfg.model)
-        self.filter_codec = table[topics.FILTER_OUTPUT]
+        self.filter_state_codec = table[topics.FILTER_STATE]
         # (publisher, codec) per output, looked up once: the step path runs thousands of times a second
-        self.alpha1_out, self.tau_out, self.estimate_out, self.state_out = (
+        self.tau_out, self.alpha1_out, self.estimate_out, self.state_out = (
             (self.graph_publisher(Float64MultiArray, topic), table[topic])
-            for topic in (topics.FILTER_INPUT, topics.EFFORT_COMMANDS, topics.PARAMETER_ESTIMATES,
+            for topic in (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES,
                           topics.CONTROLLER_STATE))
         self.graph_subscription(JointState, topics.JOINT_STATES, self._on_joint_states)
         self.graph_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_desired)
-        self.graph_subscription(Float64MultiArray, topics.FILTER_OUTPUT, self._on_filter)
+        self.graph_subscription(Float64MultiArray, topics.FILTER_STATE, self._on_filter_state)
         self.measured = None   # (stamp, q, q')
-        # (stamp, xd, xd') in stamp order: in a free-running graph (lockstep: false) the
-        # reference's may run ahead of joint_states; bounded, so a stalled controller keeps
-        # only the latest.
+        # (stamp, xd, xd') in stamp order: the reference sends each step's a step ahead, and in a
+        # free-running graph (lockstep: false) it may run further ahead of joint_states; bounded,
+        # so a stalled controller keeps only the latest.
         self.desired = deque(maxlen=16)
-        self.pending = None   # the step waiting for the filter: (q, q', alpha1, theta^, xi1)
-        self.filter_outputs = deque()  # (x2c, x2c') not yet used, in step order
-        self.ahead = cfg["command_filter.x2c_dot_sample"] == "held_input"
+        self.pending = None   # the step waiting for the filter's state: (q, q', alpha1, theta^, xi1)
+        self.filter_states = deque([self.output_map.state])  # (phi1, phi2) at t_k, in step order
+        self.held_alpha1 = None  # alpha1 of the last step: held_input reads x2c' with it
         if cfg["lockstep"]:
-            # The filter's output answered every alpha1 but the last (held_input), which only
-            # the recorder needs: the run is over when the filter would use it.
+            # The filter answered every alpha1 but the last, which only the recorder needs: the
+            # run is over when the filter's state would be used.
             self.answered_topics = {topics.FILTER_INPUT}
         self._wait_for_inputs()
 
@@ -97,32 +100,34 @@ class ControllerNode(GraphNode):
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
         alpha1 = self.controller.virtual_control(q, xd, xd_dot)
         self.pending = (q, qd, alpha1, theta_hat, xi1)
-        publisher, codec = self.alpha1_out
-        publisher.publish(codec.encode(alpha1))
-        if self.filter_outputs:
-            self._torque(*self.filter_outputs.popleft())
+        if self.filter_states:
+            self._torque()
         else:
             self.wait_for(AWAIT_FILTER)
 
-    def _on_filter(self, msg):
+    def _on_filter_state(self, msg):
         try:
-            x2c, x2c_dot = self.filter_codec.decode(msg, topics.FILTER_OUTPUT.name)
+            phi1, phi2 = self.filter_state_codec.decode(msg, topics.FILTER_STATE.name)
         except MessageError as error:
             self.reject(error)
             return
+        if self.pending is None and self.filter_states:
+            self.stop("controller: a command filter state arrived two steps ahead of the step it is for")
+            return
+        self.filter_states.append((phi1, phi2))
         if self.pending is not None:
-            self._torque(x2c, x2c_dot)
-        elif self.ahead and not self.filter_outputs:
-            self.filter_outputs.append((x2c, x2c_dot))  # the next step's, sent a step ahead
-        else:
-            self.stop("controller: a command filter output arrived with no step waiting for it")
+            self._torque()
 
-    def _torque(self, x2c, x2c_dot):
+    def _torque(self):
         q, qd, alpha1, theta_hat, xi1 = self.pending
         self.pending = None
+        x2c, x2c_dot = self.output_map.output_from(self.filter_states.popleft(), alpha1, self.held_alpha1)
+        self.held_alpha1 = alpha1
         c = self.controller
         tau = c.step(q, qd, alpha1, x2c, x2c_dot)
-        for (publisher, codec), rows in ((self.tau_out, (tau,)), (self.estimate_out, (theta_hat,)),
+        # tau first: the plant waits for it, while alpha1 is needed only at the next step
+        for (publisher, codec), rows in ((self.tau_out, (tau,)), (self.alpha1_out, (alpha1,)),
+                                         (self.estimate_out, (theta_hat,)),
                                          (self.state_out, (c.x1_tilde, c.v1, c.v2, xi1))):
             publisher.publish(codec.encode(*rows))
         self.steps_answered += 1

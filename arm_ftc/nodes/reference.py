@@ -2,9 +2,9 @@
 
 The reference is a function of time alone and time advances by h a step, so the node answers
 /clock at t_k with step k+1's xd(t_k + h), xd'(t_k + h) (and, at k = 0, with step 0's first):
-the controller finds each step's reference waiting when joint_states arrive, and a step's
-critical path is one hop shorter (plant -> controller -> filter -> controller -> plant), which
-is what a graph across processes pays for (`arm-ftc bench`). The values are the ones the
+the controller finds each step's reference waiting when joint_states arrive, and the reference
+is off a step's critical path (controller -> plant -> controller, nodes/command_filter.py),
+which is what a graph across processes pays for (`arm-ftc bench`). The values are the ones the
 closed loop uses, to the bit: t_k + h is taken in integer nanoseconds, (k + 1) h, as there.
 """
 from rosgraph_msgs.msg import Clock
