@@ -60,7 +60,8 @@ def bench_summary():
     over_dds = lambda e, key: e.get("graph_dds", {}).get(key) or float("nan")
     row("one-process graph with every message over DDS (`--transport dds`), steps/s",
         lambda e: over_dds(e, "steps_per_second"))
-    row("  its time per step / core time per step", lambda e: over_dds(e, "time_per_step_ratio_to_core"), "{:.2f}")
+    row("one-process graph over DDS, time per step / core time per step",
+        lambda e: over_dds(e, "time_per_step_ratio_to_core"), "{:.2f}")
     split = lambda e, key: e.get("split", {}).get(key) or float("nan")
     row("one process, our nodes with no middleware (direct), steps/s", lambda e: split(e, "direct_steps_per_second"))
     row("one process, the middleware's floor (the same messages, empty nodes), steps/s",
