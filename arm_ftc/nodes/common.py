@@ -118,9 +118,9 @@ class GraphNode(Node):
         they leave as soon as they are done, and in lockstep the exits then cascade: the
         recorder leaves once its bag is complete; the plant, whose last messages were answered
         (`answered_topics`), waits only for readers from outside the graph (the recorder); the
-        controller for the plant and the recorder; the reference and the filter for the
-        controller. (Waiting only for the recorder lost the last tau now and then when no
-        recorder ran.)
+        controller, done once the filter answered its last alpha1, for the plant and the
+        recorder; the reference and the filter for the controller. (Waiting only for the
+        recorder lost the last tau now and then when no recorder ran.)
 
         The limit is longer than Fast DDS's heartbeat period (3 s): a sample the reader missed
         is sent again only after a heartbeat and its negative acknowledgement, so a writer that

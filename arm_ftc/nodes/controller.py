@@ -56,8 +56,9 @@ class ControllerNode(GraphNode):
         self.filter_states = deque([self.output_map.state])  # (phi1, phi2) at t_k, in step order
         self.held_alpha1 = None  # alpha1 of the last step: held_input reads x2c' with it
         if cfg["lockstep"]:
-            # The filter answered every alpha1 but the last, which only the recorder needs: the
-            # run is over when the filter's state would be used.
+            # The node is done once the filter answered the last alpha1 (with its last state),
+            # so at exit only the recorder is waited for on alpha1, not the filter, which in
+            # turn waits for this node: the exits cascade instead of waiting out heartbeats.
             self.answered_topics = {topics.FILTER_INPUT}
         self._wait_for_inputs()
 
@@ -111,6 +112,9 @@ class ControllerNode(GraphNode):
         except MessageError as error:
             self.reject(error)
             return
+        if self.steps_answered >= self.steps:
+            self.done = True  # the filter's answer to the last alpha1
+            return
         if self.pending is None and self.filter_states:
             self.stop("controller: a command filter state arrived two steps ahead of the step it is for")
             return
@@ -132,7 +136,7 @@ class ControllerNode(GraphNode):
             publisher.publish(codec.encode(*rows))
         self.steps_answered += 1
         if self.steps_answered >= self.steps:
-            self.done = True
+            self.wait_for(AWAIT_FILTER)  # its answer to the last alpha1: then done
         else:
             self._try_virtual_control()
 

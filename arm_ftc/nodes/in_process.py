@@ -91,6 +91,7 @@ def connect(nodes):
     for node in nodes:
         node.bus = bus
         for publisher in node.graph_publishers:
-            publisher.taps.append(bus.sender(publisher.publisher.topic_name))
+            if bus.subscribers[publisher.publisher.topic_name]:  # not the recorder-only topics
+                publisher.taps.append(bus.sender(publisher.publisher.topic_name))
             publisher.dds = False
     return bus
