@@ -27,7 +27,7 @@ def mcap_bytes(bag):
                                              ("example2_proposed", "new_input"),
                                              ("example2_proposed", "held_input")])
 def test_graph_equals_closed_loop(example, sample, config_path, tmp_path):
-    """held_input also changes the protocol: the filter sends each output a step ahead."""
+    """held_input changes only the input the controller reads x2c' with, from the same filter state."""
     result = run_graph(config_path(example), {"duration": 3.0, "command_filter.x2c_dot_sample": sample},
                        output=tmp_path / "bag")
     assert not result.fault and result.steps == 3000
