@@ -148,7 +148,8 @@ class JointStateCodec:
         layout = self._by_effort[effort is not None]
         fixed = layout.fixed
         sec, nsec = divmod(ns, 1_000_000_000)
-        values = [layout.head, sec, nsec, fixed[0], *self._floats(position), fixed[1], *self._floats(velocity), fixed[2]]
+        values = [layout.head, sec, nsec, fixed[0], *self._floats(position),
+                  fixed[1], *self._floats(velocity), fixed[2]]
         if effort is not None:
             values += [*self._floats(effort), fixed[3]]
         return layout.whole.pack(*values)

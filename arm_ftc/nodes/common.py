@@ -208,16 +208,9 @@ class GraphPublisher:
         return bool(readers) and not self.publisher.wait_for_all_acked(Duration(nanoseconds=0))
 
     def publish(self, msg):
-        if not self.matched and self.dds:
-            deadline = time.monotonic() + self.node.config["peer_timeout"]
-            while self.publisher.get_subscription_count() < self.expected:
-                if time.monotonic() > deadline:
-                    self.node.stop(f"{self.node.get_name()}: {self.topic.name} has "
-                                   f"{self.publisher.get_subscription_count()} of {self.expected} "
-                                   f"subscribers after {self.node.config['peer_timeout']} s")
-                    return
-                time.sleep(0.001)  # matching happens in the middleware's threads
         if not self.matched:
+            if self.dds and not self._readers_matched():
+                return
             self.matched = True
             # The graph publishes only CDR bytes (arm_ftc.messages), so from here on go straight
             # to the raw publish of rclpy's handle: its Publisher.publish adds a type dispatch and
@@ -234,6 +227,18 @@ class GraphPublisher:
             data = msg if isinstance(msg, bytes) else serialize_message(msg)  # what a raw reader gets
             for tap in self.taps:
                 tap(data)
+
+    def _readers_matched(self):
+        """Wait up to peer_timeout for the expected DDS readers; stop the node if they never come."""
+        deadline = time.monotonic() + self.node.config["peer_timeout"]
+        while self.publisher.get_subscription_count() < self.expected:
+            if time.monotonic() > deadline:
+                self.node.stop(f"{self.node.get_name()}: {self.topic.name} has "
+                               f"{self.publisher.get_subscription_count()} of {self.expected} "
+                               f"subscribers after {self.node.config['peer_timeout']} s")
+                return False
+            time.sleep(0.001)  # matching happens in the middleware's threads
+        return True
 
     def _raw_publish(self):
         sends = tuple(self.taps)

@@ -34,7 +34,7 @@ class InProcessBus:
 
     def counts(self, name):
         """(publishers, subscribers) on a resolved topic name, as the plant checks its peers."""
-        return self.publishers[name], len(self.subscribers[name])
+        return self.publishers[name], len(self.subscribers.get(name, ()))
 
     def sender(self, name):
         """What a publisher of `name` calls with each message's bytes: queues one delivery per
@@ -91,7 +91,7 @@ def connect(nodes):
     for node in nodes:
         node.bus = bus
         for publisher in node.graph_publishers:
-            if bus.subscribers[publisher.publisher.topic_name]:  # not the recorder-only topics
+            if publisher.publisher.topic_name in bus.subscribers:  # not the recorder-only topics
                 publisher.taps.append(bus.sender(publisher.publisher.topic_name))
             publisher.dds = False
     return bus
