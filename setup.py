@@ -2,39 +2,39 @@ from glob import glob
 
 from setuptools import find_packages, setup
 
-package_name = "arm_ftc"
+package_name = 'arm_ftc'
 
 # The executables of `ros2 run arm_ftc <name>`; colcon installs them under lib/arm_ftc (setup.cfg).
 NODES = {
-    "plant": "arm_ftc.nodes.plant:main",
-    "reference": "arm_ftc.nodes.reference:main",
-    "command_filter": "arm_ftc.nodes.command_filter:main",
-    "controller": "arm_ftc.nodes.controller:main",
-    "recorder": "arm_ftc.nodes.recorder:main",
-    "sim": "arm_ftc.runner:main",
-    "report": "arm_ftc.cli:report_main",
+    'plant': 'arm_ftc.nodes.plant:main',
+    'reference': 'arm_ftc.nodes.reference:main',
+    'command_filter': 'arm_ftc.nodes.command_filter:main',
+    'controller': 'arm_ftc.nodes.controller:main',
+    'recorder': 'arm_ftc.nodes.recorder:main',
+    'sim': 'arm_ftc.runner:main',
+    'report': 'arm_ftc.cli:report_main',
 }
 
 setup(
     name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
     data_files=[
-        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
-        ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
-        ("share/" + package_name + "/config/studies", glob("config/studies/*.yaml")),
-        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config/studies', glob('config/studies/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
-    install_requires=["setuptools"],
+    install_requires=['setuptools'],
     zip_safe=True,
-    maintainer="arm_ftc developers",
-    maintainer_email="arm_ftc@example.com",
-    description="Adaptive finite-time command-filtered backstepping for robot arms with backlash",
-    license="Apache-2.0",
-    tests_require=["pytest"],
+    maintainer='arm_ftc developers',
+    maintainer_email='arm_ftc@example.com',
+    description='Adaptive finite-time command-filtered backstepping for robot arms with backlash',
+    license='Apache-2.0',
+    tests_require=['pytest'],
     entry_points={
-        "console_scripts": [f"{name} = {target}" for name, target in NODES.items()]
-        + ["arm-ftc = arm_ftc.cli:main"],
+        'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
+        + ['arm-ftc = arm_ftc.cli:main'],
     },
 )

@@ -2,4 +2,4 @@
 
 `arm_ftc.core` holds the paper's equations, free of ROS; `arm_ftc.nodes` wraps them as rclpy nodes.
 """
-__version__ = "0.1.0"
+__version__ = '0.1.0'

@@ -33,6 +33,7 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
 import json
 import math
 import os
+from pathlib import Path
 import platform
 import signal
 import statistics
@@ -41,13 +42,12 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import yaml
 
-EXAMPLES = ("example1_proposed", "example2_proposed")
-NODE_PROCESSES = ("plant", "reference", "command_filter", "controller", "recorder")
+EXAMPLES = ('example1_proposed', 'example2_proposed')
+NODE_PROCESSES = ('plant', 'reference', 'command_filter', 'controller', 'recorder')
 ROOT = Path(__file__).resolve().parent.parent  # the directory that holds the arm_ftc package
 
 # Durations in simulated seconds (at the configured 1 ms period) and sizes.
@@ -59,11 +59,11 @@ QUICK = dict(core_duration=0.2, graph_duration=0.2, process_short=0.05, process_
              memory_short=0.1, memory_long=0.5, floor_steps=400, floor_process_steps=400)
 
 TARGETS = {
-    "graph_steps_per_second": (">=", 5000.0, "one-process graph with recording, steps/s"),
-    "graph_to_core_time_per_step": ("<=", 2.5, "one-process graph's time per step / core loop's"),
-    "processes_steps_per_second": (">=", 1000.0, "one node per process, steps/s"),
-    "memory_ratio": ("<=", 1.2, "peak RSS of a 200 s run / a 20 s run"),
-    "report_seconds": ("<", 10.0, "report on the million-message bag, s"),
+    'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
+    'graph_to_core_time_per_step': ('<=', 2.5, "one-process graph's time per step / core loop's"),
+    'processes_steps_per_second': ('>=', 1000.0, 'one node per process, steps/s'),
+    'memory_ratio': ('<=', 1.2, 'peak RSS of a 200 s run / a 20 s run'),
+    'report_seconds': ('<', 10.0, 'report on the million-message bag, s'),
 }
 
 
@@ -76,7 +76,8 @@ def _median(values):
 def _child_env(**extra):
     """The environment of a child Python that imports this arm_ftc, whether installed or not."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env['PYTHONPATH'] = str(ROOT) + (os.pathsep + env['PYTHONPATH']
+                            if env.get('PYTHONPATH') else '')
     env.update({k: str(v) for k, v in extra.items()})
     return env
 
@@ -96,8 +97,8 @@ def free_domain(first, tries=6, listen=1.0):
     its messages with the bench's (the nodes have the same names and topics)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
         for i in range(tries):
             domain = (first + i) % 102
@@ -105,9 +106,10 @@ def free_domain(first, tries=6, listen=1.0):
             rclpy.init(args=[], context=context, domain_id=domain,
                        signal_handler_options=SignalHandlerOptions.NO)
             try:
-                node = rclpy.create_node(f"arm_ftc_bench_probe_{os.getpid()}", context=context)
+                node = rclpy.create_node(f'arm_ftc_bench_probe_{os.getpid()}', context=context)
                 time.sleep(listen)
-                others = [n for n, _ns in node.get_node_names_and_namespaces() if n != node.get_name()]
+                others = [n for n, _ns in node.get_node_names_and_namespaces() if n !=
+                                                                             node.get_name()]
                 node.destroy_node()
             finally:
                 rclpy.shutdown(context=context)
@@ -116,15 +118,15 @@ def free_domain(first, tries=6, listen=1.0):
         return first
     finally:
         if saved is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
         else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
 
 
 def _load(config_path, duration):
     from arm_ftc.parameters import load_parameter_file, resolve
     given = load_parameter_file(config_path)
-    given["duration"] = duration
+    given['duration'] = duration
     return resolve(given)
 
 
@@ -173,11 +175,11 @@ def run_measured(argv, env, cwd, timeout):
     launcher from the child's spawn to its exit. A child still running after `timeout` s gets
     SIGINT, 5 s later SIGKILL, and the exit status None."""
     cwd = Path(cwd)
-    result = cwd / "child.measure"
+    result = cwd / 'child.measure'
     result.unlink(missing_ok=True)
-    out, err = open(cwd / "child.stdout", "w+"), open(cwd / "child.stderr", "w+")
+    out, err = open(cwd / 'child.stdout', 'w+'), open(cwd / 'child.stderr', 'w+')
     try:
-        launcher = [sys.executable, "-c", _LAUNCHER, str(result), repr(float(timeout)), *argv]
+        launcher = [sys.executable, '-c', _LAUNCHER, str(result), repr(float(timeout)), *argv]
         subprocess.run(launcher, env=env, cwd=cwd, stdout=out, stderr=err, timeout=timeout + 30)
         out.seek(0)
         err.seek(0)
@@ -195,7 +197,7 @@ def run_measured(argv, env, cwd, timeout):
 
 
 def _tail(text, lines=4):
-    return " | ".join(text.strip().splitlines()[-lines:])
+    return ' | '.join(text.strip().splitlines()[-lines:])
 
 
 # ------------------------------------------------------------------------ 1. and 2.: in process
@@ -210,7 +212,7 @@ def time_core(config_path, duration):
 
 def time_graph(config_path, duration, output, overrides=None, transport=None):
     from arm_ftc.runner import run_graph
-    result = run_graph(config_path, {"duration": duration, **(overrides or {})}, output=output,
+    result = run_graph(config_path, {'duration': duration, **(overrides or {})}, output=output,
                        overwrite=True, transport=transport)
     return result.steps, result.wall_time, result.fault or result.interrupted
 
@@ -222,32 +224,32 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
     The order rotates between trios: in one process the later of back-to-back runs tends to be
     the faster (measured, cause unknown), which a fixed order would credit to one side of a
     ratio."""
-    runs = {"core": [], "in_process": [], "dds": []}
-    ratios = {"in_process": [], "dds": []}
+    runs = {'core': [], 'in_process': [], 'dds': []}
+    ratios = {'in_process': [], 'dds': []}
     steps, problems = {}, []
-    period = _load(config_path, duration_graph)["control_period"]
+    period = _load(config_path, duration_graph)['control_period']
     for repeat in range(repeats):
         order = list(runs)[repeat % 3:] + list(runs)[:repeat % 3]
         walls = {}
         for what in order:
-            if what == "core":
+            if what == 'core':
                 steps[what], walls[what], problem = time_core(config_path, duration_core)
             else:
                 steps[what], walls[what], problem = time_graph(config_path, duration_graph,
-                                                               work / f"graph_{what}_{repeat}", transport=what)
+                                                               work / f'graph_{what}_{repeat}', transport=what)
             runs[what].append(steps[what] / walls[what])
             problems += [problem] if problem else []
         for what in ratios:
-            ratios[what].append((walls[what] / steps[what]) / (walls["core"] / steps["core"]))
+            ratios[what].append((walls[what] / steps[what]) / (walls['core'] / steps['core']))
 
     def graph(what):
         rate = _median(runs[what])
-        return {"duration_s": duration_graph, "steps": steps[what], "transport": what,
-                "steps_per_second": rate, "real_time_factor": rate * period if rate else None,
-                "time_per_step_ratio_to_core": _median(ratios[what]), "runs_ratio_to_core": ratios[what],
-                "runs_steps_per_second": runs[what], "problems": problems}
-    return ({"duration_s": duration_core, "steps": steps["core"], "steps_per_second": _median(runs["core"]),
-             "runs_steps_per_second": runs["core"]}, graph("in_process"), graph("dds"))
+        return {'duration_s': duration_graph, 'steps': steps[what], 'transport': what,
+                'steps_per_second': rate, 'real_time_factor': rate * period if rate else None,
+                'time_per_step_ratio_to_core': _median(ratios[what]), 'runs_ratio_to_core': ratios[what],
+                'runs_steps_per_second': runs[what], 'problems': problems}
+    return ({'duration_s': duration_core, 'steps': steps['core'], 'steps_per_second': _median(runs['core']),
+             'runs_steps_per_second': runs['core']}, graph('in_process'), graph('dds'))
 
 
 # ------------------------------------------------------------------- 3.: one node per process
@@ -258,12 +260,12 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
     processes, logs = {}, {}
     start = time.perf_counter()
     for name in NODE_PROCESSES:
-        argv = [sys.executable, "-m", f"arm_ftc.nodes.{name}", "--ros-args", "--params-file",
-                str(config_path), "-p", f"duration:={duration!r}", "-p", "wait_for_recorder:=true",
-                "-p", f"recorder.output:={bag}", "-p", "recorder.overwrite:=true"]
+        argv = [sys.executable, '-m', f'arm_ftc.nodes.{name}', '--ros-args', '--params-file',
+                str(config_path), '-p', f'duration:={duration!r}', '-p', 'wait_for_recorder:=true',
+                '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
         for key, value in (overrides or {}).items():
-            argv += ["-p", f"{key}:={value}"]
-        logs[name] = open(cwd / f"{name}.stderr", "w+")
+            argv += ['-p', f'{key}:={value}']
+        logs[name] = open(cwd / f'{name}.stderr', 'w+')
         processes[name] = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
                                            stderr=logs[name], start_new_session=True)
     deadline = start + timeout
@@ -276,7 +278,7 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
                 ended[name] = now
         if any(processes[n].returncode for n in ended) or now > deadline:
             break  # one failed or the run hangs: the others wait for it in vain
-        if graph_ended is None and all(n in ended for n in NODE_PROCESSES if n != "recorder"):
+        if graph_ended is None and all(n in ended for n in NODE_PROCESSES if n != 'recorder'):
             graph_ended = now
         if graph_ended is not None and now - graph_ended > RECORDER_GRACE:
             break  # the recorder waits for messages that will not come any more
@@ -292,11 +294,11 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
         logs[name].close()
         if statuses[name] is None:
             errors[name] = ("stopped: still waiting %.0f s after the loop's nodes ended%s"
-                            % (RECORDER_GRACE, (": " + _tail(text)) if text.strip() else "")
-                            if graph_ended is not None and name == "recorder" else
+                            % (RECORDER_GRACE, (': ' + _tail(text)) if text.strip() else '')
+                            if graph_ended is not None and name == 'recorder' else
                             f"stopped by the bench{': ' + _tail(text) if text.strip() else ''}")
         elif statuses[name] != 0:
-            errors[name] = f"exit {statuses[name]}: {_tail(text)}"
+            errors[name] = f'exit {statuses[name]}: {_tail(text)}'
     return wall, statuses, errors
 
 
@@ -305,7 +307,7 @@ def bag_complete(bag, steps):
     from arm_ftc import topics
     from arm_ftc.bag.reader import bag_topics
     try:
-        counts = {name: entry["message_count"] for name, entry in bag_topics(bag).items()}
+        counts = {name: entry['message_count'] for name, entry in bag_topics(bag).items()}
     except Exception:  # unfinished or missing bag
         return False
     return len(counts) == len(topics.TOPICS) and all(c == steps for c in counts.values())
@@ -314,66 +316,68 @@ def bag_complete(bag, steps):
 def same_q(bag_a, bag_b):
     from arm_ftc.analysis.run import load_run
     try:
-        a, b = load_run(bag_a)["q"], load_run(bag_b)["q"]
+        a, b = load_run(bag_a)['q'], load_run(bag_b)['q']
     except Exception:
         return False
     return a.shape == b.shape and bool(np.array_equal(a, b))
 
 
 def _processes_env(domain, work):
-    env = _child_env(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                     ROS_LOG_DIR=work / "ros_log")
-    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated; rmw warns when both are set
+    env = _child_env(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                     ROS_LOG_DIR=work / 'ros_log')
+    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated; rmw warns when both are set
     return env
 
 
-def bench_processes(config_path, short, long, repeats, work, domain, overrides=None, tag="processes"):
+def bench_processes(config_path, short, long, repeats, work,
+                    domain, overrides=None, tag='processes'):
     config_s, config_l = _load(config_path, short), _load(config_path, long)
-    period, steps_s, steps_l = config_l["control_period"], config_s.steps, config_l.steps
+    period, steps_s, steps_l = config_l['control_period'], config_s.steps, config_l.steps
     env = _processes_env(domain, work)
-    walls = {"short": [], "long": []}
+    walls = {'short': [], 'long': []}
     per_step, complete, errors = [], True, {}
     last_long = None
     for repeat in range(repeats):
         pair = {}
-        for kind, duration, steps in (("short", short, steps_s), ("long", long, steps_l)):
-            bag = work / f"{tag}_{kind}_{repeat}"
+        for kind, duration, steps in (('short', short, steps_s), ('long', long, steps_l)):
+            bag = work / f'{tag}_{kind}_{repeat}'
             timeout = 60.0 + 0.05 * steps  # start-up plus 50 ms a step: a hang, not a slow run
             wall, statuses, failed = run_processes(config_path, duration, bag, env,
-                                                   work / f"{tag}_logs_{kind}_{repeat}", timeout, overrides)
+                                                   work / f'{tag}_logs_{kind}_{repeat}', timeout, overrides)
             ok = wall is not None and not failed and bag_complete(bag, steps)
             complete = complete and ok
             if failed:
-                errors.update({f"{kind} {repeat}: {n}": e for n, e in failed.items()})
+                errors.update({f'{kind} {repeat}: {n}': e for n, e in failed.items()})
             elif not ok:
-                errors[f"{kind} {repeat}"] = "the bag does not hold every step"
+                errors[f'{kind} {repeat}'] = 'the bag does not hold every step'
             walls[kind].append(wall)
             pair[kind] = wall if ok else None
-            if kind == "long" and ok:
+            if kind == 'long' and ok:
                 last_long = bag
-        if pair["short"] is not None and pair["long"] is not None:
-            per_step.append((pair["long"] - pair["short"]) / (steps_l - steps_s))
+        if pair['short'] is not None and pair['long'] is not None:
+            per_step.append((pair['long'] - pair['short']) / (steps_l - steps_s))
     time_per_step = _median(per_step)
     placement = False
     if last_long is not None:
         # the same parameters in one process, recorded: the q of both bags must be equal
         try:
-            _steps, _wall, fault = time_graph(config_path, long, work / f"{tag}_reference_graph", overrides)
+            _steps, _wall, fault = time_graph(
+    config_path, long, work / f'{tag}_reference_graph', overrides)
         except Exception as error:  # noted; the timings above stand
-            fault = f"{type(error).__name__}: {error}"
+            fault = f'{type(error).__name__}: {error}'
         if fault:
-            errors["one-process reference run"] = _tail(str(fault), 2)
-        placement = not fault and same_q(last_long, work / f"{tag}_reference_graph")
+            errors['one-process reference run'] = _tail(str(fault), 2)
+        placement = not fault and same_q(last_long, work / f'{tag}_reference_graph')
     valid = time_per_step is not None and time_per_step > 0
-    return {"short_duration_s": short, "long_duration_s": long, "short_steps": steps_s,
-            "long_steps": steps_l, "runs_short_wall_s": walls["short"], "runs_long_wall_s": walls["long"],
-            "runs_time_per_step_s": per_step, "time_per_step_s": time_per_step,
-            "steps_per_second": 1.0 / time_per_step if valid else None,
-            "real_time_factor": period / time_per_step if valid else None,
-            "start_up_s": (_median(walls["short"]) - steps_s * time_per_step) if valid and
-            _median(walls["short"]) is not None else None,
-            "complete": complete, "placement_independent": placement, "ros_domain_id": domain,
-            "errors": errors}
+    return {'short_duration_s': short, 'long_duration_s': long, 'short_steps': steps_s,
+            'long_steps': steps_l, 'runs_short_wall_s': walls['short'], 'runs_long_wall_s': walls['long'],
+            'runs_time_per_step_s': per_step, 'time_per_step_s': time_per_step,
+            'steps_per_second': 1.0 / time_per_step if valid else None,
+            'real_time_factor': period / time_per_step if valid else None,
+            'start_up_s': (_median(walls['short']) - steps_s * time_per_step) if valid and
+            _median(walls['short']) is not None else None,
+            'complete': complete, 'placement_independent': placement, 'ros_domain_id': domain,
+            'errors': errors}
 
 
 # --------------------------------------------------------------------------------- 7.: split
@@ -384,17 +388,18 @@ def bench_step_split(config_path, steps, process_steps, direct_duration, repeats
     model = _load(config_path, 1.0).model
     floor, direct = [], []
     for repeat in range(repeats):
-        floor.append(split.measure_in_process(model, steps)["steps_per_second"])
-        done, seconds = split.measure_direct(config_path, direct_duration, work / f"direct_{repeat}")
+        floor.append(split.measure_in_process(model, steps)['steps_per_second'])
+        done, seconds = split.measure_direct(
+    config_path, direct_duration, work / f'direct_{repeat}')
         direct.append(done / seconds)
     processes = [split.measure_processes(config_path, process_steps, env) for _ in range(repeats)]
     floor_rate, direct_rate = _median(floor), _median(direct)
-    return {"floor_steps": steps, "floor_process_steps": process_steps, "direct_duration_s": direct_duration,
-            "in_process_steps_per_second": floor_rate, "runs_in_process": floor,
-            "direct_steps_per_second": direct_rate, "runs_direct": direct,
+    return {'floor_steps': steps, 'floor_process_steps': process_steps, 'direct_duration_s': direct_duration,
+            'in_process_steps_per_second': floor_rate, 'runs_in_process': floor,
+            'direct_steps_per_second': direct_rate, 'runs_direct': direct,
             # what the one-process graph would run if its two halves simply added
-            "added_steps_per_second": 1.0 / (1.0 / floor_rate + 1.0 / direct_rate),
-            "processes_steps_per_second": _median(processes), "runs_processes": processes}
+            'added_steps_per_second': 1.0 / (1.0 / floor_rate + 1.0 / direct_rate),
+            'processes_steps_per_second': _median(processes), 'runs_processes': processes}
 
 
 # ----------------------------------------------------------------------------- 4.: recorder
@@ -403,7 +408,7 @@ def record_template(config_path, duration, bag):
     from arm_ftc.bag.reader import read_raw
     steps, _wall, fault = time_graph(config_path, duration, bag)
     if fault:
-        raise RuntimeError(f"template run failed: {fault}")
+        raise RuntimeError(f'template run failed: {fault}')
     by_time = {}
     types = {}
     for message in read_raw(bag):
@@ -428,7 +433,7 @@ def bench_writer(template, types, steps, period_ns, repeats, work):
     messages = sum(len(r) for r in step_rows)
     rates, size = [], 0
     for repeat in range(repeats):
-        directory = work / f"writer_{repeat}"
+        directory = work / f'writer_{repeat}'
         writer = BagWriter(directory, overwrite=True)
         _add_topics(writer, types)
         start = time.perf_counter()
@@ -438,17 +443,17 @@ def bench_writer(template, types, steps, period_ns, repeats, work):
         writer.close()
         wall = time.perf_counter() - start
         rates.append(messages / wall)
-        size = sum(f.stat().st_size for f in directory.glob("*.mcap"))
-    return {"topics": len(types), "steps": steps, "messages": messages,
-            "cdr_bytes_per_step": sum(len(d) for _t, d in template[0]),
-            "bag_bytes": size, "messages_per_second": _median(rates),
-            "steps_per_second": _median(rates) / len(types) if rates else None,
-            "runs_messages_per_second": rates}
+        size = sum(f.stat().st_size for f in directory.glob('*.mcap'))
+    return {'topics': len(types), 'steps': steps, 'messages': messages,
+            'cdr_bytes_per_step': sum(len(d) for _t, d in template[0]),
+            'bag_bytes': size, 'messages_per_second': _median(rates),
+            'steps_per_second': _median(rates) / len(types) if rates else None,
+            'runs_messages_per_second': rates}
 
 
 # ------------------------------------------------------------------------------- 5.: report
-_STAMPED = ("sensor_msgs/msg/JointState", "rosgraph_msgs/msg/Clock")
-_STAMP = struct.Struct("<iI")  # after the 4-byte CDR header: sec, nanosec (Header.stamp / Clock)
+_STAMPED = ('sensor_msgs/msg/JointState', 'rosgraph_msgs/msg/Clock')
+_STAMP = struct.Struct('<iI')  # after the 4-byte CDR header: sec, nanosec (Header.stamp / Clock)
 
 
 def write_long_bag(template, types, template_bag, steps, period_ns, directory):
@@ -459,15 +464,18 @@ def write_long_bag(template, types, template_bag, steps, period_ns, directory):
     from arm_ftc.bag.writer import BagWriter
     from arm_ftc.nodes.recorder import CONFIG_RECORD
     record = bag_metadata(template_bag)[CONFIG_RECORD]
-    document = yaml.safe_load(record["parameters_yaml"])
-    document["/**"]["ros__parameters"]["duration"] = steps * period_ns / 1e9
+    document = yaml.safe_load(record['parameters_yaml'])
+    document['/**']['ros__parameters']['duration'] = steps * period_ns / 1e9
     # which messages carry a stamp equal to their log time (patch those, and only those)
     stamped = [[types[topic] in _STAMPED and len(data) >= 12
                 and _STAMP.unpack_from(data, 4) == divmod(k * period_ns, 1_000_000_000)
                 for topic, data in rows] for k, rows in enumerate(template)]
     with BagWriter(directory, overwrite=True) as writer:
         _add_topics(writer, types)
-        writer.add_metadata(CONFIG_RECORD, {"parameters_yaml": yaml.safe_dump(document, sort_keys=False)})
+        writer.add_metadata(
+    CONFIG_RECORD, {
+        'parameters_yaml': yaml.safe_dump(
+            document, sort_keys=False)})
         for i in range(steps):
             k = i % len(template)
             t = i * period_ns
@@ -483,50 +491,53 @@ def write_long_bag(template, types, template_bag, steps, period_ns, directory):
 
 
 def bench_report(bag, repeats, work):
-    argv = [sys.executable, "-m", "arm_ftc.cli", "report", str(bag), "--out", str(work / "report_figures")]
+    argv = [sys.executable, '-m', 'arm_ftc.cli', 'report',
+        str(bag), '--out', str(work / 'report_figures')]
     walls, peaks, errors = [], [], []
     for _ in range(repeats):
-        status, wall, rss, _out, err = run_measured(argv, _child_env(MPLBACKEND="Agg"), work, timeout=600)
+        status, wall, rss, _out, err = run_measured(
+            argv, _child_env(MPLBACKEND='Agg'), work, timeout=600)
         if status != 0:
-            errors.append(f"exit {status}: {_tail(err)}")
+            errors.append(f'exit {status}: {_tail(err)}')
             continue
         walls.append(wall)
         peaks.append(rss)
-    return {"seconds": _median(walls), "peak_rss_mib": max(peaks) if peaks else None,
-            "runs_seconds": walls, "runs_peak_rss_mib": peaks, "errors": errors}
+    return {'seconds': _median(walls), 'peak_rss_mib': max(peaks) if peaks else None,
+            'runs_seconds': walls, 'runs_peak_rss_mib': peaks, 'errors': errors}
 
 
 # ------------------------------------------------------------------------------- 6.: memory
 def peak_rss_of_sim(config_path, duration, work):
     work.mkdir(parents=True, exist_ok=True)
-    argv = [sys.executable, "-m", "arm_ftc.cli", "sim", "--params-file", str(config_path),
-            "--duration", repr(duration), "--output", str(work / "bag")]
-    status, wall, rss, _out, err = run_measured(argv, _child_env(), work, timeout=120 + 0.05 * duration * 1000)
-    return rss, wall, (f"exit {status}: {_tail(err)}" if status != 0 else "")
+    argv = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(config_path),
+            '--duration', repr(duration), '--output', str(work / 'bag')]
+    status, wall, rss, _out, err = run_measured(
+    argv, _child_env(), work, timeout=120 + 0.05 * duration * 1000)
+    return rss, wall, (f'exit {status}: {_tail(err)}' if status != 0 else '')
 
 
 def bench_memory(config_path, short, long, work):
-    rss_s, wall_s, err_s = peak_rss_of_sim(config_path, short, work / "memory_short")
-    rss_l, wall_l, err_l = peak_rss_of_sim(config_path, long, work / "memory_long")
+    rss_s, wall_s, err_s = peak_rss_of_sim(config_path, short, work / 'memory_short')
+    rss_l, wall_l, err_l = peak_rss_of_sim(config_path, long, work / 'memory_long')
     ok = rss_s and rss_l and not err_s and not err_l
-    return {"short_duration_s": short, "long_duration_s": long, "short_peak_rss_mib": rss_s,
-            "long_peak_rss_mib": rss_l, "short_wall_s": wall_s, "long_wall_s": wall_l,
-            "ratio": rss_l / rss_s if ok else None, "errors": [e for e in (err_s, err_l) if e]}
+    return {'short_duration_s': short, 'long_duration_s': long, 'short_peak_rss_mib': rss_s,
+            'long_peak_rss_mib': rss_l, 'short_wall_s': wall_s, 'long_wall_s': wall_l,
+            'ratio': rss_l / rss_s if ok else None, 'errors': [e for e in (err_s, err_l) if e]}
 
 
 # ------------------------------------------------------------------------------------ bench
 # the fields of each section, None when the section failed (its "error" says why)
 SECTION_FIELDS = {
-    "core": ("duration_s", "steps", "steps_per_second"),
-    "graph": ("duration_s", "steps", "steps_per_second", "real_time_factor", "time_per_step_ratio_to_core"),
-    "processes": ("steps_per_second", "real_time_factor", "time_per_step_s", "start_up_s", "complete",
-                  "placement_independent", "ros_domain_id", "errors"),
-    "memory": ("short_duration_s", "long_duration_s", "short_peak_rss_mib", "long_peak_rss_mib", "ratio",
-               "errors"),
-    "split": ("in_process_steps_per_second", "direct_steps_per_second", "added_steps_per_second",
-              "processes_steps_per_second", "ratio_to_core_bound"),
-    "recorder": ("topics", "messages", "messages_per_second"),
-    "report": ("messages", "seconds", "peak_rss_mib", "errors"),
+    'core': ('duration_s', 'steps', 'steps_per_second'),
+    'graph': ('duration_s', 'steps', 'steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core'),
+    'processes': ('steps_per_second', 'real_time_factor', 'time_per_step_s', 'start_up_s', 'complete',
+                  'placement_independent', 'ros_domain_id', 'errors'),
+    'memory': ('short_duration_s', 'long_duration_s', 'short_peak_rss_mib', 'long_peak_rss_mib', 'ratio',
+               'errors'),
+    'split': ('in_process_steps_per_second', 'direct_steps_per_second', 'added_steps_per_second',
+              'processes_steps_per_second', 'ratio_to_core_bound'),
+    'recorder': ('topics', 'messages', 'messages_per_second'),
+    'report': ('messages', 'seconds', 'peak_rss_mib', 'errors'),
 }
 
 
@@ -536,17 +547,17 @@ def _guarded(log, what, function, *args):
     try:
         return function(*args)
     except Exception as error:  # reported in the table and the JSON, not raised
-        text = f"{type(error).__name__}: {_tail(str(error), 2)}"
-        log(f"[bench] {what} failed: {text}")
+        text = f'{type(error).__name__}: {_tail(str(error), 2)}'
+        log(f'[bench] {what} failed: {text}')
         fields = {k for keys in SECTION_FIELDS.values() for k in keys}
-        return dict({k: None for k in fields}, errors={"exception": text}, error=text)
+        return dict({k: None for k in fields}, errors={'exception': text}, error=text)
 
 
 def _check(key, value):
     op, limit, _label = TARGETS[key]
     if value is None:
         return False
-    return {">=": value >= limit, "<=": value <= limit, "<": value < limit}[op]
+    return {'>=': value >= limit, '<=': value <= limit, '<': value < limit}[op]
 
 
 def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
@@ -556,181 +567,189 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
     sizes = QUICK if quick else FULL
     config_dir = Path(config_dir) if config_dir else config_directory()
     domain = free_domain(domain_id())
-    results = {"quick": quick, "repeats": repeats, "sizes": dict(sizes), "python": sys.version.split()[0],
-               "platform": platform.platform(), "cpus": os.cpu_count(),
-               "load_average_start": list(os.getloadavg()), "ros_domain_id": domain, "examples": {}}
+    results = {'quick': quick, 'repeats': repeats, 'sizes': dict(sizes), 'python': sys.version.split()[0],
+               'platform': platform.platform(), 'cpus': os.cpu_count(),
+               'load_average_start': list(os.getloadavg()), 'ros_domain_id': domain, 'examples': {}}
     started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="arm_ftc_bench_") as tmp:
+    with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_') as tmp:
         tmp = Path(tmp)
         for example in examples:
-            config_path = config_dir / f"{example}.yaml"
-            period = _load(config_path, 1.0)["control_period"]
+            config_path = config_dir / f'{example}.yaml'
+            period = _load(config_path, 1.0)['control_period']
             work = tmp / example
             work.mkdir()
-            log(f"[bench] {example}: core loop and one-process graph, in-process and over DDS ({repeats} x)")
-            trio = _guarded(log, f"{example} in process", bench_in_process, config_path,
-                            sizes["core_duration"], sizes["graph_duration"], repeats, work)
+            log(f'[bench] {example}: core loop and one-process graph, in-process and over DDS ({repeats} x)')
+            trio = _guarded(log, f'{example} in process', bench_in_process, config_path,
+                            sizes['core_duration'], sizes['graph_duration'], repeats, work)
             core, graph, graph_dds = (trio, trio, trio) if isinstance(trio, dict) else trio
-            log(f"[bench] {example}: one node per process ({repeats} x short + long)")
-            processes = _guarded(log, f"{example} processes", bench_processes, config_path,
-                                 sizes["process_short"], sizes["process_long"], repeats, work, domain)
+            log(f'[bench] {example}: one node per process ({repeats} x short + long)')
+            processes = _guarded(log, f'{example} processes', bench_processes, config_path,
+                                 sizes['process_short'], sizes['process_long'], repeats, work, domain)
             log(f"[bench] {example}: the middleware's floor and our nodes without it ({repeats} x)")
-            split = _guarded(log, f"{example} split", bench_step_split, config_path, sizes["floor_steps"],
-                             sizes["floor_process_steps"], sizes["graph_duration"], repeats, work,
+            split = _guarded(log, f'{example} split', bench_step_split, config_path, sizes['floor_steps'],
+                             sizes['floor_process_steps'], sizes['graph_duration'], repeats, work,
                              _processes_env(domain, work))
-            if split.get("in_process_steps_per_second") and core.get("steps_per_second"):
+            if split.get('in_process_steps_per_second') and core.get('steps_per_second'):
                 # the one-process graph over DDS can be no faster than its messages plus its math
-                split["ratio_to_core_bound"] = 1.0 + core["steps_per_second"] / split["in_process_steps_per_second"]
+                split['ratio_to_core_bound'] = 1.0 + core['steps_per_second'] / \
+                    split['in_process_steps_per_second']
             log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
                 f"{sizes['memory_long']:g} s runs")
-            memory = _guarded(log, f"{example} memory", bench_memory, config_path, sizes["memory_short"],
-                              sizes["memory_long"], work)
-            results["examples"][example] = {"control_period_s": period, "core": core, "graph": graph,
-                                            "graph_dds": graph_dds,
-                                            "processes": processes,
-                                            "split": split, "memory": memory}
+            memory = _guarded(log, f'{example} memory', bench_memory, config_path, sizes['memory_short'],
+                              sizes['memory_long'], work)
+            results['examples'][example] = {'control_period_s': period, 'core': core, 'graph': graph,
+                                            'graph_dds': graph_dds,
+                                            'processes': processes,
+                                            'split': split, 'memory': memory}
 
-        config_path = config_dir / f"{examples[0]}.yaml"
-        period_ns = round(_load(config_path, 1.0)["control_period"] * 1e9)
-        log(f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, {repeats} x)")
-        template = _guarded(log, "template run", record_template, config_path, sizes["template_duration"],
-                            tmp / "template")
+        config_path = config_dir / f'{examples[0]}.yaml'
+        period_ns = round(_load(config_path, 1.0)['control_period'] * 1e9)
+        log(
+            f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, {repeats} x)")
+        template = _guarded(log, 'template run', record_template, config_path, sizes['template_duration'],
+                            tmp / 'template')
         if isinstance(template, dict):  # no real messages to write: both figures are missing
-            results["recorder"] = dict(template, source=examples[0])
-            results["report"] = dict(template, source=examples[0])
+            results['recorder'] = dict(template, source=examples[0])
+            results['report'] = dict(template, source=examples[0])
         else:
             template, types = template
-            results["recorder"] = dict(_guarded(log, "recorder", bench_writer, template, types,
-                                                sizes["writer_steps"], period_ns, repeats, tmp),
+            results['recorder'] = dict(_guarded(log, 'recorder', bench_writer, template, types,
+                                                sizes['writer_steps'], period_ns, repeats, tmp),
                                        source=examples[0])
-            steps = math.ceil(sizes["report_messages"] / len(types))
-            log(f"[bench] report on a {steps * len(types):,}-message bag")
+            steps = math.ceil(sizes['report_messages'] / len(types))
+            log(f'[bench] report on a {steps * len(types):,}-message bag')
 
             def long_bag_report():
-                messages = write_long_bag(template, types, tmp / "template", steps, period_ns,
-                                          tmp / "long_bag")
-                bag_bytes = sum(f.stat().st_size for f in (tmp / "long_bag").glob("*.mcap"))
-                return dict(bench_report(tmp / "long_bag", min(repeats, 3), tmp), messages=messages,
+                messages = write_long_bag(template, types, tmp / 'template', steps, period_ns,
+                                          tmp / 'long_bag')
+                bag_bytes = sum(f.stat().st_size for f in (tmp / 'long_bag').glob('*.mcap'))
+                return dict(bench_report(tmp / 'long_bag', min(repeats, 3), tmp), messages=messages,
                             steps=steps, bag_bytes=bag_bytes, simulated_duration_s=steps * period_ns / 1e9)
-            results["report"] = dict(_guarded(log, "report", long_bag_report), source=examples[0])
+            results['report'] = dict(_guarded(log, 'report', long_bag_report), source=examples[0])
 
-    results["wall_s"] = time.perf_counter() - started
-    results["load_average_end"] = list(os.getloadavg())
+    results['wall_s'] = time.perf_counter() - started
+    results['load_average_end'] = list(os.getloadavg())
     checks = []
-    for example, r in results["examples"].items():
-        for key, value in (("graph_steps_per_second", r["graph"].get("steps_per_second")),
-                           ("graph_to_core_time_per_step", r["graph"].get("time_per_step_ratio_to_core")),
-                           ("processes_steps_per_second", r["processes"].get("steps_per_second")),
-                           ("memory_ratio", r["memory"].get("ratio"))):
-            checks.append({"example": example, "target": key, "value": value,
-                           "limit": f"{TARGETS[key][0]} {TARGETS[key][1]:g}", "pass": _check(key, value)})
-    seconds = results["report"].get("seconds")
-    checks.append({"example": "", "target": "report_seconds", "value": seconds,
-                   "limit": f"< {TARGETS['report_seconds'][1]:g}", "pass": _check("report_seconds", seconds)})
-    results["targets"] = checks
+    for example, r in results['examples'].items():
+        for key, value in (('graph_steps_per_second', r['graph'].get('steps_per_second')),
+                           ('graph_to_core_time_per_step',
+     r['graph'].get('time_per_step_ratio_to_core')),
+                           ('processes_steps_per_second', r['processes'].get('steps_per_second')),
+                           ('memory_ratio', r['memory'].get('ratio'))):
+            checks.append({'example': example, 'target': key, 'value': value,
+                           'limit': f'{TARGETS[key][0]} {TARGETS[key][1]:g}', 'pass': _check(key, value)})
+    seconds = results['report'].get('seconds')
+    checks.append({'example': '', 'target': 'report_seconds', 'value': seconds,
+                   'limit': f"< {TARGETS['report_seconds'][1]:g}", 'pass': _check('report_seconds', seconds)})
+    results['targets'] = checks
     return results
 
 
 # ------------------------------------------------------------------------------------ table
-def _num(value, digits=0, unit=""):
+def _num(value, digits=0, unit=''):
     if value is None:
-        return "-"
+        return '-'
     if isinstance(value, bool):
-        return "yes" if value else "NO"
+        return 'yes' if value else 'NO'
     if digits == 0:
-        return f"{value:,.0f}{unit}"
-    return f"{value:,.{digits}f}{unit}"
+        return f'{value:,.0f}{unit}'
+    return f'{value:,.{digits}f}{unit}'
 
 
 def format_table(results):
-    examples = list(results["examples"])
-    passed = {(c["example"], c["target"]): c["pass"] for c in results["targets"]}
+    examples = list(results['examples'])
+    passed = {(c['example'], c['target']): c['pass'] for c in results['targets']}
 
     def verdict(example, key):
-        return " PASS" if passed.get((example, key)) else " FAIL"
+        return ' PASS' if passed.get((example, key)) else ' FAIL'
 
     rows = []
 
-    def row(label, cells, target=""):
+    def row(label, cells, target=''):
         rows.append([label] + cells + [target])
 
-    ex = results["examples"]
-    row("core loop (simulate), steps/s", [_num(ex[e]["core"].get("steps_per_second")) for e in examples])
-    row("one-process graph + bag, steps/s",
-        [_num(ex[e]["graph"].get("steps_per_second")) + verdict(e, "graph_steps_per_second") for e in examples],
-        ">= 5,000")
-    row("  real-time factor", [_num(ex[e]["graph"].get("real_time_factor"), 2) for e in examples])
+    ex = results['examples']
+    row('core loop (simulate), steps/s',
+     [_num(ex[e]['core'].get('steps_per_second')) for e in examples])
+    row('one-process graph + bag, steps/s',
+        [_num(ex[e]['graph'].get('steps_per_second')) +
+     verdict(e, 'graph_steps_per_second') for e in examples],
+        '>= 5,000')
+    row('  real-time factor', [_num(ex[e]['graph'].get('real_time_factor'), 2) for e in examples])
     row("  time per step / core loop's",
-        [_num(ex[e]["graph"].get("time_per_step_ratio_to_core"), 2, "x")
-         + verdict(e, "graph_to_core_time_per_step") for e in examples], "<= 2.5x")
-    row("one-process graph over DDS + bag, steps/s",
-        [_num(ex[e].get("graph_dds", {}).get("steps_per_second")) for e in examples], "(not a target)")
+        [_num(ex[e]['graph'].get('time_per_step_ratio_to_core'), 2, 'x')
+         + verdict(e, 'graph_to_core_time_per_step') for e in examples], '<= 2.5x')
+    row('one-process graph over DDS + bag, steps/s',
+        [_num(ex[e].get('graph_dds', {}).get('steps_per_second')) for e in examples], '(not a target)')
     row("  time per step / core loop's",
-        [_num(ex[e].get("graph_dds", {}).get("time_per_step_ratio_to_core"), 2, "x") for e in examples])
-    row("  split: our nodes, no middleware, steps/s",
-        [_num(ex[e].get("split", {}).get("direct_steps_per_second")) for e in examples])
-    row("  split: middleware floor, empty nodes, steps/s",
-        [_num(ex[e].get("split", {}).get("in_process_steps_per_second")) for e in examples])
-    row("  split: the two added, steps/s",
-        [_num(ex[e].get("split", {}).get("added_steps_per_second")) for e in examples])
-    row("  lowest reachable over DDS: (floor + core) / core",
-        [_num(ex[e].get("split", {}).get("ratio_to_core_bound"), 2, "x") for e in examples])
-    row("one node per process + bag, steps/s",
-        [_num(ex[e]["processes"].get("steps_per_second")) + verdict(e, "processes_steps_per_second")
-         for e in examples], ">= 1,000")
-    row("  real-time factor", [_num(ex[e]["processes"].get("real_time_factor"), 2) for e in examples])
-    row("  middleware floor, empty nodes, steps/s",
-        [_num(ex[e].get("split", {}).get("processes_steps_per_second")) for e in examples])
-    row("  start-up + discovery, s", [_num(ex[e]["processes"].get("start_up_s"), 2) for e in examples])
-    row("  every step recorded", [_num(ex[e]["processes"].get("complete")) for e in examples])
-    row("  q equals one-process run's", [_num(ex[e]["processes"].get("placement_independent")) for e in examples])
-    sizes = results["sizes"]
+        [_num(ex[e].get('graph_dds', {}).get('time_per_step_ratio_to_core'), 2, 'x') for e in examples])
+    row('  split: our nodes, no middleware, steps/s',
+        [_num(ex[e].get('split', {}).get('direct_steps_per_second')) for e in examples])
+    row('  split: middleware floor, empty nodes, steps/s',
+        [_num(ex[e].get('split', {}).get('in_process_steps_per_second')) for e in examples])
+    row('  split: the two added, steps/s',
+        [_num(ex[e].get('split', {}).get('added_steps_per_second')) for e in examples])
+    row('  lowest reachable over DDS: (floor + core) / core',
+        [_num(ex[e].get('split', {}).get('ratio_to_core_bound'), 2, 'x') for e in examples])
+    row('one node per process + bag, steps/s',
+        [_num(ex[e]['processes'].get('steps_per_second')) + verdict(e, 'processes_steps_per_second')
+         for e in examples], '>= 1,000')
+    row('  real-time factor',
+        [_num(ex[e]['processes'].get('real_time_factor'), 2) for e in examples])
+    row('  middleware floor, empty nodes, steps/s',
+        [_num(ex[e].get('split', {}).get('processes_steps_per_second')) for e in examples])
+    row('  start-up + discovery, s',
+        [_num(ex[e]['processes'].get('start_up_s'), 2) for e in examples])
+    row('  every step recorded', [_num(ex[e]['processes'].get('complete')) for e in examples])
+    row("  q equals one-process run's",
+     [_num(ex[e]['processes'].get('placement_independent')) for e in examples])
+    sizes = results['sizes']
     row(f"peak RSS, {sizes['memory_short']:g} s sim run, MiB",
-        [_num(ex[e]["memory"].get("short_peak_rss_mib"), 1) for e in examples])
+        [_num(ex[e]['memory'].get('short_peak_rss_mib'), 1) for e in examples])
     row(f"peak RSS, {sizes['memory_long']:g} s sim run, MiB",
-        [_num(ex[e]["memory"].get("long_peak_rss_mib"), 1) for e in examples])
-    row("  ratio", [_num(ex[e]["memory"].get("ratio"), 3) + verdict(e, "memory_ratio") for e in examples],
-        "<= 1.2")
-    rec, rep = results["recorder"], results["report"]
+        [_num(ex[e]['memory'].get('long_peak_rss_mib'), 1) for e in examples])
+    row('  ratio', [_num(ex[e]['memory'].get('ratio'), 3) + verdict(e, 'memory_ratio') for e in examples],
+        '<= 1.2')
+    rec, rep = results['recorder'], results['report']
     row(f"recorder alone (write_many, {rec.get('topics', '-')} topics), msg/s",
-        [_num(rec.get("messages_per_second"))] + [""] * (len(examples) - 1))
+        [_num(rec.get('messages_per_second'))] + [''] * (len(examples) - 1))
     row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
-        [_num(rep.get("seconds"), 2) + verdict("", "report_seconds")] + [""] * (len(examples) - 1), "< 10")
-    row("  peak RSS, MiB", [_num(rep.get("peak_rss_mib"), 1)] + [""] * (len(examples) - 1))
+        [_num(rep.get('seconds'), 2) + verdict('', 'report_seconds')] + [''] * (len(examples) - 1), '< 10')
+    row('  peak RSS, MiB', [_num(rep.get('peak_rss_mib'), 1)] + [''] * (len(examples) - 1))
 
-    header = ["figure (median of %d)" % results["repeats"]] + examples + ["target"]
+    header = ['figure (median of %d)' % results['repeats']] + examples + ['target']
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
-    line = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) if i <= len(examples) else c
+    line = lambda cells: '  '.join(c.ljust(w) if i == 0 else c.rjust(w) if i <= len(examples) else c
                                    for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
-    out = [line(header), line(["-" * w for w in widths])] + [line(r) for r in rows]
-    la = results["load_average_start"]
-    out.append("")
+    out = [line(header), line(['-' * w for w in widths])] + [line(r) for r in rows]
+    la = results['load_average_start']
+    out.append('')
     out.append(f"{'quick (smoke test: figures not meaningful), ' if results['quick'] else ''}"
                f"{results['cpus']} CPUs, load average {la[0]:.1f} at start, "
                f"{results['load_average_end'][0]:.1f} at end; {results['wall_s']:.0f} s in all")
-    sections = [(f"{e} {name}", ex[e][name]) for e in examples
-                for name in ("core", "graph", "graph_dds", "processes", "split", "memory")
+    sections = [(f'{e} {name}', ex[e][name]) for e in examples
+                for name in ('core', 'graph', 'graph_dds', 'processes', 'split', 'memory')
                 if name in ex[e]]
-    for what, section in sections + [("recorder", rec), ("report", rep)]:
-        out += [f"{what}: {text}" for text in _problems(section)]
-    return "\n".join(out)
+    for what, section in sections + [('recorder', rec), ('report', rep)]:
+        out += [f'{what}: {text}' for text in _problems(section)]
+    return '\n'.join(out)
 
 
 def _problems(section):
     """The problems a section noted, as lines (its errors are a dict or a list)."""
-    errors = section.get("errors") or {}
-    lines = [f"{k}: {v}" for k, v in errors.items()] if isinstance(errors, dict) else list(errors)
-    lines += list(section.get("problems") or ())
-    if section.get("error") and not lines:
-        lines.append(section["error"])
+    errors = section.get('errors') or {}
+    lines = [f'{k}: {v}' for k, v in errors.items()] if isinstance(errors, dict) else list(errors)
+    lines += list(section.get('problems') or ())
+    if section.get('error') and not lines:
+        lines.append(section['error'])
     return list(dict.fromkeys(lines))
 
 
-def main(json_path="output/bench.json", repeats=3, quick=False, config_dir=None):
+def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None):
     results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir)
     print(format_table(results))
     path = Path(json_path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"json: {path}")
+    path.write_text(json.dumps(results, indent=2) + '\n')
+    print(f'json: {path}')
     return 0

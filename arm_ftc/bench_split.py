@@ -30,26 +30,26 @@ from arm_ftc import topics
 # One step, in order: (node, the topics it waits for, all of the same step; what it publishes
 # then). The plant's answer to the last tau starts the next step.
 STEP_PATTERN = (
-    ("plant", (topics.EFFORT_COMMANDS,), (topics.CLOCK, topics.JOINT_STATES)),
-    ("reference", (topics.CLOCK,), (topics.DESIRED_JOINT_STATES,)),
-    ("controller", (topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, topics.FILTER_STATE),
+    ('plant', (topics.EFFORT_COMMANDS,), (topics.CLOCK, topics.JOINT_STATES)),
+    ('reference', (topics.CLOCK,), (topics.DESIRED_JOINT_STATES,)),
+    ('controller', (topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, topics.FILTER_STATE),
      (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)),
-    ("command_filter", (topics.FILTER_INPUT,), (topics.FILTER_STATE, topics.FILTER_OUTPUT)),
+    ('command_filter', (topics.FILTER_INPUT,), (topics.FILTER_STATE, topics.FILTER_OUTPUT)),
 )
 # Answers sent a step ahead (nodes/reference.py): twice at the first step, not at the last.
 AHEAD = (topics.DESIRED_JOINT_STATES,)
 # What a node has for step 0 without a message: the controller, the filter's initial state
 # (nodes/command_filter.py), so each filter state it takes is the next step's.
 PRIMED = (topics.FILTER_STATE,)
-SINK = "recorder"
-NODES = ("plant", "reference", "command_filter", "controller", SINK)
+SINK = 'recorder'
+NODES = ('plant', 'reference', 'command_filter', 'controller', SINK)
 WARM_UP_STEPS = 200  # not timed: the first steps pay for allocation and matching
 
 
 def payloads(model):
     """Bytes of every topic, sized as the graph sends them for `model` (the values are zeros)."""
+    from arm_ftc.messages import clock_message, codecs, JointStateCodec
     import numpy as np
-    from arm_ftc.messages import JointStateCodec, clock_message, codecs
     zeros = np.zeros(model.n)
     joint_states = JointStateCodec(model.joint_names)
     data = {topics.CLOCK: clock_message(0),
@@ -64,22 +64,23 @@ def _message_types():
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
-    return {"rosgraph_msgs/msg/Clock": Clock, "sensor_msgs/msg/JointState": JointState,
-            "std_msgs/msg/Float64MultiArray": Float64MultiArray}
+    return {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
+            'std_msgs/msg/Float64MultiArray': Float64MultiArray}
 
 
 def make_node(name, data, steps, context, finished, sink=True):
     """The stand-in for node `name`; `finished` gets the plant's timing, or True for the others,
     once the node has answered `steps` steps. Without `sink` no recorder reads the topics."""
     if steps <= WARM_UP_STEPS:
-        raise ValueError(f"steps must exceed the {WARM_UP_STEPS} untimed warm-up steps, not {steps}")
+        raise ValueError(
+            f'steps must exceed the {WARM_UP_STEPS} untimed warm-up steps, not {steps}')
     from rclpy.node import Node
     types = _message_types()
     node = Node(name, context=context)
     rules = [(wait, answer) for who, wait, answer in STEP_PATTERN if who == name]
     # per rule, messages taken and not yet answered, by topic: a step-ahead answer waits there
-    state = {"answered": 0, "timed_from": None,
-             "arrived": [{topic: int(topic in PRIMED) for topic in wait} for wait, _ in rules]}
+    state = {'answered': 0, 'timed_from': None,
+             'arrived': [{topic: int(topic in PRIMED) for topic in wait} for wait, _ in rules]}
     publishers = {}
     for _, answer in rules:
         for topic in answer:
@@ -98,17 +99,17 @@ def make_node(name, data, steps, context, finished, sink=True):
         publisher.handle.publish_raw(data[topic])
 
     def step_done():
-        state["answered"] += 1
-        if name == "plant" and state["answered"] == WARM_UP_STEPS:
-            state["timed_from"] = time.perf_counter()
-        if state["answered"] >= steps and not finished.done():
-            finished.set_result(True if name != "plant" else
-                                (steps - WARM_UP_STEPS, time.perf_counter() - state["timed_from"]))
+        state['answered'] += 1
+        if name == 'plant' and state['answered'] == WARM_UP_STEPS:
+            state['timed_from'] = time.perf_counter()
+        if state['answered'] >= steps and not finished.done():
+            finished.set_result(True if name != 'plant' else
+                                (steps - WARM_UP_STEPS, time.perf_counter() - state['timed_from']))
             return True
         return False
 
     def on_message(index, topic):
-        arrived = state["arrived"][index]
+        arrived = state['arrived'][index]
         arrived[topic] += 1
         wait, answer = rules[index]
         if not all(arrived.values()):
@@ -116,24 +117,25 @@ def make_node(name, data, steps, context, finished, sink=True):
         for waited in wait:
             arrived[waited] -= 1
         last_rule = index == len(rules) - 1
-        if name == "plant":  # its answer starts the next step: count the step first
+        if name == 'plant':  # its answer starts the next step: count the step first
             if step_done():
                 return
         for topic in answer:
             if topic not in AHEAD:
                 publish(topic)
                 continue
-            if state["answered"] == 0:
+            if state['answered'] == 0:
                 publish(topic)
-            if state["answered"] + 1 < steps:
+            if state['answered'] + 1 < steps:
                 publish(topic)
-        if last_rule and name != "plant":
+        if last_rule and name != 'plant':
             step_done()
 
     for index, (wait, _) in enumerate(rules):
         for topic in wait:
             node.create_subscription(types[topic.type_name], topic.name,
-                                     lambda _msg, i=index, t=topic: on_message(i, t), topics.GRAPH_QOS,
+                                     lambda _msg, i=index, t=topic: on_message(
+                                         i, t), topics.GRAPH_QOS,
                                      raw=True)
     if name == SINK:
         counts = node.messages_taken = dict.fromkeys(topics.TOPICS, 0)
@@ -174,9 +176,9 @@ def _spin(executor, finished, start=None, timeout=120.0):
 def measure_in_process(model, steps, sink=False):
     """Steps per second of the stand-ins in one process on one executor, isolated from the
     network, as the runner spins the graph; and, with `sink`, the messages it took, by topic."""
-    from rclpy.task import Future
     from arm_ftc.nodes.spinning import make_executor
     from arm_ftc.runner import graph_context
+    from rclpy.task import Future
     with graph_context([]) as context:
         executor, _ = make_executor(context)
         data = payloads(model)
@@ -186,10 +188,10 @@ def measure_in_process(model, steps, sink=False):
             node, node_start = make_node(name, data, steps, context, futures[name], sink)
             nodes.append(node)
             executor.add_node(node)
-            if name == "plant":
+            if name == 'plant':
                 start = node_start
         try:
-            _spin(executor, futures["plant"], start)
+            _spin(executor, futures['plant'], start)
             taken = None
             if sink:
                 _spin(executor, futures[SINK])
@@ -198,21 +200,21 @@ def measure_in_process(model, steps, sink=False):
             executor.shutdown()
             for node in nodes:
                 node.destroy_node()
-    timed_steps, seconds = futures["plant"].result()
-    return {"steps_per_second": timed_steps / seconds, "messages": taken}
+    timed_steps, seconds = futures['plant'].result()
+    return {'steps_per_second': timed_steps / seconds, 'messages': taken}
 
 
 def measure_direct(config_path, duration, output):
     """(steps, seconds) of the graph's own nodes called directly (see the module's docstring),
     recording into the bag `output`."""
     from arm_ftc.runner import check_parameter_file, graph_context, make_nodes, ros_arguments
-    overrides = {"duration": duration, "recorder.output": str(output), "recorder.overwrite": True,
-                 "wait_for_recorder": True, "lockstep": True}
+    overrides = {'duration': duration, 'recorder.output': str(output), 'recorder.overwrite': True,
+                 'wait_for_recorder': True, 'lockstep': True}
     check_parameter_file(config_path, overrides)
     with graph_context(ros_arguments(config_path, overrides)) as context:
-        nodes = make_nodes(context, "in_process", "in_process")
+        nodes = make_nodes(context, 'in_process', 'in_process')
         try:
-            plant, recorder = nodes["plant"], nodes["recorder"]
+            plant, recorder = nodes['plant'], nodes['recorder']
             start = time.perf_counter()
             plant._start()
             plant.bus.deliver_all()
@@ -230,20 +232,20 @@ def measure_direct(config_path, duration, output):
 
 def run_node_process(config_path, name, steps):
     """One stand-in in this process (what --node runs); the plant prints its steps per second."""
-    import rclpy
-    from rclpy.task import Future
     from arm_ftc.bench import _load
     from arm_ftc.nodes.spinning import make_executor
+    import rclpy
+    from rclpy.task import Future
     rclpy.init()
     executor, _ = make_executor(rclpy.get_default_context())
     finished = Future()
     node, start = make_node(name, payloads(_load(config_path, 1.0).model), steps, rclpy.get_default_context(),
                             finished)
     executor.add_node(node)
-    _spin(executor, finished, start if name == "plant" else None)
-    if name == "plant":
+    _spin(executor, finished, start if name == 'plant' else None)
+    if name == 'plant':
         timed_steps, seconds = finished.result()
-        print(json.dumps({"steps_per_second": timed_steps / seconds}), flush=True)
+        print(json.dumps({'steps_per_second': timed_steps / seconds}), flush=True)
     # Let the readers have the last messages before this participant leaves.
     executor.spin_until_future_complete(Future(), timeout_sec=0.2)
     rclpy.shutdown()
@@ -252,15 +254,16 @@ def run_node_process(config_path, name, steps):
 def measure_processes(config_path, steps, env=None, timeout=120.0):
     """Steps per second of the five stand-ins, one per process (as `bench` runs the graph)."""
     processes = {name: subprocess.Popen(
-        [sys.executable, "-m", "arm_ftc.bench_split", str(config_path), "--node", name, "--steps", str(steps)],
-        env=env, stdout=subprocess.PIPE if name == "plant" else subprocess.DEVNULL,
+        [sys.executable, '-m', 'arm_ftc.bench_split',
+            str(config_path), '--node', name, '--steps', str(steps)],
+        env=env, stdout=subprocess.PIPE if name == 'plant' else subprocess.DEVNULL,
         stderr=subprocess.PIPE, text=True) for name in NODES}
     try:
-        out, err = processes["plant"].communicate(timeout=timeout)
-        if processes["plant"].returncode != 0:
+        out, err = processes['plant'].communicate(timeout=timeout)
+        if processes['plant'].returncode != 0:
             raise RuntimeError(f"floor plant exited {processes['plant'].returncode}: "
                                f"{(err.strip().splitlines() or [''])[-1]}")
-        return json.loads(out.strip().splitlines()[-1])["steps_per_second"]
+        return json.loads(out.strip().splitlines()[-1])['steps_per_second']
     finally:
         for process in processes.values():
             if process.poll() is None:
@@ -269,15 +272,23 @@ def measure_processes(config_path, steps, env=None, timeout=120.0):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog="python -m arm_ftc.bench_split", description=__doc__.split("\n\n")[0])
-    parser.add_argument("config", help="a parameter file (its arm sets the message sizes)")
-    parser.add_argument("--steps", type=int, default=5000)
-    parser.add_argument("--sink", action="store_true",
-                        help="in one process, a stand-in recorder subscribed to every topic")
+    parser = argparse.ArgumentParser(
+    prog='python -m arm_ftc.bench_split',
+     description=__doc__.split('\n\n')[0])
+    parser.add_argument('config', help='a parameter file (its arm sets the message sizes)')
+    parser.add_argument('--steps', type=int, default=5000)
+    parser.add_argument('--sink', action='store_true',
+                        help='in one process, a stand-in recorder subscribed to every topic')
     how = parser.add_mutually_exclusive_group()
-    how.add_argument("--processes", action="store_true", help="the floor with one stand-in per process")
-    how.add_argument("--direct", metavar="BAG", help="our nodes with no middleware, recording into BAG")
-    parser.add_argument("--node", choices=NODES, help=argparse.SUPPRESS)  # a child of --processes
+    how.add_argument(
+    '--processes',
+    action='store_true',
+     help='the floor with one stand-in per process')
+    how.add_argument(
+    '--direct',
+    metavar='BAG',
+     help='our nodes with no middleware, recording into BAG')
+    parser.add_argument('--node', choices=NODES, help=argparse.SUPPRESS)  # a child of --processes
     args = parser.parse_args(argv)
     if args.node:
         run_node_process(args.config, args.node, args.steps)
@@ -285,16 +296,22 @@ def main(argv=None):
     if args.direct:
         from arm_ftc.bench import _load
         steps = args.steps
-        steps, seconds = measure_direct(args.config, steps * _load(args.config, 1.0)["control_period"], args.direct)
+        steps, seconds = measure_direct(args.config, steps *
+     _load(args.config, 1.0)['control_period'], args.direct)
         rate = steps / seconds
     elif args.processes:
         rate = measure_processes(args.config, args.steps)
     else:
         from arm_ftc.bench import _load
-        rate = measure_in_process(_load(args.config, 1.0).model, args.steps, args.sink)["steps_per_second"]
-    print(f"{rate:,.0f} steps/s ({1e6 / rate:.0f} us a step)")
+        rate = measure_in_process(
+    _load(
+        args.config,
+        1.0).model,
+        args.steps,
+         args.sink)['steps_per_second']
+    print(f'{rate:,.0f} steps/s ({1e6 / rate:.0f} us a step)')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -10,46 +10,47 @@ def _progress_printer(stream=sys.stderr):
         return None
 
     def show(step, steps):
-        stream.write(f"\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)")
+        stream.write(f'\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)')
         stream.flush()
     return show
 
 
 def cmd_sim(args):
     from arm_ftc.runner import run_graph
-    overrides = {"duration": args.duration} if args.duration is not None else {}
+    overrides = {'duration': args.duration} if args.duration is not None else {}
     output = None if args.no_record else (args.output or default_output(args.params_file))
-    if args.join_network and args.transport == "in_process":
-        print("arm-ftc sim: --transport in_process keeps every message inside the process; "
-              "--join-network needs dds", file=sys.stderr)
+    if args.join_network and args.transport == 'in_process':
+        print('arm-ftc sim: --transport in_process keeps every message inside the process; '
+              '--join-network needs dds', file=sys.stderr)
         return 2
     result = run_graph(args.params_file, overrides, output=output, overwrite=True,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer())
     if sys.stderr.isatty():
-        sys.stderr.write("\n")
+        sys.stderr.write('\n')
     print(result.summary())
     if output is not None:
-        print(f"bag: {output}")
+        print(f'bag: {output}')
     if result.interrupted:
-        return 128 + int(getattr(__import__("signal"), result.interrupted))
+        return 128 + int(getattr(__import__('signal'), result.interrupted))
     return 1 if result.fault else 0
 
 
 def default_output(params_file):
     from pathlib import Path
-    return str(Path("output") / Path(params_file).stem)
+    return str(Path('output') / Path(params_file).stem)
 
 
 def cmd_loop(args):
     """The ROS-free closed loop, for comparison and for users without ROS."""
     import time
-    import numpy as np
+
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import load_parameter_file, resolve
+    import numpy as np
     given = load_parameter_file(args.params_file)
     if args.duration is not None:
-        given["duration"] = args.duration
+        given['duration'] = args.duration
     config = resolve(given)
     start = time.perf_counter()
     trajectory = simulate(config)
@@ -58,7 +59,7 @@ def cmd_loop(args):
     print(f"steps {len(trajectory.t)}  sim time {len(trajectory.t) * config['control_period']:.3f} s  "
           f"wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  "
           f"RMS OTE after 5 s {np.sqrt(np.mean(ote[trajectory.t >= 5] ** 2)) if trajectory.t[-1] >= 5 else float('nan'):.3g} rad"
-          + (f"  STOPPED: {trajectory.stop_reason}" if trajectory.stop_reason else ""))
+          + (f'  STOPPED: {trajectory.stop_reason}' if trajectory.stop_reason else ''))
     return 1 if trajectory.stop_reason else 0
 
 
@@ -76,13 +77,14 @@ def _analysis_errors(command):
         try:
             return command(args)
         except ReportError as error:
-            print(f"arm-ftc {args.command}: {error}", file=sys.stderr)
+            print(f'arm-ftc {args.command}: {error}', file=sys.stderr)
             return 2
     return run
 
 
 def cmd_report(args):
     import json
+
     from arm_ftc.analysis.report import format_run, report
     run, paths = report(args.bag, args.out, band=args.band, start=args.start)
     if args.json:
@@ -91,22 +93,23 @@ def cmd_report(args):
     else:
         print(format_run(run.metrics))
         print()
-        print("figures: " + "  ".join(str(p) for p in paths.values()))
+        print('figures: ' + '  '.join(str(p) for p in paths.values()))
     return 0
 
 
 def cmd_compare(args):
     import json
+
     from arm_ftc.analysis.report import compare, format_compare, lowest_steady_rms
     runs, path = compare(args.bags, args.out, band=args.band, start=args.start)
     if args.json:
         best = lowest_steady_rms(runs)
-        print(json.dumps({"runs": [dict(r.metrics.to_dict(), bag=str(r.bag)) for r in runs],
-                          "lowest_steady_rms": best.name if best else None, "figure": str(path)}, indent=2))
+        print(json.dumps({'runs': [dict(r.metrics.to_dict(), bag=str(r.bag)) for r in runs],
+                          'lowest_steady_rms': best.name if best else None, 'figure': str(path)}, indent=2))
     else:
         print(format_compare(runs))
         print()
-        print(f"figure: {path}")
+        print(f'figure: {path}')
     return 0
 
 
@@ -117,97 +120,115 @@ def cmd_reproduce(args):
     for example, names in EXAMPLES.items():
         runs = [loaded[n] for n in names if n in loaded]
         if runs:
-            print(f"{example}")
+            print(f'{example}')
             print(format_compare(runs))
             print()
     for name, fault in faults.items():
         if fault:
-            print(f"{name}: {fault}", file=sys.stderr)
-    print(f"report: {path}")
+            print(f'{name}: {fault}', file=sys.stderr)
+    print(f'report: {path}')
     return 1 if any(faults.values()) else 0
 
 
 def cmd_bench(args):
     from arm_ftc.bench import main as bench_main
     if args.repeats < 1:
-        print("arm-ftc bench: --repeats must be at least 1", file=sys.stderr)
+        print('arm-ftc bench: --repeats must be at least 1', file=sys.stderr)
         return 2
-    return bench_main(args.json, repeats=args.repeats, quick=args.quick, config_dir=args.config_dir)
+    return bench_main(args.json, repeats=args.repeats,
+                      quick=args.quick, config_dir=args.config_dir)
 
 
 def add_bench_command(sub):
-    bench = sub.add_parser("bench", help="benchmark: loop speed in each placement, recording, report, memory")
-    bench.add_argument("--json", default="output/bench.json", metavar="FILE",
-                       help="where to write the figures (default output/bench.json)")
-    bench.add_argument("--repeats", type=int, default=3, metavar="N",
-                       help="runs per timed figure, the median is reported (default 3)")
-    bench.add_argument("--quick", action="store_true", help="short runs: a smoke test, figures not meaningful")
-    bench.add_argument("--config-dir", help="directory of example1/2_proposed.yaml (default: the package's)")
+    bench = sub.add_parser(
+    'bench',
+     help='benchmark: loop speed in each placement, recording, report, memory')
+    bench.add_argument('--json', default='output/bench.json', metavar='FILE',
+                       help='where to write the figures (default output/bench.json)')
+    bench.add_argument('--repeats', type=int, default=3, metavar='N',
+                       help='runs per timed figure, the median is reported (default 3)')
+    bench.add_argument(
+    '--quick',
+    action='store_true',
+     help='short runs: a smoke test, figures not meaningful')
+    bench.add_argument(
+    '--config-dir',
+     help="directory of example1/2_proposed.yaml (default: the package's)")
     bench.set_defaults(func=cmd_bench)
 
 
 def _analysis_options(parser):
     from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START
-    parser.add_argument("--band", type=float, default=DEFAULT_BAND,
-                        help=f"settling band on the OTE, rad (default {DEFAULT_BAND:g})")
-    parser.add_argument("--start", type=float, default=DEFAULT_START,
-                        help=f"start of the steady-state window, s (default {DEFAULT_START:g})")
+    parser.add_argument('--band', type=float, default=DEFAULT_BAND,
+                        help=f'settling band on the OTE, rad (default {DEFAULT_BAND:g})')
+    parser.add_argument('--start', type=float, default=DEFAULT_START,
+                        help=f'start of the steady-state window, s (default {DEFAULT_START:g})')
 
 
 def add_analysis_commands(sub):
-    report = sub.add_parser("report", help="metrics table and figures of one recorded run")
-    report.add_argument("bag", metavar="BAG", help="bag directory (or its .mcap file)")
-    report.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    report.add_argument("--out", help="figure directory (default BAG/report)")
+    report = sub.add_parser('report', help='metrics table and figures of one recorded run')
+    report.add_argument('bag', metavar='BAG', help='bag directory (or its .mcap file)')
+    report.add_argument('--json', action='store_true', help='print the metrics as JSON')
+    report.add_argument('--out', help='figure directory (default BAG/report)')
     _analysis_options(report)
     report.set_defaults(func=_analysis_errors(cmd_report))
 
-    compare = sub.add_parser("compare", help="metrics of several runs side by side, OTE overlay")
-    compare.add_argument("bags", metavar="BAG", nargs="+")
-    compare.add_argument("--json", action="store_true", help="print the metrics as JSON")
-    compare.add_argument("--out", help="figure directory (default <first BAG's parent>/compare)")
+    compare = sub.add_parser('compare', help='metrics of several runs side by side, OTE overlay')
+    compare.add_argument('bags', metavar='BAG', nargs='+')
+    compare.add_argument('--json', action='store_true', help='print the metrics as JSON')
+    compare.add_argument('--out', help="figure directory (default <first BAG's parent>/compare)")
     _analysis_options(compare)
     compare.set_defaults(func=_analysis_errors(cmd_compare))
 
-    reproduce = sub.add_parser("reproduce", help="run the paper's eight runs and write OUT/report.md")
-    reproduce.add_argument("--out", default="output/reproduce", help="output directory (default output/reproduce)")
-    reproduce.add_argument("--duration", type=float, help="override every run's duration, s (the paper: 20)")
-    reproduce.add_argument("--config-dir", help="directory of the example*.yaml files (default: the package's)")
-    reproduce.add_argument("--executor", choices=("events", "single"), default="events")
+    reproduce = sub.add_parser('reproduce',
+     help="run the paper's eight runs and write OUT/report.md")
+    reproduce.add_argument(
+    '--out',
+    default='output/reproduce',
+     help='output directory (default output/reproduce)')
+    reproduce.add_argument(
+    '--duration',
+    type=float,
+     help="override every run's duration, s (the paper: 20)")
+    reproduce.add_argument(
+    '--config-dir',
+     help="directory of the example*.yaml files (default: the package's)")
+    reproduce.add_argument('--executor', choices=('events', 'single'), default='events')
     _analysis_options(reproduce)
     reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog="arm-ftc", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(prog='arm-ftc', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
 
-    sim = sub.add_parser("sim", help="run the node graph in one process")
-    sim.add_argument("--params-file", required=True)
-    sim.add_argument("--duration", type=float, help="override the configured duration, s")
-    sim.add_argument("--output", help="bag directory (default output/<params file name>)")
-    sim.add_argument("--no-record", action="store_true", help="run without recording a bag")
-    sim.add_argument("--join-network", action="store_true",
+    sim = sub.add_parser('sim', help='run the node graph in one process')
+    sim.add_argument('--params-file', required=True)
+    sim.add_argument('--duration', type=float, help='override the configured duration, s')
+    sim.add_argument('--output', help='bag directory (default output/<params file name>)')
+    sim.add_argument('--no-record', action='store_true', help='run without recording a bag')
+    sim.add_argument('--join-network', action='store_true',
                      help="use the environment's ROS network instead of an isolated graph")
-    sim.add_argument("--executor", choices=("events", "single"), default="events")
-    sim.add_argument("--transport", choices=("in_process", "dds"),
-                     help="how the nodes exchange messages: in_process (the default for an "
-                          "isolated graph) or dds (as between processes; always with --join-network)")
+    sim.add_argument('--executor', choices=('events', 'single'), default='events')
+    sim.add_argument('--transport', choices=('in_process', 'dds'),
+                     help='how the nodes exchange messages: in_process (the default for an '
+                          'isolated graph) or dds (as between processes; always with --join-network)')
     sim.set_defaults(func=cmd_sim)
 
-    loop = sub.add_parser("loop", help="run the ROS-free closed loop")
-    loop.add_argument("--params-file", required=True)
-    loop.add_argument("--duration", type=float)
+    loop = sub.add_parser('loop', help='run the ROS-free closed loop')
+    loop.add_argument('--params-file', required=True)
+    loop.add_argument('--duration', type=float)
     loop.set_defaults(func=cmd_loop)
 
-    params = sub.add_parser("params", help="print the parameter reference (Markdown)")
+    params = sub.add_parser('params', help='print the parameter reference (Markdown)')
     params.set_defaults(func=cmd_params)
     add_analysis_commands(sub)
     add_bench_command(sub)
     from arm_ftc.study import add_study_parser
     add_study_parser(sub)
-    from arm_ftc.bag.recover import DESCRIPTION, add_arguments, run as run_recover
-    recover = sub.add_parser("recover", help="rewrite the complete chunks of a killed recording as a valid bag",
+    from arm_ftc.bag.recover import add_arguments, DESCRIPTION
+    from arm_ftc.bag.recover import run as run_recover
+    recover = sub.add_parser('recover', help='rewrite the complete chunks of a killed recording as a valid bag',
                              description=DESCRIPTION)
     add_arguments(recover)
     recover.set_defaults(func=run_recover)
@@ -219,7 +240,7 @@ def main(argv=None):
     try:
         return args.func(args)
     except ConfigError as error:
-        print(f"arm-ftc {args.command}: {error}", file=sys.stderr)
+        print(f'arm-ftc {args.command}: {error}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
@@ -229,9 +250,9 @@ def main(argv=None):
 def report_main(argv=None):
     """`ros2 run arm_ftc report BAG [options]`: the same as `arm-ftc report BAG [options]`."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if "--ros-args" in argv:  # ros2 run may append ROS arguments; the report takes none
-        argv = argv[:argv.index("--ros-args")]
-    return main(["report", *argv])
+    if '--ros-args' in argv:  # ros2 run may append ROS arguments; the report takes none
+        argv = argv[:argv.index('--ros-args')]
+    return main(['report', *argv])
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -10,17 +10,16 @@ message from outside the graph) are parsed in full and checked the same way.
 A message of the wrong length, with a non-finite value or with the wrong joint names raises
 `MessageError`; the node logs it and keeps its last valid input (see `arm_ftc.nodes.common`).
 """
-import struct
 from math import isfinite
 from operator import itemgetter
+import struct
 from typing import NamedTuple
 
+from arm_ftc.bag import cdr
 import numpy as np
 
-from arm_ftc.bag import cdr
-
-_STAMP = struct.Struct("<iI")
-_COUNT = struct.Struct("<I")
+_STAMP = struct.Struct('<iI')
+_COUNT = struct.Struct('<I')
 _BODY = 4  # the CDR encapsulation header precedes the body; alignment counts from the body
 
 
@@ -51,7 +50,7 @@ def _read_count(data, offset):
 
 def _read_string(data, offset):
     length, offset = _read_count(data, offset)
-    return bytes(data[offset:offset + length - 1]).decode("utf-8", "replace"), offset + length
+    return bytes(data[offset:offset + length - 1]).decode('utf-8', 'replace'), offset + length
 
 
 def _read_doubles(data, offset):
@@ -62,8 +61,8 @@ def _read_doubles(data, offset):
     end = offset + 8 * count
     if end > len(data):
         # Not yet a MessageError: the decoder that called it names the topic and the type.
-        raise ValueError(f"truncated: {count} doubles do not fit in {len(data)} bytes")
-    return np.frombuffer(data, dtype="<f8", count=count, offset=offset), end
+        raise ValueError(f'truncated: {count} doubles do not fit in {len(data)} bytes')
+    return np.frombuffer(data, dtype='<f8', count=count, offset=offset), end
 
 
 def _read_names(data):
@@ -90,7 +89,8 @@ def _double_offsets(data, offset, sequences):
 class _Layout(NamedTuple):
     with_effort: bool
     head: bytes           # the encapsulation header, as the graph writes it (not checked on input)
-    whole: struct.Struct  # the message: fixed segments ("Ns"), the stamp ("iI"), the numbers ("nd")
+    # the message: fixed segments ("Ns"), the stamp ("iI"), the numbers ("nd")
+    whole: struct.Struct
     fixed: tuple          # the fixed segments but the encapsulation header, as in a message
     fixed_of: object      # values of `whole` -> the fixed segments but the first
     numbers_of: tuple     # values of `whole` -> position, velocity (, effort), one getter each
@@ -125,22 +125,23 @@ class JointStateCodec:
             # arm-sized n, struct and Python floats cost a fraction of numpy's per-call overhead
             # on tiny arrays (profiled: a numpy decode took 40 us a message, a slice-by-slice
             # struct one 3 us, this one about half that).
-            fields, at, segment_at, number_at = "<", 0, [], []  # `at`: index in the unpacked tuple
+            fields, at, segment_at, number_at = '<', 0, [], []  # `at`: index in the unpacked tuple
             for i, segment in enumerate(segments):
-                fields += f"{len(segment)}s"
+                fields += f'{len(segment)}s'
                 segment_at.append(at)
                 at += 1
                 if i == 0:  # the stamp follows the encapsulation header
-                    fields += "iI"
+                    fields += 'iI'
                     at += 2
                 elif i < len(cuts):  # then each sequence's doubles follow its fixed segment
-                    fields += f"{self.n}d"
+                    fields += f'{self.n}d'
                     number_at.append(slice(at, at + self.n))
                     at += self.n
             whole = struct.Struct(fields)
             assert whole.size == len(template)
             self._layouts[len(template)] = _Layout(
-                sequences == 3, segments[0], whole, tuple(segments[1:]), itemgetter(*segment_at[1:]),
+                sequences == 3, segments[0], whole, tuple(
+                    segments[1:]), itemgetter(*segment_at[1:]),
                 tuple(itemgetter(span) for span in number_at))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
 
@@ -157,7 +158,7 @@ class JointStateCodec:
     def _floats(self, values):
         values = values.tolist() if isinstance(values, np.ndarray) else list(values)
         if len(values) != self.n:
-            raise ValueError(f"{len(values)} values for {self.n} joints")
+            raise ValueError(f'{len(values)} values for {self.n} joints')
         return values
 
     def decode(self, data, topic):
@@ -166,7 +167,8 @@ class JointStateCodec:
             layout = self._layouts.get(len(data))
             if layout is not None:
                 values = layout.whole.unpack(data)
-                if layout.fixed_of(values) == layout.fixed:  # proves the names and sequence lengths
+                if layout.fixed_of(
+                    values) == layout.fixed:  # proves the names and sequence lengths
                     stamp = stamp_ns(values[1], values[2])
                     numbers = layout.numbers_of
                     position, velocity = numbers[0](values), numbers[1](values)
@@ -177,25 +179,25 @@ class JointStateCodec:
             stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
             names, offset = _read_names(data)
             if names != self.joint_names:
-                raise MessageError(f"{topic}: joint names {names} do not match {self.joint_names}")
+                raise MessageError(f'{topic}: joint names {names} do not match {self.joint_names}')
             position, offset = _read_doubles(data, offset)
             velocity, offset = _read_doubles(data, offset)
             effort, offset = _read_doubles(data, offset)
         except (struct.error, ValueError) as error:
             if isinstance(error, MessageError):
                 raise
-            raise MessageError(f"{topic}: malformed JointState ({error})") from None
-        for field, values in (("position", position), ("velocity", velocity)):
+            raise MessageError(f'{topic}: malformed JointState ({error})') from None
+        for field, values in (('position', position), ('velocity', velocity)):
             if len(values) != self.n:
-                raise MessageError(f"{topic}: {field} has {len(values)} values, expected {self.n}")
+                raise MessageError(f'{topic}: {field} has {len(values)} values, expected {self.n}')
         self._check_finite(topic, position, velocity)
         return stamp, position.copy(), velocity.copy(), (effort.copy() if len(effort) == self.n else None)
 
     @staticmethod
     def _check_finite(topic, position, velocity):
-        for field, values in (("position", position), ("velocity", velocity)):
+        for field, values in (('position', position), ('velocity', velocity)):
             if not np.isfinite(values).all():
-                raise MessageError(f"{topic}: {field} holds a non-finite value {values.tolist()}")
+                raise MessageError(f'{topic}: {field} holds a non-finite value {values.tolist()}')
 
 
 class ArrayCodec:
@@ -209,13 +211,14 @@ class ArrayCodec:
         cols = len(self.columns)
         dims = []
         if len(self.rows) > 1:
-            dims.append((",".join(self.rows), len(self.rows), self.size))
-        dims.append((",".join(self.columns), cols, cols))
+            dims.append((','.join(self.rows), len(self.rows), self.size))
+        dims.append((','.join(self.columns), cols, cols))
         self._template = cdr.float64_multi_array(np.zeros(self.size), dims)
         self._data_offset = len(self._template) - 8 * self.size
         self._head = self._template[:self._data_offset]
         self._length = len(self._template)
-        self._values = struct.Struct(f"<{self.size}d")  # decoded to Python floats: see JointStateCodec
+        # decoded to Python floats: see JointStateCodec
+        self._values = struct.Struct(f'<{self.size}d')
 
     def encode(self, *rows):
         values = []
@@ -238,7 +241,7 @@ class ArrayCodec:
                                    f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
             finite = np.isfinite(values).all()
         if not finite:
-            raise MessageError(f"{topic}: non-finite value in {values.tolist()}")
+            raise MessageError(f'{topic}: non-finite value in {values.tolist()}')
         return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values
 
     @staticmethod
@@ -255,7 +258,7 @@ class ArrayCodec:
         except (struct.error, ValueError) as error:
             if isinstance(error, MessageError):
                 raise
-            raise MessageError(f"{topic}: malformed Float64MultiArray ({error})") from None
+            raise MessageError(f'{topic}: malformed Float64MultiArray ({error})') from None
 
 
 def codecs(model):
@@ -263,10 +266,10 @@ def codecs(model):
     from arm_ftc import topics
     joints = model.joint_names
     return {
-        topics.FILTER_INPUT: ArrayCodec(["alpha1"], joints),
-        topics.FILTER_OUTPUT: ArrayCodec(["x2c", "x2c_dot"], joints),
-        topics.FILTER_STATE: ArrayCodec(["phi1", "phi2"], joints),
-        topics.EFFORT_COMMANDS: ArrayCodec(["tau"], joints),
-        topics.PARAMETER_ESTIMATES: ArrayCodec(["theta_hat"], model.parameter_names),
-        topics.CONTROLLER_STATE: ArrayCodec(["x1_tilde", "v1", "v2", "xi1"], joints),
+        topics.FILTER_INPUT: ArrayCodec(['alpha1'], joints),
+        topics.FILTER_OUTPUT: ArrayCodec(['x2c', 'x2c_dot'], joints),
+        topics.FILTER_STATE: ArrayCodec(['phi1', 'phi2'], joints),
+        topics.EFFORT_COMMANDS: ArrayCodec(['tau'], joints),
+        topics.PARAMETER_ESTIMATES: ArrayCodec(['theta_hat'], model.parameter_names),
+        topics.CONTROLLER_STATE: ArrayCodec(['x1_tilde', 'v1', 'v2', 'xi1'], joints),
     }

@@ -10,17 +10,11 @@ An isolated graph has nobody to talk to outside the process, so its nodes hand e
 messages in-process (nodes.in_process, `transport`), and the recorder too (`recording`): the
 same bytes, callbacks and bag as over DDS, at about half the time per step.
 """
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 import os
 import sys
 import time
-from contextlib import contextmanager
-from dataclasses import dataclass, field
-
-import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from arm_ftc.nodes import in_process
 from arm_ftc.nodes.command_filter import CommandFilterNode
@@ -30,6 +24,11 @@ from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
 from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
 from arm_ftc.parameters import load_parameter_file, resolve
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 GRAPH_NODES = (PlantNode, ReferenceNode, CommandFilterNode, ControllerNode)
 
@@ -40,47 +39,48 @@ class RunResult:
     sim_time: float
     wall_time: float
     final_ote: float
-    fault: str = ""
+    fault: str = ''
     nodes: dict = field(default_factory=dict)
-    executor: str = ""
-    interrupted: str = ""  # the signal that ended the run early, if one did
-    recording: str = ""  # how the recorder took the messages (run_graph's `recording`), "" with no bag
-    transport: str = ""  # how the nodes exchanged them (run_graph's `transport`)
+    executor: str = ''
+    interrupted: str = ''  # the signal that ended the run early, if one did
+    # how the recorder took the messages (run_graph's `recording`), "" with no bag
+    recording: str = ''
+    transport: str = ''  # how the nodes exchanged them (run_graph's `transport`)
 
     @property
     def real_time_factor(self):
-        return self.sim_time / self.wall_time if self.wall_time > 0 else float("inf")
+        return self.sim_time / self.wall_time if self.wall_time > 0 else float('inf')
 
     def summary(self):
-        status = (f"FAULT: {self.fault}" if self.fault else
-                  f"interrupted by {self.interrupted}" if self.interrupted else "ok")
-        return (f"steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  "
-                f"real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  "
-                f"executor {self.executor}  transport {self.transport}  {status}")
+        status = (f'FAULT: {self.fault}' if self.fault else
+                  f'interrupted by {self.interrupted}' if self.interrupted else 'ok')
+        return (f'steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  '
+                f'real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  '
+                f'executor {self.executor}  transport {self.transport}  {status}')
 
 
 def fault_of(nodes):
-    return next((n.fault for n in nodes.values() if n.fault), "")
+    return next((n.fault for n in nodes.values() if n.fault), '')
 
 
 @contextmanager
 def graph_context(ros_args, join_network=False):
     """An initialised rclpy context for one graph; isolated unless join_network."""
-    saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     if not join_network:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     context = rclpy.Context()
     try:
         # The runner handles SIGINT and SIGTERM itself (see run_graph), so that an interrupted
         # run ends like a finished one, with its bag closed and indexed.
-        rclpy.init(args=["arm_ftc_sim", "--ros-args", *ros_args], context=context,
+        rclpy.init(args=['arm_ftc_sim', '--ros-args', *ros_args], context=context,
                    signal_handler_options=SignalHandlerOptions.NO)
     finally:
         if not join_network:
             if saved is None:
-                os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+                os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
             else:
-                os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
     try:
         yield context
     finally:
@@ -89,17 +89,17 @@ def graph_context(ros_args, join_network=False):
 
 
 def ros_arguments(params_file, overrides=None):
-    args = ["--params-file", str(params_file)]
+    args = ['--params-file', str(params_file)]
     for name, value in (overrides or {}).items():
-        args += ["-p", f"{name}:={_ros_literal(value)}"]
+        args += ['-p', f'{name}:={_ros_literal(value)}']
     return args
 
 
 def _ros_literal(value):
     if isinstance(value, bool):
-        return "true" if value else "false"
+        return 'true' if value else 'false'
     if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ",".join(_ros_literal(v) for v in value) + "]"
+        return '[' + ','.join(_ros_literal(v) for v in value) + ']'
     if isinstance(value, float):
         return repr(value)
     return str(value)
@@ -112,7 +112,7 @@ def check_parameter_file(params_file, overrides=None):
     return resolve(given)
 
 
-TRANSPORTS = RECORDINGS = ("in_process", "dds")
+TRANSPORTS = RECORDINGS = ('in_process', 'dds')
 
 
 def make_nodes(context, transport, recording, recorder=True, leave_out=()):
@@ -121,16 +121,16 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
     node_classes = GRAPH_NODES + ((RecorderNode,) if recorder else ())
     nodes = {}
     try:
-        tap = recording == "in_process"
+        tap = recording == 'in_process'
         for cls in node_classes:
             if cls.node_name not in leave_out:
-                extra = {"subscribe": False} if cls is RecorderNode and tap else {}
+                extra = {'subscribe': False} if cls is RecorderNode and tap else {}
                 nodes[cls.node_name] = cls(context=context, **extra)
-        if "recorder" in nodes and tap:
+        if 'recorder' in nodes and tap:
             for name, node in nodes.items():
-                if name != "recorder":
-                    node.record_in_process(nodes["recorder"])
-        if transport == "in_process" and nodes:
+                if name != 'recorder':
+                    node.record_in_process(nodes['recorder'])
+        if transport == 'in_process' and nodes:
             in_process.connect(nodes.values())
     except BaseException:
         for node in nodes.values():
@@ -140,7 +140,7 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
 
 
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
-              executor="events", extra_nodes=(), progress=None, leave_out=(), transport=None,
+              executor='events', extra_nodes=(), progress=None, leave_out=(), transport=None,
               recording=None):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
@@ -159,35 +159,39 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     may come from elsewhere or be watched (`join_network`, `extra_nodes`), so that the bag holds
     everything that was on the topics; in_process then is refused.
     """
-    others = [name for name, given in (("join_network", join_network), ("extra_nodes", extra_nodes)) if given]
-    default = "dds" if others else "in_process"
+    others = [
+    name for name, given in (
+        ('join_network', join_network), ('extra_nodes', extra_nodes)) if given]
+    default = 'dds' if others else 'in_process'
     transport = default if transport is None else transport
     recording = default if recording is None else recording
     if transport not in TRANSPORTS:
-        raise ValueError(f"transport must be one of {TRANSPORTS}, got {transport!r}")
+        raise ValueError(f'transport must be one of {TRANSPORTS}, got {transport!r}')
     if recording not in RECORDINGS:
-        raise ValueError(f"recording must be one of {RECORDINGS}, got {recording!r}")
-    if transport == "in_process" and others:
-        raise ValueError(f"transport='in_process' cuts the graph off from DDS: not with {others[0]}")
-    if transport == "in_process" and recording == "dds":
-        raise ValueError("recording='dds' needs transport='dds': in-process, no message reaches DDS")
+        raise ValueError(f'recording must be one of {RECORDINGS}, got {recording!r}')
+    if transport == 'in_process' and others:
+        raise ValueError(
+            f"transport='in_process' cuts the graph off from DDS: not with {others[0]}")
+    if transport == 'in_process' and recording == 'dds':
+        raise ValueError(
+            "recording='dds' needs transport='dds': in-process, no message reaches DDS")
     overrides = dict(overrides or {})
     if output is not None:
-        overrides.update({"recorder.output": str(output), "recorder.overwrite": bool(overwrite),
-                          "wait_for_recorder": True})
+        overrides.update({'recorder.output': str(output), 'recorder.overwrite': bool(overwrite),
+                          'wait_for_recorder': True})
     config = check_parameter_file(params_file, overrides)
     with graph_context(ros_arguments(params_file, overrides), join_network) as context:
         nodes = make_nodes(context, transport, recording, output is not None, leave_out)
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
-        plant = nodes.get("plant")
+        plant = nodes.get('plant')
         finished = Future()
 
         # In lockstep every node answers every step, so the run ends when all have answered the
         # last. Free-running, a node that falls behind skips what it has passed (the controller
         # takes the newest joint_states), so it may never count the last step: the plant's end
         # is the run's, and the recorder drains what is in flight.
-        ends_run = (lambda: all(n.done for n in nodes.values())) if config["lockstep"] or plant is None \
+        ends_run = (lambda: all(n.done for n in nodes.values())) if config['lockstep'] or plant is None \
             else (lambda: plant.done)
 
         def on_done(_node):
@@ -195,7 +199,7 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 finished.set_result(True)
 
         for node in list(nodes.values()) + extras:
-            if hasattr(node, "done_callbacks"):
+            if hasattr(node, 'done_callbacks'):
                 node.done_callbacks.append(on_done)
             spinner.add_node(node)
 
@@ -211,24 +215,27 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             finally:
                 wall = time.perf_counter() - start
                 # the last node a step reaches answers what is still in flight
-                last = nodes.get("recorder") or (nodes.get("controller") if not config["lockstep"] else None)
+                last = nodes.get('recorder') or (
+    nodes.get('controller') if not config['lockstep'] else None)
                 if last is not None and context.ok():
                     drain(spinner, last, halt)
                 steps = plant.step_index if plant is not None else 0
                 fault = fault_of(nodes)
-                if "recorder" in nodes:
-                    nodes["recorder"].finish({"wall_time_s": round(wall, 6), "steps": steps,
-                                              "steps_per_second": round(steps / wall, 1) if wall > 0 else None,
-                                              "executor": executor_name, "transport": transport,
-                                              "recording": recording,
-                                              "fault": fault,
-                                              "interrupted": interrupted[0] if interrupted else ""})
-                controller = nodes.get("controller")
-                final_ote = float(np.linalg.norm(controller.controller.x1_tilde)) if controller else float("nan")
+                if 'recorder' in nodes:
+                    nodes['recorder'].finish({'wall_time_s': round(wall, 6), 'steps': steps,
+                                              'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
+                                              'executor': executor_name, 'transport': transport,
+                                              'recording': recording,
+                                              'fault': fault,
+                                              'interrupted': interrupted[0] if interrupted else ''})
+                controller = nodes.get('controller')
+                final_ote = float(np.linalg.norm(controller.controller.x1_tilde)
+                                  ) if controller else float('nan')
                 result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
-                                   dict(nodes, **{getattr(e, "node_name", e.get_name()): e for e in extras}),
-                                   executor_name, interrupted[0] if interrupted else "",
-                                   recording if "recorder" in nodes else "", transport)
+                                   dict(nodes, **{getattr(e, 'node_name',
+                                        e.get_name()): e for e in extras}),
+                                   executor_name, interrupted[0] if interrupted else '',
+                                   recording if 'recorder' in nodes else '', transport)
                 for node in list(nodes.values()) + extras:
                     spinner.remove_node(node)
                     node.destroy_node()
@@ -240,10 +247,11 @@ def main(argv=None):
     """`ros2 run arm_ftc sim --ros-args --params-file FILE`: the runner behind ROS's CLI."""
     from arm_ftc.cli import main as cli_main
     argv = list(sys.argv[1:] if argv is None else argv)
-    if "--ros-args" in argv:
-        ros = argv[argv.index("--ros-args") + 1:]
-        if "--params-file" not in ros:
-            print("sim: give --ros-args --params-file FILE", file=sys.stderr)
+    if '--ros-args' in argv:
+        ros = argv[argv.index('--ros-args') + 1:]
+        if '--params-file' not in ros:
+            print('sim: give --ros-args --params-file FILE', file=sys.stderr)
             return 2
-        argv = argv[:argv.index("--ros-args")] + ["--params-file", ros[ros.index("--params-file") + 1]]
-    return cli_main(["sim", *argv])
+        argv = argv[:argv.index('--ros-args')] + ['--params-file',
+                                ros[ros.index('--params-file') + 1]]
+    return cli_main(['sim', *argv])

@@ -18,24 +18,24 @@ class Topic:
     content: str
 
 
-CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", "plant", ("reference",),
-              "Simulation time t_k = k h, one message per step.")
-JOINT_STATES = Topic("joint_states", "sensor_msgs/msg/JointState", "plant", ("controller",),
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'plant', ('reference',),
+              'Simulation time t_k = k h, one message per step.')
+JOINT_STATES = Topic('joint_states', 'sensor_msgs/msg/JointState', 'plant', ('controller',),
                      "q, q', effort = psi (the torque after backlash applied over the last period).")
-DESIRED_JOINT_STATES = Topic("desired_joint_states", "sensor_msgs/msg/JointState", "reference",
-                             ("controller",), "position xd, velocity xd' (step k+1's answers step k's /clock).")
-FILTER_INPUT = Topic("command_filter/input", "std_msgs/msg/Float64MultiArray", "controller",
-                     ("command_filter",), "alpha1, the virtual control (n values).")
-FILTER_OUTPUT = Topic("command_filter/output", "std_msgs/msg/Float64MultiArray", "command_filter",
+DESIRED_JOINT_STATES = Topic('desired_joint_states', 'sensor_msgs/msg/JointState', 'reference',
+                             ('controller',), "position xd, velocity xd' (step k+1's answers step k's /clock).")
+FILTER_INPUT = Topic('command_filter/input', 'std_msgs/msg/Float64MultiArray', 'controller',
+                     ('command_filter',), 'alpha1, the virtual control (n values).')
+FILTER_OUTPUT = Topic('command_filter/output', 'std_msgs/msg/Float64MultiArray', 'command_filter',
                       (), "x2c then x2c' of the step (2n values).")
-FILTER_STATE = Topic("command_filter/state", "std_msgs/msg/Float64MultiArray", "command_filter",
-                     ("controller",), "phi1 then phi2 at t_k+1, integrated with alpha1_k held (2n values).")
-EFFORT_COMMANDS = Topic("effort_controller/commands", "std_msgs/msg/Float64MultiArray", "controller",
-                        ("plant",), "tau, the commanded joint torque (n values).")
-PARAMETER_ESTIMATES = Topic("controller/parameter_estimates", "std_msgs/msg/Float64MultiArray",
-                            "controller", (), "theta^ used for this step's torque (p values).")
-CONTROLLER_STATE = Topic("controller/state", "std_msgs/msg/Float64MultiArray", "controller", (),
-                         "x1~, v1, v2, xi1 (4n values).")
+FILTER_STATE = Topic('command_filter/state', 'std_msgs/msg/Float64MultiArray', 'command_filter',
+                     ('controller',), 'phi1 then phi2 at t_k+1, integrated with alpha1_k held (2n values).')
+EFFORT_COMMANDS = Topic('effort_controller/commands', 'std_msgs/msg/Float64MultiArray', 'controller',
+                        ('plant',), 'tau, the commanded joint torque (n values).')
+PARAMETER_ESTIMATES = Topic('controller/parameter_estimates', 'std_msgs/msg/Float64MultiArray',
+                            'controller', (), "theta^ used for this step's torque (p values).")
+CONTROLLER_STATE = Topic('controller/state', 'std_msgs/msg/Float64MultiArray', 'controller', (),
+                         'x1~, v1, v2, xi1 (4n values).')
 
 TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, FILTER_STATE,
           EFFORT_COMMANDS, PARAMETER_ESTIMATES, CONTROLLER_STATE)
@@ -49,7 +49,10 @@ GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPo
 
 
 def markdown_table():
-    lines = ["| topic | type | publisher | waits for it | content |", "| --- | --- | --- | --- | --- |"]
+    lines = [
+    '| topic | type | publisher | waits for it | content |',
+     '| --- | --- | --- | --- | --- |']
     for t in TOPICS:
-        lines.append(f"| `{t.name}` | `{t.type_name}` | {t.publisher} | {', '.join(t.subscribers) or '(recorder)'} | {t.content} |")
-    return "\n".join(lines)
+        lines.append(
+            f"| `{t.name}` | `{t.type_name}` | {t.publisher} | {', '.join(t.subscribers) or '(recorder)'} | {t.content} |")
+    return '\n'.join(lines)

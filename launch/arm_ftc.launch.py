@@ -11,44 +11,45 @@ recorder to subscribe to every topic before step 0, so the bag holds the whole r
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
-PACKAGE = "arm_ftc"
-GRAPH_NODES = ("plant", "reference", "command_filter", "controller")
+from launch import LaunchDescription
+
+PACKAGE = 'arm_ftc'
+GRAPH_NODES = ('plant', 'reference', 'command_filter', 'controller')
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory(PACKAGE), "config",
-                                  "example1_proposed.yaml")
-    params_file = LaunchConfiguration("params_file")
-    record = LaunchConfiguration("record")
-    output_dir = LaunchConfiguration("output_dir")
+    default_params = os.path.join(get_package_share_directory(PACKAGE), 'config',
+                                  'example1_proposed.yaml')
+    params_file = LaunchConfiguration('params_file')
+    record = LaunchConfiguration('record')
+    output_dir = LaunchConfiguration('output_dir')
 
     arguments = [
-        DeclareLaunchArgument("params_file", default_value=default_params,
-                              description="Parameter file read by every node of the graph."),
-        DeclareLaunchArgument("record", default_value="true",
-                              description="Start the recorder and make the plant wait for it."),
-        DeclareLaunchArgument("output_dir", default_value=os.path.join("output", "launch"),
-                              description="Bag directory of the recorder (recorder.output)."),
+        DeclareLaunchArgument('params_file', default_value=default_params,
+                              description='Parameter file read by every node of the graph.'),
+        DeclareLaunchArgument('record', default_value='true',
+                              description='Start the recorder and make the plant wait for it.'),
+        DeclareLaunchArgument('output_dir', default_value=os.path.join('output', 'launch'),
+                              description='Bag directory of the recorder (recorder.output).'),
     ]
 
     # wait_for_recorder follows record, for every node as run_graph does when it records: the
     # plant then waits for the recorder before step 0 (and a parameter file that sets it cannot
     # make the plant wait for a recorder that was not started), and the bag's parameter record
     # is the one `arm-ftc sim` writes.
-    run = {"wait_for_recorder": ParameterValue(record, value_type=bool)}
+    run = {'wait_for_recorder': ParameterValue(record, value_type=bool)}
     nodes = [Node(package=PACKAGE, executable=executable, parameters=[params_file, run],
-                  output="screen")
+                  output='screen')
              for executable in GRAPH_NODES]
-    nodes.append(Node(package=PACKAGE, executable="recorder", output="screen",
+    nodes.append(Node(package=PACKAGE, executable='recorder', output='screen',
                       parameters=[params_file, run,
-                                  {"recorder.output": ParameterValue(output_dir, value_type=str)}],
+                                  {'recorder.output': ParameterValue(output_dir, value_type=str)}],
                       condition=IfCondition(record)))
 
     return LaunchDescription(arguments + nodes)

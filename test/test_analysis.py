@@ -1,21 +1,20 @@
 """Metrics on hand-computed synthetic runs; report, compare and reproduce write what they promise."""
 import json
 import math
+from pathlib import Path
 import re
 import subprocess
 import sys
-from pathlib import Path
-
-import numpy as np
-import pytest
 
 from arm_ftc.analysis import figures
 from arm_ftc.analysis.metrics import ote, run_metrics, settling_time
-from arm_ftc.analysis.report import PAPER_RUNS, Run, load, verdict
+from arm_ftc.analysis.report import load, PAPER_RUNS, Run, verdict
 from arm_ftc.analysis.run import load_run
 from arm_ftc.cli import main, report_main
 from arm_ftc.core.closed_loop import Trajectory
 from conftest import subprocess_env
+import numpy as np
+import pytest
 
 # OTE samples at t = 0, 0.1, ..., 0.9 s. With band 0.1 the last sample outside is t = 0.3 (0.2),
 # so the run settles at t = 0.4.
@@ -38,7 +37,7 @@ def synthetic(ote_values, t=None):
     if steps > 5:
         psi[5, 1] = 3.0        # joint 2: one 3 among the 1s
     theta_hat = np.column_stack([np.linspace(0, 1, steps), np.full(steps, 2.0), -np.arange(steps)])
-    signals = {"q": q, "xd": xd, "tau": tau, "psi": psi, "theta_hat": theta_hat}
+    signals = {'q': q, 'xd': xd, 'tau': tau, 'psi': psi, 'theta_hat': theta_hat}
     return Trajectory(t, signals)
 
 
@@ -47,27 +46,28 @@ def test_ote_is_the_norm_of_q_minus_xd():
 
 
 def test_metrics_by_hand():
-    m = run_metrics(synthetic(OTE), band=0.1, start=0.5, parameter_names=["a1", "a2", "a3"],
-                    run_info={"wall_time_s": 0.5, "steps": 10, "steps_per_second": 20.0,
-                              "executor": "EventsExecutor", "fault": ""})
+    m = run_metrics(synthetic(OTE), band=0.1, start=0.5, parameter_names=['a1', 'a2', 'a3'],
+                    run_info={'wall_time_s': 0.5, 'steps': 10, 'steps_per_second': 20.0,
+                              'executor': 'EventsExecutor', 'fault': ''})
     assert m.settling_time == pytest.approx(0.4) and m.settled
     # window t >= 0.5: 0.05, 0.05, 0.02, 0.02, 0.02
     steady_rms = math.sqrt((2 * 0.05 ** 2 + 3 * 0.02 ** 2) / 5)
-    assert m.steady_complete and m.steady_note == ""
+    assert m.steady_complete and m.steady_note == ''
     assert m.steady_rms == pytest.approx(steady_rms, rel=1e-12)
     assert m.steady_max == pytest.approx(0.05)
     assert m.max_ote == 1.0 and m.final_ote == pytest.approx(0.02)
     np.testing.assert_allclose(m.joint_rms, [0.6 * steady_rms, 0.8 * steady_rms], rtol=1e-12)
     np.testing.assert_allclose(m.tau_peak, [4.0, 2.0])
     np.testing.assert_allclose(m.tau_rms, [math.sqrt(25 / 10), math.sqrt(2.0)])
-    # psi rows 0..8 (row 9 NaN): joint 1 = 0.5 (x8) and -2 at row 2; joint 2 = 0, 1, 0, 1, 0, 3, 0, 1, 0
+    # psi rows 0..8 (row 9 NaN): joint 1 = 0.5 (x8) and -2 at row 2; joint 2 = 0, 1, 0, 1, 0, 3, 0,
+    # 1, 0
     np.testing.assert_allclose(m.psi_peak, [2.0, 3.0])
     np.testing.assert_allclose(m.psi_rms, [math.sqrt((8 * 0.25 + 4) / 9), math.sqrt((3 + 9) / 9)])
     assert m.peak_tau == 4.0 and m.peak_psi == 3.0
-    assert m.theta_hat_final == {"a1": 1.0, "a2": 2.0, "a3": -9.0}
-    assert m.joint_names == ["joint1", "joint2"]
-    assert m.wall["steps_per_second"] == 20.0
-    assert m.wall["real_time_factor"] == pytest.approx(10 * 0.1 / 0.5)
+    assert m.theta_hat_final == {'a1': 1.0, 'a2': 2.0, 'a3': -9.0}
+    assert m.joint_names == ['joint1', 'joint2']
+    assert m.wall['steps_per_second'] == 20.0
+    assert m.wall['real_time_factor'] == pytest.approx(10 * 0.1 / 0.5)
 
 
 def test_settling_edge_cases():
@@ -84,18 +84,18 @@ def test_never_settled_and_short_run_are_flagged_and_json_safe():
     assert m.settling_time == math.inf and not m.settled
     assert not m.steady_complete and math.isnan(m.steady_rms) and math.isnan(m.steady_max)
     assert all(math.isnan(v) for v in m.joint_rms)
-    assert "before the steady-state window" in m.steady_note
+    assert 'before the steady-state window' in m.steady_note
     d = json.loads(json.dumps(m.to_dict(), allow_nan=False))
-    assert d["settling_time"] is None and d["settled"] is False
-    assert d["steady_rms"] is None and d["steady_complete"] is False
-    assert d["parameter_names"] == ["theta1", "theta2", "theta3"] and d["wall"] == {}
+    assert d['settling_time'] is None and d['settled'] is False
+    assert d['steady_rms'] is None and d['steady_complete'] is False
+    assert d['parameter_names'] == ['theta1', 'theta2', 'theta3'] and d['wall'] == {}
 
 
 def test_metrics_on_the_ros_free_closed_loop(config_path):
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import load_parameter_file, resolve
-    given = load_parameter_file(config_path("example1_proposed"))
-    given["duration"] = 0.05
+    given = load_parameter_file(config_path('example1_proposed'))
+    given['duration'] = 0.05
     trajectory = simulate(resolve(given))
     m = run_metrics(trajectory, start=0.02)
     assert m.steps == 50 and m.steady_complete
@@ -117,93 +117,108 @@ def _run(name, steady_rms):
     """A Run with synthetic metrics; the controller label comes from the gains as in a real run."""
     m = run_metrics(synthetic(OTE), start=0.5, name=name)
     m.steady_rms = steady_rms
-    gains = {"controller.phi1": 1.0} if "proposed" in name else {"controller.phi1": 0.0}
-    return Run(Path(name), name, None, gains, "", {}, None, m)
+    gains = {'controller.phi1': 1.0} if 'proposed' in name else {'controller.phi1': 0.0}
+    return Run(Path(name), name, None, gains, '', {}, None, m)
 
 
 def test_verdict_names_the_lowest_run_even_if_it_is_a_baseline():
-    runs = [_run("ex_proposed", 2e-3), _run("ex_baseline_case1", 5e-3), _run("ex_baseline_case3", 1e-3)]
-    assert [r.controller_label for r in runs] == ["proposed", "baseline case I", "baseline case III"]
-    text = verdict("Example 2", runs, 0.5)
-    headline = text.split(".**")[0]
-    assert "Example 2: `ex_baseline_case3` (baseline case III)" in headline
-    assert "does **not** have the lowest" in text and "2 times" in text
+    runs = [
+    _run(
+        'ex_proposed',
+        2e-3),
+        _run(
+            'ex_baseline_case1',
+            5e-3),
+            _run(
+                'ex_baseline_case3',
+                 1e-3)]
+    assert [
+    r.controller_label for r in runs] == [
+        'proposed',
+        'baseline case I',
+         'baseline case III']
+    text = verdict('Example 2', runs, 0.5)
+    headline = text.split('.**')[0]
+    assert 'Example 2: `ex_baseline_case3` (baseline case III)' in headline
+    assert 'does **not** have the lowest' in text and '2 times' in text
     runs[0].metrics.steady_rms = 1e-4
-    text = verdict("Example 1", runs, 0.5)
-    assert "Example 1: `ex_proposed` (proposed)" in text.split(".**")[0]
-    assert "proposed controller wins" in text and "`ex_baseline_case3`" in text
+    text = verdict('Example 1', runs, 0.5)
+    assert 'Example 1: `ex_proposed` (proposed)' in text.split('.**')[0]
+    assert 'proposed controller wins' in text and '`ex_baseline_case3`' in text
 
 
 # ------------------------------------------------------------------------------ recorded runs
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def bags(tmp_path_factory):
     from arm_ftc.runner import run_graph
-    root = tmp_path_factory.mktemp("bags")
+    root = tmp_path_factory.mktemp('bags')
     out = {}
-    for name in ("example1_proposed", "example1_baseline_case3"):
-        result = run_graph(str(Path(__file__).resolve().parent.parent / "config" / f"{name}.yaml"),
-                           {"duration": 0.3}, output=root / name, overwrite=True)
+    for name in ('example1_proposed', 'example1_baseline_case3'):
+        result = run_graph(str(Path(__file__).resolve().parent.parent / 'config' / f'{name}.yaml'),
+                           {'duration': 0.3}, output=root / name, overwrite=True)
         assert not result.fault
         out[name] = root / name
     return out
 
 
-PNGS = ("tracking.png", "theta_hat.png", "filter.png", "ote.png", "torque.png")
+PNGS = ('tracking.png', 'theta_hat.png', 'filter.png', 'ote.png', 'torque.png')
 
 
 def test_report_prints_the_table_and_writes_the_figures(bags, capsys):
-    bag = bags["example1_proposed"]
-    assert main(["report", str(bag), "--start", "0.1"]) == 0
+    bag = bags['example1_proposed']
+    assert main(['report', str(bag), '--start', '0.1']) == 0
     out = capsys.readouterr().out
-    assert "settling time (band 0.1 rad)" in out and "steady RMS OTE (t >= 0.1 s)" in out
-    assert "joint1" in out and "peak |tau|" in out and "a1" in out and "steps/s" in out
+    assert 'settling time (band 0.1 rad)' in out and 'steady RMS OTE (t >= 0.1 s)' in out
+    assert 'joint1' in out and 'peak |tau|' in out and 'a1' in out and 'steps/s' in out
     for png in PNGS:  # default --out is BAG/report
-        assert (bag / "report" / png).stat().st_size > 1000
+        assert (bag / 'report' / png).stat().st_size > 1000
 
 
 def test_report_json_matches_the_metrics(bags, tmp_path, capsys):
-    bag = bags["example1_proposed"]
-    assert report_main([str(bag), "--json", "--out", str(tmp_path / "fig"), "--band", "0.5"]) == 0
+    bag = bags['example1_proposed']
+    assert report_main([str(bag), '--json', '--out', str(tmp_path / 'fig'), '--band', '0.5']) == 0
     d = json.loads(capsys.readouterr().out)
     expected = run_metrics(load_run(bag), band=0.5, start=5.0).to_dict()
-    assert d["settling_time"] == expected["settling_time"] and d["max_ote"] == expected["max_ote"]
-    assert d["tau_peak"] == expected["tau_peak"] and d["steady_complete"] is False
-    assert list(d["theta_hat_final"]) == ["a1", "a2", "a3"] and d["model"] == "two_link"
-    assert d["wall"]["steps"] == 300
-    assert sorted(Path(p).name for p in d["figures"].values()) == sorted(PNGS)
-    assert all(Path(p).parent == tmp_path / "fig" and Path(p).exists() for p in d["figures"].values())
+    assert d['settling_time'] == expected['settling_time'] and d['max_ote'] == expected['max_ote']
+    assert d['tau_peak'] == expected['tau_peak'] and d['steady_complete'] is False
+    assert list(d['theta_hat_final']) == ['a1', 'a2', 'a3'] and d['model'] == 'two_link'
+    assert d['wall']['steps'] == 300
+    assert sorted(Path(p).name for p in d['figures'].values()) == sorted(PNGS)
+    assert all(Path(p).parent == tmp_path / 'fig' and Path(p).exists()
+               for p in d['figures'].values())
 
 
 def test_compare_table_json_and_overlay(bags, tmp_path, capsys):
-    paths = [str(bags["example1_proposed"]), str(bags["example1_baseline_case3"])]
-    assert main(["compare", *paths, "--out", str(tmp_path / "cmp"), "--start", "0.1"]) == 0
+    paths = [str(bags['example1_proposed']), str(bags['example1_baseline_case3'])]
+    assert main(['compare', *paths, '--out', str(tmp_path / 'cmp'), '--start', '0.1']) == 0
     out = capsys.readouterr().out
-    assert "example1_proposed" in out and "example1_baseline_case3" in out and "baseline case III" in out
-    assert "lowest steady RMS OTE: example1_" in out
-    assert (tmp_path / "cmp" / "ote_compare.png").stat().st_size > 1000
-    assert main(["compare", *paths, "--out", str(tmp_path / "cmp"), "--json"]) == 0
+    assert 'example1_proposed' in out and 'example1_baseline_case3' in out and 'baseline case III' in out
+    assert 'lowest steady RMS OTE: example1_' in out
+    assert (tmp_path / 'cmp' / 'ote_compare.png').stat().st_size > 1000
+    assert main(['compare', *paths, '--out', str(tmp_path / 'cmp'), '--json']) == 0
     d = json.loads(capsys.readouterr().out)
-    assert [r["name"] for r in d["runs"]] == ["example1_proposed", "example1_baseline_case3"]
-    assert d["lowest_steady_rms"] is None  # 0.3 s runs never reach the default window t >= 5 s
-    assert verdict("Example 1", [load(p) for p in paths], 5.0).startswith("**No run of Example 1 reaches")
+    assert [r['name'] for r in d['runs']] == ['example1_proposed', 'example1_baseline_case3']
+    assert d['lowest_steady_rms'] is None  # 0.3 s runs never reach the default window t >= 5 s
+    assert verdict('Example 1', [load(p) for p in paths],
+                   5.0).startswith('**No run of Example 1 reaches')
 
 
 def test_reproduce_writes_a_report_whose_figures_exist(tmp_path, capfd):
-    out = tmp_path / "reproduce"
-    assert main(["reproduce", "--out", str(out), "--duration", "0.3", "--start", "0.1"]) == 0
+    out = tmp_path / 'reproduce'
+    assert main(['reproduce', '--out', str(out), '--duration', '0.3', '--start', '0.1']) == 0
     captured = capfd.readouterr()  # fd-level: the EventsExecutor needs a real stderr
-    assert "run 8 of 8 example2_baseline_case3" in captured.err and "100.0 %" in captured.err
-    text = (out / "report.md").read_text()
+    assert 'run 8 of 8 example2_baseline_case3' in captured.err and '100.0 %' in captured.err
+    text = (out / 'report.md').read_text()
     for name in PAPER_RUNS:
-        assert f"`{name}`" in text and (out / "bags" / name / "metadata.yaml").exists()
-    for example in ("Example 1", "Example 2"):
-        assert f"**Lowest steady-state RMS OTE in {example}: `example" in text
-    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+        assert f'`{name}`' in text and (out / 'bags' / name / 'metadata.yaml').exists()
+    for example in ('Example 1', 'Example 2'):
+        assert f'**Lowest steady-state RMS OTE in {example}: `example' in text
+    links = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
     assert len(links) == 2 + 8 * len(PNGS)
     for link in links:
         assert not Path(link).is_absolute() and (out / link).stat().st_size > 1000, link
-    assert text.count("<details><summary>Configuration") == 8 and "ros__parameters" in text
-    assert "overridden to 0.3 s" in text and "steps/s" in text
+    assert text.count('<details><summary>Configuration') == 8 and 'ros__parameters' in text
+    assert 'overridden to 0.3 s' in text and 'steps/s' in text
 
 
 # ------------------------------------------------------------------------------ errors
@@ -214,23 +229,25 @@ def _error_lines(capsys):
 
 def test_paths_that_are_not_arm_ftc_bags_exit_2_with_one_line(tmp_path, capsys, bags):
     from arm_ftc.bag.writer import BagWriter
-    (tmp_path / "note.txt").write_text("not a bag\n")
-    (tmp_path / "empty").mkdir()
-    with BagWriter(tmp_path / "foreign"):
+    (tmp_path / 'note.txt').write_text('not a bag\n')
+    (tmp_path / 'empty').mkdir()
+    with BagWriter(tmp_path / 'foreign'):
         pass  # a valid rosbag2 MCAP bag without the arm_ftc parameter record
-    cases = {str(tmp_path / "missing"): "no such file", str(tmp_path / "note.txt"): "not a readable MCAP",
-             str(tmp_path / "empty"): "not a bag", str(tmp_path / "foreign"): "not a bag recorded by arm_ftc"}
+    cases = {str(tmp_path / 'missing'): 'no such file', str(tmp_path / 'note.txt'): 'not a readable MCAP',
+             str(tmp_path / 'empty'): 'not a bag', str(tmp_path / 'foreign'): 'not a bag recorded by arm_ftc'}
     for path, message in cases.items():
-        assert main(["report", path]) == 2
+        assert main(['report', path]) == 2
         lines = _error_lines(capsys)
-        assert len(lines) == 1 and lines[0].startswith("arm-ftc report: ") and message in lines[0], lines
-    assert main(["compare", str(bags["example1_proposed"]), str(tmp_path / "note.txt")]) == 2
+        assert len(lines) == 1 and lines[0].startswith(
+            'arm-ftc report: ') and message in lines[0], lines
+    assert main(['compare', str(bags['example1_proposed']), str(tmp_path / 'note.txt')]) == 2
     assert len(_error_lines(capsys)) == 1
 
 
 def test_ros2_run_style_entry_point_exit_status(tmp_path):
-    result = subprocess.run([sys.executable, "-c", "import sys; from arm_ftc.cli import report_main; "
-                             "sys.exit(report_main())", str(tmp_path / "nothing")],
+    result = subprocess.run([sys.executable, '-c', 'import sys; from arm_ftc.cli import report_main; '
+                             'sys.exit(report_main())', str(tmp_path / 'nothing')],
                             capture_output=True, text=True, env=subprocess_env(), timeout=60)
-    assert result.returncode == 2 and result.stdout == ""
-    assert result.stderr.strip().splitlines() == [f"arm-ftc report: {tmp_path / 'nothing'}: no such file or directory"]
+    assert result.returncode == 2 and result.stdout == ''
+    assert result.stderr.strip().splitlines() == [
+                               f"arm-ftc report: {tmp_path / 'nothing'}: no such file or directory"]

@@ -1,8 +1,7 @@
 """Backlash (2): the play operator, against hand-computed values and its defining properties."""
+from arm_ftc.core.backlash import Backlash
 import numpy as np
 import pytest
-
-from arm_ftc.core.backlash import Backlash
 
 
 def run(backlash, path):

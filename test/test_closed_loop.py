@@ -12,20 +12,19 @@ Measured at the time of writing (h = 1 ms, steady RMS = RMS of OTE over 5-20 s):
 """
 from pathlib import Path
 
+from arm_ftc.blocks import simulate
+from arm_ftc.parameters import load_parameter_file, resolve
 import numpy as np
 import pytest
 
-from arm_ftc.blocks import simulate
-from arm_ftc.parameters import load_parameter_file, resolve
-
-CONFIG = Path(__file__).resolve().parents[1] / "config"
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi)
 
 
 def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f"{name}.yaml")
+    given = load_parameter_file(CONFIG / f'{name}.yaml')
     for key, value in overrides.items():
-        given[key.replace("__", ".")] = value
+        given[key.replace('__', '.')] = value
     return resolve(given)
 
 
@@ -38,12 +37,12 @@ def steady_rms(trajectory, start=5.0, end=20.0):
 _RUNS = {}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def run():
     """run(key) -> Trajectory, each distinct run simulated once per module."""
     variants = {
-        "example2_proposed_r200": ("example2_proposed", {"command_filter__r1": [200.0, 200.0],
-                                                         "command_filter__r2": [200.0, 200.0]}),
+        'example2_proposed_r200': ('example2_proposed', {'command_filter__r1': [200.0, 200.0],
+                                                         'command_filter__r2': [200.0, 200.0]}),
     }
 
     def get(key):
@@ -51,7 +50,7 @@ def run():
             name, overrides = variants.get(key, (key, {}))
             cfg = config(name, **overrides)
             trajectory = simulate(cfg)
-            assert trajectory.stop_reason == "", (key, trajectory.stop_reason)
+            assert trajectory.stop_reason == '', (key, trajectory.stop_reason)
             assert len(trajectory.t) == cfg.steps
             _RUNS[key] = trajectory
         return _RUNS[key]
@@ -63,36 +62,36 @@ def run():
 # -- Example 1: the two-link arm ---------------------------------------------------------------
 
 def test_example1_proposed_tracks_within_3_s(run):
-    tr = run("example1_proposed")
+    tr = run('example1_proposed')
     assert tr.ote[0] > 3.0                     # starts far away: ||(0.43 pi, -0.52 pi - 2)||
     assert tr.ote[tr.t >= 3.0].max() < 0.1     # below 0.1 rad by 3 s, never above afterwards
 
 
-@pytest.mark.parametrize("case", [1, 2, 3])
+@pytest.mark.parametrize('case', [1, 2, 3])
 def test_example1_proposed_beats_baseline(run, case):
-    proposed = steady_rms(run("example1_proposed"))
-    baseline = steady_rms(run(f"example1_baseline_case{case}"))
+    proposed = steady_rms(run('example1_proposed'))
+    baseline = steady_rms(run(f'example1_baseline_case{case}'))
     assert proposed < baseline, (proposed, baseline)
 
 
 # -- Example 2: PUMA 560 shoulder and elbow ----------------------------------------------------
 
 def test_example2_proposed_tracks(run):
-    tr = run("example2_proposed")
+    tr = run('example2_proposed')
     assert steady_rms(tr) < 0.005
     assert tr.ote[tr.t >= 1.0].max() < 0.02
 
 
-@pytest.mark.parametrize("case", [1, 2])
+@pytest.mark.parametrize('case', [1, 2])
 def test_example2_proposed_beats_baseline(run, case):
-    proposed = steady_rms(run("example2_proposed"))
-    baseline = steady_rms(run(f"example2_baseline_case{case}"))
+    proposed = steady_rms(run('example2_proposed'))
+    baseline = steady_rms(run(f'example2_baseline_case{case}'))
     assert proposed < baseline, (proposed, baseline)
 
 
 def _example2_steady_rms(name, control_period):
     trajectory = simulate(config(name, control_period=control_period))
-    assert trajectory.stop_reason == "", (name, trajectory.stop_reason)
+    assert trajectory.stop_reason == '', (name, trajectory.stop_reason)
     return steady_rms(trajectory)
 
 
@@ -120,8 +119,8 @@ def test_example2_proposed_beats_case3_in_the_step_size_limit():
     floating-point order flip it by well under 1 %, check at 0.0125 ms before concluding."""
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
-    names = ("example2_proposed", "example2_baseline_case3")
-    with ProcessPoolExecutor(max_workers=2, mp_context=get_context("spawn")) as pool:
+    names = ('example2_proposed', 'example2_baseline_case3')
+    with ProcessPoolExecutor(max_workers=2, mp_context=get_context('spawn')) as pool:
         proposed, case3 = pool.map(_example2_steady_rms, names, (1e-4, 1e-4))
     assert proposed < case3, (proposed, case3)
 
@@ -156,23 +155,23 @@ def test_example2_known_gap_case3_beats_proposed_at_1_ms(run):
     If this test fails, the behaviour changed: either the gap closed at 1 ms (turn this into
     "proposed < case III") or something else moved the numbers.
     """
-    proposed = steady_rms(run("example2_proposed"))
-    case3 = steady_rms(run("example2_baseline_case3"))
+    proposed = steady_rms(run('example2_proposed'))
+    case3 = steady_rms(run('example2_baseline_case3'))
     assert proposed > 1.1 * case3, (proposed, case3)   # a gap beyond the metric's spread
     assert proposed < 1.5 * case3, (proposed, case3)   # a gap, not a breakdown
 
 
-@pytest.mark.parametrize("case, issue_figure", [(1, 0.009), (3, 0.0023)])
+@pytest.mark.parametrize('case, issue_figure', [(1, 0.009), (3, 0.0023)])
 def test_example2_issue_baseline_figures_follow_the_identity_leakage(case, issue_figure):
     """The issue's Example 2 baseline figures (I 0.009, II 0.0036, III 0.0023 rad, from a
     monolithic explicit-Euler run) are reproduced by theta^' = -Gamma Y^T v2 - 2 rho theta^
     (measured: 0.0086, 0.00229), not by the default reading of (17) (0.00637, 0.00186)."""
-    trajectory = simulate(config(f"example2_baseline_case{case}", controller__leakage="identity"))
-    assert trajectory.stop_reason == ""
+    trajectory = simulate(config(f'example2_baseline_case{case}', controller__leakage='identity'))
+    assert trajectory.stop_reason == ''
     assert abs(steady_rms(trajectory) / issue_figure - 1) < 0.1, steady_rms(trajectory)
 
 
-@pytest.mark.parametrize("example", [1, 2])
+@pytest.mark.parametrize('example', [1, 2])
 def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseline(example):
     """command_filter.x2c_dot_sample: held_input (x2c' = l1 with alpha1_k-1). At h = 1 ms the two
     readings of x2c' bracket the h -> 0 limit from opposite sides, and neither is the closer in
@@ -181,21 +180,22 @@ def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseli
       Ex1 case III  new_input 0.0400 0.0443 0.0457   held_input 0.0562 0.0524 0.0509
       Ex2 proposed  new_input 0.00228 0.00178 0.00187  held_input 0.00175 0.00174 0.00175
       Ex2 case III  new_input 0.00186 0.00188 0.00189  held_input 0.00193 0.00191 0.00191
-    (Ex2 proposed at 6.25 us: 0.00176 with either reading), so the default stays the literal reading of (15). With held_input the paper's ordering holds
+    (Ex2 proposed at 6.25 us: 0.00176 with either reading), so the default stays the literal
+    reading of (15). With held_input the paper's ordering holds
     in Example 2 too (measured 0.00175 against 0.00667, 0.00289, 0.00193)."""
-    sample = {"command_filter__x2c_dot_sample": "held_input"}
-    proposed = steady_rms(simulate(config(f"example{example}_proposed", **sample)))
+    sample = {'command_filter__x2c_dot_sample': 'held_input'}
+    proposed = steady_rms(simulate(config(f'example{example}_proposed', **sample)))
     for case in (1, 2, 3):
-        baseline = steady_rms(simulate(config(f"example{example}_baseline_case{case}", **sample)))
+        baseline = steady_rms(simulate(config(f'example{example}_baseline_case{case}', **sample)))
         assert proposed < baseline, (example, case, proposed, baseline)
 
 
 def test_example2_faster_filter_beats_case3(run):
     """With r1 = r2 = 200 (not the paper's 80) the proposed controller beats baseline case III."""
-    proposed = steady_rms(run("example2_proposed_r200"))
-    case3 = steady_rms(run("example2_baseline_case3"))
+    proposed = steady_rms(run('example2_proposed_r200'))
+    case3 = steady_rms(run('example2_baseline_case3'))
     assert proposed < case3, (proposed, case3)
-    assert proposed < 0.5 * steady_rms(run("example2_proposed"))
+    assert proposed < 0.5 * steady_rms(run('example2_proposed'))
 
 
 def test_example2_diverges_from_example1_start():
@@ -203,24 +203,24 @@ def test_example2_diverges_from_example1_start():
     diverges and the run ends at the step where the state leaves plant.state_bound (measured:
     after step 223, t = 0.224 s, 13 steps before it would turn non-finite), with a stop reason
     and only finite rows (but psi of the last row, never applied)."""
-    cfg = config("example2_proposed", plant__initial_position=EXAMPLE1_START)
-    with np.errstate(all="ignore"):
+    cfg = config('example2_proposed', plant__initial_position=EXAMPLE1_START)
+    with np.errstate(all='ignore'):
         tr = simulate(cfg)
-    assert tr.stop_reason.startswith("out-of-bounds plant state after step"), tr.stop_reason
-    assert "exceeds plant.state_bound" in tr.stop_reason
+    assert tr.stop_reason.startswith('out-of-bounds plant state after step'), tr.stop_reason
+    assert 'exceeds plant.state_bound' in tr.stop_reason
     assert 0 < len(tr.t) < 1000 < cfg.steps
-    assert np.abs(tr["alpha1"][0]).max() > 150.0
+    assert np.abs(tr['alpha1'][0]).max() > 150.0
     for name, values in tr.signals.items():
         assert len(values) == len(tr.t), name
         assert np.all(np.isfinite(values[:-1])), name
-    assert np.abs(tr["tau"][-1]).max() > 100 * np.abs(tr["tau"][0]).max()  # running away
+    assert np.abs(tr['tau'][-1]).max() > 100 * np.abs(tr['tau'][0]).max()  # running away
 
 
 def test_determinism(run):
     """Two runs of one configuration are bit-identical, and equal to the prefix of a longer run."""
-    cfg = config("example2_proposed", duration=3.0)
+    cfg = config('example2_proposed', duration=3.0)
     a, b = simulate(cfg), simulate(cfg)
-    full = run("example2_proposed")
+    full = run('example2_proposed')
     k = len(a.t)
     assert k == 3000
     np.testing.assert_array_equal(a.t, b.t)
@@ -242,12 +242,12 @@ def test_step_size_convergence_example1(run):
     rms = []
     for h in (0.002, 0.001, 0.0005, 0.00025):
         if h == 0.001:
-            tr = run("example1_proposed")      # the 10 s run is the prefix of the 20 s one
+            tr = run('example1_proposed')      # the 10 s run is the prefix of the 20 s one
             tr_rms = steady_rms(tr, 5.0, 10.0 - 1e-9)
         else:
-            cfg = config("example1_proposed", control_period=h, duration=10.0)
+            cfg = config('example1_proposed', control_period=h, duration=10.0)
             tr = simulate(cfg)
-            assert tr.stop_reason == "" and len(tr.t) == cfg.steps
+            assert tr.stop_reason == '' and len(tr.t) == cfg.steps
             tr_rms = steady_rms(tr, 5.0, 10.0)
         rms.append(tr_rms)
     diffs = np.abs(np.diff(rms))

@@ -8,10 +8,9 @@ mean rate alpha', so phi1 - alpha_k sweeps an interval of length ~c h around 0 a
 right after the jump of the staircase, where the output is read; hence
 |x2c' - alpha'| ~ r1 (c h / 2)^(1/2).
 """
+from arm_ftc.core.command_filter import CommandFilter
 import numpy as np
 import pytest
-
-from arm_ftc.core.command_filter import CommandFilter
 
 H = 1e-3          # control period of the project
 SUBSTEPS = 10
@@ -43,10 +42,11 @@ def levant_condition(r1, r2, C):
     return r2 > C and r1 ** 2 >= 4.0 * C * (r2 + C) / (r2 - C)
 
 
-# -- 1. finite-time exact differentiation ----------------------------------------------------------
+# -- 1. finite-time exact differentiation
+# ----------------------------------------------------------
 
-@pytest.mark.parametrize("discretisation", ["explicit", "implicit"])
-@pytest.mark.parametrize("r", [30.0, 80.0])    # Example 1 and Example 2 gains
+@pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
+@pytest.mark.parametrize('r', [30.0, 80.0])    # Example 1 and Example 2 gains
 def test_finite_time_differentiation(discretisation, r):
     assert levant_condition(r, r, F_DDOT_MAX)
     t = np.arange(int(6.0 / H)) * H
@@ -78,7 +78,7 @@ def test_finite_time_differentiation(discretisation, r):
 def test_explicit_errors_shrink_with_the_period():
     def steady_errors(h):
         t = np.arange(int(3.0 / h)) * h
-        cf = CommandFilter(30.0, 30.0, h, SUBSTEPS, "explicit", n=1)
+        cf = CommandFilter(30.0, 30.0, h, SUBSTEPS, 'explicit', n=1)
         cf.reset(f(0.0))
         x, xd = run(cf, f(t))
         m = t >= 1.0
@@ -90,13 +90,15 @@ def test_explicit_errors_shrink_with_the_period():
     assert e1q < 0.65 * e1         # O(h^(1/2)): ratio ~1/2
 
 
-# -- 2. bounded noise: Lemma 4 / Levant (1998) ------------------------------------------------------
+# -- 2. bounded noise: Lemma 4 / Levant (1998)
+# ------------------------------------------------------
 
 MU1 = 1.5          # |x2c - alpha0|  <= MU1 eps;            measured 0.5 .. 1.2
 LAMBDA1_PER_R1 = 1.6   # |x2c' - alpha0'| <= 1.6 r1 eps^(1/2); measured 1.2 .. 1.42 r1
 
 
-@pytest.mark.parametrize("discretisation,r", [("explicit", 30.0), ("implicit", 30.0), ("implicit", 80.0)])
+@pytest.mark.parametrize('discretisation,r',
+                         [('explicit', 30.0), ('implicit', 30.0), ('implicit', 80.0)])
 def test_noise_bounds_and_scaling(discretisation, r):
     t = np.arange(int(8.0 / H)) * H
     steady = t >= 2.0
@@ -118,20 +120,22 @@ def test_noise_bounds_and_scaling(discretisation, r):
     assert np.all((ratios > 1.6) & (ratios < 2.4)), ratios
 
 
-# -- 3. chattering ----------------------------------------------------------------------------------
+# -- 3. chattering
+# ----------------------------------------------------------------------------------
 
 def test_constant_input_implicit_is_exact_explicit_chatters():
     alpha = np.array([0.2])
     res = {}
-    for disc in ("explicit", "implicit"):
+    for disc in ('explicit', 'implicit'):
         cf = CommandFilter(30.0, 30.0, H, SUBSTEPS, disc, n=1)
         cf.reset(0.7, 0.3)
         out = [cf.step(alpha) for _ in range(2000)]
-        res[disc] = (np.array([o[0][0] for o in out[1000:]]), np.array([o[1][0] for o in out[1000:]]))
-    x, xd = res["implicit"]
+        res[disc] = (np.array([o[0][0] for o in out[1000:]]),
+                     np.array([o[1][0] for o in out[1000:]]))
+    x, xd = res['implicit']
     assert np.all(x == 0.2)
     assert np.abs(xd).max() < 1e-12
-    x, xd = res["explicit"]
+    x, xd = res['explicit']
     s = H / SUBSTEPS
     assert np.abs(xd).max() > 1e-6                 # measured 4e-2: a limit cycle ...
     assert np.abs(xd).max() < 10.0 * 30.0 * np.sqrt(30.0) * s   # ... of order r1 (r2)^(1/2) s
@@ -143,23 +147,24 @@ def test_ramp_input_implicit_does_not_chatter():
     k = np.arange(20000)
     a = c * k * s
     res = {}
-    for disc in ("explicit", "implicit"):
+    for disc in ('explicit', 'implicit'):
         cf = CommandFilter(30.0, 30.0, s, 1, disc, n=1)
         x, xd = run(cf, a)
         res[disc] = (x[10000:] - a[10000:], xd[10000:])
-    lag, xd = res["implicit"]
+    lag, xd = res['implicit']
     # Derived steady state of the implicit scheme: phi1_k = alpha_{k-1} exactly, phi2 = c, so the
     # output at (state_k, alpha_k) is x2c = alpha_k - c s and x2c' = c + r1 (c s)^(1/2).
     np.testing.assert_allclose(lag, -c * s, rtol=0, atol=1e-12)
     np.testing.assert_allclose(xd, c + 30.0 * np.sqrt(c * s), rtol=0, atol=1e-9)
     assert np.ptp(xd) < 1e-9
-    lag, xd = res["explicit"]
+    lag, xd = res['explicit']
     assert np.ptp(xd) > 1e-2                       # explicit Euler keeps chattering
 
 
-# -- 4. contract, agreement, vectorisation, implicit solution ---------------------------------------
+# -- 4. contract, agreement, vectorisation, implicit solution
+# ---------------------------------------
 
-@pytest.mark.parametrize("discretisation", ["explicit", "implicit"])
+@pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
 def test_output_is_pure_and_step_returns_pre_step_output(discretisation):
     cf = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation)
     cf.reset([0.3, -0.2], [0.1, 0.5])
@@ -187,13 +192,14 @@ def test_output_is_pure_and_step_returns_pre_step_output(discretisation):
     np.testing.assert_array_equal(cf.phi2, [0.0, 0.0])
 
 
-@pytest.mark.parametrize("discretisation", ["explicit", "implicit"])
+@pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
 def test_held_input_sample_reads_x2c_dot_with_the_last_periods_input(discretisation):
     """x2c_dot_sample="held_input": x2c' at t_k is l1 with alpha_{k-1} (alpha_0 at k = 0); the
     state, and so x2c, evolve exactly as with the default "new_input"."""
     new = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation)
-    held = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation, x2c_dot_sample="held_input")
-    assert held.x2c_dot_sample == "held_input" and new.x2c_dot_sample == "new_input"
+    held = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS,
+                         discretisation, x2c_dot_sample='held_input')
+    assert held.x2c_dot_sample == 'held_input' and new.x2c_dot_sample == 'new_input'
     rng = np.random.default_rng(5)
     previous = None
     for k in range(40):
@@ -219,11 +225,11 @@ def test_explicit_and_implicit_agree_at_small_step():
         t = np.arange(int(0.3 / H)) * H
         a = f(t)
         out = {}
-        for disc in ("explicit", "implicit"):
+        for disc in ('explicit', 'implicit'):
             cf = CommandFilter(30.0, 30.0, H, substeps, disc, n=1)
             cf.reset(a[0] + 1.0)
             out[disc] = run(cf, a)
-        return [np.abs(u - v).max() for u, v in zip(out["explicit"], out["implicit"])]
+        return [np.abs(u - v).max() for u, v in zip(out['explicit'], out['implicit'])]
 
     d0, d1 = diff(100)                             # s = 1e-5 s, through a transient of size 1
     assert d0 < 3e-4 and d1 < 0.2
@@ -231,7 +237,7 @@ def test_explicit_and_implicit_agree_at_small_step():
     assert d0 < 0.2 * d0c and d1 < 0.2 * d1c      # the difference is the discretisation's
 
 
-@pytest.mark.parametrize("discretisation", ["explicit", "implicit"])
+@pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
 def test_joints_are_independent(discretisation):
     r1, r2 = np.array([30.0, 80.0]), np.array([20.0, 120.0])
     t = np.arange(500) * H
@@ -254,7 +260,7 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
     n, s = 2000, 1e-3
     r1, r2 = rng.uniform(1.0, 100.0, n), rng.uniform(1.0, 100.0, n)
     phi1, phi2, a = rng.normal(0, 5e-5, n), rng.normal(0, 0.03, n), rng.normal(0, 5e-5, n)
-    cf = CommandFilter(r1, r2, s, 1, "implicit")
+    cf = CommandFilter(r1, r2, s, 1, 'implicit')
     cf.reset(phi1, phi2)
     cf.step(a)
     p1, p2 = cf.state
@@ -268,10 +274,11 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
     assert 200 < np.count_nonzero(moving) < n - 200  # both cases exercised
 
 
-# -- 5. bad arguments -------------------------------------------------------------------------------
+# -- 5. bad arguments
+# -------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("kwargs", [
-    dict(discretisation="rk4"),
+@pytest.mark.parametrize('kwargs', [
+    dict(discretisation='rk4'),
     dict(r1=0.0),
     dict(r1=[30.0, -1.0]),
     dict(r2=-30.0),
@@ -286,11 +293,11 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
     dict(n=3),
     dict(r1=30.0, r2=30.0, n=None),
     dict(r1=[30.0, 30.0, 30.0], n=None),
-    dict(x2c_dot_sample="midpoint"),
+    dict(x2c_dot_sample='midpoint'),
 ])
 def test_bad_arguments(kwargs):
     args = dict(r1=[30.0, 30.0], r2=[30.0, 30.0], period=H, substeps=SUBSTEPS,
-                discretisation="explicit", n=None)
+                discretisation='explicit', n=None)
     args.update(kwargs)
     with pytest.raises(ValueError):
         CommandFilter(**args)
@@ -307,11 +314,12 @@ def test_bad_shapes():
     cf.step(0.5)                                   # a scalar input is broadcast to the joints
 
 
-@pytest.mark.parametrize("sample", ["new_input", "held_input"])
+@pytest.mark.parametrize('sample', ['new_input', 'held_input'])
 def test_the_output_map_alone_gives_the_filters_output_from_its_state(sample):
     """What the controller node does: with the state at t_k (sent by the filter node once it had
     alpha_k-1) and alpha_k, output_from returns exactly what step(alpha_k) returns."""
-    make = lambda: CommandFilter([30.0, 80.0], [25.0, 60.0], H, SUBSTEPS, "implicit", x2c_dot_sample=sample)
+    make = lambda: CommandFilter([30.0, 80.0], [25.0, 60.0], H,
+                                 SUBSTEPS, 'implicit', x2c_dot_sample=sample)
     filter_, output_map = make(), make()
     rng = np.random.default_rng(11)
     previous = None

@@ -1,11 +1,10 @@
 """The controller against the paper's (14), (16)-(19), written out again here independently."""
 import math
 
-import numpy as np
-import pytest
-
 from arm_ftc.core.controller import BacksteppingController
 from arm_ftc.core.models.two_link import TwoLinkArm
+import numpy as np
+import pytest
 
 
 def real_power(x, g1, g2):
@@ -35,7 +34,7 @@ def make(model, gamma=(3, 5), period=1e-3, substeps=10, gain=None, **overrides):
                                   **gains)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def model():
     return TwoLinkArm()
 
@@ -51,31 +50,34 @@ def test_regressor_matches_the_model(model):
     rng = np.random.default_rng(0)
     for _ in range(20):
         q, qd, v, a = (rng.uniform(-3, 3, 2) for _ in range(4))
-        np.testing.assert_allclose(model.regressor(q, qd, v, a), two_link_regressor(q, qd, v, a), atol=1e-13)
+        np.testing.assert_allclose(
+    model.regressor(
+        q, qd, v, a), two_link_regressor(
+            q, qd, v, a), atol=1e-13)
         np.testing.assert_allclose(two_link_regressor(q, qd, v, a) @ model.theta,
                                    model.inverse_dynamics(q, qd, v, a), atol=1e-12)
 
 
-@pytest.mark.parametrize("gamma", [(3, 5), (7, 9), (5, 7)])
+@pytest.mark.parametrize('gamma', [(3, 5), (7, 9), (5, 7)])
 def test_virtual_control_and_torque_follow_16(model, gamma):
     rng = np.random.default_rng(sum(gamma))
     g1, g2 = gamma
-    k1, k2, phi1, phi2 = GAINS["k1"], GAINS["k2"], GAINS["phi1"], GAINS["phi2"]
+    k1, k2, phi1, phi2 = GAINS['k1'], GAINS['k2'], GAINS['phi1'], GAINS['phi2']
     for _ in range(25):
         x = random_inputs(rng)
         c = make(model, gamma=gamma)
-        c.xi1 = x["xi1"].copy()
-        c.theta_hat = x["theta_hat"].copy()
-        alpha1 = c.virtual_control(x["q"], x["xd"], x["xd_dot"])
-        x1t = x["q"] - x["xd"]                                  # (14)
-        v1 = x1t - x["xi1"]                                     # (18)
-        expected_alpha1 = -k1 * x1t + x["xd_dot"] - phi1 * real_power(v1, g1, g2)   # (16)
+        c.xi1 = x['xi1'].copy()
+        c.theta_hat = x['theta_hat'].copy()
+        alpha1 = c.virtual_control(x['q'], x['xd'], x['xd_dot'])
+        x1t = x['q'] - x['xd']                                  # (14)
+        v1 = x1t - x['xi1']                                     # (18)
+        expected_alpha1 = -k1 * x1t + x['xd_dot'] - phi1 * real_power(v1, g1, g2)   # (16)
         np.testing.assert_allclose(alpha1, expected_alpha1, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(c.v1, v1, atol=1e-15)
-        tau = c.step(x["q"], x["qd"], alpha1, x["x2c"], x["x2c_dot"])
-        x2t = x["qd"] - x["x2c"]                                # (14); v2 = x2~ (18)
-        Y = two_link_regressor(x["q"], x["qd"], x["x2c"], x["x2c_dot"])
-        expected_tau = -k2 * x2t - phi2 * real_power(x2t, g1, g2) + Y @ x["theta_hat"]
+        tau = c.step(x['q'], x['qd'], alpha1, x['x2c'], x['x2c_dot'])
+        x2t = x['qd'] - x['x2c']                                # (14); v2 = x2~ (18)
+        Y = two_link_regressor(x['q'], x['qd'], x['x2c'], x['x2c_dot'])
+        expected_tau = -k2 * x2t - phi2 * real_power(x2t, g1, g2) + Y @ x['theta_hat']
         np.testing.assert_allclose(tau, expected_tau, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(c.v2, x2t, atol=1e-15)
 
@@ -83,24 +85,25 @@ def test_virtual_control_and_torque_follow_16(model, gamma):
 def test_compensation_and_estimate_advance_per_17_19(model):
     """After step: xi1 follows (19) in Euler substeps; theta^ the ZOH solution of (17)."""
     rng = np.random.default_rng(5)
-    k1, kappa1, rho = GAINS["k1"], GAINS["kappa1"], GAINS["rho"]
+    k1, kappa1, rho = GAINS['k1'], GAINS['kappa1'], GAINS['rho']
     gain = np.array([[0.3, 0.1, 0.0], [0.1, 0.2, 0.05], [0.0, 0.05, 0.4]])
     h, n_sub = 1e-3, 10
     for _ in range(10):
         x = random_inputs(rng)
         c = make(model, gain=gain, period=h, substeps=n_sub)
-        c.xi1 = x["xi1"].copy()
-        c.theta_hat = x["theta_hat"].copy()
-        alpha1 = c.virtual_control(x["q"], x["xd"], x["xd_dot"])
-        c.step(x["q"], x["qd"], alpha1, x["x2c"], x["x2c_dot"])
-        xi1 = x["xi1"].copy()
+        c.xi1 = x['xi1'].copy()
+        c.theta_hat = x['theta_hat'].copy()
+        alpha1 = c.virtual_control(x['q'], x['xd'], x['xd_dot'])
+        c.step(x['q'], x['qd'], alpha1, x['x2c'], x['x2c_dot'])
+        xi1 = x['xi1'].copy()
         for _ in range(n_sub):
-            xi1 = xi1 + (h / n_sub) * (-k1 * xi1 + (x["x2c"] - alpha1) - kappa1 * real_power(xi1, 3, 5))
+            xi1 = xi1 + (h / n_sub) * (-k1 * xi1 + \
+                         (x['x2c'] - alpha1) - kappa1 * real_power(xi1, 3, 5))
         np.testing.assert_allclose(c.xi1, xi1, rtol=1e-12, atol=1e-15)
         # (17) over one period with Y, v2 held, by a matrix exponential of our own (Taylor series).
-        Y = two_link_regressor(x["q"], x["qd"], x["x2c"], x["x2c_dot"])
-        v2 = x["qd"] - x["x2c"]
-        theta = _affine_flow(-2 * rho * gain, -gain @ (Y.T @ v2), x["theta_hat"], h)
+        Y = two_link_regressor(x['q'], x['qd'], x['x2c'], x['x2c_dot'])
+        v2 = x['qd'] - x['x2c']
+        theta = _affine_flow(-2 * rho * gain, -gain @ (Y.T @ v2), x['theta_hat'], h)
         np.testing.assert_allclose(c.theta_hat, theta, rtol=1e-12, atol=1e-14)
 
 
@@ -123,23 +126,25 @@ def test_baseline_reduces_to_the_linear_law(model):
     for _ in range(10):
         x = random_inputs(rng)
         c = make(model, k1=k1, k2=k2, phi1=0.0, phi2=0.0, kappa1=0.0, period=h, substeps=n_sub)
-        c.xi1 = x["xi1"].copy()
-        c.theta_hat = x["theta_hat"].copy()
-        alpha1 = c.virtual_control(x["q"], x["xd"], x["xd_dot"])
-        np.testing.assert_allclose(alpha1, -k1 * (x["q"] - x["xd"]) + x["xd_dot"], rtol=1e-13, atol=1e-13)
-        tau = c.step(x["q"], x["qd"], alpha1, x["x2c"], x["x2c_dot"])
-        Y = two_link_regressor(x["q"], x["qd"], x["x2c"], x["x2c_dot"])
-        np.testing.assert_allclose(tau, -k2 * (x["qd"] - x["x2c"]) + Y @ x["theta_hat"], rtol=1e-13, atol=1e-12)
+        c.xi1 = x['xi1'].copy()
+        c.theta_hat = x['theta_hat'].copy()
+        alpha1 = c.virtual_control(x['q'], x['xd'], x['xd_dot'])
+        np.testing.assert_allclose(
+            alpha1, -k1 * (x['q'] - x['xd']) + x['xd_dot'], rtol=1e-13, atol=1e-13)
+        tau = c.step(x['q'], x['qd'], alpha1, x['x2c'], x['x2c_dot'])
+        Y = two_link_regressor(x['q'], x['qd'], x['x2c'], x['x2c_dot'])
+        np.testing.assert_allclose(
+            tau, -k2 * (x['qd'] - x['x2c']) + Y @ x['theta_hat'], rtol=1e-13, atol=1e-12)
         # Linear recursion xi+ = a xi + s e, a = 1 - k1 s, over N substeps, in closed form.
         s = h / n_sub
         a = 1.0 - k1 * s
-        e = x["x2c"] - alpha1
-        expected = a ** n_sub * x["xi1"] + s * e * (1.0 - a ** n_sub) / (1.0 - a)
+        e = x['x2c'] - alpha1
+        expected = a ** n_sub * x['xi1'] + s * e * (1.0 - a ** n_sub) / (1.0 - a)
         np.testing.assert_allclose(c.xi1, expected, rtol=1e-11, atol=1e-14)
 
 
-@pytest.mark.parametrize("leakage", ["gamma", "identity"])
-@pytest.mark.parametrize("rho", [1.0, 0.0])
+@pytest.mark.parametrize('leakage', ['gamma', 'identity'])
+@pytest.mark.parametrize('rho', [1.0, 0.0])
 def test_exact_adaptation_equals_fine_euler(model, rho, leakage):
     """theta^' = -Gamma (Y^T v2 + 2 rho theta^) (leakage "gamma", the default) or
     -Gamma Y^T v2 - 2 rho theta^ ("identity"), Y and v2 held: exact update vs fine-step Euler.
@@ -156,17 +161,17 @@ def test_exact_adaptation_equals_fine_euler(model, rho, leakage):
     c = make(model, gain=gain, period=h, substeps=1000, rho=rho, k1=1.0, kappa1=1.0, phi1=0.0,
              leakage=leakage)
     x = random_inputs(rng)
-    theta0 = x["theta_hat"].copy()
+    theta0 = x['theta_hat'].copy()
     c.theta_hat = theta0.copy()
-    alpha1 = c.virtual_control(x["q"], x["xd"], x["xd_dot"])
-    c.step(x["q"], x["qd"], alpha1, x["x2c"], x["x2c_dot"])
-    Y = two_link_regressor(x["q"], x["qd"], x["x2c"], x["x2c_dot"])
-    u = Y.T @ (x["qd"] - x["x2c"])
+    alpha1 = c.virtual_control(x['q'], x['xd'], x['xd_dot'])
+    c.step(x['q'], x['qd'], alpha1, x['x2c'], x['x2c_dot'])
+    Y = two_link_regressor(x['q'], x['qd'], x['x2c'], x['x2c_dot'])
+    u = Y.T @ (x['qd'] - x['x2c'])
 
     def euler(steps):
         theta, dt = theta0.copy(), h / steps
         for _ in range(steps):
-            leak = 2 * rho * (gain @ theta if leakage == "gamma" else theta)
+            leak = 2 * rho * (gain @ theta if leakage == 'gamma' else theta)
             theta = theta - dt * (gain @ u + leak)
         return theta
 
@@ -182,8 +187,8 @@ def test_exact_adaptation_equals_fine_euler(model, rho, leakage):
 
 
 def test_unknown_leakage_is_refused(model):
-    with pytest.raises(ValueError, match="leakage must be one of"):
-        make(model, leakage="Gamma^-1")
+    with pytest.raises(ValueError, match='leakage must be one of'):
+        make(model, leakage='Gamma^-1')
 
 
 def test_compensation_converges_in_finite_time(model):

@@ -1,14 +1,10 @@
 """The node graph: faithful to the ROS-free closed loop, deterministic, isolated, and loud when a
 peer is missing. Graphs run in-process on an executor (no launch_testing)."""
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
-
-import numpy as np
-import pytest
-from std_msgs.msg import Float64MultiArray
 
 from arm_ftc import topics
 from arm_ftc.analysis.run import load_run, run_parameters
@@ -17,78 +13,84 @@ from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.parameters import resolve
 from arm_ftc.runner import run_graph
 from conftest import subprocess_env
+import numpy as np
+import pytest
+from std_msgs.msg import Float64MultiArray
 
 
 def mcap_bytes(bag):
-    return next(Path(bag).glob("*.mcap")).read_bytes()
+    return next(Path(bag).glob('*.mcap')).read_bytes()
 
 
-@pytest.mark.parametrize("example, sample", [("example1_proposed", "new_input"),
-                                             ("example2_proposed", "new_input"),
-                                             ("example2_proposed", "held_input")])
+@pytest.mark.parametrize('example, sample', [('example1_proposed', 'new_input'),
+                                             ('example2_proposed', 'new_input'),
+                                             ('example2_proposed', 'held_input')])
 def test_graph_equals_closed_loop(example, sample, config_path, tmp_path):
     """held_input changes only the input the controller reads x2c' with, from the same filter state."""
-    result = run_graph(config_path(example), {"duration": 3.0, "command_filter.x2c_dot_sample": sample},
-                       output=tmp_path / "bag")
+    result = run_graph(config_path(example), {'duration': 3.0, 'command_filter.x2c_dot_sample': sample},
+                       output=tmp_path / 'bag')
     assert not result.fault and result.steps == 3000
-    recorded = load_run(tmp_path / "bag")
-    oracle = simulate(resolve(run_parameters(tmp_path / "bag")))
+    recorded = load_run(tmp_path / 'bag')
+    oracle = simulate(resolve(run_parameters(tmp_path / 'bag')))
     assert len(recorded.t) == len(oracle.t) == 3000
     for name, _ in SIGNALS:
         graph, loop = recorded[name], oracle[name]
-        if name == "psi":  # the bag holds psi_k in the next step's joint_states
+        if name == 'psi':  # the bag holds psi_k in the next step's joint_states
             graph, loop = graph[:-1], loop[:-1]
         np.testing.assert_allclose(graph, loop, rtol=0, atol=1e-9, err_msg=name)
 
 
 def test_same_configuration_same_bag(config_path, tmp_path):
     # Bags are named after their folder (as rosbag2 does), so both are called "bag".
-    run_graph(config_path("example1_proposed"), {"duration": 0.5}, output=tmp_path / "a" / "bag")
-    run_graph(config_path("example1_proposed"), {"duration": 0.5}, output=tmp_path / "b" / "bag",
-              executor="single")
-    assert mcap_bytes(tmp_path / "a" / "bag") == mcap_bytes(tmp_path / "b" / "bag")
+    run_graph(config_path('example1_proposed'), {'duration': 0.5}, output=tmp_path / 'a' / 'bag')
+    run_graph(config_path('example1_proposed'), {'duration': 0.5}, output=tmp_path / 'b' / 'bag',
+              executor='single')
+    assert mcap_bytes(tmp_path / 'a' / 'bag') == mcap_bytes(tmp_path / 'b' / 'bag')
 
 
-PLACEMENTS = (("in_process", "in_process"), ("dds", "in_process"), ("dds", "dds"))  # (transport, recording)
+PLACEMENTS = (('in_process', 'in_process'), ('dds', 'in_process'),
+              ('dds', 'dds'))  # (transport, recording)
 
 
-@pytest.mark.parametrize("example", ["example1_proposed", "example2_proposed"])
+@pytest.mark.parametrize('example', ['example1_proposed', 'example2_proposed'])
 def test_in_process_delivery_writes_the_bag_dds_does(example, config_path, tmp_path):
     """The one-process runner hands the nodes their messages in-process, and the recorder too;
     over DDS, with the recorder fed in-process or subscribing as in a graph of several processes,
     the same file is written, byte for byte."""
     for transport, recording in PLACEMENTS:
-        result = run_graph(config_path(example), {"duration": 0.5},
-                           output=tmp_path / f"{transport}_{recording}" / "bag",
+        result = run_graph(config_path(example), {'duration': 0.5},
+                           output=tmp_path / f'{transport}_{recording}' / 'bag',
                            transport=transport, recording=recording)
         assert not result.fault and result.steps == 500
         assert (result.transport, result.recording) == (transport, recording)
-    bags = {mcap_bytes(tmp_path / f"{t}_{r}" / "bag") for t, r in PLACEMENTS}
+    bags = {mcap_bytes(tmp_path / f'{t}_{r}' / 'bag') for t, r in PLACEMENTS}
     assert len(bags) == 1
 
 
 def test_messages_go_over_dds_when_others_may_publish(config_path, tmp_path):
     """With probes in the graph or the network joined, only nodes and a recorder on DDS hear or
     hold what others put on the topics; an isolated graph is wired in-process, and says so."""
-    isolated = run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "a")
-    assert (isolated.transport, isolated.recording) == ("in_process", "in_process")
-    probed = run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "b",
-                       extra_nodes=[lambda context: rclpy_node(context, "probe")])
-    assert (probed.transport, probed.recording) == ("dds", "dds")
-    unrecorded = run_graph(config_path("example1_proposed"), {"duration": 0.05})
-    assert (unrecorded.transport, unrecorded.recording) == ("in_process", "")
+    isolated = run_graph(
+    config_path('example1_proposed'), {
+        'duration': 0.05}, output=tmp_path / 'a')
+    assert (isolated.transport, isolated.recording) == ('in_process', 'in_process')
+    probed = run_graph(config_path('example1_proposed'), {'duration': 0.05}, output=tmp_path / 'b',
+                       extra_nodes=[lambda context: rclpy_node(context, 'probe')])
+    assert (probed.transport, probed.recording) == ('dds', 'dds')
+    unrecorded = run_graph(config_path('example1_proposed'), {'duration': 0.05})
+    assert (unrecorded.transport, unrecorded.recording) == ('in_process', '')
     assert not unrecorded.fault and unrecorded.steps == 50
-    with pytest.raises(ValueError, match="recording must be one of"):
-        run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "c",
-                  recording="shared_memory")
-    with pytest.raises(ValueError, match="transport must be one of"):
-        run_graph(config_path("example1_proposed"), {"duration": 0.05}, transport="shm")
-    with pytest.raises(ValueError, match="not with extra_nodes"):
-        run_graph(config_path("example1_proposed"), {"duration": 0.05}, transport="in_process",
-                  extra_nodes=[lambda context: rclpy_node(context, "probe")])
+    with pytest.raises(ValueError, match='recording must be one of'):
+        run_graph(config_path('example1_proposed'), {'duration': 0.05}, output=tmp_path / 'c',
+                  recording='shared_memory')
+    with pytest.raises(ValueError, match='transport must be one of'):
+        run_graph(config_path('example1_proposed'), {'duration': 0.05}, transport='shm')
+    with pytest.raises(ValueError, match='not with extra_nodes'):
+        run_graph(config_path('example1_proposed'), {'duration': 0.05}, transport='in_process',
+                  extra_nodes=[lambda context: rclpy_node(context, 'probe')])
     with pytest.raises(ValueError, match="recording='dds' needs transport='dds'"):
-        run_graph(config_path("example1_proposed"), {"duration": 0.05}, output=tmp_path / "d",
-                  transport="in_process", recording="dds")
+        run_graph(config_path('example1_proposed'), {'duration': 0.05}, output=tmp_path / 'd',
+                  transport='in_process', recording='dds')
 
 
 def rclpy_node(context, name):
@@ -98,61 +100,70 @@ def rclpy_node(context, name):
 
 def test_bag_holds_every_message_of_every_step(config_path, tmp_path):
     from arm_ftc.bag.reader import bag_topics
-    result = run_graph(config_path("example2_proposed"), {"duration": 0.25}, output=tmp_path / "bag")
-    counts = {name: info["message_count"] for name, info in bag_topics(tmp_path / "bag").items()}
+    result = run_graph(
+    config_path('example2_proposed'), {
+        'duration': 0.25}, output=tmp_path / 'bag')
+    counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
     assert result.steps == 250
-    assert counts == {"/" + t.name.lstrip("/"): 250 for t in topics.TOPICS}
+    assert counts == {'/' + t.name.lstrip('/'): 250 for t in topics.TOPICS}
 
 
 def test_two_graphs_at_once_do_not_hear_each_other(config_path, tmp_path):
     """Two runners on one machine, same ROS_DOMAIN_ID: each bag equals a run alone."""
-    run_graph(config_path("example1_proposed"), {"duration": 0.5}, output=tmp_path / "alone" / "example1_proposed")
-    env = subprocess_env(ROS_DOMAIN_ID="42")
-    runs = [subprocess.Popen([sys.executable, "-m", "arm_ftc.cli", "sim", "--params-file",
-                              config_path(name), "--duration", "0.5", "--output", str(tmp_path / name)],
+    run_graph(config_path('example1_proposed'),
+    {'duration': 0.5},
+     output=tmp_path / 'alone' / 'example1_proposed')
+    env = subprocess_env(ROS_DOMAIN_ID='42')
+    runs = [subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file',
+                              config_path(name), '--duration', '0.5', '--output', str(tmp_path / name)],
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            for name in ("example1_proposed", "example2_proposed")]
+            for name in ('example1_proposed', 'example2_proposed')]
     for run in runs:
         out, err = run.communicate(timeout=120)
         assert run.returncode == 0, err.decode()
-    assert mcap_bytes(tmp_path / "example1_proposed") == mcap_bytes(tmp_path / "alone" / "example1_proposed")
-    assert load_run(tmp_path / "example2_proposed").t.size == 500
+    assert mcap_bytes(
+    tmp_path /
+    'example1_proposed') == mcap_bytes(
+        tmp_path /
+        'alone' /
+         'example1_proposed')
+    assert load_run(tmp_path / 'example2_proposed').t.size == 500
 
 
 def test_free_running_mode_runs_and_tracks(config_path):
     """lockstep: false: the plant runs on a wall-clock timer and holds the latest torque."""
-    result = run_graph(config_path("example2_proposed"),
-                       {"duration": 0.5, "lockstep": False, "real_time_factor": 1.0})
+    result = run_graph(config_path('example2_proposed'),
+                       {'duration': 0.5, 'lockstep': False, 'real_time_factor': 1.0})
     assert not result.fault
     assert result.steps == 500
     assert 0.3 < result.wall_time < 5.0  # paced by the wall clock, not as fast as possible
     assert result.final_ote < 0.05  # started at the reference, it stays near it
 
 
-@pytest.mark.parametrize("record", [False, True])
+@pytest.mark.parametrize('record', [False, True])
 def test_free_running_run_ends_with_the_plant(record, config_path, tmp_path):
     """Free-running, a node that falls behind skips the steps it has passed, so it may never
     count the last one: the plant's end ends the run, and what is in flight is answered. The
     plant's timer stops with it (at 10,000x it fires without pause, and an executor that never
     falls idle never returns from the drain)."""
     from arm_ftc.bag.reader import bag_topics
-    result = run_graph(config_path("example2_proposed"),
-                       {"duration": 0.2, "lockstep": False, "real_time_factor": 10000.0},
-                       output=tmp_path / "bag" if record else None)
+    result = run_graph(config_path('example2_proposed'),
+                       {'duration': 0.2, 'lockstep': False, 'real_time_factor': 10000.0},
+                       output=tmp_path / 'bag' if record else None)
     assert not result.fault and result.steps == 200
-    assert 0 < result.nodes["controller"].steps_answered <= 200
+    assert 0 < result.nodes['controller'].steps_answered <= 200
     if record:
-        assert bag_topics(tmp_path / "bag")["/joint_states"]["message_count"] == 200
+        assert bag_topics(tmp_path / 'bag')['/joint_states']['message_count'] == 200
 
 
-@pytest.mark.parametrize("left_out, named", [
-    ("plant", "/clock (plant)"), ("reference", "desired_joint_states (publisher reference)"),
-    ("command_filter", "command_filter/output (publisher command_filter)"),
-    ("controller", "effort_controller/commands (publisher controller)"),
-    ("recorder", "controller/state (0 of 1 subscribers: recorder)")])
+@pytest.mark.parametrize('left_out, named', [
+    ('plant', '/clock (plant)'), ('reference', 'desired_joint_states (publisher reference)'),
+    ('command_filter', 'command_filter/output (publisher command_filter)'),
+    ('controller', 'effort_controller/commands (publisher controller)'),
+    ('recorder', 'controller/state (0 of 1 subscribers: recorder)')])
 def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
-    result = run_graph(config_path("example1_proposed"), {"duration": 0.2, "peer_timeout": 0.5},
-                       output=tmp_path / "bag", leave_out=(left_out,))
+    result = run_graph(config_path('example1_proposed'), {'duration': 0.2, 'peer_timeout': 0.5},
+                       output=tmp_path / 'bag', leave_out=(left_out,))
     assert result.fault and named in result.fault
 
 
@@ -162,9 +173,13 @@ class BadMessagePublisher:
     def __init__(self, context, topic, message):
         import rclpy
         from sensor_msgs.msg import JointState
-        self.node = rclpy.create_node("bad_publisher", context=context)
+        self.node = rclpy.create_node('bad_publisher', context=context)
         self.publisher = self.node.create_publisher(type(message), topic.name, topics.GRAPH_QOS)
-        self.node.create_subscription(JointState, topics.JOINT_STATES.name, self.count, topics.GRAPH_QOS)
+        self.node.create_subscription(
+    JointState,
+    topics.JOINT_STATES.name,
+    self.count,
+     topics.GRAPH_QOS)
         self.message = message
         self.seen = 0
 
@@ -182,58 +197,60 @@ def joint_state(names, position, velocity):
 
 
 BAD_MESSAGES = [
-    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[1.0, 2.0, 3.0]), "plant", "3 values, expected 2"),
-    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[float("nan"), 0.0]), "plant", "non-finite"),
-    (topics.JOINT_STATES, joint_state(["shoulder", "elbow"], [0.0, 0.0], [0.0, 0.0]), "controller",
+    (topics.EFFORT_COMMANDS, Float64MultiArray(
+        data=[1.0, 2.0, 3.0]), 'plant', '3 values, expected 2'),
+    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[float('nan'), 0.0]), 'plant', 'non-finite'),
+    (topics.JOINT_STATES, joint_state(['shoulder', 'elbow'], [0.0, 0.0], [0.0, 0.0]), 'controller',
      "joint names ['shoulder', 'elbow'] do not match"),
-    (topics.DESIRED_JOINT_STATES, joint_state(["joint1", "joint2"], [float("inf"), 0.0], [0.0, 0.0]),
-     "controller", "position holds a non-finite value"),
-    (topics.DESIRED_JOINT_STATES, joint_state(["joint1", "joint2"], [0.0], [0.0, 0.0]),
-     "controller", "position has 1 values, expected 2"),
-    (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), "command_filter", "1 values, expected 2"),
-    (topics.FILTER_STATE, Float64MultiArray(data=[0.0, 0.0, float("nan"), 0.0]), "controller", "non-finite"),
+    (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [float('inf'), 0.0], [0.0, 0.0]),
+     'controller', 'position holds a non-finite value'),
+    (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [0.0], [0.0, 0.0]),
+     'controller', 'position has 1 values, expected 2'),
+    (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), 'command_filter', '1 values, expected 2'),
+    (topics.FILTER_STATE, Float64MultiArray(
+        data=[0.0, 0.0, float('nan'), 0.0]), 'controller', 'non-finite'),
 ]
 
 
-@pytest.mark.parametrize("topic, message, node, reason", BAD_MESSAGES,
-                         ids=[f"{t.name}-{r}" for t, _, _, r in BAD_MESSAGES])
+@pytest.mark.parametrize('topic, message, node, reason', BAD_MESSAGES,
+                         ids=[f'{t.name}-{r}' for t, _, _, r in BAD_MESSAGES])
 def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, config_path, tmp_path):
     """Every input is checked; in lockstep a rejected message is a fault the run reports, and the
     bag keeps every step made before it (the plant never integrates a bad value)."""
-    result = run_graph(config_path("example1_proposed"), {"duration": 30.0}, output=tmp_path / "bag",
+    result = run_graph(config_path('example1_proposed'), {'duration': 30.0}, output=tmp_path / 'bag',
                        extra_nodes=[lambda context: BadMessagePublisher(context, topic, message).node])
-    assert result.fault.startswith(f"{node}: rejected message") and reason in result.fault
+    assert result.fault.startswith(f'{node}: rejected message') and reason in result.fault
     assert result.steps >= 49
     from arm_ftc.bag.reader import bag_topics, read_bag
-    counts = {name: info["message_count"] for name, info in bag_topics(tmp_path / "bag").items()}
+    counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
     injected = 1 if topic is topics.JOINT_STATES else 0
-    assert counts["/joint_states"] == result.steps + 1 + injected  # every step the plant made
+    assert counts['/joint_states'] == result.steps + 1 + injected  # every step the plant made
     # What the plant published stayed finite: it never integrated the bad value.
-    for message in read_bag(tmp_path / "bag", ["/joint_states"]):
-        if list(message.message.name) == ["joint1", "joint2"]:
+    for message in read_bag(tmp_path / 'bag', ['/joint_states']):
+        if list(message.message.name) == ['joint1', 'joint2']:
             assert np.all(np.isfinite(message.message.position))
 
 
 def test_free_running_mode_holds_the_last_valid_command(config_path):
     """With lockstep false a bad command is logged and dropped, and the run goes on."""
-    result = run_graph(config_path("example2_proposed"),
-                       {"duration": 0.5, "lockstep": False, "real_time_factor": 1.0},
+    result = run_graph(config_path('example2_proposed'),
+                       {'duration': 0.5, 'lockstep': False, 'real_time_factor': 1.0},
                        extra_nodes=[lambda context: BadMessagePublisher(
                            context, topics.EFFORT_COMMANDS, Float64MultiArray(data=[1.0])).node])
     assert not result.fault and result.steps == 500
-    assert result.nodes["plant"].rejected == 1
+    assert result.nodes['plant'].rejected == 1
     assert result.final_ote < 0.05
 
 
 def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
-    bag = tmp_path / "bag"
-    run = subprocess.Popen([sys.executable, "-m", "arm_ftc.cli", "sim", "--params-file",
-                            config_path("example1_proposed"), "--duration", "600", "--output", str(bag)],
+    bag = tmp_path / 'bag'
+    run = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file',
+                            config_path('example1_proposed'), '--duration', '600', '--output', str(bag)],
                            env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         # Signal only once the run is under way (its bag exists), whatever the machine's load.
         deadline = time.monotonic() + 60
-        while not list(bag.glob("*.mcap")) and time.monotonic() < deadline:
+        while not list(bag.glob('*.mcap')) and time.monotonic() < deadline:
             time.sleep(0.1)
         time.sleep(1.5)
         run.send_signal(signal.SIGTERM)
@@ -241,21 +258,21 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
     finally:
         run.kill()
     assert run.returncode == 128 + signal.SIGTERM
-    assert b"interrupted by SIGTERM" in out
+    assert b'interrupted by SIGTERM' in out
     recorded = load_run(bag)
     assert len(recorded.t) > 100
     oracle = simulate(resolve(run_parameters(bag)), steps=len(recorded.t))
-    np.testing.assert_array_equal(recorded["q"], oracle["q"])
+    np.testing.assert_array_equal(recorded['q'], oracle['q'])
 
 
 def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
     """/clock at t_k is answered with xd(t_k+1) (and, first, step 0's), the values the closed
     loop uses at t_k+1, so each step's reference waits for the controller; none past the run."""
     from arm_ftc.blocks import make_reference
-    from arm_ftc.messages import JointStateCodec, clock_message
+    from arm_ftc.messages import clock_message, JointStateCodec
     from arm_ftc.nodes.reference import ReferenceNode
     from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
-    path, overrides = config_path("example1_proposed"), {"duration": 0.003}
+    path, overrides = config_path('example1_proposed'), {'duration': 0.003}
     config = check_parameter_file(path, overrides)
     with graph_context(ros_arguments(path, overrides)) as context:
         node = ReferenceNode(context=context)
@@ -267,7 +284,7 @@ def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
                 node._on_clock(clock_message(k * config.period_ns))
                 replies.append(len(sent))
             codec = JointStateCodec(config.model.joint_names)
-            decoded = [codec.decode(data, "desired_joint_states") for data in sent]
+            decoded = [codec.decode(data, 'desired_joint_states') for data in sent]
         finally:
             node.destroy_node()
     assert replies == [2, 3, 3] and node.done
@@ -278,16 +295,17 @@ def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
         assert list(position) == list(xd) and list(velocity) == list(xd_dot)
 
 
-@pytest.mark.parametrize("sample", ["new_input", "held_input"])
-def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output(sample, config_path):
+@pytest.mark.parametrize('sample', ['new_input', 'held_input'])
+def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output(
+    sample, config_path):
     """alpha1_k is answered with the state at t_k+1 (first: the controller needs it next) and
     x2c, x2c' of step k; the controller's output map on the state before gives the same x2c'."""
     from arm_ftc.blocks import make_command_filter
     from arm_ftc.messages import codecs
     from arm_ftc.nodes.command_filter import CommandFilterNode
     from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
-    path, overrides = config_path("example2_proposed"), {"duration": 0.005,
-                                                        "command_filter.x2c_dot_sample": sample}
+    path, overrides = config_path('example2_proposed'), {'duration': 0.005,
+                                                        'command_filter.x2c_dot_sample': sample}
     config = check_parameter_file(path, overrides)
     table = codecs(config.model)
     sent = []
@@ -307,8 +325,8 @@ def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output
     state, held = oracle.state, None
     for k, alpha in enumerate(alphas):
         x2c, x2c_dot = oracle.step(alpha)
-        sent_state = table[topics.FILTER_STATE].decode(sent[2 * k][1], "state")
-        sent_output = table[topics.FILTER_OUTPUT].decode(sent[2 * k + 1][1], "output")
+        sent_state = table[topics.FILTER_STATE].decode(sent[2 * k][1], 'state')
+        sent_output = table[topics.FILTER_OUTPUT].decode(sent[2 * k + 1][1], 'output')
         np.testing.assert_array_equal(sent_state, np.array(oracle.state))
         np.testing.assert_array_equal(sent_output, [x2c, x2c_dot])
         mapped = output_map.output_from(state, alpha, held)  # what the controller computes

@@ -15,13 +15,12 @@ longer runs, so the comparison stays at 2 s).
 import math
 from pathlib import Path
 
+from arm_ftc.blocks import simulate
+from arm_ftc.parameters import load_parameter_file, resolve
 import numpy as np
 import pytest
 
-from arm_ftc.blocks import simulate
-from arm_ftc.parameters import load_parameter_file, resolve
-
-CONFIG = Path(__file__).resolve().parents[1] / "config"
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 
 def floats(values):
@@ -34,29 +33,30 @@ def sig(x, power):
 
 def monolithic(cfg, steps):
     """q_k for k < steps, by one straight loop over the equations (see the module docstring)."""
-    model, h, n = cfg.model, cfg["control_period"], cfg.model.n
-    k1, k2 = cfg["controller.k1"], cfg["controller.k2"]
-    phi1g, phi2g, kappa1 = cfg["controller.phi1"], cfg["controller.phi2"], cfg["controller.kappa1"]
-    gamma = cfg["controller.gamma_numerator"] / cfg["controller.gamma_denominator"]
-    gain = np.asarray(cfg["controller.adaptation_gain"], dtype=float)
+    model, h, n = cfg.model, cfg['control_period'], cfg.model.n
+    k1, k2 = cfg['controller.k1'], cfg['controller.k2']
+    phi1g, phi2g, kappa1 = cfg['controller.phi1'], cfg['controller.phi2'], cfg['controller.kappa1']
+    gamma = cfg['controller.gamma_numerator'] / cfg['controller.gamma_denominator']
+    gain = np.asarray(cfg['controller.adaptation_gain'], dtype=float)
     gain = np.diag(gain) if gain.ndim == 1 else gain
-    assert np.count_nonzero(gain - np.diag(np.diag(gain))) == 0, "the oracle takes a diagonal Gamma"
-    rho = cfg["controller.rho"]
-    r1, r2 = floats(cfg["command_filter.r1"]), floats(cfg["command_filter.r2"])
-    slope, right, left = (floats(cfg[f"plant.backlash.{k}"]) for k in ("slope", "right", "left"))
-    amplitude, frequency, phase, offset = (floats(cfg[f"reference.{k}"])
-                                           for k in ("amplitude", "frequency", "phase", "offset"))
-    fsub, xsub = cfg["command_filter.substeps"], cfg["controller.substeps"]
-    assert cfg["command_filter.discretisation"] == "explicit" and cfg["plant.substeps"] == 1
+    assert np.count_nonzero(gain - np.diag(np.diag(gain))
+                            ) == 0, 'the oracle takes a diagonal Gamma'
+    rho = cfg['controller.rho']
+    r1, r2 = floats(cfg['command_filter.r1']), floats(cfg['command_filter.r2'])
+    slope, right, left = (floats(cfg[f'plant.backlash.{k}']) for k in ('slope', 'right', 'left'))
+    amplitude, frequency, phase, offset = (floats(cfg[f'reference.{k}'])
+                                           for k in ('amplitude', 'frequency', 'phase', 'offset'))
+    fsub, xsub = cfg['command_filter.substeps'], cfg['controller.substeps']
+    assert cfg['command_filter.discretisation'] == 'explicit' and cfg['plant.substeps'] == 1
     # theta^_{k+1} = A theta^_k - B Y^T v2: diagonal Gamma, so per parameter
     g_diag = np.diag(gain).tolist()
     a_exact = [math.exp(-2 * rho * g * h) for g in g_diag]
     b_exact = [(1 - a) / (2 * rho * g) if rho > 0 else h for a, g in zip(a_exact, g_diag)]
 
-    q = floats(cfg["plant.initial_position"])
-    qd = floats(cfg["plant.initial_velocity"])
-    psi = floats(cfg["plant.backlash.initial_output"])
-    theta = floats(cfg["controller.initial_estimate"])
+    q = floats(cfg['plant.initial_position'])
+    qd = floats(cfg['plant.initial_velocity'])
+    psi = floats(cfg['plant.backlash.initial_output'])
+    theta = floats(cfg['controller.initial_estimate'])
     phi1, phi2, xi1 = [0.0] * n, [0.0] * n, [0.0] * n
     held = None  # alpha1 of the last period, for x2c_dot_sample: held_input
     period_ns = cfg.period_ns
@@ -70,7 +70,7 @@ def monolithic(cfg, steps):
         e1 = [q[j] - xd[j] for j in range(n)]
         alpha = [-k1 * e1[j] + xd_dot[j] - phi1g * sig(e1[j] - xi1[j], gamma) for j in range(n)]
         x2c = list(phi1)
-        read = alpha if cfg["command_filter.x2c_dot_sample"] == "new_input" or held is None else held
+        read = alpha if cfg['command_filter.x2c_dot_sample'] == 'new_input' or held is None else held
         x2c_dot = [phi2[j] - r1[j] * sig(phi1[j] - read[j], 0.5) for j in range(n)]
         held = alpha
         s = h / fsub
@@ -88,16 +88,20 @@ def monolithic(cfg, steps):
             for _ in range(xsub):
                 xi1[j] += s * (-k1 * xi1[j] + (x2c[j] - alpha[j]) - kappa1 * sig(xi1[j], gamma))
         y_v2 = (regressor.T @ np.array(v2)).tolist()
-        theta = [a_exact[i] * theta[i] - b_exact[i] * g_diag[i] * y_v2[i] for i in range(len(theta))]
-        psi = [min(max(psi[j], slope[j] * (tau[j] - right[j])), slope[j] * (tau[j] - left[j])) for j in range(n)]
+        theta = [a_exact[i] * theta[i] - b_exact[i] * g_diag[i] * y_v2[i]
+            for i in range(len(theta))]
+        psi = [min(max(psi[j], slope[j] * (tau[j] - right[j])),
+                   slope[j] * (tau[j] - left[j])) for j in range(n)]
 
         def f(x, v):
             return model.forward_dynamics(np.array(x), np.array(v), np.array(psi)).tolist()
 
         a1 = f(q, qd)
-        q2, v2_ = [q[j] + h / 2 * qd[j] for j in range(n)], [qd[j] + h / 2 * a1[j] for j in range(n)]
+        q2, v2_ = [q[j] + h / 2 * qd[j]
+            for j in range(n)], [qd[j] + h / 2 * a1[j] for j in range(n)]
         a2 = f(q2, v2_)
-        q3, v3 = [q[j] + h / 2 * v2_[j] for j in range(n)], [qd[j] + h / 2 * a2[j] for j in range(n)]
+        q3, v3 = [q[j] + h / 2 * v2_[j]
+            for j in range(n)], [qd[j] + h / 2 * a2[j] for j in range(n)]
         a3 = f(q3, v3)
         q4, v4 = [q[j] + h * v3[j] for j in range(n)], [qd[j] + h * a3[j] for j in range(n)]
         a4 = f(q4, v4)
@@ -106,17 +110,17 @@ def monolithic(cfg, steps):
     return out
 
 
-@pytest.mark.parametrize("name, sample", [("example1_proposed", "new_input"),
-                                          ("example1_baseline_case1", "new_input"),
-                                          ("example2_proposed", "new_input"),
-                                          ("example2_baseline_case3", "new_input"),
-                                          ("example2_proposed", "held_input")])
+@pytest.mark.parametrize('name, sample', [('example1_proposed', 'new_input'),
+                                          ('example1_baseline_case1', 'new_input'),
+                                          ('example2_proposed', 'new_input'),
+                                          ('example2_baseline_case3', 'new_input'),
+                                          ('example2_proposed', 'held_input')])
 def test_monolithic_loop_agrees_with_the_closed_loop(name, sample):
-    given = load_parameter_file(CONFIG / f"{name}.yaml")
-    given["duration"] = 2.0
-    given["command_filter.x2c_dot_sample"] = sample
+    given = load_parameter_file(CONFIG / f'{name}.yaml')
+    given['duration'] = 2.0
+    given['command_filter.x2c_dot_sample'] = sample
     cfg = resolve(given)
     ours = simulate(cfg)
     theirs = monolithic(cfg, cfg.steps)
-    assert ours.stop_reason == ""
-    np.testing.assert_allclose(ours["q"], theirs, rtol=0, atol=1e-11)
+    assert ours.stop_reason == ''
+    np.testing.assert_allclose(ours['q'], theirs, rtol=0, atol=1e-11)

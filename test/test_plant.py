@@ -1,10 +1,9 @@
 """The plant: energy conservation, RK4's fourth order, and the zero-order-held backlash torque."""
-import numpy as np
-import pytest
-
 from arm_ftc.core.backlash import Backlash
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
 from arm_ftc.core.plant import Plant
+import numpy as np
+import pytest
 
 
 def unit_backlash():
@@ -16,7 +15,8 @@ def energy(model, q, qd):
     return 0.5 * qd @ model.mass_matrix(q) @ qd + model.potential_energy(q)
 
 
-@pytest.mark.parametrize("model", [TwoLinkArm(), Puma560ShoulderElbow()], ids=["two_link", "puma560"])
+@pytest.mark.parametrize('model', [TwoLinkArm(),
+                         Puma560ShoulderElbow()], ids=['two_link', 'puma560'])
 def test_zero_torque_conserves_energy(model):
     """No torque, no friction: T + U is a constant of motion; RK4 at 1 ms keeps it to ~1e-11."""
     plant = Plant(model, unit_backlash(), period=1e-3, substeps=1,
@@ -32,7 +32,8 @@ def test_zero_torque_conserves_energy(model):
     assert drift < 1e-9 * abs(e0)
 
 
-@pytest.mark.parametrize("model", [TwoLinkArm(), Puma560ShoulderElbow()], ids=["two_link", "puma560"])
+@pytest.mark.parametrize('model', [TwoLinkArm(),
+                         Puma560ShoulderElbow()], ids=['two_link', 'puma560'])
 def test_rk4_is_fourth_order(model):
     """Error at t = 1 s of one plant period with N RK4 substeps shrinks ~16x per halving of 1/N."""
     def end_state(substeps):
@@ -82,8 +83,8 @@ def test_zoh_applies_and_holds_the_backlash_output():
     np.testing.assert_allclose(plant.qd, qd_ref, rtol=0, atol=1e-9)
     q_tau, _ = rk4_reference(model, q0, qd0, tau, 0.01, 400)
     assert np.abs(plant.q - q_tau).max() > 1e-6
-    # Next sample inside the play (joint 1: [psi + Sl, psi + Sr] = [1, 3]; joint 2: psi/D + [Sl, Sr]
-    # = [-1.5, -0.5]): the gear holds its output.
+    # Next sample inside the play (joint 1: [psi + Sl, psi + Sr] = [1, 3]; joint 2: psi/D + [Sl,
+    # Sr] = [-1.5, -0.5]): the gear holds its output.
     q1, qd1 = plant.q.copy(), plant.qd.copy()
     psi = plant.step(np.array([1.2, -0.6]))
     np.testing.assert_allclose(psi, [2.0, -2.0], atol=1e-15)

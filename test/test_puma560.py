@@ -1,19 +1,18 @@
 """The PUMA 560 shoulder-elbow model against its own properties and an independent six-joint RNE."""
 import math
 
+from arm_ftc.core.models.puma560 import Puma560ShoulderElbow
 import numpy as np
 import pytest
-
-from arm_ftc.core.models.puma560 import Puma560ShoulderElbow
 from rigid_body_reference import SerialChainRNE
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def model():
     return Puma560ShoulderElbow()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def reference():
     return SerialChainRNE()
 
@@ -32,7 +31,7 @@ def locked(x):
 
 
 def test_interface(model):
-    assert model.n == 2 and model.joint_names == ("joint2", "joint3")
+    assert model.n == 2 and model.joint_names == ('joint2', 'joint3')
     assert model.theta.shape == (model.p,) == (len(model.parameter_names),)
     assert np.all(np.isfinite(model.theta))
 
@@ -44,7 +43,8 @@ def test_regressor_reproduces_dynamics(model):
         Y = model.regressor(q, qd, v, a)
         assert Y.shape == (2, model.p)
         tau = model.mass_matrix(q) @ a + model.coriolis_matrix(q, qd) @ v + model.gravity_torque(q)
-        np.testing.assert_allclose(Y @ model.theta, tau, rtol=0, atol=1e-10 * (1.0 + np.abs(tau).max()))
+        np.testing.assert_allclose(Y @ model.theta, tau, rtol=0,
+                                   atol=1e-10 * (1.0 + np.abs(tau).max()))
 
 
 def test_regressor_follows_perturbed_parameters():
@@ -56,7 +56,8 @@ def test_regressor_follows_perturbed_parameters():
         q, qd, v, a = random_state(rng)
         np.testing.assert_allclose(nominal.regressor(q, qd, v, a), heavy.regressor(q, qd, v, a))
         tau = heavy.inverse_dynamics(q, qd, v, a)
-        np.testing.assert_allclose(heavy.regressor(q, qd, v, a) @ heavy.theta, tau, atol=1e-10 * (1 + abs(tau).max()))
+        np.testing.assert_allclose(heavy.regressor(q, qd, v, a) @
+                                   heavy.theta, tau, atol=1e-10 * (1 + abs(tau).max()))
 
 
 def test_heavier_payload_matches_reference():
@@ -66,7 +67,8 @@ def test_heavier_payload_matches_reference():
     for _ in range(20):
         q, qd, _, a = random_state(rng)
         tau = ref.rne(locked(q), locked(qd), locked(a))[1:3]
-        np.testing.assert_allclose(model.inverse_dynamics(q, qd, qd, a), tau, rtol=0, atol=1e-9 * (1 + abs(tau).max()))
+        np.testing.assert_allclose(model.inverse_dynamics(q, qd, qd, a),
+                                   tau, rtol=0, atol=1e-9 * (1 + abs(tau).max()))
 
 
 def test_mass_matrix_symmetric_positive_definite(model):
@@ -96,7 +98,8 @@ def test_inverse_dynamics_matches_six_joint_rne(model, reference):
     for _ in range(200):
         q, qd, _, qdd = random_state(rng)
         tau6 = reference.rne(locked(q), locked(qd), locked(qdd))
-        tau = model.mass_matrix(q) @ qdd + model.coriolis_matrix(q, qd) @ qd + model.gravity_torque(q)
+        tau = model.mass_matrix(q) @ qdd + model.coriolis_matrix(q,
+                                qd) @ qd + model.gravity_torque(q)
         np.testing.assert_allclose(tau, tau6[1:3], rtol=0, atol=1e-9 * (1.0 + np.abs(tau6).max()))
 
 
@@ -105,7 +108,8 @@ def test_mass_matrix_and_gravity_match_six_joint_rne(model, reference):
     zero = np.zeros(6)
     for _ in range(50):
         q = rng.uniform(-math.pi, math.pi, 2)
-        M6 = np.column_stack([reference.rne(locked(q), zero, np.eye(6)[j], gravity=0.0) for j in range(6)])
+        M6 = np.column_stack(
+            [reference.rne(locked(q), zero, np.eye(6)[j], gravity=0.0) for j in range(6)])
         np.testing.assert_allclose(model.mass_matrix(q), M6[1:3, 1:3], rtol=0, atol=1e-12)
         G6 = reference.rne(locked(q), zero, zero)
         np.testing.assert_allclose(model.gravity_torque(q), G6[1:3], rtol=0, atol=1e-11)
@@ -133,7 +137,7 @@ def rk4_step(model, q, qd, torque, h):
             qd + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v))
 
 
-@pytest.mark.parametrize("q0, qd0", [
+@pytest.mark.parametrize('q0, qd0', [
     ((0.0, 0.0), (0.0, 0.0)),
     ((0.3, -1.2), (0.5, -0.8)),
     ((-1.5, 2.0), (2.0, 1.0)),
@@ -166,5 +170,20 @@ def test_forward_dynamics_matches_solve(model):
         torque = rng.uniform(-50.0, 50.0, 2)
         expected = np.linalg.solve(model.mass_matrix(q),
                                    torque - model.coriolis_matrix(q, qd) @ qd - model.gravity_torque(q))
-        np.testing.assert_allclose(model.forward_dynamics(q, qd, torque), expected, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(model.inverse_dynamics(q, qd, qd, expected), torque, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(
+    model.forward_dynamics(
+        q,
+        qd,
+        torque),
+        expected,
+        rtol=1e-12,
+         atol=1e-12)
+        np.testing.assert_allclose(
+    model.inverse_dynamics(
+        q,
+        qd,
+        qd,
+        expected),
+        torque,
+        rtol=0,
+         atol=1e-10)

@@ -4,7 +4,7 @@ from pathlib import Path
 from arm_ftc.parameters import describe_markdown
 from arm_ftc.topics import markdown_table
 
-README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+README = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
 
 
 def test_parameter_reference_is_current():
@@ -16,6 +16,6 @@ def test_topic_table_is_current():
 
 
 def test_readme_commands_exist():
-    makefile = (Path(__file__).resolve().parent.parent / "Makefile").read_text()
-    for target in ("sim:", "test:"):
+    makefile = (Path(__file__).resolve().parent.parent / 'Makefile').read_text()
+    for target in ('sim:', 'test:'):
         assert target in makefile

@@ -5,10 +5,10 @@ paper's runs are bit-identical to the plain blocks.
 
 Measured at the time of writing (Example 1 unless named, h = 1 ms, 10 s runs):
   effort limit L on both joints, plant only (windup) vs plant + controller (anti-windup):
-    L = 600: theta^ drift max |theta^ - theta^(0)| 28.7 vs 8.8; RMS OTE 5-10 s 0.0047 vs 0.0113
-    L = 700: windup diverges (tau beyond 1e6 N m at t = 5.045 s, drift 961); anti-windup 9.3, 0.0098
-    L = 800: drift 32.8 vs 8.6; RMS OTE 0.0058 vs 0.0080
-    L = 10:  windup diverges at t = 7.77 s (drift 1783); anti-windup saturates on every step, so
+    L = 600: theta^ drift max |theta^ - theta^(0)| 28.7 vs 8.8; RMS OTE 5-10 s 0.0047 vs 0.0113 L =
+    700: windup diverges (tau beyond 1e6 N m at t = 5.045 s, drift 961); anti-windup 9.3, 0.0098 L
+    = 800: drift 32.8 vs 8.6; RMS OTE 0.0058 vs 0.0080 L = 10:  windup diverges at t = 7.77 s
+    (drift 1783); anti-windup saturates on every step, so
              theta^ never moves, and the arm stays within |q| < 7 rad but does not track
   Example 2, L = (300, 90) N m, 5 s: windup tracks (RMS OTE 2-5 s 0.0020 rad: it adapts theta^
     out of theta/2 during its start-up saturation); anti-windup freezes theta^ at theta/2 and loses
@@ -19,41 +19,50 @@ Measured at the time of writing (Example 1 unless named, h = 1 ms, 10 s runs):
 import subprocess
 import sys
 
+from arm_ftc.analysis.run import load_run
+from arm_ftc.blocks import (
+    make_command_filter,
+    make_controller,
+    make_plant,
+    make_reference,
+    simulate,
+)
+from arm_ftc.core.backlash import Backlash
+from arm_ftc.core.closed_loop import SIGNALS
+from arm_ftc.core.controller import BacksteppingController, SaturatingController
+from arm_ftc.core.models import make_model
+from arm_ftc.core.plant import divergence, Plant, rk4
+from arm_ftc.parameters import (
+    ConfigError,
+    load_parameter_file,
+    parameters_of,
+    resolve,
+    SCHEMA,
+    to_parameter_file,
+)
+from arm_ftc.runner import run_graph
+from conftest import CONFIG, subprocess_env
 import numpy as np
 import pytest
 
-from arm_ftc.analysis.run import load_run
-from arm_ftc.core.controller import SaturatingController
-from arm_ftc.blocks import (make_command_filter, make_controller, make_plant,
-                            make_reference, simulate)
-from arm_ftc.core.backlash import Backlash
-from arm_ftc.core.closed_loop import SIGNALS
-from arm_ftc.core.controller import BacksteppingController
-from arm_ftc.core.plant import Plant, divergence, rk4
-from arm_ftc.core.models import make_model
-from arm_ftc.parameters import (SCHEMA, ConfigError, load_parameter_file, parameters_of, resolve,
-                                to_parameter_file)
-from arm_ftc.runner import run_graph
-from conftest import CONFIG, subprocess_env
-
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi)
-PAPER_RUNS = sorted(p.stem for p in CONFIG.glob("*.yaml"))
+PAPER_RUNS = sorted(p.stem for p in CONFIG.glob('*.yaml'))
 
 
 def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f"{name}.yaml")
+    given = load_parameter_file(CONFIG / f'{name}.yaml')
     for key, value in overrides.items():
-        given[key.replace("__", ".")] = value
+        given[key.replace('__', '.')] = value
     return resolve(given)
 
 
 def run(name, **overrides):
-    with np.errstate(all="ignore"):
+    with np.errstate(all='ignore'):
         return simulate(config(name, **overrides))
 
 
 def theta_drift(trajectory):
-    theta = trajectory["theta_hat"]
+    theta = trajectory['theta_hat']
     return float(np.linalg.norm(theta - theta[0], axis=1).max())
 
 
@@ -68,48 +77,50 @@ def rms_ote(trajectory, start, end):
 def paper_loop(cfg, steps):
     """The closed loop of the plain blocks, as it was before the limits: backlash then RK4, no
     clipping, no stops, no bounds."""
-    model, h = cfg.model, cfg["control_period"]
-    backlash = Backlash(cfg["plant.backlash.slope"], cfg["plant.backlash.right"],
-                        cfg["plant.backlash.left"], cfg["plant.backlash.initial_output"])
-    q, qd = cfg["plant.initial_position"].copy(), cfg["plant.initial_velocity"].copy()
-    reference, command_filter, controller = make_reference(cfg), make_command_filter(cfg), make_controller(cfg)
+    model, h = cfg.model, cfg['control_period']
+    backlash = Backlash(cfg['plant.backlash.slope'], cfg['plant.backlash.right'],
+                        cfg['plant.backlash.left'], cfg['plant.backlash.initial_output'])
+    q, qd = cfg['plant.initial_position'].copy(), cfg['plant.initial_velocity'].copy()
+    reference, command_filter, controller = make_reference(
+        cfg), make_command_filter(cfg), make_controller(cfg)
     assert type(controller) is BacksteppingController
-    out = {name: [] for name in ("q", "qd", "tau", "psi", "theta_hat", "xi1")}
+    out = {name: [] for name in ('q', 'qd', 'tau', 'psi', 'theta_hat', 'xi1')}
     for k in range(steps):
         xd, xd_dot = reference.evaluate((k * cfg.period_ns) / 1e9)
-        out["theta_hat"].append(controller.theta_hat)
-        out["xi1"].append(controller.xi1)
+        out['theta_hat'].append(controller.theta_hat)
+        out['xi1'].append(controller.xi1)
         alpha1 = controller.virtual_control(q, xd, xd_dot)
         x2c, x2c_dot = command_filter.step(alpha1)
         tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
         psi = backlash.step(tau)
-        out["q"].append(q)
-        out["qd"].append(qd)
-        out["tau"].append(tau)
-        out["psi"].append(psi.copy())
-        q, qd = rk4(model.forward_dynamics, q, qd, psi, h / cfg["plant.substeps"], cfg["plant.substeps"])
+        out['q'].append(q)
+        out['qd'].append(qd)
+        out['tau'].append(tau)
+        out['psi'].append(psi.copy())
+        q, qd = rk4(model.forward_dynamics, q, qd, psi, h / \
+                    cfg['plant.substeps'], cfg['plant.substeps'])
     return {name: np.array(values) for name, values in out.items()}
 
 
-@pytest.mark.parametrize("name", PAPER_RUNS)
+@pytest.mark.parametrize('name', PAPER_RUNS)
 def test_defaults_leave_the_paper_runs_bit_identical(name):
     cfg = config(name, duration=2.0)
-    for parameter in ("plant.effort_limit", "plant.position_limit_lower", "plant.position_limit_upper",
-                      "controller.effort_limit"):
+    for parameter in ('plant.effort_limit', 'plant.position_limit_lower', 'plant.position_limit_upper',
+                      'controller.effort_limit'):
         assert len(cfg[parameter]) == 0, parameter          # off
     trajectory = simulate(cfg)
-    assert trajectory.stop_reason == "" and len(trajectory.t) == cfg.steps
+    assert trajectory.stop_reason == '' and len(trajectory.t) == cfg.steps
     plain = paper_loop(cfg, cfg.steps)
     for signal, values in plain.items():
         np.testing.assert_array_equal(trajectory[signal], values, err_msg=signal)
-    np.testing.assert_array_equal(trajectory["tau_applied"], trajectory["tau"])
+    np.testing.assert_array_equal(trajectory['tau_applied'], trajectory['tau'])
 
 
 def test_limits_that_never_act_change_nothing():
     """Switched on but never reached, the limits take the other code paths (clipping, RK4 substep
     by substep with stop checks, the anti-windup controller) and still give the same bits."""
-    base = config("example1_proposed", duration=2.0, plant__substeps=3)
-    far = config("example1_proposed", duration=2.0, plant__substeps=3,
+    base = config('example1_proposed', duration=2.0, plant__substeps=3)
+    far = config('example1_proposed', duration=2.0, plant__substeps=3,
                  plant__effort_limit=[1e9, 1e9], controller__effort_limit=[1e9, 1e9],
                  plant__position_limit_lower=[-500.0, -500.0], plant__position_limit_upper=[500.0, 500.0])
     assert isinstance(make_controller(far), SaturatingController)
@@ -120,7 +131,7 @@ def test_limits_that_never_act_change_nothing():
 
 # -- Drive saturation ----------------------------------------------------------------------------
 
-def plant_of(model_name="two_link", **limits):
+def plant_of(model_name='two_link', **limits):
     model = make_model(model_name)
     backlash = Backlash([1.0, 1.0], [1.0, 1.0], [-1.0, -1.0])
     return Plant(model, backlash, 0.001, 1, [0.0, 0.0], **limits)
@@ -139,65 +150,68 @@ def test_effort_limit_clips_before_the_backlash():
 
 def test_closed_loop_records_the_applied_torque():
     limit = 800.0
-    tr = run("example1_proposed", duration=2.0, plant__effort_limit=[limit, limit])
-    np.testing.assert_array_equal(tr["tau_applied"], np.clip(tr["tau"], -limit, limit))
-    clipped = np.abs(tr["tau"]) > limit
+    tr = run('example1_proposed', duration=2.0, plant__effort_limit=[limit, limit])
+    np.testing.assert_array_equal(tr['tau_applied'], np.clip(tr['tau'], -limit, limit))
+    clipped = np.abs(tr['tau']) > limit
     assert 0 < clipped.any(axis=1).sum() < len(tr.t)          # the start-up transient saturates
-    assert np.abs(tr["tau_applied"]).max() == limit
+    assert np.abs(tr['tau_applied']).max() == limit
 
 
 # -- Anti-windup: measured, both ways ------------------------------------------------------------
 
 def saturated_rows(trajectory, limit):
     """The steps on which the anti-windup controller clipped (its tau sits exactly on the limit)."""
-    return np.any(np.abs(trajectory["tau"]) == limit, axis=1)
+    return np.any(np.abs(trajectory['tau']) == limit, axis=1)
 
 
 def assert_frozen_while_saturated(trajectory, limit):
-    theta = trajectory["theta_hat"]
+    theta = trajectory['theta_hat']
     clipped = saturated_rows(trajectory, limit)[:-1]
     assert clipped.any()
     np.testing.assert_array_equal(theta[1:][clipped], theta[:-1][clipped])
     assert np.any(theta[1:][~clipped] != theta[:-1][~clipped])   # and it adapts otherwise
 
 
-@pytest.mark.parametrize("limit", [600.0, 700.0, 800.0])
+@pytest.mark.parametrize('limit', [600.0, 700.0, 800.0])
 def test_anti_windup_keeps_theta_hat_near_and_the_loop_bounded(limit):
     """Example 1 with a drive limit that the start-up transient hits: without anti-windup theta^
     winds up (3.3x to 100x further from theta^(0)), and at 700 N m the loop diverges; with it
     theta^ is frozen on every clipped step and the loop tracks at every limit."""
     limits = [limit, limit]
-    windup = run("example1_proposed", duration=10.0, plant__effort_limit=limits)
-    guarded = run("example1_proposed", duration=10.0, plant__effort_limit=limits,
+    windup = run('example1_proposed', duration=10.0, plant__effort_limit=limits)
+    guarded = run('example1_proposed', duration=10.0, plant__effort_limit=limits,
                   controller__effort_limit=limits)
-    assert guarded.stop_reason == "" and len(guarded.t) == 10000
-    assert np.abs(guarded["tau"]).max() == limit
-    np.testing.assert_array_equal(guarded["tau_applied"], guarded["tau"])   # it never asks for more
+    assert guarded.stop_reason == '' and len(guarded.t) == 10000
+    assert np.abs(guarded['tau']).max() == limit
+    np.testing.assert_array_equal(
+    guarded['tau_applied'],
+     guarded['tau'])   # it never asks for more
     assert_frozen_while_saturated(guarded, limit)
     assert theta_drift(guarded) < 10.0                        # measured 8.6-9.3
     assert rms_ote(guarded, 5.0, 10.0) < 0.02                 # measured 0.0080-0.0113
     assert theta_drift(windup) > 3.0 * theta_drift(guarded)   # measured 28.7, 961, 32.8
     if limit == 700.0:
-        assert windup.stop_reason.startswith("out-of-bounds torque at step 5045"), windup.stop_reason
+        assert windup.stop_reason.startswith(
+            'out-of-bounds torque at step 5045'), windup.stop_reason
     else:
-        assert windup.stop_reason == ""
+        assert windup.stop_reason == ''
         # The price: theta^ learns less, and the steady error is larger (0.0047 vs 0.0113 at 600).
         assert rms_ote(windup, 5.0, 10.0) < rms_ote(guarded, 5.0, 10.0)
 
 
 def test_anti_windup_under_a_tight_limit_freezes_theta_hat_and_stays_bounded():
     limits = [10.0, 10.0]
-    windup = run("example1_proposed", duration=10.0, plant__effort_limit=limits)
-    guarded = run("example1_proposed", duration=10.0, plant__effort_limit=limits,
+    windup = run('example1_proposed', duration=10.0, plant__effort_limit=limits)
+    guarded = run('example1_proposed', duration=10.0, plant__effort_limit=limits,
                   controller__effort_limit=limits)
-    assert windup.stop_reason.startswith("out-of-bounds torque at step 7770"), windup.stop_reason
+    assert windup.stop_reason.startswith('out-of-bounds torque at step 7770'), windup.stop_reason
     assert theta_drift(windup) > 1000.0                       # measured 1783
-    assert guarded.stop_reason == "" and len(guarded.t) == 10000
+    assert guarded.stop_reason == '' and len(guarded.t) == 10000
     assert saturated_rows(guarded, 10.0).all()                # clipped on every step
-    np.testing.assert_array_equal(guarded["theta_hat"], np.broadcast_to(guarded["theta_hat"][0],
-                                                                        guarded["theta_hat"].shape))
-    assert np.abs(guarded["q"]).max() < 10.0                  # measured 6.8 rad
-    assert np.abs(guarded["qd"]).max() < 20.0                 # measured 12.4 rad/s
+    np.testing.assert_array_equal(guarded['theta_hat'], np.broadcast_to(guarded['theta_hat'][0],
+                                                                        guarded['theta_hat'].shape))
+    assert np.abs(guarded['q']).max() < 10.0                  # measured 6.8 rad
+    assert np.abs(guarded['qd']).max() < 20.0                 # measured 12.4 rad/s
     assert rms_ote(guarded, 5.0, 10.0) > 0.5                  # bounded, but it does not track
 
 
@@ -206,10 +220,10 @@ def test_anti_windup_costs_example2_its_tracking():
     adaptation during that saturation is what moves theta^ to an estimate the limited drive can
     track with. Freezing it there keeps theta/2, and the loop loses the reference."""
     limits = [300.0, 90.0]
-    windup = run("example2_proposed", duration=5.0, plant__effort_limit=limits)
-    guarded = run("example2_proposed", duration=5.0, plant__effort_limit=limits,
+    windup = run('example2_proposed', duration=5.0, plant__effort_limit=limits)
+    guarded = run('example2_proposed', duration=5.0, plant__effort_limit=limits,
                   controller__effort_limit=limits)
-    assert windup.stop_reason == guarded.stop_reason == ""
+    assert windup.stop_reason == guarded.stop_reason == ''
     assert rms_ote(windup, 2.0, 5.0) < 0.005                  # measured 0.0020
     assert rms_ote(guarded, 2.0, 5.0) > 1.0                   # measured 47
 
@@ -229,15 +243,15 @@ def test_hard_stop_holds_and_lets_go():
     assert np.all(np.abs(plant.q[1:]) <= 1.0)
 
 
-@pytest.mark.parametrize("substeps", [1, 4])
+@pytest.mark.parametrize('substeps', [1, 4])
 def test_position_limits_hold_in_the_closed_loop(substeps):
     """The reference (amplitude 2 rad) runs past the stops; q never does."""
     lower, upper = np.array([-1.5, -1.7]), np.array([1.5, 1.0])
-    tr = run("example1_proposed", duration=10.0, plant__substeps=substeps,
+    tr = run('example1_proposed', duration=10.0, plant__substeps=substeps,
              plant__position_limit_lower=lower.tolist(), plant__position_limit_upper=upper.tolist(),
              plant__effort_limit=[700.0, 700.0], controller__effort_limit=[700.0, 700.0])
-    assert tr.stop_reason == ""
-    q, qd = tr["q"], tr["qd"]
+    assert tr.stop_reason == ''
+    q, qd = tr['q'], tr['qd']
     assert np.all(q >= lower) and np.all(q <= upper)
     at_upper, at_lower = q == upper, q == lower
     assert at_upper.any(axis=0).all() and at_lower.any(axis=0).all()   # every stop is hit
@@ -248,85 +262,92 @@ def test_position_limits_hold_in_the_closed_loop(substeps):
 # -- Divergence ----------------------------------------------------------------------------------
 
 def test_divergence_reason_names_signal_joint_value_and_bound():
-    names = ("joint1", "joint2")
+    names = ('joint1', 'joint2')
     assert divergence(3, 0.004, names, q=np.array([1.0, 2.0]), qd=np.array([999.0, -1000.0]),
-                      state_bound=1000.0) == ""
+                      state_bound=1000.0) == ''
     assert divergence(3, 0.004, names, q=np.zeros(2), qd=np.array([0.0, -1000.5]), state_bound=1e3) == (
-        "out-of-bounds plant state after step 3 (t = 0.004000 s): qd[joint2] = -1000.5 exceeds "
-        "plant.state_bound = 1000")
+        'out-of-bounds plant state after step 3 (t = 0.004000 s): qd[joint2] = -1000.5 exceeds '
+        'plant.state_bound = 1000')
     assert divergence(3, 0.003, names, tau=np.array([np.nan, 0.0]), torque_bound=1e6) == (
-        "non-finite torque at step 3 (t = 0.003000 s): tau[joint1] = nan (controller.torque_bound = 1e+06)")
+        'non-finite torque at step 3 (t = 0.003000 s): tau[joint1] = nan (controller.torque_bound = 1e+06)')
 
 
 def test_example2_from_example1_start_stops_at_the_state_bound():
-    cfg = config("example2_proposed", plant__initial_position=EXAMPLE1_START)
+    cfg = config('example2_proposed', plant__initial_position=EXAMPLE1_START)
     tr = simulate(cfg)
-    assert tr.stop_reason.startswith("out-of-bounds plant state after step 223 (t = 0.224000 s): "
-                                     "qd[joint3] = "), tr.stop_reason
-    assert tr.stop_reason.endswith("exceeds plant.state_bound = 1000")
+    assert tr.stop_reason.startswith('out-of-bounds plant state after step 223 (t = 0.224000 s): '
+                                     'qd[joint3] = '), tr.stop_reason
+    assert tr.stop_reason.endswith('exceeds plant.state_bound = 1000')
     assert len(tr.t) == 224 and 0.1 < tr.t[-1] < 0.25
     for name, values in tr.signals.items():
         assert len(values) == len(tr.t) and np.all(np.isfinite(values)), name
     # The bound only moves the stop earlier: without it the state turns non-finite later.
-    with np.errstate(all="ignore"):
-        unbounded = simulate(config("example2_proposed", plant__initial_position=EXAMPLE1_START,
+    with np.errstate(all='ignore'):
+        unbounded = simulate(config('example2_proposed', plant__initial_position=EXAMPLE1_START,
                                     plant__state_bound=1e300, controller__torque_bound=1e300))
-    assert unbounded.stop_reason.startswith("non-finite plant state after step 236"), unbounded.stop_reason
-    np.testing.assert_array_equal(unbounded["q"][:224], tr["q"])
+    assert unbounded.stop_reason.startswith(
+        'non-finite plant state after step 236'), unbounded.stop_reason
+    np.testing.assert_array_equal(unbounded['q'][:224], tr['q'])
 
 
 def test_torque_bound_stops_the_closed_loop_at_the_step_and_keeps_its_row():
-    tr = run("example2_proposed", plant__initial_position=EXAMPLE1_START, controller__torque_bound=5000.0)
+    tr = run(
+    'example2_proposed',
+    plant__initial_position=EXAMPLE1_START,
+     controller__torque_bound=5000.0)
     k = len(tr.t) - 1
-    assert tr.stop_reason.startswith(f"out-of-bounds torque at step {k} "), tr.stop_reason
-    assert "exceeds controller.torque_bound = 5000" in tr.stop_reason
-    assert np.abs(tr["tau"][k]).max() > 5000.0 and np.abs(tr["tau"][:k]).max() <= 5000.0
-    assert np.all(np.isnan(tr["psi"][k])) and np.all(np.isnan(tr["tau_applied"][k]))  # never applied
+    assert tr.stop_reason.startswith(f'out-of-bounds torque at step {k} '), tr.stop_reason
+    assert 'exceeds controller.torque_bound = 5000' in tr.stop_reason
+    assert np.abs(tr['tau'][k]).max() > 5000.0 and np.abs(tr['tau'][:k]).max() <= 5000.0
+    assert np.all(np.isnan(tr['psi'][k])) and np.all(
+        np.isnan(tr['tau_applied'][k]))  # never applied
     for name, values in tr.signals.items():
         assert np.all(np.isfinite(values[:k])), name
 
 
 # -- Parameters ----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"plant.effort_limit": [1.0, 0.0]}, "'plant.effort_limit' = [1.0, 0.0]: must be > 0"),
-    ({"plant.effort_limit": [1.0]}, "must have one entry per joint"),
-    ({"controller.effort_limit": [-5.0, 5.0]}, "'controller.effort_limit' = [-5.0, 5.0]: must be > 0"),
-    ({"plant.position_limit_lower": [0.0, -2.0], "plant.position_limit_upper": [0.0, 2.0]},
-     "lower must be < upper"),
-    ({"plant.position_limit_lower": [1.4, -2.0]}, "'plant.initial_position' = [1.350884841043611"),
-    ({"plant.position_limit_upper": [2.0, -1.7]}, "'plant.position_limit_upper' = [2.0, -1.7]"),
-    ({"plant.state_bound": 0.0}, "'plant.state_bound' = 0.0: must be > 0"),
-    ({"plant.state_bound": 1.0}, "'plant.initial_position' = [1.350884841043611, -1.6336281798666925]: "
+@pytest.mark.parametrize('overrides, message', [
+    ({'plant.effort_limit': [1.0, 0.0]}, "'plant.effort_limit' = [1.0, 0.0]: must be > 0"),
+    ({'plant.effort_limit': [1.0]}, 'must have one entry per joint'),
+    ({'controller.effort_limit': [-5.0, 5.0]},
+     "'controller.effort_limit' = [-5.0, 5.0]: must be > 0"),
+    ({'plant.position_limit_lower': [0.0, -2.0], 'plant.position_limit_upper': [0.0, 2.0]},
+     'lower must be < upper'),
+    ({'plant.position_limit_lower': [1.4, -2.0]}, "'plant.initial_position' = [1.350884841043611"),
+    ({'plant.position_limit_upper': [2.0, -1.7]}, "'plant.position_limit_upper' = [2.0, -1.7]"),
+    ({'plant.state_bound': 0.0}, "'plant.state_bound' = 0.0: must be > 0"),
+    ({'plant.state_bound': 1.0}, "'plant.initial_position' = [1.350884841043611, -1.6336281798666925]: "
                                  "beyond 'plant.state_bound' = 1.0"),
-    ({"controller.torque_bound": -1.0}, "'controller.torque_bound' = -1.0: must be > 0"),
+    ({'controller.torque_bound': -1.0}, "'controller.torque_bound' = -1.0: must be > 0"),
 ])
 def test_bad_safety_parameters_are_one_line_errors(overrides, message):
-    given = load_parameter_file(CONFIG / "example1_proposed.yaml")
+    given = load_parameter_file(CONFIG / 'example1_proposed.yaml')
     given.update(overrides)
     with pytest.raises(ConfigError) as error:
         resolve(given)
-    assert message in str(error.value) and "\n" not in str(error.value)
+    assert message in str(error.value) and '\n' not in str(error.value)
 
 
 def test_safety_parameters_round_trip_and_reach_the_plant_node():
-    cfg = config("example1_proposed", plant__effort_limit=[5.0, 6.0], plant__position_limit_lower=[-2.0, -2.0])
+    cfg = config('example1_proposed', plant__effort_limit=[
+                 5.0, 6.0], plant__position_limit_lower=[-2.0, -2.0])
     again = resolve(load_yaml_text(to_parameter_file(cfg)))
-    for name in ("plant.effort_limit", "plant.position_limit_lower", "plant.position_limit_upper",
-                 "controller.effort_limit", "plant.state_bound", "controller.torque_bound"):
+    for name in ('plant.effort_limit', 'plant.position_limit_lower', 'plant.position_limit_upper',
+                 'controller.effort_limit', 'plant.state_bound', 'controller.torque_bound'):
         np.testing.assert_array_equal(again[name], cfg[name], err_msg=name)
-    assert len(again["plant.position_limit_upper"]) == 0      # off stays off, not zeros
+    assert len(again['plant.position_limit_upper']) == 0      # off stays off, not zeros
     plant = make_plant(again)
     assert plant.position_upper is None and list(plant.effort_limit) == [5.0, 6.0]
     # The plant checks the torque bound, so its node declares it; the controller owns it.
-    assert SCHEMA["controller.torque_bound"] in parameters_of("plant")
-    assert SCHEMA["controller.effort_limit"] not in parameters_of("plant")
+    assert SCHEMA['controller.torque_bound'] in parameters_of('plant')
+    assert SCHEMA['controller.effort_limit'] not in parameters_of('plant')
 
 
 def load_yaml_text(text):
-    import yaml
     from arm_ftc.parameters import _flatten
-    return dict(_flatten(yaml.safe_load(text)["/**"]["ros__parameters"]))
+    import yaml
+    return dict(_flatten(yaml.safe_load(text)['/**']['ros__parameters']))
 
 
 # -- The graph -----------------------------------------------------------------------------------
@@ -337,62 +358,71 @@ def assert_bag_equals_loop(recorded, oracle, skip=()):
         if name in skip:
             continue
         graph, loop = recorded[name], oracle[name]
-        if name in ("psi", "tau_applied"):  # the bag's psi_k comes with the next step's state
+        if name in ('psi', 'tau_applied'):  # the bag's psi_k comes with the next step's state
             graph, loop = graph[:-1], loop[:-1]
         np.testing.assert_array_equal(graph, loop, err_msg=name)
 
 
 def test_graph_stops_at_the_state_bound_with_a_complete_bag(config_path, tmp_path):
-    overrides = {"plant.initial_position": EXAMPLE1_START}
-    result = run_graph(config_path("example2_proposed"), overrides, output=tmp_path / "bag")
-    assert result.fault.startswith("plant: out-of-bounds plant state after step 223 (t = 0.224000 s): "
-                                   "qd[joint3] = "), result.fault
+    overrides = {'plant.initial_position': EXAMPLE1_START}
+    result = run_graph(config_path('example2_proposed'), overrides, output=tmp_path / 'bag')
+    assert result.fault.startswith('plant: out-of-bounds plant state after step 223 (t = 0.224000 s): '
+                                   'qd[joint3] = '), result.fault
     assert result.steps == 224
-    recorded = load_run(tmp_path / "bag")
+    recorded = load_run(tmp_path / 'bag')
     assert len(recorded.t) == 224
     for name, values in recorded.signals.items():
-        values = values[:-1] if name == "psi" else values    # the last psi is never sent (load_run)
+        # the last psi is never sent (load_run)
+        values = values[:-1] if name == 'psi' else values
         assert np.all(np.isfinite(values)), name
-    oracle = simulate(config("example2_proposed", plant__initial_position=EXAMPLE1_START))
-    assert result.fault == "plant: " + oracle.stop_reason
+    oracle = simulate(config('example2_proposed', plant__initial_position=EXAMPLE1_START))
+    assert result.fault == 'plant: ' + oracle.stop_reason
     assert_bag_equals_loop(recorded, oracle)
 
 
 def test_graph_stops_at_the_torque_bound(config_path, tmp_path):
-    overrides = {"plant.initial_position": EXAMPLE1_START, "controller.torque_bound": 5000.0}
-    result = run_graph(config_path("example2_proposed"), overrides, output=tmp_path / "bag")
-    oracle = run("example2_proposed", plant__initial_position=EXAMPLE1_START, controller__torque_bound=5000.0)
-    assert result.fault == "plant: " + oracle.stop_reason
+    overrides = {'plant.initial_position': EXAMPLE1_START, 'controller.torque_bound': 5000.0}
+    result = run_graph(config_path('example2_proposed'), overrides, output=tmp_path / 'bag')
+    oracle = run(
+    'example2_proposed',
+    plant__initial_position=EXAMPLE1_START,
+     controller__torque_bound=5000.0)
+    assert result.fault == 'plant: ' + oracle.stop_reason
     assert result.steps == len(oracle.t) - 1                 # the offending torque was not applied
-    assert_bag_equals_loop(load_run(tmp_path / "bag"), oracle)
+    assert_bag_equals_loop(load_run(tmp_path / 'bag'), oracle)
 
 
 def test_graph_with_limits_equals_the_closed_loop(config_path, tmp_path):
-    limits = {"plant.effort_limit": [700.0, 700.0], "controller.effort_limit": [700.0, 700.0],
-              "plant.position_limit_lower": [-1.5, -1.7], "plant.position_limit_upper": [1.5, 1.0],
-              "duration": 1.0}
-    result = run_graph(config_path("example1_proposed"), limits, output=tmp_path / "bag")
+    limits = {'plant.effort_limit': [700.0, 700.0], 'controller.effort_limit': [700.0, 700.0],
+              'plant.position_limit_lower': [-1.5, -1.7], 'plant.position_limit_upper': [1.5, 1.0],
+              'duration': 1.0}
+    result = run_graph(config_path('example1_proposed'), limits, output=tmp_path / 'bag')
     assert not result.fault and result.steps == 1000
-    oracle = simulate(config("example1_proposed", **{k.replace(".", "__"): v for k, v in limits.items()}))
-    assert_bag_equals_loop(load_run(tmp_path / "bag"), oracle)
-    assert result.nodes["plant"].saturated_steps == 0        # the controller clips first
-    assert np.any(oracle["q"] == [1.5, 1.0])                 # and a stop was reached
+    oracle = simulate(config('example1_proposed', **
+                      {k.replace('.', '__'): v for k, v in limits.items()}))
+    assert_bag_equals_loop(load_run(tmp_path / 'bag'), oracle)
+    assert result.nodes['plant'].saturated_steps == 0        # the controller clips first
+    assert np.any(oracle['q'] == [1.5, 1.0])                 # and a stop was reached
 
 
 def test_plant_node_counts_its_saturated_steps(config_path):
-    result = run_graph(config_path("example1_proposed"), {"plant.effort_limit": [700.0, 700.0],
-                                                          "duration": 1.0})
-    oracle = run("example1_proposed", plant__effort_limit=[700.0, 700.0], duration=1.0)
-    clipped = int(np.any(oracle["tau_applied"] != oracle["tau"], axis=1).sum())
-    assert clipped > 0 and result.nodes["plant"].saturated_steps == clipped
+    result = run_graph(config_path('example1_proposed'), {'plant.effort_limit': [700.0, 700.0],
+                                                          'duration': 1.0})
+    oracle = run('example1_proposed', plant__effort_limit=[700.0, 700.0], duration=1.0)
+    clipped = int(np.any(oracle['tau_applied'] != oracle['tau'], axis=1).sum())
+    assert clipped > 0 and result.nodes['plant'].saturated_steps == clipped
 
 
 def test_runner_exits_nonzero_naming_the_divergence(tmp_path):
-    params = tmp_path / "diverging.yaml"
-    params.write_text(to_parameter_file(config("example2_proposed", plant__initial_position=EXAMPLE1_START)))
-    done = subprocess.run([sys.executable, "-m", "arm_ftc.cli", "sim", "--params-file", str(params),
-                           "--output", str(tmp_path / "bag")], env=subprocess_env(),
+    params = tmp_path / 'diverging.yaml'
+    params.write_text(
+    to_parameter_file(
+        config(
+            'example2_proposed',
+             plant__initial_position=EXAMPLE1_START)))
+    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(params),
+                           '--output', str(tmp_path / 'bag')], env=subprocess_env(),
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 1, done.stderr
-    assert "FAULT: plant: out-of-bounds plant state after step 223" in done.stdout
-    assert len(load_run(tmp_path / "bag").t) == 224
+    assert 'FAULT: plant: out-of-bounds plant state after step 223' in done.stdout
+    assert len(load_run(tmp_path / 'bag').t) == 224

@@ -13,15 +13,14 @@ to a min/max envelope per bucket, which keeps the peaks (and the chattering band
 """
 from pathlib import Path
 
-import numpy as np
+from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START, ote
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-
-from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START, ote
+import numpy as np
 
 DPI = 110
 MAX_POINTS = 4000  # per curve, after decimation
-RUN_FIGURES = ("tracking", "theta_hat", "filter", "ote", "torque")
+RUN_FIGURES = ('tracking', 'theta_hat', 'filter', 'ote', 'torque')
 
 
 def decimate(t, y, max_points=MAX_POINTS):
@@ -64,61 +63,63 @@ def _save(figure, path):
 
 
 def _joint_names(trajectory, joint_names):
-    n = trajectory["q"].shape[1]
-    return list(joint_names) if joint_names is not None else [f"joint{j + 1}" for j in range(n)]
+    n = trajectory['q'].shape[1]
+    return list(joint_names) if joint_names is not None else [f'joint{j + 1}' for j in range(n)]
 
 
 def _title(kind, name):
-    return f"{kind} -- {name}" if name else kind
+    return f'{kind} -- {name}' if name else kind
 
 
-def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name="", joint_names=None):
+def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', joint_names=None):
     """One panel per joint with two signals; `signals` is ((key, style, TeX label), (key, style, label))."""
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
-        t, y = decimate(trajectory.t, np.column_stack([trajectory[key][:, j] for key, _, _ in signals]))
+        t, y = decimate(trajectory.t, np.column_stack(
+            [trajectory[key][:, j] for key, _, _ in signals]))
         for i, (_, style, label) in enumerate(signals):
-            ax.plot(t, y[:, i], style, lw=1.1 if style.endswith("--") else 1.0, label=f"{label} ({joint})")
-        ax.set_ylabel(f"{joint} ({unit})")
-        ax.legend(loc="upper right", fontsize=8)
+            ax.plot(t, y[:, i], style, lw=1.1 if style.endswith(
+                '--') else 1.0, label=f'{label} ({joint})')
+        ax.set_ylabel(f'{joint} ({unit})')
+        ax.legend(loc='upper right', fontsize=8)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
+    axes[-1].set_xlabel('t (s)')
     axes[0].set_title(_title(title, name))
     return _save(figure, path)
 
 
-def tracking_figure(trajectory, path, *, name="", joint_names=None):
+def tracking_figure(trajectory, path, *, name='', joint_names=None):
     """q_j and xd_j against t, one panel per joint (Figs 1 and 8)."""
-    return _joint_pairs_figure(trajectory, path, (("xd", "k--", "$x_d$"), ("q", "C0", "$q$")), "rad",
-                               "Joint position q and reference $x_d$", name=name, joint_names=joint_names)
+    return _joint_pairs_figure(trajectory, path, (('xd', 'k--', '$x_d$'), ('q', 'C0', '$q$')), 'rad',
+                               'Joint position q and reference $x_d$', name=name, joint_names=joint_names)
 
 
-def theta_hat_figure(trajectory, path, *, name="", parameter_names=None, theta_true=None):
+def theta_hat_figure(trajectory, path, *, name='', parameter_names=None, theta_true=None):
     """The estimates theta^_i against t (Fig 2); true values dashed in the same colour."""
-    theta_hat = trajectory["theta_hat"]
+    theta_hat = trajectory['theta_hat']
     names = (list(parameter_names) if parameter_names is not None
-             else [f"theta{i + 1}" for i in range(theta_hat.shape[1])])
+             else [f'theta{i + 1}' for i in range(theta_hat.shape[1])])
     figure, axes = _figure(1, height=3.2)
     ax = axes[0]
     t, y = decimate(trajectory.t, theta_hat)
     for i, label in enumerate(names):
-        ax.plot(t, y[:, i], color=f"C{i % 10}", lw=1.1, label=f"$\\hat\\theta$ {label}")
+        ax.plot(t, y[:, i], color=f'C{i % 10}', lw=1.1, label=f'$\\hat\\theta$ {label}')
         if theta_true is not None:
-            ax.axhline(theta_true[i], color=f"C{i % 10}", ls="--", lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("estimate (model units)")
-    suffix = "; dashed: true values" if theta_true is not None else ""
-    ax.set_title(_title("Parameter estimates $\\hat\\theta$" + suffix, name), fontsize=10)
-    ax.legend(loc="best", fontsize=7, ncol=2 if len(names) > 4 else 1)
+            ax.axhline(theta_true[i], color=f'C{i % 10}', ls='--', lw=0.8)
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('estimate (model units)')
+    suffix = '; dashed: true values' if theta_true is not None else ''
+    ax.set_title(_title('Parameter estimates $\\hat\\theta$' + suffix, name), fontsize=10)
+    ax.legend(loc='best', fontsize=7, ncol=2 if len(names) > 4 else 1)
     ax.grid(alpha=0.3)
     return _save(figure, path)
 
 
-def filter_figure(trajectory, path, *, name="", joint_names=None):
+def filter_figure(trajectory, path, *, name='', joint_names=None):
     """alpha1_j (filter input) against x2c_j (filter output) per joint (Fig 3)."""
-    return _joint_pairs_figure(trajectory, path, (("alpha1", "C1", "$\\alpha_1$"), ("x2c", "C0--", "$x_{2c}$")),
-                               "rad/s", "Virtual control $\\alpha_1$ and command-filter output $x_{2c}$",
+    return _joint_pairs_figure(trajectory, path, (('alpha1', 'C1', '$\\alpha_1$'), ('x2c', 'C0--', '$x_{2c}$')),
+                               'rad/s', 'Virtual control $\\alpha_1$ and command-filter output $x_{2c}$',
                                name=name, joint_names=joint_names)
 
 
@@ -127,65 +128,67 @@ def _positive(y):
     return np.where(y > 0, y, np.nan)  # log axes: a zero OTE (start at the reference) is not drawn
 
 
-def ote_figure(trajectory, path, *, name="", band=DEFAULT_BAND, start=DEFAULT_START):
+def ote_figure(trajectory, path, *, name='', band=DEFAULT_BAND, start=DEFAULT_START):
     """OTE against t on a log scale, with the settling band and the steady-state window start."""
     figure, axes = _figure(1, height=3.0)
     ax = axes[0]
     t, y = decimate(trajectory.t, ote(trajectory))
-    ax.semilogy(t, _positive(y), "C0", lw=1.0, label="OTE = $\\|q - x_d\\|$")
-    ax.axhline(band, color="C3", ls=":", lw=1.0, label=f"band {band:g} rad")
+    ax.semilogy(t, _positive(y), 'C0', lw=1.0, label='OTE = $\\|q - x_d\\|$')
+    ax.axhline(band, color='C3', ls=':', lw=1.0, label=f'band {band:g} rad')
     if len(trajectory.t) and trajectory.t[-1] >= start:
-        ax.axvline(start, color="0.4", ls="--", lw=0.8, label=f"steady window t >= {start:g} s")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("OTE (rad)")
-    ax.set_title(_title("Output tracking error", name))
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(alpha=0.3, which="both")
+        ax.axvline(start, color='0.4', ls='--', lw=0.8, label=f'steady window t >= {start:g} s')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('OTE (rad)')
+    ax.set_title(_title('Output tracking error', name))
+    ax.legend(loc='upper right', fontsize=8)
+    ax.grid(alpha=0.3, which='both')
     return _save(figure, path)
 
 
-def torque_figure(trajectory, path, *, name="", joint_names=None):
+def torque_figure(trajectory, path, *, name='', joint_names=None):
     """tau_j (controller command) and psi_j (after the backlash) per joint."""
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
-        t, y = decimate(trajectory.t, np.column_stack([trajectory["tau"][:, j], trajectory["psi"][:, j]]))
-        ax.plot(t, y[:, 0], "C0", lw=0.9, label=f"$\\tau$ ({joint}, before backlash)")
-        ax.plot(t, y[:, 1], "C3", lw=0.9, alpha=0.8, label=f"$\\psi$ ({joint}, after backlash)")
-        ax.set_ylabel(f"{joint} (N m)")
-        ax.legend(loc="upper right", fontsize=8)
+        t, y = decimate(trajectory.t, np.column_stack(
+            [trajectory['tau'][:, j], trajectory['psi'][:, j]]))
+        ax.plot(t, y[:, 0], 'C0', lw=0.9, label=f'$\\tau$ ({joint}, before backlash)')
+        ax.plot(t, y[:, 1], 'C3', lw=0.9, alpha=0.8, label=f'$\\psi$ ({joint}, after backlash)')
+        ax.set_ylabel(f'{joint} (N m)')
+        ax.legend(loc='upper right', fontsize=8)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(_title("Control torque $\\tau$ and actuator output $\\psi$", name))
+    axes[-1].set_xlabel('t (s)')
+    axes[0].set_title(_title('Control torque $\\tau$ and actuator output $\\psi$', name))
     return _save(figure, path)
 
 
-def run_figures(trajectory, out, *, name="", joint_names=None, parameter_names=None, theta_true=None,
+def run_figures(trajectory, out, *, name='', joint_names=None, parameter_names=None, theta_true=None,
                 band=DEFAULT_BAND, start=DEFAULT_START):
     """Every per-run figure into directory `out`; {kind: path}."""
     out = Path(out)
     return {
-        "tracking": tracking_figure(trajectory, out / "tracking.png", name=name, joint_names=joint_names),
-        "theta_hat": theta_hat_figure(trajectory, out / "theta_hat.png", name=name,
+        'tracking': tracking_figure(trajectory, out / 'tracking.png', name=name, joint_names=joint_names),
+        'theta_hat': theta_hat_figure(trajectory, out / 'theta_hat.png', name=name,
                                       parameter_names=parameter_names, theta_true=theta_true),
-        "filter": filter_figure(trajectory, out / "filter.png", name=name, joint_names=joint_names),
-        "ote": ote_figure(trajectory, out / "ote.png", name=name, band=band, start=start),
-        "torque": torque_figure(trajectory, out / "torque.png", name=name, joint_names=joint_names),
+        'filter': filter_figure(trajectory, out / 'filter.png', name=name, joint_names=joint_names),
+        'ote': ote_figure(trajectory, out / 'ote.png', name=name, band=band, start=start),
+        'torque': torque_figure(trajectory, out / 'torque.png', name=name, joint_names=joint_names),
     }
 
 
-def compare_figure(runs, path, *, title="Output tracking error", band=DEFAULT_BAND):
+def compare_figure(runs, path, *, title='Output tracking error', band=DEFAULT_BAND):
     """OTE curves of several runs overlaid on a log scale (Figs 7 and 9); runs = [(label, trajectory)]."""
     figure, axes = _figure(1, height=3.4)
     ax = axes[0]
-    styles = ("-", "--", "-.", ":")
+    styles = ('-', '--', '-.', ':')
     for i, (label, trajectory) in enumerate(runs):
         t, y = decimate(trajectory.t, ote(trajectory))
-        ax.semilogy(t, _positive(y), color=f"C{i % 10}", ls=styles[i % len(styles)], lw=1.0, label=label)
-    ax.axhline(band, color="0.5", ls=":", lw=0.8, label=f"band {band:g} rad")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("OTE = $\\|q - x_d\\|$ (rad)")
+        ax.semilogy(t, _positive(y), color=f'C{i % 10}',
+                    ls=styles[i % len(styles)], lw=1.0, label=label)
+    ax.axhline(band, color='0.5', ls=':', lw=0.8, label=f'band {band:g} rad')
+    ax.set_xlabel('t (s)')
+    ax.set_ylabel('OTE = $\\|q - x_d\\|$ (rad)')
     ax.set_title(title)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc='upper right', fontsize=8)
+    ax.grid(alpha=0.3, which='both')
     return _save(figure, path)

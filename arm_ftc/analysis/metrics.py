@@ -18,8 +18,8 @@ Conventions:
 `RunMetrics.to_dict()` is strict JSON: non-finite numbers become null (the `settled` and
 `steady_complete` flags tell "never settled" and "too short" apart).
 """
-import math
 from dataclasses import asdict, dataclass, field
+import math
 
 import numpy as np
 
@@ -29,7 +29,7 @@ DEFAULT_START = 5.0  # s
 
 def ote(trajectory):
     """OTE(t) = ||q - xd|| per sample, rad."""
-    return np.linalg.norm(np.asarray(trajectory["q"]) - np.asarray(trajectory["xd"]), axis=1)
+    return np.linalg.norm(np.asarray(trajectory['q']) - np.asarray(trajectory['xd']), axis=1)
 
 
 def settling_time(t, error, band=DEFAULT_BAND):
@@ -93,9 +93,10 @@ class RunMetrics:
     psi_rms: list
     parameter_names: list
     theta_hat_final: dict           # name -> value
-    wall: dict = field(default_factory=dict)  # wall_time_s, steps_per_second, real_time_factor, ...
-    stop_reason: str = ""
-    model: str = ""
+    # wall_time_s, steps_per_second, real_time_factor, ...
+    wall: dict = field(default_factory=dict)
+    stop_reason: str = ''
+    model: str = ''
 
     @property
     def peak_tau(self):
@@ -109,8 +110,8 @@ class RunMetrics:
 
     def to_dict(self):
         out = asdict(self)
-        out["peak_tau"] = self.peak_tau
-        out["peak_psi"] = self.peak_psi
+        out['peak_tau'] = self.peak_tau
+        out['peak_psi'] = self.peak_psi
         return _json_safe(out)
 
 
@@ -128,16 +129,17 @@ def _json_safe(value):
     return value
 
 
-def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name="", joint_names=None,
-                parameter_names=None, run_info=None, model=""):
+def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', joint_names=None,
+                parameter_names=None, run_info=None, model=''):
     """All figures of merit of one run. `run_info` is analysis.run.run_info's dict (or None)."""
     t = np.asarray(trajectory.t, dtype=float)
-    q, xd = np.asarray(trajectory["q"]), np.asarray(trajectory["xd"])
+    q, xd = np.asarray(trajectory['q']), np.asarray(trajectory['xd'])
     n = q.shape[1]
-    theta_hat = np.asarray(trajectory["theta_hat"])
-    joint_names = list(joint_names) if joint_names is not None else [f"joint{j + 1}" for j in range(n)]
+    theta_hat = np.asarray(trajectory['theta_hat'])
+    joint_names = list(joint_names) if joint_names is not None else [
+                       f'joint{j + 1}' for j in range(n)]
     parameter_names = (list(parameter_names) if parameter_names is not None
-                       else [f"theta{i + 1}" for i in range(theta_hat.shape[1])])
+                       else [f'theta{i + 1}' for i in range(theta_hat.shape[1])])
     error = ote(trajectory)
     settle = settling_time(t, error, band)
     window = steady_window(t, start)
@@ -145,23 +147,23 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name="", 
     if complete:
         steady_rms, steady_max = float(rms(error[window])), float(np.max(error[window]))
         joint_rms = rms((q - xd)[window], axis=0).tolist()
-        note = ""
+        note = ''
     else:
         steady_rms = steady_max = math.nan
         joint_rms = [math.nan] * n
-        end = f"{t[-1]:.6g} s" if len(t) else "its start (no samples)"
-        note = f"run ends at t = {end}, before the steady-state window t >= {start:g} s"
-    tau_peak, tau_rms = nan_peak_rms(trajectory["tau"])
-    psi_peak, psi_rms = nan_peak_rms(trajectory["psi"])
+        end = f'{t[-1]:.6g} s' if len(t) else 'its start (no samples)'
+        note = f'run ends at t = {end}, before the steady-state window t >= {start:g} s'
+    tau_peak, tau_rms = nan_peak_rms(trajectory['tau'])
+    psi_peak, psi_rms = nan_peak_rms(trajectory['psi'])
     final_theta = theta_hat[-1] if len(theta_hat) else np.full(len(parameter_names), np.nan)
     wall = {}
     if run_info:
-        wall = {k: run_info[k] for k in ("wall_time_s", "steps", "steps_per_second", "executor", "fault")
+        wall = {k: run_info[k] for k in ('wall_time_s', 'steps', 'steps_per_second', 'executor', 'fault')
                 if k in run_info}
-        wall_time = run_info.get("wall_time_s")
+        wall_time = run_info.get('wall_time_s')
         if wall_time and len(t) > 1:
             dt = float(np.median(np.diff(t)))
-            wall["real_time_factor"] = round(len(t) * dt / wall_time, 3)
+            wall['real_time_factor'] = round(len(t) * dt / wall_time, 3)
     return RunMetrics(
         name=name, steps=len(t), end_time=float(t[-1]) if len(t) else math.nan, band=float(band),
         start=float(start), settling_time=settle, settled=math.isfinite(settle),
@@ -172,4 +174,4 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name="", 
         tau_rms=tau_rms.tolist(), psi_peak=psi_peak.tolist(), psi_rms=psi_rms.tolist(),
         parameter_names=parameter_names,
         theta_hat_final={k: float(v) for k, v in zip(parameter_names, final_theta)},
-        wall=wall, stop_reason=getattr(trajectory, "stop_reason", "") or "", model=model)
+        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model)

@@ -9,24 +9,23 @@
 
 A path that is not an arm_ftc bag raises `ReportError` (a ValueError) with a one-line message.
 """
+from dataclasses import dataclass
 import math
+from pathlib import Path
 import re
 import sys
 import time
-from dataclasses import dataclass
-from pathlib import Path
-
-import yaml
 
 from arm_ftc.analysis import figures
 from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START, run_metrics
+import yaml
 
 # The paper's runs (config/<name>.yaml), by example.
 EXAMPLES = {
-    "Example 1": ("example1_proposed", "example1_baseline_case1", "example1_baseline_case2",
-                  "example1_baseline_case3"),
-    "Example 2": ("example2_proposed", "example2_baseline_case1", "example2_baseline_case2",
-                  "example2_baseline_case3"),
+    'Example 1': ('example1_proposed', 'example1_baseline_case1', 'example1_baseline_case2',
+                  'example1_baseline_case3'),
+    'Example 2': ('example2_proposed', 'example2_baseline_case1', 'example2_baseline_case2',
+                  'example2_baseline_case3'),
 }
 PAPER_RUNS = tuple(name for runs in EXAMPLES.values() for name in runs)
 
@@ -36,7 +35,7 @@ class ReportError(ValueError):
 
 
 def _one_line(text):
-    return " ".join(str(text).split())
+    return ' '.join(str(text).split())
 
 
 @dataclass
@@ -62,18 +61,18 @@ class Run:
                                    theta_true=self.model.theta, band=band, start=start)
 
 
-def controller_label(parameters, name=""):
+def controller_label(parameters, name=''):
     """'proposed' (finite-time terms on) or 'baseline' (phi1 = phi2 = kappa1 = 0), with its case."""
-    finite = any(parameters.get(f"controller.{k}", 0) for k in ("phi1", "phi2", "kappa1"))
-    label = "proposed" if finite else "baseline"
-    case = re.search(r"case(\d+)", name)
+    finite = any(parameters.get(f'controller.{k}', 0) for k in ('phi1', 'phi2', 'kappa1'))
+    label = 'proposed' if finite else 'baseline'
+    case = re.search(r'case(\d+)', name)
     if case and not finite:
-        label += " case " + _roman(int(case.group(1)))
+        label += ' case ' + _roman(int(case.group(1)))
     return label
 
 
 def _roman(number):
-    return {1: "I", 2: "II", 3: "III", 4: "IV", 5: "V"}.get(number, str(number))
+    return {1: 'I', 2: 'II', 3: 'III', 4: 'IV', 5: 'V'}.get(number, str(number))
 
 
 def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
@@ -85,87 +84,89 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     from arm_ftc.parameters import _flatten
     path = Path(bag)
     if not path.exists():
-        raise ReportError(f"{bag}: no such file or directory")
+        raise ReportError(f'{bag}: no such file or directory')
     try:
         bag_files(path)
     except FileNotFoundError:
-        raise ReportError(f"{bag}: not a bag (no .mcap file in it)") from None
+        raise ReportError(f'{bag}: not a bag (no .mcap file in it)') from None
     try:
         record = bag_metadata(path).get(CONFIG_RECORD)
     except Exception as error:  # mcap raises its own errors, struct.error, ... on a non-MCAP file
-        raise ReportError(f"{bag}: not a readable MCAP bag ({_one_line(error)})") from None
-    if record is None or "parameters_yaml" not in record:
-        raise ReportError(f"{bag}: no {CONFIG_RECORD} metadata record; not a bag recorded by arm_ftc")
+        raise ReportError(f'{bag}: not a readable MCAP bag ({_one_line(error)})') from None
+    if record is None or 'parameters_yaml' not in record:
+        raise ReportError(
+            f'{bag}: no {CONFIG_RECORD} metadata record; not a bag recorded by arm_ftc')
     try:
-        text = record["parameters_yaml"]
-        parameters = dict(_flatten(yaml.safe_load(text)["/**"]["ros__parameters"]))
-        model = make_model(parameters.get("model", "two_link"))
+        text = record['parameters_yaml']
+        parameters = dict(_flatten(yaml.safe_load(text)['/**']['ros__parameters']))
+        model = make_model(parameters.get('model', 'two_link'))
         trajectory = load_run(path)
     except ReportError:
         raise
     except Exception as error:
-        raise ReportError(f"{bag}: cannot read the run ({_one_line(error)})") from None
+        raise ReportError(f'{bag}: cannot read the run ({_one_line(error)})') from None
     if len(trajectory.t) == 0:
-        raise ReportError(f"{bag}: the bag holds no complete step")
+        raise ReportError(f'{bag}: the bag holds no complete step')
     info = run_info(path)
     name = name or (path.name if path.is_dir() else path.stem)
     metrics = run_metrics(trajectory, band=band, start=start, name=name, joint_names=model.joint_names,
                           parameter_names=model.parameter_names, run_info=info,
-                          model=parameters.get("model", ""))
+                          model=parameters.get('model', ''))
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
 
 
 # ------------------------------------------------------------------------------ formatting
-def fmt(value, unit="", digits=4):
+def fmt(value, unit='', digits=4):
     if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
+        return 'n/a'
     if isinstance(value, float) and math.isinf(value):
-        return "never" if value > 0 else "-inf"
-    text = f"{value:.{digits}g}"
-    return f"{text} {unit}".rstrip()
+        return 'never' if value > 0 else '-inf'
+    text = f'{value:.{digits}g}'
+    return f'{text} {unit}'.rstrip()
 
 
 def _settling(m):
-    return fmt(m.settling_time, "s") if m.settled else f"never (> {fmt(m.end_time, 's')})"
+    return fmt(m.settling_time, 's') if m.settled else f"never (> {fmt(m.end_time, 's')})"
 
 
 def _speed(m):
     wall = m.wall
-    if not wall.get("wall_time_s"):
-        return "n/a"
+    if not wall.get('wall_time_s'):
+        return 'n/a'
     text = f"{wall['wall_time_s']:.3g} s wall, {fmt(wall.get('steps_per_second'), 'steps/s')}"
-    if "real_time_factor" in wall:
+    if 'real_time_factor' in wall:
         text += f", real-time factor {wall['real_time_factor']:.3g}"
-    if wall.get("executor"):
+    if wall.get('executor'):
         text += f", {wall['executor']}"
     return text
 
 
 def format_run(m):
     """The human-readable metrics table of one run."""
-    rows = [("run", f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)")]
-    if m.stop_reason or m.wall.get("fault"):
-        rows.append(("STOPPED", m.stop_reason or m.wall.get("fault")))
+    rows = [
+    ('run', f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)")]
+    if m.stop_reason or m.wall.get('fault'):
+        rows.append(('STOPPED', m.stop_reason or m.wall.get('fault')))
     rows += [
-        (f"settling time (band {m.band:g} rad)", _settling(m)),
-        ("max OTE (whole run)", fmt(m.max_ote, "rad")),
-        ("final OTE", fmt(m.final_ote, "rad")),
-        (f"steady RMS OTE (t >= {m.start:g} s)", fmt(m.steady_rms, "rad")),
-        (f"steady max OTE (t >= {m.start:g} s)", fmt(m.steady_max, "rad")),
+        (f'settling time (band {m.band:g} rad)', _settling(m)),
+        ('max OTE (whole run)', fmt(m.max_ote, 'rad')),
+        ('final OTE', fmt(m.final_ote, 'rad')),
+        (f'steady RMS OTE (t >= {m.start:g} s)', fmt(m.steady_rms, 'rad')),
+        (f'steady max OTE (t >= {m.start:g} s)', fmt(m.steady_max, 'rad')),
     ]
     if not m.steady_complete:
-        rows.append(("  note", m.steady_note))
-    rows.append(("wall clock", _speed(m)))
+        rows.append(('  note', m.steady_note))
+    rows.append(('wall clock', _speed(m)))
     width = max(len(r[0]) for r in rows)
-    lines = [f"{k:<{width}}  {v}" for k, v in rows]
-    joints = [("", m.joint_names), (f"RMS error t >= {m.start:g} s (rad)", m.joint_rms),
-              ("peak |tau| (N m)", m.tau_peak), ("RMS tau (N m)", m.tau_rms),
-              ("peak |psi| (N m)", m.psi_peak), ("RMS psi (N m)", m.psi_rms)]
-    lines += ["", "per joint"] + _grid([(k, [v if isinstance(v, str) else fmt(v) for v in vals])
+    lines = [f'{k:<{width}}  {v}' for k, v in rows]
+    joints = [('', m.joint_names), (f'RMS error t >= {m.start:g} s (rad)', m.joint_rms),
+              ('peak |tau| (N m)', m.tau_peak), ('RMS tau (N m)', m.tau_rms),
+              ('peak |psi| (N m)', m.psi_peak), ('RMS psi (N m)', m.psi_rms)]
+    lines += ['', 'per joint'] + _grid([(k, [v if isinstance(v, str) else fmt(v) for v in vals])
                                         for k, vals in joints])
-    lines += ["", "final theta^"] + _grid([("", list(m.theta_hat_final)),
-                                          ("value", [fmt(v) for v in m.theta_hat_final.values()])])
-    return "\n".join(lines)
+    lines += ['', 'final theta^'] + _grid([('', list(m.theta_hat_final)),
+                                          ('value', [fmt(v) for v in m.theta_hat_final.values()])])
+    return '\n'.join(lines)
 
 
 def _grid(rows):
@@ -173,38 +174,41 @@ def _grid(rows):
     columns = max(len(cells) for _, cells in rows)
     label_width = max(len(label) for label, _ in rows)
     widths = [max(len(cells[i]) for _, cells in rows if i < len(cells)) for i in range(columns)]
-    return ["  " + f"{label:<{label_width}}  " + "  ".join(f"{c:>{w}}" for c, w in zip(cells, widths))
+    return ['  ' + f'{label:<{label_width}}  ' + '  '.join(f'{c:>{w}}' for c, w in zip(cells, widths))
             for label, cells in rows]
 
 
 COMPARE_ROWS = (
-    ("controller", lambda r: r.controller_label),
-    ("settling time", lambda r: _settling(r.metrics)),
-    ("steady RMS OTE", lambda r: fmt(r.metrics.steady_rms, "rad")),
-    ("steady max OTE", lambda r: fmt(r.metrics.steady_max, "rad")),
-    ("max OTE", lambda r: fmt(r.metrics.max_ote, "rad")),
-    ("final OTE", lambda r: fmt(r.metrics.final_ote, "rad")),
-    ("peak |tau|", lambda r: fmt(r.metrics.peak_tau, "N m")),
-    ("peak |psi|", lambda r: fmt(r.metrics.peak_psi, "N m")),
-    ("steps", lambda r: str(r.metrics.steps)),
-    ("steps/s", lambda r: fmt(r.metrics.wall.get("steps_per_second"))),
+    ('controller', lambda r: r.controller_label),
+    ('settling time', lambda r: _settling(r.metrics)),
+    ('steady RMS OTE', lambda r: fmt(r.metrics.steady_rms, 'rad')),
+    ('steady max OTE', lambda r: fmt(r.metrics.steady_max, 'rad')),
+    ('max OTE', lambda r: fmt(r.metrics.max_ote, 'rad')),
+    ('final OTE', lambda r: fmt(r.metrics.final_ote, 'rad')),
+    ('peak |tau|', lambda r: fmt(r.metrics.peak_tau, 'N m')),
+    ('peak |psi|', lambda r: fmt(r.metrics.peak_psi, 'N m')),
+    ('steps', lambda r: str(r.metrics.steps)),
+    ('steps/s', lambda r: fmt(r.metrics.wall.get('steps_per_second'))),
 )
 
 
 def format_compare(runs):
     """Metrics of several runs side by side (one column per run)."""
     m = runs[0].metrics
-    rows = [("", [r.name for r in runs])] + [(label, [get(r) for r in runs]) for label, get in COMPARE_ROWS]
-    lines = [f"band {m.band:g} rad, steady-state window t >= {m.start:g} s"] + _grid(rows)
+    rows = [('', [r.name for r in runs])] + [(label, [get(r) for r in runs])
+             for label, get in COMPARE_ROWS]
+    lines = [f'band {m.band:g} rad, steady-state window t >= {m.start:g} s'] + _grid(rows)
     best = lowest_steady_rms(runs)
-    lines.append("")
+    lines.append('')
     lines.append(f"lowest steady RMS OTE: {best.name} ({fmt(best.metrics.steady_rms, 'rad')})" if best
-                 else f"lowest steady RMS OTE: n/a (no run reaches t = {m.start:g} s)")
-    return "\n".join(lines)
+                 else f'lowest steady RMS OTE: n/a (no run reaches t = {m.start:g} s)')
+    return '\n'.join(lines)
 
 
 def lowest_steady_rms(runs):
-    candidates = [r for r in runs if r.metrics.steady_complete and math.isfinite(r.metrics.steady_rms)]
+    candidates = [
+    r for r in runs if r.metrics.steady_complete and math.isfinite(
+        r.metrics.steady_rms)]
     return min(candidates, key=lambda r: r.metrics.steady_rms) if candidates else None
 
 
@@ -214,7 +218,7 @@ def unique_names(bags):
     names = [p.name if p.is_dir() else p.stem for p in paths]
     for i, name in enumerate(names):
         if names.count(name) > 1:
-            names = [f"{p.parent.name}/{n}" if n == name else n for p, n in zip(paths, names)]
+            names = [f'{p.parent.name}/{n}' if n == name else n for p, n in zip(paths, names)]
     return names
 
 
@@ -222,35 +226,38 @@ def unique_names(bags):
 def report(bag, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
     """Metrics and figures of one bag; returns (Run, {kind: png path}). Figures go to out or BAG/report."""
     run = load(bag, band=band, start=start)
-    out = Path(out) if out is not None else (run.bag if run.bag.is_dir() else run.bag.parent) / "report"
+    out = Path(out) if out is not None else (
+    run.bag if run.bag.is_dir() else run.bag.parent) / 'report'
     return run, run.figures(out, band, start)
 
 
 def compare(bags, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
     """Metrics of several bags and the OTE overlay; returns ([Run], overlay png path)."""
     if not bags:
-        raise ReportError("give at least one bag")
+        raise ReportError('give at least one bag')
     runs = [load(b, band=band, start=start, name=n) for b, n in zip(bags, unique_names(bags))]
-    out = Path(out) if out is not None else Path(bags[0]).resolve().parent / "compare"
-    path = figures.compare_figure([(r.name, r.trajectory) for r in runs], out / "ote_compare.png",
-                                  title="Output tracking error: " + ", ".join(r.name for r in runs)
-                                  if len(runs) <= 3 else "Output tracking error", band=band)
+    out = Path(out) if out is not None else Path(bags[0]).resolve().parent / 'compare'
+    path = figures.compare_figure([(r.name, r.trajectory) for r in runs], out / 'ote_compare.png',
+                                  title='Output tracking error: ' + ', '.join(r.name for r in runs)
+                                  if len(runs) <= 3 else 'Output tracking error', band=band)
     return runs, path
 
 
 def config_directory():
     """The paper's parameter files: the checkout's config/, else the installed share/arm_ftc/config."""
-    here = Path(__file__).resolve().parents[2] / "config"
-    candidates = [here] + [Path(p) / "share" / "arm_ftc" / "config" for p in (sys.prefix, sys.base_prefix)]
+    here = Path(__file__).resolve().parents[2] / 'config'
+    candidates = [here] + [Path(p) / 'share' / 'arm_ftc' / \
+                                'config' for p in (sys.prefix, sys.base_prefix)]
     try:
         from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory("arm_ftc")) / "config")
+        candidates.append(Path(get_package_share_directory('arm_ftc')) / 'config')
     except Exception:  # not installed through ament, or ament_index not importable
         pass
     for candidate in candidates:
-        if all((candidate / f"{name}.yaml").is_file() for name in PAPER_RUNS):
+        if all((candidate / f'{name}.yaml').is_file() for name in PAPER_RUNS):
             return candidate
-    raise ReportError("cannot find the paper's parameter files (config/example1_proposed.yaml ...)")
+    raise ReportError(
+        "cannot find the paper's parameter files (config/example1_proposed.yaml ...)")
 
 
 class Progress:
@@ -258,35 +265,36 @@ class Progress:
 
     def __init__(self, total, stream=None):
         self.total, self.stream = total, stream or sys.stderr
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-        self.index, self.name, self.shown = 0, "", -1
+        self.tty = hasattr(self.stream, 'isatty') and self.stream.isatty()
+        self.index, self.name, self.shown = 0, '', -1
 
     def start(self, index, name):
         self.index, self.name, self.shown = index, name, -1
-        self._write(f"run {index} of {self.total} {name}: starting", final=not self.tty)
+        self._write(f'run {index} of {self.total} {name}: starting', final=not self.tty)
 
     def __call__(self, step, steps):
         percent = 100.0 * step / max(steps, 1)
         if self.tty:
-            self._write(f"run {self.index} of {self.total} {self.name}: step {step}/{steps} ({percent:5.1f} %)")
+            self._write(
+                f'run {self.index} of {self.total} {self.name}: step {step}/{steps} ({percent:5.1f} %)')
         elif int(percent // 25) > self.shown:  # a log file gets a line per quarter, not per second
             self.shown = int(percent // 25)
-            self._write(f"run {self.index} of {self.total} {self.name}: step {step}/{steps} "
-                        f"({percent:5.1f} %)", final=True)
+            self._write(f'run {self.index} of {self.total} {self.name}: step {step}/{steps} '
+                        f'({percent:5.1f} %)', final=True)
 
     def done(self, summary):
-        self._write(f"run {self.index} of {self.total} {self.name}: {summary}", final=True)
+        self._write(f'run {self.index} of {self.total} {self.name}: {summary}', final=True)
 
     def _write(self, text, final=False):
         if self.tty:
-            self.stream.write("\r\033[K" + text + ("\n" if final else ""))
+            self.stream.write('\r\033[K' + text + ('\n' if final else ''))
         else:
-            self.stream.write(text + "\n")
+            self.stream.write(text + '\n')
         self.stream.flush()
 
 
 def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, config_dir=None,
-              executor="events", stream=None, runs=PAPER_RUNS):
+              executor='events', stream=None, runs=PAPER_RUNS):
     """Run the paper's runs, record them under OUT/bags/<name>, write OUT/report.md.
 
     Returns (path of report.md, {name: Run}, {name: fault text or ""}).
@@ -294,14 +302,14 @@ def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, con
     from arm_ftc.runner import run_graph
     out = Path(out)
     config_dir = Path(config_dir) if config_dir is not None else config_directory()
-    overrides = {"duration": float(duration)} if duration is not None else {}
+    overrides = {'duration': float(duration)} if duration is not None else {}
     progress = Progress(len(runs), stream)
     loaded, faults = {}, {}
     started = time.perf_counter()
     for i, name in enumerate(runs, 1):
         progress.start(i, name)
-        bag = out / "bags" / name
-        result = run_graph(config_dir / f"{name}.yaml", overrides, output=bag, overwrite=True,
+        bag = out / 'bags' / name
+        result = run_graph(config_dir / f'{name}.yaml', overrides, output=bag, overwrite=True,
                            executor=executor, progress=progress)
         faults[name] = result.fault
         progress.done(result.summary())
@@ -317,27 +325,27 @@ def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, con
 
 # ------------------------------------------------------------------------------ report.md
 def _markdown_table(header, rows):
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
-    lines += ["| " + " | ".join(str(c).replace("|", "\\|") for c in row) + " |" for row in rows]
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join(' --- ' for _ in header) + '|']
+    lines += ['| ' + ' | '.join(str(c).replace('|', '\\|') for c in row) + ' |' for row in rows]
     return lines
 
 
 def _gains(parameters):
-    keys = ("k1", "k2", "phi1", "phi2", "kappa1")
-    return ", ".join(f"{k} {parameters.get('controller.' + k, float('nan')):g}" for k in keys)
+    keys = ('k1', 'k2', 'phi1', 'phi2', 'kappa1')
+    return ', '.join(f"{k} {parameters.get('controller.' + k, float('nan')):g}" for k in keys)
 
 
 def verdict(example, runs, start):
     """The plain sentence on which run has the lowest steady-state RMS OTE."""
     best = lowest_steady_rms(runs)
     if best is None:
-        return (f"**No run of {example} reaches t = {start:g} s, so there is no steady-state RMS to "
-                f"compare** (rerun with a longer duration or an earlier --start).")
+        return (f'**No run of {example} reaches t = {start:g} s, so there is no steady-state RMS to '
+                f'compare** (rerun with a longer duration or an earlier --start).')
     text = (f"**Lowest steady-state RMS OTE in {example}: `{best.name}` ({best.controller_label}), "
             f"{fmt(best.metrics.steady_rms, 'rad')}.**")
-    proposed = [r for r in runs if r.controller_label == "proposed" and r.metrics.steady_complete]
+    proposed = [r for r in runs if r.controller_label == 'proposed' and r.metrics.steady_complete]
     others = [r for r in runs if r is not best and r.metrics.steady_complete]
-    if best.controller_label == "proposed" and others:
+    if best.controller_label == 'proposed' and others:
         runner_up = min(others, key=lambda r: r.metrics.steady_rms)
         text += (f" The proposed controller wins here: the best of the other runs, `{runner_up.name}` "
                  f"({runner_up.controller_label}), has {fmt(runner_up.metrics.steady_rms, 'rad')}, "
@@ -352,71 +360,77 @@ def verdict(example, runs, start):
 
 
 def _ratio(a, b):
-    return f"{a / b:.3g} times" if b > 0 else "infinitely many times"
+    return f'{a / b:.3g} times' if b > 0 else 'infinitely many times'
 
 
 def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START,
                            total_wall=None):
     out = Path(out)
-    figure_dir = out / "figures"
-    lines = ["# Reproduction of Meng, Zhao and Yu (2019): adaptive finite-time command-filtered "
-             "backstepping with backlash", ""]
+    figure_dir = out / 'figures'
+    lines = ['# Reproduction of Meng, Zhao and Yu (2019): adaptive finite-time command-filtered '
+             'backstepping with backlash', '']
     lines += [f"Generated by `arm-ftc reproduce` on {time.strftime('%Y-%m-%d %H:%M:%S')}. Each run went "
               f"through the node graph (lockstep) and was recorded to a bag under `bags/<run>`; "
-              f"every figure below is computed from those bags.", ""]
-    lines += [f"* OTE = ||q - xd|| (rad). Settling time: first time after which OTE stays within "
-              f"{band:g} rad. Steady-state figures: over t >= {start:g} s.",
+              f"every figure below is computed from those bags.", '']
+    lines += [f'* OTE = ||q - xd|| (rad). Settling time: first time after which OTE stays within '
+              f'{band:g} rad. Steady-state figures: over t >= {start:g} s.',
               f"* Duration: {'overridden to ' + format(duration, 'g') + ' s for every run (the paper runs 20 s)' if duration is not None else 'as configured (20 s, as in the paper)'}."]
     if total_wall is not None:
-        lines.append(f"* Wall-clock time of the {len(loaded)} runs (simulation, recording and reading the "
-                     f"bags back; figures not included): {total_wall:.1f} s.")
-    lines.append("")
-    groups = [(example, [loaded[n] for n in names if n in loaded]) for example, names in EXAMPLES.items()]
+        lines.append(f'* Wall-clock time of the {len(loaded)} runs (simulation, recording and reading the '
+                     f'bags back; figures not included): {total_wall:.1f} s.')
+    lines.append('')
+    groups = [(example, [loaded[n] for n in names if n in loaded])
+               for example, names in EXAMPLES.items()]
     missing = [n for n in faults if n not in loaded]
     groups = [(e, runs) for e, runs in groups if runs]
     if missing:
-        lines += ["> **Runs that could not be analysed:** " + "; ".join(f"`{n}`: {faults[n]}" for n in missing), ""]
-    lines += ["## Summary", ""]
+        lines += ['> **Runs that could not be analysed:** ' +
+     '; '.join(f'`{n}`: {faults[n]}' for n in missing), '']
+    lines += ['## Summary', '']
     for example, runs in groups:
-        lines.append("* " + verdict(example, runs, start))
-    lines.append("")
+        lines.append('* ' + verdict(example, runs, start))
+    lines.append('')
     for example, runs in groups:
-        slug = example.lower().replace(" ", "")
-        model = runs[0].parameters.get("model", "?")
-        lines += [f"## {example} (model `{model}`)", ""]
-        header = ["run", "controller", "gains", f"settling time (band {band:g} rad)",
-                  f"steady RMS OTE (t >= {start:g} s)", f"max OTE (t >= {start:g} s)", "max OTE (all t)",
-                  "peak abs(tau)", "steps/s"]
-        rows = [[f"`{r.name}`", r.controller_label, _gains(r.parameters), _settling(r.metrics),
-                 fmt(r.metrics.steady_rms, "rad"), fmt(r.metrics.steady_max, "rad"),
-                 fmt(r.metrics.max_ote, "rad"), fmt(r.metrics.peak_tau, "N m"),
-                 fmt(r.metrics.wall.get("steps_per_second"))] for r in runs]
-        lines += _markdown_table(header, rows) + [""]
-        lines += [verdict(example, runs, start), ""]
+        slug = example.lower().replace(' ', '')
+        model = runs[0].parameters.get('model', '?')
+        lines += [f'## {example} (model `{model}`)', '']
+        header = ['run', 'controller', 'gains', f'settling time (band {band:g} rad)',
+                  f'steady RMS OTE (t >= {start:g} s)', f'max OTE (t >= {start:g} s)', 'max OTE (all t)',
+                  'peak abs(tau)', 'steps/s']
+        rows = [[f'`{r.name}`', r.controller_label, _gains(r.parameters), _settling(r.metrics),
+                 fmt(r.metrics.steady_rms, 'rad'), fmt(r.metrics.steady_max, 'rad'),
+                 fmt(r.metrics.max_ote, 'rad'), fmt(r.metrics.peak_tau, 'N m'),
+                 fmt(r.metrics.wall.get('steps_per_second'))] for r in runs]
+        lines += _markdown_table(header, rows) + ['']
+        lines += [verdict(example, runs, start), '']
         for r in runs:
             fault = faults.get(r.name) or r.metrics.stop_reason
             if fault:
-                lines += [f"> **`{r.name}` stopped early: {fault}** (metrics cover the steps recorded).", ""]
+                lines += [
+    f'> **`{r.name}` stopped early: {fault}** (metrics cover the steps recorded).', '']
         overlay = figures.compare_figure([(r.name, r.trajectory) for r in runs],
-                                         figure_dir / f"{slug}_ote_compare.png",
+                                         figure_dir / f'{slug}_ote_compare.png',
                                          title=f"{example}: output tracking error (Fig {7 if slug == 'example1' else 9} of the paper)",
                                          band=band)
-        lines += [f"![{example}: OTE of every run]({overlay.relative_to(out).as_posix()})", ""]
+        lines += [f'![{example}: OTE of every run]({overlay.relative_to(out).as_posix()})', '']
         for r in runs:
-            lines += [f"### `{r.name}` ({r.controller_label})", ""]
+            lines += [f'### `{r.name}` ({r.controller_label})', '']
             paths = r.figures(figure_dir / r.name, band, start)
-            captions = {"tracking": "q against xd", "theta_hat": "theta^", "filter": "alpha1 against x2c",
-                        "ote": "OTE", "torque": "tau and psi"}
+            captions = {'tracking': 'q against xd', 'theta_hat': 'theta^', 'filter': 'alpha1 against x2c',
+                        'ote': 'OTE', 'torque': 'tau and psi'}
             lines += [f"Settling {_settling(r.metrics)}, steady RMS OTE {fmt(r.metrics.steady_rms, 'rad')}, "
-                      f"peak abs(tau) {fmt(r.metrics.peak_tau, 'N m')}. Wall clock: {_speed(r.metrics)}.", ""]
-            images = [f"![{r.name}: {captions[k]}]({p.relative_to(out).as_posix()})" for k, p in paths.items()]
-            if r.controller_label == "proposed":
-                lines += images[:1] + [""] + [" ".join(images[1:]), ""]
+                      f"peak abs(tau) {fmt(r.metrics.peak_tau, 'N m')}. Wall clock: {_speed(r.metrics)}.", '']
+            images = [
+    f'![{r.name}: {captions[k]}]({p.relative_to(out).as_posix()})' for k,
+     p in paths.items()]
+            if r.controller_label == 'proposed':
+                lines += images[:1] + [''] + [' '.join(images[1:]), '']
             else:
-                lines += ["<details><summary>Figures</summary>", "", " ".join(images), "", "</details>", ""]
-            lines += ["<details><summary>Configuration (parameter YAML recorded in the bag)</summary>", "",
-                      "```yaml", r.parameters_yaml.rstrip(), "```", "", "</details>", ""]
-    path = out / "report.md"
+                lines += ['<details><summary>Figures</summary>',
+                    '', ' '.join(images), '', '</details>', '']
+            lines += ['<details><summary>Configuration (parameter YAML recorded in the bag)</summary>', '',
+                      '```yaml', r.parameters_yaml.rstrip(), '```', '', '</details>', '']
+    path = out / 'report.md'
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
     return path

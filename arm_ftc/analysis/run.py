@@ -1,13 +1,12 @@
 """A recorded run as the same signals the ROS-free closed loop returns (`closed_loop.SIGNALS`)."""
 from pathlib import Path
 
-import numpy as np
-import yaml
-
 from arm_ftc import topics
 from arm_ftc.bag.reader import bag_metadata, read_topic_arrays
 from arm_ftc.core.closed_loop import Trajectory
 from arm_ftc.nodes.recorder import CONFIG_RECORD
+import numpy as np
+import yaml
 
 
 def load_run(bag):
@@ -18,31 +17,31 @@ def load_run(bag):
     the bag and is NaN.
     """
     def table(topic):
-        return read_topic_arrays(bag, "/" + topic.name.lstrip("/"))
+        return read_topic_arrays(bag, '/' + topic.name.lstrip('/'))
 
     joint = table(topics.JOINT_STATES)
     desired = table(topics.DESIRED_JOINT_STATES)
     steps = min(len(joint), len(desired))
     t = joint.stamp_ns[:steps] / 1e9
-    n = joint["position"].shape[1]
-    signals = {"q": joint["position"], "qd": joint["velocity"], "xd": desired["position"],
-               "xd_dot": desired["velocity"]}
+    n = joint['position'].shape[1]
+    signals = {'q': joint['position'], 'qd': joint['velocity'], 'xd': desired['position'],
+               'xd_dot': desired['velocity']}
     psi = np.full((len(joint), n), np.nan)
-    psi[:-1] = joint["effort"][1:]
-    signals["psi"] = psi
-    for topic, names in ((topics.FILTER_INPUT, ("alpha1",)), (topics.FILTER_OUTPUT, ("x2c", "x2c_dot")),
-                         (topics.EFFORT_COMMANDS, ("tau",)), (topics.PARAMETER_ESTIMATES, ("theta_hat",)),
-                         (topics.CONTROLLER_STATE, ("x1_tilde", "v1", "v2", "xi1"))):
-        data = table(topic)["data"]
+    psi[:-1] = joint['effort'][1:]
+    signals['psi'] = psi
+    for topic, names in ((topics.FILTER_INPUT, ('alpha1',)), (topics.FILTER_OUTPUT, ('x2c', 'x2c_dot')),
+                         (topics.EFFORT_COMMANDS, ('tau',)), (topics.PARAMETER_ESTIMATES, ('theta_hat',)),
+                         (topics.CONTROLLER_STATE, ('x1_tilde', 'v1', 'v2', 'xi1'))):
+        data = table(topic)['data']
         steps = min(steps, len(data))
         width = data.shape[1] // len(names)
         for i, name in enumerate(names):
             signals[name] = data[:, i * width:(i + 1) * width]
     # No topic carries the torque after the plant's effort limit; it is tau clipped by the limit
     # the run was configured with (the plant's saturation is exactly that clip).
-    limit = run_parameters(bag).get("plant.effort_limit") or []
-    signals["tau_applied"] = np.clip(signals["tau"], -np.asarray(limit), np.asarray(limit)) if len(limit) \
-        else signals["tau"]
+    limit = run_parameters(bag).get('plant.effort_limit') or []
+    signals['tau_applied'] = np.clip(signals['tau'], -np.asarray(limit), np.asarray(limit)) if len(limit) \
+        else signals['tau']
     return Trajectory(t[:steps], {name: a[:steps] for name, a in signals.items()})
 
 
@@ -51,9 +50,9 @@ def run_parameters(bag):
     from arm_ftc.parameters import _flatten
     record = bag_metadata(bag).get(CONFIG_RECORD)
     if record is None:
-        raise ValueError(f"{bag}: no {CONFIG_RECORD} metadata record; not an arm_ftc bag")
-    document = yaml.safe_load(record["parameters_yaml"])
-    return dict(_flatten(document["/**"]["ros__parameters"]))
+        raise ValueError(f'{bag}: no {CONFIG_RECORD} metadata record; not an arm_ftc bag')
+    document = yaml.safe_load(record['parameters_yaml'])
+    return dict(_flatten(document['/**']['ros__parameters']))
 
 
 def run_info(bag):

@@ -11,32 +11,32 @@ and by :func:`arm_ftc.bag.cdr.serialize` (message classes).
 
 from .definitions import message_definition, type_description_hash
 from .reader import (
-    BagMessage,
-    RawMessage,
-    TopicArrays,
     bag_metadata,
     bag_metadata_records,
     bag_topics,
+    BagMessage,
+    RawMessage,
     read_bag,
     read_raw,
     read_topic_arrays,
+    TopicArrays,
 )
-from .recover import RecoveryResult, recover
+from .recover import recover, RecoveryResult
 from .writer import BagWriter
 
 __all__ = [
-    "BagWriter",
-    "BagMessage",
-    "RawMessage",
-    "TopicArrays",
-    "RecoveryResult",
-    "bag_metadata",
-    "bag_metadata_records",
-    "bag_topics",
-    "message_definition",
-    "read_bag",
-    "read_raw",
-    "read_topic_arrays",
-    "recover",
-    "type_description_hash",
+    'BagWriter',
+    'BagMessage',
+    'RawMessage',
+    'TopicArrays',
+    'RecoveryResult',
+    'bag_metadata',
+    'bag_metadata_records',
+    'bag_topics',
+    'message_definition',
+    'read_bag',
+    'read_raw',
+    'read_topic_arrays',
+    'recover',
+    'type_description_hash',
 ]

@@ -31,51 +31,51 @@ from typing import Any, Iterable, List, Sequence, Tuple
 import numpy as np
 
 __all__ = [
-    "ENCAPSULATION_CDR_LE",
-    "serialize",
-    "joint_state",
-    "float64_multi_array",
-    "clock",
-    "split_ns",
+    'ENCAPSULATION_CDR_LE',
+    'serialize',
+    'joint_state',
+    'float64_multi_array',
+    'clock',
+    'split_ns',
 ]
 
-ENCAPSULATION_CDR_LE = b"\x00\x01\x00\x00"
+ENCAPSULATION_CDR_LE = b'\x00\x01\x00\x00'
 
 # typename -> (struct code, size)
 _PRIMITIVES = {
-    "boolean": ("?", 1),
-    "octet": ("B", 1),
-    "char": ("B", 1),
-    "uint8": ("B", 1),
-    "int8": ("b", 1),
-    "int16": ("h", 2),
-    "uint16": ("H", 2),
-    "short": ("h", 2),
-    "unsigned short": ("H", 2),
-    "int32": ("i", 4),
-    "uint32": ("I", 4),
-    "long": ("i", 4),
-    "unsigned long": ("I", 4),
-    "float": ("f", 4),
-    "int64": ("q", 8),
-    "uint64": ("Q", 8),
-    "long long": ("q", 8),
-    "unsigned long long": ("Q", 8),
-    "double": ("d", 8),
+    'boolean': ('?', 1),
+    'octet': ('B', 1),
+    'char': ('B', 1),
+    'uint8': ('B', 1),
+    'int8': ('b', 1),
+    'int16': ('h', 2),
+    'uint16': ('H', 2),
+    'short': ('h', 2),
+    'unsigned short': ('H', 2),
+    'int32': ('i', 4),
+    'uint32': ('I', 4),
+    'long': ('i', 4),
+    'unsigned long': ('I', 4),
+    'float': ('f', 4),
+    'int64': ('q', 8),
+    'uint64': ('Q', 8),
+    'long long': ('q', 8),
+    'unsigned long long': ('Q', 8),
+    'double': ('d', 8),
 }
 _NP_DTYPES = {
-    "boolean": "?", "octet": "u1", "char": "u1", "uint8": "u1", "int8": "i1",
-    "int16": "<i2", "uint16": "<u2", "short": "<i2", "unsigned short": "<u2",
-    "int32": "<i4", "uint32": "<u4", "long": "<i4", "unsigned long": "<u4", "float": "<f4",
-    "int64": "<i8", "uint64": "<u8", "long long": "<i8", "unsigned long long": "<u8",
-    "double": "<f8",
+    'boolean': '?', 'octet': 'u1', 'char': 'u1', 'uint8': 'u1', 'int8': 'i1',
+    'int16': '<i2', 'uint16': '<u2', 'short': '<i2', 'unsigned short': '<u2',
+    'int32': '<i4', 'uint32': '<u4', 'long': '<i4', 'unsigned long': '<u4', 'float': '<f4',
+    'int64': '<i8', 'uint64': '<u8', 'long long': '<i8', 'unsigned long long': '<u8',
+    'double': '<f8',
 }
 
 
 class _Buf:
     """Growing byte buffer that aligns relative to the CDR body start (offset 4)."""
 
-    __slots__ = ("b",)
+    __slots__ = ('b',)
 
     def __init__(self) -> None:
         self.b = bytearray(ENCAPSULATION_CDR_LE)
@@ -83,30 +83,30 @@ class _Buf:
     def align(self, n: int) -> None:
         pad = (-(len(self.b) - 4)) % n
         if pad:
-            self.b += b"\x00" * pad
+            self.b += b'\x00' * pad
 
     def u32(self, v: int) -> None:
         self.align(4)
-        self.b += struct.pack("<I", v)
+        self.b += struct.pack('<I', v)
 
     def string(self, s: str) -> None:
-        data = s.encode("utf-8") if isinstance(s, str) else bytes(s)
+        data = s.encode('utf-8') if isinstance(s, str) else bytes(s)
         self.u32(len(data) + 1)
         self.b += data
-        self.b += b"\x00"
+        self.b += b'\x00'
 
 
 def _import_type(namespaced) -> type:
-    module = importlib.import_module(".".join(namespaced.namespaces))
+    module = importlib.import_module('.'.join(namespaced.namespaces))
     return getattr(module, namespaced.name)
 
 
 def _prim_scalar(buf: _Buf, typename: str, value: Any) -> None:
     code, size = _PRIMITIVES[typename]
     buf.align(size)
-    if typename in ("octet", "char") and isinstance(value, (bytes, bytearray, str)):
-        value = value.encode("latin-1")[0] if isinstance(value, str) else value[0]
-    buf.b += struct.pack("<" + code, value)
+    if typename in ('octet', 'char') and isinstance(value, (bytes, bytearray, str)):
+        value = value.encode('latin-1')[0] if isinstance(value, str) else value[0]
+    buf.b += struct.pack('<' + code, value)
 
 
 def _prim_many(buf: _Buf, typename: str, values: Any) -> None:
@@ -115,12 +115,12 @@ def _prim_many(buf: _Buf, typename: str, values: Any) -> None:
     if n == 0:
         return
     buf.align(size)
-    if typename in ("octet", "char"):
+    if typename in ('octet', 'char'):
         if isinstance(values, (bytes, bytearray)):
             buf.b += bytes(values)
             return
         if isinstance(values, list) and values and isinstance(values[0], (bytes, bytearray)):
-            buf.b += b"".join(bytes(v) for v in values)
+            buf.b += b''.join(bytes(v) for v in values)
             return
     buf.b += np.asarray(values, dtype=_NP_DTYPES[typename]).tobytes()
 
@@ -131,7 +131,7 @@ def _encode_value(buf: _Buf, slot_type, value: Any) -> None:
     if isinstance(slot_type, d.BasicType):
         _prim_scalar(buf, slot_type.typename, value)
     elif isinstance(slot_type, d.AbstractWString):
-        raise NotImplementedError("wstring fields are not supported")
+        raise NotImplementedError('wstring fields are not supported')
     elif isinstance(slot_type, d.AbstractString):
         buf.string(value)
     elif isinstance(slot_type, d.NamespacedType):
@@ -146,14 +146,14 @@ def _encode_value(buf: _Buf, slot_type, value: Any) -> None:
             for item in value:
                 _encode_value(buf, vt, item)
     else:  # pragma: no cover - rosidl adds no other kinds
-        raise TypeError(f"unsupported field type {slot_type!r}")
+        raise TypeError(f'unsupported field type {slot_type!r}')
 
 
 def _encode_struct(buf: _Buf, msg: Any) -> None:
     cls = type(msg)
-    slots = [s for s in cls.__slots__ if s != "_check_fields"]
+    slots = [s for s in cls.__slots__ if s != '_check_fields']
     if not slots:  # rosidl's placeholder member of an empty structure
-        buf.b += b"\x00"
+        buf.b += b'\x00'
         return
     for slot, slot_type in zip(slots, cls.SLOT_TYPES):
         _encode_value(buf, slot_type, getattr(msg, slot))
@@ -175,7 +175,7 @@ def split_ns(t_ns: int) -> Tuple[int, int]:
 
 
 def _pad(n: int) -> bytes:
-    return b"\x00" * n
+    return b'\x00' * n
 
 
 def _strings(off: int, strings: Sequence[str]) -> Tuple[bytes, int]:
@@ -184,23 +184,23 @@ def _strings(off: int, strings: Sequence[str]) -> Tuple[bytes, int]:
     p = (-off) % 4
     parts.append(_pad(p))
     off += p
-    parts.append(struct.pack("<I", len(strings)))
+    parts.append(struct.pack('<I', len(strings)))
     off += 4
     for s in strings:
-        data = s.encode("utf-8")
+        data = s.encode('utf-8')
         p = (-off) % 4
         parts.append(_pad(p))
         off += p
-        parts.append(struct.pack("<I", len(data) + 1) + data + b"\x00")
+        parts.append(struct.pack('<I', len(data) + 1) + data + b'\x00')
         off += 4 + len(data) + 1
-    return b"".join(parts), off
+    return b''.join(parts), off
 
 
 def _doubles(off: int, values: Any) -> Tuple[bytes, int]:
     """Encode a sequence<double> at body offset ``off``."""
-    arr = np.asarray(values, dtype="<f8").ravel()
+    arr = np.asarray(values, dtype='<f8').ravel()
     p = (-off) % 4
-    out = _pad(p) + struct.pack("<I", arr.size)
+    out = _pad(p) + struct.pack('<I', arr.size)
     off += p + 4
     if arr.size:
         p = (-off) % 8
@@ -210,11 +210,11 @@ def _doubles(off: int, values: Any) -> Tuple[bytes, int]:
 
 
 def joint_state(stamp_ns: int, names: Sequence[str], position: Any = (), velocity: Any = (),
-                effort: Any = (), frame_id: str = "") -> bytes:
+                effort: Any = (), frame_id: str = '') -> bytes:
     """CDR of a sensor_msgs/msg/JointState, byte-identical to what DDS delivers."""
     sec, nsec = split_ns(stamp_ns)
-    fid = frame_id.encode("utf-8")
-    head = struct.pack("<iiI", sec, nsec, len(fid) + 1) + fid + b"\x00"
+    fid = frame_id.encode('utf-8')
+    head = struct.pack('<iiI', sec, nsec, len(fid) + 1) + fid + b'\x00'
     off = len(head)
     names_b, off = _strings(off, names)
     pos_b, off = _doubles(off, position)
@@ -227,25 +227,25 @@ def float64_multi_array(data: Any, dims: Iterable[Tuple[str, int, int]] = (),
                         data_offset: int = 0) -> bytes:
     """CDR of a std_msgs/msg/Float64MultiArray; ``dims`` are (label, size, stride) triples."""
     dims = list(dims)
-    parts = [struct.pack("<I", len(dims))]
+    parts = [struct.pack('<I', len(dims))]
     off = 4
     for label, size, stride in dims:
-        lb = label.encode("utf-8")
+        lb = label.encode('utf-8')
         p = (-off) % 4
-        parts.append(_pad(p) + struct.pack("<I", len(lb) + 1) + lb + b"\x00")
+        parts.append(_pad(p) + struct.pack('<I', len(lb) + 1) + lb + b'\x00')
         off += p + 4 + len(lb) + 1
         p = (-off) % 4
-        parts.append(_pad(p) + struct.pack("<II", size, stride))
+        parts.append(_pad(p) + struct.pack('<II', size, stride))
         off += p + 8
     p = (-off) % 4
-    parts.append(_pad(p) + struct.pack("<I", data_offset))
+    parts.append(_pad(p) + struct.pack('<I', data_offset))
     off += p + 4
     d_b, off = _doubles(off, data)
-    return ENCAPSULATION_CDR_LE + b"".join(parts) + d_b
+    return ENCAPSULATION_CDR_LE + b''.join(parts) + d_b
 
 
 def clock(t_ns: int) -> bytes:
     """CDR of a rosgraph_msgs/msg/Clock."""
     sec, nsec = split_ns(t_ns)
-    return ENCAPSULATION_CDR_LE + struct.pack("<iI", sec, nsec)
+    return ENCAPSULATION_CDR_LE + struct.pack('<iI', sec, nsec)
 

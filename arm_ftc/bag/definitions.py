@@ -26,34 +26,34 @@ import functools
 import importlib.util
 import json
 import os
+from pathlib import Path
 import re
 import sys
-from pathlib import Path
 from typing import List, Optional, Set, Tuple
 
 __all__ = [
-    "DefinitionNotFoundError",
-    "message_definition",
-    "dependencies",
-    "type_description_hash",
-    "package_share_directory",
-    "split_type_name",
-    "normalize_type_name",
+    'DefinitionNotFoundError',
+    'message_definition',
+    'dependencies',
+    'type_description_hash',
+    'package_share_directory',
+    'split_type_name',
+    'normalize_type_name',
 ]
 
-DELIMITER = "=" * 80 + "\n"
+DELIMITER = '=' * 80 + '\n'
 
 # Same pattern as rosbag2_cpp's MSG_FIELD_TYPE_REGEX (ECMAScript there; '^' is start of text).
-_MSG_FIELD_TYPE_RE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+_MSG_FIELD_TYPE_RE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 
 _PRIMITIVE_TYPES = frozenset({
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8",
-    "int16", "uint16", "int32", "uint32", "int64", "uint64", "string",
+    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8',
+    'int16', 'uint16', 'int32', 'uint32', 'int64', 'uint64', 'string',
 })
 
-_ROS_NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
-_NO_NAMESPACE_RE = re.compile(rf"^({_ROS_NAME})/({_ROS_NAME})$")
-_WITH_NAMESPACE_RE = re.compile(rf"^({_ROS_NAME})/({_ROS_NAME})/({_ROS_NAME})$")
+_ROS_NAME = r'[a-zA-Z][a-zA-Z0-9_]*'
+_NO_NAMESPACE_RE = re.compile(rf'^({_ROS_NAME})/({_ROS_NAME})$')
+_WITH_NAMESPACE_RE = re.compile(rf'^({_ROS_NAME})/({_ROS_NAME})/({_ROS_NAME})$')
 
 
 class DefinitionNotFoundError(LookupError):
@@ -64,17 +64,17 @@ def split_type_name(type_name: str) -> Tuple[str, str, str]:
     """``"pkg/msg/Type"`` or ``"pkg/Type"`` -> ``("pkg", "msg", "Type")``."""
     m = _NO_NAMESPACE_RE.match(type_name)
     if m:
-        return m.group(1), "msg", m.group(2)
+        return m.group(1), 'msg', m.group(2)
     m = _WITH_NAMESPACE_RE.match(type_name)
     if m:
         return m.group(1), m.group(2), m.group(3)
-    raise ValueError(f"Invalid topic_type: {type_name!r}")
+    raise ValueError(f'Invalid topic_type: {type_name!r}')
 
 
 def normalize_type_name(type_name: str) -> str:
     """``"pkg/Type"`` -> ``"pkg/msg/Type"``; full names are returned unchanged."""
     pkg, ns, name = split_type_name(type_name)
-    return f"{pkg}/{ns}/{name}"
+    return f'{pkg}/{ns}/{name}'
 
 
 @functools.lru_cache(maxsize=None)
@@ -102,13 +102,13 @@ def _share_candidates(package: str) -> Tuple[Path, ...]:
             p = Path(loc).resolve()
             # .../<prefix>/lib/pythonX.Y/{site,dist}-packages/<pkg>
             if len(p.parents) >= 4:
-                found.append(p.parents[3] / "share" / package)
+                found.append(p.parents[3] / 'share' / package)
     # 3. Interpreter prefixes (venvs put data_files under sys.prefix/share).
     for prefix in {sys.prefix, sys.base_prefix}:
-        found.append(Path(prefix) / "share" / package)
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        found.append(Path(prefix) / 'share' / package)
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
-            found.append(Path(prefix) / "share" / package)
+            found.append(Path(prefix) / 'share' / package)
     out: List[Path] = []
     for p in found:
         if p not in out and p.is_dir():
@@ -120,33 +120,33 @@ def package_share_directory(package: str) -> Path:
     """The share directory of an installed ROS package (ament index first, then fallbacks)."""
     cands = _share_candidates(package)
     if not cands:
-        raise DefinitionNotFoundError(f"share directory of package {package!r} not found")
+        raise DefinitionNotFoundError(f'share directory of package {package!r} not found')
     return cands[0]
 
 
 def _interface_file(package: str, namespace: str, name: str, ext: str) -> Path:
     for share in _share_candidates(package):
-        f = share / namespace / f"{name}{ext}"
+        f = share / namespace / f'{name}{ext}'
         if f.is_file():
             return f
-    raise DefinitionNotFoundError(f"{package}/{namespace}/{name}{ext}")
+    raise DefinitionNotFoundError(f'{package}/{namespace}/{name}{ext}')
 
 
 @functools.lru_cache(maxsize=None)
 def _load_msg_spec(type_name: str) -> Tuple[str, Tuple[str, ...]]:
     """(raw .msg text, sorted dependency names as written) of one type."""
     package, namespace, name = split_type_name(type_name)
-    path = _interface_file(package, namespace, name, ".msg")
+    path = _interface_file(package, namespace, name, '.msg')
     # rosbag2 reads the file with std::ifstream in text mode: bytes unchanged on POSIX.
-    text = path.read_bytes().decode("utf-8")
+    text = path.read_bytes().decode('utf-8')
     deps: Set[str] = set()
     for m in _MSG_FIELD_TYPE_RE.finditer(text):
         t = m.group(1)
         if t in _PRIMITIVE_TYPES:
             continue
-        deps.add(t if "/" in t else f"{package}/{t}")
+        deps.add(t if '/' in t else f'{package}/{t}')
     # std::set<std::string> iterates in byte-wise lexicographic order.
-    return text, tuple(sorted(deps, key=lambda s: s.encode("utf-8")))
+    return text, tuple(sorted(deps, key=lambda s: s.encode('utf-8')))
 
 
 @functools.lru_cache(maxsize=None)
@@ -156,13 +156,14 @@ def message_definition(type_name: str) -> str:
 
     def append_recursive(t: str, depth: int) -> str:
         if depth <= 0:
-            raise RuntimeError(f"Reached max recursion depth resolving definition of {type_name}")
+            raise RuntimeError(f'Reached max recursion depth resolving definition of {type_name}')
         text, deps = _load_msg_spec(t)
         result = text
         for dep in deps:
             if dep not in seen:
                 seen.add(dep)
-                result += "\n" + DELIMITER + "MSG: " + dep + "\n" + append_recursive(dep, depth - 1)
+                result += '\n' + DELIMITER + 'MSG: ' + dep + \
+                    '\n' + append_recursive(dep, depth - 1)
         return result
 
     # ROSBAG2_CPP_LOCAL_MESSAGE_DEFINITION_SOURCE_MAX_RECURSION_DEPTH is 50.
@@ -171,23 +172,24 @@ def message_definition(type_name: str) -> str:
 
 def dependencies(type_name: str) -> List[str]:
     """Every type named in the ``MSG:`` lines of :func:`message_definition`, in order."""
-    return [line[5:] for line in message_definition(type_name).split("\n") if line.startswith("MSG: ")]
+    return [line[5:] for line in message_definition(
+        type_name).split('\n') if line.startswith('MSG: ')]
 
 
 @functools.lru_cache(maxsize=None)
 def type_description_hash(type_name: str) -> Optional[str]:
     """The ``RIHS01_<sha256>`` type hash of ``type_name``, or None if no type description found."""
     package, namespace, name = split_type_name(type_name)
-    full = f"{package}/{namespace}/{name}"
+    full = f'{package}/{namespace}/{name}'
     try:
-        path = _interface_file(package, namespace, name, ".json")
+        path = _interface_file(package, namespace, name, '.json')
     except DefinitionNotFoundError:
         return None
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json.loads(path.read_text(encoding='utf-8'))
     except (OSError, ValueError):
         return None
-    for entry in data.get("type_hashes", []):
-        if entry.get("type_name") == full:
-            return entry.get("hash_string")
+    for entry in data.get('type_hashes', []):
+        if entry.get('type_name') == full:
+            return entry.get('hash_string')
     return None

@@ -38,42 +38,42 @@ from typing import Any, Dict, Iterable, List, Mapping, Sequence, Union
 import yaml
 
 __all__ = [
-    "METADATA_VERSION",
-    "INT64_MAX",
-    "QosLike",
-    "qos_to_dict",
-    "qos_profiles_to_list",
-    "serialize_qos_profiles",
-    "parse_qos_profiles",
-    "BagInfo",
-    "TopicInfo",
-    "dump_yaml",
-    "read_metadata_yaml",
+    'METADATA_VERSION',
+    'INT64_MAX',
+    'QosLike',
+    'qos_to_dict',
+    'qos_profiles_to_list',
+    'serialize_qos_profiles',
+    'parse_qos_profiles',
+    'BagInfo',
+    'TopicInfo',
+    'dump_yaml',
+    'read_metadata_yaml',
 ]
 
 METADATA_VERSION = 9  # rosbag2_storage::BagMetadata::version on Jazzy
 INT64_MAX = 2**63 - 1  # std::chrono::nanoseconds::max(), rosbag2's "no message yet" start
 
-_HISTORY = {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"}
-_RELIABILITY = {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
-                4: "best_available"}
-_DURABILITY = {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
-               4: "best_available"}
+_HISTORY = {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'}
+_RELIABILITY = {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
+                4: 'best_available'}
+_DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
+               4: 'best_available'}
 # rmw: 2 was MANUAL_BY_NODE (deprecated, no string); 3 manual_by_topic; 4 unknown.
-_LIVELINESS = {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown",
-               5: "best_available"}
+_LIVELINESS = {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
+               5: 'best_available'}
 
 # rmw_qos_profile_default
 _DEFAULT_QOS: Dict[str, Any] = {
-    "history": "keep_last",
-    "depth": 10,
-    "reliability": "reliable",
-    "durability": "volatile",
-    "deadline": {"sec": 0, "nsec": 0},
-    "lifespan": {"sec": 0, "nsec": 0},
-    "liveliness": "system_default",
-    "liveliness_lease_duration": {"sec": 0, "nsec": 0},
-    "avoid_ros_namespace_conventions": False,
+    'history': 'keep_last',
+    'depth': 10,
+    'reliability': 'reliable',
+    'durability': 'volatile',
+    'deadline': {'sec': 0, 'nsec': 0},
+    'lifespan': {'sec': 0, 'nsec': 0},
+    'liveliness': 'system_default',
+    'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
+    'avoid_ros_namespace_conventions': False,
 }
 
 QosLike = Union[Mapping[str, Any], Any]  # a dict in rosbag2's shape, or an rclpy QoSProfile
@@ -83,21 +83,21 @@ def _policy(value: Any, names: Mapping[int, str], what: str) -> str:
     if isinstance(value, str):
         v = value.lower()
         if v not in names.values():
-            raise ValueError(f"unknown {what} policy {value!r}")
+            raise ValueError(f'unknown {what} policy {value!r}')
         return v
-    iv = int(getattr(value, "value", value))
+    iv = int(getattr(value, 'value', value))
     if iv not in names:
-        raise ValueError(f"unknown {what} policy {value!r}")
+        raise ValueError(f'unknown {what} policy {value!r}')
     return names[iv]
 
 
 def _rmw_time(value: Any) -> Dict[str, int]:
     """rmw_time_t {sec, nsec} from a dict, an rclpy Duration, or integer nanoseconds."""
     if isinstance(value, Mapping):
-        return {"sec": int(value.get("sec", 0)), "nsec": int(value.get("nsec", 0))}
-    ns = int(getattr(value, "nanoseconds", value))
+        return {'sec': int(value.get('sec', 0)), 'nsec': int(value.get('nsec', 0))}
+    ns = int(getattr(value, 'nanoseconds', value))
     sec, nsec = divmod(ns, 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
+    return {'sec': sec, 'nsec': nsec}
 
 
 def qos_to_dict(qos: QosLike) -> Dict[str, Any]:
@@ -107,34 +107,35 @@ def qos_to_dict(qos: QosLike) -> Dict[str, Any]:
         src.update(qos)
     else:  # rclpy.qos.QoSProfile (or anything with the same attributes)
         src = {
-            "history": qos.history,
-            "depth": qos.depth,
-            "reliability": qos.reliability,
-            "durability": qos.durability,
-            "deadline": qos.deadline,
-            "lifespan": qos.lifespan,
-            "liveliness": qos.liveliness,
-            "liveliness_lease_duration": qos.liveliness_lease_duration,
-            "avoid_ros_namespace_conventions": qos.avoid_ros_namespace_conventions,
+            'history': qos.history,
+            'depth': qos.depth,
+            'reliability': qos.reliability,
+            'durability': qos.durability,
+            'deadline': qos.deadline,
+            'lifespan': qos.lifespan,
+            'liveliness': qos.liveliness,
+            'liveliness_lease_duration': qos.liveliness_lease_duration,
+            'avoid_ros_namespace_conventions': qos.avoid_ros_namespace_conventions,
         }
     return {
-        "history": _policy(src["history"], _HISTORY, "history"),
-        "depth": int(src["depth"]),
-        "reliability": _policy(src["reliability"], _RELIABILITY, "reliability"),
-        "durability": _policy(src["durability"], _DURABILITY, "durability"),
-        "deadline": _rmw_time(src["deadline"]),
-        "lifespan": _rmw_time(src["lifespan"]),
-        "liveliness": _policy(src["liveliness"], _LIVELINESS, "liveliness"),
-        "liveliness_lease_duration": _rmw_time(src["liveliness_lease_duration"]),
-        "avoid_ros_namespace_conventions": bool(src["avoid_ros_namespace_conventions"]),
+        'history': _policy(src['history'], _HISTORY, 'history'),
+        'depth': int(src['depth']),
+        'reliability': _policy(src['reliability'], _RELIABILITY, 'reliability'),
+        'durability': _policy(src['durability'], _DURABILITY, 'durability'),
+        'deadline': _rmw_time(src['deadline']),
+        'lifespan': _rmw_time(src['lifespan']),
+        'liveliness': _policy(src['liveliness'], _LIVELINESS, 'liveliness'),
+        'liveliness_lease_duration': _rmw_time(src['liveliness_lease_duration']),
+        'avoid_ros_namespace_conventions': bool(src['avoid_ros_namespace_conventions']),
     }
 
 
-def qos_profiles_to_list(profiles: Union[None, QosLike, Iterable[QosLike]]) -> List[Dict[str, Any]]:
+def qos_profiles_to_list(
+    profiles: Union[None, QosLike, Iterable[QosLike]]) -> List[Dict[str, Any]]:
     """None, one profile, or an iterable of profiles -> list of rosbag2 v9 dicts."""
     if profiles is None:
         return []
-    if isinstance(profiles, Mapping) or hasattr(profiles, "reliability"):
+    if isinstance(profiles, Mapping) or hasattr(profiles, 'reliability'):
         return [qos_to_dict(profiles)]
     return [qos_to_dict(p) for p in profiles]
 
@@ -161,21 +162,21 @@ def parse_qos_profiles(text: str) -> List[Dict[str, Any]]:
 class TopicInfo:
     name: str
     type: str
-    serialization_format: str = "cdr"
+    serialization_format: str = 'cdr'
     offered_qos_profiles: List[Dict[str, Any]] = field(default_factory=list)
-    type_description_hash: str = ""
+    type_description_hash: str = ''
     message_count: int = 0
 
     def to_node(self) -> Dict[str, Any]:
         return {
-            "topic_metadata": {
-                "name": self.name,
-                "type": self.type,
-                "serialization_format": self.serialization_format,
-                "offered_qos_profiles": list(self.offered_qos_profiles),
-                "type_description_hash": self.type_description_hash,
+            'topic_metadata': {
+                'name': self.name,
+                'type': self.type,
+                'serialization_format': self.serialization_format,
+                'offered_qos_profiles': list(self.offered_qos_profiles),
+                'type_description_hash': self.type_description_hash,
             },
-            "message_count": self.message_count,
+            'message_count': self.message_count,
         }
 
 
@@ -189,32 +190,32 @@ class BagInfo:
     duration_ns: int = 0
     message_count: int = 0
     custom_data: Dict[str, str] = field(default_factory=dict)
-    ros_distro: str = "jazzy"
-    storage_identifier: str = "mcap"
-    compression_format: str = ""
-    compression_mode: str = ""
+    ros_distro: str = 'jazzy'
+    storage_identifier: str = 'mcap'
+    compression_format: str = ''
+    compression_mode: str = ''
     version: int = METADATA_VERSION
 
     def to_node(self) -> Dict[str, Any]:
         return {
-            "version": self.version,
-            "storage_identifier": self.storage_identifier,
-            "duration": {"nanoseconds": self.duration_ns},
-            "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
-            "message_count": self.message_count,
-            "topics_with_message_count": [t.to_node() for t in self.topics],
-            "compression_format": self.compression_format,
-            "compression_mode": self.compression_mode,
-            "relative_file_paths": [self.relative_file_path],
-            "files": [{
-                "path": self.relative_file_path,
-                "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
-                "duration": {"nanoseconds": self.duration_ns},
-                "message_count": self.message_count,
+            'version': self.version,
+            'storage_identifier': self.storage_identifier,
+            'duration': {'nanoseconds': self.duration_ns},
+            'starting_time': {'nanoseconds_since_epoch': self.starting_time_ns},
+            'message_count': self.message_count,
+            'topics_with_message_count': [t.to_node() for t in self.topics],
+            'compression_format': self.compression_format,
+            'compression_mode': self.compression_mode,
+            'relative_file_paths': [self.relative_file_path],
+            'files': [{
+                'path': self.relative_file_path,
+                'starting_time': {'nanoseconds_since_epoch': self.starting_time_ns},
+                'duration': {'nanoseconds': self.duration_ns},
+                'message_count': self.message_count,
             }],
             # yaml-cpp: an empty unordered_map encodes as a null node ("~").
-            "custom_data": dict(self.custom_data) if self.custom_data else None,
-            "ros_distro": self.ros_distro,
+            'custom_data': dict(self.custom_data) if self.custom_data else None,
+            'ros_distro': self.ros_distro,
         }
 
     def serialized_metadata(self) -> str:
@@ -223,19 +224,19 @@ class BagInfo:
 
     def metadata_yaml(self) -> str:
         """The text of ``metadata.yaml``."""
-        return dump_yaml({"rosbag2_bagfile_information": self.to_node()})
+        return dump_yaml({'rosbag2_bagfile_information': self.to_node()})
 
 
 def read_metadata_yaml(path) -> Dict[str, Any]:
     """Parse a ``metadata.yaml``; returns the ``rosbag2_bagfile_information`` mapping."""
-    with open(path, "r", encoding="utf-8") as f:
+    with open(path, 'r', encoding='utf-8') as f:
         data = yaml.safe_load(f)
-    return data["rosbag2_bagfile_information"]
+    return data['rosbag2_bagfile_information']
 
 
 # ------------------------------------------------------------------ yaml-cpp compatible emitter
 
-_NULL_WORDS = {"~", "null", "Null", "NULL"}
+_NULL_WORDS = {'~', 'null', 'Null', 'NULL'}
 _BAD_FIRST = set(",[]{}#&*!|>'\"%@`")
 
 
@@ -244,15 +245,15 @@ def _plain_ok(s: str) -> bool:
     if not s or s in _NULL_WORDS:
         return False
     c0 = s[0]
-    if c0 in " \t\r\n" or c0 in _BAD_FIRST:
+    if c0 in ' \t\r\n' or c0 in _BAD_FIRST:
         return False
-    if c0 in "-?:" and (len(s) == 1 or s[1] in " \t\r\n"):
+    if c0 in '-?:' and (len(s) == 1 or s[1] in ' \t\r\n'):
         return False
-    if s[-1] == " " or s[-1] == ":":
+    if s[-1] == ' ' or s[-1] == ':':
         return False
-    if ": " in s or " #" in s or "\t" in s or "\n" in s or "\r" in s:
+    if ': ' in s or ' #' in s or '\t' in s or '\n' in s or '\r' in s:
         return False
-    if any(ord(ch) < 0x20 or ord(ch) == 0x7F for ch in s) or "\ufeff" in s:
+    if any(ord(ch) < 0x20 or ord(ch) == 0x7F for ch in s) or '\ufeff' in s:
         return False
     return True
 
@@ -263,27 +264,27 @@ def _quote(s: str) -> str:
         o = ord(ch)
         if ch == '"':
             out.append('\\"')
-        elif ch == "\\":
-            out.append("\\\\")
-        elif ch == "\n":
-            out.append("\\n")
-        elif ch == "\t":
-            out.append("\\t")
-        elif ch == "\r":
-            out.append("\\r")
+        elif ch == '\\':
+            out.append('\\\\')
+        elif ch == '\n':
+            out.append('\\n')
+        elif ch == '\t':
+            out.append('\\t')
+        elif ch == '\r':
+            out.append('\\r')
         elif o < 0x20 or o == 0x7F:
-            out.append(f"\\x{o:02x}")
+            out.append(f'\\x{o:02x}')
         else:
             out.append(ch)
     out.append('"')
-    return "".join(out)
+    return ''.join(out)
 
 
 def _scalar(v: Any) -> str:
     if v is None:
-        return "~"
+        return '~'
     if isinstance(v, bool):
-        return "true" if v else "false"
+        return 'true' if v else 'false'
     if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
@@ -298,43 +299,43 @@ def _is_block(v: Any) -> bool:
 
 def _emit(v: Any, indent: int) -> List[str]:
     """Lines (without newline) of a non-empty block collection at column ``indent``."""
-    pad = " " * indent
+    pad = ' ' * indent
     lines: List[str] = []
     if isinstance(v, dict):
         for k, val in v.items():
             key = _scalar(k)
             if _is_block(val):
-                lines.append(f"{pad}{key}:")
+                lines.append(f'{pad}{key}:')
                 lines.extend(_emit(val, indent + 2))
             elif isinstance(val, (list, tuple)):
-                lines.append(f"{pad}{key}:")
-                lines.append(f"{pad}  []")
+                lines.append(f'{pad}{key}:')
+                lines.append(f'{pad}  []')
             elif isinstance(val, dict):
-                lines.append(f"{pad}{key}:")
-                lines.append(f"{pad}  {{}}")
+                lines.append(f'{pad}{key}:')
+                lines.append(f'{pad}  {{}}')
             else:
-                lines.append(f"{pad}{key}: {_scalar(val)}")
+                lines.append(f'{pad}{key}: {_scalar(val)}')
     else:
         for item in v:
             if _is_block(item):
                 sub = _emit(item, indent + 2)
-                lines.append(f"{pad}- {sub[0][indent + 2:]}")
+                lines.append(f'{pad}- {sub[0][indent + 2:]}')
                 lines.extend(sub[1:])
             elif isinstance(item, (list, tuple)):
-                lines.append(f"{pad}- []")
+                lines.append(f'{pad}- []')
             elif isinstance(item, dict):
-                lines.append(f"{pad}- {{}}")
+                lines.append(f'{pad}- {{}}')
             else:
-                lines.append(f"{pad}- {_scalar(item)}")
+                lines.append(f'{pad}- {_scalar(item)}')
     return lines
 
 
 def dump_yaml(node: Any) -> str:
     """Emit ``node`` the way ``YAML::Dump`` / ``operator<<`` of yaml-cpp does (no final newline)."""
     if _is_block(node):
-        return "\n".join(_emit(node, 0))
+        return '\n'.join(_emit(node, 0))
     if isinstance(node, (list, tuple)):
-        return "[]"
+        return '[]'
     if isinstance(node, dict):
-        return "{}"
+        return '{}'
     return _scalar(node)

@@ -22,24 +22,24 @@ CLI: ``arm-ftc recover BROKEN OUT`` -> :func:`main`.
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass, field
 import io
 import os
+from pathlib import Path
 import struct
 import sys
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Dict, Optional, Sequence, Tuple, Union
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.stream_reader import breakup_chunk, StreamReader
 
 from .metadata import parse_qos_profiles
-from .writer import DEFAULT_CHUNK_SIZE, ROSBAG2_METADATA_NAME, BagWriter
+from .writer import BagWriter, DEFAULT_CHUNK_SIZE, ROSBAG2_METADATA_NAME
 
-__all__ = ["RecoveryResult", "recover", "complete_prefix_length", "main"]
+__all__ = ['RecoveryResult', 'recover', 'complete_prefix_length', 'main']
 
-MAGIC = b"\x89MCAP0\r\n"
+MAGIC = b'\x89MCAP0\r\n'
 _VALID_OPCODES = set(range(0x01, 0x10))
 _SUMMARY_OPCODES = {0x02, 0x0F}  # Footer, DataEnd: the data section ends here
 
@@ -58,11 +58,11 @@ class RecoveryResult:
     bytes_dropped: int = 0            # bytes not read: torn tail, or a finished file's summary
     data_end_seen: bool = False       # the data section was complete (DataEnd read)
     orphan_messages: int = 0          # messages whose channel record was lost (dropped)
-    stop_reason: str = ""             # set if reading stopped at an unparsable record
+    stop_reason: str = ''             # set if reading stopped at an unparsable record
 
     def as_dict(self) -> Dict[str, object]:
         d = dict(self.__dict__)
-        d["output_directory"] = str(self.output_directory)
+        d['output_directory'] = str(self.output_directory)
         return d
 
 
@@ -89,13 +89,13 @@ def complete_prefix_length(path: Union[str, os.PathLike]) -> Tuple[int, bool]:
     """Bytes up to the end of the last complete data-section record, and whether the file
     reached its DataEnd/Footer (i.e. was finished)."""
     size = os.path.getsize(path)
-    with open(path, "rb") as f:
+    with open(path, 'rb') as f:
         if f.read(len(MAGIC)) != MAGIC:
-            raise McapError(f"{path}: not an MCAP file (bad magic)")
+            raise McapError(f'{path}: not an MCAP file (bad magic)')
         pos = len(MAGIC)
         while pos + 9 <= size:
             f.seek(pos)
-            op, length = struct.unpack("<BQ", f.read(9))
+            op, length = struct.unpack('<BQ', f.read(9))
             if op not in _VALID_OPCODES:
                 break
             end = pos + 9 + length
@@ -108,7 +108,7 @@ def complete_prefix_length(path: Union[str, os.PathLike]) -> Tuple[int, bool]:
 
 
 def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str, os.PathLike],
-            *, compression: Optional[str] = "zstd", chunk_size: int = DEFAULT_CHUNK_SIZE,
+            *, compression: Optional[str] = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
             overwrite: bool = False) -> RecoveryResult:
     """Rewrite every message of complete chunks of ``broken_mcap_path`` as a bag directory.
 
@@ -116,9 +116,9 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
     """
     src = Path(broken_mcap_path)
     if src.is_dir():
-        files = sorted(src.glob("*.mcap"))
+        files = sorted(src.glob('*.mcap'))
         if len(files) != 1:
-            raise ValueError(f"{src}: expected exactly one .mcap file, found {len(files)}")
+            raise ValueError(f'{src}: expected exactly one .mcap file, found {len(files)}')
         src = files[0]
     out = Path(out_directory)
     if out.resolve() == src.parent.resolve():
@@ -132,7 +132,7 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
     channels: Dict[int, Channel] = {}
     channel_topic: Dict[int, str] = {}
     writer = BagWriter(out, compression=compression, chunk_size=chunk_size, overwrite=overwrite)
-    f = open(src, "rb")
+    f = open(src, 'rb')
     try:
         def on_record(rec) -> None:
             if isinstance(rec, Schema):
@@ -142,15 +142,15 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
                     return
                 channels[rec.id] = rec
                 schema = schemas.get(rec.schema_id)
-                type_name = schema.name if schema else ""
+                type_name = schema.name if schema else ''
                 if not type_name:
                     return  # schemaless channel: cannot be a rosbag2 topic
                 writer.add_topic(
                     rec.topic, type_name,
-                    parse_qos_profiles(rec.metadata.get("offered_qos_profiles", "")),
+                    parse_qos_profiles(rec.metadata.get('offered_qos_profiles', '')),
                     serialization_format=rec.message_encoding,
-                    type_description_hash=rec.metadata.get("topic_type_hash", ""),
-                    definition=schema.data.decode("utf-8"),
+                    type_description_hash=rec.metadata.get('topic_type_hash', ''),
+                    definition=schema.data.decode('utf-8'),
                     definition_encoding=schema.encoding,
                 )
                 channel_topic[rec.id] = rec.topic
@@ -177,7 +177,7 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
             except (StopIteration, EndOfFile):
                 break  # end of the complete prefix: the normal end of an unfinished file
             except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
-                result.stop_reason = f"unreadable record: {exc}"
+                result.stop_reason = f'unreadable record: {exc}'
                 break
             if isinstance(rec, Chunk):
                 try:
@@ -200,15 +200,15 @@ def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str,
     return result
 
 
-DESCRIPTION = "Rewrite the complete chunks of an unfinished MCAP bag as a valid bag."
+DESCRIPTION = 'Rewrite the complete chunks of an unfinished MCAP bag as a valid bag.'
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("broken", help="the .mcap file (or its bag directory) to recover")
-    parser.add_argument("out", help="new bag directory to write")
-    parser.add_argument("--compression", default="zstd", choices=["lz4", "zstd", "none"])
-    parser.add_argument("--overwrite", action="store_true",
-                        help="replace a bag already in OUT")
+    parser.add_argument('broken', help='the .mcap file (or its bag directory) to recover')
+    parser.add_argument('out', help='new bag directory to write')
+    parser.add_argument('--compression', default='zstd', choices=['lz4', 'zstd', 'none'])
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace a bag already in OUT')
 
 
 def run(args: argparse.Namespace) -> int:
@@ -216,23 +216,23 @@ def run(args: argparse.Namespace) -> int:
         res = recover(args.broken, args.out, compression=args.compression,
                       overwrite=args.overwrite)
     except (OSError, ValueError, McapError) as exc:
-        print(f"arm-ftc recover: error: {exc}", file=sys.stderr)
+        print(f'arm-ftc recover: error: {exc}', file=sys.stderr)
         return 1
-    state = "complete data section" if res.data_end_seen else "unfinished file"
+    state = 'complete data section' if res.data_end_seen else 'unfinished file'
     print(f"recovered {res.messages} messages in {res.chunks} chunks from {args.broken} "
           f"({state}; {res.bytes_dropped} trailing bytes dropped"
           f"{'; %d damaged chunks' % res.bad_chunks if res.bad_chunks else ''}) -> {args.out}")
     for topic, n in res.topics.items():
-        print(f"  {topic}: {n}")
+        print(f'  {topic}: {n}')
     return 0
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """``arm-ftc recover BROKEN OUT``: recover a killed recording into a new bag directory."""
-    parser = argparse.ArgumentParser(prog="arm-ftc recover", description=DESCRIPTION)
+    parser = argparse.ArgumentParser(prog='arm-ftc recover', description=DESCRIPTION)
     add_arguments(parser)
     return run(parser.parse_args(argv))
 
 
-if __name__ == "__main__":  # pragma: no cover
+if __name__ == '__main__':  # pragma: no cover
     sys.exit(main())

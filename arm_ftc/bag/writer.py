@@ -49,14 +49,13 @@ Times passed to :meth:`BagWriter.write` are simulation times in integer nanoseco
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import struct
 import threading
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple, Union
 import warnings
 import zlib
-from pathlib import Path
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Tuple, Union
 
-import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -71,53 +70,54 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from mcap.writer import MCAP0_MAGIC
 from mcap.writer import __version__ as _MCAP_VERSION
+from mcap.writer import MCAP0_MAGIC
+import numpy as np
 
 from .. import __version__ as _ARM_FTC_VERSION
 from . import definitions
 from .metadata import (
     BagInfo,
-    QosLike,
-    TopicInfo,
     qos_profiles_to_list,
+    QosLike,
     serialize_qos_profiles,
+    TopicInfo,
 )
 
-__all__ = ["BagWriter", "DEFAULT_CHUNK_SIZE", "LIBRARY", "PROFILE"]
+__all__ = ['BagWriter', 'DEFAULT_CHUNK_SIZE', 'LIBRARY', 'PROFILE']
 
-PROFILE = "ros2"
-LIBRARY = f"arm_ftc.bag/{_ARM_FTC_VERSION} mcap-python/{_MCAP_VERSION}"
+PROFILE = 'ros2'
+LIBRARY = f'arm_ftc.bag/{_ARM_FTC_VERSION} mcap-python/{_MCAP_VERSION}'
 DEFAULT_CHUNK_SIZE = 768 * 1024  # mcap::DefaultChunkSize, used by rosbag2_storage_mcap
-ROSBAG2_METADATA_NAME = "rosbag2"
-ROSBAG2_METADATA_KEY = "serialized_metadata"
+ROSBAG2_METADATA_NAME = 'rosbag2'
+ROSBAG2_METADATA_KEY = 'serialized_metadata'
 
-_COMPRESSION = {"lz4": "lz4", "zstd": "zstd", "none": "", "": ""}
+_COMPRESSION = {'lz4': 'lz4', 'zstd': 'zstd', 'none': '', '': ''}
 
 # Message record: opcode, record length, channel id, sequence, log time, publish time (+ data)
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')
 _MESSAGE_PACK = _MESSAGE_HEAD.pack
 _MESSAGE_FIXED = _MESSAGE_HEAD.size - 9  # 22 bytes of fields before the data
 # Chunk record up to the compression string: opcode, length, start, end, uncompressed size, CRC
-_CHUNK_HEAD = struct.Struct("<BQQQQI")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
+_CHUNK_HEAD = struct.Struct('<BQQQQI')
+_U32 = struct.Struct('<I')
+_U64 = struct.Struct('<Q')
 # MessageIndex record head: opcode, length, channel id, byte length of the (time, offset) pairs
-_INDEX_HEAD = struct.Struct("<BQHI")
+_INDEX_HEAD = struct.Struct('<BQHI')
 _ARANGE2 = np.arange(2)
 _ARANGE8 = np.arange(8)
 
 
 def _compressor(compression: str):
     """``bytes-like -> bytes`` for the chunk compression, as ``mcap.writer.Writer`` does it."""
-    if compression == "zstd":
+    if compression == 'zstd':
         try:
             import zstandard
         except ImportError:
             return None
         # zstandard.compress(data) == ZstdCompressor(level=3).compress(data); cached here
         return zstandard.ZstdCompressor(level=3).compress
-    if compression == "lz4":
+    if compression == 'lz4':
         try:
             import lz4.frame
         except ImportError:
@@ -153,7 +153,7 @@ class _McapFile:
         self.compression = compression
         self.compress = _compressor(compression)
         if self.compress is None:
-            raise ImportError("zstandard" if compression == "zstd" else compression)
+            raise ImportError('zstandard' if compression == 'zstd' else compression)
         self.buf = bytearray()
         self.offs: List[int] = []
         self.accounted = 0           # messages of the open chunk already in the statistics
@@ -208,8 +208,8 @@ class _McapFile:
         offs = np.array(self.offs, dtype=np.int64)
         d8 = np.frombuffer(self.buf, dtype=np.uint8)
         try:
-            cids = d8[(offs + 9)[:, None] + _ARANGE2].view("<u2")[:, 0].astype(np.int64)
-            times = d8[(offs + 15)[:, None] + _ARANGE8].view("<u8")[:, 0]
+            cids = d8[(offs + 9)[:, None] + _ARANGE2].view('<u2')[:, 0].astype(np.int64)
+            times = d8[(offs + 15)[:, None] + _ARANGE8].view('<u8')[:, 0]
         finally:
             del d8  # release the export of buf so that it can grow again
         return offs, cids, times
@@ -237,7 +237,7 @@ class _McapFile:
         self.starting_time = int(running[-1])
         uniq, first = np.unique(cids, return_index=True)
         counts = np.bincount(cids)
-        for cid in uniq[np.argsort(first, kind="stable")].tolist():
+        for cid in uniq[np.argsort(first, kind='stable')].tolist():
             self.channel_counts[cid] = self.channel_counts.get(cid, 0) + int(counts[cid])
 
     def account_pending(self) -> None:
@@ -277,9 +277,9 @@ class _McapFile:
         index_offsets: Dict[int, int] = {}
         parts = []
         pos = chunk_start + chunk_length
-        for cid in uniq[np.argsort(first, kind="stable")].tolist():
+        for cid in uniq[np.argsort(first, kind='stable')].tolist():
             sel = cids == cid
-            pairs = np.empty((int(np.count_nonzero(sel)), 2), dtype="<u8")
+            pairs = np.empty((int(np.count_nonzero(sel)), 2), dtype='<u8')
             pairs[:, 0] = times[sel]
             pairs[:, 1] = offs[sel]
             body = pairs.tobytes()
@@ -287,7 +287,7 @@ class _McapFile:
             index_offsets[cid] = pos
             pos += len(rec)
             parts.append(rec)
-        index_data = b"".join(parts)
+        index_data = b''.join(parts)
         stream.write(index_data)
         self.chunk_indexes.append(ChunkIndex(
             message_start_time=self.chunk_lo,
@@ -344,7 +344,7 @@ class _McapFile:
         summary = rb.end()
         footer_start = 0 if not summary else summary_start
         crc = zlib.crc32(summary)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, footer_start,
+        crc = zlib.crc32(struct.pack('<BQQQ', Opcode.FOOTER, 8 + 8 + 4, footer_start,
                                      summary_offset_start), crc)
         stream.write(summary)
         stream.write(_record(Footer(summary_start=footer_start,
@@ -354,7 +354,7 @@ class _McapFile:
 
 
 class _Topic:
-    __slots__ = ("channel_id", "info")
+    __slots__ = ('channel_id', 'info')
 
     def __init__(self, channel_id: int, info: TopicInfo) -> None:
         self.channel_id = channel_id
@@ -386,25 +386,25 @@ class BagWriter:
         self,
         directory: Union[str, os.PathLike],
         *,
-        compression: Optional[str] = "zstd",
+        compression: Optional[str] = 'zstd',
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         custom_data: Optional[Mapping[str, str]] = None,
-        ros_distro: str = "jazzy",
+        ros_distro: str = 'jazzy',
         overwrite: bool = False,
     ) -> None:
-        comp_key = (compression or "none").lower()
+        comp_key = (compression or 'none').lower()
         if comp_key not in _COMPRESSION:
-            raise ValueError(f"compression must be one of lz4, zstd, none; got {compression!r}")
+            raise ValueError(f'compression must be one of lz4, zstd, none; got {compression!r}')
         self.directory = Path(directory)
         base = self.directory.resolve().name
-        self.mcap_path = self.directory / f"{base}_0.mcap"
-        self.metadata_path = self.directory / "metadata.yaml"
+        self.mcap_path = self.directory / f'{base}_0.mcap'
+        self.metadata_path = self.directory / 'metadata.yaml'
         if self.directory.exists():
             if not self.directory.is_dir():
                 raise NotADirectoryError(str(self.directory))
             leftovers = [p for p in (self.mcap_path, self.metadata_path) if p.exists()]
             if leftovers and not overwrite:
-                raise FileExistsError(f"bag already exists in {self.directory}")
+                raise FileExistsError(f'bag already exists in {self.directory}')
             for p in leftovers:
                 p.unlink()
         else:
@@ -420,7 +420,7 @@ class BagWriter:
             custom_data={str(k): str(v) for k, v in (custom_data or {}).items()},
             ros_distro=ros_distro,
         )
-        self._stream = open(self.mcap_path, "wb")
+        self._stream = open(self.mcap_path, 'wb')
         try:
             self._mcap = _McapFile(self._stream, int(chunk_size), _COMPRESSION[comp_key])
         except ImportError as exc:
@@ -450,7 +450,7 @@ class BagWriter:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise ValueError("bag writer is closed")
+            raise ValueError('bag writer is closed')
 
     # ------------------------------------------------------------------------------ topics
     def add_topic(
@@ -459,10 +459,10 @@ class BagWriter:
         type_name: str,
         offered_qos_profiles: Union[None, QosLike, Iterable[QosLike]] = None,
         *,
-        serialization_format: str = "cdr",
+        serialization_format: str = 'cdr',
         type_description_hash: Optional[str] = None,
         definition: Optional[str] = None,
-        definition_encoding: str = "ros2msg",
+        definition_encoding: str = 'ros2msg',
     ) -> int:
         """Register a topic (idempotent for the same name); returns its MCAP channel id.
 
@@ -475,7 +475,7 @@ class BagWriter:
             if name in self._topics:
                 t = self._topics[name]
                 if t.info.type != type_name:
-                    raise ValueError(f"topic {name!r} already added with type {t.info.type!r}")
+                    raise ValueError(f'topic {name!r} already added with type {t.info.type!r}')
                 return t.channel_id
             schema_id = self._schemas.get(type_name)
             if schema_id is None:
@@ -484,23 +484,23 @@ class BagWriter:
                         definition = definitions.message_definition(type_name)
                     except definitions.DefinitionNotFoundError:
                         # rosbag2: "Message definition ... not found. ... left empty in bag."
-                        warnings.warn(f"message definition for {type_name} not found; "
-                                      "schema left empty", RuntimeWarning, stacklevel=2)
-                        definition, definition_encoding = "", "unknown"
+                        warnings.warn(f'message definition for {type_name} not found; '
+                                      'schema left empty', RuntimeWarning, stacklevel=2)
+                        definition, definition_encoding = '', 'unknown'
                 schema_id = self._mcap.add_schema(
                     name=type_name, encoding=definition_encoding,
-                    data=definition.encode("utf-8"))
+                    data=definition.encode('utf-8'))
                 self._schemas[type_name] = schema_id
             if type_description_hash is None:
-                type_description_hash = definitions.type_description_hash(type_name) or ""
+                type_description_hash = definitions.type_description_hash(type_name) or ''
             profiles = qos_profiles_to_list(offered_qos_profiles)
             channel_id = self._mcap.add_channel(
                 topic=name,
                 message_encoding=serialization_format,
                 schema_id=schema_id,
                 metadata={
-                    "offered_qos_profiles": serialize_qos_profiles(profiles),
-                    "topic_type_hash": type_description_hash,
+                    'offered_qos_profiles': serialize_qos_profiles(profiles),
+                    'topic_type_hash': type_description_hash,
                 },
             )
             info = TopicInfo(name=name, type=type_name,
@@ -523,14 +523,14 @@ class BagWriter:
         t = int(log_time_ns)
         p = t if publish_time_ns is None else int(publish_time_ns)
         if t < 0 or p < 0:
-            raise ValueError("MCAP timestamps must be non-negative nanoseconds")
+            raise ValueError('MCAP timestamps must be non-negative nanoseconds')
         return _MESSAGE_PACK(Opcode.MESSAGE, _MESSAGE_FIXED + size, cid, int(sequence), t, p)
 
     def _unknown_topic(self, topic: str, log_time_ns, publish_time_ns) -> None:
         self._check_open()
         self._checked_head(0, 0, log_time_ns, publish_time_ns, 0)  # bad times first, as ever
-        raise KeyError(f"Failed to write on topic {topic!r}. "
-                       "Call add_topic() before first write.")
+        raise KeyError(f'Failed to write on topic {topic!r}. '
+                       'Call add_topic() before first write.')
 
     def write(
         self,
@@ -614,8 +614,8 @@ class BagWriter:
             raise ValueError("the 'rosbag2' metadata record is reserved for the bag metadata")
         for k, v in data.items():
             if not isinstance(k, str) or not isinstance(v, str):
-                raise TypeError("metadata keys and values must be str "
-                                f"(got {type(k).__name__}: {type(v).__name__})")
+                raise TypeError('metadata keys and values must be str '
+                                f'(got {type(k).__name__}: {type(v).__name__})')
         with self._lock:
             self._check_open()
             self._mcap.add_metadata(name, dict(data))
@@ -655,7 +655,7 @@ class BagWriter:
             finally:
                 self._stream.close()
             text = self._info.metadata_yaml()
-            tmp = self.metadata_path.with_name(self.metadata_path.name + ".tmp")
-            with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+            tmp = self.metadata_path.with_name(self.metadata_path.name + '.tmp')
+            with open(tmp, 'w', encoding='utf-8', newline='\n') as f:
                 f.write(text)
             os.replace(tmp, self.metadata_path)

@@ -14,26 +14,25 @@ tau_applied, which were never applied -- a bag of the graph holds the same row),
 q_k+1, q'_k+1 non-finite or beyond `state_bound` (rows 0..k are kept, all finite). The plant node
 steps with the same `Plant.guarded_step`, so the graph stops at the same step.
 """
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
-
 # Signals recorded per step, with their width: "n" joints or "p" model parameters.
-SIGNALS = (("q", "n"), ("qd", "n"), ("xd", "n"), ("xd_dot", "n"), ("alpha1", "n"), ("x2c", "n"),
-           ("x2c_dot", "n"), ("tau", "n"), ("psi", "n"), ("theta_hat", "p"), ("x1_tilde", "n"),
-           ("v1", "n"), ("v2", "n"), ("xi1", "n"), ("tau_applied", "n"))
+SIGNALS = (('q', 'n'), ('qd', 'n'), ('xd', 'n'), ('xd_dot', 'n'), ('alpha1', 'n'), ('x2c', 'n'),
+           ('x2c_dot', 'n'), ('tau', 'n'), ('psi', 'n'), ('theta_hat', 'p'), ('x1_tilde', 'n'),
+           ('v1', 'n'), ('v2', 'n'), ('xi1', 'n'), ('tau_applied', 'n'))
 
 
 @dataclass
 class Trajectory:
     """Time series of one run: `t` (s) and one (steps, width) array per name in SIGNALS.
 
-    Row k holds the values used at step k: q_k, the tau_k computed from it, the torque tau_applied_k
-    the drive passed on (tau_k clipped to plant.effort_limit; tau_k itself when that is off), the
-    psi_k = phi(tau_applied_k) applied over [t_k, t_k+1], and theta^_k, xi1_k as they were when
-    tau_k was computed.
+    Row k holds the values used at step k: q_k, the tau_k computed from it, the torque
+    tau_applied_k the drive passed on (tau_k clipped to plant.effort_limit; tau_k itself when that
+    is off), the psi_k = phi(tau_applied_k) applied over [t_k, t_k+1], and theta^_k, xi1_k as they
+    were when tau_k was computed.
 
     No topic carries tau_applied (the plant node's joint_states effort is psi), so a Trajectory
     built without it (`analysis.run.load_run` from a bag) gets tau_applied = tau: exact for a run
@@ -41,18 +40,18 @@ class Trajectory:
     """
     t: np.ndarray
     signals: dict
-    stop_reason: str = ""
+    stop_reason: str = ''
 
     def __post_init__(self):
-        if "tau_applied" not in self.signals and "tau" in self.signals:
-            self.signals["tau_applied"] = self.signals["tau"]
+        if 'tau_applied' not in self.signals and 'tau' in self.signals:
+            self.signals['tau_applied'] = self.signals['tau']
 
     def __getitem__(self, name):
-        return self.t if name == "t" else self.signals[name]
+        return self.t if name == 't' else self.signals[name]
 
     @property
     def ote(self):
-        return np.linalg.norm(self.signals["x1_tilde"], axis=1)
+        return np.linalg.norm(self.signals['x1_tilde'], axis=1)
 
 
 class ClosedLoop:
@@ -70,13 +69,13 @@ class ClosedLoop:
 
     def run(self, steps):
         n, p = self.plant.model.n, self.plant.model.p
-        widths = {"n": n, "p": p}
+        widths = {'n': n, 'p': p}
         out = {name: np.empty((steps, widths[w])) for name, w in SIGNALS}
         t = np.arange(steps) * self.period_ns / 1e9
         plant, controller = self.plant, self.controller
         state_bound, torque_bound = self.state_bound, self.torque_bound
         not_applied = np.full(n, np.nan)
-        stop_reason = ""
+        stop_reason = ''
         for k in range(steps):
             q, qd = plant.q, plant.qd
             xd, xd_dot = self.reference.evaluate((k * self.period_ns) / 1e9)
@@ -90,11 +89,11 @@ class ClosedLoop:
                 psi = tau_applied = not_applied
             else:
                 tau_applied = plant.tau_applied
-            for name, value in (("q", q), ("qd", qd), ("xd", xd), ("xd_dot", xd_dot), ("alpha1", alpha1),
-                                ("x2c", x2c), ("x2c_dot", x2c_dot), ("tau", tau), ("psi", psi),
-                                ("theta_hat", theta_hat), ("x1_tilde", controller.x1_tilde),
-                                ("v1", controller.v1), ("v2", controller.v2), ("xi1", xi1),
-                                ("tau_applied", tau_applied)):
+            for name, value in (('q', q), ('qd', qd), ('xd', xd), ('xd_dot', xd_dot), ('alpha1', alpha1),
+                                ('x2c', x2c), ('x2c_dot', x2c_dot), ('tau', tau), ('psi', psi),
+                                ('theta_hat', theta_hat), ('x1_tilde', controller.x1_tilde),
+                                ('v1', controller.v1), ('v2', controller.v2), ('xi1', xi1),
+                                ('tau_applied', tau_applied)):
                 out[name][k] = value
             if stop_reason:
                 steps = k + 1

@@ -39,28 +39,28 @@ The left side is a maximal monotone (strictly increasing) map of e+, so the solu
     c = |w| - s^2 r2 > 0 (the form without cancellation); phi2+ = phi2 - s r2 sign(w).
 Then phi1+ = a + e+. Both cases in one branch-free expression, with v = w / s:
     t = max(|v| - s r2, 0),  c = s t,  phi2+ = sign(v) t - (phi1 - a) / s,  e+ = sign(v) x^2,
-since the first case has t = 0 (x = 0) and the second has phi2 - s r2 sign(w) = sign(v) t - (v - phi2).
-With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
+since the first case has t = 0 (x = 0) and the second has phi2 - s r2 sign(w) = sign(v) t - (v -
+phi2). With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
 """
 from math import copysign, sqrt
 
+from arm_ftc.core.signal import sig
 import numpy as np
 
-from arm_ftc.core.signal import sig
-
-DISCRETISATIONS = ("explicit", "implicit")
+DISCRETISATIONS = ('explicit', 'implicit')
 # Which input x2c' = l1 is evaluated with at t_k, where the held input jumps from alpha_{k-1} to
 # alpha_k: "new_input" (alpha_k, the right limit) or "held_input" (alpha_{k-1}, the left limit:
 # the derivative the filter had at the end of the last period).
-X2C_DOT_SAMPLES = ("new_input", "held_input")
+X2C_DOT_SAMPLES = ('new_input', 'held_input')
 
 
 def _positive_gain(name, value):
     arr = np.array(value, dtype=float)
     if arr.ndim > 1:
-        raise ValueError(f"{name} must be a scalar or a 1-D per-joint array, got shape {arr.shape}")
+        raise ValueError(
+            f'{name} must be a scalar or a 1-D per-joint array, got shape {arr.shape}')
     if not np.all(np.isfinite(arr)) or not np.all(arr > 0.0):
-        raise ValueError(f"{name} must be finite and > 0 for every joint, got {value!r}")
+        raise ValueError(f'{name} must be finite and > 0 for every joint, got {value!r}')
     return arr
 
 
@@ -69,45 +69,47 @@ class CommandFilter:
 
     CommandFilter(r1, r2, period, substeps, discretisation="explicit", n=None)
 
-    r1, r2: per-joint gains (scalars are broadcast to n; n is taken from the arrays when not given).
-    period: the control period h > 0. substeps: integer >= 1, the number of equal substeps per
-    period. discretisation: "explicit" (forward Euler) or "implicit" (chattering-free, see the
+    r1, r2: per-joint gains (scalars are broadcast to n; n is taken from the arrays when not
+    given). period: the control period h > 0. substeps: integer >= 1, the number of equal substeps
+    per period. discretisation: "explicit" (forward Euler) or "implicit" (chattering-free, see the
     module docstring). The state (phi1, phi2) starts at zero; set it with `reset`.
 
     Contract, at control step k: `step(alpha_k)` returns (x2c, x2c') computed from the state at
     t_k and alpha_k, then advances the state to t_{k+1} with alpha_k held.
     """
 
-    def __init__(self, r1, r2, period, substeps, discretisation="explicit", n=None,
-                 x2c_dot_sample="new_input"):
+    def __init__(self, r1, r2, period, substeps, discretisation='explicit', n=None,
+                 x2c_dot_sample='new_input'):
         if discretisation not in DISCRETISATIONS:
-            raise ValueError(f"unknown discretisation {discretisation!r}; use one of {DISCRETISATIONS}")
+            raise ValueError(
+                f'unknown discretisation {discretisation!r}; use one of {DISCRETISATIONS}')
         if x2c_dot_sample not in X2C_DOT_SAMPLES:
-            raise ValueError(f"unknown x2c_dot_sample {x2c_dot_sample!r}; use one of {X2C_DOT_SAMPLES}")
-        r1 = _positive_gain("r1", r1)
-        r2 = _positive_gain("r2", r2)
+            raise ValueError(
+                f'unknown x2c_dot_sample {x2c_dot_sample!r}; use one of {X2C_DOT_SAMPLES}')
+        r1 = _positive_gain('r1', r1)
+        r2 = _positive_gain('r2', r2)
         try:
             period = float(period)
         except (TypeError, ValueError):
-            raise ValueError(f"period must be a positive number, got {period!r}") from None
+            raise ValueError(f'period must be a positive number, got {period!r}') from None
         if not (np.isfinite(period) and period > 0.0):
-            raise ValueError(f"period must be finite and > 0, got {period!r}")
+            raise ValueError(f'period must be finite and > 0, got {period!r}')
         if isinstance(substeps, (bool, np.bool_)) or not isinstance(substeps, (int, np.integer)) \
                 or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+            raise ValueError(f'substeps must be an integer >= 1, got {substeps!r}')
         if n is None:
             sizes = {a.size for a in (r1, r2) if a.ndim == 1}
             if not sizes:
-                raise ValueError("n is required when r1 and r2 are both scalars")
+                raise ValueError('n is required when r1 and r2 are both scalars')
             if len(sizes) > 1:
-                raise ValueError(f"r1 and r2 have different lengths {r1.shape}, {r2.shape}")
+                raise ValueError(f'r1 and r2 have different lengths {r1.shape}, {r2.shape}')
             n = sizes.pop()
         if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+            raise ValueError(f'n must be an integer >= 1, got {n!r}')
         n = int(n)
-        for name, arr in (("r1", r1), ("r2", r2)):
+        for name, arr in (('r1', r1), ('r2', r2)):
             if arr.ndim == 1 and arr.size != n:
-                raise ValueError(f"{name} has {arr.size} entries but n = {n}")
+                raise ValueError(f'{name} has {arr.size} entries but n = {n}')
 
         self._n = n
         self._r1 = np.broadcast_to(r1, (n,)).copy()
@@ -125,7 +127,7 @@ class CommandFilter:
         self._phi2 = np.zeros(n)
         self._x2c_dot_sample = x2c_dot_sample
         self._held = None  # the input held over the last period
-        self._advance = self._advance_implicit if discretisation == "implicit" else self._advance_explicit
+        self._advance = self._advance_implicit if discretisation == 'implicit' else self._advance_explicit
 
     # -- read-only configuration -------------------------------------------------------------
     n = property(lambda self: self._n)
@@ -152,8 +154,8 @@ class CommandFilter:
 
     def reset(self, phi1, phi2=None):
         """Set phi1 (and phi2, default 0); scalars broadcast to n."""
-        self._phi1[...] = self._vector(phi1, "phi1")
-        self._phi2[...] = 0.0 if phi2 is None else self._vector(phi2, "phi2")
+        self._phi1[...] = self._vector(phi1, 'phi1')
+        self._phi2[...] = 0.0 if phi2 is None else self._vector(phi2, 'phi2')
         self._held = None
 
     # -- filter ------------------------------------------------------------------------------
@@ -169,8 +171,8 @@ class CommandFilter:
         The map is the filter's direct feedthrough: x2c' = l1 depends on alpha_k itself, while
         the state at t_k depends only on inputs before it."""
         phi1, phi2 = state
-        a = self._vector(alpha, "alpha")
-        if self._x2c_dot_sample == "held_input" and held is not None:
+        a = self._vector(alpha, 'alpha')
+        if self._x2c_dot_sample == 'held_input' and held is not None:
             a = held
         return phi1.copy(), phi2 - self._r1 * sig(phi1 - a, 0.5)
 
@@ -179,7 +181,7 @@ class CommandFilter:
 
         x2c' is l1 with alpha_k ("new_input") or with the input of the last period
         ("held_input"; at k = 0, which has none, with alpha_0)."""
-        a = self._vector(alpha, "alpha")
+        a = self._vector(alpha, 'alpha')
         out = self.output_from((self._phi1, self._phi2), a, self._held)
         self._advance(a)
         self._held = a.copy()
@@ -191,7 +193,7 @@ class CommandFilter:
             try:
                 x = np.broadcast_to(x, (self._n,))
             except ValueError:
-                raise ValueError(f"{name} must have shape ({self._n},), got {x.shape}") from None
+                raise ValueError(f'{name} must have shape ({self._n},), got {x.shape}') from None
         return x
 
     # The substep loops run on Python floats, joint by joint: they are sequential in time, and
@@ -200,7 +202,8 @@ class CommandFilter:
     def _advance_explicit(self, a):
         s, substeps = self._s, self._substeps
         phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2) in enumerate(zip(a.tolist(), self._sr1.tolist(), self._sr2.tolist())):
+        for j, (aj, sr1, sr2) in enumerate(
+            zip(a.tolist(), self._sr1.tolist(), self._sr2.tolist())):
             p1, p2 = phi1[j], phi2[j]
             for _ in range(substeps):
                 d = p1 - aj                                   # phi1 - alpha

@@ -13,14 +13,13 @@ with phi1 = phi2 = kappa1 = 0.
 from fractions import Fraction
 from math import copysign
 
-import numpy as np
-
 from arm_ftc.core.signal import sig
+import numpy as np
 
 
 class BacksteppingController:
     def __init__(self, model, *, k1, k2, phi1, phi2, kappa1, gamma, adaptation_gain, rho,
-                 initial_estimate, period, substeps=10, leakage="gamma"):
+                 initial_estimate, period, substeps=10, leakage='gamma'):
         """gamma is the pair of odd integers (g1, g2) of the exponent g1/g2 in (1/2, 1).
 
         adaptation_gain is Gamma, p x p symmetric positive definite (p = model.p). leakage says
@@ -36,7 +35,7 @@ class BacksteppingController:
         the Example 2 baseline figures of the project's issue (test/test_closed_loop.py).
         """
         if leakage not in LEAKAGES:
-            raise ValueError(f"leakage must be one of {LEAKAGES}, got {leakage!r}")
+            raise ValueError(f'leakage must be one of {LEAKAGES}, got {leakage!r}')
         self.model = model
         self.k1, self.k2 = float(k1), float(k2)
         self.phi1, self.phi2, self.kappa1 = float(phi1), float(phi2), float(kappa1)
@@ -73,7 +72,8 @@ class BacksteppingController:
         regressor = self.model.regressor(q, qd, x2c, x2c_dot)
         tau = -self.k2 * x2_tilde - self.phi2 * sig(v2, self.gamma) + regressor @ self.theta_hat
         self._advance_compensation(x2c - alpha1)
-        self.theta_hat = self.estimate_transition @ self.theta_hat + self.estimate_input @ (regressor.T @ v2)
+        self.theta_hat = self.estimate_transition @ self.theta_hat + \
+            self.estimate_input @ (regressor.T @ v2)
         return tau
 
     def _advance_compensation(self, filter_error):
@@ -95,10 +95,10 @@ class BacksteppingController:
         self.xi1 = np.array(xi1)
 
 
-LEAKAGES = ("gamma", "identity")
+LEAKAGES = ('gamma', 'identity')
 
 
-def _exact_adaptation_update(gain, rho, period, leakage="gamma"):
+def _exact_adaptation_update(gain, rho, period, leakage='gamma'):
     """Zero-order-hold discretisation of (17), exact for Y and v2 held over the period.
 
     theta^' = -L theta^ - Gamma Y^T v2, with L = 2 rho Gamma ("gamma") or 2 rho I ("identity"),
@@ -109,10 +109,11 @@ def _exact_adaptation_update(gain, rho, period, leakage="gamma"):
     Gamma's eigendecomposition, and the rho = 0 limit (B = -h Gamma) is taken per eigenvalue.
     """
     eigenvalues, vectors = np.linalg.eigh(gain)
-    decay = 2.0 * rho * (eigenvalues if leakage == "gamma" else np.ones_like(eigenvalues))
+    decay = 2.0 * rho * (eigenvalues if leakage == 'gamma' else np.ones_like(eigenvalues))
     transition = np.exp(-decay * period)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        integral = np.where(decay > 0.0, (1.0 - transition) / np.where(decay > 0, decay, 1.0), period)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        integral = np.where(decay > 0.0, (1.0 - transition) / \
+                            np.where(decay > 0, decay, 1.0), period)
     a = (vectors * transition) @ vectors.T
     b = -(vectors * (integral * eigenvalues)) @ vectors.T
     return a, b

@@ -1,9 +1,8 @@
 """The arm with backlash under a zero-order-hold torque, integrated over each control period."""
 import math
 
-import numpy as np
-
 from arm_ftc.core.backlash import Backlash
+import numpy as np
 
 
 class Plant:
@@ -20,9 +19,9 @@ class Plant:
     - `effort_limit` (N m per joint): the drive saturates, so the commanded torque is clipped to
       [-limit, limit] *before* the backlash; `tau_applied` holds the clipped torque of the last
       step and `saturated` the joints it clipped. The controller is not told: unless it is given
-      its own `controller.effort_limit` (see `core.controller.SaturatingController`), its adaptive law (17)
-      keeps integrating as if its unclipped tau had been applied, and the saturation only shows
-      up to it as tracking error (windup).
+      its own `controller.effort_limit` (see `core.controller.SaturatingController`), its adaptive
+      law (17) keeps integrating as if its unclipped tau had been applied, and the saturation only
+      shows up to it as tracking error (windup).
     - `position_lower`, `position_upper` (rad per joint): hard stops. After every RK4 substep a
       joint past a stop is put back on it and its velocity into the stop zeroed (an inelastic
       impact); the velocity away from the stop is kept, so the arm can leave it.
@@ -56,7 +55,8 @@ class Plant:
         psi = self.backlash.step(torque)
         h = self.period / self.substeps
         if self.position_lower is None and self.position_upper is None:
-            self.q, self.qd = rk4(self.model.forward_dynamics, self.q, self.qd, psi, h, self.substeps)
+            self.q, self.qd = rk4(self.model.forward_dynamics, self.q,
+                                  self.qd, psi, h, self.substeps)
         else:
             q, qd = self.q, self.qd
             for _ in range(self.substeps):
@@ -130,14 +130,16 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
     # arm-sized n), and `abs(x) <= bound` is False for NaN as for too large a value.
     if tau is not None:
         if all(abs(x) <= torque_bound for x in tau.tolist()):
-            return ""
+            return ''
     elif all(abs(x) <= state_bound for x in q.tolist() + qd.tolist()):
-        return ""
+        return ''
     if tau is not None:
-        checks, what, when = (("tau", tau, torque_bound, "controller.torque_bound"),), "torque", "at"
+        checks, what, when = (
+    ('tau', tau, torque_bound, 'controller.torque_bound'),), 'torque', 'at'
     else:
-        checks = (("q", q, state_bound, "plant.state_bound"), ("qd", qd, state_bound, "plant.state_bound"))
-        what, when = "plant state", "after"
+        checks = (('q', q, state_bound, 'plant.state_bound'),
+                  ('qd', qd, state_bound, 'plant.state_bound'))
+        what, when = 'plant state', 'after'
     for name, values, bound, parameter in checks:
         values = np.asarray(values)
         within = np.abs(values) <= bound  # False for NaN
@@ -145,8 +147,8 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
             continue
         j = int(np.flatnonzero(~within)[0])
         value = float(values[j])
-        where = f"{what} {when} step {step} (t = {t:.6f} s): {name}[{joint_names[j]}] = "
+        where = f'{what} {when} step {step} (t = {t:.6f} s): {name}[{joint_names[j]}] = '
         if math.isfinite(value):
-            return f"out-of-bounds {where}{value:.6g} exceeds {parameter} = {bound:g}"
-        return f"non-finite {where}{value} ({parameter} = {bound:g})"
-    return ""
+            return f'out-of-bounds {where}{value:.6g} exceeds {parameter} = {bound:g}'
+        return f'non-finite {where}{value} ({parameter} = {bound:g})'
+    return ''

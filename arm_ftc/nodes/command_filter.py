@@ -12,28 +12,28 @@ filter's initial one, which the controller builds from the same parameters.
 The node also sends x2c, x2c' of step k (command_filter/output), for the bag and for any other
 reader: the filter's output as (15) defines it, read as command_filter.x2c_dot_sample says.
 """
-from std_msgs.msg import Float64MultiArray
-
 from arm_ftc import topics
 from arm_ftc.blocks import make_command_filter
-from arm_ftc.messages import MessageError, codecs
+from arm_ftc.messages import codecs, MessageError
 from arm_ftc.nodes.common import GraphNode, run_node
+from std_msgs.msg import Float64MultiArray
 
 
 class CommandFilterNode(GraphNode):
-    node_name = "command_filter"
-    section = "command_filter"
+    node_name = 'command_filter'
+    section = 'command_filter'
 
     def __init__(self, **kwargs):
         super().__init__(self.node_name, **kwargs)
         self.filter = make_command_filter(self.config)
         table = codecs(self.config.model)
         self.input_codec = table[topics.FILTER_INPUT]
-        self.state_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_STATE), table[topics.FILTER_STATE])
+        self.state_out = (self.graph_publisher(Float64MultiArray,
+                          topics.FILTER_STATE), table[topics.FILTER_STATE])
         self.output_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT),
                            table[topics.FILTER_OUTPUT])
         self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
-        self.wait_for(f"{topics.FILTER_INPUT.name} (controller)")
+        self.wait_for(f'{topics.FILTER_INPUT.name} (controller)')
 
     def _on_input(self, msg):
         try:
@@ -42,15 +42,16 @@ class CommandFilterNode(GraphNode):
             self.reject(error)
             return
         output = self.filter.step(alpha1)
-        for (publisher, codec), rows in ((self.state_out, self.filter.state), (self.output_out, output)):
+        for (publisher, codec), rows in (
+            (self.state_out, self.filter.state), (self.output_out, output)):
             publisher.publish(codec.encode(*rows))
-        self.answered(f"{topics.FILTER_INPUT.name} (controller)")
+        self.answered(f'{topics.FILTER_INPUT.name} (controller)')
 
 
 def main(args=None):
     return run_node(CommandFilterNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
     sys.exit(main())

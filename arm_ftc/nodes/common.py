@@ -2,21 +2,26 @@
 import sys
 import time
 
-import rclpy
+from arm_ftc.messages import MessageError
+from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
+from arm_ftc.parameters import (
+    ConfigError,
+    load_parameter_file,
+    parameters_of,
+    resolve,
+    ROS_OWNED_PREFIXES,
+    SCHEMA,
+)
+from arm_ftc.topics import GRAPH_QOS
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
-
-from arm_ftc.messages import MessageError
-from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
-from arm_ftc.topics import GRAPH_QOS
-from arm_ftc.parameters import (ROS_OWNED_PREFIXES, SCHEMA, ConfigError, load_parameter_file,
-                                parameters_of, resolve)
 
 
 class GraphNode(Node):
@@ -48,7 +53,7 @@ class GraphNode(Node):
         self.bus = None  # the InProcessBus once in_process.connect wired this node
         # Readers a recorder adds to each topic: one over DDS with wait_for_recorder, none once
         # the recorder takes this node's messages in-process (record_in_process).
-        self.recorder_readers = 1 if self.config["wait_for_recorder"] else 0
+        self.recorder_readers = 1 if self.config['wait_for_recorder'] else 0
         # Topics whose last message no graph reader still needs: it was answered (the node got
         # the reply to it), or the run is over when it would be used. At exit only readers from
         # outside the graph (the recorder) are waited for on these.
@@ -68,7 +73,8 @@ class GraphNode(Node):
 
     def graph_subscription(self, msg_type, topic, callback):
         """A raw subscription to a graph topic: the callback gets the CDR bytes (see messages)."""
-        subscription = self.create_subscription(msg_type, topic.name, callback, GRAPH_QOS, raw=True)
+        subscription = self.create_subscription(
+    msg_type, topic.name, callback, GRAPH_QOS, raw=True)
         self.graph_subscriptions.append((subscription, callback))
         return subscription
 
@@ -87,7 +93,9 @@ class GraphNode(Node):
         the plant's participant before this publisher has matched it, and a reliable volatile
         publisher drops what it sends before that.
         """
-        publisher = GraphPublisher(self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
+        publisher = GraphPublisher(
+    self, self.create_publisher(
+        msg_type, topic.name, GRAPH_QOS), topic)
         self.graph_publishers.append(publisher)
         return publisher
 
@@ -151,14 +159,14 @@ class GraphNode(Node):
         return self.expecting
 
     def _check_waiting(self):
-        if self.done or not self.config["lockstep"]:
+        if self.done or not self.config['lockstep']:
             return
         # Before the first input the plant is still gathering its peers and reports them itself,
         # so the others give it twice the time.
-        limit = self.config["peer_timeout"] * (1 if self._heard_any else 2)
+        limit = self.config['peer_timeout'] * (1 if self._heard_any else 2)
         waited = time.monotonic() - self._since
         if waited > limit:
-            self.stop(f"{self.get_name()}: waited {waited:.1f} s for {self.awaited_inputs()}")
+            self.stop(f'{self.get_name()}: waited {waited:.1f} s for {self.awaited_inputs()}')
 
     @property
     def done(self):
@@ -174,9 +182,9 @@ class GraphNode(Node):
     def reject(self, error: MessageError):
         """Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run."""
         self.rejected += 1
-        self.get_logger().error(f"rejected message: {error}", throttle_duration_sec=1.0)
-        if self.config["lockstep"]:
-            self.stop(f"{self.get_name()}: rejected message in lockstep: {error}")
+        self.get_logger().error(f'rejected message: {error}', throttle_duration_sec=1.0)
+        if self.config['lockstep']:
+            self.stop(f'{self.get_name()}: rejected message in lockstep: {error}')
 
     def stop(self, reason):
         if self.fault is None:
@@ -189,8 +197,8 @@ class GraphPublisher:
     def __init__(self, node, publisher, topic):
         self.node, self.publisher, self.topic = node, publisher, topic
         self.matched = False  # set by the first publish, once the expected readers matched
-        # In-process readers, callables taking the bytes: the recorder (GraphNode.record_in_process)
-        # and the in-process bus (nodes.in_process).
+        # In-process readers, callables taking the bytes: the recorder
+        # (GraphNode.record_in_process) and the in-process bus (nodes.in_process).
         self.taps = []
         self.dds = True  # False once in_process.connect carries the messages: no DDS publish
 
@@ -224,13 +232,14 @@ class GraphPublisher:
         if self.dds:
             self.publisher.publish(msg)
         if self.taps:
-            data = msg if isinstance(msg, bytes) else serialize_message(msg)  # what a raw reader gets
+            data = msg if isinstance(msg, bytes) else serialize_message(
+                msg)  # what a raw reader gets
             for tap in self.taps:
                 tap(data)
 
     def _readers_matched(self):
         """Wait up to peer_timeout for the expected DDS readers; stop the node if they never come."""
-        deadline = time.monotonic() + self.node.config["peer_timeout"]
+        deadline = time.monotonic() + self.node.config['peer_timeout']
         while self.publisher.get_subscription_count() < self.expected:
             if time.monotonic() > deadline:
                 self.node.stop(f"{self.node.get_name()}: {self.topic.name} has "
@@ -256,7 +265,7 @@ class GraphPublisher:
 def declare_and_resolve(node, sections):
     """Declare the node's parameters from the schema, then validate them as the core does."""
     declared = parameters_of(*sections)
-    unknown = [name for name in getattr(node, "_parameter_overrides", {})
+    unknown = [name for name in getattr(node, '_parameter_overrides', {})
                if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES)]
     if unknown:
         resolve({unknown[0]: None})  # raises the same one-line error as the YAML loader
@@ -271,7 +280,7 @@ def declare_and_resolve(node, sections):
 
 
 def _params_files(argv):
-    return [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == "--params-file"]
+    return [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == '--params-file']
 
 
 def run_node(node_class, args=None):
@@ -295,7 +304,7 @@ def run_node(node_class, args=None):
         if node.done:
             finished.set_result(True)
         spinner.add_node(node)
-        halt = getattr(node, "halt", None)
+        halt = getattr(node, 'halt', None)
         interrupted = []
         try:
             with stop_signals() as interrupted:
@@ -305,7 +314,7 @@ def run_node(node_class, args=None):
         # A signal reaches every node of a launch at once: all but the halted plant go on
         # answering what is in flight, so the step under way completes in the bag. The recorder
         # also drains after a normal end, for the last messages of the others.
-        if rclpy.ok() and (interrupted or node.node_name == "recorder"):
+        if rclpy.ok() and (interrupted or node.node_name == 'recorder'):
             drain(spinner, node, halt, quiet=0.2)
         spinner.remove_node(node)
         spinner.shutdown()
@@ -313,10 +322,10 @@ def run_node(node_class, args=None):
         if node.fault:
             status = 1
     except ConfigError as error:
-        print(f"{node_class.node_name}: {error}", file=sys.stderr)
+        print(f'{node_class.node_name}: {error}', file=sys.stderr)
         status = 2
     except RCLError as error:  # rcl rejected the arguments or the parameter file
-        print(f"{node_class.node_name}: {str(error).splitlines()[0]}", file=sys.stderr)
+        print(f'{node_class.node_name}: {str(error).splitlines()[0]}', file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -1,21 +1,20 @@
 """The controller node: per step, tau out to the plant and alpha1 out to the filter."""
 from collections import deque
 
+from arm_ftc import topics
+from arm_ftc.blocks import make_command_filter, make_controller
+from arm_ftc.messages import codecs, JointStateCodec, MessageError
+from arm_ftc.nodes.common import GraphNode, run_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from arm_ftc import topics
-from arm_ftc.blocks import make_command_filter, make_controller
-from arm_ftc.messages import JointStateCodec, MessageError, codecs
-from arm_ftc.nodes.common import GraphNode, run_node
-
-AWAIT_FILTER = f"{topics.FILTER_STATE.name} ({topics.FILTER_STATE.publisher})"
+AWAIT_FILTER = f'{topics.FILTER_STATE.name} ({topics.FILTER_STATE.publisher})'
 AWAIT_INPUTS = {  # what the step waits for, by (have joint_states, have desired_joint_states)
-    (False, False): f"{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher}) and "
-                    f"{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})",
-    (False, True): f"{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher})",
-    (True, False): f"{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})",
-    (True, True): "matching stamps on joint_states and desired_joint_states",
+    (False, False): f'{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher}) and '
+                    f'{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})',
+    (False, True): f'{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher})',
+    (True, False): f'{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})',
+    (True, True): 'matching stamps on joint_states and desired_joint_states',
 }
 
 
@@ -28,18 +27,20 @@ class ControllerNode(GraphNode):
     nodes/command_filter.py): it needs alpha1_k, which is computed here, so waiting for the
     filter node to apply it would cost every step a round trip."""
 
-    node_name = "controller"
-    section = "controller"
+    node_name = 'controller'
+    section = 'controller'
 
     def __init__(self, **kwargs):
         super().__init__(self.node_name, **kwargs)
         cfg = self.config
         self.controller = make_controller(cfg)
-        self.output_map = make_command_filter(cfg)  # its state is never advanced: the filter node does that
+        # its state is never advanced: the filter node does that
+        self.output_map = make_command_filter(cfg)
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
         table = codecs(cfg.model)
         self.filter_state_codec = table[topics.FILTER_STATE]
-        # (publisher, codec) per output, looked up once: the step path runs thousands of times a second
+        # (publisher, codec) per output, looked up once: the step path runs thousands of times a
+        # second
         self.tau_out, self.alpha1_out, self.estimate_out, self.state_out = (
             (self.graph_publisher(Float64MultiArray, topic), table[topic])
             for topic in (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES,
@@ -52,10 +53,11 @@ class ControllerNode(GraphNode):
         # free-running graph (lockstep: false) it may run further ahead of joint_states; bounded,
         # so a stalled controller keeps only the latest.
         self.desired = deque(maxlen=16)
-        self.pending = None   # the step waiting for the filter's state: (q, q', alpha1, theta^, xi1)
+        # the step waiting for the filter's state: (q, q', alpha1, theta^, xi1)
+        self.pending = None
         self.filter_states = deque([self.output_map.state])  # (phi1, phi2) at t_k, in step order
         self.held_alpha1 = None  # alpha1 of the last step: held_input reads x2c' with it
-        if cfg["lockstep"]:
+        if cfg['lockstep']:
             # The node is done once the filter answered the last alpha1 (with its last state),
             # so at exit only the recorder is waited for on alpha1, not the filter, which in
             # turn waits for this node: the exits cascade instead of waiting out heartbeats.
@@ -116,7 +118,7 @@ class ControllerNode(GraphNode):
             self.done = True  # the filter's answer to the last alpha1
             return
         if self.pending is None and self.filter_states:
-            self.stop("controller: a command filter state arrived two steps ahead of the step it is for")
+            self.stop('controller: a command filter state arrived two steps ahead of the step it is for')
             return
         self.filter_states.append((phi1, phi2))
         if self.pending is not None:
@@ -125,7 +127,8 @@ class ControllerNode(GraphNode):
     def _torque(self):
         q, qd, alpha1, theta_hat, xi1 = self.pending
         self.pending = None
-        x2c, x2c_dot = self.output_map.output_from(self.filter_states.popleft(), alpha1, self.held_alpha1)
+        x2c, x2c_dot = self.output_map.output_from(
+    self.filter_states.popleft(), alpha1, self.held_alpha1)
         self.held_alpha1 = alpha1
         c = self.controller
         tau = c.step(q, qd, alpha1, x2c, x2c_dot)
@@ -145,6 +148,6 @@ def main(args=None):
     return run_node(ControllerNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
     sys.exit(main())

@@ -1,15 +1,14 @@
 """The plant node: the arm with backlash, and the graph's time master."""
 import time
 
+from arm_ftc import topics
+from arm_ftc.blocks import make_plant
+from arm_ftc.messages import clock_message, codecs, JointStateCodec, MessageError
+from arm_ftc.nodes.common import GraphNode, run_node
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-from arm_ftc import topics
-from arm_ftc.blocks import make_plant
-from arm_ftc.messages import JointStateCodec, MessageError, clock_message, codecs
-from arm_ftc.nodes.common import GraphNode, run_node
 
 
 class PlantNode(GraphNode):
@@ -27,15 +26,15 @@ class PlantNode(GraphNode):
     on which the limit clipped a joint (logged at most once a second).
     """
 
-    node_name = "plant"
-    section = "plant"
+    node_name = 'plant'
+    section = 'plant'
 
     def __init__(self, **kwargs):
         super().__init__(self.node_name, **kwargs)
         cfg = self.config
         self.plant = make_plant(cfg)
         self.step_index = 0
-        self.state_bound, self.torque_bound = cfg["plant.state_bound"], cfg["controller.torque_bound"]
+        self.state_bound, self.torque_bound = cfg['plant.state_bound'], cfg['controller.torque_bound']
         self.saturated_steps = 0
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
         self.command_codec = codecs(cfg.model)[topics.EFFORT_COMMANDS]
@@ -43,7 +42,7 @@ class PlantNode(GraphNode):
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
-        if cfg["lockstep"]:  # each step's tau answers its /clock and joint_states
+        if cfg['lockstep']:  # each step's tau answers its /clock and joint_states
             self.answered_topics = {topics.CLOCK, topics.JOINT_STATES}
         self.started = False
         self.halted = False
@@ -57,11 +56,11 @@ class PlantNode(GraphNode):
         for topic in topics.TOPICS:
             publishers, have = self.peer_counts(topic)
             if publishers < 1:
-                missing.append(f"{topic.name} (publisher {topic.publisher})")
+                missing.append(f'{topic.name} (publisher {topic.publisher})')
             need = len(topic.subscribers) + extra
             if have < need:
-                readers = ", ".join(topic.subscribers + (("recorder",) if extra else ()))
-                missing.append(f"{topic.name} ({have} of {need} subscribers: {readers})")
+                readers = ', '.join(topic.subscribers + (('recorder',) if extra else ()))
+                missing.append(f'{topic.name} ({have} of {need} subscribers: {readers})')
         return missing
 
     def _check_peers(self):
@@ -70,24 +69,29 @@ class PlantNode(GraphNode):
             missing = self.missing_peers()
             if not missing:
                 self._start()
-            elif waited > self.config["peer_timeout"]:
-                self.stop(f"plant: no peer after {waited:.1f} s on " + "; ".join(missing))
-        elif self.config["lockstep"] and not self.done and waited > self.config["peer_timeout"]:
-            self.stop(f"plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} "
-                      f"(controller) at step {self.step_index}")
+            elif waited > self.config['peer_timeout']:
+                self.stop(f'plant: no peer after {waited:.1f} s on ' + '; '.join(missing))
+        elif self.config['lockstep'] and not self.done and waited > self.config['peer_timeout']:
+            self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
+                      f'(controller) at step {self.step_index}')
 
     def _start(self):
         self.started = True
         self._last_progress = time.monotonic()
-        if not self.config["lockstep"]:
-            period = self.config["control_period"] / self.config["real_time_factor"]
+        if not self.config['lockstep']:
+            period = self.config['control_period'] / self.config['real_time_factor']
             self._ticks = self.create_timer(period, self._on_tick)
         self._publish_state()
 
     def _publish_state(self):
         ns = self.step_index * self.period_ns
         self.clock_publisher.publish(clock_message(ns))
-        self.state_publisher.publish(self.joint_codec.encode(ns, self.plant.q, self.plant.qd, self.plant.effort))
+        self.state_publisher.publish(
+    self.joint_codec.encode(
+        ns,
+        self.plant.q,
+        self.plant.qd,
+         self.plant.effort))
 
     def progress(self):
         return self.step_index
@@ -104,11 +108,11 @@ class PlantNode(GraphNode):
         except MessageError as error:
             self.reject(error)
             return
-        if not self.config["lockstep"]:
+        if not self.config['lockstep']:
             self.latest_torque = torque
             return
         if not self.started or self.done:
-            self.stop(f"plant: a command arrived outside a step (step {self.step_index})")
+            self.stop(f'plant: a command arrived outside a step (step {self.step_index})')
             return
         self._advance(torque)
 
@@ -130,11 +134,15 @@ class PlantNode(GraphNode):
             self._last_progress = time.monotonic()
             if self.plant.effort_limit is not None and self.plant.saturated.any():
                 self.saturated_steps += 1
-                joints = ", ".join(n for n, s in zip(self.plant.model.joint_names, self.plant.saturated) if s)
-                self.get_logger().warning(f"effort limit clips {joints} (step {k}; {self.saturated_steps} "
-                                          f"steps so far)", throttle_duration_sec=1.0)
+                joints = ', '.join(
+    n for n,
+    s in zip(
+        self.plant.model.joint_names,
+         self.plant.saturated) if s)
+                self.get_logger().warning(f'effort limit clips {joints} (step {k}; {self.saturated_steps} '
+                                          f'steps so far)', throttle_duration_sec=1.0)
         if reason:
-            self.stop(f"plant: {reason}")
+            self.stop(f'plant: {reason}')
         elif self.step_index >= self.steps:
             self.done = True
         else:
@@ -145,6 +153,6 @@ def main(args=None):
     return run_node(PlantNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
     sys.exit(main())

@@ -3,21 +3,20 @@ from collections import deque
 from functools import partial
 from pathlib import Path
 
-import yaml
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
 from arm_ftc import topics
 from arm_ftc.bag.writer import BagWriter
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+import yaml
 
-MESSAGE_TYPES = {"rosgraph_msgs/msg/Clock": Clock, "sensor_msgs/msg/JointState": JointState,
-                 "std_msgs/msg/Float64MultiArray": Float64MultiArray}
-CONFIG_RECORD = "arm_ftc.parameters"
-RUN_INFO_FILE = "run_info.yaml"
+MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
+                 'std_msgs/msg/Float64MultiArray': Float64MultiArray}
+CONFIG_RECORD = 'arm_ftc.parameters'
+RUN_INFO_FILE = 'run_info.yaml'
 
 
 class RecorderNode(GraphNode):
@@ -31,15 +30,18 @@ class RecorderNode(GraphNode):
     false, messages are written as they come, at the latest /clock time.
     """
 
-    node_name = "recorder"
+    node_name = 'recorder'
 
     def __init__(self, subscribe=True, **kwargs):
         """subscribe=False: no DDS subscriptions; the nodes of this process hand their messages
         to `intake` (GraphNode.record_in_process, the one-process runner)."""
         super().__init__(self.node_name, sections=SECTIONS, **kwargs)
         cfg = self.config
-        self.bag = BagWriter(cfg["recorder.output"], overwrite=cfg["recorder.overwrite"])
-        self.bag.add_metadata(CONFIG_RECORD, {"parameters_yaml": to_parameter_file(cfg, RUN_SECTIONS)})
+        self.bag = BagWriter(cfg['recorder.output'], overwrite=cfg['recorder.overwrite'])
+        self.bag.add_metadata(
+    CONFIG_RECORD, {
+        'parameters_yaml': to_parameter_file(
+            cfg, RUN_SECTIONS)})
         self.queues = {}
         self.written = {}
         self.clock_ns = 0
@@ -58,18 +60,18 @@ class RecorderNode(GraphNode):
             self.queues[name] = deque()
             self.written[name] = 0
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
-        self.lockstep = self.config["lockstep"]
+        self.lockstep = self.config['lockstep']
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
-        self.wait_for("every topic of the graph (all nodes)")
+        self.wait_for('every topic of the graph (all nodes)')
 
     def awaited_inputs(self):
         step = self.written[self.clock_name]
-        missing = [f"{n} ({self.publisher_of[n]})" for n in self.names if n in self.empty]
-        return f"step {step} on " + ", ".join(missing)
+        missing = [f'{n} ({self.publisher_of[n]})' for n in self.names if n in self.empty]
+        return f'step {step} on ' + ', '.join(missing)
 
     def _on_message(self, name, data):
         if not self.lockstep:
-            self.wait_for("any topic of the graph")
+            self.wait_for('any topic of the graph')
             if name == self.clock_name:
                 self.clock_ns = clock_ns(data)
             self.bag.write(name, data, self.clock_ns)
@@ -80,7 +82,7 @@ class RecorderNode(GraphNode):
         queues[name].append(data)
         self.empty.discard(name)
         if not self.empty:
-            self.wait_for("the next step")  # the watchdog restarts once a step is complete
+            self.wait_for('the next step')  # the watchdog restarts once a step is complete
             step_ns = self.written[self.clock_name] * self.period_ns
             self.bag.write_many([(n, queues[n].popleft(), step_ns) for n in self.names])
             written = self.written
@@ -119,7 +121,8 @@ class RecorderNode(GraphNode):
         self.empty = set(self.names)
         self.bag.close()
         if run_info:
-            (Path(self.config["recorder.output"]) / RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
+            (Path(self.config['recorder.output']) /
+     RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
 
     def after_run(self):
         """Close the bag and leave: the nodes that wait in flush_publishers take the recorder's
@@ -135,6 +138,6 @@ def main(args=None):
     return run_node(RecorderNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
     sys.exit(main())

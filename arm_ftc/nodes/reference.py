@@ -7,18 +7,17 @@ is off a step's critical path (controller -> plant -> controller, nodes/command_
 which is what a graph across processes pays for (`arm-ftc bench`). The values are the ones the
 closed loop uses, to the bit: t_k + h is taken in integer nanoseconds, (k + 1) h, as there.
 """
+from arm_ftc import topics
+from arm_ftc.blocks import make_reference
+from arm_ftc.messages import clock_ns, JointStateCodec
+from arm_ftc.nodes.common import GraphNode, run_node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from arm_ftc import topics
-from arm_ftc.blocks import make_reference
-from arm_ftc.messages import JointStateCodec, clock_ns
-from arm_ftc.nodes.common import GraphNode, run_node
-
 
 class ReferenceNode(GraphNode):
-    node_name = "reference"
-    section = "reference"
+    node_name = 'reference'
+    section = 'reference'
 
     def __init__(self, **kwargs):
         super().__init__(self.node_name, **kwargs)
@@ -26,7 +25,7 @@ class ReferenceNode(GraphNode):
         self.codec = JointStateCodec(self.config.model.joint_names)
         self.publisher = self.graph_publisher(JointState, topics.DESIRED_JOINT_STATES)
         self.graph_subscription(Clock, topics.CLOCK, self._on_clock)
-        self.wait_for(f"{topics.CLOCK.name} (plant)")
+        self.wait_for(f'{topics.CLOCK.name} (plant)')
 
     def _on_clock(self, msg):
         ns = clock_ns(msg)
@@ -34,10 +33,11 @@ class ReferenceNode(GraphNode):
             self._publish(ns)
         if self.steps_answered + 1 < self.steps:
             self._publish(ns + self.period_ns)
-        self.answered(f"{topics.CLOCK.name} (plant)")
+        self.answered(f'{topics.CLOCK.name} (plant)')
 
     def _publish(self, ns):
-        # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the bit.
+        # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the
+        # bit.
         position, velocity = self.reference.evaluate(ns / 1e9)
         self.publisher.publish(self.codec.encode(ns, position, velocity))
 
@@ -46,6 +46,6 @@ def main(args=None):
     return run_node(ReferenceNode, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     import sys
     sys.exit(main())

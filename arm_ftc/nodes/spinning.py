@@ -14,25 +14,25 @@ in ways that shape this module:
   finished run, with the recorder's bag closed and indexed, not as a KeyboardInterrupt raised
   somewhere inside a callback.
 """
+from contextlib import contextmanager
 import signal
 import threading
 import time
-from contextlib import contextmanager
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 
 
-def make_executor(context, kind="events"):
+def make_executor(context, kind='events'):
     """(executor, its name) for `context`: the EventsExecutor, or SingleThreadedExecutor when
     asked for ("single") or when this rclpy has none (same results, slower)."""
-    if kind == "events":
+    if kind == 'events':
         try:
             from rclpy.experimental import EventsExecutor
-            return EventsExecutor(context=context), "EventsExecutor"
+            return EventsExecutor(context=context), 'EventsExecutor'
         except (ImportError, AttributeError):
             pass
-    return SingleThreadedExecutor(context=context), "SingleThreadedExecutor"
+    return SingleThreadedExecutor(context=context), 'SingleThreadedExecutor'
 
 
 @contextmanager
@@ -69,7 +69,7 @@ def spin_until(spinner, finished, interrupted, halt=None, every_second=None, per
         except BaseException as error:  # handed to the main thread below
             failure.append(error)
 
-    worker = threading.Thread(target=spin, name="arm_ftc_spin", daemon=True)
+    worker = threading.Thread(target=spin, name='arm_ftc_spin', daemon=True)
     worker.start()
     shown = time.monotonic()
     while worker.is_alive():

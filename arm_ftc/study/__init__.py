@@ -97,4 +97,4 @@ def run_study(study, out=None, **options):
     return run(study, out, **options)
 
 
-__all__ = ["add_study_parser", "cmd_study", "expand", "load_study", "run_study"]
+__all__ = ['add_study_parser', 'cmd_study', 'expand', 'load_study', 'run_study']

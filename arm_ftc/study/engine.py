@@ -13,16 +13,16 @@ address, and its `Client.get_executor()` is a plain concurrent.futures Executor,
 code is the same for both engines. Ray would bring a large binary wheel, its own raylet and
 object store, none of which a study of independent, few-kilobyte results needs.
 """
+from concurrent.futures import ProcessPoolExecutor
 import multiprocessing
 import os
 import signal
 import threading
-from concurrent.futures import ProcessPoolExecutor
 
 from arm_ftc.study.execute import run_task, worker_initializer
 from arm_ftc.study.spec import StudyError
 
-ENGINES = ("local", "dask")
+ENGINES = ('local', 'dask')
 
 
 def default_workers():
@@ -36,7 +36,7 @@ class LocalEngine:
     def __init__(self, workers=None):
         self.workers = max(1, workers or default_workers())
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
-                                            mp_context=multiprocessing.get_context("spawn"),
+                                            mp_context=multiprocessing.get_context('spawn'),
                                             initializer=worker_initializer)
         self.description = f"local process pool, {self.workers} worker{'s' if self.workers > 1 else ''}"
 
@@ -45,7 +45,7 @@ class LocalEngine:
 
     def stop(self):
         """Cancel what has not started; SIGTERM the workers, whose run_task then stops its run."""
-        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        processes = list((getattr(self.executor, '_processes', None) or {}).values())
         self.executor.shutdown(wait=False, cancel_futures=True)
         for process in processes:
             try:
@@ -66,16 +66,22 @@ class DaskEngine:
         try:
             from distributed import Client, LocalCluster
         except ImportError:
-            raise StudyError("--engine dask needs Dask distributed: pip install dask distributed "
-                             "(the versions pinned in requirements.txt)") from None
+            raise StudyError('--engine dask needs Dask distributed: pip install dask distributed '
+                             '(the versions pinned in requirements.txt)') from None
         self.cluster = None
         if address:
             try:
-                self.client = Client(address, timeout="30s")
+                self.client = Client(address, timeout='30s')
             except (OSError, TimeoutError) as error:
-                raise StudyError(f"--address {address}: cannot reach a Dask scheduler ({error})") from None
-            threads = sum(w.get("nthreads", 1) for w in self.client.scheduler_info().get("workers", {}).values())
-            self.description = f"Dask cluster at {address}, {threads} worker threads"
+                raise StudyError(
+                    f'--address {address}: cannot reach a Dask scheduler ({error})') from None
+            threads = sum(
+    w.get(
+        'nthreads',
+        1) for w in self.client.scheduler_info().get(
+            'workers',
+             {}).values())
+            self.description = f'Dask cluster at {address}, {threads} worker threads'
         else:
             import logging
             workers = max(1, workers or default_workers())
@@ -108,11 +114,11 @@ class DaskEngine:
                 self.cluster.close()
 
 
-def open_engine(engine="local", workers=None, address=None):
-    if engine == "local":
+def open_engine(engine='local', workers=None, address=None):
+    if engine == 'local':
         if address:
-            raise StudyError("--address is for --engine dask")
+            raise StudyError('--address is for --engine dask')
         return LocalEngine(workers)
-    if engine == "dask":
+    if engine == 'dask':
         return DaskEngine(workers, address)
     raise StudyError(f"unknown engine {engine!r}; one of {', '.join(ENGINES)}")

@@ -20,6 +20,7 @@ by a signal; the study does not keep it and redoes it on resume).
 """
 import json
 import os
+from pathlib import Path
 import shutil
 import signal
 import socket
@@ -27,15 +28,14 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 STDERR_TAIL = 2000  # characters of a failed run's stderr kept for its reason
 GRACE = 5.0         # s a run is given to stop after SIGTERM before it is killed
 
 
 def _one_line(text, limit=400):
-    text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[:limit - 3] + "..."
+    text = ' '.join(str(text).split())
+    return text if len(text) <= limit else text[:limit - 3] + '...'
 
 
 def _package_root():
@@ -46,9 +46,10 @@ def _package_root():
 def _child_environment(folder):
     env = dict(os.environ)
     # The child must import the same arm_ftc as this worker, installed or from a checkout.
-    env["PYTHONPATH"] = _package_root() + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    env["ROS_LOG_DIR"] = str(folder / "ros_log")  # ROS's log files go away with the run's folder
-    env.setdefault("PYTHONHASHSEED", "0")
+    env['PYTHONPATH'] = _package_root() + (os.pathsep + env['PYTHONPATH']
+                                      if env.get('PYTHONPATH') else '')
+    env['ROS_LOG_DIR'] = str(folder / 'ros_log')  # ROS's log files go away with the run's folder
+    env.setdefault('PYTHONHASHSEED', '0')
     return env
 
 
@@ -60,17 +61,18 @@ def run_task(task):
     """
     started = time.perf_counter()
     folder = Path(tempfile.mkdtemp(prefix=f"arm_ftc_run{task['index']}_"))
-    result = {"index": task["index"], "key": task["key"]}
+    result = {'index': task['index'], 'key': task['key']}
     try:
-        (folder / "task.json").write_text(json.dumps(task))
-        out_path, err_path = folder / "result.json", folder / "stderr.log"
-        command = [sys.executable, "-m", "arm_ftc.study.execute", str(folder / "task.json"), str(out_path)]
-        with open(err_path, "wb") as err:
+        (folder / 'task.json').write_text(json.dumps(task))
+        out_path, err_path = folder / 'result.json', folder / 'stderr.log'
+        command = [sys.executable, '-m', 'arm_ftc.study.execute',
+            str(folder / 'task.json'), str(out_path)]
+        with open(err_path, 'wb') as err:
             child = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=err, stderr=err,
                                      env=_child_environment(folder), cwd=str(folder))
             _RUNNING.append((child, folder))
             try:
-                child.wait(timeout=task.get("timeout"))
+                child.wait(timeout=task.get('timeout'))
                 timed_out = False
             except subprocess.TimeoutExpired:
                 timed_out = True
@@ -78,23 +80,23 @@ def run_task(task):
                 _stop(child)
                 _RUNNING.remove((child, folder))
         if timed_out:
-            result.update(status="timeout", reason=f"no result within the timeout of {task['timeout']:g} s "
+            result.update(status='timeout', reason=f"no result within the timeout of {task['timeout']:g} s "
                                                    f"wall time; the run was killed")
         elif out_path.exists():
             result.update(json.loads(out_path.read_text()))
         else:
-            tail = err_path.read_text(errors="replace")[-STDERR_TAIL:].strip().splitlines()
-            last = next((line for line in reversed(tail) if line.strip()), "")
-            result.update(status="error", reason=_one_line(f"the run's process exited with status "
-                                                           f"{child.returncode}" + (f": {last}" if last else "")))
+            tail = err_path.read_text(errors='replace')[-STDERR_TAIL:].strip().splitlines()
+            last = next((line for line in reversed(tail) if line.strip()), '')
+            result.update(status='error', reason=_one_line(f"the run's process exited with status "
+                                                           f"{child.returncode}" + (f': {last}' if last else '')))
     except Exception as error:  # the supervisor itself failed (no temp space, ...): still a row
-        result.update(status="error", reason=_one_line(f"{type(error).__name__}: {error}"))
+        result.update(status='error', reason=_one_line(f'{type(error).__name__}: {error}'))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
-    timing = result.setdefault("timing", {})
+    timing = result.setdefault('timing', {})
     timing.update(total_wall_s=round(time.perf_counter() - started, 3), host=socket.gethostname())
-    result.setdefault("reason", "")
-    result.setdefault("metrics", {})
+    result.setdefault('reason', '')
+    result.setdefault('metrics', {})
     return result
 
 
@@ -132,52 +134,54 @@ def worker_initializer():
 def flat_metrics(m):
     """RunMetrics as flat columns: the scalars, then per joint and per parameter."""
     out = {name: getattr(m, name) for name in SCALAR_METRICS}
-    out["peak_tau"], out["peak_psi"] = m.peak_tau, m.peak_psi
+    out['peak_tau'], out['peak_psi'] = m.peak_tau, m.peak_psi
     for name in PER_JOINT_METRICS:
         for joint, value in zip(m.joint_names, getattr(m, name)):
-            out[f"{name}.{joint}"] = value
+            out[f'{name}.{joint}'] = value
     for parameter, value in m.theta_hat_final.items():
-        out[f"theta_hat_final.{parameter}"] = value
+        out[f'theta_hat_final.{parameter}'] = value
     return {k: (float(v) if isinstance(v, float) else v) for k, v in out.items()}
 
 
-SCALAR_METRICS = ("steps", "end_time", "settling_time", "settled", "steady_complete", "steady_rms",
-                  "steady_max", "max_ote", "final_ote")
-PER_JOINT_METRICS = ("joint_rms", "tau_peak", "tau_rms", "psi_peak", "psi_rms")
+SCALAR_METRICS = ('steps', 'end_time', 'settling_time', 'settled', 'steady_complete', 'steady_rms',
+                  'steady_max', 'max_ote', 'final_ote')
+PER_JOINT_METRICS = ('joint_rms', 'tau_peak', 'tau_rms', 'psi_peak', 'psi_rms')
 
 
 def execute(task):
     """The run itself, in this (fresh) process: graph, bag, metrics; returns the result dict."""
     folder = Path.cwd()
-    params = folder / "params.yaml"
-    params.write_text(task["params_yaml"])
-    bag = Path(task["bag"]) if task.get("bag") else folder / "bag"
+    params = folder / 'params.yaml'
+    params.write_text(task['params_yaml'])
+    bag = Path(task['bag']) if task.get('bag') else folder / 'bag'
     from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
     from arm_ftc.runner import run_graph
     try:
         config = resolve(load_parameter_file(params))
         run = run_graph(params, {}, output=bag, overwrite=True)
     except ConfigError as error:
-        return {"status": "invalid", "reason": _one_line(error)}
+        return {'status': 'invalid', 'reason': _one_line(error)}
     except Exception as error:
-        return {"status": "error", "reason": _one_line(f"{type(error).__name__}: {error}")}
-    result = {"timing": {"wall_time_s": round(run.wall_time, 3),
-                         "steps_per_second": round(run.steps / run.wall_time, 1) if run.wall_time > 0 else None}}
+        return {'status': 'error', 'reason': _one_line(f'{type(error).__name__}: {error}')}
+    result = {'timing': {'wall_time_s': round(run.wall_time, 3),
+                         'steps_per_second': round(run.steps / run.wall_time, 1) if run.wall_time > 0 else None}}
     if run.interrupted:
-        return dict(result, status="interrupted", reason=f"stopped by {run.interrupted}")
-    result.update(status="fault" if run.fault else "ok", reason=_one_line(run.fault) if run.fault else "")
+        return dict(result, status='interrupted', reason=f'stopped by {run.interrupted}')
+    result.update(status='fault' if run.fault else 'ok',
+     reason=_one_line(run.fault) if run.fault else '')
     try:
         from arm_ftc.analysis.metrics import run_metrics
         from arm_ftc.analysis.run import load_run
         trajectory = load_run(bag)
         if len(trajectory.t):
             model = config.model
-            metrics = run_metrics(trajectory, band=task["band"], start=task["start"], name=task.get("name", ""),
+            metrics = run_metrics(trajectory, band=task['band'], start=task['start'], name=task.get('name', ''),
                                   joint_names=model.joint_names, parameter_names=model.parameter_names,
-                                  model=config["model"])
-            result["metrics"] = flat_metrics(metrics)
+                                  model=config['model'])
+            result['metrics'] = flat_metrics(metrics)
     except Exception as error:
-        result.update(status="error", reason=_one_line(f"reading the bag: {type(error).__name__}: {error}"))
+        result.update(status='error', reason=_one_line(
+            f'reading the bag: {type(error).__name__}: {error}'))
     return result
 
 
@@ -186,11 +190,11 @@ def main(argv=None):
     task_path, result_path = argv
     task = json.loads(Path(task_path).read_text())
     result = execute(task)
-    temporary = Path(result_path + ".part")
+    temporary = Path(result_path + '.part')
     temporary.write_text(json.dumps(result))
     os.replace(temporary, result_path)
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -10,31 +10,30 @@ as points, not lines.
 import math
 from pathlib import Path
 
-import numpy as np
+from arm_ftc.study.table import _cell, FAILED
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
-
-from arm_ftc.study.table import FAILED, _cell
+import numpy as np
 
 DPI = 110
-PANELS = (("steady_rms", "steady RMS OTE (rad)", True), ("steady_max", "max OTE, steady window (rad)", True),
-          ("settling_time", "settling time (s)", False), ("peak_tau", "peak |tau| (N m)", True))
-TABLE = (("settling_time", "settling time (s)"), ("steady_rms", "steady RMS OTE (rad)"),
-         ("steady_max", "max OTE t >= start (rad)"), ("max_ote", "max OTE (rad)"), ("peak_tau", "peak |tau| (N m)"))
+PANELS = (('steady_rms', 'steady RMS OTE (rad)', True), ('steady_max', 'max OTE, steady window (rad)', True),
+          ('settling_time', 'settling time (s)', False), ('peak_tau', 'peak |tau| (N m)', True))
+TABLE = (('settling_time', 'settling time (s)'), ('steady_rms', 'steady RMS OTE (rad)'),
+         ('steady_max', 'max OTE t >= start (rad)'), ('max_ote', 'max OTE (rad)'), ('peak_tau', 'peak |tau| (N m)'))
 MAX_LINES = 4
 MAX_TABLE_ROWS = 200
 
 
 def _fmt(value, digits=4):
     if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "n/a"
+        return 'n/a'
     if isinstance(value, float) and math.isinf(value):
-        return "never"
+        return 'never'
     if isinstance(value, float):
-        return f"{value:.{digits}g}"
+        return f'{value:.{digits}g}'
     if isinstance(value, list):
-        return "[" + ", ".join(_fmt(v, digits) for v in value) + "]"
+        return '[' + ', '.join(_fmt(v, digits) for v in value) + ']'
     return str(value)
 
 
@@ -56,63 +55,68 @@ def _x_positions(values):
 def parameter_figure(study, rows, axis, path):
     controllers = list(study.controllers)
     others = [a.name for a in study.independent_axes if a.name != axis.name]
-    ok = [r for r in rows if r["status"] == "ok"]
-    xs_all, labels = _x_positions([r["point"][axis.name] for r in rows])
-    x_of = {r["index"]: x for r, x in zip(rows, xs_all)}
+    ok = [r for r in rows if r['status'] == 'ok']
+    xs_all, labels = _x_positions([r['point'][axis.name] for r in rows])
+    x_of = {r['index']: x for r, x in zip(rows, xs_all)}
     figure = Figure(figsize=(10.5, 7.2), dpi=DPI)
     FigureCanvasAgg(figure)
     panels = figure.subplots(2, 2, squeeze=False).ravel()
-    colors = [f"C{i}" for i in range(10)]
+    colors = [f'C{i}' for i in range(10)]
     for panel, (metric, title, logy) in zip(panels, PANELS):
         drawn_positive = []
         for c, controller in enumerate(controllers):
-            mine = [r for r in ok if r["controller"] == controller]
+            mine = [r for r in ok if r['controller'] == controller]
             groups = {}
             for r in mine:
-                groups.setdefault(tuple(_cell(r["point"][o]) for o in others), []).append(r)
+                groups.setdefault(tuple(_cell(r['point'][o]) for o in others), []).append(r)
             aggregate = len(groups) > MAX_LINES
             if aggregate:
                 groups = {(): mine}
             for g, (combo, members) in enumerate(sorted(groups.items())):
-                label = controller + ("" if not combo else " (" + ", ".join(f"{o}={v}" for o, v in zip(others, combo)) + ")")
-                points = sorted((x_of[r["index"]], r["metrics"].get(metric)) for r in members)
-                finite = [(x, y) for x, y in points if isinstance(y, (int, float)) and math.isfinite(y)]
+                label = controller + ('' if not combo else ' (' + \
+                                      ', '.join(f'{o}={v}' for o, v in zip(others, combo)) + ')')
+                points = sorted((x_of[r['index']], r['metrics'].get(metric)) for r in members)
+                finite = [
+    (x, y) for x, y in points if isinstance(
+        y, (int, float)) and math.isfinite(y)]
                 never = [x for x, y in points if isinstance(y, float) and math.isinf(y)]
-                style = dict(color=colors[c % 10], linestyle=("-", "--", ":", "-.")[g % 4])
+                style = dict(color=colors[c % 10], linestyle=('-', '--', ':', '-.')[g % 4])
                 if aggregate and finite:
                     by_x = {}
                     for x, y in finite:
                         by_x.setdefault(x, []).append(y)
                     x = sorted(by_x)
-                    panel.plot(x, [float(np.median(by_x[k])) for k in x], marker="o", ms=3,
+                    panel.plot(x, [float(np.median(by_x[k])) for k in x], marker='o', ms=3,
                                label=f"{controller} (median over {', '.join(others)})", **style)
                     panel.fill_between(x, [min(by_x[k]) for k in x], [max(by_x[k]) for k in x],
-                                       color=style["color"], alpha=0.15, linewidth=0)
+                                       color=style['color'], alpha=0.15, linewidth=0)
                 elif finite:
-                    if axis.kind == "random":
-                        panel.plot(*zip(*finite), linestyle="none", marker="o", ms=4, color=style["color"], label=label)
+                    if axis.kind == 'random':
+                        panel.plot(*zip(*finite), linestyle='none', marker='o',
+                                   ms=4, color=style['color'], label=label)
                     else:
-                        panel.plot(*zip(*finite), marker="o", ms=4, label=label, **style)
+                        panel.plot(*zip(*finite), marker='o', ms=4, label=label, **style)
                 elif never:
                     panel.plot([], [], label=label, **style)
                 drawn_positive += [y for _, y in finite if y > 0]
                 if never:
                     top = blended_transform_factory(panel.transData, panel.transAxes)
-                    panel.plot(never, [0.96] * len(never), transform=top, linestyle="none", marker="^",
-                               mfc="none", color=style["color"])
+                    panel.plot(never, [0.96] * len(never), transform=top, linestyle='none', marker='^',
+                               mfc='none', color=style['color'])
         if logy and drawn_positive and max(drawn_positive) / min(drawn_positive) > 30:
-            panel.set_yscale("log")
-        elif metric == "settling_time":
+            panel.set_yscale('log')
+        elif metric == 'settling_time':
             panel.set_ylim(bottom=0)
         if axis.log and labels is None and min(xs_all) > 0:
-            panel.set_xscale("log")
+            panel.set_xscale('log')
         if labels is not None:
             panel.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
-        panel.set_title(title + (" (^: never settled)" if metric == "settling_time" else ""), fontsize=9)
+        panel.set_title(title + (' (^: never settled)' if metric ==
+                        'settling_time' else ''), fontsize=9)
         panel.set_xlabel(axis.name, fontsize=8)
-        panel.grid(True, which="both", alpha=0.3)
+        panel.grid(True, which='both', alpha=0.3)
         if not panel.has_data():
-            panel.text(0.5, 0.5, "no data (no ok run has this metric)", ha="center", va="center",
+            panel.text(0.5, 0.5, 'no data (no ok run has this metric)', ha='center', va='center',
                        transform=panel.transAxes, fontsize=8)
     handles, names = panels[0].get_legend_handles_labels()
     for panel in panels[1:]:
@@ -122,8 +126,16 @@ def parameter_figure(study, rows, axis, path):
                 handles.append(handle)
                 names.append(name)
     if handles:
-        figure.legend(handles, names, loc="lower center", ncol=min(4, len(names)), fontsize=8, frameon=False)
-    figure.suptitle(f"{study.name}: metrics against {axis.name}", fontsize=11)
+        figure.legend(
+    handles,
+    names,
+    loc='lower center',
+    ncol=min(
+        4,
+        len(names)),
+        fontsize=8,
+         frameon=False)
+    figure.suptitle(f'{study.name}: metrics against {axis.name}', fontsize=11)
     figure.tight_layout(rect=(0, 0.06 if handles else 0, 1, 0.97))
     path.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(path, dpi=DPI)
@@ -131,10 +143,10 @@ def parameter_figure(study, rows, axis, path):
 
 
 def _controller_text(inherited, overrides):
-    parts = [f"`{k}` = {_fmt(v)}" for k, v in overrides.items()]
+    parts = [f'`{k}` = {_fmt(v)}' for k, v in overrides.items()]
     if inherited and not overrides:
-        return "controller and filter parameters from its file"
-    return ", ".join(parts) if parts else "the base file's parameters"
+        return 'controller and filter parameters from its file'
+    return ', '.join(parts) if parts else "the base file's parameters"
 
 
 def write_report(study, outcome):
@@ -142,52 +154,62 @@ def write_report(study, outcome):
     rows = outcome.rows
     paths = {}
     for axis in study.independent_axes:
-        safe = "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in axis.name)
-        paths[f"figure:{axis.name}"] = parameter_figure(study, rows, axis, out / "figures" / f"{safe}.png")
+        safe = ''.join(ch if ch.isalnum() or ch in '._-' else '_' for ch in axis.name)
+        paths[f'figure:{axis.name}'] = parameter_figure(
+    study, rows, axis, out / 'figures' / f'{safe}.png')
     counts = outcome.counts
-    lines = [f"# Study `{study.name}`", ""]
+    lines = [f'# Study `{study.name}`', '']
     if study.description:
-        lines += [study.description, ""]
-    lines += [f"- base parameters: `{study.base}`",
+        lines += [study.description, '']
+    lines += [f'- base parameters: `{study.base}`',
               f"- runs: {outcome.total} ({', '.join(f'{counts[s]} {s}' for s in sorted(counts))})"
-              + ("; **incomplete: run the same command again to finish it**" if len(rows) < outcome.total else ""),
-              f"- settling band {study.band:g} rad; steady-state window t >= {study.start:g} s"
-              + (f"; every run's duration set to {study.duration:g} s (--duration)" if study.duration else ""),
-              "- controllers:"]
-    lines += [f"  - **{name}**: {_controller_text(*layers)}" for name, layers in study.controllers.items()]
+              + ('; **incomplete: run the same command again to finish it**' if len(rows)
+                 < outcome.total else ''),
+              f'- settling band {study.band:g} rad; steady-state window t >= {study.start:g} s'
+              + (f"; every run's duration set to {study.duration:g} s (--duration)" if study.duration else ''),
+              '- controllers:']
+    lines += [f'  - **{name}**: {_controller_text(*layers)}' for name,
+                                                  layers in study.controllers.items()]
     if study.fixed:
-        lines.append("- the same for every run: " + ", ".join(f"`{k}` = {_fmt(v)}" for k, v in study.fixed.items()))
-    lines.append("- varied:")
-    lines += [f"  - `{a.name}`: {a.describe()}" for a in study.axes]
+        lines.append(
+    '- the same for every run: ' +
+    ', '.join(
+        f'`{k}` = {_fmt(v)}' for k,
+         v in study.fixed.items()))
+    lines.append('- varied:')
+    lines += [f'  - `{a.name}`: {a.describe()}' for a in study.axes]
     if study.samples:
-        lines.append(f"- random draws: {study.samples} samples, seed {study.seed}")
+        lines.append(f'- random draws: {study.samples} samples, seed {study.seed}')
     if outcome.engine:
-        lines.append(f"- this session: {outcome.executed} runs on {outcome.engine} in {outcome.wall_time:.1f} s "
-                     f"wall ({outcome.reused} were already done); per-run wall times in `timings.csv`")
-    lines += ["", "The full table, with per-joint figures and final estimates, is `results.csv`; each run's "
-              "parameter file is `runs/NNNN.yaml`.", ""]
+        lines.append(f'- this session: {outcome.executed} runs on {outcome.engine} in {outcome.wall_time:.1f} s '
+                     f'wall ({outcome.reused} were already done); per-run wall times in `timings.csv`')
+    lines += ['', "The full table, with per-joint figures and final estimates, is `results.csv`; each run's "
+              "parameter file is `runs/NNNN.yaml`.", '']
 
-    header = ["run", "controller"] + [f"`{c}`" for c in study.columns] + ["status"] + [t for _, t in TABLE]
-    lines += ["## Results", "", "| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    header = ['run', 'controller'] + \
+        [f'`{c}`' for c in study.columns] + ['status'] + [t for _, t in TABLE]
+    lines += ['## Results', '', '| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for row in rows[:MAX_TABLE_ROWS]:
-        metrics = row.get("metrics", {})
-        cells = [str(row["index"]), row["controller"]] + [_fmt(row["point"].get(c)) for c in study.columns]
-        cells += [row["status"]] + [_fmt(metrics.get(m)) if metrics else "" for m, _ in TABLE]
-        lines.append("| " + " | ".join(cells) + " |")
+        metrics = row.get('metrics', {})
+        cells = [str(row['index']), row['controller']] + [_fmt(row['point'].get(c))
+                     for c in study.columns]
+        cells += [row['status']] + [_fmt(metrics.get(m)) if metrics else '' for m, _ in TABLE]
+        lines.append('| ' + ' | '.join(cells) + ' |')
     if len(rows) > MAX_TABLE_ROWS:
-        lines.append(f"\n({len(rows) - MAX_TABLE_ROWS} more rows in `results.csv`)")
-    failed = [r for r in rows if r["status"] in FAILED]
+        lines.append(f'\n({len(rows) - MAX_TABLE_ROWS} more rows in `results.csv`)')
+    failed = [r for r in rows if r['status'] in FAILED]
     if failed:
-        lines += ["", "## Runs that did not finish cleanly", ""]
+        lines += ['', '## Runs that did not finish cleanly', '']
         lines += [f"- run {r['index']} ({r['controller']}, "
-                  + ", ".join(f"{k} = {_fmt(v)}" for k, v in r["point"].items()) + f"): **{r['status']}**: {r['reason']}"
+                  + ', '.join(f'{k} = {_fmt(v)}' for k,
+     v in r['point'].items()) + f"): **{r['status']}**: {r['reason']}"
                   for r in failed]
-    if any(k.startswith("figure:") for k in paths):
-        lines += ["", "## Figures", ""]
+    if any(k.startswith('figure:') for k in paths):
+        lines += ['', '## Figures', '']
         for key, path in paths.items():
-            if key.startswith("figure:"):
-                lines += [f"![metrics against {key[7:]}]({path.relative_to(out)})", ""]
-    report = out / "report.md"
-    report.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
-    paths["report"] = report
+            if key.startswith('figure:'):
+                lines += [f'![metrics against {key[7:]}]({path.relative_to(out)})', '']
+    report = out / 'report.md'
+    report.write_text('\n'.join(lines).rstrip() + '\n', encoding='utf-8')
+    paths['report'] = report
     return paths

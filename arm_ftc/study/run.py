@@ -15,12 +15,12 @@ finished runs; started again with the same OUT it does only the others. A stored
 done when its key -- a hash of the run's resolved parameters and the metric options -- matches,
 so a changed study or a changed --duration redoes exactly the runs it changed.
 """
-import math
-import sys
-import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
+import math
 from pathlib import Path
+import sys
+import time
 
 from arm_ftc.study import table
 from arm_ftc.study.spec import expand, load_study
@@ -34,7 +34,7 @@ class StudyOutcome:
     reused: int                # runs found finished in OUT
     total: int
     interrupted: bool = False
-    engine: str = ""
+    engine: str = ''
     wall_time: float = 0.0
     paths: dict = field(default_factory=dict)
 
@@ -42,20 +42,20 @@ class StudyOutcome:
     def counts(self):
         counts = {}
         for row in self.rows:
-            counts[row["status"]] = counts.get(row["status"], 0) + 1
+            counts[row['status']] = counts.get(row['status'], 0) + 1
         return counts
 
     @property
     def failed(self):
-        return sum(1 for row in self.rows if row["status"] in table.FAILED)
+        return sum(1 for row in self.rows if row['status'] in table.FAILED)
 
 
 def _clock(seconds):
     if seconds is None or not math.isfinite(seconds):
-        return "?"
+        return '?'
     seconds = int(round(seconds))
     hours, rest = divmod(seconds, 3600)
-    return f"{hours}:{rest // 60:02d}:{rest % 60:02d}" if hours else f"{rest // 60}:{rest % 60:02d}"
+    return f'{hours}:{rest // 60:02d}:{rest % 60:02d}' if hours else f'{rest // 60}:{rest % 60:02d}'
 
 
 class Progress:
@@ -64,7 +64,7 @@ class Progress:
 
     def __init__(self, stream, total, done, failed, name):
         self.stream, self.total, self.done, self.failed, self.name = stream, total, done, failed, name
-        self.tty = bool(stream is not None and getattr(stream, "isatty", lambda: False)())
+        self.tty = bool(stream is not None and getattr(stream, 'isatty', lambda: False)())
         self.started = time.monotonic()
         self.finished_here = 0
         self.shown = 0.0
@@ -80,43 +80,43 @@ class Progress:
         if self.stream is None:
             return
         if self.tty:
-            self.stream.write("\r\033[K" + text + "\n" + self.line())
+            self.stream.write('\r\033[K' + text + '\n' + self.line())
         else:
-            self.stream.write(text + "\n")
+            self.stream.write(text + '\n')
         self.stream.flush()
 
     def finished(self, row, failed):
         self.done += 1
         self.finished_here += 1
         self.failed += int(failed)
-        point = " ".join(f"{k}={table._cell(v)}" for k, v in row["point"].items())
-        wall = row.get("timing", {}).get("total_wall_s")
+        point = ' '.join(f'{k}={table._cell(v)}' for k, v in row['point'].items())
+        wall = row.get('timing', {}).get('total_wall_s')
         text = (f"run {row['index']} [{row['controller']}{' ' + point if point else ''}]: {row['status']}"
-                + (f" ({wall:.1f} s)" if wall else "") + (f": {row['reason']}" if row.get("reason") else ""))
+                + (f' ({wall:.1f} s)' if wall else '') + (f": {row['reason']}" if row.get('reason') else ''))
         if self.tty and not failed:
             self.tick(force=True)
         elif self.tty:
             self.note(text)
         else:
-            self.note(text + "  | " + self.line())
+            self.note(text + '  | ' + self.line())
 
     def tick(self, force=False):
         if self.tty and (force or time.monotonic() - self.shown >= 1.0):
-            self.stream.write("\r\033[K" + self.line())
+            self.stream.write('\r\033[K' + self.line())
             self.stream.flush()
             self.shown = time.monotonic()
 
     def close(self):
         if self.tty:
-            self.stream.write("\r\033[K" + self.line() + "\n")
+            self.stream.write('\r\033[K' + self.line() + '\n')
             self.stream.flush()
 
 
 def default_out(study):
-    return Path("output") / "studies" / study.name
+    return Path('output') / 'studies' / study.name
 
 
-def run_study(study, out=None, *, engine="local", workers=None, address=None, keep_bags=False,
+def run_study(study, out=None, *, engine='local', workers=None, address=None, keep_bags=False,
               duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True):
     """Run a study (a Study or the path of a study file); return a StudyOutcome.
 
@@ -124,15 +124,15 @@ def run_study(study, out=None, *, engine="local", workers=None, address=None, ke
     `retry_failed` redoes stored runs whose status is not ok. `progress`: a stream or None.
     """
     from arm_ftc.study.engine import default_workers, open_engine
-    if not hasattr(study, "axes"):
+    if not hasattr(study, 'axes'):
         study = load_study(study, duration=duration)
     elif duration is not None:
         study = load_study(study.path, duration=duration)
     timeout = timeout if timeout is not None else study.timeout
     out = Path(out) if out is not None else default_out(study)
-    runs_dir = out / "runs"
+    runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
-    (out / "study.yaml").write_text(study.text)
+    (out / 'study.yaml').write_text(study.text)
     specs = expand(study)
     total = len(specs)
     varied = study.columns
@@ -140,40 +140,49 @@ def run_study(study, out=None, *, engine="local", workers=None, address=None, ke
     rows, pending = {}, []
     for spec in specs:
         stem = table.run_stem(spec.index, total)
-        base = {"index": spec.index, "controller": spec.controller, "point": spec.point, "key": spec.key}
+        base = {
+    'index': spec.index,
+    'controller': spec.controller,
+    'point': spec.point,
+     'key': spec.key}
         if spec.error:
-            rows[spec.index] = dict(base, status="invalid", reason=spec.error, metrics={}, params_file="")
+            rows[spec.index] = dict(base,
+    status='invalid',
+    reason=spec.error,
+    metrics={},
+     params_file='')
             continue
-        stored = table.load_row(runs_dir / f"{stem}.json")
-        if (stored is not None and stored.get("key") == spec.key and stored.get("status") in table.STATUSES
-                and not (retry_failed and stored["status"] != "ok")):
+        stored = table.load_row(runs_dir / f'{stem}.json')
+        if (stored is not None and stored.get('key') == spec.key and stored.get('status') in table.STATUSES
+                and not (retry_failed and stored['status'] != 'ok')):
             rows[spec.index] = dict(stored, **base)
             continue
-        bag = (out / "bags" / f"{stem}_{spec.controller}").resolve() if keep_bags else None
+        bag = (out / 'bags' / f'{stem}_{spec.controller}').resolve() if keep_bags else None
         pending.append((spec, stem, base, {
-            "index": spec.index, "key": spec.key, "params_yaml": spec.params_yaml, "band": study.band,
-            "start": study.start, "timeout": timeout, "bag": str(bag) if bag else None,
-            "name": f"{stem}_{spec.controller}"}))
+            'index': spec.index, 'key': spec.key, 'params_yaml': spec.params_yaml, 'band': study.band,
+            'start': study.start, 'timeout': timeout, 'bag': str(bag) if bag else None,
+            'name': f'{stem}_{spec.controller}'}))
     reused = sum(1 for spec in specs if not spec.error and spec.index in rows)
 
-    already_failed = sum(1 for r in rows.values() if r["status"] in table.FAILED)
+    already_failed = sum(1 for r in rows.values() if r['status'] in table.FAILED)
     meter = Progress(progress, total, len(rows), already_failed, study.name)
     if progress is not None:
         for spec in specs:
             if spec.error:
-                meter.note(f"run {spec.index} [{spec.controller}]: invalid: {spec.error}")
+                meter.note(f'run {spec.index} [{spec.controller}]: invalid: {spec.error}')
     if progress is not None and reused:
-        meter.note(f"study {study.name}: {reused} of {total} runs already done in {out}; {len(pending)} to run")
+        meter.note(
+            f'study {study.name}: {reused} of {total} runs already done in {out}; {len(pending)} to run')
     started = time.perf_counter()
-    executed, interrupted, description = 0, False, ""
+    executed, interrupted, description = 0, False, ''
     if pending:
         if keep_bags:
-            (out / "bags").mkdir(exist_ok=True)
+            (out / 'bags').mkdir(exist_ok=True)
         count = workers if address else min(workers or default_workers(), len(pending))
         engine_ = open_engine(engine, count, address)
         description = engine_.description
         if progress is not None:
-            meter.note(f"study {study.name}: {len(pending)} runs on {description}")
+            meter.note(f'study {study.name}: {len(pending)} runs on {description}')
         futures = {engine_.submit(task): (spec, stem, base) for spec, stem, base, task in pending}
         try:
             waiting = set(futures)
@@ -185,8 +194,8 @@ def run_study(study, out=None, *, engine="local", workers=None, address=None, ke
         except KeyboardInterrupt:
             interrupted = True
             if progress is not None:
-                meter.note(f"study {study.name}: interrupted; stopping the runs in progress "
-                           f"(finished runs are kept; run the same command again to resume)")
+                meter.note(f'study {study.name}: interrupted; stopping the runs in progress '
+                           f'(finished runs are kept; run the same command again to resume)')
             engine_.stop()
             for future, what in futures.items():  # runs that finished before the stop
                 if (future.done() and not future.cancelled() and future.exception() is None
@@ -202,8 +211,8 @@ def run_study(study, out=None, *, engine="local", workers=None, address=None, ke
     outcome = StudyOutcome(out=out, rows=ordered, executed=executed, reused=reused, total=total,
                            interrupted=interrupted or len(rows) < total, engine=description,
                            wall_time=time.perf_counter() - started)
-    outcome.paths["results"] = table.write_csv(out / "results.csv", ordered, varied)
-    outcome.paths["timings"] = table.write_timings(out / "timings.csv", ordered)
+    outcome.paths['results'] = table.write_csv(out / 'results.csv', ordered, varied)
+    outcome.paths['timings'] = table.write_timings(out / 'timings.csv', ordered)
     if report:
         from arm_ftc.study.report import write_report
         outcome.paths.update(write_report(study, outcome))
@@ -222,22 +231,22 @@ def _collect(future, what, rows, runs_dir, meter):
     except BaseException as error:
         # The engine lost the task (its worker died, the cluster cannot import arm_ftc, ...):
         # a row for this session, but not stored, so a resumed study tries it again.
-        reason = " ".join(f"{type(error).__name__}: {error}".split())
-        row = dict(base, status="error", reason=f"the engine lost the run (not kept): {reason}",
-                   metrics={}, params_file="")
+        reason = ' '.join(f'{type(error).__name__}: {error}'.split())
+        row = dict(base, status='error', reason=f'the engine lost the run (not kept): {reason}',
+                   metrics={}, params_file='')
         rows[spec.index] = row
         meter.finished(row, True)
         return 1
-    if result.get("status") == "interrupted":
+    if result.get('status') == 'interrupted':
         meter.note(f"run {spec.index} [{spec.controller}]: {result.get('reason', 'interrupted')}; "
                    f"not kept, it is done again when the study is resumed")
         return 0
-    row = dict(result, **base, params_file=f"runs/{stem}.yaml")
-    row.setdefault("metrics", {})
-    row.setdefault("reason", "")
-    (runs_dir / f"{stem}.yaml").write_text(spec.params_yaml)
-    table.write_json_atomic(runs_dir / f"{stem}.json", row)
+    row = dict(result, **base, params_file=f'runs/{stem}.yaml')
+    row.setdefault('metrics', {})
+    row.setdefault('reason', '')
+    (runs_dir / f'{stem}.yaml').write_text(spec.params_yaml)
+    table.write_json_atomic(runs_dir / f'{stem}.json', row)
     rows[spec.index] = row
-    meter.finished(row, row["status"] in table.FAILED)
+    meter.finished(row, row['status'] in table.FAILED)
     return 1
 

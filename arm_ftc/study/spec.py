@@ -5,31 +5,45 @@ processes. A study file that is malformed raises `StudyError` (a `ConfigError`, 
 prints it as one line and exits with status 2); a run whose parameters break the schema is not
 an error of the study but a `RunSpec` with `.error` set, which becomes an `invalid` row.
 """
+from dataclasses import dataclass, field
 import difflib
 import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
+from arm_ftc.core.models import make_model
+from arm_ftc.parameters import (
+    _flatten,
+    ConfigError,
+    load_parameter_file,
+    resolve,
+    SCHEMA,
+    to_parameter_file,
+)
 import numpy as np
 import yaml
 
-from arm_ftc.core.models import make_model
-from arm_ftc.parameters import (SCHEMA, ConfigError, _flatten, load_parameter_file, resolve,
-                                to_parameter_file)
-
-MODEL_ERROR = "model_error"
-TOP_KEYS = ("name", "description", "base", "controllers", "set", "vary", "random", "metrics", "timeout")
-GRID_KINDS = ("values", "linspace", "geomspace")
-RANDOM_KINDS = ("uniform", "loguniform", "normal", "choice")
-AXIS_KINDS = GRID_KINDS + RANDOM_KINDS + ("same_as",)
-AXIS_OPTIONS = {"values": (), "linspace": (), "geomspace": (), "uniform": ("size",),
-                "loguniform": ("size",), "normal": ("size",), "choice": (), "same_as": ("scale", "offset")}
+MODEL_ERROR = 'model_error'
+TOP_KEYS = (
+    'name',
+    'description',
+    'base',
+    'controllers',
+    'set',
+    'vary',
+    'random',
+    'metrics',
+     'timeout')
+GRID_KINDS = ('values', 'linspace', 'geomspace')
+RANDOM_KINDS = ('uniform', 'loguniform', 'normal', 'choice')
+AXIS_KINDS = GRID_KINDS + RANDOM_KINDS + ('same_as',)
+AXIS_OPTIONS = {'values': (), 'linspace': (), 'geomspace': (), 'uniform': ('size',),
+                'loguniform': ('size',), 'normal': ('size',), 'choice': (), 'same_as': ('scale', 'offset')}
 # Set by the runner / the study for every run; a study may not choose them.
-RESERVED = ("recorder.output", "recorder.overwrite", "wait_for_recorder")
-CONTROLLER_FROM_SECTIONS = ("controller", "command_filter")
+RESERVED = ('recorder.output', 'recorder.overwrite', 'wait_for_recorder')
+CONTROLLER_FROM_SECTIONS = ('controller', 'command_filter')
 
 
 class StudyError(ConfigError):
@@ -46,14 +60,15 @@ class Axis:
     log: bool = False  # plot against a log axis
 
     def describe(self):
-        if self.kind == "tied":
-            scale, offset = self.spec.get("scale", 1.0), self.spec.get("offset", 0.0)
-            text = f"{_fmt(scale)} x {self.spec['same_as']}" if scale != 1 else self.spec["same_as"]
-            return text + (f" + {_fmt(offset)}" if offset else "")
-        if self.kind == "random":
+        if self.kind == 'tied':
+            scale, offset = self.spec.get('scale', 1.0), self.spec.get('offset', 0.0)
+            text = f"{_fmt(scale)} x {self.spec['same_as']}" if scale != 1 else self.spec['same_as']
+            return text + (f' + {_fmt(offset)}' if offset else '')
+        if self.kind == 'random':
             (kind, arguments), = ((k, v) for k, v in self.spec.items() if k in RANDOM_KINDS)
-            return f"random {kind} {arguments}" + (f", size {self.spec['size']}" if "size" in self.spec else "")
-        return f"{len(self.values)} values: " + ", ".join(_fmt(v) for v in self.values)
+            return f'random {kind} {arguments}' + \
+                (f", size {self.spec['size']}" if 'size' in self.spec else '')
+        return f'{len(self.values)} values: ' + ', '.join(_fmt(v) for v in self.values)
 
 
 @dataclass
@@ -71,11 +86,11 @@ class Study:
     start: float = 5.0
     timeout: float = None      # wall seconds per run; None: none
     duration: float = None     # the --duration override, if any
-    text: str = ""             # the study file as written
+    text: str = ''             # the study file as written
 
     @property
     def independent_axes(self):
-        return [a for a in self.axes if a.kind != "tied"]
+        return [a for a in self.axes if a.kind != 'tied']
 
     @property
     def columns(self):
@@ -90,23 +105,23 @@ class RunSpec:
     controller: str
     point: dict                # varied name -> value as given (scalars stay scalars)
     given: dict                # every parameter of the run, before validation
-    params_yaml: str = ""      # the resolved parameter file ("" when invalid)
-    key: str = ""              # hash of what determines the row (parameters and metric options)
-    error: str = ""            # the ConfigError of an invalid run
+    params_yaml: str = ''      # the resolved parameter file ("" when invalid)
+    key: str = ''              # hash of what determines the row (parameters and metric options)
+    error: str = ''            # the ConfigError of an invalid run
     warnings: list = field(default_factory=list)
 
 
 def _fmt(value):
     if isinstance(value, float):
-        return f"{value:.6g}"
+        return f'{value:.6g}'
     if isinstance(value, list):
-        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+        return '[' + ', '.join(_fmt(v) for v in value) + ']'
     return str(value)
 
 
 def _suggest(name, known):
     close = difflib.get_close_matches(name, list(known), n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""
+    return f'; did you mean {close[0]!r}?' if close else ''
 
 
 def find_file(name, study_dir, what):
@@ -116,42 +131,44 @@ def find_file(name, study_dir, what):
     for candidate in candidates:
         if candidate.is_file():
             return candidate.resolve()
-    raise StudyError(f"{what} {name!r} not found (looked in {', '.join(str(c.parent) for c in candidates)})")
+    raise StudyError(
+        f"{what} {name!r} not found (looked in {', '.join(str(c.parent) for c in candidates)})")
 
 
 def _check_name(name, where):
     if name == MODEL_ERROR:
         return
     if name in RESERVED:
-        raise StudyError(f"{where}: {name!r} is set by the study runner itself (see --keep-bags)")
+        raise StudyError(f'{where}: {name!r} is set by the study runner itself (see --keep-bags)')
     if name not in SCHEMA:
-        raise StudyError(f"{where}: unknown parameter {name!r}{_suggest(name, list(SCHEMA) + [MODEL_ERROR])}")
+        raise StudyError(
+            f'{where}: unknown parameter {name!r}{_suggest(name, list(SCHEMA) + [MODEL_ERROR])}')
 
 
 def _flat_overrides(mapping, where):
     if mapping is None:
         return {}
     if not isinstance(mapping, dict):
-        raise StudyError(f"{where} must map parameter names to values")
+        raise StudyError(f'{where} must map parameter names to values')
     values = dict(_flatten(mapping))
     for name in values:
         _check_name(name, where)
     return values
 
 
-def _flat_axes(mapping, prefix=""):
+def _flat_axes(mapping, prefix=''):
     """vary: dotted names or nested sections; a mapping with an axis keyword is an axis."""
     for key, value in mapping.items():
-        name = f"{prefix}{key}"
+        name = f'{prefix}{key}'
         if isinstance(value, dict) and not any(k in value for k in AXIS_KINDS):
-            yield from _flat_axes(value, name + ".")
+            yield from _flat_axes(value, name + '.')
         else:
             yield name, value
 
 
 def _number(value, where):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise StudyError(f"{where}: {value!r} is not a number")
+        raise StudyError(f'{where}: {value!r} is not a number')
     return value
 
 
@@ -166,129 +183,136 @@ def _clean(value, digits=None):
     if isinstance(value, np.integer):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        return float(f"{float(value):.{digits}g}") if digits else float(value)
+        return float(f'{float(value):.{digits}g}') if digits else float(value)
     return value
 
 
 def _parse_axis(name, spec):
-    where = f"vary: {name}"
-    _check_name(name, "vary")
+    where = f'vary: {name}'
+    _check_name(name, 'vary')
     if not isinstance(spec, dict):
         raise StudyError(f"{where} must be a mapping with one of {', '.join(AXIS_KINDS)}")
     kinds = [k for k in spec if k in AXIS_KINDS]
     if len(kinds) != 1:
-        raise StudyError(f"{where} must have exactly one of {', '.join(AXIS_KINDS)} (has {kinds or 'none'})")
+        raise StudyError(
+            f"{where} must have exactly one of {', '.join(AXIS_KINDS)} (has {kinds or 'none'})")
     kind = kinds[0]
-    allowed = {kind, "log", *AXIS_OPTIONS[kind]}
+    allowed = {kind, 'log', *AXIS_OPTIONS[kind]}
     for key in spec:
         if key not in allowed:
-            raise StudyError(f"{where}: unknown key {key!r} for a {kind} axis{_suggest(key, allowed)}")
-    log = bool(spec.get("log", False))
+            raise StudyError(
+                f'{where}: unknown key {key!r} for a {kind} axis{_suggest(key, allowed)}')
+    log = bool(spec.get('log', False))
     arguments = spec[kind]
-    if kind == "values":
+    if kind == 'values':
         if not isinstance(arguments, list) or not arguments:
-            raise StudyError(f"{where}: values must be a non-empty list")
-        return Axis(name, "grid", spec, [_clean(v) for v in arguments], log)
-    if kind in ("linspace", "geomspace"):
+            raise StudyError(f'{where}: values must be a non-empty list')
+        return Axis(name, 'grid', spec, [_clean(v) for v in arguments], log)
+    if kind in ('linspace', 'geomspace'):
         if not isinstance(arguments, list) or len(arguments) != 3:
-            raise StudyError(f"{where}: {kind} takes [start, stop, count]")
+            raise StudyError(f'{where}: {kind} takes [start, stop, count]')
         start, stop, count = (_number(a, where) for a in arguments)
         if isinstance(count, float) or count < 1:
-            raise StudyError(f"{where}: the count of {kind} must be a positive integer")
-        if kind == "geomspace" and (start <= 0 or stop <= 0):
-            raise StudyError(f"{where}: geomspace needs positive start and stop")
-        values = (np.linspace if kind == "linspace" else np.geomspace)(start, stop, count)
-        return Axis(name, "grid", spec, _clean(values, 12), log or kind == "geomspace")
-    if kind == "same_as":
+            raise StudyError(f'{where}: the count of {kind} must be a positive integer')
+        if kind == 'geomspace' and (start <= 0 or stop <= 0):
+            raise StudyError(f'{where}: geomspace needs positive start and stop')
+        values = (np.linspace if kind == 'linspace' else np.geomspace)(start, stop, count)
+        return Axis(name, 'grid', spec, _clean(values, 12), log or kind == 'geomspace')
+    if kind == 'same_as':
         if not isinstance(arguments, str):
-            raise StudyError(f"{where}: same_as names another varied parameter")
-        for option in ("scale", "offset"):
+            raise StudyError(f'{where}: same_as names another varied parameter')
+        for option in ('scale', 'offset'):
             if option in spec:
-                _number(spec[option], f"{where}: {option}")
-        return Axis(name, "tied", spec, [], log)
+                _number(spec[option], f'{where}: {option}')
+        return Axis(name, 'tied', spec, [], log)
     # random
-    if kind == "choice":
+    if kind == 'choice':
         if not isinstance(arguments, list) or not arguments:
-            raise StudyError(f"{where}: choice takes a non-empty list")
+            raise StudyError(f'{where}: choice takes a non-empty list')
     elif not isinstance(arguments, list) or len(arguments) != 2:
-        raise StudyError(f"{where}: {kind} takes [{'mean, sd' if kind == 'normal' else 'low, high'}]")
+        raise StudyError(
+            f"{where}: {kind} takes [{'mean, sd' if kind == 'normal' else 'low, high'}]")
     else:
         a, b = (_number(x, where) for x in arguments)
-        if kind in ("uniform", "loguniform") and not a < b:
-            raise StudyError(f"{where}: {kind} needs low < high")
-        if kind == "loguniform" and a <= 0:
-            raise StudyError(f"{where}: loguniform needs low > 0")
-        if kind == "normal" and b < 0:
-            raise StudyError(f"{where}: normal needs sd >= 0")
-    if "size" in spec and (isinstance(spec["size"], bool) or not isinstance(spec["size"], int)
-                           or spec["size"] < 1):
-        raise StudyError(f"{where}: size must be a positive integer")
-    return Axis(name, "random", spec, [], log or kind == "loguniform")
+        if kind in ('uniform', 'loguniform') and not a < b:
+            raise StudyError(f'{where}: {kind} needs low < high')
+        if kind == 'loguniform' and a <= 0:
+            raise StudyError(f'{where}: loguniform needs low > 0')
+        if kind == 'normal' and b < 0:
+            raise StudyError(f'{where}: normal needs sd >= 0')
+    if 'size' in spec and (isinstance(spec['size'], bool) or not isinstance(spec['size'], int)
+                           or spec['size'] < 1):
+        raise StudyError(f'{where}: size must be a positive integer')
+    return Axis(name, 'random', spec, [], log or kind == 'loguniform')
 
 
 def load_study(path, *, duration=None):
     """Parse and check a study file; return a Study. `duration` overrides every run's."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding='utf-8')
     except FileNotFoundError:
-        raise StudyError(f"study file {str(path)!r} does not exist") from None
+        raise StudyError(f'study file {str(path)!r} does not exist') from None
     try:
         document = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        raise StudyError(f"study file {str(path)!r} is not valid YAML"
-                         + (f" at line {mark.line + 1}" if mark else "")) from None
+        mark = getattr(error, 'problem_mark', None)
+        raise StudyError(f'study file {str(path)!r} is not valid YAML'
+                         + (f' at line {mark.line + 1}' if mark else '')) from None
     if not isinstance(document, dict):
-        raise StudyError(f"study file {str(path)!r} must be a mapping (base, controllers, vary, ...)")
+        raise StudyError(
+            f'study file {str(path)!r} must be a mapping (base, controllers, vary, ...)')
     for key in document:
         if key not in TOP_KEYS:
-            raise StudyError(f"study file {str(path)!r}: unknown key {key!r}{_suggest(key, TOP_KEYS)}")
+            raise StudyError(
+                f'study file {str(path)!r}: unknown key {key!r}{_suggest(key, TOP_KEYS)}')
     folder = path.resolve().parent
-    if "base" not in document:
-        raise StudyError(f"study file {str(path)!r}: 'base' (the parameter file the runs start from) is required")
-    base = find_file(str(document["base"]), folder, "base parameter file")
+    if 'base' not in document:
+        raise StudyError(
+            f"study file {str(path)!r}: 'base' (the parameter file the runs start from) is required")
+    base = find_file(str(document['base']), folder, 'base parameter file')
     load_parameter_file(base)  # a bad base file is a study error, reported now
 
     controllers = {}
-    given_controllers = document.get("controllers") or {base.stem: {}}
+    given_controllers = document.get('controllers') or {base.stem: {}}
     if not isinstance(given_controllers, dict):
-        raise StudyError("controllers must map a name to overrides (or to a parameter file)")
+        raise StudyError('controllers must map a name to overrides (or to a parameter file)')
     for name, body in given_controllers.items():
         name = str(name)
         if isinstance(body, str):
-            body = {"from": body}
+            body = {'from': body}
         body = dict(body or {})
         inherited = {}
-        if "from" in body:
-            source = find_file(str(body.pop("from")), folder, f"controllers: {name}: file")
+        if 'from' in body:
+            source = find_file(str(body.pop('from')), folder, f'controllers: {name}: file')
             inherited = {k: v for k, v in load_parameter_file(source).items()
                          if k in SCHEMA and SCHEMA[k].section in CONTROLLER_FROM_SECTIONS}
-        controllers[name] = (inherited, _flat_overrides(body, f"controllers: {name}"))
+        controllers[name] = (inherited, _flat_overrides(body, f'controllers: {name}'))
 
-    fixed = _flat_overrides(document.get("set"), "set")
-    vary = document.get("vary") or {}
+    fixed = _flat_overrides(document.get('set'), 'set')
+    vary = document.get('vary') or {}
     if not isinstance(vary, dict):
-        raise StudyError("vary must map parameter names to axes ({values: [...]}, {linspace: [...]}, ...)")
+        raise StudyError(
+            'vary must map parameter names to axes ({values: [...]}, {linspace: [...]}, ...)')
     axes = [_parse_axis(name, spec) for name, spec in _flat_axes(vary)]
     names = [a.name for a in axes]
     if len(set(names)) != len(names):
-        raise StudyError("vary: a parameter is given twice")
+        raise StudyError('vary: a parameter is given twice')
     by_name = {a.name: a for a in axes}
     for axis in axes:  # ties must end at a grid or random axis, without cycles
         seen, current = [axis.name], axis
-        while current.kind == "tied":
-            target = current.spec["same_as"]
+        while current.kind == 'tied':
+            target = current.spec['same_as']
             if target not in by_name:
-                raise StudyError(f"vary: {current.name}: same_as {target!r} is not a varied parameter"
-                                 f"{_suggest(target, by_name)}")
+                raise StudyError(f'vary: {current.name}: same_as {target!r} is not a varied parameter'
+                                 f'{_suggest(target, by_name)}')
             if target in seen:
                 raise StudyError(f"vary: same_as cycle {' -> '.join(seen + [target])}")
             seen.append(target)
             current = by_name[target]
 
     for name, (_, overrides) in controllers.items():
-        for other, where in ((fixed, "set"), (by_name, "vary")):
+        for other, where in ((fixed, 'set'), (by_name, 'vary')):
             clash = sorted(set(overrides) & set(other))
             if clash:
                 raise StudyError(f"controllers: {name} and {where} both set {', '.join(clash)}")
@@ -296,39 +320,41 @@ def load_study(path, *, duration=None):
     if clash:
         raise StudyError(f"set and vary both give {', '.join(clash)}")
     explicit = set(fixed) | set(by_name) | {k for _, o in controllers.values() for k in o}
-    if MODEL_ERROR in explicit and "controller.initial_estimate" in explicit:
-        raise StudyError("model_error sets controller.initial_estimate = (1 + e) theta_true; "
-                         "give one or the other, not both")
+    if MODEL_ERROR in explicit and 'controller.initial_estimate' in explicit:
+        raise StudyError('model_error sets controller.initial_estimate = (1 + e) theta_true; '
+                         'give one or the other, not both')
     if duration is not None:
-        if "duration" in by_name:
+        if 'duration' in by_name:
             raise StudyError("--duration: the study varies 'duration' itself")
         if not isinstance(duration, (int, float)) or duration <= 0:
-            raise StudyError(f"--duration = {duration!r}: must be > 0")
+            raise StudyError(f'--duration = {duration!r}: must be > 0')
 
-    random = document.get("random") or {}
-    if not isinstance(random, dict) or set(random) - {"samples", "seed"}:
-        raise StudyError("random takes {samples: N, seed: S}")
-    has_random = any(a.kind == "random" for a in axes)
-    samples = random.get("samples", 0)
+    random = document.get('random') or {}
+    if not isinstance(random, dict) or set(random) - {'samples', 'seed'}:
+        raise StudyError('random takes {samples: N, seed: S}')
+    has_random = any(a.kind == 'random' for a in axes)
+    samples = random.get('samples', 0)
     if has_random and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
-        raise StudyError("random: samples (a positive integer) is required when a vary entry draws at random")
+        raise StudyError(
+            'random: samples (a positive integer) is required when a vary entry draws at random')
     if random and not has_random:
-        raise StudyError("random: no vary entry draws at random (uniform, loguniform, normal, choice)")
-    seed = random.get("seed", 0)
+        raise StudyError(
+            'random: no vary entry draws at random (uniform, loguniform, normal, choice)')
+    seed = random.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise StudyError("random: seed must be a non-negative integer")
+        raise StudyError('random: seed must be a non-negative integer')
 
-    metrics = document.get("metrics") or {}
-    if not isinstance(metrics, dict) or set(metrics) - {"band", "start"}:
-        raise StudyError("metrics takes {band: rad, start: s}")
+    metrics = document.get('metrics') or {}
+    if not isinstance(metrics, dict) or set(metrics) - {'band', 'start'}:
+        raise StudyError('metrics takes {band: rad, start: s}')
     from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START
-    band = float(_number(metrics.get("band", DEFAULT_BAND), "metrics: band"))
-    start = float(_number(metrics.get("start", DEFAULT_START), "metrics: start"))
-    timeout = document.get("timeout")
-    if timeout is not None and (_number(timeout, "timeout") <= 0):
-        raise StudyError("timeout must be > 0 (wall seconds per run)")
-    return Study(path=path, name=str(document.get("name") or path.stem),
-                 description=str(document.get("description") or "").strip(), base=base,
+    band = float(_number(metrics.get('band', DEFAULT_BAND), 'metrics: band'))
+    start = float(_number(metrics.get('start', DEFAULT_START), 'metrics: start'))
+    timeout = document.get('timeout')
+    if timeout is not None and (_number(timeout, 'timeout') <= 0):
+        raise StudyError('timeout must be > 0 (wall seconds per run)')
+    return Study(path=path, name=str(document.get('name') or path.stem),
+                 description=str(document.get('description') or '').strip(), base=base,
                  controllers=controllers, fixed=fixed, axes=axes, samples=samples if has_random else 0,
                  seed=seed, band=band, start=start,
                  timeout=float(timeout) if timeout is not None else None,
@@ -337,19 +363,19 @@ def load_study(path, *, duration=None):
 
 def _draw(rng, axis, samples):
     spec = axis.spec
-    size = spec.get("size")
+    size = spec.get('size')
     shape = (samples,) if size is None else (samples, size)
-    if "uniform" in spec:
-        low, high = spec["uniform"]
+    if 'uniform' in spec:
+        low, high = spec['uniform']
         draws = rng.uniform(low, high, shape)
-    elif "loguniform" in spec:
-        low, high = spec["loguniform"]
+    elif 'loguniform' in spec:
+        low, high = spec['loguniform']
         draws = np.exp(rng.uniform(math.log(low), math.log(high), shape))
-    elif "normal" in spec:
-        mean, sd = spec["normal"]
+    elif 'normal' in spec:
+        mean, sd = spec['normal']
         draws = rng.normal(mean, sd, shape)
     else:
-        choices = spec["choice"]
+        choices = spec['choice']
         return [_clean(choices[i]) for i in rng.integers(0, len(choices), samples)]
     return [v.tolist() if isinstance(v, np.ndarray) else float(v) for v in draws]
 
@@ -357,8 +383,8 @@ def _draw(rng, axis, samples):
 def points(study):
     """The points of the parameter space, in order: the grid's product (in declaration order,
     the last axis fastest), times the random samples; each a {varied name: value}."""
-    grid = [a for a in study.axes if a.kind == "grid"]
-    random = [a for a in study.axes if a.kind == "random"]
+    grid = [a for a in study.axes if a.kind == 'grid']
+    random = [a for a in study.axes if a.kind == 'random']
     rng = np.random.default_rng(study.seed)
     draws = {a.name: _draw(rng, a, study.samples) for a in random}
     samples = range(study.samples) if random else [None]
@@ -369,21 +395,21 @@ def points(study):
             point = {a.name: v for a, v in zip(grid, combination)}
             point.update({name: values[sample] for name, values in draws.items()})
             for axis in study.axes:
-                if axis.kind == "tied":
+                if axis.kind == 'tied':
                     point[axis.name] = _tied_value(axis, by_name, point)
             out.append({a.name: point[a.name] for a in study.axes})
     return out
 
 
 def _tied_value(axis, by_name, point):
-    target = by_name[axis.spec["same_as"]]
+    target = by_name[axis.spec['same_as']]
     value = point[target.name] if target.name in point else _tied_value(target, by_name, point)
-    scale, offset = axis.spec.get("scale", 1.0), axis.spec.get("offset", 0.0)
+    scale, offset = axis.spec.get('scale', 1.0), axis.spec.get('offset', 0.0)
     if scale == 1 and offset == 0:
         return value
     if isinstance(value, list):
-        return [_clean(scale * _number(v, f"vary: {axis.name}") + offset, 12) for v in value]
-    return _clean(scale * _number(value, f"vary: {axis.name}") + offset, 12)
+        return [_clean(scale * _number(v, f'vary: {axis.name}') + offset, 12) for v in value]
+    return _clean(scale * _number(value, f'vary: {axis.name}') + offset, 12)
 
 
 def _broadcast(given, model):
@@ -395,11 +421,11 @@ def _broadcast(given, model):
         if parameter is None:
             continue
         scalar = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if parameter.kind in ("per_joint", "optional_per_joint") and scalar:
+        if parameter.kind in ('per_joint', 'optional_per_joint') and scalar:
             out[name] = [float(value)] * model.n
-        elif parameter.kind in ("per_parameter", "gain_matrix") and scalar:
+        elif parameter.kind in ('per_parameter', 'gain_matrix') and scalar:
             out[name] = [float(value)] * model.p
-        elif parameter.kind == "integer" and isinstance(value, float) and value.is_integer():
+        elif parameter.kind == 'integer' and isinstance(value, float) and value.is_integer():
             out[name] = int(value)
     return out
 
@@ -407,18 +433,19 @@ def _broadcast(given, model):
 def apply_model_error(given, error):
     """theta^(0) = (1 + e) theta_true: the controller's initial estimate off the plant's true
     parameters by the relative error e (a scalar, or one entry per model parameter)."""
-    model = make_model(given.get("model", SCHEMA["model"].default))
+    model = make_model(given.get('model', SCHEMA['model'].default))
     e = np.asarray(error, dtype=float)
     if e.ndim > 1 or (e.ndim == 1 and len(e) != model.p):
         raise ConfigError(f"model_error = {error!r}: give one number or one per model parameter "
                           f"({model.p}: {', '.join(model.parameter_names)})")
     if np.any(e <= -1):
-        raise ConfigError(f"model_error = {error!r}: must be > -1 (theta^(0) = (1 + e) theta_true)")
+        raise ConfigError(
+            f'model_error = {error!r}: must be > -1 (theta^(0) = (1 + e) theta_true)')
     return ((1.0 + e) * model.theta).tolist()
 
 
 def run_key(params_yaml, band, start):
-    text = json.dumps({"parameters": params_yaml, "band": band, "start": start}, sort_keys=True)
+    text = json.dumps({'parameters': params_yaml, 'band': band, 'start': start}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -433,13 +460,13 @@ def expand(study):
             for layer in (inherited, overrides, study.fixed, point):
                 given.update(layer)
             if study.duration is not None:
-                given["duration"] = study.duration
+                given['duration'] = study.duration
             spec = RunSpec(index=len(runs), controller=controller, point=dict(point), given={})
             try:
                 error = given.pop(MODEL_ERROR, None)
-                model = make_model(given.get("model", SCHEMA["model"].default))
+                model = make_model(given.get('model', SCHEMA['model'].default))
                 if error is not None:
-                    given["controller.initial_estimate"] = apply_model_error(given, error)
+                    given['controller.initial_estimate'] = apply_model_error(given, error)
                 given = _broadcast(given, model)
                 spec.given = given
                 config = resolve(given)
@@ -449,7 +476,13 @@ def expand(study):
             except (ConfigError, ValueError) as problem:
                 spec.given = spec.given or given
                 spec.error = str(problem)
-                spec.key = run_key(json.dumps(_jsonable(spec.given), sort_keys=True), study.band, study.start)
+                spec.key = run_key(
+    json.dumps(
+        _jsonable(
+            spec.given),
+            sort_keys=True),
+            study.band,
+             study.start)
             runs.append(spec)
     return runs
 

@@ -13,20 +13,20 @@ from pathlib import Path
 
 from arm_ftc.study.execute import PER_JOINT_METRICS, SCALAR_METRICS
 
-STATUSES = ("ok", "fault", "timeout", "error", "invalid")
-FAILED = ("fault", "timeout", "error", "invalid")
-HEAD = ("run", "controller")
-TAIL = ("status", "reason")
-METRICS = SCALAR_METRICS + ("peak_tau", "peak_psi")
+STATUSES = ('ok', 'fault', 'timeout', 'error', 'invalid')
+FAILED = ('fault', 'timeout', 'error', 'invalid')
+HEAD = ('run', 'controller')
+TAIL = ('status', 'reason')
+METRICS = SCALAR_METRICS + ('peak_tau', 'peak_psi')
 
 
 def run_stem(index, total):
-    return f"{index:0{max(4, len(str(max(total - 1, 0))))}d}"
+    return f'{index:0{max(4, len(str(max(total - 1, 0))))}d}'
 
 
 def write_json_atomic(path, data):
     path = Path(path)
-    temporary = path.with_name(path.name + ".part")
+    temporary = path.with_name(path.name + '.part')
     temporary.write_text(json.dumps(data, indent=1))  # key order is column order
     os.replace(temporary, path)
 
@@ -40,14 +40,14 @@ def load_row(path):
 
 def _cell(value):
     if value is None:
-        return ""
+        return ''
     if isinstance(value, bool):
-        return "true" if value else "false"
+        return 'true' if value else 'false'
     if isinstance(value, float):
         if math.isnan(value):
-            return "nan"
+            return 'nan'
         if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
+            return 'inf' if value > 0 else '-inf'
         return repr(value)
     if isinstance(value, (list, dict)):
         return json.dumps(value)
@@ -58,27 +58,27 @@ def columns(rows, varied):
     """Column order: run, controller, varied values, status, reason, metrics, per joint, file."""
     extra = []
     for row in rows:
-        for name in row.get("metrics", {}):
+        for name in row.get('metrics', {}):
             if name not in METRICS and name not in extra:
                 extra.append(name)
-    order = {name: i for i, name in enumerate(PER_JOINT_METRICS + ("theta_hat_final",))}
-    extra.sort(key=lambda name: order.get(name.split(".")[0], len(order)))  # stable within a group
-    return list(HEAD) + list(varied) + list(TAIL) + list(METRICS) + extra + ["params_file"]
+    order = {name: i for i, name in enumerate(PER_JOINT_METRICS + ('theta_hat_final',))}
+    extra.sort(key=lambda name: order.get(name.split('.')[0], len(order)))  # stable within a group
+    return list(HEAD) + list(varied) + list(TAIL) + list(METRICS) + extra + ['params_file']
 
 
 def flatten(row, varied):
-    out = {"run": row["index"], "controller": row["controller"], "status": row["status"],
-           "reason": row.get("reason", ""), "params_file": row.get("params_file", "")}
-    out.update({name: row["point"].get(name) for name in varied})
-    out.update(row.get("metrics", {}))
+    out = {'run': row['index'], 'controller': row['controller'], 'status': row['status'],
+           'reason': row.get('reason', ''), 'params_file': row.get('params_file', '')}
+    out.update({name: row['point'].get(name) for name in varied})
+    out.update(row.get('metrics', {}))
     return out
 
 
 def write_csv(path, rows, varied):
-    rows = sorted(rows, key=lambda r: r["index"])
+    rows = sorted(rows, key=lambda r: r['index'])
     names = columns(rows, varied)
-    with open(path, "w", newline="", encoding="utf-8") as stream:
-        writer = csv.writer(stream, lineterminator="\n")
+    with open(path, 'w', newline='', encoding='utf-8') as stream:
+        writer = csv.writer(stream, lineterminator='\n')
         writer.writerow(names)
         for row in rows:
             flat = flatten(row, varied)
@@ -87,11 +87,12 @@ def write_csv(path, rows, varied):
 
 
 def write_timings(path, rows):
-    with open(path, "w", newline="", encoding="utf-8") as stream:
-        writer = csv.writer(stream, lineterminator="\n")
-        writer.writerow(["run", "controller", "status", "wall_time_s", "total_wall_s", "steps_per_second", "host"])
-        for row in sorted(rows, key=lambda r: r["index"]):
-            timing = row.get("timing", {})
-            writer.writerow([row["index"], row["controller"], row["status"]] +
-                            [_cell(timing.get(k)) for k in ("wall_time_s", "total_wall_s", "steps_per_second", "host")])
+    with open(path, 'w', newline='', encoding='utf-8') as stream:
+        writer = csv.writer(stream, lineterminator='\n')
+        writer.writerow(['run', 'controller', 'status', 'wall_time_s',
+                        'total_wall_s', 'steps_per_second', 'host'])
+        for row in sorted(rows, key=lambda r: r['index']):
+            timing = row.get('timing', {})
+            writer.writerow([row['index'], row['controller'], row['status']] +
+                            [_cell(timing.get(k)) for k in ('wall_time_s', 'total_wall_s', 'steps_per_second', 'host')])
     return path

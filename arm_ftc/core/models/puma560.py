@@ -13,10 +13,10 @@ Derivation assumptions
 * Motor inertia is reflected as G^2 Jm on the diagonal of M (constant, no gyroscopic coupling),
   as Corke's toolbox does.  Gravity g acts along -z0.  No friction.
 
-In the planar picture, with u = (c2, s2), w = (c23, s23) and their left normals u', w', the
-centre of mass of link 2 is  (a2 + r2x) u + r2y u'  and of link k = 3..6  a2 u + alpha_k w + beta_k w'
-with alpha_3 = a3 + r3x, beta_3 = r3z;  alpha_4 = a3, beta_4 = d4 + r4y;  alpha_5 = a3, beta_5 = d4;
-alpha_6 = a3, beta_6 = d4 + r6z.
+In the planar picture, with u = (c2, s2), w = (c23, s23) and their left normals u', w', the centre
+of mass of link 2 is  (a2 + r2x) u + r2y u'  and of link k = 3..6  a2 u + alpha_k w + beta_k w'
+with alpha_3 = a3 + r3x, beta_3 = r3z;  alpha_4 = a3, beta_4 = d4 + r4y;  alpha_5 = a3, beta_5 =
+d4; alpha_6 = a3, beta_6 = d4 + r6z.
 
 Parameters theta (7 base parameters; a2 and g are known geometry and enter Y directly, so the
 forearm first moments are shared by the coupling and the gravity terms):
@@ -36,15 +36,21 @@ With h = a2 (fore_mx c3 - fore_mz s3) and k = a2 (fore_mx s3 + fore_mz c3) = -dh
 """
 import math
 
-import numpy as np
-
 from arm_ftc.core.models.base import ArmModel
+import numpy as np
 
 
 class Puma560ShoulderElbow(ArmModel):
     """PUMA 560 joints 2 and 3 with gravity; see the module docstring for M, C, G and theta."""
 
-    parameter_names = ("m11_const", "m12_const", "m22", "upper_mx", "upper_my", "fore_mx", "fore_mz")
+    parameter_names = (
+    'm11_const',
+    'm12_const',
+    'm22',
+    'upper_mx',
+    'upper_my',
+    'fore_mx',
+     'fore_mz')
 
     def __init__(self, a2=0.4318, a3=0.0203, d3=0.15005, d4=0.4318,
                  m2=17.4, m3=4.8, m4=0.82, m5=0.34, m6=0.09,
@@ -53,7 +59,7 @@ class Puma560ShoulderElbow(ArmModel):
                  I2=(0.130, 0.524, 0.539), I3=(0.066, 0.086, 0.0125), I4=(1.8e-3, 1.3e-3, 1.8e-3),
                  I5=(0.3e-3, 0.4e-3, 0.3e-3), I6=(0.15e-3, 0.15e-3, 0.04e-3),
                  Jm=200e-6, G2=107.815, G3=-53.7063, g=9.81,
-                 joint_names=("joint2", "joint3")):
+                 joint_names=('joint2', 'joint3')):
         self.joint_names = tuple(joint_names)
         # d3 only shifts the forearm along the joint axes and does not enter the dynamics; it is
         # kept so the geometry is complete.

@@ -1,18 +1,17 @@
 """Example 1 of the paper: a two-link arm in the horizontal plane (G = 0)."""
 import math
 
-import numpy as np
-
 from arm_ftc.core.models.base import ArmModel
+import numpy as np
 
 
 class TwoLinkArm(ArmModel):
     """M, C and Y exactly as the paper's Example 1 gives them; theta = (a1, a2, a3)."""
 
-    parameter_names = ("a1", "a2", "a3")
+    parameter_names = ('a1', 'a2', 'a3')
 
     def __init__(self, I1=0.52, I2=0.41, m1=1.6, m2=1.7, L1=2.0, L2=1.8, Lc1=1.1, Lc2=1.2,
-                 joint_names=("joint1", "joint2")):
+                 joint_names=('joint1', 'joint2')):
         # L2 does not enter the dynamics; it is kept so the arm's geometry is complete.
         self.link_length = (L1, L2)
         self.joint_names = tuple(joint_names)
@@ -39,7 +38,8 @@ class TwoLinkArm(ArmModel):
     def regressor(self, q, qd, v, a):
         c2, s2 = math.cos(q[1]), math.sin(q[1])
         return np.array([
-            [a[0], 2.0 * c2 * a[0] + c2 * a[1] - s2 * qd[1] * v[0] - s2 * (qd[0] + qd[1]) * v[1], a[1]],
+            [a[0], 2.0 * c2 * a[0] + c2 * a[1] - s2 * qd[1]
+                * v[0] - s2 * (qd[0] + qd[1]) * v[1], a[1]],
             [0.0, c2 * a[0] + s2 * qd[0] * v[0], a[0] + a[1]],
         ])
 
