@@ -29,8 +29,9 @@ reproduce: $(STAMP)
 	$(BIN)/arm-ftc reproduce --out docs/results
 	$(BIN)/python tools/update_readme.py
 
+# On pytest-xdist workers, one per core; worksteal evens out the long and the short tests.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q -n auto --dist worksteal test
 
 bench: $(STAMP)
 	$(BIN)/arm-ftc bench --json docs/bench.json

@@ -1,4 +1,5 @@
-"""Independent reference: recursive Newton-Euler for the full six-joint PUMA 560 (standard DH).
+"""
+Independent reference: recursive Newton-Euler for the full six-joint PUMA 560 (standard DH).
 
 Written from the DH table alone, without any of the model's planar simplifications, so that the
 2x2 shoulder-elbow model can be checked against it with the other joints locked.  Everything is

@@ -1,4 +1,4 @@
-"""Metrics on hand-computed synthetic runs; report, compare and reproduce write what they promise."""
+"""Metrics on hand-computed synthetic runs; report, compare and reproduce write what they say."""
 import json
 import math
 from pathlib import Path
@@ -12,7 +12,7 @@ from arm_ftc.analysis.report import load, PAPER_RUNS, Run, verdict
 from arm_ftc.analysis.run import load_run
 from arm_ftc.cli import main, report_main
 from arm_ftc.core.closed_loop import Trajectory
-from conftest import subprocess_env
+from conftest import CONFIG, subprocess_env
 import numpy as np
 import pytest
 
@@ -22,7 +22,7 @@ OTE = np.array([1.0, 0.5, 0.05, 0.2, 0.08, 0.05, 0.05, 0.02, 0.02, 0.02])
 
 
 def synthetic(ote_values, t=None):
-    """A 2-joint, 3-parameter Trajectory whose joint errors are 0.6 and 0.8 times OTE."""
+    """Make a 2-joint, 3-parameter Trajectory whose joint errors are 0.6 and 0.8 times OTE."""
     ote_values = np.asarray(ote_values, dtype=float)
     steps = len(ote_values)
     t = np.arange(steps) * 0.1 if t is None else t
@@ -114,7 +114,7 @@ def test_decimate_keeps_the_extremes():
 
 
 def _run(name, steady_rms):
-    """A Run with synthetic metrics; the controller label comes from the gains as in a real run."""
+    """Make a Run with synthetic metrics, labelled from its gains as a real run is."""
     m = run_metrics(synthetic(OTE), start=0.5, name=name)
     m.steady_rms = steady_rms
     gains = {'controller.phi1': 1.0} if 'proposed' in name else {'controller.phi1': 0.0}
@@ -122,21 +122,10 @@ def _run(name, steady_rms):
 
 
 def test_verdict_names_the_lowest_run_even_if_it_is_a_baseline():
-    runs = [
-    _run(
-        'ex_proposed',
-        2e-3),
-        _run(
-            'ex_baseline_case1',
-            5e-3),
-            _run(
-                'ex_baseline_case3',
-                 1e-3)]
-    assert [
-    r.controller_label for r in runs] == [
-        'proposed',
-        'baseline case I',
-         'baseline case III']
+    runs = [_run('ex_proposed', 2e-3), _run('ex_baseline_case1', 5e-3),
+            _run('ex_baseline_case3', 1e-3)]
+    assert [r.controller_label for r in runs] == ['proposed', 'baseline case I',
+                                                  'baseline case III']
     text = verdict('Example 2', runs, 0.5)
     headline = text.split('.**')[0]
     assert 'Example 2: `ex_baseline_case3` (baseline case III)' in headline
@@ -148,17 +137,21 @@ def test_verdict_names_the_lowest_run_even_if_it_is_a_baseline():
 
 
 # ------------------------------------------------------------------------------ recorded runs
-@pytest.fixture(scope='module')
-def bags(tmp_path_factory):
+def record_bags(folder):
     from arm_ftc.runner import run_graph
-    root = tmp_path_factory.mktemp('bags')
     out = {}
     for name in ('example1_proposed', 'example1_baseline_case3'):
-        result = run_graph(str(Path(__file__).resolve().parent.parent / 'config' / f'{name}.yaml'),
-                           {'duration': 0.3}, output=root / name, overwrite=True)
+        result = run_graph(str(CONFIG / f'{name}.yaml'), {'duration': 0.3}, output=folder / name,
+                           overwrite=True)
         assert not result.fault
-        out[name] = root / name
+        out[name] = folder / name
     return out
+
+
+@pytest.fixture(scope='session')
+def bags(shared):
+    """Two recorded 0.3 s runs, made once per session (conftest.shared)."""
+    return shared('analysis_bags', record_bags)
 
 
 PNGS = ('tracking.png', 'theta_hat.png', 'filter.png', 'ote.png', 'torque.png')
@@ -192,8 +185,10 @@ def test_compare_table_json_and_overlay(bags, tmp_path, capsys):
     paths = [str(bags['example1_proposed']), str(bags['example1_baseline_case3'])]
     assert main(['compare', *paths, '--out', str(tmp_path / 'cmp'), '--start', '0.1']) == 0
     out = capsys.readouterr().out
-    assert 'example1_proposed' in out and 'example1_baseline_case3' in out and 'baseline case III' in out
-    assert 'lowest steady RMS OTE: example1_' in out
+    assert 'example1_proposed' in out and 'example1_baseline_case3' in out
+    assert 'baseline case III' in out
+    rms = {name: run_metrics(load_run(bag), start=0.1).steady_rms for name, bag in bags.items()}
+    assert f'lowest steady RMS OTE: {min(rms, key=rms.get)}' in out, (rms, out)
     assert (tmp_path / 'cmp' / 'ote_compare.png').stat().st_size > 1000
     assert main(['compare', *paths, '--out', str(tmp_path / 'cmp'), '--json']) == 0
     d = json.loads(capsys.readouterr().out)
@@ -233,8 +228,10 @@ def test_paths_that_are_not_arm_ftc_bags_exit_2_with_one_line(tmp_path, capsys, 
     (tmp_path / 'empty').mkdir()
     with BagWriter(tmp_path / 'foreign'):
         pass  # a valid rosbag2 MCAP bag without the arm_ftc parameter record
-    cases = {str(tmp_path / 'missing'): 'no such file', str(tmp_path / 'note.txt'): 'not a readable MCAP',
-             str(tmp_path / 'empty'): 'not a bag', str(tmp_path / 'foreign'): 'not a bag recorded by arm_ftc'}
+    cases = {str(tmp_path / 'missing'): 'no such file',
+             str(tmp_path / 'note.txt'): 'not a readable MCAP',
+             str(tmp_path / 'empty'): 'not a bag',
+             str(tmp_path / 'foreign'): 'not a bag recorded by arm_ftc'}
     for path, message in cases.items():
         assert main(['report', path]) == 2
         lines = _error_lines(capsys)
@@ -245,9 +242,10 @@ def test_paths_that_are_not_arm_ftc_bags_exit_2_with_one_line(tmp_path, capsys, 
 
 
 def test_ros2_run_style_entry_point_exit_status(tmp_path):
-    result = subprocess.run([sys.executable, '-c', 'import sys; from arm_ftc.cli import report_main; '
+    result = subprocess.run([sys.executable, '-c',
+                             'import sys; from arm_ftc.cli import report_main; '
                              'sys.exit(report_main())', str(tmp_path / 'nothing')],
                             capture_output=True, text=True, env=subprocess_env(), timeout=60)
     assert result.returncode == 2 and result.stdout == ''
     assert result.stderr.strip().splitlines() == [
-                               f"arm-ftc report: {tmp_path / 'nothing'}: no such file or directory"]
+        f"arm-ftc report: {tmp_path / 'nothing'}: no such file or directory"]

@@ -5,7 +5,7 @@ import pytest
 
 
 def run(backlash, path):
-    """Outputs of `backlash` along `path` (rows = samples), one row per sample."""
+    """Return the outputs of `backlash` along `path`, one row per sample."""
     return np.array([backlash.step(np.asarray(tau, dtype=float)).copy() for tau in path])
 
 
@@ -66,12 +66,13 @@ def test_initial_output_is_respected():
 
 
 def _piecewise_linear(vertices, u):
-    """The path through `vertices` at u = 0, 1, ..., len - 1, evaluated at u."""
+    """Evaluate at u the path through `vertices` at u = 0, 1, ..., len - 1."""
     return np.interp(u, np.arange(len(vertices)), vertices)
 
 
 def test_rate_independence():
-    """Same path, different sampling densities and a time warp: same outputs where they share samples.
+    """
+    Same path, different sampling densities and a time warp: same outputs where they share samples.
 
     The vertices (the path's turning points) are in every sampling; between them the path is
     monotone, and the play operator's output at the end of a monotone piece does not depend on how

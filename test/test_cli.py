@@ -1,4 +1,4 @@
-"""Bad input at the command line: exit status 2 and one line naming what was wrong, no traceback."""
+"""Bad input at the command line: exit status 2, one line naming what was wrong, no traceback."""
 import subprocess
 import sys
 
@@ -25,7 +25,8 @@ GOOD = (CONFIG / 'example1_proposed.yaml').read_text()
 @pytest.mark.parametrize('make, message', [
     (lambda tmp: str(tmp / 'missing.yaml'), 'does not exist'),
     (lambda tmp: bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n'), 'is not valid YAML'),
-    (lambda tmp: bad_file(tmp, GOOD.replace('    duration: 20.0\n', '    duration: 20.0\n    durration: 1.0\n')),
+    (lambda tmp: bad_file(tmp, GOOD.replace('    duration: 20.0\n',
+                                            '    duration: 20.0\n    durration: 1.0\n')),
      "unknown parameter 'durration'; did you mean 'duration'?"),
     (lambda tmp: bad_file(tmp, GOOD.replace('gamma_numerator: 3', 'gamma_numerator: 4')),
      "'controller.gamma_numerator' = 4: must be an odd positive integer"),
@@ -41,7 +42,8 @@ def test_sim_rejects_bad_configuration(make, message, tmp_path):
 
 
 def test_sim_refuses_in_process_transport_on_the_network():
-    status, lines = run('-m', 'arm_ftc.cli', 'sim', '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+    status, lines = run('-m', 'arm_ftc.cli', 'sim',
+                        '--params-file', str(CONFIG / 'example1_proposed.yaml'),
                         '--no-record', '--join-network', '--transport', 'in_process')
     assert status == 2
     assert len(lines) == 1 and '--join-network needs dds' in lines[0], lines
@@ -52,7 +54,8 @@ def test_sim_refuses_in_process_transport_on_the_network():
     ('plant', GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'), "'plant.backlash.left'"),
     ('command_filter', GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'),
      'must be one of explicit, implicit'),
-    ('reference', GOOD.replace('type: sinusoid', 'type: chirp'), 'must be one of sinusoid, setpoint'),
+    ('reference', GOOD.replace('type: sinusoid', 'type: chirp'),
+     'must be one of sinusoid, setpoint'),
     ('controller', GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]', 'adaptation_gain: [0.1, 0.1]'),
      'must have 3 (diagonal) or 9 (full) entries'),
 ])
@@ -64,8 +67,11 @@ def test_a_node_rejects_bad_configuration(node, text, message, tmp_path):
 
 
 def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
-    """A recorder killed with SIGKILL leaves no summary; `arm-ftc recover` keeps every complete
-    chunk, and the result loads like any bag."""
+    """
+    Recover a bag cut where SIGKILL leaves it: every complete chunk, loadable like any bag.
+
+    A recorder killed with SIGKILL leaves no summary and a torn last chunk.
+    """
     from arm_ftc.analysis.run import load_run
     from arm_ftc.runner import run_graph
     run_graph(str(CONFIG / 'example1_proposed.yaml'), {'duration': 2.0}, output=tmp_path / 'bag')

@@ -1,11 +1,13 @@
-"""The package as a ROS 2 user gets it: `colcon build` into a workspace, then `ros2 run`.
+"""
+The package as a ROS 2 user gets it: `colcon build` into a workspace, then `ros2 run`.
 
 colcon builds a copy of the package in a temporary workspace with this interpreter (so with the
-venv's setuptools). The test checks the ROS layout (executables in lib/arm_ftc, the ament index
-marker, share/arm_ftc with package.xml, configs and launch file), then starts the installed
-executables as separate processes the way `ros2 run arm_ftc <exe> --ros-args ...` does: the
-environment the install's setup files would give (read from colcon's .dsv hooks), the executable
-found through AMENT_PREFIX_PATH and the ament index, a ROS domain of its own on localhost.
+venv's setuptools), once per session for every worker (conftest.shared). The tests check the
+ROS layout (executables in lib/arm_ftc, the ament index marker, share/arm_ftc with package.xml,
+configs and launch file), then start the installed executables as separate processes the way
+`ros2 run arm_ftc <exe> --ros-args ...` does: the environment the install's setup files would
+give (read from colcon's .dsv hooks), the executable found through AMENT_PREFIX_PATH and the
+ament index, a ROS domain of the worker's own on localhost.
 
 There is no ros2 CLI, launch or rosbag2 here; the launch file is checked by compiling it and by
 running its generate_launch_description() against stand-ins for launch and launch_ros.
@@ -18,12 +20,11 @@ import py_compile
 import re
 import runpy
 import shutil
-import signal
 import subprocess
 import sys
-import time
 import types
 
+from conftest import NodeProcesses, ros_domain_id
 import pytest
 import yaml
 
@@ -32,12 +33,11 @@ PACKAGE = 'arm_ftc'
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'arm_ftc', 'config', 'launch')
 NODES = ('plant', 'reference', 'command_filter', 'controller')
 EXECUTABLES = NODES + ('recorder', 'sim')
-PAPER_CONFIGS = tuple(f'example{e}_{case}.yaml' for e in (1, 2)
-                      for case in ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3'))
+CASES = ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')
+PAPER_CONFIGS = tuple(f'example{e}_{case}.yaml' for e in (1, 2) for case in CASES)
 CONFIG = 'example1_proposed.yaml'
 DURATION = 0.5  # s; example 1 runs at h = 1 ms, so 500 steps
-RUN_TIMEOUT = 30.0  # s for one multi-process run; a healthy one takes about 4 s
-STRAGGLER = 10.0  # s a node may outlive the first node of its run to end
+RUN_TIMEOUT = 120.0  # s for one run to end, however loaded the machine
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec('colcon_core') is None,
@@ -49,11 +49,6 @@ def _setuptools():
         return 'setuptools ' + metadata.version('setuptools')
     except metadata.PackageNotFoundError:
         return 'no setuptools'
-
-
-def _domain_id(offset):
-    """A ROS domain for this test process only (1..100; localhost discovery, so ports suffice)."""
-    return 1 + (os.getpid() * 3 + offset) % 100
 
 
 def _copy_package(destination):
@@ -68,7 +63,7 @@ def _copy_package(destination):
 
 
 def _apply_dsv(env, prefix, dsv):
-    """What colcon's local_setup does with one package's .dsv hook lines."""
+    """Do what colcon's local_setup does with one package's .dsv hook lines."""
     for line in dsv.read_text().splitlines():
         if not line.strip():
             continue
@@ -103,97 +98,82 @@ class Workspace:
         self.config = self.share / 'config'
 
     def environment(self, domain_id):
-        """The environment of a shell that sourced install/setup.sh, on a domain of its own."""
+        """Return the environment of a shell that sourced install/setup.sh, on `domain_id`."""
         env = dict(os.environ)
         _apply_dsv(env, self.prefix, self.share / 'package.dsv')
         env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated; rmw warns when both are set
         env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                   ROS_LOG_DIR=str(self.root / 'ros_log'))
+                   ROS_LOG_DIR=str(self.root / 'ros_log'),
+                   PYTHONFAULTHANDLER='1')  # stacks on SIGABRT (conftest.NodeProcesses)
         return env
 
 
 def resolve_executable(env, package, executable):
-    """`ros2 run`'s lookup: the AMENT_PREFIX_PATH entry whose ament index lists the package,
-    then <prefix>/lib/<package>/<executable>, which must be an executable file."""
+    """
+    Find an executable as `ros2 run` does.
+
+    The AMENT_PREFIX_PATH entry whose ament index lists the package, then
+    <prefix>/lib/<package>/<executable>, which must be an executable file.
+    """
     for prefix in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix and (Path(prefix) / 'share/ament_index/resource_index/packages' / \
-                       package).is_file():
+        index = Path(prefix) / 'share/ament_index/resource_index/packages' / package
+        if prefix and index.is_file():
             path = Path(prefix) / 'lib' / package / executable
             return path if path.is_file() and os.access(path, os.X_OK) else None
     return None
 
 
-@pytest.fixture(scope='module')
-def workspace(tmp_path_factory):
-    root = tmp_path_factory.mktemp('ws')
+def _colcon_build(root):
+    """Build a copy of the package in the workspace `root`; return colcon's failure, or ''."""
     _copy_package(root / 'src' / PACKAGE)
     env = dict(os.environ, COLCON_HOME=str(root / 'colcon_home'))
     command = [sys.executable, '-m', 'colcon', '--log-base', str(root / 'log'), 'build',
                '--base-paths', 'src', '--build-base', 'build', '--install-base', 'install']
-    build = subprocess.run(command, cwd=root, env=env, capture_output=True, text=True, timeout=300)
-    assert build.returncode == 0, (f'colcon build failed ({_setuptools()}):\n'
-                                   f'{build.stdout[-3000:]}\n{build.stderr[-3000:]}')
-    return Workspace(root)
+    build = subprocess.run(command, cwd=root, env=env, capture_output=True, text=True, timeout=600)
+    if build.returncode == 0:
+        return ''
+    return (f'colcon build failed ({_setuptools()}):\n'
+            f'{build.stdout[-3000:]}\n{build.stderr[-3000:]}')
 
 
-def run_together(commands, env, cwd, timeout=RUN_TIMEOUT):
-    """Start every command at once; {name: (exit status or None on timeout, stderr)}."""
-    processes = {}
-    for name, argv in commands.items():
-        err = open(cwd / f'{name}.stderr', 'w+')
-        processes[name] = (subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL,
-                                            stderr=err, start_new_session=True), err)
-    # The nodes of a run end within about a second of each other; one still running
-    # STRAGGLER s after the first ended waits for a message that will never come.
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and any(p.poll() is None for p, _ in processes.values()):
-        if deadline - time.monotonic() > STRAGGLER and any(p.poll() is not None for p, _ in processes.values()):
-            deadline = time.monotonic() + STRAGGLER
-        time.sleep(0.05)
-    results = {}
-    for name, (process, err) in processes.items():
-        status = process.poll()
-        if status is None:  # SIGINT first, so a recorder closes its bag
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(5)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-        err.seek(0)
-        results[name] = (status, err.read())
-        err.close()
-    return results
-
-
-def _report(results):
-    return '\n'.join(f"--- {name}: exit {'TIMEOUT' if status is None else status}\n"
-                     + '\n'.join(stderr.strip().splitlines()[-6:])
-                     for name, (status, stderr) in results.items())
+@pytest.fixture(scope='session')
+def workspace(shared):
+    root = shared('colcon_workspace', lambda folder: (str(folder), _colcon_build(folder)))
+    folder, failure = root
+    assert not failure, failure
+    return Workspace(Path(folder))
 
 
 def _message_counts(bag):
-    """{topic: messages} from a bag's metadata.yaml ({} without one)."""
+    """Return {topic: messages} from a bag's metadata.yaml ({} without one)."""
     if not (bag / 'metadata.yaml').is_file():
         return {}
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     return {t['topic_metadata']['name']: t['message_count']
-        for t in info['topics_with_message_count']}
+            for t in info['topics_with_message_count']}
 
 
 def _ros2_run(env, executable, params_file, *parameters):
     path = resolve_executable(env, PACKAGE, executable)
     assert path is not None, f'ros2 run would not find {PACKAGE} {executable}'
-    argv = [
-    str(path),
-    '--ros-args',
-    '--params-file',
-    str(params_file),
-    '-p',
-     f'duration:={DURATION}']
+    argv = [str(path), '--ros-args', '--params-file', str(params_file),
+            '-p', f'duration:={DURATION}']
     for parameter in parameters:
         argv += ['-p', parameter]
     return argv
+
+
+def run_together(commands, env, folder):
+    """
+    Start every command at once and wait for all to end; return {name: exit status}.
+
+    Each node exits once it has answered every step (0), on a fault (1: a peer that never
+    answered names itself in its stderr after peer_timeout), or on bad parameters (2). One
+    still running after RUN_TIMEOUT fails the test with the stacks of its threads.
+    """
+    with NodeProcesses(commands, env, folder) as processes:
+        statuses = processes.wait(timeout=RUN_TIMEOUT, what=f'for a {DURATION} s run')
+        return statuses, processes.report()
 
 
 def test_colcon_installs_the_ros_layout(workspace):
@@ -201,7 +181,7 @@ def test_colcon_installs_the_ros_layout(workspace):
     for executable in EXECUTABLES:
         path = prefix / 'lib' / PACKAGE / executable
         assert path.is_file() and os.access(path, os.X_OK), (
-            f"{path} missing or not executable ({_setuptools()}); "
+            f'{path} missing or not executable ({_setuptools()}); '
             f"in bin/: {sorted(p.name for p in (prefix / 'bin').glob('*'))}")
     assert not (prefix / 'bin').exists(), 'console scripts also installed to bin/'
     assert (prefix / 'share/ament_index/resource_index/packages' / PACKAGE).is_file()
@@ -212,55 +192,57 @@ def test_colcon_installs_the_ros_layout(workspace):
 
 
 def test_setup_environment_finds_the_installed_package(workspace, monkeypatch):
-    env = workspace.environment(_domain_id(0))
+    env = workspace.environment(ros_domain_id())
     site_packages = Path(env['PYTHONPATH'].split(os.pathsep)[0])
     assert site_packages.is_relative_to(workspace.prefix) and (site_packages / PACKAGE).is_dir()
     assert str(workspace.prefix) in env['AMENT_PREFIX_PATH'].split(os.pathsep)
     for executable in EXECUTABLES:
-        assert resolve_executable(
-    env, PACKAGE, executable) == workspace.prefix / 'lib' / PACKAGE / executable
+        found = resolve_executable(env, PACKAGE, executable)
+        assert found == workspace.prefix / 'lib' / PACKAGE / executable
     # ament_index_python, which ros2 run and get_package_share_directory use, agrees.
     from ament_index_python.packages import get_package_prefix, get_package_share_directory
     monkeypatch.setenv('AMENT_PREFIX_PATH', env['AMENT_PREFIX_PATH'])
     assert Path(get_package_prefix(PACKAGE)) == workspace.prefix
     assert Path(get_package_share_directory(PACKAGE)) == workspace.share
     # The installed copy is imported, not this checkout (nor a copy in the venv).
-    where = subprocess.run([sys.executable, '-c', 'import arm_ftc; print(arm_ftc.__file__)'], env=env,
-                           cwd=workspace.root, capture_output=True, text=True, check=True).stdout
+    where = subprocess.run([sys.executable, '-c', 'import arm_ftc; print(arm_ftc.__file__)'],
+                           env=env, cwd=workspace.root, capture_output=True, text=True,
+                           check=True).stdout
     assert Path(where.strip()).is_relative_to(site_packages)
 
 
-def test_installed_nodes_run_as_separate_processes(workspace):
-    env = workspace.environment(_domain_id(1))
+def test_installed_nodes_run_as_separate_processes(workspace, tmp_path):
+    """Each node exits 0 only once it has answered every step."""
+    env = workspace.environment(ros_domain_id(2))
     params = workspace.config / CONFIG
     commands = {name: _ros2_run(env, name, params) for name in NODES}
-    results = run_together(commands, env, workspace.root)
-    # Each node exits 0 only once it has answered every step (1 on a fault, such as a peer
-    # that never answered, 2 on bad parameters).
-    assert all(status == 0 for status, _ in results.values()), _report(results)
+    statuses, report = run_together(commands, env, tmp_path)
+    assert statuses == dict.fromkeys(NODES, 0), report
 
 
 def test_placements_give_the_same_bag(workspace, tmp_path):
     """The five nodes in five processes record byte for byte the bag of `sim` in one process."""
-    env = workspace.environment(_domain_id(2))
+    env = workspace.environment(ros_domain_id(3))
     params = workspace.config / CONFIG
     (tmp_path / 'in_process').mkdir()
     (tmp_path / 'processes').mkdir()
-    # As `ros2 run arm_ftc sim --duration D --output DIR --ros-args --params-file F` would start
-    # it.
-    sim = subprocess.run([str(resolve_executable(env, PACKAGE, 'sim')), '--duration', str(DURATION),
-                          '--output', str(tmp_path / 'in_process/bag'), '--ros-args', '--params-file', str(params)],
-                         env=env, cwd=tmp_path, capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    # As `ros2 run arm_ftc sim --duration D --output DIR --ros-args --params-file F` starts it.
+    sim_executable = resolve_executable(env, PACKAGE, 'sim')
+    sim = subprocess.run([str(sim_executable), '--duration', str(DURATION),
+                          '--output', str(tmp_path / 'in_process' / 'bag'),
+                          '--ros-args', '--params-file', str(params)],
+                         env=env, cwd=tmp_path, capture_output=True, text=True,
+                         timeout=RUN_TIMEOUT)
     assert sim.returncode == 0, sim.stdout + sim.stderr
     # As the launch file starts them: every node with wait_for_recorder:=true (which run_graph
     # also passes to every node when it records, so the bags' parameter records agree).
     commands = {name: _ros2_run(env, name, params, 'wait_for_recorder:=true') for name in NODES}
     commands['recorder'] = _ros2_run(env, 'recorder', params, 'wait_for_recorder:=true',
                                      f"recorder.output:={tmp_path / 'processes/bag'}")
-    results = run_together(commands, env, tmp_path)
+    statuses, report = run_together(commands, env, tmp_path)
     one, many = tmp_path / 'in_process/bag', tmp_path / 'processes/bag'
-    assert all(status == 0 for status, _ in results.values()), (
-        f'{_report(results)}\nmessages recorded: {_message_counts(many)}')
+    assert statuses == dict.fromkeys(commands, 0), (
+        f'{report}\nmessages recorded: {_message_counts(many)}')
     assert _message_counts(one) == _message_counts(many)
     assert set(_message_counts(one).values()) == {round(DURATION / 0.001)}
     assert (one / 'metadata.yaml').read_text() == (many / 'metadata.yaml').read_text()
@@ -276,7 +258,7 @@ def test_installed_node_rejects_a_bad_parameter_file(workspace, tmp_path):
     assert replaced == 1
     bad = tmp_path / 'bad.yaml'
     bad.write_text(bad_text)
-    env = workspace.environment(_domain_id(3))
+    env = workspace.environment(ros_domain_id(4))
     run = subprocess.run(_ros2_run(env, 'controller', bad), env=env, cwd=tmp_path,
                          capture_output=True, text=True, timeout=RUN_TIMEOUT)
     assert run.returncode == 2, run.stderr
@@ -300,7 +282,8 @@ def _stand_in_modules():
         'LaunchDescription', 'DeclareLaunchArgument', 'IfCondition', 'LaunchConfiguration', 'Node',
         'ParameterValue')}
     layout = {'launch': ['LaunchDescription'], 'launch.actions': ['DeclareLaunchArgument'],
-              'launch.conditions': ['IfCondition'], 'launch.substitutions': ['LaunchConfiguration'],
+              'launch.conditions': ['IfCondition'],
+              'launch.substitutions': ['LaunchConfiguration'],
               'launch_ros': [], 'launch_ros.actions': ['Node'],
               'launch_ros.parameter_descriptions': ['ParameterValue']}
     modules = {}
@@ -323,24 +306,24 @@ def test_launch_file_is_installed_and_starts_the_graph(workspace, tmp_path, monk
     description = runpy.run_path(str(launch_file))['generate_launch_description']()
     entities = description.args[0]
     arguments = {e.args[0]: e.kwargs['default_value']
-        for e in entities if isinstance(e, c['DeclareLaunchArgument'])}
+                 for e in entities if isinstance(e, c['DeclareLaunchArgument'])}
     assert arguments['params_file'] == str(workspace.config / CONFIG)
     assert arguments['record'] == 'true' and arguments['output_dir']
     nodes = {e.kwargs['executable']: e for e in entities if isinstance(e, c['Node'])}
     assert set(nodes) == set(NODES) | {'recorder'}
-    params_file, record = c['LaunchConfiguration'](
-        'params_file'), c['LaunchConfiguration']('record')
+    params_file = c['LaunchConfiguration']('params_file')
+    record = c['LaunchConfiguration']('record')
     from arm_ftc.parameters import SCHEMA
     for executable, node in nodes.items():
         assert node.kwargs['package'] == PACKAGE
         parameters = node.kwargs['parameters']
         assert parameters[0] == params_file, executable
         overrides = {k: v for p in parameters[1:] for k, v in p.items()}
-        assert set(overrides) <= set(
-            SCHEMA), f'{executable}: unknown parameters {set(overrides) - set(SCHEMA)}'
+        unknown = set(overrides) - set(SCHEMA)
+        assert not unknown, f'{executable}: unknown parameters {unknown}'
         assert overrides['wait_for_recorder'] == c['ParameterValue'](record, value_type=bool)
     recorder = nodes['recorder']
     assert recorder.kwargs['condition'] == c['IfCondition'](record)
-    assert any(
-        'recorder.output' in p for p in recorder.kwargs['parameters'][1:] if isinstance(p, dict))
+    assert any('recorder.output' in p
+               for p in recorder.kwargs['parameters'][1:] if isinstance(p, dict))
     assert all('condition' not in nodes[name].kwargs for name in NODES)

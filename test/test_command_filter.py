@@ -1,4 +1,5 @@
-"""Tests of the command filter (15), Levant's differentiator, in its two discretisations.
+"""
+Tests of the command filter (15), Levant's differentiator, in its two discretisations.
 
 Bounds of the sampled filter, used below (h the control period, c = max |alpha'|):
 the controller holds alpha over each period, so the filter sees a staircase that differs from
@@ -178,8 +179,9 @@ def test_output_is_pure_and_step_returns_pre_step_output(discretisation):
     for u, v in zip(o1, o2):
         np.testing.assert_array_equal(u, v)
     np.testing.assert_array_equal(o1[0], before[0])
-    np.testing.assert_allclose(o1[1], before[1] - np.array([30.0, 80.0]) * np.sign(before[0] - alpha)
-                               * np.sqrt(np.abs(before[0] - alpha)))
+    gap = before[0] - alpha
+    np.testing.assert_allclose(o1[1], before[1] - np.array([30.0, 80.0]) * np.sign(gap)
+                               * np.sqrt(np.abs(gap)))
     o1[0][:] = 99.0                                # returned arrays are not the state
     np.testing.assert_array_equal(cf.phi1, before[0])
 
@@ -194,8 +196,11 @@ def test_output_is_pure_and_step_returns_pre_step_output(discretisation):
 
 @pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
 def test_held_input_sample_reads_x2c_dot_with_the_last_periods_input(discretisation):
-    """x2c_dot_sample="held_input": x2c' at t_k is l1 with alpha_{k-1} (alpha_0 at k = 0); the
-    state, and so x2c, evolve exactly as with the default "new_input"."""
+    """
+    Read x2c' at t_k as l1 with alpha_{k-1} (alpha_0 at k = 0) with x2c_dot_sample="held_input".
+
+    The state, and so x2c, evolve exactly as with the default "new_input".
+    """
     new = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS, discretisation)
     held = CommandFilter([30.0, 80.0], [30.0, 80.0], H, SUBSTEPS,
                          discretisation, x2c_dot_sample='held_input')
@@ -278,26 +283,26 @@ def test_implicit_step_solves_the_backward_euler_inclusion():
 # -------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('kwargs', [
-    dict(discretisation='rk4'),
-    dict(r1=0.0),
-    dict(r1=[30.0, -1.0]),
-    dict(r2=-30.0),
-    dict(r2=[30.0, np.nan]),
-    dict(r1=[[30.0, 30.0]]),
-    dict(period=0.0),
-    dict(period=-1e-3),
-    dict(period=np.inf),
-    dict(substeps=0),
-    dict(substeps=2.5),
-    dict(substeps=True),
-    dict(n=3),
-    dict(r1=30.0, r2=30.0, n=None),
-    dict(r1=[30.0, 30.0, 30.0], n=None),
-    dict(x2c_dot_sample='midpoint'),
+    {'discretisation': 'rk4'},
+    {'r1': 0.0},
+    {'r1': [30.0, -1.0]},
+    {'r2': -30.0},
+    {'r2': [30.0, np.nan]},
+    {'r1': [[30.0, 30.0]]},
+    {'period': 0.0},
+    {'period': -1e-3},
+    {'period': np.inf},
+    {'substeps': 0},
+    {'substeps': 2.5},
+    {'substeps': True},
+    {'n': 3},
+    {'r1': 30.0, 'r2': 30.0, 'n': None},
+    {'r1': [30.0, 30.0, 30.0], 'n': None},
+    {'x2c_dot_sample': 'midpoint'},
 ])
 def test_bad_arguments(kwargs):
-    args = dict(r1=[30.0, 30.0], r2=[30.0, 30.0], period=H, substeps=SUBSTEPS,
-                discretisation='explicit', n=None)
+    args = {'r1': [30.0, 30.0], 'r2': [30.0, 30.0], 'period': H, 'substeps': SUBSTEPS,
+            'discretisation': 'explicit', 'n': None}
     args.update(kwargs)
     with pytest.raises(ValueError):
         CommandFilter(**args)
@@ -316,10 +321,16 @@ def test_bad_shapes():
 
 @pytest.mark.parametrize('sample', ['new_input', 'held_input'])
 def test_the_output_map_alone_gives_the_filters_output_from_its_state(sample):
-    """What the controller node does: with the state at t_k (sent by the filter node once it had
-    alpha_k-1) and alpha_k, output_from returns exactly what step(alpha_k) returns."""
-    make = lambda: CommandFilter([30.0, 80.0], [25.0, 60.0], H,
-                                 SUBSTEPS, 'implicit', x2c_dot_sample=sample)
+    """
+    Return from output_from exactly what step(alpha_k) returns, as the controller node needs.
+
+    The controller has the state at t_k (sent by the filter node once it had alpha_k-1) and
+    alpha_k.
+    """
+    def make():
+        return CommandFilter([30.0, 80.0], [25.0, 60.0], H, SUBSTEPS, 'implicit',
+                             x2c_dot_sample=sample)
+
     filter_, output_map = make(), make()
     rng = np.random.default_rng(11)
     previous = None

@@ -14,7 +14,7 @@ def real_power(x, g1, g2):
 
 
 def two_link_regressor(q, qd, v, a):
-    """Example 1's Y(q, q', v, a), typed from equations.md."""
+    """Return Example 1's Y(q, q', v, a), typed from equations.md."""
     c2, s2 = math.cos(q[1]), math.sin(q[1])
     return np.array([
         [a[0], 2 * c2 * a[0] + c2 * a[1] - s2 * qd[1] * v[0] - s2 * (qd[0] + qd[1]) * v[1], a[1]],
@@ -22,7 +22,7 @@ def two_link_regressor(q, qd, v, a):
     ])
 
 
-GAINS = dict(k1=7.0, k2=4.5, phi1=3.0, phi2=2.0, kappa1=5.0, rho=0.8)
+GAINS = {'k1': 7.0, 'k2': 4.5, 'phi1': 3.0, 'phi2': 2.0, 'kappa1': 5.0, 'rho': 0.8}
 
 
 def make(model, gamma=(3, 5), period=1e-3, substeps=10, gain=None, **overrides):
@@ -30,8 +30,8 @@ def make(model, gamma=(3, 5), period=1e-3, substeps=10, gain=None, **overrides):
     if gain is None:
         gain = np.diag([0.1, 0.2, 0.3])
     return BacksteppingController(model, gamma=gamma, adaptation_gain=gain,
-                                  initial_estimate=[1.6, 1.2, 2.0], period=period, substeps=substeps,
-                                  **gains)
+                                  initial_estimate=[1.6, 1.2, 2.0], period=period,
+                                  substeps=substeps, **gains)
 
 
 @pytest.fixture(scope='module')
@@ -40,9 +40,10 @@ def model():
 
 
 def random_inputs(rng):
-    return dict(q=rng.uniform(-3, 3, 2), qd=rng.uniform(-2, 2, 2), xd=rng.uniform(-2, 2, 2),
-                xd_dot=rng.uniform(-2, 2, 2), x2c=rng.uniform(-2, 2, 2), x2c_dot=rng.uniform(-5, 5, 2),
-                xi1=rng.uniform(-0.5, 0.5, 2), theta_hat=rng.uniform(0, 10, 3))
+    return {'q': rng.uniform(-3, 3, 2), 'qd': rng.uniform(-2, 2, 2), 'xd': rng.uniform(-2, 2, 2),
+            'xd_dot': rng.uniform(-2, 2, 2), 'x2c': rng.uniform(-2, 2, 2),
+            'x2c_dot': rng.uniform(-5, 5, 2), 'xi1': rng.uniform(-0.5, 0.5, 2),
+            'theta_hat': rng.uniform(0, 10, 3)}
 
 
 def test_regressor_matches_the_model(model):
@@ -50,10 +51,8 @@ def test_regressor_matches_the_model(model):
     rng = np.random.default_rng(0)
     for _ in range(20):
         q, qd, v, a = (rng.uniform(-3, 3, 2) for _ in range(4))
-        np.testing.assert_allclose(
-    model.regressor(
-        q, qd, v, a), two_link_regressor(
-            q, qd, v, a), atol=1e-13)
+        np.testing.assert_allclose(model.regressor(q, qd, v, a), two_link_regressor(q, qd, v, a),
+                                   atol=1e-13)
         np.testing.assert_allclose(two_link_regressor(q, qd, v, a) @ model.theta,
                                    model.inverse_dynamics(q, qd, v, a), atol=1e-12)
 
@@ -97,8 +96,8 @@ def test_compensation_and_estimate_advance_per_17_19(model):
         c.step(x['q'], x['qd'], alpha1, x['x2c'], x['x2c_dot'])
         xi1 = x['xi1'].copy()
         for _ in range(n_sub):
-            xi1 = xi1 + (h / n_sub) * (-k1 * xi1 + \
-                         (x['x2c'] - alpha1) - kappa1 * real_power(xi1, 3, 5))
+            xi1 = xi1 + (h / n_sub) * (-k1 * xi1 + (x['x2c'] - alpha1)
+                                       - kappa1 * real_power(xi1, 3, 5))
         np.testing.assert_allclose(c.xi1, xi1, rtol=1e-12, atol=1e-15)
         # (17) over one period with Y, v2 held, by a matrix exponential of our own (Taylor series).
         Y = two_link_regressor(x['q'], x['qd'], x['x2c'], x['x2c_dot'])
@@ -108,7 +107,7 @@ def test_compensation_and_estimate_advance_per_17_19(model):
 
 
 def _affine_flow(A, b, x0, t):
-    """Solution at t of x' = A x + b, via the exponential of the augmented matrix [[A, b], [0, 0]]."""
+    """Solve x' = A x + b at t by the exponential of the augmented matrix [[A, b], [0, 0]]."""
     p = len(x0)
     aug = np.zeros((p + 1, p + 1))
     aug[:p, :p], aug[:p, p] = A * t, b * t
@@ -146,8 +145,11 @@ def test_baseline_reduces_to_the_linear_law(model):
 @pytest.mark.parametrize('leakage', ['gamma', 'identity'])
 @pytest.mark.parametrize('rho', [1.0, 0.0])
 def test_exact_adaptation_equals_fine_euler(model, rho, leakage):
-    """theta^' = -Gamma (Y^T v2 + 2 rho theta^) (leakage "gamma", the default) or
-    -Gamma Y^T v2 - 2 rho theta^ ("identity"), Y and v2 held: exact update vs fine-step Euler.
+    """
+    Match the exact adaptation update over a period with fine-step Euler, Y and v2 held.
+
+    theta^' = -Gamma (Y^T v2 + 2 rho theta^) (leakage "gamma", the default) or
+    -Gamma Y^T v2 - 2 rho theta^ ("identity").
 
     A long period (0.5 s) and a full, non-diagonal SPD Gamma make the test sensitive to the
     placement of Gamma, to exp(-2 rho Gamma h) versus its transpose or its diagonal, and to the
@@ -192,7 +194,8 @@ def test_unknown_leakage_is_refused(model):
 
 
 def test_compensation_converges_in_finite_time(model):
-    """(19) with zero filter error: xi1' = -k1 xi1 - kappa1 sig^gamma(xi1) reaches 0 in finite time.
+    """
+    (19) with zero filter error: xi1' = -k1 xi1 - kappa1 sig^gamma(xi1) reaches 0 in finite time.
 
     With z = |xi1|^(1 - gamma): z' = -(1 - gamma)(k1 z + kappa1), so xi1 = 0 at
         T = ln(1 + k1 |xi1(0)|^(1 - gamma) / kappa1) / ((1 - gamma) k1),

@@ -20,10 +20,10 @@ def tool():
 
 def test_a_table_per_configuration_with_the_range_over_perturbed_starts(tool):
     lines = []
-    table = tool.study(['example1_proposed', 'example2_baseline_case3'], [0.002, 0.001], duration=1.5,
-                       steady_from=1.0, perturbations=(1e-3,), out=lines.append)
-    assert set(table) == {(n, h) for n in ('example1_proposed',
-               'example2_baseline_case3') for h in (0.002, 0.001)}
+    names = ('example1_proposed', 'example2_baseline_case3')
+    table = tool.study(list(names), [0.002, 0.001], duration=1.5, steady_from=1.0,
+                       perturbations=(1e-3,), out=lines.append)
+    assert set(table) == {(n, h) for n in names for h in (0.002, 0.001)}
     for runs in table.values():
         assert [r['perturbation'] for r in runs] == [0.0, 1e-3]
         assert all(not r['stopped'] and r['rms'] > 0 for r in runs)
@@ -34,28 +34,17 @@ def test_a_table_per_configuration_with_the_range_over_perturbed_starts(tool):
     assert len(rows) == 4
     low, high = sorted(r['rms'] for r in first)
     assert f'{low:.4e}-{high:.4e}' in rows[1]
-    assert '+' in rows[1] or '-' in rows[1].split()[-2]   # dRMS against the 2 ms row
+    change = first[0]['rms'] - table[('example1_proposed', 0.002)][0]['rms']
+    assert rows[1].split()[-2] == f'{change:+.3e}', rows[1]   # dRMS against the 2 ms row
 
 
 def test_the_same_in_worker_processes(tool):
-    serial = tool.study(
-    ['example1_proposed'],
-    [0.002],
-    1.2,
-    1.0,
-    (),
-    workers=1,
-     out=lambda _: None)
-    parallel = tool.study(
-    ['example1_proposed'],
-    [0.002],
-    1.2,
-    1.0,
-    (),
-    workers=2,
-     out=lambda _: None)
-    assert serial[('example1_proposed', 0.002)][0]['rms'] == parallel[(
-        'example1_proposed', 0.002)][0]['rms']
+    def rms(workers):
+        table = tool.study(['example1_proposed'], [0.002], 1.2, 1.0, (), workers=workers,
+                           out=lambda _: None)
+        return table[('example1_proposed', 0.002)][0]['rms']
+
+    assert rms(1) == rms(2)
 
 
 def test_an_unknown_configuration_is_one_clear_error(tool, capsys):

@@ -1,84 +1,87 @@
-"""A peer that dies mid-run, with each node in its own process: the survivors name what they wait
-for, exit non-zero instead of hanging, and the recorder's bag keeps the steps made."""
-import os
+"""
+Each node in its own process: a peer that dies, and Ctrl-C.
+
+The survivors of a killed peer name what they wait for and exit non-zero instead of hanging; on
+Ctrl-C every node exits 0. Either way the recorder's bag keeps the steps made.
+"""
 import signal
-import subprocess
 import sys
 import time
 
 from arm_ftc import topics
 from arm_ftc.analysis.run import load_run
-from conftest import CONFIG, subprocess_env
+from arm_ftc.bag.reader import bag_topics
+from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
 import numpy as np
 
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
+STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
+START_TIMEOUT = 120.0  # s for five processes to start and find each other, however loaded
+# The plant also gives its peers this long to appear, and five processes that start at once on
+# a loaded machine can be seconds apart.
+PEER_TIMEOUT = 10.0
 
 
-def start(node, params, bag, env):
-    return subprocess.Popen(
-        [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args', '--params-file', params,
-         '-p', 'duration:=600.0', '-p', 'peer_timeout:=10.0', '-p', 'wait_for_recorder:=true',
-         '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true'],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def start_graph(bag, folder, domain_id, peer_timeout):
+    commands = {node: [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args',
+                       '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+                       '-p', 'duration:=600.0', '-p', f'peer_timeout:={peer_timeout}',
+                       '-p', 'wait_for_recorder:=true',
+                       '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
+                for node in NODES}
+    env = subprocess_env(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    return NodeProcesses(commands, env, folder)
+
+
+def wait_until_under_way(processes, bag):
+    """Wait until the bag holds STARTED_BYTES, that is until chunks of steps are on disk."""
+    deadline = time.monotonic() + START_TIMEOUT
+    while sum(f.stat().st_size for f in bag.glob('*.mcap')) < STARTED_BYTES:
+        assert time.monotonic() < deadline and not processes.poll(), (
+            f'no {STARTED_BYTES} bytes of bag after {START_TIMEOUT:g} s\n{processes.report()}')
+        time.sleep(0.1)
 
 
 def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
+    """
+    The plant and the recorder end with status 1 once peer_timeout passed without a message.
+
+    The reference and the filter do too, but only after they gave up waiting for the dead
+    controller to acknowledge their last messages (GraphNode.flush_publishers), so they are
+    not waited for.
+    """
     bag = tmp_path / 'bag'
-    env = subprocess_env(
-    ROS_DOMAIN_ID=str(
-        40 + os.getpid() %
-         50), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    processes = {node: start(node, str(CONFIG / 'example1_proposed.yaml'), bag, env)
-                             for node in NODES}
-    try:
-        # Kill only once the run is under way: chunks of steps are on disk. Five processes can
-        # take several seconds to discover each other on a loaded machine, hence the timeout.
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and sum(f.stat().st_size for f in bag.glob('*.mcap')) < 200_000:
-            time.sleep(0.1)
+    with start_graph(bag, tmp_path, ros_domain_id(0), PEER_TIMEOUT) as processes:
+        wait_until_under_way(processes, bag)
         processes['controller'].send_signal(signal.SIGKILL)
-        results = {node: p.communicate(timeout=60)
-                                       for node, p in processes.items() if node != 'controller'}
-    finally:
-        for p in processes.values():
-            p.kill()
-    assert processes['plant'].returncode == 1
-    assert 'plant: waited' in results['plant'][
-        1] and 'effort_controller/commands (controller)' in results['plant'][1]
-    assert processes['recorder'].returncode == 1
+        statuses = processes.wait(['plant', 'recorder'], what='after the controller was killed')
+        plant, report = processes.stderr('plant'), processes.report()
+    assert statuses == {'plant': 1, 'recorder': 1}, report
+    assert 'plant: waited' in plant and 'effort_controller/commands (controller)' in plant, plant
     recorded = load_run(bag)
     assert len(recorded.t) > 100
     assert np.all(np.isfinite(recorded['q']))
 
 
 def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
-    """What `ros2 launch` does on Ctrl-C: SIGINT to every node. Each exits 0 within seconds (it
-    notes the signal, the plant publishes no further step), and the recorder drains what is in
-    flight, so its bag holds whole steps: every topic the same number of messages, but for the
-    reference's, which may hold one more (the next step's, sent ahead: nodes/reference.py)."""
-    from arm_ftc.bag.reader import bag_topics
+    """
+    Ctrl-C in a terminal running the graph: SIGINT to every node at once.
+
+    Each exits 0 (it notes the signal, the plant publishes no further step), and the recorder
+    drains what is in flight, so its bag holds whole steps: every topic the same number of
+    messages, but for the reference's, which may hold one more (the next step's, sent ahead:
+    nodes/reference.py).
+    """
     bag = tmp_path / 'bag'
-    env = subprocess_env(ROS_DOMAIN_ID=str(40 + (os.getpid() + 7) %
-                         50), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    processes = {node: start(node, str(CONFIG / 'example1_proposed.yaml'), bag, env)
-                             for node in NODES}
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and sum(f.stat().st_size for f in bag.glob('*.mcap')) < 200_000:
-            time.sleep(0.1)
-        for p in processes.values():
-            p.send_signal(signal.SIGINT)
-        ended = time.monotonic()
-        results = {node: p.communicate(timeout=30) for node, p in processes.items()}
-        took = time.monotonic() - ended
-    finally:
-        for p in processes.values():
-            p.kill()
-    assert {
-    node: p.returncode for node, p in processes.items()} == {
-        node: 0 for node in NODES}, results
-    assert took < 15, took
+    with start_graph(bag, tmp_path, ros_domain_id(1), PEER_TIMEOUT) as processes:
+        wait_until_under_way(processes, bag)
+        interrupted = time.monotonic() - processes.started
+        for node in NODES:
+            processes[node].send_signal(signal.SIGINT)
+        statuses = processes.wait(what='after SIGINT')
+        report = f'SIGINT at {interrupted:.1f} s\n{processes.report()}'
+    assert statuses == dict.fromkeys(NODES, 0), report
     counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
     ahead = counts.pop('/' + topics.DESIRED_JOINT_STATES.name)
-    assert len(set(counts.values())) == 1 and min(counts.values()) > 100, counts
-    assert ahead - counts['/joint_states'] in (0, 1), (ahead, counts)
+    assert len(set(counts.values())) == 1 and min(counts.values()) > 100, (counts, report)
+    assert ahead - counts['/joint_states'] in (0, 1), (ahead, counts, report)

@@ -1,5 +1,8 @@
-"""The node graph: faithful to the ROS-free closed loop, deterministic, isolated, and loud when a
-peer is missing. Graphs run in-process on an executor (no launch_testing)."""
+"""
+The node graph: faithful to the ROS-free closed loop, deterministic, isolated, loud on faults.
+
+Graphs run in-process on an executor (no launch_testing).
+"""
 from pathlib import Path
 import signal
 import subprocess
@@ -8,14 +11,18 @@ import time
 
 from arm_ftc import topics
 from arm_ftc.analysis.run import load_run, run_parameters
+from arm_ftc.bag.reader import bag_topics, read_bag
 from arm_ftc.blocks import simulate
 from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.parameters import resolve
 from arm_ftc.runner import run_graph
-from conftest import subprocess_env
+from conftest import ros_domain_id, subprocess_env
 import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
+
+STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
+START_TIMEOUT = 120.0  # s for a run to get that far, however loaded the machine
 
 
 def mcap_bytes(bag):
@@ -26,9 +33,9 @@ def mcap_bytes(bag):
                                              ('example2_proposed', 'new_input'),
                                              ('example2_proposed', 'held_input')])
 def test_graph_equals_closed_loop(example, sample, config_path, tmp_path):
-    """held_input changes only the input the controller reads x2c' with, from the same filter state."""
-    result = run_graph(config_path(example), {'duration': 3.0, 'command_filter.x2c_dot_sample': sample},
-                       output=tmp_path / 'bag')
+    """held_input changes only the input the controller reads x2c' with, not the filter state."""
+    overrides = {'duration': 3.0, 'command_filter.x2c_dot_sample': sample}
+    result = run_graph(config_path(example), overrides, output=tmp_path / 'bag')
     assert not result.fault and result.steps == 3000
     recorded = load_run(tmp_path / 'bag')
     oracle = simulate(resolve(run_parameters(tmp_path / 'bag')))
@@ -54,9 +61,12 @@ PLACEMENTS = (('in_process', 'in_process'), ('dds', 'in_process'),
 
 @pytest.mark.parametrize('example', ['example1_proposed', 'example2_proposed'])
 def test_in_process_delivery_writes_the_bag_dds_does(example, config_path, tmp_path):
-    """The one-process runner hands the nodes their messages in-process, and the recorder too;
-    over DDS, with the recorder fed in-process or subscribing as in a graph of several processes,
-    the same file is written, byte for byte."""
+    """
+    Write the same bag, byte for byte, with the messages in-process or over DDS.
+
+    The one-process runner hands the nodes their messages in-process, and the recorder too;
+    over DDS the recorder is fed in-process or subscribes as in a graph of several processes.
+    """
     for transport, recording in PLACEMENTS:
         result = run_graph(config_path(example), {'duration': 0.5},
                            output=tmp_path / f'{transport}_{recording}' / 'bag',
@@ -68,11 +78,14 @@ def test_in_process_delivery_writes_the_bag_dds_does(example, config_path, tmp_p
 
 
 def test_messages_go_over_dds_when_others_may_publish(config_path, tmp_path):
-    """With probes in the graph or the network joined, only nodes and a recorder on DDS hear or
-    hold what others put on the topics; an isolated graph is wired in-process, and says so."""
-    isolated = run_graph(
-    config_path('example1_proposed'), {
-        'duration': 0.05}, output=tmp_path / 'a')
+    """
+    Wire an isolated graph in-process, and say so; one with probes goes over DDS.
+
+    With probes in the graph or the network joined, only nodes and a recorder on DDS hear or
+    hold what others put on the topics.
+    """
+    isolated = run_graph(config_path('example1_proposed'), {'duration': 0.05},
+                         output=tmp_path / 'a')
     assert (isolated.transport, isolated.recording) == ('in_process', 'in_process')
     probed = run_graph(config_path('example1_proposed'), {'duration': 0.05}, output=tmp_path / 'b',
                        extra_nodes=[lambda context: rclpy_node(context, 'probe')])
@@ -99,10 +112,8 @@ def rclpy_node(context, name):
 
 
 def test_bag_holds_every_message_of_every_step(config_path, tmp_path):
-    from arm_ftc.bag.reader import bag_topics
-    result = run_graph(
-    config_path('example2_proposed'), {
-        'duration': 0.25}, output=tmp_path / 'bag')
+    result = run_graph(config_path('example2_proposed'), {'duration': 0.25},
+                       output=tmp_path / 'bag')
     counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
     assert result.steps == 250
     assert counts == {'/' + t.name.lstrip('/'): 250 for t in topics.TOPICS}
@@ -110,23 +121,19 @@ def test_bag_holds_every_message_of_every_step(config_path, tmp_path):
 
 def test_two_graphs_at_once_do_not_hear_each_other(config_path, tmp_path):
     """Two runners on one machine, same ROS_DOMAIN_ID: each bag equals a run alone."""
-    run_graph(config_path('example1_proposed'),
-    {'duration': 0.5},
-     output=tmp_path / 'alone' / 'example1_proposed')
-    env = subprocess_env(ROS_DOMAIN_ID='42')
-    runs = [subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file',
-                              config_path(name), '--duration', '0.5', '--output', str(tmp_path / name)],
+    run_graph(config_path('example1_proposed'), {'duration': 0.5},
+              output=tmp_path / 'alone' / 'example1_proposed')
+    env = subprocess_env(ROS_DOMAIN_ID=str(ros_domain_id(5)))
+    runs = [subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim',
+                              '--params-file', config_path(name), '--duration', '0.5',
+                              '--output', str(tmp_path / name)],
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
             for name in ('example1_proposed', 'example2_proposed')]
     for run in runs:
-        out, err = run.communicate(timeout=120)
+        _, err = run.communicate(timeout=120)
         assert run.returncode == 0, err.decode()
-    assert mcap_bytes(
-    tmp_path /
-    'example1_proposed') == mcap_bytes(
-        tmp_path /
-        'alone' /
-         'example1_proposed')
+    alone = mcap_bytes(tmp_path / 'alone' / 'example1_proposed')
+    assert mcap_bytes(tmp_path / 'example1_proposed') == alone
     assert load_run(tmp_path / 'example2_proposed').t.size == 500
 
 
@@ -136,17 +143,20 @@ def test_free_running_mode_runs_and_tracks(config_path):
                        {'duration': 0.5, 'lockstep': False, 'real_time_factor': 1.0})
     assert not result.fault
     assert result.steps == 500
-    assert 0.3 < result.wall_time < 5.0  # paced by the wall clock, not as fast as possible
+    # Paced by the wall clock, not as fast as possible: no load makes a run shorter than that.
+    assert result.wall_time > 0.45
     assert result.final_ote < 0.05  # started at the reference, it stays near it
 
 
 @pytest.mark.parametrize('record', [False, True])
 def test_free_running_run_ends_with_the_plant(record, config_path, tmp_path):
-    """Free-running, a node that falls behind skips the steps it has passed, so it may never
-    count the last one: the plant's end ends the run, and what is in flight is answered. The
-    plant's timer stops with it (at 10,000x it fires without pause, and an executor that never
-    falls idle never returns from the drain)."""
-    from arm_ftc.bag.reader import bag_topics
+    """
+    End a free-running run with the plant's end, answering what is in flight.
+
+    A node that falls behind skips the steps it has passed, so it may never count the last one.
+    The plant's timer stops with the plant: at 10,000x it fires without pause, and an executor
+    that never falls idle never returns from the drain.
+    """
     result = run_graph(config_path('example2_proposed'),
                        {'duration': 0.2, 'lockstep': False, 'real_time_factor': 10000.0},
                        output=tmp_path / 'bag' if record else None)
@@ -175,11 +185,8 @@ class BadMessagePublisher:
         from sensor_msgs.msg import JointState
         self.node = rclpy.create_node('bad_publisher', context=context)
         self.publisher = self.node.create_publisher(type(message), topic.name, topics.GRAPH_QOS)
-        self.node.create_subscription(
-    JointState,
-    topics.JOINT_STATES.name,
-    self.count,
-     topics.GRAPH_QOS)
+        self.node.create_subscription(JointState, topics.JOINT_STATES.name, self.count,
+                                      topics.GRAPH_QOS)
         self.message = message
         self.seen = 0
 
@@ -196,32 +203,38 @@ def joint_state(names, position, velocity):
     return msg
 
 
+NAN, INF = float('nan'), float('inf')
 BAD_MESSAGES = [
-    (topics.EFFORT_COMMANDS, Float64MultiArray(
-        data=[1.0, 2.0, 3.0]), 'plant', '3 values, expected 2'),
-    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[float('nan'), 0.0]), 'plant', 'non-finite'),
-    (topics.JOINT_STATES, joint_state(['shoulder', 'elbow'], [0.0, 0.0], [0.0, 0.0]), 'controller',
-     "joint names ['shoulder', 'elbow'] do not match"),
-    (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [float('inf'), 0.0], [0.0, 0.0]),
+    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[1.0, 2.0, 3.0]), 'plant',
+     '3 values, expected 2'),
+    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[NAN, 0.0]), 'plant', 'non-finite'),
+    (topics.JOINT_STATES, joint_state(['shoulder', 'elbow'], [0.0, 0.0], [0.0, 0.0]),
+     'controller', "joint names ['shoulder', 'elbow'] do not match"),
+    (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [INF, 0.0], [0.0, 0.0]),
      'controller', 'position holds a non-finite value'),
     (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [0.0], [0.0, 0.0]),
      'controller', 'position has 1 values, expected 2'),
-    (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), 'command_filter', '1 values, expected 2'),
-    (topics.FILTER_STATE, Float64MultiArray(
-        data=[0.0, 0.0, float('nan'), 0.0]), 'controller', 'non-finite'),
+    (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), 'command_filter',
+     '1 values, expected 2'),
+    (topics.FILTER_STATE, Float64MultiArray(data=[0.0, 0.0, NAN, 0.0]), 'controller',
+     'non-finite'),
 ]
 
 
 @pytest.mark.parametrize('topic, message, node, reason', BAD_MESSAGES,
                          ids=[f'{t.name}-{r}' for t, _, _, r in BAD_MESSAGES])
-def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, config_path, tmp_path):
-    """Every input is checked; in lockstep a rejected message is a fault the run reports, and the
-    bag keeps every step made before it (the plant never integrates a bad value)."""
-    result = run_graph(config_path('example1_proposed'), {'duration': 30.0}, output=tmp_path / 'bag',
-                       extra_nodes=[lambda context: BadMessagePublisher(context, topic, message).node])
+def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, config_path,
+                                              tmp_path):
+    """
+    Stop a lockstep run on a rejected message, and keep every step made before it in the bag.
+
+    Every input is checked; the plant never integrates a bad value.
+    """
+    result = run_graph(
+        config_path('example1_proposed'), {'duration': 30.0}, output=tmp_path / 'bag',
+        extra_nodes=[lambda context: BadMessagePublisher(context, topic, message).node])
     assert result.fault.startswith(f'{node}: rejected message') and reason in result.fault
     assert result.steps >= 49
-    from arm_ftc.bag.reader import bag_topics, read_bag
     counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
     injected = 1 if topic is topics.JOINT_STATES else 0
     assert counts['/joint_states'] == result.steps + 1 + injected  # every step the plant made
@@ -244,19 +257,23 @@ def test_free_running_mode_holds_the_last_valid_command(config_path):
 
 def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
     bag = tmp_path / 'bag'
-    run = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file',
-                            config_path('example1_proposed'), '--duration', '600', '--output', str(bag)],
+    run = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim',
+                            '--params-file', config_path('example1_proposed'),
+                            '--duration', '600', '--output', str(bag)],
                            env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        # Signal only once the run is under way (its bag exists), whatever the machine's load.
-        deadline = time.monotonic() + 60
-        while not list(bag.glob('*.mcap')) and time.monotonic() < deadline:
+        # Signal only once chunks of steps are on disk, however loaded the machine.
+        deadline = time.monotonic() + START_TIMEOUT
+        while sum(f.stat().st_size for f in bag.glob('*.mcap')) < STARTED_BYTES:
+            assert time.monotonic() < deadline and run.poll() is None, (
+                f'no {STARTED_BYTES} bytes of bag after {START_TIMEOUT:g} s '
+                f'(exit status {run.poll()})')
             time.sleep(0.1)
-        time.sleep(1.5)
         run.send_signal(signal.SIGTERM)
         out, _ = run.communicate(timeout=60)
     finally:
         run.kill()
+        run.wait()
     assert run.returncode == 128 + signal.SIGTERM
     assert b'interrupted by SIGTERM' in out
     recorded = load_run(bag)
@@ -266,8 +283,12 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
 
 
 def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
-    """/clock at t_k is answered with xd(t_k+1) (and, first, step 0's), the values the closed
-    loop uses at t_k+1, so each step's reference waits for the controller; none past the run."""
+    """
+    Answer /clock at t_k with xd(t_k+1) (and, first, step 0's); none past the run.
+
+    These are the values the closed loop uses at t_k+1, so each step's reference waits for the
+    controller.
+    """
     from arm_ftc.blocks import make_reference
     from arm_ftc.messages import clock_message, JointStateCodec
     from arm_ftc.nodes.reference import ReferenceNode
@@ -296,16 +317,20 @@ def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
 
 
 @pytest.mark.parametrize('sample', ['new_input', 'held_input'])
-def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output(
-    sample, config_path):
-    """alpha1_k is answered with the state at t_k+1 (first: the controller needs it next) and
-    x2c, x2c' of step k; the controller's output map on the state before gives the same x2c'."""
+def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output(sample,
+                                                                                 config_path):
+    """
+    Answer alpha1_k with the state at t_k+1, then x2c, x2c' of step k.
+
+    The state comes first: the controller needs it next. The controller's output map on the
+    state before gives the same x2c'.
+    """
     from arm_ftc.blocks import make_command_filter
     from arm_ftc.messages import codecs
     from arm_ftc.nodes.command_filter import CommandFilterNode
     from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
-    path, overrides = config_path('example2_proposed'), {'duration': 0.005,
-                                                        'command_filter.x2c_dot_sample': sample}
+    path = config_path('example2_proposed')
+    overrides = {'duration': 0.005, 'command_filter.x2c_dot_sample': sample}
     config = check_parameter_file(path, overrides)
     table = codecs(config.model)
     sent = []

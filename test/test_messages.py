@@ -1,4 +1,4 @@
-"""The graph's CDR codecs: template fast paths agree with the generic encoder and reject what they must."""
+"""The graph's CDR codecs: the fast paths agree with the generic encoder and reject bad input."""
 from arm_ftc.bag import cdr
 from arm_ftc.messages import ArrayCodec, JointStateCodec, MessageError
 import numpy as np
@@ -43,14 +43,14 @@ def test_joint_state_from_outside_the_graph_in_another_layout_is_accepted():
 
 
 @pytest.mark.parametrize('bad, match', [
-    (dict(names=['joint_2', 'elbow']), 'joint names'),
-    (dict(position=[1.0, float('nan')]), 'position holds a non-finite value'),
-    (dict(velocity=[float('inf'), 0.0]), 'velocity holds a non-finite value'),
-    (dict(velocity=[1.0]), 'velocity has 1 values, expected 2'),
+    ({'names': ['joint_2', 'elbow']}, 'joint names'),
+    ({'position': [1.0, float('nan')]}, 'position holds a non-finite value'),
+    ({'velocity': [float('inf'), 0.0]}, 'velocity holds a non-finite value'),
+    ({'velocity': [1.0]}, 'velocity has 1 values, expected 2'),
 ])
 def test_joint_state_rejections_name_the_problem(bad, match):
     codec = JointStateCodec(JOINTS)
-    fields = dict(names=JOINTS, position=[1.0, 2.0], velocity=[3.0, 4.0])
+    fields = {'names': JOINTS, 'position': [1.0, 2.0], 'velocity': [3.0, 4.0]}
     fields.update(bad)
     data = bytes(cdr.joint_state(1, fields['names'], fields['position'], fields['velocity']))
     with pytest.raises(MessageError, match=match):
@@ -67,8 +67,8 @@ def test_truncated_joint_state_is_a_message_error():
 def test_array_codec_rows_and_checks():
     codec = ArrayCodec(['x2c', 'x2c_dot'], JOINTS)
     data = codec.encode(np.array([1.0, 2.0]), np.array([3.0, 4.0]))
-    assert data == bytes(cdr.float64_multi_array([1.0, 2.0, 3.0, 4.0],
-                                                 [('x2c,x2c_dot', 2, 4), (','.join(JOINTS), 2, 2)]))
+    layout = [('x2c,x2c_dot', 2, 4), (','.join(JOINTS), 2, 2)]
+    assert data == bytes(cdr.float64_multi_array([1.0, 2.0, 3.0, 4.0], layout))
     assert codec.decode(data, 'command_filter/output').tolist() == [[1.0, 2.0], [3.0, 4.0]]
     with pytest.raises(MessageError, match='non-finite value'):
         codec.decode(codec.encode(np.array([1.0, np.nan]),

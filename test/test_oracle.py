@@ -1,4 +1,5 @@
-"""An independent, monolithic re-implementation of the discretised closed loop agrees with ours.
+"""
+An independent, monolithic re-implementation of the discretised closed loop agrees with ours.
 
 The blocks of arm_ftc.core are each tested against their equations; this checks how they are
 chained. Written once as one plain loop on Python floats -- the way a control engineer would
@@ -8,9 +9,8 @@ substeps with alpha1_k held; tau_k; backlash play operator on tau_k; xi1 by 10 E
 with x2c - alpha1 held; theta^ by the exact zero-order-hold solution of (17); RK4 on the arm
 under psi_k. Only the arm model (forward dynamics, regressor) is shared with the package.
 
-Measured when written: q agrees to 1e-13 rad over 2 s for every case below (the loops first
-differ in the last bit a few steps in; the proposed controller amplifies such differences over
-longer runs, so the comparison stays at 2 s).
+The loops first differ in the last bit a few steps in, and the proposed controller amplifies
+such differences over longer runs, so the comparison is over 2 s.
 """
 import math
 from pathlib import Path
@@ -70,7 +70,8 @@ def monolithic(cfg, steps):
         e1 = [q[j] - xd[j] for j in range(n)]
         alpha = [-k1 * e1[j] + xd_dot[j] - phi1g * sig(e1[j] - xi1[j], gamma) for j in range(n)]
         x2c = list(phi1)
-        read = alpha if cfg['command_filter.x2c_dot_sample'] == 'new_input' or held is None else held
+        new_input = cfg['command_filter.x2c_dot_sample'] == 'new_input'
+        read = alpha if new_input or held is None else held
         x2c_dot = [phi2[j] - r1[j] * sig(phi1[j] - read[j], 0.5) for j in range(n)]
         held = alpha
         s = h / fsub
@@ -89,7 +90,7 @@ def monolithic(cfg, steps):
                 xi1[j] += s * (-k1 * xi1[j] + (x2c[j] - alpha[j]) - kappa1 * sig(xi1[j], gamma))
         y_v2 = (regressor.T @ np.array(v2)).tolist()
         theta = [a_exact[i] * theta[i] - b_exact[i] * g_diag[i] * y_v2[i]
-            for i in range(len(theta))]
+                 for i in range(len(theta))]
         psi = [min(max(psi[j], slope[j] * (tau[j] - right[j])),
                    slope[j] * (tau[j] - left[j])) for j in range(n)]
 
@@ -97,11 +98,11 @@ def monolithic(cfg, steps):
             return model.forward_dynamics(np.array(x), np.array(v), np.array(psi)).tolist()
 
         a1 = f(q, qd)
-        q2, v2_ = [q[j] + h / 2 * qd[j]
-            for j in range(n)], [qd[j] + h / 2 * a1[j] for j in range(n)]
+        q2 = [q[j] + h / 2 * qd[j] for j in range(n)]
+        v2_ = [qd[j] + h / 2 * a1[j] for j in range(n)]
         a2 = f(q2, v2_)
-        q3, v3 = [q[j] + h / 2 * v2_[j]
-            for j in range(n)], [qd[j] + h / 2 * a2[j] for j in range(n)]
+        q3 = [q[j] + h / 2 * v2_[j] for j in range(n)]
+        v3 = [qd[j] + h / 2 * a2[j] for j in range(n)]
         a3 = f(q3, v3)
         q4, v4 = [q[j] + h * v3[j] for j in range(n)], [qd[j] + h * a3[j] for j in range(n)]
         a4 = f(q4, v4)

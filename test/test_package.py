@@ -1,5 +1,8 @@
-"""package.xml is a valid format-3 manifest of an ament_python package with its real dependencies
-(rosdep and colcon read it; colcon silently builds a broken manifest as a plain Python package)."""
+"""
+package.xml is a valid format-3 manifest of an ament_python package with its real dependencies.
+
+rosdep and colcon read it; colcon silently builds a broken manifest as a plain Python package.
+"""
 from pathlib import Path
 
 import pytest

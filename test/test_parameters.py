@@ -57,21 +57,18 @@ def test_paper_config_loads_and_resolves(name):
     np.testing.assert_array_equal(cfg['reference.amplitude'], [2.0, 2.0])
     np.testing.assert_allclose(cfg['reference.phase'], [0.0, np.pi / 2], rtol=0, atol=1e-15)
     if model_class is TwoLinkArm:
-        np.testing.assert_allclose(
-    cfg['plant.initial_position'], [
-        0.43 * np.pi, -0.52 * np.pi], atol=1e-14)
+        np.testing.assert_allclose(cfg['plant.initial_position'], [0.43 * np.pi, -0.52 * np.pi],
+                                   atol=1e-14)
         np.testing.assert_array_equal(cfg['controller.initial_estimate'], [1.6, 1.2, 2.0])
     else:
         # The project's choice for Example 2: theta^(0) = theta / 2.
-        np.testing.assert_allclose(
-    cfg['controller.initial_estimate'],
-    cfg.model.theta / 2,
-     rtol=1e-9)
+        np.testing.assert_allclose(cfg['controller.initial_estimate'], cfg.model.theta / 2,
+                                   rtol=1e-9)
 
 
 @pytest.mark.parametrize('name', sorted(PAPER))
 def test_remark3_warnings(name):
-    """The baselines (phi1 = kappa1 = 0) break Remark 3's conditions; the proposed configs don't."""
+    """The baselines (phi1 = kappa1 = 0) break Remark 3's conditions; the proposed ones don't."""
     warnings = resolve(load_parameter_file(CONFIG / f'{name}.yaml')).warnings
     if 'baseline' in name:
         assert any('kappa1' in w for w in warnings), warnings
@@ -136,18 +133,20 @@ BAD_VALUES = [
     ('example1_proposed', {'controller__phi2': -0.1}, 'controller.phi2', '-0.1'),
     ('example1_proposed', {'controller__kappa1': -3.0}, 'controller.kappa1', '-3.0'),
     ('example1_proposed', {'controller__rho': -1.0}, 'controller.rho', '-1.0'),
-    ('example1_proposed', {'command_filter__r1': [
-     30.0, -30.0]}, 'command_filter.r1', '[30.0, -30.0]'),
+    ('example1_proposed', {'command_filter__r1': [30.0, -30.0]}, 'command_filter.r1',
+     '[30.0, -30.0]'),
     ('example1_proposed', {'command_filter__r2': [0.0, 30.0]}, 'command_filter.r2', '[0.0, 30.0]'),
     # Gamma
-    ('example1_proposed', {'controller__adaptation_gain': [0.1, 0.2, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1]},
+    ('example1_proposed',
+     {'controller__adaptation_gain': [0.1, 0.2, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1]},
      'controller.adaptation_gain', '[0.1, 0.2, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1]'),
     ('example1_proposed', {'controller__adaptation_gain': [0.1, -0.1, 0.1]},
      'controller.adaptation_gain', '[0.1, -0.1, 0.1]'),
     ('example1_proposed', {'controller__adaptation_gain': [0.1, 0.0, 0.1]},
      'controller.adaptation_gain', '[0.1, 0.0, 0.1]'),
-    ('example1_proposed', {'controller__adaptation_gain': [1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0]},
-     'controller.adaptation_gain', '[1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0]'),   # symmetric, indefinite
+    ('example1_proposed',  # symmetric, indefinite
+     {'controller__adaptation_gain': [1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0]},
+     'controller.adaptation_gain', '[1.0, 2.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0, 1.0]'),
     ('example1_proposed', {'controller__adaptation_gain': [0.1, 0.1, 0.1, 0.1]},
      'controller.adaptation_gain', '[0.1, 0.1, 0.1, 0.1]'),
     ('example1_proposed', {'controller__adaptation_gain': [0.1] * 7},
@@ -163,10 +162,10 @@ BAD_VALUES = [
     ('example1_proposed', {'reference__amplitude': [2.0]}, 'reference.amplitude', '[2.0]'),
     ('example1_proposed', {'command_filter__r1': [30.0, 30.0, 30.0]}, 'command_filter.r1',
      '[30.0, 30.0, 30.0]'),
-    ('example1_proposed', {'controller__initial_estimate': [1.6, 1.2]}, 'controller.initial_estimate',
-     '[1.6, 1.2]'),
-    ('example2_proposed', {'controller__initial_estimate': [1.6, 1.2, 2.0]}, 'controller.initial_estimate',
-     '[1.6, 1.2, 2.0]'),
+    ('example1_proposed', {'controller__initial_estimate': [1.6, 1.2]},
+     'controller.initial_estimate', '[1.6, 1.2]'),
+    ('example2_proposed', {'controller__initial_estimate': [1.6, 1.2, 2.0]},
+     'controller.initial_estimate', '[1.6, 1.2, 2.0]'),
     # backlash
     ('example1_proposed', {'plant__backlash__slope': [
      0.0, 1.0]}, 'plant.backlash.slope', '[0.0, 1.0]'),
@@ -194,21 +193,21 @@ BAD_VALUES = [
     ('example1_proposed', {'command_filter__discretisation': 'rk4'},
      'command_filter.discretisation', "'rk4'"),
     ('example1_proposed', {'controller__leakage': 'Gamma'}, 'controller.leakage', "'Gamma'"),
-    ('example1_proposed', {'command_filter__x2c_dot_sample': 'midpoint'}, 'command_filter.x2c_dot_sample',
-     "'midpoint'"),
+    ('example1_proposed', {'command_filter__x2c_dot_sample': 'midpoint'},
+     'command_filter.x2c_dot_sample', "'midpoint'"),
     # not numbers / not finite (as dictionaries; the YAML spelling is tested below)
     ('example1_proposed', {'controller__k1': 'ten'}, 'controller.k1', "'ten'"),
     ('example1_proposed', {'controller__k1': True}, 'controller.k1', 'True'),
     ('example1_proposed', {'controller__rho': float('nan')}, 'controller.rho', 'nan'),
-    ('example1_proposed', {'plant__initial_position': [
-     float('inf'), 0.0]}, 'plant.initial_position', '[inf, 0.0]'),
+    ('example1_proposed', {'plant__initial_position': [float('inf'), 0.0]},
+     'plant.initial_position', '[inf, 0.0]'),
 ]
 
 
 @pytest.mark.parametrize('name, overrides, parameter, value_text', BAD_VALUES,
                          ids=[f'{b[2]}={b[3]}' for b in BAD_VALUES])
-def test_bad_value_raises_config_error_naming_parameter_and_value(
-    name, overrides, parameter, value_text):
+def test_bad_value_raises_config_error_naming_parameter_and_value(name, overrides, parameter,
+                                                                  value_text):
     assert_config_error(given(name, **overrides), parameter, value_text)
 
 
@@ -221,7 +220,7 @@ def test_required_parameter_missing():
 # -- the YAML files themselves -----------------------------------------------------------------
 
 def yaml_variant(tmp_path, replacements, name='example1_proposed'):
-    """The config file with exact-text line replacements, written to tmp_path."""
+    """Write the config file to tmp_path with exact-text line replacements; return its path."""
     text = (CONFIG / f'{name}.yaml').read_text()
     for old, new in replacements.items():
         assert text.count(old) == 1, old
@@ -277,8 +276,14 @@ def test_unknown_parameter(tmp_path):
     assert 'controller.kk1' in message and 'controller.k1' in message, message  # with a suggestion
 
 
-def test_ros_owned_parameters_are_accepted():
-    resolve(given(use_sim_time=True))
+def test_ros_owned_parameters_are_accepted_and_left_to_ros():
+    """Parameters rclpy declares itself pass the check and are not part of the configuration."""
+    plain = resolve(given())
+    with_ros = resolve(given(use_sim_time=True, **{
+        'qos_overrides./clock.subscription.depth': 10, 'start_type_description_service': False}))
+    assert set(with_ros) == set(plain) == set(SCHEMA)
+    for name in plain:
+        np.testing.assert_array_equal(with_ros[name], plain[name], err_msg=name)
 
 
 def test_mixed_int_float_list(tmp_path):
@@ -303,7 +308,8 @@ def test_conflicting_sections(tmp_path):
 
 def test_agreeing_sections_merge(tmp_path):
     text = (CONFIG / 'example1_proposed.yaml').read_text()
-    text += 'controller_node:\n  ros__parameters:\n    controller:\n      k1: 10.0\n      k2: 10.0\n'
+    text += ('controller_node:\n  ros__parameters:\n    controller:\n      k1: 10.0\n'
+             '      k2: 10.0\n')
     path = tmp_path / 'agree.yaml'
     path.write_text(text)
     assert resolve(load_parameter_file(path))['controller.k1'] == 10.0
@@ -315,8 +321,10 @@ PAPER_PARAMETERS = [
     'model', 'control_period', 'duration',
     'plant.substeps', 'plant.initial_position', 'plant.initial_velocity', 'plant.backlash.slope',
     'plant.backlash.right', 'plant.backlash.left', 'plant.backlash.initial_output',
-    'reference.type', 'reference.amplitude', 'reference.frequency', 'reference.phase', 'reference.offset',
-    'command_filter.r1', 'command_filter.r2', 'command_filter.discretisation', 'command_filter.substeps',
+    'reference.type', 'reference.amplitude', 'reference.frequency', 'reference.phase',
+    'reference.offset',
+    'command_filter.r1', 'command_filter.r2', 'command_filter.discretisation',
+    'command_filter.substeps',
     'command_filter.x2c_dot_sample',
     'controller.k1', 'controller.k2', 'controller.phi1', 'controller.phi2', 'controller.kappa1',
     'controller.gamma_numerator', 'controller.gamma_denominator', 'controller.adaptation_gain',

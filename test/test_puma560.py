@@ -1,4 +1,4 @@
-"""The PUMA 560 shoulder-elbow model against its own properties and an independent six-joint RNE."""
+"""The PUMA 560 shoulder-elbow model against its own properties and an independent 6-joint RNE."""
 import math
 
 from arm_ftc.core.models.puma560 import Puma560ShoulderElbow
@@ -98,8 +98,8 @@ def test_inverse_dynamics_matches_six_joint_rne(model, reference):
     for _ in range(200):
         q, qd, _, qdd = random_state(rng)
         tau6 = reference.rne(locked(q), locked(qd), locked(qdd))
-        tau = model.mass_matrix(q) @ qdd + model.coriolis_matrix(q,
-                                qd) @ qd + model.gravity_torque(q)
+        tau = (model.mass_matrix(q) @ qdd + model.coriolis_matrix(q, qd) @ qd
+               + model.gravity_torque(q))
         np.testing.assert_allclose(tau, tau6[1:3], rtol=0, atol=1e-9 * (1.0 + np.abs(tau6).max()))
 
 
@@ -120,8 +120,8 @@ def test_potential_energy_gradient_is_gravity(model):
     eps = 1e-6
     for _ in range(50):
         q = rng.uniform(-math.pi, math.pi, 2)
-        grad = [(model.potential_energy(q + eps * e) - model.potential_energy(q - eps * e)) / (2 * eps)
-                for e in np.eye(2)]
+        grad = [(model.potential_energy(q + eps * e) - model.potential_energy(q - eps * e))
+                / (2 * eps) for e in np.eye(2)]
         np.testing.assert_allclose(grad, model.gravity_torque(q), rtol=0, atol=1e-7)
 
 
@@ -168,22 +168,9 @@ def test_forward_dynamics_matches_solve(model):
     for _ in range(200):
         q, qd, _, _ = random_state(rng)
         torque = rng.uniform(-50.0, 50.0, 2)
-        expected = np.linalg.solve(model.mass_matrix(q),
-                                   torque - model.coriolis_matrix(q, qd) @ qd - model.gravity_torque(q))
-        np.testing.assert_allclose(
-    model.forward_dynamics(
-        q,
-        qd,
-        torque),
-        expected,
-        rtol=1e-12,
-         atol=1e-12)
-        np.testing.assert_allclose(
-    model.inverse_dynamics(
-        q,
-        qd,
-        qd,
-        expected),
-        torque,
-        rtol=0,
-         atol=1e-10)
+        bias = model.coriolis_matrix(q, qd) @ qd + model.gravity_torque(q)
+        expected = np.linalg.solve(model.mass_matrix(q), torque - bias)
+        np.testing.assert_allclose(model.forward_dynamics(q, qd, torque), expected, rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(model.inverse_dynamics(q, qd, qd, expected), torque, rtol=0,
+                                   atol=1e-10)

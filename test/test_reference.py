@@ -33,7 +33,7 @@ def test_sinusoid_derivative_matches_central_difference():
 @pytest.mark.parametrize('name', ['example1_proposed',
                          'example2_proposed', 'example1_baseline_case2'])
 def test_paper_reference_from_config(name):
-    """xd = (2 sin t, 2 cos t), xd' = (2 cos t, -2 sin t), as both examples of the paper state."""
+    """Both examples of the paper track xd = (2 sin t, 2 cos t), xd' = (2 cos t, -2 sin t)."""
     ref = make_reference(resolve(load_parameter_file(CONFIG / f'{name}.yaml')))
     for t in (0.0, 0.5, math.pi / 2, 2.0, 7.3, 19.999):
         xd, xd_dot = ref.evaluate(t)

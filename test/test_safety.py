@@ -1,20 +1,12 @@
-"""The optional safety features: drive saturation (plant.effort_limit) with the controller's
-anti-windup (controller.effort_limit), hard joint stops (plant.position_limit_*), and the
-divergence bounds (plant.state_bound, controller.torque_bound) -- off by default, and then the
-paper's runs are bit-identical to the plain blocks.
+"""
+The optional safety features, off by default.
 
-Measured at the time of writing (Example 1 unless named, h = 1 ms, 10 s runs):
-  effort limit L on both joints, plant only (windup) vs plant + controller (anti-windup):
-    L = 600: theta^ drift max |theta^ - theta^(0)| 28.7 vs 8.8; RMS OTE 5-10 s 0.0047 vs 0.0113 L =
-    700: windup diverges (tau beyond 1e6 N m at t = 5.045 s, drift 961); anti-windup 9.3, 0.0098 L
-    = 800: drift 32.8 vs 8.6; RMS OTE 0.0058 vs 0.0080 L = 10:  windup diverges at t = 7.77 s
-    (drift 1783); anti-windup saturates on every step, so
-             theta^ never moves, and the arm stays within |q| < 7 rad but does not track
-  Example 2, L = (300, 90) N m, 5 s: windup tracks (RMS OTE 2-5 s 0.0020 rad: it adapts theta^
-    out of theta/2 during its start-up saturation); anti-windup freezes theta^ at theta/2 and loses
-    the reference (RMS 47 rad) -- so the anti-windup is a per-arm choice, not a default.
-  Example 2 from Example 1's start: q' of joint3 exceeds plant.state_bound = 1000 rad/s after
-    step 223 (t = 0.224 s), 13 steps before the state turns non-finite.
+Drive saturation (plant.effort_limit) with the controller's anti-windup
+(controller.effort_limit), hard joint stops (plant.position_limit_*) and the divergence bounds
+(plant.state_bound, controller.torque_bound). Switched off, the paper's runs are bit-identical
+to the plain blocks. The anti-windup is a per-arm choice, not a default: it keeps Example 1
+bounded under a drive limit and costs Example 2 its tracking. Thresholds sit between the values
+measured on the two sides, given beside them.
 """
 import subprocess
 import sys
@@ -75,8 +67,7 @@ def rms_ote(trajectory, start, end):
 # -- Off by default: the paper's runs are unchanged ---------------------------------------------
 
 def paper_loop(cfg, steps):
-    """The closed loop of the plain blocks, as it was before the limits: backlash then RK4, no
-    clipping, no stops, no bounds."""
+    """Run the closed loop of the plain blocks: backlash then RK4; no clipping, stops or bounds."""
     model, h = cfg.model, cfg['control_period']
     backlash = Backlash(cfg['plant.backlash.slope'], cfg['plant.backlash.right'],
                         cfg['plant.backlash.left'], cfg['plant.backlash.initial_output'])
@@ -97,16 +88,16 @@ def paper_loop(cfg, steps):
         out['qd'].append(qd)
         out['tau'].append(tau)
         out['psi'].append(psi.copy())
-        q, qd = rk4(model.forward_dynamics, q, qd, psi, h / \
-                    cfg['plant.substeps'], cfg['plant.substeps'])
+        substeps = cfg['plant.substeps']
+        q, qd = rk4(model.forward_dynamics, q, qd, psi, h / substeps, substeps)
     return {name: np.array(values) for name, values in out.items()}
 
 
 @pytest.mark.parametrize('name', PAPER_RUNS)
 def test_defaults_leave_the_paper_runs_bit_identical(name):
     cfg = config(name, duration=2.0)
-    for parameter in ('plant.effort_limit', 'plant.position_limit_lower', 'plant.position_limit_upper',
-                      'controller.effort_limit'):
+    for parameter in ('plant.effort_limit', 'plant.position_limit_lower',
+                      'plant.position_limit_upper', 'controller.effort_limit'):
         assert len(cfg[parameter]) == 0, parameter          # off
     trajectory = simulate(cfg)
     assert trajectory.stop_reason == '' and len(trajectory.t) == cfg.steps
@@ -117,12 +108,17 @@ def test_defaults_leave_the_paper_runs_bit_identical(name):
 
 
 def test_limits_that_never_act_change_nothing():
-    """Switched on but never reached, the limits take the other code paths (clipping, RK4 substep
-    by substep with stop checks, the anti-windup controller) and still give the same bits."""
+    """
+    Give the same bits with limits switched on that are never reached.
+
+    They take the other code paths (clipping, RK4 substep by substep with stop checks, the
+    anti-windup controller).
+    """
     base = config('example1_proposed', duration=2.0, plant__substeps=3)
     far = config('example1_proposed', duration=2.0, plant__substeps=3,
                  plant__effort_limit=[1e9, 1e9], controller__effort_limit=[1e9, 1e9],
-                 plant__position_limit_lower=[-500.0, -500.0], plant__position_limit_upper=[500.0, 500.0])
+                 plant__position_limit_lower=[-500.0, -500.0],
+                 plant__position_limit_upper=[500.0, 500.0])
     assert isinstance(make_controller(far), SaturatingController)
     a, b = simulate(base), simulate(far)
     for name, _ in SIGNALS:
@@ -160,7 +156,7 @@ def test_closed_loop_records_the_applied_torque():
 # -- Anti-windup: measured, both ways ------------------------------------------------------------
 
 def saturated_rows(trajectory, limit):
-    """The steps on which the anti-windup controller clipped (its tau sits exactly on the limit)."""
+    """Mark the steps on which the anti-windup controller clipped: tau exactly on the limit."""
     return np.any(np.abs(trajectory['tau']) == limit, axis=1)
 
 
@@ -174,18 +170,20 @@ def assert_frozen_while_saturated(trajectory, limit):
 
 @pytest.mark.parametrize('limit', [600.0, 700.0, 800.0])
 def test_anti_windup_keeps_theta_hat_near_and_the_loop_bounded(limit):
-    """Example 1 with a drive limit that the start-up transient hits: without anti-windup theta^
-    winds up (3.3x to 100x further from theta^(0)), and at 700 N m the loop diverges; with it
-    theta^ is frozen on every clipped step and the loop tracks at every limit."""
+    """
+    Keep theta^ near theta^(0) under a drive limit that Example 1's start-up transient hits.
+
+    Without anti-windup theta^ winds up (3.3x to 100x further from theta^(0)) and at 700 N m
+    the loop diverges; with it theta^ is frozen on every clipped step and the loop tracks at
+    every limit.
+    """
     limits = [limit, limit]
     windup = run('example1_proposed', duration=10.0, plant__effort_limit=limits)
     guarded = run('example1_proposed', duration=10.0, plant__effort_limit=limits,
                   controller__effort_limit=limits)
     assert guarded.stop_reason == '' and len(guarded.t) == 10000
     assert np.abs(guarded['tau']).max() == limit
-    np.testing.assert_array_equal(
-    guarded['tau_applied'],
-     guarded['tau'])   # it never asks for more
+    np.testing.assert_array_equal(guarded['tau_applied'], guarded['tau'])  # never asks for more
     assert_frozen_while_saturated(guarded, limit)
     assert theta_drift(guarded) < 10.0                        # measured 8.6-9.3
     assert rms_ote(guarded, 5.0, 10.0) < 0.02                 # measured 0.0080-0.0113
@@ -208,17 +206,21 @@ def test_anti_windup_under_a_tight_limit_freezes_theta_hat_and_stays_bounded():
     assert theta_drift(windup) > 1000.0                       # measured 1783
     assert guarded.stop_reason == '' and len(guarded.t) == 10000
     assert saturated_rows(guarded, 10.0).all()                # clipped on every step
-    np.testing.assert_array_equal(guarded['theta_hat'], np.broadcast_to(guarded['theta_hat'][0],
-                                                                        guarded['theta_hat'].shape))
+    theta = guarded['theta_hat']
+    np.testing.assert_array_equal(theta, np.broadcast_to(theta[0], theta.shape))
     assert np.abs(guarded['q']).max() < 10.0                  # measured 6.8 rad
     assert np.abs(guarded['qd']).max() < 20.0                 # measured 12.4 rad/s
     assert rms_ote(guarded, 5.0, 10.0) > 0.5                  # bounded, but it does not track
 
 
 def test_anti_windup_costs_example2_its_tracking():
-    """Example 2 starts at theta^ = theta/2 and saturates only in its start-up transient; the
+    """
+    Lose the reference in Example 2 with the anti-windup: it freezes theta^ where it must learn.
+
+    Example 2 starts at theta^ = theta/2 and saturates only in its start-up transient; the
     adaptation during that saturation is what moves theta^ to an estimate the limited drive can
-    track with. Freezing it there keeps theta/2, and the loop loses the reference."""
+    track with. Freezing it there keeps theta/2.
+    """
     limits = [300.0, 90.0]
     windup = run('example2_proposed', duration=5.0, plant__effort_limit=limits)
     guarded = run('example2_proposed', duration=5.0, plant__effort_limit=limits,
@@ -248,7 +250,8 @@ def test_position_limits_hold_in_the_closed_loop(substeps):
     """The reference (amplitude 2 rad) runs past the stops; q never does."""
     lower, upper = np.array([-1.5, -1.7]), np.array([1.5, 1.0])
     tr = run('example1_proposed', duration=10.0, plant__substeps=substeps,
-             plant__position_limit_lower=lower.tolist(), plant__position_limit_upper=upper.tolist(),
+             plant__position_limit_lower=lower.tolist(),
+             plant__position_limit_upper=upper.tolist(),
              plant__effort_limit=[700.0, 700.0], controller__effort_limit=[700.0, 700.0])
     assert tr.stop_reason == ''
     q, qd = tr['q'], tr['qd']
@@ -265,11 +268,13 @@ def test_divergence_reason_names_signal_joint_value_and_bound():
     names = ('joint1', 'joint2')
     assert divergence(3, 0.004, names, q=np.array([1.0, 2.0]), qd=np.array([999.0, -1000.0]),
                       state_bound=1000.0) == ''
-    assert divergence(3, 0.004, names, q=np.zeros(2), qd=np.array([0.0, -1000.5]), state_bound=1e3) == (
+    assert divergence(3, 0.004, names, q=np.zeros(2), qd=np.array([0.0, -1000.5]),
+                      state_bound=1e3) == (
         'out-of-bounds plant state after step 3 (t = 0.004000 s): qd[joint2] = -1000.5 exceeds '
         'plant.state_bound = 1000')
     assert divergence(3, 0.003, names, tau=np.array([np.nan, 0.0]), torque_bound=1e6) == (
-        'non-finite torque at step 3 (t = 0.003000 s): tau[joint1] = nan (controller.torque_bound = 1e+06)')
+        'non-finite torque at step 3 (t = 0.003000 s): tau[joint1] = nan '
+        '(controller.torque_bound = 1e+06)')
 
 
 def test_example2_from_example1_start_stops_at_the_state_bound():
@@ -291,10 +296,8 @@ def test_example2_from_example1_start_stops_at_the_state_bound():
 
 
 def test_torque_bound_stops_the_closed_loop_at_the_step_and_keeps_its_row():
-    tr = run(
-    'example2_proposed',
-    plant__initial_position=EXAMPLE1_START,
-     controller__torque_bound=5000.0)
+    tr = run('example2_proposed', plant__initial_position=EXAMPLE1_START,
+             controller__torque_bound=5000.0)
     k = len(tr.t) - 1
     assert tr.stop_reason.startswith(f'out-of-bounds torque at step {k} '), tr.stop_reason
     assert 'exceeds controller.torque_bound = 5000' in tr.stop_reason
@@ -317,8 +320,9 @@ def test_torque_bound_stops_the_closed_loop_at_the_step_and_keeps_its_row():
     ({'plant.position_limit_lower': [1.4, -2.0]}, "'plant.initial_position' = [1.350884841043611"),
     ({'plant.position_limit_upper': [2.0, -1.7]}, "'plant.position_limit_upper' = [2.0, -1.7]"),
     ({'plant.state_bound': 0.0}, "'plant.state_bound' = 0.0: must be > 0"),
-    ({'plant.state_bound': 1.0}, "'plant.initial_position' = [1.350884841043611, -1.6336281798666925]: "
-                                 "beyond 'plant.state_bound' = 1.0"),
+    ({'plant.state_bound': 1.0},
+     "'plant.initial_position' = [1.350884841043611, -1.6336281798666925]: "
+     "beyond 'plant.state_bound' = 1.0"),
     ({'controller.torque_bound': -1.0}, "'controller.torque_bound' = -1.0: must be > 0"),
 ])
 def test_bad_safety_parameters_are_one_line_errors(overrides, message):
@@ -366,8 +370,8 @@ def assert_bag_equals_loop(recorded, oracle, skip=()):
 def test_graph_stops_at_the_state_bound_with_a_complete_bag(config_path, tmp_path):
     overrides = {'plant.initial_position': EXAMPLE1_START}
     result = run_graph(config_path('example2_proposed'), overrides, output=tmp_path / 'bag')
-    assert result.fault.startswith('plant: out-of-bounds plant state after step 223 (t = 0.224000 s): '
-                                   'qd[joint3] = '), result.fault
+    assert result.fault.startswith('plant: out-of-bounds plant state after step 223 '
+                                   '(t = 0.224000 s): qd[joint3] = '), result.fault
     assert result.steps == 224
     recorded = load_run(tmp_path / 'bag')
     assert len(recorded.t) == 224
@@ -383,10 +387,8 @@ def test_graph_stops_at_the_state_bound_with_a_complete_bag(config_path, tmp_pat
 def test_graph_stops_at_the_torque_bound(config_path, tmp_path):
     overrides = {'plant.initial_position': EXAMPLE1_START, 'controller.torque_bound': 5000.0}
     result = run_graph(config_path('example2_proposed'), overrides, output=tmp_path / 'bag')
-    oracle = run(
-    'example2_proposed',
-    plant__initial_position=EXAMPLE1_START,
-     controller__torque_bound=5000.0)
+    oracle = run('example2_proposed', plant__initial_position=EXAMPLE1_START,
+                 controller__torque_bound=5000.0)
     assert result.fault == 'plant: ' + oracle.stop_reason
     assert result.steps == len(oracle.t) - 1                 # the offending torque was not applied
     assert_bag_equals_loop(load_run(tmp_path / 'bag'), oracle)
@@ -415,13 +417,11 @@ def test_plant_node_counts_its_saturated_steps(config_path):
 
 def test_runner_exits_nonzero_naming_the_divergence(tmp_path):
     params = tmp_path / 'diverging.yaml'
-    params.write_text(
-    to_parameter_file(
-        config(
-            'example2_proposed',
-             plant__initial_position=EXAMPLE1_START)))
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(params),
-                           '--output', str(tmp_path / 'bag')], env=subprocess_env(),
+    params.write_text(to_parameter_file(config('example2_proposed',
+                                               plant__initial_position=EXAMPLE1_START)))
+    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'sim',
+                           '--params-file', str(params), '--output', str(tmp_path / 'bag')],
+                          env=subprocess_env(),
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 1, done.stderr
     assert 'FAULT: plant: out-of-bounds plant state after step 223' in done.stdout

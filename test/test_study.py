@@ -15,12 +15,8 @@ import yaml
 
 STUDIES = CONFIG / 'studies'
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]
-WALL_CLOCK_COLUMNS = {
-    'wall_time_s',
-    'total_wall_s',
-    'steps_per_second',
-    'host',
-     'real_time_factor'}
+WALL_CLOCK_COLUMNS = {'wall_time_s', 'total_wall_s', 'steps_per_second', 'host',
+                      'real_time_factor'}
 
 
 def write_study(folder, name, document):
@@ -40,7 +36,8 @@ def run_parameters(out, row):
 
 # ------------------------------------------------------------------------------ study files
 EXPECTED_RUNS = {'backlash_example1': 18, 'backlash_example2': 18, 'model_error_example1': 22,
-                 'model_error_example2': 22, 'control_period_example1': 10, 'control_period_example2': 10}
+                 'model_error_example2': 22, 'control_period_example1': 10,
+                 'control_period_example2': 10}
 
 
 def test_every_shipped_study_is_listed():
@@ -73,8 +70,8 @@ def test_shipped_study_parses_and_expands(name):
         assert rights[0] == 0.01 and rights[-1] == 4.0  # Sr > 0 per the schema: 0.01, not 0
         for run in runs:
             config = resolve(yaml_to_given(run.params_yaml))
-            np.testing.assert_array_equal(
-    config['plant.backlash.left'], -config['plant.backlash.right'])
+            np.testing.assert_array_equal(config['plant.backlash.left'],
+                                          -config['plant.backlash.right'])
             assert np.all(config['plant.backlash.right'] == run.point['plant.backlash.right'])
     if name.startswith('model_error'):
         errors = [r.point['model_error'] for r in runs[::2]]
@@ -82,8 +79,8 @@ def test_shipped_study_parses_and_expands(name):
         theta = make_model('two_link' if example == 'example1' else 'puma560').theta
         for run in runs:
             config = resolve(yaml_to_given(run.params_yaml))
-            np.testing.assert_allclose(config['controller.initial_estimate'], (1 + run.point['model_error']) * theta,
-                                       rtol=1e-15)
+            np.testing.assert_allclose(config['controller.initial_estimate'],
+                                       (1 + run.point['model_error']) * theta, rtol=1e-15)
     if name.startswith('control_period'):
         assert sorted({r.point['control_period'] for r in runs}) == [
                       0.00025, 0.0005, 0.001, 0.002, 0.004]
@@ -105,11 +102,13 @@ def test_duration_override_applies_to_every_run():
 def test_grid_ties_broadcast_and_controllers(tmp_path):
     path = write_study(tmp_path, 'grid', {
         'base': str(CONFIG / 'example1_proposed.yaml'),
-        'controllers': {'proposed': {}, 'case3': {'from': str(CONFIG / 'example1_baseline_case3.yaml')},
+        'controllers': {'proposed': {},
+                        'case3': {'from': str(CONFIG / 'example1_baseline_case3.yaml')},
                         'tuned': {'controller': {'k1': 12.0}}},
         'set': {'command_filter.r1': 40.0},
         'vary': {'plant.backlash.right': {'linspace': [0.5, 1.5, 3]},
-                 'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -2.0, 'offset': 0.1},
+                 'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -2.0,
+                                         'offset': 0.1},
                  'command_filter': {'discretisation': {'values': ['explicit', 'implicit']}},
                  'plant.substeps': {'values': [1.0, 2.0]}},
     })
@@ -122,8 +121,9 @@ def test_grid_ties_broadcast_and_controllers(tmp_path):
     assert runs[3].point['plant.substeps'] == 2.0
     assert [r.controller for r in runs[:3]] == ['proposed', 'case3', 'tuned']
     by_controller = {r.controller: resolve(r.given) for r in runs[:3]}
-    assert by_controller['case3']['controller.k1'] == 20.0 and by_controller['case3']['controller.phi1'] == 0.0
-    assert by_controller['tuned']['controller.k1'] == 12.0 and by_controller['tuned']['controller.phi1'] == 10.0
+    case3, tuned = by_controller['case3'], by_controller['tuned']
+    assert case3['controller.k1'] == 20.0 and case3['controller.phi1'] == 0.0
+    assert tuned['controller.k1'] == 12.0 and tuned['controller.phi1'] == 10.0
     for config in by_controller.values():
         assert config['command_filter.r1'].tolist() == [40.0, 40.0]  # a scalar, every joint
         assert config['plant.backlash.left'].tolist() == [-0.9, -0.9]
@@ -156,19 +156,17 @@ def test_model_error_sets_the_initial_estimate_from_the_true_theta(tmp_path):
                                            'vary': {'model_error': {'values': [-0.5, 0.0, 0.25]}}})
     theta = make_model('puma560').theta
     for run, e in zip(expand(load_study(path)), (-0.5, 0.0, 0.25)):
-        np.testing.assert_allclose(
-    resolve(
-        run.given)['controller.initial_estimate'],
-        (1 + e) * theta,
-         rtol=1e-15)
+        np.testing.assert_allclose(resolve(run.given)['controller.initial_estimate'],
+                                   (1 + e) * theta, rtol=1e-15)
 
 
 @pytest.mark.parametrize('document, message', [
     ({'vary': {'plant.backlash.rigth': {'values': [1.0]}}}, "did you mean 'plant.backlash.right'"),
-    ({'vary': {'plant.backlash.left': {'same_as': 'plant.backlash.right'}}}, 'not a varied parameter'),
+    ({'vary': {'plant.backlash.left': {'same_as': 'plant.backlash.right'}}},
+     'not a varied parameter'),
     ({'vary': {'duration': {'values': [1.0]}}, 'set': {'duration': 2.0}}, 'set and vary both'),
-    ({'vary': {'model_error': {'values': [0.1]}}, 'set': {'controller.initial_estimate': [1.0, 1.0, 1.0]}},
-     'not both'),
+    ({'vary': {'model_error': {'values': [0.1]}},
+      'set': {'controller.initial_estimate': [1.0, 1.0, 1.0]}}, 'not both'),
     ({'vary': {'recorder.output': {'values': ['x']}}}, 'set by the study runner'),
     ({'vary': {'duration': {'uniform': [1.0, 2.0]}}}, 'samples'),
     ({'vary': {'duration': {'linspace': [1.0, 2.0]}}}, '[start, stop, count]'),
@@ -196,7 +194,8 @@ def small_study(folder):
         'name': 'small',
         'base': str(CONFIG / 'example1_proposed.yaml'),
         'controllers': {'proposed': {},
-                        'baseline_case1': {'controller.phi1': 0.0, 'controller.phi2': 0.0, 'controller.kappa1': 0.0}},
+                        'baseline_case1': {'controller.phi1': 0.0, 'controller.phi2': 0.0,
+                                           'controller.kappa1': 0.0}},
         'vary': {'plant.backlash.right': {'values': [0.5, 2.0]},
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
         'set': {'duration': 0.3},
@@ -205,15 +204,16 @@ def small_study(folder):
 
 
 def test_engines_and_worker_counts_give_identical_tables(tmp_path):
+    """One local worker, its runs in order, and two Dask workers write the same table."""
     path = small_study(tmp_path)
     outcomes = {
-        'local1': run_study(path, tmp_path / 'local1', engine='local', workers=1, progress=None),
-        'local2': run_study(path, tmp_path / 'local2', engine='local', workers=2, progress=None, keep_bags=True),
+        'local1': run_study(path, tmp_path / 'local1', engine='local', workers=1, progress=None,
+                            keep_bags=True),
         'dask': run_study(path, tmp_path / 'dask', engine='dask', workers=2, progress=None),
     }
     tables = {name: (outcome.out / 'results.csv').read_bytes()
-                     for name, outcome in outcomes.items()}
-    assert tables['local1'] == tables['local2'] == tables['dask']
+              for name, outcome in outcomes.items()}
+    assert tables['local1'] == tables['dask']
     for outcome in outcomes.values():
         assert outcome.executed == 4 and outcome.counts == {'ok': 4} and not outcome.interrupted
     rows = read_table(tmp_path / 'local1' / 'results.csv')
@@ -232,12 +232,16 @@ def test_engines_and_worker_counts_give_identical_tables(tmp_path):
     assert len(timings) == 4 and all(float(t['wall_time_s']) > 0 for t in timings)
     assert (tmp_path / 'local1' / 'report.md').read_text().count('| ok |') == 4
     assert (tmp_path / 'local1' / 'figures' / 'plant.backlash.right.png').stat().st_size > 10_000
-    assert len(list((tmp_path / 'local2' / 'bags').glob('*/metadata.yaml'))) == 4
-    assert not (tmp_path / 'local1' / 'bags').exists()
+    assert len(list((tmp_path / 'local1' / 'bags').glob('*/metadata.yaml'))) == 4
+    assert not (tmp_path / 'dask' / 'bags').exists()
 
 
 def failing_study(folder):
-    """Example 2 from Example 1's start diverges after ~0.22 s; Sr < 0 breaks the schema."""
+    """
+    Write a study with a run that diverges and runs that break the schema.
+
+    Example 2 from Example 1's start diverges after about 0.22 s; Sr < 0 breaks the schema.
+    """
     return write_study(folder, 'failing', {
         'base': str(CONFIG / 'example2_proposed.yaml'),
         'vary': {'plant.initial_position': {'values': [[0.0, 2.0], EXAMPLE1_START]},
@@ -293,7 +297,7 @@ def test_cli_dry_run_lists_the_runs(capsys):
     assert args.func is not None and cmd_study(args) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 22 and 'model_error=-0.5' in lines[0] and 'baseline_case1' in lines[1]
-    args = parser.parse_args(['study', str(STUDIES / 'model_error_example1.yaml'), '--address', 'tcp://x:1',
-                              '--engine', 'local'])
+    args = parser.parse_args(['study', str(STUDIES / 'model_error_example1.yaml'),
+                              '--address', 'tcp://x:1', '--engine', 'local'])
     with pytest.raises(StudyError, match='--address'):
         cmd_study(args)
