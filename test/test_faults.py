@@ -13,6 +13,7 @@ from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_topics
 from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
 import numpy as np
+import pytest
 
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
 STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
@@ -63,14 +64,29 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
     assert np.all(np.isfinite(recorded['q']))
 
 
+def assert_whole_steps(bag, report):
+    """
+    Assert that every topic of the bag holds as many messages, but for the reference's.
+
+    The reference's may hold one more: the next step's, sent ahead (nodes/reference.py). A
+    topic behind the others names what the recorder did not get before it closed its bag.
+    """
+    counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
+    ahead = counts.pop('/' + topics.DESIRED_JOINT_STATES.name)
+    most = max(counts.values())
+    behind = {name: most - count for name, count in counts.items() if count < most}
+    assert not behind and most > 100, (
+        f'the recorder closed the bag with {most} messages on the topics but {behind} fewer on '
+        f'these\n{report}')
+    assert ahead - most in (0, 1), f'{ahead} desired_joint_states for {most} steps\n{report}'
+
+
 def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
     """
     Ctrl-C in a terminal running the graph: SIGINT to every node at once.
 
     Each exits 0 (it notes the signal, the plant publishes no further step), and the recorder
-    drains what is in flight, so its bag holds whole steps: every topic the same number of
-    messages, but for the reference's, which may hold one more (the next step's, sent ahead:
-    nodes/reference.py).
+    drains what is in flight, so its bag holds whole steps.
     """
     bag = tmp_path / 'bag'
     with start_graph(bag, tmp_path, ros_domain_id(1), PEER_TIMEOUT) as processes:
@@ -81,7 +97,30 @@ def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
         statuses = processes.wait(what='after SIGINT')
         report = f'SIGINT at {interrupted:.1f} s\n{processes.report()}'
     assert statuses == dict.fromkeys(NODES, 0), report
-    counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
-    ahead = counts.pop('/' + topics.DESIRED_JOINT_STATES.name)
-    assert len(set(counts.values())) == 1 and min(counts.values()) > 100, (counts, report)
-    assert ahead - counts['/joint_states'] in (0, 1), (ahead, counts, report)
+    assert_whole_steps(bag, report)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'after a signal the recorder closes its bag once 0.2 s passed without a message '
+    '(nodes/common.run_node: drain(quiet=0.2)), though its queues hold an incomplete step'))
+def test_ctrl_c_while_a_node_is_stalled_still_ends_the_bag_on_a_whole_step(tmp_path):
+    """
+    Ctrl-C while the controller does not run for a second, as a loaded machine may do.
+
+    The controller is stopped (SIGSTOP) before the signals and continued a second later, so
+    the step in flight completes only then. The same happens to a sample the recorder's reader
+    lost in a full transport buffer: reliable delivery repairs it only after Fast DDS's next
+    heartbeat, up to 3 s later, and meanwhile the later samples of its topic wait behind it.
+    """
+    bag = tmp_path / 'bag'
+    with start_graph(bag, tmp_path, ros_domain_id(2), PEER_TIMEOUT) as processes:
+        wait_until_under_way(processes, bag)
+        processes['controller'].send_signal(signal.SIGSTOP)
+        for node in NODES:
+            processes[node].send_signal(signal.SIGINT)
+        time.sleep(1.0)
+        processes['controller'].send_signal(signal.SIGCONT)
+        statuses = processes.wait(what='after SIGINT')
+        report = processes.report()
+    assert statuses == dict.fromkeys(NODES, 0), report
+    assert_whole_steps(bag, report)
