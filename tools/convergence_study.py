@@ -15,7 +15,7 @@ difference smaller than that range says nothing. The baselines do not move.
     python tools/convergence_study.py [--configs NAME ...] [--periods MS ...] [--duration S]
                                       [--steady-from S] [--perturb EPS ...] [--workers N]
 
-The README's Example 2 table came from
+The step-size table of docs/fidelity.md came from
     python tools/convergence_study.py --configs example2_proposed example2_baseline_case3 \\
         --periods 1 0.5 0.25 0.125 0.1 0.05 0.025 0.0125 --perturb 1e-12 1e-10 --workers 2
 (about 11 minutes with two workers: a run costs about 65 us a step, so a 20 s run takes 13 s at

@@ -1,10 +1,14 @@
-"""Regenerate the README's generated sections (topic table, parameter reference) from the code.
+"""
+Regenerate the generated sections of README.md and docs/performance.md.
 
     python tools/update_readme.py
 
-Each section sits between `<!-- generated: NAME -->` and `<!-- end: NAME -->`; test/test_readme.py
-fails when one is stale.
+Each section sits between `<!-- generated: NAME -->` and `<!-- end: NAME -->` in the file that
+DOCUMENTS lists for it: the topic table and the parameter reference come from the code, the
+results from docs/results/report.md (`make reproduce`), the benchmark from docs/bench.json
+(`make bench`). test/test_readme.py fails when the code's tables are stale.
 """
+import json
 from pathlib import Path
 import re
 import sys
@@ -16,15 +20,16 @@ from arm_ftc.parameters import describe_markdown  # noqa: E402
 from arm_ftc.topics import markdown_table  # noqa: E402
 
 RESULTS = ROOT / 'docs' / 'results' / 'report.md'
+BENCH = ROOT / 'docs' / 'bench.json'
+EXAMPLES = ('example1_proposed', 'example2_proposed')
 
 
 def results_summary():
-    """The summary and the comparison tables of the last `make reproduce` (docs/results)."""
+    """Return the summary and comparison tables of the last `make reproduce`."""
     if not RESULTS.exists():
         return 'Run `make reproduce` to produce docs/results/report.md.'
-    lines = RESULTS.read_text().splitlines()
     out, keep = [], False
-    for line in lines:
+    for line in RESULTS.read_text().splitlines():
         if line.startswith('## '):
             keep = line.startswith(('## Summary', '## Example'))
             if keep:
@@ -39,43 +44,46 @@ def results_summary():
     return '\n'.join(out).strip()
 
 
-BENCH = ROOT / 'docs' / 'bench.json'
+def _figure(example, section, key):
+    """Return example[section][key], or NaN when that part of the bench was not run."""
+    return example.get(section, {}).get(key) or float('nan')
+
+
+# (label, section of bench.json, key, format) of each row of the bench table.
+BENCH_ROWS = (
+    ('core closed loop, steps/s', 'core', 'steps_per_second', '{:,.0f}'),
+    ('one-process graph with recording, steps/s', 'graph', 'steps_per_second', '{:,.0f}'),
+    ('graph time per step / core time per step', 'graph', 'time_per_step_ratio_to_core',
+     '{:.2f}'),
+    ('one-process graph with every message over DDS (`--transport dds`), steps/s',
+     'graph_dds', 'steps_per_second', '{:,.0f}'),
+    ('one-process graph over DDS, time per step / core time per step',
+     'graph_dds', 'time_per_step_ratio_to_core', '{:.2f}'),
+    ('one process, our nodes with no middleware (direct), steps/s',
+     'split', 'direct_steps_per_second', '{:,.0f}'),
+    ("one process, the middleware's floor (the same messages, empty nodes), steps/s",
+     'split', 'in_process_steps_per_second', '{:,.0f}'),
+    ('one process, direct and floor added, steps/s',
+     'split', 'added_steps_per_second', '{:,.0f}'),
+    ("lowest reachable over DDS, time per step / core's: (floor + core) / core",
+     'split', 'ratio_to_core_bound', '{:.2f}'),
+    ('one node per process, steps/s', 'processes', 'steps_per_second', '{:,.0f}'),
+    ("one node per process, the middleware's floor (empty nodes), steps/s",
+     'split', 'processes_steps_per_second', '{:,.0f}'),
+    ('peak RSS 200 s run / 20 s run', 'memory', 'ratio', '{:.3f}'),
+)
 
 
 def bench_summary():
-    """The figures and targets of the last `make bench` (docs/bench.json)."""
-    import json
+    """Return the figures and targets of the last `make bench` as Markdown."""
     if not BENCH.exists():
         return 'Run `make bench` to measure.'
     bench = json.loads(BENCH.read_text())
+    examples = [bench['examples'][name] for name in EXAMPLES]
     lines = ['| figure | example 1 | example 2 |', '| --- | --- | --- |']
-    examples = [bench['examples'][name] for name in ('example1_proposed', 'example2_proposed')]
-
-    def row(label, get, fmt='{:,.0f}'):
-        lines.append(f'| {label} | ' + ' | '.join(fmt.format(get(e)) for e in examples) + ' |')
-
-    row('core closed loop, steps/s', lambda e: e['core']['steps_per_second'])
-    row('one-process graph with recording, steps/s', lambda e: e['graph']['steps_per_second'])
-    row('graph time per step / core time per step',
-        lambda e: e['graph']['time_per_step_ratio_to_core'], '{:.2f}')
-    over_dds = lambda e, key: e.get('graph_dds', {}).get(key) or float('nan')
-    row('one-process graph with every message over DDS (`--transport dds`), steps/s',
-        lambda e: over_dds(e, 'steps_per_second'))
-    row('one-process graph over DDS, time per step / core time per step',
-        lambda e: over_dds(e, 'time_per_step_ratio_to_core'), '{:.2f}')
-    split = lambda e, key: e.get('split', {}).get(key) or float('nan')
-    row('one process, our nodes with no middleware (direct), steps/s',
-        lambda e: split(e, 'direct_steps_per_second'))
-    row("one process, the middleware's floor (the same messages, empty nodes), steps/s",
-        lambda e: split(e, 'in_process_steps_per_second'))
-    row('one process, direct and floor added, steps/s',
-        lambda e: split(e, 'added_steps_per_second'))
-    row("lowest reachable over DDS, time per step / core's: (floor + core) / core",
-        lambda e: split(e, 'ratio_to_core_bound'), '{:.2f}')
-    row('one node per process, steps/s', lambda e: e['processes']['steps_per_second'])
-    row("one node per process, the middleware's floor (empty nodes), steps/s",
-        lambda e: split(e, 'processes_steps_per_second'))
-    row('peak RSS 200 s run / 20 s run', lambda e: e['memory']['ratio'], '{:.3f}')
+    for label, section, key, fmt in BENCH_ROWS:
+        cells = ' | '.join(fmt.format(_figure(e, section, key)) for e in examples)
+        lines.append(f'| {label} | {cells} |')
     recorder, report = bench['recorder'], bench['report']
     lines += ['', f"Recorder alone: {recorder['messages_per_second']:,.0f} messages/s. "
               f"`arm-ftc report` on {report['messages']:,} messages: {report['seconds']:.2f} s, "
@@ -83,24 +91,40 @@ def bench_summary():
               f"{bench['load_average_start'][0]:.1f} on {bench['cpus']} cores.", '',
               '| target | example | value | limit | met |', '| --- | --- | --- | --- | --- |']
     for target in bench['targets']:
-        lines.append(f"| {target['target']} | {target['example'] or '-'} | {target['value']:,.2f} | "
-                     f"{target['limit']} | {'yes' if target['pass'] else '**no**'} |")
+        met = 'yes' if target['pass'] else '**no**'
+        lines.append(f"| {target['target']} | {target['example'] or '-'} | "
+                     f"{target['value']:,.2f} | {target['limit']} | {met} |")
     return '\n'.join(lines)
 
 
-SECTIONS = {'topics': markdown_table, 'parameters': describe_markdown, 'results': results_summary,
-            'bench': bench_summary}
+# Which generated sections each file holds, and the function that writes each.
+DOCUMENTS = {
+    'README.md': {'topics': markdown_table, 'parameters': describe_markdown,
+                  'results': results_summary},
+    'docs/performance.md': {'bench': bench_summary},
+}
 
 
-def regenerate(text):
-    for name, make in SECTIONS.items():
-        pattern = re.compile(rf'(<!-- generated: {name} -->\n).*?(\n<!-- end: {name} -->)', re.S)
+def regenerate(text, sections, where='README.md'):
+    """Return text with every section of sections rewritten by its function."""
+    for name, make in sections.items():
+        pattern = re.compile(
+            rf'(<!-- generated: {name} -->\n)(?:.*?\n)?(<!-- end: {name} -->)', re.S)
         if not pattern.search(text):
-            raise SystemExit(f'README has no generated section {name!r}')
-        text = pattern.sub(lambda m: m.group(1) + make() + m.group(2), text)
+            raise SystemExit(f'{where} has no generated section {name!r}: add its markers')
+        text = pattern.sub(lambda match: f'{match.group(1)}{make()}\n{match.group(2)}', text)
     return text
 
 
+def main():
+    """Rewrite the generated sections of every file in DOCUMENTS."""
+    for relative, sections in DOCUMENTS.items():
+        path = ROOT / relative
+        text = path.read_text()
+        updated = regenerate(text, sections, relative)
+        if updated != text:
+            path.write_text(updated)
+
+
 if __name__ == '__main__':
-    readme = ROOT / 'README.md'
-    readme.write_text(regenerate(readme.read_text()))
+    main()
