@@ -1,4 +1,5 @@
-"""PNG figures of runs, laid out like the paper's (Meng, Zhao and Yu 2019, Section 4).
+"""
+PNG figures of runs, laid out like the paper's (Meng, Zhao and Yu 2019, Section 4).
 
 * `tracking`  -- q against xd per joint (Figs 1 and 8);
 * `theta_hat` -- the parameter estimates (Fig 2), with the true values dashed when given;
@@ -24,7 +25,8 @@ RUN_FIGURES = ('tracking', 'theta_hat', 'filter', 'ote', 'torque')
 
 
 def decimate(t, y, max_points=MAX_POINTS):
-    """(t, y) reduced to about max_points samples: the first, the min and the max of each bucket.
+    """
+    Reduce (t, y) to about max_points samples: the first, min and max of each bucket.
 
     y may be 1-D or (samples, columns); columns are reduced together (the union of their
     extreme samples), so they stay aligned with t.
@@ -72,15 +74,19 @@ def _title(kind, name):
 
 
 def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', joint_names=None):
-    """One panel per joint with two signals; `signals` is ((key, style, TeX label), (key, style, label))."""
+    """
+    Draw one panel per joint with two signals.
+
+    `signals` is ((key, style, TeX label), (key, style, TeX label)).
+    """
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
         t, y = decimate(trajectory.t, np.column_stack(
             [trajectory[key][:, j] for key, _, _ in signals]))
         for i, (_, style, label) in enumerate(signals):
-            ax.plot(t, y[:, i], style, lw=1.1 if style.endswith(
-                '--') else 1.0, label=f'{label} ({joint})')
+            width = 1.1 if style.endswith('--') else 1.0
+            ax.plot(t, y[:, i], style, lw=width, label=f'{label} ({joint})')
         ax.set_ylabel(f'{joint} ({unit})')
         ax.legend(loc='upper right', fontsize=8)
         ax.grid(alpha=0.3)
@@ -90,13 +96,15 @@ def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', join
 
 
 def tracking_figure(trajectory, path, *, name='', joint_names=None):
-    """q_j and xd_j against t, one panel per joint (Figs 1 and 8)."""
-    return _joint_pairs_figure(trajectory, path, (('xd', 'k--', '$x_d$'), ('q', 'C0', '$q$')), 'rad',
-                               'Joint position q and reference $x_d$', name=name, joint_names=joint_names)
+    """Plot q_j and xd_j against t, one panel per joint (Figs 1 and 8)."""
+    signals = (('xd', 'k--', '$x_d$'), ('q', 'C0', '$q$'))
+    return _joint_pairs_figure(trajectory, path, signals, 'rad',
+                               'Joint position q and reference $x_d$',
+                               name=name, joint_names=joint_names)
 
 
 def theta_hat_figure(trajectory, path, *, name='', parameter_names=None, theta_true=None):
-    """The estimates theta^_i against t (Fig 2); true values dashed in the same colour."""
+    """Plot the estimates theta^_i against t (Fig 2), true values dashed in the same colour."""
     theta_hat = trajectory['theta_hat']
     names = (list(parameter_names) if parameter_names is not None
              else [f'theta{i + 1}' for i in range(theta_hat.shape[1])])
@@ -117,19 +125,21 @@ def theta_hat_figure(trajectory, path, *, name='', parameter_names=None, theta_t
 
 
 def filter_figure(trajectory, path, *, name='', joint_names=None):
-    """alpha1_j (filter input) against x2c_j (filter output) per joint (Fig 3)."""
-    return _joint_pairs_figure(trajectory, path, (('alpha1', 'C1', '$\\alpha_1$'), ('x2c', 'C0--', '$x_{2c}$')),
-                               'rad/s', 'Virtual control $\\alpha_1$ and command-filter output $x_{2c}$',
+    """Plot alpha1_j (filter input) against x2c_j (filter output) per joint (Fig 3)."""
+    signals = (('alpha1', 'C1', '$\\alpha_1$'), ('x2c', 'C0--', '$x_{2c}$'))
+    return _joint_pairs_figure(trajectory, path, signals, 'rad/s',
+                               'Virtual control $\\alpha_1$ and command-filter output $x_{2c}$',
                                name=name, joint_names=joint_names)
 
 
 def _positive(y):
     y = np.asarray(y, dtype=float)
-    return np.where(y > 0, y, np.nan)  # log axes: a zero OTE (start at the reference) is not drawn
+    # On a log axis a zero OTE (a start at the reference) cannot be drawn: leave a gap.
+    return np.where(y > 0, y, np.nan)
 
 
 def ote_figure(trajectory, path, *, name='', band=DEFAULT_BAND, start=DEFAULT_START):
-    """OTE against t on a log scale, with the settling band and the steady-state window start."""
+    """Plot OTE against t on a log scale, with the settling band and the steady window's start."""
     figure, axes = _figure(1, height=3.0)
     ax = axes[0]
     t, y = decimate(trajectory.t, ote(trajectory))
@@ -146,7 +156,7 @@ def ote_figure(trajectory, path, *, name='', band=DEFAULT_BAND, start=DEFAULT_ST
 
 
 def torque_figure(trajectory, path, *, name='', joint_names=None):
-    """tau_j (controller command) and psi_j (after the backlash) per joint."""
+    """Plot tau_j (controller command) and psi_j (after the backlash) per joint."""
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
@@ -162,22 +172,27 @@ def torque_figure(trajectory, path, *, name='', joint_names=None):
     return _save(figure, path)
 
 
-def run_figures(trajectory, out, *, name='', joint_names=None, parameter_names=None, theta_true=None,
-                band=DEFAULT_BAND, start=DEFAULT_START):
-    """Every per-run figure into directory `out`; {kind: path}."""
+def run_figures(trajectory, out, *, name='', joint_names=None, parameter_names=None,
+                theta_true=None, band=DEFAULT_BAND, start=DEFAULT_START):
+    """Draw every per-run figure into directory `out`; return {kind: path}."""
     out = Path(out)
+    joints = {'name': name, 'joint_names': joint_names}
     return {
-        'tracking': tracking_figure(trajectory, out / 'tracking.png', name=name, joint_names=joint_names),
+        'tracking': tracking_figure(trajectory, out / 'tracking.png', **joints),
         'theta_hat': theta_hat_figure(trajectory, out / 'theta_hat.png', name=name,
                                       parameter_names=parameter_names, theta_true=theta_true),
-        'filter': filter_figure(trajectory, out / 'filter.png', name=name, joint_names=joint_names),
+        'filter': filter_figure(trajectory, out / 'filter.png', **joints),
         'ote': ote_figure(trajectory, out / 'ote.png', name=name, band=band, start=start),
-        'torque': torque_figure(trajectory, out / 'torque.png', name=name, joint_names=joint_names),
+        'torque': torque_figure(trajectory, out / 'torque.png', **joints),
     }
 
 
 def compare_figure(runs, path, *, title='Output tracking error', band=DEFAULT_BAND):
-    """OTE curves of several runs overlaid on a log scale (Figs 7 and 9); runs = [(label, trajectory)]."""
+    """
+    Overlay the OTE curves of several runs on a log scale (Figs 7 and 9).
+
+    `runs` is [(label, trajectory)].
+    """
     figure, axes = _figure(1, height=3.4)
     ax = axes[0]
     styles = ('-', '--', '-.', ':')

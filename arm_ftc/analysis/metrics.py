@@ -1,4 +1,5 @@
-"""Figures of merit of one run, as pure functions on a `Trajectory`.
+"""
+Figures of merit of one run, as pure functions on a `Trajectory`.
 
 They need nothing but the arrays, so they work alike on a recorded run (`analysis.run.load_run`)
 and on the ROS-free closed loop (`blocks.simulate`).
@@ -33,8 +34,10 @@ def ote(trajectory):
 
 
 def settling_time(t, error, band=DEFAULT_BAND):
-    """First sample time after which `error` stays <= band; 0 if always inside, inf if never.
+    """
+    Return the first sample time after which `error` stays <= band.
 
+    Return 0 if `error` is inside the band throughout, inf if its last sample is outside.
     NaN counts as outside the band.
     """
     t, error = np.asarray(t, dtype=float), np.asarray(error, dtype=float)
@@ -48,18 +51,18 @@ def settling_time(t, error, band=DEFAULT_BAND):
 
 
 def steady_window(t, start=DEFAULT_START):
-    """Boolean mask of the samples with t >= start."""
+    """Return the boolean mask of the samples with t >= start."""
     return np.asarray(t, dtype=float) >= start
 
 
 def rms(x, axis=None):
-    """Root mean square (over all entries, or along `axis`); callers pass non-empty arrays."""
+    """Return the root mean square over all entries, or along `axis`, of a non-empty array."""
     x = np.asarray(x, dtype=float)
     return np.sqrt(np.mean(x ** 2, axis=axis))
 
 
 def nan_peak_rms(x):
-    """(peak |x|, RMS x) per column, ignoring NaN; NaN for a column with no finite entry."""
+    """Return (peak |x|, RMS x) per column, ignoring NaN; NaN for a column with no finite entry."""
     x = np.asarray(x, dtype=float)
     peak, root = np.full(x.shape[1], np.nan), np.full(x.shape[1], np.nan)
     for j in range(x.shape[1]):
@@ -72,6 +75,8 @@ def nan_peak_rms(x):
 
 @dataclass
 class RunMetrics:
+    """The figures of merit of one run (see the module docstring for their definitions)."""
+
     name: str
     steps: int
     end_time: float                 # t of the last sample, s
@@ -100,15 +105,17 @@ class RunMetrics:
 
     @property
     def peak_tau(self):
-        """max over joints of the peak |tau|, N m."""
+        """Return the largest peak |tau| over the joints, N m."""
         return float(np.nanmax(self.tau_peak)) if len(self.tau_peak) else math.nan
 
     @property
     def peak_psi(self):
+        """Return the largest peak |psi| over the joints, N m (NaN entries ignored)."""
         values = [v for v in self.psi_peak if not math.isnan(v)]
         return max(values) if values else math.nan
 
     def to_dict(self):
+        """Return the metrics as strict JSON: non-finite numbers become None."""
         out = asdict(self)
         out['peak_tau'] = self.peak_tau
         out['peak_psi'] = self.peak_psi
@@ -131,13 +138,17 @@ def _json_safe(value):
 
 def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', joint_names=None,
                 parameter_names=None, run_info=None, model=''):
-    """All figures of merit of one run. `run_info` is analysis.run.run_info's dict (or None)."""
+    """
+    Compute every figure of merit of one run.
+
+    `run_info` is analysis.run.run_info's dict (or None).
+    """
     t = np.asarray(trajectory.t, dtype=float)
     q, xd = np.asarray(trajectory['q']), np.asarray(trajectory['xd'])
     n = q.shape[1]
     theta_hat = np.asarray(trajectory['theta_hat'])
-    joint_names = list(joint_names) if joint_names is not None else [
-                       f'joint{j + 1}' for j in range(n)]
+    joint_names = (list(joint_names) if joint_names is not None
+                   else [f'joint{j + 1}' for j in range(n)])
     parameter_names = (list(parameter_names) if parameter_names is not None
                        else [f'theta{i + 1}' for i in range(theta_hat.shape[1])])
     error = ote(trajectory)
@@ -158,8 +169,8 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
     final_theta = theta_hat[-1] if len(theta_hat) else np.full(len(parameter_names), np.nan)
     wall = {}
     if run_info:
-        wall = {k: run_info[k] for k in ('wall_time_s', 'steps', 'steps_per_second', 'executor', 'fault')
-                if k in run_info}
+        keys = ('wall_time_s', 'steps', 'steps_per_second', 'executor', 'fault')
+        wall = {k: run_info[k] for k in keys if k in run_info}
         wall_time = run_info.get('wall_time_s')
         if wall_time and len(t) > 1:
             dt = float(np.median(np.diff(t)))

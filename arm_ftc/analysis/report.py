@@ -1,4 +1,5 @@
-"""Reports on recorded runs: `arm-ftc report`, `arm-ftc compare` and `arm-ftc reproduce`.
+"""
+Reports on recorded runs: `arm-ftc report`, `arm-ftc compare` and `arm-ftc reproduce`.
 
 * `report(bag, out)`   -- the metrics of one bag and its figures;
 * `compare(bags, out)` -- metrics side by side and the OTE overlay;
@@ -41,6 +42,7 @@ def _one_line(text):
 @dataclass
 class Run:
     """One recorded run, loaded: its trajectory, parameters, model and metrics."""
+
     bag: Path
     name: str
     trajectory: object
@@ -52,9 +54,11 @@ class Run:
 
     @property
     def controller_label(self):
+        """Return 'proposed' or 'baseline [case N]' (see `controller_label`)."""
         return controller_label(self.parameters, self.name)
 
     def figures(self, out, band, start):
+        """Draw this run's figures into directory `out`; return {kind: path}."""
         return figures.run_figures(self.trajectory, out, name=self.name,
                                    joint_names=self.model.joint_names,
                                    parameter_names=self.model.parameter_names,
@@ -62,7 +66,12 @@ class Run:
 
 
 def controller_label(parameters, name=''):
-    """'proposed' (finite-time terms on) or 'baseline' (phi1 = phi2 = kappa1 = 0), with its case."""
+    """
+    Name the controller of a run.
+
+    'proposed' when a finite-time term is on, else 'baseline' (phi1 = phi2 = kappa1 = 0),
+    followed by the case number that `name` carries (e.g. 'baseline case II').
+    """
     finite = any(parameters.get(f'controller.{k}', 0) for k in ('phi1', 'phi2', 'kappa1'))
     label = 'proposed' if finite else 'baseline'
     case = re.search(r'case(\d+)', name)
@@ -91,7 +100,7 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         raise ReportError(f'{bag}: not a bag (no .mcap file in it)') from None
     try:
         record = bag_metadata(path).get(CONFIG_RECORD)
-    except Exception as error:  # mcap raises its own errors, struct.error, ... on a non-MCAP file
+    except Exception as error:  # a non-MCAP file: mcap's own errors, struct.error, ...
         raise ReportError(f'{bag}: not a readable MCAP bag ({_one_line(error)})') from None
     if record is None or 'parameters_yaml' not in record:
         raise ReportError(
@@ -109,14 +118,15 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         raise ReportError(f'{bag}: the bag holds no complete step')
     info = run_info(path)
     name = name or (path.name if path.is_dir() else path.stem)
-    metrics = run_metrics(trajectory, band=band, start=start, name=name, joint_names=model.joint_names,
-                          parameter_names=model.parameter_names, run_info=info,
-                          model=parameters.get('model', ''))
+    metrics = run_metrics(trajectory, band=band, start=start, name=name,
+                          joint_names=model.joint_names, parameter_names=model.parameter_names,
+                          run_info=info, model=parameters.get('model', ''))
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
 
 
 # ------------------------------------------------------------------------------ formatting
 def fmt(value, unit='', digits=4):
+    """Format to `digits` significant digits with a unit; 'n/a' for None/NaN, 'never' for inf."""
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return 'n/a'
     if isinstance(value, float) and math.isinf(value):
@@ -142,9 +152,9 @@ def _speed(m):
 
 
 def format_run(m):
-    """The human-readable metrics table of one run."""
-    rows = [
-    ('run', f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)")]
+    """Format the human-readable metrics table of one run."""
+    header = f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)"
+    rows = [('run', header)]
     if m.stop_reason or m.wall.get('fault'):
         rows.append(('STOPPED', m.stop_reason or m.wall.get('fault')))
     rows += [
@@ -162,19 +172,22 @@ def format_run(m):
     joints = [('', m.joint_names), (f'RMS error t >= {m.start:g} s (rad)', m.joint_rms),
               ('peak |tau| (N m)', m.tau_peak), ('RMS tau (N m)', m.tau_rms),
               ('peak |psi| (N m)', m.psi_peak), ('RMS psi (N m)', m.psi_rms)]
-    lines += ['', 'per joint'] + _grid([(k, [v if isinstance(v, str) else fmt(v) for v in vals])
-                                        for k, vals in joints])
-    lines += ['', 'final theta^'] + _grid([('', list(m.theta_hat_final)),
-                                          ('value', [fmt(v) for v in m.theta_hat_final.values()])])
+    per_joint = [(k, [v if isinstance(v, str) else fmt(v) for v in values])
+                 for k, values in joints]
+    lines += ['', 'per joint'] + _grid(per_joint)
+    theta = [('', list(m.theta_hat_final)),
+             ('value', [fmt(v) for v in m.theta_hat_final.values()])]
+    lines += ['', 'final theta^'] + _grid(theta)
     return '\n'.join(lines)
 
 
 def _grid(rows):
-    """Plain-text aligned table of (row label, [cells])."""
+    """Lay out (row label, [cells]) as a plain-text table with aligned columns."""
     columns = max(len(cells) for _, cells in rows)
     label_width = max(len(label) for label, _ in rows)
     widths = [max(len(cells[i]) for _, cells in rows if i < len(cells)) for i in range(columns)]
-    return ['  ' + f'{label:<{label_width}}  ' + '  '.join(f'{c:>{w}}' for c, w in zip(cells, widths))
+    return ['  ' + f'{label:<{label_width}}  '
+            + '  '.join(f'{c:>{w}}' for c, w in zip(cells, widths))
             for label, cells in rows]
 
 
@@ -193,22 +206,24 @@ COMPARE_ROWS = (
 
 
 def format_compare(runs):
-    """Metrics of several runs side by side (one column per run)."""
+    """Format the metrics of several runs side by side (one column per run)."""
     m = runs[0].metrics
-    rows = [('', [r.name for r in runs])] + [(label, [get(r) for r in runs])
-             for label, get in COMPARE_ROWS]
+    rows = [('', [r.name for r in runs])]
+    rows += [(label, [get(r) for r in runs]) for label, get in COMPARE_ROWS]
     lines = [f'band {m.band:g} rad, steady-state window t >= {m.start:g} s'] + _grid(rows)
     best = lowest_steady_rms(runs)
     lines.append('')
-    lines.append(f"lowest steady RMS OTE: {best.name} ({fmt(best.metrics.steady_rms, 'rad')})" if best
-                 else f'lowest steady RMS OTE: n/a (no run reaches t = {m.start:g} s)')
+    if best:
+        lines.append(f"lowest steady RMS OTE: {best.name} ({fmt(best.metrics.steady_rms, 'rad')})")
+    else:
+        lines.append(f'lowest steady RMS OTE: n/a (no run reaches t = {m.start:g} s)')
     return '\n'.join(lines)
 
 
 def lowest_steady_rms(runs):
-    candidates = [
-    r for r in runs if r.metrics.steady_complete and math.isfinite(
-        r.metrics.steady_rms)]
+    """Return the run with the lowest steady-state RMS OTE, or None if no run has one."""
+    candidates = [r for r in runs
+                  if r.metrics.steady_complete and math.isfinite(r.metrics.steady_rms)]
     return min(candidates, key=lambda r: r.metrics.steady_rms) if candidates else None
 
 
@@ -224,30 +239,43 @@ def unique_names(bags):
 
 # ------------------------------------------------------------------------------ commands
 def report(bag, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
-    """Metrics and figures of one bag; returns (Run, {kind: png path}). Figures go to out or BAG/report."""
+    """
+    Compute the metrics and draw the figures of one bag; return (Run, {kind: png path}).
+
+    The figures go to `out`, by default BAG/report.
+    """
     run = load(bag, band=band, start=start)
-    out = Path(out) if out is not None else (
-    run.bag if run.bag.is_dir() else run.bag.parent) / 'report'
+    if out is not None:
+        out = Path(out)
+    else:
+        out = (run.bag if run.bag.is_dir() else run.bag.parent) / 'report'
     return run, run.figures(out, band, start)
 
 
 def compare(bags, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
-    """Metrics of several bags and the OTE overlay; returns ([Run], overlay png path)."""
+    """Compute the metrics of several bags and their OTE overlay; return ([Run], png path)."""
     if not bags:
         raise ReportError('give at least one bag')
     runs = [load(b, band=band, start=start, name=n) for b, n in zip(bags, unique_names(bags))]
     out = Path(out) if out is not None else Path(bags[0]).resolve().parent / 'compare'
-    path = figures.compare_figure([(r.name, r.trajectory) for r in runs], out / 'ote_compare.png',
-                                  title='Output tracking error: ' + ', '.join(r.name for r in runs)
-                                  if len(runs) <= 3 else 'Output tracking error', band=band)
+    if len(runs) <= 3:
+        title = 'Output tracking error: ' + ', '.join(r.name for r in runs)
+    else:
+        title = 'Output tracking error'
+    path = figures.compare_figure([(r.name, r.trajectory) for r in runs],
+                                  out / 'ote_compare.png', title=title, band=band)
     return runs, path
 
 
 def config_directory():
-    """The paper's parameter files: the checkout's config/, else the installed share/arm_ftc/config."""
+    """
+    Find the paper's parameter files.
+
+    The checkout's config/ comes first, then the installed share/arm_ftc/config.
+    """
     here = Path(__file__).resolve().parents[2] / 'config'
-    candidates = [here] + [Path(p) / 'share' / 'arm_ftc' / \
-                                'config' for p in (sys.prefix, sys.base_prefix)]
+    candidates = [here] + [Path(p) / 'share' / 'arm_ftc' / 'config'
+                           for p in (sys.prefix, sys.base_prefix)]
     try:
         from ament_index_python.packages import get_package_share_directory
         candidates.append(Path(get_package_share_directory('arm_ftc')) / 'config')
@@ -269,20 +297,23 @@ class Progress:
         self.index, self.name, self.shown = 0, '', -1
 
     def start(self, index, name):
+        """Announce run `index`, called `name`."""
         self.index, self.name, self.shown = index, name, -1
         self._write(f'run {index} of {self.total} {name}: starting', final=not self.tty)
 
     def __call__(self, step, steps):
+        """Show that the current run is at `step` of `steps`."""
         percent = 100.0 * step / max(steps, 1)
+        text = (f'run {self.index} of {self.total} {self.name}: step {step}/{steps} '
+                f'({percent:5.1f} %)')
         if self.tty:
-            self._write(
-                f'run {self.index} of {self.total} {self.name}: step {step}/{steps} ({percent:5.1f} %)')
-        elif int(percent // 25) > self.shown:  # a log file gets a line per quarter, not per second
+            self._write(text)
+        elif int(percent // 25) > self.shown:  # a log file gets a line per quarter, not per call
             self.shown = int(percent // 25)
-            self._write(f'run {self.index} of {self.total} {self.name}: step {step}/{steps} '
-                        f'({percent:5.1f} %)', final=True)
+            self._write(text, final=True)
 
     def done(self, summary):
+        """End the current run's line with `summary`."""
         self._write(f'run {self.index} of {self.total} {self.name}: {summary}', final=True)
 
     def _write(self, text, final=False):
@@ -295,7 +326,8 @@ class Progress:
 
 def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, config_dir=None,
               executor='events', stream=None, runs=PAPER_RUNS):
-    """Run the paper's runs, record them under OUT/bags/<name>, write OUT/report.md.
+    """
+    Run the paper's runs, record them under OUT/bags/<name>, write OUT/report.md.
 
     Returns (path of report.md, {name: Run}, {name: fault text or ""}).
     """
@@ -315,7 +347,7 @@ def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, con
         progress.done(result.summary())
         try:
             loaded[name] = load(bag, band=band, start=start)
-        except ReportError as error:  # e.g. a run that faulted before its first step: report it, go on
+        except ReportError as error:  # e.g. a fault before the first step: report it, go on
             faults[name] = f"{result.fault or 'no data'}; not analysed: {error}"
     total = time.perf_counter() - started
     path = write_reproduce_report(out, loaded, faults, duration=duration, band=band, start=start,
@@ -336,26 +368,27 @@ def _gains(parameters):
 
 
 def verdict(example, runs, start):
-    """The plain sentence on which run has the lowest steady-state RMS OTE."""
+    """Say in plain words which run of `example` has the lowest steady-state RMS OTE."""
     best = lowest_steady_rms(runs)
     if best is None:
-        return (f'**No run of {example} reaches t = {start:g} s, so there is no steady-state RMS to '
-                f'compare** (rerun with a longer duration or an earlier --start).')
-    text = (f"**Lowest steady-state RMS OTE in {example}: `{best.name}` ({best.controller_label}), "
-            f"{fmt(best.metrics.steady_rms, 'rad')}.**")
+        return (f'**No run of {example} reaches t = {start:g} s, so there is no steady-state RMS '
+                f'to compare** (rerun with a longer duration or an earlier --start).')
+    text = (f'**Lowest steady-state RMS OTE in {example}: `{best.name}` '
+            f"({best.controller_label}), {fmt(best.metrics.steady_rms, 'rad')}.**")
     proposed = [r for r in runs if r.controller_label == 'proposed' and r.metrics.steady_complete]
     others = [r for r in runs if r is not best and r.metrics.steady_complete]
     if best.controller_label == 'proposed' and others:
         runner_up = min(others, key=lambda r: r.metrics.steady_rms)
-        text += (f" The proposed controller wins here: the best of the other runs, `{runner_up.name}` "
-                 f"({runner_up.controller_label}), has {fmt(runner_up.metrics.steady_rms, 'rad')}, "
-                 f"{_ratio(runner_up.metrics.steady_rms, best.metrics.steady_rms)} the proposed one's.")
+        ratio = _ratio(runner_up.metrics.steady_rms, best.metrics.steady_rms)
+        text += (' The proposed controller wins here: the best of the other runs, '
+                 f'`{runner_up.name}` ({runner_up.controller_label}), has '
+                 f"{fmt(runner_up.metrics.steady_rms, 'rad')}, {ratio} the proposed one's.")
     elif proposed:
         p = proposed[0]
-        text += (f" The proposed controller does **not** have the lowest steady-state RMS in this "
+        ratio = _ratio(p.metrics.steady_rms, best.metrics.steady_rms)
+        text += (' The proposed controller does **not** have the lowest steady-state RMS in this '
                  f"example: `{p.name}` has {fmt(p.metrics.steady_rms, 'rad')}, "
-                 f"{_ratio(p.metrics.steady_rms, best.metrics.steady_rms)} that of {best.controller_label}. "
-                 f"We report this gap as measured.")
+                 f'{ratio} that of {best.controller_label}. We report this gap as measured.')
     return text
 
 
@@ -363,29 +396,38 @@ def _ratio(a, b):
     return f'{a / b:.3g} times' if b > 0 else 'infinitely many times'
 
 
-def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START,
-                           total_wall=None):
+def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_BAND,
+                           start=DEFAULT_START, total_wall=None):
+    """
+    Write OUT/report.md and its figures (OUT/figures) for the runs `reproduce` made.
+
+    `loaded` is {name: Run} of the runs that could be read back, `faults` {name: fault text}.
+    """
     out = Path(out)
     figure_dir = out / 'figures'
     lines = ['# Reproduction of Meng, Zhao and Yu (2019): adaptive finite-time command-filtered '
              'backstepping with backlash', '']
-    lines += [f"Generated by `arm-ftc reproduce` on {time.strftime('%Y-%m-%d %H:%M:%S')}. Each run went "
-              f"through the node graph (lockstep) and was recorded to a bag under `bags/<run>`; "
-              f"every figure below is computed from those bags.", '']
-    lines += [f'* OTE = ||q - xd|| (rad). Settling time: first time after which OTE stays within '
+    lines += [f"Generated by `arm-ftc reproduce` on {time.strftime('%Y-%m-%d %H:%M:%S')}. "
+              'Each run went through the node graph (lockstep) and was recorded to a bag under '
+              '`bags/<run>`; every figure below is computed from those bags.', '']
+    if duration is not None:
+        length = f"overridden to {format(duration, 'g')} s for every run (the paper runs 20 s)"
+    else:
+        length = 'as configured (20 s, as in the paper)'
+    lines += ['* OTE = ||q - xd|| (rad). Settling time: first time after which OTE stays within '
               f'{band:g} rad. Steady-state figures: over t >= {start:g} s.',
-              f"* Duration: {'overridden to ' + format(duration, 'g') + ' s for every run (the paper runs 20 s)' if duration is not None else 'as configured (20 s, as in the paper)'}."]
+              f'* Duration: {length}.']
     if total_wall is not None:
-        lines.append(f'* Wall-clock time of the {len(loaded)} runs (simulation, recording and reading the '
-                     f'bags back; figures not included): {total_wall:.1f} s.')
+        lines.append(f'* Wall-clock time of the {len(loaded)} runs (simulation, recording and '
+                     f'reading the bags back; figures not included): {total_wall:.1f} s.')
     lines.append('')
     groups = [(example, [loaded[n] for n in names if n in loaded])
-               for example, names in EXAMPLES.items()]
+              for example, names in EXAMPLES.items()]
     missing = [n for n in faults if n not in loaded]
     groups = [(e, runs) for e, runs in groups if runs]
     if missing:
-        lines += ['> **Runs that could not be analysed:** ' +
-     '; '.join(f'`{n}`: {faults[n]}' for n in missing), '']
+        lines += ['> **Runs that could not be analysed:** '
+                  + '; '.join(f'`{n}`: {faults[n]}' for n in missing), '']
     lines += ['## Summary', '']
     for example, runs in groups:
         lines.append('* ' + verdict(example, runs, start))
@@ -395,8 +437,8 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
         model = runs[0].parameters.get('model', '?')
         lines += [f'## {example} (model `{model}`)', '']
         header = ['run', 'controller', 'gains', f'settling time (band {band:g} rad)',
-                  f'steady RMS OTE (t >= {start:g} s)', f'max OTE (t >= {start:g} s)', 'max OTE (all t)',
-                  'peak abs(tau)', 'steps/s']
+                  f'steady RMS OTE (t >= {start:g} s)', f'max OTE (t >= {start:g} s)',
+                  'max OTE (all t)', 'peak abs(tau)', 'steps/s']
         rows = [[f'`{r.name}`', r.controller_label, _gains(r.parameters), _settling(r.metrics),
                  fmt(r.metrics.steady_rms, 'rad'), fmt(r.metrics.steady_max, 'rad'),
                  fmt(r.metrics.max_ote, 'rad'), fmt(r.metrics.peak_tau, 'N m'),
@@ -406,29 +448,32 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
         for r in runs:
             fault = faults.get(r.name) or r.metrics.stop_reason
             if fault:
-                lines += [
-    f'> **`{r.name}` stopped early: {fault}** (metrics cover the steps recorded).', '']
-        overlay = figures.compare_figure([(r.name, r.trajectory) for r in runs],
-                                         figure_dir / f'{slug}_ote_compare.png',
-                                         title=f"{example}: output tracking error (Fig {7 if slug == 'example1' else 9} of the paper)",
-                                         band=band)
+                lines += [f'> **`{r.name}` stopped early: {fault}** '
+                          '(metrics cover the steps recorded).', '']
+        paper_figure = 7 if slug == 'example1' else 9
+        overlay = figures.compare_figure(
+            [(r.name, r.trajectory) for r in runs], figure_dir / f'{slug}_ote_compare.png',
+            title=f'{example}: output tracking error (Fig {paper_figure} of the paper)',
+            band=band)
         lines += [f'![{example}: OTE of every run]({overlay.relative_to(out).as_posix()})', '']
         for r in runs:
             lines += [f'### `{r.name}` ({r.controller_label})', '']
             paths = r.figures(figure_dir / r.name, band, start)
-            captions = {'tracking': 'q against xd', 'theta_hat': 'theta^', 'filter': 'alpha1 against x2c',
-                        'ote': 'OTE', 'torque': 'tau and psi'}
-            lines += [f"Settling {_settling(r.metrics)}, steady RMS OTE {fmt(r.metrics.steady_rms, 'rad')}, "
-                      f"peak abs(tau) {fmt(r.metrics.peak_tau, 'N m')}. Wall clock: {_speed(r.metrics)}.", '']
-            images = [
-    f'![{r.name}: {captions[k]}]({p.relative_to(out).as_posix()})' for k,
-     p in paths.items()]
+            captions = {'tracking': 'q against xd', 'theta_hat': 'theta^',
+                        'filter': 'alpha1 against x2c', 'ote': 'OTE', 'torque': 'tau and psi'}
+            lines += [f'Settling {_settling(r.metrics)}, '
+                      f"steady RMS OTE {fmt(r.metrics.steady_rms, 'rad')}, "
+                      f"peak abs(tau) {fmt(r.metrics.peak_tau, 'N m')}. "
+                      f'Wall clock: {_speed(r.metrics)}.', '']
+            images = [f'![{r.name}: {captions[k]}]({p.relative_to(out).as_posix()})'
+                      for k, p in paths.items()]
             if r.controller_label == 'proposed':
                 lines += images[:1] + [''] + [' '.join(images[1:]), '']
             else:
                 lines += ['<details><summary>Figures</summary>',
-                    '', ' '.join(images), '', '</details>', '']
-            lines += ['<details><summary>Configuration (parameter YAML recorded in the bag)</summary>', '',
+                          '', ' '.join(images), '', '</details>', '']
+            lines += ['<details><summary>Configuration (parameter YAML recorded in the bag)'
+                      '</summary>', '',
                       '```yaml', r.parameters_yaml.rstrip(), '```', '', '</details>', '']
     path = out / 'report.md'
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,8 @@ import yaml
 
 
 def load_run(bag):
-    """Trajectory of a bag, rows aligned by step.
+    """
+    Load the trajectory of a bag, rows aligned by step.
 
     joint_states of step k carries the effort psi_{k-1} (what drove the arm to q_k), so psi is
     shifted back by one row to sit beside the tau_k it came from; the last step's psi is not in
@@ -29,9 +30,12 @@ def load_run(bag):
     psi = np.full((len(joint), n), np.nan)
     psi[:-1] = joint['effort'][1:]
     signals['psi'] = psi
-    for topic, names in ((topics.FILTER_INPUT, ('alpha1',)), (topics.FILTER_OUTPUT, ('x2c', 'x2c_dot')),
-                         (topics.EFFORT_COMMANDS, ('tau',)), (topics.PARAMETER_ESTIMATES, ('theta_hat',)),
-                         (topics.CONTROLLER_STATE, ('x1_tilde', 'v1', 'v2', 'xi1'))):
+    columns = ((topics.FILTER_INPUT, ('alpha1',)),
+               (topics.FILTER_OUTPUT, ('x2c', 'x2c_dot')),
+               (topics.EFFORT_COMMANDS, ('tau',)),
+               (topics.PARAMETER_ESTIMATES, ('theta_hat',)),
+               (topics.CONTROLLER_STATE, ('x1_tilde', 'v1', 'v2', 'xi1')))
+    for topic, names in columns:
         data = table(topic)['data']
         steps = min(steps, len(data))
         width = data.shape[1] // len(names)
@@ -40,13 +44,16 @@ def load_run(bag):
     # No topic carries the torque after the plant's effort limit; it is tau clipped by the limit
     # the run was configured with (the plant's saturation is exactly that clip).
     limit = run_parameters(bag).get('plant.effort_limit') or []
-    signals['tau_applied'] = np.clip(signals['tau'], -np.asarray(limit), np.asarray(limit)) if len(limit) \
-        else signals['tau']
+    if len(limit):
+        limit = np.asarray(limit)
+        signals['tau_applied'] = np.clip(signals['tau'], -limit, limit)
+    else:
+        signals['tau_applied'] = signals['tau']
     return Trajectory(t[:steps], {name: a[:steps] for name, a in signals.items()})
 
 
 def run_parameters(bag):
-    """The resolved parameters the run was made with, as {full name: value}."""
+    """Return the resolved parameters the run was made with, as {full name: value}."""
     from arm_ftc.parameters import _flatten
     record = bag_metadata(bag).get(CONFIG_RECORD)
     if record is None:
@@ -56,7 +63,7 @@ def run_parameters(bag):
 
 
 def run_info(bag):
-    """The wall-clock figures the runner left beside the bag (run_info.yaml), or {}."""
+    """Return the wall-clock figures the runner left beside the bag (run_info.yaml), or {}."""
     from arm_ftc.nodes.recorder import RUN_INFO_FILE
     path = Path(bag)
     path = (path if path.is_dir() else path.parent) / RUN_INFO_FILE

@@ -1,4 +1,5 @@
-"""Parameter studies: many runs of the node graph, one table, one report.
+"""
+Parameter studies: many runs of the node graph, one table, one report.
 
     arm-ftc study config/studies/backlash_example1.yaml [--engine local|dask] [--address ADDR]
                   [--workers N] [--out DIR] [--keep-bags] [--duration S] [--timeout S]
@@ -12,16 +13,16 @@ to vary::
     controllers:                             # named overrides; default: the base file as it is
       proposed: {}
       baseline_case1: {controller.phi1: 0.0, controller.phi2: 0.0, controller.kappa1: 0.0}
-      case3: {from: ../example1_baseline_case3.yaml}   # controller.* and command_filter.* of a file
+      case3: {from: ../example1_baseline_case3.yaml}  # controller.*, command_filter.* of a file
     set: {duration: 20.0}                    # the same for every run
     vary:
       plant.backlash.right: {values: [0.01, 1.0, 2.0]}         # a scalar: every joint
       plant.backlash.left: {same_as: plant.backlash.right, scale: -1.0}    # Sl = -Sr
       controller.k1: {linspace: [5.0, 20.0, 4]}                # or geomspace: [a, b, count]
       control_period: {values: [0.0005, 0.001], log: true}     # log: plot on a log axis
-      command_filter.r1: {uniform: [20.0, 40.0]}               # random: also loguniform: [a, b],
-    random: {samples: 10, seed: 1}                             #   normal: [mean, sd], choice: [...]
-    metrics: {band: 0.1, start: 5.0}         # settling band, rad; steady-state window t >= start, s
+      command_filter.r1: {uniform: [20.0, 40.0]}               # random; also loguniform: [a, b],
+    random: {samples: 10, seed: 1}                             #  normal: [mean, sd], choice: [...]
+    metrics: {band: 0.1, start: 5.0}         # settling band, rad; steady window t >= start, s
     timeout: 900                             # wall seconds per run (default none)
 
 Any parameter of the schema (`arm-ftc params`) can be set, varied or overridden by a controller,
@@ -78,21 +79,25 @@ def add_study_parser(subparsers):
 
 
 def cmd_study(args):
+    """Run `arm-ftc study` with parsed `args`; return the exit status."""
     from arm_ftc.study.cli import cmd_study as command
     return command(args)
 
 
 def load_study(path, *, duration=None):
+    """Parse and check a study file; return a Study (see `spec.load_study`)."""
     from arm_ftc.study.spec import load_study as load
     return load(path, duration=duration)
 
 
 def expand(study):
+    """Return every run of a study as a RunSpec, in run-index order (see `spec.expand`)."""
     from arm_ftc.study.spec import expand as expand_
     return expand_(study)
 
 
 def run_study(study, out=None, **options):
+    """Run a study and write its table and report; return a StudyOutcome (see `run.run_study`)."""
     from arm_ftc.study.run import run_study as run
     return run(study, out, **options)
 

@@ -1,4 +1,5 @@
-"""Where the runs execute: a local process pool, or a Dask distributed cluster.
+"""
+Where the runs execute: a local process pool, or a Dask distributed cluster.
 
 Both look the same to `run_study`: `submit(task)` returns a concurrent.futures.Future of
 `execute.run_task(task)`, `stop()` abandons what has not started. The runs themselves are
@@ -26,21 +27,28 @@ ENGINES = ('local', 'dask')
 
 
 def default_workers():
+    """Return the number of parallel runs by default: the CPU count."""
     return os.cpu_count() or 1
 
 
 class LocalEngine:
-    """concurrent.futures.ProcessPoolExecutor with the 'spawn' context (no fork of a process
-    that may hold ROS or Dask threads)."""
+    """
+    Run the tasks on a concurrent.futures.ProcessPoolExecutor with the 'spawn' context.
+
+    'spawn', not 'fork': the study's process may hold ROS or Dask threads, which a fork would
+    copy in an undefined state.
+    """
 
     def __init__(self, workers=None):
         self.workers = max(1, workers or default_workers())
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
                                             mp_context=multiprocessing.get_context('spawn'),
                                             initializer=worker_initializer)
-        self.description = f"local process pool, {self.workers} worker{'s' if self.workers > 1 else ''}"
+        plural = 's' if self.workers > 1 else ''
+        self.description = f'local process pool, {self.workers} worker{plural}'
 
     def submit(self, task):
+        """Start `execute.run_task(task)`; return its Future."""
         return self.executor.submit(run_task, task)
 
     def stop(self):
@@ -55,12 +63,17 @@ class LocalEngine:
                 pass
 
     def close(self):
+        """Wait for the pool's workers to exit."""
         self.executor.shutdown(wait=True)
 
 
 class DaskEngine:
-    """A Dask distributed Client: on the cluster at `address`, else on a LocalCluster of
-    `workers` single-threaded worker processes."""
+    """
+    Run the tasks through a Dask distributed Client.
+
+    The client connects to the cluster at `address`, else to a LocalCluster of `workers`
+    single-threaded worker processes.
+    """
 
     def __init__(self, workers=None, address=None):
         try:
@@ -75,12 +88,8 @@ class DaskEngine:
             except (OSError, TimeoutError) as error:
                 raise StudyError(
                     f'--address {address}: cannot reach a Dask scheduler ({error})') from None
-            threads = sum(
-    w.get(
-        'nthreads',
-        1) for w in self.client.scheduler_info().get(
-            'workers',
-             {}).values())
+            members = self.client.scheduler_info().get('workers', {}).values()
+            threads = sum(w.get('nthreads', 1) for w in members)
             self.description = f'Dask cluster at {address}, {threads} worker threads'
         else:
             import logging
@@ -91,22 +100,27 @@ class DaskEngine:
             main_thread = threading.current_thread() is threading.main_thread()
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
             try:
-                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                            dashboard_address=None, silence_logs=logging.ERROR)
+                self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                            processes=True, dashboard_address=None,
+                                            silence_logs=logging.ERROR)
             finally:
                 if main_thread:
                     signal.signal(signal.SIGINT, previous)
             self.client = Client(self.cluster)
-            self.description = f"Dask LocalCluster, {workers} worker process{'es' if workers > 1 else ''}"
+            plural = 'es' if workers > 1 else ''
+            self.description = f'Dask LocalCluster, {workers} worker process{plural}'
         self.executor = self.client.get_executor(pure=False)
 
     def submit(self, task):
+        """Start `execute.run_task(task)` on the cluster; return its Future."""
         return self.executor.submit(run_task, task)
 
     def stop(self):
+        """Abandon the tasks that have not started."""
         self.executor.shutdown(wait=False)
 
     def close(self):
+        """Close the client, and the LocalCluster if this engine started one."""
         try:
             self.client.close()
         finally:
@@ -115,6 +129,7 @@ class DaskEngine:
 
 
 def open_engine(engine='local', workers=None, address=None):
+    """Return the engine named `engine` ('local' or 'dask'); StudyError for a bad choice."""
     if engine == 'local':
         if address:
             raise StudyError('--address is for --engine dask')

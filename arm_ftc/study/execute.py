@@ -1,4 +1,5 @@
-"""One run of a study, wherever an engine puts it.
+"""
+One run of a study, wherever an engine puts it.
 
 `run_task(task)` is what the engines execute (in a process-pool worker or on a Dask worker). It
 starts a fresh Python process for the run (`python -m arm_ftc.study.execute TASK RESULT`), which
@@ -46,15 +47,16 @@ def _package_root():
 def _child_environment(folder):
     env = dict(os.environ)
     # The child must import the same arm_ftc as this worker, installed or from a checkout.
-    env['PYTHONPATH'] = _package_root() + (os.pathsep + env['PYTHONPATH']
-                                      if env.get('PYTHONPATH') else '')
+    rest = os.pathsep + env['PYTHONPATH'] if env.get('PYTHONPATH') else ''
+    env['PYTHONPATH'] = _package_root() + rest
     env['ROS_LOG_DIR'] = str(folder / 'ros_log')  # ROS's log files go away with the run's folder
     env.setdefault('PYTHONHASHSEED', '0')
     return env
 
 
 def run_task(task):
-    """Run one study run in a child process; return its result dict (see the module docstring).
+    """
+    Run one study run in a child process; return its result dict (see the module docstring).
 
     `task`: index, key, params_yaml, band, start, timeout (s or None), bag (a directory to keep
     the bag in, or None to record into a temporary folder and delete it), name.
@@ -66,7 +68,7 @@ def run_task(task):
         (folder / 'task.json').write_text(json.dumps(task))
         out_path, err_path = folder / 'result.json', folder / 'stderr.log'
         command = [sys.executable, '-m', 'arm_ftc.study.execute',
-            str(folder / 'task.json'), str(out_path)]
+                   str(folder / 'task.json'), str(out_path)]
         with open(err_path, 'wb') as err:
             child = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=err, stderr=err,
                                      env=_child_environment(folder), cwd=str(folder))
@@ -80,15 +82,17 @@ def run_task(task):
                 _stop(child)
                 _RUNNING.remove((child, folder))
         if timed_out:
-            result.update(status='timeout', reason=f"no result within the timeout of {task['timeout']:g} s "
-                                                   f"wall time; the run was killed")
+            result.update(status='timeout',
+                          reason=f"no result within the timeout of {task['timeout']:g} s "
+                                 'wall time; the run was killed')
         elif out_path.exists():
             result.update(json.loads(out_path.read_text()))
         else:
             tail = err_path.read_text(errors='replace')[-STDERR_TAIL:].strip().splitlines()
             last = next((line for line in reversed(tail) if line.strip()), '')
-            result.update(status='error', reason=_one_line(f"the run's process exited with status "
-                                                           f"{child.returncode}" + (f': {last}' if last else '')))
+            reason = f"the run's process exited with status {child.returncode}"
+            result.update(status='error',
+                          reason=_one_line(reason + (f': {last}' if last else '')))
     except Exception as error:  # the supervisor itself failed (no temp space, ...): still a row
         result.update(status='error', reason=_one_line(f'{type(error).__name__}: {error}'))
     finally:
@@ -101,8 +105,11 @@ def run_task(task):
 
 
 def _stop(child):
-    """Make sure the run's process is gone: SIGTERM (the runner then stops the graph and closes
-    its bag), then SIGKILL."""
+    """
+    Make sure the run's process is gone: SIGTERM, then SIGKILL after GRACE seconds.
+
+    SIGTERM first, so that the runner stops the graph and closes its bag.
+    """
     if child.poll() is not None:
         return
     child.terminate()
@@ -117,9 +124,13 @@ _RUNNING = []  # (process, folder) of the runs this worker supervises (one, in a
 
 
 def worker_initializer():
-    """For process-pool workers. Ctrl-C is for the study, which then stops the pool; the runs
-    get it too on a terminal and stop through their own handlers. SIGTERM (how the study stops
-    its workers) stops this worker's run, then the worker."""
+    """
+    Set up the signals of a process-pool worker.
+
+    Ctrl-C is for the study, which then stops the pool; the runs get it too on a terminal and
+    stop through their own handlers. SIGTERM (how the study stops its workers) stops this
+    worker's run, then the worker.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def terminate(signum, _frame):
@@ -132,7 +143,7 @@ def worker_initializer():
 
 # ------------------------------------------------------------------------------ the child
 def flat_metrics(m):
-    """RunMetrics as flat columns: the scalars, then per joint and per parameter."""
+    """Return a RunMetrics as flat columns: the scalars, then per joint and per parameter."""
     out = {name: getattr(m, name) for name in SCALAR_METRICS}
     out['peak_tau'], out['peak_psi'] = m.peak_tau, m.peak_psi
     for name in PER_JOINT_METRICS:
@@ -149,7 +160,7 @@ PER_JOINT_METRICS = ('joint_rms', 'tau_peak', 'tau_rms', 'psi_peak', 'psi_rms')
 
 
 def execute(task):
-    """The run itself, in this (fresh) process: graph, bag, metrics; returns the result dict."""
+    """Make the run in this (fresh) process: graph, bag, metrics; return the result dict."""
     folder = Path.cwd()
     params = folder / 'params.yaml'
     params.write_text(task['params_yaml'])
@@ -163,21 +174,21 @@ def execute(task):
         return {'status': 'invalid', 'reason': _one_line(error)}
     except Exception as error:
         return {'status': 'error', 'reason': _one_line(f'{type(error).__name__}: {error}')}
-    result = {'timing': {'wall_time_s': round(run.wall_time, 3),
-                         'steps_per_second': round(run.steps / run.wall_time, 1) if run.wall_time > 0 else None}}
+    rate = round(run.steps / run.wall_time, 1) if run.wall_time > 0 else None
+    result = {'timing': {'wall_time_s': round(run.wall_time, 3), 'steps_per_second': rate}}
     if run.interrupted:
         return dict(result, status='interrupted', reason=f'stopped by {run.interrupted}')
     result.update(status='fault' if run.fault else 'ok',
-     reason=_one_line(run.fault) if run.fault else '')
+                  reason=_one_line(run.fault) if run.fault else '')
     try:
         from arm_ftc.analysis.metrics import run_metrics
         from arm_ftc.analysis.run import load_run
         trajectory = load_run(bag)
         if len(trajectory.t):
             model = config.model
-            metrics = run_metrics(trajectory, band=task['band'], start=task['start'], name=task.get('name', ''),
-                                  joint_names=model.joint_names, parameter_names=model.parameter_names,
-                                  model=config['model'])
+            metrics = run_metrics(trajectory, band=task['band'], start=task['start'],
+                                  name=task.get('name', ''), joint_names=model.joint_names,
+                                  parameter_names=model.parameter_names, model=config['model'])
             result['metrics'] = flat_metrics(metrics)
     except Exception as error:
         result.update(status='error', reason=_one_line(
@@ -186,6 +197,7 @@ def execute(task):
 
 
 def main(argv=None):
+    """Run the task file argv[0] and write its result to argv[1] (the run's own process)."""
     argv = sys.argv[1:] if argv is None else argv
     task_path, result_path = argv
     task = json.loads(Path(task_path).read_text())

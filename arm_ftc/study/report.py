@@ -1,4 +1,5 @@
-"""OUT/report.md and its plots: each metric against each varied parameter, a line per controller.
+"""
+OUT/report.md and its plots: each metric against each varied parameter, a line per controller.
 
 One PNG per independent varied parameter (ties, `same_as`, follow their target and get none),
 four panels: steady RMS OTE, max OTE in the steady window, settling time, peak |tau|. Only runs
@@ -10,17 +11,22 @@ as points, not lines.
 import math
 from pathlib import Path
 
-from arm_ftc.study.table import _cell, FAILED
+from arm_ftc.study.table import cell, FAILED
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 import numpy as np
 
 DPI = 110
-PANELS = (('steady_rms', 'steady RMS OTE (rad)', True), ('steady_max', 'max OTE, steady window (rad)', True),
-          ('settling_time', 'settling time (s)', False), ('peak_tau', 'peak |tau| (N m)', True))
+# (metric, panel title, log y axis allowed)
+PANELS = (('steady_rms', 'steady RMS OTE (rad)', True),
+          ('steady_max', 'max OTE, steady window (rad)', True),
+          ('settling_time', 'settling time (s)', False),
+          ('peak_tau', 'peak |tau| (N m)', True))
+# (metric, column title) of the table in report.md
 TABLE = (('settling_time', 'settling time (s)'), ('steady_rms', 'steady RMS OTE (rad)'),
-         ('steady_max', 'max OTE t >= start (rad)'), ('max_ote', 'max OTE (rad)'), ('peak_tau', 'peak |tau| (N m)'))
+         ('steady_max', 'max OTE t >= start (rad)'), ('max_ote', 'max OTE (rad)'),
+         ('peak_tau', 'peak |tau| (N m)'))
 MAX_LINES = 4
 MAX_TABLE_ROWS = 200
 
@@ -47,12 +53,17 @@ def _x_positions(values):
         return [float(v) for v in values], None
     labels = []
     for v in values:
-        if _cell(v) not in labels:
-            labels.append(_cell(v))
-    return [float(labels.index(_cell(v))) for v in values], labels
+        if cell(v) not in labels:
+            labels.append(cell(v))
+    return [float(labels.index(cell(v))) for v in values], labels
 
 
 def parameter_figure(study, rows, axis, path):
+    """
+    Draw the four metric panels of `rows` against the varied parameter `axis`; return `path`.
+
+    Only ok runs are drawn; a run that never settled is a marker at the top of its panel.
+    """
     controllers = list(study.controllers)
     others = [a.name for a in study.independent_axes if a.name != axis.name]
     ok = [r for r in rows if r['status'] == 'ok']
@@ -68,19 +79,19 @@ def parameter_figure(study, rows, axis, path):
             mine = [r for r in ok if r['controller'] == controller]
             groups = {}
             for r in mine:
-                groups.setdefault(tuple(_cell(r['point'][o]) for o in others), []).append(r)
+                groups.setdefault(tuple(cell(r['point'][o]) for o in others), []).append(r)
             aggregate = len(groups) > MAX_LINES
             if aggregate:
                 groups = {(): mine}
             for g, (combo, members) in enumerate(sorted(groups.items())):
-                label = controller + ('' if not combo else ' (' + \
-                                      ', '.join(f'{o}={v}' for o, v in zip(others, combo)) + ')')
+                label = controller
+                if combo:
+                    label += ' (' + ', '.join(f'{o}={v}' for o, v in zip(others, combo)) + ')'
                 points = sorted((x_of[r['index']], r['metrics'].get(metric)) for r in members)
-                finite = [
-    (x, y) for x, y in points if isinstance(
-        y, (int, float)) and math.isfinite(y)]
+                finite = [(x, y) for x, y in points
+                          if isinstance(y, (int, float)) and math.isfinite(y)]
                 never = [x for x, y in points if isinstance(y, float) and math.isinf(y)]
-                style = dict(color=colors[c % 10], linestyle=('-', '--', ':', '-.')[g % 4])
+                style = {'color': colors[c % 10], 'linestyle': ('-', '--', ':', '-.')[g % 4]}
                 if aggregate and finite:
                     by_x = {}
                     for x, y in finite:
@@ -101,8 +112,8 @@ def parameter_figure(study, rows, axis, path):
                 drawn_positive += [y for _, y in finite if y > 0]
                 if never:
                     top = blended_transform_factory(panel.transData, panel.transAxes)
-                    panel.plot(never, [0.96] * len(never), transform=top, linestyle='none', marker='^',
-                               mfc='none', color=style['color'])
+                    panel.plot(never, [0.96] * len(never), transform=top, linestyle='none',
+                               marker='^', mfc='none', color=style['color'])
         if logy and drawn_positive and max(drawn_positive) / min(drawn_positive) > 30:
             panel.set_yscale('log')
         elif metric == 'settling_time':
@@ -111,8 +122,8 @@ def parameter_figure(study, rows, axis, path):
             panel.set_xscale('log')
         if labels is not None:
             panel.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
-        panel.set_title(title + (' (^: never settled)' if metric ==
-                        'settling_time' else ''), fontsize=9)
+        never_note = ' (^: never settled)' if metric == 'settling_time' else ''
+        panel.set_title(title + never_note, fontsize=9)
         panel.set_xlabel(axis.name, fontsize=8)
         panel.grid(True, which='both', alpha=0.3)
         if not panel.has_data():
@@ -126,15 +137,8 @@ def parameter_figure(study, rows, axis, path):
                 handles.append(handle)
                 names.append(name)
     if handles:
-        figure.legend(
-    handles,
-    names,
-    loc='lower center',
-    ncol=min(
-        4,
-        len(names)),
-        fontsize=8,
-         frameon=False)
+        figure.legend(handles, names, loc='lower center', ncol=min(4, len(names)), fontsize=8,
+                      frameon=False)
     figure.suptitle(f'{study.name}: metrics against {axis.name}', fontsize=11)
     figure.tight_layout(rect=(0, 0.06 if handles else 0, 1, 0.97))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,13 +154,14 @@ def _controller_text(inherited, overrides):
 
 
 def write_report(study, outcome):
+    """Write OUT/report.md and one figure per independent varied parameter; return their paths."""
     out = Path(outcome.out)
     rows = outcome.rows
     paths = {}
     for axis in study.independent_axes:
         safe = ''.join(ch if ch.isalnum() or ch in '._-' else '_' for ch in axis.name)
-        paths[f'figure:{axis.name}'] = parameter_figure(
-    study, rows, axis, out / 'figures' / f'{safe}.png')
+        paths[f'figure:{axis.name}'] = parameter_figure(study, rows, axis,
+                                                        out / 'figures' / f'{safe}.png')
     counts = outcome.counts
     lines = [f'# Study `{study.name}`', '']
     if study.description:
@@ -166,33 +171,32 @@ def write_report(study, outcome):
               + ('; **incomplete: run the same command again to finish it**' if len(rows)
                  < outcome.total else ''),
               f'- settling band {study.band:g} rad; steady-state window t >= {study.start:g} s'
-              + (f"; every run's duration set to {study.duration:g} s (--duration)" if study.duration else ''),
+              + (f"; every run's duration set to {study.duration:g} s (--duration)"
+                 if study.duration else ''),
               '- controllers:']
-    lines += [f'  - **{name}**: {_controller_text(*layers)}' for name,
-                                                  layers in study.controllers.items()]
+    lines += [f'  - **{name}**: {_controller_text(*layers)}'
+              for name, layers in study.controllers.items()]
     if study.fixed:
-        lines.append(
-    '- the same for every run: ' +
-    ', '.join(
-        f'`{k}` = {_fmt(v)}' for k,
-         v in study.fixed.items()))
+        lines.append('- the same for every run: '
+                     + ', '.join(f'`{k}` = {_fmt(v)}' for k, v in study.fixed.items()))
     lines.append('- varied:')
     lines += [f'  - `{a.name}`: {a.describe()}' for a in study.axes]
     if study.samples:
         lines.append(f'- random draws: {study.samples} samples, seed {study.seed}')
     if outcome.engine:
-        lines.append(f'- this session: {outcome.executed} runs on {outcome.engine} in {outcome.wall_time:.1f} s '
-                     f'wall ({outcome.reused} were already done); per-run wall times in `timings.csv`')
-    lines += ['', "The full table, with per-joint figures and final estimates, is `results.csv`; each run's "
-              "parameter file is `runs/NNNN.yaml`.", '']
+        lines.append(f'- this session: {outcome.executed} runs on {outcome.engine} in '
+                     f'{outcome.wall_time:.1f} s wall ({outcome.reused} were already done); '
+                     'per-run wall times in `timings.csv`')
+    lines += ['', 'The full table, with per-joint figures and final estimates, is `results.csv`; '
+              "each run's parameter file is `runs/NNNN.yaml`.", '']
 
-    header = ['run', 'controller'] + \
-        [f'`{c}`' for c in study.columns] + ['status'] + [t for _, t in TABLE]
+    header = (['run', 'controller'] + [f'`{c}`' for c in study.columns] + ['status']
+              + [t for _, t in TABLE])
     lines += ['## Results', '', '| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for row in rows[:MAX_TABLE_ROWS]:
         metrics = row.get('metrics', {})
-        cells = [str(row['index']), row['controller']] + [_fmt(row['point'].get(c))
-                     for c in study.columns]
+        cells = [str(row['index']), row['controller']]
+        cells += [_fmt(row['point'].get(c)) for c in study.columns]
         cells += [row['status']] + [_fmt(metrics.get(m)) if metrics else '' for m, _ in TABLE]
         lines.append('| ' + ' | '.join(cells) + ' |')
     if len(rows) > MAX_TABLE_ROWS:
@@ -201,8 +205,8 @@ def write_report(study, outcome):
     if failed:
         lines += ['', '## Runs that did not finish cleanly', '']
         lines += [f"- run {r['index']} ({r['controller']}, "
-                  + ', '.join(f'{k} = {_fmt(v)}' for k,
-     v in r['point'].items()) + f"): **{r['status']}**: {r['reason']}"
+                  + ', '.join(f'{k} = {_fmt(v)}' for k, v in r['point'].items())
+                  + f"): **{r['status']}**: {r['reason']}"
                   for r in failed]
     if any(k.startswith('figure:') for k in paths):
         lines += ['', '## Figures', '']

@@ -1,9 +1,10 @@
-"""`run_study`: expand a study, run what is not done yet, write the table and the report.
+"""
+`run_study`: expand a study, run what is not done yet, write the table and the report.
 
 Output folder (OUT):
 
     study.yaml            the study file as given
-    runs/NNNN.json        one finished run: its row (status, reason, varied values, metrics, timing)
+    runs/NNNN.json        one finished run: its row (status, reason, point, metrics, timing)
     runs/NNNN.yaml        the run's full resolved parameter file (`arm-ftc sim --params-file` it)
     results.csv           the table, one row per run, sorted by run index; no wall-clock field
     timings.csv           wall time, steps/s and host of each run (differs run to run)
@@ -28,6 +29,8 @@ from arm_ftc.study.spec import expand, load_study
 
 @dataclass
 class StudyOutcome:
+    """What `run_study` did: every run's row, how many ran now, where the outputs are."""
+
     out: Path
     rows: list                 # every run's row, by index
     executed: int              # runs executed by this call
@@ -40,6 +43,7 @@ class StudyOutcome:
 
     @property
     def counts(self):
+        """Return {status: number of runs}."""
         counts = {}
         for row in self.rows:
             counts[row['status']] = counts.get(row['status'], 0) + 1
@@ -47,6 +51,7 @@ class StudyOutcome:
 
     @property
     def failed(self):
+        """Return the number of runs whose status is a failure."""
         return sum(1 for row in self.rows if row['status'] in table.FAILED)
 
 
@@ -55,28 +60,37 @@ def _clock(seconds):
         return '?'
     seconds = int(round(seconds))
     hours, rest = divmod(seconds, 3600)
-    return f'{hours}:{rest // 60:02d}:{rest % 60:02d}' if hours else f'{rest // 60}:{rest % 60:02d}'
+    if hours:
+        return f'{hours}:{rest // 60:02d}:{rest % 60:02d}'
+    return f'{rest // 60}:{rest % 60:02d}'
 
 
 class Progress:
-    """Runs done, failed, remaining and the time left, on stderr: one line kept up to date on a
-    terminal, a line per finished run otherwise."""
+    """
+    Show runs done, failed, remaining and the time left on a stream (stderr).
+
+    On a terminal one line is kept up to date; otherwise each finished run gets a line.
+    """
 
     def __init__(self, stream, total, done, failed, name):
-        self.stream, self.total, self.done, self.failed, self.name = stream, total, done, failed, name
+        self.stream, self.total, self.name = stream, total, name
+        self.done, self.failed = done, failed
         self.tty = bool(stream is not None and getattr(stream, 'isatty', lambda: False)())
         self.started = time.monotonic()
         self.finished_here = 0
         self.shown = 0.0
 
     def line(self):
+        """Return the status line: done, failed, remaining, elapsed and estimated time left."""
         elapsed = time.monotonic() - self.started
         remaining = self.total - self.done
         left = elapsed / self.finished_here * remaining if self.finished_here else None
-        return (f"study {self.name}: {self.done}/{self.total} done ({self.failed} failed), {remaining} remaining, "
+        return (f'study {self.name}: {self.done}/{self.total} done ({self.failed} failed), '
+                f'{remaining} remaining, '
                 f"elapsed {_clock(elapsed)}, left ~{_clock(left) if remaining else '0:00'}")
 
     def note(self, text):
+        """Write a line of text (above the status line on a terminal)."""
         if self.stream is None:
             return
         if self.tty:
@@ -86,13 +100,16 @@ class Progress:
         self.stream.flush()
 
     def finished(self, row, failed):
+        """Count a finished run and show it (on a terminal only if it failed)."""
         self.done += 1
         self.finished_here += 1
         self.failed += int(failed)
-        point = ' '.join(f'{k}={table._cell(v)}' for k, v in row['point'].items())
+        point = ' '.join(f'{k}={table.cell(v)}' for k, v in row['point'].items())
         wall = row.get('timing', {}).get('total_wall_s')
-        text = (f"run {row['index']} [{row['controller']}{' ' + point if point else ''}]: {row['status']}"
-                + (f' ({wall:.1f} s)' if wall else '') + (f": {row['reason']}" if row.get('reason') else ''))
+        text = (f"run {row['index']} [{row['controller']}{' ' + point if point else ''}]: "
+                f"{row['status']}"
+                + (f' ({wall:.1f} s)' if wall else '')
+                + (f": {row['reason']}" if row.get('reason') else ''))
         if self.tty and not failed:
             self.tick(force=True)
         elif self.tty:
@@ -101,24 +118,28 @@ class Progress:
             self.note(text + '  | ' + self.line())
 
     def tick(self, force=False):
+        """Redraw the status line on a terminal, at most once a second unless `force`."""
         if self.tty and (force or time.monotonic() - self.shown >= 1.0):
             self.stream.write('\r\033[K' + self.line())
             self.stream.flush()
             self.shown = time.monotonic()
 
     def close(self):
+        """End the status line on a terminal."""
         if self.tty:
             self.stream.write('\r\033[K' + self.line() + '\n')
             self.stream.flush()
 
 
 def default_out(study):
+    """Return the default output folder of a study: output/studies/<name>."""
     return Path('output') / 'studies' / study.name
 
 
 def run_study(study, out=None, *, engine='local', workers=None, address=None, keep_bags=False,
               duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True):
-    """Run a study (a Study or the path of a study file); return a StudyOutcome.
+    """
+    Run a study (a Study or the path of a study file); return a StudyOutcome.
 
     `timeout` (wall s per run) overrides the study's; `duration` every run's duration.
     `retry_failed` redoes stored runs whose status is not ok. `progress`: a stream or None.
@@ -140,28 +161,23 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
     rows, pending = {}, []
     for spec in specs:
         stem = table.run_stem(spec.index, total)
-        base = {
-    'index': spec.index,
-    'controller': spec.controller,
-    'point': spec.point,
-     'key': spec.key}
+        base = {'index': spec.index, 'controller': spec.controller, 'point': spec.point,
+                'key': spec.key}
         if spec.error:
-            rows[spec.index] = dict(base,
-    status='invalid',
-    reason=spec.error,
-    metrics={},
-     params_file='')
+            rows[spec.index] = dict(base, status='invalid', reason=spec.error, metrics={},
+                                    params_file='')
             continue
         stored = table.load_row(runs_dir / f'{stem}.json')
-        if (stored is not None and stored.get('key') == spec.key and stored.get('status') in table.STATUSES
+        if (stored is not None and stored.get('key') == spec.key
+                and stored.get('status') in table.STATUSES
                 and not (retry_failed and stored['status'] != 'ok')):
             rows[spec.index] = dict(stored, **base)
             continue
         bag = (out / 'bags' / f'{stem}_{spec.controller}').resolve() if keep_bags else None
         pending.append((spec, stem, base, {
-            'index': spec.index, 'key': spec.key, 'params_yaml': spec.params_yaml, 'band': study.band,
-            'start': study.start, 'timeout': timeout, 'bag': str(bag) if bag else None,
-            'name': f'{stem}_{spec.controller}'}))
+            'index': spec.index, 'key': spec.key, 'params_yaml': spec.params_yaml,
+            'band': study.band, 'start': study.start, 'timeout': timeout,
+            'bag': str(bag) if bag else None, 'name': f'{stem}_{spec.controller}'}))
     reused = sum(1 for spec in specs if not spec.error and spec.index in rows)
 
     already_failed = sum(1 for r in rows.values() if r['status'] in table.FAILED)
@@ -171,8 +187,8 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
             if spec.error:
                 meter.note(f'run {spec.index} [{spec.controller}]: invalid: {spec.error}')
     if progress is not None and reused:
-        meter.note(
-            f'study {study.name}: {reused} of {total} runs already done in {out}; {len(pending)} to run')
+        meter.note(f'study {study.name}: {reused} of {total} runs already done in {out}; '
+                   f'{len(pending)} to run')
     started = time.perf_counter()
     executed, interrupted, description = 0, False, ''
     if pending:
@@ -239,7 +255,7 @@ def _collect(future, what, rows, runs_dir, meter):
         return 1
     if result.get('status') == 'interrupted':
         meter.note(f"run {spec.index} [{spec.controller}]: {result.get('reason', 'interrupted')}; "
-                   f"not kept, it is done again when the study is resumed")
+                   'not kept, it is done again when the study is resumed')
         return 0
     row = dict(result, **base, params_file=f'runs/{stem}.yaml')
     row.setdefault('metrics', {})
@@ -249,4 +265,3 @@ def _collect(future, what, rows, runs_dir, meter):
     rows[spec.index] = row
     meter.finished(row, row['status'] in table.FAILED)
     return 1
-

@@ -1,4 +1,5 @@
-"""Study files: parse one (`load_study`) and expand it into runs (`expand`).
+"""
+Study files: parse one (`load_study`) and expand it into runs (`expand`).
 
 See the package docstring (`arm_ftc.study`) for the format. Everything here is pure: no ROS, no
 processes. A study file that is malformed raises `StudyError` (a `ConfigError`, so `arm-ftc`
@@ -26,21 +27,15 @@ import numpy as np
 import yaml
 
 MODEL_ERROR = 'model_error'
-TOP_KEYS = (
-    'name',
-    'description',
-    'base',
-    'controllers',
-    'set',
-    'vary',
-    'random',
-    'metrics',
-     'timeout')
+TOP_KEYS = ('name', 'description', 'base', 'controllers', 'set', 'vary', 'random', 'metrics',
+            'timeout')
 GRID_KINDS = ('values', 'linspace', 'geomspace')
 RANDOM_KINDS = ('uniform', 'loguniform', 'normal', 'choice')
 AXIS_KINDS = GRID_KINDS + RANDOM_KINDS + ('same_as',)
+# The keys an axis of each kind takes beside its kind and `log`.
 AXIS_OPTIONS = {'values': (), 'linspace': (), 'geomspace': (), 'uniform': ('size',),
-                'loguniform': ('size',), 'normal': ('size',), 'choice': (), 'same_as': ('scale', 'offset')}
+                'loguniform': ('size',), 'normal': ('size',), 'choice': (),
+                'same_as': ('scale', 'offset')}
 # Set by the runner / the study for every run; a study may not choose them.
 RESERVED = ('recorder.output', 'recorder.overwrite', 'wait_for_recorder')
 CONTROLLER_FROM_SECTIONS = ('controller', 'command_filter')
@@ -53,6 +48,7 @@ class StudyError(ConfigError):
 @dataclass
 class Axis:
     """One varied parameter: `kind` is grid, random or tied; grid axes carry their values."""
+
     name: str
     kind: str
     spec: dict
@@ -60,14 +56,16 @@ class Axis:
     log: bool = False  # plot against a log axis
 
     def describe(self):
+        """Describe the axis in a few words, for the report."""
         if self.kind == 'tied':
             scale, offset = self.spec.get('scale', 1.0), self.spec.get('offset', 0.0)
-            text = f"{_fmt(scale)} x {self.spec['same_as']}" if scale != 1 else self.spec['same_as']
+            target = self.spec['same_as']
+            text = f'{_fmt(scale)} x {target}' if scale != 1 else target
             return text + (f' + {_fmt(offset)}' if offset else '')
         if self.kind == 'random':
             (kind, arguments), = ((k, v) for k, v in self.spec.items() if k in RANDOM_KINDS)
-            return f'random {kind} {arguments}' + \
-                (f", size {self.spec['size']}" if 'size' in self.spec else '')
+            size = f", size {self.spec['size']}" if 'size' in self.spec else ''
+            return f'random {kind} {arguments}{size}'
         return f'{len(self.values)} values: ' + ', '.join(_fmt(v) for v in self.values)
 
 
@@ -90,17 +88,19 @@ class Study:
 
     @property
     def independent_axes(self):
+        """Return the grid and random axes (those not tied to another)."""
         return [a for a in self.axes if a.kind != 'tied']
 
     @property
     def columns(self):
-        """The names of the varied values, as table columns, in declaration order."""
+        """Return the names of the varied values, as table columns, in declaration order."""
         return [a.name for a in self.axes]
 
 
 @dataclass
 class RunSpec:
     """One run of a study: a controller at one point of the parameter space."""
+
     index: int
     controller: str
     point: dict                # varied name -> value as given (scalars stay scalars)
@@ -125,7 +125,7 @@ def _suggest(name, known):
 
 
 def find_file(name, study_dir, what):
-    """A path named in a study: relative to the study file's folder, else to the cwd."""
+    """Find a file a study names: relative to the study file's folder, else to the cwd."""
     path = Path(name).expanduser()
     candidates = [path] if path.is_absolute() else [study_dir / path, Path.cwd() / path]
     for candidate in candidates:
@@ -173,9 +173,13 @@ def _number(value, where):
 
 
 def _clean(value, digits=None):
-    """numpy scalars and arrays to plain Python. With `digits`, floats are rounded to that many
-    significant digits: values the study computes (linspace, ties) then read as typed, 0.3 and
-    not 0.30000000000000004. Values the user lists are kept to the bit."""
+    """
+    Convert numpy scalars and arrays to plain Python.
+
+    With `digits`, floats are rounded to that many significant digits: values the study computes
+    (linspace, ties) then read as typed, 0.3 and not 0.30000000000000004. Values the user lists
+    are kept to the bit.
+    """
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if isinstance(value, (list, tuple)):
@@ -268,8 +272,8 @@ def load_study(path, *, duration=None):
                 f'study file {str(path)!r}: unknown key {key!r}{_suggest(key, TOP_KEYS)}')
     folder = path.resolve().parent
     if 'base' not in document:
-        raise StudyError(
-            f"study file {str(path)!r}: 'base' (the parameter file the runs start from) is required")
+        raise StudyError(f"study file {str(path)!r}: 'base' (the parameter file the runs start "
+                         'from) is required')
     base = find_file(str(document['base']), folder, 'base parameter file')
     load_parameter_file(base)  # a bad base file is a study error, reported now
 
@@ -304,8 +308,8 @@ def load_study(path, *, duration=None):
         while current.kind == 'tied':
             target = current.spec['same_as']
             if target not in by_name:
-                raise StudyError(f'vary: {current.name}: same_as {target!r} is not a varied parameter'
-                                 f'{_suggest(target, by_name)}')
+                raise StudyError(f'vary: {current.name}: same_as {target!r} is not a varied '
+                                 f'parameter{_suggest(target, by_name)}')
             if target in seen:
                 raise StudyError(f"vary: same_as cycle {' -> '.join(seen + [target])}")
             seen.append(target)
@@ -355,13 +359,14 @@ def load_study(path, *, duration=None):
         raise StudyError('timeout must be > 0 (wall seconds per run)')
     return Study(path=path, name=str(document.get('name') or path.stem),
                  description=str(document.get('description') or '').strip(), base=base,
-                 controllers=controllers, fixed=fixed, axes=axes, samples=samples if has_random else 0,
-                 seed=seed, band=band, start=start,
+                 controllers=controllers, fixed=fixed, axes=axes,
+                 samples=samples if has_random else 0, seed=seed, band=band, start=start,
                  timeout=float(timeout) if timeout is not None else None,
                  duration=float(duration) if duration is not None else None, text=text)
 
 
 def _draw(rng, axis, samples):
+    """Draw `samples` values of a random axis from the generator `rng`."""
     spec = axis.spec
     size = spec.get('size')
     shape = (samples,) if size is None else (samples, size)
@@ -381,8 +386,12 @@ def _draw(rng, axis, samples):
 
 
 def points(study):
-    """The points of the parameter space, in order: the grid's product (in declaration order,
-    the last axis fastest), times the random samples; each a {varied name: value}."""
+    """
+    Return the points of the parameter space in order, each a {varied name: value}.
+
+    The order is the grid's product (in declaration order, the last axis fastest), times the
+    random samples.
+    """
     grid = [a for a in study.axes if a.kind == 'grid']
     random = [a for a in study.axes if a.kind == 'random']
     rng = np.random.default_rng(study.seed)
@@ -413,8 +422,12 @@ def _tied_value(axis, by_name, point):
 
 
 def _broadcast(given, model):
-    """Scalars given for per-joint (per-parameter) parameters become one entry per joint
-    (per model parameter); integral floats for integer parameters become ints."""
+    """
+    Give scalars the shape of their parameters.
+
+    A scalar given for a per-joint (per-parameter) parameter becomes one entry per joint (per
+    model parameter); an integral float given for an integer parameter becomes an int.
+    """
     out = dict(given)
     for name, value in given.items():
         parameter = SCHEMA.get(name)
@@ -431,12 +444,16 @@ def _broadcast(given, model):
 
 
 def apply_model_error(given, error):
-    """theta^(0) = (1 + e) theta_true: the controller's initial estimate off the plant's true
-    parameters by the relative error e (a scalar, or one entry per model parameter)."""
+    """
+    Return theta^(0) = (1 + e) theta_true, the initial estimate with a relative model error.
+
+    The controller's initial estimate is off the plant's true parameters by the relative error
+    e (a scalar, or one entry per model parameter).
+    """
     model = make_model(given.get('model', SCHEMA['model'].default))
     e = np.asarray(error, dtype=float)
     if e.ndim > 1 or (e.ndim == 1 and len(e) != model.p):
-        raise ConfigError(f"model_error = {error!r}: give one number or one per model parameter "
+        raise ConfigError(f'model_error = {error!r}: give one number or one per model parameter '
                           f"({model.p}: {', '.join(model.parameter_names)})")
     if np.any(e <= -1):
         raise ConfigError(
@@ -445,13 +462,18 @@ def apply_model_error(given, error):
 
 
 def run_key(params_yaml, band, start):
+    """Return the hash of what determines a run's row: its parameters and the metric options."""
     text = json.dumps({'parameters': params_yaml, 'band': band, 'start': start}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def expand(study):
-    """Every run of the study, in run-index order: each point, each controller (controllers
-    vary fastest). Invalid parameter sets come back with .error set, not raised."""
+    """
+    Return every run of the study as a RunSpec, in run-index order.
+
+    The order is each point, each controller (controllers vary fastest). Invalid parameter sets
+    come back with .error set, not raised.
+    """
     base = load_parameter_file(study.base)
     runs = []
     for point in points(study):
@@ -476,13 +498,8 @@ def expand(study):
             except (ConfigError, ValueError) as problem:
                 spec.given = spec.given or given
                 spec.error = str(problem)
-                spec.key = run_key(
-    json.dumps(
-        _jsonable(
-            spec.given),
-            sort_keys=True),
-            study.band,
-             study.start)
+                given_text = json.dumps(_jsonable(spec.given), sort_keys=True)
+                spec.key = run_key(given_text, study.band, study.start)
             runs.append(spec)
     return runs
 

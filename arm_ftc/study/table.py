@@ -1,4 +1,5 @@
-"""The study's table: one row per run, persisted one JSON per run, written as CSV.
+"""
+The study's table: one row per run, persisted one JSON per run, written as CSV.
 
 A row is what `execute.run_task` returns plus what the study knows of the run: index,
 controller, the varied values (`point`), the file of its full parameters. The compared table
@@ -21,10 +22,12 @@ METRICS = SCALAR_METRICS + ('peak_tau', 'peak_psi')
 
 
 def run_stem(index, total):
+    """Return the zero-padded file stem of run `index` of `total` (at least four digits)."""
     return f'{index:0{max(4, len(str(max(total - 1, 0))))}d}'
 
 
 def write_json_atomic(path, data):
+    """Write `data` as JSON through a temporary file, so `path` is never left half-written."""
     path = Path(path)
     temporary = path.with_name(path.name + '.part')
     temporary.write_text(json.dumps(data, indent=1))  # key order is column order
@@ -32,13 +35,15 @@ def write_json_atomic(path, data):
 
 
 def load_row(path):
+    """Return the row stored at `path`, or None if it is missing or unreadable."""
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return None  # a torn or foreign file: the run is done again
 
 
-def _cell(value):
+def cell(value):
+    """Format a value as a CSV cell: '' for None, true/false, floats that round-trip, JSON."""
     if value is None:
         return ''
     if isinstance(value, bool):
@@ -67,6 +72,7 @@ def columns(rows, varied):
 
 
 def flatten(row, varied):
+    """Return a row as {column: value}, its varied values and metrics beside the fixed fields."""
     out = {'run': row['index'], 'controller': row['controller'], 'status': row['status'],
            'reason': row.get('reason', ''), 'params_file': row.get('params_file', '')}
     out.update({name: row['point'].get(name) for name in varied})
@@ -75,6 +81,7 @@ def flatten(row, varied):
 
 
 def write_csv(path, rows, varied):
+    """Write the table (results.csv), sorted by run index; return `path`."""
     rows = sorted(rows, key=lambda r: r['index'])
     names = columns(rows, varied)
     with open(path, 'w', newline='', encoding='utf-8') as stream:
@@ -82,17 +89,18 @@ def write_csv(path, rows, varied):
         writer.writerow(names)
         for row in rows:
             flat = flatten(row, varied)
-            writer.writerow([_cell(flat.get(name)) for name in names])
+            writer.writerow([cell(flat.get(name)) for name in names])
     return path
 
 
 def write_timings(path, rows):
+    """Write each run's wall time, steps/s and host (timings.csv), by run index; return `path`."""
+    timing_columns = ('wall_time_s', 'total_wall_s', 'steps_per_second', 'host')
     with open(path, 'w', newline='', encoding='utf-8') as stream:
         writer = csv.writer(stream, lineterminator='\n')
-        writer.writerow(['run', 'controller', 'status', 'wall_time_s',
-                        'total_wall_s', 'steps_per_second', 'host'])
+        writer.writerow(['run', 'controller', 'status', *timing_columns])
         for row in sorted(rows, key=lambda r: r['index']):
             timing = row.get('timing', {})
-            writer.writerow([row['index'], row['controller'], row['status']] +
-                            [_cell(timing.get(k)) for k in ('wall_time_s', 'total_wall_s', 'steps_per_second', 'host')])
+            writer.writerow([row['index'], row['controller'], row['status']]
+                            + [cell(timing.get(k)) for k in timing_columns])
     return path
