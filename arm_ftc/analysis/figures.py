@@ -82,8 +82,8 @@ def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', join
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
-        t, y = decimate(trajectory.t, np.column_stack(
-            [trajectory[key][:, j] for key, _, _ in signals]))
+        columns = np.column_stack([trajectory[key][:, j] for key, _, _ in signals])
+        t, y = decimate(trajectory.t, columns)
         for i, (_, style, label) in enumerate(signals):
             width = 1.1 if style.endswith('--') else 1.0
             ax.plot(t, y[:, i], style, lw=width, label=f'{label} ({joint})')
@@ -160,8 +160,8 @@ def torque_figure(trajectory, path, *, name='', joint_names=None):
     names = _joint_names(trajectory, joint_names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
-        t, y = decimate(trajectory.t, np.column_stack(
-            [trajectory['tau'][:, j], trajectory['psi'][:, j]]))
+        columns = np.column_stack([trajectory['tau'][:, j], trajectory['psi'][:, j]])
+        t, y = decimate(trajectory.t, columns)
         ax.plot(t, y[:, 0], 'C0', lw=0.9, label=f'$\\tau$ ({joint}, before backlash)')
         ax.plot(t, y[:, 1], 'C3', lw=0.9, alpha=0.8, label=f'$\\psi$ ({joint}, after backlash)')
         ax.set_ylabel(f'{joint} (N m)')

@@ -191,8 +191,8 @@ def execute(task):
                                   parameter_names=model.parameter_names, model=config['model'])
             result['metrics'] = flat_metrics(metrics)
     except Exception as error:
-        result.update(status='error', reason=_one_line(
-            f'reading the bag: {type(error).__name__}: {error}'))
+        reason = f'reading the bag: {type(error).__name__}: {error}'
+        result.update(status='error', reason=_one_line(reason))
     return result
 
 

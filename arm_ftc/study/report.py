@@ -168,8 +168,8 @@ def write_report(study, outcome):
         lines += [study.description, '']
     lines += [f'- base parameters: `{study.base}`',
               f"- runs: {outcome.total} ({', '.join(f'{counts[s]} {s}' for s in sorted(counts))})"
-              + ('; **incomplete: run the same command again to finish it**' if len(rows)
-                 < outcome.total else ''),
+              + ('; **incomplete: run the same command again to finish it**'
+                 if len(rows) < outcome.total else ''),
               f'- settling band {study.band:g} rad; steady-state window t >= {study.start:g} s'
               + (f"; every run's duration set to {study.duration:g} s (--duration)"
                  if study.duration else ''),
