@@ -1,4 +1,5 @@
-"""Build the core's blocks from a validated Config: the one place parameters meet equations.
+"""
+Build the core's blocks from a validated Config: the one place parameters meet equations.
 
 The nodes and the ROS-free closed loop both call these, so a parameter means the same thing in
 both.
@@ -37,16 +38,18 @@ def make_command_filter(config):
 
 
 def make_controller(config):
-    """The paper's controller; with controller.effort_limit, the anti-windup SaturatingController."""
-    gains = dict(
-        k1=config['controller.k1'], k2=config['controller.k2'],
-        phi1=config['controller.phi1'], phi2=config['controller.phi2'],
-        kappa1=config['controller.kappa1'],
-        gamma=(config['controller.gamma_numerator'], config['controller.gamma_denominator']),
-        adaptation_gain=config['controller.adaptation_gain'], rho=config['controller.rho'],
-        leakage=config['controller.leakage'],
-        initial_estimate=config['controller.initial_estimate'], period=config['control_period'],
-        substeps=config['controller.substeps'])
+    """Build the paper's controller, or with controller.effort_limit the SaturatingController."""
+    gains = {
+        'k1': config['controller.k1'], 'k2': config['controller.k2'],
+        'phi1': config['controller.phi1'], 'phi2': config['controller.phi2'],
+        'kappa1': config['controller.kappa1'],
+        'gamma': (config['controller.gamma_numerator'], config['controller.gamma_denominator']),
+        'adaptation_gain': config['controller.adaptation_gain'], 'rho': config['controller.rho'],
+        'leakage': config['controller.leakage'],
+        'initial_estimate': config['controller.initial_estimate'],
+        'period': config['control_period'],
+        'substeps': config['controller.substeps'],
+    }
     if len(config['controller.effort_limit']):
         return SaturatingController(
             config.model, effort_limit=config['controller.effort_limit'], **gains)
@@ -55,7 +58,8 @@ def make_controller(config):
 
 def make_closed_loop(config):
     return ClosedLoop(make_plant(config), make_reference(config), make_command_filter(config),
-                      make_controller(config), config.period_ns, state_bound=config['plant.state_bound'],
+                      make_controller(config), config.period_ns,
+                      state_bound=config['plant.state_bound'],
                       torque_bound=config['controller.torque_bound'])
 
 

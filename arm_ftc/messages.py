@@ -1,4 +1,5 @@
-"""The graph's messages as CDR bytes <-> numpy arrays, with the checks every input gets.
+"""
+The graph's messages as CDR bytes <-> numpy arrays, with the checks every input gets.
 
 The nodes publish and subscribe raw (serialized) messages: with the joint names fixed, every
 message of a topic has one byte layout in which only the stamp and the numbers change, so a
@@ -66,7 +67,7 @@ def _read_doubles(data, offset):
 
 
 def _read_names(data):
-    """The joint names of a JointState, after its stamp and frame_id, and the offset past them."""
+    """Return the names of a JointState (after stamp and frame_id) and the offset past them."""
     _, offset = _read_string(data, _BODY + 8)  # frame_id
     count, offset = _read_count(data, offset)
     names = []
@@ -77,7 +78,7 @@ def _read_names(data):
 
 
 def _double_offsets(data, offset, sequences):
-    """Byte offsets of the data of `sequences` consecutive float64 sequences starting at offset."""
+    """Return where the data of `sequences` consecutive float64 sequences from `offset` start."""
     offsets = []
     for _ in range(sequences):
         values, end = _read_doubles(data, offset)
@@ -97,7 +98,8 @@ class _Layout(NamedTuple):
 
 
 class JointStateCodec:
-    """JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
+    """
+    JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
 
     A template is the message cut at its stamp and numbers: fixed segments (the encapsulation
     header, frame_id and names, the sequence lengths and their padding) around the stamp and the
@@ -123,8 +125,7 @@ class JointStateCodec:
             segments = [template[a:b] for a, b in zip(bounds[::2], bounds[1::2])]
             # One struct for the whole message, so that a single C call packs or unpacks it: for
             # arm-sized n, struct and Python floats cost a fraction of numpy's per-call overhead
-            # on tiny arrays (profiled: a numpy decode took 40 us a message, a slice-by-slice
-            # struct one 3 us, this one about half that).
+            # on tiny arrays.
             fields, at, segment_at, number_at = '<', 0, [], []  # `at`: index in the unpacked tuple
             for i, segment in enumerate(segments):
                 fields += f'{len(segment)}s'
@@ -140,9 +141,8 @@ class JointStateCodec:
             whole = struct.Struct(fields)
             assert whole.size == len(template)
             self._layouts[len(template)] = _Layout(
-                sequences == 3, segments[0], whole, tuple(
-                    segments[1:]), itemgetter(*segment_at[1:]),
-                tuple(itemgetter(span) for span in number_at))
+                sequences == 3, segments[0], whole, tuple(segments[1:]),
+                itemgetter(*segment_at[1:]), tuple(itemgetter(span) for span in number_at))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
 
     def encode(self, ns, position, velocity, effort=None):
@@ -162,13 +162,13 @@ class JointStateCodec:
         return values
 
     def decode(self, data, topic):
-        """(stamp_ns, position, velocity, effort or None), checked."""
+        """Return (stamp_ns, position, velocity, effort or None), checked."""
         try:
             layout = self._layouts.get(len(data))
             if layout is not None:
                 values = layout.whole.unpack(data)
-                if layout.fixed_of(
-                    values) == layout.fixed:  # proves the names and sequence lengths
+                # Equal fixed segments prove the names and the sequence lengths.
+                if layout.fixed_of(values) == layout.fixed:
                     stamp = stamp_ns(values[1], values[2])
                     numbers = layout.numbers_of
                     position, velocity = numbers[0](values), numbers[1](values)
@@ -191,7 +191,8 @@ class JointStateCodec:
             if len(values) != self.n:
                 raise MessageError(f'{topic}: {field} has {len(values)} values, expected {self.n}')
         self._check_finite(topic, position, velocity)
-        return stamp, position.copy(), velocity.copy(), (effort.copy() if len(effort) == self.n else None)
+        return (stamp, position.copy(), velocity.copy(),
+                effort.copy() if len(effort) == self.n else None)
 
     @staticmethod
     def _check_finite(topic, position, velocity):
@@ -201,8 +202,12 @@ class JointStateCodec:
 
 
 class ArrayCodec:
-    """Float64MultiArray with a labelled row-major layout: rows named by `row_labels`, columns by
-    `column_labels` (joint or parameter names). A single row is a one-dimensional layout."""
+    """
+    Float64MultiArray with a labelled row-major layout.
+
+    Rows are named by `row_labels`, columns by `column_labels` (joint or parameter names). A
+    single row is a one-dimensional layout.
+    """
 
     def __init__(self, row_labels, column_labels):
         self.rows = list(row_labels)
@@ -237,7 +242,7 @@ class ArrayCodec:
         else:
             values = self._parse(data, topic).copy()
             if len(values) != self.size:
-                raise MessageError(f"{topic}: {len(values)} values, expected {self.size} "
+                raise MessageError(f'{topic}: {len(values)} values, expected {self.size} '
                                    f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
             finite = np.isfinite(values).all()
         if not finite:
@@ -246,7 +251,7 @@ class ArrayCodec:
 
     @staticmethod
     def _parse(data, topic):
-        """The data of any Float64MultiArray, whatever its layout."""
+        """Return the data of any Float64MultiArray, whatever its layout."""
         try:
             count, offset = _read_count(data, _BODY)
             for _ in range(count):
@@ -262,7 +267,7 @@ class ArrayCodec:
 
 
 def codecs(model):
-    """The codec of every array topic for `model`, by topic."""
+    """Return the codec of every array topic for `model`, by topic."""
     from arm_ftc import topics
     joints = model.joint_names
     return {

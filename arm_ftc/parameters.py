@@ -1,4 +1,5 @@
-"""Every run parameter, declared once: name, default, description, rule, and who reads it.
+"""
+Every run parameter, declared once: name, default, description, rule, and who reads it.
 
 The same ROS 2 parameter YAML files drive the nodes (through `--ros-args --params-file`) and the
 ROS-free closed loop (through `load_parameter_file`); both validate through `resolve`, so a file
@@ -45,23 +46,18 @@ _RUN = [
               'double', 'positive'),
     Parameter('duration', 20.0, 'Simulated time of a run in s.', 'double', 'positive'),
     Parameter('lockstep', True, "True: the plant waits for each step's torque (deterministic). "
-              "False: the plant runs on a wall-clock timer and holds the latest torque.", 'bool'),
+              'False: the plant runs on a wall-clock timer and holds the latest torque.', 'bool'),
     Parameter('real_time_factor', 1.0, 'With lockstep false: simulated seconds per wall second.',
               'double', 'positive'),
     Parameter('peer_timeout', 5.0, "Wall seconds a node waits in lockstep for a peer's message "
-              "before it reports the missing topic and stops.", 'double', 'positive'),
+              'before it reports the missing topic and stops.', 'double', 'positive'),
     Parameter('wait_for_recorder', False, 'The plant starts only once a recorder subscribes to '
               'every topic (the runner and the launch file set it when they record).', 'bool'),
 ]
 
 _PLANT = [
-    Parameter(
-    'plant.substeps',
-    1,
-    'RK4 steps per control period.',
-    'integer',
-    'positive',
-     'plant'),
+    Parameter('plant.substeps', 1, 'RK4 steps per control period.', 'integer', 'positive',
+              'plant'),
     Parameter('plant.initial_position', None, 'q(0) in rad.', 'per_joint', '', 'plant'),
     Parameter('plant.initial_velocity', [], "q'(0) in rad/s; empty means zero.", 'per_joint', '',
               'plant'),
@@ -73,50 +69,31 @@ _PLANT = [
               'per_joint', 'negative', 'plant'),
     Parameter('plant.backlash.initial_output', [], 'phi(0) per joint, N m; the paper gives none, '
               'empty means 0 (the gear in the middle of its play).', 'per_joint', '', 'plant'),
-    Parameter('plant.effort_limit', [], "Drive saturation per joint, N m > 0: the commanded tau is "
-              "clipped to [-limit, limit] before the backlash; empty means off (the paper's "
-              "unlimited drive).", 'optional_per_joint', 'positive', 'plant'),
-    Parameter('plant.position_limit_lower', [], 'Hard stop per joint, rad: q is held at it and the '
-              'velocity into it zeroed (inelastic); below plant.position_limit_upper, at most q(0); '
-              'empty means off.', 'optional_per_joint', '', 'plant'),
+    Parameter('plant.effort_limit', [], 'Drive saturation per joint, N m > 0: the commanded tau '
+              'is clipped to [-limit, limit] before the backlash; empty means off '
+              "(the paper's unlimited drive).", 'optional_per_joint', 'positive', 'plant'),
+    Parameter('plant.position_limit_lower', [], 'Hard stop per joint, rad: q is held at it and '
+              'the velocity into it zeroed (inelastic); below plant.position_limit_upper, at most '
+              'q(0); empty means off.', 'optional_per_joint', '', 'plant'),
     Parameter('plant.position_limit_upper', [], 'Hard stop per joint, rad, as '
-              'plant.position_limit_lower; at least q(0); empty means off.', 'optional_per_joint', '',
-              'plant'),
+              'plant.position_limit_lower; at least q(0); empty means off.',
+              'optional_per_joint', '', 'plant'),
     Parameter('plant.state_bound', 1e3, "The run stops with a fault when a joint's q (rad) or q' "
-              "(rad/s) is non-finite or beyond +-this bound.", 'double', 'positive', 'plant'),
+              '(rad/s) is non-finite or beyond +-this bound.', 'double', 'positive', 'plant'),
 ]
 
 _REFERENCE = [
-    Parameter('reference.type', 'sinusoid', 'sinusoid: offset + amplitude sin(frequency t + phase); '
-              'setpoint: the constant offset.', 'string', 'sinusoid|setpoint', 'reference'),
-    Parameter(
-    'reference.amplitude',
-    [],
-    'Per joint, rad; empty means 0.',
-    'per_joint',
-    '',
-     'reference'),
-    Parameter(
-    'reference.frequency',
-    [],
-    'Per joint, rad/s; empty means 0.',
-    'per_joint',
-    '',
-     'reference'),
-    Parameter(
-    'reference.phase',
-    [],
-    'Per joint, rad; empty means 0.',
-    'per_joint',
-    '',
-     'reference'),
-    Parameter(
-    'reference.offset',
-    [],
-    'Per joint, rad; empty means 0.',
-    'per_joint',
-    '',
-     'reference'),
+    Parameter('reference.type', 'sinusoid', 'sinusoid: offset + amplitude sin(frequency t + '
+              'phase); setpoint: the constant offset.', 'string', 'sinusoid|setpoint',
+              'reference'),
+    Parameter('reference.amplitude', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
+              'reference'),
+    Parameter('reference.frequency', [], 'Per joint, rad/s; empty means 0.', 'per_joint', '',
+              'reference'),
+    Parameter('reference.phase', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
+              'reference'),
+    Parameter('reference.offset', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
+              'reference'),
 ]
 
 _COMMAND_FILTER = [
@@ -130,21 +107,16 @@ _COMMAND_FILTER = [
     Parameter('command_filter.substeps', 10, 'Filter steps per control period.', 'integer',
               'positive', 'command_filter', ('controller',)),
     Parameter('command_filter.x2c_dot_sample', 'new_input', "x2c' = l1 at t_k, where the held "
-              "alpha1 jumps: new_input evaluates l1 with alpha1_k (as (15) reads), held_input with "
-              "alpha1_k-1 (the filter's derivative at the end of the last period).", 'string',
-              'new_input|held_input', 'command_filter', ('controller',)),
+              'alpha1 jumps: new_input evaluates l1 with alpha1_k (as (15) reads), held_input '
+              "with alpha1_k-1 (the filter's derivative at the end of the last period).",
+              'string', 'new_input|held_input', 'command_filter', ('controller',)),
 ]
 
 _CONTROLLER = [
     Parameter('controller.k1', None, 'Gain k1 of alpha1 and of the compensation (16), (19).',
               'double', 'nonnegative', 'controller'),
-    Parameter(
-    'controller.k2',
-    None,
-    'Gain k2 of tau (16).',
-    'double',
-    'nonnegative',
-     'controller'),
+    Parameter('controller.k2', None, 'Gain k2 of tau (16).', 'double', 'nonnegative',
+              'controller'),
     Parameter('controller.phi1', None, 'Finite-time gain phi1 of alpha1 (16); 0 in the baseline.',
               'double', 'nonnegative', 'controller'),
     Parameter('controller.phi2', None, 'Finite-time gain phi2 of tau (16); 0 in the baseline.',
@@ -168,37 +140,36 @@ _CONTROLLER = [
     Parameter('controller.substeps', 10, 'Euler steps per period for the compensation xi1 (19).',
               'integer', 'positive', 'controller'),
     Parameter('controller.effort_limit', [], 'The torque limit the controller knows, N m > 0 per '
-              'joint: it clips its tau to [-limit, limit] and freezes theta^ (17) on every step it '
-              'clipped (conditional-integration anti-windup, a per-arm trade: see '
+              'joint: it clips its tau to [-limit, limit] and freezes theta^ (17) on every step '
+              'it clipped (conditional-integration anti-windup, a per-arm trade: see '
               'core.controller.SaturatingController); empty means off.',
               'optional_per_joint', 'positive', 'controller'),
-    Parameter('controller.torque_bound', 1e6, "The run stops with a fault when a joint's commanded "
-              "tau (N m) is non-finite or beyond +-this bound; the plant checks it on every command.",
-              'double', 'positive', 'controller', ('plant',)),
+    Parameter('controller.torque_bound', 1e6, "The run stops with a fault when a joint's "
+              'commanded tau (N m) is non-finite or beyond +-this bound; the plant checks it on '
+              'every command.', 'double', 'positive', 'controller', ('plant',)),
 ]
 
 _RECORDER = [
-    Parameter('recorder.output', 'output/run', 'Bag directory the recorder writes (rosbag2 layout: '
-              'metadata.yaml and one .mcap file).', 'string', '', 'recorder'),
-    Parameter('recorder.overwrite', False, 'Replace an existing bag in recorder.output.', 'bool', '',
-              'recorder'),
+    Parameter('recorder.output', 'output/run', 'Bag directory the recorder writes (rosbag2 '
+              'layout: metadata.yaml and one .mcap file).', 'string', '', 'recorder'),
+    Parameter('recorder.overwrite', False, 'Replace an existing bag in recorder.output.', 'bool',
+              '', 'recorder'),
 ]
 
-SCHEMA = {
-    p.name: p for p in _RUN +
-    _PLANT +
-    _REFERENCE +
-    _COMMAND_FILTER +
-    _CONTROLLER +
-     _RECORDER}
+SCHEMA = {p.name: p
+          for p in _RUN + _PLANT + _REFERENCE + _COMMAND_FILTER + _CONTROLLER + _RECORDER}
 SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller', 'recorder')
 # The sections that describe the simulated run itself (what a bag must carry to be re-run).
 RUN_SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller')
 
 
 def parameters_of(*sections):
-    """The declarations a node reads: the shared run parameters, its own sections, and those of
-    other sections that name one of its sections among their `readers`."""
+    """
+    Return the declarations a node reads.
+
+    Those are the shared run parameters, the parameters of its own sections, and those of other
+    sections that name one of its sections among their `readers`.
+    """
     wanted = {'run', *sections}
     return [p for p in SCHEMA.values() if p.section in wanted or wanted.intersection(p.readers)]
 
@@ -225,7 +196,8 @@ class Config(dict):
 
 
 def load_parameter_file(path):
-    """Read a ROS 2 parameter YAML file into {full name: value}.
+    """
+    Read a ROS 2 parameter YAML file into {full name: value}.
 
     Sections for `/**` and for node names are merged, as every node of the graph would read them;
     the same parameter set to two different values in two sections is an error, since the nodes
@@ -253,8 +225,8 @@ def load_parameter_file(path):
                 raise ConfigError(f'parameter {name!r} = {value}: ROS 2 needs every element of a '
                                   f'list to have one type (write 1.0, not 1, among floats)')
             if name in values and values[name] != value:
-                raise ConfigError(f'parameter {name!r} is {values[name]!r} in section {origin[name]!r} '
-                                  f'but {value!r} in section {node!r}')
+                raise ConfigError(f'parameter {name!r} is {values[name]!r} in section '
+                                  f'{origin[name]!r} but {value!r} in section {node!r}')
             values[name], origin[name] = value, node
     return values
 
@@ -269,7 +241,8 @@ def _flatten(mapping, prefix=''):
 
 
 def resolve(given, sections=SECTIONS):
-    """Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
+    """
+    Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
 
     Only the parameters of `sections` (and the shared run parameters) are checked and returned,
     so each node validates what it uses; names that belong to no section are always an error.
@@ -342,8 +315,8 @@ def _coerce(parameter, value, model):
         return array
     if parameter.kind == 'per_parameter':
         if len(array) != p:
-            fail(
-                f"must have one entry per model parameter ({p}: {', '.join(model.parameter_names)})")
+            fail(f'must have one entry per model parameter '
+                 f"({p}: {', '.join(model.parameter_names)})")
         return array
     if parameter.kind == 'gain_matrix':
         if len(array) == p:
@@ -351,7 +324,8 @@ def _coerce(parameter, value, model):
         elif len(array) == p * p:
             matrix = array.reshape(p, p)
         else:
-            fail(f"must have {p} (diagonal) or {p * p} (full) entries for the model's {p} parameters")
+            fail(f'must have {p} (diagonal) or {p * p} (full) entries '
+                 f"for the model's {p} parameters")
         if not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12 * max(1.0, np.abs(matrix).max())):
             fail('must be symmetric')
         if np.linalg.eigvalsh(matrix).min() <= 0:
@@ -382,10 +356,10 @@ def _check_timing(values):
     # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
     if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
         raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
-                          f"nanoseconds, at least 1 ns")
+                          'nanoseconds, at least 1 ns')
     if duration < period:
-        raise ConfigError(f"parameter 'duration' = {duration!r}: must be at least one control period "
-                          f"({period!r} s)")
+        raise ConfigError(f"parameter 'duration' = {duration!r}: must be at least one control "
+                          f'period ({period!r} s)')
 
 
 def _check_plant(values):
@@ -393,24 +367,24 @@ def _check_plant(values):
     q0, bound = values['plant.initial_position'], values['plant.state_bound']
     if len(lower) and len(upper) and np.any(lower >= upper):
         raise ConfigError(f"parameters 'plant.position_limit_lower' = {lower.tolist()} and "
-                          f"'plant.position_limit_upper' = {upper.tolist()}: lower must be < upper "
-                          f"on every joint")
+                          f"'plant.position_limit_upper' = {upper.tolist()}: lower must be < "
+                          'upper on every joint')
     for name, limit, sign in (('plant.position_limit_lower', lower, 1.0),
                               ('plant.position_limit_upper', upper, -1.0)):
         if len(limit) and np.any(sign * (q0 - limit) < 0):
             raise ConfigError(f"parameter {name!r} = {limit.tolist()}: 'plant.initial_position' = "
-                              f"{q0.tolist()} lies beyond it")
+                              f'{q0.tolist()} lies beyond it')
     for name in ('plant.initial_position', 'plant.initial_velocity'):
         if np.any(np.abs(values[name]) > bound):
-            raise ConfigError(f"parameter {name!r} = {values[name].tolist()}: beyond "
+            raise ConfigError(f'parameter {name!r} = {values[name].tolist()}: beyond '
                               f"'plant.state_bound' = {bound!r}")
 
 
 def _check_controller(values, model, warnings):
     g1, g2 = values['controller.gamma_numerator'], values['controller.gamma_denominator']
     if not Fraction(1, 2) < Fraction(g1, g2) < 1:
-        raise ConfigError(f"parameters 'controller.gamma_numerator'/'controller.gamma_denominator' = "
-                          f"{g1}/{g2}: gamma must lie strictly between 1/2 and 1")
+        raise ConfigError("parameters 'controller.gamma_numerator'/'controller.gamma_denominator'"
+                          f' = {g1}/{g2}: gamma must lie strictly between 1/2 and 1')
     gamma = g1 / g2
     k1, k2 = values['controller.k1'], values['controller.k2']
     kappa1, phi1 = values['controller.kappa1'], values['controller.phi1']
@@ -425,7 +399,7 @@ def _check_controller(values, model, warnings):
 
 
 def to_parameter_file(config, sections=RUN_SECTIONS):
-    """The ROS 2 parameter YAML of a resolved config: a file that reproduces the run."""
+    """Return the ROS 2 parameter YAML of a resolved config: a file that reproduces the run."""
     nested = {}
     for name, value in config.items():
         if SCHEMA[name].section not in sections:
@@ -441,7 +415,7 @@ def to_parameter_file(config, sections=RUN_SECTIONS):
 
 
 def describe_markdown():
-    """The README's parameter reference, generated from SCHEMA so that it cannot drift."""
+    """Return the README's parameter reference, generated from SCHEMA so that it cannot drift."""
     lines = ['| parameter | node | default | description |', '| --- | --- | --- | --- |']
     for p in SCHEMA.values():
         default = 'required' if p.required else f'`{p.default}`'

@@ -1,4 +1,5 @@
-"""The graph's public interface: every topic, its type, who publishes it and who waits for it.
+"""
+The graph's public interface: every topic, its type, who publishes it and who waits for it.
 
 Names are relative (except /clock) so that a namespace or a remap moves the whole graph, as ROS
 users expect; `/effort_controller/commands` and `/joint_states` follow ros2_control's forward
@@ -11,6 +12,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 @dataclass(frozen=True)
 class Topic:
+    """One topic: name, type, publisher, the nodes that wait for it, and what it carries."""
+
     name: str
     type_name: str  # as in a bag: pkg/msg/Type
     publisher: str
@@ -18,24 +21,33 @@ class Topic:
     content: str
 
 
-CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', 'plant', ('reference',),
-              'Simulation time t_k = k h, one message per step.')
-JOINT_STATES = Topic('joint_states', 'sensor_msgs/msg/JointState', 'plant', ('controller',),
-                     "q, q', effort = psi (the torque after backlash applied over the last period).")
-DESIRED_JOINT_STATES = Topic('desired_joint_states', 'sensor_msgs/msg/JointState', 'reference',
-                             ('controller',), "position xd, velocity xd' (step k+1's answers step k's /clock).")
-FILTER_INPUT = Topic('command_filter/input', 'std_msgs/msg/Float64MultiArray', 'controller',
-                     ('command_filter',), 'alpha1, the virtual control (n values).')
-FILTER_OUTPUT = Topic('command_filter/output', 'std_msgs/msg/Float64MultiArray', 'command_filter',
-                      (), "x2c then x2c' of the step (2n values).")
-FILTER_STATE = Topic('command_filter/state', 'std_msgs/msg/Float64MultiArray', 'command_filter',
-                     ('controller',), 'phi1 then phi2 at t_k+1, integrated with alpha1_k held (2n values).')
-EFFORT_COMMANDS = Topic('effort_controller/commands', 'std_msgs/msg/Float64MultiArray', 'controller',
-                        ('plant',), 'tau, the commanded joint torque (n values).')
-PARAMETER_ESTIMATES = Topic('controller/parameter_estimates', 'std_msgs/msg/Float64MultiArray',
-                            'controller', (), "theta^ used for this step's torque (p values).")
-CONTROLLER_STATE = Topic('controller/state', 'std_msgs/msg/Float64MultiArray', 'controller', (),
-                         'x1~, v1, v2, xi1 (4n values).')
+CLOCK = Topic(
+    '/clock', 'rosgraph_msgs/msg/Clock', 'plant', ('reference',),
+    'Simulation time t_k = k h, one message per step.')
+JOINT_STATES = Topic(
+    'joint_states', 'sensor_msgs/msg/JointState', 'plant', ('controller',),
+    "q, q', effort = psi (the torque after backlash applied over the last period).")
+DESIRED_JOINT_STATES = Topic(
+    'desired_joint_states', 'sensor_msgs/msg/JointState', 'reference', ('controller',),
+    "position xd, velocity xd' (step k+1's answers step k's /clock).")
+FILTER_INPUT = Topic(
+    'command_filter/input', 'std_msgs/msg/Float64MultiArray', 'controller', ('command_filter',),
+    'alpha1, the virtual control (n values).')
+FILTER_OUTPUT = Topic(
+    'command_filter/output', 'std_msgs/msg/Float64MultiArray', 'command_filter', (),
+    "x2c then x2c' of the step (2n values).")
+FILTER_STATE = Topic(
+    'command_filter/state', 'std_msgs/msg/Float64MultiArray', 'command_filter', ('controller',),
+    'phi1 then phi2 at t_k+1, integrated with alpha1_k held (2n values).')
+EFFORT_COMMANDS = Topic(
+    'effort_controller/commands', 'std_msgs/msg/Float64MultiArray', 'controller', ('plant',),
+    'tau, the commanded joint torque (n values).')
+PARAMETER_ESTIMATES = Topic(
+    'controller/parameter_estimates', 'std_msgs/msg/Float64MultiArray', 'controller', (),
+    "theta^ used for this step's torque (p values).")
+CONTROLLER_STATE = Topic(
+    'controller/state', 'std_msgs/msg/Float64MultiArray', 'controller', (),
+    'x1~, v1, v2, xi1 (4n values).')
 
 TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, FILTER_STATE,
           EFFORT_COMMANDS, PARAMETER_ESTIMATES, CONTROLLER_STATE)
@@ -49,10 +61,10 @@ GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPo
 
 
 def markdown_table():
-    lines = [
-    '| topic | type | publisher | waits for it | content |',
-     '| --- | --- | --- | --- | --- |']
+    """Return the README's topic table, generated from TOPICS so that it cannot drift."""
+    lines = ['| topic | type | publisher | waits for it | content |',
+             '| --- | --- | --- | --- | --- |']
     for t in TOPICS:
-        lines.append(
-            f"| `{t.name}` | `{t.type_name}` | {t.publisher} | {', '.join(t.subscribers) or '(recorder)'} | {t.content} |")
+        waiting = ', '.join(t.subscribers) or '(recorder)'
+        lines.append(f'| `{t.name}` | `{t.type_name}` | {t.publisher} | {waiting} | {t.content} |')
     return '\n'.join(lines)

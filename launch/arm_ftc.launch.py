@@ -1,4 +1,5 @@
-"""The arm_ftc graph as separate processes: `ros2 launch arm_ftc arm_ftc.launch.py`.
+r"""
+The arm_ftc graph as separate processes: `ros2 launch arm_ftc arm_ftc.launch.py`.
 
 Starts the plant, reference, command filter and controller nodes and, unless record:=false, the
 recorder; every node reads the same parameter file. While recording, the plant waits for the
@@ -11,13 +12,12 @@ recorder to subscribe to every topic before step 0, so the bag holds the whole r
 import os
 
 from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
-
-from launch import LaunchDescription
 
 PACKAGE = 'arm_ftc'
 GRAPH_NODES = ('plant', 'reference', 'command_filter', 'controller')

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Step-size convergence of the paper's closed loops: steady RMS of OTE as the control period shrinks.
+r"""
+Step-size convergence of the paper's closed loops: steady RMS of OTE as the control period shrinks.
 
 Halves (or sets) the control period h with every substep count fixed, so every internal step
 (plant RK4, command filter, compensation xi1) shrinks with it, and prints per configuration and
@@ -9,17 +10,18 @@ the change of the steady RMS from the previous row.
 
 With --perturb, every (configuration, h) is also run with q(0) moved by (+eps, -eps, ...) for each
 eps given, and the RMS column shows the range over all those runs: the proposed controller's
-error comes in irregular bursts, so a 1e-12 change of q(0) moves its RMS by per cents, and a
-difference smaller than that range says nothing. The baselines do not move.
+error comes in irregular bursts, so a 1e-12 change of q(0) moves its RMS at the per-cent level,
+and a difference smaller than that range says nothing. The baselines do not move.
 
     python tools/convergence_study.py [--configs NAME ...] [--periods MS ...] [--duration S]
                                       [--steady-from S] [--perturb EPS ...] [--workers N]
 
-The README's Example 2 table came from
-    python tools/convergence_study.py --configs example2_proposed example2_baseline_case3 \\
+The README's Example 2 table comes from
+
+    python tools/convergence_study.py --configs example2_proposed example2_baseline_case3 \
         --periods 1 0.5 0.25 0.125 0.1 0.05 0.025 0.0125 --perturb 1e-12 1e-10 --workers 2
-(about 11 minutes with two workers: a run costs about 65 us a step, so a 20 s run takes 13 s at
-h = 0.1 ms and 105 s at 0.0125 ms).
+
+The cost of a run grows as 1/h, so the smallest periods dominate; --workers runs them side by side.
 """
 import argparse
 from concurrent.futures import ProcessPoolExecutor
@@ -28,13 +30,12 @@ from pathlib import Path
 import sys
 import time
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from arm_ftc.blocks import simulate  # noqa: E402
 from arm_ftc.parameters import load_parameter_file, resolve  # noqa: E402
+import numpy as np  # noqa: E402
 
 DEFAULT_CONFIGS = ('example1_proposed', 'example2_proposed')
 # settling tolerance on OTE in rad, per example (the issue's tracking claims)
@@ -71,7 +72,8 @@ def run_one(name, period, duration, steady_from, perturbation=0.0):
     t, ote = trajectory.t, trajectory.ote
     window = t >= steady_from
     result = {'name': name, 'period': period, 'perturbation': perturbation, 'steps': len(t),
-              'wall': wall, 'stopped': trajectory.stop_reason or ('' if window.any() else 'no steady window')}
+              'wall': wall,
+              'stopped': trajectory.stop_reason or ('' if window.any() else 'no steady window')}
     if not result['stopped']:
         result.update(rms=float(np.sqrt(np.mean(ote[window] ** 2))), peak=float(ote[window].max()),
                       settling=settling_time(t, ote, tolerance_of(name)))
@@ -79,8 +81,11 @@ def run_one(name, period, duration, steady_from, perturbation=0.0):
 
 
 def study(configs, periods, duration, steady_from, perturbations=(), workers=1, out=print):
-    """Run every (configuration, period, perturbation) and print one table per configuration.
-    Returns {(name, period): [results]}, the unperturbed run first."""
+    """
+    Run every (configuration, period, perturbation) and print one table per configuration.
+
+    Return {(name, period): [results]}, the unperturbed run first.
+    """
     jobs = [(name, h, duration, steady_from, eps) for name in configs for h in periods
             for eps in (0.0, *perturbations)]
     if workers > 1:
@@ -92,13 +97,14 @@ def study(configs, periods, duration, steady_from, perturbations=(), workers=1, 
     for result in results:
         table.setdefault((result['name'], result['period']), []).append(result)
     for name in configs:
-        out(f'\n{name}  (duration {duration:g} s, steady window {steady_from:g} s to end, settling '
-            f'tolerance {tolerance_of(name):g} rad'
-            + (f", RMS range over q(0) moved by 0, {', '.join(f'{e:g}' for e in perturbations)} rad)"
+        out(f'\n{name}  (duration {duration:g} s, steady window {steady_from:g} s to end, '
+            f'settling tolerance {tolerance_of(name):g} rad'
+            + (f', RMS range over q(0) moved by 0, '
+               f"{', '.join(f'{e:g}' for e in perturbations)} rad)"
                if perturbations else ')'))
         rms_heading = 'steady RMS (range)' if perturbations else 'steady RMS'
-        header = (f"{'h [ms]':>8} {'steps':>8} {rms_heading:>25} {'max OTE':>12} {'settling [s]':>13} "
-                  f"{'dRMS':>11} {'wall [s]':>9}")
+        header = (f"{'h [ms]':>8} {'steps':>8} {rms_heading:>25} {'max OTE':>12} "
+                  f"{'settling [s]':>13} {'dRMS':>11} {'wall [s]':>9}")
         out(header)
         out('-' * len(header))
         previous = None
@@ -122,9 +128,10 @@ def study(configs, periods, duration, steady_from, perturbations=(), workers=1, 
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--configs', nargs='+', default=list(DEFAULT_CONFIGS), metavar='NAME',
-                        help="configurations in config/, without .yaml (default: both examples' proposed runs)")
+                        help='configurations in config/, without .yaml '
+                             "(default: both examples' proposed runs)")
     parser.add_argument('--duration', type=float, default=20.0,
                         help='simulated seconds per run (default 20)')
     parser.add_argument('--periods', type=float, nargs='+', default=[2.0, 1.0, 0.5, 0.25],
@@ -132,12 +139,10 @@ def main(argv=None):
     parser.add_argument('--steady-from', type=float, default=5.0,
                         help='start of the steady-state window in s (default 5)')
     parser.add_argument('--perturb', type=float, nargs='+', default=[], metavar='EPS',
-                        help='also run with q(0) moved by +eps, -eps (rad) for each EPS; show the RMS range')
-    parser.add_argument(
-    '--workers',
-    type=int,
-    default=1,
-     help='runs side by side in processes (default 1)')
+                        help='also run with q(0) moved by +eps, -eps (rad) for each EPS; '
+                             'show the RMS range')
+    parser.add_argument('--workers', type=int, default=1,
+                        help='runs side by side in processes (default 1)')
     args = parser.parse_args(argv)
     if args.duration <= args.steady_from:
         parser.error('--duration must exceed --steady-from')

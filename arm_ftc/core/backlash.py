@@ -3,7 +3,8 @@ import numpy as np
 
 
 class Backlash:
-    """Per-joint play operator with slope D > 0 and crossings Sr > 0 > Sl.
+    """
+    Per-joint play operator with slope D > 0 and crossings Sr > 0 > Sl.
 
     The output follows D(tau - Sr) while tau pushes it up on the right branch, D(tau - Sl) while
     tau pulls it down on the left branch, and holds in between:
@@ -30,5 +31,5 @@ class Backlash:
         return self.output
 
     def disturbance_bound(self):
-        """lambda of Assumption 2: |d(tau)| = |phi(tau) - D tau| never exceeds it, per joint."""
+        """Return lambda of Assumption 2, per joint: |d(tau)| = |phi(tau) - D tau| <= lambda."""
         return np.maximum(self.slope * self.right, -self.slope * self.left)

@@ -1,4 +1,5 @@
-"""The closed loop without ROS: the blocks chained exactly as the node graph chains them.
+"""
+The closed loop without ROS: the blocks chained exactly as the node graph chains them.
 
 Per control step k, at t_k = k h (h in integer nanoseconds, as the graph's /clock carries it):
 
@@ -27,7 +28,8 @@ SIGNALS = (('q', 'n'), ('qd', 'n'), ('xd', 'n'), ('xd_dot', 'n'), ('alpha1', 'n'
 
 @dataclass
 class Trajectory:
-    """Time series of one run: `t` (s) and one (steps, width) array per name in SIGNALS.
+    """
+    Time series of one run: `t` (s) and one (steps, width) array per name in SIGNALS.
 
     Row k holds the values used at step k: q_k, the tau_k computed from it, the torque
     tau_applied_k the drive passed on (tau_k clipped to plant.effort_limit; tau_k itself when that
@@ -38,6 +40,7 @@ class Trajectory:
     built without it (`analysis.run.load_run` from a bag) gets tau_applied = tau: exact for a run
     without plant.effort_limit; with one, clip tau by the run's limit.
     """
+
     t: np.ndarray
     signals: dict
     stop_reason: str = ''
@@ -57,8 +60,12 @@ class Trajectory:
 class ClosedLoop:
     def __init__(self, plant, reference, command_filter, controller, period_ns, *,
                  state_bound=math.inf, torque_bound=math.inf):
-        """The bounds (plant.state_bound, controller.torque_bound) default to none: only a
-        non-finite state or torque stops a run then."""
+        """
+        Chain the blocks, one control step every `period_ns` nanoseconds.
+
+        The bounds (plant.state_bound, controller.torque_bound) default to none: only a
+        non-finite state or torque stops a run then.
+        """
         self.plant = plant
         self.reference = reference
         self.command_filter = command_filter
@@ -83,14 +90,16 @@ class ClosedLoop:
             alpha1 = controller.virtual_control(q, xd, xd_dot)
             x2c, x2c_dot = self.command_filter.step(alpha1)
             tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
-            psi, stop_reason = plant.guarded_step(k, tau, t[k], ((k + 1) * self.period_ns) / 1e9,
-                                                  torque_bound=torque_bound, state_bound=state_bound)
+            psi, stop_reason = plant.guarded_step(
+                k, tau, t[k], ((k + 1) * self.period_ns) / 1e9,
+                torque_bound=torque_bound, state_bound=state_bound)
             if psi is None:
                 psi = tau_applied = not_applied
             else:
                 tau_applied = plant.tau_applied
-            for name, value in (('q', q), ('qd', qd), ('xd', xd), ('xd_dot', xd_dot), ('alpha1', alpha1),
-                                ('x2c', x2c), ('x2c_dot', x2c_dot), ('tau', tau), ('psi', psi),
+            for name, value in (('q', q), ('qd', qd), ('xd', xd), ('xd_dot', xd_dot),
+                                ('alpha1', alpha1), ('x2c', x2c), ('x2c_dot', x2c_dot),
+                                ('tau', tau), ('psi', psi),
                                 ('theta_hat', theta_hat), ('x1_tilde', controller.x1_tilde),
                                 ('v1', controller.v1), ('v2', controller.v2), ('xi1', xi1),
                                 ('tau_applied', tau_applied)):

@@ -1,4 +1,5 @@
-"""The command filter (15): Levant's first-order finite-time sliding-mode differentiator.
+"""
+The command filter (15): Levant's first-order finite-time sliding-mode differentiator.
 
 Per joint, with input alpha (the virtual control alpha1) and gains r1, r2 > 0:
 
@@ -25,7 +26,8 @@ application to differentiators by Mojallizadeh, Brogliato & Acary (2021, "Time-d
 of differentiators: design of implicit algorithms and comparative analysis", Int. J. Robust
 Nonlinear Control). One substep, step s, held input a, Sgn the set-valued sign (Sgn(0) = [-1, 1]):
 
-    phi1+ = phi1 + s l1+,   l1+ = -r1 sig^(1/2)(e+) + phi2+,   phi2+ in phi2 - s r2 Sgn(phi2+ - l1+)
+    phi1+ = phi1 + s l1+,   l1+ = -r1 sig^(1/2)(e+) + phi2+,
+    phi2+ in phi2 - s r2 Sgn(phi2+ - l1+)
 
 with e+ = phi1+ - a. Since phi2+ - l1+ = r1 sig^(1/2)(e+) and r1 > 0, Sgn(phi2+ - l1+) = Sgn(e+).
 Substituting phi2+ into phi1+ - a = (phi1 - a) + s l1+ gives, with w = phi1 - a + s phi2,
@@ -38,9 +40,14 @@ The left side is a maximal monotone (strictly increasing) map of e+, so the solu
     x^2 + s r1 x - (|w| - s^2 r2) = 0, i.e. x = 2c / (s r1 + sqrt(s^2 r1^2 + 4c)) with
     c = |w| - s^2 r2 > 0 (the form without cancellation); phi2+ = phi2 - s r2 sign(w).
 Then phi1+ = a + e+. Both cases in one branch-free expression, with v = w / s:
+
     t = max(|v| - s r2, 0),  c = s t,  phi2+ = sign(v) t - (phi1 - a) / s,  e+ = sign(v) x^2,
-since the first case has t = 0 (x = 0) and the second has phi2 - s r2 sign(w) = sign(v) t - (v -
-phi2). With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
+
+since the first case has t = 0 (x = 0) and the second has
+
+    phi2 - s r2 sign(w) = sign(v) t - (v - phi2).
+
+With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
 """
 from math import copysign, sqrt
 
@@ -65,14 +72,17 @@ def _positive_gain(name, value):
 
 
 class CommandFilter:
-    """Levant's differentiator (15) for n joints, held input over each control period.
+    """
+    Levant's differentiator (15) for n joints, held input over each control period.
 
-    CommandFilter(r1, r2, period, substeps, discretisation="explicit", n=None)
+    CommandFilter(r1, r2, period, substeps, discretisation="explicit", n=None,
+                  x2c_dot_sample="new_input")
 
     r1, r2: per-joint gains (scalars are broadcast to n; n is taken from the arrays when not
     given). period: the control period h > 0. substeps: integer >= 1, the number of equal substeps
     per period. discretisation: "explicit" (forward Euler) or "implicit" (chattering-free, see the
-    module docstring). The state (phi1, phi2) starts at zero; set it with `reset`.
+    module docstring). x2c_dot_sample: one of X2C_DOT_SAMPLES. The state (phi1, phi2) starts at
+    zero; set it with `reset`.
 
     Contract, at control step k: `step(alpha_k)` returns (x2c, x2c') computed from the state at
     t_k and alpha_k, then advances the state to t_{k+1} with alpha_k held.
@@ -127,7 +137,8 @@ class CommandFilter:
         self._phi2 = np.zeros(n)
         self._x2c_dot_sample = x2c_dot_sample
         self._held = None  # the input held over the last period
-        self._advance = self._advance_implicit if discretisation == 'implicit' else self._advance_explicit
+        self._advance = (self._advance_implicit if discretisation == 'implicit'
+                         else self._advance_explicit)
 
     # -- read-only configuration -------------------------------------------------------------
     n = property(lambda self: self._n)
@@ -160,16 +171,18 @@ class CommandFilter:
 
     # -- filter ------------------------------------------------------------------------------
     def output(self, alpha):
-        """(x2c, x2c') = (phi1, -r1 sig^(1/2)(phi1 - alpha) + phi2) at the current state."""
+        """Return (x2c, x2c') = (phi1, -r1 sig^(1/2)(phi1 - alpha) + phi2) at the current state."""
         return self.output_from((self._phi1, self._phi2), alpha)
 
     def output_from(self, state, alpha, held=None):
-        """(x2c, x2c') at the filter state `state` = (phi1, phi2) with input alpha_k, x2c' read
-        as x2c_dot_sample says (`held`: the input of the last period, None at k = 0): the output
-        map alone, for a node that gets the state from elsewhere (nodes/controller.py).
+        """
+        Return (x2c, x2c') at the filter state `state` = (phi1, phi2) with input alpha_k.
 
-        The map is the filter's direct feedthrough: x2c' = l1 depends on alpha_k itself, while
-        the state at t_k depends only on inputs before it."""
+        x2c' is read as x2c_dot_sample says (`held`: the input of the last period, None at
+        k = 0). This is the output map alone, for a node that gets the state from elsewhere
+        (nodes/controller.py). It is the filter's direct feedthrough: x2c' = l1 depends on
+        alpha_k itself, while the state at t_k depends only on inputs before it.
+        """
         phi1, phi2 = state
         a = self._vector(alpha, 'alpha')
         if self._x2c_dot_sample == 'held_input' and held is not None:
@@ -177,10 +190,12 @@ class CommandFilter:
         return phi1.copy(), phi2 - self._r1 * sig(phi1 - a, 0.5)
 
     def step(self, alpha):
-        """Return (x2c, x2c') at t_k, then advance the state over one period with alpha held.
+        """
+        Return (x2c, x2c') at t_k, then advance the state over one period with alpha held.
 
         x2c' is l1 with alpha_k ("new_input") or with the input of the last period
-        ("held_input"; at k = 0, which has none, with alpha_0)."""
+        ("held_input"; at k = 0, which has none, with alpha_0).
+        """
         a = self._vector(alpha, 'alpha')
         out = self.output_from((self._phi1, self._phi2), a, self._held)
         self._advance(a)
@@ -202,8 +217,8 @@ class CommandFilter:
     def _advance_explicit(self, a):
         s, substeps = self._s, self._substeps
         phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2) in enumerate(
-            zip(a.tolist(), self._sr1.tolist(), self._sr2.tolist())):
+        for j, (aj, sr1, sr2) in enumerate(zip(a.tolist(), self._sr1.tolist(),
+                                               self._sr2.tolist())):
             p1, p2 = phi1[j], phi2[j]
             for _ in range(substeps):
                 d = p1 - aj                                   # phi1 - alpha
@@ -220,8 +235,8 @@ class CommandFilter:
     def _advance_implicit(self, a):
         s, substeps = self._s, self._substeps
         phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2, sr1_sq) in enumerate(zip(a.tolist(), self._sr1.tolist(), self._sr2.tolist(),
-                                                       self._sr1_sq.tolist())):
+        for j, (aj, sr1, sr2, sr1_sq) in enumerate(zip(a.tolist(), self._sr1.tolist(),
+                                                       self._sr2.tolist(), self._sr1_sq.tolist())):
             p1, p2 = phi1[j], phi2[j]
             for _ in range(substeps):
                 d = (p1 - aj) / s

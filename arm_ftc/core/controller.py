@@ -1,4 +1,5 @@
-"""The adaptive finite-time command-filtered backstepping controller, (14) and (16)-(19).
+"""
+The adaptive finite-time command-filtered backstepping controller, (14) and (16)-(19).
 
 One control period has two halves because the command filter sits between them:
 
@@ -20,8 +21,10 @@ import numpy as np
 class BacksteppingController:
     def __init__(self, model, *, k1, k2, phi1, phi2, kappa1, gamma, adaptation_gain, rho,
                  initial_estimate, period, substeps=10, leakage='gamma'):
-        """gamma is the pair of odd integers (g1, g2) of the exponent g1/g2 in (1/2, 1).
+        """
+        Set the gains, the initial estimate theta^(0) and the discretisation of (17) and (19).
 
+        gamma is the pair of odd integers (g1, g2) of the exponent g1/g2 in (1/2, 1).
         adaptation_gain is Gamma, p x p symmetric positive definite (p = model.p). leakage says
         where Gamma acts in (17), which the paper's extracted text lost:
 
@@ -62,9 +65,11 @@ class BacksteppingController:
         return -self.k1 * x1_tilde + xd_dot - self.phi1 * sig(v1, self.gamma)
 
     def step(self, q, qd, alpha1, x2c, x2c_dot):
-        """tau = -k2 x2~ - phi2 sig^gamma(v2) + Y(q, q', x2c, x2c') theta^; then advance xi1, theta^.
+        """
+        Return tau = -k2 x2~ - phi2 sig^gamma(v2) + Y(q, q', x2c, x2c') theta^ (16).
 
-        Call after virtual_control for the same sample, with the command filter's answer to it.
+        Then advance xi1 (19) and theta^ (17) over the period. Call after virtual_control for the
+        same sample, with the command filter's answer to it.
         """
         x2_tilde = qd - x2c
         v2 = x2_tilde  # (18)
@@ -72,12 +77,13 @@ class BacksteppingController:
         regressor = self.model.regressor(q, qd, x2c, x2c_dot)
         tau = -self.k2 * x2_tilde - self.phi2 * sig(v2, self.gamma) + regressor @ self.theta_hat
         self._advance_compensation(x2c - alpha1)
-        self.theta_hat = self.estimate_transition @ self.theta_hat + \
-            self.estimate_input @ (regressor.T @ v2)
+        self.theta_hat = (self.estimate_transition @ self.theta_hat
+                          + self.estimate_input @ (regressor.T @ v2))
         return tau
 
     def _advance_compensation(self, filter_error):
-        """(19): xi1' = -k1 xi1 + (x2c - alpha1) - kappa1 sig^gamma(xi1), filter error held.
+        """
+        (19): xi1' = -k1 xi1 + (x2c - alpha1) - kappa1 sig^gamma(xi1), filter error held.
 
         Forward Euler in substeps: the finite-time term's slope is unbounded at xi1 = 0, so a
         single Euler step of a whole period would leave a limit cycle of amplitude about
@@ -99,7 +105,8 @@ LEAKAGES = ('gamma', 'identity')
 
 
 def _exact_adaptation_update(gain, rho, period, leakage='gamma'):
-    """Zero-order-hold discretisation of (17), exact for Y and v2 held over the period.
+    """
+    Zero-order-hold discretisation of (17), exact for Y and v2 held over the period.
 
     theta^' = -L theta^ - Gamma Y^T v2, with L = 2 rho Gamma ("gamma") or 2 rho I ("identity"),
     is linear in theta^ with constant input, so
@@ -112,15 +119,16 @@ def _exact_adaptation_update(gain, rho, period, leakage='gamma'):
     decay = 2.0 * rho * (eigenvalues if leakage == 'gamma' else np.ones_like(eigenvalues))
     transition = np.exp(-decay * period)
     with np.errstate(divide='ignore', invalid='ignore'):
-        integral = np.where(decay > 0.0, (1.0 - transition) / \
-                            np.where(decay > 0, decay, 1.0), period)
+        integral = np.where(decay > 0.0,
+                            (1.0 - transition) / np.where(decay > 0, decay, 1.0), period)
     a = (vectors * transition) @ vectors.T
     b = -(vectors * (integral * eigenvalues)) @ vectors.T
     return a, b
 
 
 class SaturatingController(BacksteppingController):
-    """The controller of (16)-(19) with an effort limit it knows, and anti-windup.
+    """
+    The controller of (16)-(19) with an effort limit it knows, and anti-windup.
 
     The paper's controller assumes its tau is applied. A saturating drive (plant.effort_limit)
     breaks that, and the plant cannot tell the controller, so then the adaptive law (17) keeps
@@ -133,14 +141,13 @@ class SaturatingController(BacksteppingController):
     saturation -- is unchanged, and saturation then shows up only as tracking error.
     `saturated` holds the joints clipped in the last step.
 
-    It is off by default because it is a trade, not a fix (measured in test/test_safety.py).
-    Example 1 with a 600-800 N m drive limit, which its start-up transient hits: theta^ stays
-    within 9.3 of theta^(0) instead of winding up to 29-961, and at 700 N m the loop tracks where
-    without it the torque runs away (beyond 1e6 N m at 5 s); but with theta^ learning less, its
-    steady error is up to twice as large. Example 2 with (300, 90) N m: its start-up saturation
-    is where the paper's controller adapts theta^ away from theta/2; frozen there, the loop loses
-    the reference (RMS error 47 rad against 0.002). The leakage rho of (17) already bounds the
-    windup; the anti-windup helps where the error during saturation is not the parameters' fault.
+    It is off by default because it is a trade, not a fix (test/test_safety.py checks both
+    sides). In Example 1 under a drive limit that its start-up transient hits, it keeps theta^
+    near theta^(0) and the loop tracking where without it the torque can run away; but with
+    theta^ learning less, the steady error is larger. In Example 2 the start-up saturation is
+    where the paper's controller adapts theta^ away from theta/2; frozen there, the loop loses
+    the reference. The leakage rho of (17) already bounds the windup; the anti-windup helps where
+    the error during saturation is not the parameters' fault.
     """
 
     def __init__(self, model, *, effort_limit, **gains):

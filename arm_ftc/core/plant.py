@@ -6,15 +6,16 @@ import numpy as np
 
 
 class Plant:
-    """State (q, q') of `model` driven through `backlash`; `step(tau)` advances one period.
+    """
+    State (q, q') of `model` driven through `backlash`; `step(tau)` advances one period.
 
     The commanded torque is held over the period (zero-order hold). Backlash is rate independent,
     so its output psi is exact once per sample and is constant over the period too; the rigid-body
     ODE is then smooth within the period and classical RK4 with `substeps` fixed steps is
     fourth-order accurate (tests check energy conservation and step-size convergence).
 
-    Two optional limits of a real arm, both off by default (empty or None), when the paper's runs
-    are bit-identical to a plant without them:
+    Two optional limits of a real arm, both off by default (empty or None), so that the paper's
+    runs stay bit-identical to a plant without them:
 
     - `effort_limit` (N m per joint): the drive saturates, so the commanded torque is clipped to
       [-limit, limit] *before* the backlash; `tau_applied` holds the clipped torque of the last
@@ -27,8 +28,9 @@ class Plant:
       impact); the velocity away from the stop is kept, so the arm can leave it.
     """
 
-    def __init__(self, model, backlash: Backlash, period, substeps, initial_position, initial_velocity=None,
-                 effort_limit=None, position_lower=None, position_upper=None):
+    def __init__(self, model, backlash: Backlash, period, substeps, initial_position,
+                 initial_velocity=None, effort_limit=None, position_lower=None,
+                 position_upper=None):
         self.model = model
         self.backlash = backlash
         self.period = float(period)
@@ -55,8 +57,8 @@ class Plant:
         psi = self.backlash.step(torque)
         h = self.period / self.substeps
         if self.position_lower is None and self.position_upper is None:
-            self.q, self.qd = rk4(self.model.forward_dynamics, self.q,
-                                  self.qd, psi, h, self.substeps)
+            self.q, self.qd = rk4(self.model.forward_dynamics, self.q, self.qd, psi, h,
+                                  self.substeps)
         else:
             q, qd = self.q, self.qd
             for _ in range(self.substeps):
@@ -66,9 +68,13 @@ class Plant:
         return psi
 
     def guarded_step(self, k, torque, t_k, t_next, *, torque_bound=math.inf, state_bound=math.inf):
-        """Step k as the closed loop and the plant node both make it: check tau_k, step, check
-        the state reached (`divergence`). Returns (psi, reason): reason is "" or why the run
-        must stop now; psi is None when tau_k failed its check and nothing was applied."""
+        """
+        Make step k as the closed loop and the plant node both make it.
+
+        Check tau_k, step, then check the state reached (`divergence`). Return (psi, reason):
+        reason is "" or why the run must stop now; psi is None when tau_k failed its check and
+        nothing was applied.
+        """
         names = self.model.joint_names
         reason = divergence(k, t_k, names, tau=torque, torque_bound=torque_bound)
         if reason:
@@ -91,7 +97,7 @@ class Plant:
 
 
 def _optional(values):
-    """None for an absent per-joint limit (None or empty), else a float array."""
+    """Return None for an absent per-joint limit (None or empty), else a float array."""
     if values is None or len(values) == 0:
         return None
     return np.array(values, dtype=float)
@@ -115,7 +121,8 @@ def rk4(acceleration, q, qd, torque, h, steps):
 
 def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None, qd=None,
                state_bound=math.inf):
-    """Why a run must stop now, or "" : the one divergence check of the closed loop and the node.
+    """
+    Return why a run must stop now, or "": the one divergence check of loop and node alike.
 
     Give either the commanded torque `tau` of step `step` (at time t_k = `t`), checked against
     `torque_bound` (controller.torque_bound) before the plant applies it, or the plant state
@@ -134,8 +141,8 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
     elif all(abs(x) <= state_bound for x in q.tolist() + qd.tolist()):
         return ''
     if tau is not None:
-        checks, what, when = (
-    ('tau', tau, torque_bound, 'controller.torque_bound'),), 'torque', 'at'
+        checks = (('tau', tau, torque_bound, 'controller.torque_bound'),)
+        what, when = 'torque', 'at'
     else:
         checks = (('q', q, state_bound, 'plant.state_bound'),
                   ('qd', qd, state_bound, 'plant.state_bound'))

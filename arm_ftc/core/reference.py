@@ -3,7 +3,8 @@ import numpy as np
 
 
 class SinusoidReference:
-    """xd = offset + amplitude sin(frequency t + phase); frequency in rad/s.
+    """
+    xd = offset + amplitude sin(frequency t + phase); frequency in rad/s.
 
     The paper's xd = (2 sin t, 2 cos t) is amplitude 2, frequency 1, phase (0, pi/2).
     """

@@ -5,7 +5,8 @@ import numpy as np
 
 
 class ArmModel(ABC):
-    """A rigid arm  M(q) q'' + C(q, q') q' + G(q) = psi  that is linear in its parameters theta.
+    """
+    A rigid arm  M(q) q'' + C(q, q') q' + G(q) = psi  that is linear in its parameters theta.
 
     Subclasses give the joint names, the true parameter vector `theta` with its `parameter_names`,
     and M, C, G and the regressor Y with  Y(q, q', v, a) theta = M(q) a + C(q, q') v + G(q).
@@ -46,7 +47,7 @@ class ArmModel(ABC):
         return self.mass_matrix(q) @ a + self.coriolis_matrix(q, qd) @ v + self.gravity_torque(q)
 
     def forward_dynamics(self, q, qd, torque):
-        """q'' = M^-1 (torque - C q' - G). Models may override it with a faster closed form."""
+        """Return q'' = M^-1 (torque - C q' - G); a model may override it with a closed form."""
         rhs = torque - self.coriolis_matrix(q, qd) @ qd - self.gravity_torque(q)
         return np.linalg.solve(self.mass_matrix(q), rhs)
 

@@ -1,4 +1,5 @@
-"""Shoulder and elbow (joints 2 and 3) of the PUMA 560 under gravity.
+"""
+Shoulder and elbow (joints 2 and 3) of the PUMA 560 under gravity.
 
 Parameters are those of Armstrong, Khatib and Burdick (1986) as tabulated in Corke's Robotics
 Toolbox (standard DH, theta_i = q_i, no offsets).
@@ -15,8 +16,10 @@ Derivation assumptions
 
 In the planar picture, with u = (c2, s2), w = (c23, s23) and their left normals u', w', the centre
 of mass of link 2 is  (a2 + r2x) u + r2y u'  and of link k = 3..6  a2 u + alpha_k w + beta_k w'
-with alpha_3 = a3 + r3x, beta_3 = r3z;  alpha_4 = a3, beta_4 = d4 + r4y;  alpha_5 = a3, beta_5 =
-d4; alpha_6 = a3, beta_6 = d4 + r6z.
+with
+
+  alpha_3 = a3 + r3x,  beta_3 = r3z;       alpha_4 = a3,  beta_4 = d4 + r4y;
+  alpha_5 = a3,        beta_5 = d4;        alpha_6 = a3,  beta_6 = d4 + r6z.
 
 Parameters theta (7 base parameters; a2 and g are known geometry and enter Y directly, so the
 forearm first moments are shared by the coupling and the gravity terms):
@@ -43,14 +46,8 @@ import numpy as np
 class Puma560ShoulderElbow(ArmModel):
     """PUMA 560 joints 2 and 3 with gravity; see the module docstring for M, C, G and theta."""
 
-    parameter_names = (
-    'm11_const',
-    'm12_const',
-    'm22',
-    'upper_mx',
-    'upper_my',
-    'fore_mx',
-     'fore_mz')
+    parameter_names = ('m11_const', 'm12_const', 'm22', 'upper_mx', 'upper_my', 'fore_mx',
+                       'fore_mz')
 
     def __init__(self, a2=0.4318, a3=0.0203, d3=0.15005, d4=0.4318,
                  m2=17.4, m3=4.8, m4=0.82, m5=0.34, m6=0.09,
@@ -63,7 +60,7 @@ class Puma560ShoulderElbow(ArmModel):
         self.joint_names = tuple(joint_names)
         # d3 only shifts the forearm along the joint axes and does not enter the dynamics; it is
         # kept so the geometry is complete.
-        self.dh = dict(a2=a2, a3=a3, d3=d3, d4=d4)
+        self.dh = {'a2': a2, 'a3': a3, 'd3': d3, 'd4': d4}
         self.a2 = float(a2)
         self.g = float(g)
 

@@ -38,8 +38,9 @@ class TwoLinkArm(ArmModel):
     def regressor(self, q, qd, v, a):
         c2, s2 = math.cos(q[1]), math.sin(q[1])
         return np.array([
-            [a[0], 2.0 * c2 * a[0] + c2 * a[1] - s2 * qd[1]
-                * v[0] - s2 * (qd[0] + qd[1]) * v[1], a[1]],
+            [a[0],
+             2.0 * c2 * a[0] + c2 * a[1] - s2 * qd[1] * v[0] - s2 * (qd[0] + qd[1]) * v[1],
+             a[1]],
             [0.0, c2 * a[0] + s2 * qd[0] * v[0], a[0] + a[1]],
         ])
 
