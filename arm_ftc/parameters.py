@@ -1,8 +1,8 @@
 """Every run parameter, declared once: name, default, description, rule, and who reads it.
 
 The same ROS 2 parameter YAML files drive the nodes (through `--ros-args --params-file`) and the
-ROS-free closed loop (through `load_parameter_file`); both validate through `resolve`, so a file
-that one accepts the other accepts too. A parameter that breaks its rule raises `ConfigError`,
+ROS-free closed loop (through `load_config`); both validate through `resolve`, so a file that
+one accepts the other accepts too. A parameter that breaks its rule raises `ConfigError`,
 whose one-line message names the parameter, the value given and the rule.
 """
 from dataclasses import dataclass
@@ -248,7 +248,7 @@ def load_parameter_file(path):
         if not isinstance(body, dict) or 'ros__parameters' not in body:
             raise ConfigError(
                 f"parameter file {path!r}: section {node!r} has no 'ros__parameters'")
-        for name, value in _flatten(body['ros__parameters'] or {}):
+        for name, value in flatten(body['ros__parameters'] or {}):
             if isinstance(value, list) and len({type(v) for v in value}) > 1:
                 raise ConfigError(f'parameter {name!r} = {value}: ROS 2 needs every element of a '
                                   f'list to have one type (write 1.0, not 1, among floats)')
@@ -259,11 +259,19 @@ def load_parameter_file(path):
     return values
 
 
-def _flatten(mapping, prefix=''):
+def load_config(path, overrides=None, sections=SECTIONS):
+    """Read and check a parameter file, with `overrides` ({full name: value}) on top of it."""
+    given = load_parameter_file(path)
+    given.update(overrides or {})
+    return resolve(given, sections)
+
+
+def flatten(mapping, prefix=''):
+    """Yield (dotted full name, value) of every leaf of a nested mapping."""
     for key, value in mapping.items():
         name = f'{prefix}{key}'
         if isinstance(value, dict):
-            yield from _flatten(value, name + '.')
+            yield from flatten(value, name + '.')
         else:
             yield name, value
 
@@ -438,6 +446,11 @@ def to_parameter_file(config, sections=RUN_SECTIONS):
             node = node.setdefault(part, {})
         node[leaf] = value
     return yaml.safe_dump({'/**': {'ros__parameters': nested}}, sort_keys=False)
+
+
+def from_parameter_file(text):
+    """Read the text `to_parameter_file` writes back into {full name: value}."""
+    return dict(flatten(yaml.safe_load(text)['/**']['ros__parameters']))
 
 
 def describe_markdown():

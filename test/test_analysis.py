@@ -93,10 +93,8 @@ def test_never_settled_and_short_run_are_flagged_and_json_safe():
 
 def test_metrics_on_the_ros_free_closed_loop(config_path):
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import load_parameter_file, resolve
-    given = load_parameter_file(config_path('example1_proposed'))
-    given['duration'] = 0.05
-    trajectory = simulate(resolve(given))
+    from arm_ftc.parameters import load_config
+    trajectory = simulate(load_config(config_path('example1_proposed'), {'duration': 0.05}))
     m = run_metrics(trajectory, start=0.02)
     assert m.steps == 50 and m.steady_complete
     assert m.final_ote == pytest.approx(trajectory.ote[-1])  # x1_tilde = q - xd

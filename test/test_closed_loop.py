@@ -13,7 +13,7 @@ Measured at the time of writing (h = 1 ms, steady RMS = RMS of OTE over 5-20 s):
 from pathlib import Path
 
 from arm_ftc.blocks import simulate
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import load_config
 import numpy as np
 import pytest
 
@@ -22,10 +22,8 @@ EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi
 
 
 def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f'{name}.yaml')
-    for key, value in overrides.items():
-        given[key.replace('__', '.')] = value
-    return resolve(given)
+    return load_config(CONFIG / f'{name}.yaml',
+                       {key.replace('__', '.'): value for key, value in overrides.items()})
 
 
 def steady_rms(trajectory, start=5.0, end=20.0):

@@ -271,9 +271,10 @@ def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
     from arm_ftc.blocks import make_reference
     from arm_ftc.messages import clock_message, JointStateCodec
     from arm_ftc.nodes.reference import ReferenceNode
-    from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
+    from arm_ftc.parameters import load_config
+    from arm_ftc.runner import graph_context, ros_arguments
     path, overrides = config_path('example1_proposed'), {'duration': 0.003}
-    config = check_parameter_file(path, overrides)
+    config = load_config(path, overrides)
     with graph_context(ros_arguments(path, overrides)) as context:
         node = ReferenceNode(context=context)
         try:
@@ -303,10 +304,11 @@ def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output
     from arm_ftc.blocks import make_command_filter
     from arm_ftc.messages import codecs
     from arm_ftc.nodes.command_filter import CommandFilterNode
-    from arm_ftc.runner import check_parameter_file, graph_context, ros_arguments
+    from arm_ftc.parameters import load_config
+    from arm_ftc.runner import graph_context, ros_arguments
     path, overrides = config_path('example2_proposed'), {'duration': 0.005,
                                                         'command_filter.x2c_dot_sample': sample}
-    config = check_parameter_file(path, overrides)
+    config = load_config(path, overrides)
     table = codecs(config.model)
     sent = []
     with graph_context(ros_arguments(path, overrides)) as context:

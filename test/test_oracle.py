@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 
 from arm_ftc.blocks import simulate
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import load_config
 import numpy as np
 import pytest
 
@@ -116,10 +116,8 @@ def monolithic(cfg, steps):
                                           ('example2_baseline_case3', 'new_input'),
                                           ('example2_proposed', 'held_input')])
 def test_monolithic_loop_agrees_with_the_closed_loop(name, sample):
-    given = load_parameter_file(CONFIG / f'{name}.yaml')
-    given['duration'] = 2.0
-    given['command_filter.x2c_dot_sample'] = sample
-    cfg = resolve(given)
+    cfg = load_config(CONFIG / f'{name}.yaml',
+                      {'duration': 2.0, 'command_filter.x2c_dot_sample': sample})
     ours = simulate(cfg)
     theirs = monolithic(cfg, cfg.steps)
     assert ours.stop_reason == ''

@@ -3,7 +3,18 @@ from fractions import Fraction
 from pathlib import Path
 
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
-from arm_ftc.parameters import ConfigError, describe_markdown, load_parameter_file, resolve, SCHEMA
+from arm_ftc.parameters import (
+    ConfigError,
+    describe_markdown,
+    from_parameter_file,
+    load_config,
+    load_parameter_file,
+    parameters_of,
+    resolve,
+    RUN_SECTIONS,
+    SCHEMA,
+    to_parameter_file,
+)
 import numpy as np
 import pytest
 
@@ -31,6 +42,32 @@ def given(name='example1_proposed', **overrides):
 
 # -- the paper's configurations ----------------------------------------------------------------
 
+def test_load_config_checks_the_file_with_its_overrides():
+    path = CONFIG / 'example1_proposed.yaml'
+    overrides = {'duration': 0.5, 'plant.initial_position': [0.1, 0.2]}
+    cfg = load_config(path, overrides)
+    assert cfg['duration'] == 0.5 and cfg.steps == 500
+    np.testing.assert_array_equal(cfg['plant.initial_position'], [0.1, 0.2])
+    by_hand = resolve(dict(load_parameter_file(path), **overrides))
+    assert set(cfg) == set(by_hand)
+    for name in cfg:
+        np.testing.assert_array_equal(cfg[name], by_hand[name], err_msg=name)
+    with pytest.raises(ConfigError, match="unknown parameter 'durration'"):
+        load_config(path, {'durration': 0.5})
+    with pytest.raises(ConfigError, match="'duration' = -1.0: must be > 0"):
+        load_config(path, {'duration': -1.0})
+    assert set(load_config(path, sections=('plant',))) == {p.name for p in parameters_of('plant')}
+
+
+def test_from_parameter_file_reads_what_to_parameter_file_writes():
+    cfg = load_config(CONFIG / 'example2_proposed.yaml')
+    values = from_parameter_file(to_parameter_file(cfg))
+    assert set(values) == {n for n in cfg if SCHEMA[n].section in RUN_SECTIONS}
+    again = resolve(values)
+    for name in values:
+        np.testing.assert_array_equal(again[name], cfg[name], err_msg=name)
+
+
 def test_every_config_is_listed():
     assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted(PAPER)
 
@@ -38,7 +75,7 @@ def test_every_config_is_listed():
 @pytest.mark.parametrize('name', sorted(PAPER))
 def test_paper_config_loads_and_resolves(name):
     model_class, k, phi, r = PAPER[name]
-    cfg = resolve(load_parameter_file(CONFIG / f'{name}.yaml'))
+    cfg = load_config(CONFIG / f'{name}.yaml')
     assert type(cfg.model) is model_class
     p = cfg.model.p
     assert cfg.gamma == Fraction(3, 5)

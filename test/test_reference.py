@@ -4,7 +4,7 @@ from pathlib import Path
 
 from arm_ftc.blocks import make_reference
 from arm_ftc.core.reference import SetpointReference, SinusoidReference
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import load_config
 import numpy as np
 import pytest
 
@@ -34,7 +34,7 @@ def test_sinusoid_derivative_matches_central_difference():
                          'example2_proposed', 'example1_baseline_case2'])
 def test_paper_reference_from_config(name):
     """xd = (2 sin t, 2 cos t), xd' = (2 cos t, -2 sin t), as both examples of the paper state."""
-    ref = make_reference(resolve(load_parameter_file(CONFIG / f'{name}.yaml')))
+    ref = make_reference(load_config(CONFIG / f'{name}.yaml'))
     for t in (0.0, 0.5, math.pi / 2, 2.0, 7.3, 19.999):
         xd, xd_dot = ref.evaluate(t)
         np.testing.assert_allclose(xd, [2 * math.sin(t), 2 * math.cos(t)], rtol=0, atol=1e-14)
@@ -57,10 +57,9 @@ def test_setpoint():
 
 
 def test_setpoint_from_config_uses_offset():
-    given = load_parameter_file(CONFIG / 'example1_proposed.yaml')
-    given['reference.type'] = 'setpoint'
-    given['reference.offset'] = [0.5, -0.25]
-    ref = make_reference(resolve(given))
+    ref = make_reference(load_config(CONFIG / 'example1_proposed.yaml',
+                                     {'reference.type': 'setpoint',
+                                      'reference.offset': [0.5, -0.25]}))
     assert isinstance(ref, SetpointReference)
     xd, xd_dot = ref.evaluate(3.0)
     np.testing.assert_array_equal(xd, [0.5, -0.25])

@@ -34,7 +34,8 @@ from arm_ftc.core.models import make_model
 from arm_ftc.core.plant import divergence, Plant, rk4
 from arm_ftc.parameters import (
     ConfigError,
-    load_parameter_file,
+    from_parameter_file,
+    load_config,
     parameters_of,
     resolve,
     SCHEMA,
@@ -50,10 +51,8 @@ PAPER_RUNS = sorted(p.stem for p in CONFIG.glob('*.yaml'))
 
 
 def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f'{name}.yaml')
-    for key, value in overrides.items():
-        given[key.replace('__', '.')] = value
-    return resolve(given)
+    return load_config(CONFIG / f'{name}.yaml',
+                       {key.replace('__', '.'): value for key, value in overrides.items()})
 
 
 def run(name, **overrides):
@@ -322,10 +321,8 @@ def test_torque_bound_stops_the_closed_loop_at_the_step_and_keeps_its_row():
     ({'controller.torque_bound': -1.0}, "'controller.torque_bound' = -1.0: must be > 0"),
 ])
 def test_bad_safety_parameters_are_one_line_errors(overrides, message):
-    given = load_parameter_file(CONFIG / 'example1_proposed.yaml')
-    given.update(overrides)
     with pytest.raises(ConfigError) as error:
-        resolve(given)
+        load_config(CONFIG / 'example1_proposed.yaml', overrides)
     assert message in str(error.value) and '\n' not in str(error.value)
 
 
@@ -345,9 +342,7 @@ def test_safety_parameters_round_trip_and_reach_the_plant_node():
 
 
 def load_yaml_text(text):
-    from arm_ftc.parameters import _flatten
-    import yaml
-    return dict(_flatten(yaml.safe_load(text)['/**']['ros__parameters']))
+    return from_parameter_file(text)
 
 
 # -- The graph -----------------------------------------------------------------------------------

@@ -5,7 +5,7 @@ import json
 import math
 
 from arm_ftc.core.models import make_model
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import from_parameter_file, load_config, resolve
 from arm_ftc.study import add_study_parser, cmd_study, expand, load_study, run_study
 from arm_ftc.study.spec import StudyError
 from conftest import CONFIG
@@ -35,7 +35,7 @@ def read_table(path):
 
 
 def run_parameters(out, row):
-    return resolve(load_parameter_file(out / row['params_file']))
+    return load_config(out / row['params_file'])
 
 
 # ------------------------------------------------------------------------------ study files
@@ -59,7 +59,7 @@ def test_shipped_study_parses_and_expands(name):
     # controller at 1 ms; the others with case I.
     case = 'baseline_case3' if name == 'control_period_example2' else 'baseline_case1'
     assert set(study.controllers) == {'proposed', case}
-    baseline = resolve(load_parameter_file(CONFIG / f'{example}_{case}.yaml'))
+    baseline = load_config(CONFIG / f'{example}_{case}.yaml')
     for run in runs:
         config = resolve(yaml_to_given(run.params_yaml))
         assert config['duration'] == 20.0  # the paper's
@@ -90,8 +90,7 @@ def test_shipped_study_parses_and_expands(name):
 
 
 def yaml_to_given(text):
-    from arm_ftc.parameters import _flatten
-    return dict(_flatten(yaml.safe_load(text)['/**']['ros__parameters']))
+    return from_parameter_file(text)
 
 
 def test_duration_override_applies_to_every_run():

@@ -18,7 +18,6 @@ import time
 
 from arm_ftc.analysis import figures
 from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START, run_metrics
-import yaml
 
 # The paper's runs (config/<name>.yaml), by example.
 EXAMPLES = {
@@ -81,7 +80,7 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     from arm_ftc.bag.reader import bag_files, bag_metadata
     from arm_ftc.core.models import make_model
     from arm_ftc.nodes.recorder import CONFIG_RECORD
-    from arm_ftc.parameters import _flatten
+    from arm_ftc.parameters import from_parameter_file
     path = Path(bag)
     if not path.exists():
         raise ReportError(f'{bag}: no such file or directory')
@@ -98,7 +97,7 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
             f'{bag}: no {CONFIG_RECORD} metadata record; not a bag recorded by arm_ftc')
     try:
         text = record['parameters_yaml']
-        parameters = dict(_flatten(yaml.safe_load(text)['/**']['ros__parameters']))
+        parameters = from_parameter_file(text)
         model = make_model(parameters.get('model', 'two_link'))
         trajectory = load_run(path)
     except ReportError:

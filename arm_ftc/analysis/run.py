@@ -5,6 +5,7 @@ from arm_ftc import topics
 from arm_ftc.bag.reader import bag_metadata, read_topic_arrays
 from arm_ftc.core.closed_loop import Trajectory
 from arm_ftc.nodes.recorder import CONFIG_RECORD
+from arm_ftc.parameters import from_parameter_file
 import numpy as np
 import yaml
 
@@ -47,12 +48,10 @@ def load_run(bag):
 
 def run_parameters(bag):
     """The resolved parameters the run was made with, as {full name: value}."""
-    from arm_ftc.parameters import _flatten
     record = bag_metadata(bag).get(CONFIG_RECORD)
     if record is None:
         raise ValueError(f'{bag}: no {CONFIG_RECORD} metadata record; not an arm_ftc bag')
-    document = yaml.safe_load(record['parameters_yaml'])
-    return dict(_flatten(document['/**']['ros__parameters']))
+    return from_parameter_file(record['parameters_yaml'])
 
 
 def run_info(bag):

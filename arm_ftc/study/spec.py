@@ -15,8 +15,8 @@ from pathlib import Path
 
 from arm_ftc.core.models import make_model
 from arm_ftc.parameters import (
-    _flatten,
     ConfigError,
+    flatten,
     load_parameter_file,
     resolve,
     SCHEMA,
@@ -150,7 +150,7 @@ def _flat_overrides(mapping, where):
         return {}
     if not isinstance(mapping, dict):
         raise StudyError(f'{where} must map parameter names to values')
-    values = dict(_flatten(mapping))
+    values = dict(flatten(mapping))
     for name in values:
         _check_name(name, where)
     return values
