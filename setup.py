@@ -11,7 +11,7 @@ NODES = {
     'command_filter': 'arm_ftc.nodes.command_filter:main',
     'controller': 'arm_ftc.nodes.controller:main',
     'recorder': 'arm_ftc.nodes.recorder:main',
-    'sim': 'arm_ftc.runner:main',
+    'sim': 'arm_ftc.cli:sim_main',
     'report': 'arm_ftc.cli:report_main',
 }
 

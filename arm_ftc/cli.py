@@ -4,6 +4,9 @@ import sys
 
 from arm_ftc.parameters import ConfigError
 
+# The subcommands import what they run when they run it, so that `arm-ftc params` or a bad
+# argument answers without loading rclpy and matplotlib.
+
 
 def _progress_printer(stream=sys.stderr):
     if not stream.isatty():
@@ -32,33 +35,34 @@ def cmd_sim(args):
     if output is not None:
         print(f'bag: {output}')
     if result.interrupted:
-        return 128 + int(getattr(__import__('signal'), result.interrupted))
+        import signal
+        return 128 + int(getattr(signal, result.interrupted))
     return 1 if result.fault else 0
 
 
 def default_output(params_file):
+    """Return the bag directory of a run of `params_file`: output/<its name>."""
     from pathlib import Path
     return str(Path('output') / Path(params_file).stem)
 
 
 def cmd_loop(args):
-    """The ROS-free closed loop, for comparison and for users without ROS."""
+    """Run the ROS-free closed loop, for comparison and for users without ROS."""
     import time
 
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import load_parameter_file, resolve
+    from arm_ftc.parameters import load_config
     import numpy as np
-    given = load_parameter_file(args.params_file)
-    if args.duration is not None:
-        given['duration'] = args.duration
-    config = resolve(given)
+    config = load_config(args.params_file,
+                         {'duration': args.duration} if args.duration is not None else None)
     start = time.perf_counter()
     trajectory = simulate(config)
     wall = time.perf_counter() - start
-    ote = trajectory.ote
-    print(f"steps {len(trajectory.t)}  sim time {len(trajectory.t) * config['control_period']:.3f} s  "
-          f"wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  "
-          f"RMS OTE after 5 s {np.sqrt(np.mean(ote[trajectory.t >= 5] ** 2)) if trajectory.t[-1] >= 5 else float('nan'):.3g} rad"
+    ote, t = trajectory.ote, trajectory.t
+    steady = np.sqrt(np.mean(ote[t >= 5] ** 2)) if t[-1] >= 5 else float('nan')
+    print(f"steps {len(t)}  sim time {len(t) * config['control_period']:.3f} s  "
+          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  '
+          f'RMS OTE after 5 s {steady:.3g} rad'
           + (f'  STOPPED: {trajectory.stop_reason}' if trajectory.stop_reason else ''))
     return 1 if trajectory.stop_reason else 0
 
@@ -70,7 +74,7 @@ def cmd_params(args):
 
 
 def _analysis_errors(command):
-    """Run an analysis command; a ReportError is one line on stderr and exit status 2."""
+    """Wrap an analysis command: a ReportError is one line on stderr and exit status 2."""
     from arm_ftc.analysis.report import ReportError
 
     def run(args):
@@ -105,7 +109,8 @@ def cmd_compare(args):
     if args.json:
         best = lowest_steady_rms(runs)
         print(json.dumps({'runs': [dict(r.metrics.to_dict(), bag=str(r.bag)) for r in runs],
-                          'lowest_steady_rms': best.name if best else None, 'figure': str(path)}, indent=2))
+                          'lowest_steady_rms': best.name if best else None,
+                          'figure': str(path)}, indent=2))
     else:
         print(format_compare(runs))
         print()
@@ -115,8 +120,9 @@ def cmd_compare(args):
 
 def cmd_reproduce(args):
     from arm_ftc.analysis.report import EXAMPLES, format_compare, reproduce
-    path, loaded, faults = reproduce(args.out, duration=args.duration, band=args.band, start=args.start,
-                                     config_dir=args.config_dir, executor=args.executor)
+    path, loaded, faults = reproduce(args.out, duration=args.duration, band=args.band,
+                                     start=args.start, config_dir=args.config_dir,
+                                     executor=args.executor)
     for example, names in EXAMPLES.items():
         runs = [loaded[n] for n in names if n in loaded]
         if runs:
@@ -131,7 +137,7 @@ def cmd_reproduce(args):
 
 
 def cmd_bench(args):
-    from arm_ftc.bench import main as bench_main
+    from arm_ftc.benchmark.run import main as bench_main
     if args.repeats < 1:
         print('arm-ftc bench: --repeats must be at least 1', file=sys.stderr)
         return 2
@@ -140,20 +146,17 @@ def cmd_bench(args):
 
 
 def add_bench_command(sub):
+    """Add `arm-ftc bench` to the subcommands `sub`."""
     bench = sub.add_parser(
-    'bench',
-     help='benchmark: loop speed in each placement, recording, report, memory')
+        'bench', help='benchmark: loop speed in each placement, recording, report, memory')
     bench.add_argument('--json', default='output/bench.json', metavar='FILE',
                        help='where to write the figures (default output/bench.json)')
     bench.add_argument('--repeats', type=int, default=3, metavar='N',
                        help='runs per timed figure, the median is reported (default 3)')
-    bench.add_argument(
-    '--quick',
-    action='store_true',
-     help='short runs: a smoke test, figures not meaningful')
-    bench.add_argument(
-    '--config-dir',
-     help="directory of example1/2_proposed.yaml (default: the package's)")
+    bench.add_argument('--quick', action='store_true',
+                       help='short runs: a smoke test, figures not meaningful')
+    bench.add_argument('--config-dir',
+                       help="directory of example1/2_proposed.yaml (default: the package's)")
     bench.set_defaults(func=cmd_bench)
 
 
@@ -166,6 +169,7 @@ def _analysis_options(parser):
 
 
 def add_analysis_commands(sub):
+    """Add `arm-ftc report`, `compare` and `reproduce` to the subcommands `sub`."""
     report = sub.add_parser('report', help='metrics table and figures of one recorded run')
     report.add_argument('bag', metavar='BAG', help='bag directory (or its .mcap file)')
     report.add_argument('--json', action='store_true', help='print the metrics as JSON')
@@ -181,24 +185,24 @@ def add_analysis_commands(sub):
     compare.set_defaults(func=_analysis_errors(cmd_compare))
 
     reproduce = sub.add_parser('reproduce',
-     help="run the paper's eight runs and write OUT/report.md")
-    reproduce.add_argument(
-    '--out',
-    default='output/reproduce',
-     help='output directory (default output/reproduce)')
-    reproduce.add_argument(
-    '--duration',
-    type=float,
-     help="override every run's duration, s (the paper: 20)")
-    reproduce.add_argument(
-    '--config-dir',
-     help="directory of the example*.yaml files (default: the package's)")
+                               help="run the paper's eight runs and write OUT/report.md")
+    reproduce.add_argument('--out', default='output/reproduce',
+                           help='output directory (default output/reproduce)')
+    reproduce.add_argument('--duration', type=float,
+                           help="override every run's duration, s (the paper: 20)")
+    reproduce.add_argument('--config-dir',
+                           help="directory of the example*.yaml files (default: the package's)")
     reproduce.add_argument('--executor', choices=('events', 'single'), default='events')
     _analysis_options(reproduce)
     reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
 
 
 def build_parser():
+    """Return the parser of `arm-ftc` and all its subcommands."""
+    from arm_ftc.bag.recover import add_arguments, DESCRIPTION
+    from arm_ftc.bag.recover import run as run_recover
+    from arm_ftc.study import add_study_parser
+
     parser = argparse.ArgumentParser(prog='arm-ftc', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
 
@@ -212,7 +216,8 @@ def build_parser():
     sim.add_argument('--executor', choices=('events', 'single'), default='events')
     sim.add_argument('--transport', choices=('in_process', 'dds'),
                      help='how the nodes exchange messages: in_process (the default for an '
-                          'isolated graph) or dds (as between processes; always with --join-network)')
+                          'isolated graph) or dds (as between processes; always with '
+                          '--join-network)')
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
@@ -224,18 +229,17 @@ def build_parser():
     params.set_defaults(func=cmd_params)
     add_analysis_commands(sub)
     add_bench_command(sub)
-    from arm_ftc.study import add_study_parser
     add_study_parser(sub)
-    from arm_ftc.bag.recover import add_arguments, DESCRIPTION
-    from arm_ftc.bag.recover import run as run_recover
-    recover = sub.add_parser('recover', help='rewrite the complete chunks of a killed recording as a valid bag',
-                             description=DESCRIPTION)
+    recover = sub.add_parser(
+        'recover', help='rewrite the complete chunks of a killed recording as a valid bag',
+        description=DESCRIPTION)
     add_arguments(recover)
     recover.set_defaults(func=run_recover)
     return parser
 
 
 def main(argv=None):
+    """Run `arm-ftc ARGS`; return the exit status (2 for a bad parameter or argument)."""
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
@@ -246,13 +250,29 @@ def main(argv=None):
         return 130
 
 
+def _without_ros_args(argv):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if '--ros-args' in argv:
+        return argv[:argv.index('--ros-args')], argv[argv.index('--ros-args') + 1:]
+    return argv, None
+
+
+def sim_main(argv=None):
+    """Run `ros2 run arm_ftc sim --ros-args --params-file FILE` as `arm-ftc sim`."""
+    argv, ros = _without_ros_args(argv)
+    if ros is not None:
+        if '--params-file' not in ros[:-1]:
+            print('sim: give --ros-args --params-file FILE', file=sys.stderr)
+            return 2
+        argv += ['--params-file', ros[ros.index('--params-file') + 1]]
+    return main(['sim', *argv])
+
 
 def report_main(argv=None):
-    """`ros2 run arm_ftc report BAG [options]`: the same as `arm-ftc report BAG [options]`."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if '--ros-args' in argv:  # ros2 run may append ROS arguments; the report takes none
-        argv = argv[:argv.index('--ros-args')]
+    """Run `ros2 run arm_ftc report BAG [options]` as `arm-ftc report BAG [options]`."""
+    argv, _ = _without_ros_args(argv)  # ros2 run may append ROS arguments; the report takes none
     return main(['report', *argv])
+
 
 if __name__ == '__main__':
     sys.exit(main())

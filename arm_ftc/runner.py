@@ -1,4 +1,5 @@
-"""The whole graph in one process: `arm-ftc sim` and `ros2 run arm_ftc sim`.
+"""
+Run the whole graph in one process: `arm-ftc sim` and `ros2 run arm_ftc sim`.
 
 All nodes share one rclpy context and one executor (the EventsExecutor where rclpy has it). By
 default the graph is isolated: its context uses ROS_AUTOMATIC_DISCOVERY_RANGE=OFF, under which
@@ -8,12 +9,12 @@ the environment's ROS_DOMAIN_ID and discovery range instead, to show the run to 
 
 An isolated graph has nobody to talk to outside the process, so its nodes hand each other their
 messages in-process (nodes.in_process, `transport`), and the recorder too (`recording`): the
-same bytes, callbacks and bag as over DDS, at about half the time per step.
+same bytes, callbacks and bag as over DDS, without the middleware's trip.
 """
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 import os
-import sys
 import time
 
 from arm_ftc.nodes import in_process
@@ -23,7 +24,7 @@ from arm_ftc.nodes.plant import PlantNode
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
 from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import load_config
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -31,10 +32,13 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 GRAPH_NODES = (PlantNode, ReferenceNode, CommandFilterNode, ControllerNode)
+TRANSPORTS = RECORDINGS = ('in_process', 'dds')
 
 
 @dataclass
 class RunResult:
+    """What a run of the graph did: its steps, times, fault or signal, and its nodes."""
+
     steps: int
     sim_time: float
     wall_time: float
@@ -43,7 +47,7 @@ class RunResult:
     nodes: dict = field(default_factory=dict)
     executor: str = ''
     interrupted: str = ''  # the signal that ended the run early, if one did
-    # how the recorder took the messages (run_graph's `recording`), "" with no bag
+    # how the recorder took the messages (run_graph's `recording`), '' with no bag
     recording: str = ''
     transport: str = ''  # how the nodes exchanged them (run_graph's `transport`)
 
@@ -52,20 +56,24 @@ class RunResult:
         return self.sim_time / self.wall_time if self.wall_time > 0 else float('inf')
 
     def summary(self):
+        """Return the one line `arm-ftc sim` prints at the end of a run."""
         status = (f'FAULT: {self.fault}' if self.fault else
                   f'interrupted by {self.interrupted}' if self.interrupted else 'ok')
-        return (f'steps {self.steps}  sim time {self.sim_time:.3f} s  wall time {self.wall_time:.3f} s  '
-                f'real-time factor {self.real_time_factor:.2f}  final OTE {self.final_ote:.3g} rad  '
+        return (f'steps {self.steps}  sim time {self.sim_time:.3f} s  '
+                f'wall time {self.wall_time:.3f} s  '
+                f'real-time factor {self.real_time_factor:.2f}  '
+                f'final OTE {self.final_ote:.3g} rad  '
                 f'executor {self.executor}  transport {self.transport}  {status}')
 
 
 def fault_of(nodes):
+    """Return the first fault among `nodes` ({name: node}), or ''."""
     return next((n.fault for n in nodes.values() if n.fault), '')
 
 
 @contextmanager
 def graph_context(ros_args, join_network=False):
-    """An initialised rclpy context for one graph; isolated unless join_network."""
+    """Yield an initialised rclpy context for one graph; isolated unless `join_network`."""
     saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     if not join_network:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
@@ -89,6 +97,7 @@ def graph_context(ros_args, join_network=False):
 
 
 def ros_arguments(params_file, overrides=None):
+    """Return the ROS arguments that give every node `params_file` with `overrides` on top."""
     args = ['--params-file', str(params_file)]
     for name, value in (overrides or {}).items():
         args += ['-p', f'{name}:={_ros_literal(value)}']
@@ -105,19 +114,17 @@ def _ros_literal(value):
     return str(value)
 
 
-def check_parameter_file(params_file, overrides=None):
-    """Validate before starting ROS, so a bad file is one clear line, not an rcl traceback."""
-    given = load_parameter_file(params_file)
-    given.update(overrides or {})
-    return resolve(given)
-
-
-TRANSPORTS = RECORDINGS = ('in_process', 'dds')
+def _report_progress(progress, plant, steps):
+    progress(plant.step_index, steps)
 
 
 def make_nodes(context, transport, recording, recorder=True, leave_out=()):
-    """The graph's nodes in `context` by name, the recorder among them if `recorder`, wired as
-    `transport` and `recording` say (see run_graph); not yet spun."""
+    """
+    Build the graph's nodes in `context`, by name, wired as `transport` and `recording` say.
+
+    The recorder is among them if `recorder`; nodes named in `leave_out` are not built. See
+    run_graph for `transport` and `recording`. The nodes are not yet spun.
+    """
     node_classes = GRAPH_NODES + ((RecorderNode,) if recorder else ())
     nodes = {}
     try:
@@ -142,26 +149,26 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
               executor='events', extra_nodes=(), progress=None, leave_out=(), transport=None,
               recording=None):
-    """Run the graph to its duration (or to the first fault); return a RunResult.
+    """
+    Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
     graph nodes not to start (to test how the others report a missing peer).
 
-    `transport`: "in_process", the nodes hand each other their messages inside the process
+    `transport`: 'in_process', the nodes hand each other their messages inside the process
     (nodes.in_process: the bytes DDS would deliver, from the executor, in publication order), or
-    "dds", every message goes through rclpy and Fast DDS as between processes. `recording`:
-    "in_process", the recorder takes each message from the node that publishes it
-    (GraphNode.record_in_process), or "dds", it subscribes to every topic like any other node.
-    Either way the bag is the same, byte for byte (tested). By default both are "in_process" for
-    an isolated graph, where nothing outside the process can subscribe, and "dds" when messages
+    'dds', every message goes through rclpy and Fast DDS as between processes. `recording`:
+    'in_process', the recorder takes each message from the node that publishes it
+    (GraphNode.record_in_process), or 'dds', it subscribes to every topic like any other node.
+    Either way the bag is the same, byte for byte (tested). By default both are 'in_process' for
+    an isolated graph, where nothing outside the process can subscribe, and 'dds' when messages
     may come from elsewhere or be watched (`join_network`, `extra_nodes`), so that the bag holds
     everything that was on the topics; in_process then is refused.
     """
-    others = [
-    name for name, given in (
-        ('join_network', join_network), ('extra_nodes', extra_nodes)) if given]
+    others = [name for name, given in (('join_network', join_network),
+                                       ('extra_nodes', extra_nodes)) if given]
     default = 'dds' if others else 'in_process'
     transport = default if transport is None else transport
     recording = default if recording is None else recording
@@ -179,7 +186,7 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     if output is not None:
         overrides.update({'recorder.output': str(output), 'recorder.overwrite': bool(overwrite),
                           'wait_for_recorder': True})
-    config = check_parameter_file(params_file, overrides)
+    config = load_config(params_file, overrides)
     with graph_context(ros_arguments(params_file, overrides), join_network) as context:
         nodes = make_nodes(context, transport, recording, output is not None, leave_out)
         extras = [make(context) for make in extra_nodes]
@@ -191,8 +198,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         # last. Free-running, a node that falls behind skips what it has passed (the controller
         # takes the newest joint_states), so it may never count the last step: the plant's end
         # is the run's, and the recorder drains what is in flight.
-        ends_run = (lambda: all(n.done for n in nodes.values())) if config['lockstep'] or plant is None \
-            else (lambda: plant.done)
+        if config['lockstep'] or plant is None:
+            def ends_run():
+                return all(n.done for n in nodes.values())
+        else:
+            def ends_run():
+                return plant.done
 
         def on_done(_node):
             if not finished.done() and (any(n.fault for n in nodes.values()) or ends_run()):
@@ -204,8 +215,9 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             spinner.add_node(node)
 
         halt = plant.halt if plant is not None else None
-        every_second = (lambda: progress(plant.step_index, config.steps)) \
-            if progress is not None and plant is not None else None
+        every_second = None
+        if progress is not None and plant is not None:
+            every_second = partial(_report_progress, progress, plant, config.steps)
         start = time.perf_counter()
         with stop_signals() as interrupted:
             try:
@@ -216,42 +228,28 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 wall = time.perf_counter() - start
                 # the last node a step reaches answers what is still in flight
                 last = nodes.get('recorder') or (
-    nodes.get('controller') if not config['lockstep'] else None)
+                    nodes.get('controller') if not config['lockstep'] else None)
                 if last is not None and context.ok():
                     drain(spinner, last, halt)
                 steps = plant.step_index if plant is not None else 0
                 fault = fault_of(nodes)
+                signal_name = interrupted[0] if interrupted else ''
                 if 'recorder' in nodes:
-                    nodes['recorder'].finish({'wall_time_s': round(wall, 6), 'steps': steps,
-                                              'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
-                                              'executor': executor_name, 'transport': transport,
-                                              'recording': recording,
-                                              'fault': fault,
-                                              'interrupted': interrupted[0] if interrupted else ''})
+                    nodes['recorder'].finish({
+                        'wall_time_s': round(wall, 6), 'steps': steps,
+                        'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
+                        'executor': executor_name, 'transport': transport,
+                        'recording': recording, 'fault': fault, 'interrupted': signal_name})
                 controller = nodes.get('controller')
-                final_ote = float(np.linalg.norm(controller.controller.x1_tilde)
-                                  ) if controller else float('nan')
+                final_ote = (float(np.linalg.norm(controller.controller.x1_tilde))
+                             if controller else float('nan'))
+                everyone = dict(nodes, **{getattr(e, 'node_name', e.get_name()): e
+                                          for e in extras})
                 result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
-                                   dict(nodes, **{getattr(e, 'node_name',
-                                        e.get_name()): e for e in extras}),
-                                   executor_name, interrupted[0] if interrupted else '',
+                                   everyone, executor_name, signal_name,
                                    recording if 'recorder' in nodes else '', transport)
                 for node in list(nodes.values()) + extras:
                     spinner.remove_node(node)
                     node.destroy_node()
                 spinner.shutdown()
     return result
-
-
-def main(argv=None):
-    """`ros2 run arm_ftc sim --ros-args --params-file FILE`: the runner behind ROS's CLI."""
-    from arm_ftc.cli import main as cli_main
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if '--ros-args' in argv:
-        ros = argv[argv.index('--ros-args') + 1:]
-        if '--params-file' not in ros:
-            print('sim: give --ros-args --params-file FILE', file=sys.stderr)
-            return 2
-        argv = argv[:argv.index('--ros-args')] + ['--params-file',
-                                ros[ros.index('--params-file') + 1]]
-    return cli_main(['sim', *argv])

@@ -1,5 +1,6 @@
 """`arm-ftc bench --quick` runs and writes every figure: a smoke test, no timing is asserted."""
 import json
+import re
 import subprocess
 import sys
 
@@ -10,7 +11,8 @@ EXAMPLES = ('example1_proposed', 'example2_proposed')
 PER_EXAMPLE = {
     'core': ('steps_per_second',),
     'graph': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core', 'transport'),
-    'graph_dds': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core', 'transport'),
+    'graph_dds': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core',
+                  'transport'),
     'processes': ('steps_per_second', 'real_time_factor', 'time_per_step_s', 'complete',
                   'placement_independent', 'ros_domain_id'),
     'split': ('in_process_steps_per_second', 'direct_steps_per_second', 'added_steps_per_second',
@@ -23,12 +25,15 @@ TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_s
 
 def test_quick_bench_writes_every_field(tmp_path):
     out = tmp_path / 'bench.json'
-    run = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'bench', '--quick', '--repeats', '1',
-                          '--json', str(out)], cwd=tmp_path, env=subprocess_env(),
-                         capture_output=True, text=True, timeout=120)
+    # a quick bench is a few dozen short runs and child processes: minutes on a loaded machine
+    run = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'bench', '--quick',
+                          '--repeats', '1', '--json', str(out)], cwd=tmp_path,
+                         env=subprocess_env(), capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
-    assert 'PASS' in run.stdout or 'FAIL' in run.stdout
     results = json.loads(out.read_text())
+    # the table shows each target's verdict, as the JSON has it
+    verdicts = re.findall(r' (PASS|FAIL)\b', run.stdout)
+    assert sorted(verdicts) == sorted('PASS' if t['pass'] else 'FAIL' for t in results['targets'])
     assert results['quick'] is True and results['repeats'] == 1
     assert 0 <= results['ros_domain_id'] <= 101
     assert set(results['examples']) == set(EXAMPLES)
@@ -38,11 +43,8 @@ def test_quick_bench_writes_every_field(tmp_path):
         for section, keys in PER_EXAMPLE.items():
             for key in keys:
                 assert key in figures[section], (example, section, key)
-        assert (
-    figures['graph']['transport'],
-    figures['graph_dds']['transport']) == (
-        'in_process',
-         'dds')
+        assert (figures['graph']['transport'], figures['graph_dds']['transport']) == (
+            'in_process', 'dds')
         assert isinstance(figures['processes']['complete'], bool)
         assert isinstance(figures['processes']['placement_independent'], bool)
         split = figures['split']

@@ -1,4 +1,5 @@
-"""The command filter node: Levant's differentiator (15) on alpha1, one answer per step.
+"""
+The command filter node: Levant's differentiator (15) on alpha1, one answer per step.
 
 The filter has a direct feedthrough: its output x2c' = l1 at t_k depends on alpha1_k itself,
 while its state (phi1, phi2) at t_k depends only on the inputs before. So the node answers
@@ -20,6 +21,8 @@ from std_msgs.msg import Float64MultiArray
 
 
 class CommandFilterNode(GraphNode):
+    """The command filter (15): answers each alpha1 with its next state and the step's output."""
+
     node_name = 'command_filter'
     section = 'command_filter'
 
@@ -28,8 +31,8 @@ class CommandFilterNode(GraphNode):
         self.filter = make_command_filter(self.config)
         table = codecs(self.config.model)
         self.input_codec = table[topics.FILTER_INPUT]
-        self.state_out = (self.graph_publisher(Float64MultiArray,
-                          topics.FILTER_STATE), table[topics.FILTER_STATE])
+        self.state_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_STATE),
+                          table[topics.FILTER_STATE])
         self.output_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT),
                            table[topics.FILTER_OUTPUT])
         self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
@@ -42,8 +45,8 @@ class CommandFilterNode(GraphNode):
             self.reject(error)
             return
         output = self.filter.step(alpha1)
-        for (publisher, codec), rows in (
-            (self.state_out, self.filter.state), (self.output_out, output)):
+        for (publisher, codec), rows in ((self.state_out, self.filter.state),
+                                         (self.output_out, output)):
             publisher.publish(codec.encode(*rows))
         self.answered(f'{topics.FILTER_INPUT.name} (controller)')
 

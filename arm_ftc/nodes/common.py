@@ -3,6 +3,7 @@ import sys
 import time
 
 from arm_ftc.messages import MessageError
+from arm_ftc.nodes.rclpy_private import parameter_overrides, raw_publisher, RCLError
 from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
 from arm_ftc.parameters import (
     ConfigError,
@@ -15,17 +16,16 @@ from arm_ftc.parameters import (
 from arm_ftc.topics import GRAPH_QOS
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 
 class GraphNode(Node):
-    """A node of the arm_ftc graph. `section` names its parameter section in the schema.
+    """
+    A node of the arm_ftc graph; `section` names its parameter section in the schema.
 
     `done` turns true when the node has answered its last step; `fault` holds the reason when
     the node stopped the run (a bad message in lockstep, a peer that never answered).
@@ -60,7 +60,7 @@ class GraphNode(Node):
         self.answered_topics = set()
 
     def progress(self):
-        """A count that grows with every input the node answered (drain watches it)."""
+        """Return a count that grows with every input the node answered (drain watches it)."""
         return self.steps_answered
 
     def answered(self, expecting):
@@ -72,70 +72,68 @@ class GraphNode(Node):
             self.wait_for(expecting)
 
     def graph_subscription(self, msg_type, topic, callback):
-        """A raw subscription to a graph topic: the callback gets the CDR bytes (see messages)."""
-        subscription = self.create_subscription(
-    msg_type, topic.name, callback, GRAPH_QOS, raw=True)
+        """Subscribe raw to a graph topic: the callback gets the CDR bytes (see messages)."""
+        subscription = self.create_subscription(msg_type, topic.name, callback, GRAPH_QOS,
+                                                raw=True)
         self.graph_subscriptions.append((subscription, callback))
         return subscription
 
     def peer_counts(self, topic):
-        """(publishers, subscribers) of a graph topic: over DDS, or on the in-process bus once
-        the node is connected to one (nodes.in_process)."""
+        """Return (publishers, subscribers) of a graph topic, on DDS or the in-process bus."""
         if self.bus is not None:
             return self.bus.counts(self.resolve_topic_name(topic.name))
         return self.count_publishers(topic.name), self.count_subscribers(topic.name)
 
     def graph_publisher(self, msg_type, topic):
-        """A publisher for a graph topic that, before its first message, waits until the readers
-        the graph expects (and the recorder, with wait_for_recorder) have matched it.
+        """
+        Create the GraphPublisher of a graph topic.
 
-        Seeing a reader in the graph is not enough across processes: the reader may be known to
-        the plant's participant before this publisher has matched it, and a reliable volatile
-        publisher drops what it sends before that.
+        Before its first message it waits until the readers the graph expects (and the
+        recorder, with wait_for_recorder) have matched it. Seeing a reader in the graph is not
+        enough across processes: the reader may be known to the plant's participant before this
+        publisher has matched it, and a reliable volatile publisher drops what it sends before
+        that.
         """
         publisher = GraphPublisher(
-    self, self.create_publisher(
-        msg_type, topic.name, GRAPH_QOS), topic)
+            self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
         self.graph_publishers.append(publisher)
         return publisher
 
     def record_in_process(self, recorder):
-        """Hand every message this node publishes to `recorder`, a RecorderNode of this process
-        made with subscribe=False, besides its other readers; call before the first publish.
+        """
+        Hand every message this node publishes to `recorder`, besides its other readers.
 
-        The bytes are those a raw subscription delivers, so the bag is the same (tested). What
-        is saved is the recorder's DDS reader on each topic: its 8 deliveries a step were about
-        half of what rclpy and Fast DDS cost a step in one process (`python -m
-        arm_ftc.bench_split`), as rclcpp's intra-process communication saves the same for C++.
-        Only the graph's own messages reach the bag this way, so the runner does it only for an
-        isolated graph with no other publishers (run_graph's `recording`)."""
+        `recorder` is a RecorderNode of this process made with subscribe=False; call this before
+        the first publish. The bytes are those a raw subscription delivers, so the bag is the
+        same (tested). What is saved is the recorder's DDS reader on each topic, a delivery per
+        message through rclpy and Fast DDS, as rclcpp's intra-process communication saves it for
+        C++. Only the graph's own messages reach the bag this way, so the runner does it only for
+        an isolated graph with no other publishers (run_graph's `recording`).
+        """
         self.recorder_readers = 0
         for publisher in self.graph_publishers:
             publisher.taps.append(recorder.intake[publisher.topic])
 
     def after_run(self):
-        """Called by run_node once the node stopped spinning, before it is destroyed."""
+        """Finish the node's work once it stopped spinning, before it is destroyed (run_node)."""
         self.flush_publishers()
 
     def flush_publishers(self, timeout_sec=10.0):
-        """Before exiting, wait until the readers have what this node published, so that a node
-        exiting right after its last message (the controller after the last tau) does not take
-        it with it: until each reader acknowledged it or left the graph.
+        """
+        Wait until the readers have what this node published: each acknowledged it or left.
 
-        Readers acknowledge on Fast DDS's heartbeats, which took 1.5-1.8 s at every exit, but
-        they leave as soon as they are done, and in lockstep the exits then cascade: the
+        A node exiting right after its last message (the controller after the last tau) would
+        otherwise take it with it. Readers acknowledge on Fast DDS's heartbeats, seconds apart,
+        but they leave as soon as they are done, and in lockstep the exits then cascade: the
         recorder leaves once its bag is complete; the plant, whose last messages were answered
         (`answered_topics`), waits only for readers from outside the graph (the recorder); the
         controller, done once the filter answered its last alpha1, for the plant and the
-        recorder; the reference and the filter for the controller. (Waiting only for the
-        recorder lost the last tau now and then when no recorder ran.)
+        recorder; the reference and the filter for the controller.
 
         The limit is longer than Fast DDS's heartbeat period (3 s): a sample the reader missed
         is sent again only after a heartbeat and its negative acknowledgement, so a writer that
-        leaves sooner takes it with it. With a 2 s limit, one multi-process bench run in ~40
-        ended with the recorder still waiting for a message (not reproduced since; this is the
-        likely way it was lost). A reader that stays (`ros2 topic echo`) acknowledges at the
-        next heartbeat, so it costs at most that period, not the limit.
+        leaves sooner takes it with it. A reader that stays (`ros2 topic echo`) acknowledges at
+        the next heartbeat, so it costs at most that period, not the limit.
         """
         deadline = time.monotonic() + timeout_sec
         waiting = [p for p in self.graph_publishers if p.matched and p.dds]
@@ -145,8 +143,11 @@ class GraphNode(Node):
                 time.sleep(0.01)
 
     def wait_for(self, expecting):
-        """Say which input the node waits for next, as 'topic (publisher)', and restart the
-        lockstep watchdog; called whenever an awaited input arrived."""
+        """
+        Say which input the node waits for next, as 'topic (publisher)'.
+
+        Called whenever an awaited input arrived; it restarts the lockstep watchdog.
+        """
         if self.expecting is None:
             self._watchdog = self.create_timer(0.1, self._check_waiting)
         else:
@@ -155,7 +156,7 @@ class GraphNode(Node):
         self._since = time.monotonic()
 
     def awaited_inputs(self):
-        """What the node waits for, as 'topic (publisher)', for the watchdog's report."""
+        """Return what the node waits for, as 'topic (publisher)', for the watchdog's report."""
         return self.expecting
 
     def _check_waiting(self):
@@ -187,6 +188,7 @@ class GraphNode(Node):
             self.stop(f'{self.get_name()}: rejected message in lockstep: {error}')
 
     def stop(self, reason):
+        """Stop the run with `reason` as the node's fault (the first reason stays)."""
         if self.fault is None:
             self.fault = reason
             self.get_logger().error(reason)
@@ -194,85 +196,77 @@ class GraphNode(Node):
 
 
 class GraphPublisher:
+    """
+    The publisher of one graph topic: each message's CDR bytes to DDS and to in-process readers.
+
+    The first message waits until the DDS readers the graph expects have matched; from then on
+    every message goes to the same fixed list of receivers (`sends`).
+    """
+
     def __init__(self, node, publisher, topic):
         self.node, self.publisher, self.topic = node, publisher, topic
-        self.matched = False  # set by the first publish, once the expected readers matched
         # In-process readers, callables taking the bytes: the recorder
         # (GraphNode.record_in_process) and the in-process bus (nodes.in_process).
         self.taps = []
         self.dds = True  # False once in_process.connect carries the messages: no DDS publish
+        self.sends = None  # the receivers of every message, fixed by the first publish
+
+    @property
+    def matched(self):
+        """Whether the first message went out (its expected readers had matched)."""
+        return self.sends is not None
 
     @property
     def expected(self):
-        """The DDS readers to wait for before the first message: the graph's, and a recorder's."""
+        """Return the DDS readers to wait for before the first message (graph and recorder)."""
         return len(self.topic.subscribers) + self.node.recorder_readers
 
     def unacknowledged(self, answered=False):
-        """Whether a reader still subscribed may lack a message of this publisher. With
-        `answered`, the graph's own readers of the topic (topic.subscribers, by node name) are
-        known to have it, and only the others count: a recorder, `ros2 bag record`, a probe."""
+        """
+        Tell whether a reader still subscribed may lack a message of this publisher.
+
+        With `answered`, the graph's own readers of the topic (topic.subscribers, by node name)
+        are known to have it, and only the others count: a recorder, `ros2 bag record`, a probe.
+        """
         infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
         readers = [i for i in infos if not (answered and i.node_name in self.topic.subscribers)]
         return bool(readers) and not self.publisher.wait_for_all_acked(Duration(nanoseconds=0))
 
-    def publish(self, msg):
-        if not self.matched:
+    def publish(self, data):
+        """Send one message's CDR bytes (arm_ftc.messages) to every reader."""
+        sends = self.sends
+        if sends is None:
             if self.dds and not self._readers_matched():
                 return
-            self.matched = True
-            # The graph publishes only CDR bytes (arm_ftc.messages), so from here on go straight
-            # to the raw publish of rclpy's handle: its Publisher.publish adds a type dispatch and
-            # a handle guard per message (about 2 us of the ~10 us a publish costs). The guard
-            # protects against destruction during the call, which cannot happen here: nodes are
-            # destroyed only after the executor stopped calling them.
-            if isinstance(msg, bytes):
-                self.publish = self._raw_publish()
-                self.publish(msg)
-                return
-        if self.dds:
-            self.publisher.publish(msg)
-        if self.taps:
-            data = msg if isinstance(msg, bytes) else serialize_message(
-                msg)  # what a raw reader gets
-            for tap in self.taps:
-                tap(data)
+            sends = self.sends = (((raw_publisher(self.publisher),) if self.dds else ())
+                                  + tuple(self.taps))
+        for send in sends:
+            send(data)
 
     def _readers_matched(self):
-        """Wait up to peer_timeout for the expected DDS readers; stop the node if they never come."""
+        """Wait up to peer_timeout for the expected DDS readers; stop the node if none come."""
         deadline = time.monotonic() + self.node.config['peer_timeout']
         while self.publisher.get_subscription_count() < self.expected:
             if time.monotonic() > deadline:
-                self.node.stop(f"{self.node.get_name()}: {self.topic.name} has "
-                               f"{self.publisher.get_subscription_count()} of {self.expected} "
+                self.node.stop(f'{self.node.get_name()}: {self.topic.name} has '
+                               f'{self.publisher.get_subscription_count()} of {self.expected} '
                                f"subscribers after {self.node.config['peer_timeout']} s")
                 return False
             time.sleep(0.001)  # matching happens in the middleware's threads
         return True
 
-    def _raw_publish(self):
-        sends = tuple(self.taps)
-        if self.dds:
-            sends = (self.publisher.handle.publish_raw,) + sends
-        if len(sends) == 1:
-            return sends[0]
-
-        def publish_all(data):
-            for send in sends:
-                send(data)
-        return publish_all
-
 
 def declare_and_resolve(node, sections):
     """Declare the node's parameters from the schema, then validate them as the core does."""
     declared = parameters_of(*sections)
-    unknown = [name for name in getattr(node, '_parameter_overrides', {})
+    unknown = [name for name in parameter_overrides(node)
                if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES)]
     if unknown:
         resolve({unknown[0]: None})  # raises the same one-line error as the YAML loader
     given = {}
     for parameter in declared:
-        descriptor = ParameterDescriptor(description=parameter.description, dynamic_typing=True,
-                                          read_only=True)
+        descriptor = ParameterDescriptor(description=parameter.description,
+                                         dynamic_typing=True, read_only=True)
         value = node.declare_parameter(parameter.name, parameter.default, descriptor).value
         if value is not None:
             given[parameter.name] = value
@@ -284,13 +278,15 @@ def _params_files(argv):
 
 
 def run_node(node_class, args=None):
-    """main() of a node started on its own (`ros2 run arm_ftc <node>`): exit 2 on bad parameters,
-    1 on a fault during the run, 0 when the run completes or a signal (SIGINT, SIGTERM) ends it.
+    """
+    Run a node on its own (`ros2 run arm_ftc <node>`); return its exit status.
 
-    Spun like the one-process runner spins the graph (arm_ftc.nodes.spinning): EventsExecutor in
-    a worker thread, signals noted in the main thread; after a signal the plant publishes no
-    further step and the other nodes answer what is in flight before they exit, the recorder
-    last, with its bag closed."""
+    The status is 2 on bad parameters, 1 on a fault during the run, 0 when the run completes or
+    a signal (SIGINT, SIGTERM) ends it. The node is spun like the one-process runner spins the
+    graph (arm_ftc.nodes.spinning): EventsExecutor in a worker thread, signals noted in the main
+    thread; after a signal the plant publishes no further step and the other nodes answer what
+    is in flight before they exit, the recorder last, with its bag closed.
+    """
     node = None
     status = 0
     try:

@@ -9,23 +9,28 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 AWAIT_FILTER = f'{topics.FILTER_STATE.name} ({topics.FILTER_STATE.publisher})'
+_MEASURED = f'{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher})'
+_DESIRED = f'{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})'
 AWAIT_INPUTS = {  # what the step waits for, by (have joint_states, have desired_joint_states)
-    (False, False): f'{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher}) and '
-                    f'{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})',
-    (False, True): f'{topics.JOINT_STATES.name} ({topics.JOINT_STATES.publisher})',
-    (True, False): f'{topics.DESIRED_JOINT_STATES.name} ({topics.DESIRED_JOINT_STATES.publisher})',
+    (False, False): f'{_MEASURED} and {_DESIRED}',
+    (False, True): _MEASURED,
+    (True, False): _DESIRED,
     (True, True): 'matching stamps on joint_states and desired_joint_states',
 }
 
 
 class ControllerNode(GraphNode):
-    """Waits for joint_states and desired_joint_states of the same stamp, computes alpha1, reads
+    """
+    The adaptive finite-time backstepping controller: tau and alpha1 for every step.
+
+    It waits for joint_states and desired_joint_states of the same stamp, computes alpha1, reads
     the command filter's output from its state at t_k (the filter's answer to alpha1_k-1; at
     k = 0 its initial state), then publishes tau, alpha1, theta^ and its state for that step.
 
     The filter's output map is evaluated here (CommandFilter.output_from, see
     nodes/command_filter.py): it needs alpha1_k, which is computed here, so waiting for the
-    filter node to apply it would cost every step a round trip."""
+    filter node to apply it would cost every step a round trip.
+    """
 
     node_name = 'controller'
     section = 'controller'
@@ -118,7 +123,8 @@ class ControllerNode(GraphNode):
             self.done = True  # the filter's answer to the last alpha1
             return
         if self.pending is None and self.filter_states:
-            self.stop('controller: a command filter state arrived two steps ahead of the step it is for')
+            self.stop('controller: a command filter state arrived two steps ahead of the step '
+                      'it is for')
             return
         self.filter_states.append((phi1, phi2))
         if self.pending is not None:
@@ -127,8 +133,8 @@ class ControllerNode(GraphNode):
     def _torque(self):
         q, qd, alpha1, theta_hat, xi1 = self.pending
         self.pending = None
-        x2c, x2c_dot = self.output_map.output_from(
-    self.filter_states.popleft(), alpha1, self.held_alpha1)
+        x2c, x2c_dot = self.output_map.output_from(self.filter_states.popleft(), alpha1,
+                                                   self.held_alpha1)
         self.held_alpha1 = alpha1
         c = self.controller
         tau = c.step(q, qd, alpha1, x2c, x2c_dot)

@@ -1,13 +1,14 @@
-"""The graph's messages handed from node to node inside one process, with no middleware.
+"""
+Hand the graph's messages from node to node inside one process, with no middleware.
 
 rclpy has no intra-process communication (rclcpp's `use_intra_process_comms`), so every message
 between two nodes of one process goes through Fast DDS: serialised, queued, taken and dispatched
 by the executor. In the one-process runner's isolated graph nobody outside the process can
-subscribe (ROS_AUTOMATIC_DISCOVERY_RANGE=OFF), so that trip buys nothing, and it was 40-50 us of
-a step of ~185 us (`python -m arm_ftc.bench_split`: the middleware's floor). `connect` replaces
-it: each graph publisher hands its CDR bytes to the callbacks of the raw subscriptions on the
-same resolved topic name, the same bytes DDS would deliver, so the nodes run the same code on
-the same input and the bag is the same, byte for byte (tested).
+subscribe (ROS_AUTOMATIC_DISCOVERY_RANGE=OFF), so that trip buys nothing, and it is a large part
+of a step (`python -m arm_ftc.benchmark.split` measures it: the middleware's floor). `connect`
+replaces it: each graph publisher hands its CDR bytes to the callbacks of the raw subscriptions
+on the same resolved topic name, the same bytes DDS would deliver, so the nodes run the same code
+on the same input and the bag is the same, byte for byte (tested).
 
 Delivery keeps what the executor gave the nodes: callbacks run from the executor, never inside
 the publish that sent their message (a node is never re-entered mid-callback), one at a time, in
@@ -19,10 +20,12 @@ stops the run within a batch.
 """
 from collections import Counter, defaultdict, deque
 
-BATCH = 512  # messages delivered per timer callback: ~85 lockstep steps, ~15 ms at 5,000 steps/s
+BATCH = 512  # messages delivered per timer callback: about 85 lockstep steps of 6 deliveries
 
 
 class InProcessBus:
+    """The queue and subscriber table of one process's in-process graph."""
+
     def __init__(self, host):
         """`host`: the node whose timer delivers (any node of the graph; it lives as long)."""
         self.queue = deque()
@@ -33,12 +36,16 @@ class InProcessBus:
         self._timer.cancel()
 
     def counts(self, name):
-        """(publishers, subscribers) on a resolved topic name, as the plant checks its peers."""
+        """Return (publishers, subscribers) on a resolved topic name, for the plant's check."""
         return self.publishers[name], len(self.subscribers.get(name, ()))
 
     def sender(self, name):
-        """What a publisher of `name` calls with each message's bytes: queues one delivery per
-        subscriber. Call once every node is connected: it binds the subscribers there are."""
+        """
+        Return the function a publisher of `name` calls with each message's bytes.
+
+        It queues one delivery per subscriber. Call this once every node is connected: it binds
+        the subscribers there are.
+        """
         callbacks = tuple(self.subscribers[name])
         queue = self.queue
 
@@ -51,8 +58,11 @@ class InProcessBus:
         return send
 
     def deliver_all(self):
-        """Deliver until nothing is queued, here and now, with no executor: how
-        `python -m arm_ftc.bench_split --direct` times the nodes alone."""
+        """
+        Deliver until nothing is queued, here and now, with no executor.
+
+        `python -m arm_ftc.benchmark.split --direct` times the nodes alone this way.
+        """
         while self.queue:
             self._deliver()
 
@@ -75,10 +85,13 @@ class InProcessBus:
 
 
 def connect(nodes):
-    """Wire the GraphNodes `nodes` (all of one process, built but not yet spun) to each other
-    in-process: their graph subscriptions leave DDS for the bus, and their graph publishers
-    publish to the bus only. Nodes outside `nodes` then neither hear the graph nor reach it,
-    so the runner does this only for an isolated graph with no other nodes."""
+    """
+    Wire the GraphNodes `nodes` (all of one process, built but not yet spun) to each other.
+
+    Their graph subscriptions leave DDS for the bus, and their graph publishers publish to the
+    bus only. Nodes outside `nodes` then neither hear the graph nor reach it, so the runner does
+    this only for an isolated graph with no other nodes.
+    """
     nodes = list(nodes)
     bus = InProcessBus(nodes[0])
     for node in nodes:

@@ -12,9 +12,11 @@ from std_msgs.msg import Float64MultiArray
 
 
 class PlantNode(GraphNode):
-    """Publishes /clock and joint_states for step k at t_k = k h, then waits for tau_k (lockstep)
-    or integrates on a wall-clock timer with the latest tau held (lockstep: false).
+    """
+    The arm with backlash: steps the plant model on each tau and publishes the state.
 
+    It publishes /clock and joint_states for step k at t_k = k h, then waits for tau_k
+    (lockstep) or integrates on a wall-clock timer with the latest tau held (lockstep: false).
     Before step 0 it waits until every topic of the graph has its publisher and subscribers
     (and the recorder, with wait_for_recorder), so that no step is published into the void.
 
@@ -34,7 +36,8 @@ class PlantNode(GraphNode):
         cfg = self.config
         self.plant = make_plant(cfg)
         self.step_index = 0
-        self.state_bound, self.torque_bound = cfg['plant.state_bound'], cfg['controller.torque_bound']
+        self.state_bound = cfg['plant.state_bound']
+        self.torque_bound = cfg['controller.torque_bound']
         self.saturated_steps = 0
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
         self.command_codec = codecs(cfg.model)[topics.EFFORT_COMMANDS]
@@ -50,7 +53,7 @@ class PlantNode(GraphNode):
         self._watchdog = self.create_timer(0.02, self._check_peers)
 
     def missing_peers(self):
-        """Topics still lacking their publisher or a subscriber, as 'topic (node)' strings."""
+        """Return the topics still lacking their publisher or a subscriber, as 'topic (node)'."""
         extra = self.recorder_readers
         missing = []
         for topic in topics.TOPICS:
@@ -68,14 +71,15 @@ class PlantNode(GraphNode):
         if not self.started:
             missing = self.missing_peers()
             if not missing:
-                self._start()
+                self.start()
             elif waited > self.config['peer_timeout']:
                 self.stop(f'plant: no peer after {waited:.1f} s on ' + '; '.join(missing))
         elif self.config['lockstep'] and not self.done and waited > self.config['peer_timeout']:
             self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
                       f'(controller) at step {self.step_index}')
 
-    def _start(self):
+    def start(self):
+        """Publish step 0 (and start the free-running plant's timer): the peers are there."""
         self.started = True
         self._last_progress = time.monotonic()
         if not self.config['lockstep']:
@@ -87,11 +91,7 @@ class PlantNode(GraphNode):
         ns = self.step_index * self.period_ns
         self.clock_publisher.publish(clock_message(ns))
         self.state_publisher.publish(
-    self.joint_codec.encode(
-        ns,
-        self.plant.q,
-        self.plant.qd,
-         self.plant.effort))
+            self.joint_codec.encode(ns, self.plant.q, self.plant.qd, self.plant.effort))
 
     def progress(self):
         return self.step_index
@@ -126,21 +126,19 @@ class PlantNode(GraphNode):
 
     def _advance(self, torque):
         k = self.step_index
-        psi, reason = self.plant.guarded_step(k, torque, k * self.period_ns / 1e9,
-                                              (k + 1) * self.period_ns / 1e9,
-                                              torque_bound=self.torque_bound, state_bound=self.state_bound)
+        psi, reason = self.plant.guarded_step(
+            k, torque, k * self.period_ns / 1e9, (k + 1) * self.period_ns / 1e9,
+            torque_bound=self.torque_bound, state_bound=self.state_bound)
         if psi is not None:
             self.step_index += 1
             self._last_progress = time.monotonic()
             if self.plant.effort_limit is not None and self.plant.saturated.any():
                 self.saturated_steps += 1
                 joints = ', '.join(
-    n for n,
-    s in zip(
-        self.plant.model.joint_names,
-         self.plant.saturated) if s)
-                self.get_logger().warning(f'effort limit clips {joints} (step {k}; {self.saturated_steps} '
-                                          f'steps so far)', throttle_duration_sec=1.0)
+                    n for n, s in zip(self.plant.model.joint_names, self.plant.saturated) if s)
+                self.get_logger().warning(
+                    f'effort limit clips {joints} (step {k}; {self.saturated_steps} steps so far)',
+                    throttle_duration_sec=1.0)
         if reason:
             self.stop(f'plant: {reason}')
         elif self.step_index >= self.steps:

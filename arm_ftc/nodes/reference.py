@@ -1,4 +1,5 @@
-"""The reference node: xd, xd' a step ahead of /clock.
+"""
+The reference node: xd, xd' a step ahead of /clock.
 
 The reference is a function of time alone and time advances by h a step, so the node answers
 /clock at t_k with step k+1's xd(t_k + h), xd'(t_k + h) (and, at k = 0, with step 0's first):
@@ -16,6 +17,8 @@ from sensor_msgs.msg import JointState
 
 
 class ReferenceNode(GraphNode):
+    """The reference trajectory: answers /clock at t_k with xd, xd' of step k+1."""
+
     node_name = 'reference'
     section = 'reference'
 

@@ -1,4 +1,5 @@
-"""How the graph's nodes are spun, alone (`ros2 run arm_ftc <node>`) or together (the runner).
+"""
+Spin the graph's nodes, alone (`ros2 run arm_ftc <node>`) or together (the runner).
 
 One executor per process, the EventsExecutor where rclpy has it: it dispatches each message as
 an event instead of rebuilding a wait set, which is what a lockstep graph does thousands of
@@ -24,8 +25,12 @@ from rclpy.task import Future
 
 
 def make_executor(context, kind='events'):
-    """(executor, its name) for `context`: the EventsExecutor, or SingleThreadedExecutor when
-    asked for ("single") or when this rclpy has none (same results, slower)."""
+    """
+    Return (executor, its name) for `context`.
+
+    The executor is the EventsExecutor, or SingleThreadedExecutor when asked for ('single') or
+    when this rclpy has none (same results, slower).
+    """
     if kind == 'events':
         try:
             from rclpy.experimental import EventsExecutor
@@ -37,8 +42,11 @@ def make_executor(context, kind='events'):
 
 @contextmanager
 def stop_signals():
-    """Note SIGINT and SIGTERM in the yielded list instead of raising, while the block runs (in
-    the main thread; elsewhere signals cannot be caught and the list stays empty)."""
+    """
+    Note SIGINT and SIGTERM in the yielded list instead of raising, while the block runs.
+
+    Only in the main thread: elsewhere signals cannot be caught and the list stays empty.
+    """
     received = []
 
     def note(signum, _frame):
@@ -56,9 +64,13 @@ def stop_signals():
 
 
 def spin_until(spinner, finished, interrupted, halt=None, every_second=None, period=0.1):
-    """Spin until the future `finished` completes (set from a callback when the nodes are done or
-    fault) or a signal lands in `interrupted`; then call `halt` once. `every_second` runs in the
-    main thread about once a second and once at the end (progress output)."""
+    """
+    Spin until the future `finished` completes or a signal lands in `interrupted`.
+
+    `finished` is set from a callback when the nodes are done or fault; after a signal `halt`
+    is called once. `every_second` runs in the main thread about once a second and once at the
+    end (progress output).
+    """
     failure = []
     stop = threading.Event()
 
@@ -88,11 +100,14 @@ def spin_until(spinner, finished, interrupted, halt=None, every_second=None, per
 
 
 def drain(spinner, node, halt=None, quiet=0.05, limit=2.0):
-    """After a run stops, keep `node` answering the messages already in flight, so that the step
-    under way completes and reaches the recorder before its bag closes: a stopped run loses none
-    of the steps it made. With the plant halted the graph falls idle and each timed spin
-    returns; draining ends when a spin of `quiet` s brought the node (its `progress()`) nothing
-    new."""
+    """
+    Keep `node` answering the messages in flight after a run stopped.
+
+    The step under way then completes and reaches the recorder before its bag closes: a stopped
+    run loses none of the steps it made. With the plant halted the graph falls idle and each
+    timed spin returns; draining ends when a spin of `quiet` s brought the node (its
+    `progress()`) nothing new.
+    """
     if halt is not None:
         halt()
     deadline = time.monotonic() + limit

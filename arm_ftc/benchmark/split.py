@@ -1,4 +1,5 @@
-"""A graph step split in two: the middleware with empty nodes, and our nodes with no middleware.
+"""
+Split a graph step in two: the middleware with empty nodes, and our nodes with no middleware.
 
 - floor: the graph's message pattern with empty callbacks. Each stand-in node answers as the
   real one does (STEP_PATTERN: the same topics, types, QoS, readers and byte sizes, the lockstep
@@ -17,7 +18,7 @@ side), so the floor bounds it: at least floor + core loop (the math); in-process
 plus the executor's dispatch of the bus's batches. Across processes the graph runs no faster
 than its floor. `arm-ftc bench` prints both beside the targets.
 
-    python -m arm_ftc.bench_split CONFIG [--steps N] [--sink] [--processes | --direct BAG]
+    python -m arm_ftc.benchmark.split CONFIG [--steps N] [--sink] [--processes | --direct BAG]
 """
 import argparse
 import json
@@ -26,6 +27,18 @@ import sys
 import time
 
 from arm_ftc import topics
+from arm_ftc.messages import clock_message, codecs, JointStateCodec
+from arm_ftc.nodes.rclpy_private import raw_publisher
+from arm_ftc.nodes.spinning import make_executor
+from arm_ftc.parameters import load_config
+from arm_ftc.runner import graph_context, make_nodes, ros_arguments
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 # One step, in order: (node, the topics it waits for, all of the same step; what it publishes
 # then). The plant's answer to the last tau starts the next step.
@@ -33,7 +46,8 @@ STEP_PATTERN = (
     ('plant', (topics.EFFORT_COMMANDS,), (topics.CLOCK, topics.JOINT_STATES)),
     ('reference', (topics.CLOCK,), (topics.DESIRED_JOINT_STATES,)),
     ('controller', (topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, topics.FILTER_STATE),
-     (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)),
+     (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES,
+      topics.CONTROLLER_STATE)),
     ('command_filter', (topics.FILTER_INPUT,), (topics.FILTER_STATE, topics.FILTER_OUTPUT)),
 )
 # Answers sent a step ahead (nodes/reference.py): twice at the first step, not at the last.
@@ -47,9 +61,7 @@ WARM_UP_STEPS = 200  # not timed: the first steps pay for allocation and matchin
 
 
 def payloads(model):
-    """Bytes of every topic, sized as the graph sends them for `model` (the values are zeros)."""
-    from arm_ftc.messages import clock_message, codecs, JointStateCodec
-    import numpy as np
+    """Return the bytes of every topic, sized as the graph sends them for `model` (zeros)."""
     zeros = np.zeros(model.n)
     joint_states = JointStateCodec(model.joint_names)
     data = {topics.CLOCK: clock_message(0),
@@ -60,22 +72,21 @@ def payloads(model):
     return data
 
 
-def _message_types():
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-    return {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
-            'std_msgs/msg/Float64MultiArray': Float64MultiArray}
+MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
+                 'std_msgs/msg/Float64MultiArray': Float64MultiArray}
 
 
 def make_node(name, data, steps, context, finished, sink=True):
-    """The stand-in for node `name`; `finished` gets the plant's timing, or True for the others,
-    once the node has answered `steps` steps. Without `sink` no recorder reads the topics."""
+    """
+    Build the stand-in for node `name`; return (node, its start function).
+
+    `finished` gets the plant's timing, or True for the others, once the node has answered
+    `steps` steps. Without `sink` no recorder reads the topics.
+    """
     if steps <= WARM_UP_STEPS:
         raise ValueError(
             f'steps must exceed the {WARM_UP_STEPS} untimed warm-up steps, not {steps}')
-    from rclpy.node import Node
-    types = _message_types()
+    types = MESSAGE_TYPES
     node = Node(name, context=context)
     rules = [(wait, answer) for who, wait, answer in STEP_PATTERN if who == name]
     # per rule, messages taken and not yet answered, by topic: a step-ahead answer waits there
@@ -85,18 +96,20 @@ def make_node(name, data, steps, context, finished, sink=True):
     for _, answer in rules:
         for topic in answer:
             # the graph's readers and the sink must be matched before the first message
-            publishers[topic] = (node.create_publisher(types[topic.type_name], topic.name, topics.GRAPH_QOS),
+            publisher = node.create_publisher(types[topic.type_name], topic.name,
+                                              topics.GRAPH_QOS)
+            publishers[topic] = (publisher, raw_publisher(publisher),
                                  len(topic.subscribers) + int(sink))
 
     matched = set()
 
     def publish(topic):
-        publisher, readers = publishers[topic]
+        publisher, send, readers = publishers[topic]
         if topic not in matched:  # as GraphPublisher: checked until matched, then not again
             while publisher.get_subscription_count() < readers:
                 time.sleep(0.001)
             matched.add(topic)
-        publisher.handle.publish_raw(data[topic])
+        send(data[topic])
 
     def step_done():
         state['answered'] += 1
@@ -134,9 +147,8 @@ def make_node(name, data, steps, context, finished, sink=True):
     for index, (wait, _) in enumerate(rules):
         for topic in wait:
             node.create_subscription(types[topic.type_name], topic.name,
-                                     lambda _msg, i=index, t=topic: on_message(
-                                         i, t), topics.GRAPH_QOS,
-                                     raw=True)
+                                     lambda _msg, i=index, t=topic: on_message(i, t),
+                                     topics.GRAPH_QOS, raw=True)
     if name == SINK:
         counts = node.messages_taken = dict.fromkeys(topics.TOPICS, 0)
 
@@ -145,11 +157,11 @@ def make_node(name, data, steps, context, finished, sink=True):
             if counts[topic] == steps and min(counts.values()) >= steps and not finished.done():
                 finished.set_result(True)
         for topic in topics.TOPICS:
-            node.create_subscription(types[topic.type_name], topic.name, lambda _msg, t=topic: on_any(t),
-                                     topics.GRAPH_QOS, raw=True)
+            node.create_subscription(types[topic.type_name], topic.name,
+                                     lambda _msg, t=topic: on_any(t), topics.GRAPH_QOS, raw=True)
 
     def start():
-        """The plant's first step, once every topic has its publisher and readers."""
+        """Publish the plant's first step once every topic has its publisher and readers."""
         for topic in topics.TOPICS:
             if node.count_publishers(topic.name) < 1 or \
                     node.count_subscribers(topic.name) < len(topic.subscribers) + int(sink):
@@ -161,7 +173,6 @@ def make_node(name, data, steps, context, finished, sink=True):
 
 
 def _spin(executor, finished, start=None, timeout=120.0):
-    from rclpy.task import Future
     deadline = time.monotonic() + timeout
     while start is not None and not start():
         executor.spin_until_future_complete(Future(), timeout_sec=0.01)
@@ -174,11 +185,12 @@ def _spin(executor, finished, start=None, timeout=120.0):
 
 
 def measure_in_process(model, steps, sink=False):
-    """Steps per second of the stand-ins in one process on one executor, isolated from the
-    network, as the runner spins the graph; and, with `sink`, the messages it took, by topic."""
-    from arm_ftc.nodes.spinning import make_executor
-    from arm_ftc.runner import graph_context
-    from rclpy.task import Future
+    """
+    Measure the stand-ins in one process on one executor, isolated, as the runner spins them.
+
+    Return {'steps_per_second', 'messages'}: with `sink`, the messages the stand-in recorder
+    took, by topic; else None.
+    """
     with graph_context([]) as context:
         executor, _ = make_executor(context)
         data = payloads(model)
@@ -205,23 +217,25 @@ def measure_in_process(model, steps, sink=False):
 
 
 def measure_direct(config_path, duration, output):
-    """(steps, seconds) of the graph's own nodes called directly (see the module's docstring),
-    recording into the bag `output`."""
-    from arm_ftc.runner import check_parameter_file, graph_context, make_nodes, ros_arguments
+    """
+    Return (steps, seconds) of the graph's own nodes called directly, recording into `output`.
+
+    See the module's docstring: no middleware, no executor.
+    """
     overrides = {'duration': duration, 'recorder.output': str(output), 'recorder.overwrite': True,
                  'wait_for_recorder': True, 'lockstep': True}
-    check_parameter_file(config_path, overrides)
+    load_config(config_path, overrides)
     with graph_context(ros_arguments(config_path, overrides)) as context:
         nodes = make_nodes(context, 'in_process', 'in_process')
         try:
             plant, recorder = nodes['plant'], nodes['recorder']
             start = time.perf_counter()
-            plant._start()
+            plant.start()
             plant.bus.deliver_all()
             seconds = time.perf_counter() - start
             faults = [n.fault for n in nodes.values() if n.fault]
             if faults or not recorder.done:
-                raise RuntimeError(f"direct run stopped at step {plant.step_index}: "
+                raise RuntimeError(f'direct run stopped at step {plant.step_index}: '
                                    f"{faults[0] if faults else 'the recorder lacks steps'}")
             recorder.finish()
             return plant.step_index, seconds
@@ -231,16 +245,12 @@ def measure_direct(config_path, duration, output):
 
 
 def run_node_process(config_path, name, steps):
-    """One stand-in in this process (what --node runs); the plant prints its steps per second."""
-    from arm_ftc.bench import _load
-    from arm_ftc.nodes.spinning import make_executor
-    import rclpy
-    from rclpy.task import Future
+    """Run one stand-in in this process (--node); the plant prints its steps per second."""
     rclpy.init()
     executor, _ = make_executor(rclpy.get_default_context())
     finished = Future()
-    node, start = make_node(name, payloads(_load(config_path, 1.0).model), steps, rclpy.get_default_context(),
-                            finished)
+    node, start = make_node(name, payloads(load_config(config_path).model), steps,
+                            rclpy.get_default_context(), finished)
     executor.add_node(node)
     _spin(executor, finished, start if name == 'plant' else None)
     if name == 'plant':
@@ -252,17 +262,17 @@ def run_node_process(config_path, name, steps):
 
 
 def measure_processes(config_path, steps, env=None, timeout=120.0):
-    """Steps per second of the five stand-ins, one per process (as `bench` runs the graph)."""
+    """Return the steps per second of the five stand-ins, one per process (as `bench` runs)."""
     processes = {name: subprocess.Popen(
-        [sys.executable, '-m', 'arm_ftc.bench_split',
-            str(config_path), '--node', name, '--steps', str(steps)],
+        [sys.executable, '-m', 'arm_ftc.benchmark.split', str(config_path), '--node', name,
+         '--steps', str(steps)],
         env=env, stdout=subprocess.PIPE if name == 'plant' else subprocess.DEVNULL,
         stderr=subprocess.PIPE, text=True) for name in NODES}
     try:
         out, err = processes['plant'].communicate(timeout=timeout)
         if processes['plant'].returncode != 0:
-            raise RuntimeError(f"floor plant exited {processes['plant'].returncode}: "
-                               f"{(err.strip().splitlines() or [''])[-1]}")
+            last = (err.strip().splitlines() or [''])[-1]
+            raise RuntimeError(f"floor plant exited {processes['plant'].returncode}: {last}")
         return json.loads(out.strip().splitlines()[-1])['steps_per_second']
     finally:
         for process in processes.values():
@@ -272,43 +282,32 @@ def measure_processes(config_path, steps, env=None, timeout=120.0):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(
-    prog='python -m arm_ftc.bench_split',
-     description=__doc__.split('\n\n')[0])
+    """Run `python -m arm_ftc.benchmark.split ...`: print one figure in steps per second."""
+    parser = argparse.ArgumentParser(prog='python -m arm_ftc.benchmark.split',
+                                     description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('config', help='a parameter file (its arm sets the message sizes)')
     parser.add_argument('--steps', type=int, default=5000)
     parser.add_argument('--sink', action='store_true',
                         help='in one process, a stand-in recorder subscribed to every topic')
     how = parser.add_mutually_exclusive_group()
-    how.add_argument(
-    '--processes',
-    action='store_true',
-     help='the floor with one stand-in per process')
-    how.add_argument(
-    '--direct',
-    metavar='BAG',
-     help='our nodes with no middleware, recording into BAG')
+    how.add_argument('--processes', action='store_true',
+                     help='the floor with one stand-in per process')
+    how.add_argument('--direct', metavar='BAG',
+                     help='our nodes with no middleware, recording into BAG')
     parser.add_argument('--node', choices=NODES, help=argparse.SUPPRESS)  # a child of --processes
     args = parser.parse_args(argv)
     if args.node:
         run_node_process(args.config, args.node, args.steps)
         return 0
+    config = load_config(args.config)
     if args.direct:
-        from arm_ftc.bench import _load
-        steps = args.steps
-        steps, seconds = measure_direct(args.config, steps *
-     _load(args.config, 1.0)['control_period'], args.direct)
+        steps, seconds = measure_direct(args.config, args.steps * config['control_period'],
+                                        args.direct)
         rate = steps / seconds
     elif args.processes:
         rate = measure_processes(args.config, args.steps)
     else:
-        from arm_ftc.bench import _load
-        rate = measure_in_process(
-    _load(
-        args.config,
-        1.0).model,
-        args.steps,
-         args.sink)['steps_per_second']
+        rate = measure_in_process(config.model, args.steps, args.sink)['steps_per_second']
     print(f'{rate:,.0f} steps/s ({1e6 / rate:.0f} us a step)')
     return 0
 

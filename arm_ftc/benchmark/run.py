@@ -22,7 +22,7 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              (a real short run's messages repeated with increasing times and stamps): seconds
              and peak resident memory.
 6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
-7. split     a step split in two (arm_ftc.bench_split): the middleware's floor, the graph's
+7. split     a step split in two (arm_ftc.benchmark.split): the middleware's floor, the graph's
              messages over DDS with empty callbacks (in one process with the recorder's messages
              handed over in-process; one stand-in per process with a subscribed stand-in
              recorder), and our nodes called directly with no middleware. The one-process graph
@@ -43,12 +43,24 @@ import sys
 import tempfile
 import time
 
+from arm_ftc import topics
+from arm_ftc.analysis.report import config_directory
+from arm_ftc.analysis.run import load_run
+from arm_ftc.bag.reader import bag_metadata, bag_topics, read_raw
+from arm_ftc.bag.writer import BagWriter
+from arm_ftc.benchmark import split
+from arm_ftc.blocks import simulate
+from arm_ftc.nodes.recorder import CONFIG_RECORD
+from arm_ftc.parameters import load_config
+from arm_ftc.runner import run_graph
 import numpy as np
+import rclpy
+from rclpy.signals import SignalHandlerOptions
 import yaml
 
 EXAMPLES = ('example1_proposed', 'example2_proposed')
 NODE_PROCESSES = ('plant', 'reference', 'command_filter', 'controller', 'recorder')
-ROOT = Path(__file__).resolve().parent.parent  # the directory that holds the arm_ftc package
+ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_ftc package
 
 # Durations in simulated seconds (at the configured 1 ms period) and sizes.
 FULL = dict(core_duration=20.0, graph_duration=20.0, process_short=1.0, process_long=6.0,
@@ -95,8 +107,6 @@ def free_domain(first, tries=6, listen=1.0):
     """The first of first, first+1, ... (mod 102) on which no node is seen on this host within
     `listen` s; `first` when every one tried is busy. Another run on the same domain would mix
     its messages with the bench's (the nodes have the same names and topics)."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
     saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
@@ -123,11 +133,8 @@ def free_domain(first, tries=6, listen=1.0):
             os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
 
 
-def _load(config_path, duration):
-    from arm_ftc.parameters import load_parameter_file, resolve
-    given = load_parameter_file(config_path)
-    given['duration'] = duration
-    return resolve(given)
+def _config(config_path, duration):
+    return load_config(config_path, {'duration': duration})
 
 
 def _kill(process, grace=5.0):
@@ -202,8 +209,7 @@ def _tail(text, lines=4):
 
 # ------------------------------------------------------------------------ 1. and 2.: in process
 def time_core(config_path, duration):
-    from arm_ftc.blocks import simulate
-    config = _load(config_path, duration)
+    config = _config(config_path, duration)
     start = time.perf_counter()
     trajectory = simulate(config)
     wall = time.perf_counter() - start
@@ -211,7 +217,6 @@ def time_core(config_path, duration):
 
 
 def time_graph(config_path, duration, output, overrides=None, transport=None):
-    from arm_ftc.runner import run_graph
     result = run_graph(config_path, {'duration': duration, **(overrides or {})}, output=output,
                        overwrite=True, transport=transport)
     return result.steps, result.wall_time, result.fault or result.interrupted
@@ -227,7 +232,7 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
     runs = {'core': [], 'in_process': [], 'dds': []}
     ratios = {'in_process': [], 'dds': []}
     steps, problems = {}, []
-    period = _load(config_path, duration_graph)['control_period']
+    period = _config(config_path, duration_graph)['control_period']
     for repeat in range(repeats):
         order = list(runs)[repeat % 3:] + list(runs)[:repeat % 3]
         walls = {}
@@ -304,8 +309,6 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
 
 def bag_complete(bag, steps):
     """True when every topic of the graph holds `steps` messages and the bag is closed."""
-    from arm_ftc import topics
-    from arm_ftc.bag.reader import bag_topics
     try:
         counts = {name: entry['message_count'] for name, entry in bag_topics(bag).items()}
     except Exception:  # unfinished or missing bag
@@ -314,7 +317,6 @@ def bag_complete(bag, steps):
 
 
 def same_q(bag_a, bag_b):
-    from arm_ftc.analysis.run import load_run
     try:
         a, b = load_run(bag_a)['q'], load_run(bag_b)['q']
     except Exception:
@@ -331,7 +333,7 @@ def _processes_env(domain, work):
 
 def bench_processes(config_path, short, long, repeats, work,
                     domain, overrides=None, tag='processes'):
-    config_s, config_l = _load(config_path, short), _load(config_path, long)
+    config_s, config_l = _config(config_path, short), _config(config_path, long)
     period, steps_s, steps_l = config_l['control_period'], config_s.steps, config_l.steps
     env = _processes_env(domain, work)
     walls = {'short': [], 'long': []}
@@ -383,9 +385,8 @@ def bench_processes(config_path, short, long, repeats, work,
 # --------------------------------------------------------------------------------- 7.: split
 def bench_step_split(config_path, steps, process_steps, direct_duration, repeats, work, env):
     """The middleware's floor (in one process, then across processes) and our nodes with no
-    middleware (direct), medians of `repeats`; see arm_ftc.bench_split."""
-    from arm_ftc import bench_split as split
-    model = _load(config_path, 1.0).model
+    middleware (direct), medians of `repeats`; see arm_ftc.benchmark.split."""
+    model = _config(config_path, 1.0).model
     floor, direct = [], []
     for repeat in range(repeats):
         floor.append(split.measure_in_process(model, steps)['steps_per_second'])
@@ -405,7 +406,6 @@ def bench_step_split(config_path, steps, process_steps, direct_duration, repeats
 # ----------------------------------------------------------------------------- 4.: recorder
 def record_template(config_path, duration, bag):
     """A short real run's bag; [(topic, data)] per step, in the recorder's topic order."""
-    from arm_ftc.bag.reader import read_raw
     steps, _wall, fault = time_graph(config_path, duration, bag)
     if fault:
         raise RuntimeError(f'template run failed: {fault}')
@@ -419,14 +419,12 @@ def record_template(config_path, duration, bag):
 
 
 def _add_topics(writer, types):
-    from arm_ftc import topics
     for name, type_name in types.items():
         writer.add_topic(name, type_name, [topics.GRAPH_QOS])
 
 
 def bench_writer(template, types, steps, period_ns, repeats, work):
     """BagWriter.write_many, one call of 8 rows per step (as the recorder writes), then close."""
-    from arm_ftc.bag.writer import BagWriter
     # the rows are made beforehand: the figure is the writer's alone
     step_rows = [[(topic, data, i * period_ns) for topic, data in template[i % len(template)]]
                  for i in range(steps)]
@@ -460,9 +458,6 @@ def write_long_bag(template, types, template_bag, steps, period_ns, directory):
     """A bag of `steps` synthetic steps: the template's steps repeated with increasing log times,
     the stamps of JointState and Clock rewritten to match, and the template's parameter record
     with the duration of the long run."""
-    from arm_ftc.bag.reader import bag_metadata
-    from arm_ftc.bag.writer import BagWriter
-    from arm_ftc.nodes.recorder import CONFIG_RECORD
     record = bag_metadata(template_bag)[CONFIG_RECORD]
     document = yaml.safe_load(record['parameters_yaml'])
     document['/**']['ros__parameters']['duration'] = steps * period_ns / 1e9
@@ -562,7 +557,6 @@ def _check(key, value):
 
 def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
     """Run every measurement; return the results as a JSON-ready dict."""
-    from arm_ftc.analysis.report import config_directory
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     sizes = QUICK if quick else FULL
     config_dir = Path(config_dir) if config_dir else config_directory()
@@ -575,7 +569,7 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
         tmp = Path(tmp)
         for example in examples:
             config_path = config_dir / f'{example}.yaml'
-            period = _load(config_path, 1.0)['control_period']
+            period = _config(config_path, 1.0)['control_period']
             work = tmp / example
             work.mkdir()
             log(f'[bench] {example}: core loop and one-process graph, in-process and over DDS ({repeats} x)')
@@ -603,7 +597,7 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
                                             'split': split, 'memory': memory}
 
         config_path = config_dir / f'{examples[0]}.yaml'
-        period_ns = round(_load(config_path, 1.0)['control_period'] * 1e9)
+        period_ns = round(_config(config_path, 1.0)['control_period'] * 1e9)
         log(
             f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, {repeats} x)")
         template = _guarded(log, 'template run', record_template, config_path, sizes['template_duration'],

@@ -1,0 +1,6 @@
+"""
+The benchmark: `arm-ftc bench` (run) and the split of a step into middleware and nodes (split).
+
+It sits above the runner and the analysis, which it times; nothing in the package imports it
+but the command line.
+"""
