@@ -1,4 +1,5 @@
-"""`arm-ftc bench`: how fast the loop runs, in each placement, and what recording and analysis cost.
+"""
+`arm-ftc bench`: the loop's speed in each placement, and what recording and analysis cost.
 
 A benchmark, not a test: it prints a table with the targets beside the figures and writes the
 figures to JSON. Every timed figure is the median of `repeats` runs; the ratios of one placement
@@ -63,12 +64,14 @@ NODE_PROCESSES = ('plant', 'reference', 'command_filter', 'controller', 'recorde
 ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_ftc package
 
 # Durations in simulated seconds (at the configured 1 ms period) and sizes.
-FULL = dict(core_duration=20.0, graph_duration=20.0, process_short=1.0, process_long=6.0,
-            writer_steps=50_000, template_duration=1.0, report_messages=1_000_000,
-            memory_short=20.0, memory_long=200.0, floor_steps=20_000, floor_process_steps=6_000)
-QUICK = dict(core_duration=0.2, graph_duration=0.2, process_short=0.05, process_long=0.25,
-             writer_steps=2_000, template_duration=0.1, report_messages=16_000,
-             memory_short=0.1, memory_long=0.5, floor_steps=400, floor_process_steps=400)
+FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
+        'process_long': 6.0, 'writer_steps': 50_000, 'template_duration': 1.0,
+        'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
+        'floor_steps': 20_000, 'floor_process_steps': 6_000}
+QUICK = {'core_duration': 0.2, 'graph_duration': 0.2, 'process_short': 0.05,
+         'process_long': 0.25, 'writer_steps': 2_000, 'template_duration': 0.1,
+         'report_messages': 16_000, 'memory_short': 0.1, 'memory_long': 0.5, 'floor_steps': 400,
+         'floor_process_steps': 400}
 
 TARGETS = {
     'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
@@ -86,10 +89,10 @@ def _median(values):
 
 
 def _child_env(**extra):
-    """The environment of a child Python that imports this arm_ftc, whether installed or not."""
+    """Return the environment of a child Python that imports this arm_ftc, installed or not."""
     env = dict(os.environ)
     env['PYTHONPATH'] = str(ROOT) + (os.pathsep + env['PYTHONPATH']
-                            if env.get('PYTHONPATH') else '')
+                                     if env.get('PYTHONPATH') else '')
     env.update({k: str(v) for k, v in extra.items()})
     return env
 
@@ -98,15 +101,18 @@ RECORDER_GRACE = 10.0  # s the recorder may take to finish after the loop's four
 
 
 def domain_id(pid=None):
-    """The bench's own ROS domain, from its pid, in 0..101 (the ids Fast DDS's ports allow on
-    every host)."""
+    """Return the bench's own ROS domain, from its pid, in 0..101 (the ids Fast DDS allows)."""
     return (os.getpid() if pid is None else pid) % 102
 
 
 def free_domain(first, tries=6, listen=1.0):
-    """The first of first, first+1, ... (mod 102) on which no node is seen on this host within
-    `listen` s; `first` when every one tried is busy. Another run on the same domain would mix
-    its messages with the bench's (the nodes have the same names and topics)."""
+    """
+    Return the first of first, first+1, ... (mod 102) with no node on this host.
+
+    A domain is free when no node is seen on it within `listen` s; `first` is returned when
+    every one tried is busy. Another run on the same domain would mix its messages with the
+    bench's (the nodes have the same names and topics).
+    """
     saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
@@ -118,8 +124,8 @@ def free_domain(first, tries=6, listen=1.0):
             try:
                 node = rclpy.create_node(f'arm_ftc_bench_probe_{os.getpid()}', context=context)
                 time.sleep(listen)
-                others = [n for n, _ns in node.get_node_names_and_namespaces() if n !=
-                                                                             node.get_name()]
+                others = [n for n, _ns in node.get_node_names_and_namespaces()
+                          if n != node.get_name()]
                 node.destroy_node()
             finally:
                 rclpy.shutdown(context=context)
@@ -175,12 +181,14 @@ with open(out, "w") as f:
 
 
 def run_measured(argv, env, cwd, timeout):
-    """Run a child to its end; (exit status, wall s, peak RSS in MiB, stdout, stderr).
+    """
+    Run a child to its end; return (exit status, wall s, peak RSS in MiB, stdout, stderr).
 
     The peak RSS is the child's own (os.wait4 in a small launcher, see _LAUNCHER), not the
     largest of all children that getrusage(RUSAGE_CHILDREN) gives; the wall time is taken by the
     launcher from the child's spawn to its exit. A child still running after `timeout` s gets
-    SIGINT, 5 s later SIGKILL, and the exit status None."""
+    SIGINT, 5 s later SIGKILL, and the exit status None.
+    """
     cwd = Path(cwd)
     result = cwd / 'child.measure'
     result.unlink(missing_ok=True)
@@ -209,6 +217,7 @@ def _tail(text, lines=4):
 
 # ------------------------------------------------------------------------ 1. and 2.: in process
 def time_core(config_path, duration):
+    """Run the ROS-free closed loop; return (steps, wall s, stop reason)."""
     config = _config(config_path, duration)
     start = time.perf_counter()
     trajectory = simulate(config)
@@ -217,18 +226,21 @@ def time_core(config_path, duration):
 
 
 def time_graph(config_path, duration, output, overrides=None, transport=None):
+    """Run the one-process graph, recording into `output`; return (steps, wall s, fault)."""
     result = run_graph(config_path, {'duration': duration, **(overrides or {})}, output=output,
                        overwrite=True, transport=transport)
     return result.steps, result.wall_time, result.fault or result.interrupted
 
 
 def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
-    """Core loop, one-process graph (its messages in-process, as the runner runs an isolated
-    graph) and the same graph over DDS, interleaved so that each trio ran side by side.
+    """
+    Time the core loop, the one-process graph in-process and over DDS, side by side.
 
-    The order rotates between trios: in one process the later of back-to-back runs tends to be
-    the faster (measured, cause unknown), which a fixed order would credit to one side of a
-    ratio."""
+    The graph runs as the runner runs an isolated one (its messages in-process), then with every
+    message over DDS; the three are interleaved so that each trio ran side by side. The order
+    rotates between trios: in one process the later of back-to-back runs tends to be the faster,
+    which a fixed order would credit to one side of a ratio.
+    """
     runs = {'core': [], 'in_process': [], 'dds': []}
     ratios = {'in_process': [], 'dds': []}
     steps, problems = {}, []
@@ -240,8 +252,8 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
             if what == 'core':
                 steps[what], walls[what], problem = time_core(config_path, duration_core)
             else:
-                steps[what], walls[what], problem = time_graph(config_path, duration_graph,
-                                                               work / f'graph_{what}_{repeat}', transport=what)
+                steps[what], walls[what], problem = time_graph(
+                    config_path, duration_graph, work / f'graph_{what}_{repeat}', transport=what)
             runs[what].append(steps[what] / walls[what])
             problems += [problem] if problem else []
         for what in ratios:
@@ -251,15 +263,17 @@ def bench_in_process(config_path, duration_core, duration_graph, repeats, work):
         rate = _median(runs[what])
         return {'duration_s': duration_graph, 'steps': steps[what], 'transport': what,
                 'steps_per_second': rate, 'real_time_factor': rate * period if rate else None,
-                'time_per_step_ratio_to_core': _median(ratios[what]), 'runs_ratio_to_core': ratios[what],
-                'runs_steps_per_second': runs[what], 'problems': problems}
-    return ({'duration_s': duration_core, 'steps': steps['core'], 'steps_per_second': _median(runs['core']),
-             'runs_steps_per_second': runs['core']}, graph('in_process'), graph('dds'))
+                'time_per_step_ratio_to_core': _median(ratios[what]),
+                'runs_ratio_to_core': ratios[what], 'runs_steps_per_second': runs[what],
+                'problems': problems}
+    core = {'duration_s': duration_core, 'steps': steps['core'],
+            'steps_per_second': _median(runs['core']), 'runs_steps_per_second': runs['core']}
+    return core, graph('in_process'), graph('dds')
 
 
 # ------------------------------------------------------------------- 3.: one node per process
 def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None):
-    """Start the five node processes at once; (wall s to the last exit, {node: status}, errors)."""
+    """Start the five node processes at once; return (wall s to the last exit, status, errors)."""
     cwd = Path(cwd)
     cwd.mkdir(parents=True, exist_ok=True)
     processes, logs = {}, {}
@@ -308,7 +322,7 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
 
 
 def bag_complete(bag, steps):
-    """True when every topic of the graph holds `steps` messages and the bag is closed."""
+    """Tell whether every topic of the graph holds `steps` messages and the bag is closed."""
     try:
         counts = {name: entry['message_count'] for name, entry in bag_topics(bag).items()}
     except Exception:  # unfinished or missing bag
@@ -317,6 +331,7 @@ def bag_complete(bag, steps):
 
 
 def same_q(bag_a, bag_b):
+    """Tell whether two bags hold the same q, bit for bit."""
     try:
         a, b = load_run(bag_a)['q'], load_run(bag_b)['q']
     except Exception:
@@ -333,6 +348,7 @@ def _processes_env(domain, work):
 
 def bench_processes(config_path, short, long, repeats, work,
                     domain, overrides=None, tag='processes'):
+    """Time one node per process, from a short and a long run (see the module's docstring)."""
     config_s, config_l = _config(config_path, short), _config(config_path, long)
     period, steps_s, steps_l = config_l['control_period'], config_s.steps, config_l.steps
     env = _processes_env(domain, work)
@@ -345,7 +361,8 @@ def bench_processes(config_path, short, long, repeats, work,
             bag = work / f'{tag}_{kind}_{repeat}'
             timeout = 60.0 + 0.05 * steps  # start-up plus 50 ms a step: a hang, not a slow run
             wall, statuses, failed = run_processes(config_path, duration, bag, env,
-                                                   work / f'{tag}_logs_{kind}_{repeat}', timeout, overrides)
+                                                   work / f'{tag}_logs_{kind}_{repeat}', timeout,
+                                                   overrides)
             ok = wall is not None and not failed and bag_complete(bag, steps)
             complete = complete and ok
             if failed:
@@ -363,39 +380,45 @@ def bench_processes(config_path, short, long, repeats, work,
     if last_long is not None:
         # the same parameters in one process, recorded: the q of both bags must be equal
         try:
-            _steps, _wall, fault = time_graph(
-    config_path, long, work / f'{tag}_reference_graph', overrides)
+            _steps, _wall, fault = time_graph(config_path, long,
+                                              work / f'{tag}_reference_graph', overrides)
         except Exception as error:  # noted; the timings above stand
             fault = f'{type(error).__name__}: {error}'
         if fault:
             errors['one-process reference run'] = _tail(str(fault), 2)
         placement = not fault and same_q(last_long, work / f'{tag}_reference_graph')
     valid = time_per_step is not None and time_per_step > 0
+    short_wall = _median(walls['short'])
     return {'short_duration_s': short, 'long_duration_s': long, 'short_steps': steps_s,
-            'long_steps': steps_l, 'runs_short_wall_s': walls['short'], 'runs_long_wall_s': walls['long'],
-            'runs_time_per_step_s': per_step, 'time_per_step_s': time_per_step,
+            'long_steps': steps_l, 'runs_short_wall_s': walls['short'],
+            'runs_long_wall_s': walls['long'], 'runs_time_per_step_s': per_step,
+            'time_per_step_s': time_per_step,
             'steps_per_second': 1.0 / time_per_step if valid else None,
             'real_time_factor': period / time_per_step if valid else None,
-            'start_up_s': (_median(walls['short']) - steps_s * time_per_step) if valid and
-            _median(walls['short']) is not None else None,
+            'start_up_s': (short_wall - steps_s * time_per_step)
+            if valid and short_wall is not None else None,
             'complete': complete, 'placement_independent': placement, 'ros_domain_id': domain,
             'errors': errors}
 
 
 # --------------------------------------------------------------------------------- 7.: split
 def bench_step_split(config_path, steps, process_steps, direct_duration, repeats, work, env):
-    """The middleware's floor (in one process, then across processes) and our nodes with no
-    middleware (direct), medians of `repeats`; see arm_ftc.benchmark.split."""
+    """
+    Time the middleware's floor and our nodes with no middleware (arm_ftc.benchmark.split).
+
+    The floor in one process, then across processes, and the direct run: medians of `repeats`.
+    """
     model = _config(config_path, 1.0).model
     floor, direct = [], []
     for repeat in range(repeats):
         floor.append(split.measure_in_process(model, steps)['steps_per_second'])
-        done, seconds = split.measure_direct(
-    config_path, direct_duration, work / f'direct_{repeat}')
+        done, seconds = split.measure_direct(config_path, direct_duration,
+                                             work / f'direct_{repeat}')
         direct.append(done / seconds)
     processes = [split.measure_processes(config_path, process_steps, env) for _ in range(repeats)]
     floor_rate, direct_rate = _median(floor), _median(direct)
-    return {'floor_steps': steps, 'floor_process_steps': process_steps, 'direct_duration_s': direct_duration,
+    return {'floor_steps': steps, 'floor_process_steps': process_steps,
+            'direct_duration_s': direct_duration,
             'in_process_steps_per_second': floor_rate, 'runs_in_process': floor,
             'direct_steps_per_second': direct_rate, 'runs_direct': direct,
             # what the one-process graph would run if its two halves simply added
@@ -405,7 +428,7 @@ def bench_step_split(config_path, steps, process_steps, direct_duration, repeats
 
 # ----------------------------------------------------------------------------- 4.: recorder
 def record_template(config_path, duration, bag):
-    """A short real run's bag; [(topic, data)] per step, in the recorder's topic order."""
+    """Record a short real run; return its [(topic, data)] per step (recorder order), types."""
     steps, _wall, fault = time_graph(config_path, duration, bag)
     if fault:
         raise RuntimeError(f'template run failed: {fault}')
@@ -419,12 +442,13 @@ def record_template(config_path, duration, bag):
 
 
 def _add_topics(writer, types):
+    """Add every topic of `types` ({name: type name}) to a BagWriter, with the graph's QoS."""
     for name, type_name in types.items():
         writer.add_topic(name, type_name, [topics.GRAPH_QOS])
 
 
 def bench_writer(template, types, steps, period_ns, repeats, work):
-    """BagWriter.write_many, one call of 8 rows per step (as the recorder writes), then close."""
+    """Time BagWriter.write_many, one call per step with a row per topic, as the recorder."""
     # the rows are made beforehand: the figure is the writer's alone
     step_rows = [[(topic, data, i * period_ns) for topic, data in template[i % len(template)]]
                  for i in range(steps)]
@@ -455,9 +479,12 @@ _STAMP = struct.Struct('<iI')  # after the 4-byte CDR header: sec, nanosec (Head
 
 
 def write_long_bag(template, types, template_bag, steps, period_ns, directory):
-    """A bag of `steps` synthetic steps: the template's steps repeated with increasing log times,
-    the stamps of JointState and Clock rewritten to match, and the template's parameter record
-    with the duration of the long run."""
+    """
+    Write a bag of `steps` synthetic steps; return the number of messages.
+
+    The template's steps are repeated with increasing log times, the stamps of JointState and
+    Clock rewritten to match, and the template's parameter record given the long run's duration.
+    """
     record = bag_metadata(template_bag)[CONFIG_RECORD]
     document = yaml.safe_load(record['parameters_yaml'])
     document['/**']['ros__parameters']['duration'] = steps * period_ns / 1e9
@@ -467,10 +494,8 @@ def write_long_bag(template, types, template_bag, steps, period_ns, directory):
                 for topic, data in rows] for k, rows in enumerate(template)]
     with BagWriter(directory, overwrite=True) as writer:
         _add_topics(writer, types)
-        writer.add_metadata(
-    CONFIG_RECORD, {
-        'parameters_yaml': yaml.safe_dump(
-            document, sort_keys=False)})
+        writer.add_metadata(CONFIG_RECORD,
+                            {'parameters_yaml': yaml.safe_dump(document, sort_keys=False)})
         for i in range(steps):
             k = i % len(template)
             t = i * period_ns
@@ -486,8 +511,9 @@ def write_long_bag(template, types, template_bag, steps, period_ns, directory):
 
 
 def bench_report(bag, repeats, work):
-    argv = [sys.executable, '-m', 'arm_ftc.cli', 'report',
-        str(bag), '--out', str(work / 'report_figures')]
+    """Time `arm-ftc report` on `bag` in a child process; its seconds and peak RSS."""
+    argv = [sys.executable, '-m', 'arm_ftc.cli', 'report', str(bag),
+            '--out', str(work / 'report_figures')]
     walls, peaks, errors = [], [], []
     for _ in range(repeats):
         status, wall, rss, _out, err = run_measured(
@@ -503,15 +529,17 @@ def bench_report(bag, repeats, work):
 
 # ------------------------------------------------------------------------------- 6.: memory
 def peak_rss_of_sim(config_path, duration, work):
+    """Run `arm-ftc sim` in a child process; return (peak RSS in MiB, wall s, error or '')."""
     work.mkdir(parents=True, exist_ok=True)
     argv = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(config_path),
             '--duration', repr(duration), '--output', str(work / 'bag')]
-    status, wall, rss, _out, err = run_measured(
-    argv, _child_env(), work, timeout=120 + 0.05 * duration * 1000)
+    status, wall, rss, _out, err = run_measured(argv, _child_env(), work,
+                                                timeout=120 + 0.05 * duration * 1000)
     return rss, wall, (f'exit {status}: {_tail(err)}' if status != 0 else '')
 
 
 def bench_memory(config_path, short, long, work):
+    """Compare the peak RSS of a short and a long `arm-ftc sim` run."""
     rss_s, wall_s, err_s = peak_rss_of_sim(config_path, short, work / 'memory_short')
     rss_l, wall_l, err_l = peak_rss_of_sim(config_path, long, work / 'memory_long')
     ok = rss_s and rss_l and not err_s and not err_l
@@ -524,11 +552,12 @@ def bench_memory(config_path, short, long, work):
 # the fields of each section, None when the section failed (its "error" says why)
 SECTION_FIELDS = {
     'core': ('duration_s', 'steps', 'steps_per_second'),
-    'graph': ('duration_s', 'steps', 'steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core'),
-    'processes': ('steps_per_second', 'real_time_factor', 'time_per_step_s', 'start_up_s', 'complete',
-                  'placement_independent', 'ros_domain_id', 'errors'),
-    'memory': ('short_duration_s', 'long_duration_s', 'short_peak_rss_mib', 'long_peak_rss_mib', 'ratio',
-               'errors'),
+    'graph': ('duration_s', 'steps', 'steps_per_second', 'real_time_factor',
+              'time_per_step_ratio_to_core'),
+    'processes': ('steps_per_second', 'real_time_factor', 'time_per_step_s', 'start_up_s',
+                  'complete', 'placement_independent', 'ros_domain_id', 'errors'),
+    'memory': ('short_duration_s', 'long_duration_s', 'short_peak_rss_mib', 'long_peak_rss_mib',
+               'ratio', 'errors'),
     'split': ('in_process_steps_per_second', 'direct_steps_per_second', 'added_steps_per_second',
               'processes_steps_per_second', 'ratio_to_core_bound'),
     'recorder': ('topics', 'messages', 'messages_per_second'),
@@ -537,15 +566,18 @@ SECTION_FIELDS = {
 
 
 def _guarded(log, what, function, *args):
-    """function(*args), or, when it raises, a dict of every section field as None and the error:
-    one broken section (a graph that crashes, a missing file) must not cost the others."""
+    """
+    Return function(*args), or, when it raises, every section field as None and the error.
+
+    One broken section (a graph that crashes, a missing file) must not cost the others.
+    """
     try:
         return function(*args)
     except Exception as error:  # reported in the table and the JSON, not raised
         text = f'{type(error).__name__}: {_tail(str(error), 2)}'
         log(f'[bench] {what} failed: {text}')
         fields = {k for keys in SECTION_FIELDS.values() for k in keys}
-        return dict({k: None for k in fields}, errors={'exception': text}, error=text)
+        return dict(dict.fromkeys(fields), errors={'exception': text}, error=text)
 
 
 def _check(key, value):
@@ -561,82 +593,96 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
     sizes = QUICK if quick else FULL
     config_dir = Path(config_dir) if config_dir else config_directory()
     domain = free_domain(domain_id())
-    results = {'quick': quick, 'repeats': repeats, 'sizes': dict(sizes), 'python': sys.version.split()[0],
-               'platform': platform.platform(), 'cpus': os.cpu_count(),
-               'load_average_start': list(os.getloadavg()), 'ros_domain_id': domain, 'examples': {}}
+    results = {'quick': quick, 'repeats': repeats, 'sizes': dict(sizes),
+               'python': sys.version.split()[0], 'platform': platform.platform(),
+               'cpus': os.cpu_count(), 'load_average_start': list(os.getloadavg()),
+               'ros_domain_id': domain, 'examples': {}}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_') as tmp:
         tmp = Path(tmp)
         for example in examples:
-            config_path = config_dir / f'{example}.yaml'
-            period = _config(config_path, 1.0)['control_period']
-            work = tmp / example
-            work.mkdir()
-            log(f'[bench] {example}: core loop and one-process graph, in-process and over DDS ({repeats} x)')
-            trio = _guarded(log, f'{example} in process', bench_in_process, config_path,
-                            sizes['core_duration'], sizes['graph_duration'], repeats, work)
-            core, graph, graph_dds = (trio, trio, trio) if isinstance(trio, dict) else trio
-            log(f'[bench] {example}: one node per process ({repeats} x short + long)')
-            processes = _guarded(log, f'{example} processes', bench_processes, config_path,
-                                 sizes['process_short'], sizes['process_long'], repeats, work, domain)
-            log(f"[bench] {example}: the middleware's floor and our nodes without it ({repeats} x)")
-            split = _guarded(log, f'{example} split', bench_step_split, config_path, sizes['floor_steps'],
-                             sizes['floor_process_steps'], sizes['graph_duration'], repeats, work,
-                             _processes_env(domain, work))
-            if split.get('in_process_steps_per_second') and core.get('steps_per_second'):
-                # the one-process graph over DDS can be no faster than its messages plus its math
-                split['ratio_to_core_bound'] = 1.0 + core['steps_per_second'] / \
-                    split['in_process_steps_per_second']
-            log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
-                f"{sizes['memory_long']:g} s runs")
-            memory = _guarded(log, f'{example} memory', bench_memory, config_path, sizes['memory_short'],
-                              sizes['memory_long'], work)
-            results['examples'][example] = {'control_period_s': period, 'core': core, 'graph': graph,
-                                            'graph_dds': graph_dds,
-                                            'processes': processes,
-                                            'split': split, 'memory': memory}
-
-        config_path = config_dir / f'{examples[0]}.yaml'
-        period_ns = round(_config(config_path, 1.0)['control_period'] * 1e9)
-        log(
-            f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, {repeats} x)")
-        template = _guarded(log, 'template run', record_template, config_path, sizes['template_duration'],
-                            tmp / 'template')
-        if isinstance(template, dict):  # no real messages to write: both figures are missing
-            results['recorder'] = dict(template, source=examples[0])
-            results['report'] = dict(template, source=examples[0])
-        else:
-            template, types = template
-            results['recorder'] = dict(_guarded(log, 'recorder', bench_writer, template, types,
-                                                sizes['writer_steps'], period_ns, repeats, tmp),
-                                       source=examples[0])
-            steps = math.ceil(sizes['report_messages'] / len(types))
-            log(f'[bench] report on a {steps * len(types):,}-message bag')
-
-            def long_bag_report():
-                messages = write_long_bag(template, types, tmp / 'template', steps, period_ns,
-                                          tmp / 'long_bag')
-                bag_bytes = sum(f.stat().st_size for f in (tmp / 'long_bag').glob('*.mcap'))
-                return dict(bench_report(tmp / 'long_bag', min(repeats, 3), tmp), messages=messages,
-                            steps=steps, bag_bytes=bag_bytes, simulated_duration_s=steps * period_ns / 1e9)
-            results['report'] = dict(_guarded(log, 'report', long_bag_report), source=examples[0])
-
+            results['examples'][example] = bench_example(
+                log, config_dir / f'{example}.yaml', sizes, repeats, tmp / example, domain)
+        results.update(bench_recording(log, config_dir / f'{examples[0]}.yaml', sizes, repeats,
+                                       tmp, examples[0]))
     results['wall_s'] = time.perf_counter() - started
     results['load_average_end'] = list(os.getloadavg())
+    results['targets'] = target_checks(results)
+    return results
+
+
+def bench_example(log, config_path, sizes, repeats, work, domain):
+    """Run the measurements of one example (sections 1, 2, 3, 6 and 7); return its figures."""
+    example = config_path.stem
+    period = _config(config_path, 1.0)['control_period']
+    work.mkdir()
+    log(f'[bench] {example}: core loop and one-process graph, in-process and over DDS '
+        f'({repeats} x)')
+    trio = _guarded(log, f'{example} in process', bench_in_process, config_path,
+                    sizes['core_duration'], sizes['graph_duration'], repeats, work)
+    core, graph, graph_dds = (trio, trio, trio) if isinstance(trio, dict) else trio
+    log(f'[bench] {example}: one node per process ({repeats} x short + long)')
+    processes = _guarded(log, f'{example} processes', bench_processes, config_path,
+                         sizes['process_short'], sizes['process_long'], repeats, work, domain)
+    log(f"[bench] {example}: the middleware's floor and our nodes without it ({repeats} x)")
+    halves = _guarded(log, f'{example} split', bench_step_split, config_path,
+                      sizes['floor_steps'], sizes['floor_process_steps'], sizes['graph_duration'],
+                      repeats, work, _processes_env(domain, work))
+    if halves.get('in_process_steps_per_second') and core.get('steps_per_second'):
+        # the one-process graph over DDS can be no faster than its messages plus its math
+        halves['ratio_to_core_bound'] = (
+            1.0 + core['steps_per_second'] / halves['in_process_steps_per_second'])
+    log(f"[bench] {example}: peak memory of {sizes['memory_short']:g} s and "
+        f"{sizes['memory_long']:g} s runs")
+    memory = _guarded(log, f'{example} memory', bench_memory, config_path,
+                      sizes['memory_short'], sizes['memory_long'], work)
+    return {'control_period_s': period, 'core': core, 'graph': graph, 'graph_dds': graph_dds,
+            'processes': processes, 'split': halves, 'memory': memory}
+
+
+def bench_recording(log, config_path, sizes, repeats, tmp, source):
+    """Time the recorder alone and the report on a long bag (sections 4 and 5)."""
+    period_ns = round(_config(config_path, 1.0)['control_period'] * 1e9)
+    log(f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, "
+        f'{repeats} x)')
+    template = _guarded(log, 'template run', record_template, config_path,
+                        sizes['template_duration'], tmp / 'template')
+    if isinstance(template, dict):  # no real messages to write: both figures are missing
+        return {'recorder': dict(template, source=source), 'report': dict(template, source=source)}
+    template, types = template
+    recorder = _guarded(log, 'recorder', bench_writer, template, types, sizes['writer_steps'],
+                        period_ns, repeats, tmp)
+    steps = math.ceil(sizes['report_messages'] / len(types))
+    log(f'[bench] report on a {steps * len(types):,}-message bag')
+
+    def long_bag_report():
+        messages = write_long_bag(template, types, tmp / 'template', steps, period_ns,
+                                  tmp / 'long_bag')
+        bag_bytes = sum(f.stat().st_size for f in (tmp / 'long_bag').glob('*.mcap'))
+        return dict(bench_report(tmp / 'long_bag', min(repeats, 3), tmp), messages=messages,
+                    steps=steps, bag_bytes=bag_bytes,
+                    simulated_duration_s=steps * period_ns / 1e9)
+    return {'recorder': dict(recorder, source=source),
+            'report': dict(_guarded(log, 'report', long_bag_report), source=source)}
+
+
+def target_checks(results):
+    """Return each target's value, limit and verdict, per example and for the report."""
     checks = []
     for example, r in results['examples'].items():
         for key, value in (('graph_steps_per_second', r['graph'].get('steps_per_second')),
                            ('graph_to_core_time_per_step',
-     r['graph'].get('time_per_step_ratio_to_core')),
+                            r['graph'].get('time_per_step_ratio_to_core')),
                            ('processes_steps_per_second', r['processes'].get('steps_per_second')),
                            ('memory_ratio', r['memory'].get('ratio'))):
             checks.append({'example': example, 'target': key, 'value': value,
-                           'limit': f'{TARGETS[key][0]} {TARGETS[key][1]:g}', 'pass': _check(key, value)})
+                           'limit': f'{TARGETS[key][0]} {TARGETS[key][1]:g}',
+                           'pass': _check(key, value)})
     seconds = results['report'].get('seconds')
     checks.append({'example': '', 'target': 'report_seconds', 'value': seconds,
-                   'limit': f"< {TARGETS['report_seconds'][1]:g}", 'pass': _check('report_seconds', seconds)})
-    results['targets'] = checks
-    return results
+                   'limit': f"< {TARGETS['report_seconds'][1]:g}",
+                   'pass': _check('report_seconds', seconds)})
+    return checks
 
 
 # ------------------------------------------------------------------------------------ table
@@ -651,70 +697,67 @@ def _num(value, digits=0, unit=''):
 
 
 def format_table(results):
+    """Return the table `arm-ftc bench` prints: every figure, its target and verdict."""
     examples = list(results['examples'])
+    ex = results['examples']
     passed = {(c['example'], c['target']): c['pass'] for c in results['targets']}
-
-    def verdict(example, key):
-        return ' PASS' if passed.get((example, key)) else ' FAIL'
-
     rows = []
 
     def row(label, cells, target=''):
         rows.append([label] + cells + [target])
 
-    ex = results['examples']
-    row('core loop (simulate), steps/s',
-     [_num(ex[e]['core'].get('steps_per_second')) for e in examples])
+    def cells(section, key, digits=0, unit='', target=None):
+        """Return the figure `key` of `section` for each example, with its verdict."""
+        return [_num(ex[e].get(section, {}).get(key), digits, unit)
+                + ((' PASS' if passed.get((e, target)) else ' FAIL') if target else '')
+                for e in examples]
+
+    def first(text):
+        return [text] + [''] * (len(examples) - 1)
+
+    row('core loop (simulate), steps/s', cells('core', 'steps_per_second'))
     row('one-process graph + bag, steps/s',
-        [_num(ex[e]['graph'].get('steps_per_second')) +
-     verdict(e, 'graph_steps_per_second') for e in examples],
-        '>= 5,000')
-    row('  real-time factor', [_num(ex[e]['graph'].get('real_time_factor'), 2) for e in examples])
+        cells('graph', 'steps_per_second', target='graph_steps_per_second'), '>= 5,000')
+    row('  real-time factor', cells('graph', 'real_time_factor', 2))
     row("  time per step / core loop's",
-        [_num(ex[e]['graph'].get('time_per_step_ratio_to_core'), 2, 'x')
-         + verdict(e, 'graph_to_core_time_per_step') for e in examples], '<= 2.5x')
-    row('one-process graph over DDS + bag, steps/s',
-        [_num(ex[e].get('graph_dds', {}).get('steps_per_second')) for e in examples], '(not a target)')
-    row("  time per step / core loop's",
-        [_num(ex[e].get('graph_dds', {}).get('time_per_step_ratio_to_core'), 2, 'x') for e in examples])
-    row('  split: our nodes, no middleware, steps/s',
-        [_num(ex[e].get('split', {}).get('direct_steps_per_second')) for e in examples])
+        cells('graph', 'time_per_step_ratio_to_core', 2, 'x',
+              target='graph_to_core_time_per_step'), '<= 2.5x')
+    row('one-process graph over DDS + bag, steps/s', cells('graph_dds', 'steps_per_second'),
+        '(not a target)')
+    row("  time per step / core loop's", cells('graph_dds', 'time_per_step_ratio_to_core', 2, 'x'))
+    row('  split: our nodes, no middleware, steps/s', cells('split', 'direct_steps_per_second'))
     row('  split: middleware floor, empty nodes, steps/s',
-        [_num(ex[e].get('split', {}).get('in_process_steps_per_second')) for e in examples])
-    row('  split: the two added, steps/s',
-        [_num(ex[e].get('split', {}).get('added_steps_per_second')) for e in examples])
+        cells('split', 'in_process_steps_per_second'))
+    row('  split: the two added, steps/s', cells('split', 'added_steps_per_second'))
     row('  lowest reachable over DDS: (floor + core) / core',
-        [_num(ex[e].get('split', {}).get('ratio_to_core_bound'), 2, 'x') for e in examples])
+        cells('split', 'ratio_to_core_bound', 2, 'x'))
     row('one node per process + bag, steps/s',
-        [_num(ex[e]['processes'].get('steps_per_second')) + verdict(e, 'processes_steps_per_second')
-         for e in examples], '>= 1,000')
-    row('  real-time factor',
-        [_num(ex[e]['processes'].get('real_time_factor'), 2) for e in examples])
-    row('  middleware floor, empty nodes, steps/s',
-        [_num(ex[e].get('split', {}).get('processes_steps_per_second')) for e in examples])
-    row('  start-up + discovery, s',
-        [_num(ex[e]['processes'].get('start_up_s'), 2) for e in examples])
-    row('  every step recorded', [_num(ex[e]['processes'].get('complete')) for e in examples])
-    row("  q equals one-process run's",
-     [_num(ex[e]['processes'].get('placement_independent')) for e in examples])
+        cells('processes', 'steps_per_second', target='processes_steps_per_second'), '>= 1,000')
+    row('  real-time factor', cells('processes', 'real_time_factor', 2))
+    row('  middleware floor, empty nodes, steps/s', cells('split', 'processes_steps_per_second'))
+    row('  start-up + discovery, s', cells('processes', 'start_up_s', 2))
+    row('  every step recorded', cells('processes', 'complete'))
+    row("  q equals one-process run's", cells('processes', 'placement_independent'))
     sizes = results['sizes']
     row(f"peak RSS, {sizes['memory_short']:g} s sim run, MiB",
-        [_num(ex[e]['memory'].get('short_peak_rss_mib'), 1) for e in examples])
+        cells('memory', 'short_peak_rss_mib', 1))
     row(f"peak RSS, {sizes['memory_long']:g} s sim run, MiB",
-        [_num(ex[e]['memory'].get('long_peak_rss_mib'), 1) for e in examples])
-    row('  ratio', [_num(ex[e]['memory'].get('ratio'), 3) + verdict(e, 'memory_ratio') for e in examples],
-        '<= 1.2')
+        cells('memory', 'long_peak_rss_mib', 1))
+    row('  ratio', cells('memory', 'ratio', 3, target='memory_ratio'), '<= 1.2')
     rec, rep = results['recorder'], results['report']
     row(f"recorder alone (write_many, {rec.get('topics', '-')} topics), msg/s",
-        [_num(rec.get('messages_per_second'))] + [''] * (len(examples) - 1))
+        first(_num(rec.get('messages_per_second'))))
+    report_verdict = ' PASS' if passed.get(('', 'report_seconds')) else ' FAIL'
     row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
-        [_num(rep.get('seconds'), 2) + verdict('', 'report_seconds')] + [''] * (len(examples) - 1), '< 10')
-    row('  peak RSS, MiB', [_num(rep.get('peak_rss_mib'), 1)] + [''] * (len(examples) - 1))
+        first(_num(rep.get('seconds'), 2) + report_verdict), '< 10')
+    row('  peak RSS, MiB', first(_num(rep.get('peak_rss_mib'), 1)))
 
     header = ['figure (median of %d)' % results['repeats']] + examples + ['target']
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
-    line = lambda cells: '  '.join(c.ljust(w) if i == 0 else c.rjust(w) if i <= len(examples) else c
-                                   for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+
+    def line(cells):
+        return '  '.join(c.ljust(w) if i == 0 else c.rjust(w) if i <= len(examples) else c
+                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
     out = [line(header), line(['-' * w for w in widths])] + [line(r) for r in rows]
     la = results['load_average_start']
     out.append('')
@@ -730,7 +773,7 @@ def format_table(results):
 
 
 def _problems(section):
-    """The problems a section noted, as lines (its errors are a dict or a list)."""
+    """Return the problems a section noted, as lines (its errors are a dict or a list)."""
     errors = section.get('errors') or {}
     lines = [f'{k}: {v}' for k, v in errors.items()] if isinstance(errors, dict) else list(errors)
     lines += list(section.get('problems') or ())
@@ -740,6 +783,7 @@ def _problems(section):
 
 
 def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None):
+    """Run the benchmark, print its table and write the figures to `json_path`."""
     results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir)
     print(format_table(results))
     path = Path(json_path)
