@@ -279,7 +279,7 @@ def test_the_reference_answers_each_clock_with_the_next_steps(config_path):
         node = ReferenceNode(context=context)
         try:
             sent = []
-            node.publisher.publish = sent.append
+            node.publisher.sends = (sent.append,)  # its receivers: this list only
             replies = []
             for k in range(3):
                 node._on_clock(clock_message(k * config.period_ns))
@@ -315,7 +315,8 @@ def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output
         node = CommandFilterNode(context=context)
         try:
             for publisher, _ in (node.state_out, node.output_out):
-                publisher.publish = lambda data, topic=publisher.topic: sent.append((topic, data))
+                publisher.sends = (
+                    lambda data, topic=publisher.topic: sent.append((topic, data)),)
             alphas = [np.array([0.3, -0.2]) * (k + 1) for k in range(5)]
             for alpha in alphas:
                 node._on_input(table[topics.FILTER_INPUT].encode(alpha))

@@ -1,6 +1,9 @@
-"""The in-process bus the one-process runner wires its nodes with: delivery as DDS and the
-executor would make it (from the executor, in publication order, never inside the publish), in
-batches that leave the executor free for the nodes' timers."""
+"""
+The in-process bus the one-process runner wires its nodes with.
+
+It delivers as DDS and the executor would (from the executor, in publication order, never
+inside the publish), in batches that leave the executor free for the nodes' timers.
+"""
 from arm_ftc.nodes import in_process
 from arm_ftc.nodes.spinning import make_executor
 import pytest
@@ -35,10 +38,8 @@ def spin_until(host, done, kind='events', timeout=10.0):
 def test_every_subscriber_gets_the_bytes_in_publication_order(kind, host):
     bus = in_process.InProcessBus(host)
     got = []
-    bus.subscribers['/a'] += [
-    lambda data: got.append(
-        ('a1', data)), lambda data: got.append(
-            ('a2', data))]
+    bus.subscribers['/a'] += [lambda data: got.append(('a1', data)),
+                              lambda data: got.append(('a2', data))]
     bus.subscribers['/b'].append(lambda data: got.append(('b', data)))
     send_a, send_b, send_nobody = bus.sender('/a'), bus.sender('/b'), bus.sender('/c')
     assert bus.counts('/a') == (0, 2) and bus.counts('/c') == (0, 0)
@@ -53,8 +54,11 @@ def test_every_subscriber_gets_the_bytes_in_publication_order(kind, host):
 
 
 def test_a_callback_is_never_entered_from_a_send(host):
-    """A node's callback that publishes must not have another callback (its own included) run
-    inside that publish: the nodes are written for one callback at a time, as an executor calls."""
+    """
+    A node's callback that publishes has no other callback (its own included) run inside that.
+
+    The nodes are written for one callback at a time, as an executor calls them.
+    """
     bus = in_process.InProcessBus(host)
     depth, deepest, count = [0], [0], [0]
 
@@ -74,12 +78,16 @@ def test_a_callback_is_never_entered_from_a_send(host):
 
 
 def test_a_message_chain_leaves_the_executor_to_timers_between_batches(host):
-    """A lockstep graph is a chain that never lets the bus's queue run empty; the nodes' timers
+    """
+    A chain of messages leaves the executor to the nodes' timers between batches.
+
+    A lockstep graph is a chain that never lets the bus's queue run empty; the nodes' timers
     (watchdogs, the free-running plant's ticks) must still fire, and a flag they set (a halt)
-    must stop the chain within a batch."""
+    must stop the chain within a batch.
+    """
     bus = in_process.InProcessBus(host)
     delivered, halted = [0], []
-    cap = 200 * in_process.BATCH  # so that a bus that never yields ends the test instead of hanging it
+    cap = 200 * in_process.BATCH  # a bus that never yields ends the test instead of hanging it
 
     def relay(data):
         delivered[0] += 1
