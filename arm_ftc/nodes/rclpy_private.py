@@ -3,7 +3,9 @@ Every use of rclpy's private API in arm_ftc, so that a change in rclpy breaks th
 
 test/test_rclpy_private.py checks each of them against the installed rclpy.
 """
-from rclpy._rclpy_pybind11 import RCLError  # noqa: F401
+from rclpy._rclpy_pybind11 import RCLError
+
+__all__ = ['parameter_overrides', 'raw_publisher', 'RCLError']
 
 # RCLError is what rclpy.init and Node raise when rcl rejects the command line or a parameter
 # file. rclpy re-exports it nowhere public, and catching Exception instead would also turn our
