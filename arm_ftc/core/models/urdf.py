@@ -1,0 +1,392 @@
+"""
+Any serial arm described by a URDF, with Pinocchio's rigid-body algorithms behind `ArmModel`.
+
+The model
+---------
+The URDF's movable joints are either controlled (`joints`, in the URDF's order) or locked at
+given positions (`locked_positions`); Pinocchio's `buildReducedModel` merges the bodies of the
+locked joints into their parents. Gravity is `gravity` in the base frame; `armature` adds each
+controlled joint's reflected motor inertia G^2 Jm to the diagonal of M (`model.armature`, which
+CRBA, ABA and RNEA include), as a URDF has no field for it.
+
+M(q) is CRBA's, C(q, q') Pinocchio's Coriolis matrix (the Christoffel form, so that
+x^T (dM/dt - 2 C) x = 0), G(q) the generalized gravity; forward dynamics is ABA.
+
+The regressor
+-------------
+The controller needs Y(q, q', v, a) theta = M(q) a + C(q, q') v + G(q) with two velocity
+arguments (Slotine and Li), where C(q, q') v differs from C(q, v) v. Pinocchio's
+`computeJointTorqueRegressor(q, u, a)` gives the one-velocity form Y1 with
+Y1(q, u, a) theta = M a + h(q, u) + G, h(q, u) = C(q, u) u. The Christoffel C is symmetric in its
+two velocity arguments, C(q, x) y = C(q, y) x, so h's polarization gives
+C(q, q') v = (h(q, q' + v) - h(q, q' - v)) / 4, and since h is quadratic in u,
+
+    Y(q, q', v, a) = 2 Y1(q, (q' + v) / (2 sqrt 2), a / 2) - Y1(q, (q' - v) / 2, 0):
+
+the accelerations give 2 (a / 2) = a, the gravity terms 2 G - G = G, the velocity terms
+2 h(q' + v) / 8 - h(q' - v) / 4. Two calls instead of the three of the plainer form
+Y1(q, 0, a) + (Y1(q, q' + v, 0) - Y1(q, q' - v, 0)) / 4 (test/test_urdf_model.py checks both,
+and Y theta against M a + C v + G).
+
+The parameters
+--------------
+The full set has 10 inertial parameters per body of the reduced model (Pinocchio's order: m,
+m c_x, m c_y, m c_z, Ixx, Ixy, Iyy, Ixz, Iyz, Izz about the joint frame), then one armature per
+controlled joint, whose regressor column is a_j in row j. Many of them do not act on the
+torques, or act only in fixed combinations; the base parameters are the identifiable ones, found
+numerically as in Gautier and Khalil's identification: the regressors at random states (seeded,
+so the choice is the same in every process) are stacked and factored by QR with column pivoting;
+the r leading pivot columns are independent, the others are combinations Y2 = Y1 K of them, and
+theta_base = theta_1 + K theta_2. A base parameter that others were regrouped into carries an R
+suffix (Khalil's ZZ2R). `parameters` picks the set:
+
+* "base" (the default): the base parameters;
+* "full": the full set, with directions that no motion identifies;
+* the name of a closed-form model ("two_link", "puma560"): the base parameters expressed in that
+  model's parameter vector, theta_model = T^+ theta_base with Y_base T = Y_model, so that gains
+  and estimates written for it carry over unchanged. The URDF must be that arm: its regressor
+  must span the model's and its theta must lie in T's range, else `UrdfError`.
+"""
+from contextlib import contextmanager
+import math
+import os
+from pathlib import Path
+import tempfile
+
+from arm_ftc.core.models.base import ArmModel
+import numpy as np
+import pinocchio as pin
+
+PARAMETER_SETS = ('base', 'full')
+INERTIAL_FIELDS = ('m', 'mx', 'my', 'mz', 'Ixx', 'Ixy', 'Iyy', 'Ixz', 'Iyz', 'Izz')
+IDENTIFICATION_SEED = 20190717  # fixed: every process must find the same base parameters
+IDENTIFICATION_STATES = 40      # random states per identification, on top of p / n
+RANK_TOLERANCE = 1e-9           # |R_kk| / |R_00| below this: a dependent column
+SPAN_TOLERANCE = 1e-9           # relative residual allowed when mapping to a model's basis
+
+
+class UrdfError(ValueError):
+    """A URDF or a model option that cannot make an arm; `option` names the offending option."""
+
+    def __init__(self, option, message):
+        super().__init__(message)
+        self.option = option
+
+
+class UrdfArm(ArmModel):
+    """A serial arm from a URDF: Pinocchio's M, C, G, forward dynamics and the regressor."""
+
+    def __init__(self, urdf, joints=(), locked_positions=(), gravity=(0.0, 0.0, -9.81),
+                 armature=(), parameters='base', closed_forms=None):
+        """
+        Build the arm.
+
+        `urdf` is the URDF text or a path to it. `joints` names the controlled joints in the
+        URDF's order (empty: every movable joint); the other movable joints are locked at
+        `locked_positions`, one per locked joint in the URDF's order (empty: all at 0).
+        `armature` has one entry per controlled joint (empty: none). `parameters` is "base",
+        "full" or a key of `closed_forms` ({name: ArmModel class}) to take the basis of.
+        """
+        self.description = _read_description(urdf)
+        self.full_model = _parse(self.description)
+        self.full_data = self.full_model.createData()
+        movable = _movable_joints(self.full_model)
+        controlled = self._controlled(movable, joints)
+        locked = [name for name in movable if name not in controlled]
+        locked_positions = np.array(locked_positions, dtype=float).ravel()
+        if len(locked_positions) == 0:
+            locked_positions = np.zeros(len(locked))
+        if len(locked_positions) != len(locked):
+            raise UrdfError('locked_positions', f'must have one entry per locked joint '
+                            f"({len(locked)}: {', '.join(locked) or 'none'})")
+        self.joint_names = tuple(controlled)
+        self.locked_joints = dict(zip(locked, locked_positions.tolist()))
+        self.model = self._reduce(locked)
+        self.model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
+        self.full_model.gravity = self.model.gravity
+        armature = np.array(armature, dtype=float).ravel()
+        if len(armature) == 0:
+            armature = np.zeros(self.n)
+        if len(armature) != self.n:
+            raise UrdfError('armature', f'must have one entry per controlled joint ({self.n}: '
+                            f"{', '.join(self.joint_names)})")
+        if np.any(armature < 0):
+            raise UrdfError('armature', 'must be >= 0')
+        self.model.armature = armature
+        self.data = self.model.createData()
+        self._zero = np.zeros(self.n)
+        self.full_names, self.full_theta = self._full_set()
+        self._use_columns(np.eye(len(self.full_names)))
+        self.parameter_names, self.theta = tuple(self.full_names), self.full_theta.copy()
+        if parameters != 'full':
+            names, independent, self.theta = self._base_parameters()
+            self.parameter_names = tuple(names)
+            self._use_columns(np.eye(len(self.full_names))[:, independent])
+            if parameters != 'base':
+                self._take_basis(parameters, closed_forms or {})
+
+    # ------------------------------------------------------------------------- construction
+    def _controlled(self, movable, joints):
+        joints = list(joints)
+        if not joints:
+            joints = list(movable)
+        unknown = [name for name in joints if name not in movable]
+        if unknown:
+            raise UrdfError('joints', f'{unknown[0]!r} is not a movable joint of the URDF '
+                            f"(movable: {', '.join(movable) or 'none'})")
+        if len(set(joints)) != len(joints):
+            raise UrdfError('joints', 'names a joint twice')
+        in_order = [name for name in movable if name in joints]
+        if in_order != joints:
+            raise UrdfError('joints', f"must be in the URDF's order ({', '.join(in_order)})")
+        for name in joints:
+            joint = self.full_model.joints[self.full_model.getJointId(name)]
+            if joint.nq != 1 or joint.nv != 1:
+                raise UrdfError('joints', f'{name!r} is a {joint.shortname()} joint; only '
+                                f'revolute and prismatic joints can be controlled (a '
+                                f'continuous joint: make it revolute with limits)')
+        return joints
+
+    def _reduce(self, locked):
+        full = self.full_model
+        reference = pin.neutral(full)
+        for name, position in self.locked_joints.items():
+            joint = full.joints[full.getJointId(name)]
+            if joint.nq == 1:
+                reference[joint.idx_q] = position
+            elif joint.nq == 2 and joint.nv == 1:  # continuous: (cos, sin) of the angle
+                reference[joint.idx_q:joint.idx_q + 2] = (math.cos(position), math.sin(position))
+            else:
+                raise UrdfError('joints', f'{name!r} is a {joint.shortname()} joint, which '
+                                f'cannot be locked at one position')
+        self.full_reference = reference
+        if not locked:
+            return full.copy()
+        return pin.buildReducedModel(full, [full.getJointId(name) for name in locked], reference)
+
+    def _use_columns(self, selection):
+        """Make theta's regressor [Y_links, diag(a)] @ selection (11 n x p)."""
+        links = 10 * self.n
+        self._links_to_theta = np.ascontiguousarray(selection[:links])
+        self._armature_to_theta = np.ascontiguousarray(selection[links:])
+
+    def _body_names(self):
+        names = []
+        for i in range(1, self.model.njoints):
+            body = next((f.name for f in self.model.frames
+                         if f.type == pin.FrameType.BODY and f.parentJoint == i), f'body{i}')
+            names.append(body)
+        return names
+
+    def _full_set(self):
+        names = [f'{body}_{field}' for body in self._body_names() for field in INERTIAL_FIELDS]
+        names += [f'{joint}_armature' for joint in self.joint_names]
+        theta = [self.model.inertias[i].toDynamicParameters()
+                 for i in range(1, self.model.njoints)]
+        return names, np.concatenate(theta + [np.array(self.model.armature)])
+
+    def _base_parameters(self):
+        stack = self._random_regressors(self._full_regressor_one_velocity)
+        independent, dependent, combination = pivoted_qr_basis(stack, RANK_TOLERANCE)
+        theta = self.full_theta[independent] + combination @ self.full_theta[dependent]
+        names = [self.full_names[j] + ('R' if np.any(combination[i]) else '')
+                 for i, j in enumerate(independent)]
+        return names, independent, theta
+
+    def _random_regressors(self, regressor, states=None):
+        """Stack `regressor(q, v, a)` at seeded random states (rows: states x joints)."""
+        rng = np.random.default_rng(IDENTIFICATION_SEED)
+        count = states or IDENTIFICATION_STATES + len(self.full_names) // max(self.n, 1)
+        rows = []
+        for _ in range(count):
+            q = rng.uniform(-math.pi, math.pi, self.n)
+            v = rng.uniform(-3.0, 3.0, self.n)
+            a = rng.uniform(-10.0, 10.0, self.n)
+            rows.append(regressor(q, v, a))
+        return np.vstack(rows)
+
+    def _full_regressor_one_velocity(self, q, v, a):
+        links = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
+        return np.hstack([links.reshape(self.n, -1), np.diag(a)])
+
+    def _take_basis(self, name, closed_forms):
+        if name not in closed_forms:
+            raise UrdfError('parameters', f"must be one of {', '.join(PARAMETER_SETS)} or a "
+                            f"closed-form model ({', '.join(sorted(closed_forms))})")
+        target = closed_forms[name]()
+        if target.n != self.n:
+            raise UrdfError('parameters', f'model {name!r} has {target.n} joints, the URDF '
+                            f'controls {self.n} ({", ".join(self.joint_names)})')
+        base = self._random_regressors(lambda q, v, a: self.regressor(q, v, v, a))
+        other = self._random_regressors(lambda q, v, a: target.regressor(q, v, v, a))
+        transform = np.linalg.lstsq(base, other, rcond=None)[0]
+        if np.linalg.norm(base @ transform - other) > SPAN_TOLERANCE * np.linalg.norm(other):
+            raise UrdfError('parameters', f"the URDF's dynamics is not that of model {name!r} "
+                            "(its regressor does not span the model's)")
+        theta = np.linalg.lstsq(transform, self.theta, rcond=None)[0]
+        if np.linalg.norm(transform @ theta - self.theta) > \
+                SPAN_TOLERANCE * max(np.linalg.norm(self.theta), 1.0):
+            raise UrdfError('parameters', f"the URDF's inertials are not expressible in model "
+                            f"{name!r}'s parameters (e.g. a centre of mass it assumes on an axis)")
+        self._use_columns(np.vstack([self._links_to_theta, self._armature_to_theta]) @ transform)
+        self.parameter_names = tuple(target.parameter_names)
+        self.theta = theta
+
+    # ------------------------------------------------------------------------- ArmModel
+    def mass_matrix(self, q):
+        """M(q) by CRBA, armature included."""
+        mass = pin.crba(self.model, self.data, np.asarray(q, dtype=float)).reshape(self.n, self.n)
+        return np.triu(mass) + np.triu(mass, 1).T
+
+    def coriolis_matrix(self, q, qd):
+        """Pinocchio's C(q, q'), the Christoffel form."""
+        return pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, dtype=float),
+                                         np.asarray(qd, dtype=float)).reshape(self.n, self.n)
+
+    def gravity_torque(self, q):
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
+
+    def forward_dynamics(self, q, qd, torque):
+        """Return q'' by ABA, armature included (RK4 calls it four times a substep)."""
+        return pin.aba(self.model, self.data, q, qd, torque)
+
+    def potential_energy(self, q):
+        return pin.computePotentialEnergy(self.model, self.data, np.asarray(q, dtype=float))
+
+    def link_regressor(self, q, qd, v, a):
+        """Return the two-velocity regressor of the bodies' inertia, n x 10 n (no armature)."""
+        model, data, regressor = self.model, self.data, pin.computeJointTorqueRegressor
+        links = regressor(model, data, q, (qd + v) * _ROOT8, 0.5 * a)
+        links *= 2.0
+        links -= regressor(model, data, q, 0.5 * (qd - v), self._zero)
+        return links.reshape(self.n, -1)  # one joint: Pinocchio's 1 x 10 arrives flat
+
+    def regressor(self, q, qd, v, a):
+        """
+        Y(q, q', v, a) of `theta`: Y_links A + diag(a) B, A and B fixed for the parameter set.
+
+        A and B pick (and, for a model's basis, combine) the columns of the full set's regressor
+        [Y_links, diag(a)]; written as two products, it takes a few numpy calls on top of
+        Pinocchio's two, and no n x 11 n intermediate.
+        """
+        out = self.link_regressor(q, qd, v, a) @ self._links_to_theta
+        out += a[:, None] * self._armature_to_theta
+        return out
+
+    def full_regressor(self, q, qd, v, a):
+        """Return the regressor of the full parameter set (`full_names`), n x 11 n."""
+        q, qd, v, a = (np.asarray(x, dtype=float) for x in (q, qd, v, a))
+        return np.hstack([self.link_regressor(q, qd, v, a), np.diag(a)])
+
+    # ------------------------------------------------------------------------- drawing
+    def full_configuration(self, q):
+        """Return the URDF's configuration: q on the controlled joints, the locked elsewhere."""
+        full = self.full_reference.copy()
+        for name, value in zip(self.joint_names, np.asarray(q, dtype=float).tolist()):
+            full[self.full_model.joints[self.full_model.getJointId(name)].idx_q] = value
+        return full
+
+    def skeleton(self, q):
+        """
+        Return the arm as line segments, an (s, 2, 3) array of base-frame points.
+
+        One segment from each joint's parent joint (the base for the first) to the joint, then
+        one from each leaf joint to the farthest frame it carries (a tool or tip link), by
+        forward kinematics of the whole URDF with the locked joints at their positions.
+        """
+        model, data = self.full_model, self.full_data
+        pin.framesForwardKinematics(model, data, self.full_configuration(q))
+        origin = [data.oMi[i].translation.copy() for i in range(model.njoints)]
+        segments = [(origin[model.parents[i]], origin[i]) for i in range(1, model.njoints)]
+        children = {model.parents[i] for i in range(1, model.njoints)}
+        for joint in range(1, model.njoints):
+            if joint in children:
+                continue
+            frames = [k for k, f in enumerate(model.frames) if f.parentJoint == joint]
+            tips = [data.oMf[k].translation for k in frames]
+            far = max(tips, key=lambda p: np.linalg.norm(p - origin[joint]), default=None)
+            if far is not None and np.linalg.norm(far - origin[joint]) > 0.0:
+                segments.append((origin[joint], far.copy()))
+        return np.array(segments, dtype=float)
+
+
+_ROOT8 = 1.0 / math.sqrt(8.0)  # (q' + v) / (2 sqrt 2)
+
+
+def pivoted_qr_basis(matrix, tolerance):
+    """
+    Independent columns of `matrix` by Householder QR with column pivoting (Businger-Golub).
+
+    Returns (independent, dependent, K): sorted column indices and the (r, p - r) matrix with
+    matrix[:, dependent] = matrix[:, independent] @ K (to rounding; entries below 1e-12 of the
+    largest are zeroed, so that an exact zero stays one).
+    """
+    work = np.array(matrix, dtype=float)
+    rows, columns = work.shape
+    order = np.arange(columns)
+    rank = 0
+    for k in range(min(rows, columns)):
+        norms = np.einsum('ij,ij->j', work[k:, k:], work[k:, k:])
+        j = k + int(np.argmax(norms))
+        if k == 0:
+            scale = math.sqrt(norms.max())
+        if math.sqrt(norms[j - k]) <= tolerance * scale or scale == 0.0:
+            break
+        work[:, [k, j]] = work[:, [j, k]]
+        order[[k, j]] = order[[j, k]]
+        x = work[k:, k]
+        alpha = -math.copysign(np.linalg.norm(x), x[0])
+        u = x.copy()
+        u[0] -= alpha
+        u /= np.linalg.norm(u)
+        work[k:, k:] -= 2.0 * np.outer(u, u @ work[k:, k:])
+        rank = k + 1
+    r11, r12 = np.triu(work[:rank, :rank]), work[:rank, rank:]
+    combination = np.linalg.solve(r11, r12) if rank else np.zeros((0, columns))
+    if combination.size:
+        combination[np.abs(combination) < 1e-12 * np.abs(combination).max()] = 0.0
+    independent, dependent = order[:rank], order[rank:]
+    sort = np.argsort(independent)
+    keep = np.argsort(dependent)
+    return independent[sort], dependent[keep], combination[sort][:, keep]
+
+
+def _read_description(urdf):
+    text = str(urdf)
+    if text.lstrip().startswith('<'):
+        return text
+    try:
+        return Path(text).read_text(encoding='utf-8')
+    except OSError as error:
+        raise UrdfError('file', f'cannot read it ({error.strerror or error})') from None
+
+
+@contextmanager
+def _captured_stderr(sink):
+    """Collect what C++ code writes to file descriptor 2 (urdfdom's errors) into `sink`."""
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode='w+b') as capture:
+        os.dup2(capture.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            capture.seek(0)
+            sink.append(capture.read().decode('utf-8', 'replace'))
+
+
+def _parse(description):
+    messages = []
+    try:
+        with _captured_stderr(messages):
+            return pin.buildModelFromXML(description)
+    except (ValueError, RuntimeError) as error:
+        errors = [line.split('Error:', 1)[1].strip()
+                  for line in ''.join(messages).splitlines() if 'Error:' in line]
+        detail = errors[0] if errors else ' '.join(str(error).split())
+        raise UrdfError('file', f'not a valid URDF ({detail})') from None
+
+
+def _movable_joints(model):
+    return [model.names[i] for i in range(1, model.njoints)]
