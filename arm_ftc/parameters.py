@@ -9,8 +9,10 @@ from dataclasses import dataclass
 import difflib
 from fractions import Fraction
 import math
+from pathlib import Path
+import sys
 
-from arm_ftc.core.models import make_model, MODELS
+from arm_ftc.core.models import make_model, MODEL_NAMES, MODELS
 import numpy as np
 import yaml
 
@@ -28,7 +30,8 @@ class Parameter:
     default: object
     description: str
     kind: str  # "string", "double", "integer", "bool", "per_joint", "optional_per_joint",
-    #            "per_parameter", "gain_matrix"; optional_per_joint: empty stays empty (= off)
+    #            "per_parameter", "gain_matrix"; optional_per_joint: empty stays empty (= off);
+    #            "strings", "doubles" (lists of any length), "vector3"
     rule: str = ''  # "positive", "nonnegative", "negative", "positive_odd", or "a|b|c" choices
     section: str = 'run'
     readers: tuple = ()  # further sections whose node declares and reads it too
@@ -39,8 +42,9 @@ class Parameter:
 
 
 _RUN = [
-    Parameter('model', 'two_link', 'Arm model: ' + ', '.join(sorted(MODELS)) + '.', 'string',
-              '|'.join(sorted(MODELS))),
+    Parameter('model', 'two_link', 'Arm model: ' + ', '.join(sorted(MODELS)) + ' (closed forms), '
+              'or urdf (any serial arm from a URDF, through Pinocchio: the urdf.* parameters).',
+              'string', '|'.join(MODEL_NAMES)),
     Parameter('control_period', 0.001, 'Control period h in s; every node steps at this period.',
               'double', 'positive'),
     Parameter('duration', 20.0, 'Simulated time of a run in s.', 'double', 'positive'),
@@ -52,6 +56,26 @@ _RUN = [
               "before it reports the missing topic and stops.", 'double', 'positive'),
     Parameter('wait_for_recorder', False, 'The plant starts only once a recorder subscribes to '
               'every topic (the runner and the launch file set it when they record).', 'bool'),
+]
+
+# Read with model: urdf only (see arm_ftc.core.models.urdf); every node builds the model.
+_URDF = [
+    Parameter('urdf.file', '', 'With model urdf: the URDF file, a path or relative to the '
+              "package's share directory (urdf/puma560.urdf).", 'string'),
+    Parameter('urdf.joints', [], "The joints to control, in the URDF's order; the other movable "
+              'joints are locked. Empty means every movable joint.', 'strings'),
+    Parameter('urdf.locked_positions', [], "Position of each locked joint, in the URDF's order, "
+              'rad (or m); empty means 0.', 'doubles'),
+    Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2.",
+              'vector3'),
+    Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
+              "kg m^2, added to M's diagonal (a URDF has no field for it); empty means 0.",
+              'doubles', 'nonnegative'),
+    Parameter('urdf.parameters', 'base', 'theta: base (the identifiable base parameters, by QR '
+              'with pivoting), full (10 per link and the armature), or ' +
+              ', '.join(sorted(MODELS)) + " (the base parameters in that closed-form model's "
+              'basis, for its gains and estimates; the URDF must be that arm).', 'string',
+              '|'.join(('base', 'full') + tuple(sorted(MODELS)))),
 ]
 
 _PLANT = [
@@ -163,7 +187,8 @@ _CONTROLLER = [
               "text: gamma, theta^' = -Gamma (Y^T v2 + 2 rho theta^), as the proof's (32) needs; "
               "identity, theta^' = -Gamma Y^T v2 - 2 rho theta^ (the other reading).", 'string',
               'gamma|identity', 'controller'),
-    Parameter('controller.initial_estimate', None, 'theta^(0), one entry per model parameter.',
+    Parameter('controller.initial_estimate', None, 'theta^(0), one entry per model parameter, '
+              "or one number: that factor of the model's true theta (0.5: theta/2).",
               'per_parameter', '', 'controller'),
     Parameter('controller.substeps', 10, 'Euler steps per period for the compensation xi1 (19).',
               'integer', 'positive', 'controller'),
@@ -186,6 +211,7 @@ _RECORDER = [
 
 SCHEMA = {
     p.name: p for p in _RUN +
+    _URDF +
     _PLANT +
     _REFERENCE +
     _COMMAND_FILTER +
@@ -280,9 +306,7 @@ def resolve(given, sections=SECTIONS):
             hint = f'; did you mean {close[0]!r}?' if close else ''
             raise ConfigError(f'unknown parameter {name!r}{hint}')
     declared = parameters_of(*sections)
-    model_name = given.get('model', SCHEMA['model'].default)
-    _check_choice(SCHEMA['model'], model_name)
-    model = make_model(model_name)
+    model = make_run_model(given)
     values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
     _check_timing(values)
     if 'plant' in sections:
@@ -291,6 +315,60 @@ def resolve(given, sections=SECTIONS):
     if 'controller' in sections:
         _check_controller(values, model, warnings)
     return Config(values, model, warnings)
+
+
+def make_run_model(given, description=None):
+    """
+    Build the arm model that `given` ({full name: value}) names, its urdf.* options checked.
+
+    With model urdf, `description` (the URDF text, as a bag holds it) stands in for urdf.file.
+    """
+    name = given.get('model', SCHEMA['model'].default)
+    _check_choice(SCHEMA['model'], name)
+    if name != 'urdf':
+        return make_model(name)
+    options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in _URDF}
+    if description is None:
+        if not options['urdf.file']:
+            raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
+                              "path, or one relative to the package's share directory, such as "
+                              'urdf/puma560.urdf)')
+        description = find_package_file(options['urdf.file'], 'urdf.file')
+    try:
+        return make_model('urdf', urdf=description, joints=options['urdf.joints'],
+                          locked_positions=options['urdf.locked_positions'],
+                          gravity=options['urdf.gravity'], armature=options['urdf.armature'],
+                          parameters=options['urdf.parameters'])
+    except ValueError as error:  # UrdfError names the option it rejects
+        option = 'urdf.' + getattr(error, 'option', 'file')
+        value = options[option]
+        value = value.tolist() if isinstance(value, np.ndarray) else value
+        raise ConfigError(f'parameter {option!r} = {value!r}: {error}') from None
+
+
+def share_directories():
+    """Where the package's data (config/, urdf/) may be: the checkout, then the installed share."""
+    candidates = [Path(__file__).resolve().parents[1]]
+    candidates += [Path(p) / 'share' / 'arm_ftc' for p in (sys.prefix, sys.base_prefix)]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('arm_ftc')))
+    except Exception:  # not installed through ament, or ament_index not importable
+        pass
+    return candidates
+
+
+def find_package_file(name, parameter):
+    """`name` as a path (absolute, or from the working directory), else in a share directory."""
+    path = Path(name).expanduser()
+    if path.is_file():
+        return str(path)
+    if not path.is_absolute():
+        for directory in share_directories():
+            if (directory / path).is_file():
+                return str(directory / path)
+    raise ConfigError(f'parameter {parameter!r} = {name!r}: no such file, neither from the '
+                      f"working directory nor in the package's share directory")
 
 
 def _coerce(parameter, value, model):
@@ -310,6 +388,16 @@ def _coerce(parameter, value, model):
         if not isinstance(value, bool):
             fail('must be true or false')
         return value
+    if parameter.kind == 'strings':
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or \
+                not all(isinstance(v, str) for v in value):
+            fail('must be a list of strings')
+        return list(value)
+    if parameter.kind == 'per_parameter' and isinstance(value, (int, float)) and \
+            not isinstance(value, bool):
+        if not math.isfinite(value):
+            fail('must be finite')
+        return float(value) * model.theta
     if parameter.kind == 'integer':
         if isinstance(value, bool) or not isinstance(value, int):
             fail('must be an integer')
@@ -332,6 +420,13 @@ def _coerce(parameter, value, model):
     array = np.array(value, dtype=float)
     if not np.all(np.isfinite(array)):
         fail('must be finite')
+    if parameter.kind == 'doubles':
+        _check_sign(parameter, array, fail)
+        return array
+    if parameter.kind == 'vector3':
+        if len(array) != 3:
+            fail('must have 3 entries (x, y, z)')
+        return array
     n, p = model.n, model.p
     if parameter.kind in ('per_joint', 'optional_per_joint'):
         if len(array) == 0 and not parameter.required:
@@ -342,8 +437,8 @@ def _coerce(parameter, value, model):
         return array
     if parameter.kind == 'per_parameter':
         if len(array) != p:
-            fail(
-                f"must have one entry per model parameter ({p}: {', '.join(model.parameter_names)})")
+            fail(f'must be one number (a factor of theta) or have one entry per model '
+                 f"parameter ({p}: {', '.join(model.parameter_names)})")
         return array
     if parameter.kind == 'gain_matrix':
         if len(array) == p:
@@ -444,7 +539,8 @@ def describe_markdown():
     """The README's parameter reference, generated from SCHEMA so that it cannot drift."""
     lines = ['| parameter | node | default | description |', '| --- | --- | --- | --- |']
     for p in SCHEMA.values():
-        default = 'required' if p.required else f'`{p.default}`'
+        default = 'required' if p.required else f'`{p.default!r}`' if p.default == '' else \
+            f'`{p.default}`'
         node = 'all' if p.section == 'run' else ', '.join((p.section,) + p.readers)
         lines.append(f'| `{p.name}` | {node} | {default} | {p.description} |')
     return '\n'.join(lines)

@@ -31,8 +31,14 @@ def given(name='example1_proposed', **overrides):
 
 # -- the paper's configurations ----------------------------------------------------------------
 
+# Beyond the paper (test/test_urdf_parameters.py): its examples from their URDFs, six joints.
+URDF_CONFIGS = [name.replace('_', '_urdf_', 1) for name in PAPER] + [
+    f'puma560_six_{run}' for run in ('proposed', 'baseline_case1', 'baseline_case2',
+                                     'baseline_case3')]
+
+
 def test_every_config_is_listed():
-    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted(PAPER)
+    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted([*PAPER, *URDF_CONFIGS])
 
 
 @pytest.mark.parametrize('name', sorted(PAPER))
