@@ -40,19 +40,36 @@ CONTROLLER_STATE = Topic('controller/state', 'std_msgs/msg/Float64MultiArray', '
 TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, FILTER_STATE,
           EFFORT_COMMANDS, PARAMETER_ESTIMATES, CONTROLLER_STATE)
 
+# Published once, when the plant starts, not per step (so not in TOPICS, which every node and
+# the recorder step through): the arm's URDF, as robot_state_publisher publishes it.
+ROBOT_DESCRIPTION = Topic('robot_description', 'std_msgs/msg/String', 'plant', (),
+                          'The URDF of a model urdf run, once, transient local (as '
+                          'robot_state_publisher); the recorder writes it before step 0.')
+LATCHED_TOPICS = (ROBOT_DESCRIPTION,)
+
+
+def latched_topics(model):
+    """Return the topics published once in a run of `model`: robot_description for a URDF."""
+    return (ROBOT_DESCRIPTION,) if getattr(model, 'description', None) else ()
+
+
 # Reliable so no step is dropped; KEEP_ALL so a slow reader (the recorder) applies back-pressure
 # instead of losing samples; volatile because the plant starts only once every reader is matched,
 # and transient-local history would grow for the whole run. In lockstep at most one message per
 # topic is in flight, so the queues stay short and order per topic is the publication order.
 GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+# robot_state_publisher's: the last message kept for readers that join later (rviz).
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def markdown_table():
     lines = [
     '| topic | type | publisher | waits for it | content |',
      '| --- | --- | --- | --- | --- |']
-    for t in TOPICS:
+    for t in TOPICS + LATCHED_TOPICS:
         lines.append(
             f"| `{t.name}` | `{t.type_name}` | {t.publisher} | {', '.join(t.subscribers) or '(recorder)'} | {t.content} |")
     return '\n'.join(lines)

@@ -85,7 +85,7 @@ class GraphNode(Node):
             return self.bus.counts(self.resolve_topic_name(topic.name))
         return self.count_publishers(topic.name), self.count_subscribers(topic.name)
 
-    def graph_publisher(self, msg_type, topic):
+    def graph_publisher(self, msg_type, topic, qos=GRAPH_QOS):
         """A publisher for a graph topic that, before its first message, waits until the readers
         the graph expects (and the recorder, with wait_for_recorder) have matched it.
 
@@ -95,7 +95,7 @@ class GraphNode(Node):
         """
         publisher = GraphPublisher(
     self, self.create_publisher(
-        msg_type, topic.name, GRAPH_QOS), topic)
+        msg_type, topic.name, qos), topic)
         self.graph_publishers.append(publisher)
         return publisher
 

@@ -8,7 +8,7 @@ from arm_ftc.nodes.common import GraphNode, run_node
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 
 class PlantNode(GraphNode):
@@ -42,6 +42,9 @@ class PlantNode(GraphNode):
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
+        self.latched_publishers = [(self.graph_publisher(String, topic, topics.LATCHED_QOS),
+                                    String(data=cfg.model.description))
+                                   for topic in topics.latched_topics(cfg.model)]
         if cfg['lockstep']:  # each step's tau answers its /clock and joint_states
             self.answered_topics = {topics.CLOCK, topics.JOINT_STATES}
         self.started = False
@@ -81,6 +84,8 @@ class PlantNode(GraphNode):
         if not self.config['lockstep']:
             period = self.config['control_period'] / self.config['real_time_factor']
             self._ticks = self.create_timer(period, self._on_tick)
+        for publisher, message in self.latched_publishers:
+            publisher.publish(message)
         self._publish_state()
 
     def _publish_state(self):

@@ -10,11 +10,12 @@ from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 import yaml
 
 MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
-                 'std_msgs/msg/Float64MultiArray': Float64MultiArray}
+                 'std_msgs/msg/Float64MultiArray': Float64MultiArray,
+                 'std_msgs/msg/String': String}
 CONFIG_RECORD = 'arm_ftc.parameters'
 RUN_INFO_FILE = 'run_info.yaml'
 
@@ -28,6 +29,9 @@ class RecorderNode(GraphNode):
     of a step are written in the fixed order of topics.TOPICS once the step is complete, so the
     same run gives the same bytes whatever order the executor delivered them in. With lockstep
     false, messages are written as they come, at the latest /clock time.
+
+    The topics published once (topics.latched_topics: robot_description) are written ahead of
+    step 0, which waits for them, so their place in the bag does not depend on delivery order.
     """
 
     node_name = 'recorder'
@@ -62,11 +66,21 @@ class RecorderNode(GraphNode):
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
         self.lockstep = self.config['lockstep']
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
+        self.latched = []  # (name, bytes) of once-published topics, written ahead of the next step
+        for topic in topics.latched_topics(cfg.model):
+            name = self.resolve_topic_name(topic.name)
+            self.intake[topic] = partial(self._on_latched, name)
+            if subscribe:
+                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
+                                         self.intake[topic], topics.LATCHED_QOS, raw=True)
+            self.publisher_of[name] = topic.publisher
+            self.bag.add_topic(name, topic.type_name, [topics.LATCHED_QOS])
+            self.empty.add(name)
         self.wait_for('every topic of the graph (all nodes)')
 
     def awaited_inputs(self):
         step = self.written[self.clock_name]
-        missing = [f'{n} ({self.publisher_of[n]})' for n in self.names if n in self.empty]
+        missing = [f'{n} ({self.publisher_of[n]})' for n in self.publisher_of if n in self.empty]
         return f'step {step} on ' + ', '.join(missing)
 
     def _on_message(self, name, data):
@@ -82,16 +96,34 @@ class RecorderNode(GraphNode):
         queues[name].append(data)
         self.empty.discard(name)
         if not self.empty:
-            self.wait_for('the next step')  # the watchdog restarts once a step is complete
-            step_ns = self.written[self.clock_name] * self.period_ns
-            self.bag.write_many([(n, queues[n].popleft(), step_ns) for n in self.names])
-            written = self.written
-            for n in self.names:
-                written[n] += 1
-                if not queues[n]:
-                    self.empty.add(n)
-            if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
-                self._check_done()
+            self._write_step()
+
+    def _on_latched(self, name, data):
+        if not self.lockstep:
+            self.bag.write(name, data, self.clock_ns)
+            return
+        self.latched.append((name, data))
+        self.empty.discard(name)
+        if not self.empty:
+            self._write_step()
+
+    def _write_step(self):
+        """Write the oldest queued step, once every topic has a message for it."""
+        queues = self.queues
+        self.wait_for('the next step')  # the watchdog restarts once a step is complete
+        step_ns = self.written[self.clock_name] * self.period_ns
+        rows = [(n, queues[n].popleft(), step_ns) for n in self.names]
+        if self.latched:
+            rows = [(n, data, step_ns) for n, data in self.latched] + rows
+            self.latched = []
+        self.bag.write_many(rows)
+        written = self.written
+        for n in self.names:
+            written[n] += 1
+            if not queues[n]:
+                self.empty.add(n)
+        if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
+            self._check_done()
 
     def _check_done(self):
         if not self.done and all(count >= self.steps for count in self.written.values()):
@@ -113,6 +145,9 @@ class RecorderNode(GraphNode):
         """
         if self.bag.closed:
             return
+        for n, data in self.latched:
+            self.bag.write(n, data, 0)
+        self.latched = []
         for n in self.names:
             for data in self.queues[n]:
                 self.bag.write(n, data, self.written[n] * self.period_ns)
