@@ -114,10 +114,12 @@ def cmd_compare(args):
 
 
 def cmd_reproduce(args):
-    from arm_ftc.analysis.report import EXAMPLES, format_compare, reproduce
+    from arm_ftc.analysis.report import format_compare, reproduce, RUN_SETS
+    examples = RUN_SETS[args.runs]
     path, loaded, faults = reproduce(args.out, duration=args.duration, band=args.band, start=args.start,
-                                     config_dir=args.config_dir, executor=args.executor)
-    for example, names in EXAMPLES.items():
+                                     config_dir=args.config_dir, executor=args.executor,
+                                     examples=examples)
+    for example, names in examples.items():
         runs = [loaded[n] for n in names if n in loaded]
         if runs:
             print(f'{example}')
@@ -194,6 +196,9 @@ def add_analysis_commands(sub):
     '--config-dir',
      help="directory of the example*.yaml files (default: the package's)")
     reproduce.add_argument('--executor', choices=('events', 'single'), default='events')
+    reproduce.add_argument('--runs', choices=('paper', 'urdf'), default='paper',
+                           help="paper: the paper's eight runs (default); urdf: Examples 1 and 2 "
+                                'from their URDFs and the six-joint PUMA 560')
     _analysis_options(reproduce)
     reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
 

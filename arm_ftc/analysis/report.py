@@ -28,6 +28,15 @@ EXAMPLES = {
                   'example2_baseline_case3'),
 }
 PAPER_RUNS = tuple(name for runs in EXAMPLES.values() for name in runs)
+# The same runs with the arms from their URDFs (model urdf, through Pinocchio), and the full
+# six-joint PUMA 560: `arm-ftc reproduce --runs urdf`.
+URDF_EXAMPLES = {
+    f'{example} from its URDF': tuple(name.replace('_', '_urdf_', 1) for name in names)
+    for example, names in EXAMPLES.items()}
+URDF_EXAMPLES['PUMA 560, six joints'] = tuple(
+    f'puma560_six_{run}' for run in ('proposed', 'baseline_case1', 'baseline_case2',
+                                     'baseline_case3'))
+RUN_SETS = {'paper': EXAMPLES, 'urdf': URDF_EXAMPLES}
 
 
 class ReportError(ValueError):
@@ -54,11 +63,16 @@ class Run:
     def controller_label(self):
         return controller_label(self.parameters, self.name)
 
-    def figures(self, out, band, start):
-        return figures.run_figures(self.trajectory, out, name=self.name,
-                                   joint_names=self.model.joint_names,
-                                   parameter_names=self.model.parameter_names,
-                                   theta_true=self.model.theta, band=band, start=start)
+    def figures(self, out, band, start, arm=True):
+        """Draw the run's figures; with `arm` and a URDF model, the arm's too (analysis.arm)."""
+        paths = figures.run_figures(self.trajectory, out, name=self.name,
+                                    joint_names=self.model.joint_names,
+                                    parameter_names=self.model.parameter_names,
+                                    theta_true=self.model.theta, band=band, start=start)
+        if arm and hasattr(self.model, 'skeleton'):
+            from arm_ftc.analysis.arm import arm_figures
+            paths.update(arm_figures(self.trajectory, self.model, out, name=self.name))
+        return paths
 
 
 def controller_label(parameters, name=''):
@@ -79,9 +93,8 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     """Load a bag into a Run; ReportError if it is not a readable arm_ftc bag."""
     from arm_ftc.analysis.run import load_run, run_info
     from arm_ftc.bag.reader import bag_files, bag_metadata
-    from arm_ftc.core.models import make_model
     from arm_ftc.nodes.recorder import CONFIG_RECORD
-    from arm_ftc.parameters import _flatten
+    from arm_ftc.parameters import _flatten, make_run_model
     path = Path(bag)
     if not path.exists():
         raise ReportError(f'{bag}: no such file or directory')
@@ -99,7 +112,7 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     try:
         text = record['parameters_yaml']
         parameters = dict(_flatten(yaml.safe_load(text)['/**']['ros__parameters']))
-        model = make_model(parameters.get('model', 'two_link'))
+        model = make_run_model(parameters, robot_description(path))
         trajectory = load_run(path)
     except ReportError:
         raise
@@ -113,6 +126,16 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
                           parameter_names=model.parameter_names, run_info=info,
                           model=parameters.get('model', ''))
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
+
+
+def robot_description(bag):
+    """Return the URDF the plant published on robot_description; None for a closed form."""
+    from arm_ftc import topics
+    from arm_ftc.bag.reader import bag_topics, read_bag
+    name = '/' + topics.ROBOT_DESCRIPTION.name
+    if name not in bag_topics(bag):
+        return None
+    return next((m.message.data for m in read_bag(bag, [name])), None)
 
 
 # ------------------------------------------------------------------------------ formatting
@@ -294,13 +317,14 @@ class Progress:
 
 
 def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, config_dir=None,
-              executor='events', stream=None, runs=PAPER_RUNS):
-    """Run the paper's runs, record them under OUT/bags/<name>, write OUT/report.md.
+              executor='events', stream=None, runs=None, examples=EXAMPLES):
+    """Run the runs of `examples` (the paper's), record them under OUT/bags/<name>, write OUT/report.md.
 
     Returns (path of report.md, {name: Run}, {name: fault text or ""}).
     """
     from arm_ftc.runner import run_graph
     out = Path(out)
+    runs = tuple(name for names in examples.values() for name in names) if runs is None else runs
     config_dir = Path(config_dir) if config_dir is not None else config_directory()
     overrides = {'duration': float(duration)} if duration is not None else {}
     progress = Progress(len(runs), stream)
@@ -319,7 +343,7 @@ def reproduce(out, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START, con
             faults[name] = f"{result.fault or 'no data'}; not analysed: {error}"
     total = time.perf_counter() - started
     path = write_reproduce_report(out, loaded, faults, duration=duration, band=band, start=start,
-                                  total_wall=total)
+                                  total_wall=total, examples=examples)
     return path, loaded, faults
 
 
@@ -364,7 +388,7 @@ def _ratio(a, b):
 
 
 def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_BAND, start=DEFAULT_START,
-                           total_wall=None):
+                           total_wall=None, examples=EXAMPLES):
     out = Path(out)
     figure_dir = out / 'figures'
     lines = ['# Reproduction of Meng, Zhao and Yu (2019): adaptive finite-time command-filtered '
@@ -380,7 +404,7 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
                      f'bags back; figures not included): {total_wall:.1f} s.')
     lines.append('')
     groups = [(example, [loaded[n] for n in names if n in loaded])
-               for example, names in EXAMPLES.items()]
+               for example, names in examples.items()]
     missing = [n for n in faults if n not in loaded]
     groups = [(e, runs) for e, runs in groups if runs]
     if missing:
@@ -391,7 +415,7 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
         lines.append('* ' + verdict(example, runs, start))
     lines.append('')
     for example, runs in groups:
-        slug = example.lower().replace(' ', '')
+        slug = re.sub('[^a-z0-9]', '', example.lower())
         model = runs[0].parameters.get('model', '?')
         lines += [f'## {example} (model `{model}`)', '']
         header = ['run', 'controller', 'gains', f'settling time (band {band:g} rad)',
@@ -410,14 +434,18 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
     f'> **`{r.name}` stopped early: {fault}** (metrics cover the steps recorded).', '']
         overlay = figures.compare_figure([(r.name, r.trajectory) for r in runs],
                                          figure_dir / f'{slug}_ote_compare.png',
-                                         title=f"{example}: output tracking error (Fig {7 if slug == 'example1' else 9} of the paper)",
+                                         title=f'{example}: output tracking error' + (
+                                             f" (Fig {7 if slug == 'example1' else 9} of the "
+                                             'paper)' if example in EXAMPLES else ''),
                                          band=band)
         lines += [f'![{example}: OTE of every run]({overlay.relative_to(out).as_posix()})', '']
         for r in runs:
             lines += [f'### `{r.name}` ({r.controller_label})', '']
-            paths = r.figures(figure_dir / r.name, band, start)
-            captions = {'tracking': 'q against xd', 'theta_hat': 'theta^', 'filter': 'alpha1 against x2c',
-                        'ote': 'OTE', 'torque': 'tau and psi'}
+            paths = r.figures(figure_dir / r.name, band, start,
+                              arm=r.controller_label == 'proposed')
+            captions = {'tracking': 'q against xd', 'theta_hat': 'theta^',
+                        'filter': 'alpha1 against x2c', 'ote': 'OTE', 'torque': 'tau and psi',
+                        'arm': 'the arm and its reference pose', 'arm_animation': 'the run, animated'}
             lines += [f"Settling {_settling(r.metrics)}, steady RMS OTE {fmt(r.metrics.steady_rms, 'rad')}, "
                       f"peak abs(tau) {fmt(r.metrics.peak_tau, 'N m')}. Wall clock: {_speed(r.metrics)}.", '']
             images = [

@@ -1,0 +1,106 @@
+"""The graph with model urdf: the closed loop to the bit, the URDF in the bag, the arm drawn."""
+from pathlib import Path
+
+from arm_ftc import topics
+from arm_ftc.analysis.report import report
+from arm_ftc.analysis.run import load_run, run_parameters
+from arm_ftc.bag.reader import bag_topics, read_raw
+from arm_ftc.blocks import simulate
+from arm_ftc.core.closed_loop import SIGNALS
+from arm_ftc.parameters import resolve
+from arm_ftc.runner import run_graph
+import numpy as np
+from PIL import Image
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DESCRIPTION = '/' + topics.ROBOT_DESCRIPTION.name
+
+
+def mcap_bytes(bag):
+    return next(Path(bag).glob('*.mcap')).read_bytes()
+
+
+@pytest.mark.parametrize('name, duration', [('example1_urdf_proposed', 1.0),
+                                            ('example2_urdf_baseline_case3', 1.0),
+                                            ('puma560_six_proposed', 0.5)])
+def test_urdf_graph_equals_closed_loop_to_the_bit(name, duration, config_path, tmp_path):
+    result = run_graph(config_path(name), {'duration': duration}, output=tmp_path / 'bag')
+    steps = round(duration * 1000)
+    assert not result.fault and result.steps == steps
+    recorded = load_run(tmp_path / 'bag')
+    oracle = simulate(resolve(run_parameters(tmp_path / 'bag')))
+    assert len(recorded.t) == len(oracle.t) == steps
+    for signal, _ in SIGNALS:
+        graph, loop = recorded[signal], oracle[signal]
+        if signal == 'psi':  # the bag holds psi_k in the next step's joint_states
+            graph, loop = graph[:-1], loop[:-1]
+        np.testing.assert_array_equal(graph, loop, err_msg=signal)
+
+
+def test_the_bag_holds_the_urdf_before_step_0(config_path, tmp_path):
+    run_graph(config_path('example2_urdf_proposed'), {'duration': 0.05}, output=tmp_path / 'bag')
+    first = next(read_raw(tmp_path / 'bag'))
+    assert (first.topic, first.type_name, first.log_time_ns) == (
+        DESCRIPTION, 'std_msgs/msg/String', 0)
+    messages = [m for m in read_raw(tmp_path / 'bag') if m.topic == DESCRIPTION]
+    assert len(messages) == 1
+    urdf = (ROOT / 'urdf' / 'puma560.urdf').read_text()
+    from arm_ftc.bag.reader import read_bag
+    assert next(read_bag(tmp_path / 'bag', [DESCRIPTION])).message.data == urdf
+    counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
+    assert counts == {DESCRIPTION: 1, **{'/' + t.name.lstrip('/'): 50 for t in topics.TOPICS}}
+
+
+def test_a_closed_form_run_has_no_robot_description(config_path, tmp_path):
+    run_graph(config_path('example1_proposed'), {'duration': 0.02}, output=tmp_path / 'bag')
+    assert DESCRIPTION not in bag_topics(tmp_path / 'bag')
+
+
+PLACEMENTS = (('in_process', 'in_process'), ('dds', 'in_process'), ('dds', 'dds'))
+
+
+def test_every_placement_writes_the_same_urdf_bag(config_path, tmp_path):
+    for transport, recording in PLACEMENTS:
+        result = run_graph(config_path('puma560_six_proposed'), {'duration': 0.2},
+                           output=tmp_path / f'{transport}_{recording}' / 'bag',
+                           transport=transport, recording=recording)
+        assert not result.fault and result.steps == 200
+    assert len({mcap_bytes(tmp_path / f'{t}_{r}' / 'bag') for t, r in PLACEMENTS}) == 1
+
+
+def test_a_late_reader_gets_the_urdf(config_path):
+    """
+    Deliver robot_description to a reader that subscribes after it was published.
+
+    The topic is transient local, as robot_state_publisher's.
+    """
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    got = []
+
+    class LateReader(Node):
+        def __init__(self, context):
+            super().__init__('late_reader', context=context)
+            self.timer = self.create_timer(0.3, self.subscribe)
+
+        def subscribe(self):
+            self.timer.cancel()
+            self.create_subscription(String, topics.ROBOT_DESCRIPTION.name,
+                                     lambda message: got.append(message.data), topics.LATCHED_QOS)
+
+    result = run_graph(config_path('example1_urdf_proposed'), {'duration': 1.5},
+                       extra_nodes=[LateReader])
+    assert not result.fault
+    assert got == [(ROOT / 'urdf' / 'two_link.urdf').read_text()]
+
+
+def test_report_draws_the_arm(config_path, tmp_path):
+    run_graph(config_path('puma560_six_proposed'), {'duration': 0.3}, output=tmp_path / 'bag')
+    run, paths = report(tmp_path / 'bag', tmp_path / 'figures')
+    assert run.model.joint_names == tuple(f'joint{j}' for j in range(1, 7))
+    assert paths['arm'].is_file() and paths['arm_animation'].is_file()
+    with Image.open(paths['arm_animation']) as gif:
+        assert gif.format == 'GIF' and 50 <= gif.n_frames <= 100
+    with Image.open(paths['arm']) as snapshots:
+        assert snapshots.size[0] > 600
