@@ -13,11 +13,11 @@ import json
 import math
 from pathlib import Path
 
-from arm_ftc.core.models import make_model
 from arm_ftc.parameters import (
     _flatten,
     ConfigError,
     load_parameter_file,
+    make_run_model,
     resolve,
     SCHEMA,
     to_parameter_file,
@@ -433,7 +433,7 @@ def _broadcast(given, model):
 def apply_model_error(given, error):
     """theta^(0) = (1 + e) theta_true: the controller's initial estimate off the plant's true
     parameters by the relative error e (a scalar, or one entry per model parameter)."""
-    model = make_model(given.get('model', SCHEMA['model'].default))
+    model = make_run_model(given)
     e = np.asarray(error, dtype=float)
     if e.ndim > 1 or (e.ndim == 1 and len(e) != model.p):
         raise ConfigError(f"model_error = {error!r}: give one number or one per model parameter "
@@ -464,7 +464,7 @@ def expand(study):
             spec = RunSpec(index=len(runs), controller=controller, point=dict(point), given={})
             try:
                 error = given.pop(MODEL_ERROR, None)
-                model = make_model(given.get('model', SCHEMA['model'].default))
+                model = make_run_model(given)
                 if error is not None:
                     given['controller.initial_estimate'] = apply_model_error(given, error)
                 given = _broadcast(given, model)
