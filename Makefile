@@ -5,10 +5,10 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-SOURCES := $(shell find arm_ftc config launch -type f -name '*.py' -o -name '*.yaml' 2>/dev/null)
+SOURCES := $(shell find arm_ftc config launch urdf -type f -name '*.py' -o -name '*.yaml' -o -name '*.urdf' 2>/dev/null)
 PARAMS ?= config/example1_proposed.yaml
 
-.PHONY: venv sim reproduce test bench clean
+.PHONY: venv sim reproduce reproduce-urdf test bench clean
 
 venv: $(STAMP)
 
@@ -28,6 +28,10 @@ sim: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/arm-ftc reproduce --out docs/results
 	$(BIN)/python tools/update_readme.py
+
+# Examples 1 and 2 from their URDFs and the six-joint PUMA 560 (model: urdf, Pinocchio).
+reproduce-urdf: $(STAMP)
+	$(BIN)/arm-ftc reproduce --runs urdf --out docs/results/urdf
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q test

@@ -26,6 +26,8 @@
   <exec_depend>python3-zstandard</exec_depend>
   <!-- The mcap Python library; where rosdep lacks this key, `pip install mcap==1.6.0`. -->
   <exec_depend>python3-mcap</exec_depend>
+  <!-- model: urdf (any arm from a URDF); from PyPI: `pip install pin==4.1.0`. -->
+  <exec_depend>pinocchio</exec_depend>
 
   <!-- Optional: studies on the Dask engine need python3-distributed; the local pool needs nothing. -->
 

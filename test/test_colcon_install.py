@@ -209,6 +209,8 @@ def test_colcon_installs_the_ros_layout(workspace):
     installed = {p.name for p in workspace.config.glob('*.yaml')}
     assert set(PAPER_CONFIGS) <= installed, f'configs missing: {set(PAPER_CONFIGS) - installed}'
     assert (workspace.share / 'launch' / 'arm_ftc.launch.py').is_file()
+    assert {p.name for p in (workspace.share / 'urdf').glob('*.urdf')} == {
+        p.name for p in (REPO / 'urdf').glob('*.urdf')}
 
 
 def test_setup_environment_finds_the_installed_package(workspace, monkeypatch):
