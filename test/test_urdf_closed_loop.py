@@ -5,8 +5,9 @@ The fast tests compare short runs with the closed-form ones. The paper's claims 
 runs take minutes on two cores: they are marked `slow` and run with ARM_FTC_SLOW=1.
 
 Measured at the time of writing (h = 1 ms, steady = t >= 5 s, 20 s runs):
-  Example 1 from its URDF: the closed-form run to 1e-14 rad throughout (the same figures:
-    proposed 0.0197, baselines 0.142, 0.0693, 0.0400 rad steady RMS).
+  Example 1 from its URDF: the closed-form run to 1e-15 rad over 2 s and 1e-12 over 5 s; the
+    loop amplifies that rounding difference to 1e-6 rad by 10 s and 3e-4 by 20 s. Steady RMS
+    (t >= 5 s): proposed 0.01948 as the closed form's, baselines 0.142, 0.0693, 0.0400 rad.
   Example 2 proposed, steady RMS / steady max OTE (rad): from its URDF 0.002289 / 0.01247;
     closed form with q(0) as given and moved by +-1e-12, +-1e-10 rad: 0.002264-0.002314 /
     0.01197-0.01292.
