@@ -7,7 +7,7 @@ from arm_ftc.analysis.run import load_run, run_parameters
 from arm_ftc.bag.reader import bag_topics, read_raw
 from arm_ftc.blocks import simulate
 from arm_ftc.core.closed_loop import SIGNALS
-from arm_ftc.parameters import resolve
+from arm_ftc.parameters import load_parameter_file, resolve
 from arm_ftc.runner import run_graph
 import numpy as np
 from PIL import Image
@@ -96,11 +96,30 @@ def test_a_late_reader_gets_the_urdf(config_path):
 
 
 def test_report_draws_the_arm(config_path, tmp_path):
-    run_graph(config_path('puma560_six_proposed'), {'duration': 0.3}, output=tmp_path / 'bag')
+    run_graph(config_path('example1_urdf_proposed'), {'duration': 0.06}, output=tmp_path / 'bag')
     run, paths = report(tmp_path / 'bag', tmp_path / 'figures')
-    assert run.model.joint_names == tuple(f'joint{j}' for j in range(1, 7))
+    assert run.model.joint_names == ('joint1', 'joint2')
     assert paths['arm'].is_file() and paths['arm_animation'].is_file()
     with Image.open(paths['arm_animation']) as gif:
-        assert gif.format == 'GIF' and 50 <= gif.n_frames <= 100
+        assert gif.format == 'GIF' and gif.n_frames == 60  # one a step, up to 100
     with Image.open(paths['arm']) as snapshots:
         assert snapshots.size[0] > 600
+
+
+def test_a_spatial_arm_is_drawn_in_3d(tmp_path):
+    """The six-joint PUMA moves out of every plane: its view is 3D, its frames differ."""
+    from arm_ftc.analysis.arm import animation, ArmView, snapshot_figure
+    from arm_ftc.core.closed_loop import Trajectory
+    model = resolve(load_parameter_file(ROOT / 'config' / 'puma560_six_proposed.yaml')).model
+    t = np.linspace(0.0, 1.0, 11)
+    q = np.outer(np.sin(t), np.ones(6))
+    trajectory = Trajectory(t, {'q': q, 'xd': q + 0.05})
+    assert not ArmView(model, q, q + 0.05).planar
+    snapshot_figure(trajectory, model, tmp_path / 'arm.png', snapshots=2)
+    animation(trajectory, model, tmp_path / 'arm.gif', frames=5)
+    with Image.open(tmp_path / 'arm.gif') as gif:
+        frames = []
+        for index in range(gif.n_frames):
+            gif.seek(index)
+            frames.append(np.asarray(gif.convert('RGB')))
+    assert len(frames) == 5 and not np.array_equal(frames[0], frames[-1])
