@@ -49,7 +49,7 @@ from arm_ftc.analysis.report import config_directory
 from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_metadata, bag_topics, read_raw
 from arm_ftc.bag.writer import BagWriter
-from arm_ftc.benchmark import split
+from arm_ftc.benchmark import split, urdf
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
 from arm_ftc.parameters import load_config
@@ -79,6 +79,10 @@ TARGETS = {
     'processes_steps_per_second': ('>=', 1000.0, 'one node per process, steps/s'),
     'memory_ratio': ('<=', 1.2, 'peak RSS of a 200 s run / a 20 s run'),
     'report_seconds': ('<', 10.0, 'report on the million-message bag, s'),
+    'six_graph_to_six_core': ('<=', urdf.TARGETS['six_graph_to_six_core'],
+                              "six-joint graph's time per step / its core loop's"),
+    'six_graph_to_two_graph': ('<=', urdf.TARGETS['six_graph_to_two_graph'],
+                               "six-joint graph's time per step / the two-joint graph's"),
 }
 
 
@@ -605,6 +609,10 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
                 log, config_dir / f'{example}.yaml', sizes, repeats, tmp / example, domain)
         results.update(bench_recording(log, config_dir / f'{examples[0]}.yaml', sizes, repeats,
                                        tmp, examples[0]))
+        log(f'[bench] six joints beside two, core loop and one-process graph ({repeats} x)')
+        (tmp / 'urdf').mkdir()
+        results['urdf'] = _guarded(log, 'six joints', urdf.measure, config_dir,
+                                   sizes['graph_duration'], repeats, tmp / 'urdf')
     results['wall_s'] = time.perf_counter() - started
     results['load_average_end'] = list(os.getloadavg())
     results['targets'] = target_checks(results)
@@ -682,6 +690,11 @@ def target_checks(results):
     checks.append({'example': '', 'target': 'report_seconds', 'value': seconds,
                    'limit': f"< {TARGETS['report_seconds'][1]:g}",
                    'pass': _check('report_seconds', seconds)})
+    ratios = results.get('urdf', {}).get('ratios', {})
+    for key in ('six_graph_to_six_core', 'six_graph_to_two_graph'):
+        checks.append({'example': urdf.SIX_JOINTS, 'target': key, 'value': ratios.get(key),
+                       'limit': f'{TARGETS[key][0]} {TARGETS[key][1]:g}',
+                       'pass': _check(key, ratios.get(key))})
     return checks
 
 

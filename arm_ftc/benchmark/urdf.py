@@ -33,10 +33,8 @@ def _config_path(config_dir, name):
 def time_core(path, duration):
     """Seconds per step of the ROS-free closed loop."""
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import load_parameter_file, resolve
-    given = load_parameter_file(path)
-    given['duration'] = duration
-    config = resolve(given)
+    from arm_ftc.parameters import load_config
+    config = load_config(path, {'duration': duration})
     start = time.perf_counter()
     trajectory = simulate(config)
     wall = time.perf_counter() - start
