@@ -11,7 +11,7 @@ NODES = {
     'command_filter': 'arm_ftc.nodes.command_filter:main',
     'controller': 'arm_ftc.nodes.controller:main',
     'recorder': 'arm_ftc.nodes.recorder:main',
-    'sim': 'arm_ftc.runner:main',
+    'sim': 'arm_ftc.cli:sim_main',
     'report': 'arm_ftc.cli:report_main',
 }
 
@@ -25,6 +25,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/studies', glob('config/studies/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

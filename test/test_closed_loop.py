@@ -10,7 +10,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from arm_ftc.blocks import simulate
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import load_config
 import numpy as np
 import pytest
 
@@ -26,10 +26,8 @@ VARIANTS = {  # a run's key: (configuration, overrides); a key not listed is a c
 
 
 def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f'{name}.yaml')
-    for key, value in overrides.items():
-        given[key.replace('__', '.')] = value
-    return resolve(given)
+    return load_config(CONFIG / f'{name}.yaml',
+                       {key.replace('__', '.'): value for key, value in overrides.items()})
 
 
 def steady_rms(trajectory, start=5.0, end=20.0):
