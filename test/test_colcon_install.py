@@ -30,7 +30,8 @@ import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = 'arm_ftc'
-PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'arm_ftc', 'config', 'launch')
+PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'arm_ftc', 'config', 'launch',
+                 'urdf')
 NODES = ('plant', 'reference', 'command_filter', 'controller')
 EXECUTABLES = NODES + ('recorder', 'sim')
 CASES = ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')
