@@ -5,14 +5,16 @@ from setuptools import find_packages, setup
 package_name = 'arm_ftc'
 
 # The executables of `ros2 run arm_ftc <name>`; colcon installs them under lib/arm_ftc (setup.cfg).
+# Each goes through arm_ftc.entry, which imports the real main (entry.TARGETS) so that Ctrl-C
+# during the imports is one line, not a traceback.
 NODES = {
-    'plant': 'arm_ftc.nodes.plant:main',
-    'reference': 'arm_ftc.nodes.reference:main',
-    'command_filter': 'arm_ftc.nodes.command_filter:main',
-    'controller': 'arm_ftc.nodes.controller:main',
-    'recorder': 'arm_ftc.nodes.recorder:main',
-    'sim': 'arm_ftc.runner:main',
-    'report': 'arm_ftc.cli:report_main',
+    'plant': 'arm_ftc.entry:plant',
+    'reference': 'arm_ftc.entry:reference',
+    'command_filter': 'arm_ftc.entry:command_filter',
+    'controller': 'arm_ftc.entry:controller',
+    'recorder': 'arm_ftc.entry:recorder',
+    'sim': 'arm_ftc.entry:sim',
+    'report': 'arm_ftc.entry:report',
 }
 
 setup(
@@ -35,6 +37,6 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
-        + ['arm-ftc = arm_ftc.cli:main'],
+        + ['arm-ftc = arm_ftc.entry:arm_ftc'],
     },
 )

@@ -1,11 +1,56 @@
 """`arm-ftc`: the user-facing command. Each subcommand is a thin shell over a library function."""
 import argparse
+import math
 import sys
 
-from arm_ftc.parameters import ConfigError
+from arm_ftc.parameters import ConfigError, split_ros_arguments
 
 
-def _progress_printer(stream=sys.stderr):
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line: what was wrong, and where help is."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: {message} (see {self.prog} --help)\n')
+
+
+def _number(test, rule):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and test(value)):
+            raise argparse.ArgumentTypeError(f'{text!r} is not a number {rule}')
+        return value
+    parse.__name__ = f'number {rule}'
+    return parse
+
+
+positive = _number(lambda v: v > 0, '> 0')
+nonnegative = _number(lambda v: v >= 0, '>= 0')
+
+
+def positive_int(text):
+    """Parse a count: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{text!r} is not an integer >= 1')
+    return value
+
+
+def _writable(option, path):
+    """Refuse an output directory that cannot be made or written to, before the work."""
+    from arm_ftc.paths import directory_problem
+    problem = directory_problem(path) if path is not None else ''
+    if problem:
+        raise ConfigError(f'{option} {path!r}: cannot write there: {problem}')
+
+
+def _progress_printer(stream=None):
+    stream = sys.stderr if stream is None else stream
     if not stream.isatty():
         return None
 
@@ -16,16 +61,36 @@ def _progress_printer(stream=sys.stderr):
 
 
 def cmd_sim(args):
+    """
+    Run the graph in this process.
+
+    The bag goes to --output, else to the recorder.output its parameters give, else to
+    output/<params file name>; an existing bag is replaced only with --overwrite (or
+    recorder.overwrite: true).
+    """
+    from arm_ftc.parameters import GraphParameters
     from arm_ftc.runner import run_graph
-    overrides = {'duration': args.duration} if args.duration is not None else {}
-    output = None if args.no_record else (args.output or default_output(args.params_file))
     if args.join_network and args.transport == 'in_process':
-        print('arm-ftc sim: --transport in_process keeps every message inside the process; '
-              '--join-network needs dds', file=sys.stderr)
-        return 2
-    result = run_graph(args.params_file, overrides, output=output, overwrite=True,
+        raise ConfigError('--transport in_process keeps every message inside the process; '
+                          '--join-network needs dds')
+    if args.no_record and (args.output is not None or args.overwrite):
+        raise ConfigError('--no-record records nothing: not with '
+                          f"{'--output' if args.output is not None else '--overwrite'}")
+    if args.output is not None and not args.output.strip():
+        raise ConfigError('--output is empty: give the bag directory, or --no-record')
+    arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
+    files = [a for flag, a in zip(arguments, arguments[1:]) if flag == '--params-file']
+    if not files:
+        raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
+    overrides = {'duration': args.duration} if args.duration is not None else {}
+    recorder = GraphParameters(arguments, overrides).view('recorder')
+    output = None if args.no_record else (
+        args.output or recorder.get('recorder.output') or default_output(files[0]))
+    overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
+    result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,
-                       transport=args.transport, progress=_progress_printer())
+                       transport=args.transport, progress=_progress_printer(),
+                       ros_args=args.ros_args)
     if sys.stderr.isatty():
         sys.stderr.write('\n')
     print(result.summary())
@@ -46,12 +111,11 @@ def cmd_loop(args):
     import time
 
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import load_parameter_file, resolve
+    from arm_ftc.parameters import check_in_memory, load_config
     import numpy as np
-    given = load_parameter_file(args.params_file)
-    if args.duration is not None:
-        given['duration'] = args.duration
-    config = resolve(given)
+    config = load_config(args.params_file,
+                         {'duration': args.duration} if args.duration is not None else None)
+    check_in_memory(config)
     start = time.perf_counter()
     trajectory = simulate(config)
     wall = time.perf_counter() - start
@@ -86,6 +150,7 @@ def cmd_report(args):
     import json
 
     from arm_ftc.analysis.report import format_run, report
+    _writable('--out', args.out)
     run, paths = report(args.bag, args.out, band=args.band, start=args.start)
     if args.json:
         print(json.dumps(dict(run.metrics.to_dict(), bag=str(run.bag),
@@ -101,6 +166,7 @@ def cmd_compare(args):
     import json
 
     from arm_ftc.analysis.report import compare, format_compare, lowest_steady_rms
+    _writable('--out', args.out)
     runs, path = compare(args.bags, args.out, band=args.band, start=args.start)
     if args.json:
         best = lowest_steady_rms(runs)
@@ -115,6 +181,7 @@ def cmd_compare(args):
 
 def cmd_reproduce(args):
     from arm_ftc.analysis.report import EXAMPLES, format_compare, reproduce
+    _writable('--out', args.out)
     path, loaded, faults = reproduce(args.out, duration=args.duration, band=args.band, start=args.start,
                                      config_dir=args.config_dir, executor=args.executor)
     for example, names in EXAMPLES.items():
@@ -132,9 +199,6 @@ def cmd_reproduce(args):
 
 def cmd_bench(args):
     from arm_ftc.bench import main as bench_main
-    if args.repeats < 1:
-        print('arm-ftc bench: --repeats must be at least 1', file=sys.stderr)
-        return 2
     return bench_main(args.json, repeats=args.repeats,
                       quick=args.quick, config_dir=args.config_dir)
 
@@ -145,7 +209,7 @@ def add_bench_command(sub):
      help='benchmark: loop speed in each placement, recording, report, memory')
     bench.add_argument('--json', default='output/bench.json', metavar='FILE',
                        help='where to write the figures (default output/bench.json)')
-    bench.add_argument('--repeats', type=int, default=3, metavar='N',
+    bench.add_argument('--repeats', type=positive_int, default=3, metavar='N',
                        help='runs per timed figure, the median is reported (default 3)')
     bench.add_argument(
     '--quick',
@@ -159,9 +223,9 @@ def add_bench_command(sub):
 
 def _analysis_options(parser):
     from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START
-    parser.add_argument('--band', type=float, default=DEFAULT_BAND,
+    parser.add_argument('--band', type=positive, default=DEFAULT_BAND,
                         help=f'settling band on the OTE, rad (default {DEFAULT_BAND:g})')
-    parser.add_argument('--start', type=float, default=DEFAULT_START,
+    parser.add_argument('--start', type=nonnegative, default=DEFAULT_START,
                         help=f'start of the steady-state window, s (default {DEFAULT_START:g})')
 
 
@@ -186,10 +250,8 @@ def add_analysis_commands(sub):
     '--out',
     default='output/reproduce',
      help='output directory (default output/reproduce)')
-    reproduce.add_argument(
-    '--duration',
-    type=float,
-     help="override every run's duration, s (the paper: 20)")
+    reproduce.add_argument('--duration', type=positive,
+                           help="override every run's duration, s (the paper: 20)")
     reproduce.add_argument(
     '--config-dir',
      help="directory of the example*.yaml files (default: the package's)")
@@ -198,14 +260,29 @@ def add_analysis_commands(sub):
     reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
 
 
+SIM_EPILOG = """\
+The graph: the nodes plant, reference, command_filter, controller and, unless --no-record, the
+recorder, in one process, isolated from other ROS processes unless --join-network. Their topics
+and parameters: `plant --help` (and the other node executables), `arm-ftc params`. ROS arguments
+after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads its
+own section and '/**'), -p [NODE:]NAME:=VALUE (after the files), -r FROM:=TO (remaps, also
+-r __ns:=/NAMESPACE); --duration and --output win over both."""
+
+
 def build_parser():
-    parser = argparse.ArgumentParser(prog='arm-ftc', description=__doc__)
+    parser = Parser(prog='arm-ftc', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
 
-    sim = sub.add_parser('sim', help='run the node graph in one process')
-    sim.add_argument('--params-file', required=True)
-    sim.add_argument('--duration', type=float, help='override the configured duration, s')
-    sim.add_argument('--output', help='bag directory (default output/<params file name>)')
+    sim = sub.add_parser('sim', help='run the node graph in one process', epilog=SIM_EPILOG,
+                         formatter_class=argparse.RawDescriptionHelpFormatter,
+                         usage='%(prog)s [options] [--ros-args ROS_ARGUMENTS ...]')
+    sim.add_argument('--params-file', help='the ROS 2 parameter file of the run (or give it '
+                                           'after --ros-args)')
+    sim.add_argument('--duration', type=positive, help='override the configured duration, s')
+    sim.add_argument('--output', help='bag directory (default: recorder.output if the '
+                                      'parameters set it, else output/<params file name>)')
+    sim.add_argument('--overwrite', action='store_true',
+                     help='replace a bag already in the output directory')
     sim.add_argument('--no-record', action='store_true', help='run without recording a bag')
     sim.add_argument('--join-network', action='store_true',
                      help="use the environment's ROS network instead of an isolated graph")
@@ -217,7 +294,7 @@ def build_parser():
 
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
     loop.add_argument('--params-file', required=True)
-    loop.add_argument('--duration', type=float)
+    loop.add_argument('--duration', type=positive, help='override the configured duration, s')
     loop.set_defaults(func=cmd_loop)
 
     params = sub.add_parser('params', help='print the parameter reference (Markdown)')
@@ -236,23 +313,34 @@ def build_parser():
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    """Run `arm-ftc ARGS`: exit 2 with one line on stderr for any error the user can cause."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    program, ros_args = split_ros_arguments(argv)
+    parser = build_parser()
+    args = parser.parse_args(program)
+    args.ros_args = ros_args
     try:
+        if '--ros-args' in argv and args.command != 'sim':
+            raise ConfigError('takes no --ros-args (only sim does)')
         return args.func(args)
     except ConfigError as error:
         print(f'arm-ftc {args.command}: {error}', file=sys.stderr)
         return 2
+    except OSError as error:  # a file or directory the command cannot read or write
+        where = f': {error.filename!r}' if error.filename else ''
+        print(f'arm-ftc {args.command}: {error.strerror or error}{where}', file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
+        print(f'arm-ftc {args.command}: interrupted', file=sys.stderr)
         return 130
-
 
 
 def report_main(argv=None):
     """`ros2 run arm_ftc report BAG [options]`: the same as `arm-ftc report BAG [options]`."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    if '--ros-args' in argv:  # ros2 run may append ROS arguments; the report takes none
-        argv = argv[:argv.index('--ros-args')]
-    return main(['report', *argv])
+    # a launch file may append ROS arguments (a node name); the report reads no topic
+    return main(['report', *split_ros_arguments(argv)[0]])
+
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -2,14 +2,20 @@
 Every run parameter, declared once: name, default, description, rule, and who reads it.
 
 The same ROS 2 parameter YAML files drive the nodes (through `--ros-args --params-file`) and the
-ROS-free closed loop (through `load_parameter_file`); both validate through `resolve`, so a file
-that one accepts the other accepts too. A parameter that breaks its rule raises `ConfigError`,
-whose one-line message names the parameter, the value given and the rule.
+ROS-free closed loop (through `load_config`), and both read them through `GraphParameters`: the
+sections of a file (`/**`, a node's name, wildcards and namespaces), `-p` rules and remaps are
+merged as rcl merges them, each node reads its own section and `/**`, and `resolve` checks the
+values. So a file that one accepts the other accepts too. A parameter or file that breaks a rule
+raises `ConfigError`, whose one-line message names the parameter or file, what is wrong and, where
+it helps, what to write instead.
 """
 from dataclasses import dataclass
 import difflib
 from fractions import Fraction
 import math
+from pathlib import Path
+import re
+import sys
 
 from arm_ftc.core.models import make_model, MODELS
 import numpy as np
@@ -18,6 +24,17 @@ import yaml
 # Parameters ROS itself may put into any node's file; they are not ours to reject.
 ROS_OWNED_PREFIXES = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
 
+# Sane bounds: a count of work per control period, the terms of gamma, the steps of a run, and
+# what a parameter file may hold. Each keeps a typo (1000000000 for 10) from a run that never
+# ends or a file that fills the memory.
+MAX_SUBSTEPS = 1000
+MAX_GAMMA_TERM = 999
+MAX_STEPS = 10 ** 9
+MAX_FILE_BYTES = 1 << 20
+MAX_NESTING = 32
+# The ROS-free loop keeps every signal of every step in memory (core.closed_loop.Trajectory).
+MAX_LOOP_BYTES = 2 << 30
+
 
 class ConfigError(ValueError):
     """A bad parameter or parameter file; str() is the one line a user sees."""
@@ -25,18 +42,60 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Parameter:
+    """One parameter: its name, default (None: required), description, kind, rule and readers."""
+
     name: str
     default: object
     description: str
     kind: str  # "string", "double", "integer", "bool", "per_joint", "optional_per_joint",
     #            "per_parameter", "gain_matrix"; optional_per_joint: empty stays empty (= off)
-    rule: str = ''  # "positive", "nonnegative", "negative", "positive_odd", or "a|b|c" choices
+    # "positive", "nonnegative", "negative", "positive_odd", "nonempty" or "a|b|c" choices
+    rule: str = ''
     section: str = 'run'
     readers: tuple = ()  # further sections whose node declares and reads it too
+    maximum: object = None  # the largest value an integer may take
 
     @property
     def required(self):
         return self.default is None
+
+    @property
+    def choices(self):
+        return tuple(self.rule.split('|')) if '|' in self.rule else ()
+
+    @property
+    def bounds(self):
+        """
+        Return the range ROS can describe, ('integer' or 'double', low, high, step), or None.
+
+        Only scalars have one: ROS ranges apply to integer and double values, not to lists.
+        Bounds are inclusive, as in ROS; a strict '> 0' on a double is said by `constraint`.
+        """
+        if self.kind == 'integer':
+            low = 1 if self.rule in ('positive', 'positive_odd') else -(2 ** 63)
+            high = self.maximum if self.maximum is not None else 2 ** 63 - 1
+            return 'integer', low, high, 2 if self.rule == 'positive_odd' else 1
+        if self.kind == 'double' and self.rule in ('positive', 'nonnegative'):
+            return 'double', 0.0, sys.float_info.max, 0.0
+        return None
+
+    @property
+    def constraint(self):
+        """Return the rule as a reader would say it, for help texts and ROS descriptors."""
+        rule = {'positive': '> 0', 'nonnegative': '>= 0', 'negative': '< 0',
+                'positive_odd': 'odd, > 0', 'nonempty': 'not empty'}.get(self.rule, '')
+        if self.choices:
+            rule = 'one of ' + ', '.join(self.choices)
+        if self.maximum is not None:
+            rule += f', at most {self.maximum}'
+        shape = {'per_joint': 'one value per joint',
+                 'optional_per_joint': 'empty (off) or one value per joint',
+                 'per_parameter': 'one value per model parameter',
+                 'gain_matrix': 'p diagonal or p*p entries, symmetric positive definite',
+                 }.get(self.kind, '')
+        if shape and rule:
+            return f'{shape}, each {rule}'
+        return shape or rule
 
 
 _RUN = [
@@ -57,7 +116,7 @@ _RUN = [
 
 _PLANT = [
     Parameter('plant.substeps', 1, 'RK4 steps per control period.', 'integer', 'positive',
-              'plant'),
+              'plant', maximum=MAX_SUBSTEPS),
     Parameter('plant.initial_position', None, 'q(0) in rad.', 'per_joint', '', 'plant'),
     Parameter('plant.initial_velocity', [], "q'(0) in rad/s; empty means zero.", 'per_joint', '',
               'plant'),
@@ -105,7 +164,7 @@ _COMMAND_FILTER = [
               'implicit: backward Euler, chattering-free (Acary-Brogliato).', 'string',
               'explicit|implicit', 'command_filter', ('controller',)),
     Parameter('command_filter.substeps', 10, 'Filter steps per control period.', 'integer',
-              'positive', 'command_filter', ('controller',)),
+              'positive', 'command_filter', ('controller',), maximum=MAX_SUBSTEPS),
     Parameter('command_filter.x2c_dot_sample', 'new_input', "x2c' = l1 at t_k, where the held "
               'alpha1 jumps: new_input evaluates l1 with alpha1_k (as (15) reads), held_input '
               "with alpha1_k-1 (the filter's derivative at the end of the last period).",
@@ -124,9 +183,9 @@ _CONTROLLER = [
     Parameter('controller.kappa1', None, 'Finite-time gain kappa1 of the compensation (19); 0 in '
               'the baseline.', 'double', 'nonnegative', 'controller'),
     Parameter('controller.gamma_numerator', 3, 'g1 of gamma = g1/g2, odd, 1/2 < gamma < 1.',
-              'integer', 'positive_odd', 'controller'),
+              'integer', 'positive_odd', 'controller', maximum=MAX_GAMMA_TERM),
     Parameter('controller.gamma_denominator', 5, 'g2 of gamma = g1/g2, odd.', 'integer',
-              'positive_odd', 'controller'),
+              'positive_odd', 'controller', maximum=MAX_GAMMA_TERM),
     Parameter('controller.adaptation_gain', None, 'Gamma of (17): p diagonal entries, or p*p '
               'entries row by row; symmetric positive definite.', 'gain_matrix', '', 'controller'),
     Parameter('controller.rho', None, 'Leakage rho of the adaptive law (17).', 'double',
@@ -138,7 +197,7 @@ _CONTROLLER = [
     Parameter('controller.initial_estimate', None, 'theta^(0), one entry per model parameter.',
               'per_parameter', '', 'controller'),
     Parameter('controller.substeps', 10, 'Euler steps per period for the compensation xi1 (19).',
-              'integer', 'positive', 'controller'),
+              'integer', 'positive', 'controller', maximum=MAX_SUBSTEPS),
     Parameter('controller.effort_limit', [], 'The torque limit the controller knows, N m > 0 per '
               'joint: it clips its tau to [-limit, limit] and freezes theta^ (17) on every step '
               'it clipped (conditional-integration anti-windup, a per-arm trade: see '
@@ -151,7 +210,7 @@ _CONTROLLER = [
 
 _RECORDER = [
     Parameter('recorder.output', 'output/run', 'Bag directory the recorder writes (rosbag2 '
-              'layout: metadata.yaml and one .mcap file).', 'string', '', 'recorder'),
+              'layout: metadata.yaml and one .mcap file).', 'string', 'nonempty', 'recorder'),
     Parameter('recorder.overwrite', False, 'Replace an existing bag in recorder.output.', 'bool',
               '', 'recorder'),
 ]
@@ -163,6 +222,11 @@ SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller', 'record
 RUN_SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller')
 
 
+# The nodes of the graph by name, each with the schema sections it reads (besides 'run').
+NODES = {'plant': ('plant',), 'reference': ('reference',), 'command_filter': ('command_filter',),
+         'controller': ('controller',), 'recorder': ('recorder',)}
+
+
 def parameters_of(*sections):
     """
     Return the declarations a node reads.
@@ -172,6 +236,12 @@ def parameters_of(*sections):
     """
     wanted = {'run', *sections}
     return [p for p in SCHEMA.values() if p.section in wanted or wanted.intersection(p.readers)]
+
+
+def readers_of(name):
+    """Return the graph nodes that read parameter `name`, in NODES order."""
+    return [node for node, sections in NODES.items()
+            if any(p.name == name for p in parameters_of(*sections))]
 
 
 class Config(dict):
@@ -195,49 +265,456 @@ class Config(dict):
         return int(round(self['duration'] / self['control_period']))
 
 
-def load_parameter_file(path):
-    """
-    Read a ROS 2 parameter YAML file into {full name: value}.
+# -- reading YAML as rcl does ------------------------------------------------------------------
 
-    Sections for `/**` and for node names are merged, as every node of the graph would read them;
-    the same parameter set to two different values in two sections is an error, since the nodes
-    would then disagree about the run.
+_PLAIN = 'tag:arm_ftc,2024:plain'  # an untagged, unquoted scalar: typed by rcl's rules
+_STR = 'tag:yaml.org,2002:str'
+_TRUE = {'Y', 'y', 'yes', 'Yes', 'YES', 'true', 'True', 'TRUE', 'on', 'On', 'ON'}
+_FALSE = {'N', 'n', 'no', 'No', 'NO', 'false', 'False', 'FALSE', 'off', 'Off', 'OFF'}
+_SPECIAL = {'.nan': math.nan, '.NaN': math.nan, '.NAN': math.nan, '.inf': math.inf,
+            '.Inf': math.inf, '.INF': math.inf, '-.inf': -math.inf, '-.Inf': -math.inf,
+            '-.INF': -math.inf}
+_INTEGER = re.compile(r'[-+]?(0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)')  # strtol, base 0
+_DOUBLE = re.compile(r'[-+]?((\d+\.?\d*|\.\d+)([eE][-+]?\d+)?|inf(inity)?|nan)', re.IGNORECASE)
+
+
+def scalar_value(text):
     """
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except FileNotFoundError:
-        raise ConfigError(f'parameter file {path!r} does not exist') from None
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
+    Type an unquoted scalar as rcl's parameter parser does (bool, then integer, then double).
+
+    That is YAML 1.2's reading, not PyYAML's 1.1: `1e1` is 10.0, `1_000` and `~` are strings.
+    """
+    if text in _TRUE or text in _FALSE:
+        return text in _TRUE
+    if _INTEGER.fullmatch(text):
+        value = int(text, 0) if not re.fullmatch(r'[-+]?0[0-7]+', text) else int(text, 8)
+        if -2 ** 63 <= value < 2 ** 63:
+            return value
+        return float(value)  # strtol overflows, strtod reads it
+    if text in _SPECIAL:
+        return _SPECIAL[text]
+    if _DOUBLE.fullmatch(text):
+        value = float(text)
+        if math.isinf(value) and 'inf' not in text.lower():
+            return text  # strtod overflows: rcl keeps the string
+        return value
+    return text
+
+
+class _Loader(yaml.reader.Reader, yaml.scanner.Scanner, yaml.parser.Parser,
+              yaml.composer.Composer, yaml.constructor.BaseConstructor,
+              yaml.resolver.BaseResolver):
+    """
+    PyYAML's pure-Python loader with the limits a parameter file needs.
+
+    Anchors and aliases are refused where they appear, before anything is expanded (rcl does not
+    read them either); nesting is bounded (composing is recursive); a key twice in one mapping is
+    refused; scalars are typed as rcl types them (`scalar_value`). Errors are ConfigErrors.
+    """
+
+    def __init__(self, text, what):
+        yaml.reader.Reader.__init__(self, text)
+        yaml.scanner.Scanner.__init__(self)
+        yaml.parser.Parser.__init__(self)
+        yaml.composer.Composer.__init__(self)
+        yaml.constructor.BaseConstructor.__init__(self)
+        yaml.resolver.BaseResolver.__init__(self)
+        self.what, self.depth = what, 0
+
+    def fail(self, mark, problem, remedy=''):
         where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise ConfigError(f'parameter file {path!r} is not valid YAML{where}') from None
+        raise ConfigError(f'{self.what} {problem}{where}' + (f': {remedy}' if remedy else ''))
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent) or getattr(event, 'anchor', None) is not None:
+            self.fail(event.start_mark, 'uses a YAML anchor or alias (&name, *name)',
+                      'ROS does not read them; write the values out')
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            self.fail(event.start_mark, f'nests deeper than {MAX_NESTING} levels')
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+
+    def resolve(self, kind, value, implicit):
+        if kind is yaml.ScalarNode:
+            return _PLAIN if implicit[0] else _STR
+        return super().resolve(kind, value, implicit)
+
+    def construct_plain(self, node):
+        return scalar_value(node.value)
+
+    def construct_other(self, node):
+        """Any other tag: rcl reads !!str as a string and ignores the rest."""
+        if isinstance(node, yaml.ScalarNode):
+            return node.value if node.tag == _STR or node.style else scalar_value(node.value)
+        if isinstance(node, yaml.SequenceNode):
+            return [self.construct_object(child, deep=True) for child in node.value]
+        seen, mapping = {}, {}
+        for key_node, value_node in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if not isinstance(key, (str, int, float, bool)):
+                self.fail(key_node.start_mark, 'has a key that is not a name')
+            key = str(key)
+            if key in seen:
+                raise ConfigError(f'{self.what} gives {key!r} twice, at lines {seen[key] + 1} '
+                                  f'and {key_node.start_mark.line + 1}: ROS would keep only the '
+                                  'last; remove one')
+            seen[key] = key_node.start_mark.line
+            mapping[key] = self.construct_object(value_node, deep=True)
+        return mapping
+
+
+_Loader.add_constructor(_PLAIN, _Loader.construct_plain)
+_Loader.add_constructor(None, _Loader.construct_other)
+
+
+def parse_yaml(text, what):
+    """Parse one YAML document with _Loader's limits; `what` begins every error message."""
+    loader = None
+    try:
+        loader = _Loader(text, what)
+        return loader.get_single_data()
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None) or getattr(error, 'context_mark', None)
+        problem = getattr(error, 'problem', None) or ''
+        if isinstance(error, yaml.reader.ReaderError):
+            problem = f'a character YAML does not allow (#x{error.character:x})'
+        raise ConfigError(f'{what} is not valid YAML'
+                          + (f' at line {mark.line + 1}' if mark is not None else '')
+                          + (f': {problem}' if problem else '')) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+
+
+def read_yaml(path, what='parameter file'):
+    """
+    Read and parse the YAML file at `path`; every way a file can be unusable is one ConfigError.
+
+    `what` names the file in the message ("parameter file 'x.yaml' is a directory").
+    """
+    what = f'{what} {str(path)!r}'
+    try:
+        with open(path, 'rb') as stream:
+            data = stream.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise ConfigError(f'{what} does not exist') from None
+    except IsADirectoryError:
+        raise ConfigError(f'{what} is a directory, not a file') from None
+    except PermissionError:
+        raise ConfigError(f'{what} cannot be read: permission denied') from None
+    except OSError as error:
+        raise ConfigError(f'{what} cannot be read: {error.strerror or error}') from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f'{what} is larger than {MAX_FILE_BYTES >> 20} MiB: not a parameter '
+                          'file')
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError as error:
+        raise ConfigError(f'{what} is not UTF-8 text (byte {data[error.start]:#04x} at offset '
+                          f'{error.start})') from None
+    return parse_yaml(text, what)
+
+
+def file_sections(path):
+    """
+    Return the sections of a ROS 2 parameter file in file order: [(node key, {name: value})].
+
+    Node keys are as rcl reads them: a node name, `/**` or another wildcard, or a namespace path,
+    nested (`arm1: {plant: {ros__parameters: ...}}` is `arm1/plant`) or written out.
+    """
+    document = read_yaml(path)
     if not isinstance(document, dict):
         raise ConfigError(
-            f"parameter file {path!r} must map node names (or '/**') to 'ros__parameters'")
-    values, origin = {}, {}
-    for node, body in document.items():
-        if not isinstance(body, dict) or 'ros__parameters' not in body:
-            raise ConfigError(
-                f"parameter file {path!r}: section {node!r} has no 'ros__parameters'")
+            f"parameter file {str(path)!r} must map node names (or '/**') to 'ros__parameters'")
+    sections = []
+
+    def walk(key, body):
+        if not isinstance(body, dict) or not body:
+            raise ConfigError(f'parameter file {str(path)!r}: section {key!r} has no '
+                              "'ros__parameters'")
+        if 'ros__parameters' not in body:
+            for child, child_body in body.items():
+                walk(f'{key}/{child}', child_body)
+            return
+        if len(body) > 1:
+            other = next(k for k in body if k != 'ros__parameters')
+            raise ConfigError(f'parameter file {str(path)!r}: section {key!r} has {other!r} '
+                              "beside 'ros__parameters'")
+        values = {}
         for name, value in _flatten(body['ros__parameters'] or {}):
+            if name in values:
+                raise ConfigError(f'parameter file {str(path)!r}: section {key!r} gives '
+                                  f'{name!r} twice')
             if isinstance(value, list) and len({type(v) for v in value}) > 1:
                 raise ConfigError(f'parameter {name!r} = {value}: ROS 2 needs every element of a '
                                   f'list to have one type (write 1.0, not 1, among floats)')
-            if name in values and values[name] != value:
-                raise ConfigError(f'parameter {name!r} is {values[name]!r} in section '
-                                  f'{origin[name]!r} but {value!r} in section {node!r}')
-            values[name], origin[name] = value, node
-    return values
+            values[name] = value
+        sections.append((key, values))
+
+    for key, body in document.items():
+        walk(str(key), body)
+    return sections
 
 
 def _flatten(mapping, prefix=''):
+    if not isinstance(mapping, dict):
+        raise ConfigError(f"'ros__parameters' of {prefix or 'a section'} must map names to "
+                          'values')
     for key, value in mapping.items():
         name = f'{prefix}{key}'
         if isinstance(value, dict):
             yield from _flatten(value, name + '.')
         else:
             yield name, value
+
+
+# -- what each node reads, as rcl merges files and -p rules ------------------------------------
+
+_FLAGS_WITH_ARGUMENT = ('-e', '--enclave', '--log-level', '--log-config-file',
+                        '--log-file-name')
+
+
+def ros_arguments(argv):
+    """Return the ROS arguments of a command line: what is inside `--ros-args ... [--]`."""
+    out, inside = [], False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif inside:
+            out.append(arg)
+    return out
+
+
+def split_ros_arguments(argv):
+    """Return (the arguments of the program, its ROS arguments) of a command line."""
+    program, inside = [], False
+    for arg in argv:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif not inside:
+            program.append(arg)
+    return program, ros_arguments(argv)
+
+
+def _key_pattern(key):
+    """Compile rcl's node key (wildcards `/**` and `/*`) into a regular expression."""
+    key = key if key.startswith('/') else '/' + key
+    parts = re.split(r'(/\*\*|/\*)', key)
+    pattern = ''.join({'/**': r'(/\w+)*', '/*': r'/\w+'}.get(p, re.escape(p)) for p in parts)
+    return re.compile(pattern)
+
+
+def same_value(a, b):
+    """Return whether two parameter values are the same (1 and 1.0 are; lists element-wise)."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        a, b = list(a or []), list(b or [])
+        return len(a) == len(b) and all(same_value(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+OVERRIDDEN = 'the command line'  # the origin of GraphParameters' overrides
+
+
+class GraphParameters:
+    """
+    The parameters each node of the graph reads, from ROS arguments and explicit overrides.
+
+    `arguments` are ROS arguments (`--params-file F`, `-p [node:]name:=value`, `-r` remaps of
+    `__ns` and `__node`), merged in rcl's way: every section and rule goes into an entry per node
+    key, kept in the order keys first appear, a later value replacing an earlier one; a node
+    reads, in that order, every entry whose key matches its fully qualified name. `overrides`
+    ({name: value}) then apply to every node, as a Node's `parameter_overrides` do.
+
+    Construction checks what would otherwise go wrong quietly and raises ConfigError: a section
+    for no node of the graph, an unknown parameter, a parameter set only for nodes that do not
+    read it, a `-p` rule that a node's own section overrides, and nodes that would disagree on
+    a parameter they share.
+    """
+
+    def __init__(self, arguments=(), overrides=None):
+        self.entries = {}  # node key -> {name: (value, origin)}
+        self.rules = []    # (key, name, value, origin) of each -p rule
+        self.files = []
+        namespace, renamed = {}, {}
+        arguments = list(arguments)
+        i = 0
+        while i < len(arguments):
+            flag = arguments[i]
+            given = arguments[i + 1] if i + 1 < len(arguments) else None
+            if flag == '--params-file' and given is not None:
+                self.files.append(given)
+                for key, values in file_sections(given):
+                    origin = f'section {key!r} of {given!r}'
+                    self._enter(key, {n: (v, origin) for n, v in values.items()})
+            elif flag in ('-p', '--param') and given is not None:
+                key, name, value = self._parse_rule(given)
+                origin = f'-p {given}'
+                self._enter(key, {name: (value, origin)})
+                self.rules.append((key, name, value, origin, given.partition(':=')[2]))
+            elif flag in ('-r', '--remap') and given is not None:
+                target, _, to = given.partition(':=')
+                node, _, source = target.rpartition(':')
+                if source == '__ns':
+                    if not re.fullmatch(r'/?(\w+/?)*', to):
+                        raise ConfigError(f'{flag} {given}: a namespace is /NAME[/NAME ...], of '
+                                          'letters, digits and _')
+                    namespace[node or '*'] = '/' + to.strip('/')
+                elif source in ('__node', '__name'):
+                    if not re.fullmatch(r'\w+', to):
+                        raise ConfigError(f'{flag} {given}: a node name is letters, digits and _')
+                    renamed[node or '*'] = to
+            elif flag not in _FLAGS_WITH_ARGUMENT:
+                i -= 1  # a flag without an argument (rcl checks it)
+            i += 2
+        self.overrides = dict(overrides or {})
+        self.fqn = {}
+        for node in NODES:
+            name = renamed.get(node, renamed.get('*', node))
+            ns = namespace.get(node, namespace.get('*', '/'))
+            self.fqn[node] = ns.rstrip('/') + '/' + name
+        self.names = {self.fqn[node].rsplit('/', 1)[1]: node for node in NODES}
+        self.views, self.origins = {}, {}
+        for node in NODES:
+            view, origin = {}, {}
+            for key, values in self.entries.items():
+                if _key_pattern(key).fullmatch(self.fqn[node]):
+                    for name, (value, where) in values.items():
+                        view[name], origin[name] = value, where
+            for name, value in self.overrides.items():
+                view[name], origin[name] = value, OVERRIDDEN
+            self.views[node], self.origins[node] = view, origin
+        self._check()
+
+    @staticmethod
+    def _parse_rule(rule):
+        target, separator, text = rule.partition(':=')
+        node, _, name = target.rpartition(':')
+        if not separator or not name:
+            raise ConfigError(f'-p {rule}: a parameter rule is NAME:=VALUE or NODE:NAME:=VALUE')
+        value = parse_yaml(text, f'-p {rule}:') if text else ''
+        return node or '/**', name, value
+
+    def _enter(self, key, values):
+        self.entries.setdefault(key, {}).update(values)
+
+    def _matched(self, key):
+        pattern = _key_pattern(key)
+        return [node for node in NODES if pattern.fullmatch(self.fqn[node])]
+
+    def _check(self):
+        for key, values in self.entries.items():
+            leaf = key.rstrip('/').rsplit('/', 1)[-1]
+            if leaf not in ('*', '**') and leaf not in self.names:
+                where = next(iter(values.values()))[1] if values else f'section {key!r}'
+                close = difflib.get_close_matches(leaf, self.names, n=1)
+                hint = f'; did you mean {close[0]!r}?' if close else ''
+                raise ConfigError(f'{where} is for no node of the graph '
+                                  f"({', '.join(self.names)}){hint}")
+            for name, (_, where) in values.items():
+                check_known(name)
+                if name.startswith(ROS_OWNED_PREFIXES):
+                    continue
+                matched = self._matched(key)
+                readers = readers_of(name)
+                if matched and not set(matched) & set(readers):
+                    raise ConfigError(
+                        f'{name} is set for node {matched[0]!r} ({where}) but the '
+                        f"{' and the '.join(readers)} read{'s' if len(readers) == 1 else ''} "
+                        f"it: move it to section {readers[0]!r} or '/**'")
+        for name in self.overrides:
+            check_known(name)
+        for key, name, value, where, text in self.rules:
+            for node in self._matched(key):
+                seen = self.origins[node].get(name)
+                if node not in readers_of(name) or seen == where \
+                        or same_value(self.views[node][name], value):
+                    continue
+                if seen == OVERRIDDEN:
+                    raise ConfigError(f'{where} conflicts with {seen}, which sets {name} = '
+                                      f'{self.views[node][name]!r}: give one of them')
+                raise ConfigError(f'{where} does not reach node {node!r}: {seen} overrides '
+                                  f'it there; write -p {node}:{name}:={text} instead')
+        for name in SCHEMA:
+            readers = readers_of(name)
+            seen = [(node, self.views[node][name]) for node in readers if name in self.views[node]]
+            unset = [node for node in readers if name not in self.views[node]]
+            if not seen:
+                continue
+            (first, value), origin = seen[0], self.origins[seen[0][0]][name]
+            if unset and SCHEMA[name].required:
+                raise ConfigError(f'{name} is set for node {first!r} ({origin}) but not for node '
+                                  f'{unset[0]!r}, which reads it too: set it in '
+                                  f"'/**' or in both nodes' sections")
+            for node, other in seen[1:] + [(n, SCHEMA[name].default) for n in unset]:
+                if not same_value(other, value):
+                    where = self.origins[node].get(name, 'its default')
+                    raise ConfigError(f'parameter {name!r} is {value!r} for node {first!r} '
+                                      f'({origin}) but {other!r} for node {node!r} ({where}): '
+                                      'the nodes must agree on it')
+
+    def view(self, node):
+        """Return {name: value} of what `node` reads (its sections, `/**`, the overrides)."""
+        return dict(self.views[node])
+
+    def given(self):
+        """Return {name: value} of the graph: each parameter as the nodes that read it see it."""
+        out = {}
+        for node in NODES:
+            for name, value in self.views[node].items():
+                if name not in SCHEMA or node in readers_of(name):
+                    out.setdefault(name, value)
+        return out
+
+    def config(self, node=None):
+        """Return the resolved Config of `node`, or of the whole graph (node None)."""
+        if node is None:
+            return resolve(self.given())
+        view = self.views[node]
+        for parameter in parameters_of(*NODES[node]):
+            if parameter.required and parameter.name not in view:
+                self._explain_missing(node, parameter.name)
+        return resolve(view, NODES[node])
+
+    def _explain_missing(self, node, name):
+        for key, values in self.entries.items():
+            if name in values:
+                raise ConfigError(
+                    f'{name} is required by node {node!r}, but only {values[name][1]} sets it, '
+                    f'which does not match {self.fqn[node]}: set it in section {node!r} or '
+                    "'/**'")
+
+
+def load_config(path, overrides=None):
+    """
+    Read and check the parameter file at `path` as the whole graph reads it; return its Config.
+
+    `overrides` ({name: value}) replace what the file sets, for every node. This is the one
+    loader of the command line, the runner, the nodes and the ROS-free loop.
+    """
+    return GraphParameters(['--params-file', str(path)], overrides).config()
+
+
+def load_parameter_file(path):
+    """
+    Read a ROS 2 parameter YAML file into {full name: value}, as the graph's nodes read it.
+
+    Sections for `/**` and for node names are merged as each node would read them; a parameter
+    that two nodes would read with different values is an error, since they would then disagree
+    about the run. Only the checks of the file itself are made, not the parameters' rules.
+    """
+    return GraphParameters(['--params-file', str(path)]).given()
 
 
 def resolve(given, sections=SECTIONS):
@@ -248,10 +725,7 @@ def resolve(given, sections=SECTIONS):
     so each node validates what it uses; names that belong to no section are always an error.
     """
     for name in given:
-        if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES):
-            close = difflib.get_close_matches(name, SCHEMA, n=1)
-            hint = f'; did you mean {close[0]!r}?' if close else ''
-            raise ConfigError(f'unknown parameter {name!r}{hint}')
+        check_known(name)
     declared = parameters_of(*sections)
     model_name = given.get('model', SCHEMA['model'].default)
     _check_choice(SCHEMA['model'], model_name)
@@ -266,6 +740,14 @@ def resolve(given, sections=SECTIONS):
     return Config(values, model, warnings)
 
 
+def check_known(name):
+    """Raise ConfigError for a name that is neither in the schema nor ROS's own."""
+    if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES):
+        close = difflib.get_close_matches(name, SCHEMA, n=1)
+        hint = f'; did you mean {close[0]!r}?' if close else ''
+        raise ConfigError(f'unknown parameter {name!r}{hint}')
+
+
 def _coerce(parameter, value, model):
     name = parameter.name
 
@@ -277,6 +759,8 @@ def _coerce(parameter, value, model):
     if parameter.kind == 'string':
         if not isinstance(value, str):
             fail('must be a string')
+        if parameter.rule == 'nonempty' and not value.strip():
+            fail('must not be empty')
         _check_choice(parameter, value)
         return value
     if parameter.kind == 'bool':
@@ -285,10 +769,16 @@ def _coerce(parameter, value, model):
         return value
     if parameter.kind == 'integer':
         if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer() and abs(value) < 2 ** 63:
+                fail(f'must be an integer (write {int(value)})')
             fail('must be an integer')
+        if not -2 ** 63 <= value < 2 ** 63:
+            fail('must fit in 64 bits')
         _check_sign(parameter, np.array([value]), fail)
         if parameter.rule == 'positive_odd' and value % 2 == 0:
             fail('must be an odd positive integer')
+        if parameter.maximum is not None and value > parameter.maximum:
+            fail(f'must be at most {parameter.maximum}')
         return int(value)
     if parameter.kind == 'double':
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -360,6 +850,16 @@ def _check_timing(values):
     if duration < period:
         raise ConfigError(f"parameter 'duration' = {duration!r}: must be at least one control "
                           f'period ({period!r} s)')
+    exact = duration / period
+    if exact > MAX_STEPS:
+        raise ConfigError(f"parameter 'duration' = {duration!r}: {exact:.3g} steps of "
+                          f'{period!r} s; a run has at most {MAX_STEPS:.0e} steps '
+                          f'(duration <= {MAX_STEPS * period:.6g} s)')
+    if abs(exact - round(exact)) > 1e-6:
+        low = math.floor(exact)
+        raise ConfigError(f"parameter 'duration' = {duration!r}: must be a whole number of "
+                          f'control periods ({period!r} s): {low * period:.12g} s ({low} steps) '
+                          f'or {(low + 1) * period:.12g} s ({low + 1} steps)')
 
 
 def _check_plant(values):
@@ -396,6 +896,32 @@ def _check_controller(values, model, warnings):
         if broken:
             warnings.append(
                 f'Remark 3 condition not met: {text}; finite-time convergence is not guaranteed')
+
+
+def check_bag_output(path, overwrite):
+    """Check before a run that a recorder can write its bag into directory `path`."""
+    from arm_ftc.paths import directory_problem
+    path = Path(path)
+    problem = directory_problem(path)
+    if problem:
+        raise ConfigError(f'cannot write the bag to {str(path)!r}: {problem}')
+    if not overwrite and path.is_dir() and ((path / 'metadata.yaml').exists()
+                                            or any(path.glob('*.mcap'))):
+        raise ConfigError(f'{str(path)!r} holds a bag already: replace it with --overwrite '
+                          '(recorder.overwrite: true), or record to another directory')
+
+
+def check_in_memory(config):
+    """Check that the ROS-free loop's trajectory of `config` (every signal, every step) fits."""
+    from arm_ftc.core.closed_loop import SIGNALS
+    widths = {'n': config.model.n, 'p': config.model.p}
+    per_step = 8 * (1 + sum(widths[w] for _, w in SIGNALS))
+    if config.steps * per_step > MAX_LOOP_BYTES:
+        longest = MAX_LOOP_BYTES // per_step * config['control_period']
+        raise ConfigError(f"parameter 'duration' = {config['duration']!r}: the loop keeps every "
+                          f'step in memory, {config.steps * per_step / 2 ** 30:.3g} GiB for '
+                          f'{config.steps} steps, at most {MAX_LOOP_BYTES >> 30} GiB (duration '
+                          f'<= {longest:.6g} s); sim streams a longer run to a bag')
 
 
 def to_parameter_file(config, sections=RUN_SECTIONS):

@@ -18,16 +18,18 @@ import time
 
 from arm_ftc.nodes import in_process
 from arm_ftc.nodes.command_filter import CommandFilterNode
+from arm_ftc.nodes.common import init_ros
 from arm_ftc.nodes.controller import ControllerNode
 from arm_ftc.nodes.plant import PlantNode
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
 from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
-from arm_ftc.parameters import load_parameter_file, resolve
+from arm_ftc.parameters import check_bag_output, ConfigError, GraphParameters, load_config
 import numpy as np
 import rclpy
+from rclpy.exceptions import NameValidationException
 from rclpy.executors import ExternalShutdownException
-from rclpy.signals import SignalHandlerOptions
+from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 GRAPH_NODES = (PlantNode, ReferenceNode, CommandFilterNode, ControllerNode)
@@ -73,8 +75,7 @@ def graph_context(ros_args, join_network=False):
     try:
         # The runner handles SIGINT and SIGTERM itself (see run_graph), so that an interrupted
         # run ends like a finished one, with its bag closed and indexed.
-        rclpy.init(args=['arm_ftc_sim', '--ros-args', *ros_args], context=context,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        init_ros(['arm_ftc_sim', '--ros-args', *ros_args], context)
     finally:
         if not join_network:
             if saved is None:
@@ -107,17 +108,33 @@ def _ros_literal(value):
 
 def check_parameter_file(params_file, overrides=None):
     """Validate before starting ROS, so a bad file is one clear line, not an rcl traceback."""
-    given = load_parameter_file(params_file)
-    given.update(overrides or {})
-    return resolve(given)
+    return load_config(params_file, overrides)
+
+
+def _as_parameters(overrides):
+    """{name: value} as rclpy Parameters, for a Node's parameter_overrides."""
+    return [Parameter(name, value=value.tolist() if isinstance(value, np.ndarray) else value)
+            for name, value in overrides.items()]
+
+
+def _check_remaps(ros_args):
+    """Refuse the remaps the graph cannot follow: one name for all its nodes."""
+    for flag, rule in zip(ros_args, ros_args[1:]):
+        if flag in ('-r', '--remap') and rule.partition(':=')[0].rpartition(':')[2] in (
+                '__node', '__name'):
+            raise ConfigError(f"{flag} {rule}: the graph's nodes keep their names (the others "
+                              'find them by name); remap topics, or move the graph with '
+                              '-r __ns:=/NAMESPACE')
 
 
 TRANSPORTS = RECORDINGS = ('in_process', 'dds')
 
 
-def make_nodes(context, transport, recording, recorder=True, leave_out=()):
+def make_nodes(context, transport, recording, recorder=True, leave_out=(), graph=None):
     """The graph's nodes in `context` by name, the recorder among them if `recorder`, wired as
-    `transport` and `recording` say (see run_graph); not yet spun."""
+    `transport` and `recording` say (see run_graph); not yet spun. With `graph` (the
+    GraphParameters of the context's arguments), its overrides go to every node, and each node
+    checks that rcl gave it what the graph model says it reads."""
     node_classes = GRAPH_NODES + ((RecorderNode,) if recorder else ())
     nodes = {}
     try:
@@ -125,6 +142,8 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
         for cls in node_classes:
             if cls.node_name not in leave_out:
                 extra = {'subscribe': False} if cls is RecorderNode and tap else {}
+                if graph is not None:
+                    extra.update(graph=graph, parameter_overrides=_as_parameters(graph.overrides))
                 nodes[cls.node_name] = cls(context=context, **extra)
         if 'recorder' in nodes and tap:
             for name, node in nodes.items():
@@ -132,6 +151,10 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
                     node.record_in_process(nodes['recorder'])
         if transport == 'in_process' and nodes:
             in_process.connect(nodes.values())
+    except NameValidationException as error:  # a remapped name or namespace
+        for node in nodes.values():
+            node.destroy_node()
+        raise ConfigError(str(error).splitlines()[0]) from None
     except BaseException:
         for node in nodes.values():
             node.destroy_node()
@@ -141,7 +164,7 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
 
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
               executor='events', extra_nodes=(), progress=None, leave_out=(), transport=None,
-              recording=None):
+              recording=None, ros_args=()):
     """Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
@@ -158,6 +181,10 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     an isolated graph, where nothing outside the process can subscribe, and "dds" when messages
     may come from elsewhere or be watched (`join_network`, `extra_nodes`), so that the bag holds
     everything that was on the topics; in_process then is refused.
+
+    `ros_args` are further ROS arguments (`-p`, `-r`, `--params-file`, ...), after the file's:
+    rcl applies them to every node, as `ros2 run` would; `overrides` win over both. Everything is
+    checked before ROS starts (parameters.GraphParameters), and `output` too.
     """
     others = [
     name for name, given in (
@@ -179,9 +206,18 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     if output is not None:
         overrides.update({'recorder.output': str(output), 'recorder.overwrite': bool(overwrite),
                           'wait_for_recorder': True})
-    config = check_parameter_file(params_file, overrides)
-    with graph_context(ros_arguments(params_file, overrides), join_network) as context:
-        nodes = make_nodes(context, transport, recording, output is not None, leave_out)
+    ros_args = list(ros_args)
+    arguments = (['--params-file', str(params_file)] if params_file is not None else []) + ros_args
+    _check_remaps(ros_args)
+    graph = GraphParameters(arguments, overrides)
+    config = graph.config()
+    for name in [cls.node_name for cls in GRAPH_NODES if cls.node_name not in leave_out] + (
+            ['recorder'] if output is not None else []):
+        graph.config(name)  # each node's own rules, with its name in the message
+    if output is not None:
+        check_bag_output(output, overwrite)
+    with graph_context(arguments, join_network) as context:
+        nodes = make_nodes(context, transport, recording, output is not None, leave_out, graph)
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
         plant = nodes.get('plant')
@@ -244,14 +280,10 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
 
 
 def main(argv=None):
-    """`ros2 run arm_ftc sim --ros-args --params-file FILE`: the runner behind ROS's CLI."""
+    """`ros2 run arm_ftc sim [options] --ros-args --params-file FILE [-p ...] [-r ...]`.
+
+    The same as `arm-ftc sim`: the ROS arguments go to every node of the graph.
+    """
     from arm_ftc.cli import main as cli_main
     argv = list(sys.argv[1:] if argv is None else argv)
-    if '--ros-args' in argv:
-        ros = argv[argv.index('--ros-args') + 1:]
-        if '--params-file' not in ros:
-            print('sim: give --ros-args --params-file FILE', file=sys.stderr)
-            return 2
-        argv = argv[:argv.index('--ros-args')] + ['--params-file',
-                                ros[ros.index('--params-file') + 1]]
     return cli_main(['sim', *argv])

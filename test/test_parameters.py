@@ -3,7 +3,8 @@ from fractions import Fraction
 from pathlib import Path
 
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
-from arm_ftc.parameters import ConfigError, describe_markdown, load_parameter_file, resolve, SCHEMA
+from arm_ftc.parameters import (
+    ConfigError, describe_markdown, load_config, load_parameter_file, resolve, SCHEMA)
 import numpy as np
 import pytest
 
@@ -270,9 +271,8 @@ def test_not_a_parameter_file(tmp_path, text):
 
 def test_unknown_parameter(tmp_path):
     path = yaml_variant(tmp_path, {'      k1: 10.0': '      kk1: 10.0'})
-    values = load_parameter_file(path)
     with pytest.raises(ConfigError) as info:
-        resolve(values)
+        load_parameter_file(path)
     message = str(info.value)
     assert 'controller.kk1' in message and 'controller.k1' in message, message  # with a suggestion
 
@@ -289,24 +289,25 @@ def test_mixed_int_float_list(tmp_path):
     assert 'plant.backlash.slope' in message and '[1, 1.0]' in message, message
 
 
-def test_conflicting_sections(tmp_path):
+def test_a_node_section_after_the_shared_one_wins_for_its_node(tmp_path):
+    """As rcl merges them: the controller reads k1 = 12.0 from its own section."""
     text = (CONFIG / 'example1_proposed.yaml').read_text()
-    text += 'controller_node:\n  ros__parameters:\n    controller:\n      k1: 12.0\n'
+    text += 'controller:\n  ros__parameters:\n    controller:\n      k1: 12.0\n'
+    path = tmp_path / 'sections.yaml'
+    path.write_text(text)
+    assert load_config(path)['controller.k1'] == 12.0
+
+
+def test_nodes_that_would_disagree_on_a_shared_parameter(tmp_path):
+    text = (CONFIG / 'example1_proposed.yaml').read_text()
+    text += 'plant:\n  ros__parameters:\n    duration: 5.0\n'
     path = tmp_path / 'conflict.yaml'
     path.write_text(text)
     with pytest.raises(ConfigError) as info:
         load_parameter_file(path)
-    message = str(info.value)
-    for part in ('controller.k1', '10.0', '12.0', 'controller_node', '/**'):
-        assert part in message, message
-
-
-def test_agreeing_sections_merge(tmp_path):
-    text = (CONFIG / 'example1_proposed.yaml').read_text()
-    text += 'controller_node:\n  ros__parameters:\n    controller:\n      k1: 10.0\n      k2: 10.0\n'
-    path = tmp_path / 'agree.yaml'
-    path.write_text(text)
-    assert resolve(load_parameter_file(path))['controller.k1'] == 10.0
+    assert str(info.value) == (
+        f"parameter 'duration' is 5.0 for node 'plant' (section 'plant' of {str(path)!r}) but "
+        f"20.0 for node 'reference' (section '/**' of {str(path)!r}): the nodes must agree on it")
 
 
 # -- the generated reference -------------------------------------------------------------------

@@ -217,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
                       overwrite=args.overwrite)
     except (OSError, ValueError, McapError) as exc:
         print(f'arm-ftc recover: error: {exc}', file=sys.stderr)
-        return 1
+        return 2
     state = 'complete data section' if res.data_end_seen else 'unfinished file'
     print(f"recovered {res.messages} messages in {res.chunks} chunks from {args.broken} "
           f"({state}; {res.bytes_dropped} trailing bytes dropped"

@@ -1,22 +1,29 @@
 """What every node of the graph shares: parameter declaration, input rejection, faults, main()."""
+import os
+import re
 import sys
+import tempfile
 import time
 
 from arm_ftc.messages import MessageError
 from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
 from arm_ftc.parameters import (
+    check_known,
     ConfigError,
-    load_parameter_file,
+    GraphParameters,
+    NODES,
     parameters_of,
     resolve,
-    ROS_OWNED_PREFIXES,
-    SCHEMA,
+    same_value,
+    split_ros_arguments,
 )
 from arm_ftc.topics import GRAPH_QOS
-from rcl_interfaces.msg import ParameterDescriptor
+from arm_ftc.usage import node_usage
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 from rclpy.duration import Duration
+from rclpy.exceptions import NameValidationException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
@@ -33,9 +40,11 @@ class GraphNode(Node):
 
     section = None
 
-    def __init__(self, name, sections=None, **kwargs):
+    def __init__(self, name, sections=None, graph=None, **kwargs):
+        """Make the node; `graph`, the GraphParameters of its arguments, checks what rcl gave."""
         super().__init__(name, **kwargs)
-        self.config = declare_and_resolve(self, sections or (self.section,))
+        self.graph = graph
+        self.config = declare_and_resolve(self, sections or (self.section,), graph)
         # Derived from the parameters once: the step path reads them thousands of times a second.
         self.steps, self.period_ns = self.config.steps, self.config.period_ns
         for warning in self.config.warnings:
@@ -58,6 +67,10 @@ class GraphNode(Node):
         # the reply to it), or the run is over when it would be used. At exit only readers from
         # outside the graph (the recorder) are waited for on these.
         self.answered_topics = set()
+
+    @staticmethod
+    def preflight(config):
+        """Check what `config` needs from outside ROS before ROS starts (run_node)."""
 
     def progress(self):
         """A count that grows with every input the node answered (drain watches it)."""
@@ -262,25 +275,92 @@ class GraphPublisher:
         return publish_all
 
 
-def declare_and_resolve(node, sections):
-    """Declare the node's parameters from the schema, then validate them as the core does."""
+def declare_and_resolve(node, sections, graph=None):
+    """
+    Check the node's parameters as parameters.py does, then declare them with ROS descriptors.
+
+    The values are checked before they are declared, so a bad one is the schema's one-line
+    error, not rclpy's. With `graph` (the GraphParameters of the node's ROS arguments), what rcl
+    gave the node must equal what the graph model says it reads: a value rcl dropped or changed
+    is refused, not run with.
+    """
+    overrides = {name: plain_value(p.value)
+                 for name, p in getattr(node, '_parameter_overrides', {}).items()}
+    for name in overrides:
+        check_known(name)
     declared = parameters_of(*sections)
-    unknown = [name for name in getattr(node, '_parameter_overrides', {})
-               if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES)]
-    if unknown:
-        resolve({unknown[0]: None})  # raises the same one-line error as the YAML loader
-    given = {}
+    given = {p.name: overrides[p.name] for p in declared
+             if overrides.get(p.name) not in (None, [])}
+    name = getattr(node, 'node_name', node.get_name())
+    if graph is not None and name in NODES:
+        expected = graph.view(name)
+        for parameter in declared:
+            got, want = given.get(parameter.name), expected.get(parameter.name)
+            if not same_value(got, None if want == [] else want):
+                origin = graph.origins[name].get(parameter.name, 'no file or rule')
+                raise ConfigError(f'parameter {parameter.name!r}: rcl gave the node {got!r}, but '
+                                  f'{origin} sets {want!r}')
+    config = resolve(given, sections)
     for parameter in declared:
-        descriptor = ParameterDescriptor(description=parameter.description, dynamic_typing=True,
-                                          read_only=True)
-        value = node.declare_parameter(parameter.name, parameter.default, descriptor).value
-        if value is not None:
-            given[parameter.name] = value
-    return resolve(given, sections)
+        node.declare_parameter(parameter.name, parameter.default, descriptor_of(parameter))
+    return config
 
 
-def _params_files(argv):
-    return [argv[i + 1] for i, arg in enumerate(argv[:-1]) if arg == '--params-file']
+def descriptor_of(parameter):
+    """Return the ROS ParameterDescriptor of a schema parameter: its rule as range and words."""
+    descriptor = ParameterDescriptor(description=parameter.description,
+                                     additional_constraints=parameter.constraint,
+                                     dynamic_typing=True, read_only=True)
+    if parameter.bounds is not None:
+        kind, low, high, step = parameter.bounds
+        if kind == 'integer':
+            descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=step)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=low, to_value=high, step=step)]
+    return descriptor
+
+
+def plain_value(value):
+    """Return a parameter value as parameters.py takes it: arrays from rclpy as lists."""
+    return value.tolist() if hasattr(value, 'tolist') else value
+
+
+def init_ros(args, context=None):
+    """
+    Call rclpy.init with rclpy's signal handlers off; rcl's argument errors are a ConfigError.
+
+    rcl also logs such an error on stderr, a second line: what it writes there during the call
+    is held back, and passed on only when the call succeeds.
+    """
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        try:
+            rclpy.init(args=args, context=context,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        except UnknownROSArgsError as error:
+            unknown = ' '.join(re.findall(r"'([^']*)'", str(error))) or str(error)
+            raise ConfigError(f'unknown ROS arguments: {unknown}') from None
+        except RCLError as error:
+            raise ConfigError(rcl_message(error)) from None
+        else:
+            held.seek(0)
+            passed_on = held.read()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+    if passed_on:
+        sys.stderr.buffer.write(passed_on)
+        sys.stderr.flush()
+
+
+def rcl_message(error):
+    """Return the one line of an rcl error, without the C source locations it carries."""
+    text = str(error).splitlines()[0] if str(error) else type(error).__name__
+    text = re.sub(r',? at /\S+:\d+', '', text)
+    return text.replace('failed to initialize rcl: ', '')
 
 
 def run_node(node_class, args=None):
@@ -290,14 +370,30 @@ def run_node(node_class, args=None):
     Spun like the one-process runner spins the graph (arm_ftc.nodes.spinning): EventsExecutor in
     a worker thread, signals noted in the main thread; after a signal the plant publishes no
     further step and the other nodes answer what is in flight before they exit, the recorder
-    last, with its bag closed."""
+    last, with its bag closed.
+
+    The arguments and parameters are checked before ROS starts (GraphParameters), so a bad file
+    or value is one line and no DDS participant is made; `-h` or `--help` prints the node's
+    usage (arm_ftc.usage) and exits."""
+    name = node_class.node_name
+    argv = list(sys.argv if args is None else args)
+    program, ros = split_ros_arguments(argv)
+    if any(arg in ('-h', '--help') for arg in program[1:]):
+        print(node_usage(name, sys.modules[node_class.__module__].__doc__))
+        return 0
     node = None
     status = 0
     try:
-        for params_file in _params_files(sys.argv if args is None else args):
-            load_parameter_file(params_file)  # a clear line for a missing or broken file
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = node_class()
+        if program[1:]:
+            raise ConfigError(f'unknown argument {program[1]!r}: the node takes ROS arguments '
+                              f'only (--ros-args --params-file FILE ...; see {name} --help)')
+        graph = GraphParameters(ros)
+        node_class.preflight(graph.config(name))
+        init_ros(argv)
+        try:
+            node = node_class(graph=graph)
+        except NameValidationException as error:  # a remapped name or namespace
+            raise ConfigError(str(error).splitlines()[0]) from None
         spinner, _ = make_executor(node.context)
         finished = Future()
         node.done_callbacks.append(lambda _node: finished.done() or finished.set_result(True))
@@ -324,10 +420,13 @@ def run_node(node_class, args=None):
     except ConfigError as error:
         print(f'{node_class.node_name}: {error}', file=sys.stderr)
         status = 2
-    except RCLError as error:  # rcl rejected the arguments or the parameter file
-        print(f'{node_class.node_name}: {str(error).splitlines()[0]}', file=sys.stderr)
+    except RCLError as error:  # rcl rejected what the checks before it let through
+        print(f'{node_class.node_name}: {rcl_message(error)}', file=sys.stderr)
         status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:  # before the node spins; while it spins a signal ends the run
+        print(f'{name}: interrupted', file=sys.stderr)
+        status = 130
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:

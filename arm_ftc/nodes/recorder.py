@@ -6,8 +6,14 @@ from pathlib import Path
 from arm_ftc import topics
 from arm_ftc.bag.writer import BagWriter
 from arm_ftc.messages import clock_ns
-from arm_ftc.nodes.common import GraphNode, run_node
-from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
+from arm_ftc.nodes.common import GraphNode, plain_value, run_node
+from arm_ftc.parameters import (
+    check_bag_output,
+    ConfigError,
+    GraphParameters,
+    RUN_SECTIONS,
+    to_parameter_file,
+)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -31,17 +37,30 @@ class RecorderNode(GraphNode):
     """
 
     node_name = 'recorder'
+    section = 'recorder'
 
     def __init__(self, subscribe=True, **kwargs):
         """subscribe=False: no DDS subscriptions; the nodes of this process hand their messages
-        to `intake` (GraphNode.record_in_process, the one-process runner)."""
-        super().__init__(self.node_name, sections=SECTIONS, **kwargs)
+        to `intake` (GraphNode.record_in_process, the one-process runner).
+
+        The bag's parameter record is the run as the graph's nodes read it (each from its own
+        section and `/**`): the GraphParameters of the node's arguments, or of its parameters
+        when it was made without them.
+        """
+        super().__init__(self.node_name, **kwargs)
         cfg = self.config
-        self.bag = BagWriter(cfg['recorder.output'], overwrite=cfg['recorder.overwrite'])
-        self.bag.add_metadata(
-    CONFIG_RECORD, {
-        'parameters_yaml': to_parameter_file(
-            cfg, RUN_SECTIONS)})
+        graph = self.graph or GraphParameters(overrides={
+            name: plain_value(p.value) for name, p in self._parameter_overrides.items()
+            if p.value is not None})
+        run = graph.config()
+        self.preflight(cfg)
+        try:
+            self.bag = BagWriter(cfg['recorder.output'], overwrite=cfg['recorder.overwrite'])
+        except OSError as error:
+            raise ConfigError(f"cannot write the bag to {cfg['recorder.output']!r}: "
+                              f'{error.strerror or error}') from None
+        self.bag.add_metadata(CONFIG_RECORD,
+                              {'parameters_yaml': to_parameter_file(run, RUN_SECTIONS)})
         self.queues = {}
         self.written = {}
         self.clock_ns = 0
@@ -63,6 +82,11 @@ class RecorderNode(GraphNode):
         self.lockstep = self.config['lockstep']
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
         self.wait_for('every topic of the graph (all nodes)')
+
+    @staticmethod
+    def preflight(config):
+        """Check that the bag directory is writable, and holds no bag unless recorder.overwrite."""
+        check_bag_output(config['recorder.output'], config['recorder.overwrite'])
 
     def awaited_inputs(self):
         step = self.written[self.clock_name]

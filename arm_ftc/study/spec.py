@@ -19,12 +19,12 @@ from arm_ftc.parameters import (
     _flatten,
     ConfigError,
     load_parameter_file,
+    read_yaml,
     resolve,
     SCHEMA,
     to_parameter_file,
 )
 import numpy as np
-import yaml
 
 MODEL_ERROR = 'model_error'
 TOP_KEYS = ('name', 'description', 'base', 'controllers', 'set', 'vary', 'random', 'metrics',
@@ -36,6 +36,10 @@ AXIS_KINDS = GRID_KINDS + RANDOM_KINDS + ('same_as',)
 AXIS_OPTIONS = {'values': (), 'linspace': (), 'geomspace': (), 'uniform': ('size',),
                 'loguniform': ('size',), 'normal': ('size',), 'choice': (),
                 'same_as': ('scale', 'offset')}
+# The most runs a study may have, and the longest vector a random axis may draw: a typo (a count
+# of 1e9) is refused at once instead of being expanded.
+MAX_RUNS = 100_000
+MAX_SIZE = 1000
 # Set by the runner / the study for every run; a study may not choose them.
 RESERVED = ('recorder.output', 'recorder.overwrite', 'wait_for_recorder')
 CONTROLLER_FROM_SECTIONS = ('controller', 'command_filter')
@@ -218,6 +222,9 @@ def _parse_axis(name, spec):
         start, stop, count = (_number(a, where) for a in arguments)
         if isinstance(count, float) or count < 1:
             raise StudyError(f'{where}: the count of {kind} must be a positive integer')
+        if count > MAX_RUNS:
+            raise StudyError(f'{where}: the count of {kind} is {count}; a study has at most '
+                             f'{MAX_RUNS} runs')
         if kind == 'geomspace' and (start <= 0 or stop <= 0):
             raise StudyError(f'{where}: geomspace needs positive start and stop')
         values = (np.linspace if kind == 'linspace' else np.geomspace)(start, stop, count)
@@ -245,8 +252,8 @@ def _parse_axis(name, spec):
         if kind == 'normal' and b < 0:
             raise StudyError(f'{where}: normal needs sd >= 0')
     if 'size' in spec and (isinstance(spec['size'], bool) or not isinstance(spec['size'], int)
-                           or spec['size'] < 1):
-        raise StudyError(f'{where}: size must be a positive integer')
+                           or not 1 <= spec['size'] <= MAX_SIZE):
+        raise StudyError(f'{where}: size must be an integer from 1 to {MAX_SIZE}')
     return Axis(name, 'random', spec, [], log or kind == 'loguniform')
 
 
@@ -254,15 +261,12 @@ def load_study(path, *, duration=None):
     """Parse and check a study file; return a Study. `duration` overrides every run's."""
     path = Path(path)
     try:
-        text = path.read_text(encoding='utf-8')
-    except FileNotFoundError:
-        raise StudyError(f'study file {str(path)!r} does not exist') from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        raise StudyError(f'study file {str(path)!r} is not valid YAML'
-                         + (f' at line {mark.line + 1}' if mark else '')) from None
+        document = read_yaml(path, 'study file')
+    except StudyError:
+        raise
+    except ConfigError as error:
+        raise StudyError(str(error)) from None
+    text = path.read_text(encoding='utf-8')
     if not isinstance(document, dict):
         raise StudyError(
             f'study file {str(path)!r} must be a mapping (base, controllers, vary, ...)')
@@ -344,6 +348,12 @@ def load_study(path, *, duration=None):
     if random and not has_random:
         raise StudyError(
             'random: no vary entry draws at random (uniform, loguniform, normal, choice)')
+    grid = math.prod(len(a.values) for a in axes if a.kind == 'grid')
+    total = grid * (samples if has_random else 1) * len(controllers)
+    if total > MAX_RUNS:
+        raise StudyError(f'the study has {total} runs ({grid} grid points'
+                         + (f' x {samples} samples' if has_random else '')
+                         + f' x {len(controllers)} controllers); at most {MAX_RUNS}')
     seed = random.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise StudyError('random: seed must be a non-negative integer')

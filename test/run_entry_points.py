@@ -1,0 +1,69 @@
+"""
+Run console scripts over a batch of command lines in one process (test_bad_input's driver).
+
+argv[1] is a JSON file of cases, [[script name, [arguments]], ...]; each case runs as the
+console script would (arm_ftc.entry.launch, with sys.argv set), with file descriptors 1 and 2
+captured, so that what rcl writes from C is caught too. stdout gets one JSON list of
+{status, stdout, stderr}. An exception that escapes the script is recorded as its traceback,
+which is what the console script would have printed.
+"""
+import json
+import os
+import sys
+import tempfile
+import traceback
+
+
+def capture(function):
+    """Run `function` with fds 1 and 2 in temporary files; return (result, stdout, stderr)."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    streams = sys.stdout, sys.stderr
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        os.dup2(out.fileno(), 1)
+        os.dup2(err.fileno(), 2)
+        # Python's own streams on those descriptors (under pytest they are pytest's)
+        sys.stdout, sys.stderr = (open(fd, 'w', closefd=False) for fd in (1, 2))
+        try:
+            result = function()
+        finally:
+            for stream in (sys.stdout, sys.stderr):
+                stream.flush()
+                stream.close()
+            sys.stdout, sys.stderr = streams
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+        texts = []
+        for stream in (out, err):
+            stream.seek(0)
+            texts.append(stream.read().decode('utf-8', 'replace'))
+    return result, texts[0], texts[1]
+
+
+def run_case(name, arguments):
+    from arm_ftc.entry import launch
+    sys.argv = [name, *arguments]
+    try:
+        return launch(name)
+    except SystemExit as exit_:
+        return exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+    except BaseException:
+        sys.stderr.write(traceback.format_exc())
+        return 1
+
+
+def main():
+    with open(sys.argv[1]) as stream:
+        cases = json.load(stream)
+    results = []
+    for name, arguments in cases:
+        status, out, err = capture(lambda: run_case(name, arguments))
+        results.append({'status': status, 'stdout': out, 'stderr': err})
+    print(json.dumps(results))
+
+
+if __name__ == '__main__':
+    main()

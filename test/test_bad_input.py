@@ -1,0 +1,702 @@
+"""
+Bad input, one test per class of failure: each is refused with exit status 2 and one exact line.
+
+The corpus test at the end runs every entry point (arm-ftc and its subcommands, sim, report and
+each node executable) over a corpus of bad inputs, through the console scripts' own wrapper
+(arm_ftc.entry), in one process per entry point, and checks exit status 2, one line on stderr
+and no traceback. The node cases fail before ROS starts, so no case waits for a peer.
+"""
+import json
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import tracemalloc
+
+from arm_ftc.parameters import (
+    ConfigError,
+    GraphParameters,
+    load_config,
+    load_parameter_file,
+    MAX_SUBSTEPS,
+    scalar_value,
+    to_parameter_file,
+)
+from conftest import CONFIG, ROOT, subprocess_env
+import pytest
+
+EXAMPLE = CONFIG / 'example1_proposed.yaml'
+GOOD = EXAMPLE.read_text()
+Q0_LINE = ('      initial_position: [1.350884841043611, -1.6336281798666925]   '
+           "# (0.43 pi, -0.52 pi), the paper's\n")
+
+
+def write(folder, name, data):
+    path = Path(folder) / name
+    if isinstance(data, bytes):
+        path.write_bytes(data)
+    else:
+        path.write_text(data)
+    return str(path)
+
+
+def variant(folder, old, new, name='variant.yaml'):
+    assert GOOD.count(old) == 1, old
+    return write(folder, name, GOOD.replace(old, new))
+
+
+def refused(path, overrides=None):
+    """Return the one line load_config refuses `path` with."""
+    with pytest.raises(ConfigError) as info:
+        load_config(path, overrides)
+    return str(info.value)
+
+
+def alias_bomb():
+    """Return the billion laughs: nine levels of nine aliases, 9^9 strings once expanded."""
+    lines = ['a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    for previous, name in zip('abcdefgh', 'bcdefghi'):
+        lines.append(f'{name}: &{name} [' + ', '.join([f'*{previous}'] * 9) + ']')
+    return '\n'.join(lines) + '\n'
+
+
+# -- files that cannot be read -----------------------------------------------------------------
+
+def test_missing_file_and_directory(tmp_path):
+    assert refused(tmp_path / 'no.yaml') == f"parameter file '{tmp_path}/no.yaml' does not exist"
+    assert refused(tmp_path) == f"parameter file '{tmp_path}' is a directory, not a file"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason='root reads a file without read permission')
+def test_file_without_read_permission(tmp_path):
+    path = write(tmp_path, 'secret.yaml', GOOD)
+    os.chmod(path, 0)
+    assert refused(path) == f"parameter file '{path}' cannot be read: permission denied"
+
+
+@pytest.mark.skipif(not Path('/proc/self/mem').exists(), reason='needs Linux /proc')
+def test_file_that_fails_to_read():
+    assert refused('/proc/self/mem') == (
+        "parameter file '/proc/self/mem' cannot be read: Input/output error")
+
+
+def test_random_bytes_and_other_encodings(tmp_path):
+    noise = write(tmp_path, 'noise.yaml', random.Random(0).randbytes(4096))
+    assert refused(noise) == f"parameter file '{noise}' is not UTF-8 text (byte 0xcd at offset 0)"
+    latin = write(tmp_path, 'latin.yaml', GOOD.replace('two_link', 'two_link  # caf\xe9')
+                  .encode('latin-1'))
+    offset = GOOD.index('two_link') + len('two_link  # caf')
+    assert refused(latin) == (
+        f"parameter file '{latin}' is not UTF-8 text (byte 0xe9 at offset {offset})")
+    control = write(tmp_path, 'control.yaml', '/**:\n  ros__parameters:\n    model: two\x07\n')
+    assert refused(control) == (f"parameter file '{control}' is not valid YAML: a character "
+                                'YAML does not allow (#x7)')
+
+
+def test_file_larger_than_a_parameter_file(tmp_path):
+    path = write(tmp_path, 'large.yaml', '#' * (2 << 20))
+    assert refused(path) == f"parameter file '{path}' is larger than 1 MiB: not a parameter file"
+
+
+# -- YAML that would exhaust the loader --------------------------------------------------------
+
+@pytest.mark.parametrize('value', ['[' * 3000 + ']' * 3000, '{a: ' * 3000 + '1' + '}' * 3000])
+def test_yaml_nested_3000_deep(tmp_path, value):
+    path = write(tmp_path, 'deep.yaml', f'/**:\n  ros__parameters:\n    x: {value}\n')
+    assert refused(path) == f"parameter file '{path}' nests deeper than 32 levels at line 3"
+
+
+def test_alias_bomb_is_refused_before_it_is_expanded(tmp_path):
+    path = write(tmp_path, 'bomb.yaml', alias_bomb())
+    tracemalloc.start()
+    try:
+        message = refused(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert message == (f"parameter file '{path}' uses a YAML anchor or alias (&name, *name) at "
+                       'line 1: ROS does not read them; write the values out')
+    assert peak < 5e6, peak  # what reading the file takes; expanded it would be gigabytes
+
+
+def test_anchor_in_a_parameter_file(tmp_path):
+    path = variant(tmp_path, '      r1: [30.0, 30.0]\n      r2: [30.0, 30.0]\n',
+                   '      r1: &gain [30.0, 30.0]\n      r2: *gain\n')
+    line = GOOD[:GOOD.index('      r1:')].count('\n') + 1
+    assert refused(path) == (f"parameter file '{path}' uses a YAML anchor or alias "
+                             f'(&name, *name) at line {line}: ROS does not read them; write '
+                             'the values out')
+
+
+# -- wrong acceptances -------------------------------------------------------------------------
+
+def test_duplicate_key_is_refused(tmp_path):
+    path = variant(tmp_path, '      k1: 10.0\n', '      k1: -5.0\n      k1: 10.0\n')
+    line = GOOD[:GOOD.index('      k1:')].count('\n') + 1
+    assert refused(path) == (f"parameter file '{path}' gives 'k1' twice, at lines {line} and "
+                             f'{line + 1}: ROS would keep only the last; remove one')
+
+
+def test_duplicate_name_through_nesting_is_refused(tmp_path):
+    path = write(tmp_path, 'dotted.yaml', GOOD + '    controller.k1: 12.0\n')
+    assert refused(path) == (f"parameter file '{path}': section '/**' gives 'controller.k1' "
+                             'twice')
+
+
+def test_duration_that_is_not_a_whole_number_of_periods(tmp_path):
+    assert refused(EXAMPLE, {'duration': 0.2005}) == (
+        "parameter 'duration' = 0.2005: must be a whole number of control periods (0.001 s): "
+        '0.2 s (200 steps) or 0.201 s (201 steps)')
+    assert load_config(EXAMPLE, {'duration': 0.201}).steps == 201
+
+
+@pytest.mark.parametrize('name', ['plant.substeps', 'command_filter.substeps',
+                                  'controller.substeps'])
+def test_every_count_has_an_upper_bound(name):
+    assert refused(EXAMPLE, {name: 1_000_000_000}) == (
+        f"parameter '{name}' = 1000000000: must be at most {MAX_SUBSTEPS}")
+    assert load_config(EXAMPLE, {name: MAX_SUBSTEPS})[name] == MAX_SUBSTEPS
+
+
+def test_absurd_durations_are_refused_before_anything_is_allocated():
+    assert refused(EXAMPLE, {'duration': 1e12}) == (
+        "parameter 'duration' = 1000000000000.0: 1e+15 steps of 0.001 s; a run has at most "
+        '1e+09 steps (duration <= 1e+06 s)')
+    status, _, err = main_of('arm-ftc', 'loop', '--params-file', str(EXAMPLE),
+                             '--duration', '100000')
+    assert (status, err) == (2, [
+        "arm-ftc loop: parameter 'duration' = 100000.0: the loop keeps every step in memory, "
+        '23.8 GiB for 100000000 steps, at most 2 GiB (duration <= 8388.61 s); sim streams a '
+        'longer run to a bag'])
+
+
+def test_rcl_drops_a_string_override_of_a_number_and_the_node_refuses_it():
+    """
+    Refuse `-p controller.k1:=abc` over the file's `k1: 10.0`, which rcl drops.
+
+    rcl's parser keeps 10.0 silently (rcl_yaml_param_parser does not replace a double with a
+    string); the graph model reads the rule as rcl's arguments give it and refuses it before ROS
+    starts.
+    """
+    status, _, err = main_of('controller', '--ros-args', '--params-file', str(EXAMPLE),
+                             '-p', 'controller.k1:=abc')
+    assert (status, err) == (2, ["controller: parameter 'controller.k1' = 'abc': must be a "
+                                 'number'])
+
+
+def test_a_value_rcl_changed_is_refused_by_the_node(monkeypatch):
+    """The last guard: what rcl gave a node must be what the graph model says it reads."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    import rclpy
+    from arm_ftc.nodes.controller import ControllerNode
+    from rclpy.parameter import Parameter
+    context = rclpy.Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(EXAMPLE)], context=context)
+    try:
+        graph = GraphParameters(['--params-file', str(EXAMPLE), '-p', 'controller.k1:=12.0'])
+        with pytest.raises(ConfigError) as info:
+            ControllerNode(context=context, graph=graph,
+                           parameter_overrides=[Parameter('controller.k1', value=10.0)])
+    finally:
+        rclpy.shutdown(context=context)
+    assert str(info.value) == ("parameter 'controller.k1': rcl gave the node 10.0, but "
+                               '-p controller.k1:=12.0 sets 12.0')
+
+
+# -- ROS parameter files as ROS users write them -----------------------------------------------
+
+def sections_file(folder, move=None):
+    """example1 with each node's parameters in its own section; `move` = (name, to node)."""
+    from copy import deepcopy
+    import yaml
+    shared = yaml.safe_load(GOOD)['/**']['ros__parameters']
+    document = {'/**': {'ros__parameters': {
+        k: shared[k] for k in ('model', 'control_period', 'duration')}}}
+    for node in ('plant', 'reference', 'command_filter', 'controller'):
+        document[node] = {'ros__parameters': {node: deepcopy(shared[node])}}
+    document['controller']['ros__parameters']['command_filter'] = deepcopy(
+        shared['command_filter'])
+    if move is not None:
+        name, node = move
+        section, leaf = name.split('.', 1)
+        value = document[section]['ros__parameters'][section].pop(leaf)
+        document[node]['ros__parameters'].setdefault(section, {})[leaf] = value
+    return write(folder, 'sections.yaml', yaml.safe_dump(document, sort_keys=False))
+
+
+def test_node_sections_are_read_as_rcl_reads_them(tmp_path):
+    path = sections_file(tmp_path)
+    assert to_parameter_file(load_config(path)) == to_parameter_file(load_config(EXAMPLE))
+    graph = GraphParameters(['--params-file', path])
+    assert 'plant.initial_position' in graph.view('plant')
+    assert 'plant.initial_position' not in graph.view('controller')
+    assert 'controller.k1' not in graph.view('plant')
+
+
+def test_each_node_reads_its_section_in_the_one_process_graph(tmp_path):
+    """The runner's nodes read a sectioned file themselves (rcl), and run as the loop does."""
+    from arm_ftc.blocks import simulate
+    from arm_ftc.runner import run_graph
+    import numpy as np
+    result = run_graph(sections_file(tmp_path), {'duration': 0.05}, output=tmp_path / 'bag')
+    assert result.fault == '' and result.steps == 50
+    loop = simulate(load_config(EXAMPLE, {'duration': 0.05}))
+    assert result.final_ote == float(np.linalg.norm(loop['x1_tilde'][-1]))
+
+
+def test_a_required_parameter_in_another_nodes_section(tmp_path):
+    path = sections_file(tmp_path, move=('plant.initial_position', 'controller'))
+    assert refused(path) == (f"plant.initial_position is set for node 'controller' (section "
+                             f"'controller' of {path!r}) but the plant reads it: move it to "
+                             "section 'plant' or '/**'")
+
+
+def test_a_shared_parameter_one_reader_lacks(tmp_path):
+    import yaml
+    document = yaml.safe_load(open(sections_file(tmp_path)))
+    del document['controller']['ros__parameters']['command_filter']
+    path = write(tmp_path, 'half.yaml', yaml.safe_dump(document))
+    assert refused(path) == (f"command_filter.r1 is set for node 'command_filter' (section "
+                             f"'command_filter' of {path!r}) but not for node 'controller', "
+                             "which reads it too: set it in '/**' or in both nodes' sections")
+
+
+def test_parameters_under_a_node_that_does_not_exist(tmp_path):
+    path = write(tmp_path, 'other.yaml', GOOD + 'controller_node:\n  ros__parameters:\n'
+                                                '    controller:\n      k1: 12.0\n')
+    assert refused(path) == (f"section 'controller_node' of {path!r} is for no node of the graph "
+                             '(plant, reference, command_filter, controller, recorder); did you '
+                             "mean 'controller'?")
+
+
+def test_a_namespaced_graph_reads_its_sections(tmp_path):
+    text = GOOD.replace('/**:', '/arm1/**:') + 'arm2:\n  plant:\n    ros__parameters:\n' \
+        '      plant:\n        substeps: 4\n'
+    path = write(tmp_path, 'arms.yaml', text)
+    graph = GraphParameters(['--params-file', path, '-r', '__ns:=/arm1'])
+    assert graph.config('plant')['plant.substeps'] == 1  # arm2's section is not arm1's
+    graph = GraphParameters(['--params-file', path, '-r', '__ns:=/arm2'])
+    message = str(pytest.raises(ConfigError, graph.config, 'plant').value)
+    assert message == (f"plant.initial_position is required by node 'plant', but only section "
+                       f"'/arm1/**' of {path!r} sets it, which does not match /arm2/plant: set "
+                       "it in section 'plant' or '/**'")
+
+
+def test_yaml_numbers_are_typed_as_rcl_types_them(tmp_path, monkeypatch):
+    """Each scalar as our loader reads it equals what rcl gives a node (YAML 1.2's 1e1)."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    import rclpy
+    from rclpy.node import Node
+    texts = ['1e1', '1E+5', '5e-1', '1.', '.5', '+5', '-0x10', '010', '08', '1_000', '~', 'null',
+             'y', 'n', 'ON', 'tRue', '.nan', '.Nan', 'INF', '-.inf', '1e1000', '12abc', '1:20',
+             '99999999999999999999']
+    body = ''.join(f'    p{i}: {text}\n' for i, text in enumerate(texts))
+    path = write(tmp_path, 'scalars.yaml', f'/**:\n  ros__parameters:\n{body}')
+    context = rclpy.Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', path], context=context)
+    try:
+        node = Node('scalars', context=context)
+        rcl = {name: p.value for name, p in node._parameter_overrides.items()}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    for i, text in enumerate(texts):
+        ours, theirs = scalar_value(text), rcl[f'p{i}']
+        assert type(ours) is type(theirs) and (ours == theirs or ours != ours), (text, ours)
+    assert load_config(variant(tmp_path, 'k1: 10.0', 'k1: 1e1'))['controller.k1'] == 10.0
+
+
+# -- the command line --------------------------------------------------------------------------
+
+def main_of(name, *arguments):
+    """Run console script `name` in this process; return (status, stdout lines, stderr lines)."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from run_entry_points import capture, run_case
+    status, out, err = capture(lambda: run_case(name, list(arguments)))
+    return status, out.splitlines(), err.splitlines()
+
+
+def fake_bag(folder):
+    folder.mkdir(parents=True)
+    (folder / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
+    return str(folder)
+
+
+def test_sim_refuses_to_replace_a_bag(tmp_path):
+    bag = fake_bag(tmp_path / 'bag')
+    status, _, err = main_of('arm-ftc', 'sim', '--params-file', str(EXAMPLE), '--output', bag)
+    assert (status, err) == (2, [f'arm-ftc sim: {bag!r} holds a bag already: replace it with '
+                                 '--overwrite (recorder.overwrite: true), or record to another '
+                                 'directory'])
+
+
+@pytest.mark.parametrize('arguments, line', [
+    (['--no-record', '--output', 'x'], '--no-record records nothing: not with --output'),
+    (['--no-record', '--overwrite'], '--no-record records nothing: not with --overwrite'),
+    (['--output', ''], '--output is empty: give the bag directory, or --no-record'),
+    (['--output', ' '], '--output is empty: give the bag directory, or --no-record'),
+    (['--duration', 'nan'], "argument --duration: 'nan' is not a number > 0 (see arm-ftc sim "
+                            '--help)'),
+])
+def test_sim_options_that_contradict_or_are_empty(arguments, line):
+    status, _, err = main_of('arm-ftc', 'sim', '--params-file', str(EXAMPLE), *arguments)
+    assert (status, err) == (2, [f'arm-ftc sim: {line}'])
+
+
+@pytest.mark.parametrize('band', ['nan', '-1', '0', 'inf', 'x'])
+def test_report_band_must_be_a_positive_number(band, tmp_path):
+    status, _, err = main_of('arm-ftc', 'report', str(tmp_path), '--band', band)
+    assert (status, err) == (2, [f'arm-ftc report: argument --band: {band!r} is not a number > 0 '
+                                 '(see arm-ftc report --help)'])
+
+
+def test_output_directories_that_cannot_be_written(tmp_path):
+    blocker = write(tmp_path, 'file', 'not a directory')
+    status, _, err = main_of('arm-ftc', 'sim', '--params-file', str(EXAMPLE), '--output',
+                             f'{blocker}/bag')
+    assert (status, err) == (2, [f"arm-ftc sim: cannot write the bag to '{blocker}/bag': "
+                                 f'{blocker!r} is a file, not a directory'])
+    status, _, err = main_of('arm-ftc', 'report', str(tmp_path), '--out', blocker)
+    assert (status, err) == (2, [f'arm-ftc report: --out {blocker!r}: cannot write there: '
+                                 f'{blocker!r} is a file, not a directory'])
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason='root writes into a read-only directory')
+def test_output_under_a_read_only_directory(tmp_path):
+    locked = tmp_path / 'locked'
+    locked.mkdir()
+    locked.chmod(0o555)
+    status, _, err = main_of('arm-ftc', 'sim', '--params-file', str(EXAMPLE), '--output',
+                             str(locked / 'bag'))
+    assert (status, err) == (2, [f"arm-ftc sim: cannot write the bag to '{locked}/bag': "
+                                 f"'{locked}' is not writable"])
+
+
+def test_loop_and_sim_read_a_file_with_one_loader(tmp_path):
+    """Every parameter file of the corpus, and a sectioned one, gives loop and sim one answer."""
+    for path in list(corpus_files(tmp_path).values()) + [
+            sections_file(tmp_path, move=('plant.initial_position', 'controller'))]:
+        loop = main_of('arm-ftc', 'loop', '--params-file', path)
+        sim = main_of('arm-ftc', 'sim', '--params-file', path, '--no-record')
+        assert loop[0] == sim[0] == 2, path
+        assert loop[2][0].replace('arm-ftc loop: ', '') == sim[2][0].replace('arm-ftc sim: ', '')
+
+
+def test_a_study_too_large_to_expand(tmp_path):
+    study = write(tmp_path, 'huge.yaml', f'base: {EXAMPLE}\nvary:\n  controller.k1: '
+                                         '{linspace: [1.0, 20.0, 1000000000]}\n')
+    status, _, err = main_of('arm-ftc', 'study', study, '--dry-run')
+    assert (status, err) == (2, ['arm-ftc study: vary: controller.k1: the count of linspace is '
+                                 '1000000000; a study has at most 100000 runs'])
+    study = write(tmp_path, 'product.yaml', f'base: {EXAMPLE}\nvary:\n'
+                  '  controller.k1: {linspace: [1.0, 20.0, 1000]}\n'
+                  '  controller.k2: {linspace: [1.0, 20.0, 1000]}\n')
+    status, _, err = main_of('arm-ftc', 'study', study, '--dry-run')
+    assert (status, err) == (2, ['arm-ftc study: the study has 1000000 runs (1000000 grid '
+                                 'points x 1 controllers); at most 100000'])
+
+
+# -- ROS usage: --ros-args of sim, --help, descriptors -----------------------------------------
+
+def test_sim_honours_p_overrides_and_remaps(tmp_path):
+    """`ros2 run arm_ftc sim --ros-args --params-file F -p ... -r ...`, as a process."""
+    from arm_ftc.analysis.run import run_parameters
+    from arm_ftc.bag.reader import bag_topics
+    bag = tmp_path / 'bag'
+    done = subprocess.run(
+        [sys.executable, '-m', 'arm_ftc.entry', 'sim', '--ros-args', '--params-file',
+         str(EXAMPLE), '-p', 'duration:=0.05', '-p', f'recorder.output:={bag}',
+         '-p', 'controller:controller.k1:=12.0', '-r', 'joint_states:=arm_js'],
+        env=subprocess_env(), capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == f'bag: {bag}'
+    counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
+    assert counts['/arm_js'] == 50 and '/joint_states' not in counts
+    recorded = run_parameters(bag)
+    assert (recorded['controller.k1'], recorded['duration']) == (12.0, 0.05)
+    assert not (tmp_path / 'output').exists()
+
+
+@pytest.mark.parametrize('arguments, line', [
+    (['-r', '__node:=x'], "-r __node:=x: the graph's nodes keep their names (the others find "
+                          'them by name); remap topics, or move the graph with '
+                          '-r __ns:=/NAMESPACE'),
+    (['--bogus'], 'unknown ROS arguments: --bogus'),
+    (['-p', 'duration'], '-p duration: a parameter rule is NAME:=VALUE or NODE:NAME:=VALUE'),
+    (['-r', '__ns:=bad-ns'], '-r __ns:=bad-ns: a namespace is /NAME[/NAME ...], of letters, '
+                             'digits and _'),
+])
+def test_sim_refuses_what_it_cannot_honour(arguments, line, tmp_path):
+    status, _, err = main_of('sim', '--no-record', '--ros-args', '--params-file', str(EXAMPLE),
+                             *arguments)
+    assert (status, err) == (2, [f'arm-ftc sim: {line}'])
+
+
+def test_a_p_rule_that_a_node_section_overrides(tmp_path):
+    path = sections_file(tmp_path)
+    status, _, err = main_of('sim', '--no-record', '--ros-args', '--params-file', path,
+                             '-p', 'controller.k1:=5.0')
+    assert (status, err) == (2, [f'arm-ftc sim: -p controller.k1:=5.0 does not reach node '
+                                 f"'controller': section 'controller' of {path!r} overrides it "
+                                 'there; write -p controller:controller.k1:=5.0 instead'])
+
+
+NODE_NAMES = ('plant', 'reference', 'command_filter', 'controller', 'recorder')
+
+
+def test_every_executable_answers_help_without_starting_a_node():
+    from arm_ftc import topics
+    from arm_ftc.parameters import NODES, parameters_of
+    for name in NODE_NAMES:
+        for flag in ('-h', '--help'):
+            status, out, err = main_of(name, flag)
+            assert (status, err) == (0, []), name
+            assert out[0].startswith(f'usage: ros2 run arm_ftc {name} --ros-args'), out
+            text = '\n'.join(out)
+            for topic in topics.TOPICS:
+                if topic.publisher == name or name in topic.subscribers or name == 'recorder':
+                    assert f'  {topic.name} ({topic.type_name})' in text, (name, topic.name)
+            for parameter in parameters_of(*NODES[name]):
+                assert f'  {parameter.name} ({parameter.kind}, ' in text, parameter.name
+    for name, argv in (('sim', ['--help']), ('arm-ftc', ['sim', '-h']), ('report', ['-h'])):
+        status, out, err = main_of(name, *argv)
+        assert status == 0 and err == [] and out[0].startswith('usage: arm-ftc '), name
+    assert '--ros-args' in '\n'.join(main_of('sim', '--help')[1])
+
+
+def test_descriptors_carry_the_ranges_and_rules(monkeypatch):
+    """`ros2 param describe`: read back through the node's describe_parameters service."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')  # this process's nodes only
+    import rclpy
+    from arm_ftc.nodes.controller import ControllerNode
+    from rcl_interfaces.srv import DescribeParameters
+    from rclpy.executors import SingleThreadedExecutor
+    context = rclpy.Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(EXAMPLE)], context=context)
+    try:
+        node = ControllerNode(context=context)
+        client = node.create_client(DescribeParameters, '/controller/describe_parameters')
+        names = ['controller.substeps', 'controller.gamma_numerator', 'controller.k1',
+                 'duration', 'controller.leakage', 'controller.adaptation_gain']
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        assert client.wait_for_service(timeout_sec=60)
+        future = client.call_async(DescribeParameters.Request(names=names))
+        executor.spin_until_future_complete(future, timeout_sec=60)
+        described = dict(zip(names, future.result().descriptors))
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    substeps = described['controller.substeps'].integer_range[0]
+    assert (substeps.from_value, substeps.to_value, substeps.step) == (1, MAX_SUBSTEPS, 1)
+    odd = described['controller.gamma_numerator'].integer_range[0]
+    assert (odd.from_value, odd.to_value, odd.step) == (1, 999, 2)
+    assert described['controller.k1'].floating_point_range[0].from_value == 0.0
+    assert described['controller.k1'].additional_constraints == '>= 0'
+    assert described['duration'].additional_constraints == '> 0'
+    assert described['controller.leakage'].additional_constraints == 'one of gamma, identity'
+    assert not described['controller.leakage'].floating_point_range
+    gain = described['controller.adaptation_gain']
+    assert gain.additional_constraints == (
+        'p diagonal or p*p entries, symmetric positive definite')
+    assert not gain.floating_point_range and not gain.integer_range
+    assert all(d.read_only and d.dynamic_typing for d in described.values())
+
+
+def test_ctrl_c_while_importing_is_one_line_and_130(tmp_path):
+    """The console scripts' wrapper, with a module whose import blocks until the signal."""
+    (tmp_path / 'slow_module.py').write_text(textwrap.dedent("""\
+        import sys
+        print('importing', flush=True)
+        sys.stdin.readline()
+        def main():
+            return 0
+    """))
+    script = ('import sys; from arm_ftc import entry; '
+              "entry.TARGETS['slow'] = 'slow_module:main'; sys.exit(entry.launch('slow'))")
+    env = subprocess_env()
+    env['PYTHONPATH'] = f"{tmp_path}{os.pathsep}{env['PYTHONPATH']}"
+    proc = subprocess.Popen([sys.executable, '-c', script], env=env, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline() == 'importing\n'
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert (proc.returncode, err.splitlines()) == (130, ['slow: interrupted while starting'])
+
+
+def test_ctrl_c_at_start_up_of_a_real_entry_point(tmp_path):
+    """Whenever the signal lands (importing, starting ROS, running): 130, no traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'arm_ftc.entry', 'arm-ftc', 'sim', '--params-file', str(EXAMPLE),
+         '--no-record'], env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True, cwd=tmp_path)
+    try:
+        time.sleep(0.5)  # into the imports on most machines; any later moment must hold too
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and 'Traceback' not in err, err
+    assert len(err.splitlines()) <= 1, err
+
+
+# -- every entry point over a corpus of bad inputs ---------------------------------------------
+
+def corpus_files(folder):
+    """Bad parameter files by name: each is refused by every command that reads one."""
+    folder = Path(folder)
+    files = {
+        'missing': str(folder / 'missing.yaml'),
+        'directory': str(folder),
+        'random_bytes': write(folder, 'noise.yaml', random.Random(0).randbytes(4096)),
+        'not_utf8': write(folder, 'latin.yaml', GOOD.replace('two_link', 'two_link  # caf\xe9')
+                          .encode('latin-1')),
+        'deep': write(folder, 'deep.yaml', '/**:\n  ros__parameters:\n    x: ' + '[' * 3000
+                      + ']' * 3000 + '\n'),
+        'alias_bomb': write(folder, 'bomb.yaml', alias_bomb()),
+        'duplicate_key': write(folder, 'duplicate.yaml', GOOD.replace(
+            '      k1: 10.0\n', '      k1: -5.0\n      k1: 10.0\n')),
+        'unknown_node': write(folder, 'unknown_node.yaml', GOOD + 'controller_node:\n  '
+                              'ros__parameters:\n    controller:\n      k1: 12.0\n'),
+        'misplaced': write(folder, 'misplaced.yaml', GOOD.replace(Q0_LINE, '') + 'controller:\n'
+                           '  ros__parameters:\n    plant:\n'
+                           '      initial_position: [1.3, -1.6]\n'),
+        'not_a_mapping': write(folder, 'list.yaml', '- 1\n- 2\n'),
+        'empty': write(folder, 'empty.yaml', ''),
+        'too_large': write(folder, 'large.yaml', '#' * (2 << 20)),
+        'partial_periods': write(folder, 'periods.yaml', GOOD.replace('duration: 20.0',
+                                                                      'duration: 0.2005')),
+        'huge_duration': write(folder, 'huge.yaml', GOOD.replace('duration: 20.0',
+                                                                 'duration: 1.0e+12')),
+        'invalid_yaml': write(folder, 'invalid.yaml', '/**:\n  ros__parameters: [unclosed\n'),
+    }
+    return files
+
+
+def node_cases(folder):
+    """Per node: its command lines that must be refused (the corpus, and its own parameters)."""
+    folder = Path(folder)
+    files = corpus_files(folder)
+    own = {
+        'plant': ['plant.substeps', 'plant.backlash.left'],
+        'reference': ['reference.type'],
+        'command_filter': ['command_filter.substeps', 'command_filter.r1'],
+        'controller': ['controller.substeps', 'controller.k1', 'controller.leakage'],
+        'recorder': ['recorder.output'],
+    }
+    bad = {'plant.substeps': '1000000000', 'plant.backlash.left': '[-1.0, 1.0]',
+           'reference.type': 'chirp', 'command_filter.substeps': '0',
+           'command_filter.r1': '[30.0]', 'controller.substeps': '1000000000',
+           'controller.k1': 'abc', 'controller.leakage': 'none', 'recorder.output': "''"}
+    cases = {}
+    for node in NODE_NAMES:
+        lines = [['--ros-args', '--params-file', path] for path in files.values()]
+        lines += [['--ros-args', '--params-file', str(EXAMPLE), '-p', f'{name}:={bad[name]}']
+                  for name in own[node]]
+        lines += [['--ros-args', '--params-file', str(EXAMPLE), '--bogus'],
+                  ['--ros-args', '--params-file', str(EXAMPLE), '-p', 'x'],
+                  ['--ros-args', '--params-file', str(EXAMPLE), '-r', '__ns:=bad-ns'],
+                  ['extra', '--ros-args', '--params-file', str(EXAMPLE)]]
+        cases[node] = lines
+    blocker = write(folder, 'blocker', '')
+    existing = fake_bag(folder / 'existing')
+    cases['recorder'] += [
+        ['--ros-args', '--params-file', str(EXAMPLE), '-p', f'recorder.output:={blocker}'],
+        ['--ros-args', '--params-file', str(EXAMPLE), '-p', f'recorder.output:={existing}']]
+    return cases
+
+
+def cli_cases(folder):
+    """`arm-ftc`, `sim` and `report` command lines that must be refused."""
+    folder = Path(folder)
+    files = corpus_files(folder)
+    blocker = write(folder, 'blocker', '')
+    existing = fake_bag(folder / 'existing_bag')
+    study_files = {
+        'huge': write(folder, 'huge_study.yaml', f'base: {EXAMPLE}\nvary:\n  controller.k1: '
+                      '{linspace: [1.0, 20.0, 1000000000]}\n'),
+        'bomb': write(folder, 'bomb_study.yaml', alias_bomb()),
+        'base': write(folder, 'base_study.yaml', f"base: {files['alias_bomb']}\n"),
+    }
+    arm_ftc = []
+    for path in files.values():
+        arm_ftc += [['loop', '--params-file', path], ['sim', '--params-file', path,
+                                                      '--no-record']]
+    arm_ftc += [
+        [], ['bogus'], ['sim'], ['loop'], ['params', 'extra'],
+        ['sim', '--params-file', str(EXAMPLE), '--output', ''],
+        ['sim', '--params-file', str(EXAMPLE), '--no-record', '--output', 'x'],
+        ['sim', '--params-file', str(EXAMPLE), '--output', existing],
+        ['sim', '--params-file', str(EXAMPLE), '--output', f'{blocker}/bag'],
+        ['sim', '--params-file', str(EXAMPLE), '--duration', '-1'],
+        ['sim', '--params-file', str(EXAMPLE), '--no-record', '--ros-args',
+         '-p', 'controller.k1:=abc'],
+        ['loop', '--params-file', str(EXAMPLE), '--duration', '1e12'],
+        ['report', str(folder / 'no_bag')], ['report', blocker],
+        ['report', str(folder), '--band', 'nan'], ['report', str(folder), '--band', '-1'],
+        ['report', str(folder), '--start', '-1'], ['report', str(folder), '--out', blocker],
+        ['compare', str(folder / 'no_bag')], ['compare', str(folder), '--out', blocker],
+        ['reproduce', '--duration', 'nan'], ['reproduce', '--out', blocker],
+        ['bench', '--repeats', '0'],
+        ['study', str(folder / 'no_study.yaml')], ['study', str(folder)],
+        ['study', files['random_bytes']], ['study', study_files['huge'], '--dry-run'],
+        ['study', study_files['bomb'], '--dry-run'], ['study', study_files['base'], '--dry-run'],
+        ['recover', str(folder / 'none.mcap'), str(folder / 'out')],
+        ['recover', blocker, str(folder / 'out')],
+        ['loop', '--params-file', str(EXAMPLE), '--ros-args', '-p', 'duration:=1.0'],
+    ]
+    sim = [['--ros-args', '--params-file', path] for path in files.values()]
+    sim += [['--no-record'], ['--no-record', '--ros-args', '--params-file', str(EXAMPLE),
+                              '-r', '__node:=x'],
+            ['--ros-args', '--params-file', str(EXAMPLE), '-p', f'recorder.output:={existing}'],
+            ['--no-record', '--ros-args', '--params-file', str(EXAMPLE), '--bogus']]
+    report = [[str(folder / 'no_bag')], [str(folder), '--band', 'nan'],
+              [str(folder), '--out', blocker], ['--bogus']]
+    return {'arm-ftc': arm_ftc, 'sim': sim, 'report': report}
+
+
+@pytest.mark.parametrize('script', ('arm-ftc', 'sim', 'report') + NODE_NAMES)
+def test_every_entry_point_refuses_bad_input_with_one_line(script, tmp_path):
+    cases = {**cli_cases(tmp_path), **node_cases(tmp_path)}[script]
+    batch = tmp_path / 'cases.json'
+    batch.write_text(json.dumps([[script, arguments] for arguments in cases]))
+    done = subprocess.run([sys.executable, str(ROOT / 'test' / 'run_entry_points.py'),
+                           str(batch)], env=subprocess_env(), capture_output=True, text=True,
+                          timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    for arguments, result in zip(cases, json.loads(done.stdout)):
+        lines = result['stderr'].splitlines()
+        case = f"{script} {' '.join(arguments)}"[:300]
+        assert 'Traceback' not in result['stderr'], (case, result['stderr'])
+        assert (result['status'], len(lines)) == (2, 1), (case, result)
+        assert lines[0].startswith(f"{'arm-ftc' if script in ('sim', 'report') else script}"), (
+            case, lines)
+
+
+def test_the_corpus_names_every_file_problem_as_its_own_line(tmp_path):
+    """The messages of the file corpus, as the loop prints them: what is wrong, and where."""
+    expected = {
+        'missing': 'does not exist', 'directory': 'is a directory, not a file',
+        'random_bytes': 'is not UTF-8 text', 'not_utf8': 'is not UTF-8 text',
+        'deep': 'nests deeper than 32 levels', 'alias_bomb': 'uses a YAML anchor or alias',
+        'duplicate_key': "gives 'k1' twice", 'unknown_node': 'is for no node of the graph',
+        'misplaced': "is set for node 'controller'", 'not_a_mapping': 'must map node names',
+        'empty': 'must map node names', 'too_large': 'is larger than 1 MiB',
+        'partial_periods': 'must be a whole number of control periods',
+        'huge_duration': 'a run has at most', 'invalid_yaml': 'is not valid YAML at line 3',
+    }
+    files = corpus_files(tmp_path)
+    assert set(files) == set(expected)
+    for name, path in files.items():
+        with pytest.raises(ConfigError) as info:
+            load_config(path)
+        assert expected[name] in str(info.value), (name, str(info.value))
+    assert load_parameter_file(EXAMPLE)['controller.k1'] == 10.0
