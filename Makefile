@@ -23,7 +23,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 	touch $@
 
 sim: $(STAMP)
-	$(BIN)/arm-ftc sim --params-file $(PARAMS)
+	$(BIN)/arm-ftc sim --params-file $(PARAMS) --overwrite
 
 reproduce: $(STAMP)
 	$(BIN)/arm-ftc reproduce --out docs/results

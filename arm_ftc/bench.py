@@ -124,10 +124,8 @@ def free_domain(first, tries=6, listen=1.0):
 
 
 def _load(config_path, duration):
-    from arm_ftc.parameters import load_parameter_file, resolve
-    given = load_parameter_file(config_path)
-    given['duration'] = duration
-    return resolve(given)
+    from arm_ftc.parameters import load_config
+    return load_config(config_path, {'duration': duration})
 
 
 def _kill(process, grace=5.0):
@@ -510,7 +508,7 @@ def bench_report(bag, repeats, work):
 def peak_rss_of_sim(config_path, duration, work):
     work.mkdir(parents=True, exist_ok=True)
     argv = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(config_path),
-            '--duration', repr(duration), '--output', str(work / 'bag')]
+            '--duration', repr(duration), '--output', str(work / 'bag'), '--overwrite']
     status, wall, rss, _out, err = run_measured(
     argv, _child_env(), work, timeout=120 + 0.05 * duration * 1000)
     return rss, wall, (f'exit {status}: {_tail(err)}' if status != 0 else '')

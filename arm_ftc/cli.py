@@ -79,13 +79,13 @@ def cmd_sim(args):
     if args.output is not None and not args.output.strip():
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
     arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
-    files = [a for flag, a in zip(arguments, arguments[1:]) if flag == '--params-file']
-    if not files:
-        raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
     overrides = {'duration': args.duration} if args.duration is not None else {}
-    recorder = GraphParameters(arguments, overrides).view('recorder')
+    graph = GraphParameters(arguments, overrides)
+    if not graph.files:
+        raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
+    recorder = graph.view('recorder')
     output = None if args.no_record else (
-        args.output or recorder.get('recorder.output') or default_output(files[0]))
+        args.output or recorder.get('recorder.output') or default_output(graph.files[0]))
     overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
     result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,

@@ -9,6 +9,7 @@ module imports nothing else for the same reason.
 `python -m arm_ftc.entry NAME ARGS` runs the console script NAME as installed.
 """
 import importlib
+import os
 import sys
 
 TARGETS = {
@@ -36,6 +37,9 @@ def launch(name):
     except KeyboardInterrupt:
         print(f'{name}: interrupted', file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout left (`plant --help | head`)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 def arm_ftc():

@@ -282,7 +282,7 @@ def scalar_value(text):
     """
     Type an unquoted scalar as rcl's parameter parser does (bool, then integer, then double).
 
-    That is YAML 1.2's reading, not PyYAML's 1.1: `1e1` is 10.0, `1_000` and `~` are strings.
+    Closer to YAML 1.2 than PyYAML's 1.1: `1e1` is 10.0, `1_000` and `~` are strings.
     """
     if text in _TRUE or text in _FALSE:
         return text in _TRUE
@@ -504,6 +504,21 @@ def split_ros_arguments(argv):
     return program, ros_arguments(argv)
 
 
+# rcl keeps one value per parameter and node key in a variant that a later value of another type
+# does not clear; rclpy reads the first field set, in this order. So a later value is kept only
+# if its type comes first here (an integer replaces a double; a string does not).
+_RCL_TYPES = ('bool', 'integer', 'double', 'string', 'bool array', 'integer array',
+              'double array', 'string array')
+
+
+def _rcl_type(value):
+    """Return the index in _RCL_TYPES of how rcl stores `value`, or None for an empty list."""
+    scalar = {bool: 0, int: 1, float: 2, str: 3}
+    if isinstance(value, list):
+        return 4 + scalar[type(value[0])] if value and type(value[0]) in scalar else None
+    return scalar.get(type(value))
+
+
 def _key_pattern(key):
     """Compile rcl's node key (wildcards `/**` and `/*`) into a regular expression."""
     key = key if key.startswith('/') else '/' + key
@@ -545,8 +560,9 @@ class GraphParameters:
 
     def __init__(self, arguments=(), overrides=None):
         self.entries = {}  # node key -> {name: (value, origin)}
-        self.rules = []    # (key, name, value, origin) of each -p rule
-        self.files = []
+        self.rules = []    # (key, name, value, origin, value text) of each -p rule
+        self.files = []    # the --params-file paths, in order
+        self.kept = {}     # (key, name) -> (value rcl keeps, its origin, the origin it ignores)
         namespace, renamed = {}, {}
         arguments = list(arguments)
         i = 0
@@ -607,7 +623,16 @@ class GraphParameters:
         return node or '/**', name, value
 
     def _enter(self, key, values):
-        self.entries.setdefault(key, {}).update(values)
+        entry = self.entries.setdefault(key, {})
+        for name, (value, where) in values.items():
+            if name in entry:
+                old, old_where = entry[name]
+                kinds = _rcl_type(old), _rcl_type(value)
+                if None not in kinds and kinds[0] < kinds[1] and not same_value(old, value):
+                    self.kept[key, name] = (old, old_where, where)
+                else:
+                    self.kept.pop((key, name), None)
+            entry[name] = (value, where)
 
     def _matched(self, key):
         pattern = _key_pattern(key)
@@ -678,14 +703,28 @@ class GraphParameters:
         return out
 
     def config(self, node=None):
-        """Return the resolved Config of `node`, or of the whole graph (node None)."""
+        """
+        Return the resolved Config of `node`, or of the whole graph (node None).
+
+        The whole graph's is checked node by node first, so that its errors are the nodes'.
+        """
         if node is None:
+            for each in NODES:
+                self.config(each)
             return resolve(self.given())
         view = self.views[node]
         for parameter in parameters_of(*NODES[node]):
             if parameter.required and parameter.name not in view:
                 self._explain_missing(node, parameter.name)
-        return resolve(view, NODES[node])
+        config = resolve(view, NODES[node])
+        for (key, name), (old, old_where, where) in self.kept.items():
+            if self.origins[node].get(name) == where and name in config:
+                new = self.views[node][name]
+                raise ConfigError(
+                    f'{where} does not replace {name} = {old!r} of {old_where} for rcl, which '
+                    f'keeps the earlier {_RCL_TYPES[_rcl_type(old)]} over a later '
+                    f'{_RCL_TYPES[_rcl_type(new)]}: write both as {_RCL_TYPES[_rcl_type(new)]}s')
+        return config
 
     def _explain_missing(self, node, name):
         for key, values in self.entries.items():

@@ -211,9 +211,6 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     _check_remaps(ros_args)
     graph = GraphParameters(arguments, overrides)
     config = graph.config()
-    for name in [cls.node_name for cls in GRAPH_NODES if cls.node_name not in leave_out] + (
-            ['recorder'] if output is not None else []):
-        graph.config(name)  # each node's own rules, with its name in the message
     if output is not None:
         check_bag_output(output, overwrite)
     with graph_context(arguments, join_network) as context:

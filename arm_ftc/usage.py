@@ -8,8 +8,9 @@ USAGE = ('usage: ros2 run arm_ftc {node} --ros-args --params-file FILE [-p NAME:
          '[-r FROM:=TO ...]')
 
 
-def _wrapped(text, indent):
-    return textwrap.fill(text, 99, initial_indent=indent, subsequent_indent=indent)
+def _wrapped(text, indent, subsequent=None):
+    return textwrap.fill(text, 99, initial_indent=indent,
+                         subsequent_indent=indent if subsequent is None else subsequent)
 
 
 def node_usage(node, doc=''):
@@ -25,7 +26,8 @@ def node_usage(node, doc=''):
                           ('records' if node == 'recorder' else 'subscribes to', read)):
         if chosen:
             lines.append(f'{title}:')
-            lines += [f'  {t.name} ({t.type_name}): {t.content}' for t in chosen]
+            lines += [_wrapped(f'{t.name} ({t.type_name}): {t.content}', '  ', '      ')
+                      for t in chosen]
             lines.append('')
     lines.append(f"parameters, from the sections '{node}' and '/**' of FILE and from -p:")
     for parameter in parameters_of(*NODES[node]):

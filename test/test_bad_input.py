@@ -188,6 +188,35 @@ def test_rcl_drops_a_string_override_of_a_number_and_the_node_refuses_it():
                                  'number'])
 
 
+def test_rcl_keeps_an_earlier_value_of_another_type(tmp_path, monkeypatch):
+    """
+    Refuse `-p duration:=0.5` over a file's `duration: 20`, which rcl ignores.
+
+    rcl keeps one variant per parameter that a later value of another type does not clear, and
+    rclpy reads its first field set: an integer before a double, a double before a string.
+    """
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    import rclpy
+    from rclpy.node import Node
+    path = variant(tmp_path, 'duration: 20.0', 'duration: 20')
+    context = rclpy.Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', path, '-p', 'duration:=0.5'],
+               context=context)
+    try:
+        node = Node('plant', context=context)
+        assert node._parameter_overrides['duration'].value == 20  # what rcl gives the node
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    for script, prefix in (('plant', 'plant'), ('sim', 'arm-ftc sim')):
+        status, _, err = main_of(script, '--ros-args', '--params-file', path,
+                                 '-p', 'duration:=0.5')
+        assert (status, err) == (2, [
+            f"{prefix}: -p duration:=0.5 does not replace duration = 20 of section '/**' of "
+            f'{path!r} for rcl, which keeps the earlier integer over a later double: write both '
+            'as doubles'])
+
+
 def test_a_value_rcl_changed_is_refused_by_the_node(monkeypatch):
     """The last guard: what rcl gave a node must be what the graph model says it reads."""
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')

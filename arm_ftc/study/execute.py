@@ -165,10 +165,10 @@ def execute(task):
     params = folder / 'params.yaml'
     params.write_text(task['params_yaml'])
     bag = Path(task['bag']) if task.get('bag') else folder / 'bag'
-    from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
+    from arm_ftc.parameters import ConfigError, load_config
     from arm_ftc.runner import run_graph
     try:
-        config = resolve(load_parameter_file(params))
+        config = load_config(params)
         run = run_graph(params, {}, output=bag, overwrite=True)
     except ConfigError as error:
         return {'status': 'invalid', 'reason': _one_line(error)}
