@@ -14,7 +14,7 @@ import sys
 
 TARGETS = {
     'arm-ftc': 'arm_ftc.cli:main',
-    'sim': 'arm_ftc.runner:main',
+    'sim': 'arm_ftc.cli:sim_main',
     'report': 'arm_ftc.cli:report_main',
     'plant': 'arm_ftc.nodes.plant:main',
     'reference': 'arm_ftc.nodes.reference:main',

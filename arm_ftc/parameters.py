@@ -445,7 +445,7 @@ def file_sections(path):
             raise ConfigError(f'parameter file {str(path)!r}: section {key!r} has {other!r} '
                               "beside 'ros__parameters'")
         values = {}
-        for name, value in _flatten(body['ros__parameters'] or {}):
+        for name, value in flatten(body['ros__parameters'] or {}):
             if name in values:
                 raise ConfigError(f'parameter file {str(path)!r}: section {key!r} gives '
                                   f'{name!r} twice')
@@ -460,14 +460,15 @@ def file_sections(path):
     return sections
 
 
-def _flatten(mapping, prefix=''):
+def flatten(mapping, prefix=''):
+    """Yield (dotted full name, value) of every leaf of a nested mapping."""
     if not isinstance(mapping, dict):
         raise ConfigError(f"'ros__parameters' of {prefix or 'a section'} must map names to "
                           'values')
     for key, value in mapping.items():
         name = f'{prefix}{key}'
         if isinstance(value, dict):
-            yield from _flatten(value, name + '.')
+            yield from flatten(value, name + '.')
         else:
             yield name, value
 
@@ -735,14 +736,17 @@ class GraphParameters:
                     "'/**'")
 
 
-def load_config(path, overrides=None):
+def load_config(path, overrides=None, sections=None):
     """
     Read and check the parameter file at `path` as the whole graph reads it; return its Config.
 
-    `overrides` ({name: value}) replace what the file sets, for every node. This is the one
-    loader of the command line, the runner, the nodes and the ROS-free loop.
+    `overrides` ({name: value}) replace what the file sets, for every node. With `sections`,
+    only their parameters (and the shared ones) are returned. This is the one loader of the
+    command line, the runner, the nodes and the ROS-free loop.
     """
-    return GraphParameters(['--params-file', str(path)], overrides).config()
+    graph = GraphParameters(['--params-file', str(path)], overrides)
+    config = graph.config()
+    return config if sections is None else resolve(graph.given(), sections)
 
 
 def load_parameter_file(path):
@@ -977,6 +981,11 @@ def to_parameter_file(config, sections=RUN_SECTIONS):
             node = node.setdefault(part, {})
         node[leaf] = value
     return yaml.safe_dump({'/**': {'ros__parameters': nested}}, sort_keys=False)
+
+
+def from_parameter_file(text):
+    """Read the text `to_parameter_file` writes back into {full name: value}."""
+    return dict(flatten(yaml.safe_load(text)['/**']['ros__parameters']))
 
 
 def describe_markdown():

@@ -17,6 +17,7 @@ import textwrap
 import time
 import tracemalloc
 
+from arm_ftc.nodes.rclpy_private import parameter_values
 from arm_ftc.parameters import (
     ConfigError,
     GraphParameters,
@@ -204,7 +205,7 @@ def test_rcl_keeps_an_earlier_value_of_another_type(tmp_path, monkeypatch):
                context=context)
     try:
         node = Node('plant', context=context)
-        assert node._parameter_overrides['duration'].value == 20  # what rcl gives the node
+        assert parameter_values(node)['duration'] == 20  # what rcl gives the node
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
@@ -329,7 +330,7 @@ def test_yaml_numbers_are_typed_as_rcl_types_them(tmp_path, monkeypatch):
     rclpy.init(args=['test', '--ros-args', '--params-file', path], context=context)
     try:
         node = Node('scalars', context=context)
-        rcl = {name: p.value for name, p in node._parameter_overrides.items()}
+        rcl = parameter_values(node)
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
