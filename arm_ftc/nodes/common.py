@@ -102,7 +102,7 @@ class GraphNode(Node):
             return self.bus.counts(self.resolve_topic_name(topic.name))
         return self.count_publishers(topic.name), self.count_subscribers(topic.name)
 
-    def graph_publisher(self, msg_type, topic):
+    def graph_publisher(self, msg_type, topic, qos=GRAPH_QOS):
         """
         Create the GraphPublisher of a graph topic.
 
@@ -113,7 +113,7 @@ class GraphNode(Node):
         that.
         """
         publisher = GraphPublisher(
-            self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
+            self, self.create_publisher(msg_type, topic.name, qos), topic)
         self.graph_publishers.append(publisher)
         return publisher
 
