@@ -262,10 +262,14 @@ def parameters_of(*sections):
     return [p for p in SCHEMA.values() if p.section in wanted or wanted.intersection(p.readers)]
 
 
+# name -> the graph nodes that read it, in NODES order
+_READERS = {name: [node for node, sections in NODES.items()
+                   if any(p.name == name for p in parameters_of(*sections))] for name in SCHEMA}
+
+
 def readers_of(name):
     """Return the graph nodes that read parameter `name`, in NODES order."""
-    return [node for node, sections in NODES.items()
-            if any(p.name == name for p in parameters_of(*sections))]
+    return _READERS.get(name, [])
 
 
 class Config(dict):
@@ -736,12 +740,12 @@ class GraphParameters:
         if node is None:
             for each in NODES:
                 self.config(each)
-            return resolve(self.given())
+            return resolve(self.given(), model=self._model())
         view = self.views[node]
         for parameter in parameters_of(*NODES[node]):
             if parameter.required and parameter.name not in view:
                 self._explain_missing(node, parameter.name)
-        config = resolve(view, NODES[node])
+        config = resolve(view, NODES[node], self._model())
         for (key, name), (old, old_where, where) in self.kept.items():
             if self.origins[node].get(name) == where and name in config:
                 new = self.views[node][name]
@@ -750,6 +754,12 @@ class GraphParameters:
                     f'keeps the earlier {_RCL_TYPES[_rcl_type(old)]} over a later '
                     f'{_RCL_TYPES[_rcl_type(new)]}: write both as {_RCL_TYPES[_rcl_type(new)]}s')
         return config
+
+    def _model(self):
+        """Build the arm model once: every node reads the run parameters that name it alike."""
+        if not hasattr(self, '_built_model'):
+            self._built_model = make_run_model(self.given())
+        return self._built_model
 
     def _explain_missing(self, node, name):
         for key, values in self.entries.items():
@@ -784,17 +794,19 @@ def load_parameter_file(path):
     return GraphParameters(['--params-file', str(path)]).given()
 
 
-def resolve(given, sections=SECTIONS):
+def resolve(given, sections=SECTIONS, model=None):
     """
     Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
 
     Only the parameters of `sections` (and the shared run parameters) are checked and returned,
     so each node validates what it uses; names that belong to no section are always an error.
+    `model`, the arm model `given` names when the caller has built it already, saves building it
+    again (a URDF model takes a while).
     """
     for name in given:
         check_known(name)
     declared = parameters_of(*sections)
-    model = make_run_model(given)
+    model = make_run_model(given) if model is None else model
     values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
     _check_timing(values)
     if 'plant' in sections:

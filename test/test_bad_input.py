@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 import tracemalloc
 
 from arm_ftc.nodes.rclpy_private import parameter_values
@@ -563,19 +562,28 @@ def test_ctrl_c_while_importing_is_one_line_and_130(tmp_path):
 
 
 def test_ctrl_c_at_start_up_of_a_real_entry_point(tmp_path):
-    """Whenever the signal lands (importing, starting ROS, running): 130, no traceback."""
+    """
+    Ctrl-C once `arm-ftc sim` is importing its modules: 130, one line, no traceback.
+
+    `-X importtime` tells when arm_ftc.parameters has been imported: from there on the console
+    script's guard (arm_ftc.entry) holds, whether the imports or the run are under way.
+    """
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'arm_ftc.entry', 'arm-ftc', 'sim', '--params-file', str(EXAMPLE),
-         '--no-record'], env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True, cwd=tmp_path)
+        [sys.executable, '-X', 'importtime', '-m', 'arm_ftc.entry', 'arm-ftc', 'sim',
+         '--params-file', str(EXAMPLE), '--no-record'], env=subprocess_env(),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
-        time.sleep(0.5)  # into the imports on most machines; any later moment must hold too
+        for line in proc.stderr:
+            if line.rstrip().endswith('arm_ftc.parameters'):
+                break
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
+    lines = [line for line in err.splitlines() if not line.startswith('import time:')]
     assert proc.returncode == 130 and 'Traceback' not in err, err
-    assert len(err.splitlines()) <= 1, err
+    assert lines in (['arm-ftc: interrupted while starting'], ['arm-ftc: interrupted'],
+                     ['arm-ftc sim: interrupted'], []), lines
 
 
 # -- every entry point over a corpus of bad inputs ---------------------------------------------
