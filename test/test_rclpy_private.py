@@ -62,3 +62,23 @@ def test_parameter_overrides_lists_every_name_given_on_the_command_line(context,
 def test_rcl_error_is_what_rcl_raises_for_a_bad_argument(context):
     with pytest.raises(rclpy_private.RCLError, match='parameter override rule'):
         rclpy.init(args=['probe', '--ros-args', '-p', 'no_value'], context=context)
+
+
+def test_parameter_values_reads_each_value_given(context, tmp_path):
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    number: 1.5\n    numbers: [1.0, 2.0]\n'
+                      '    empty: []\n')
+    rclpy.init(args=['probe', '--ros-args', '--params-file', str(params), '-p', 'flag:=true'],
+               context=context)
+    node = rclpy.create_node('values_probe', context=context)
+    try:
+        values = rclpy_private.parameter_values(node)
+    finally:
+        node.destroy_node()
+    assert values == {'number': 1.5, 'numbers': [1.0, 2.0], 'empty': None, 'flag': True}
+    assert type(values['numbers']) is list
+
+
+def test_unknown_ros_args_error_is_what_rclpy_raises_for_an_unknown_flag(context):
+    with pytest.raises(rclpy_private.UnknownROSArgsError, match='--bogus'):
+        rclpy.init(args=['probe', '--ros-args', '--bogus'], context=context)

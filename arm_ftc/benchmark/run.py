@@ -536,7 +536,7 @@ def peak_rss_of_sim(config_path, duration, work):
     """Run `arm-ftc sim` in a child process; return (peak RSS in MiB, wall s, error or '')."""
     work.mkdir(parents=True, exist_ok=True)
     argv = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(config_path),
-            '--duration', repr(duration), '--output', str(work / 'bag')]
+            '--duration', repr(duration), '--output', str(work / 'bag'), '--overwrite']
     status, wall, rss, _out, err = run_measured(argv, _child_env(), work,
                                                 timeout=120 + 0.05 * duration * 1000)
     return rss, wall, (f'exit {status}: {_tail(err)}' if status != 0 else '')

@@ -3,13 +3,15 @@ Every use of rclpy's private API in arm_ftc, so that a change in rclpy breaks th
 
 test/test_rclpy_private.py checks each of them against the installed rclpy.
 """
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 
-__all__ = ['parameter_overrides', 'raw_publisher', 'RCLError']
+__all__ = ['parameter_overrides', 'parameter_values', 'raw_publisher', 'RCLError',
+           'UnknownROSArgsError']
 
 # RCLError is what rclpy.init and Node raise when rcl rejects the command line or a parameter
-# file. rclpy re-exports it nowhere public, and catching Exception instead would also turn our
-# own bugs into one-line "bad argument" exits.
+# file, UnknownROSArgsError what rclpy.init raises for a flag rcl does not know. rclpy re-exports
+# them nowhere public, and catching Exception instead would also turn our own bugs into
+# one-line "bad argument" exits.
 
 
 def raw_publisher(publisher):
@@ -34,3 +36,18 @@ def parameter_overrides(node):
     declares, is otherwise ignored without a word.
     """
     return list(node._parameter_overrides)
+
+
+def parameter_values(node):
+    """
+    Return {name: value} of what the command line and parameter files gave `node`.
+
+    The values of Node._parameter_overrides, arrays as lists; None where rcl has no value (an
+    empty list in a file). Read before the node declares anything, so that the values can be
+    checked before they are declared (nodes.common.declare_and_resolve).
+    """
+    values = {}
+    for name, parameter in node._parameter_overrides.items():
+        value = parameter.value
+        values[name] = value.tolist() if hasattr(value, 'tolist') else value
+    return values

@@ -7,7 +7,14 @@ from arm_ftc import topics
 from arm_ftc.bag.writer import BagWriter
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
-from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
+from arm_ftc.nodes.rclpy_private import parameter_values
+from arm_ftc.parameters import (
+    check_bag_output,
+    ConfigError,
+    GraphParameters,
+    RUN_SECTIONS,
+    to_parameter_file,
+)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -21,7 +28,8 @@ RUN_INFO_FILE = 'run_info.yaml'
 
 
 class RecorderNode(GraphNode):
-    """Subscribes raw (serialized) to every topic and writes the bytes as they came.
+    """
+    Subscribes raw (serialized) to every topic and writes the bytes as they came.
 
     Raw subscriptions deliver exactly the CDR bytes on the wire; re-serialising a message with
     rclpy would add uninitialised padding. In lockstep every topic carries one message per step,
@@ -35,17 +43,31 @@ class RecorderNode(GraphNode):
     """
 
     node_name = 'recorder'
+    section = 'recorder'
 
     def __init__(self, subscribe=True, **kwargs):
-        """subscribe=False: no DDS subscriptions; the nodes of this process hand their messages
-        to `intake` (GraphNode.record_in_process, the one-process runner)."""
-        super().__init__(self.node_name, sections=SECTIONS, **kwargs)
+        """
+        Make the recorder; with subscribe=False it takes the messages in-process only.
+
+        The nodes of this process then hand it their messages through `intake`
+        (GraphNode.record_in_process, the one-process runner). The bag's parameter record is the
+        run as the graph's nodes read it (each from its own section and `/**`): the
+        GraphParameters of the node's arguments, or of its parameters when it was made without
+        them.
+        """
+        super().__init__(self.node_name, **kwargs)
         cfg = self.config
-        self.bag = BagWriter(cfg['recorder.output'], overwrite=cfg['recorder.overwrite'])
-        self.bag.add_metadata(
-    CONFIG_RECORD, {
-        'parameters_yaml': to_parameter_file(
-            cfg, RUN_SECTIONS)})
+        graph = self.graph or GraphParameters(overrides={
+            name: value for name, value in parameter_values(self).items() if value is not None})
+        run = graph.config()
+        self.preflight(cfg)
+        try:
+            self.bag = BagWriter(cfg['recorder.output'], overwrite=cfg['recorder.overwrite'])
+        except OSError as error:
+            raise ConfigError(f"cannot write the bag to {cfg['recorder.output']!r}: "
+                              f'{error.strerror or error}') from None
+        self.bag.add_metadata(CONFIG_RECORD,
+                              {'parameters_yaml': to_parameter_file(run, RUN_SECTIONS)})
         self.queues = {}
         self.written = {}
         self.clock_ns = 0
@@ -56,8 +78,8 @@ class RecorderNode(GraphNode):
             name = self.resolve_topic_name(topic.name)
             self.intake[topic] = partial(self._on_message, name)
             if subscribe:
-                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name, self.intake[topic],
-                                         topics.GRAPH_QOS, raw=True)
+                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
+                                         self.intake[topic], topics.GRAPH_QOS, raw=True)
             self.publisher_of[name] = topic.publisher
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.names.append(name)
@@ -77,6 +99,11 @@ class RecorderNode(GraphNode):
             self.bag.add_topic(name, topic.type_name, [topics.LATCHED_QOS])
             self.empty.add(name)
         self.wait_for('every topic of the graph (all nodes)')
+
+    @staticmethod
+    def preflight(config):
+        """Check that the bag directory is writable, and holds no bag unless recorder.overwrite."""
+        check_bag_output(config['recorder.output'], config['recorder.overwrite'])
 
     def awaited_inputs(self):
         step = self.written[self.clock_name]
@@ -138,7 +165,8 @@ class RecorderNode(GraphNode):
         return self.message_count + sum(len(q) for q in self.queues.values())
 
     def finish(self, run_info=None):
-        """Write what an interrupted step left queued, then close the bag (idempotent).
+        """
+        Write what an interrupted step left queued, then close the bag (idempotent).
 
         `run_info` (wall-clock figures) goes to run_info.yaml beside the bag, not into it, so
         that the same configuration still gives the same bag, byte for byte.
@@ -156,12 +184,16 @@ class RecorderNode(GraphNode):
         self.empty = set(self.names)
         self.bag.close()
         if run_info:
-            (Path(self.config['recorder.output']) /
-     RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
+            path = Path(self.config['recorder.output']) / RUN_INFO_FILE
+            path.write_text(yaml.safe_dump(run_info))
 
     def after_run(self):
-        """Close the bag and leave: the nodes that wait in flush_publishers take the recorder's
-        leaving as the sign that it has everything."""
+        """
+        Close the bag and leave.
+
+        The nodes that wait in flush_publishers take the recorder's leaving as the sign that it
+        has everything.
+        """
         self.finish()
 
     def destroy_node(self):
