@@ -10,6 +10,14 @@ message from outside the graph) are parsed in full and checked the same way.
 
 A message of the wrong length, with a non-finite value or with the wrong joint names raises
 `MessageError`; the node logs it and keeps its last valid input (see `arm_ftc.nodes.common`).
+
+Every message of a lockstep graph carries the stamp of its step, t_k = k h, so that a node and
+the recorder match it to its step (`arm_ftc.nodes.stamps`): /clock its time, JointState its
+header stamp, and a Float64MultiArray, which has no header, in its layout's padding: data_offset
+is 1 and data[0] is t_k in seconds (exactly k h / 1e9; a whole number of nanoseconds), before
+the data its dimensions describe. A reader that honours data_offset, as the message definition
+asks, reads the same values as from an unstamped array. Free-running (lockstep: false) arrays
+carry no stamp, so that a ros2_control forward command controller reads them as they are.
 """
 from math import isfinite
 from operator import itemgetter
@@ -21,6 +29,7 @@ import numpy as np
 
 _STAMP = struct.Struct('<iI')
 _COUNT = struct.Struct('<I')
+_FLOAT = struct.Struct('<d')
 _BODY = 4  # the CDR encapsulation header precedes the body; alignment counts from the body
 
 
@@ -38,6 +47,32 @@ def clock_message(ns):
 
 def clock_ns(data):
     return stamp_ns(*_STAMP.unpack_from(data, _BODY))
+
+
+CLOCK_LENGTH = _BODY + _STAMP.size
+
+
+def decode_clock(data, topic):
+    """Return the time of a rosgraph_msgs/Clock, in nanoseconds, checked."""
+    if len(data) != CLOCK_LENGTH:
+        raise MessageError(f'{topic}: malformed Clock ({len(data)} bytes, expected '
+                           f'{CLOCK_LENGTH})')
+    return clock_ns(data)
+
+
+def format_stamp(ns):
+    """Return a stamp in seconds as a message shows it: '0.049', '12', exact to the ns."""
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return f'{sec}.{nsec:09d}'.rstrip('0').rstrip('.')
+
+
+def _array_stamp(seconds, topic):
+    """Return the stamp an array carries in data[0], in nanoseconds; it must be exact."""
+    ns = round(seconds * 1e9) if isfinite(seconds) else None
+    if ns is None or ns < 0 or ns / 1e9 != seconds:
+        raise MessageError(f'{topic}: stamp {seconds!r} (data[0]) is not a time of the graph, '
+                           'a whole number of nanoseconds')
+    return ns
 
 
 def _align(offset, size):
@@ -194,6 +229,22 @@ class JointStateCodec:
         return (stamp, position.copy(), velocity.copy(),
                 effort.copy() if len(effort) == self.n else None)
 
+    def stamp_of(self, data, with_effort):
+        """
+        Return the stamp of a message in this codec's layout, or None for any other layout.
+
+        The recorder files a message under a step only in the graph's own layout (its joint
+        names and sequence lengths; with or without effort): every sample of a topic in a bag
+        then has one layout. The numbers are not checked; the bag holds them as they came.
+        """
+        layout = self._layouts.get(len(data))
+        if layout is None or layout.with_effort != with_effort:
+            return None
+        values = layout.whole.unpack(data)
+        if layout.fixed_of(values) != layout.fixed:
+            return None
+        return stamp_ns(values[1], values[2])
+
     @staticmethod
     def _check_finite(topic, position, velocity):
         for field, values in (('position', position), ('velocity', velocity)):
@@ -203,78 +254,127 @@ class JointStateCodec:
 
 class ArrayCodec:
     """
-    Float64MultiArray with a labelled row-major layout.
+    Float64MultiArray with a labelled row-major layout, stamped or not.
 
     Rows are named by `row_labels`, columns by `column_labels` (joint or parameter names). A
-    single row is a one-dimensional layout.
+    single row is a one-dimensional layout. A `stamped` codec puts the step's stamp in data[0]
+    with data_offset 1 (see the module's docstring); `encode` then takes it as `stamp_ns`.
     """
 
-    def __init__(self, row_labels, column_labels):
+    def __init__(self, row_labels, column_labels, stamped=False):
         self.rows = list(row_labels)
         self.columns = list(column_labels)
+        self.stamped = stamped
         self.size = len(self.rows) * len(self.columns)
         cols = len(self.columns)
         dims = []
         if len(self.rows) > 1:
             dims.append((','.join(self.rows), len(self.rows), self.size))
         dims.append((','.join(self.columns), cols, cols))
-        self._template = cdr.float64_multi_array(np.zeros(self.size), dims)
-        self._data_offset = len(self._template) - 8 * self.size
+        offset = 1 if stamped else 0
+        self._template = cdr.float64_multi_array(np.zeros(self.size + offset), dims,
+                                                 data_offset=offset)
+        self._data_offset = len(self._template) - 8 * (self.size + offset)
         self._head = self._template[:self._data_offset]
         self._length = len(self._template)
         # decoded to Python floats: see JointStateCodec
-        self._values = struct.Struct(f'<{self.size}d')
+        self._values = struct.Struct(f'<{self.size + offset}d')
 
-    def encode(self, *rows):
-        values = []
+    def encode(self, *rows, stamp_ns=None):
+        values = [stamp_ns / 1e9] if self.stamped else []
         for row in rows:
             values += row.ravel().tolist() if isinstance(row, np.ndarray) else row
-        if len(values) != self.size:
-            raise ValueError(f"{len(values)} values for {' then '.join(self.rows)} of "
-                             f"{', '.join(self.columns)} ({self.size} expected)")
+        if len(values) != self.size + self.stamped:
+            raise ValueError(f'{len(values) - self.stamped} values for '
+                             f"{' then '.join(self.rows)} of {', '.join(self.columns)} "
+                             f'({self.size} expected)')
         return self._head + self._values.pack(*values)
 
     def decode(self, data, topic):
+        """Return the values of a message, checked (see decode_with_stamp)."""
+        return self.decode_with_stamp(data, topic)[1]
+
+    def decode_with_stamp(self, data, topic):
+        """
+        Return (stamp in ns or None, values) of a message, checked.
+
+        A stamped codec requires the stamp; an unstamped one skips the padding data_offset
+        names, so it reads a stamped array's values too.
+        """
+        stamp = None
         if len(data) == self._length and data[:self._data_offset] == self._head:
             values = self._values.unpack_from(data, self._data_offset)
+            if self.stamped:
+                stamp, values = values[0], values[1:]
             finite = all(map(isfinite, values))
             values = np.array(values)
         else:
-            values = self._parse(data, topic).copy()
+            offset, values = self._parse(data, topic)
+            if self.stamped:
+                if offset != 1 or not len(values):
+                    raise MessageError(
+                        f'{topic}: {values[offset:].tolist()} without the step stamp of the '
+                        f"graph's arrays (data_offset {offset}, expected 1: data[0] is t_k)")
+                stamp = values[0]
+            values = values[offset:].copy()
             if len(values) != self.size:
                 raise MessageError(f'{topic}: {len(values)} values, expected {self.size} '
                                    f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
             finite = np.isfinite(values).all()
+        if stamp is not None:
+            stamp = _array_stamp(float(stamp), topic)
         if not finite:
             raise MessageError(f'{topic}: non-finite value in {values.tolist()}')
-        return values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1 else values
+        values = (values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1
+                  else values)
+        return stamp, values
+
+    def stamp_of(self, data):
+        """
+        Return the stamp of a message in this codec's layout, or None for any other layout.
+
+        An unstamped codec returns 0 for its layout. As JointStateCodec.stamp_of, for the
+        recorder: the numbers are not checked.
+        """
+        if len(data) != self._length or data[:self._data_offset] != self._head:
+            return None
+        if not self.stamped:
+            return 0
+        try:
+            return _array_stamp(_FLOAT.unpack_from(data, self._data_offset)[0], '')
+        except MessageError:
+            return None
 
     @staticmethod
     def _parse(data, topic):
-        """Return the data of any Float64MultiArray, whatever its layout."""
+        """Return data_offset and the data of any Float64MultiArray, whatever its layout."""
         try:
             count, offset = _read_count(data, _BODY)
             for _ in range(count):
                 _, offset = _read_string(data, offset)
                 offset = _align(offset, 4) + 8  # size and stride
-            offset = _align(offset, 4) + 4      # data_offset
-            values, _ = _read_doubles(data, offset)
-            return values
+            offset = _align(offset, 4)
+            data_offset = _COUNT.unpack_from(data, offset)[0]
+            values, _ = _read_doubles(data, offset + 4)
         except (struct.error, ValueError) as error:
             if isinstance(error, MessageError):
                 raise
             raise MessageError(f'{topic}: malformed Float64MultiArray ({error})') from None
+        if data_offset > len(values):
+            raise MessageError(f'{topic}: data_offset {data_offset} past the {len(values)} '
+                               'values of the message')
+        return data_offset, values
 
 
-def codecs(model):
-    """Return the codec of every array topic for `model`, by topic."""
+def codecs(model, stamped=False):
+    """Return the codec of every array topic for `model`, by topic; `stamped` in lockstep."""
     from arm_ftc import topics
     joints = model.joint_names
     return {
-        topics.FILTER_INPUT: ArrayCodec(['alpha1'], joints),
-        topics.FILTER_OUTPUT: ArrayCodec(['x2c', 'x2c_dot'], joints),
-        topics.FILTER_STATE: ArrayCodec(['phi1', 'phi2'], joints),
-        topics.EFFORT_COMMANDS: ArrayCodec(['tau'], joints),
-        topics.PARAMETER_ESTIMATES: ArrayCodec(['theta_hat'], model.parameter_names),
-        topics.CONTROLLER_STATE: ArrayCodec(['x1_tilde', 'v1', 'v2', 'xi1'], joints),
+        topics.FILTER_INPUT: ArrayCodec(['alpha1'], joints, stamped),
+        topics.FILTER_OUTPUT: ArrayCodec(['x2c', 'x2c_dot'], joints, stamped),
+        topics.FILTER_STATE: ArrayCodec(['phi1', 'phi2'], joints, stamped),
+        topics.EFFORT_COMMANDS: ArrayCodec(['tau'], joints, stamped),
+        topics.PARAMETER_ESTIMATES: ArrayCodec(['theta_hat'], model.parameter_names, stamped),
+        topics.CONTROLLER_STATE: ArrayCodec(['x1_tilde', 'v1', 'v2', 'xi1'], joints, stamped),
     }

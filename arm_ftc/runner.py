@@ -148,14 +148,16 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=()):
 
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
               executor='events', extra_nodes=(), progress=None, leave_out=(), transport=None,
-              recording=None):
+              recording=None, ros_args=()):
     """
     Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
-    graph nodes not to start (to test how the others report a missing peer).
+    graph nodes not to start (to test how the others report a missing peer). `ros_args` are
+    more ROS arguments for every node, after the parameters: remaps (`-r joint_states:=js`,
+    `-r __ns:=/arm1`).
 
     `transport`: 'in_process', the nodes hand each other their messages inside the process
     (nodes.in_process: the bytes DDS would deliver, from the executor, in publication order), or
@@ -187,7 +189,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         overrides.update({'recorder.output': str(output), 'recorder.overwrite': bool(overwrite),
                           'wait_for_recorder': True})
     config = load_config(params_file, overrides)
-    with graph_context(ros_arguments(params_file, overrides), join_network) as context:
+    with graph_context([*ros_arguments(params_file, overrides), *ros_args],
+                       join_network) as context:
         nodes = make_nodes(context, transport, recording, output is not None, leave_out)
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
@@ -239,7 +242,9 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                         'wall_time_s': round(wall, 6), 'steps': steps,
                         'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
                         'executor': executor_name, 'transport': transport,
-                        'recording': recording, 'fault': fault, 'interrupted': signal_name})
+                        'recording': recording, 'fault': fault, 'interrupted': signal_name,
+                        'rejected': {name: n.rejected for name, n in nodes.items()
+                                     if n.rejected}})
                 controller = nodes.get('controller')
                 final_ote = (float(np.linalg.norm(controller.controller.x1_tilde))
                              if controller else float('nan'))

@@ -1,9 +1,13 @@
 """
 The graph's public interface: every topic, its type, who publishes it and who waits for it.
 
-Names are relative (except /clock) so that a namespace or a remap moves the whole graph, as ROS
-users expect; `/effort_controller/commands` and `/joint_states` follow ros2_control's forward
-effort command controller and joint state broadcaster.
+Names are relative so that a namespace or a remap moves the whole graph, as ROS users expect;
+`/effort_controller/commands` and `/joint_states` follow ros2_control's forward effort command
+controller and joint state broadcaster. The clock is relative too: in the root namespace it is
+/clock, where nodes with use_sim_time listen, and a graph in a namespace keeps its time there
+(/arm1/clock), so that several graphs on one ROS domain never hear each other's time. The
+nodes resolve every name as rcl does, remap rules included (GraphNode.resolved), so `-r
+/clock:=/arm1/clock` moves the clock of a graph in the root namespace.
 """
 from dataclasses import dataclass
 
@@ -22,14 +26,14 @@ class Topic:
 
 
 CLOCK = Topic(
-    '/clock', 'rosgraph_msgs/msg/Clock', 'plant', ('reference',),
-    'Simulation time t_k = k h, one message per step.')
+    'clock', 'rosgraph_msgs/msg/Clock', 'plant', ('reference',),
+    'Simulation time t_k = k h, one message per step (/clock in the root namespace).')
 JOINT_STATES = Topic(
     'joint_states', 'sensor_msgs/msg/JointState', 'plant', ('controller',),
     "q, q', effort = psi (the torque after backlash applied over the last period).")
 DESIRED_JOINT_STATES = Topic(
     'desired_joint_states', 'sensor_msgs/msg/JointState', 'reference', ('controller',),
-    "position xd, velocity xd' (step k+1's answers step k's /clock).")
+    "position xd, velocity xd' (step k+1's answers step k's clock).")
 FILTER_INPUT = Topic(
     'command_filter/input', 'std_msgs/msg/Float64MultiArray', 'controller', ('command_filter',),
     'alpha1, the virtual control (n values).')

@@ -8,6 +8,7 @@ recorder to subscribe to every topic before step 0, so the bag holds the whole r
     ros2 launch arm_ftc arm_ftc.launch.py params_file:=/path/to/example2_proposed.yaml \
         output_dir:=output/example2_proposed
     ros2 launch arm_ftc arm_ftc.launch.py record:=false
+    ros2 launch arm_ftc arm_ftc.launch.py namespace:=/arm1   # one graph of several on a domain
 """
 import os
 
@@ -29,6 +30,7 @@ def generate_launch_description():
     params_file = LaunchConfiguration('params_file')
     record = LaunchConfiguration('record')
     output_dir = LaunchConfiguration('output_dir')
+    namespace = LaunchConfiguration('namespace')
 
     arguments = [
         DeclareLaunchArgument('params_file', default_value=default_params,
@@ -37,6 +39,9 @@ def generate_launch_description():
                               description='Start the recorder and make the plant wait for it.'),
         DeclareLaunchArgument('output_dir', default_value=os.path.join('output', 'launch'),
                               description='Bag directory of the recorder (recorder.output).'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='Namespace of every node and topic, the clock '
+                                          'included: one per graph to run several on a domain.'),
     ]
 
     # wait_for_recorder follows record, for every node as run_graph does when it records: the
@@ -45,9 +50,9 @@ def generate_launch_description():
     # is the one `arm-ftc sim` writes.
     run = {'wait_for_recorder': ParameterValue(record, value_type=bool)}
     nodes = [Node(package=PACKAGE, executable=executable, parameters=[params_file, run],
-                  output='screen')
+                  namespace=namespace, output='screen')
              for executable in GRAPH_NODES]
-    nodes.append(Node(package=PACKAGE, executable='recorder', output='screen',
+    nodes.append(Node(package=PACKAGE, executable='recorder', output='screen', namespace=namespace,
                       parameters=[params_file, run,
                                   {'recorder.output': ParameterValue(output_dir, value_type=str)}],
                       condition=IfCondition(record)))

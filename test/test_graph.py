@@ -157,7 +157,7 @@ def test_free_running_run_ends_with_the_plant(record, config_path, tmp_path):
 
 
 @pytest.mark.parametrize('left_out, named', [
-    ('plant', '/clock (plant)'), ('reference', 'desired_joint_states (publisher reference)'),
+    ('plant', 'clock (plant)'), ('reference', 'desired_joint_states (publisher reference)'),
     ('command_filter', 'command_filter/output (publisher command_filter)'),
     ('controller', 'effort_controller/commands (publisher controller)'),
     ('recorder', 'controller/state (0 of 1 subscribers: recorder)')])
@@ -196,19 +196,26 @@ def joint_state(names, position, velocity):
     return msg
 
 
+def stamped_array(data, t=0.049):
+    """A Float64MultiArray stamped as the graph's are in lockstep: t in data[0], data_offset 1."""
+    from std_msgs.msg import MultiArrayLayout
+    return Float64MultiArray(layout=MultiArrayLayout(data_offset=1), data=[t, *data])
+
+
 BAD_MESSAGES = [
-    (topics.EFFORT_COMMANDS, Float64MultiArray(
-        data=[1.0, 2.0, 3.0]), 'plant', '3 values, expected 2'),
-    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[float('nan'), 0.0]), 'plant', 'non-finite'),
+    (topics.EFFORT_COMMANDS, stamped_array([1.0, 2.0, 3.0]), 'plant', '3 values, expected 2'),
+    (topics.EFFORT_COMMANDS, stamped_array([float('nan'), 0.0]), 'plant', 'non-finite'),
+    (topics.EFFORT_COMMANDS, Float64MultiArray(data=[50.0, -50.0]), 'plant',
+     "[50.0, -50.0] without the step stamp of the graph's arrays"),
     (topics.JOINT_STATES, joint_state(['shoulder', 'elbow'], [0.0, 0.0], [0.0, 0.0]), 'controller',
      "joint names ['shoulder', 'elbow'] do not match"),
     (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [float('inf'), 0.0], [0.0, 0.0]),
      'controller', 'position holds a non-finite value'),
     (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [0.0], [0.0, 0.0]),
      'controller', 'position has 1 values, expected 2'),
-    (topics.FILTER_INPUT, Float64MultiArray(data=[0.0]), 'command_filter', '1 values, expected 2'),
-    (topics.FILTER_STATE, Float64MultiArray(
-        data=[0.0, 0.0, float('nan'), 0.0]), 'controller', 'non-finite'),
+    (topics.FILTER_INPUT, stamped_array([0.0]), 'command_filter', '1 values, expected 2'),
+    (topics.FILTER_STATE, stamped_array([0.0, 0.0, float('nan'), 0.0]), 'controller',
+     'non-finite'),
 ]
 
 
@@ -223,8 +230,10 @@ def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, conf
     assert result.steps >= 49
     from arm_ftc.bag.reader import bag_topics, read_bag
     counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
-    injected = 1 if topic is topics.JOINT_STATES else 0
-    assert counts['/joint_states'] == result.steps + 1 + injected  # every step the plant made
+    assert counts['/joint_states'] == result.steps + 1  # every step the plant made
+    assert counts[f'/{topic.name}/rejected'] == 1  # the message from outside, kept apart
+    # the bag reads as a run: the steps made, and the one under way if it was complete
+    assert len(load_run(tmp_path / 'bag').t) - result.steps in (0, 1)
     # What the plant published stayed finite: it never integrated the bad value.
     for message in read_bag(tmp_path / 'bag', ['/joint_states']):
         if list(message.message.name) == ['joint1', 'joint2']:
@@ -309,7 +318,7 @@ def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output
     path, overrides = config_path('example2_proposed'), {'duration': 0.005,
                                                         'command_filter.x2c_dot_sample': sample}
     config = load_config(path, overrides)
-    table = codecs(config.model)
+    table = codecs(config.model, stamped=True)
     sent = []
     with graph_context(ros_arguments(path, overrides)) as context:
         node = CommandFilterNode(context=context)
@@ -318,8 +327,9 @@ def test_the_filter_answers_each_alpha1_with_its_next_state_and_the_steps_output
                 publisher.sends = (
                     lambda data, topic=publisher.topic: sent.append((topic, data)),)
             alphas = [np.array([0.3, -0.2]) * (k + 1) for k in range(5)]
-            for alpha in alphas:
-                node._on_input(table[topics.FILTER_INPUT].encode(alpha))
+            for k, alpha in enumerate(alphas):
+                node._on_input(table[topics.FILTER_INPUT].encode(
+                    alpha, stamp_ns=k * config.period_ns))
         finally:
             node.destroy_node()
     assert node.done

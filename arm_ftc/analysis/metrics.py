@@ -169,7 +169,8 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
     final_theta = theta_hat[-1] if len(theta_hat) else np.full(len(parameter_names), np.nan)
     wall = {}
     if run_info:
-        keys = ('wall_time_s', 'steps', 'steps_per_second', 'executor', 'fault')
+        keys = ('wall_time_s', 'steps', 'steps_per_second', 'executor', 'fault', 'rejected',
+                'kept_apart')
         wall = {k: run_info[k] for k in keys if k in run_info}
         wall_time = run_info.get('wall_time_s')
         if wall_time and len(t) > 1:

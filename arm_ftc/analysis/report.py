@@ -115,12 +115,23 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         raise ReportError(f'{bag}: cannot read the run ({_one_line(error)})') from None
     if len(trajectory.t) == 0:
         raise ReportError(f'{bag}: the bag holds no complete step')
-    info = run_info(path)
+    info = dict(run_info(path))
+    kept_apart = kept_apart_counts(path)
+    if kept_apart:
+        info['kept_apart'] = kept_apart
     name = name or (path.name if path.is_dir() else path.stem)
     metrics = run_metrics(trajectory, band=band, start=start, name=name,
                           joint_names=model.joint_names, parameter_names=model.parameter_names,
                           run_info=info, model=parameters.get('model', ''))
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
+
+
+def kept_apart_counts(bag):
+    """Return {topic: count} of the messages the recorder filed under no step (nodes.recorder)."""
+    from arm_ftc.bag.reader import bag_topics
+    from arm_ftc.nodes.recorder import REJECTED
+    return {name: info['message_count'] for name, info in bag_topics(bag).items()
+            if name.endswith(REJECTED)}
 
 
 # ------------------------------------------------------------------------------ formatting
@@ -155,7 +166,13 @@ def format_run(m):
     header = f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)"
     rows = [('run', header)]
     if m.stop_reason or m.wall.get('fault'):
-        rows.append(('STOPPED', m.stop_reason or m.wall.get('fault')))
+        rows.append(('STOPPED', f'after step {m.steps - 1} (t = {m.end_time:.6g} s), the last '
+                     f"the bag holds whole: {m.stop_reason or m.wall.get('fault')}"))
+    rejected = [f'{count} by the {node}' for node, count in m.wall.get('rejected', {}).items()]
+    rejected += [f'{count} kept apart on {topic}'
+                 for topic, count in m.wall.get('kept_apart', {}).items()]
+    if rejected:
+        rows.append(('rejected messages', '; '.join(rejected)))
     rows += [
         (f'settling time (band {m.band:g} rad)', _settling(m)),
         ('max OTE (whole run)', fmt(m.max_ote, 'rad')),

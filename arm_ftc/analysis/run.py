@@ -4,7 +4,7 @@ from pathlib import Path
 from arm_ftc import topics
 from arm_ftc.bag.reader import bag_metadata, read_topic_arrays
 from arm_ftc.core.closed_loop import Trajectory
-from arm_ftc.nodes.recorder import CONFIG_RECORD
+from arm_ftc.nodes.recorder import CONFIG_RECORD, TOPICS_RECORD
 from arm_ftc.parameters import from_parameter_file
 import numpy as np
 import yaml
@@ -16,10 +16,14 @@ def load_run(bag):
 
     joint_states of step k carries the effort psi_{k-1} (what drove the arm to q_k), so psi is
     shifted back by one row to sit beside the tau_k it came from; the last step's psi is not in
-    the bag and is NaN.
+    the bag and is NaN. Topics are read under the names they were recorded with (a namespace,
+    a remap); an array's values start at its data_offset (a lockstep array's stamp precedes
+    them: arm_ftc.messages).
     """
+    names = recorded_names(bag)
+
     def table(topic):
-        return read_topic_arrays(bag, '/' + topic.name.lstrip('/'))
+        return read_topic_arrays(bag, names[topic.name])
 
     joint = table(topics.JOINT_STATES)
     desired = table(topics.DESIRED_JOINT_STATES)
@@ -36,11 +40,12 @@ def load_run(bag):
                (topics.EFFORT_COMMANDS, ('tau',)),
                (topics.PARAMETER_ESTIMATES, ('theta_hat',)),
                (topics.CONTROLLER_STATE, ('x1_tilde', 'v1', 'v2', 'xi1')))
-    for topic, names in columns:
-        data = table(topic)['data']
+    for topic, rows in columns:
+        arrays = table(topic)
+        data = arrays['data'][:, arrays.info.get('data_offset', 0):]
         steps = min(steps, len(data))
-        width = data.shape[1] // len(names)
-        for i, name in enumerate(names):
+        width = data.shape[1] // len(rows)
+        for i, name in enumerate(rows):
             signals[name] = data[:, i * width:(i + 1) * width]
     # No topic carries the torque after the plant's effort limit; it is tau clipped by the limit
     # the run was configured with (the plant's saturation is exactly that clip).
@@ -51,6 +56,13 @@ def load_run(bag):
     else:
         signals['tau_applied'] = signals['tau']
     return Trajectory(t[:steps], {name: a[:steps] for name, a in signals.items()})
+
+
+def recorded_names(bag):
+    """Return {graph topic name: the name the bag holds it under}."""
+    names = {t.name: '/' + t.name.lstrip('/') for t in topics.TOPICS}
+    names.update(bag_metadata(bag).get(TOPICS_RECORD) or {})
+    return names
 
 
 def run_parameters(bag):

@@ -387,15 +387,15 @@ def _fields_from_rows(type_name: str, lay: Dict[str, Any],
 def _fields_from_decoded(type_name: str, topic: str, first: Dict[str, Any],
                          dec: Dict[str, Any]) -> Dict[str, Any]:
     if type_name == 'sensor_msgs/msg/JointState' and dec['names'] != first['names']:
-        raise ValueError(f'joint names change within {topic!r}; use read_bag()')
+        raise ValueError(f'joint names change within {topic!r}: not one array')
     if type_name == 'std_msgs/msg/Float64MultiArray' and dec['dims'] != first['dims']:
-        raise ValueError(f'the array layout changes within {topic!r}; use read_bag()')
+        raise ValueError(f'the array layout changes within {topic!r}: not one array')
     out: Dict[str, Any] = {}
     if 'stamp_ns' in dec:
         out['stamp_ns'] = dec['stamp_ns']
     for name, _coff, cnt in first['_layout']['arrays']:
         if dec[name].shape[0] != cnt:
-            raise ValueError(f'{name} length changes within {topic!r}; use read_bag()')
+            raise ValueError(f'{name} length changes within {topic!r}: not one array')
         out[name] = dec[name]
     return out
 
@@ -428,7 +428,7 @@ def read_topic_arrays(path: PathLike, topic: str) -> TopicArrays:
             decoder = _DECODERS.get(type_name)
             if decoder is None:
                 raise NotImplementedError(
-                    f'fast path supports {sorted(_DECODERS)}, not {type_name!r}: use read_bag()')
+                    f'{topic!r} is a {type_name!r}; arrays are read from {sorted(_DECODERS)}')
             for ci in summary.chunk_indexes:
                 mio = ci.message_index_offsets
                 present = [c for c in channel_ids if c in mio] if mio else channel_ids

@@ -67,8 +67,8 @@ def payloads(model):
     data = {topics.CLOCK: clock_message(0),
             topics.JOINT_STATES: joint_states.encode(0, zeros, zeros, zeros),
             topics.DESIRED_JOINT_STATES: joint_states.encode(0, zeros, zeros)}
-    for topic, codec in codecs(model).items():
-        data[topic] = codec.encode(*np.zeros((len(codec.rows), len(codec.columns))))
+    for topic, codec in codecs(model, stamped=True).items():  # as in lockstep
+        data[topic] = codec.encode(*np.zeros((len(codec.rows), len(codec.columns))), stamp_ns=0)
     return data
 
 

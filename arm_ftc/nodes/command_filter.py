@@ -29,7 +29,7 @@ class CommandFilterNode(GraphNode):
     def __init__(self, **kwargs):
         super().__init__(self.node_name, **kwargs)
         self.filter = make_command_filter(self.config)
-        table = codecs(self.config.model)
+        table = codecs(self.config.model, self.lockstep)
         self.input_codec = table[topics.FILTER_INPUT]
         self.state_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_STATE),
                           table[topics.FILTER_STATE])
@@ -40,14 +40,18 @@ class CommandFilterNode(GraphNode):
 
     def _on_input(self, msg):
         try:
-            alpha1 = self.input_codec.decode(msg, topics.FILTER_INPUT.name)
+            stamp, alpha1 = self.input_codec.decode_with_stamp(msg, topics.FILTER_INPUT.name)
+            if self.lockstep:
+                self.check_step(topics.FILTER_INPUT, stamp,
+                                self.steps_answered if not self.done else None, alpha1)
         except MessageError as error:
-            self.reject(error)
+            self.reject(error, topics.FILTER_INPUT)
             return
         output = self.filter.step(alpha1)
+        # Both answers carry the stamp of the alpha1 they answer: they are step k's in the bag.
         for (publisher, codec), rows in ((self.state_out, self.filter.state),
                                          (self.output_out, output)):
-            publisher.publish(codec.encode(*rows))
+            publisher.publish(codec.encode(*rows, stamp_ns=stamp))
         self.answered(f'{topics.FILTER_INPUT.name} (controller)')
 
 

@@ -5,6 +5,7 @@ import time
 from arm_ftc.messages import MessageError
 from arm_ftc.nodes.rclpy_private import parameter_overrides, raw_publisher, RCLError
 from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
+from arm_ftc.nodes.stamps import check_step
 from arm_ftc.parameters import (
     ConfigError,
     load_parameter_file,
@@ -38,6 +39,9 @@ class GraphNode(Node):
         self.config = declare_and_resolve(self, sections or (self.section,))
         # Derived from the parameters once: the step path reads them thousands of times a second.
         self.steps, self.period_ns = self.config.steps, self.config.period_ns
+        # In lockstep every message carries its step's stamp and every input is checked
+        # against the step it must be for (nodes.stamps).
+        self.lockstep = self.config['lockstep']
         for warning in self.config.warnings:
             self.get_logger().warning(warning)
         self._done = False
@@ -78,11 +82,25 @@ class GraphNode(Node):
         self.graph_subscriptions.append((subscription, callback))
         return subscription
 
+    def resolved(self, topic):
+        """Return the name a graph topic has for this node: expanded and remapped, as rcl does."""
+        return self.resolve_topic_name(topic.name, only_expand=False)
+
     def peer_counts(self, topic):
         """Return (publishers, subscribers) of a graph topic, on DDS or the in-process bus."""
+        name = self.resolved(topic)
         if self.bus is not None:
-            return self.bus.counts(self.resolve_topic_name(topic.name))
-        return self.count_publishers(topic.name), self.count_subscribers(topic.name)
+            return self.bus.counts(name)
+        return self.count_publishers(name), self.count_subscribers(name)
+
+    def check_step(self, topic, stamp_ns, awaited, values=None, first=None):
+        """
+        Raise MessageError unless a message on `topic` stamped `stamp_ns` is step `awaited`'s.
+
+        `first`: the node has taken no input yet (by default: it answered no step).
+        """
+        check_step(topic.name, stamp_ns, awaited, self.period_ns, self.steps, values,
+                   self.steps_answered == 0 if first is None else first)
 
     def graph_publisher(self, msg_type, topic):
         """
@@ -180,12 +198,27 @@ class GraphNode(Node):
             for callback in self.done_callbacks:
                 callback(self)
 
-    def reject(self, error: MessageError):
-        """Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run."""
+    def reject(self, error: MessageError, topic=None):
+        """
+        Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run.
+
+        With `topic`, the fault names the nodes that publish on it when there are several: the
+        message may be theirs.
+        """
         self.rejected += 1
-        self.get_logger().error(f'rejected message: {error}', throttle_duration_sec=1.0)
-        if self.config['lockstep']:
-            self.stop(f'{self.get_name()}: rejected message in lockstep: {error}')
+        if not self.lockstep:
+            self.get_logger().error(f'rejected message: {error}', throttle_duration_sec=1.0)
+            return
+        if self.fault is not None:
+            return  # the run is over: what else comes is only counted
+        reason = f'{self.get_name()}: rejected message in lockstep: {error}'
+        if topic is not None and self.bus is None:
+            name = self.resolved(topic)
+            nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                           for i in self.get_publishers_info_by_topic(name))
+            if len(nodes) > 1:
+                reason += f" (publishers of {name}: {', '.join(nodes)})"
+        self.stop(reason)
 
     def stop(self, reason):
         """Stop the run with `reason` as the node's fault (the first reason stays)."""

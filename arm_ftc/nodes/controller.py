@@ -30,6 +30,11 @@ class ControllerNode(GraphNode):
     The filter's output map is evaluated here (CommandFilter.output_from, see
     nodes/command_filter.py): it needs alpha1_k, which is computed here, so waiting for the
     filter node to apply it would cost every step a round trip.
+
+    In lockstep each input must carry the stamp of the step it is for (nodes.stamps):
+    joint_states the step under way's, desired_joint_states and command_filter/state the next
+    of their own sequence (the reference answers a step ahead; the filter's state for step k is
+    its answer to alpha1_k-1, stamped t_k-1). Its outputs carry the step's stamp.
     """
 
     node_name = 'controller'
@@ -42,7 +47,7 @@ class ControllerNode(GraphNode):
         # its state is never advanced: the filter node does that
         self.output_map = make_command_filter(cfg)
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
-        table = codecs(cfg.model)
+        table = codecs(cfg.model, self.lockstep)
         self.filter_state_codec = table[topics.FILTER_STATE]
         # (publisher, codec) per output, looked up once: the step path runs thousands of times a
         # second
@@ -58,10 +63,12 @@ class ControllerNode(GraphNode):
         # free-running graph (lockstep: false) it may run further ahead of joint_states; bounded,
         # so a stalled controller keeps only the latest.
         self.desired = deque(maxlen=16)
-        # the step waiting for the filter's state: (q, q', alpha1, theta^, xi1)
+        # the step waiting for the filter's state: (stamp, q, q', alpha1, theta^, xi1)
         self.pending = None
         self.filter_states = deque([self.output_map.state])  # (phi1, phi2) at t_k, in step order
         self.held_alpha1 = None  # alpha1 of the last step: held_input reads x2c' with it
+        # in lockstep, the steps of the next desired_joint_states and command_filter/state
+        self.desired_step = self.filter_step = 0
         if cfg['lockstep']:
             # The node is done once the filter answered the last alpha1 (with its last state),
             # so at exit only the recorder is waited for on alpha1, not the filter, which in
@@ -75,8 +82,14 @@ class ControllerNode(GraphNode):
     def _on_joint_states(self, msg):
         try:
             stamp, q, qd, _ = self.joint_codec.decode(msg, topics.JOINT_STATES.name)
+            if self.lockstep:
+                # the step under way's, unless it has one (held, or in its torque's making)
+                free = (self.measured is None and self.pending is None
+                        and self.steps_answered < self.steps)
+                self.check_step(topics.JOINT_STATES, stamp,
+                                self.steps_answered if free else None, q)
         except MessageError as error:
-            self.reject(error)
+            self.reject(error, topics.JOINT_STATES)
             return
         self.measured = (stamp, q, qd)
         self._try_virtual_control()
@@ -84,8 +97,13 @@ class ControllerNode(GraphNode):
     def _on_desired(self, msg):
         try:
             stamp, xd, xd_dot, _ = self.joint_codec.decode(msg, topics.DESIRED_JOINT_STATES.name)
+            if self.lockstep:
+                self.check_step(topics.DESIRED_JOINT_STATES, stamp,
+                                self.desired_step if self.desired_step < self.steps else None,
+                                xd)
+                self.desired_step += 1
         except MessageError as error:
-            self.reject(error)
+            self.reject(error, topics.DESIRED_JOINT_STATES)
             return
         self.desired.append((stamp, xd, xd_dot))
         self._try_virtual_control()
@@ -107,7 +125,7 @@ class ControllerNode(GraphNode):
         self.measured = None
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
         alpha1 = self.controller.virtual_control(q, xd, xd_dot)
-        self.pending = (q, qd, alpha1, theta_hat, xi1)
+        self.pending = (stamp, q, qd, alpha1, theta_hat, xi1)
         if self.filter_states:
             self._torque()
         else:
@@ -115,9 +133,15 @@ class ControllerNode(GraphNode):
 
     def _on_filter_state(self, msg):
         try:
-            phi1, phi2 = self.filter_state_codec.decode(msg, topics.FILTER_STATE.name)
+            stamp, (phi1, phi2) = self.filter_state_codec.decode_with_stamp(
+                msg, topics.FILTER_STATE.name)
+            if self.lockstep:
+                self.check_step(topics.FILTER_STATE, stamp,
+                                self.filter_step if self.filter_step < self.steps else None,
+                                (phi1, phi2))
+                self.filter_step += 1
         except MessageError as error:
-            self.reject(error)
+            self.reject(error, topics.FILTER_STATE)
             return
         if self.steps_answered >= self.steps:
             self.done = True  # the filter's answer to the last alpha1
@@ -131,7 +155,7 @@ class ControllerNode(GraphNode):
             self._torque()
 
     def _torque(self):
-        q, qd, alpha1, theta_hat, xi1 = self.pending
+        stamp, q, qd, alpha1, theta_hat, xi1 = self.pending
         self.pending = None
         x2c, x2c_dot = self.output_map.output_from(self.filter_states.popleft(), alpha1,
                                                    self.held_alpha1)
@@ -142,7 +166,7 @@ class ControllerNode(GraphNode):
         for (publisher, codec), rows in ((self.tau_out, (tau,)), (self.alpha1_out, (alpha1,)),
                                          (self.estimate_out, (theta_hat,)),
                                          (self.state_out, (c.x1_tilde, c.v1, c.v2, xi1))):
-            publisher.publish(codec.encode(*rows))
+            publisher.publish(codec.encode(*rows, stamp_ns=stamp))
         self.steps_answered += 1
         if self.steps_answered >= self.steps:
             self.wait_for(AWAIT_FILTER)  # its answer to the last alpha1: then done

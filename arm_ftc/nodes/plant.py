@@ -18,7 +18,10 @@ class PlantNode(GraphNode):
     It publishes /clock and joint_states for step k at t_k = k h, then waits for tau_k
     (lockstep) or integrates on a wall-clock timer with the latest tau held (lockstep: false).
     Before step 0 it waits until every topic of the graph has its publisher and subscribers
-    (and the recorder, with wait_for_recorder), so that no step is published into the void.
+    (and the recorder, with wait_for_recorder), so that no step is published into the void,
+    and it refuses to start when another node of a graph node's name publishes on one of them:
+    another graph runs on the domain under the same names. In lockstep each tau must carry the
+    stamp of the step under way (nodes.stamps).
 
     It checks every command against controller.torque_bound before applying it and the state it
     reaches against plant.state_bound (`core.plant.Plant.guarded_step`, as the closed loop does); a
@@ -40,7 +43,7 @@ class PlantNode(GraphNode):
         self.torque_bound = cfg['controller.torque_bound']
         self.saturated_steps = 0
         self.joint_codec = JointStateCodec(cfg.model.joint_names)
-        self.command_codec = codecs(cfg.model)[topics.EFFORT_COMMANDS]
+        self.command_codec = codecs(cfg.model, self.lockstep)[topics.EFFORT_COMMANDS]
         self.latest_torque = np.zeros(cfg.model.n)
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
@@ -66,9 +69,35 @@ class PlantNode(GraphNode):
                 missing.append(f'{topic.name} ({have} of {need} subscribers: {readers})')
         return missing
 
+    def other_graph(self):
+        """
+        Return why another graph shares this one's topics, or ''.
+
+        Two nodes of one name in one namespace publishing a graph topic (two plants on
+        joint_states) are two graphs: lockstep cannot tell their messages apart, since both
+        stamp step k alike. On the in-process bus no other graph can reach the topics.
+        """
+        if self.bus is not None:
+            return ''
+        namespace = self.get_namespace()
+        for topic in topics.TOPICS:
+            name = self.resolved(topic)
+            same = [i for i in self.get_publishers_info_by_topic(name)
+                    if i.node_name == topic.publisher and i.node_namespace == namespace]
+            if len(same) > 1:
+                node = f"{namespace.rstrip('/')}/{topic.publisher}"
+                return (f'{len(same)} nodes named {node} publish {name}: another graph runs on '
+                        'this ROS domain under the same names; give each graph its own '
+                        'namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
+        return ''
+
     def _check_peers(self):
         waited = time.monotonic() - self._last_progress
         if not self.started:
+            other = self.other_graph()
+            if other:
+                self.stop(f'plant: {other}')
+                return
             missing = self.missing_peers()
             if not missing:
                 self.start()
@@ -104,15 +133,16 @@ class PlantNode(GraphNode):
         if self.halted:
             return
         try:
-            torque = self.command_codec.decode(msg, topics.EFFORT_COMMANDS.name)
+            stamp, torque = self.command_codec.decode_with_stamp(msg, topics.EFFORT_COMMANDS.name)
+            if self.lockstep:
+                self.check_step(topics.EFFORT_COMMANDS, stamp,
+                                self.step_index if self.started and not self.done else None,
+                                torque, first=not self.started)
         except MessageError as error:
-            self.reject(error)
+            self.reject(error, topics.EFFORT_COMMANDS)
             return
-        if not self.config['lockstep']:
+        if not self.lockstep:
             self.latest_torque = torque
-            return
-        if not self.started or self.done:
-            self.stop(f'plant: a command arrived outside a step (step {self.step_index})')
             return
         self._advance(torque)
 

@@ -7,6 +7,7 @@ from arm_ftc import topics
 from arm_ftc.bag.writer import BagWriter
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
+from arm_ftc.nodes.stamps import Filing
 from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -16,6 +17,8 @@ import yaml
 MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
                  'std_msgs/msg/Float64MultiArray': Float64MultiArray}
 CONFIG_RECORD = 'arm_ftc.parameters'
+TOPICS_RECORD = 'arm_ftc.topics'  # {graph topic name: the name it was recorded under}
+REJECTED = '/rejected'  # a message filed under no step goes to '<topic>/rejected'
 RUN_INFO_FILE = 'run_info.yaml'
 
 
@@ -23,11 +26,13 @@ class RecorderNode(GraphNode):
     """Subscribes raw (serialized) to every topic and writes the bytes as they came.
 
     Raw subscriptions deliver exactly the CDR bytes on the wire; re-serialising a message with
-    rclpy would add uninitialised padding. In lockstep every topic carries one message per step,
-    so the i-th message of a topic belongs to step i: it is logged at t_i = i h, and the messages
-    of a step are written in the fixed order of topics.TOPICS once the step is complete, so the
-    same run gives the same bytes whatever order the executor delivered them in. With lockstep
-    false, messages are written as they come, at the latest /clock time.
+    rclpy would add uninitialised padding. In lockstep every message carries its step's stamp
+    and is filed under that step (nodes.stamps.Filing): it is logged at t_i = i h, and the
+    messages of a step are written in the fixed order of topics.TOPICS once the step is
+    complete, so the same run gives the same bytes whatever order the executor delivered them
+    in. With lockstep false, messages are written as they come, at the latest clock time. A
+    message that is no step's (from outside the graph, a duplicate) goes to '<topic>/rejected'
+    instead, logged at the step the recorder was at, and is counted (`rejected`).
     """
 
     node_name = 'recorder'
@@ -59,6 +64,10 @@ class RecorderNode(GraphNode):
             self.names.append(name)
             self.queues[name] = deque()
             self.written[name] = 0
+        self.bag.add_metadata(TOPICS_RECORD,
+                              {t.name: n for t, n in zip(topics.TOPICS, self.names)})
+        self.filing = Filing(cfg.model, cfg['lockstep'], self.period_ns, self.steps,
+                             dict(zip(self.names, topics.TOPICS)))
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
         self.lockstep = self.config['lockstep']
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
@@ -70,6 +79,10 @@ class RecorderNode(GraphNode):
         return f'step {step} on ' + ', '.join(missing)
 
     def _on_message(self, name, data):
+        reason = self.filing.reason(name, data, self.written[name] + len(self.queues[name]))
+        if reason:
+            self._keep_apart(name, data, reason)
+            return
         if not self.lockstep:
             self.wait_for('any topic of the graph')
             if name == self.clock_name:
@@ -92,6 +105,16 @@ class RecorderNode(GraphNode):
                     self.empty.add(n)
             if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
                 self._check_done()
+
+    def _keep_apart(self, name, data, reason):
+        """Record a message that is no step's on '<name>/rejected', and count it."""
+        self.rejected += 1
+        self.get_logger().warning(f'kept apart on {name}{REJECTED}: {reason}',
+                                  throttle_duration_sec=1.0)
+        if name + REJECTED not in self.bag.topics:
+            self.bag.add_topic(name + REJECTED, self.bag.topics[name], [topics.GRAPH_QOS])
+        step_ns = self.written[self.clock_name] * self.period_ns
+        self.bag.write(name + REJECTED, data, self.clock_ns if not self.lockstep else step_ns)
 
     def _check_done(self):
         if not self.done and all(count >= self.steps for count in self.written.values()):
@@ -127,7 +150,9 @@ class RecorderNode(GraphNode):
     def after_run(self):
         """Close the bag and leave: the nodes that wait in flush_publishers take the recorder's
         leaving as the sign that it has everything."""
-        self.finish()
+        # on its own (ros2 run), the recorder knows where the run stopped, and why for itself
+        self.finish({'steps': self.written[self.clock_name], 'fault': self.fault or '',
+                     'rejected': {'recorder': self.rejected} if self.rejected else {}})
 
     def destroy_node(self):
         self.finish()

@@ -10,7 +10,7 @@ closed loop uses, to the bit: t_k + h is taken in integer nanoseconds, (k + 1) h
 """
 from arm_ftc import topics
 from arm_ftc.blocks import make_reference
-from arm_ftc.messages import clock_ns, JointStateCodec
+from arm_ftc.messages import decode_clock, JointStateCodec, MessageError
 from arm_ftc.nodes.common import GraphNode, run_node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -31,7 +31,14 @@ class ReferenceNode(GraphNode):
         self.wait_for(f'{topics.CLOCK.name} (plant)')
 
     def _on_clock(self, msg):
-        ns = clock_ns(msg)
+        try:
+            ns = decode_clock(msg, topics.CLOCK.name)
+            if self.lockstep:
+                self.check_step(topics.CLOCK, ns,
+                                self.steps_answered if not self.done else None)
+        except MessageError as error:
+            self.reject(error, topics.CLOCK)
+            return
         if self.steps_answered == 0:
             self._publish(ns)
         if self.steps_answered + 1 < self.steps:

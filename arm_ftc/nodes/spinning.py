@@ -20,6 +20,7 @@ import signal
 import threading
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 
@@ -113,6 +114,23 @@ def drain(spinner, node, halt=None, quiet=0.05, limit=2.0):
     deadline = time.monotonic() + limit
     while time.monotonic() < deadline:
         before = node.progress()
-        spinner.spin_until_future_complete(Future(), timeout_sec=quiet)
+        spin_for(spinner, node, quiet)
         if node.progress() == before:
             return
+
+
+def spin_for(spinner, node, seconds):
+    """
+    Spin `seconds` of wall time, even while messages keep coming.
+
+    The EventsExecutor ignores a spin's timeout while events flow (module docstring), and
+    messages from outside the graph (another graph on its topics) may flow without end; a
+    future that a timer of `node` completes ends the spin all the same.
+    """
+    elapsed = Future()
+    timer = node.create_timer(seconds, lambda: elapsed.done() or elapsed.set_result(True),
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        spinner.spin_until_future_complete(elapsed, timeout_sec=seconds)
+    finally:
+        node.destroy_timer(timer)

@@ -1,0 +1,384 @@
+"""
+Which messages belong to which graph and step: remaps, namespaces, messages from outside.
+
+The graphs run as `ros2 run` starts them, each executable in its own process over DDS, on a
+ROS domain of their own per test; the node-level checks are tested in-process.
+"""
+import itertools
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from arm_ftc import topics
+from arm_ftc.analysis.run import load_run, run_parameters
+from arm_ftc.bag.reader import bag_topics
+from arm_ftc.blocks import simulate
+from arm_ftc.messages import clock_message, codecs, format_stamp, JointStateCodec
+from arm_ftc.nodes.stamps import Filing
+from arm_ftc.parameters import load_config, resolve
+from conftest import CONFIG, subprocess_env
+import numpy as np
+import pytest
+
+NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
+EXAMPLE1, EXAMPLE2 = str(CONFIG / 'example1_proposed.yaml'), str(CONFIG / 'example2_proposed.yaml')
+WAIT = 180  # s: generous, for a loaded machine; the tests end as soon as the graphs do
+_tests = itertools.count()
+
+
+def ros_env():
+    """Return a child environment on a ROS domain of this test's own (xdist-worker aware)."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:]
+    worker = int(worker) if worker.isdigit() else 0
+    domain = 100 + ((os.getppid() * 13) % 130 + 20 * worker + next(_tests)) % 130
+    return subprocess_env(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+
+
+def executable(module, *args):
+    """Return the command line that runs an entry point as `ros2 run arm_ftc <name>` does."""
+    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())',
+            *args]
+
+
+def start_graph(params, bag, env, *ros_args, duration='0.3'):
+    """Start the five nodes, one process each; return {node: Popen}."""
+    args = ['--ros-args', '--params-file', params, '-p', f'duration:={duration}',
+            '-p', 'peer_timeout:=20.0', '-p', 'wait_for_recorder:=true',
+            '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true', *ros_args]
+    return {node: subprocess.Popen(executable(f'arm_ftc.nodes.{node}', *args), env=env,
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for node in NODES}
+
+
+def wait_all(processes, what):
+    """Wait for every process to exit; return {name: (status, out, err)}; kill all on timeout."""
+    deadline = time.monotonic() + WAIT
+    results = {}
+    try:
+        for name, process in processes.items():
+            try:
+                out, err = process.communicate(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pytest.fail(f'{name} did not exit within {WAIT} s of waiting for {what}')
+            results[name] = (process.returncode, out, err)
+    finally:
+        for process in processes.values():
+            process.kill()
+    return results
+
+
+def assert_equals_the_closed_loop(bag, steps):
+    """Check that the bag holds `steps` whole steps, and that they are the ROS-free loop's."""
+    recorded = load_run(bag)
+    oracle = simulate(resolve(run_parameters(bag)), steps=steps)
+    assert len(recorded.t) == steps
+    for name in ('q', 'qd', 'tau', 'theta_hat'):
+        np.testing.assert_array_equal(recorded[name], oracle[name], err_msg=name)
+
+
+def recorded_bytes(bag):
+    return sum(f.stat().st_size for f in bag.glob('*.mcap'))
+
+
+def message_counts(bag):
+    return {name: info['message_count'] for name, info in bag_topics(bag).items()}
+
+
+def test_remapped_topics_and_clock_over_processes(tmp_path):
+    """
+    Run a graph with -r joint_states:=arm_js and -r /clock:=/arm1/clock on every node.
+
+    The nodes count their peers under the remapped names, the graph runs, and the bag holds the
+    remapped topics.
+    """
+    bag = tmp_path / 'bag'
+    results = wait_all(start_graph(EXAMPLE1, bag, ros_env(), '-r', 'joint_states:=arm_js',
+                                   '-r', '/clock:=/arm1/clock'), 'the remapped graph')
+    assert {node: status for node, (status, *_) in results.items()} == dict.fromkeys(NODES, 0), \
+        results
+    counts = message_counts(bag)
+    assert counts['/arm_js'] == counts['/arm1/clock'] == 300
+    assert '/joint_states' not in counts and '/clock' not in counts
+    assert_equals_the_closed_loop(bag, 300)
+
+
+def test_two_namespaced_graphs_on_one_domain(tmp_path):
+    """
+    Run -r __ns:=/arm1 and -r __ns:=/arm2 at once, ten processes on one domain.
+
+    Each graph keeps its clock in its namespace, so each runs as alone and each bag holds its
+    own graph only.
+    """
+    env = ros_env()
+    graphs = {'arm1': (EXAMPLE1, tmp_path / 'arm1'), 'arm2': (EXAMPLE2, tmp_path / 'arm2')}
+    processes = {}
+    for name, (params, bag) in graphs.items():
+        started = start_graph(params, bag, env, '-r', f'__ns:=/{name}')
+        processes.update({f'{name} {node}': p for node, p in started.items()})
+    results = wait_all(processes, 'two graphs on one domain')
+    assert {n: status for n, (status, *_) in results.items()} == dict.fromkeys(processes, 0), \
+        results
+    for name, (_, bag) in graphs.items():
+        assert message_counts(bag) == {f'/{name}/{t.name}': 300 for t in topics.TOPICS}
+        assert_equals_the_closed_loop(bag, 300)
+
+
+INJECTOR = """
+import sys, time
+import rclpy
+from arm_ftc.topics import GRAPH_QOS
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+rclpy.init()
+node = rclpy.create_node('injector')
+publisher = node.create_publisher(Float64MultiArray, 'effort_controller/commands', GRAPH_QOS)
+seen = []
+node.create_subscription(JointState, 'joint_states', seen.append, GRAPH_QOS)
+deadline = time.monotonic() + 120
+while len(seen) < 50 and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.1)
+while publisher.get_subscription_count() < 2 and time.monotonic() < deadline:
+    time.sleep(0.01)  # the plant and the recorder: a volatile message reaches matched readers
+publisher.publish(Float64MultiArray(data=[50.0, -50.0]))
+print('sent' if len(seen) >= 50 else 'saw no run', flush=True)
+time.sleep(2.0)  # reliable delivery: stay until it is taken
+"""
+
+
+def test_a_foreign_command_over_dds_is_a_fault_and_the_bag_reads(tmp_path, capsys):
+    """
+    Send one valid-looking tau [50, -50] from another process on effort_controller/commands.
+
+    The plant rejects it (it has no step stamp) and the run ends as a fault naming the topic and
+    what arrived; the recorder keeps it apart, so `arm-ftc report` reads the bag, which equals
+    the closed loop up to where the run stopped, and says where and why it stopped.
+    """
+    from arm_ftc.cli import main
+    env, bag = ros_env(), tmp_path / 'bag'
+    sim = subprocess.Popen(
+        [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1, '--duration',
+         '60', '--join-network', '--output', str(bag)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    injector = subprocess.Popen([sys.executable, '-c', INJECTOR], env=env,
+                                stdout=subprocess.PIPE, text=True)
+    results = wait_all({'sim': sim, 'injector': injector}, 'a run with a foreign command')
+    assert results['injector'][1].strip() == 'sent'
+    status, out, err = results['sim']
+    assert status == 1, err
+    fault = re.search(r'FAULT: (.*)$', out, re.M).group(1)
+    assert re.fullmatch(
+        r'plant: rejected message in lockstep: effort_controller/commands: \[50\.0, -50\.0\] '
+        r"without the step stamp of the graph's arrays \(data_offset 0, expected 1: data\[0\] "
+        r'is t_k\) \(publishers of /effort_controller/commands: /controller, /injector\)',
+        fault), fault
+    assert message_counts(bag)['/effort_controller/commands/rejected'] == 1
+    steps = int(re.match(r'steps (\d+)', out).group(1))
+    assert 49 <= steps < 60_000
+    recorded = load_run(bag)
+    assert len(recorded.t) - steps in (0, 1)
+    assert_equals_the_closed_loop(bag, len(recorded.t))
+    assert main(['report', str(bag), '--out', str(tmp_path / 'report')]) == 0
+    report = capsys.readouterr().out
+    assert re.search(rf'STOPPED +after step {len(recorded.t) - 1} \(t = ', report), report
+    assert f'the bag holds whole: {fault}' in report
+    assert re.search(r'rejected messages +1 by the plant; 1 by the recorder; 1 kept apart on '
+                     r'/effort_controller/commands/rejected\n', report), report
+
+
+def test_a_second_sim_on_the_network_refuses_and_the_first_runs_on(tmp_path):
+    """
+    Start a second `sim --join-network` on the domain of a running one.
+
+    The second stops before its first step with one line saying why; the first never hears it,
+    and its bag is the closed loop's.
+    """
+    env = ros_env()
+    first, second = tmp_path / 'first', tmp_path / 'second'
+
+    def sim(bag, duration):
+        return subprocess.Popen(
+            [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1,
+             '--duration', duration, '--join-network', '--output', str(bag)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    running = sim(first, '600')
+    try:
+        deadline = time.monotonic() + WAIT
+        while recorded_bytes(first) < 100_000 and time.monotonic() < deadline:
+            time.sleep(0.1)  # the first sim's steps are on disk: it is under way
+        assert recorded_bytes(first) >= 100_000, f'the first sim made no steps in {WAIT} s'
+        results = wait_all({'second': sim(second, '0.3')}, 'the second sim')
+        running.send_signal(signal.SIGINT)
+        out, _ = running.communicate(timeout=WAIT)
+    finally:
+        running.kill()
+    status, second_out, err = results['second']
+    assert status == 1, err
+    [fault] = [line for line in second_out.splitlines() if 'FAULT' in line]
+    assert ("before this graph's first step: another graph publishes on this graph's topics; "
+            'give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID' in fault
+            or 'another graph runs on this ROS domain under the same names' in fault), fault
+    assert running.returncode == 128 + signal.SIGINT and 'interrupted by SIGINT' in out, out
+    counts = message_counts(first)
+    assert not [name for name in counts if name.endswith('/rejected')], counts
+    assert_equals_the_closed_loop(first, len(load_run(first).t))
+
+
+# ---------------------------------------------------------------- node and recorder, in-process
+
+PERIOD = 1_000_000  # ns: example1's control period
+
+
+def make_node(node_class, overrides=None):
+    from arm_ftc.runner import graph_context, ros_arguments
+    overrides = dict({'duration': 0.005}, **(overrides or {}))
+    context = graph_context(ros_arguments(EXAMPLE1, overrides))
+    node = node_class(context=context.__enter__())
+    for publisher in node.graph_publishers:
+        publisher.sends = ()  # no receivers: the test calls the callbacks
+    return node, context
+
+
+@pytest.fixture
+def graph_node():
+    made = []
+
+    def make(node_class, overrides=None):
+        made.append(make_node(node_class, overrides))
+        return made[-1][0]
+    yield make
+    for node, context in made:
+        node.destroy_node()
+        context.__exit__(None, None, None)
+
+
+def test_each_node_rejects_a_message_for_another_step(graph_node):
+    """
+    Give each node a duplicate, a message for an answered step, or one ahead.
+
+    Each is rejected and counted, and the fault names the topic, the stamp, the step awaited
+    and the values.
+    """
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    from arm_ftc.nodes.controller import ControllerNode
+    from arm_ftc.nodes.plant import PlantNode
+    from arm_ftc.nodes.reference import ReferenceNode
+    config = load_config(EXAMPLE1, {'duration': 0.005})
+    arrays = codecs(config.model, stamped=True)
+    joints = JointStateCodec(config.model.joint_names)
+
+    reference = graph_node(ReferenceNode)
+    for ns in (0, PERIOD, 0):
+        reference._on_clock(clock_message(ns))
+    assert reference.steps_answered == 2 and reference.rejected == 1
+    assert reference.fault == (
+        'reference: rejected message in lockstep: clock: a message stamped 0 s at step 2: for '
+        'step 0, which had its message already (a duplicate, or one from outside the graph)')
+
+    command_filter = graph_node(CommandFilterNode)
+    alpha = arrays[topics.FILTER_INPUT]
+    command_filter._on_input(alpha.encode(np.array([0.5, -0.25]), stamp_ns=0))
+    command_filter._on_input(alpha.encode(np.array([1.0, 2.0]), stamp_ns=3 * PERIOD))
+    assert command_filter.fault == (
+        'command_filter: rejected message in lockstep: command_filter/input: a message stamped '
+        '0.003 s ([1, 2]) at step 1: for step 3, ahead of step 1')
+
+    controller = graph_node(ControllerNode)
+    state = joints.encode(0, np.zeros(2), np.zeros(2), np.zeros(2))
+    controller._on_joint_states(state)
+    controller._on_joint_states(state)  # step 0's again, while its desired state is on its way
+    assert controller.fault == (
+        'controller: rejected message in lockstep: joint_states: a message stamped 0 s ([0, 0]): '
+        'for step 0, while none is awaited (a duplicate, or one from outside the graph)')
+
+    plant = graph_node(PlantNode)
+    tau = arrays[topics.EFFORT_COMMANDS]
+    plant._on_command(tau.encode(np.zeros(2), stamp_ns=0))  # before step 0 was published
+    assert plant.rejected == 1 and plant.step_index == 0
+    assert plant.fault == (
+        'plant: rejected message in lockstep: effort_controller/commands: a message stamped 0 s '
+        '([0, 0]): for step 0, while none is awaited (a duplicate, or one from outside the '
+        'graph)')
+
+
+def test_a_message_from_another_graph_before_the_first_step_says_so(graph_node):
+    from arm_ftc.nodes.reference import ReferenceNode
+    reference = graph_node(ReferenceNode)
+    reference._on_clock(clock_message(1234 * PERIOD))
+    assert reference.fault == (
+        'reference: rejected message in lockstep: clock: a message stamped 1.234 s at step 0: '
+        "before this graph's first step: another graph publishes on this graph's topics; give "
+        'each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
+
+
+def test_a_clock_of_the_wrong_size_is_rejected_not_a_traceback(graph_node):
+    from arm_ftc.nodes.reference import ReferenceNode
+    reference = graph_node(ReferenceNode)
+    reference._on_clock(b'\x00\x01\x00\x00\x07')
+    assert reference.fault == ('reference: rejected message in lockstep: clock: malformed Clock '
+                               '(5 bytes, expected 12)')
+
+
+def test_the_recorder_files_by_stamp_and_refuses_what_is_no_step():
+    """
+    File a message under the step its stamp names, and say why any other is no step's.
+
+    Per topic the graph sends steps 0, 1, 2, ... in order.
+    """
+    config = load_config(EXAMPLE1, {'duration': 0.005})
+    filing = Filing(config.model, True, PERIOD, 5, {f'/{t.name}': t for t in topics.TOPICS})
+    joints = JointStateCodec(config.model.joint_names)
+    tau = codecs(config.model, stamped=True)[topics.EFFORT_COMMANDS]
+    zero = np.zeros(2)
+    assert filing.reason('/clock', clock_message(2 * PERIOD), 2) == ''
+    assert filing.reason('/clock', clock_message(1 * PERIOD), 2) == (
+        '/clock: a message stamped 0.001 s (step 1) where step 2 was due')
+    assert filing.reason('/clock', clock_message(7 * PERIOD), 2) == (
+        '/clock: a message stamped 0.007 s, no step of this run')
+    assert filing.reason('/joint_states', joints.encode(PERIOD, zero, zero, zero), 1) == ''
+    # the reference's layout (no effort) is not joint_states', whatever the stamp
+    assert filing.reason('/joint_states', joints.encode(PERIOD, zero, zero), 1) == (
+        '/joint_states: a message of 96 bytes not in the layout the graph sends')
+    assert filing.reason('/effort_controller/commands', tau.encode(zero, stamp_ns=0), 0) == ''
+    plain = codecs(config.model)[topics.EFFORT_COMMANDS].encode(zero)
+    assert filing.reason('/effort_controller/commands', plain, 0) == (
+        '/effort_controller/commands: a message of 60 bytes not in the layout the graph sends')
+    between = tau.encode(zero, stamp_ns=PERIOD // 2)
+    assert filing.reason('/effort_controller/commands', between, 0) == (
+        '/effort_controller/commands: a message stamped 0.0005 s, no step of this run')
+
+
+def test_array_stamps_are_exact_and_honour_data_offset():
+    """
+    Carry t_k in data[0] of a lockstep array, with data_offset 1.
+
+    Its values are the same as an unstamped reader takes them, and the stamp comes back to the
+    nanosecond.
+    """
+    from arm_ftc.messages import ArrayCodec, MessageError
+    stamped, plain = ArrayCodec(['tau'], ['a', 'b'], True), ArrayCodec(['tau'], ['a', 'b'])
+    for ns in (0, 1, 999_999_999, 123_456_789_012_345):
+        stamp, values = stamped.decode_with_stamp(stamped.encode([1.5, -2.0], stamp_ns=ns), 't')
+        assert stamp == ns and values.tolist() == [1.5, -2.0]
+        assert stamped.stamp_of(stamped.encode([1.5, -2.0], stamp_ns=ns)) == ns
+    assert plain.decode(stamped.encode([1.5, -2.0], stamp_ns=5), 't').tolist() == [1.5, -2.0]
+    with pytest.raises(MessageError, match=r'\[1.5, -2.0\] without the step stamp'):
+        stamped.decode(plain.encode([1.5, -2.0]), 't')
+    assert format_stamp(49_000_000) == '0.049' and format_stamp(3_000_000_000) == '3'
+
+
+def test_the_in_process_bus_resolves_remaps_as_dds_does(tmp_path):
+    """Remap the one-process graph: in-process delivery writes the bag DDS does."""
+    from arm_ftc.runner import run_graph
+    remaps = ('-r', 'joint_states:=arm_js', '-r', '/clock:=/arm1/clock')
+    for transport in ('in_process', 'dds'):
+        result = run_graph(EXAMPLE1, {'duration': 0.2}, output=tmp_path / transport / 'bag',
+                           transport=transport, recording=transport, ros_args=remaps)
+        assert not result.fault and result.steps == 200
+    bags = [next((tmp_path / t / 'bag').glob('*.mcap')).read_bytes()
+            for t in ('in_process', 'dds')]
+    assert bags[0] == bags[1]
+    assert message_counts(tmp_path / 'dds' / 'bag')['/arm_js'] == 200
