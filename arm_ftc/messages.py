@@ -305,9 +305,18 @@ class ArrayCodec:
         if len(data) == self._length and data[:self._data_offset] == self._head:
             values = self._values.unpack_from(data, self._data_offset)
             if self.stamped:
-                stamp, values = values[0], values[1:]
+                seconds, values = values[0], values[1:]
+                try:
+                    stamp = round(seconds * 1e9)
+                except (ValueError, OverflowError):  # not finite
+                    stamp = -1
+                if stamp < 0 or stamp / 1e9 != seconds:
+                    _array_stamp(seconds, topic)  # raises, with the reason
             finite = all(map(isfinite, values))
             values = np.array(values)
+            if finite:
+                return stamp, (values.reshape(len(self.rows), len(self.columns))
+                               if len(self.rows) > 1 else values)
         else:
             offset, values = self._parse(data, topic)
             if self.stamped:
@@ -321,8 +330,8 @@ class ArrayCodec:
                 raise MessageError(f'{topic}: {len(values)} values, expected {self.size} '
                                    f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
             finite = np.isfinite(values).all()
-        if stamp is not None:
-            stamp = _array_stamp(float(stamp), topic)
+            if stamp is not None:
+                stamp = _array_stamp(float(stamp), topic)
         if not finite:
             raise MessageError(f'{topic}: non-finite value in {values.tolist()}')
         values = (values.reshape(len(self.rows), len(self.columns)) if len(self.rows) > 1

@@ -189,10 +189,17 @@ class BadMessagePublisher:
             self.publisher.publish(self.message)
 
 
-def joint_state(names, position, velocity):
+def joint_state(names, position, velocity, nanosec=49_000_000):
     from sensor_msgs.msg import JointState
     msg = JointState(name=names, position=position, velocity=velocity)
-    msg.header.stamp.nanosec = 49_000_000
+    msg.header.stamp.nanosec = nanosec
+    return msg
+
+
+def clock(nanosec):
+    from rosgraph_msgs.msg import Clock
+    msg = Clock()
+    msg.clock.nanosec = nanosec
     return msg
 
 
@@ -214,6 +221,10 @@ BAD_MESSAGES = [
     (topics.DESIRED_JOINT_STATES, joint_state(['joint1', 'joint2'], [0.0], [0.0, 0.0]),
      'controller', 'position has 1 values, expected 2'),
     (topics.FILTER_INPUT, stamped_array([0.0]), 'command_filter', '1 values, expected 2'),
+    # valid messages for a step already answered (from outside the graph)
+    (topics.JOINT_STATES, joint_state(['joint1', 'joint2'], [0.0, 0.0], [0.0, 0.0], 10_000_000),
+     'controller', 'joint_states: a message stamped 0.01 s ([0, 0])'),
+    (topics.CLOCK, clock(0), 'reference', 'clock: a message stamped 0 s at step '),
     (topics.FILTER_STATE, stamped_array([0.0, 0.0, float('nan'), 0.0]), 'controller',
      'non-finite'),
 ]

@@ -99,6 +99,8 @@ class GraphNode(Node):
 
         `first`: the node has taken no input yet (by default: it answered no step).
         """
+        if awaited is not None and stamp_ns == awaited * self.period_ns:
+            return  # the graph's own message: the step path, thousands of times a second
         check_step(topic.name, stamp_ns, awaited, self.period_ns, self.steps, values,
                    self.steps_answered == 0 if first is None else first)
 

@@ -66,8 +66,10 @@ class RecorderNode(GraphNode):
             self.written[name] = 0
         self.bag.add_metadata(TOPICS_RECORD,
                               {t.name: n for t, n in zip(topics.TOPICS, self.names)})
+        # Fed in-process, the recorder takes only the messages of this process's publishers,
+        # each step's once, in order: there is nothing to file apart.
         self.filing = Filing(cfg.model, cfg['lockstep'], self.period_ns, self.steps,
-                             dict(zip(self.names, topics.TOPICS)))
+                             dict(zip(self.names, topics.TOPICS))) if subscribe else None
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
         self.lockstep = self.config['lockstep']
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
@@ -79,10 +81,11 @@ class RecorderNode(GraphNode):
         return f'step {step} on ' + ', '.join(missing)
 
     def _on_message(self, name, data):
-        reason = self.filing.reason(name, data, self.written[name] + len(self.queues[name]))
-        if reason:
-            self._keep_apart(name, data, reason)
-            return
+        if self.filing is not None:
+            reason = self.filing.reason(name, data, self.written[name] + len(self.queues[name]))
+            if reason:
+                self._keep_apart(name, data, reason)
+                return
         if not self.lockstep:
             self.wait_for('any topic of the graph')
             if name == self.clock_name:

@@ -98,11 +98,9 @@ class Filing:
         stamp = self._stamp_of[name](data)
         if stamp is None:
             return f'{name}: a message of {len(data)} bytes not in the layout the graph sends'
-        if not self.lockstep:
+        if not self.lockstep or stamp == step * self.period_ns:
             return ''
         found = step_of(stamp, self.period_ns)
-        if found == step:
-            return ''
         what = f'{name}: a message stamped {format_stamp(stamp)} s'
         if found is None or found >= self.steps:
             return f'{what}, no step of this run'
