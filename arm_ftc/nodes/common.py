@@ -104,7 +104,7 @@ class GraphNode(Node):
         check_step(topic.name, stamp_ns, awaited, self.period_ns, self.steps, values,
                    self.steps_answered == 0 if first is None else first)
 
-    def graph_publisher(self, msg_type, topic):
+    def graph_publisher(self, msg_type, topic, qos=GRAPH_QOS):
         """
         Create the GraphPublisher of a graph topic.
 
@@ -115,7 +115,7 @@ class GraphNode(Node):
         that.
         """
         publisher = GraphPublisher(
-            self, self.create_publisher(msg_type, topic.name, GRAPH_QOS), topic)
+            self, self.create_publisher(msg_type, topic.name, qos), topic)
         self.graph_publishers.append(publisher)
         return publisher
 
