@@ -192,6 +192,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     with graph_context([*ros_arguments(params_file, overrides), *ros_args],
                        join_network) as context:
         nodes = make_nodes(context, transport, recording, output is not None, leave_out)
+        if not join_network and 'plant' in nodes:
+            nodes['plant'].settle = 0.0  # isolated: no other graph can be on the network
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
         plant = nodes.get('plant')

@@ -11,6 +11,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 
+# Before step 0 on a network others may share, the time discovery gets to show another graph
+# under the same names: this process's own nodes are known at once, another's endpoints and node
+# names arrive over the network, and one step published into another graph's topics ends it.
+# Fast DDS announces each participant again every 3 s, so one that missed the first
+# announcements is known by then.
+DISCOVERY_SETTLE = 3.0  # s
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw_dds_common's name for a node not yet discovered
+
+
 class PlantNode(GraphNode):
     """
     The arm with backlash: steps the plant model on each tau and publishes the state.
@@ -20,8 +29,9 @@ class PlantNode(GraphNode):
     Before step 0 it waits until every topic of the graph has its publisher and subscribers
     (and the recorder, with wait_for_recorder), so that no step is published into the void,
     and it refuses to start when another node of a graph node's name publishes on one of them:
-    another graph runs on the domain under the same names. In lockstep each tau must carry the
-    stamp of the step under way (nodes.stamps).
+    another graph runs on the domain under the same names. Over DDS it gives discovery
+    `settle` s (DISCOVERY_SETTLE; the runner sets 0 for an isolated graph) before it decides.
+    In lockstep each tau must carry the stamp of the step under way (nodes.stamps).
 
     It checks every command against controller.torque_bound before applying it and the state it
     reaches against plant.state_bound (`core.plant.Plant.guarded_step`, as the closed loop does); a
@@ -55,7 +65,8 @@ class PlantNode(GraphNode):
             self.answered_topics = {topics.CLOCK, topics.JOINT_STATES}
         self.started = False
         self.halted = False
-        self._last_progress = time.monotonic()
+        self._last_progress = self._created = time.monotonic()
+        self.settle = DISCOVERY_SETTLE
         self._watchdog = self.create_timer(0.02, self._check_peers)
 
     def missing_peers(self):
@@ -78,14 +89,18 @@ class PlantNode(GraphNode):
 
         Two nodes of one name in one namespace publishing a graph topic (two plants on
         joint_states) are two graphs: lockstep cannot tell their messages apart, since both
-        stamp step k alike. On the in-process bus no other graph can reach the topics.
+        stamp step k alike. On the in-process bus no other graph can reach the topics. None
+        while a publisher's node is still unknown (discovered, but not yet its name).
         """
         if self.bus is not None:
             return ''
         namespace = self.get_namespace()
         for topic in topics.TOPICS:
             name = self.resolved(topic)
-            same = [i for i in self.get_publishers_info_by_topic(name)
+            infos = self.get_publishers_info_by_topic(name)
+            if any(i.node_name == UNKNOWN_NODE for i in infos):
+                return None
+            same = [i for i in infos
                     if i.node_name == topic.publisher and i.node_namespace == namespace]
             if len(same) > 1:
                 node = f"{namespace.rstrip('/')}/{topic.publisher}"
@@ -102,10 +117,15 @@ class PlantNode(GraphNode):
                 self.stop(f'plant: {other}')
                 return
             missing = self.missing_peers()
-            if not missing:
+            settled = (self.bus is not None
+                       or other is not None and time.monotonic() - self._created >= self.settle)
+            if not missing and settled:
                 self.start()
-            elif waited > self.config['peer_timeout']:
+            elif waited > self.config['peer_timeout'] and missing:
                 self.stop(f'plant: no peer after {waited:.1f} s on ' + '; '.join(missing))
+            elif waited > self.config['peer_timeout']:
+                self.stop("plant: a publisher on the graph's topics still has no known node "
+                          f'after {waited:.1f} s (a DDS participant outside ROS?)')
         elif self.config['lockstep'] and not self.done and waited > self.config['peer_timeout']:
             self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
                       f'(controller) at step {self.step_index}')
