@@ -79,6 +79,10 @@ def assert_equals_the_closed_loop(bag, steps):
         np.testing.assert_array_equal(recorded[name], oracle[name], err_msg=name)
 
 
+def mcap_bytes(bag):
+    return next(bag.glob('*.mcap')).read_bytes()
+
+
 def recorded_bytes(bag):
     return sum(f.stat().st_size for f in bag.glob('*.mcap'))
 
@@ -103,6 +107,11 @@ def test_remapped_topics_and_clock_over_processes(tmp_path):
     assert counts['/arm_js'] == counts['/arm1/clock'] == 300
     assert '/joint_states' not in counts and '/clock' not in counts
     assert_equals_the_closed_loop(bag, 300)
+    # the same remaps on the one-process graph write the same bag, byte for byte
+    from arm_ftc.runner import run_graph
+    run_graph(EXAMPLE1, {'duration': 0.3, 'peer_timeout': 20.0}, output=tmp_path / 'one' / 'bag',
+              ros_args=('-r', 'joint_states:=arm_js', '-r', '/clock:=/arm1/clock'))
+    assert mcap_bytes(tmp_path / 'one' / 'bag') == mcap_bytes(bag)
 
 
 def test_two_namespaced_graphs_on_one_domain(tmp_path):
@@ -378,7 +387,5 @@ def test_the_in_process_bus_resolves_remaps_as_dds_does(tmp_path):
         result = run_graph(EXAMPLE1, {'duration': 0.2}, output=tmp_path / transport / 'bag',
                            transport=transport, recording=transport, ros_args=remaps)
         assert not result.fault and result.steps == 200
-    bags = [next((tmp_path / t / 'bag').glob('*.mcap')).read_bytes()
-            for t in ('in_process', 'dds')]
-    assert bags[0] == bags[1]
+    assert mcap_bytes(tmp_path / 'in_process' / 'bag') == mcap_bytes(tmp_path / 'dds' / 'bag')
     assert message_counts(tmp_path / 'dds' / 'bag')['/arm_js'] == 200
