@@ -33,8 +33,9 @@ reproduce: $(STAMP)
 reproduce-urdf: $(STAMP)
 	$(BIN)/arm-ftc reproduce --runs urdf --out docs/results/urdf
 
+# On pytest-xdist workers, one per core; worksteal evens out the long and the short tests.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q -n auto --dist worksteal test
 
 bench: $(STAMP)
 	$(BIN)/arm-ftc bench --json docs/bench.json
