@@ -180,7 +180,9 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
     (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
-    graph nodes not to start (to test how the others report a missing peer).
+    graph nodes not to start (to test how the others report a missing peer). `ros_args` are
+    more ROS arguments for every node, after the parameters: remaps (`-r joint_states:=js`,
+    `-r __ns:=/arm1`).
 
     `transport`: 'in_process', the nodes hand each other their messages inside the process
     (nodes.in_process: the bytes DDS would deliver, from the executor, in publication order), or
@@ -224,6 +226,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         check_bag_output(output, overwrite)
     with graph_context(arguments, join_network) as context:
         nodes = make_nodes(context, transport, recording, output is not None, leave_out, graph)
+        if not join_network and 'plant' in nodes:
+            nodes['plant'].settle = 0.0  # isolated: no other graph can be on the network
         extras = [make(context) for make in extra_nodes]
         spinner, executor_name = make_executor(context, executor)
         plant = nodes.get('plant')
@@ -274,7 +278,9 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                         'wall_time_s': round(wall, 6), 'steps': steps,
                         'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
                         'executor': executor_name, 'transport': transport,
-                        'recording': recording, 'fault': fault, 'interrupted': signal_name})
+                        'recording': recording, 'fault': fault, 'interrupted': signal_name,
+                        'rejected': {name: n.rejected for name, n in nodes.items()
+                                     if n.rejected}})
                 controller = nodes.get('controller')
                 final_ote = (float(np.linalg.norm(controller.controller.x1_tilde))
                              if controller else float('nan'))
