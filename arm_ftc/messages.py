@@ -2,8 +2,8 @@
 
 The nodes publish and subscribe raw (serialized) messages: with the joint names fixed, every
 message of a topic has one byte layout in which only the stamp and the numbers change, so a
-codec builds that layout once (`arm_ftc.bag.cdr`, byte-identical to what DDS delivers) and
-fills in the numbers per step. That skips building Python message objects and rclpy's
+codec builds that layout once (`joint_state_bytes`, `float64_multi_array_bytes`: byte-identical
+to what DDS delivers, zero padding and no trailing bytes) and fills in the numbers per step. That skips building Python message objects and rclpy's
 conversions, the largest per-message costs of the graph. Incoming bytes in another layout (a
 message from outside the graph) are parsed in full and checked the same way.
 
@@ -15,12 +15,12 @@ from operator import itemgetter
 import struct
 from typing import NamedTuple
 
-from arm_ftc.bag import cdr
 import numpy as np
 
 _STAMP = struct.Struct('<iI')
 _COUNT = struct.Struct('<I')
 _BODY = 4  # the CDR encapsulation header precedes the body; alignment counts from the body
+_ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
 
 
 class MessageError(ValueError):
@@ -32,7 +32,57 @@ def stamp_ns(sec, nanosec):
 
 
 def clock_message(ns):
-    return cdr.clock(ns)
+    return _ENCAPSULATION + _STAMP.pack(*divmod(ns, 1_000_000_000))
+
+
+def _pad(out, size):
+    """Append the zero bytes that align `out` to `size`, counted from the CDR body."""
+    out += bytes(-(len(out) - _BODY) % size)
+
+
+def _put_count(out, count):
+    _pad(out, 4)
+    out += _COUNT.pack(count)
+
+
+def _put_string(out, text):
+    data = text.encode('utf-8')
+    _put_count(out, len(data) + 1)
+    out += data + b'\x00'
+
+
+def _put_doubles(out, values):
+    values = np.asarray(values, dtype='<f8').ravel()
+    _put_count(out, values.size)
+    if values.size:
+        _pad(out, 8)
+        out += values.tobytes()
+
+
+def joint_state_bytes(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=''):
+    """Return the CDR of a sensor_msgs/msg/JointState, as DDS delivers it."""
+    out = bytearray(clock_message(stamp_ns))
+    _put_string(out, frame_id)
+    _put_count(out, len(names))
+    for name in names:
+        _put_string(out, name)
+    for values in (position, velocity, effort):
+        _put_doubles(out, values)
+    return bytes(out)
+
+
+def float64_multi_array_bytes(data, dims=(), data_offset=0):
+    """Return the CDR of a std_msgs/msg/Float64MultiArray; `dims`: (label, size, stride)."""
+    dims = list(dims)
+    out = bytearray(_ENCAPSULATION)
+    _put_count(out, len(dims))
+    for label, size, stride in dims:
+        _put_string(out, label)
+        _put_count(out, size)
+        out += _COUNT.pack(stride)
+    _put_count(out, data_offset)
+    _put_doubles(out, data)
+    return bytes(out)
 
 
 def clock_ns(data):
@@ -114,7 +164,7 @@ class JointStateCodec:
         zeros = np.zeros(self.n)
         self._layouts = {}  # by message length
         for sequences in (3, 2):
-            template = cdr.joint_state(0, self.joint_names, *[zeros] * sequences)
+            template = joint_state_bytes(0, self.joint_names, *[zeros] * sequences)
             _, names_end = _read_names(template)
             numbers = [slice(start, start + self._width)
                        for start in _double_offsets(template, names_end, sequences)]
@@ -213,7 +263,7 @@ class ArrayCodec:
         if len(self.rows) > 1:
             dims.append((','.join(self.rows), len(self.rows), self.size))
         dims.append((','.join(self.columns), cols, cols))
-        self._template = cdr.float64_multi_array(np.zeros(self.size), dims)
+        self._template = float64_multi_array_bytes(np.zeros(self.size), dims)
         self._data_offset = len(self._template) - 8 * self.size
         self._head = self._template[:self._data_offset]
         self._length = len(self._template)

@@ -2,9 +2,8 @@
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag.reader import bag_metadata, read_topic_arrays
+from arm_ftc.bag import bag_metadata, CONFIG_RECORD, read_arrays
 from arm_ftc.core.closed_loop import Trajectory
-from arm_ftc.nodes.recorder import CONFIG_RECORD
 import numpy as np
 import yaml
 
@@ -16,8 +15,13 @@ def load_run(bag):
     shifted back by one row to sit beside the tau_k it came from; the last step's psi is not in
     the bag and is NaN.
     """
+    array_topics = (topics.FILTER_INPUT, topics.FILTER_OUTPUT, topics.EFFORT_COMMANDS,
+                    topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)
+    tables = read_arrays(bag, ['/' + topic.name.lstrip('/') for topic in (
+        topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, *array_topics)])
+
     def table(topic):
-        return read_topic_arrays(bag, '/' + topic.name.lstrip('/'))
+        return tables['/' + topic.name.lstrip('/')]
 
     joint = table(topics.JOINT_STATES)
     desired = table(topics.DESIRED_JOINT_STATES)

@@ -1,42 +1,32 @@
-"""rosbag2-compatible (ROS 2 Jazzy, MCAP storage) bag writing, reading and recovery.
+"""rosbag2 bags (ROS 2 Jazzy, MCAP storage), written and read through the mcap library.
 
-* :class:`BagWriter` -- write ``<dir>/<name>_0.mcap`` + ``metadata.yaml`` like ``ros2 bag record``;
-* :func:`read_bag`, :func:`read_raw`, :func:`bag_metadata`, :func:`read_topic_arrays` -- read;
-* :func:`recover` -- turn the file of a killed recorder into a valid bag;
-* :mod:`.cdr` -- exact CDR bytes for tests and tools; :mod:`.definitions` -- schema texts.
-
-Only numpy, PyYAML, mcap and lz4 are needed; rclpy is imported lazily by :func:`read_bag`
-and by :func:`arm_ftc.bag.cdr.serialize` (message classes).
+BagWriter and BackgroundBagWriter write; read_raw, read_bag, read_arrays, read_topic_arrays,
+bag_metadata and bag_topics read, checking every CRC; recover rewrites what is intact in a
+damaged or unfinished bag. What the library does not do is here: the rosbag2 layout
+(metadata.yaml, schemas, QoS profiles), the CRCs of metadata records, the channel catalog that
+keeps a bag readable without its first chunk, and recovery.
 """
-
 from .definitions import message_definition, type_description_hash
 from .reader import (
+    bag_files,
     bag_metadata,
     bag_metadata_records,
     bag_topics,
+    BagError,
     BagMessage,
     RawMessage,
+    read_arrays,
     read_bag,
     read_raw,
     read_topic_arrays,
     TopicArrays,
 )
 from .recover import recover, RecoveryResult
-from .writer import BagWriter
+from .writer import BackgroundBagWriter, BagWriteError, BagWriter, CONFIG_RECORD
 
 __all__ = [
-    'BagWriter',
-    'BagMessage',
-    'RawMessage',
-    'TopicArrays',
-    'RecoveryResult',
-    'bag_metadata',
-    'bag_metadata_records',
-    'bag_topics',
-    'message_definition',
-    'read_bag',
-    'read_raw',
-    'read_topic_arrays',
-    'recover',
-    'type_description_hash',
+    'BackgroundBagWriter', 'BagError', 'BagMessage', 'BagWriteError', 'BagWriter',
+    'CONFIG_RECORD', 'RawMessage', 'RecoveryResult', 'TopicArrays', 'bag_files', 'bag_metadata',
+    'bag_metadata_records', 'bag_topics', 'message_definition', 'read_arrays', 'read_bag',
+    'read_raw', 'read_topic_arrays', 'recover', 'type_description_hash',
 ]

@@ -1,238 +1,260 @@
-"""Recover a bag whose writer died (SIGKILL, power loss) into a valid, indexed rosbag2 bag.
+"""`arm-ftc recover BROKEN.mcap OUT_DIR`: a new bag of what is intact in a damaged or cut one.
 
-A writer killed mid-run leaves an MCAP file with a header and some complete records, no
-summary/footer, and possibly a torn last record (usually the chunk being written).  Recovery:
+The file is walked record by record from its magic. A chunk is kept when it decompresses and its
+CRC matches; a metadata record when its CRC (metadata.CRC_KEY) matches; the writer's catalog
+attachment when its CRC matches. A record that cannot be parsed, or whose length runs past the
+end of the file, ends the walk there, and it resumes at the next chunk that parses with a
+matching CRC: only a chunk can prove that it starts where it seems to. Schemas and channels come
+from intact chunks or catalogs, else from bare records (the summary of a finished file).
 
-1. find the end of the last *complete* top-level record by walking the 9-byte record headers
-   (``opcode``, ``length``) from the magic on -- a torn tail, an invalid opcode or the summary
-   section ends the walk;
-2. read that prefix with the mcap library's non-seeking :class:`mcap.stream_reader.StreamReader`
-   (chunks emitted whole, ``EndOfFile`` at the end of the prefix is the normal end), decoding
-   every chunk with CRC validation (a chunk that fails to decompress or validate is dropped and
-   counted);
-3. rewrite everything with :class:`arm_ftc.bag.writer.BagWriter`: the original schemas
-   (definition text kept verbatim), channels (QoS and type hash from the channel metadata),
-   messages with their log/publish times and sequence numbers, and the non-``rosbag2``
-   Metadata records (e.g. the run configuration); ``metadata.yaml`` and the ``rosbag2``
-   record are regenerated from what was recovered.
-
-CLI: ``arm-ftc recover BROKEN OUT`` -> :func:`main`.
+The new bag ends at the last complete step, in a lockstep run the last log time at which every
+topic has a message. Every loss is listed, with its bytes and why, and makes the exit status 1;
+an input that cannot be recovered at all is an error, exit status 2.
 """
-
-from __future__ import annotations
-
-import argparse
 from dataclasses import dataclass, field
 import io
-import os
+import mmap
 from pathlib import Path
 import struct
 import sys
-from typing import Dict, Optional, Sequence, Tuple, Union
+import zlib
 
-from mcap.exceptions import EndOfFile, McapError
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk, StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
+import yaml
 
-from .metadata import parse_qos_profiles
-from .writer import BagWriter, DEFAULT_CHUNK_SIZE, ROSBAG2_METADATA_NAME
+from .metadata import CRC_KEY, metadata_crc, parse_qos_profiles
+from .reader import BagError, error_text, MAGIC
+from .writer import BagWriter, CATALOG, CONFIG_RECORD, ROSBAG2_RECORD
 
-__all__ = ['RecoveryResult', 'recover', 'complete_prefix_length', 'main']
-
-MAGIC = b'\x89MCAP0\r\n'
-_VALID_OPCODES = set(range(0x01, 0x10))
-_SUMMARY_OPCODES = {0x02, 0x0F}  # Footer, DataEnd: the data section ends here
+DESCRIPTION = 'Write every intact chunk of a damaged or unfinished MCAP bag as a new bag.'
+_RECORD = struct.Struct('<BQ')
+_CHUNK_HEAD = 8 + 8 + 8 + 4 + 4  # start and end time, size, CRC, compression string length
+_MAX_CHUNK = 1 << 31  # bigger than any chunk a writer makes: a damaged size field
 
 
 @dataclass
 class RecoveryResult:
-    """What :func:`recover` found and wrote."""
+    """What recover() kept, and what it lost (one line each)."""
 
     output_directory: Path
-    messages: int = 0                 # messages written to the recovered bag
-    chunks: int = 0                   # complete chunks read
-    bad_chunks: int = 0               # complete chunks that failed to decompress / CRC check
-    topics: Dict[str, int] = field(default_factory=dict)  # topic -> recovered messages
-    metadata_records: int = 0         # metadata records copied (rosbag2's own not counted)
-    bytes_used: int = 0               # length of the readable prefix of the input
-    bytes_dropped: int = 0            # bytes not read: torn tail, or a finished file's summary
-    data_end_seen: bool = False       # the data section was complete (DataEnd read)
-    orphan_messages: int = 0          # messages whose channel record was lost (dropped)
-    stop_reason: str = ''             # set if reading stopped at an unparsable record
-
-    def as_dict(self) -> Dict[str, object]:
-        d = dict(self.__dict__)
-        d['output_directory'] = str(self.output_directory)
-        return d
+    messages: int = 0
+    chunks: int = 0
+    topics: dict = field(default_factory=dict)
+    losses: list = field(default_factory=list)
 
 
-class _Limited(io.RawIOBase):
-    """Read-only view of the first ``limit`` bytes of a file."""
+class _Walk:
+    """What the records of one file hold, and the byte ranges that hold nothing usable."""
 
-    def __init__(self, f, limit: int) -> None:
-        self._f = f
-        self._left = limit
+    def __init__(self, data):
+        self.data = data
+        self.schemas, self.channels = ({}, {}), ({}, {})  # (CRC checked, bare records)
+        self.metadata, self.spans, self.losses, self.chunks = [], [], [], 0
+        self.end_times = {}  # channel id -> its last log time
 
-    def readable(self) -> bool:
-        return True
+    def lose(self, start, end, why):
+        self.losses.append([f'bytes {start}-{end} ({end - start} bytes): {why}', 0])
 
-    def readinto(self, b) -> int:
-        n = min(len(b), self._left)
-        if n <= 0:
-            return 0
-        got = self._f.readinto(memoryview(b)[:n])
-        self._left -= got
-        return got
+    def chunk_records(self, at):
+        """Return the records of the chunk at `at` and its end; raise if it is not intact."""
+        opcode, length = _RECORD.unpack_from(self.data, at)
+        chunk = Chunk.read(ReadDataStream(io.BytesIO(self.data[at + 9:at + 9 + length])))
+        if opcode != 0x06 or chunk.uncompressed_crc == 0 or chunk.uncompressed_size > _MAX_CHUNK:
+            raise ValueError('not a chunk with a CRC')
+        return breakup_chunk(chunk, validate_crc=True), at + 9 + _CHUNK_HEAD + len(
+            chunk.compression.encode()) + 8 + len(chunk.data)
 
-
-def complete_prefix_length(path: Union[str, os.PathLike]) -> Tuple[int, bool]:
-    """Bytes up to the end of the last complete data-section record, and whether the file
-    reached its DataEnd/Footer (i.e. was finished)."""
-    size = os.path.getsize(path)
-    with open(path, 'rb') as f:
-        if f.read(len(MAGIC)) != MAGIC:
-            raise McapError(f'{path}: not an MCAP file (bad magic)')
-        pos = len(MAGIC)
-        while pos + 9 <= size:
-            f.seek(pos)
-            op, length = struct.unpack('<BQ', f.read(9))
-            if op not in _VALID_OPCODES:
-                break
-            end = pos + 9 + length
-            if end > size:
-                break  # torn record
-            pos = end
-            if op in _SUMMARY_OPCODES:
-                return pos, True
-        return pos, False
-
-
-def recover(broken_mcap_path: Union[str, os.PathLike], out_directory: Union[str, os.PathLike],
-            *, compression: Optional[str] = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
-            overwrite: bool = False) -> RecoveryResult:
-    """Rewrite every message of complete chunks of ``broken_mcap_path`` as a bag directory.
-
-    ``broken_mcap_path`` may also be a bag directory holding a single ``.mcap`` file.
-    """
-    src = Path(broken_mcap_path)
-    if src.is_dir():
-        files = sorted(src.glob('*.mcap'))
-        if len(files) != 1:
-            raise ValueError(f'{src}: expected exactly one .mcap file, found {len(files)}')
-        src = files[0]
-    out = Path(out_directory)
-    if out.resolve() == src.parent.resolve():
-        raise ValueError("the output directory must differ from the input's directory")
-
-    prefix, finished = complete_prefix_length(src)
-    result = RecoveryResult(output_directory=out, bytes_used=prefix,
-                            bytes_dropped=os.path.getsize(src) - prefix, data_end_seen=finished)
-
-    schemas: Dict[int, Schema] = {}
-    channels: Dict[int, Channel] = {}
-    channel_topic: Dict[int, str] = {}
-    writer = BagWriter(out, compression=compression, chunk_size=chunk_size, overwrite=overwrite)
-    f = open(src, 'rb')
-    try:
-        def on_record(rec) -> None:
-            if isinstance(rec, Schema):
-                schemas.setdefault(rec.id, rec)
-            elif isinstance(rec, Channel):
-                if rec.id in channels:
-                    return
-                channels[rec.id] = rec
-                schema = schemas.get(rec.schema_id)
-                type_name = schema.name if schema else ''
-                if not type_name:
-                    return  # schemaless channel: cannot be a rosbag2 topic
-                writer.add_topic(
-                    rec.topic, type_name,
-                    parse_qos_profiles(rec.metadata.get('offered_qos_profiles', '')),
-                    serialization_format=rec.message_encoding,
-                    type_description_hash=rec.metadata.get('topic_type_hash', ''),
-                    definition=schema.data.decode('utf-8'),
-                    definition_encoding=schema.encoding,
-                )
-                channel_topic[rec.id] = rec.topic
-            elif isinstance(rec, Message):
-                topic = channel_topic.get(rec.channel_id)
-                if topic is None:
-                    result.orphan_messages += 1
-                    return
-                writer.write(topic, rec.data, rec.log_time, rec.publish_time,
-                             sequence=rec.sequence)
-                result.messages += 1
-                result.topics[topic] = result.topics.get(topic, 0) + 1
-            elif isinstance(rec, Metadata):
-                if rec.name != ROSBAG2_METADATA_NAME:
-                    writer.add_metadata(rec.name, dict(rec.metadata))
-                    result.metadata_records += 1
-
-        reader = StreamReader(io.BufferedReader(_Limited(f, prefix), 1 << 20),
-                              emit_chunks=True, validate_crcs=False)
-        records = reader.records
-        while True:
+    def next_chunk(self, at):
+        while (at := self.data.find(b'\x06', at)) >= 0:
             try:
-                rec = next(records)
-            except (StopIteration, EndOfFile):
-                break  # end of the complete prefix: the normal end of an unfinished file
-            except (McapError, struct.error, UnicodeDecodeError, ValueError) as exc:
-                result.stop_reason = f'unreadable record: {exc}'
-                break
-            if isinstance(rec, Chunk):
-                try:
-                    inner = breakup_chunk(rec, validate_crc=True)
-                except Exception:  # damaged chunk: decompression or CRC failure
-                    result.bad_chunks += 1
-                    continue
-                result.chunks += 1
-                for r in inner:
-                    on_record(r)
-            elif isinstance(rec, (DataEnd, Footer)):
-                break
+                self.chunk_records(at)
+                return at
+            except Exception:
+                at += 1
+        return len(self.data)
+
+    def take(self, records, checked):
+        for record in records:
+            if isinstance(record, Schema):
+                self.schemas[not checked].setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                self.channels[not checked].setdefault(record.id, record)
+            elif isinstance(record, Message):
+                self.end_times[record.channel_id] = max(
+                    record.log_time, self.end_times.get(record.channel_id, 0))
+
+    def run(self):
+        data, at, lost_chunk = self.data, 8, None
+        while at < len(data):
+            opcode, length = _RECORD.unpack_from(data, at) if at + 9 <= len(data) else (0, 0)
+            end = at + 9 + length
+            try:
+                if not 0 < opcode < 0x10 or end > len(data):
+                    raise ValueError('no record')
+                body = io.BytesIO(data[at + 9:end])
+                if opcode == 0x06:
+                    end, lost_chunk = self.take_chunk(at, end)
+                elif opcode == 0x07 and lost_chunk is not None:  # a lost chunk's message index
+                    lost_chunk[1] += (length - 6) // 16
+                elif opcode == 0x0C:
+                    self.take_metadata(Metadata.read(ReadDataStream(body)), at, end)
+                elif opcode == 0x09:
+                    self.take_attachment(Attachment.read(ReadDataStream(body)), at, end)
+                elif opcode in (0x03, 0x04):
+                    kind = Schema if opcode == 0x03 else Channel
+                    self.take([kind.read(ReadDataStream(body))], False)
+                elif opcode == 0x05:
+                    self.take([Message.read(ReadDataStream(body), length)], False)
+                    self.spans.append((at, end))
+                elif opcode == 0x02:  # the footer: only the closing magic follows
+                    return
+            except Exception:
+                resume = self.next_chunk(at + 1)
+                cut = resume == len(data) and end > len(data)
+                self.lose(at, resume, 'a record cut off by the end of the file (the writer '
+                          'stopped mid-write)' if cut else 'unreadable records')
+                at = resume
+                continue
+            at = end
+
+    def take_chunk(self, at, end):
+        """Keep the chunk at `at`, or count it lost; return its end and its loss, if lost."""
+        try:
+            records, chunk_end = self.chunk_records(at)
+        except Exception as error:
+            self.lose(at, end, f'a damaged chunk ({error_text(error)})')
+            return end, self.losses[-1]
+        self.take(records, True)
+        self.spans.append((at, chunk_end))
+        self.chunks += 1
+        return chunk_end, None
+
+    def take_metadata(self, record, start, end):
+        data = dict(record.metadata)
+        if data.pop(CRC_KEY, None) not in (None, metadata_crc(record.name, data)):
+            self.lose(start, end, f'the metadata record {record.name!r} is damaged (its CRC '
+                      'does not match)')
+        elif record.name != ROSBAG2_RECORD:  # the new bag gets its own
+            self.metadata.append((record.name, data))
+
+    def take_attachment(self, record, start, end):
+        if record.name == CATALOG:
+            crc, = struct.unpack_from('<I', self.data, end - 4)
+            if crc != zlib.crc32(self.data[start + 9:end - 4]):
+                self.lose(start, end, 'the channel catalog is damaged (its CRC does not match)')
             else:
-                on_record(rec)
-        for topic in writer.topics:
-            result.topics.setdefault(topic, 0)
-    finally:
-        f.close()
-        writer.close()
+                summary = make_reader(io.BytesIO(record.data)).get_summary()
+                self.take([*summary.schemas.values(), *summary.channels.values()], True)
+
+
+def _input_file(source):
+    source = Path(source)
+    files = sorted(source.glob('*.mcap')) if source.is_dir() else [source]
+    if len(files) != 1:
+        raise BagError(f'{source}: a bag directory with one .mcap file, not {len(files)}')
+    return files[0]
+
+
+def _lockstep(metadata):
+    try:
+        document = yaml.safe_load(dict(metadata)[CONFIG_RECORD]['parameters_yaml'])
+        return document['/**']['ros__parameters']['lockstep'] is True
+    except Exception:  # not an arm_ftc run, or its parameters were lost
+        return False
+
+
+def recover(source, out_directory, *, compression='zstd', overwrite=False):
+    """Write every intact message of `source` (an .mcap file or its bag) as a new bag."""
+    source = _input_file(source)
+    with open(source, 'rb') as file:
+        if file.read(8) != MAGIC:
+            raise BagError(f'{source}: not an MCAP file (it does not begin with the MCAP magic)')
+        if Path(out_directory).resolve() == source.parent.resolve():
+            raise BagError(f'{out_directory}: the new bag needs a directory of its own')
+        with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            walk = _Walk(data)
+            walk.run()
+            return _write(walk, Path(out_directory), compression, overwrite)
+
+
+def _write(walk, out, compression, overwrite):
+    schemas = {**walk.schemas[1], **walk.schemas[0]}
+    channels = {key: channel for key, channel in {**walk.channels[1], **walk.channels[0]}.items()
+                if channel.schema_id in schemas}
+    last = min((walk.end_times[key] for key in channels if key in walk.end_times),
+               default=None) if _lockstep(walk.metadata) else None
+    result, orphans, after = RecoveryResult(out, chunks=walk.chunks), 0, 0
+    with BagWriter(out, compression=compression, overwrite=overwrite) as bag:
+        for name, data in walk.metadata:
+            bag.add_metadata(name, data)
+        for key, channel in sorted(channels.items()):
+            schema = schemas[channel.schema_id]
+            bag.add_topic(channel.topic, schema.name,
+                          parse_qos_profiles(channel.metadata.get('offered_qos_profiles', '')),
+                          serialization_format=channel.message_encoding,
+                          type_description_hash=channel.metadata.get('topic_type_hash', ''),
+                          definition=schema.data.decode('utf-8'),
+                          definition_encoding=schema.encoding)
+            result.topics.setdefault(channel.topic, 0)
+        for start, end in walk.spans:
+            records = walk.chunk_records(start)[0] if walk.data[start] == 0x06 else [
+                Message.read(ReadDataStream(io.BytesIO(walk.data[start + 9:end])), end - start - 9)]
+            for message in records:
+                if not isinstance(message, Message):
+                    continue
+                channel = channels.get(message.channel_id)
+                if channel is None:
+                    orphans += 1
+                elif last is not None and message.log_time > last:
+                    after += 1
+                else:
+                    bag.write(channel.topic, message.data, message.log_time,
+                              message.publish_time, sequence=message.sequence)
+                    result.topics[channel.topic] += 1
+                    result.messages += 1
+    result.losses = [f'{why}: {count} messages' if count else why for why, count in walk.losses]
+    if orphans:
+        result.losses.append(f'{orphans} messages whose channel or schema record is lost')
+    if after:
+        result.losses.append(f'{after} messages after the last complete step (log time '
+                             f'{last / 1e9:.9g} s): their step is incomplete')
     return result
 
 
-DESCRIPTION = 'Rewrite the complete chunks of an unfinished MCAP bag as a valid bag.'
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser):
+    """Add the arguments of `arm-ftc recover` to `parser`."""
     parser.add_argument('broken', help='the .mcap file (or its bag directory) to recover')
-    parser.add_argument('out', help='new bag directory to write')
-    parser.add_argument('--compression', default='zstd', choices=['lz4', 'zstd', 'none'])
-    parser.add_argument('--overwrite', action='store_true',
-                        help='replace a bag already in OUT')
+    parser.add_argument('out', help='the directory of the new bag')
+    parser.add_argument('--compression', default='zstd', choices=['zstd', 'lz4', 'none'])
+    parser.add_argument('--overwrite', action='store_true', help='replace a bag already in OUT')
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args):
+    """Recover, print what was kept and lost; exit 1 if anything was lost, 2 on an error."""
     try:
-        res = recover(args.broken, args.out, compression=args.compression,
-                      overwrite=args.overwrite)
-    except (OSError, ValueError, McapError) as exc:
-        print(f'arm-ftc recover: error: {exc}', file=sys.stderr)
-        return 1
-    state = 'complete data section' if res.data_end_seen else 'unfinished file'
-    print(f"recovered {res.messages} messages in {res.chunks} chunks from {args.broken} "
-          f"({state}; {res.bytes_dropped} trailing bytes dropped"
-          f"{'; %d damaged chunks' % res.bad_chunks if res.bad_chunks else ''}) -> {args.out}")
-    for topic, n in res.topics.items():
-        print(f'  {topic}: {n}')
-    return 0
+        result = recover(args.broken, args.out, compression=args.compression,
+                         overwrite=args.overwrite)
+    except (OSError, ValueError) as error:
+        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) else ''
+        print(f'arm-ftc recover: {error_text(error)}{hint}', file=sys.stderr)
+        return 2
+    print(f'recovered {result.messages} messages from {result.chunks} intact chunks of '
+          f'{args.broken} into {args.out}')
+    for topic, count in result.topics.items():
+        print(f'  {topic}: {count}')
+    for loss in result.losses:
+        print(f'lost {loss}')
+    print('lost nothing' if not result.losses else
+          f'{len(result.losses)} losses: the new bag holds everything else')
+    return 1 if result.losses else 0
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    """``arm-ftc recover BROKEN OUT``: recover a killed recording into a new bag directory."""
+def main(argv=None):
+    """Run `arm-ftc recover BROKEN OUT_DIR`."""
+    import argparse
     parser = argparse.ArgumentParser(prog='arm-ftc recover', description=DESCRIPTION)
     add_arguments(parser)
     return run(parser.parse_args(argv))
-
-
-if __name__ == '__main__':  # pragma: no cover
-    sys.exit(main())
