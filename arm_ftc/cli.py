@@ -198,6 +198,39 @@ def add_analysis_commands(sub):
     reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
 
 
+def cmd_recover(args):
+    """Print what recovery kept and lost; exit 1 if it lost anything, 2 on an error."""
+    from arm_ftc.bag import recover
+    try:
+        result = recover(args.broken, args.out, compression=args.compression,
+                         overwrite=args.overwrite)
+    except (OSError, ValueError) as error:
+        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) else ''
+        print(f"arm-ftc recover: {' '.join(str(error).split())}{hint}", file=sys.stderr)
+        return 2
+    print(f'recovered {result.messages} messages from {result.chunks} intact chunks of '
+          f'{args.broken} into {args.out}')
+    for topic, count in result.topics.items():
+        print(f'  {topic}: {count}')
+    for loss in result.losses:
+        print(f'lost {loss}')
+    print(f'{len(result.losses)} losses: the new bag holds all else' if result.losses else
+          'lost nothing')
+    return 1 if result.losses else 0
+
+
+def add_recover_command(sub):
+    recover = sub.add_parser(
+        'recover', help='write what is intact in a damaged or unfinished bag as a new bag',
+        description='Write every intact chunk of a damaged or unfinished MCAP bag (a killed '
+                    'recording, a full disk, a bad byte) as a new bag, and list what is lost.')
+    recover.add_argument('broken', help='the .mcap file (or its bag directory) to recover')
+    recover.add_argument('out', help='the directory of the new bag')
+    recover.add_argument('--compression', default='zstd', choices=['zstd', 'lz4', 'none'])
+    recover.add_argument('--overwrite', action='store_true', help='replace a bag already in OUT')
+    recover.set_defaults(func=cmd_recover)
+
+
 def build_parser():
     parser = argparse.ArgumentParser(prog='arm-ftc', description=__doc__)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -226,12 +259,7 @@ def build_parser():
     add_bench_command(sub)
     from arm_ftc.study import add_study_parser
     add_study_parser(sub)
-    from arm_ftc.bag.recover import add_arguments, DESCRIPTION
-    from arm_ftc.bag.recover import run as run_recover
-    recover = sub.add_parser('recover', help='rewrite the complete chunks of a killed recording as a valid bag',
-                             description=DESCRIPTION)
-    add_arguments(recover)
-    recover.set_defaults(func=run_recover)
+    add_recover_command(sub)
     return parser
 
 

@@ -1,19 +1,22 @@
-"""The graph's messages as CDR bytes <-> numpy arrays, with the checks every input gets.
+"""
+The graph's messages as CDR bytes <-> numpy arrays, with the checks every input gets.
 
 The nodes publish and subscribe raw (serialized) messages: with the joint names fixed, every
 message of a topic has one byte layout in which only the stamp and the numbers change, so a
-codec builds that layout once (`joint_state_bytes`, `float64_multi_array_bytes`: byte-identical
-to what DDS delivers, zero padding and no trailing bytes) and fills in the numbers per step. That skips building Python message objects and rclpy's
-conversions, the largest per-message costs of the graph. Incoming bytes in another layout (a
-message from outside the graph) are parsed in full and checked the same way.
+codec builds that layout once (`joint_state_bytes`, `float64_multi_array_bytes`: the bytes DDS
+delivers, zero padding and no trailing bytes) and fills in the numbers per step. That skips
+building Python message objects and rclpy's conversions, the largest per-message costs of the
+graph. Incoming bytes in another layout (a message from outside the graph) are parsed in full
+and checked the same way. `decode_arrays` decodes a recorded topic, all its messages together.
 
 A message of the wrong length, with a non-finite value or with the wrong joint names raises
 `MessageError`; the node logs it and keeps its last valid input (see `arm_ftc.nodes.common`).
 """
+import dataclasses
 from math import isfinite
 from operator import itemgetter
 import struct
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -116,7 +119,7 @@ def _read_doubles(data, offset):
 
 
 def _read_names(data):
-    """The joint names of a JointState, after its stamp and frame_id, and the offset past them."""
+    """Return the joint names of a JointState and the offset past them."""
     _, offset = _read_string(data, _BODY + 8)  # frame_id
     count, offset = _read_count(data, offset)
     names = []
@@ -147,7 +150,8 @@ class _Layout(NamedTuple):
 
 
 class JointStateCodec:
-    """JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
+    """
+    JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
 
     A template is the message cut at its stamp and numbers: fixed segments (the encapsulation
     header, frame_id and names, the sequence lengths and their padding) around the stamp and the
@@ -217,8 +221,8 @@ class JointStateCodec:
             layout = self._layouts.get(len(data))
             if layout is not None:
                 values = layout.whole.unpack(data)
-                if layout.fixed_of(
-                    values) == layout.fixed:  # proves the names and sequence lengths
+                # equal fixed segments prove the names and the sequence lengths
+                if layout.fixed_of(values) == layout.fixed:
                     stamp = stamp_ns(values[1], values[2])
                     numbers = layout.numbers_of
                     position, velocity = numbers[0](values), numbers[1](values)
@@ -241,7 +245,8 @@ class JointStateCodec:
             if len(values) != self.n:
                 raise MessageError(f'{topic}: {field} has {len(values)} values, expected {self.n}')
         self._check_finite(topic, position, velocity)
-        return stamp, position.copy(), velocity.copy(), (effort.copy() if len(effort) == self.n else None)
+        return (stamp, position.copy(), velocity.copy(),
+                effort.copy() if len(effort) == self.n else None)
 
     @staticmethod
     def _check_finite(topic, position, velocity):
@@ -251,8 +256,12 @@ class JointStateCodec:
 
 
 class ArrayCodec:
-    """Float64MultiArray with a labelled row-major layout: rows named by `row_labels`, columns by
-    `column_labels` (joint or parameter names). A single row is a one-dimensional layout."""
+    """
+    Float64MultiArray with a labelled row-major layout.
+
+    Rows are named by `row_labels`, columns by `column_labels` (joint or parameter names). A
+    single row is a one-dimensional layout.
+    """
 
     def __init__(self, row_labels, column_labels):
         self.rows = list(row_labels)
@@ -287,7 +296,7 @@ class ArrayCodec:
         else:
             values = self._parse(data, topic).copy()
             if len(values) != self.size:
-                raise MessageError(f"{topic}: {len(values)} values, expected {self.size} "
+                raise MessageError(f'{topic}: {len(values)} values, expected {self.size} '
                                    f"({' then '.join(self.rows)} for {', '.join(self.columns)})")
             finite = np.isfinite(values).all()
         if not finite:
@@ -296,7 +305,7 @@ class ArrayCodec:
 
     @staticmethod
     def _parse(data, topic):
-        """The data of any Float64MultiArray, whatever its layout."""
+        """Return the data of any Float64MultiArray, whatever its layout."""
         try:
             count, offset = _read_count(data, _BODY)
             for _ in range(count):
@@ -312,7 +321,7 @@ class ArrayCodec:
 
 
 def codecs(model):
-    """The codec of every array topic for `model`, by topic."""
+    """Return the codec of every array topic for `model`, by topic."""
     from arm_ftc import topics
     joints = model.joint_names
     return {
@@ -323,3 +332,92 @@ def codecs(model):
         topics.PARAMETER_ESTIMATES: ArrayCodec(['theta_hat'], model.parameter_names),
         topics.CONTROLLER_STATE: ArrayCodec(['x1_tilde', 'v1', 'v2', 'xi1'], joints),
     }
+
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+CLOCK = 'rosgraph_msgs/msg/Clock'
+
+
+@dataclasses.dataclass
+class TopicArrays:
+    """
+    A recorded topic as arrays, one row per message, in log-time order.
+
+    `arrays`: position, velocity, effort (JointState), data (Float64MultiArray), none (Clock).
+    `stamp_ns`: the header stamp or the clock, None for Float64MultiArray. `names`: the joint
+    names or dimension labels. `info`: frame_id, or dims and data_offset.
+    """
+
+    topic: str
+    type_name: str
+    log_time_ns: Any
+    stamp_ns: Any
+    arrays: dict = dataclasses.field(default_factory=dict)
+    names: list = dataclasses.field(default_factory=list)
+    info: dict = dataclasses.field(default_factory=dict)
+
+    def __getitem__(self, key):
+        return self.arrays[key]
+
+    def __len__(self):
+        return len(self.log_time_ns)
+
+
+def _layout(type_name, data):
+    """Return (what a topic's messages share, info, [(field, offset of its doubles, count)])."""
+    offset, fields = _BODY + 8, []
+    if type_name == JOINT_STATE:
+        info = {'frame_id': _read_string(data, offset)[0]}
+        key, offset = _read_names(data)
+        sequences = ('position', 'velocity', 'effort')
+    elif type_name == MULTI_ARRAY:
+        count, offset = _read_count(data, _BODY)
+        key = []
+        for _ in range(count):
+            label, offset = _read_string(data, offset)
+            size, offset = _read_count(data, offset)
+            stride, offset = _read_count(data, offset)
+            key.append((label, size, stride))
+        data_offset, offset = _read_count(data, offset)
+        info, sequences = {'dims': key, 'data_offset': data_offset}, ('data',)
+    elif type_name == CLOCK:
+        key, info, sequences = [], {}, ()
+    else:
+        raise MessageError(f'no arrays of {type_name}: of {JOINT_STATE}, {MULTI_ARRAY} or {CLOCK}')
+    for name in sequences:
+        values, offset = _read_doubles(data, offset)
+        fields.append((name, offset - 8 * len(values), len(values)))
+    if offset != len(data):
+        raise ValueError(f'{len(data) - offset} bytes past the message')
+    return (key, [size for *_, size in fields]), info, fields
+
+
+def decode_arrays(topic, type_name, log_times, payloads):
+    """Return the CDR `payloads` of one topic as TopicArrays; all must have one layout."""
+    log_times = np.array(log_times, np.int64)
+    if not payloads:
+        return TopicArrays(topic, type_name, log_times, None if type_name == MULTI_ARRAY else
+                           log_times)
+    try:
+        (key, _), info, fields = _layout(type_name, payloads[0])
+        rows = np.frombuffer(b''.join(payloads), np.uint8).reshape(len(payloads), -1)
+        fixed = np.ones(rows.shape[1], bool)
+        fixed[_BODY:_BODY + 8] = type_name == MULTI_ARRAY  # elsewhere the stamp
+        for _, start, size in fields:
+            fixed[start:start + 8 * size] = False
+        if not (rows[:, fixed] == rows[:1, fixed]).all():
+            raise ValueError('the bytes around their numbers differ')
+    except (ValueError, struct.error, UnicodeDecodeError) as error:
+        raise MessageError(f'{topic}: its messages are not all of one layout, as the graph '
+                           f'publishes them ({error})') from None
+    order = np.argsort(log_times, kind='stable')
+    stamp = None
+    if type_name != MULTI_ARRAY:
+        sec = np.ascontiguousarray(rows[:, 4:8]).view('<i4')[:, 0].astype(np.int64)
+        stamp = (sec * 1_000_000_000 + np.ascontiguousarray(rows[:, 8:12]).view('<u4')[:, 0])
+    arrays = {name: np.ascontiguousarray(rows[:, start:start + 8 * size]).view('<f8')[order]
+              for name, start, size in fields}
+    names = [dim[0] for dim in key] if type_name == MULTI_ARRAY else list(key)
+    return TopicArrays(topic, type_name, log_times[order], None if stamp is None else
+                       stamp[order], arrays, names, info)

@@ -1,4 +1,4 @@
-"""arm_ftc.bag: rosbag2 (Jazzy, MCAP) bags written and read through mcap, opened by every reader."""
+"""arm_ftc.bag: rosbag2 (Jazzy, MCAP) bags written and read through mcap, opened by all readers."""
 import os
 from pathlib import Path
 import shutil
@@ -8,22 +8,25 @@ import time
 import uuid
 
 from arm_ftc.bag import (
-    BackgroundBagWriter,
     bag_metadata,
-    bag_metadata_records,
     bag_topics,
     BagError,
-    BagWriteError,
     BagWriter,
     CONFIG_RECORD,
-    definitions,
-    read_arrays,
     read_bag,
+    read_payloads,
     read_raw,
-    read_topic_arrays,
+    rosbag2,
 )
-from arm_ftc.bag.metadata import INT64_MAX, parse_qos_profiles
-from arm_ftc.messages import clock_message, float64_multi_array_bytes, joint_state_bytes
+from arm_ftc.bag.rosbag2 import INT64_MAX, parse_qos_profiles
+from arm_ftc.messages import (
+    clock_message,
+    decode_arrays,
+    float64_multi_array_bytes,
+    joint_state_bytes,
+    MessageError,
+)
+from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError
 from conftest import subprocess_env
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
@@ -37,6 +40,15 @@ JS, FMA, CLK = ('sensor_msgs/msg/JointState', 'std_msgs/msg/Float64MultiArray',
 NAMES = ['shoulder', 'elbow', 'wrist']
 QOS = {'history': 'keep_last', 'depth': 10, 'reliability': 'reliable', 'durability': 'volatile'}
 CONFIG = {'parameters_yaml': '/**:\n  ros__parameters:\n    lockstep: true\n'}
+
+
+def read_arrays(bag, topics):
+    return {topic: decode_arrays(topic, *found) for topic, found in read_payloads(
+        bag, topics).items()}
+
+
+def read_topic_arrays(bag, topic):
+    return read_arrays(bag, [topic])[topic]
 
 
 def scenario(steps=200, period_ns=1_000_000, t0_ns=3_000_000_000):
@@ -112,13 +124,13 @@ def test_the_encoders_give_the_bytes_a_raw_subscription_delivers():
 
 
 def test_definitions_are_rosbag2s():
-    text = definitions.message_definition(JS)
+    text = rosbag2.message_definition(JS)
     parts = text.split('\n' + '=' * 80 + '\n')
-    assert parts[0] == (definitions._shares('sensor_msgs')[0] / 'msg/JointState.msg').read_text()
-    assert [part.split('\n', 1)[0] for part in parts[1:]] == ['MSG: std_msgs/Header',
-                                                             'MSG: builtin_interfaces/Time']
-    assert definitions.message_definition('sensor_msgs/JointState') == text
-    assert definitions.type_description_hash(JS).startswith('RIHS01_')
+    assert parts[0] == (rosbag2._shares('sensor_msgs')[0] / 'msg/JointState.msg').read_text()
+    assert [part.split('\n', 1)[0] for part in parts[1:]] == [
+        'MSG: std_msgs/Header', 'MSG: builtin_interfaces/Time']
+    assert rosbag2.message_definition('sensor_msgs/JointState') == text
+    assert rosbag2.type_description_hash(JS).startswith('RIHS01_')
 
 
 def test_round_trip(sample):
@@ -146,11 +158,11 @@ def test_the_mcap_library_reads_it_indexed_and_streamed_with_crcs(sample):
     assert {s.name: s.encoding for s in summary.schemas.values()} == {
         CLK: 'ros2msg', JS: 'ros2msg', FMA: 'ros2msg'}
     for schema in summary.schemas.values():
-        assert schema.data.decode() == definitions.message_definition(schema.name)
+        assert schema.data.decode() == rosbag2.message_definition(schema.name)
     for channel in summary.channels.values():
         assert channel.message_encoding == 'cdr'
         assert parse_qos_profiles(channel.metadata['offered_qos_profiles'])[0]['depth'] == 10
-        assert channel.metadata['topic_type_hash'] == definitions.type_description_hash(
+        assert channel.metadata['topic_type_hash'] == rosbag2.type_description_hash(
             summary.schemas[channel.schema_id].name)
     statistics = summary.statistics
     assert statistics.message_count == len(rows) and len(summary.chunk_indexes) > 5
@@ -183,7 +195,8 @@ def test_rosbags_reads_it(sample):
 
 
 def test_foxgloves_mcap_core_reads_it(sample):
-    """@mcap/core (npm) reads it, indexed and streamed, CRCs checked, where node can load it.
+    """
+    @mcap/core (npm) reads it, indexed and streamed, CRCs checked, where node can load it.
 
     Set ARM_FTC_MCAP_JS to a directory whose node_modules holds @mcap/core and fzstd
     (`npm install @mcap/core fzstd` there) to run it.
@@ -197,8 +210,8 @@ def test_foxgloves_mcap_core_reads_it(sample):
                          env={**os.environ, 'NODE_PATH': str(modules)})
     assert out.returncode == 0, out.stderr
     result = yaml.safe_load(out.stdout)
-    assert (result['indexed'], result['streamed'], result['profile']) == (len(rows), len(rows),
-                                                                         'ros2')
+    assert (result['indexed'], result['streamed']) == (len(rows), len(rows))
+    assert result['profile'] == 'ros2'
     assert result['topics'] == {'/clock': 200, '/joint_states': 200, '/arm/command': 200}
 
 
@@ -214,7 +227,8 @@ def test_metadata_yaml_is_rosbag2s_version_9(sample):
     assert (info['version'], info['storage_identifier'], info['message_count']) == (9, 'mcap', 600)
     assert (info['starting_time'], info['duration']) == (times['starting_time'], times['duration'])
     assert info['files'] == [{'path': 'run_0.mcap', **times, 'message_count': 600}]
-    assert (info['compression_format'], info['custom_data'], info['ros_distro']) == ('', {}, 'jazzy')
+    assert (info['compression_format'], info['custom_data'], info['ros_distro']) == (
+        '', {}, 'jazzy')
     joint = info['topics_with_message_count'][1]
     assert joint['message_count'] == 200 and list(joint['topic_metadata']) == [
         'name', 'type', 'serialization_format', 'offered_qos_profiles', 'type_description_hash']
@@ -223,8 +237,9 @@ def test_metadata_yaml_is_rosbag2s_version_9(sample):
         'deadline': {'sec': 0, 'nsec': 0}, 'lifespan': {'sec': 0, 'nsec': 0},
         'liveliness': 'system_default', 'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
         'avoid_ros_namespace_conventions': False}]
-    opening, closing = [yaml.safe_load(r['serialized_metadata'])
-                        for name, r in bag_metadata_records(directory) if name == 'rosbag2']
+    with open(directory / 'run_0.mcap', 'rb') as file:
+        opening, closing = [yaml.safe_load(r.metadata['serialized_metadata']) for r in
+                            make_reader(file).iter_metadata() if r.name == 'rosbag2']
     assert opening['message_count'] == 0 and opening['topics_with_message_count'] == []
     assert opening['starting_time']['nanoseconds_since_epoch'] == INT64_MAX
     assert closing == info
@@ -261,21 +276,27 @@ def test_a_closed_or_wrong_call_is_refused(tmp_path):
             assert bag.add_topic('/x', CLK) == bag.add_topic('/x', 'rosgraph_msgs/Clock') == 1
             with pytest.raises(KeyError):
                 bag.write('/unknown', b'', 0)
-            with pytest.raises(ValueError, match='non-negative'):
-                bag.write('/x', b'', -1)
         bag.close()  # again: nothing
         with pytest.raises(ValueError, match='closed'):
             bag.write('/x', clock_message(1), 1)
     with BagWriter(tmp_path / 'c') as bag:
+        bag.add_topic('/x', CLK)
         with pytest.raises(ValueError, match='bag metadata'):
             bag.add_metadata('rosbag2', {'a': 'b'})
+        with pytest.raises(ValueError, match='non-negative'):
+            bag.write('/x', b'', -1)
+    bag = BackgroundBagWriter(tmp_path / 'd')  # its errors come back from the writer process
+    bag.add_topic('/x', CLK)
+    bag.write('/x', b'', -1)
+    with pytest.raises(BagWriteError, match='/x: MCAP times are non-negative'):
+        bag.close()
 
 
 def test_a_background_writer_that_cannot_write_says_so_in_one_line(tmp_path):
     """With the file size limited as a full disk would, the error comes back from a write."""
     script = (
         'import resource, signal, sys\n'
-        'from arm_ftc.bag import BackgroundBagWriter, BagWriteError\n'
+        'from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError\n'
         'from arm_ftc.messages import clock_message\n'
         'signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n'
         'resource.setrlimit(resource.RLIMIT_FSIZE, (20000, 20000))\n'
@@ -315,12 +336,12 @@ def test_arrays_of_a_topic_in_two_layouts_are_refused(tmp_path):
         bag.add_topic('/js', JS)
         bag.write('/js', joint_state_bytes(0, ['a'], [1.0], [2.0]), 0)
         bag.write('/js', joint_state_bytes(1, ['b'], [1.0], [2.0]), 1)
-    with pytest.raises(BagError, match='/js: its messages are not all of one layout'):
+    with pytest.raises(MessageError, match='/js: its messages are not all of one layout'):
         read_topic_arrays(tmp_path / 'bag', '/js')
 
 
 def damaged_copy(sample, tmp_path, where):
-    """A copy of the sample with one byte flipped at `where(summary)`."""
+    """Copy the sample with one byte flipped at `where(summary)`."""
     directory, _ = sample
     data = bytearray((directory / 'run_0.mcap').read_bytes())
     with open(directory / 'run_0.mcap', 'rb') as file:
@@ -377,8 +398,8 @@ def test_garbage_metadata_yaml_is_one_line(sample, tmp_path):
 
 def test_close_after_a_failure_raises_once(tmp_path):
     bag = BackgroundBagWriter(tmp_path / 'bag')
-    bag._child.kill()  # as a writer process that died would
-    bag._child.wait()
+    bag._process.kill()  # as a writer process that died would
+    bag._process.wait()
     for call in (lambda: bag.add_topic('/x', CLK), bag.close):
         with pytest.raises(BagWriteError, match='writer process of .* ended'):
             call()

@@ -15,8 +15,9 @@ from arm_ftc.bag import (
     read_raw,
     recover,
 )
-from arm_ftc.bag.recover import main as recover_main
+from arm_ftc.cli import main as cli_main
 from arm_ftc.messages import clock_message, joint_state_bytes
+from arm_ftc.nodes import writer_process
 from conftest import CONFIG, sigkill_writer, subprocess_env
 from mcap.reader import make_reader
 import pytest
@@ -26,7 +27,7 @@ LOCKSTEP = {'parameters_yaml': '/**:\n  ros__parameters:\n    lockstep: true\n  
 
 
 def step_rows(k):
-    """The messages of step k, in the recorder's order: one per topic, at t = k ms."""
+    """Return the messages of step k in the recorder's order: one per topic, at t = k ms."""
     t = k * 1_000_000
     return [(topic, clock_message(t) if i == 0 else
              joint_state_bytes(t, ['a', 'b'], [k, i], [0.5 * k, -i]), t)
@@ -44,7 +45,7 @@ def open_bag(directory, **options):
 
 @pytest.fixture(scope='module')
 def finished(tmp_path_factory):
-    """A finished bag of 900 steps in two chunks."""
+    """Write a finished bag of 900 steps in two chunks."""
     directory = tmp_path_factory.mktemp('finished') / 'run'
     with open_bag(directory, chunk_size=300_000) as bag:
         for k in range(900):
@@ -65,7 +66,7 @@ def expected(steps):
 
 
 def run_recover(capsys, *argv):
-    status = recover_main([str(a) for a in argv])
+    status = cli_main(['recover', *[str(a) for a in argv]])
     out = capsys.readouterr()
     return status, out.out, out.err
 
@@ -78,7 +79,7 @@ def copy_with(tmp_path, path, change):
 
 
 def chunk_steps(chunks, number):
-    """The steps whose messages chunk `number` holds (whole or in part)."""
+    """Return the steps whose messages chunk `number` holds, whole or in part."""
     index = chunks[number]
     return range(index.message_start_time // 1_000_000, index.message_end_time // 1_000_000 + 1)
 
@@ -130,7 +131,8 @@ def test_a_flipped_byte_in_chunk_1_of_2_keeps_chunk_2(finished, tmp_path, capsys
     status, out, _ = run_recover(capsys, copy_with(tmp_path, path, damage), tmp_path / 'new')
     start, end = first.chunk_start_offset, first.chunk_start_offset + first.chunk_length
     lost = sum(1 for k in chunk_steps(chunks, 0) for _ in TOPICS)
-    assert status == 1 and f'lost bytes {start}-{end} ({end - start} bytes): a damaged chunk' in out
+    assert status == 1
+    assert f'lost bytes {start}-{end} ({end - start} bytes): a damaged chunk' in out
     got = messages_of(tmp_path / 'new')
     assert f': {len(TOPICS) * 900 - len(got)} messages\n' in out  # counted by its index
     assert 0 < len(got) <= len(TOPICS) * 900 - lost + len(TOPICS)
@@ -183,7 +185,8 @@ def test_a_sigkilled_recording_is_recovered_to_its_last_complete_step(tmp_path, 
 BACKGROUND_CHILD = """
 import sys, time
 sys.path.insert(0, {test!r})
-from arm_ftc.bag import BackgroundBagWriter, CONFIG_RECORD
+from arm_ftc.bag import CONFIG_RECORD
+from arm_ftc.nodes.writer_process import BackgroundBagWriter
 from test_bag_recover import LOCKSTEP, step_rows, TOPICS
 bag = BackgroundBagWriter(sys.argv[1])
 bag.add_metadata(CONFIG_RECORD, LOCKSTEP)
@@ -192,7 +195,7 @@ for topic in TOPICS:
                   'sensor_msgs/msg/JointState')
 for k in range(3000):
     bag.write_many(step_rows(k))
-print("READY", bag._child.pid, flush=True)
+print("READY", bag._process.pid, flush=True)
 time.sleep(120)
 """
 
@@ -212,7 +215,8 @@ def test_the_writer_process_of_a_killed_recorder_keeps_what_it_was_handed(tmp_pa
     assert ready == 'READY' and not Path(f'/proc/{child}').exists()
     status, out, _ = run_recover(capsys, tmp_path / 'live', tmp_path / 'new')
     steps = len(messages_of(tmp_path / 'new')) // len(TOPICS)
-    assert status == 0 and 2900 < steps <= 3000, out  # all but the last batch not handed over
+    unsent = writer_process._BATCH // len(TOPICS) + 1  # at most a batch was never handed over
+    assert status == 0 and 3000 - unsent <= steps <= 3000, out
     assert messages_of(tmp_path / 'new') == [(t, time_ns, d) for t, d, time_ns in expected(
         range(steps))]
 
@@ -242,7 +246,8 @@ def test_a_recording_that_fills_its_disk_ends_as_a_fault_that_names_recover(tmp_
     mcap = bag / 'run_0.mcap'
     assert sim.returncode == 1 and 'Traceback' not in sim.stdout + sim.stderr, sim.stderr
     assert (f'FAULT: recorder: cannot write {mcap}: File too large; the bag ends at its last '
-            f'complete chunk: `arm-ftc recover {mcap} OUT_DIR` makes a new bag of it') in sim.stdout
+            f'complete chunk: `arm-ftc recover {mcap} OUT_DIR` makes a new bag of it'
+            ) in sim.stdout
     report = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'report', str(bag), '--out',
                              str(tmp_path / 'figures')], capture_output=True, text=True,
                             env=subprocess_env(), timeout=600)

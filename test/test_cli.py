@@ -73,7 +73,7 @@ def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
     broken = tmp_path / 'broken.mcap'
     broken.write_bytes(whole[:len(whole) * 2 // 3])  # what SIGKILL leaves: no summary, a torn end
     status, lines = run('-m', 'arm_ftc.cli', 'recover', str(broken), str(tmp_path / 'recovered'))
-    assert status == 0 and lines == []
+    assert status == 1 and lines == []  # 1: the torn end was lost
     recovered, original = load_run(tmp_path / 'recovered'), load_run(tmp_path / 'bag')
     assert 0 < len(recovered.t) < len(original.t)
     np.testing.assert_array_equal(recovered['q'], original['q'][:len(recovered.t)])

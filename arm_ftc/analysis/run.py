@@ -2,8 +2,9 @@
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag import bag_metadata, CONFIG_RECORD, read_arrays
+from arm_ftc.bag import bag_metadata, CONFIG_RECORD, read_payloads
 from arm_ftc.core.closed_loop import Trajectory
+from arm_ftc.messages import decode_arrays
 import numpy as np
 import yaml
 
@@ -17,8 +18,9 @@ def load_run(bag):
     """
     array_topics = (topics.FILTER_INPUT, topics.FILTER_OUTPUT, topics.EFFORT_COMMANDS,
                     topics.PARAMETER_ESTIMATES, topics.CONTROLLER_STATE)
-    tables = read_arrays(bag, ['/' + topic.name.lstrip('/') for topic in (
-        topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, *array_topics)])
+    tables = {name: decode_arrays(name, *found) for name, found in read_payloads(bag, [
+        '/' + topic.name.lstrip('/') for topic in (
+            topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, *array_topics)]).items()}
 
     def table(topic):
         return tables['/' + topic.name.lstrip('/')]

@@ -1,32 +1,16 @@
-"""rosbag2 bags (ROS 2 Jazzy, MCAP storage), written and read through the mcap library.
-
-BagWriter and BackgroundBagWriter write; read_raw, read_bag, read_arrays, read_topic_arrays,
-bag_metadata and bag_topics read, checking every CRC; recover rewrites what is intact in a
-damaged or unfinished bag. What the library does not do is here: the rosbag2 layout
-(metadata.yaml, schemas, QoS profiles), the CRCs of metadata records, the channel catalog that
-keeps a bag readable without its first chunk, and recovery.
 """
-from .definitions import message_definition, type_description_hash
-from .reader import (
-    bag_files,
-    bag_metadata,
-    bag_metadata_records,
-    bag_topics,
-    BagError,
-    BagMessage,
-    RawMessage,
-    read_arrays,
-    read_bag,
-    read_raw,
-    read_topic_arrays,
-    TopicArrays,
-)
-from .recover import recover, RecoveryResult
-from .writer import BackgroundBagWriter, BagWriteError, BagWriter, CONFIG_RECORD
+rosbag2 bags (ROS 2 Jazzy, MCAP storage), written and read through the mcap library.
 
-__all__ = [
-    'BackgroundBagWriter', 'BagError', 'BagMessage', 'BagWriteError', 'BagWriter',
-    'CONFIG_RECORD', 'RawMessage', 'RecoveryResult', 'TopicArrays', 'bag_files', 'bag_metadata',
-    'bag_metadata_records', 'bag_topics', 'message_definition', 'read_arrays', 'read_bag',
-    'read_raw', 'read_topic_arrays', 'recover', 'type_description_hash',
-]
+Here is what the library does not do: the rosbag2 layout (metadata.yaml, schemas, QoS
+profiles), the CRCs of metadata records, the catalog that keeps a bag readable without its
+first chunk, the config record, and recovery.
+"""
+from .reader import (bag_files, bag_metadata, bag_topics, BagError, BagMessage, RawMessage,
+                     read_bag, read_payloads, read_raw)
+from .recover import recover, RecoveryResult
+from .rosbag2 import message_definition, type_description_hash
+from .writer import BagWriter, CONFIG_RECORD
+
+__all__ = ['BagError', 'BagMessage', 'BagWriter', 'CONFIG_RECORD', 'RawMessage', 'RecoveryResult',
+           'bag_files', 'bag_metadata', 'bag_topics', 'message_definition', 'read_bag',
+           'read_payloads', 'read_raw', 'recover', 'type_description_hash']

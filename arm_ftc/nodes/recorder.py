@@ -4,9 +4,10 @@ from functools import partial
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag import BackgroundBagWriter, BagWriteError, CONFIG_RECORD
+from arm_ftc.bag import CONFIG_RECORD
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
+from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError
 from arm_ftc.parameters import RUN_SECTIONS, SECTIONS, to_parameter_file
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -20,7 +21,8 @@ __all__ = ['CONFIG_RECORD', 'RUN_INFO_FILE', 'RecorderNode', 'main']
 
 
 class RecorderNode(GraphNode):
-    """Subscribes raw (serialized) to every topic and writes the bytes as they came.
+    """
+    Subscribes raw (serialized) to every topic and writes the bytes as they came.
 
     Raw subscriptions deliver exactly the CDR bytes on the wire; re-serialising a message with
     rclpy would add uninitialised padding. In lockstep every topic carries one message per step,
@@ -29,15 +31,16 @@ class RecorderNode(GraphNode):
     same run gives the same bytes whatever order the executor delivered them in. With lockstep
     false, messages are written as they come, at the latest /clock time.
 
-    The bag is written by a BackgroundBagWriter, so that the mcap library's work per message
-    runs in a process of its own, beside the graph's steps. A bag that cannot be written (a full
-    disk) ends the run as a fault that names `arm-ftc recover`.
+    A BackgroundBagWriter writes the bag, so that the mcap library's work per message runs in a
+    process of its own, beside the graph's steps. A bag that cannot be written (a full disk)
+    ends the run as a fault that names `arm-ftc recover`.
     """
 
     node_name = 'recorder'
 
     def __init__(self, subscribe=True, **kwargs):
-        """Take messages by DDS, or with subscribe=False, in-process through `intake`.
+        """
+        Take messages by DDS, or with subscribe=False, in-process through `intake`.
 
         `intake` maps each topic to what takes the bytes of one of its messages, as a raw
         subscription would: GraphNode.record_in_process hands them over in the one-process
@@ -121,7 +124,8 @@ class RecorderNode(GraphNode):
         return self.message_count + sum(len(q) for q in self.queues.values())
 
     def finish(self, run_info=None):
-        """Write what an interrupted step left queued, then close the bag (idempotent).
+        """
+        Write what an interrupted step left queued, then close the bag (idempotent).
 
         `run_info` (wall-clock figures) goes to run_info.yaml beside the bag, not into it, so
         that the same configuration still gives the same bag, byte for byte.
@@ -148,7 +152,8 @@ class RecorderNode(GraphNode):
                 yaml.safe_dump(run_info))
 
     def after_run(self):
-        """Close the bag and leave.
+        """
+        Close the bag and leave.
 
         The nodes that wait in flush_publishers take the recorder's leaving as the sign that it
         has everything.

@@ -1,0 +1,157 @@
+"""
+The recorder's bag writer, in a process of its own beside the graph's.
+
+The recorder sits on the path of every step in the one-process runner, and mcap's Writer spends
+about ten microseconds of Python per message. A BackgroundBagWriter takes the recorder's calls
+and hands them, messages in batches of _BATCH, over a pipe to a writer process that makes them
+on a BagWriter, so that work runs on another core instead of between the steps.
+"""
+import contextlib
+import fcntl
+import os
+from pathlib import Path
+import pickle
+import select
+import signal
+import subprocess
+import sys
+
+from arm_ftc.bag.rosbag2 import qos_profiles
+from arm_ftc.bag.writer import Bag, BagWriter, prepare
+
+_BATCH = 1024  # messages handed to the writer process at once
+
+
+class BagWriteError(RuntimeError):
+    """The writer process failed (a full disk, say); str() is one line."""
+
+
+class BackgroundBagWriter(Bag):
+    """
+    A BagWriter in a process of its own: the same calls, hence the same bag, byte for byte.
+
+    The writer process's first error (a full disk) comes back as BagWriteError from the next
+    write that hands over a batch, or from close(). If the caller dies, the writer process
+    writes its open chunk and exits.
+    """
+
+    def __init__(self, directory, *, overwrite=False, **options):
+        self.directory = Path(directory)
+        self.mcap_path, self.metadata_path = prepare(self.directory, overwrite)
+        path = os.pathsep.join(filter(None, (str(Path(__file__).resolve().parents[2]),
+                                             os.environ.get('PYTHONPATH'))))
+        self._process = subprocess.Popen(
+            [sys.executable, '-c', 'from arm_ftc.nodes.writer_process import serve; serve()'],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, 'PYTHONPATH': path})
+        try:
+            fcntl.fcntl(self._process.stdin, fcntl.F_SETPIPE_SZ, 1 << 20)  # room for batches
+        except OSError:
+            pass
+        self._channels, self._rows, self._failed = {}, [], None
+        self._send('open', str(self.directory), **options)
+
+    def add_topic(self, name, type_name, offered_qos_profiles=None, **options):
+        """Add a topic, as BagWriter.add_topic does; return its channel id."""
+        self.check_open()
+        self._send('add_topic', name, type_name, qos_profiles(offered_qos_profiles), **options)
+        return self._channels.setdefault(name, len(self._channels) + 1)
+
+    def add_metadata(self, name, data):
+        """Write a metadata record, as BagWriter.add_metadata does."""
+        self.check_open()
+        self._send('add_metadata', name, dict(data))
+
+    def write(self, topic, data, log_time_ns):
+        """Write one serialized message (bytes)."""
+        self.write_many([(topic, data, log_time_ns)])
+
+    def write_many(self, rows):
+        """Write (topic, bytes, time_ns) rows in order; return how many."""
+        rows = list(rows)
+        for topic, _, _ in rows:
+            if topic not in self._channels or self.closed:
+                self.check_open()
+                raise KeyError(f'topic {topic!r} was not added before its first message')
+        self._rows += rows
+        if len(self._rows) >= _BATCH:
+            self._hand_over()
+        return len(rows)
+
+    def _hand_over(self):
+        if self._rows:
+            self._send('write_many', self._rows)
+            self._rows = []
+        if select.select([self._process.stdout], [], [], 0)[0]:
+            self._reply()  # the writer process speaks unasked only when it failed: raises
+
+    def _send(self, op, *args, **kwargs):
+        if self._failed:
+            raise BagWriteError(self._failed)
+        try:
+            pickle.dump((op, args, kwargs), self._process.stdin, pickle.HIGHEST_PROTOCOL)
+            self._process.stdin.flush()
+        except OSError:  # the writer process is gone: its last words say why
+            self._reply()
+
+    def _reply(self):
+        try:
+            status, self._failed = pickle.load(self._process.stdout)
+        except (EOFError, OSError, pickle.UnpicklingError):
+            status, self._failed = 'error', (f'the writer process of {self.mcap_path} ended '
+                                             f'(exit status {self._process.wait()})')
+        if status == 'error':
+            raise BagWriteError(self._failed)
+
+    def close(self):
+        """Hand over what is left, have the writer process close the bag, and wait for it."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._hand_over()
+            self._send('close')
+            self._reply()
+        finally:
+            try:
+                self._process.stdin.close()
+            except OSError:
+                pass
+            self._process.wait()
+
+
+def serve():
+    """Be a BackgroundBagWriter's writer process: make its calls, from stdin."""
+    for signum in (signal.SIGINT, signal.SIGTERM):  # the caller ends the bag, or its exit does
+        signal.signal(signum, signal.SIG_IGN)
+    bag, error = None, None
+
+    def reply(status, value=None):
+        pickle.dump((status, value), sys.stdout.buffer)
+        sys.stdout.buffer.flush()
+
+    while True:
+        try:
+            op, args, kwargs = pickle.load(sys.stdin.buffer)
+        except (EOFError, pickle.UnpicklingError):  # the caller died: keep what it handed over
+            with contextlib.suppress(Exception):  # nobody is left to tell of a failure
+                if bag is not None and error is None:
+                    bag.flush()
+            return
+        try:
+            if error is not None:
+                pass
+            elif op == 'open':
+                bag = BagWriter(*args, **kwargs)
+            else:
+                getattr(bag, op)(*args, **kwargs)
+        except Exception as exc:
+            where = args[0] if op == 'open' else bag.mcap_path
+            error = ' '.join(f"cannot write {where}: {getattr(exc, 'strerror', None) or exc}"
+                             .split())
+            reply('error', error)  # unasked: the caller raises it at its next hand-over
+            if op == 'close':
+                return
+            continue
+        if op == 'close':
+            reply(*(('error', error) if error else ('ok',)))
+            return
