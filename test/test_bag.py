@@ -383,8 +383,8 @@ def test_a_cut_file_names_recover(sample, tmp_path, keep):
     with pytest.raises(BagError) as error:
         bag_metadata(tmp_path / 'cut.mcap')
     message = str(error.value)
-    assert ('not an MCAP file' if len(data) < 8 else f'ends at byte {len(data)} without the '
-            'summary') in message
+    assert ('not a readable MCAP file' if len(data) < 8 else
+            f'ends at byte {len(data)} without the summary') in message
     assert ('arm-ftc recover' in message) is (len(data) >= 8)
 
 

@@ -223,8 +223,8 @@ def test_the_writer_process_of_a_killed_recorder_keeps_what_it_was_handed(tmp_pa
 
 def test_what_cannot_be_recovered_is_one_line_and_exit_2(finished, tmp_path, capsys):
     (tmp_path / 'empty.mcap').write_bytes(b'')
-    cases = {tmp_path / 'nothing.mcap': 'No such file', tmp_path / 'empty.mcap': 'not an MCAP',
-             finished[0]: '--overwrite replaces it'}
+    cases = {tmp_path / 'nothing.mcap': 'No such file', finished[0]: '--overwrite replaces it',
+             tmp_path / 'empty.mcap': 'not a readable MCAP'}
     (tmp_path / 'taken').mkdir()
     (tmp_path / 'taken' / 'metadata.yaml').write_text('x')
     for source, says in cases.items():
@@ -258,3 +258,28 @@ def test_a_recording_that_fills_its_disk_ends_as_a_fault_that_names_recover(tmp_
     counts = {entry['message_count'] for entry in bag_topics(tmp_path / 'new').values()}
     assert len(counts) == 1 and counts.pop() > 100
     assert os.path.getsize(mcap) <= 1_000_000
+
+
+def test_a_run_recovered_around_a_lost_chunk_keeps_its_steps_aligned(tmp_path):
+    """The steps on either side of the lost chunk load as they were: rows are steps, not counts."""
+    from arm_ftc.analysis.run import load_run
+    from arm_ftc.runner import run_graph
+    import numpy as np
+    run_graph(str(CONFIG / 'example1_proposed.yaml'), {'duration': 3.0}, output=tmp_path / 'run')
+    path = tmp_path / 'run' / 'run_0.mcap'
+    with open(path, 'rb') as file:
+        middle = make_reader(file).get_summary().chunk_indexes[1]
+    damaged = bytearray(path.read_bytes())
+    damaged[middle.chunk_start_offset + 1000] ^= 0x01
+    (tmp_path / 'broken.mcap').write_bytes(bytes(damaged))
+    assert recover(tmp_path / 'broken.mcap', tmp_path / 'new').losses
+    whole, kept = load_run(tmp_path / 'run'), load_run(tmp_path / 'new')
+    rows = np.searchsorted(whole.t, kept.t)
+    assert 1000 < len(kept.t) < len(whole.t) and np.array_equal(whole.t[rows], kept.t)
+    for name in ('q', 'xd', 'alpha1', 'tau', 'theta_hat', 'x1_tilde'):
+        assert np.array_equal(kept[name], whole[name][rows]), name
+    steps = np.rint(kept.t * 1000).astype(int)
+    later = np.isin(steps + 1, steps)  # psi comes from the next step, where the bag has it
+    unknown = np.isnan(kept['psi']).any(axis=1)
+    assert np.array_equal(kept['psi'][~unknown], whole['psi'][rows][~unknown])
+    assert not (unknown & later).any() and unknown.sum() >= 2  # before the gap, at the end

@@ -78,7 +78,7 @@ def _roman(number):
 def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     """Load a bag into a Run; ReportError if it is not a readable arm_ftc bag."""
     from arm_ftc.analysis.run import load_run, run_info
-    from arm_ftc.bag.reader import bag_files, bag_metadata
+    from arm_ftc.bag.reader import bag_files, bag_metadata, BagError
     from arm_ftc.core.models import make_model
     from arm_ftc.nodes.recorder import CONFIG_RECORD
     from arm_ftc.parameters import _flatten
@@ -87,10 +87,11 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         raise ReportError(f'{bag}: no such file or directory')
     try:
         bag_files(path)
+        record = bag_metadata(path).get(CONFIG_RECORD)
     except FileNotFoundError:
         raise ReportError(f'{bag}: not a bag (no .mcap file in it)') from None
-    try:
-        record = bag_metadata(path).get(CONFIG_RECORD)
+    except BagError as error:  # says what is wrong, and what to do
+        raise ReportError(str(error)) from None
     except Exception as error:  # mcap raises its own errors, struct.error, ... on a non-MCAP file
         raise ReportError(f'{bag}: not a readable MCAP bag ({_one_line(error)})') from None
     if record is None or 'parameters_yaml' not in record:
@@ -103,6 +104,8 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         trajectory = load_run(path)
     except ReportError:
         raise
+    except BagError as error:
+        raise ReportError(str(error)) from None
     except Exception as error:
         raise ReportError(f'{bag}: cannot read the run ({_one_line(error)})') from None
     if len(trajectory.t) == 0:

@@ -23,6 +23,7 @@ import yaml
 from .rosbag2 import CRC_KEY, metadata_crc
 
 MAGIC = b'\x89MCAP0\r\n'
+NOT_MCAP = 'not a readable MCAP file (it does not begin with the MCAP magic)'
 _FOOTER = 29  # opcode, length, summary start, summary offset start, summary CRC
 _RECORD = struct.Struct('<BQ')
 _MESSAGE = struct.Struct('<HIQ')  # channel id, sequence, log time
@@ -78,7 +79,7 @@ def _opened(path):
     with open(path, 'rb') as file:
         size = os.fstat(file.fileno()).st_size
         if file.read(8) != MAGIC:
-            raise BagError(f'{path}: not an MCAP file (it does not begin with the MCAP magic)')
+            raise BagError(f'{path}: {NOT_MCAP}')
         file.seek(max(size - 8 - _FOOTER, 0))
         footer = file.read(_FOOTER + 8)
         if size < 16 + _FOOTER or footer[-8:] != MAGIC or footer[0] != 0x02:

@@ -20,7 +20,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 import yaml
 
-from .reader import BagError, error_text, MAGIC
+from .reader import BagError, error_text, MAGIC, NOT_MCAP
 from .rosbag2 import CRC_KEY, metadata_crc, parse_qos_profiles
 from .writer import BagWriter, CATALOG, CONFIG_RECORD, ROSBAG2_RECORD
 
@@ -156,8 +156,7 @@ def recover(source, out_directory, *, compression='zstd', overwrite=False):
         raise BagError(f'{out_directory}: the new bag needs a directory of its own')
     with open(files[0], 'rb') as file:
         if file.read(8) != MAGIC:
-            raise BagError(f'{files[0]}: not an MCAP file (it does not begin with the MCAP '
-                           'magic)')
+            raise BagError(f'{files[0]}: {NOT_MCAP}')
         with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as data:
             walk = _Walk(data)
             walk.run()
