@@ -364,6 +364,13 @@ def test_a_flipped_byte_in_a_chunk_is_an_error_naming_the_chunk(sample, tmp_path
         assert '`arm-ftc recover' in str(error.value) and '\n' not in str(error.value)
 
 
+def test_a_flipped_byte_in_a_message_index_is_an_error(sample, tmp_path):
+    def entry(summary):  # the log time of the first entry of chunk 2's index of /joint_states
+        return summary.chunk_indexes[1].message_index_offsets[2] + 15
+    with pytest.raises(BagError, match='the message index of chunk 2 does not match the chunk'):
+        read_topic_arrays(damaged_copy(sample, tmp_path, entry), '/joint_states')
+
+
 def test_a_flipped_byte_in_the_parameters_is_an_error(sample, tmp_path):
     bag = damaged_copy(sample, tmp_path, lambda s: s.metadata_indexes[1].offset + 60)
     with pytest.raises(BagError, match="metadata record 'arm_ftc.parameters' .* is damaged"):

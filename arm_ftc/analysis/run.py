@@ -27,7 +27,9 @@ def load_run(bag):
     names = ['/' + topic.name.lstrip('/') for topic in (
         topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, *(topic for topic, _ in array_topics))]
     tables = [decode_arrays(name, *found) for name, found in read_payloads(bag, names).items()]
-    steps = functools.reduce(np.intersect1d, [table.log_time_ns for table in tables])
+    steps = tables[0].log_time_ns
+    if not all(np.array_equal(table.log_time_ns, steps) for table in tables):  # a gap, say
+        steps = functools.reduce(np.intersect1d, [table.log_time_ns for table in tables])
 
     def rows(table, later_ns=0):
         index = np.searchsorted(table.log_time_ns, steps + later_ns)

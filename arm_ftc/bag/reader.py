@@ -25,8 +25,7 @@ from .rosbag2 import CRC_KEY, metadata_crc
 MAGIC = b'\x89MCAP0\r\n'
 NOT_MCAP = 'not a readable MCAP file (it does not begin with the MCAP magic)'
 _FOOTER = 29  # opcode, length, summary start, summary offset start, summary CRC
-_RECORD = struct.Struct('<BQ')
-_MESSAGE = struct.Struct('<HIQ')  # channel id, sequence, log time
+_INDEX = struct.Struct('<BQHI')  # a MessageIndex record: opcode, length, channel, entries' size
 
 
 class BagError(ValueError):
@@ -82,11 +81,10 @@ def _opened(path):
             raise BagError(f'{path}: {NOT_MCAP}')
         file.seek(max(size - 8 - _FOOTER, 0))
         footer = file.read(_FOOTER + 8)
-        if size < 16 + _FOOTER or footer[-8:] != MAGIC or footer[0] != 0x02:
+        start, _, crc = struct.unpack_from('<QQI', footer.rjust(_FOOTER + 8), 9)
+        if size < 16 + _FOOTER or footer[-8:] != MAGIC or footer[0] != 0x02 or not start:
             raise damaged(path, f'it ends at byte {size} without the summary that closes a bag '
                           '(the recording was killed, or the disk filled)')
-        summary_start, _, crc = struct.unpack_from('<QQI', footer, 9)
-        start = summary_start or size - 8 - _FOOTER
         file.seek(start)
         if crc and zlib.crc32(file.read(size - 12 - start)) != crc:
             raise damaged(path, f'its summary (bytes {start}-{size}) is damaged: its CRC does '
@@ -97,8 +95,6 @@ def _opened(path):
             summary = reader.get_summary()
         except Exception as error:  # a summary with a valid CRC that mcap cannot parse
             raise damaged(path, f'its summary cannot be read ({error_text(error)})') from None
-        if summary is None:
-            raise damaged(path, 'it has no summary')
         yield file, reader, summary
 
 
@@ -137,14 +133,28 @@ def read_raw(path, topics=None):
 def read_bag(path, topics=None):
     """Yield BagMessages (deserialized by rclpy) of `topics` in log-time order."""
     from rclpy.serialization import deserialize_message
-    classes = {}
     for raw in read_raw(path, topics):
-        if raw.type_name not in classes:
-            package, namespace, name = raw.type_name.split('/')
-            classes[raw.type_name] = getattr(importlib.import_module(f'{package}.{namespace}'),
-                                             name)
+        package, namespace, name = raw.type_name.split('/')
+        kind = getattr(importlib.import_module(f'{package}.{namespace}'), name)
         yield BagMessage(raw.topic, raw.type_name, raw.log_time_ns,
-                         deserialize_message(raw.data, classes[raw.type_name]))
+                         deserialize_message(raw.data, kind))
+
+
+def _indexed(file, data, index, key):
+    """Return the log times, payload offsets and sizes of channel `key` in a chunk's `data`."""
+    import numpy as np
+    file.seek(index.message_index_offsets[key])
+    opcode, _, channel, size = _INDEX.unpack(file.read(_INDEX.size))
+    entries = np.frombuffer(file.read(size), '<u8').reshape(-1, 2)
+    starts = entries[:, 1].astype(np.int64)
+    if opcode != 0x07 or channel != key or (starts > len(data) - 31).any():
+        raise ValueError('it is not a message index of this chunk')
+    head = np.frombuffer(data, np.uint8)[starts[:, None] + np.arange(31)]  # up to the payload
+    if not ((head[:, 0] == 0x05).all() and (head[:, 9:11].copy().view('<u2')[:, 0] == key).all()
+            and (head[:, 15:23].copy().view('<u8')[:, 0] == entries[:, 0]).all()):
+        raise ValueError('it points at other records')
+    return entries[:, 0].tolist(), (starts + 31).tolist(), (
+        head[:, 1:9].copy().view('<u8')[:, 0] - 22).tolist()
 
 
 def read_payloads(path, topics):
@@ -158,17 +168,16 @@ def read_payloads(path, topics):
                 schema = summary.schemas.get(summary.channels[key].schema_id)
                 found.setdefault(topic, (schema.name if schema else '', [], []))
             for number, index in enumerate(summary.chunk_indexes):
-                if wanted.keys().isdisjoint(index.message_index_offsets):
-                    continue
-                data, at = _chunk_data(file, name, summary, number), 0
-                while at < len(data):  # the records of a chunk whose CRC matched
-                    opcode, length = _RECORD.unpack_from(data, at)
-                    if opcode == 0x05:
-                        key, _, log_time = _MESSAGE.unpack_from(data, at + 9)
-                        if key in wanted:
-                            found[wanted[key]][1].append(log_time)
-                            found[wanted[key]][2].append(data[at + 31:at + 9 + length])
-                    at += 9 + length
+                keys = sorted(wanted.keys() & index.message_index_offsets.keys())
+                data = _chunk_data(file, name, summary, number) if keys else b''
+                for key in keys:
+                    try:
+                        times, starts, sizes = _indexed(file, data, index, key)
+                    except (ValueError, struct.error) as error:
+                        raise damaged(name, f'the message index of chunk {number + 1} does not '
+                                      f'match the chunk ({error_text(error)})') from None
+                    found[wanted[key]][1].extend(times)
+                    found[wanted[key]][2].extend(data[s:s + n] for s, n in zip(starts, sizes))
     missing = [topic for topic in topics if topic not in found]
     if missing:
         raise KeyError(f'{path} has no topic {missing[0]}')

@@ -72,12 +72,12 @@ class _Walk:
 
     def take(self, records, bare):
         for record in records:
-            if isinstance(record, (Schema, Channel)):
-                (self.schemas if isinstance(record, Schema) else self.channels)[bare].setdefault(
-                    record.id, record)
-            elif isinstance(record, Message):
+            if isinstance(record, Message):
                 self.ends[record.channel_id] = max(record.log_time,
                                                    self.ends.get(record.channel_id, 0))
+            elif isinstance(record, (Schema, Channel)):
+                kind = self.schemas if isinstance(record, Schema) else self.channels
+                kind[bare].setdefault(record.id, record)
 
     def run(self):
         data, at, lost_chunk = self.data, 8, None
@@ -183,9 +183,8 @@ def _write(walk, out, compression, overwrite):
                           definition_encoding=schema.encoding)
             result.topics.setdefault(channel.topic, 0)
         for start in walk.starts:
-            for message in walk.chunk(start)[0]:
-                if not isinstance(message, Message):
-                    continue
+            for message in filter(lambda record: isinstance(record, Message),
+                                  walk.chunk(start)[0]):
                 channel = channels.get(message.channel_id)
                 if channel is None:
                     orphans += 1
@@ -195,7 +194,7 @@ def _write(walk, out, compression, overwrite):
                     bag.write(channel.topic, message.data, message.log_time,
                               message.publish_time, sequence=message.sequence)
                     result.topics[channel.topic] += 1
-                    result.messages += 1
+    result.messages = sum(result.topics.values())
     result.losses = [f'{why}: {count} messages' if count else why for why, count in walk.losses]
     if orphans:
         result.losses.append(f'{orphans} messages whose channel or schema record is lost')

@@ -9,7 +9,6 @@ text, which rosbag2 (yaml-cpp) and rosbags read.
 """
 from collections.abc import Mapping
 import functools
-import importlib.util
 import json
 import os
 from pathlib import Path
@@ -51,14 +50,8 @@ def normalize_type_name(type_name):
 @functools.lru_cache(maxsize=None)
 def _shares(package):
     """Return the share directories that may hold `package`, best first."""
-    try:
-        locations = importlib.util.find_spec(package).submodule_search_locations or []
-    except (AttributeError, ImportError, ValueError):
-        locations = []
-    # <prefix>/lib/pythonX.Y/site-packages/<pkg> -> <prefix>; then the ament and Python prefixes
-    prefixes = [Path(p).resolve().parents[3] for p in locations if len(Path(p).parents) > 3]
-    prefixes += [Path(p) for p in (*os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep),
-                                   sys.prefix, sys.base_prefix) if p]
+    prefixes = [Path(p) for p in (*os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep),
+                                  sys.prefix, sys.base_prefix) if p]  # the ament and venv prefixes
     shares = [prefix / 'share' / package for prefix in prefixes]
     return [share for i, share in enumerate(shares) if share not in shares[:i] and share.is_dir()]
 

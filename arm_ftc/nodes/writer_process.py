@@ -1,10 +1,10 @@
 """
 The recorder's bag writer, in a process of its own beside the graph's.
 
-The recorder sits on the path of every step in the one-process runner, and mcap's Writer spends
-about ten microseconds of Python per message. A BackgroundBagWriter takes the recorder's calls
+The recorder sits on the path of every step in the one-process runner, and mcap's Writer makes
+a dozen Python calls for each message it adds. A BackgroundBagWriter takes the recorder's calls
 and hands them, messages in batches of _BATCH, over a pipe to a writer process that makes them
-on a BagWriter, so that work runs on another core instead of between the steps.
+on a BagWriter, so that this work runs on another core instead of between the steps.
 """
 import contextlib
 import fcntl
