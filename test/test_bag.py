@@ -407,7 +407,7 @@ def test_close_after_a_failure_raises_once(tmp_path):
     bag = BackgroundBagWriter(tmp_path / 'bag')
     bag._process.kill()  # as a writer process that died would
     bag._process.wait()
-    for call in (lambda: bag.add_topic('/x', CLK), bag.close):
-        with pytest.raises(BagWriteError, match='writer process of .* ended'):
-            call()
+    bag.add_topic('/x', CLK)  # handed over: the failure comes back from close()
+    with pytest.raises(BagWriteError, match='writer process of .* ended'):
+        bag.close()
     bag.close()  # closed: nothing

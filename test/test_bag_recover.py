@@ -215,7 +215,8 @@ def test_the_writer_process_of_a_killed_recorder_keeps_what_it_was_handed(tmp_pa
     assert ready == 'READY' and not Path(f'/proc/{child}').exists()
     status, out, _ = run_recover(capsys, tmp_path / 'live', tmp_path / 'new')
     steps = len(messages_of(tmp_path / 'new')) // len(TOPICS)
-    unsent = writer_process._BATCH // len(TOPICS) + 1  # at most a batch was never handed over
+    # lost: what had not reached the pipe, at most the batch being filled and those queued
+    unsent = (writer_process._QUEUED + 2) * writer_process._BATCH // len(TOPICS)
     assert status == 0 and 3000 - unsent <= steps <= 3000, out
     assert messages_of(tmp_path / 'new') == [(t, time_ns, d) for t, d, time_ns in expected(
         range(steps))]

@@ -4,22 +4,27 @@ The recorder's bag writer, in a process of its own beside the graph's.
 The recorder sits on the path of every step in the one-process runner, and mcap's Writer makes
 a dozen Python calls for each message it adds. A BackgroundBagWriter takes the recorder's calls
 and hands them, messages in batches of _BATCH, over a pipe to a writer process that makes them
-on a BagWriter, so that this work runs on another core instead of between the steps.
+on a BagWriter, so that this work runs on another core instead of between the steps. A sender
+thread feeds the pipe, so that a writer process that lags a little (while it starts, or on a
+busy machine) holds up the thread, not the steps.
 """
 import contextlib
 import fcntl
 import os
 from pathlib import Path
 import pickle
+import queue
 import select
 import signal
 import subprocess
 import sys
+import threading
 
 from arm_ftc.bag.rosbag2 import qos_profiles
 from arm_ftc.bag.writer import Bag, BagWriter, prepare
 
 _BATCH = 1024  # messages handed to the writer process at once
+_QUEUED = 8  # batches the caller may get ahead of the pipe before it waits (lost if it dies)
 
 
 class BagWriteError(RuntimeError):
@@ -31,8 +36,8 @@ class BackgroundBagWriter(Bag):
     A BagWriter in a process of its own: the same calls, hence the same bag, byte for byte.
 
     The writer process's first error (a full disk) comes back as BagWriteError from the next
-    write that hands over a batch, or from close(). If the caller dies, the writer process
-    writes its open chunk and exits.
+    write that hands over a batch, or from close(). If the caller dies, what reached the pipe is
+    written, up to the open chunk, and the writer process exits.
     """
 
     def __init__(self, directory, *, overwrite=False, **options):
@@ -48,6 +53,9 @@ class BackgroundBagWriter(Bag):
         except OSError:
             pass
         self._channels, self._rows, self._failed = {}, [], None
+        self._calls = queue.Queue(_QUEUED)
+        self._sender = threading.Thread(target=self._pipe, daemon=True)
+        self._sender.start()
         self._send('open', str(self.directory), **options)
 
     def add_topic(self, name, type_name, offered_qos_profiles=None, **options):
@@ -87,11 +95,18 @@ class BackgroundBagWriter(Bag):
     def _send(self, op, *args, **kwargs):
         if self._failed:
             raise BagWriteError(self._failed)
-        try:
-            pickle.dump((op, args, kwargs), self._process.stdin, pickle.HIGHEST_PROTOCOL)
-            self._process.stdin.flush()
-        except OSError:  # the writer process is gone: its last words say why
-            self._reply()
+        self._calls.put((op, args, kwargs))
+
+    def _pipe(self):
+        """Pickle the calls into the pipe: the sender thread waits for the pipe, not the caller."""
+        gone = False
+        while (call := self._calls.get()) is not None:
+            try:
+                if not gone:
+                    pickle.dump(call, self._process.stdin, pickle.HIGHEST_PROTOCOL)
+                    self._process.stdin.flush()
+            except OSError:  # the writer process is gone: its last words will say why
+                gone = True
 
     def _reply(self):
         try:
@@ -110,12 +125,15 @@ class BackgroundBagWriter(Bag):
         try:
             self._hand_over()
             self._send('close')
+            self._calls.put(None)
+            self._sender.join()
             self._reply()
         finally:
-            try:
+            if self._sender.is_alive():
+                self._calls.put(None)
+                self._sender.join()
+            with contextlib.suppress(OSError):
                 self._process.stdin.close()
-            except OSError:
-                pass
             self._process.wait()
 
 
