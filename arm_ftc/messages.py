@@ -3,10 +3,11 @@ The graph's messages as CDR bytes <-> numpy arrays, with the checks every input 
 
 The nodes publish and subscribe raw (serialized) messages: with the joint names fixed, every
 message of a topic has one byte layout in which only the stamp and the numbers change, so a
-codec builds that layout once (`arm_ftc.bag.cdr`, byte-identical to what DDS delivers) and
-fills in the numbers per step. That skips building Python message objects and rclpy's
-conversions, the largest per-message costs of the graph. Incoming bytes in another layout (a
-message from outside the graph) are parsed in full and checked the same way.
+codec builds that layout once (`joint_state_bytes`, `float64_multi_array_bytes`: the bytes DDS
+delivers, zero padding and no trailing bytes) and fills in the numbers per step. That skips
+building Python message objects and rclpy's conversions, the largest per-message costs of the
+graph. Incoming bytes in another layout (a message from outside the graph) are parsed in full
+and checked the same way. `decode_arrays` decodes a recorded topic, all its messages together.
 
 A message of the wrong length, with a non-finite value or with the wrong joint names raises
 `MessageError`; the node logs it and keeps its last valid input (see `arm_ftc.nodes.common`).
@@ -19,18 +20,19 @@ the data its dimensions describe. A reader that honours data_offset, as the mess
 asks, reads the same values as from an unstamped array. Free-running (lockstep: false) arrays
 carry no stamp, so that a ros2_control forward command controller reads them as they are.
 """
+import dataclasses
 from math import isfinite
 from operator import itemgetter
 import struct
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-from arm_ftc.bag import cdr
 import numpy as np
 
 _STAMP = struct.Struct('<iI')
 _COUNT = struct.Struct('<I')
 _FLOAT = struct.Struct('<d')
 _BODY = 4  # the CDR encapsulation header precedes the body; alignment counts from the body
+_ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
 
 
 class MessageError(ValueError):
@@ -42,7 +44,57 @@ def stamp_ns(sec, nanosec):
 
 
 def clock_message(ns):
-    return cdr.clock(ns)
+    return _ENCAPSULATION + _STAMP.pack(*divmod(ns, 1_000_000_000))
+
+
+def _pad(out, size):
+    """Append the zero bytes that align `out` to `size`, counted from the CDR body."""
+    out += bytes(-(len(out) - _BODY) % size)
+
+
+def _put_count(out, count):
+    _pad(out, 4)
+    out += _COUNT.pack(count)
+
+
+def _put_string(out, text):
+    data = text.encode('utf-8')
+    _put_count(out, len(data) + 1)
+    out += data + b'\x00'
+
+
+def _put_doubles(out, values):
+    values = np.asarray(values, dtype='<f8').ravel()
+    _put_count(out, values.size)
+    if values.size:
+        _pad(out, 8)
+        out += values.tobytes()
+
+
+def joint_state_bytes(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=''):
+    """Return the CDR of a sensor_msgs/msg/JointState, as DDS delivers it."""
+    out = bytearray(clock_message(stamp_ns))
+    _put_string(out, frame_id)
+    _put_count(out, len(names))
+    for name in names:
+        _put_string(out, name)
+    for values in (position, velocity, effort):
+        _put_doubles(out, values)
+    return bytes(out)
+
+
+def float64_multi_array_bytes(data, dims=(), data_offset=0):
+    """Return the CDR of a std_msgs/msg/Float64MultiArray; `dims`: (label, size, stride)."""
+    dims = list(dims)
+    out = bytearray(_ENCAPSULATION)
+    _put_count(out, len(dims))
+    for label, size, stride in dims:
+        _put_string(out, label)
+        _put_count(out, size)
+        out += _COUNT.pack(stride)
+    _put_count(out, data_offset)
+    _put_doubles(out, data)
+    return bytes(out)
 
 
 def clock_ns(data):
@@ -151,7 +203,7 @@ class JointStateCodec:
         zeros = np.zeros(self.n)
         self._layouts = {}  # by message length
         for sequences in (3, 2):
-            template = cdr.joint_state(0, self.joint_names, *[zeros] * sequences)
+            template = joint_state_bytes(0, self.joint_names, *[zeros] * sequences)
             _, names_end = _read_names(template)
             numbers = [slice(start, start + self._width)
                        for start in _double_offsets(template, names_end, sequences)]
@@ -272,8 +324,8 @@ class ArrayCodec:
             dims.append((','.join(self.rows), len(self.rows), self.size))
         dims.append((','.join(self.columns), cols, cols))
         offset = 1 if stamped else 0
-        self._template = cdr.float64_multi_array(np.zeros(self.size + offset), dims,
-                                                 data_offset=offset)
+        self._template = float64_multi_array_bytes(np.zeros(self.size + offset), dims,
+                                                   data_offset=offset)
         self._data_offset = len(self._template) - 8 * (self.size + offset)
         self._head = self._template[:self._data_offset]
         self._length = len(self._template)
@@ -387,3 +439,92 @@ def codecs(model, stamped=False):
         topics.PARAMETER_ESTIMATES: ArrayCodec(['theta_hat'], model.parameter_names, stamped),
         topics.CONTROLLER_STATE: ArrayCodec(['x1_tilde', 'v1', 'v2', 'xi1'], joints, stamped),
     }
+
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+CLOCK = 'rosgraph_msgs/msg/Clock'
+
+
+@dataclasses.dataclass
+class TopicArrays:
+    """
+    A recorded topic as arrays, one row per message, in log-time order.
+
+    `arrays`: position, velocity, effort (JointState), data (Float64MultiArray), none (Clock).
+    `stamp_ns`: the header stamp or the clock, None for Float64MultiArray. `names`: the joint
+    names or dimension labels. `info`: frame_id, or dims and data_offset.
+    """
+
+    topic: str
+    type_name: str
+    log_time_ns: Any
+    stamp_ns: Any
+    arrays: dict = dataclasses.field(default_factory=dict)
+    names: list = dataclasses.field(default_factory=list)
+    info: dict = dataclasses.field(default_factory=dict)
+
+    def __getitem__(self, key):
+        return self.arrays[key]
+
+    def __len__(self):
+        return len(self.log_time_ns)
+
+
+def _layout(type_name, data):
+    """Return (what a topic's messages share, info, [(field, offset of its doubles, count)])."""
+    offset, fields = _BODY + 8, []
+    if type_name == JOINT_STATE:
+        info = {'frame_id': _read_string(data, offset)[0]}
+        key, offset = _read_names(data)
+        sequences = ('position', 'velocity', 'effort')
+    elif type_name == MULTI_ARRAY:
+        count, offset = _read_count(data, _BODY)
+        key = []
+        for _ in range(count):
+            label, offset = _read_string(data, offset)
+            size, offset = _read_count(data, offset)
+            stride, offset = _read_count(data, offset)
+            key.append((label, size, stride))
+        data_offset, offset = _read_count(data, offset)
+        info, sequences = {'dims': key, 'data_offset': data_offset}, ('data',)
+    elif type_name == CLOCK:
+        key, info, sequences = [], {}, ()
+    else:
+        raise MessageError(f'no arrays of {type_name}: of {JOINT_STATE}, {MULTI_ARRAY} or {CLOCK}')
+    for name in sequences:
+        values, offset = _read_doubles(data, offset)
+        fields.append((name, offset - 8 * len(values), len(values)))
+    if offset != len(data):
+        raise ValueError(f'{len(data) - offset} bytes past the message')
+    return (key, [size for *_, size in fields]), info, fields
+
+
+def decode_arrays(topic, type_name, log_times, payloads):
+    """Return the CDR `payloads` of one topic as TopicArrays; all must have one layout."""
+    log_times = np.array(log_times, np.int64)
+    if not payloads:
+        return TopicArrays(topic, type_name, log_times, None if type_name == MULTI_ARRAY else
+                           log_times)
+    try:
+        (key, _), info, fields = _layout(type_name, payloads[0])
+        rows = np.frombuffer(b''.join(payloads), np.uint8).reshape(len(payloads), -1)
+        fixed = np.ones(rows.shape[1], bool)
+        fixed[_BODY:_BODY + 8] = type_name == MULTI_ARRAY  # elsewhere the stamp
+        for _, start, size in fields:
+            fixed[start:start + 8 * size] = False
+        if not (rows[:, fixed] == rows[:1, fixed]).all():
+            raise ValueError('the bytes around their numbers differ')
+    except (ValueError, struct.error, UnicodeDecodeError) as error:
+        raise MessageError(f'{topic}: its messages are not all of one layout, as the graph '
+                           f'publishes them ({error})') from None
+    order = np.argsort(log_times, kind='stable')
+    stamp = None
+    if type_name != MULTI_ARRAY:
+        sec = np.ascontiguousarray(rows[:, 4:8]).view('<i4')[:, 0].astype(np.int64)
+        stamp = (sec * 1_000_000_000 + np.ascontiguousarray(rows[:, 8:12]).view('<u4')[:, 0])
+    arrays = {name: np.ascontiguousarray(rows[:, start:start + 8 * size]).view('<f8')[order]
+              for name, start, size in fields}
+    names = [dim[0] for dim in key] if type_name == MULTI_ARRAY else list(key)
+    return TopicArrays(topic, type_name, log_times[order], None if stamp is None else
+                       stamp[order], arrays, names, info)

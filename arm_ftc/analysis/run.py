@@ -1,10 +1,12 @@
 """A recorded run as the same signals the ROS-free closed loop returns (`closed_loop.SIGNALS`)."""
+import functools
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag.reader import bag_metadata, read_topic_arrays
+from arm_ftc.bag import bag_metadata, CONFIG_RECORD, read_payloads
 from arm_ftc.core.closed_loop import Trajectory
-from arm_ftc.nodes.recorder import CONFIG_RECORD, TOPICS_RECORD
+from arm_ftc.messages import decode_arrays
+from arm_ftc.nodes.recorder import TOPICS_RECORD
 from arm_ftc.parameters import from_parameter_file
 import numpy as np
 import yaml
@@ -12,50 +14,52 @@ import yaml
 
 def load_run(bag):
     """
-    Load the trajectory of a bag, rows aligned by step.
+    Return the Trajectory of a bag, rows aligned by step.
 
-    joint_states of step k carries the effort psi_{k-1} (what drove the arm to q_k), so psi is
-    shifted back by one row to sit beside the tau_k it came from; the last step's psi is not in
-    the bag and is NaN. Topics are read under the names they were recorded with (a namespace,
-    a remap); an array's values start at its data_offset (a lockstep array's stamp precedes
-    them: arm_ftc.messages).
+    A row is a step that every topic holds (by log time, the step's time in lockstep), so a
+    recovered bag with a lost chunk has a gap, not misaligned rows. joint_states of step k
+    carries the effort psi_{k-1} (what drove the arm to q_k), so psi is taken from the next step
+    to sit beside the tau_k it came from; where that step is not in the bag, it is NaN. Topics
+    are read under the names they were recorded with (a namespace, a remap); an array's values
+    start at its data_offset (a lockstep array's stamp precedes them: arm_ftc.messages).
     """
-    names = recorded_names(bag)
+    array_topics = ((topics.FILTER_INPUT, ('alpha1',)),
+                    (topics.FILTER_OUTPUT, ('x2c', 'x2c_dot')),
+                    (topics.EFFORT_COMMANDS, ('tau',)),
+                    (topics.PARAMETER_ESTIMATES, ('theta_hat',)),
+                    (topics.CONTROLLER_STATE, ('x1_tilde', 'v1', 'v2', 'xi1')))
+    recorded = recorded_names(bag)
+    names = [recorded[topic.name] for topic in (
+        topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, *(topic for topic, _ in array_topics))]
+    tables = [decode_arrays(name, *found) for name, found in read_payloads(bag, names).items()]
+    steps = tables[0].log_time_ns
+    if not all(np.array_equal(table.log_time_ns, steps) for table in tables):  # a gap, say
+        steps = functools.reduce(np.intersect1d, [table.log_time_ns for table in tables])
 
-    def table(topic):
-        return read_topic_arrays(bag, names[topic.name])
+    def rows(table, later_ns=0):
+        index = np.searchsorted(table.log_time_ns, steps + later_ns)
+        found = index < len(table)
+        found[found] = table.log_time_ns[index[found]] == (steps + later_ns)[found]
+        return np.where(found, index, 0), found
 
-    joint = table(topics.JOINT_STATES)
-    desired = table(topics.DESIRED_JOINT_STATES)
-    steps = min(len(joint), len(desired))
-    t = joint.stamp_ns[:steps] / 1e9
-    n = joint['position'].shape[1]
-    signals = {'q': joint['position'], 'qd': joint['velocity'], 'xd': desired['position'],
-               'xd_dot': desired['velocity']}
-    psi = np.full((len(joint), n), np.nan)
-    psi[:-1] = joint['effort'][1:]
-    signals['psi'] = psi
-    columns = ((topics.FILTER_INPUT, ('alpha1',)),
-               (topics.FILTER_OUTPUT, ('x2c', 'x2c_dot')),
-               (topics.EFFORT_COMMANDS, ('tau',)),
-               (topics.PARAMETER_ESTIMATES, ('theta_hat',)),
-               (topics.CONTROLLER_STATE, ('x1_tilde', 'v1', 'v2', 'xi1')))
-    for topic, rows in columns:
-        arrays = table(topic)
-        data = arrays['data'][:, arrays.info.get('data_offset', 0):]
-        steps = min(steps, len(data))
-        width = data.shape[1] // len(rows)
-        for i, name in enumerate(rows):
+    joint, desired = tables[:2]
+    (at, _), (desired_at, _) = rows(joint), rows(desired)
+    signals = {'q': joint['position'][at], 'qd': joint['velocity'][at],
+               'xd': desired['position'][desired_at], 'xd_dot': desired['velocity'][desired_at]}
+    parameters = run_parameters(bag)
+    next_at, found = rows(joint, round(parameters['control_period'] * 1e9))
+    signals['psi'] = np.where(found[:, None], joint['effort'][next_at], np.nan)
+    for table, (_, names) in zip(tables[2:], array_topics):
+        data = table['data'][rows(table)[0], table.info.get('data_offset', 0):]
+        width = data.shape[1] // len(names)
+        for i, name in enumerate(names):
             signals[name] = data[:, i * width:(i + 1) * width]
     # No topic carries the torque after the plant's effort limit; it is tau clipped by the limit
     # the run was configured with (the plant's saturation is exactly that clip).
-    limit = run_parameters(bag).get('plant.effort_limit') or []
-    if len(limit):
-        limit = np.asarray(limit)
-        signals['tau_applied'] = np.clip(signals['tau'], -limit, limit)
-    else:
-        signals['tau_applied'] = signals['tau']
-    return Trajectory(t[:steps], {name: a[:steps] for name, a in signals.items()})
+    limit = np.asarray(parameters.get('plant.effort_limit') or [])
+    signals['tau_applied'] = np.clip(signals['tau'], -limit, limit) if len(limit) else signals[
+        'tau']
+    return Trajectory(joint.stamp_ns[at] / 1e9, signals)
 
 
 def recorded_names(bag):

@@ -4,11 +4,12 @@ from functools import partial
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag.writer import BagWriter
+from arm_ftc.bag import CONFIG_RECORD
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.nodes.rclpy_private import parameter_values
 from arm_ftc.nodes.stamps import Filing
+from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError
 from arm_ftc.parameters import (
     check_bag_output,
     ConfigError,
@@ -24,7 +25,6 @@ import yaml
 MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
                  'std_msgs/msg/Float64MultiArray': Float64MultiArray,
                  'std_msgs/msg/String': String}
-CONFIG_RECORD = 'arm_ftc.parameters'
 TOPICS_RECORD = 'arm_ftc.topics'  # {graph topic name: the name it was recorded under}
 REJECTED = '/rejected'  # a message filed under no step goes to '<topic>/rejected'
 RUN_INFO_FILE = 'run_info.yaml'
@@ -42,6 +42,10 @@ class RecorderNode(GraphNode):
     in. With lockstep false, messages are written as they come, at the latest clock time. A
     message that is no step's (from outside the graph, a duplicate) goes to '<topic>/rejected'
     instead, logged at the step the recorder was at, and is counted (`rejected`).
+
+    A BackgroundBagWriter writes the bag, so that the mcap library's work per message runs in a
+    process of its own, beside the graph's steps. A bag that cannot be written (a full disk)
+    ends the run as a fault that names `arm-ftc recover`.
 
     The topics published once (topics.latched_topics: robot_description) are written ahead of
     step 0, which waits for them, so their place in the bag does not depend on delivery order.
@@ -67,7 +71,8 @@ class RecorderNode(GraphNode):
         run = graph.config()
         self.preflight(cfg)
         try:
-            self.bag = BagWriter(cfg['recorder.output'], overwrite=cfg['recorder.overwrite'])
+            self.bag = BackgroundBagWriter(cfg['recorder.output'],
+                                           overwrite=cfg['recorder.overwrite'])
         except OSError as error:
             raise ConfigError(f"cannot write the bag to {cfg['recorder.output']!r}: "
                               f'{error.strerror or error}') from None
@@ -76,6 +81,8 @@ class RecorderNode(GraphNode):
         self.queues = {}
         self.written = {}
         self.clock_ns = 0
+        self.bag_failed = False
+        self.types = {}  # recorded topic name -> its type, for the '<topic>/rejected' topics
         self.names = []
         self.publisher_of = {}
         self.intake = {}  # by topic: takes the bytes of one message, as a raw subscription would
@@ -87,6 +94,7 @@ class RecorderNode(GraphNode):
                                          self.intake[topic], topics.GRAPH_QOS, raw=True)
             self.publisher_of[name] = topic.publisher
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
+            self.types[name] = topic.type_name
             self.names.append(name)
             self.queues[name] = deque()
             self.written[name] = 0
@@ -123,6 +131,14 @@ class RecorderNode(GraphNode):
         return f'step {step} on ' + ', '.join(missing)
 
     def _on_message(self, name, data):
+        if self.bag_failed:
+            return
+        try:
+            self._file(name, data)
+        except BagWriteError as error:
+            self._bag_failed(error)
+
+    def _file(self, name, data):
         if self.filing is not None:
             reason = self.filing.reason(name, data, self.written[name] + len(self.queues[name]))
             if reason:
@@ -143,6 +159,14 @@ class RecorderNode(GraphNode):
             self._write_step()
 
     def _on_latched(self, name, data):
+        if self.bag_failed:
+            return
+        try:
+            self._file_latched(name, data)
+        except BagWriteError as error:
+            self._bag_failed(error)
+
+    def _file_latched(self, name, data):
         if not self.lockstep:
             self.bag.write(name, data, self.clock_ns)
             return
@@ -174,10 +198,18 @@ class RecorderNode(GraphNode):
         self.rejected += 1
         self.get_logger().warning(f'kept apart on {name}{REJECTED}: {reason}',
                                   throttle_duration_sec=1.0)
-        if name + REJECTED not in self.bag.topics:
-            self.bag.add_topic(name + REJECTED, self.bag.topics[name], [topics.GRAPH_QOS])
+        if name + REJECTED not in self.types:
+            self.types[name + REJECTED] = self.types[name]
+            self.bag.add_topic(name + REJECTED, self.types[name], [topics.GRAPH_QOS])
         step_ns = self.written[self.clock_name] * self.period_ns
         self.bag.write(name + REJECTED, data, self.clock_ns if not self.lockstep else step_ns)
+
+    def _bag_failed(self, error):
+        self.bag_failed = True
+        for queue in self.queues.values():
+            queue.clear()
+        self.stop(f'recorder: {error}; the bag ends at its last complete chunk: '
+                  f'`arm-ftc recover {self.bag.mcap_path} OUT_DIR` makes a new bag of it')
 
     def _check_done(self):
         if not self.done and all(count >= self.steps for count in self.written.values()):
@@ -200,16 +232,24 @@ class RecorderNode(GraphNode):
         """
         if self.bag.closed:
             return
-        for n, data in self.latched:
-            self.bag.write(n, data, 0)
-        self.latched = []
-        for n in self.names:
-            for data in self.queues[n]:
-                self.bag.write(n, data, self.written[n] * self.period_ns)
-                self.written[n] += 1
-            self.queues[n].clear()
-        self.empty = set(self.names)
-        self.bag.close()
+        try:
+            for n, data in self.latched:
+                self.bag.write(n, data, 0)
+            self.latched = []
+            for n in self.names:
+                for data in self.queues[n]:
+                    self.bag.write(n, data, self.written[n] * self.period_ns)
+                    self.written[n] += 1
+                self.queues[n].clear()
+            self.empty = set(self.names)
+            self.bag.close()
+        except BagWriteError as error:
+            self._bag_failed(error)
+            try:
+                self.bag.close()  # ends the writer process, if the error came before close()
+            except BagWriteError:
+                pass
+            return
         if run_info:
             path = Path(self.config['recorder.output']) / RUN_INFO_FILE
             path.write_text(yaml.safe_dump(run_info))
