@@ -283,4 +283,6 @@ def test_a_run_recovered_around_a_lost_chunk_keeps_its_steps_aligned(tmp_path):
     later = np.isin(steps + 1, steps)  # psi comes from the next step, where the bag has it
     unknown = np.isnan(kept['psi']).any(axis=1)
     assert np.array_equal(kept['psi'][~unknown], whole['psi'][rows][~unknown])
-    assert not (unknown & later).any() and unknown.sum() >= 2  # before the gap, at the end
+    # psi is unknown only where the next step's joint_states is lost: at the end, and before
+    # the gap unless that joint_states survived in an intact chunk (a chunk may split a step)
+    assert not (unknown & later).any() and unknown[-1]
