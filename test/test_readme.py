@@ -25,7 +25,8 @@ def makefile_recipes():
 
 
 def test_parameter_reference_is_current():
-    assert describe_markdown() in README, "regenerate the README's table with `arm-ftc params`"
+    reference = (ROOT / 'docs' / 'parameters.md').read_text()
+    assert describe_markdown() in reference, 'regenerate it: python tools/update_readme.py'
 
 
 def test_topic_table_is_current():
@@ -37,7 +38,9 @@ def test_the_two_commands_run_the_simulation_and_the_whole_suite():
     commands = re.findall(r'^(make \w+)\s+#', README, flags=re.MULTILINE)
     assert commands == ['make sim', 'make test'], commands
     recipes = makefile_recipes()
-    assert recipes['sim'] == ['$(BIN)/arm-ftc sim --params-file $(PARAMS)'], recipes['sim']
+    # make sim re-runs into the same bag each time, so it replaces it (--overwrite)
+    assert recipes['sim'] == ['$(BIN)/arm-ftc sim --params-file $(PARAMS) --overwrite'], recipes[
+        'sim']
     (test,) = recipes['test']
     assert test.startswith('$(BIN)/python -m pytest ') and test.split()[-1] == 'test', test
     ci = [line for line in (ROOT / '.ci' / 'run').read_text().splitlines()

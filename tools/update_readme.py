@@ -1,5 +1,5 @@
 """
-Regenerate the generated sections of README.md and docs/performance.md.
+Regenerate the generated sections of README.md, docs/parameters.md and docs/performance.md.
 
     python tools/update_readme.py
 
@@ -99,8 +99,8 @@ def bench_summary():
 
 # Which generated sections each file holds, and the function that writes each.
 DOCUMENTS = {
-    'README.md': {'topics': markdown_table, 'parameters': describe_markdown,
-                  'results': results_summary},
+    'README.md': {'topics': markdown_table, 'results': results_summary},
+    'docs/parameters.md': {'parameters': describe_markdown},
     'docs/performance.md': {'bench': bench_summary},
 }
 
