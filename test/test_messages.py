@@ -1,4 +1,4 @@
-"""The graph's CDR codecs: template fast paths agree with the generic encoder and reject what they must."""
+"""The graph's CDR codecs: the fast paths agree with the generic encoder and reject bad input."""
 from arm_ftc.messages import (
     ArrayCodec,
     float64_multi_array_bytes,
@@ -18,8 +18,8 @@ def test_joint_state_round_trip_matches_the_generic_encoder(effort):
     ns = 12_345_678_901
     data = codec.encode(ns, np.array([1.0, 2.0]), np.array([-3.0, 4.25]),
                         None if effort is None else np.array(effort))
-    generic = joint_state_bytes(ns, JOINTS, [1.0, 2.0],
-                              [-3.0, 4.25], *([] if effort is None else [effort]))
+    generic = joint_state_bytes(ns, JOINTS, [1.0, 2.0], [-3.0, 4.25],
+                                *([] if effort is None else [effort]))
     assert data == bytes(generic)
     stamp, position, velocity, decoded_effort = codec.decode(data, 'joint_states')
     assert stamp == ns
@@ -72,8 +72,8 @@ def test_truncated_joint_state_is_a_message_error():
 def test_array_codec_rows_and_checks():
     codec = ArrayCodec(['x2c', 'x2c_dot'], JOINTS)
     data = codec.encode(np.array([1.0, 2.0]), np.array([3.0, 4.0]))
-    assert data == bytes(float64_multi_array_bytes([1.0, 2.0, 3.0, 4.0],
-                                                 [('x2c,x2c_dot', 2, 4), (','.join(JOINTS), 2, 2)]))
+    layout = [('x2c,x2c_dot', 2, 4), (','.join(JOINTS), 2, 2)]
+    assert data == bytes(float64_multi_array_bytes([1.0, 2.0, 3.0, 4.0], layout))
     assert codec.decode(data, 'command_filter/output').tolist() == [[1.0, 2.0], [3.0, 4.0]]
     with pytest.raises(MessageError, match='non-finite value'):
         codec.decode(codec.encode(np.array([1.0, np.nan]),
