@@ -8,6 +8,7 @@ time (`ros_domain_id`); the in-process graphs need none, as the runner isolates 
 colcon workspace, 20 s closed-loop runs) is made once per session, by whichever worker asks
 first, and read from disk by the others (`shared`).
 """
+import contextlib
 import fcntl
 import os
 from pathlib import Path
@@ -95,26 +96,39 @@ def shared(tmp_path_factory):
 
 class NodeProcesses:
     """
-    Processes started together, one node each, stderr in a file per process.
+    Processes of one run, one node each, stderr in a file per process.
 
-    `wait` waits for some of them to end; one that is still running when its timeout expires
-    gets SIGABRT, so that (with subprocess_env's PYTHONFAULTHANDLER) its stderr ends with the
-    stack of each of its threads, and the assertion names it. `report()` says of every process
-    how and when it ended and what it printed last.
+    `commands` start at once; `start` adds one later. `wait` waits for some of them to end;
+    one that is still running when its timeout expires gets SIGABRT, so that (with
+    subprocess_env's PYTHONFAULTHANDLER) its stderr ends with the stack of each of its threads,
+    and the assertion names it. `report()` says of every process how and when it ended and what
+    it printed last.
     """
 
     def __init__(self, commands, env, folder):
-        self.folder = Path(folder)
+        self.folder, self.env = Path(folder), env
         self.started = time.monotonic()
         self.processes, self.ended = {}, {}
         for name, argv in commands.items():
-            with open(self.folder / f'{name}.stderr', 'w') as stderr:
-                self.processes[name] = subprocess.Popen(
-                    argv, env=env, cwd=self.folder, stdin=subprocess.DEVNULL,
-                    stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
+            self.start(name, argv)
+
+    def start(self, name, argv):
+        with open(self.folder / f'{name}.stderr', 'w') as stderr:
+            self.processes[name] = subprocess.Popen(
+                argv, env=self.env, cwd=self.folder, stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
 
     def __enter__(self):
         return self
+
+    @contextlib.contextmanager
+    def killed_on_error(self):
+        """Kill every process if the block raises (before the processes are used as a context)."""
+        try:
+            yield
+        except BaseException:
+            self.kill()
+            raise
 
     def __exit__(self, *_exc):
         self.kill()

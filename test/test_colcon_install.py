@@ -39,6 +39,8 @@ PAPER_CONFIGS = tuple(f'example{e}_{case}.yaml' for e in (1, 2) for case in CASE
 CONFIG = 'example1_proposed.yaml'
 DURATION = 0.5  # s; example 1 runs at h = 1 ms, so 500 steps
 RUN_TIMEOUT = 120.0  # s for one run to end, however loaded the machine
+# s a node waits for a peer; processes started at once on a loaded machine can be seconds apart
+PEER_TIMEOUT = 30.0
 
 pytestmark = pytest.mark.skipif(
     importlib.util.find_spec('colcon_core') is None,
@@ -154,6 +156,16 @@ def _message_counts(bag):
             for t in info['topics_with_message_count']}
 
 
+def _params_file(workspace, folder):
+    """Write the installed configuration with PEER_TIMEOUT to `folder`; return its path."""
+    text = (workspace.config / CONFIG).read_text()
+    line = '    duration: 20.0\n'
+    assert text.count(line) == 1, text
+    path = folder / CONFIG
+    path.write_text(text.replace(line, f'{line}    peer_timeout: {PEER_TIMEOUT}\n'))
+    return path
+
+
 def _ros2_run(env, executable, params_file, *parameters):
     path = resolve_executable(env, PACKAGE, executable)
     assert path is not None, f'ros2 run would not find {PACKAGE} {executable}'
@@ -217,7 +229,7 @@ def test_setup_environment_finds_the_installed_package(workspace, monkeypatch):
 def test_installed_nodes_run_as_separate_processes(workspace, tmp_path):
     """Each node exits 0 only once it has answered every step."""
     env = workspace.environment(ros_domain_id(2))
-    params = workspace.config / CONFIG
+    params = _params_file(workspace, tmp_path)
     commands = {name: _ros2_run(env, name, params) for name in NODES}
     statuses, report = run_together(commands, env, tmp_path)
     assert statuses == dict.fromkeys(NODES, 0), report
@@ -226,7 +238,7 @@ def test_installed_nodes_run_as_separate_processes(workspace, tmp_path):
 def test_placements_give_the_same_bag(workspace, tmp_path):
     """The five nodes in five processes record byte for byte the bag of `sim` in one process."""
     env = workspace.environment(ros_domain_id(3))
-    params = workspace.config / CONFIG
+    params = _params_file(workspace, tmp_path)
     (tmp_path / 'in_process').mkdir()
     (tmp_path / 'processes').mkdir()
     # As `ros2 run arm_ftc sim --duration D --output DIR --ros-args --params-file F` starts it.

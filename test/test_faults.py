@@ -18,20 +18,38 @@ import pytest
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
 STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
 START_TIMEOUT = 120.0  # s for five processes to start and find each other, however loaded
-# The plant also gives its peers this long to appear, and five processes that start at once on
-# a loaded machine can be seconds apart.
-PEER_TIMEOUT = 10.0
+# The plant also gives its peers peer_timeout to appear, and five processes that start at once
+# on a loaded machine can be seconds apart: PEER_TIMEOUT where no test waits it out.
+PEER_TIMEOUT = 30.0
 
 
-def start_graph(bag, folder, domain_id, peer_timeout):
-    commands = {node: [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args',
-                       '--params-file', str(CONFIG / 'example1_proposed.yaml'),
-                       '-p', 'duration:=600.0', '-p', f'peer_timeout:={peer_timeout}',
-                       '-p', 'wait_for_recorder:=true',
-                       '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
-                for node in NODES}
+def node_command(node, bag, peer_timeout):
+    return [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args',
+            '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+            '-p', 'duration:=600.0', '-p', f'peer_timeout:={peer_timeout}',
+            '-p', 'wait_for_recorder:=true',
+            '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
+
+
+def start_graph(bag, folder, domain_id, peer_timeout, plant_last=False):
+    """
+    Start the five nodes, each in its own process, at once.
+
+    With plant_last, the plant starts only once the recorder made its bag, so that the plant's
+    wait for its peers starts when they are (nearly) up, however slowly processes start.
+    """
     env = subprocess_env(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return NodeProcesses(commands, env, folder)
+    first = [n for n in NODES if not (plant_last and n == 'plant')]
+    processes = NodeProcesses({n: node_command(n, bag, peer_timeout) for n in first}, env, folder)
+    if plant_last:
+        with processes.killed_on_error():
+            deadline = time.monotonic() + START_TIMEOUT
+            while not list(bag.glob('*.mcap')):
+                assert time.monotonic() < deadline and not processes.poll(), (
+                    f'no bag after {START_TIMEOUT:g} s\n{processes.report()}')
+                time.sleep(0.1)
+            processes.start('plant', node_command('plant', bag, peer_timeout))
+    return processes
 
 
 def wait_until_under_way(processes, bag):
@@ -49,10 +67,10 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
 
     The reference and the filter do too, but only after they gave up waiting for the dead
     controller to acknowledge their last messages (GraphNode.flush_publishers), so they are
-    not waited for.
+    not waited for. peer_timeout is waited out here, so it is short, and the plant starts last.
     """
     bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(0), PEER_TIMEOUT) as processes:
+    with start_graph(bag, tmp_path, ros_domain_id(0), 10.0, plant_last=True) as processes:
         wait_until_under_way(processes, bag)
         processes['controller'].send_signal(signal.SIGKILL)
         statuses = processes.wait(['plant', 'recorder'], what='after the controller was killed')
