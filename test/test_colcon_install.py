@@ -230,6 +230,18 @@ def test_setup_environment_finds_the_installed_package(workspace, monkeypatch):
     assert Path(where.strip()).is_relative_to(site_packages)
 
 
+def test_sourcing_setup_bash_finds_the_package(workspace):
+    """The README's `source install/setup.bash` (colcon-bash) puts arm_ftc on the ament path."""
+    setup = workspace.install / 'setup.bash'
+    assert setup.is_file(), f'no {setup}: colcon-bash missing (pip install -r requirements.txt)'
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH')}
+    shell = subprocess.run(['bash', '-c', f'source {setup} && echo "$AMENT_PREFIX_PATH"'],
+                           env=env, capture_output=True, text=True, timeout=60)
+    assert shell.returncode == 0, shell.stderr
+    assert str(workspace.prefix) in shell.stdout.strip().split(os.pathsep), shell.stdout
+
+
 def test_installed_nodes_run_as_separate_processes(workspace):
     env = workspace.environment(_domain_id(1))
     params = workspace.config / CONFIG
