@@ -43,7 +43,8 @@ class LocalEngine:
         self.workers = max(1, workers or default_workers())
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
                                             mp_context=multiprocessing.get_context('spawn'),
-                                            initializer=worker_initializer)
+                                            initializer=worker_initializer,
+                                            initargs=(os.getpid(),))
         plural = 's' if self.workers > 1 else ''
         self.description = f'local process pool, {self.workers} worker{plural}'
 

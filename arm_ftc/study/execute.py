@@ -65,7 +65,8 @@ def run_task(task):
     folder = Path(tempfile.mkdtemp(prefix=f"arm_ftc_run{task['index']}_"))
     result = {'index': task['index'], 'key': task['key']}
     try:
-        (folder / 'task.json').write_text(json.dumps(task))
+        # the run's process dies with this one (die_with_parent), which it knows by its id
+        (folder / 'task.json').write_text(json.dumps(dict(task, supervisor=os.getpid())))
         out_path, err_path = folder / 'result.json', folder / 'stderr.log'
         command = [sys.executable, '-m', 'arm_ftc.study.execute',
                    str(folder / 'task.json'), str(out_path)]
@@ -87,6 +88,9 @@ def run_task(task):
                                  'wall time; the run was killed')
         elif out_path.exists():
             result.update(json.loads(out_path.read_text()))
+        elif child.returncode in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+            # a signal ended it with a callback stuck (spinning.ExecutorStuck): no result
+            result.update(status='interrupted', reason='stopped by a signal before its result')
         else:
             tail = err_path.read_text(errors='replace')[-STDERR_TAIL:].strip().splitlines()
             last = next((line for line in reversed(tail) if line.strip()), '')
@@ -120,25 +124,67 @@ def _stop(child):
         child.wait()
 
 
-_RUNNING = []  # (process, folder) of the runs this worker supervises (one, in a process pool)
-
-
-def worker_initializer():
+def _stop_pid(pid):
     """
-    Set up the signals of a process-pool worker.
+    Do what _stop does, from a signal handler: with os calls, not the Popen's.
+
+    The handler may interrupt run_task inside Popen.wait(), which holds the Popen's lock while
+    it waits: Popen.wait() here would then wait for that lock for ever.
+    """
+    try:
+        os.kill(pid, signal.SIGTERM)
+        deadline = time.monotonic() + GRACE
+        while time.monotonic() < deadline:
+            if os.waitpid(pid, os.WNOHANG)[0]:
+                return
+            time.sleep(0.05)
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
+    except (ProcessLookupError, ChildProcessError):
+        pass  # gone already
+
+
+_RUNNING = []  # (process, folder) of the runs this worker supervises (one, in a process pool)
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal the kernel sends a process when its parent dies
+
+
+def die_with_parent(parent, signum=signal.SIGTERM):
+    """
+    Have the kernel send `signum` to this process when its parent, process `parent`, dies.
+
+    Without it a study killed with SIGKILL leaves its pool workers (and through them
+    multiprocessing's resource tracker, which waits for every holder of its pipe) and their runs
+    orphaned, blocked for ever. Linux only (prctl PR_SET_PDEATHSIG); elsewhere nothing is done.
+    """
+    if not sys.platform.startswith('linux'):
+        return
+    import ctypes
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, int(signum), 0, 0, 0) != 0:
+        return
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os.kill(os.getpid(), signum)
+
+
+def worker_initializer(parent=None):
+    """
+    Set up the signals of a process-pool worker of process `parent` (the study).
 
     Ctrl-C is for the study, which then stops the pool; the runs get it too on a terminal and
-    stop through their own handlers. SIGTERM (how the study stops its workers) stops this
-    worker's run, then the worker.
+    stop through their own handlers. SIGTERM (how the study stops its workers, and what the
+    kernel sends when the study dies, see die_with_parent) stops this worker's run, then the
+    worker.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def terminate(signum, _frame):
         for child, folder in list(_RUNNING):
-            _stop(child)
+            _stop_pid(child.pid)
             shutil.rmtree(folder, ignore_errors=True)
         os._exit(128 + signum)
     signal.signal(signal.SIGTERM, terminate)
+    if parent is not None:
+        die_with_parent(parent)
 
 
 # ------------------------------------------------------------------------------ the child
@@ -201,6 +247,8 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     task_path, result_path = argv
     task = json.loads(Path(task_path).read_text())
+    if task.get('supervisor'):
+        die_with_parent(task['supervisor'])  # SIGTERM: the run stops and closes its bag
     result = execute(task)
     temporary = Path(result_path + '.part')
     temporary.write_text(json.dumps(result))
