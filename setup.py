@@ -5,15 +5,9 @@ from setuptools import find_packages, setup
 package_name = 'arm_ftc'
 
 # The executables of `ros2 run arm_ftc <name>`; colcon installs them under lib/arm_ftc (setup.cfg).
-NODES = {
-    'plant': 'arm_ftc.nodes.plant:main',
-    'reference': 'arm_ftc.nodes.reference:main',
-    'command_filter': 'arm_ftc.nodes.command_filter:main',
-    'controller': 'arm_ftc.nodes.controller:main',
-    'recorder': 'arm_ftc.nodes.recorder:main',
-    'sim': 'arm_ftc.cli:sim_main',
-    'report': 'arm_ftc.cli:report_main',
-}
+# Each goes through arm_ftc.entry, which loads the command behind a Ctrl-C guard.
+NODES = {name: f'arm_ftc.entry:{name}' for name in (
+    'plant', 'reference', 'command_filter', 'controller', 'recorder', 'sim', 'report')}
 
 setup(
     name=package_name,
@@ -35,6 +29,6 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [f'{name} = {target}' for name, target in NODES.items()]
-        + ['arm-ftc = arm_ftc.cli:main'],
+        + ['arm-ftc = arm_ftc.entry:arm_ftc'],
     },
 )

@@ -8,17 +8,36 @@ from arm_ftc.parameters import ConfigError
 # argument answers without loading rclpy and matplotlib.
 
 
-def _progress_printer(stream=sys.stderr):
-    if not stream.isatty():
-        return None
+PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a run off a terminal
 
-    def show(step, steps):
-        stream.write(f'\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)')
-        stream.flush()
-    return show
+
+def _progress_printer(stream=sys.stderr, clock=None):
+    """
+    Return progress(step, steps): a bar on a terminal, else a line every PROGRESS_PERIOD s.
+
+    `clock` (default time.monotonic) gives the wall time in s.
+    """
+    if stream.isatty():
+        def show(step, steps):
+            stream.write(f'\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)')
+            stream.flush()
+        return show
+    if clock is None:
+        import time
+        clock = time.monotonic
+    shown = [clock()]
+
+    def line(step, steps):
+        now = clock()
+        if now - shown[0] >= PROGRESS_PERIOD and step < steps:
+            shown[0] = now
+            print(f'sim: step {step} of {steps} ({100.0 * step / max(steps, 1):.0f} %)',
+                  file=stream, flush=True)
+    return line
 
 
 def cmd_sim(args):
+    from arm_ftc.parameters import load_config
     from arm_ftc.runner import run_graph
     overrides = {'duration': args.duration} if args.duration is not None else {}
     output = None if args.no_record else (args.output or default_output(args.params_file))
@@ -26,6 +45,11 @@ def cmd_sim(args):
         print('arm-ftc sim: --transport in_process keeps every message inside the process; '
               '--join-network needs dds', file=sys.stderr)
         return 2
+    config = load_config(args.params_file, overrides)
+    mode = ('lockstep' if config['lockstep'] else
+            f"free-running at real_time_factor {config['real_time_factor']:g}")
+    print(f"sim: {args.params_file}: {config.steps} steps of {config['control_period']:g} s, "
+          f"{mode}, {f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
     result = run_graph(args.params_file, overrides, output=output, overwrite=True,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer())
@@ -240,13 +264,18 @@ def build_parser():
 
 def main(argv=None):
     """Run `arm-ftc ARGS`; return the exit status (2 for a bad parameter or argument)."""
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        print('arm-ftc: interrupted during start-up', file=sys.stderr)
+        return 130
     try:
         return args.func(args)
     except ConfigError as error:
         print(f'arm-ftc {args.command}: {error}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        print(f'arm-ftc {args.command}: interrupted', file=sys.stderr)
         return 130
 
 

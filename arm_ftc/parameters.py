@@ -49,8 +49,11 @@ _RUN = [
               'False: the plant runs on a wall-clock timer and holds the latest torque.', 'bool'),
     Parameter('real_time_factor', 1.0, 'With lockstep false: simulated seconds per wall second.',
               'double', 'positive'),
-    Parameter('peer_timeout', 5.0, "Wall seconds a node waits in lockstep for a peer's message "
-              'before it reports the missing topic and stops.', 'double', 'positive'),
+    Parameter('peer_timeout', 5.0, "Wall seconds (steady clock) a node waits for a peer's "
+              'message before it reports the missing topic and stops, free-running too (plus a '
+              "step's wall period there). Before step 0 the plant waits this long for every "
+              'peer and names the missing ones; the other nodes wait twice as long for their '
+              'first message, so that the plant reports first.', 'double', 'positive'),
     Parameter('wait_for_recorder', False, 'The plant starts only once a recorder subscribes to '
               'every topic (the runner and the launch file set it when they record).', 'bool'),
 ]

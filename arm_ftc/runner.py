@@ -15,15 +15,23 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import partial
 import os
+import signal
 import time
 
+from arm_ftc import topics
 from arm_ftc.nodes import in_process
 from arm_ftc.nodes.command_filter import CommandFilterNode
 from arm_ftc.nodes.controller import ControllerNode
 from arm_ftc.nodes.plant import PlantNode
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
-from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
+from arm_ftc.nodes.spinning import (
+    abandon,
+    ExecutorStuck,
+    make_executor,
+    spin_until,
+    stop_signals,
+)
 from arm_ftc.parameters import load_config
 import numpy as np
 import rclpy
@@ -50,6 +58,8 @@ class RunResult:
     # how the recorder took the messages (run_graph's `recording`), '' with no bag
     recording: str = ''
     transport: str = ''  # how the nodes exchanged them (run_graph's `transport`)
+    skipped: dict = field(default_factory=dict)  # free-running: inputs each node did not answer
+    asked: float = None  # free-running: the real_time_factor asked for
 
     @property
     def real_time_factor(self):
@@ -58,10 +68,13 @@ class RunResult:
     def summary(self):
         """Return the one line `arm-ftc sim` prints at the end of a run."""
         status = (f'FAULT: {self.fault}' if self.fault else
-                  f'interrupted by {self.interrupted}' if self.interrupted else 'ok')
+                  f'interrupted by {self.interrupted}' if self.interrupted else 'finished')
+        asked = '' if self.asked is None else f' (asked {self.asked:g})'
+        skipped = ', '.join(f'{node} {count}' for node, count in self.skipped.items())
+        skipped = f'  skipped steps: {skipped}' if skipped else ''
         return (f'steps {self.steps}  sim time {self.sim_time:.3f} s  '
                 f'wall time {self.wall_time:.3f} s  '
-                f'real-time factor {self.real_time_factor:.2f}  '
+                f'real-time factor {self.real_time_factor:.2f}{asked}{skipped}  '
                 f'final OTE {self.final_ote:.3g} rad  '
                 f'executor {self.executor}  transport {self.transport}  {status}')
 
@@ -205,8 +218,11 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             def ends_run():
                 return plant.done
 
+        finished_at = []  # the run's wall time ends here, before what is in flight is drained
+
         def on_done(_node):
             if not finished.done() and (any(n.fault for n in nodes.values()) or ends_run()):
+                finished_at.append(time.perf_counter())
                 finished.set_result(True)
 
         for node in list(nodes.values()) + extras:
@@ -218,28 +234,46 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         every_second = None
         if progress is not None and plant is not None:
             every_second = partial(_report_progress, progress, plant, config.steps)
+        # the last node a step reaches answers what is still in flight
+        last = nodes.get('recorder') or (
+            nodes.get('controller') if not config['lockstep'] else None)
         start = time.perf_counter()
         with stop_signals() as interrupted:
+            stuck = None
             try:
-                spin_until(spinner, finished, interrupted, halt, every_second)
+                spin_until(spinner, finished, interrupted, halt, every_second, drain_node=last)
             except ExternalShutdownException:
                 pass  # the context was shut down from outside: close the bag like a normal end
+            except ExecutorStuck as error:
+                stuck = error
             finally:
-                wall = time.perf_counter() - start
-                # the last node a step reaches answers what is still in flight
-                last = nodes.get('recorder') or (
-                    nodes.get('controller') if not config['lockstep'] else None)
-                if last is not None and context.ok():
-                    drain(spinner, last, halt)
+                wall = (finished_at[0] if finished_at else time.perf_counter()) - start
                 steps = plant.step_index if plant is not None else 0
                 fault = fault_of(nodes)
                 signal_name = interrupted[0] if interrupted else ''
+                skipped = ({} if config['lockstep'] else
+                           {name: nodes[name].skipped_steps()
+                            for name in topics.ANSWERS if name in nodes})
+                if stuck is not None:  # the stuck callback may still publish: to nobody
+                    for node in nodes.values():
+                        node.cut_off()
                 if 'recorder' in nodes:
-                    nodes['recorder'].finish({
-                        'wall_time_s': round(wall, 6), 'steps': steps,
-                        'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
-                        'executor': executor_name, 'transport': transport,
-                        'recording': recording, 'fault': fault, 'interrupted': signal_name})
+                    info = {'wall_time_s': round(wall, 6), 'steps': steps,
+                            'sim_time_s': round(steps * config.period_ns / 1e9, 9),
+                            'steps_per_second': round(steps / wall, 1) if wall > 0 else None,
+                            'real_time_factor': (round(steps * config.period_ns / 1e9 / wall, 4)
+                                                 if wall > 0 else None),
+                            'executor': executor_name, 'transport': transport,
+                            'recording': recording, 'fault': fault, 'interrupted': signal_name,
+                            'lockstep': config['lockstep'],
+                            'use_sim_time': any(n.get_parameter('use_sim_time').value
+                                                for n in nodes.values())}
+                    if stuck is not None:
+                        info['stuck'] = str(stuck)
+                    if not config['lockstep']:
+                        info.update(real_time_factor_asked=config['real_time_factor'],
+                                    skipped_steps=skipped)
+                    nodes['recorder'].finish(info)
                 controller = nodes.get('controller')
                 final_ote = (float(np.linalg.norm(controller.controller.x1_tilde))
                              if controller else float('nan'))
@@ -247,7 +281,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                                           for e in extras})
                 result = RunResult(steps, steps * config.period_ns / 1e9, wall, final_ote, fault,
                                    everyone, executor_name, signal_name,
-                                   recording if 'recorder' in nodes else '', transport)
+                                   recording if 'recorder' in nodes else '', transport,
+                                   skipped, None if config['lockstep'] else
+                                   config['real_time_factor'])
+                if stuck is not None:
+                    abandon(128 + signal.Signals[stuck.signal_name],
+                            f'{result.summary()}; {stuck}: exiting')
                 for node in list(nodes.values()) + extras:
                     spinner.remove_node(node)
                     node.destroy_node()

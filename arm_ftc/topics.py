@@ -52,6 +52,12 @@ CONTROLLER_STATE = Topic(
 TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, FILTER_STATE,
           EFFORT_COMMANDS, PARAMETER_ESTIMATES, CONTROLLER_STATE)
 
+# Each node's answer to its input, one message per message: free-running, the input messages a
+# node did not answer are the steps it skipped (reported at the end of the run).
+ANSWERS = {'reference': (CLOCK, DESIRED_JOINT_STATES),
+           'controller': (JOINT_STATES, EFFORT_COMMANDS),
+           'command_filter': (FILTER_INPUT, FILTER_STATE)}
+
 # Reliable so no step is dropped; KEEP_ALL so a slow reader (the recorder) applies back-pressure
 # instead of losing samples; volatile because the plant starts only once every reader is matched,
 # and transient-local history would grow for the whole run. In lockstep at most one message per

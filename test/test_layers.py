@@ -10,7 +10,7 @@ from conftest import ROOT
 CONFIG = ROOT / '.importlinter'
 PACKAGE = ROOT / 'arm_ftc'
 # Top to bottom, as .importlinter declares them: a module imports only from layers below its own.
-LAYERS = ['cli', 'benchmark | study', 'analysis', 'runner', 'nodes',
+LAYERS = ['entry', 'cli', 'benchmark | study', 'analysis', 'runner', 'nodes',
           'blocks : messages : parameters : topics : bag', 'core']
 LINT = ('import sys; from importlinter.cli import lint_imports_command; '
         'sys.exit(lint_imports_command())')

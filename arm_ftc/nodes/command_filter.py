@@ -38,6 +38,10 @@ class CommandFilterNode(GraphNode):
         self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
         self.wait_for(f'{topics.FILTER_INPUT.name} (controller)')
 
+    def sim_time_ns(self):
+        """Return None when free-running: the filter cannot tell which steps its inputs are of."""
+        return super().sim_time_ns() if self.config['lockstep'] else None
+
     def _on_input(self, msg):
         try:
             alpha1 = self.input_codec.decode(msg, topics.FILTER_INPUT.name)

@@ -1,10 +1,19 @@
 """What every node of the graph shares: parameter declaration, input rejection, faults, main()."""
+import signal
 import sys
 import time
 
+from arm_ftc import topics
 from arm_ftc.messages import MessageError
 from arm_ftc.nodes.rclpy_private import parameter_overrides, raw_publisher, RCLError
-from arm_ftc.nodes.spinning import drain, make_executor, spin_until, stop_signals
+from arm_ftc.nodes.spinning import (
+    abandon,
+    DRAIN_AFTER_SIGNAL,
+    ExecutorStuck,
+    make_executor,
+    spin_until,
+    stop_signals,
+)
 from arm_ftc.parameters import (
     ConfigError,
     load_parameter_file,
@@ -16,11 +25,15 @@ from arm_ftc.parameters import (
 from arm_ftc.topics import GRAPH_QOS
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+
+PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a node run on its own
 
 
 class GraphNode(Node):
@@ -29,12 +42,17 @@ class GraphNode(Node):
 
     `done` turns true when the node has answered its last step; `fault` holds the reason when
     the node stopped the run (a bad message in lockstep, a peer that never answered).
+
+    Waits, watchdogs, throttled logs and the free-running plant's ticks run on the steady clock
+    (`wall_timer`): under use_sim_time the node's ROS clock follows /clock, which only the plant
+    advances, so a timer on it would never fire before step 0.
     """
 
     section = None
 
     def __init__(self, name, sections=None, **kwargs):
         super().__init__(name, **kwargs)
+        self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.config = declare_and_resolve(self, sections or (self.section,))
         # Derived from the parameters once: the step path reads them thousands of times a second.
         self.steps, self.period_ns = self.config.steps, self.config.period_ns
@@ -48,6 +66,11 @@ class GraphNode(Node):
         self.expecting = None
         self._heard_any = False
         self._since = time.monotonic()
+        self._plant_seen = False
+        # Wall-clock figures of the run (time.monotonic): from the node's first step to its end.
+        self.started_at = self.ended_at = None
+        self.interrupted = ''  # the signal that stopped the node, if one did
+        self.stuck = ''  # why the process was abandoned (spinning.ExecutorStuck), if it was
         self.graph_publishers = []
         self.graph_subscriptions = []  # (subscription, callback): what in_process.connect moves
         self.bus = None  # the InProcessBus once in_process.connect wired this node
@@ -62,6 +85,93 @@ class GraphNode(Node):
     def progress(self):
         """Return a count that grows with every input the node answered (drain watches it)."""
         return self.steps_answered
+
+    def wall_timer(self, period, callback):
+        """Create a timer of `period` s of wall time (the steady clock, whatever use_sim_time)."""
+        return self.create_timer(period, callback, clock=self.steady_clock)
+
+    def steps_made(self):
+        """Return the steps the node has answered (the plant: made), for its figures."""
+        return self.steps_answered
+
+    def sim_time_ns(self):
+        """Return the simulated time the node's steps reached, or None where it cannot know."""
+        return self.steps_made() * self.period_ns
+
+    def skipped_steps(self):
+        """Return the steps of its input the node did not answer (free-running), or None."""
+        return 0
+
+    def skipped_note(self):
+        """Return what the end line says of the skipped steps of a free-running run."""
+        skipped = self.skipped_steps()
+        return '' if skipped is None else f'skipped steps {skipped}'
+
+    def run_figures(self):
+        """Return steps, sim time, wall time and real-time factor of the node's run so far."""
+        sim_ns = self.sim_time_ns()
+        wall = 0.0
+        if self.started_at is not None:
+            wall = (self.ended_at or time.monotonic()) - self.started_at
+        return {'steps': self.steps_made(),
+                'sim_time_s': None if sim_ns is None else round(sim_ns / 1e9, 9),
+                'wall_time_s': round(wall, 6),
+                'real_time_factor': (round(sim_ns / 1e9 / wall, 4)
+                                     if sim_ns is not None and wall > 0 else None)}
+
+    def start_line(self, params_files):
+        """Return the INFO line a node run on its own logs at start."""
+        cfg = self.config
+        mode = ('lockstep' if cfg['lockstep'] else
+                f"free-running at real_time_factor {cfg['real_time_factor']:g}")
+        files = ', '.join(params_files) if params_files else 'none (defaults and -p only)'
+        return (f'waiting for {self.awaited_inputs()}; parameter file {files}; '
+                f"{self.steps} steps of {cfg['control_period']:g} s, {mode}")
+
+    def end_line(self):
+        """Return the INFO line a node run on its own logs at its end: figures and outcome."""
+        figures = self.run_figures()
+        if self.fault:
+            outcome = 'fault'
+        elif self.interrupted:
+            outcome = f'interrupted by {self.interrupted}' + (
+                ' before its first step' if self.started_at is None else '')
+        else:
+            outcome = 'finished'
+        factor, sim = figures['real_time_factor'], figures['sim_time_s']
+        parts = [f"steps {figures['steps']} of {self.steps}",
+                 'sim time ' + ('-' if sim is None else f'{sim:.3f} s'),
+                 f"wall time {figures['wall_time_s']:.3f} s",
+                 'real-time factor ' + ('-' if factor is None else f'{factor:.2f}')]
+        if not self.config['lockstep']:
+            parts[-1] += f" (asked {self.config['real_time_factor']:g})"
+            note = self.skipped_note()
+            if note:
+                parts.append(note)
+        if self.get_parameter('use_sim_time').value:
+            parts.append(f'ROS clock {self.get_clock().now().nanoseconds / 1e9:.3f} s '
+                         '(use_sim_time)')
+        line = f"{outcome}: {', '.join(parts)}"
+        return f'{line}; {self.fault}' if self.fault else line
+
+    def log_progress(self):
+        """Log how far the run is (a timer calls it every PROGRESS_PERIOD s of wall time)."""
+        if self.started_at is None or self.done:
+            return
+        figures = self.run_figures()
+        factor = figures['real_time_factor']
+        self.get_logger().info(
+            f"step {figures['steps']} of {self.steps} "
+            f"({100.0 * figures['steps'] / max(self.steps, 1):.0f} %), real-time factor "
+            + ('-' if factor is None else f'{factor:.2f}'))
+
+    def close(self):
+        """Close what must not be left open when the process ends (the recorder: its bag)."""
+
+    def cut_off(self):
+        """Send nothing more, to DDS or in-process readers: a stuck callback may still publish."""
+        for publisher in self.graph_publishers:
+            publisher.sends = ()
 
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
@@ -82,7 +192,7 @@ class GraphNode(Node):
         """Return (publishers, subscribers) of a graph topic, on DDS or the in-process bus."""
         if self.bus is not None:
             return self.bus.counts(self.resolve_topic_name(topic.name))
-        return self.count_publishers(topic.name), self.count_subscribers(topic.name)
+        return self.count_publishers(topic.name), graph_readers(self, topic.name)
 
     def graph_publisher(self, msg_type, topic):
         """
@@ -114,9 +224,13 @@ class GraphNode(Node):
         for publisher in self.graph_publishers:
             publisher.taps.append(recorder.intake[publisher.topic])
 
-    def after_run(self):
+    def after_run(self, timeout_sec=10.0):
         """Finish the node's work once it stopped spinning, before it is destroyed (run_node)."""
-        self.flush_publishers()
+        if not self.config['lockstep']:
+            # Free-running, no graph node needs a message once its node is done: the run is
+            # over. Only the others (the recorder) are waited for.
+            self.answered_topics = {publisher.topic for publisher in self.graph_publishers}
+        self.flush_publishers(timeout_sec)
 
     def flush_publishers(self, timeout_sec=10.0):
         """
@@ -148,26 +262,45 @@ class GraphNode(Node):
 
         Called whenever an awaited input arrived; it restarts the lockstep watchdog.
         """
+        now = time.monotonic()
         if self.expecting is None:
-            self._watchdog = self.create_timer(0.1, self._check_waiting)
+            self._watchdog = self.wall_timer(0.1, self._check_waiting)
         else:
             self._heard_any = True
+            if self.started_at is None:
+                self.started_at = now
         self.expecting = expecting
-        self._since = time.monotonic()
+        self._since = now
 
     def awaited_inputs(self):
         """Return what the node waits for, as 'topic (publisher)', for the watchdog's report."""
         return self.expecting
 
     def _check_waiting(self):
-        if self.done or not self.config['lockstep']:
+        if self.done:
+            return
+        cfg = self.config
+        if not cfg['lockstep'] and self.plant_left():
+            # Free-running, a node may never see the last step (it skipped it), so the plant's
+            # end is the run's; what is still in flight is answered before the node exits.
+            self.get_logger().info('the plant left the graph: the run is over')
+            self.done = True
             return
         # Before the first input the plant is still gathering its peers and reports them itself,
         # so the others give it twice the time.
-        limit = self.config['peer_timeout'] * (1 if self._heard_any else 2)
+        limit = cfg['peer_timeout'] * (1 if self._heard_any else 2)
+        if not cfg['lockstep']:
+            limit += cfg['control_period'] / cfg['real_time_factor']  # a step's wall period
         waited = time.monotonic() - self._since
         if waited > limit:
             self.stop(f'{self.get_name()}: waited {waited:.1f} s for {self.awaited_inputs()}')
+
+    def plant_left(self):
+        """Tell whether the plant was in the graph and has left it (no joint_states publisher)."""
+        publishers = self.peer_counts(topics.JOINT_STATES)[0]
+        if publishers:
+            self._plant_seen = True
+        return self._plant_seen and not publishers
 
     @property
     def done(self):
@@ -177,13 +310,16 @@ class GraphNode(Node):
     def done(self, value):
         self._done = value
         if value:
+            if self.ended_at is None:
+                self.ended_at = time.monotonic()
             for callback in self.done_callbacks:
                 callback(self)
 
     def reject(self, error: MessageError):
         """Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run."""
         self.rejected += 1
-        self.get_logger().error(f'rejected message: {error}', throttle_duration_sec=1.0)
+        self.get_logger().error(f'rejected message: {error}', throttle_duration_sec=1.0,
+                                throttle_time_source_type=self.steady_clock)
         if self.config['lockstep']:
             self.stop(f'{self.get_name()}: rejected message in lockstep: {error}')
 
@@ -246,7 +382,7 @@ class GraphPublisher:
     def _readers_matched(self):
         """Wait up to peer_timeout for the expected DDS readers; stop the node if none come."""
         deadline = time.monotonic() + self.node.config['peer_timeout']
-        while self.publisher.get_subscription_count() < self.expected:
+        while self.publisher.get_subscription_count() < self.expected + self._best_effort():
             if time.monotonic() > deadline:
                 self.node.stop(f'{self.node.get_name()}: {self.topic.name} has '
                                f'{self.publisher.get_subscription_count()} of {self.expected} '
@@ -254,6 +390,22 @@ class GraphPublisher:
                 return False
             time.sleep(0.001)  # matching happens in the middleware's threads
         return True
+
+    def _best_effort(self):
+        """Return the best-effort readers in the graph: matched, they are none of the expected."""
+        infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
+        return sum(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE for i in infos)
+
+
+def graph_readers(node, name):
+    """
+    Return the readers of topic `name` that can be the graph's: the reliable ones (GRAPH_QOS).
+
+    rclpy's TimeSource subscribes best-effort to /clock in every node with use_sim_time; such a
+    reader must not stand in for the reference or the recorder the plant waits for.
+    """
+    return sum(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+               for i in node.get_subscriptions_info_by_topic(name))
 
 
 def declare_and_resolve(node, sections):
@@ -282,15 +434,25 @@ def run_node(node_class, args=None):
     Run a node on its own (`ros2 run arm_ftc <node>`); return its exit status.
 
     The status is 2 on bad parameters, 1 on a fault during the run, 0 when the run completes or
-    a signal (SIGINT, SIGTERM) ends it. The node is spun like the one-process runner spins the
-    graph (arm_ftc.nodes.spinning): EventsExecutor in a worker thread, signals noted in the main
-    thread; after a signal the plant publishes no further step and the other nodes answer what
-    is in flight before they exit, the recorder last, with its bag closed.
+    a signal (SIGINT, SIGTERM) ends it, and 130 for a Ctrl-C during start-up, before the node
+    took over the signals (one line, no traceback; arm_ftc.entry guards the imports). The node is
+    spun like the one-process runner spins the graph (arm_ftc.nodes.spinning): EventsExecutor in
+    a worker thread, signals noted in the main thread; after a signal the plant publishes no
+    further step and the other nodes answer what is in flight before they exit, the recorder
+    last, with its bag closed. A signal ends the process within about a second: if a callback
+    does not return (spinning.ExecutorStuck), the recorder's bag is closed from the main thread
+    and the process exits with 128 + the signal's number.
+
+    The node logs one INFO line at start (what it waits for, the parameter file), one every
+    PROGRESS_PERIOD s of wall time while it runs, and one at its end (steps, sim time, wall
+    time, real-time factor; finished, interrupted or fault).
     """
     node = None
     status = 0
+    name = node_class.node_name
     try:
-        for params_file in _params_files(sys.argv if args is None else args):
+        params_files = _params_files(sys.argv if args is None else args)
+        for params_file in params_files:
             load_parameter_file(params_file)  # a clear line for a missing or broken file
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = node_class()
@@ -300,30 +462,43 @@ def run_node(node_class, args=None):
         if node.done:
             finished.set_result(True)
         spinner.add_node(node)
-        halt = getattr(node, 'halt', None)
+        node.wall_timer(PROGRESS_PERIOD, node.log_progress)
         interrupted = []
         try:
+            # A signal reaches every node of a launch at once: all but the halted plant go on
+            # answering what is in flight, so the step under way completes in the bag. The
+            # recorder also drains after a normal end, for the last messages of the others, and
+            # so does every node of a free-running graph, whose end comes from the plant.
             with stop_signals() as interrupted:
-                spin_until(spinner, finished, interrupted, halt)
+                node.get_logger().info(node.start_line(params_files))
+                spin_until(spinner, finished, interrupted, getattr(node, 'halt', None),
+                           drain_node=node, quiet=0.2,
+                           drain_at_end=name == 'recorder' or not node.config['lockstep'])
         except ExternalShutdownException:
             pass
-        # A signal reaches every node of a launch at once: all but the halted plant go on
-        # answering what is in flight, so the step under way completes in the bag. The recorder
-        # also drains after a normal end, for the last messages of the others.
-        if rclpy.ok() and (interrupted or node.node_name == 'recorder'):
-            drain(spinner, node, halt, quiet=0.2)
+        except ExecutorStuck as stuck:
+            node.interrupted, node.stuck = stuck.signal_name, str(stuck)
+            node.cut_off()
+            node.close()
+            node.get_logger().error(f'{node.end_line()}; {stuck}: exiting')
+            abandon(128 + signal.Signals[stuck.signal_name])
+        node.interrupted = interrupted[0] if interrupted else ''
         spinner.remove_node(node)
         spinner.shutdown()
-        node.after_run()
+        node.after_run(timeout_sec=DRAIN_AFTER_SIGNAL if node.interrupted else 10.0)
+        node.get_logger().info(node.end_line())
         if node.fault:
             status = 1
     except ConfigError as error:
-        print(f'{node_class.node_name}: {error}', file=sys.stderr)
+        print(f'{name}: {error}', file=sys.stderr)
         status = 2
     except RCLError as error:  # rcl rejected the arguments or the parameter file
-        print(f'{node_class.node_name}: {str(error).splitlines()[0]}', file=sys.stderr)
+        print(f'{name}: {str(error).splitlines()[0]}', file=sys.stderr)
         status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except KeyboardInterrupt:  # Ctrl-C before the signals were taken over
+        print(f'{name}: interrupted during start-up', file=sys.stderr)
+        status = 130
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:

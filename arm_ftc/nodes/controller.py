@@ -62,6 +62,10 @@ class ControllerNode(GraphNode):
         self.pending = None
         self.filter_states = deque([self.output_map.state])  # (phi1, phi2) at t_k, in step order
         self.held_alpha1 = None  # alpha1 of the last step: held_input reads x2c' with it
+        self.states_received = 0
+        self.slow_said = False  # free-running: whether it said it cannot keep up
+        self.step_stamp = None  # the stamp of the step under way
+        self.last_stamp = (self.steps - 1) * self.period_ns  # the run's last step
         if cfg['lockstep']:
             # The node is done once the filter answered the last alpha1 (with its last state),
             # so at exit only the recorder is waited for on alpha1, not the filter, which in
@@ -78,6 +82,14 @@ class ControllerNode(GraphNode):
         except MessageError as error:
             self.reject(error)
             return
+        self.states_received += 1
+        if self.measured is not None and not self.slow_said and not self.config['lockstep']:
+            self.slow_said = True
+            self.get_logger().warning(
+                'cannot keep up with the plant at real_time_factor '
+                f"{self.config['real_time_factor']:g}: the joint state of step "
+                f'{self.measured[0] // self.period_ns} was passed by a newer one before it was '
+                'answered; the end line counts the skipped steps')
         self.measured = (stamp, q, qd)
         self._try_virtual_control()
 
@@ -105,6 +117,7 @@ class ControllerNode(GraphNode):
             return
         (_, q, qd), (_, xd, xd_dot) = self.measured, desired.popleft()
         self.measured = None
+        self.step_stamp = stamp
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
         alpha1 = self.controller.virtual_control(q, xd, xd_dot)
         self.pending = (q, qd, alpha1, theta_hat, xi1)
@@ -146,8 +159,18 @@ class ControllerNode(GraphNode):
         self.steps_answered += 1
         if self.steps_answered >= self.steps:
             self.wait_for(AWAIT_FILTER)  # its answer to the last alpha1: then done
+        elif self.step_stamp == self.last_stamp and not self.config['lockstep']:
+            self.done = True  # free-running, the steps skipped before the last are not made up
         else:
             self._try_virtual_control()
+
+    def sim_time_ns(self):
+        """Return the end of the last step answered: free-running, steps skipped lie before."""
+        return 0 if self.step_stamp is None else self.step_stamp + self.period_ns
+
+    def skipped_steps(self):
+        """Return the joint states the controller never answered (a newer one passed them)."""
+        return self.states_received - self.steps_answered
 
 
 def main(args=None):

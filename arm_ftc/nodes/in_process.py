@@ -17,8 +17,17 @@ EventsExecutor dispatches one process's events). A zero-period timer, armed when
 queued, delivers up to BATCH messages and re-arms itself while more are queued, so the executor
 still runs the nodes' timers (watchdogs, the free-running plant's ticks) and a halted plant
 stops the run within a batch.
+
+A node with use_sim_time gets /clock from the bus too, so that its ROS clock follows the plant
+as over DDS, where rclpy's TimeSource subscribes to it.
 """
 from collections import Counter, defaultdict, deque
+
+from arm_ftc import topics
+from arm_ftc.messages import clock_ns
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.time import Time
 
 BATCH = 512  # messages delivered per timer callback: about 85 lockstep steps of 6 deliveries
 
@@ -31,13 +40,18 @@ class InProcessBus:
         self.queue = deque()
         self.subscribers = defaultdict(list)  # resolved topic name -> callbacks taking the bytes
         self.publishers = Counter()  # resolved topic name -> graph publishers on it
+        self.clocks = Counter()  # resolved topic name -> ROS clocks it sets (use_sim_time)
         self._armed = self._delivering = False
-        self._timer = host.create_timer(0.0, self._deliver)
+        # A steady clock of its own: the EventsExecutor evaluates the timers of one clock
+        # together, and sharing one with the free-running plant's ticks delayed the deliveries
+        # behind them (the controller then skipped most steps).
+        self._timer = host.create_timer(0.0, self._deliver,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer.cancel()
 
     def counts(self, name):
         """Return (publishers, subscribers) on a resolved topic name, for the plant's check."""
-        return self.publishers[name], len(self.subscribers.get(name, ()))
+        return self.publishers[name], len(self.subscribers.get(name, ())) - self.clocks[name]
 
     def sender(self, name):
         """
@@ -95,6 +109,13 @@ def connect(nodes):
     nodes = list(nodes)
     bus = InProcessBus(nodes[0])
     for node in nodes:
+        clock = node.get_clock()
+        if clock.ros_time_is_active:
+            name = node.resolve_topic_name(topics.CLOCK.name)
+            bus.clocks[name] += 1
+            bus.subscribers[name].append(
+                lambda data, clock=clock: clock.set_ros_time_override(
+                    Time(nanoseconds=clock_ns(data), clock_type=ClockType.ROS_TIME)))
         for subscription, callback in node.graph_subscriptions:
             bus.subscribers[subscription.topic_name].append(callback)
             node.destroy_subscription(subscription)

@@ -50,7 +50,19 @@ class PlantNode(GraphNode):
         self.started = False
         self.halted = False
         self._last_progress = time.monotonic()
-        self._watchdog = self.create_timer(0.02, self._check_peers)
+        self._last_command = None  # when the last command came (free-running)
+        self._slow_said = False
+        self._watchdog = self.wall_timer(0.02, self._check_peers)
+
+    def awaited_inputs(self):
+        recorder = ' and the recorder' if self.recorder_readers else ''
+        return f"every topic's publisher and subscribers (the graph's nodes{recorder})"
+
+    def steps_made(self):
+        return self.step_index
+
+    def skipped_steps(self):
+        return None  # the plant makes every step; the others may skip
 
     def missing_peers(self):
         """Return the topics still lacking their publisher or a subscriber, as 'topic (node)'."""
@@ -74,17 +86,41 @@ class PlantNode(GraphNode):
                 self.start()
             elif waited > self.config['peer_timeout']:
                 self.stop(f'plant: no peer after {waited:.1f} s on ' + '; '.join(missing))
-        elif self.config['lockstep'] and not self.done and waited > self.config['peer_timeout']:
+        elif self.done or self.halted:
+            return
+        elif self.config['lockstep']:
+            if waited > self.config['peer_timeout']:
+                self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
+                          f'(controller) at step {self.step_index}')
+        else:
+            self._check_free_running()
+
+    def _check_free_running(self):
+        """Stop when no command came for peer_timeout; say once when the plant falls behind."""
+        cfg = self.config
+        now = time.monotonic()
+        waited = now - (self._last_command or self.started_at)
+        if waited > cfg['peer_timeout'] + cfg['control_period'] / cfg['real_time_factor']:
             self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
                       f'(controller) at step {self.step_index}')
+            return
+        factor = self.run_figures()['real_time_factor']
+        if not self._slow_said and now - self.started_at > 1.0 and factor is not None and \
+                factor < 0.9 * cfg['real_time_factor']:
+            self._slow_said = True
+            self.get_logger().warning(
+                f"cannot keep up with real_time_factor {cfg['real_time_factor']:g}: "
+                f'{factor:.2f} after {now - self.started_at:.1f} s, as each step takes longer '
+                'than control_period / real_time_factor of wall time; the end line gives '
+                'the factor achieved')
 
     def start(self):
         """Publish step 0 (and start the free-running plant's timer): the peers are there."""
         self.started = True
-        self._last_progress = time.monotonic()
+        self._last_progress = self.started_at = time.monotonic()
         if not self.config['lockstep']:
             period = self.config['control_period'] / self.config['real_time_factor']
-            self._ticks = self.create_timer(period, self._on_tick)
+            self._ticks = self.wall_timer(period, self._on_tick)
         self._publish_state()
 
     def _publish_state(self):
@@ -110,6 +146,7 @@ class PlantNode(GraphNode):
             return
         if not self.config['lockstep']:
             self.latest_torque = torque
+            self._last_command = time.monotonic()
             return
         if not self.started or self.done:
             self.stop(f'plant: a command arrived outside a step (step {self.step_index})')
@@ -138,7 +175,7 @@ class PlantNode(GraphNode):
                     n for n, s in zip(self.plant.model.joint_names, self.plant.saturated) if s)
                 self.get_logger().warning(
                     f'effort limit clips {joints} (step {k}; {self.saturated_steps} steps so far)',
-                    throttle_duration_sec=1.0)
+                    throttle_duration_sec=1.0, throttle_time_source_type=self.steady_clock)
         if reason:
             self.stop(f'plant: {reason}')
         elif self.step_index >= self.steps:

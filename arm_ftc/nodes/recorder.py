@@ -76,7 +76,8 @@ class RecorderNode(GraphNode):
                 self.clock_ns = clock_ns(data)
             self.bag.write(name, data, self.clock_ns)
             self.written[name] += 1
-            self._check_done()
+            if self.written[self.clock_name] >= self.steps:
+                self.done = True  # the plant's last step: what follows it is drained (run_node)
             return
         queues = self.queues
         queues[name].append(data)
@@ -124,10 +125,42 @@ class RecorderNode(GraphNode):
             (Path(self.config['recorder.output']) /
      RUN_INFO_FILE).write_text(yaml.safe_dump(run_info))
 
-    def after_run(self):
-        """Close the bag and leave: the nodes that wait in flush_publishers take the recorder's
-        leaving as the sign that it has everything."""
-        self.finish()
+    def steps_made(self):
+        return self.written[self.clock_name]
+
+    def skipped_by_node(self):
+        """Return {node: messages of its input it did not answer}, from the recorded counts."""
+        written = {topic: self.written[self.resolve_topic_name(topic.name)]
+                   for topic in topics.TOPICS}
+        return {node: max(0, written[asked] - written[answer])
+                for node, (asked, answer) in topics.ANSWERS.items()}
+
+    def skipped_note(self):
+        return 'skipped steps: ' + ', '.join(f'{node} {count}'
+                                             for node, count in self.skipped_by_node().items())
+
+    def run_info(self):
+        """Return the run's wall-clock figures as this recorder saw them (run_info.yaml)."""
+        info = dict(self.run_figures(), fault=self.fault or '', interrupted=self.interrupted,
+                    lockstep=self.lockstep, use_sim_time=self.get_parameter('use_sim_time').value)
+        if self.stuck:
+            info['stuck'] = self.stuck
+        if not self.lockstep:
+            info.update(real_time_factor_asked=self.config['real_time_factor'],
+                        skipped_steps=self.skipped_by_node())
+        return info
+
+    def close(self):
+        self.finish(self.run_info())
+
+    def after_run(self, timeout_sec=None):
+        """
+        Close the bag and leave.
+
+        The nodes that wait in flush_publishers take the recorder's leaving as the sign that it
+        has everything.
+        """
+        self.close()
 
     def destroy_node(self):
         self.finish()

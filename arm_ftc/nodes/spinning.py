@@ -14,14 +14,34 @@ in ways that shape this module:
 - rclpy's own signal handlers are off (SignalHandlerOptions.NO at init): a stop must end like a
   finished run, with the recorder's bag closed and indexed, not as a KeyboardInterrupt raised
   somewhere inside a callback.
+
+A signal ends the work within STOP_BUDGET of wall time, whatever a callback is doing: the worker
+then winds down (answers what is in flight, see drain) and the main thread waits for it that
+long at most. A worker still inside a callback by then is stuck (a huge computation), and no
+thread can be stopped from outside: the caller closes what must be closed from the main thread
+and ends the process with `abandon` (the interpreter cannot exit normally around a thread that
+is inside the executor).
 """
 from contextlib import contextmanager
+import os
 import signal
+import sys
 import threading
 import time
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
+
+STOP_BUDGET = 0.6  # s of wall time from a signal to the end of the executor's work
+DRAIN_AFTER_SIGNAL = 0.4  # s at most that a signalled node answers what is in flight
+
+
+class ExecutorStuck(Exception):
+    """A callback did not return within STOP_BUDGET of a signal; `signal_name` names it."""
+
+    def __init__(self, signal_name):
+        super().__init__(f'a callback did not return within {STOP_BUDGET:g} s of {signal_name}')
+        self.signal_name = signal_name
 
 
 def make_executor(context, kind='events'):
@@ -63,33 +83,59 @@ def stop_signals():
             signal.signal(signum, handler)
 
 
-def spin_until(spinner, finished, interrupted, halt=None, every_second=None, period=0.1):
+def spin_until(spinner, finished, interrupted, halt=None, every_second=None, period=0.1,
+               drain_node=None, drain_at_end=True, quiet=0.05):
     """
     Spin until the future `finished` completes or a signal lands in `interrupted`.
 
     `finished` is set from a callback when the nodes are done or fault; after a signal `halt`
-    is called once. `every_second` runs in the main thread about once a second and once at the
-    end (progress output).
+    is called once. With `drain_node`, the node then answers what is in flight (drain, `quiet`)
+    before this returns: after a signal, and after a normal end if `drain_at_end`. Both run in
+    the worker thread. `every_second` runs in the main thread about once a second and once at
+    the end (progress output). Raises ExecutorStuck if the work has not ended STOP_BUDGET after
+    a signal.
+    """
+    def work(stop):
+        while not finished.done() and not stop.is_set():
+            spinner.spin_until_future_complete(finished, timeout_sec=period)
+        if drain_node is not None and drain_node.context.ok() and (
+                drain_at_end or stop.is_set()):
+            drain(spinner, drain_node, halt, quiet=quiet, stop=stop)
+
+    in_worker(work, interrupted, halt, every_second)
+
+
+def in_worker(work, interrupted, halt=None, every_second=None):
+    """
+    Run `work(stop)` in a worker thread while this thread notes signals in `interrupted`.
+
+    On a signal `halt` is called and the threading.Event `stop` set; `work` must then end within
+    STOP_BUDGET, or ExecutorStuck is raised (the worker is left running). An exception of `work`
+    is raised here.
     """
     failure = []
     stop = threading.Event()
 
-    def spin():
+    def run():
         try:
-            while not finished.done() and not stop.is_set():
-                spinner.spin_until_future_complete(finished, timeout_sec=period)
+            work(stop)
         except BaseException as error:  # handed to the main thread below
             failure.append(error)
 
-    worker = threading.Thread(target=spin, name='arm_ftc_spin', daemon=True)
+    worker = threading.Thread(target=run, name='arm_ftc_spin', daemon=True)
     worker.start()
     shown = time.monotonic()
+    signalled = None
     while worker.is_alive():
-        worker.join(period)
-        if interrupted and not stop.is_set():
+        worker.join(0.05)
+        if interrupted and signalled is None:
+            signalled = time.monotonic()
             if halt is not None:
                 halt()
             stop.set()
+        if signalled is not None and worker.is_alive() and \
+                time.monotonic() - signalled > STOP_BUDGET:
+            raise ExecutorStuck(interrupted[0])
         if every_second is not None and time.monotonic() - shown >= 1.0:
             every_second()
             shown = time.monotonic()
@@ -99,20 +145,36 @@ def spin_until(spinner, finished, interrupted, halt=None, every_second=None, per
         raise failure[0]
 
 
-def drain(spinner, node, halt=None, quiet=0.05, limit=2.0):
+def drain(spinner, node, halt=None, quiet=0.05, limit=2.0, stop=None):
     """
     Keep `node` answering the messages in flight after a run stopped.
 
     The step under way then completes and reaches the recorder before its bag closes: a stopped
     run loses none of the steps it made. With the plant halted the graph falls idle and each
     timed spin returns; draining ends when a spin of `quiet` s brought the node (its
-    `progress()`) nothing new.
+    `progress()`) nothing new. After a signal (`stop` set) it lasts DRAIN_AFTER_SIGNAL at most,
+    and a signal during it ends it.
     """
     if halt is not None:
         halt()
-    deadline = time.monotonic() + limit
+    signalled = stop is not None and stop.is_set()
+    deadline = time.monotonic() + (min(limit, DRAIN_AFTER_SIGNAL) if signalled else limit)
     while time.monotonic() < deadline:
+        if stop is not None and stop.is_set() and not signalled:
+            return
         before = node.progress()
         spinner.spin_until_future_complete(Future(), timeout_sec=quiet)
         if node.progress() == before:
             return
+
+
+def abandon(status, line=''):
+    """End the process now with `status`, after writing `line` to stderr (see ExecutorStuck)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    if line:
+        os.write(2, (line.rstrip('\n') + '\n').encode())
+    os._exit(status)

@@ -1,0 +1,429 @@
+"""
+The graph at run time, as `ros2 run` starts it: sim time, free-running, logs, signals.
+
+Each multi-process test starts the real executables, one process each, the way their installed
+console scripts do (`from arm_ftc.entry import <name>`), over DDS on a ROS domain of its own
+(localhost discovery). The timeouts are generous and name what they waited for; elapsed-time
+bounds appear only where the issue states one ("within 1 s"), five times looser for a loaded
+machine.
+"""
+import io
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from arm_ftc.analysis.run import load_run, run_info
+from arm_ftc.bag.reader import bag_topics
+from arm_ftc.blocks import simulate
+from arm_ftc.parameters import load_config
+from arm_ftc.runner import run_graph
+from conftest import CONFIG, subprocess_env
+import numpy as np
+import pytest
+import yaml
+
+PARAMS = str(CONFIG / 'example1_proposed.yaml')
+NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
+RUN_TIMEOUT = 120.0  # s for a short multi-process run, start-up included, on a loaded machine
+# `arm-ftc`, as its console script runs it
+ARM_FTC = [sys.executable, '-c',
+           'import sys; from arm_ftc.entry import arm_ftc; sys.exit(arm_ftc())']
+STOP_BOUND = 5.0  # s: the issue asks for 1 s from a signal to the end; loose for a loaded machine
+
+
+def domain(offset):
+    """Return a ROS domain for one test: unique per test and per pytest-xdist worker."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+    return str(180 + 10 * int(worker[2:] or 0) + offset)
+
+
+def node_command(name, *ros_args):
+    """Return the command line of executable `name`, as its console script runs it."""
+    return [sys.executable, '-c',
+            f'import sys; from arm_ftc.entry import {name}; sys.exit({name}())',
+            '--ros-args', '--params-file', PARAMS, *ros_args]
+
+
+def start(commands, env, folder):
+    """Start {name: argv} at once; return {name: (process, stderr file)}."""
+    processes = {}
+    for name, argv in commands.items():
+        err = open(folder / f'{name}.stderr', 'w+')
+        processes[name] = (subprocess.Popen(argv, env=env, cwd=folder, stdout=subprocess.DEVNULL,
+                                            stderr=err), err)
+    return processes
+
+
+def finish(processes, what, timeout=RUN_TIMEOUT):
+    """Wait for every process; return {name: (exit status, stderr)}; fail naming `what`."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(p.poll() is None for p, _ in processes.values()):
+        time.sleep(0.05)
+    results, hung = {}, []
+    for name, (process, err) in processes.items():
+        if process.poll() is None:
+            hung.append(name)
+            process.kill()
+            process.wait()
+        err.seek(0)
+        results[name] = (process.returncode, err.read())
+        err.close()
+    assert not hung, (f'{hung} still running {timeout:g} s after start, waiting for {what}:\n'
+                      + report(results))
+    return results
+
+
+def report(results):
+    return '\n'.join(f'--- {name}: exit {status}\n{stderr[-1500:]}'
+                     for name, (status, stderr) in results.items())
+
+
+def lines_with(text, word):
+    return [line for line in text.splitlines() if word in line]
+
+
+def graph(bag, *parameters):
+    """Return the five nodes' commands, recording into `bag`, with `parameters` on top."""
+    common = ['-p', 'wait_for_recorder:=true']
+    for parameter in parameters:
+        common += ['-p', parameter]
+    commands = {name: node_command(name, *common) for name in NODES}
+    commands['recorder'] += ['-p', f'recorder.output:={bag}']
+    return commands
+
+
+def dds_env(offset):
+    return subprocess_env(ROS_DOMAIN_ID=domain(offset), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+
+
+# -- sim time -------------------------------------------------------------------------------------
+
+def test_sim_time_on_every_node_changes_nothing(tmp_path):
+    """
+    Run five processes with use_sim_time:=true: same bag as without.
+
+    They start (their watchdogs and waits are on the steady clock), their ROS clock follows
+    /clock, and the bag is the one-process run's without sim time, byte for byte.
+    """
+    (tmp_path / 'processes').mkdir()
+    bag = tmp_path / 'processes' / 'bag'
+    results = finish(start(graph(bag, 'duration:=0.3', 'use_sim_time:=true'), dds_env(0),
+                           tmp_path), 'the end of a 300-step lockstep run with use_sim_time')
+    assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
+        report(results)
+    for name, (_, stderr) in results.items():
+        (end,) = lines_with(stderr, 'finished: steps 300 of 300')
+        clock = float(end.split('ROS clock ')[1].split(' s (use_sim_time)')[0])
+        assert 0 < clock <= 0.299, end  # the stamp of a step it heard: t_k = k h, k < 300
+    one = tmp_path / 'in_process' / 'bag'
+    run_graph(PARAMS, {'duration': 0.3}, output=one)
+    for name in ('bag_0.mcap', 'metadata.yaml'):
+        assert (bag / name).read_bytes() == (one / name).read_bytes(), name
+    assert run_info(bag)['use_sim_time'] is True and run_info(one)['use_sim_time'] is False
+
+
+def test_sim_time_in_one_process_follows_the_plant(tmp_path):
+    """In one process too (the in-process bus hands /clock to the nodes' ROS clocks)."""
+    result = run_graph(PARAMS, {'duration': 0.2, 'use_sim_time': True}, output=tmp_path / 'bag')
+    assert not result.fault and result.steps == 200
+    for name, node in result.nodes.items():
+        assert node.get_clock().now().nanoseconds == 199_000_000, name
+
+
+# -- free-running ---------------------------------------------------------------------------------
+
+def test_free_running_processes_end_and_report(tmp_path):
+    """
+    End free-running processes after the plant's last step, and report.
+
+    Every node ends once the plant published its last step; the end reports the real-time factor
+    against the one asked and the steps each node skipped.
+    """
+    bag = tmp_path / 'bag'
+    results = finish(start(graph(bag, 'duration:=0.5', 'lockstep:=false',
+                                 'real_time_factor:=0.25'), dds_env(1), tmp_path),
+                     'the end of a free-running run of 500 steps at real_time_factor 0.25')
+    assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
+        report(results)
+    for name, (_, stderr) in results.items():
+        assert len(lines_with(stderr, 'waiting for')) == 1, stderr
+        (end,) = lines_with(stderr, 'finished: steps ')
+        assert 'real-time factor ' in end and '(asked 0.25)' in end, end
+        assert 'Traceback' not in stderr
+    assert 'skipped steps ' in lines_with(results['controller'][1], 'finished:')[0]
+    info = run_info(bag)
+    assert info['lockstep'] is False and info['real_time_factor_asked'] == 0.25
+    assert info['steps'] == 500 and 0 < info['real_time_factor'] <= 0.3, info
+    assert set(info['skipped_steps']) == {'reference', 'controller', 'command_filter'}
+    assert 0 <= info['skipped_steps']['controller'] < 500
+    assert bag_topics(bag)['/clock']['message_count'] == 500
+
+
+def test_free_running_nodes_end_when_the_plant_leaves(tmp_path):
+    """
+    End the free-running nodes when the plant leaves the graph.
+
+    The plant is stopped mid-run (Ctrl-C to it alone); the others, which never see the last
+    step, end too. use_sim_time:=true on all: their watchdogs keep to wall time.
+    """
+    bag = tmp_path / 'bag'
+    processes = start(graph(bag, 'duration:=600.0', 'lockstep:=false', 'real_time_factor:=0.25',
+                            'use_sim_time:=true'), dds_env(2), tmp_path)
+    deadline = time.monotonic() + RUN_TIMEOUT
+    while time.monotonic() < deadline and sum(f.stat().st_size for f in bag.glob('*.mcap')) < 1:
+        time.sleep(0.1)  # the recorder's first chunk: the run is under way
+    time.sleep(1.0)
+    processes['plant'][0].send_signal(signal.SIGINT)
+    results = finish(processes, 'the nodes to notice that the plant left the graph')
+    assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
+        report(results)
+    assert lines_with(results['plant'][1], 'interrupted by SIGINT: steps ')
+    for name in NODES[:-1]:
+        assert lines_with(results[name][1], 'the plant left the graph'), results[name][1]
+        assert lines_with(results[name][1], 'finished: steps '), results[name][1]
+    assert run_info(bag)['steps'] > 0
+
+
+def test_free_running_peer_timeout_on_the_steady_clock(tmp_path):
+    """
+    Stop free-running nodes by peer_timeout, under use_sim_time, in one process.
+
+    With no plant the ROS clock stands still, yet each node stops after twice peer_timeout of
+    wall time and names the input it waited for (the watchdog of a node in a process of its own).
+    """
+    result = run_graph(PARAMS, {'lockstep': False, 'use_sim_time': True, 'peer_timeout': 0.3},
+                       output=tmp_path / 'bag', leave_out=('plant',))
+    assert ': waited ' in result.fault and result.wall_time >= 2 * 0.3, result.summary()
+    for name, node in result.nodes.items():
+        assert not node.fault or node.fault.startswith(f'{name}: waited '), node.fault
+        assert node.get_clock().now().nanoseconds == 0, name
+
+
+# -- logs -----------------------------------------------------------------------------------------
+
+def test_node_logs_start_progress_and_end(capfd):
+    from arm_ftc.nodes.plant import PlantNode
+    import rclpy
+    context = rclpy.Context()
+    rclpy.init(args=['plant', '--ros-args', '--params-file', PARAMS, '-p', 'duration:=2.0'],
+               context=context)
+    try:
+        node = PlantNode(context=context)
+        assert node.start_line([PARAMS]) == (
+            "waiting for every topic's publisher and subscribers (the graph's nodes); "
+            f'parameter file {PARAMS}; 2000 steps of 0.001 s, lockstep')
+        node.step_index, node.started_at = 500, time.monotonic() - 2.0
+        node.log_progress()
+        assert node.end_line().startswith('finished: steps 500 of 2000, sim time 0.500 s, wall '
+                                          'time 2.0')
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert 'step 500 of 2000 (25 %), real-time factor 0.2' in capfd.readouterr().err
+
+
+def test_sim_prints_progress_every_10_s_off_a_terminal():
+    from arm_ftc.cli import _progress_printer
+    stream, now = io.StringIO(), [0.0]
+    show = _progress_printer(stream, clock=lambda: now[0])
+    for now[0], step in ((1.0, 100), (9.9, 990), (10.1, 1010), (15.0, 1500), (20.2, 2020)):
+        show(step, 4000)
+    assert stream.getvalue().splitlines() == ['sim: step 1010 of 4000 (25 %)',
+                                              'sim: step 2020 of 4000 (50 %)']
+
+
+# -- signals --------------------------------------------------------------------------------------
+
+def wait_for_library(process, name, timeout=60.0):
+    """Wait until `process` has mapped a shared library whose path contains `name`."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and process.poll() is None:
+        try:
+            if name in Path(f'/proc/{process.pid}/maps').read_text():
+                return
+        except OSError:
+            pass
+        time.sleep(0.002)
+    raise AssertionError(f'{name} not loaded within {timeout:g} s (exit {process.poll()})')
+
+
+@pytest.mark.parametrize('argv, marker, name', [
+    (node_command('plant'), 'librcl', 'plant'),
+    ([*ARM_FTC, 'sim', '--params-file', PARAMS, '--no-record'], '_multiarray_umath',
+     'arm-ftc')])
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
+def test_ctrl_c_while_loading_is_one_line(argv, marker, name, tmp_path):
+    process = subprocess.Popen(argv, env=dds_env(3), cwd=tmp_path, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_library(process, marker)  # its imports are under way
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    lines = err.strip().splitlines()
+    assert process.returncode == 130, err
+    assert len(lines) == 1 and lines[0].startswith(f'{name}') and 'interrupted' in lines[0], err
+
+
+def test_ctrl_c_while_waiting_for_peers_ends_cleanly(tmp_path):
+    process = subprocess.Popen(node_command('plant'), env=dds_env(4), cwd=tmp_path,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert 'waiting for' in process.stderr.readline()
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 0 and 'Traceback' not in err, err
+    assert 'interrupted by SIGINT before its first step: steps 0 of 20000' in err, err
+
+
+STUCK_SIM = """
+import sys
+from arm_ftc.cli import main
+from arm_ftc.nodes.controller import ControllerNode
+torque = ControllerNode._torque
+
+
+def stuck(self):
+    if self.steps_answered == 100:  # as a huge computation would (controller.substeps: 1e9)
+        print('STUCK', flush=True)
+        while True:
+            pass
+    torque(self)
+
+
+ControllerNode._torque = stuck
+sys.exit(main(['sim', '--params-file', sys.argv[1], '--output', sys.argv[2]]))
+"""
+
+
+def test_a_signal_ends_sim_within_a_second_whatever_a_callback_does(tmp_path):
+    """
+    Stop `sim` with a callback that never returns.
+
+    The signal still ends the run (exit 128 + its number), with the bag closed from the main
+    thread holding every completed step.
+    """
+    bag, signum = tmp_path / 'bag', signal.SIGINT
+    process = subprocess.Popen([sys.executable, '-c', STUCK_SIM, PARAMS, str(bag)],
+                               env=subprocess_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().strip() == 'STUCK'
+        process.send_signal(signum)
+        signalled = time.monotonic()
+        _, err = process.communicate(timeout=60)
+        took = time.monotonic() - signalled
+    finally:
+        process.kill()
+    assert process.returncode == 128 + signum, err
+    assert took < STOP_BOUND, took
+    assert 'a callback did not return' in err and 'Traceback' not in err, err
+    info = run_info(bag)
+    assert info['interrupted'] == signal.Signals(signum).name and info['stuck'], info
+    recorded = load_run(bag)
+    assert len(recorded.t) >= 100
+    oracle = simulate(load_config(PARAMS), steps=100)
+    np.testing.assert_array_equal(recorded['q'][:100], oracle['q'])
+
+
+STUCK_RECORDER = """
+import sys
+from arm_ftc.nodes.common import run_node
+from arm_ftc.nodes.recorder import RecorderNode
+
+
+class StuckRecorder(RecorderNode):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.wall_timer(0.2, self.hang)
+
+    def hang(self):
+        print('STUCK', flush=True)
+        while True:
+            pass
+
+
+sys.exit(run_node(StuckRecorder))
+"""
+
+
+def test_a_signal_ends_a_node_whose_callback_is_stuck(tmp_path):
+    bag = tmp_path / 'bag'
+    process = subprocess.Popen(
+        [sys.executable, '-c', STUCK_RECORDER, '--ros-args', '--params-file', PARAMS,
+         '-p', f'recorder.output:={bag}'],
+        env=dds_env(5), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert process.stdout.readline().strip() == 'STUCK'
+        process.send_signal(signal.SIGTERM)
+        signalled = time.monotonic()
+        _, err = process.communicate(timeout=60)
+        took = time.monotonic() - signalled
+    finally:
+        process.kill()
+    assert process.returncode == 128 + signal.SIGTERM, err
+    assert took < STOP_BOUND, took
+    assert 'a callback did not return' in err and 'Traceback' not in err, err
+    assert (bag / 'metadata.yaml').is_file()  # closed from the main thread
+    assert run_info(bag)['interrupted'] == 'SIGTERM'
+
+
+def session_processes(session):
+    """Return the ids of the processes of session `session` (Linux /proc)."""
+    found = []
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == session:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def command_line(pid):
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='prctl and /proc')
+def test_a_killed_study_leaves_no_process_behind(tmp_path):
+    study = tmp_path / 'long.yaml'
+    study.write_text(yaml.safe_dump({
+        'base': PARAMS, 'set': {'duration': 600.0},
+        'vary': {'plant.initial_position': {'values': [[1.35, -1.63], [1.3, -1.6]]}}}))
+    process = subprocess.Popen(
+        [*ARM_FTC, 'study', str(study), '--out', str(tmp_path / 'out'), '--workers', '2',
+         '--quiet'],
+        env=subprocess_env(), cwd=tmp_path, stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, start_new_session=True)
+    session = process.pid
+    try:
+        deadline = time.monotonic() + 90
+        runs = []
+        while time.monotonic() < deadline and len(runs) < 2:
+            runs = [p for p in session_processes(session)
+                    if 'arm_ftc.study.execute' in command_line(p)]
+            time.sleep(0.1)
+        assert len(runs) == 2, 'the two runs did not start within 90 s'
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and session_processes(session):
+            time.sleep(0.1)
+        left = {p: command_line(p) for p in session_processes(session)}
+        assert not left, f'left running 60 s after the study was killed: {left}'
+    finally:
+        for pid in session_processes(session):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
