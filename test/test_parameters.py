@@ -68,8 +68,14 @@ def test_from_parameter_file_reads_what_to_parameter_file_writes():
         np.testing.assert_array_equal(again[name], cfg[name], err_msg=name)
 
 
+# Beyond the paper (test/test_urdf_parameters.py): its examples from their URDFs, six joints.
+URDF_CONFIGS = [name.replace('_', '_urdf_', 1) for name in PAPER] + [
+    f'puma560_six_{run}' for run in ('proposed', 'baseline_case1', 'baseline_case2',
+                                     'baseline_case3')]
+
+
 def test_every_config_is_listed():
-    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted(PAPER)
+    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted([*PAPER, *URDF_CONFIGS])
 
 
 @pytest.mark.parametrize('name', sorted(PAPER))
