@@ -29,7 +29,8 @@ import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = 'arm_ftc'
-PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'arm_ftc', 'config', 'launch')
+PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'arm_ftc', 'config', 'launch',
+                 'urdf')
 NODES = ('plant', 'reference', 'command_filter', 'controller')
 EXECUTABLES = NODES + ('recorder', 'sim')
 PAPER_CONFIGS = tuple(f'example{e}_{case}.yaml' for e in (1, 2)

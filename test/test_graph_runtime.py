@@ -196,9 +196,11 @@ def test_free_running_peer_timeout_on_the_steady_clock(tmp_path):
     """
     result = run_graph(PARAMS, {'lockstep': False, 'use_sim_time': True, 'peer_timeout': 0.3},
                        output=tmp_path / 'bag', leave_out=('plant',))
-    assert ': waited ' in result.fault and result.wall_time >= 2 * 0.3, result.summary()
+    assert ': waited ' in result.fault, result.summary()
     for name, node in result.nodes.items():
-        assert not node.fault or node.fault.startswith(f'{name}: waited '), node.fault
+        if node.fault:  # each gave twice peer_timeout of wall time, though its ROS clock is at 0
+            assert node.fault.startswith(f'{name}: waited '), node.fault
+            assert float(node.fault.split('waited ')[1].split(' s')[0]) >= 2 * 0.3, node.fault
         assert node.get_clock().now().nanoseconds == 0, name
 
 
@@ -215,14 +217,14 @@ def test_node_logs_start_progress_and_end(capfd):
         assert node.start_line([PARAMS]) == (
             "waiting for every topic's publisher and subscribers (the graph's nodes); "
             f'parameter file {PARAMS}; 2000 steps of 0.001 s, lockstep')
-        node.step_index, node.started_at = 500, time.monotonic() - 2.0
+        node.step_index, node.started_at, node.ended_at = 500, 10.0, 12.0  # 2 s of wall time
         node.log_progress()
-        assert node.end_line().startswith('finished: steps 500 of 2000, sim time 0.500 s, wall '
-                                          'time 2.0')
+        assert node.end_line() == ('finished: steps 500 of 2000, sim time 0.500 s, wall time '
+                                   '2.000 s, real-time factor 0.25')
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-    assert 'step 500 of 2000 (25 %), real-time factor 0.2' in capfd.readouterr().err
+    assert 'step 500 of 2000 (25 %), real-time factor 0.25' in capfd.readouterr().err
 
 
 def test_sim_prints_progress_every_10_s_off_a_terminal():
@@ -323,7 +325,7 @@ def test_a_signal_ends_sim_within_a_second_whatever_a_callback_does(tmp_path):
         process.kill()
     assert process.returncode == 128 + signum, err
     assert took < STOP_BOUND, took
-    assert 'a callback did not return' in err and 'Traceback' not in err, err
+    assert 'the executor did not stop within 0.6 s' in err and 'Traceback' not in err, err
     info = run_info(bag)
     assert info['interrupted'] == signal.Signals(signum).name and info['stuck'], info
     recorded = load_run(bag)
@@ -369,7 +371,7 @@ def test_a_signal_ends_a_node_whose_callback_is_stuck(tmp_path):
         process.kill()
     assert process.returncode == 128 + signal.SIGTERM, err
     assert took < STOP_BOUND, took
-    assert 'a callback did not return' in err and 'Traceback' not in err, err
+    assert 'the executor did not stop within 0.6 s' in err and 'Traceback' not in err, err
     assert (bag / 'metadata.yaml').is_file()  # closed from the main thread
     assert run_info(bag)['interrupted'] == 'SIGTERM'
 

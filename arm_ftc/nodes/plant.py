@@ -6,6 +6,7 @@ from arm_ftc.blocks import make_plant
 from arm_ftc.messages import clock_message, codecs, JointStateCodec, MessageError
 from arm_ftc.nodes.common import GraphNode, run_node
 import numpy as np
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -45,8 +46,9 @@ class PlantNode(GraphNode):
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
+        # GraphPublisher sends CDR bytes, as raw subscriptions and the recorder take them
         self.latched_publishers = [(self.graph_publisher(String, topic, topics.LATCHED_QOS),
-                                    String(data=cfg.model.description))
+                                    serialize_message(String(data=cfg.model.description)))
                                    for topic in topics.latched_topics(cfg.model)]
         if cfg['lockstep']:  # each step's tau answers its /clock and joint_states
             self.answered_topics = {topics.CLOCK, topics.JOINT_STATES}

@@ -37,10 +37,11 @@ DRAIN_AFTER_SIGNAL = 0.4  # s at most that a signalled node answers what is in f
 
 
 class ExecutorStuck(Exception):
-    """A callback did not return within STOP_BUDGET of a signal; `signal_name` names it."""
+    """The executor did not stop within STOP_BUDGET of a signal; `signal_name` names it."""
 
     def __init__(self, signal_name):
-        super().__init__(f'a callback did not return within {STOP_BUDGET:g} s of {signal_name}')
+        super().__init__(f'the executor did not stop within {STOP_BUDGET:g} s of {signal_name} '
+                         '(a callback still running, or messages still arriving)')
         self.signal_name = signal_name
 
 
