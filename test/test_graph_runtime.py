@@ -20,7 +20,7 @@ from arm_ftc.bag.reader import bag_topics
 from arm_ftc.blocks import simulate
 from arm_ftc.parameters import load_config
 from arm_ftc.runner import run_graph
-from conftest import CONFIG, subprocess_env
+from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
 import numpy as np
 import pytest
 import yaml
@@ -34,12 +34,6 @@ ARM_FTC = [sys.executable, '-c',
 STOP_BOUND = 5.0  # s: the issue asks for 1 s from a signal to the end; loose for a loaded machine
 
 
-def domain(offset):
-    """Return a ROS domain for one test: unique per test and per pytest-xdist worker."""
-    worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
-    return str(180 + 10 * int(worker[2:] or 0) + offset)
-
-
 def node_command(name, *ros_args):
     """Return the command line of executable `name`, as its console script runs it."""
     return [sys.executable, '-c',
@@ -47,33 +41,10 @@ def node_command(name, *ros_args):
             '--ros-args', '--params-file', PARAMS, *ros_args]
 
 
-def start(commands, env, folder):
-    """Start {name: argv} at once; return {name: (process, stderr file)}."""
-    processes = {}
-    for name, argv in commands.items():
-        err = open(folder / f'{name}.stderr', 'w+')
-        processes[name] = (subprocess.Popen(argv, env=env, cwd=folder, stdout=subprocess.DEVNULL,
-                                            stderr=err), err)
-    return processes
-
-
-def finish(processes, what, timeout=RUN_TIMEOUT):
-    """Wait for every process; return {name: (exit status, stderr)}; fail naming `what`."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and any(p.poll() is None for p, _ in processes.values()):
-        time.sleep(0.05)
-    results, hung = {}, []
-    for name, (process, err) in processes.items():
-        if process.poll() is None:
-            hung.append(name)
-            process.kill()
-            process.wait()
-        err.seek(0)
-        results[name] = (process.returncode, err.read())
-        err.close()
-    assert not hung, (f'{hung} still running {timeout:g} s after start, waiting for {what}:\n'
-                      + report(results))
-    return results
+def results_of(processes, what, timeout=RUN_TIMEOUT):
+    """Wait for every NodeProcesses process; return {name: (exit status, stderr)}."""
+    statuses = processes.wait(timeout=timeout, what=what)
+    return {name: (status, processes.stderr(name)) for name, status in statuses.items()}
 
 
 def report(results):
@@ -96,7 +67,9 @@ def graph(bag, *parameters):
 
 
 def dds_env(offset):
-    return subprocess_env(ROS_DOMAIN_ID=domain(offset), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    """Return a child environment on this worker's ROS domain `offset`, localhost discovery."""
+    return subprocess_env(ROS_DOMAIN_ID=str(ros_domain_id(offset)),
+                          ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 
 
 # -- sim time -------------------------------------------------------------------------------------
@@ -110,8 +83,9 @@ def test_sim_time_on_every_node_changes_nothing(tmp_path):
     """
     (tmp_path / 'processes').mkdir()
     bag = tmp_path / 'processes' / 'bag'
-    results = finish(start(graph(bag, 'duration:=0.3', 'use_sim_time:=true'), dds_env(0),
-                           tmp_path), 'the end of a 300-step lockstep run with use_sim_time')
+    with NodeProcesses(graph(bag, 'duration:=0.3', 'use_sim_time:=true'), dds_env(0),
+                       tmp_path) as processes:
+        results = results_of(processes, 'the end of a 300-step lockstep run with use_sim_time')
     assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
         report(results)
     for name, (_, stderr) in results.items():
@@ -143,9 +117,10 @@ def test_free_running_processes_end_and_report(tmp_path):
     against the one asked and the steps each node skipped.
     """
     bag = tmp_path / 'bag'
-    results = finish(start(graph(bag, 'duration:=0.5', 'lockstep:=false',
-                                 'real_time_factor:=0.25'), dds_env(1), tmp_path),
-                     'the end of a free-running run of 500 steps at real_time_factor 0.25')
+    with NodeProcesses(graph(bag, 'duration:=0.5', 'lockstep:=false', 'real_time_factor:=0.25'),
+                       dds_env(1), tmp_path) as processes:
+        results = results_of(processes,
+                             'the end of a free-running run of 500 steps at real_time_factor 0.25')
     assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
         report(results)
     for name, (_, stderr) in results.items():
@@ -170,14 +145,15 @@ def test_free_running_nodes_end_when_the_plant_leaves(tmp_path):
     step, end too. use_sim_time:=true on all: their watchdogs keep to wall time.
     """
     bag = tmp_path / 'bag'
-    processes = start(graph(bag, 'duration:=600.0', 'lockstep:=false', 'real_time_factor:=0.25',
-                            'use_sim_time:=true'), dds_env(2), tmp_path)
-    deadline = time.monotonic() + RUN_TIMEOUT
-    while time.monotonic() < deadline and sum(f.stat().st_size for f in bag.glob('*.mcap')) < 1:
-        time.sleep(0.1)  # the recorder's first chunk: the run is under way
-    time.sleep(1.0)
-    processes['plant'][0].send_signal(signal.SIGINT)
-    results = finish(processes, 'the nodes to notice that the plant left the graph')
+    with NodeProcesses(graph(bag, 'duration:=600.0', 'lockstep:=false', 'real_time_factor:=0.25',
+                             'use_sim_time:=true'), dds_env(2), tmp_path) as processes:
+        deadline = time.monotonic() + RUN_TIMEOUT
+        while time.monotonic() < deadline and 'every peer is there' not in \
+                processes.stderr('plant'):
+            time.sleep(0.1)
+        time.sleep(1.0)  # the run is under way
+        processes['plant'].send_signal(signal.SIGINT)
+        results = results_of(processes, 'the nodes to notice that the plant left the graph')
     assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
         report(results)
     assert lines_with(results['plant'][1], 'interrupted by SIGINT: steps ')

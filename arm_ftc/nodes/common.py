@@ -71,6 +71,7 @@ class GraphNode(Node):
         self.started_at = self.ended_at = None
         self.interrupted = ''  # the signal that stopped the node, if one did
         self.stuck = ''  # why the process was abandoned (spinning.ExecutorStuck), if it was
+        self.log_run = False  # run on its own (run_node): log the run's start, progress and end
         self.graph_publishers = []
         self.graph_subscriptions = []  # (subscription, callback): what in_process.connect moves
         self.bus = None  # the InProcessBus once in_process.connect wired this node
@@ -462,6 +463,7 @@ def run_node(node_class, args=None):
         if node.done:
             finished.set_result(True)
         spinner.add_node(node)
+        node.log_run = True
         node.wall_timer(PROGRESS_PERIOD, node.log_progress)
         interrupted = []
         try:

@@ -123,6 +123,8 @@ class PlantNode(GraphNode):
         """Publish step 0 (and start the free-running plant's timer): the peers are there."""
         self.started = True
         self._last_progress = self.started_at = time.monotonic()
+        if self.log_run:
+            self.get_logger().info(f'every peer is there: step 0 of {self.steps}')
         if not self.config['lockstep']:
             period = self.config['control_period'] / self.config['real_time_factor']
             self._ticks = self.wall_timer(period, self._on_tick)
