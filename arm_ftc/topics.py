@@ -56,6 +56,12 @@ CONTROLLER_STATE = Topic(
 TOPICS = (CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, FILTER_INPUT, FILTER_OUTPUT, FILTER_STATE,
           EFFORT_COMMANDS, PARAMETER_ESTIMATES, CONTROLLER_STATE)
 
+# Each node's answer to its input, one message per message: free-running, the input messages a
+# node did not answer are the steps it skipped (reported at the end of the run).
+ANSWERS = {'reference': (CLOCK, DESIRED_JOINT_STATES),
+           'controller': (JOINT_STATES, EFFORT_COMMANDS),
+           'command_filter': (FILTER_INPUT, FILTER_STATE)}
+
 # Published once, when the plant starts, not per step (so not in TOPICS, which every node and
 # the recorder step through): the arm's URDF, as robot_state_publisher publishes it.
 ROBOT_DESCRIPTION = Topic('robot_description', 'std_msgs/msg/String', 'plant', (),

@@ -150,7 +150,8 @@ class RecorderNode(GraphNode):
                 self.clock_ns = clock_ns(data)
             self.bag.write(name, data, self.clock_ns)
             self.written[name] += 1
-            self._check_done()
+            if self.written[self.clock_name] >= self.steps:
+                self.done = True  # the plant's last step: what follows it is drained (run_node)
             return
         queues = self.queues
         queues[name].append(data)
@@ -197,7 +198,8 @@ class RecorderNode(GraphNode):
         """Record a message that is no step's on '<name>/rejected', and count it."""
         self.rejected += 1
         self.get_logger().warning(f'kept apart on {name}{REJECTED}: {reason}',
-                                  throttle_duration_sec=1.0)
+                                  throttle_duration_sec=1.0,
+                                  throttle_time_source_type=self.steady_clock)
         if name + REJECTED not in self.types:
             self.types[name + REJECTED] = self.types[name]
             self.bag.add_topic(name + REJECTED, self.types[name], [topics.GRAPH_QOS])
@@ -254,7 +256,36 @@ class RecorderNode(GraphNode):
             path = Path(self.config['recorder.output']) / RUN_INFO_FILE
             path.write_text(yaml.safe_dump(run_info))
 
-    def after_run(self):
+    def steps_made(self):
+        return self.written[self.clock_name]
+
+    def skipped_by_node(self):
+        """Return {node: messages of its input it did not answer}, from the recorded counts."""
+        written = {topic: self.written[self.resolve_topic_name(topic.name)]
+                   for topic in topics.TOPICS}
+        return {node: max(0, written[asked] - written[answer])
+                for node, (asked, answer) in topics.ANSWERS.items()}
+
+    def skipped_note(self):
+        return 'skipped steps: ' + ', '.join(f'{node} {count}'
+                                             for node, count in self.skipped_by_node().items())
+
+    def run_info(self):
+        """Return the run's wall-clock figures as this recorder saw them (run_info.yaml)."""
+        info = dict(self.run_figures(), fault=self.fault or '', interrupted=self.interrupted,
+                    lockstep=self.lockstep, use_sim_time=self.get_parameter('use_sim_time').value,
+                    rejected={'recorder': self.rejected} if self.rejected else {})
+        if self.stuck:
+            info['stuck'] = self.stuck
+        if not self.lockstep:
+            info.update(real_time_factor_asked=self.config['real_time_factor'],
+                        skipped_steps=self.skipped_by_node())
+        return info
+
+    def close(self):
+        self.finish(self.run_info())
+
+    def after_run(self, timeout_sec=None):
         """
         Close the bag and leave.
 
@@ -262,8 +293,7 @@ class RecorderNode(GraphNode):
         has everything. On its own (ros2 run), the recorder knows where the run stopped, and
         why for itself.
         """
-        self.finish({'steps': self.written[self.clock_name], 'fault': self.fault or '',
-                     'rejected': {'recorder': self.rejected} if self.rejected else {}})
+        self.close()
 
     def destroy_node(self):
         self.finish()
