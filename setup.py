@@ -5,17 +5,9 @@ from setuptools import find_packages, setup
 package_name = 'arm_ftc'
 
 # The executables of `ros2 run arm_ftc <name>`; colcon installs them under lib/arm_ftc (setup.cfg).
-# Each goes through arm_ftc.entry, which imports the real main (entry.TARGETS) so that Ctrl-C
-# during the imports is one line, not a traceback.
-NODES = {
-    'plant': 'arm_ftc.entry:plant',
-    'reference': 'arm_ftc.entry:reference',
-    'command_filter': 'arm_ftc.entry:command_filter',
-    'controller': 'arm_ftc.entry:controller',
-    'recorder': 'arm_ftc.entry:recorder',
-    'sim': 'arm_ftc.entry:sim',
-    'report': 'arm_ftc.entry:report',
-}
+# Each goes through arm_ftc.entry, which loads the command behind a Ctrl-C guard.
+NODES = {name: f'arm_ftc.entry:{name}' for name in (
+    'plant', 'reference', 'command_filter', 'controller', 'recorder', 'sim', 'report')}
 
 setup(
     name=package_name,

@@ -52,15 +52,34 @@ def _writable(option, path):
         raise ConfigError(f'{option} {path!r}: cannot write there: {problem}')
 
 
-def _progress_printer(stream=None):
-    stream = sys.stderr if stream is None else stream
-    if not stream.isatty():
-        return None
+PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a run off a terminal
 
-    def show(step, steps):
-        stream.write(f'\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)')
-        stream.flush()
-    return show
+
+def _progress_printer(stream=None, clock=None):
+    """
+    Return progress(step, steps): a bar on a terminal, else a line every PROGRESS_PERIOD s.
+
+    `stream` defaults to sys.stderr as it is at the call; `clock` (default time.monotonic)
+    gives the wall time in s.
+    """
+    stream = sys.stderr if stream is None else stream
+    if stream.isatty():
+        def show(step, steps):
+            stream.write(f'\r  step {step}/{steps} ({100.0 * step / max(steps, 1):5.1f} %)')
+            stream.flush()
+        return show
+    if clock is None:
+        import time
+        clock = time.monotonic
+    shown = [clock()]
+
+    def line(step, steps):
+        now = clock()
+        if now - shown[0] >= PROGRESS_PERIOD and step < steps:
+            shown[0] = now
+            print(f'sim: step {step} of {steps} ({100.0 * step / max(steps, 1):.0f} %)',
+                  file=stream, flush=True)
+    return line
 
 
 def cmd_sim(args):
@@ -90,6 +109,12 @@ def cmd_sim(args):
     output = None if args.no_record else (
         args.output or recorder.get('recorder.output') or default_output(graph.files[0]))
     overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
+    config = graph.config()
+    mode = ('lockstep' if config['lockstep'] else
+            f"free-running at real_time_factor {config['real_time_factor']:g}")
+    print(f"sim: {', '.join(graph.files)}: {config.steps} steps of "
+          f"{config['control_period']:g} s, {mode}, {f'bag {output}' if output else 'no bag'}",
+          file=sys.stderr, flush=True)
     result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer(),
@@ -353,8 +378,11 @@ def main(argv=None):
     """Run `arm-ftc ARGS`: exit 2 with one line on stderr for any error the user can cause."""
     argv = list(sys.argv[1:] if argv is None else argv)
     program, ros_args = split_ros_arguments(argv)
-    parser = build_parser()
-    args = parser.parse_args(program)
+    try:
+        args = build_parser().parse_args(program)
+    except KeyboardInterrupt:
+        print('arm-ftc: interrupted while starting', file=sys.stderr)
+        return 130
     args.ros_args = ros_args
     try:
         if '--ros-args' in argv and args.command != 'sim':
