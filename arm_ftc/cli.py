@@ -109,16 +109,18 @@ def cmd_sim(args):
     output = None if args.no_record else (
         args.output or recorder.get('recorder.output') or default_output(graph.files[0]))
     overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
-    config = graph.config()
-    mode = ('lockstep' if config['lockstep'] else
-            f"free-running at real_time_factor {config['real_time_factor']:g}")
-    print(f"sim: {', '.join(graph.files)}: {config.steps} steps of "
-          f"{config['control_period']:g} s, {mode}, {f'bag {output}' if output else 'no bag'}",
-          file=sys.stderr, flush=True)
+
+    def start_line(config):
+        mode = ('lockstep' if config['lockstep'] else
+                f"free-running at real_time_factor {config['real_time_factor']:g}")
+        print(f"sim: {', '.join(graph.files)}: {config.steps} steps of "
+              f"{config['control_period']:g} s, {mode}, "
+              f"{f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
+
     result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer(),
-                       ros_args=args.ros_args)
+                       ros_args=args.ros_args, on_start=start_line)
     if sys.stderr.isatty():
         sys.stderr.write('\n')
     print(result.summary())

@@ -186,15 +186,16 @@ def make_nodes(context, transport, recording, recorder=True, leave_out=(), graph
 
 def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join_network=False,
               executor='events', extra_nodes=(), progress=None, leave_out=(), transport=None,
-              recording=None, ros_args=()):
+              recording=None, ros_args=(), on_start=None):
     """
     Run the graph to its duration (or to the first fault); return a RunResult.
 
     With `output`, a recorder writes every message into a bag there, and the plant waits for it.
     `extra_nodes` are callables taking the context and returning a node to spin with the graph
-    (test probes). `progress(step, steps)` is called about once a second. `leave_out` names
-    graph nodes not to start (to test how the others report a missing peer). `ros_args` are
-    more ROS arguments for every node, after the parameters: remaps (`-r joint_states:=js`,
+    (test probes). `progress(step, steps)` is called about once a second; `on_start(config)`
+    once every check passed and the nodes are made, before they spin. `leave_out` names graph
+    nodes not to start (to test how the others report a missing peer). `ros_args` are more ROS
+    arguments for every node, after the parameters: remaps (`-r joint_states:=js`,
     `-r __ns:=/arm1`).
 
     `transport`: 'in_process', the nodes hand each other their messages inside the process
@@ -239,6 +240,8 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
         check_bag_output(output, overwrite)
     with graph_context(arguments, join_network) as context:
         nodes = make_nodes(context, transport, recording, output is not None, leave_out, graph)
+        if on_start is not None:  # every check passed: the run starts
+            on_start(config)
         if not join_network and 'plant' in nodes:
             nodes['plant'].settle = 0.0  # isolated: no other graph can be on the network
         extras = [make(context) for make in extra_nodes]

@@ -764,6 +764,11 @@ def format_table(results):
     row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
         first(_num(rep.get('seconds'), 2) + report_verdict), '< 10')
     row('  peak RSS, MiB', first(_num(rep.get('peak_rss_mib'), 1)))
+    ratios = results.get('urdf', {}).get('ratios', {})
+    for key in ('six_graph_to_six_core', 'six_graph_to_two_graph'):
+        verdict = ' PASS' if passed.get((urdf.SIX_JOINTS, key)) else ' FAIL'
+        row(f'{TARGETS[key][2]} ({urdf.SIX_JOINTS})', first(_num(ratios.get(key), 2) + verdict),
+            f'{TARGETS[key][0]} {TARGETS[key][1]:g}')
 
     header = ['figure (median of %d)' % results['repeats']] + examples + ['target']
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
