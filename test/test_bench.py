@@ -20,7 +20,7 @@ PER_EXAMPLE = {
     'memory': ('short_peak_rss_mib', 'long_peak_rss_mib', 'ratio'),
 }
 TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_steps_per_second',
-           'memory_ratio', 'report_seconds'}
+           'memory_ratio', 'report_seconds', 'six_graph_to_six_core', 'six_graph_to_two_graph'}
 
 
 def test_quick_bench_writes_every_field(tmp_path):
