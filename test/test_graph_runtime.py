@@ -353,16 +353,34 @@ def test_a_signal_ends_a_node_whose_callback_is_stuck(tmp_path):
 
 
 def session_processes(session):
-    """Return the ids of the processes of session `session` (Linux /proc)."""
-    found = []
+    """
+    Return {pid: start time} of the processes of session `session` (Linux /proc).
+
+    Call it only while the session's leader runs: once it is gone, its id may be another
+    session's (ids are reused), so the processes are then told apart by their start time.
+    """
+    found = {}
     for stat in Path('/proc').glob('[0-9]*/stat'):
         try:
             fields = stat.read_text().rsplit(')', 1)[1].split()
         except OSError:
             continue
         if int(fields[3]) == session:
-            found.append(int(stat.parent.name))
+            found[int(stat.parent.name)] = fields[19]
     return found
+
+
+def still_running(processes):
+    """Return those of {pid: start time} that still run (the same pid, the same start time)."""
+    running = {}
+    for pid, started in processes.items():
+        try:
+            fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if fields[19] == started and fields[0] != 'Z':
+            running[pid] = started
+    return running
 
 
 def command_line(pid):
@@ -383,24 +401,27 @@ def test_a_killed_study_leaves_no_process_behind(tmp_path):
          '--quiet'],
         env=subprocess_env(), cwd=tmp_path, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL, start_new_session=True)
-    session = process.pid
+    members = {}  # the study's processes, {pid: start time}, taken while the study runs
     try:
         deadline = time.monotonic() + 90
         runs = []
-        while time.monotonic() < deadline and len(runs) < 2:
-            runs = [p for p in session_processes(session)
-                    if 'arm_ftc.study.execute' in command_line(p)]
+        while time.monotonic() < deadline and len(runs) < 2 and process.poll() is None:
+            members = session_processes(process.pid)
+            runs = [p for p in members if 'arm_ftc.study.execute' in command_line(p)]
             time.sleep(0.1)
         assert len(runs) == 2, 'the two runs did not start within 90 s'
+        members = session_processes(process.pid)
         process.send_signal(signal.SIGKILL)
         process.wait()
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and session_processes(session):
+        while time.monotonic() < deadline and still_running(members):
             time.sleep(0.1)
-        left = {p: command_line(p) for p in session_processes(session)}
+        left = {p: command_line(p) for p in still_running(members)}
         assert not left, f'left running 60 s after the study was killed: {left}'
     finally:
-        for pid in session_processes(session):
+        process.kill()
+        process.wait()
+        for pid in still_running(members):  # never a process that only reuses an id
             try:
                 os.kill(pid, signal.SIGKILL)
             except OSError:
