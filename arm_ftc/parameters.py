@@ -512,28 +512,20 @@ _FLAGS_WITH_ARGUMENT = ('-e', '--enclave', '--log-level', '--log-config-file',
 
 def ros_arguments(argv):
     """Return the ROS arguments of a command line: what is inside `--ros-args ... [--]`."""
-    out, inside = [], False
-    for arg in argv:
-        if arg == '--ros-args':
-            inside = True
-        elif arg == '--' and inside:
-            inside = False
-        elif inside:
-            out.append(arg)
-    return out
+    return split_ros_arguments(argv)[1]
 
 
 def split_ros_arguments(argv):
     """Return (the arguments of the program, its ROS arguments) of a command line."""
-    program, inside = [], False
+    program, ros, inside = [], [], False
     for arg in argv:
         if arg == '--ros-args':
             inside = True
         elif arg == '--' and inside:
             inside = False
-        elif not inside:
-            program.append(arg)
-    return program, ros_arguments(argv)
+        else:
+            (ros if inside else program).append(arg)
+    return program, ros
 
 
 # rcl keeps one value per parameter and node key in a variant that a later value of another type

@@ -88,7 +88,7 @@ class RecorderNode(GraphNode):
         self.intake = {}  # by topic: takes the bytes of one message, as a raw subscription would
         for topic in topics.TOPICS:
             name = self.resolve_topic_name(topic.name)
-            self.intake[topic] = partial(self._on_message, name)
+            self.intake[topic] = partial(self._take, self._file, name)
             if subscribe:
                 self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
                                          self.intake[topic], topics.GRAPH_QOS, raw=True)
@@ -109,7 +109,7 @@ class RecorderNode(GraphNode):
         self.latched = []  # (name, bytes) of once-published topics, written ahead of the next step
         for topic in topics.latched_topics(cfg.model):
             name = self.resolve_topic_name(topic.name)
-            self.intake[topic] = partial(self._on_latched, name)
+            self.intake[topic] = partial(self._take, self._file_latched, name)
             if subscribe:
                 self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
                                          self.intake[topic], topics.LATCHED_QOS, raw=True)
@@ -130,11 +130,12 @@ class RecorderNode(GraphNode):
         missing = [f'{n} ({self.publisher_of[n]})' for n in self.publisher_of if n in self.empty]
         return f'step {step} on ' + ', '.join(missing)
 
-    def _on_message(self, name, data):
+    def _take(self, file, name, data):
+        """File one message with `file`; a bag that cannot be written ends the run once."""
         if self.bag_failed:
             return
         try:
-            self._file(name, data)
+            file(name, data)
         except BagWriteError as error:
             self._bag_failed(error)
 
@@ -158,14 +159,6 @@ class RecorderNode(GraphNode):
         self.empty.discard(name)
         if not self.empty:
             self._write_step()
-
-    def _on_latched(self, name, data):
-        if self.bag_failed:
-            return
-        try:
-            self._file_latched(name, data)
-        except BagWriteError as error:
-            self._bag_failed(error)
 
     def _file_latched(self, name, data):
         if not self.lockstep:
