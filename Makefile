@@ -1,5 +1,5 @@
 # The two commands of the README:  `make sim`  and  `make test`.
-# Both create the venv on first use (ROS 2 Jazzy from PyPI wheels, ~30 s) and install the
+# Both create the venv on first use (ROS 2 Jazzy from PyPI wheels, a few minutes) and install the
 # package into it; nothing outside this folder is touched.
 PYTHON ?= python3
 VENV ?= .venv
@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 SOURCES := $(shell find arm_ftc config launch urdf -type f -name '*.py' -o -name '*.yaml' -o -name '*.urdf' 2>/dev/null)
 PARAMS ?= config/example1_proposed.yaml
 
-.PHONY: venv sim reproduce reproduce-urdf test bench clean
+.PHONY: venv sim reproduce reproduce-urdf test test-slow bench clean
 
 venv: $(STAMP)
 
@@ -36,6 +36,10 @@ reproduce-urdf: $(STAMP)
 # On pytest-xdist workers, one per core; worksteal evens out the long and the short tests.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto --dist worksteal test
+
+# The whole suite with the tests marked `slow` too: the paper's claims over whole long runs.
+test-slow: $(STAMP)
+	ARM_FTC_SLOW=1 $(BIN)/python -m pytest -q -n auto --dist worksteal test
 
 bench: $(STAMP)
 	$(BIN)/arm-ftc bench --json docs/bench.json

@@ -26,6 +26,25 @@ CONFIG = ROOT / 'config'
 sys.path.insert(0, str(ROOT))
 
 DOMAINS_PER_WORKER = 7  # ROS domains 1-100 give 14 workers a block of their own
+SLOW = os.environ.get('ARM_FTC_SLOW') == '1'  # make test-slow: the tests marked `slow` too
+
+
+def pytest_configure(config):
+    # A suite started in the background (nohup, `&` in a script) inherits SIGINT ignored, and
+    # children then start with it ignored too: the Ctrl-C tests would signal nothing. Python's
+    # own handler here makes every child start with the default disposition again.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Skip the tests marked `slow` (whole long runs) unless ARM_FTC_SLOW=1."""
+    if SLOW:
+        return
+    skip = pytest.mark.skip(reason='slow: make test-slow (ARM_FTC_SLOW=1) runs it')
+    for item in items:
+        if 'slow' in item.keywords:
+            item.add_marker(skip)
 
 
 @pytest.fixture

@@ -87,6 +87,7 @@ def _example2_steady_rms(name, control_period):
     return steady_rms(trajectory)
 
 
+@pytest.mark.slow
 def test_example2_proposed_beats_case3_in_the_step_size_limit():
     """
     The paper's Example 2 ordering holds for the continuous-time loop the paper analyses.
@@ -94,7 +95,7 @@ def test_example2_proposed_beats_case3_in_the_step_size_limit():
     The proposed controller converges slowly in h (x2c' read right after alpha1's jump has an
     error of about r1 (|alpha1'| h / 2)^(1/2), core/command_filter.py) and pulls ahead of case
     III only well below 1 ms. Asserted at 0.1 ms, the largest step at which it is ahead in every
-    start tried and the smallest the suite can afford: two runs of 200,000 steps, side by side.
+    start tried: two runs of 200,000 steps, side by side, hence `slow` (make test-slow).
     Its margin there is small (docs/fidelity.md); should a change of the floating-point order
     flip it, check at 0.0125 ms before concluding.
     """

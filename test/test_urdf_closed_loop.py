@@ -15,7 +15,6 @@ Measured at the time of writing (h = 1 ms, steady = t >= 5 s, 20 s runs):
 """
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
-import os
 from pathlib import Path
 
 from arm_ftc.blocks import simulate
@@ -24,8 +23,6 @@ import numpy as np
 import pytest
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
-slow = pytest.mark.skipif(os.environ.get('ARM_FTC_SLOW') != '1',
-                          reason='slow (whole 20 s runs): set ARM_FTC_SLOW=1 to run it')
 
 
 def config(name, **overrides):
@@ -89,7 +86,7 @@ def _pool_map(function, *arguments):
         return list(pool.map(function, *arguments))
 
 
-@slow
+@pytest.mark.slow
 def test_example1_claims_hold_from_its_urdf():
     names = [f'example1_urdf_{run}'
              for run in ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')]
@@ -98,7 +95,7 @@ def test_example1_claims_hold_from_its_urdf():
     assert all(proposed < rms for rms, _, _ in baselines), (proposed, baselines)
 
 
-@slow
+@pytest.mark.slow
 def test_example2_from_its_urdf_is_within_the_spread_of_q0():
     deltas = (0.0, 1e-12, -1e-12, 1e-10, -1e-10)
     names = ['example2_proposed'] * len(deltas) + ['example2_urdf_proposed']
@@ -108,7 +105,7 @@ def test_example2_from_its_urdf_is_within_the_spread_of_q0():
         assert min(values) <= urdf[index] <= max(values), (what, urdf[index], values)
 
 
-@slow
+@pytest.mark.slow
 def test_six_joints_proposed_beats_every_baseline():
     names = [f'puma560_six_{run}'
              for run in ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')]
