@@ -5,6 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+JS := $(VENV)/js
 SOURCES := $(shell find arm_ftc config launch urdf -type f -name '*.py' -o -name '*.yaml' -o -name '*.urdf' 2>/dev/null)
 PARAMS ?= config/example1_proposed.yaml
 
@@ -22,6 +23,14 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 	rm -rf build *.egg-info
 	touch $@
 
+# Foxglove's @mcap/core, one more reader of the bags (test/test_bag.py), where npm is.
+$(JS)/.installed: test/js/package.json test/js/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then \
+	  mkdir -p $(JS) && cp test/js/package.json test/js/package-lock.json $(JS)/ && \
+	  npm ci --prefix $(JS) --no-audit --no-fund --silent && touch $@ || \
+	  echo 'npm ci failed: the @mcap/core reader test will be skipped'; \
+	else echo 'no npm: the @mcap/core reader test will be skipped'; fi
+
 sim: $(STAMP)
 	$(BIN)/arm-ftc sim --params-file $(PARAMS) --overwrite
 
@@ -34,11 +43,11 @@ reproduce-urdf: $(STAMP)
 	$(BIN)/arm-ftc reproduce --runs urdf --out docs/results/urdf
 
 # On pytest-xdist workers, one per core; worksteal evens out the long and the short tests.
-test: $(STAMP)
+test: $(STAMP) $(JS)/.installed
 	$(BIN)/python -m pytest -q -n auto --dist worksteal test
 
 # The whole suite with the tests marked `slow` too: the paper's claims over whole long runs.
-test-slow: $(STAMP)
+test-slow: $(STAMP) $(JS)/.installed
 	ARM_FTC_SLOW=1 $(BIN)/python -m pytest -q -n auto --dist worksteal test
 
 bench: $(STAMP)

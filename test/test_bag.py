@@ -27,7 +27,7 @@ from arm_ftc.messages import (
     MessageError,
 )
 from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError
-from conftest import subprocess_env
+from conftest import ROOT, subprocess_env
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 import numpy as np
@@ -198,12 +198,12 @@ def test_foxgloves_mcap_core_reads_it(sample):
     """
     @mcap/core (npm) reads it, indexed and streamed, CRCs checked, where node can load it.
 
-    Set ARM_FTC_MCAP_JS to a directory whose node_modules holds @mcap/core and fzstd
-    (`npm install @mcap/core fzstd` there) to run it.
+    `make test` installs them (test/js/package.json) into .venv/js where npm is; elsewhere set
+    ARM_FTC_MCAP_JS to a directory whose node_modules holds @mcap/core and fzstd.
     """
-    modules = Path(os.environ.get('ARM_FTC_MCAP_JS', '/nonexistent')) / 'node_modules'
+    modules = Path(os.environ.get('ARM_FTC_MCAP_JS', ROOT / '.venv' / 'js')) / 'node_modules'
     if not shutil.which('node') or not (modules / '@mcap' / 'core').is_dir():
-        pytest.skip('node with @mcap/core and fzstd: set ARM_FTC_MCAP_JS')
+        pytest.skip('node with @mcap/core and fzstd: make test installs them where npm is')
     directory, rows = sample
     out = subprocess.run(['node', str(HERE / 'mcap_core_read.cjs'), str(directory / 'run_0.mcap')],
                          capture_output=True, text=True, timeout=120,

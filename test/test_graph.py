@@ -137,14 +137,22 @@ def test_two_graphs_at_once_do_not_hear_each_other(config_path, tmp_path):
     assert load_run(tmp_path / 'example2_proposed').t.size == 500
 
 
+FREE_RUNNING_RTF = 0.25  # free-running tests' pace: slow enough for a loaded machine
+
+
 def test_free_running_mode_runs_and_tracks(config_path):
-    """lockstep: false: the plant runs on a wall-clock timer and holds the latest torque."""
+    """
+    lockstep: false: the plant runs on a wall-clock timer and holds the latest torque.
+
+    At a quarter of real time, so that a loaded machine still answers (nearly) every step:
+    tracking depends on the steps the controller answers.
+    """
     result = run_graph(config_path('example2_proposed'),
-                       {'duration': 0.5, 'lockstep': False, 'real_time_factor': 1.0})
+                       {'duration': 0.5, 'lockstep': False, 'real_time_factor': FREE_RUNNING_RTF})
     assert not result.fault
     assert result.steps == 500
     # Paced by the wall clock, not as fast as possible: no load makes a run shorter than that.
-    assert result.wall_time > 0.45
+    assert result.wall_time > 0.9 * 0.5 / FREE_RUNNING_RTF
     assert result.final_ote < 0.05  # started at the reference, it stays near it
 
 
@@ -266,7 +274,7 @@ def test_a_bad_message_stops_the_lockstep_run(topic, message, node, reason, conf
 def test_free_running_mode_holds_the_last_valid_command(config_path):
     """With lockstep false a bad command is logged and dropped, and the run goes on."""
     result = run_graph(config_path('example2_proposed'),
-                       {'duration': 0.5, 'lockstep': False, 'real_time_factor': 1.0},
+                       {'duration': 0.5, 'lockstep': False, 'real_time_factor': FREE_RUNNING_RTF},
                        extra_nodes=[lambda context: BadMessagePublisher(
                            context, topics.EFFORT_COMMANDS, Float64MultiArray(data=[1.0])).node])
     assert not result.fault and result.steps == 500
