@@ -167,9 +167,8 @@ def cmd_params(args):
 
 def _analysis_errors(command):
     """Wrap an analysis command: a ReportError is one line on stderr and exit status 2."""
-    from arm_ftc.analysis.report import ReportError
-
     def run(args):
+        from arm_ftc.analysis.report import ReportError  # it loads matplotlib: not at parsing
         try:
             return command(args)
         except ReportError as error:
