@@ -19,6 +19,9 @@ PER_EXAMPLE = {
               'processes_steps_per_second', 'ratio_to_core_bound'),
     'memory': ('short_peak_rss_mib', 'long_peak_rss_mib', 'ratio'),
 }
+# the recorder alone: mcap's Writer in-process, and BackgroundBagWriter handing over and closed
+RECORDER_RATES = ('messages_per_second', 'background_handover_messages_per_cpu_second',
+                  'background_messages_per_second')
 TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_steps_per_second',
            'memory_ratio', 'report_seconds', 'six_graph_to_six_core', 'six_graph_to_two_graph'}
 
@@ -52,9 +55,14 @@ def test_quick_bench_writes_every_field(tmp_path):
                     'processes_steps_per_second'):
             assert split[key] > 0, (key, split)
         assert split['ratio_to_core_bound'] > 1
-    for key in ('messages_per_second', 'messages', 'topics'):
-        assert key in results['recorder'], key
-    assert results['recorder']['topics'] == len(topics.TOPICS)
+    recorder = results['recorder']
+    assert recorder['topics'] == len(topics.TOPICS)
+    assert recorder['messages'] == recorder['steps'] * recorder['topics']
+    for key in RECORDER_RATES:  # each figure in the JSON, and as the table prints it
+        assert recorder[key] > 0, (key, recorder)
+        assert f' {recorder[key]:,.0f}\n' in run.stdout, key
+    assert recorder['background_start_up_s'] > 0
+    assert recorder['background_same_bytes'] is True
     for key in ('seconds', 'peak_rss_mib', 'messages'):
         assert key in results['report'], key
     assert {t['target'] for t in results['targets']} == TARGETS

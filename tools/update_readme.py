@@ -74,6 +74,22 @@ BENCH_ROWS = (
 )
 
 
+def recorder_summary(recorder):
+    """
+    Return the sentence of the recorder-alone figures.
+
+    A bench.json without the BackgroundBagWriter figures has mcap's Writer's alone.
+    """
+    if 'background_messages_per_second' not in recorder:
+        return f"Recorder alone: {recorder['messages_per_second']:,.0f} messages/s."
+    return ("Recorder alone: mcap's Writer in-process "
+            f"{recorder['messages_per_second']:,.0f} messages/s; BackgroundBagWriter, which the "
+            'recorder writes through, '
+            f"{recorder['background_handover_messages_per_cpu_second']:,.0f} messages per CPU "
+            "second of the caller's process to hand them over and "
+            f"{recorder['background_messages_per_second']:,.0f} messages/s to the bag closed.")
+
+
 def bench_summary():
     """Return the figures and targets of the last `make bench` as Markdown."""
     if not BENCH.exists():
@@ -85,7 +101,7 @@ def bench_summary():
         cells = ' | '.join(fmt.format(_figure(e, section, key)) for e in examples)
         lines.append(f'| {label} | {cells} |')
     recorder, report = bench['recorder'], bench['report']
-    lines += ['', f"Recorder alone: {recorder['messages_per_second']:,.0f} messages/s. "
+    lines += ['', f'{recorder_summary(recorder)} '
               f"`arm-ftc report` on {report['messages']:,} messages: {report['seconds']:.2f} s, "
               f"peak {report['peak_rss_mib']:.0f} MiB. Load average at start "
               f"{bench['load_average_start'][0]:.1f} on {bench['cpus']} cores.", '',

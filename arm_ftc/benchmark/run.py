@@ -17,8 +17,14 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              and discovery; a short and a long run cancel it: time per step =
              (T_long - T_short) / (steps_long - steps_short). Each bag must hold every step, and
              the long run's q must equal the one-process graph's, bit for bit.
-4. recorder  BagWriter.write_many alone, one call of 9 messages per step as the recorder makes
-             it, with the CDR bytes of a real recorded run: messages per second.
+4. recorder  the recorder's bag writing alone, with the CDR bytes of a real recorded run, one call
+             of 9 messages a step as the recorder makes it, from the first write to the bag
+             closed: mcap's Writer in-process (BagWriter.write_many), messages per second; beside
+             it, in the same repeats, BackgroundBagWriter as the recorder writes through it
+             (batches over a pipe to a writer process, nodes.writer_process): messages per CPU
+             second of the caller's process (what the steps pay to hand their rows over) and per
+             second of wall time (until the writer process has closed the bag). Its writer
+             process has started before the first write, as the recorder's has before step 0.
 5. report    `arm-ftc report` in a subprocess on a synthetic bag of a million messages or more
              (a real short run's messages repeated with increasing times and stamps): seconds
              and peak resident memory.
@@ -52,6 +58,7 @@ from arm_ftc.bag.writer import BagWriter
 from arm_ftc.benchmark import split, urdf
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
+from arm_ftc.nodes.writer_process import BackgroundBagWriter
 from arm_ftc.parameters import load_config
 from arm_ftc.runner import run_graph
 import numpy as np
@@ -451,30 +458,88 @@ def _add_topics(writer, types):
         writer.add_topic(name, type_name, [topics.GRAPH_QOS])
 
 
+WRITER_START_TIMEOUT = 60.0  # s a writer process may take to open its bag on a loaded machine
+
+
+def started_background_writer(directory):
+    """
+    Return a BackgroundBagWriter of `directory` once its writer process has opened the bag.
+
+    Also return the seconds that took. The writer process makes the .mcap file when it makes its
+    BagWriter, its first call, after its imports.
+    """
+    start = time.perf_counter()
+    writer = BackgroundBagWriter(directory, overwrite=True)
+    while not writer.mcap_path.exists():
+        if time.perf_counter() - start > WRITER_START_TIMEOUT:
+            writer.close()  # raises BagWriteError when the writer process ended
+            raise RuntimeError(f'the writer process did not open {writer.mcap_path} within '
+                               f'{WRITER_START_TIMEOUT:g} s')
+        time.sleep(0.001)
+    return writer, time.perf_counter() - start
+
+
+def time_writer(writer, types, step_rows):
+    """
+    Write `step_rows` with `writer`, one write_many a step, and close it.
+
+    Return (CPU s of this process, wall s), both from the first write to the bag closed; the
+    topics are added before, as the recorder adds them at its start-up. Of a
+    BackgroundBagWriter the CPU time is what the caller's process pays to hand the rows over
+    (its write_many calls and its sender thread's pickling), and its wall time is not: a caller
+    that writes as fast as this one outruns the writer process, which then holds it up.
+    """
+    _add_topics(writer, types)
+    write_many = writer.write_many
+    cpu, start = time.process_time(), time.perf_counter()
+    for rows in step_rows:
+        write_many(rows)
+    writer.close()
+    return time.process_time() - cpu, time.perf_counter() - start
+
+
 def bench_writer(template, types, steps, period_ns, repeats, work):
-    """Time BagWriter.write_many, one call per step with a row per topic, as the recorder."""
-    # the rows are made beforehand: the figure is the writer's alone
+    """
+    Time the recorder's bag writing: mcap's Writer in-process and BackgroundBagWriter.
+
+    One write_many call a step with a row per topic, as the recorder makes them, for each
+    writer in turn in every repeat (the order alternates). The two bags must be equal, byte
+    for byte, as BackgroundBagWriter promises.
+    """
+    # the rows are made beforehand: the figures are the writers' alone
     step_rows = [[(topic, data, i * period_ns) for topic, data in template[i % len(template)]]
                  for i in range(steps)]
     messages = sum(len(r) for r in step_rows)
-    rates, size = [], 0
+    rates, handed, closed, start_ups, same, size = [], [], [], [], True, 0
     for repeat in range(repeats):
-        directory = work / f'writer_{repeat}'
-        writer = BagWriter(directory, overwrite=True)
-        _add_topics(writer, types)
-        start = time.perf_counter()
-        write_many = writer.write_many
-        for rows in step_rows:
-            write_many(rows)
-        writer.close()
-        wall = time.perf_counter() - start
-        rates.append(messages / wall)
-        size = sum(f.stat().st_size for f in directory.glob('*.mcap'))
+        bags = {}
+        order = ('in_process', 'background') if repeat % 2 == 0 else ('background', 'in_process')
+        for kind in order:
+            directory = work / f'writer_{repeat}' / kind / 'bag'  # one name: the same bytes
+            if kind == 'in_process':
+                _cpu, wall = time_writer(BagWriter(directory, overwrite=True), types, step_rows)
+                rates.append(messages / wall)
+            else:
+                writer, start_up = started_background_writer(directory)
+                cpu, wall = time_writer(writer, types, step_rows)
+                start_ups.append(start_up)
+                handed.append(messages / cpu)
+                closed.append(messages / wall)
+            bags[kind] = next(directory.glob('*.mcap')).read_bytes()
+        same = same and bags['in_process'] == bags['background']
+        size = len(bags['in_process'])
     return {'topics': len(types), 'steps': steps, 'messages': messages,
             'cdr_bytes_per_step': sum(len(d) for _t, d in template[0]),
             'bag_bytes': size, 'messages_per_second': _median(rates),
             'steps_per_second': _median(rates) / len(types) if rates else None,
-            'runs_messages_per_second': rates}
+            'runs_messages_per_second': rates,
+            'background_handover_messages_per_cpu_second': _median(handed),
+            'background_messages_per_second': _median(closed),
+            'background_start_up_s': _median(start_ups),
+            'background_same_bytes': same,
+            'runs_background_handover_messages_per_cpu_second': handed,
+            'runs_background_messages_per_second': closed,
+            'runs_background_start_up_s': start_ups}
 
 
 # ------------------------------------------------------------------------------- 5.: report
@@ -564,7 +629,9 @@ SECTION_FIELDS = {
                'ratio', 'errors'),
     'split': ('in_process_steps_per_second', 'direct_steps_per_second', 'added_steps_per_second',
               'processes_steps_per_second', 'ratio_to_core_bound'),
-    'recorder': ('topics', 'messages', 'messages_per_second'),
+    'recorder': ('topics', 'messages', 'messages_per_second',
+                 'background_handover_messages_per_cpu_second', 'background_messages_per_second',
+                 'background_start_up_s', 'background_same_bytes'),
     'report': ('messages', 'seconds', 'peak_rss_mib', 'errors'),
 }
 
@@ -651,8 +718,8 @@ def bench_example(log, config_path, sizes, repeats, work, domain):
 def bench_recording(log, config_path, sizes, repeats, tmp, source):
     """Time the recorder alone and the report on a long bag (sections 4 and 5)."""
     period_ns = round(_config(config_path, 1.0)['control_period'] * 1e9)
-    log(f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, "
-        f'{repeats} x)')
+    log(f"[bench] recorder alone: BagWriter and BackgroundBagWriter ({sizes['writer_steps']} "
+        f'steps, {repeats} x)')
     template = _guarded(log, 'template run', record_template, config_path,
                         sizes['template_duration'], tmp / 'template')
     if isinstance(template, dict):  # no real messages to write: both figures are missing
@@ -758,8 +825,14 @@ def format_table(results):
         cells('memory', 'long_peak_rss_mib', 1))
     row('  ratio', cells('memory', 'ratio', 3, target='memory_ratio'), '<= 1.2')
     rec, rep = results['recorder'], results['report']
-    row(f"recorder alone (write_many, {rec.get('topics', '-')} topics), msg/s",
+    row(f"recorder alone ({rec.get('topics', '-')} topics), mcap's Writer in-process, msg/s",
         first(_num(rec.get('messages_per_second'))))
+    row("  BackgroundBagWriter, handed over, msg per CPU s of the caller's process",
+        first(_num(rec.get('background_handover_messages_per_cpu_second'))))
+    row('  BackgroundBagWriter, to the bag closed, msg/s',
+        first(_num(rec.get('background_messages_per_second'))))
+    row('  writer process start-up, s', first(_num(rec.get('background_start_up_s'), 2)))
+    row("  the two bags' bytes equal", first(_num(rec.get('background_same_bytes'))))
     report_verdict = ' PASS' if passed.get(('', 'report_seconds')) else ' FAIL'
     row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
         first(_num(rep.get('seconds'), 2) + report_verdict), '< 10')
