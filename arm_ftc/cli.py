@@ -240,7 +240,10 @@ def cmd_bench(args):
 def add_bench_command(sub):
     """Add `arm-ftc bench` to the subcommands `sub`."""
     bench = sub.add_parser(
-        'bench', help='benchmark: loop speed in each placement, recording, report, memory')
+        'bench', help='benchmark: loop speed in each placement, recording, report, memory',
+        description='Time the loop in each placement, recording and the report. The node '
+                    'processes run on ROS_DOMAIN_ID when it is set (0..101), else on a domain '
+                    'the bench finds free.')
     bench.add_argument('--json', default='output/bench.json', metavar='FILE',
                        help='where to write the figures (default output/bench.json)')
     bench.add_argument('--repeats', type=positive_int, default=3, metavar='N',

@@ -6,6 +6,7 @@ import sys
 
 from arm_ftc import topics
 from conftest import subprocess_env
+import pytest
 
 EXAMPLES = ('example1_proposed', 'example2_proposed')
 PER_EXAMPLE = {
@@ -24,6 +25,14 @@ RECORDER_RATES = ('messages_per_second', 'background_handover_messages_per_cpu_s
                   'background_messages_per_second')
 TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_steps_per_second',
            'memory_ratio', 'report_seconds', 'six_graph_to_six_core', 'six_graph_to_two_graph'}
+
+
+def bench(folder, *arguments, **env):
+    """Run `arm-ftc bench ARGUMENTS` in `folder`, with `env` added to the environment."""
+    # a quick bench is a few dozen short runs and child processes: a minute on a loaded machine
+    return subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'bench', *arguments],
+                          cwd=folder, env=subprocess_env(**env), capture_output=True, text=True,
+                          timeout=600)
 
 
 def test_quick_bench_writes_every_field(tmp_path):
@@ -67,3 +76,32 @@ def test_quick_bench_writes_every_field(tmp_path):
         assert key in results['report'], key
     assert {t['target'] for t in results['targets']} == TARGETS
     assert all(isinstance(t['pass'], bool) for t in results['targets'])
+
+
+@pytest.mark.parametrize('value', ['abc', '300'])
+def test_a_ros_domain_id_the_bench_cannot_use_is_one_line(tmp_path, value):
+    run = bench(tmp_path, '--quick', '--json', str(tmp_path / 'bench.json'),
+                ROS_DOMAIN_ID=value)
+    lines = run.stderr.splitlines()
+    assert (run.returncode, len(lines)) == (2, 1), run.stderr
+    assert lines[0].startswith(f'arm-ftc bench: ROS_DOMAIN_ID={value!r}: '), lines
+    assert 'an integer in 0..101' in lines[0], lines
+    assert not (tmp_path / 'bench.json').exists()
+
+
+@pytest.mark.parametrize('environ, domain', [
+    ({}, None), ({'ROS_DOMAIN_ID': ''}, None), ({'ROS_DOMAIN_ID': '0'}, 0),
+    ({'ROS_DOMAIN_ID': '101'}, 101), ({'ROS_DOMAIN_ID': '007'}, 7)])
+def test_the_bench_takes_the_ros_domain_id_it_is_given(environ, domain):
+    from arm_ftc.benchmark.run import bench_domain, requested_domain
+    assert requested_domain(environ) == domain
+    if domain is not None:
+        assert bench_domain(environ) == (domain, 'ROS_DOMAIN_ID')
+
+
+@pytest.mark.parametrize('value', ['-1', '102', '1.5', ' 5', '0x10', '\u0665'])
+def test_the_bench_refuses_any_other_ros_domain_id(value):
+    from arm_ftc.benchmark.run import requested_domain
+    from arm_ftc.parameters import ConfigError
+    with pytest.raises(ConfigError, match=r'^ROS_DOMAIN_ID=.*: .* an integer in 0\.\.101 '):
+        requested_domain({'ROS_DOMAIN_ID': value})

@@ -11,12 +11,13 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              nodes.in_process): steps per second, real-time factor, time per step over the core
              loop's. Measured again with every message over DDS (`transport="dds"`), as in
              `--join-network` runs, side by side (`graph_dds`; not a target).
-3. processes one node per process (plant, reference, command_filter, controller, recorder), on a
-             ROS domain of the bench's own with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The wall
-             time from starting the five processes to the exit of the last one includes start-up
-             and discovery; a short and a long run cancel it: time per step =
-             (T_long - T_short) / (steps_long - steps_short). Each bag must hold every step, and
-             the long run's q must equal the one-process graph's, bit for bit.
+3. processes one node per process (plant, reference, command_filter, controller, recorder), with
+             ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, on the environment's ROS_DOMAIN_ID, else on
+             a domain the bench finds free (`bench_domain`). The wall time from starting the five
+             processes to the exit of the last one includes start-up and discovery; a short and a
+             long run cancel it: time per step = (T_long - T_short) / (steps_long - steps_short).
+             Each bag must hold every step, and the long run's q must equal the one-process
+             graph's, bit for bit.
 4. recorder  the recorder's bag writing alone, with the CDR bytes of a real recorded run, one call
              of 9 messages a step as the recorder makes it, from the first write to the bag
              closed: mcap's Writer in-process (BagWriter.write_many), messages per second; beside
@@ -59,7 +60,7 @@ from arm_ftc.benchmark import split, urdf
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
 from arm_ftc.nodes.writer_process import BackgroundBagWriter
-from arm_ftc.parameters import load_config
+from arm_ftc.parameters import ConfigError, load_config
 from arm_ftc.runner import run_graph
 import numpy as np
 import rclpy
@@ -111,14 +112,46 @@ def _child_env(**extra):
 RECORDER_GRACE = 10.0  # s the recorder may take to finish after the loop's four nodes ended
 
 
+DOMAINS = range(102)  # ROS 2's advice on Linux: higher ones reach into the ephemeral ports
+
+
 def domain_id(pid=None):
-    """Return the bench's own ROS domain, from its pid, in 0..101 (the ids Fast DDS allows)."""
-    return (os.getpid() if pid is None else pid) % 102
+    """Return the bench's own ROS domain, from its pid, in DOMAINS."""
+    return (os.getpid() if pid is None else pid) % len(DOMAINS)
+
+
+def requested_domain(environ=None):
+    """
+    Return the ROS domain that ROS_DOMAIN_ID sets in `environ` (default os.environ), or None.
+
+    Unset or empty, it sets none. Raise ConfigError for anything but an integer in DOMAINS.
+    """
+    text = (os.environ if environ is None else environ).get('ROS_DOMAIN_ID', '')
+    if not text:
+        return None
+    if not (text.isascii() and text.isdigit() and int(text) in DOMAINS):
+        raise ConfigError(f'ROS_DOMAIN_ID={text!r}: the bench runs on that domain, which must be '
+                          f'an integer in {DOMAINS[0]}..{DOMAINS[-1]} (unset, the bench picks '
+                          'a free one)')
+    return int(text)
+
+
+def bench_domain(environ=None):
+    """
+    Return (the ROS domain of the bench's node processes, where it came from).
+
+    The user's ROS_DOMAIN_ID when it is set (the user chose it: it is taken as it is), else the
+    first domain free_domain finds from the bench's own (domain_id).
+    """
+    requested = requested_domain(environ)
+    if requested is not None:
+        return requested, 'ROS_DOMAIN_ID'
+    return free_domain(domain_id()), 'free'
 
 
 def free_domain(first, tries=6, listen=1.0):
     """
-    Return the first of first, first+1, ... (mod 102) with no node on this host.
+    Return the first of first, first+1, ... (mod len(DOMAINS)) with no node on this host.
 
     A domain is free when no node is seen on it within `listen` s; `first` is returned when
     every one tried is busy. Another run on the same domain would mix its messages with the
@@ -128,7 +161,7 @@ def free_domain(first, tries=6, listen=1.0):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
         for i in range(tries):
-            domain = (first + i) % 102
+            domain = (first + i) % len(DOMAINS)
             context = rclpy.Context()
             rclpy.init(args=[], context=context, domain_id=domain,
                        signal_handler_options=SignalHandlerOptions.NO)
@@ -659,15 +692,20 @@ def _check(key, value):
 
 
 def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
-    """Run every measurement; return the results as a JSON-ready dict."""
+    """
+    Run every measurement; return the results as a JSON-ready dict.
+
+    A ROS_DOMAIN_ID the bench cannot use is a ConfigError, raised before any work.
+    """
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+    domain, domain_from = bench_domain()
     sizes = QUICK if quick else FULL
     config_dir = Path(config_dir) if config_dir else config_directory()
-    domain = free_domain(domain_id())
+    log(f'[bench] node processes on ROS domain {domain} ({domain_from})')
     results = {'quick': quick, 'repeats': repeats, 'sizes': dict(sizes),
                'python': sys.version.split()[0], 'platform': platform.platform(),
                'cpus': os.cpu_count(), 'load_average_start': list(os.getloadavg()),
-               'ros_domain_id': domain, 'examples': {}}
+               'ros_domain_id': domain, 'ros_domain_from': domain_from, 'examples': {}}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_') as tmp:
         tmp = Path(tmp)
