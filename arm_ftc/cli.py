@@ -232,13 +232,16 @@ def cmd_reproduce(args):
 
 
 def cmd_bench(args):
+    from arm_ftc.benchmark import EXAMPLES
     from arm_ftc.benchmark.run import main as bench_main
-    return bench_main(args.json, repeats=args.repeats,
-                      quick=args.quick, config_dir=args.config_dir)
+    return bench_main(args.json, repeats=args.repeats, quick=args.quick,
+                      config_dir=args.config_dir,
+                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)))
 
 
 def add_bench_command(sub):
     """Add `arm-ftc bench` to the subcommands `sub`."""
+    from arm_ftc.benchmark import EXAMPLES
     bench = sub.add_parser(
         'bench', help='benchmark: loop speed in each placement, recording, report, memory',
         description='Time the loop in each placement, recording and the report. The node '
@@ -250,6 +253,9 @@ def add_bench_command(sub):
                        help='runs per timed figure, the median is reported (default 3)')
     bench.add_argument('--quick', action='store_true',
                        help='short runs: a smoke test, figures not meaningful')
+    bench.add_argument('--example', action='append', choices=EXAMPLES, metavar='NAME',
+                       help='time only this example, one of %(choices)s; repeat it for more '
+                            '(default: all)')
     bench.add_argument('--config-dir',
                        help="directory of example1/2_proposed.yaml (default: the package's)")
     bench.set_defaults(func=cmd_bench)

@@ -683,7 +683,7 @@ def cli_cases(folder):
         ['report', str(folder), '--start', '-1'], ['report', str(folder), '--out', blocker],
         ['compare', str(folder / 'no_bag')], ['compare', str(folder), '--out', blocker],
         ['reproduce', '--duration', 'nan'], ['reproduce', '--out', blocker],
-        ['bench', '--repeats', '0'],
+        ['bench', '--repeats', '0'], ['bench', '--example', 'example3_proposed'],
         ['study', str(folder / 'no_study.yaml')], ['study', str(folder)],
         ['study', files['random_bytes']], ['study', study_files['huge'], '--dry-run'],
         ['study', study_files['bomb'], '--dry-run'], ['study', study_files['base'], '--dry-run'],

@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 from arm_ftc import topics
-from conftest import subprocess_env
+from conftest import ros_domain_id, subprocess_env
 import pytest
 
 EXAMPLES = ('example1_proposed', 'example2_proposed')
@@ -36,34 +36,34 @@ def bench(folder, *arguments, **env):
 
 
 def test_quick_bench_writes_every_field(tmp_path):
-    out = tmp_path / 'bench.json'
-    # a quick bench is a few dozen short runs and child processes: minutes on a loaded machine
-    run = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'bench', '--quick',
-                          '--repeats', '1', '--json', str(out)], cwd=tmp_path,
-                         env=subprocess_env(), capture_output=True, text=True, timeout=600)
+    """Every section of one example, on the ROS_DOMAIN_ID it is given."""
+    # example 2, since the six-joint section runs example 1's graph beside its own anyway
+    out, example, domain = tmp_path / 'bench.json', EXAMPLES[1], ros_domain_id()
+    run = bench(tmp_path, '--quick', '--repeats', '1', '--example', example, '--json', str(out),
+                ROS_DOMAIN_ID=str(domain))
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     results = json.loads(out.read_text())
     # the table shows each target's verdict, as the JSON has it
     verdicts = re.findall(r' (PASS|FAIL)\b', run.stdout)
     assert sorted(verdicts) == sorted('PASS' if t['pass'] else 'FAIL' for t in results['targets'])
     assert results['quick'] is True and results['repeats'] == 1
-    assert 0 <= results['ros_domain_id'] <= 101
-    assert set(results['examples']) == set(EXAMPLES)
-    for example in EXAMPLES:
-        figures = results['examples'][example]
-        assert figures['control_period_s'] == 0.001
-        for section, keys in PER_EXAMPLE.items():
-            for key in keys:
-                assert key in figures[section], (example, section, key)
-        assert (figures['graph']['transport'], figures['graph_dds']['transport']) == (
-            'in_process', 'dds')
-        assert isinstance(figures['processes']['complete'], bool)
-        assert isinstance(figures['processes']['placement_independent'], bool)
-        split = figures['split']
-        for key in ('in_process_steps_per_second', 'direct_steps_per_second',
-                    'processes_steps_per_second'):
-            assert split[key] > 0, (key, split)
-        assert split['ratio_to_core_bound'] > 1
+    assert (results['ros_domain_id'], results['ros_domain_from']) == (domain, 'ROS_DOMAIN_ID')
+    assert list(results['examples']) == [example]
+    figures = results['examples'][example]
+    assert figures['control_period_s'] == 0.001
+    for section, keys in PER_EXAMPLE.items():
+        for key in keys:
+            assert key in figures[section], (section, key)
+    assert (figures['graph']['transport'], figures['graph_dds']['transport']) == (
+        'in_process', 'dds')
+    assert figures['processes']['ros_domain_id'] == domain
+    assert isinstance(figures['processes']['complete'], bool)
+    assert isinstance(figures['processes']['placement_independent'], bool)
+    split = figures['split']
+    for key in ('in_process_steps_per_second', 'direct_steps_per_second',
+                'processes_steps_per_second'):
+        assert split[key] > 0, (key, split)
+    assert split['ratio_to_core_bound'] > 1
     recorder = results['recorder']
     assert recorder['topics'] == len(topics.TOPICS)
     assert recorder['messages'] == recorder['steps'] * recorder['topics']
@@ -105,3 +105,11 @@ def test_the_bench_refuses_any_other_ros_domain_id(value):
     from arm_ftc.parameters import ConfigError
     with pytest.raises(ConfigError, match=r'^ROS_DOMAIN_ID=.*: .* an integer in 0\.\.101 '):
         requested_domain({'ROS_DOMAIN_ID': value})
+
+
+def test_an_unknown_example_is_one_line_naming_the_examples(tmp_path):
+    run = bench(tmp_path, '--example', 'example3_proposed')
+    lines = run.stderr.splitlines()
+    assert (run.returncode, len(lines)) == (2, 1), run.stderr
+    assert lines[0].startswith('arm-ftc bench: argument --example: '), lines
+    assert all(name in lines[0] for name in ('example3_proposed',) + EXAMPLES), lines

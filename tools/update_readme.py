@@ -95,7 +95,7 @@ def bench_summary():
     if not BENCH.exists():
         return 'Run `make bench` to measure.'
     bench = json.loads(BENCH.read_text())
-    examples = [bench['examples'][name] for name in EXAMPLES]
+    examples = [bench['examples'].get(name, {}) for name in EXAMPLES]  # `--example` times one
     lines = ['| figure | example 1 | example 2 |', '| --- | --- | --- |']
     for label, section, key, fmt in BENCH_ROWS:
         cells = ' | '.join(fmt.format(_figure(e, section, key)) for e in examples)

@@ -29,7 +29,8 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
 5. report    `arm-ftc report` in a subprocess on a synthetic bag of a million messages or more
              (a real short run's messages repeated with increasing times and stamps): seconds
              and peak resident memory.
-6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
+6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess,
+             the two at once.
 7. split     a step split in two (arm_ftc.benchmark.split): the middleware's floor, the graph's
              messages over DDS with empty callbacks (in one process with the recorder's messages
              handed over in-process; one stand-in per process with a subscribed stand-in
@@ -38,6 +39,7 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              the core's is at least (floor + core) / core. The in-process graph runs close to
              `direct` (the executor's dispatch is what it adds).
 """
+from concurrent.futures import ThreadPoolExecutor
 import json
 import math
 import os
@@ -52,11 +54,10 @@ import tempfile
 import time
 
 from arm_ftc import topics
-from arm_ftc.analysis.report import config_directory
 from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_metadata, bag_topics, read_raw
 from arm_ftc.bag.writer import BagWriter
-from arm_ftc.benchmark import split, urdf
+from arm_ftc.benchmark import EXAMPLES, split, urdf
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
 from arm_ftc.nodes.writer_process import BackgroundBagWriter
@@ -67,7 +68,6 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
-EXAMPLES = ('example1_proposed', 'example2_proposed')
 NODE_PROCESSES = ('plant', 'reference', 'command_filter', 'controller', 'recorder')
 ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_ftc package
 
@@ -76,10 +76,12 @@ FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
         'process_long': 6.0, 'writer_steps': 50_000, 'template_duration': 1.0,
         'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
         'floor_steps': 20_000, 'floor_process_steps': 6_000}
-QUICK = {'core_duration': 0.2, 'graph_duration': 0.2, 'process_short': 0.05,
-         'process_long': 0.25, 'writer_steps': 2_000, 'template_duration': 0.1,
-         'report_messages': 16_000, 'memory_short': 0.1, 'memory_long': 0.5, 'floor_steps': 400,
-         'floor_process_steps': 400}
+# Quick: each section runs, but as briefly as it can; its time is mostly processes starting.
+QUICK = {'core_duration': 0.1, 'graph_duration': 0.1, 'process_short': 0.02,
+         'process_long': 0.1, 'writer_steps': 2_000, 'template_duration': 0.05,
+         'report_messages': 2_000, 'memory_short': 0.05, 'memory_long': 0.1,
+         'floor_steps': split.WARM_UP_STEPS + 100,
+         'floor_process_steps': split.WARM_UP_STEPS + 100}
 
 TARGETS = {
     'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
@@ -641,9 +643,15 @@ def peak_rss_of_sim(config_path, duration, work):
 
 
 def bench_memory(config_path, short, long, work):
-    """Compare the peak RSS of a short and a long `arm-ftc sim` run."""
-    rss_s, wall_s, err_s = peak_rss_of_sim(config_path, short, work / 'memory_short')
-    rss_l, wall_l, err_l = peak_rss_of_sim(config_path, long, work / 'memory_long')
+    """
+    Compare the peak RSS of a short and a long `arm-ftc sim` run.
+
+    The two run at once: each child's peak is its own, and neither is timed.
+    """
+    with ThreadPoolExecutor(2) as pool:
+        runs = [pool.submit(peak_rss_of_sim, config_path, duration, work / f'memory_{kind}')
+                for kind, duration in (('short', short), ('long', long))]
+        (rss_s, wall_s, err_s), (rss_l, wall_l, err_l) = (run.result() for run in runs)
     ok = rss_s and rss_l and not err_s and not err_l
     return {'short_duration_s': short, 'long_duration_s': long, 'short_peak_rss_mib': rss_s,
             'long_peak_rss_mib': rss_l, 'short_wall_s': wall_s, 'long_wall_s': wall_l,
@@ -693,14 +701,17 @@ def _check(key, value):
 
 def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
     """
-    Run every measurement; return the results as a JSON-ready dict.
+    Run every measurement, of each of `examples` and of the recording; return a JSON-ready dict.
 
     A ROS_DOMAIN_ID the bench cannot use is a ConfigError, raised before any work.
     """
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     domain, domain_from = bench_domain()
     sizes = QUICK if quick else FULL
-    config_dir = Path(config_dir) if config_dir else config_directory()
+    if not config_dir:
+        from arm_ftc.analysis.report import config_directory  # loads matplotlib: only if needed
+        config_dir = config_directory()
+    config_dir = Path(config_dir)
     log(f'[bench] node processes on ROS domain {domain} ({domain_from})')
     results = {'quick': quick, 'repeats': repeats, 'sizes': dict(sizes),
                'python': sys.version.split()[0], 'platform': platform.platform(),
@@ -911,9 +922,10 @@ def _problems(section):
     return list(dict.fromkeys(lines))
 
 
-def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None):
+def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None,
+         examples=EXAMPLES):
     """Run the benchmark, print its table and write the figures to `json_path`."""
-    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir)
+    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir, examples=examples)
     print(format_table(results))
     path = Path(json_path)
     path.parent.mkdir(parents=True, exist_ok=True)
