@@ -11,18 +11,26 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              nodes.in_process): steps per second, real-time factor, time per step over the core
              loop's. Measured again with every message over DDS (`transport="dds"`), as in
              `--join-network` runs, side by side (`graph_dds`; not a target).
-3. processes one node per process (plant, reference, command_filter, controller, recorder), on a
-             ROS domain of the bench's own with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST. The wall
-             time from starting the five processes to the exit of the last one includes start-up
-             and discovery; a short and a long run cancel it: time per step =
-             (T_long - T_short) / (steps_long - steps_short). Each bag must hold every step, and
-             the long run's q must equal the one-process graph's, bit for bit.
-4. recorder  BagWriter.write_many alone, one call of 9 messages per step as the recorder makes
-             it, with the CDR bytes of a real recorded run: messages per second.
+3. processes one node per process (plant, reference, command_filter, controller, recorder), with
+             ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, on the environment's ROS_DOMAIN_ID, else on
+             a domain the bench finds free (`bench_domain`). The wall time from starting the five
+             processes to the exit of the last one includes start-up and discovery; a short and a
+             long run cancel it: time per step = (T_long - T_short) / (steps_long - steps_short).
+             Each bag must hold every step, and the long run's q must equal the one-process
+             graph's, bit for bit.
+4. recorder  the recorder's bag writing alone, with the CDR bytes of a real recorded run, one call
+             of 9 messages a step as the recorder makes it, from the first write to the bag
+             closed: mcap's Writer in-process (BagWriter.write_many), messages per second; beside
+             it, in the same repeats, BackgroundBagWriter as the recorder writes through it
+             (batches over a pipe to a writer process, nodes.writer_process): messages per CPU
+             second of the caller's process (what the steps pay to hand their rows over) and per
+             second of wall time (until the writer process has closed the bag). Its writer
+             process has started before the first write, as the recorder's has before step 0.
 5. report    `arm-ftc report` in a subprocess on a synthetic bag of a million messages or more
              (a real short run's messages repeated with increasing times and stamps): seconds
              and peak resident memory.
-6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess.
+6. memory    peak resident memory of `arm-ftc sim` runs of 20 s and 200 s, each in a subprocess,
+             the two at once.
 7. split     a step split in two (arm_ftc.benchmark.split): the middleware's floor, the graph's
              messages over DDS with empty callbacks (in one process with the recorder's messages
              handed over in-process; one stand-in per process with a subscribed stand-in
@@ -31,6 +39,7 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              the core's is at least (floor + core) / core. The in-process graph runs close to
              `direct` (the executor's dispatch is what it adds).
 """
+from concurrent.futures import ThreadPoolExecutor
 import json
 import math
 import os
@@ -45,21 +54,20 @@ import tempfile
 import time
 
 from arm_ftc import topics
-from arm_ftc.analysis.report import config_directory
 from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_metadata, bag_topics, read_raw
 from arm_ftc.bag.writer import BagWriter
-from arm_ftc.benchmark import split, urdf
+from arm_ftc.benchmark import EXAMPLES, split, urdf
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
-from arm_ftc.parameters import load_config
+from arm_ftc.nodes.writer_process import BackgroundBagWriter
+from arm_ftc.parameters import ConfigError, load_config
 from arm_ftc.runner import run_graph
 import numpy as np
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
-EXAMPLES = ('example1_proposed', 'example2_proposed')
 NODE_PROCESSES = ('plant', 'reference', 'command_filter', 'controller', 'recorder')
 ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_ftc package
 
@@ -68,10 +76,12 @@ FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
         'process_long': 6.0, 'writer_steps': 50_000, 'template_duration': 1.0,
         'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
         'floor_steps': 20_000, 'floor_process_steps': 6_000}
-QUICK = {'core_duration': 0.2, 'graph_duration': 0.2, 'process_short': 0.05,
-         'process_long': 0.25, 'writer_steps': 2_000, 'template_duration': 0.1,
-         'report_messages': 16_000, 'memory_short': 0.1, 'memory_long': 0.5, 'floor_steps': 400,
-         'floor_process_steps': 400}
+# Quick: each section runs, but as briefly as it can; its time is mostly processes starting.
+QUICK = {'core_duration': 0.1, 'graph_duration': 0.1, 'process_short': 0.02,
+         'process_long': 0.1, 'writer_steps': 2_000, 'template_duration': 0.05,
+         'report_messages': 2_000, 'memory_short': 0.05, 'memory_long': 0.1,
+         'floor_steps': split.WARM_UP_STEPS + 100,
+         'floor_process_steps': split.WARM_UP_STEPS + 100}
 
 TARGETS = {
     'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
@@ -104,14 +114,46 @@ def _child_env(**extra):
 RECORDER_GRACE = 10.0  # s the recorder may take to finish after the loop's four nodes ended
 
 
+DOMAINS = range(102)  # ROS 2's advice on Linux: higher ones reach into the ephemeral ports
+
+
 def domain_id(pid=None):
-    """Return the bench's own ROS domain, from its pid, in 0..101 (the ids Fast DDS allows)."""
-    return (os.getpid() if pid is None else pid) % 102
+    """Return the bench's own ROS domain, from its pid, in DOMAINS."""
+    return (os.getpid() if pid is None else pid) % len(DOMAINS)
+
+
+def requested_domain(environ=None):
+    """
+    Return the ROS domain that ROS_DOMAIN_ID sets in `environ` (default os.environ), or None.
+
+    Unset or empty, it sets none. Raise ConfigError for anything but an integer in DOMAINS.
+    """
+    text = (os.environ if environ is None else environ).get('ROS_DOMAIN_ID', '')
+    if not text:
+        return None
+    if not (text.isascii() and text.isdigit() and int(text) in DOMAINS):
+        raise ConfigError(f'ROS_DOMAIN_ID={text!r}: the bench runs on that domain, which must be '
+                          f'an integer in {DOMAINS[0]}..{DOMAINS[-1]} (unset, the bench picks '
+                          'a free one)')
+    return int(text)
+
+
+def bench_domain(environ=None):
+    """
+    Return (the ROS domain of the bench's node processes, where it came from).
+
+    The user's ROS_DOMAIN_ID when it is set (the user chose it: it is taken as it is), else the
+    first domain free_domain finds from the bench's own (domain_id).
+    """
+    requested = requested_domain(environ)
+    if requested is not None:
+        return requested, 'ROS_DOMAIN_ID'
+    return free_domain(domain_id()), 'free'
 
 
 def free_domain(first, tries=6, listen=1.0):
     """
-    Return the first of first, first+1, ... (mod 102) with no node on this host.
+    Return the first of first, first+1, ... (mod len(DOMAINS)) with no node on this host.
 
     A domain is free when no node is seen on it within `listen` s; `first` is returned when
     every one tried is busy. Another run on the same domain would mix its messages with the
@@ -121,7 +163,7 @@ def free_domain(first, tries=6, listen=1.0):
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
         for i in range(tries):
-            domain = (first + i) % 102
+            domain = (first + i) % len(DOMAINS)
             context = rclpy.Context()
             rclpy.init(args=[], context=context, domain_id=domain,
                        signal_handler_options=SignalHandlerOptions.NO)
@@ -451,30 +493,88 @@ def _add_topics(writer, types):
         writer.add_topic(name, type_name, [topics.GRAPH_QOS])
 
 
+WRITER_START_TIMEOUT = 60.0  # s a writer process may take to open its bag on a loaded machine
+
+
+def started_background_writer(directory):
+    """
+    Return a BackgroundBagWriter of `directory` once its writer process has opened the bag.
+
+    Also return the seconds that took. The writer process makes the .mcap file when it makes its
+    BagWriter, its first call, after its imports.
+    """
+    start = time.perf_counter()
+    writer = BackgroundBagWriter(directory, overwrite=True)
+    while not writer.mcap_path.exists():
+        if time.perf_counter() - start > WRITER_START_TIMEOUT:
+            writer.close()  # raises BagWriteError when the writer process ended
+            raise RuntimeError(f'the writer process did not open {writer.mcap_path} within '
+                               f'{WRITER_START_TIMEOUT:g} s')
+        time.sleep(0.001)
+    return writer, time.perf_counter() - start
+
+
+def time_writer(writer, types, step_rows):
+    """
+    Write `step_rows` with `writer`, one write_many a step, and close it.
+
+    Return (CPU s of this process, wall s), both from the first write to the bag closed; the
+    topics are added before, as the recorder adds them at its start-up. Of a
+    BackgroundBagWriter the CPU time is what the caller's process pays to hand the rows over
+    (its write_many calls and its sender thread's pickling), and its wall time is not: a caller
+    that writes as fast as this one outruns the writer process, which then holds it up.
+    """
+    _add_topics(writer, types)
+    write_many = writer.write_many
+    cpu, start = time.process_time(), time.perf_counter()
+    for rows in step_rows:
+        write_many(rows)
+    writer.close()
+    return time.process_time() - cpu, time.perf_counter() - start
+
+
 def bench_writer(template, types, steps, period_ns, repeats, work):
-    """Time BagWriter.write_many, one call per step with a row per topic, as the recorder."""
-    # the rows are made beforehand: the figure is the writer's alone
+    """
+    Time the recorder's bag writing: mcap's Writer in-process and BackgroundBagWriter.
+
+    One write_many call a step with a row per topic, as the recorder makes them, for each
+    writer in turn in every repeat (the order alternates). The two bags must be equal, byte
+    for byte, as BackgroundBagWriter promises.
+    """
+    # the rows are made beforehand: the figures are the writers' alone
     step_rows = [[(topic, data, i * period_ns) for topic, data in template[i % len(template)]]
                  for i in range(steps)]
     messages = sum(len(r) for r in step_rows)
-    rates, size = [], 0
+    rates, handed, closed, start_ups, same, size = [], [], [], [], True, 0
     for repeat in range(repeats):
-        directory = work / f'writer_{repeat}'
-        writer = BagWriter(directory, overwrite=True)
-        _add_topics(writer, types)
-        start = time.perf_counter()
-        write_many = writer.write_many
-        for rows in step_rows:
-            write_many(rows)
-        writer.close()
-        wall = time.perf_counter() - start
-        rates.append(messages / wall)
-        size = sum(f.stat().st_size for f in directory.glob('*.mcap'))
+        bags = {}
+        order = ('in_process', 'background') if repeat % 2 == 0 else ('background', 'in_process')
+        for kind in order:
+            directory = work / f'writer_{repeat}' / kind / 'bag'  # one name: the same bytes
+            if kind == 'in_process':
+                _cpu, wall = time_writer(BagWriter(directory, overwrite=True), types, step_rows)
+                rates.append(messages / wall)
+            else:
+                writer, start_up = started_background_writer(directory)
+                cpu, wall = time_writer(writer, types, step_rows)
+                start_ups.append(start_up)
+                handed.append(messages / cpu)
+                closed.append(messages / wall)
+            bags[kind] = next(directory.glob('*.mcap')).read_bytes()
+        same = same and bags['in_process'] == bags['background']
+        size = len(bags['in_process'])
     return {'topics': len(types), 'steps': steps, 'messages': messages,
             'cdr_bytes_per_step': sum(len(d) for _t, d in template[0]),
             'bag_bytes': size, 'messages_per_second': _median(rates),
             'steps_per_second': _median(rates) / len(types) if rates else None,
-            'runs_messages_per_second': rates}
+            'runs_messages_per_second': rates,
+            'background_handover_messages_per_cpu_second': _median(handed),
+            'background_messages_per_second': _median(closed),
+            'background_start_up_s': _median(start_ups),
+            'background_same_bytes': same,
+            'runs_background_handover_messages_per_cpu_second': handed,
+            'runs_background_messages_per_second': closed,
+            'runs_background_start_up_s': start_ups}
 
 
 # ------------------------------------------------------------------------------- 5.: report
@@ -543,9 +643,15 @@ def peak_rss_of_sim(config_path, duration, work):
 
 
 def bench_memory(config_path, short, long, work):
-    """Compare the peak RSS of a short and a long `arm-ftc sim` run."""
-    rss_s, wall_s, err_s = peak_rss_of_sim(config_path, short, work / 'memory_short')
-    rss_l, wall_l, err_l = peak_rss_of_sim(config_path, long, work / 'memory_long')
+    """
+    Compare the peak RSS of a short and a long `arm-ftc sim` run.
+
+    The two run at once: each child's peak is its own, and neither is timed.
+    """
+    with ThreadPoolExecutor(2) as pool:
+        runs = [pool.submit(peak_rss_of_sim, config_path, duration, work / f'memory_{kind}')
+                for kind, duration in (('short', short), ('long', long))]
+        (rss_s, wall_s, err_s), (rss_l, wall_l, err_l) = (run.result() for run in runs)
     ok = rss_s and rss_l and not err_s and not err_l
     return {'short_duration_s': short, 'long_duration_s': long, 'short_peak_rss_mib': rss_s,
             'long_peak_rss_mib': rss_l, 'short_wall_s': wall_s, 'long_wall_s': wall_l,
@@ -564,7 +670,9 @@ SECTION_FIELDS = {
                'ratio', 'errors'),
     'split': ('in_process_steps_per_second', 'direct_steps_per_second', 'added_steps_per_second',
               'processes_steps_per_second', 'ratio_to_core_bound'),
-    'recorder': ('topics', 'messages', 'messages_per_second'),
+    'recorder': ('topics', 'messages', 'messages_per_second',
+                 'background_handover_messages_per_cpu_second', 'background_messages_per_second',
+                 'background_start_up_s', 'background_same_bytes'),
     'report': ('messages', 'seconds', 'peak_rss_mib', 'errors'),
 }
 
@@ -592,15 +700,23 @@ def _check(key, value):
 
 
 def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
-    """Run every measurement; return the results as a JSON-ready dict."""
+    """
+    Run every measurement, of each of `examples` and of the recording; return a JSON-ready dict.
+
+    A ROS_DOMAIN_ID the bench cannot use is a ConfigError, raised before any work.
+    """
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+    domain, domain_from = bench_domain()
     sizes = QUICK if quick else FULL
-    config_dir = Path(config_dir) if config_dir else config_directory()
-    domain = free_domain(domain_id())
+    if not config_dir:
+        from arm_ftc.analysis.report import config_directory  # loads matplotlib: only if needed
+        config_dir = config_directory()
+    config_dir = Path(config_dir)
+    log(f'[bench] node processes on ROS domain {domain} ({domain_from})')
     results = {'quick': quick, 'repeats': repeats, 'sizes': dict(sizes),
                'python': sys.version.split()[0], 'platform': platform.platform(),
                'cpus': os.cpu_count(), 'load_average_start': list(os.getloadavg()),
-               'ros_domain_id': domain, 'examples': {}}
+               'ros_domain_id': domain, 'ros_domain_from': domain_from, 'examples': {}}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_') as tmp:
         tmp = Path(tmp)
@@ -651,8 +767,8 @@ def bench_example(log, config_path, sizes, repeats, work, domain):
 def bench_recording(log, config_path, sizes, repeats, tmp, source):
     """Time the recorder alone and the report on a long bag (sections 4 and 5)."""
     period_ns = round(_config(config_path, 1.0)['control_period'] * 1e9)
-    log(f"[bench] recorder alone: BagWriter.write_many ({sizes['writer_steps']} steps, "
-        f'{repeats} x)')
+    log(f"[bench] recorder alone: BagWriter and BackgroundBagWriter ({sizes['writer_steps']} "
+        f'steps, {repeats} x)')
     template = _guarded(log, 'template run', record_template, config_path,
                         sizes['template_duration'], tmp / 'template')
     if isinstance(template, dict):  # no real messages to write: both figures are missing
@@ -758,8 +874,14 @@ def format_table(results):
         cells('memory', 'long_peak_rss_mib', 1))
     row('  ratio', cells('memory', 'ratio', 3, target='memory_ratio'), '<= 1.2')
     rec, rep = results['recorder'], results['report']
-    row(f"recorder alone (write_many, {rec.get('topics', '-')} topics), msg/s",
+    row(f"recorder alone ({rec.get('topics', '-')} topics), mcap's Writer in-process, msg/s",
         first(_num(rec.get('messages_per_second'))))
+    row("  BackgroundBagWriter, handed over, msg per CPU s of the caller's process",
+        first(_num(rec.get('background_handover_messages_per_cpu_second'))))
+    row('  BackgroundBagWriter, to the bag closed, msg/s',
+        first(_num(rec.get('background_messages_per_second'))))
+    row('  writer process start-up, s', first(_num(rec.get('background_start_up_s'), 2)))
+    row("  the two bags' bytes equal", first(_num(rec.get('background_same_bytes'))))
     report_verdict = ' PASS' if passed.get(('', 'report_seconds')) else ' FAIL'
     row(f"report on {rep.get('messages') or sizes['report_messages']:,}-message bag, s",
         first(_num(rep.get('seconds'), 2) + report_verdict), '< 10')
@@ -800,9 +922,10 @@ def _problems(section):
     return list(dict.fromkeys(lines))
 
 
-def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None):
+def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None,
+         examples=EXAMPLES):
     """Run the benchmark, print its table and write the figures to `json_path`."""
-    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir)
+    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir, examples=examples)
     print(format_table(results))
     path = Path(json_path)
     path.parent.mkdir(parents=True, exist_ok=True)
