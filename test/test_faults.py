@@ -2,8 +2,12 @@
 Each node in its own process: a peer that dies, and Ctrl-C.
 
 The survivors of a killed peer name what they wait for and exit non-zero instead of hanging; on
-Ctrl-C every node exits 0. Either way the recorder's bag keeps the steps made.
+Ctrl-C every node exits 0, once the recorder has the step under way whole, even from a node the
+machine delays; a second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
+steps made, and a bag that ends on a step received in part says so in one line (the recorder's
+count of such steps is also tested on its own).
 """
+import re
 import signal
 import sys
 import time
@@ -11,9 +15,10 @@ import time
 from arm_ftc import topics
 from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_topics
+from arm_ftc.nodes.recorder import RecorderNode
+from arm_ftc.runner import graph_context, ros_arguments
 from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
 import numpy as np
-import pytest
 
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
 STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
@@ -21,6 +26,8 @@ START_TIMEOUT = 120.0  # s for five processes to start and find each other, howe
 # The plant also gives its peers peer_timeout to appear, and five processes that start at once
 # on a loaded machine can be seconds apart: PEER_TIMEOUT where no test waits it out.
 PEER_TIMEOUT = 30.0
+SECOND_SIGNAL_BOUND = 2.5  # s from a second SIGINT to the end of every node; the wait it ends
+# would last until spinning.COMPLETE_STEP_WAIT (3.5 s) after the first
 
 
 def node_command(node, bag, peer_timeout):
@@ -118,17 +125,15 @@ def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
     assert_whole_steps(bag, report)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'after a signal the recorder closes its bag once 0.2 s passed without a message '
-    '(nodes/common.run_node: drain(quiet=0.2)), though its queues hold an incomplete step'))
 def test_ctrl_c_while_a_node_is_stalled_still_ends_the_bag_on_a_whole_step(tmp_path):
     """
     Ctrl-C while the controller does not run for a second, as a loaded machine may do.
 
     The controller is stopped (SIGSTOP) before the signals and continued a second later, so
-    the step in flight completes only then. The same happens to a sample the recorder's reader
-    lost in a full transport buffer: reliable delivery repairs it only after Fast DDS's next
-    heartbeat, up to 3 s later, and meanwhile the later samples of its topic wait behind it.
+    the step in flight completes only then: the recorder waits for it, and the other nodes go on
+    answering until it has left (GraphNode.incomplete). The same wait covers a sample the
+    recorder's reader lost in a full transport buffer: reliable delivery repairs it only after
+    Fast DDS's next heartbeat, up to 3 s later, and only while its writer is still there.
     """
     bag = tmp_path / 'bag'
     with start_graph(bag, tmp_path, ros_domain_id(2), PEER_TIMEOUT) as processes:
@@ -142,3 +147,107 @@ def test_ctrl_c_while_a_node_is_stalled_still_ends_the_bag_on_a_whole_step(tmp_p
         report = processes.report()
     assert statuses == dict.fromkeys(NODES, 0), report
     assert_whole_steps(bag, report)
+    assert 'incomplete step' not in processes.stderr('recorder'), report
+
+
+def test_a_second_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_path):
+    """
+    A second Ctrl-C while the recorder waits for the step of a stopped controller.
+
+    Every node still running then exits 0 at once, and the recorder's bag ends on the step it
+    got in part, which one warning line names with what it lacks, as the bag's counts show.
+    """
+    bag = tmp_path / 'bag'
+    with start_graph(bag, tmp_path, ros_domain_id(3), PEER_TIMEOUT) as processes:
+        wait_until_under_way(processes, bag)
+        processes['controller'].send_signal(signal.SIGSTOP)
+        time.sleep(0.3)  # the plant's next step is out, and the controller cannot answer it
+        for node in NODES:
+            processes[node].send_signal(signal.SIGINT)
+        time.sleep(0.5)
+        for node in NODES:  # the stopped controller gets them once it continues
+            processes[node].send_signal(signal.SIGINT)
+        again = time.monotonic()
+        running = [node for node in NODES if node != 'controller']
+        statuses = processes.wait(running, what='after a second SIGINT')
+        took = time.monotonic() - again
+        processes['controller'].send_signal(signal.SIGCONT)
+        statuses.update(processes.wait(['controller'], what='after SIGCONT'))
+        report = f'second SIGINT: all but the controller ended {took:.1f} s later\n' + \
+            processes.report()
+        recorder = processes.stderr('recorder')
+    assert statuses == dict.fromkeys(NODES, 0), report
+    assert took < SECOND_SIGNAL_BOUND, report
+    notes = [line for line in recorder.splitlines() if 'incomplete step' in line]
+    assert len(notes) == 1, report
+    assert_note_matches_the_bag(notes[0], bag, report)
+
+
+def assert_note_matches_the_bag(note, bag, report):
+    """
+    Assert that the recorder's note names the topics the bag's counts show behind, and by how much.
+
+    'the bag ends on N incomplete step(s): nothing came on step K on /a (node), ...' (or 'from
+    step K' when the later steps lack it too): a topic named under step K holds K messages,
+    every other the bag's K0 + N, where K0 is the first step named; the reference's may hold
+    one more (assert_whole_steps).
+    """
+    found = re.search(r'the bag ends on (\d+) incomplete steps?: nothing came (.*)$', note)
+    assert found, note
+    lacking = {name: int(step)
+               for step, names in re.findall(r'(?:on|from) step (\d+) on ([^;]*)', found[2])
+               for name in re.findall(r'(/\S+) \(', names)}
+    assert lacking, note
+    steps = min(lacking.values()) + int(found[1])
+    counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
+    expected = {name: lacking.get(name, steps) for name in counts}
+    ahead = '/' + topics.DESIRED_JOINT_STATES.name
+    if ahead not in lacking and counts[ahead] == steps + 1:
+        expected[ahead] = steps + 1  # the next step's, sent ahead
+    assert counts == expected, f'{note}\n{counts}\n{report}'
+
+
+def test_the_recorder_counts_the_steps_it_got_in_part(tmp_path, config_path, capfd):
+    """
+    The count that the recorder's wait after a signal and its note at the end both read.
+
+    The reference's message sent a step ahead makes no step part-received on its own; a step
+    with some of its topics is one, and the note, one warning line when the bag closes, names
+    the topics it lacks from which step, as the bag's counts show.
+    """
+    bag = tmp_path / 'bag'
+    overrides = {'duration': 0.01, 'recorder.output': str(bag), 'recorder.overwrite': True}
+    answers = [f'/{t.name}' for t in topics.TOPICS[3:]]  # what the controller's answer brings
+    named = ('/command_filter/input (controller), /command_filter/output (command_filter), '
+             '/command_filter/state (command_filter), /effort_controller/commands (controller), '
+             '/controller/parameter_estimates (controller), /controller/state (controller)')
+    two_steps = ('the bag ends on 2 incomplete steps: nothing came from step 1 on '
+                 f'{named}; on step 2 on /clock (plant)')
+    with graph_context(ros_arguments(config_path('example1_proposed'), overrides)) as context:
+        recorder = RecorderNode(context=context, subscribe=False)
+        try:
+            def take(*sent):
+                for topic in sent:
+                    recorder.intake[topic](b'\0\1\0\0')
+
+            take(*topics.TOPICS)
+            take(topics.DESIRED_JOINT_STATES)  # step 1's, sent ahead
+            assert recorder._queued_steps() == (1, 0, {})
+            assert not recorder.incomplete() and recorder.incomplete_note() == ''
+            take(topics.CLOCK, topics.JOINT_STATES)
+            assert recorder._queued_steps() == (1, 1, dict.fromkeys(answers, 1))
+            assert recorder.incomplete()
+            assert recorder.incomplete_note() == (
+                f'the bag ends on 1 incomplete step: nothing came on step 1 on {named}')
+            take(topics.JOINT_STATES, topics.DESIRED_JOINT_STATES)  # step 2, its clock lost
+            assert recorder._queued_steps() == (1, 2, {**dict.fromkeys(answers, 1), '/clock': 2})
+            assert recorder.incomplete_note() == two_steps
+            recorder.finish()
+        finally:
+            recorder.destroy_node()  # finishes again: nothing more to say
+    notes = [line for line in capfd.readouterr().err.splitlines() if 'incomplete step' in line]
+    assert len(notes) == 1 and notes[0].endswith(two_steps), notes
+    counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
+    assert counts == {'/clock': 2, '/joint_states': 3, '/desired_joint_states': 3,
+                      **dict.fromkeys(answers, 1)}
+    assert_note_matches_the_bag(two_steps, bag, '')

@@ -18,6 +18,7 @@ import time
 from arm_ftc.analysis.run import load_run, run_info
 from arm_ftc.bag.reader import bag_topics
 from arm_ftc.blocks import simulate
+from arm_ftc.nodes.spinning import COMPLETE_STEP_WAIT, STOP_BUDGET, Stopping
 from arm_ftc.parameters import load_config
 from arm_ftc.runner import run_graph
 from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
@@ -350,6 +351,34 @@ def test_a_signal_ends_a_node_whose_callback_is_stuck(tmp_path):
     assert 'the executor did not stop within 0.6 s' in err and 'Traceback' not in err, err
     assert (bag / 'metadata.yaml').is_file()  # closed from the main thread
     assert run_info(bag)['interrupted'] == 'SIGTERM'
+
+
+def test_after_a_signal_a_worker_is_stuck_once_its_spins_stop_returning():
+    """
+    A worker may drain past STOP_BUDGET while its spins return, up to the caps (in_worker).
+
+    Stuck: no spin returned for STOP_BUDGET since the signal, or the work went on past
+    STOP_BUDGET + COMPLETE_STEP_WAIT from the first signal, or STOP_BUDGET from a second.
+    """
+    signals = ['SIGINT', 'SIGTERM']
+    stop = Stopping()
+    stop.beat = 0.0
+    stop.note(1, 100.0)
+    assert stop.stuck(100.0 + STOP_BUDGET - 0.05, signals) is None
+    assert 'within 0.6 s of SIGINT' in str(stop.stuck(100.0 + STOP_BUDGET + 0.05, signals))
+    stop.beat = 102.0  # a drain that waits for a step: its spins return
+    assert stop.stuck(102.0 + STOP_BUDGET - 0.05, signals) is None
+    assert 'within 0.6 s of its last spin, 2.0 s after SIGINT' in str(
+        stop.stuck(102.0 + STOP_BUDGET + 0.05, signals))
+    cap = 100.0 + STOP_BUDGET + COMPLETE_STEP_WAIT
+    stop.beat = cap
+    assert stop.stuck(cap - 0.05, signals) is None
+    assert 'within 4.1 s of SIGINT' in str(stop.stuck(cap + 0.05, signals))
+    stop.note(2, 101.5)
+    stop.beat = 102.0
+    assert stop.stuck(101.5 + STOP_BUDGET - 0.05, signals) is None
+    assert 'within 0.6 s of a second signal, SIGTERM' in str(
+        stop.stuck(101.5 + STOP_BUDGET + 0.05, signals))
 
 
 def session_processes(session):

@@ -47,6 +47,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a node run on its own
+RECORDER = 'recorder'  # the recorder's node name: the reader each lockstep node stays for
 
 
 class GraphNode(Node):
@@ -108,6 +109,23 @@ class GraphNode(Node):
     def progress(self):
         """Return a count that grows with every input the node answered (drain watches it)."""
         return self.steps_answered
+
+    def incomplete(self):
+        """
+        Tell whether the recorded run may still lack a message of this node (drain waits).
+
+        In lockstep, true while the graph's recorder still reads what the node published: the
+        node then goes on answering, so that a step a delayed node holds up still completes,
+        and its publishers stay for Fast DDS to repair a sample the recorder lost, until the
+        recorder has left, its last step whole (RecorderNode.incomplete). In-process, or with
+        no recorder, it is false.
+        """
+        if not self.lockstep:
+            return False
+        namespace = self.get_namespace()
+        return any(i.node_name == RECORDER and i.node_namespace == namespace
+                   for p in self.graph_publishers if p.matched and p.dds
+                   for i in self.get_subscriptions_info_by_topic(p.publisher.topic_name))
 
     def wall_timer(self, period, callback):
         """Create a timer of `period` s of wall time (the steady clock, whatever use_sim_time)."""
@@ -555,11 +573,12 @@ def run_node(node_class, args=None):
     bad file or value is one line and no DDS participant is made; `-h` or `--help` prints the
     node's usage (arm_ftc.usage). The node is spun like the one-process runner spins the graph
     (arm_ftc.nodes.spinning): EventsExecutor in a worker thread, signals noted in the main
-    thread; after a signal the plant publishes no further step and the other nodes answer what
-    is in flight before they exit, the recorder last, with its bag closed. A signal ends the
-    process within about a second: if a callback does not return (spinning.ExecutorStuck), the
-    recorder's bag is closed from the main thread and the process exits with 128 + the signal's
-    number.
+    thread. After a signal the plant publishes no further step and the other nodes answer what
+    is in flight: the recorder closes its bag once its last step is whole (or after
+    spinning.COMPLETE_STEP_WAIT), and the others leave once it has (GraphNode.incomplete); a
+    second signal ends the wait at once. A signal ends the process within about a second when
+    nothing is delayed: if a callback does not return (spinning.ExecutorStuck), the recorder's
+    bag is closed from the main thread and the process exits with 128 + the signal's number.
 
     The node logs one INFO line at start (what it waits for, the parameter file), one every
     PROGRESS_PERIOD s of wall time while it runs, and one at its end (steps, sim time, wall
@@ -596,10 +615,11 @@ def run_node(node_class, args=None):
         node.wall_timer(PROGRESS_PERIOD, node.log_progress)
         interrupted = []
         try:
-            # A signal reaches every node of a launch at once: all but the halted plant go on
-            # answering what is in flight, so the step under way completes in the bag. The
-            # recorder also drains after a normal end, for the last messages of the others, and
-            # so does every node of a free-running graph, whose end comes from the plant.
+            # A signal reaches every node of a launch at once: all go on answering what is in
+            # flight (the plant publishes no further step) until the recorder has the step
+            # under way whole and has left, so that step completes in the bag. The recorder
+            # also drains after a normal end, for the last messages of the others, and so does
+            # every node of a free-running graph, whose end comes from the plant.
             with stop_signals() as interrupted:
                 node.get_logger().info(node.start_line(params_files))
                 spin_until(spinner, finished, interrupted, getattr(node, 'halt', None),

@@ -104,11 +104,14 @@ class RecorderNode(GraphNode):
         self.filing = Filing(cfg.model, cfg['lockstep'], self.period_ns, self.steps,
                              dict(zip(self.names, topics.TOPICS))) if subscribe else None
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
+        self.ahead_name = self.names[topics.TOPICS.index(topics.DESIRED_JOINT_STATES)]
         self.lockstep = self.config['lockstep']
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
         self.latched = []  # (name, bytes) of once-published topics, written ahead of the next step
+        self.latched_names = []
         for topic in topics.latched_topics(cfg.model):
             name = self.resolve_topic_name(topic.name)
+            self.latched_names.append(name)
             self.intake[topic] = partial(self._take, self._file_latched, name)
             if subscribe:
                 self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
@@ -218,15 +221,58 @@ class RecorderNode(GraphNode):
         """Messages taken so far, written or still queued for their step."""
         return self.message_count + sum(len(q) for q in self.queues.values())
 
+    def _queued_steps(self):
+        """
+        Return the steps taken in part: (the first, how many, {topic: the first step it lacks}).
+
+        The first is the oldest step not written (in lockstep every topic has as many written).
+        A step is taken in part when a topic has a message queued for it and another none. The
+        reference sends each step's message a step ahead (nodes/reference.py), so its last one
+        queued alone makes no step part-received. Free-running, messages are written as they
+        come: none is.
+        """
+        first = self.written[self.clock_name]
+        if not self.lockstep:
+            return first, 0, {}
+        have = {n: len(self.queues[n]) for n in self.names}
+        count = max(have[n] - (n == self.ahead_name) for n in self.names)
+        if count <= 0:
+            return first, 0, {}
+        lacking = {n: first + have[n] for n in self.names if have[n] < count}
+        lacking.update({n: first for n in self.latched_names if n in self.empty})
+        return first, count, lacking
+
+    def incomplete(self):
+        """Tell whether a step is part-received: drain waits for the rest (GraphNode)."""
+        return self._queued_steps()[1] > 0
+
+    def incomplete_note(self):
+        """Return the line that says which steps the bag would end on in part, or ''."""
+        first, count, lacking = self._queued_steps()
+        if not count:
+            return ''
+        by_step = {}
+        for name, step in lacking.items():
+            by_step.setdefault(step, []).append(f'{name} ({self.publisher_of[name]})')
+        last = first + count - 1
+        parts = [f"{'on' if step == last else 'from'} step {step} on {', '.join(names)}"
+                 for step, names in sorted(by_step.items())]
+        return (f"the bag ends on {count} incomplete step{'s' if count > 1 else ''}: nothing "
+                f"came {'; '.join(parts)}")
+
     def finish(self, run_info=None):
         """
         Write what an interrupted step left queued, then close the bag (idempotent).
 
-        `run_info` (wall-clock figures) goes to run_info.yaml beside the bag, not into it, so
-        that the same configuration still gives the same bag, byte for byte.
+        A step left part-received is said in one warning line (incomplete_note). `run_info`
+        (wall-clock figures) goes to run_info.yaml beside the bag, not into it, so that the same
+        configuration still gives the same bag, byte for byte.
         """
         if self.bag.closed:
             return
+        note = self.incomplete_note()
+        if note:
+            self.get_logger().warning(note)
         try:
             for n, data in self.latched:
                 self.bag.write(n, data, 0)

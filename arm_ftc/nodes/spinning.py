@@ -15,12 +15,12 @@ in ways that shape this module:
   finished run, with the recorder's bag closed and indexed, not as a KeyboardInterrupt raised
   somewhere inside a callback.
 
-A signal ends the work within STOP_BUDGET of wall time, whatever a callback is doing: the worker
-then winds down (answers what is in flight, see drain) and the main thread waits for it that
-long at most. A worker still inside a callback by then is stuck (a huge computation), and no
-thread can be stopped from outside: the caller closes what must be closed from the main thread
-and ends the process with `abandon` (the interpreter cannot exit normally around a thread that
-is inside the executor).
+After a signal the worker winds down: it answers what is in flight (see drain), longer while
+the node's step is incomplete, and the main thread watches it. A worker whose spin has not
+returned for STOP_BUDGET is stuck inside a callback (a huge computation), and no thread can be
+stopped from outside: the caller closes what must be closed from the main thread and ends the
+process with `abandon` (the interpreter cannot exit normally around a thread that is inside
+the executor).
 """
 from contextlib import contextmanager
 import os
@@ -33,17 +33,65 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.task import Future
 
-STOP_BUDGET = 0.6  # s of wall time from a signal to the end of the executor's work
+STOP_BUDGET = 0.6  # s of wall time a spin may take, after a signal, before the worker is stuck
 DRAIN_AFTER_SIGNAL = 0.4  # s at most that a signalled node answers what is in flight
+# s at most that it goes on while its step is incomplete (node.incomplete()): longer than Fast
+# DDS's heartbeat period (3 s), after which a reliable writer sends a lost sample again
+COMPLETE_STEP_WAIT = 3.5
 
 
 class ExecutorStuck(Exception):
-    """The executor did not stop within STOP_BUDGET of a signal; `signal_name` names it."""
+    """The executor did not stop after a signal, `signal_name`; `since` says from when."""
 
-    def __init__(self, signal_name):
-        super().__init__(f'the executor did not stop within {STOP_BUDGET:g} s of {signal_name} '
-                         '(a callback still running, or messages still arriving)')
+    def __init__(self, signal_name, seconds=STOP_BUDGET, since=None):
+        super().__init__(f'the executor did not stop within {seconds:g} s of '
+                         f'{since or signal_name} (a callback still running, or messages '
+                         'still arriving)')
         self.signal_name = signal_name
+
+
+class Stopping:
+    """
+    What a worker and the main thread tell each other (in_worker).
+
+    The main thread counts the signals (`signals`; the first at `first_at`, the second at
+    `again_at`, time.monotonic). The worker notes `beat` each time a spin returns.
+    """
+
+    def __init__(self):
+        self.signals = 0
+        self.first_at = self.again_at = None
+        self.beat = time.monotonic()
+
+    def is_set(self):
+        """Tell whether a signal came."""
+        return self.signals > 0
+
+    def note(self, signals, now):
+        """Note that `signals` have come by `now`."""
+        if self.first_at is None:
+            self.first_at = now
+        elif self.again_at is None:
+            self.again_at = now
+        self.signals = signals
+
+    def stuck(self, now, signals):
+        """
+        Return the ExecutorStuck of a worker overdue at `now`, or None; `signals` by name.
+
+        Overdue is no return from a spin for STOP_BUDGET since the signal, or work that goes on
+        past STOP_BUDGET + COMPLETE_STEP_WAIT from the first signal (STOP_BUDGET from another).
+        """
+        first = signals[0]
+        since = max(self.beat, self.first_at)
+        if now - since > STOP_BUDGET:
+            return ExecutorStuck(first, STOP_BUDGET, None if since == self.first_at else (
+                f'its last spin, {since - self.first_at:.1f} s after {first}'))
+        if now - self.first_at > STOP_BUDGET + COMPLETE_STEP_WAIT:
+            return ExecutorStuck(first, STOP_BUDGET + COMPLETE_STEP_WAIT)
+        if self.again_at is not None and now - self.again_at > STOP_BUDGET:
+            return ExecutorStuck(first, STOP_BUDGET, f'a second signal, {signals[1]}')
+        return None
 
 
 def make_executor(context, kind='events'):
@@ -94,12 +142,13 @@ def spin_until(spinner, finished, interrupted, halt=None, every_second=None, per
     is called once. With `drain_node`, the node then answers what is in flight (drain, `quiet`)
     before this returns: after a signal, and after a normal end if `drain_at_end`. Both run in
     the worker thread. `every_second` runs in the main thread about once a second and once at
-    the end (progress output). Raises ExecutorStuck if the work has not ended STOP_BUDGET after
-    a signal.
+    the end (progress output). Raises ExecutorStuck if the worker is stuck after a signal
+    (in_worker).
     """
     def work(stop):
         while not finished.done() and not stop.is_set():
             spinner.spin_until_future_complete(finished, timeout_sec=period)
+            stop.beat = time.monotonic()
         if drain_node is not None and drain_node.context.ok() and (
                 drain_at_end or stop.is_set()):
             drain(spinner, drain_node, halt, quiet=quiet, stop=stop)
@@ -111,12 +160,14 @@ def in_worker(work, interrupted, halt=None, every_second=None):
     """
     Run `work(stop)` in a worker thread while this thread notes signals in `interrupted`.
 
-    On a signal `halt` is called and the threading.Event `stop` set; `work` must then end within
-    STOP_BUDGET, or ExecutorStuck is raised (the worker is left running). An exception of `work`
-    is raised here.
+    On the first signal `halt` is called. `stop`, a Stopping, counts the signals, and `work`
+    notes in it a beat each time a spin returns: ExecutorStuck is raised (the worker is left
+    running) when no spin returned for STOP_BUDGET after a signal, or when the work goes on
+    STOP_BUDGET + COMPLETE_STEP_WAIT after the first signal, or STOP_BUDGET after a second
+    one. An exception of `work` is raised here.
     """
     failure = []
-    stop = threading.Event()
+    stop = Stopping()
 
     def run():
         try:
@@ -127,17 +178,16 @@ def in_worker(work, interrupted, halt=None, every_second=None):
     worker = threading.Thread(target=run, name='arm_ftc_spin', daemon=True)
     worker.start()
     shown = time.monotonic()
-    signalled = None
     while worker.is_alive():
         worker.join(0.05)
-        if interrupted and signalled is None:
-            signalled = time.monotonic()
-            if halt is not None:
+        if len(interrupted) > stop.signals:
+            if not stop.signals and halt is not None:
                 halt()
-            stop.set()
-        if signalled is not None and worker.is_alive() and \
-                time.monotonic() - signalled > STOP_BUDGET:
-            raise ExecutorStuck(interrupted[0])
+            stop.note(len(interrupted), time.monotonic())
+        if stop.signals and worker.is_alive():
+            stuck = stop.stuck(time.monotonic(), interrupted)
+            if stuck is not None:
+                raise stuck
         if every_second is not None and time.monotonic() - shown >= 1.0:
             every_second()
             shown = time.monotonic()
@@ -154,19 +204,28 @@ def drain(spinner, node, halt=None, quiet=0.05, limit=2.0, stop=None):
     The step under way then completes and reaches the recorder before its bag closes: a stopped
     run loses none of the steps it made. With the plant halted the graph falls idle and each
     timed spin returns; draining ends when a spin of `quiet` s brought the node (its
-    `progress()`) nothing new. After a signal (`stop` set) it lasts DRAIN_AFTER_SIGNAL at most,
-    and a signal during it ends it.
+    `progress()`) nothing new. After a signal (`stop` set) it lasts DRAIN_AFTER_SIGNAL from the
+    signal at most, but goes on while the node is `incomplete()`, up to COMPLETE_STEP_WAIT: a
+    step that a node the machine delayed, or a sample Fast DDS has yet to repair, completes
+    in the bag. Another signal ends it at once.
     """
     if halt is not None:
         halt()
-    signalled = stop is not None and stop.is_set()
-    deadline = time.monotonic() + (min(limit, DRAIN_AFTER_SIGNAL) if signalled else limit)
-    while time.monotonic() < deadline:
-        if stop is not None and stop.is_set() and not signalled:
-            return
+    signals = stop.signals if stop is not None else 0
+    start = stop.first_at if signals else time.monotonic()
+    while True:
         before = node.progress()
         spin_for(spinner, node, quiet)
-        if node.progress() == before:
+        if stop is not None:
+            stop.beat = time.monotonic()
+            if stop.signals > signals:
+                return
+        waiting = signals > 0 and node.incomplete()
+        if waiting:
+            most = COMPLETE_STEP_WAIT
+        else:
+            most = min(limit, DRAIN_AFTER_SIGNAL) if signals else limit
+        if (node.progress() == before and not waiting) or time.monotonic() - start >= most:
             return
 
 
