@@ -1,14 +1,16 @@
 """
-Each node in its own process: a peer that dies, and Ctrl-C.
+Each node in its own process: a peer that dies, Ctrl-C, and a teardown that hangs.
 
 The survivors of a killed peer name what they wait for and exit non-zero instead of hanging; on
 Ctrl-C every node exits 0, once the recorder has the step under way whole, even from a node the
 machine delays; a second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
 steps made, and a bag that ends on a step received in part says so in one line (the recorder's
-count of such steps is also tested on its own).
+count of such steps is also tested on its own). A node whose teardown hangs after its run
+still exits, with the run's status.
 """
 import re
 import signal
+import subprocess
 import sys
 import time
 
@@ -251,3 +253,43 @@ def test_the_recorder_counts_the_steps_it_got_in_part(tmp_path, config_path, cap
     assert counts == {'/clock': 2, '/joint_states': 3, '/desired_joint_states': 3,
                       **dict.fromkeys(answers, 1)}
     assert_note_matches_the_bag(two_steps, bag, '')
+
+
+HANGING_TEARDOWN = """
+import ctypes
+import sys
+from arm_ftc.nodes import common
+from arm_ftc.nodes.plant import PlantNode
+
+
+class HangingPlant(PlantNode):
+    def destroy_node(self):
+        print('TEARDOWN', flush=True)
+        ctypes.PyDLL(None).sleep(600)  # in C, holding the GIL, as rcl node fini did
+
+
+common.TEARDOWN_LIMIT = 1.0
+sys.exit(common.run_node(HangingPlant))
+"""
+
+
+def test_a_node_whose_teardown_hangs_still_exits_and_says_why(tmp_path):
+    """
+    A plant whose destroy_node never returns, alone: it faults on its missing peers (status 1).
+
+    Its teardown hangs inside a C call that holds the GIL, where no Python code runs again; the
+    process still exits with the run's status after TEARDOWN_LIMIT (1 s here), with one line.
+    """
+    started = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, '-c', HANGING_TEARDOWN, '--ros-args', '--params-file',
+         str(CONFIG / 'example1_proposed.yaml'), '-p', 'peer_timeout:=0.5'],
+        env=subprocess_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), cwd=tmp_path,
+        capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - started
+    assert done.returncode == 1 and done.stdout == 'TEARDOWN\n', done
+    lines = [line for line in done.stderr.splitlines() if 'teardown' in line]
+    assert lines == ['plant: teardown did not end within 1 s (rcl node fini); exiting with '
+                     'status 1'], done.stderr
+    assert 'fault: steps 0 of' in done.stderr and 'Traceback' not in done.stderr, done.stderr
+    assert took < 10.0, took

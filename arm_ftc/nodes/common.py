@@ -18,6 +18,7 @@ from arm_ftc.nodes.spinning import (
     abandon,
     DRAIN_AFTER_SIGNAL,
     ExecutorStuck,
+    exit_if_hung,
     make_executor,
     spin_until,
     stop_signals,
@@ -47,6 +48,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a node run on its own
+TEARDOWN_LIMIT = 5.0  # s for destroy_node and rclpy.shutdown once a node run on its own ended
 RECORDER = 'recorder'  # the recorder's node name: the reader each lockstep node stays for
 
 
@@ -578,7 +580,9 @@ def run_node(node_class, args=None):
     spinning.COMPLETE_STEP_WAIT), and the others leave once it has (GraphNode.incomplete); a
     second signal ends the wait at once. A signal ends the process within about a second when
     nothing is delayed: if a callback does not return (spinning.ExecutorStuck), the recorder's
-    bag is closed from the main thread and the process exits with 128 + the signal's number.
+    bag is closed from the main thread and the process exits with 128 + the signal's number. If
+    the teardown after the run (rcl node fini) has not ended within TEARDOWN_LIMIT, the process
+    exits with the run's status and a line saying so.
 
     The node logs one INFO line at start (what it waits for, the parameter file), one every
     PROGRESS_PERIOD s of wall time while it runs, and one at its end (steps, sim time, wall
@@ -652,8 +656,12 @@ def run_node(node_class, args=None):
     except ExternalShutdownException:
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        # rcl node fini can hang inside Fast DDS, after the run has ended and said so
+        with exit_if_hung(TEARDOWN_LIMIT, status, name,
+                          f'teardown did not end within {TEARDOWN_LIMIT:g} s (rcl node fini); '
+                          f'exiting with status {status}'):
+            if node is not None:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
     return status
