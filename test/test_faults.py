@@ -6,7 +6,7 @@ Ctrl-C every node exits 0, once the recorder has the step under way whole, even 
 machine delays; a second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
 steps made, and a bag that ends on a step received in part says so in one line (the recorder's
 count of such steps is also tested on its own). A node whose teardown hangs after its run
-still exits, with the run's status.
+still exits, and says where it hung.
 """
 import re
 import signal
@@ -273,12 +273,13 @@ sys.exit(common.run_node(HangingPlant))
 """
 
 
-def test_a_node_whose_teardown_hangs_still_exits_and_says_why(tmp_path):
+def test_a_node_whose_teardown_hangs_still_exits_and_says_where(tmp_path):
     """
-    A plant whose destroy_node never returns, alone: it faults on its missing peers (status 1).
+    A plant whose destroy_node never returns, alone: it faults on its missing peers.
 
     Its teardown hangs inside a C call that holds the GIL, where no Python code runs again; the
-    process still exits with the run's status after TEARDOWN_LIMIT (1 s here), with one line.
+    process still exits (status 1) after TEARDOWN_LIMIT (1 s here), with the stack of the
+    hung thread on stderr.
     """
     started = time.monotonic()
     done = subprocess.run(
@@ -288,8 +289,7 @@ def test_a_node_whose_teardown_hangs_still_exits_and_says_why(tmp_path):
         capture_output=True, text=True, timeout=60)
     took = time.monotonic() - started
     assert done.returncode == 1 and done.stdout == 'TEARDOWN\n', done
-    lines = [line for line in done.stderr.splitlines() if 'teardown' in line]
-    assert lines == ['plant: teardown did not end within 1 s (rcl node fini); exiting with '
-                     'status 1'], done.stderr
-    assert 'fault: steps 0 of' in done.stderr and 'Traceback' not in done.stderr, done.stderr
+    assert 'fault: steps 0 of' in done.stderr, done.stderr
+    dump = done.stderr[done.stderr.index('Timeout (0:00:01)!'):]
+    assert 'in destroy_node' in dump and 'Traceback' not in done.stderr, done.stderr
     assert took < 10.0, took

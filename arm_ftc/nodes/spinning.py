@@ -23,7 +23,7 @@ process with `abandon` (the interpreter cannot exit normally around a thread tha
 the executor).
 """
 from contextlib import contextmanager
-import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -260,85 +260,22 @@ def abandon(status, line=''):
 
 
 @contextmanager
-def exit_if_hung(seconds, status, name, message):
+def exit_if_hung(seconds):
     """
-    End the process with `status`, writing '<name>: <message>' to stderr, if the block hangs.
+    End the process with status 1 if the block has not ended after `seconds`.
 
-    It hangs if it has not ended after `seconds`. The block may hang inside a C call that holds
-    the GIL (rcl node fini in Fast DDS), where no Python thread or signal handler runs again: so
-    with glibc, threads of the C library write the line and end the process (timers that call
-    warnx, then _exit), with no Python code. Elsewhere a Python timer thread does (`abandon`),
-    which such a hang stops too.
+    The block may hang inside a C call that holds the GIL (rcl node fini in Fast DDS), where no
+    Python thread or signal handler runs again; faulthandler's watchdog is a C thread that needs
+    no GIL: it writes 'Timeout' and the stack of every thread to stderr, which names where the
+    process hung, and exits.
     """
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):
             pass
-    try:
-        cancel = _exit_timers(seconds, status, name, message)
-    except (AttributeError, OSError):  # no glibc timers
-        timer = threading.Timer(seconds, abandon, (status, f'{name}: {message}'))
-        timer.daemon = True
-        timer.start()
-        cancel = timer.cancel
+    faulthandler.dump_traceback_later(seconds, exit=True)
     try:
         yield
     finally:
-        cancel()
-
-
-class _SigEvent(ctypes.Structure):
-    """glibc's struct sigevent (64 bytes) with SIGEV_THREAD: `function(value)` in a new thread."""
-
-    _fields_ = [('value', ctypes.c_void_p), ('signo', ctypes.c_int), ('notify', ctypes.c_int),
-                ('function', ctypes.c_void_p), ('attributes', ctypes.c_void_p),
-                ('pad', ctypes.c_byte * 32)]
-
-
-_SIGEV_THREAD = 2
-_CLOCK_MONOTONIC = 1
-_KEPT = []  # what the C library's timer threads may still read: never freed
-
-
-def _exit_timers(seconds, status, name, message):
-    """Start the C library's timers of exit_if_hung; return the function that stops them."""
-    libc = ctypes.CDLL(None, use_errno=True)
-    libc.timer_create.argtypes = (ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
-    libc.timer_settime.argtypes = (ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
-                                   ctypes.c_void_p)
-    libc.timer_delete.argtypes = (ctypes.c_void_p,)
-    # warnx writes '<program_invocation_short_name>: <format>' and a newline to stderr
-    program = ctypes.c_void_p.in_dll(libc, 'program_invocation_short_name')
-    texts = (ctypes.create_string_buffer(name.encode()),
-             ctypes.create_string_buffer(message.replace('%', '%%').encode()))
-    _KEPT.append(texts)
-    timers = []
-
-    def call_later(after, function, value):
-        event = _SigEvent(value=value, notify=_SIGEV_THREAD,
-                          function=ctypes.cast(function, ctypes.c_void_p).value)
-        timer = ctypes.c_void_p()
-        if libc.timer_create(_CLOCK_MONOTONIC, ctypes.byref(event), ctypes.byref(timer)):
-            raise OSError(ctypes.get_errno(), 'timer_create failed')
-        timers.append(timer)
-        whole = int(after)
-        when = (ctypes.c_long * 4)(0, 0, whole, int((after - whole) * 1e9))  # struct itimerspec
-        if libc.timer_settime(timer, 0, when, None):
-            raise OSError(ctypes.get_errno(), 'timer_settime failed')
-
-    saved = program.value
-
-    def cancel():
-        for timer in timers:
-            libc.timer_delete(timer)
-        program.value = saved
-
-    try:
-        program.value = ctypes.addressof(texts[0])
-        call_later(seconds, libc.warnx, ctypes.addressof(texts[1]))
-        call_later(seconds + 0.2, libc._exit, status)  # once the line is out
-    except BaseException:
-        cancel()
-        raise
-    return cancel
+        faulthandler.cancel_dump_traceback_later()
