@@ -6,7 +6,7 @@ Ctrl-C every node exits 0, once the recorder has the step under way whole, even 
 machine delays; a second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
 steps made, and a bag that ends on a step received in part says so in one line (the recorder's
 count of such steps is also tested on its own). A node whose teardown hangs after its run
-still exits, and says where it hung.
+still exits with the run's status, and says where it hung.
 """
 import re
 import signal
@@ -21,6 +21,7 @@ from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.runner import graph_context, ros_arguments
 from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
 import numpy as np
+import pytest
 
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
 STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
@@ -263,6 +264,10 @@ from arm_ftc.nodes.plant import PlantNode
 
 
 class HangingPlant(PlantNode):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.done = ENDS  # a run that ends well at once (status 0), else a fault on its peers
+
     def destroy_node(self):
         print('TEARDOWN', flush=True)
         ctypes.PyDLL(None).sleep(600)  # in C, holding the GIL, as rcl node fini did
@@ -273,23 +278,24 @@ sys.exit(common.run_node(HangingPlant))
 """
 
 
-def test_a_node_whose_teardown_hangs_still_exits_and_says_where(tmp_path):
+@pytest.mark.parametrize('ends, status', [(False, 1), (True, 0)])
+def test_a_node_whose_teardown_hangs_exits_with_its_status_and_says_where(
+        tmp_path, ends, status):
     """
-    A plant whose destroy_node never returns, alone: it faults on its missing peers.
+    A plant whose destroy_node never returns, alone: a fault (no peers) or a run that ended.
 
     Its teardown hangs inside a C call that holds the GIL, where no Python code runs again; the
-    process still exits (status 1) after TEARDOWN_LIMIT (1 s here), with the stack of the
-    hung thread on stderr.
+    process still exits with the run's status after TEARDOWN_LIMIT (1 s here), once the stack
+    of the hung thread is on stderr.
     """
     started = time.monotonic()
     done = subprocess.run(
-        [sys.executable, '-c', HANGING_TEARDOWN, '--ros-args', '--params-file',
-         str(CONFIG / 'example1_proposed.yaml'), '-p', 'peer_timeout:=0.5'],
+        [sys.executable, '-c', HANGING_TEARDOWN.replace('ENDS', str(ends)), '--ros-args',
+         '--params-file', str(CONFIG / 'example1_proposed.yaml'), '-p', 'peer_timeout:=0.5'],
         env=subprocess_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), cwd=tmp_path,
         capture_output=True, text=True, timeout=60)
     took = time.monotonic() - started
-    assert done.returncode == 1 and done.stdout == 'TEARDOWN\n', done
-    assert 'fault: steps 0 of' in done.stderr, done.stderr
+    assert done.returncode == status and done.stdout == 'TEARDOWN\n', done
     dump = done.stderr[done.stderr.index('Timeout (0:00:01)!'):]
     assert 'in destroy_node' in dump and 'Traceback' not in done.stderr, done.stderr
     assert took < 10.0, took

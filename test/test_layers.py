@@ -17,7 +17,7 @@ LINT = ('import sys; from importlinter.cli import lint_imports_command; '
 # The one module that may use rclpy's private API (see its docstring).
 RCLPY_PRIVATE = PACKAGE / 'nodes' / 'rclpy_private.py'
 # Public although their names start with an underscore.
-PUBLIC_UNDERSCORED = {'os._exit', 'sys._getframe'}
+PUBLIC_UNDERSCORED = {'os._exit', 'sys._getframe', 'libc._exit'}
 NAMEDTUPLE_API = {'_asdict', '_fields', '_make', '_replace'}
 
 

@@ -582,7 +582,7 @@ def run_node(node_class, args=None):
     nothing is delayed: if a callback does not return (spinning.ExecutorStuck), the recorder's
     bag is closed from the main thread and the process exits with 128 + the signal's number. If
     the teardown after the run (rcl node fini) has not ended within TEARDOWN_LIMIT, the process
-    exits with status 1 and the stacks of its threads (spinning.exit_if_hung).
+    writes the stacks of its threads and exits with the run's status (spinning.exit_if_hung).
 
     The node logs one INFO line at start (what it waits for, the parameter file), one every
     PROGRESS_PERIOD s of wall time while it runs, and one at its end (steps, sim time, wall
@@ -657,7 +657,7 @@ def run_node(node_class, args=None):
         pass
     finally:
         # rcl node fini can hang inside Fast DDS, after the run has ended and said so
-        with exit_if_hung(TEARDOWN_LIMIT):
+        with exit_if_hung(TEARDOWN_LIMIT, status):
             if node is not None:
                 node.destroy_node()
             if rclpy.ok():

@@ -23,6 +23,7 @@ process with `abandon` (the interpreter cannot exit normally around a thread tha
 the executor).
 """
 from contextlib import contextmanager
+import ctypes
 import faulthandler
 import os
 import signal
@@ -260,22 +261,58 @@ def abandon(status, line=''):
 
 
 @contextmanager
-def exit_if_hung(seconds):
+def exit_if_hung(seconds, status):
     """
-    End the process with status 1 if the block has not ended after `seconds`.
+    End the process with `status` if the block has not ended after `seconds`.
 
     The block may hang inside a C call that holds the GIL (rcl node fini in Fast DDS), where no
-    Python thread or signal handler runs again; faulthandler's watchdog is a C thread that needs
-    no GIL: it writes 'Timeout' and the stack of every thread to stderr, which names where the
-    process hung, and exits.
+    Python thread or signal handler runs again, so the watchdogs are C threads: faulthandler's
+    writes 'Timeout' and the stack of every thread to stderr, which names where it hung, and a
+    timer of the C library then calls _exit(status): a run that ended well still exits 0.
+    Without such timers (not glibc), faulthandler itself exits, with status 1.
     """
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):
             pass
-    faulthandler.dump_traceback_later(seconds, exit=True)
+    try:
+        cancel = _exit_later(seconds + 0.2, status)  # once the stacks are out
+    except (AttributeError, OSError):
+        cancel = None
+    faulthandler.dump_traceback_later(seconds, exit=cancel is None)
     try:
         yield
     finally:
         faulthandler.cancel_dump_traceback_later()
+        if cancel is not None:
+            cancel()
+
+
+class _SigEvent(ctypes.Structure):
+    """glibc's struct sigevent (64 bytes), for SIGEV_THREAD: `function(value)` in a new thread."""
+
+    _fields_ = [('value', ctypes.c_void_p), ('signo', ctypes.c_int), ('notify', ctypes.c_int),
+                ('function', ctypes.c_void_p), ('attributes', ctypes.c_void_p),
+                ('pad', ctypes.c_byte * 32)]
+
+
+def _exit_later(seconds, status):
+    """Have a C library timer thread call _exit(status) after `seconds`; return its cancel."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.timer_create.argtypes = (ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p)
+    libc.timer_settime.argtypes = (ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p,
+                                   ctypes.c_void_p)
+    libc.timer_delete.argtypes = (ctypes.c_void_p,)
+    sigev_thread, clock_monotonic = 2, 1
+    event = _SigEvent(value=status, notify=sigev_thread,
+                      function=ctypes.cast(libc._exit, ctypes.c_void_p).value)
+    timer = ctypes.c_void_p()
+    if libc.timer_create(clock_monotonic, ctypes.byref(event), ctypes.byref(timer)):
+        raise OSError(ctypes.get_errno(), 'timer_create failed')
+    whole = int(seconds)
+    when = (ctypes.c_long * 4)(0, 0, whole, int((seconds - whole) * 1e9))  # struct itimerspec
+    if libc.timer_settime(timer, 0, when, None):
+        libc.timer_delete(timer)
+        raise OSError(ctypes.get_errno(), 'timer_settime failed')
+    return lambda: libc.timer_delete(timer)
