@@ -248,13 +248,18 @@ def spin_for(spinner, node, seconds):
         node.destroy_timer(timer)
 
 
-def abandon(status, line=''):
-    """End the process now with `status`, after writing `line` to stderr (see ExecutorStuck)."""
+def _flush_standard_streams():
+    """Flush stdout and stderr before the process may end without Python's own exit."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):
             pass
+
+
+def abandon(status, line=''):
+    """End the process now with `status`, after writing `line` to stderr (see ExecutorStuck)."""
+    _flush_standard_streams()
     if line:
         os.write(2, (line.rstrip('\n') + '\n').encode())
     os._exit(status)
@@ -271,11 +276,7 @@ def exit_if_hung(seconds, status):
     timer of the C library then calls _exit(status): a run that ended well still exits 0.
     Without such timers (not glibc), faulthandler itself exits, with status 1.
     """
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
+    _flush_standard_streams()
     try:
         cancel = _exit_later(seconds + 0.2, status)  # once the stacks are out
     except (AttributeError, OSError):
