@@ -249,9 +249,15 @@ def test_a_broken_urdf_is_one_line():
     assert '\n' not in str(error.value)
 
 
-def test_a_continuous_joint_cannot_be_controlled():
+def test_a_continuous_joint_is_a_revolute_one_without_limits():
     text = Path(TWO_LINK).read_text().replace('type="revolute"', 'type="continuous"', 1)
-    with pytest.raises(UrdfError, match='continuous'):
-        make_model('urdf', urdf=text)
+    continuous, revolute = make_model('urdf', urdf=text), two_link()
+    assert continuous.joint_names == revolute.joint_names
+    np.testing.assert_array_equal(continuous.theta, revolute.theta)
+    for q, qd, v, a in random_states(2, 5, seed=3):
+        np.testing.assert_array_equal(continuous.mass_matrix(q), revolute.mass_matrix(q))
+        np.testing.assert_array_equal(continuous.regressor(q, qd, v, a),
+                                      revolute.regressor(q, qd, v, a))
+    assert continuous.description == text  # robot_description is the URDF as written
     locked = make_model('urdf', urdf=text, joints=['joint2'], locked_positions=[0.5])
     assert locked.joint_names == ('joint2',)

@@ -116,7 +116,9 @@ def test_bad_urdf_parameters_are_one_line(overrides, message):
 def test_a_broken_urdf_file_is_one_line(tmp_path):
     broken = tmp_path / 'broken.urdf'
     broken.write_text('<robot name="x"><link name="a"/><joint name="j" type="revolute">'
-                      '<parent link="a"/><child link="b"/></joint></robot>')
+                      '<parent link="a"/><child link="b"/></joint><link name="b"><inertial>'
+                      '<mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
+                      'iyz="0"/></inertial></link></robot>')
     with pytest.raises(ConfigError) as error:
         resolve(given(**{'urdf.file': str(broken)}))
     text = str(error.value)

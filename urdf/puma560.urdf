@@ -13,8 +13,12 @@
   displaced to the centre of mass: xyz = (a_i, 0, d_i) + Rx(alpha_i) r_i, rpy = (alpha_i, 0, 0),
   with Corke's r_i and principal inertias I_i (about the centre of mass, in DH frame i).
 
-  Link 1 has no mass and 0.35 kg m^2 about joint 1 (Corke's I = [0 0.35 0], about its y axis,
-  which is joint 1's). Motor inertia (Jm G^2: 0.784, 2.325, 0.577, 0.191, 0.171, 0.194 kg m^2)
+  Link 1 has 0.35 kg m^2 about joint 1 (Corke's I = [0 0.35 0], about its y axis, which is
+  joint 1's) and no mass. A URDF's inertial must be physical (arm_ftc.core.models.urdf_text):
+  a mass > 0 and moments that obey the triangle inequality, so link 1 is a flat disc normal to
+  joint 1 (0.175, 0.35, 0.175) of 1e-300 kg at the origin; neither the mass (on the vertical
+  axis of joint 1) nor the other moments act on any torque, and the values are bit for bit
+  those of Corke's. Motor inertia (Jm G^2: 0.784, 2.325, 0.577, 0.191, 0.171, 0.194 kg m^2)
   has no URDF field; it is the parameter urdf.armature. Gravity acts along -z of base_link.
 
   The limits are not the PUMA's (Corke's qlim is -160..160, -225..45, -45..225, -110..170,
@@ -37,8 +41,8 @@
   <link name="link1">
     <inertial>
       <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
-      <mass value="0"/>
-      <inertia ixx="0" ixy="0" ixz="0" iyy="0.35" iyz="0" izz="0"/>
+      <mass value="1e-300"/>
+      <inertia ixx="0.175" ixy="0" ixz="0" iyy="0.35" iyz="0" izz="0.175"/>
     </inertial>
   </link>
 

@@ -54,6 +54,7 @@ from pathlib import Path
 import tempfile
 
 from arm_ftc.core.models.base import ArmModel
+from arm_ftc.core.models.urdf_text import read_urdf, UrdfError
 import numpy as np
 import pinocchio as pin
 
@@ -63,14 +64,6 @@ IDENTIFICATION_SEED = 20190717  # fixed: every process must find the same base p
 IDENTIFICATION_STATES = 40      # random states per identification, on top of p / n
 RANK_TOLERANCE = 1e-9           # |R_kk| / |R_00| below this: a dependent column
 SPAN_TOLERANCE = 1e-9           # relative residual allowed when mapping to a model's basis
-
-
-class UrdfError(ValueError):
-    """A URDF or a model option that cannot make an arm; `option` names the offending option."""
-
-    def __init__(self, option, message):
-        super().__init__(message)
-        self.option = option
 
 
 class UrdfArm(ArmModel):
@@ -88,11 +81,15 @@ class UrdfArm(ArmModel):
         "full" or a key of `closed_forms` ({name: ArmModel class}) to take the basis of.
         """
         self.description = _read_description(urdf)
-        self.full_model = _parse(self.description)
+        self.tree = read_urdf(self.description)
+        self.warnings = list(self.tree.warnings)
+        self.full_model = _parse(self.tree.pinocchio_text)
         self.full_data = self.full_model.createData()
+        mimics = self.tree.mimic_joints()
         movable = _movable_joints(self.full_model)
-        controlled = self._controlled(movable, joints)
-        locked = [name for name in movable if name not in controlled]
+        independent = [name for name in movable if name not in mimics]
+        controlled = self._controlled(independent, joints, mimics)
+        locked = [name for name in independent if name not in controlled]
         locked_positions = np.array(locked_positions, dtype=float).ravel()
         if len(locked_positions) == 0:
             locked_positions = np.zeros(len(locked))
@@ -101,7 +98,13 @@ class UrdfArm(ArmModel):
                             f"({len(locked)}: {', '.join(locked) or 'none'})")
         self.joint_names = tuple(controlled)
         self.locked_joints = dict(zip(locked, locked_positions.tolist()))
-        self.model = self._reduce(locked)
+        # A mimic joint of a locked leader is locked where its leader puts it; one of a
+        # controlled leader is driven (the linear map below).
+        self.mimic_locked = {name: m.multiplier * self.locked_joints[m.leader] + m.offset
+                             for name, m in mimics.items() if m.leader in self.locked_joints}
+        self._check_chain()
+        self.model = self._reduce(locked + list(self.mimic_locked))
+        self._mimic_map(mimics)
         self.model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
         self.full_model.gravity = self.model.gravity
         armature = np.array(armature, dtype=float).ravel()
@@ -112,9 +115,17 @@ class UrdfArm(ArmModel):
                             f"{', '.join(self.joint_names)})")
         if np.any(armature < 0):
             raise UrdfError('armature', 'must be >= 0')
-        self.model.armature = armature
+        if self._select is None:
+            self.model.armature = armature
+        else:  # on the controlled coordinates; a driven mimic joint has none of its own
+            full_armature = np.zeros(self.model.nv)
+            full_armature[self._controlled_v] = armature
+            self.model.armature = full_armature
         self.data = self.model.createData()
         self._zero = np.zeros(self.n)
+        self._zero_v = np.zeros(self.model.nv)
+        self._check_inertia()
+        self._tf_frames()
         self.full_names, self.full_theta = self._full_set()
         self._use_columns(np.eye(len(self.full_names)))
         self.parameter_names, self.theta = tuple(self.full_names), self.full_theta.copy()
@@ -126,10 +137,14 @@ class UrdfArm(ArmModel):
                 self._take_basis(parameters, closed_forms or {})
 
     # ------------------------------------------------------------------------- construction
-    def _controlled(self, movable, joints):
+    def _controlled(self, movable, joints, mimics):
         joints = list(joints)
         if not joints:
             joints = list(movable)
+        for name in joints:
+            if name in mimics:
+                raise UrdfError('joints', f'{name!r} mimics {mimics[name].leader!r}, which '
+                                'drives it: control the leader')
         unknown = [name for name in joints if name not in movable]
         if unknown:
             raise UrdfError('joints', f'{unknown[0]!r} is not a movable joint of the URDF '
@@ -143,14 +158,65 @@ class UrdfArm(ArmModel):
             joint = self.full_model.joints[self.full_model.getJointId(name)]
             if joint.nq != 1 or joint.nv != 1:
                 raise UrdfError('joints', f'{name!r} is a {joint.shortname()} joint; only '
-                                f'revolute and prismatic joints can be controlled (a '
-                                f'continuous joint: make it revolute with limits)')
+                                'revolute, continuous and prismatic joints can be controlled')
         return joints
+
+    def _check_chain(self):
+        """Check that the controlled joints lie on one path from the root: a serial chain."""
+        full = self.full_model
+        ids = [full.getJointId(name) for name in self.joint_names]
+        for before, after, name, next_name in zip(ids, ids[1:], self.joint_names,
+                                                  self.joint_names[1:]):
+            if before not in list(full.supports[after]):
+                raise UrdfError('joints', f'{name!r} and {next_name!r} are on different '
+                                'branches of the tree, not one chain: control the joints of '
+                                'one chain (urdf.joints) and lock the others')
+
+    def _mimic_map(self, mimics):
+        """
+        Map the controlled coordinates to the reduced model's: q_r = S q + b, v_r = S q'.
+
+        Without a driven mimic joint S is the identity and the model is used as it is. With
+        one, the arm is the reduced model constrained to that plane: M = S^T M_r S,
+        C = S^T C_r(q_r, S q') S (the Christoffel form of the constrained Lagrangian, as S is
+        constant), G = S^T G_r, Y = S^T Y_r(q_r, S q', S v, S a), and
+        M q'' = tau - S^T h_r(q_r, S q') for the forward dynamics.
+        """
+        model = self.model
+        driven = {name: m for name, m in mimics.items() if name not in self.mimic_locked}
+        self.mimic_driven = driven
+        self._select = None
+        if not driven:
+            return
+        select = np.zeros((model.nv, self.n))
+        offset = np.zeros(model.nq)
+        column = {name: k for k, name in enumerate(self.joint_names)}
+        self._controlled_v = []
+        for name in self.joint_names:
+            joint = model.joints[model.getJointId(name)]
+            select[joint.idx_v, column[name]] = 1.0
+            self._controlled_v.append(joint.idx_v)
+        for name, mimic in driven.items():
+            joint = model.joints[model.getJointId(name)]
+            select[joint.idx_v, column[mimic.leader]] = mimic.multiplier
+            offset[joint.idx_q] = mimic.offset
+        self._select, self._select_t, self._offset = select, np.ascontiguousarray(select.T), offset
+
+    def _check_inertia(self):
+        """Check that M(0) is positive definite: every controlled joint moves some inertia."""
+        mass = self.mass_matrix(np.zeros(self.n))
+        try:
+            np.linalg.cholesky(mass)
+        except np.linalg.LinAlgError:
+            j = int(np.argmin(np.diag(mass)))
+            raise UrdfError('file', f'M(q = 0) is singular: joint {self.joint_names[j]!r} moves '
+                            f'(almost) no inertia (M_jj = {mass[j, j]:.3g}): give the links it '
+                            'moves an inertia about its axis, or set urdf.armature') from None
 
     def _reduce(self, locked):
         full = self.full_model
         reference = pin.neutral(full)
-        for name, position in self.locked_joints.items():
+        for name, position in {**self.locked_joints, **self.mimic_locked}.items():
             joint = full.joints[full.getJointId(name)]
             if joint.nq == 1:
                 reference[joint.idx_q] = position
@@ -166,7 +232,7 @@ class UrdfArm(ArmModel):
 
     def _use_columns(self, selection):
         """Make theta's regressor [Y_links, diag(a)] @ selection (11 n x p)."""
-        links = 10 * self.n
+        links = 10 * (self.model.njoints - 1)
         self._links_to_theta = np.ascontiguousarray(selection[:links])
         self._armature_to_theta = np.ascontiguousarray(selection[links:])
 
@@ -206,7 +272,13 @@ class UrdfArm(ArmModel):
         return np.vstack(rows)
 
     def _full_regressor_one_velocity(self, q, v, a):
-        links = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
+        if self._select is None:
+            links = pin.computeJointTorqueRegressor(self.model, self.data, q, v, a)
+        else:
+            select = self._select
+            links = self._select_t @ pin.computeJointTorqueRegressor(
+                self.model, self.data, select @ q + self._offset, select @ v, select @ a
+            ).reshape(self.model.nv, -1)
         return np.hstack([links.reshape(self.n, -1), np.diag(a)])
 
     def _take_basis(self, name, closed_forms):
@@ -235,27 +307,60 @@ class UrdfArm(ArmModel):
     # ------------------------------------------------------------------------- ArmModel
     def mass_matrix(self, q):
         """M(q) by CRBA, armature included."""
+        if self._select is not None:
+            return self._select_t @ self._full_mass(self._full_q(q)) @ self._select
         mass = pin.crba(self.model, self.data, np.asarray(q, dtype=float)).reshape(self.n, self.n)
+        return np.triu(mass) + np.triu(mass, 1).T
+
+    def _full_q(self, q):
+        return self._select @ np.asarray(q, dtype=float) + self._offset
+
+    def _full_mass(self, q_full):
+        nv = self.model.nv
+        mass = pin.crba(self.model, self.data, q_full).reshape(nv, nv)
         return np.triu(mass) + np.triu(mass, 1).T
 
     def coriolis_matrix(self, q, qd):
         """Pinocchio's C(q, q'), the Christoffel form."""
+        if self._select is not None:
+            select = self._select
+            return self._select_t @ pin.computeCoriolisMatrix(
+                self.model, self.data, self._full_q(q),
+                select @ np.asarray(qd, dtype=float)).reshape(self.model.nv, -1) @ select
         return pin.computeCoriolisMatrix(self.model, self.data, np.asarray(q, dtype=float),
                                          np.asarray(qd, dtype=float)).reshape(self.n, self.n)
 
     def gravity_torque(self, q):
+        if self._select is not None:
+            return self._select_t @ pin.computeGeneralizedGravity(self.model, self.data,
+                                                                  self._full_q(q))
         return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
 
     def forward_dynamics(self, q, qd, torque):
         """Return q'' by ABA, armature included (RK4 calls it four times a substep)."""
+        if self._select is not None:
+            q_full = self._full_q(q)
+            bias = pin.rnea(self.model, self.data, q_full, self._select @ qd, self._zero_v)
+            mass = self._select_t @ self._full_mass(q_full) @ self._select
+            return np.linalg.solve(mass, torque - self._select_t @ bias)
         return pin.aba(self.model, self.data, q, qd, torque)
 
     def potential_energy(self, q):
+        if self._select is not None:
+            return pin.computePotentialEnergy(self.model, self.data, self._full_q(q))
         return pin.computePotentialEnergy(self.model, self.data, np.asarray(q, dtype=float))
 
     def link_regressor(self, q, qd, v, a):
         """Return the two-velocity regressor of the bodies' inertia, n x 10 n (no armature)."""
         model, data, regressor = self.model, self.data, pin.computeJointTorqueRegressor
+        if self._select is not None:
+            select = self._select
+            q, qd, v, a = self._full_q(q), select @ qd, select @ v, select @ a
+            links = regressor(model, data, q, (qd + v) * _ROOT8, 0.5 * a).reshape(model.nv, -1)
+            links = links * 2.0
+            links -= regressor(model, data, q, 0.5 * (qd - v), self._zero_v).reshape(
+                model.nv, -1)
+            return self._select_t @ links
         links = regressor(model, data, q, (qd + v) * _ROOT8, 0.5 * a)
         links *= 2.0
         links -= regressor(model, data, q, 0.5 * (qd - v), self._zero)
@@ -282,9 +387,86 @@ class UrdfArm(ArmModel):
     def full_configuration(self, q):
         """Return the URDF's configuration: q on the controlled joints, the locked elsewhere."""
         full = self.full_reference.copy()
-        for name, value in zip(self.joint_names, np.asarray(q, dtype=float).tolist()):
-            full[self.full_model.joints[self.full_model.getJointId(name)].idx_q] = value
+        positions = self.joint_state(np.asarray(q, dtype=float), self._zero)[0]
+        full[self._state_q] = positions
         return full
+
+    # ------------------------------------------------------------------------- viewers
+    def _tf_frames(self):
+        """
+        Prepare the state every joint publishes, and each URDF joint's transform per step.
+
+        `state_names`: the controlled joints, then the other movable ones in Pinocchio's order
+        (locked, and mimic joints at their leader's q_m = multiplier q_leader + offset), so
+        that joint_states poses the whole arm. `tf_static`: (parent link, child link, xyz,
+        quaternion x y z w) of each fixed joint; `tf_moving`: (parent, child) of each movable
+        one, in the URDF's order, whose transform `transforms` gives.
+        """
+        full = self.full_model
+        movable = _movable_joints(full)
+        others = [name for name in movable if name not in self.joint_names]
+        self.state_names = self.joint_names + tuple(others)
+        self._state_q = [full.joints[full.getJointId(name)].idx_q for name in self.state_names]
+        column = {name: k for k, name in enumerate(self.joint_names)}
+        gain = np.zeros((len(others), self.n))
+        offset = np.zeros(len(others))
+        for row, name in enumerate(others):
+            if name in self.mimic_driven:
+                mimic = self.mimic_driven[name]
+                gain[row, column[mimic.leader]] = mimic.multiplier
+                offset[row] = mimic.offset
+            else:
+                offset[row] = self.full_reference[full.joints[full.getJointId(name)].idx_q]
+        self._others_gain, self._others_offset = gain, offset
+        self.tf_static, self.tf_moving = [], []
+        index = {name: k for k, name in enumerate(self.state_names)}
+        rows = []
+        for joint in self.tree.joints.values():
+            rotation = pin.rpy.rpyToMatrix(*joint.rpy)
+            quaternion = pin.Quaternion(rotation).coeffs().copy()  # x y z w
+            if not joint.movable:
+                self.tf_static.append((joint.parent, joint.child, np.array(joint.xyz),
+                                       quaternion))
+                continue
+            self.tf_moving.append((joint.parent, joint.child))
+            axis = np.array(joint.axis) / np.linalg.norm(joint.axis)
+            vector, w = quaternion[:3], quaternion[3]
+            turned = np.concatenate([w * axis + np.cross(vector, axis), [-vector @ axis]])
+            rows.append((index[joint.name], joint.prismatic, np.array(joint.xyz), quaternion,
+                         turned, rotation @ axis))
+        self._tf_index = np.array([r[0] for r in rows], dtype=int)
+        prismatic = np.array([r[1] for r in rows], dtype=bool)
+        self._tf_turns = (~prismatic).astype(float)
+        self._tf_origin = np.array([r[2] for r in rows]).reshape(-1, 3)
+        self._tf_quaternion = np.array([r[3] for r in rows]).reshape(-1, 4)
+        self._tf_turned = np.array([r[4] for r in rows]).reshape(-1, 4)
+        self._tf_slide = np.array([r[5] * p for r in rows for p in [r[1]]]).reshape(-1, 3)
+
+    def joint_state(self, q, qd):
+        """Return the position and velocity of every joint of `state_names`, from q and q'."""
+        if len(self.state_names) == self.n:
+            return q, qd
+        return (np.concatenate([q, self._others_gain @ q + self._others_offset]),
+                np.concatenate([qd, self._others_gain @ qd]))
+
+    def transforms(self, positions):
+        """
+        Return each movable joint's transform (`tf_moving`), an (m, 7) array: x y z qx qy qz qw.
+
+        From the URDF's joint origin T_o and axis u, as robot_state_publisher: T_o Rot(u, q)
+        for a revolute joint, T_o Trans(u q) for a prismatic one, at `positions` over
+        `state_names`. The quaternion is q_o (cos q/2, sin q/2 u), written as
+        cos(q/2) q_o + sin(q/2) (w_o u + v_o x u, -v_o . u) with the constants precomputed, so
+        that a step costs a few numpy calls (test/test_urdf_viewers.py checks it against
+        Pinocchio's forward kinematics).
+        """
+        values = np.asarray(positions, dtype=float)[self._tf_index]
+        half = 0.5 * values * self._tf_turns
+        out = np.empty((len(values), 7))
+        out[:, :3] = self._tf_origin + self._tf_slide * values[:, None]
+        out[:, 3:] = np.cos(half)[:, None] * self._tf_quaternion
+        out[:, 3:] += np.sin(half)[:, None] * self._tf_turned
+        return out
 
     def skeleton(self, q):
         """
