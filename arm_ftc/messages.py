@@ -182,11 +182,18 @@ class _Layout(NamedTuple):
     fixed: tuple          # the fixed segments but the encapsulation header, as in a message
     fixed_of: object      # values of `whole` -> the fixed segments but the first
     numbers_of: tuple     # values of `whole` -> position, velocity (, effort), one getter each
+    positions_of: object  # values of `whole` -> the position of every state name
 
 
 class JointStateCodec:
     """
     JointState bytes for one arm's joint names: `encode` fills a template, `decode` checks.
+
+    `state_names` are the names the message carries: the controlled `joint_names` first, then
+    (a URDF arm's locked and mimic joints, `joint_states_codec`) the others, so that a viewer
+    poses the whole arm. `decode` returns the controlled joints' values only; a message in
+    another layout may name the joints in any order, with others among them (as ros2_control's
+    joint_state_broadcaster sends them): those are ignored.
 
     A template is the message cut at its stamp and numbers: fixed segments (the encapsulation
     header, frame_id and names, the sequence lengths and their padding) around the stamp and the
@@ -196,14 +203,18 @@ class JointStateCodec:
     names and sequence lengths; anything else is parsed in full.
     """
 
-    def __init__(self, joint_names):
+    def __init__(self, joint_names, state_names=None):
         self.joint_names = list(joint_names)
+        self.names = list(state_names or joint_names)
         self.n = len(self.joint_names)
-        self._width = 8 * self.n
-        zeros = np.zeros(self.n)
+        if self.names[:self.n] != self.joint_names:
+            raise ValueError('state_names must start with joint_names')
+        self.width = len(self.names)
+        self._width = 8 * self.width
+        zeros = np.zeros(self.width)
         self._layouts = {}  # by message length
         for sequences in (3, 2):
-            template = joint_state_bytes(0, self.joint_names, *[zeros] * sequences)
+            template = joint_state_bytes(0, self.names, *[zeros] * sequences)
             _, names_end = _read_names(template)
             numbers = [slice(start, start + self._width)
                        for start in _double_offsets(template, names_end, sequences)]
@@ -222,14 +233,16 @@ class JointStateCodec:
                     fields += 'iI'
                     at += 2
                 elif i < len(cuts):  # then each sequence's doubles follow its fixed segment
-                    fields += f'{self.n}d'
-                    number_at.append(slice(at, at + self.n))
-                    at += self.n
+                    fields += f'{self.width}d'
+                    number_at.append(at)
+                    at += self.width
             whole = struct.Struct(fields)
             assert whole.size == len(template)
             self._layouts[len(template)] = _Layout(
                 sequences == 3, segments[0], whole, tuple(segments[1:]),
-                itemgetter(*segment_at[1:]), tuple(itemgetter(span) for span in number_at))
+                itemgetter(*segment_at[1:]),
+                tuple(itemgetter(slice(at, at + self.n)) for at in number_at),
+                itemgetter(slice(number_at[0], number_at[0] + self.width)))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
 
     def encode(self, ns, position, velocity, effort=None):
@@ -244,9 +257,14 @@ class JointStateCodec:
 
     def _floats(self, values):
         values = values.tolist() if isinstance(values, np.ndarray) else list(values)
-        if len(values) != self.n:
-            raise ValueError(f'{len(values)} values for {self.n} joints')
+        if len(values) != self.width:
+            raise ValueError(f'{len(values)} values for {self.width} joints')
         return values
+
+    def positions(self, data):
+        """Return the position of every state name in a message of the codec's own layout."""
+        layout = self._layouts[len(data)]
+        return layout.positions_of(layout.whole.unpack(data))
 
     def decode(self, data, topic):
         """Return (stamp_ns, position, velocity, effort or None), checked."""
@@ -265,11 +283,15 @@ class JointStateCodec:
                     return stamp, np.array(position), np.array(velocity), effort
             stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
             names, offset = _read_names(data)
-            if names != self.joint_names:
+            if not set(self.joint_names) <= set(names) or len(set(names)) != len(names):
                 raise MessageError(f'{topic}: joint names {names} do not match {self.joint_names}')
             position, offset = _read_doubles(data, offset)
             velocity, offset = _read_doubles(data, offset)
             effort, offset = _read_doubles(data, offset)
+            if names != self.joint_names:
+                pick = [names.index(name) for name in self.joint_names]
+                position, velocity, effort = (values[pick] if len(values) == len(names) else
+                                              values for values in (position, velocity, effort))
         except (struct.error, ValueError) as error:
             if isinstance(error, MessageError):
                 raise
@@ -425,6 +447,16 @@ class ArrayCodec:
             raise MessageError(f'{topic}: data_offset {data_offset} past the {len(values)} '
                                'values of the message')
         return data_offset, values
+
+
+def state_names(model):
+    """Return the names joint_states carries for `model`: its joints, then a URDF's others."""
+    return tuple(getattr(model, 'state_names', model.joint_names))
+
+
+def joint_states_codec(model):
+    """Return the codec of joint_states for `model` (every movable joint of a URDF arm)."""
+    return JointStateCodec(model.joint_names, state_names(model))
 
 
 def codecs(model, stamped=False):

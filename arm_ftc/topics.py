@@ -30,7 +30,8 @@ CLOCK = Topic(
     'Simulation time t_k = k h, one message per step (/clock in the root namespace).')
 JOINT_STATES = Topic(
     'joint_states', 'sensor_msgs/msg/JointState', 'plant', ('controller',),
-    "q, q', effort = psi (the torque after backlash applied over the last period).")
+    "q, q', effort = psi (the torque after backlash applied over the last period); a URDF "
+    "arm's locked and mimic joints follow, at their positions, effort NaN.")
 DESIRED_JOINT_STATES = Topic(
     'desired_joint_states', 'sensor_msgs/msg/JointState', 'reference', ('controller',),
     "position xd, velocity xd' (step k+1's answers step k's clock).")

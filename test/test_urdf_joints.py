@@ -1,5 +1,6 @@
 """Revolute, continuous, prismatic and mimic joints; joint_states' names; /tf's transforms."""
 from arm_ftc.core.models import make_model
+from arm_ftc.messages import joint_state_bytes, joint_states_codec, MessageError
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -112,3 +113,29 @@ def test_transforms_are_pinocchios_forward_kinematics(urdf):
             np.testing.assert_allclose(xyz, expected.translation, atol=1e-12)
             rotation = pin.Quaternion(*quaternion[[3, 0, 1, 2]]).toRotationMatrix()
             np.testing.assert_allclose(rotation, expected.rotation, atol=1e-12)
+
+
+def test_joint_states_carry_every_joint_and_the_controller_reads_its_own():
+    model = make_model('urdf', urdf=gripper(), joints=['joint1', 'joint2'],
+                       locked_positions=[0.02])
+    codec = joint_states_codec(model)
+    assert codec.names == ['joint1', 'joint2', 'finger1', 'finger2']
+    q, qd = np.array([0.5, -0.5]), np.array([1.0, 2.0])
+    position, velocity = model.joint_state(q, qd)
+    data = codec.encode(7, position, velocity, [3.0, 4.0, np.nan, np.nan])
+    stamp, q_read, qd_read, effort = codec.decode(data, 'joint_states')
+    assert stamp == 7
+    np.testing.assert_array_equal(q_read, q)
+    np.testing.assert_array_equal(qd_read, qd)
+    np.testing.assert_array_equal(effort, [3.0, 4.0])
+    np.testing.assert_allclose(codec.positions(data), [0.5, -0.5, 0.02, 0.01 - 0.02])
+    # another publisher's order and names (joint_state_broadcaster): taken by name
+    other = joint_state_bytes(9, ['finger1', 'joint2', 'camera', 'joint1'], [0.0, 2.0, 5.0, 1.0],
+                              [0.0, 4.0, 5.0, 3.0], [0.0, 6.0, 5.0, 5.0])
+    stamp, q_read, qd_read, effort = codec.decode(other, 'joint_states')
+    assert stamp == 9
+    np.testing.assert_array_equal(q_read, [1.0, 2.0])
+    np.testing.assert_array_equal(qd_read, [3.0, 4.0])
+    np.testing.assert_array_equal(effort, [5.0, 6.0])
+    with pytest.raises(MessageError, match='do not match'):
+        codec.decode(joint_state_bytes(9, ['joint2'], [0.0], [0.0]), 'joint_states')

@@ -44,11 +44,13 @@ def load_run(bag):
 
     joint, desired = tables[:2]
     (at, _), (desired_at, _) = rows(joint), rows(desired)
-    signals = {'q': joint['position'][at], 'qd': joint['velocity'][at],
+    # joint_states of a URDF arm carries its locked and mimic joints after the controlled ones
+    n = desired['position'].shape[1]
+    signals = {'q': joint['position'][at, :n], 'qd': joint['velocity'][at, :n],
                'xd': desired['position'][desired_at], 'xd_dot': desired['velocity'][desired_at]}
     parameters = run_parameters(bag)
     next_at, found = rows(joint, round(parameters['control_period'] * 1e9))
-    signals['psi'] = np.where(found[:, None], joint['effort'][next_at], np.nan)
+    signals['psi'] = np.where(found[:, None], joint['effort'][next_at, :n], np.nan)
     for table, (_, names) in zip(tables[2:], array_topics):
         data = table['data'][rows(table)[0], table.info.get('data_offset', 0):]
         width = data.shape[1] // len(names)

@@ -3,7 +3,7 @@ from collections import deque
 
 from arm_ftc import topics
 from arm_ftc.blocks import make_command_filter, make_controller
-from arm_ftc.messages import codecs, JointStateCodec, MessageError
+from arm_ftc.messages import codecs, joint_states_codec, MessageError
 from arm_ftc.nodes.common import GraphNode, run_node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -46,7 +46,7 @@ class ControllerNode(GraphNode):
         self.controller = make_controller(cfg)
         # its state is never advanced: the filter node does that
         self.output_map = make_command_filter(cfg)
-        self.joint_codec = JointStateCodec(cfg.model.joint_names)
+        self.joint_codec = joint_states_codec(cfg.model)
         table = codecs(cfg.model, self.lockstep)
         self.filter_state_codec = table[topics.FILTER_STATE]
         # (publisher, codec) per output, looked up once: the step path runs thousands of times a

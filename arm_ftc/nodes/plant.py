@@ -3,7 +3,7 @@ import time
 
 from arm_ftc import topics
 from arm_ftc.blocks import make_plant
-from arm_ftc.messages import clock_message, codecs, JointStateCodec, MessageError
+from arm_ftc.messages import clock_message, codecs, joint_states_codec, MessageError
 from arm_ftc.nodes.common import GraphNode, run_node
 import numpy as np
 from rclpy.serialization import serialize_message
@@ -53,7 +53,12 @@ class PlantNode(GraphNode):
         self.state_bound = cfg['plant.state_bound']
         self.torque_bound = cfg['controller.torque_bound']
         self.saturated_steps = 0
-        self.joint_codec = JointStateCodec(cfg.model.joint_names)
+        self.joint_codec = joint_states_codec(cfg.model)
+        # A URDF arm's locked and mimic joints follow the controlled ones in joint_states, at
+        # their positions, with no effort of their own (NaN), so that a viewer poses the arm.
+        extra = self.joint_codec.width - cfg.model.n
+        self._whole_state = cfg.model.joint_state if extra else None
+        self._no_effort = np.full(extra, np.nan)
         self.command_codec = codecs(cfg.model, self.lockstep)[topics.EFFORT_COMMANDS]
         self.latest_torque = np.zeros(cfg.model.n)
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
@@ -184,8 +189,14 @@ class PlantNode(GraphNode):
     def _publish_state(self):
         ns = self.step_index * self.period_ns
         self.clock_publisher.publish(clock_message(ns))
-        self.state_publisher.publish(
-            self.joint_codec.encode(ns, self.plant.q, self.plant.qd, self.plant.effort))
+        plant = self.plant
+        if self._whole_state is None:
+            message = self.joint_codec.encode(ns, plant.q, plant.qd, plant.effort)
+        else:
+            q, qd = self._whole_state(plant.q, plant.qd)
+            message = self.joint_codec.encode(
+                ns, q, qd, np.concatenate([plant.effort, self._no_effort]))
+        self.state_publisher.publish(message)
 
     def progress(self):
         return self.step_index

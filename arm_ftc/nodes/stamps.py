@@ -18,6 +18,7 @@ from arm_ftc.messages import (
     clock_ns,
     codecs,
     format_stamp,
+    joint_states_codec,
     JointStateCodec,
     MessageError,
 )
@@ -84,11 +85,11 @@ class Filing:
         """`names`: {bag topic name: Topic}, the names the recorder subscribed to."""
         self.lockstep, self.period_ns, self.steps = lockstep, period_ns, steps
         arrays = codecs(model, lockstep)
-        joint_states = JointStateCodec(model.joint_names)
+        joint_states, desired = joint_states_codec(model), JointStateCodec(model.joint_names)
         readers = {
             topics.CLOCK: lambda data: clock_ns(data) if len(data) == CLOCK_LENGTH else None,
             topics.JOINT_STATES: lambda data: joint_states.stamp_of(data, True),
-            topics.DESIRED_JOINT_STATES: lambda data: joint_states.stamp_of(data, False),
+            topics.DESIRED_JOINT_STATES: lambda data: desired.stamp_of(data, False),
         }
         readers.update({topic: codec.stamp_of for topic, codec in arrays.items()})
         self._stamp_of = {name: readers[topic] for name, topic in names.items()}
