@@ -326,6 +326,51 @@ class JointStateCodec:
                 raise MessageError(f'{topic}: {field} holds a non-finite value {values.tolist()}')
 
 
+class TransformCodec:
+    """
+    tf2_msgs/msg/TFMessage bytes for fixed (parent, child) frame pairs: `encode` fills them in.
+
+    Each TransformStamped is the header (stamp, frame_id = parent), child_frame_id, then the
+    translation and rotation (x y z, qx qy qz qw): one struct packs the fixed segments, the
+    stamps and the numbers, as JointStateCodec does.
+    """
+
+    def __init__(self, frames):
+        self.frames = [tuple(pair) for pair in frames]
+        out = bytearray(_ENCAPSULATION)
+        _put_count(out, len(self.frames))
+        holes = []
+        for parent, child in self.frames:
+            _pad(out, 4)
+            holes.append((len(out), 'iI'))
+            out += bytes(8)
+            _put_string(out, parent)
+            _put_string(out, child)
+            _pad(out, 8)
+            holes.append((len(out), '7d'))
+            out += bytes(56)
+        fields, at, self._segments = '<', 0, []
+        for offset, kind in holes:
+            self._segments.append(bytes(out[at:offset]))
+            fields += f'{offset - at}s{kind}'
+            at = offset + struct.calcsize('<' + kind)
+        self._segments.append(bytes(out[at:]))
+        fields += f'{len(out) - at}s'
+        self._whole = struct.Struct(fields)
+
+    def encode(self, ns, values):
+        """Return the message at stamp `ns` of the (m, 7) `values`, one row per frame pair."""
+        sec, nsec = divmod(ns, 1_000_000_000)
+        rows = values.tolist() if isinstance(values, np.ndarray) else list(values)
+        if len(rows) != len(self.frames):
+            raise ValueError(f'{len(rows)} transforms for {len(self.frames)} frame pairs')
+        segments, packed = self._segments, []
+        for k, row in enumerate(rows):
+            packed += (segments[2 * k], sec, nsec, segments[2 * k + 1], *row)
+        packed.append(segments[-1])
+        return self._whole.pack(*packed)
+
+
 class ArrayCodec:
     """
     Float64MultiArray with a labelled row-major layout, stamped or not.

@@ -71,6 +71,16 @@ ROBOT_DESCRIPTION = Topic('robot_description', 'std_msgs/msg/String', 'plant', (
 LATCHED_TOPICS = (ROBOT_DESCRIPTION,)
 
 
+# Written by the recorder beside joint_states for a URDF arm, not published by the graph: each
+# movable joint's transform from the model's forward kinematics at every step, and the fixed
+# joints' once, as robot_state_publisher would publish them (tf2's absolute names), so that a
+# bag opens posed in a viewer.
+TF = Topic('/tf', 'tf2_msgs/msg/TFMessage', 'recorder', (),
+           "Each movable joint's transform (parent link to child link) at every step.")
+TF_STATIC = Topic('/tf_static', 'tf2_msgs/msg/TFMessage', 'recorder', (),
+                  "The fixed joints' transforms, once, before step 0.")
+
+
 def latched_topics(model):
     """Return the topics published once in a run of `model`: robot_description for a URDF."""
     return (ROBOT_DESCRIPTION,) if getattr(model, 'description', None) else ()
@@ -86,6 +96,12 @@ GRAPH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPo
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# tf2_ros's: /tf keeps the last 100, /tf_static the last one for readers that join later.
+TF_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+TF_STATIC_QOS = LATCHED_QOS
 
 
 def markdown_table():

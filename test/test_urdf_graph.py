@@ -49,7 +49,8 @@ def test_the_bag_holds_the_urdf_before_step_0(config_path, tmp_path):
     from arm_ftc.bag.reader import read_bag
     assert next(read_bag(tmp_path / 'bag', [DESCRIPTION])).message.data == urdf
     counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
-    assert counts == {DESCRIPTION: 1, **{'/' + t.name.lstrip('/'): 50 for t in topics.TOPICS}}
+    assert counts == {DESCRIPTION: 1, **{'/' + t.name.lstrip('/'): 50 for t in topics.TOPICS},
+                      '/tf': 50, '/tf_static': 1}
 
 
 def test_a_closed_form_run_has_no_robot_description(config_path, tmp_path):

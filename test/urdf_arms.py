@@ -75,7 +75,7 @@ def gripper(multiplier=-1.0, offset=0.01):
         '<link name="base"/>',
         joint('joint1', 'base', 'link1'), link('link1', 2.0),
         joint('joint2', 'link1', 'link2', axis=(0, 1, 0)), link('link2', 1.5),
-        joint('hand', 'link2', 'hand', 'fixed', (0.0, 0.0, 0.3)), link('hand', 0.5),
+        joint('wrist', 'link2', 'hand', 'fixed', (0.0, 0.0, 0.3)), link('hand', 0.5),
         joint('finger1', 'hand', 'finger1', 'prismatic', (0.0, 0.02, 0.05), axis=(0, 1, 0)),
         link('finger1', 0.1, (1e-4, 1e-4, 1e-4)),
         joint('finger2', 'hand', 'finger2', 'prismatic', (0.0, -0.02, 0.05), axis=(0, 1, 0),

@@ -56,6 +56,18 @@ def _shares(package):
     return [share for i, share in enumerate(shares) if share not in shares[:i] and share.is_dir()]
 
 
+# Interfaces the bags carry whose package has no wheel here: the .msg text, as ROS ships it.
+EMBEDDED_DEFINITIONS = {
+    'tf2_msgs/msg/TFMessage': 'geometry_msgs/TransformStamped[] transforms\n',
+}
+
+
+def _interface_text(name):
+    if name in EMBEDDED_DEFINITIONS:
+        return EMBEDDED_DEFINITIONS[name]
+    return _interface_file(name, '.msg').read_bytes().decode('utf-8')
+
+
 def _interface_file(type_name, suffix):
     package, namespace, name = normalize_type_name(type_name).split('/')
     for share in _shares(package):
@@ -72,7 +84,7 @@ def message_definition(type_name):
     def text_of(name, depth):
         if depth == 0:  # rosbag2's limit: 50 levels
             raise RecursionError(f'the definition of {type_name} nests too deep')
-        text = _interface_file(name, '.msg').read_bytes().decode('utf-8')
+        text = _interface_text(normalize_type_name(name))
         package = name.split('/')[0]
         for dep in sorted({t if '/' in t else f'{package}/{t}'
                            for t in _FIELD_TYPE.findall(text) if t not in _PRIMITIVES}):

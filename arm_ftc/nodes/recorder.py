@@ -5,7 +5,7 @@ from pathlib import Path
 
 from arm_ftc import topics
 from arm_ftc.bag import CONFIG_RECORD
-from arm_ftc.messages import clock_ns
+from arm_ftc.messages import clock_ns, joint_states_codec, TransformCodec
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.nodes.rclpy_private import parameter_values
 from arm_ftc.nodes.stamps import Filing
@@ -49,6 +49,10 @@ class RecorderNode(GraphNode):
 
     The topics published once (topics.latched_topics: robot_description) are written ahead of
     step 0, which waits for them, so their place in the bag does not depend on delivery order.
+
+    For a URDF arm the recorder adds /tf_static (the fixed joints, once, after them) and /tf
+    (every movable joint, after each step's messages), from the positions joint_states carries
+    through the model's `transforms`: it serialises, the model computes.
     """
 
     node_name = 'recorder'
@@ -120,8 +124,37 @@ class RecorderNode(GraphNode):
             self.bag.add_topic(name, topic.type_name, [topics.LATCHED_QOS])
             self.empty.add(name)
             recorded_as[topic.name] = name
+        self._add_tf(cfg.model)
         self.bag.add_metadata(TOPICS_RECORD, recorded_as)
         self.wait_for('every topic of the graph (all nodes)')
+
+    def _add_tf(self, model):
+        """Add /tf (and /tf_static) for a model with transforms (a URDF arm)."""
+        self.tf_static = []  # (topic, bytes), written once before the first step
+        self.tf_codec = None
+        if not getattr(model, 'tf_moving', None):
+            return
+        self.tf_codec = TransformCodec(model.tf_moving)
+        self.tf_positions = joint_states_codec(model).positions
+        self.tf_transforms = model.transforms
+        self.joint_states_at = topics.TOPICS.index(topics.JOINT_STATES)
+        self.joint_states_name = self.names[self.joint_states_at]
+        self.bag.add_topic(topics.TF.name, topics.TF.type_name, [topics.TF_QOS])
+        if model.tf_static:
+            fixed = TransformCodec([(parent, child) for parent, child, *_ in model.tf_static])
+            values = [list(xyz) + list(quaternion) for *_, xyz, quaternion in model.tf_static]
+            self.bag.add_topic(topics.TF_STATIC.name, topics.TF_STATIC.type_name,
+                               [topics.TF_STATIC_QOS])
+            self.tf_static = [(topics.TF_STATIC.name, fixed.encode(0, values))]
+
+    def _tf_row(self, data, time_ns):
+        """Return the /tf row of a joint_states message, or None if it is in no known layout."""
+        try:
+            positions = self.tf_positions(data)
+        except KeyError:
+            return None
+        return topics.TF.name, self.tf_codec.encode(time_ns, self.tf_transforms(positions)), \
+            time_ns
 
     @staticmethod
     def preflight(config):
@@ -152,8 +185,13 @@ class RecorderNode(GraphNode):
             self.wait_for('any topic of the graph')
             if name == self.clock_name:
                 self.clock_ns = clock_ns(data)
+            self._write_static(self.clock_ns)
             self.bag.write(name, data, self.clock_ns)
             self.written[name] += 1
+            if self.tf_codec is not None and name == self.joint_states_name:
+                row = self._tf_row(data, self.clock_ns)
+                if row is not None:
+                    self.bag.write(*row)
             if self.written[self.clock_name] >= self.steps:
                 self.done = True  # the plant's last step: what follows it is drained (run_node)
             return
@@ -178,6 +216,13 @@ class RecorderNode(GraphNode):
         self.wait_for('the next step')  # the watchdog restarts once a step is complete
         step_ns = self.written[self.clock_name] * self.period_ns
         rows = [(n, queues[n].popleft(), step_ns) for n in self.names]
+        if self.tf_codec is not None:
+            row = self._tf_row(rows[self.joint_states_at][1], step_ns)
+            if row is not None:
+                rows.append(row)
+        if self.tf_static:
+            rows = [(n, data, step_ns) for n, data in self.tf_static] + rows
+            self.tf_static = []
         if self.latched:
             rows = [(n, data, step_ns) for n, data in self.latched] + rows
             self.latched = []
@@ -189,6 +234,11 @@ class RecorderNode(GraphNode):
                 self.empty.add(n)
         if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
             self._check_done()
+
+    def _write_static(self, time_ns):
+        if self.tf_static:
+            self.bag.write_many([(n, data, time_ns) for n, data in self.tf_static])
+            self.tf_static = []
 
     def _keep_apart(self, name, data, reason):
         """Record a message that is no step's on '<name>/rejected', and count it."""
@@ -277,6 +327,7 @@ class RecorderNode(GraphNode):
             for n, data in self.latched:
                 self.bag.write(n, data, 0)
             self.latched = []
+            self._write_static(0)
             for n in self.names:
                 for data in self.queues[n]:
                     self.bag.write(n, data, self.written[n] * self.period_ns)

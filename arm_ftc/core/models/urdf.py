@@ -228,7 +228,12 @@ class UrdfArm(ArmModel):
         self.full_reference = reference
         if not locked:
             return full.copy()
-        return pin.buildReducedModel(full, [full.getJointId(name) for name in locked], reference)
+        try:
+            return pin.buildReducedModel(full, [full.getJointId(name) for name in locked],
+                                         reference)
+        except ValueError as error:  # Pinocchio's frames of a joint and a link of one name
+            raise UrdfError('file', f'Pinocchio cannot lock joints of this URDF ({error}): give '
+                            'the joint and the link of that name different names') from None
 
     def _use_columns(self, selection):
         """Make theta's regressor [Y_links, diag(a)] @ selection (11 n x p)."""
