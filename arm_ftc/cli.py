@@ -141,6 +141,7 @@ def cmd_loop(args):
     """Run the ROS-free closed loop, for comparison and for users without ROS."""
     import time
 
+    from arm_ftc.analysis.metrics import DEFAULT_START, fitted_start, ote_unit
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import check_in_memory, load_config
     import numpy as np
@@ -151,10 +152,12 @@ def cmd_loop(args):
     trajectory = simulate(config)
     wall = time.perf_counter() - start
     ote, t = trajectory.ote, trajectory.t
-    steady = np.sqrt(np.mean(ote[t >= 5] ** 2)) if t[-1] >= 5 else float('nan')
+    start = fitted_start(t, DEFAULT_START)  # a short run: its second half
+    steady = np.sqrt(np.mean(ote[t >= start] ** 2))
+    unit = ote_unit(getattr(config.model, 'joint_units', ()))
     print(f"steps {len(t)}  sim time {len(t) * config['control_period']:.3f} s  "
-          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  '
-          f'RMS OTE after 5 s {steady:.3g} rad'
+          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} {unit}  '
+          f'RMS OTE after {start:g} s {steady:.3g} {unit}'
           + (f'  STOPPED: {trajectory.stop_reason}' if trajectory.stop_reason else ''))
     return 1 if trajectory.stop_reason else 0
 

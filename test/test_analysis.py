@@ -8,7 +8,7 @@ import sys
 
 from arm_ftc.analysis import figures
 from arm_ftc.analysis.metrics import ote, run_metrics, settling_time
-from arm_ftc.analysis.report import load, PAPER_RUNS, Run, verdict
+from arm_ftc.analysis.report import format_run, load, PAPER_RUNS, Run, verdict
 from arm_ftc.analysis.run import load_run
 from arm_ftc.cli import main, report_main
 from arm_ftc.core.closed_loop import Trajectory
@@ -82,12 +82,16 @@ def test_settling_edge_cases():
 def test_never_settled_and_short_run_are_flagged_and_json_safe():
     m = run_metrics(synthetic([0.5, 0.4, 0.3]), band=0.1, start=5.0)
     assert m.settling_time == math.inf and not m.settled
-    assert not m.steady_complete and math.isnan(m.steady_rms) and math.isnan(m.steady_max)
-    assert all(math.isnan(v) for v in m.joint_rms)
-    assert 'before the steady-state window' in m.steady_note
+    # the run (t = 0, 0.1, 0.2 s) ends before 5 s: the window is its second half, t >= 0.1 s
+    assert not m.steady_complete and m.start == 0.1
+    assert m.steady_rms == pytest.approx(math.sqrt((0.4 ** 2 + 0.3 ** 2) / 2))
+    assert m.steady_max == pytest.approx(0.4)
+    assert m.joint_rms == pytest.approx([0.6 * m.steady_rms, 0.8 * m.steady_rms])
+    assert m.steady_note == ('run ends at t = 0.2 s, before the steady-state window t >= 5 s: '
+                             'the steady figures are over its second half, t >= 0.1 s')
     d = json.loads(json.dumps(m.to_dict(), allow_nan=False))
     assert d['settling_time'] is None and d['settled'] is False
-    assert d['steady_rms'] is None and d['steady_complete'] is False
+    assert d['steady_rms'] == m.steady_rms and d['steady_complete'] is False
     assert d['parameter_names'] == ['theta1', 'theta2', 'theta3'] and d['wall'] == {}
 
 
@@ -247,3 +251,24 @@ def test_ros2_run_style_entry_point_exit_status(tmp_path):
     assert result.returncode == 2 and result.stdout == ''
     assert result.stderr.strip().splitlines() == [
         f"arm-ftc report: {tmp_path / 'nothing'}: no such file or directory"]
+
+
+def test_ote_units_say_rad_m_or_both():
+    from arm_ftc.analysis.metrics import ote_unit
+    assert ote_unit([]) == ote_unit(['rad', 'rad']) == 'rad'
+    assert ote_unit(['m']) == 'm'
+    assert ote_unit(['rad', 'm', 'rad']) == 'rad and m'
+    m = run_metrics(synthetic([0.5, 0.4, 0.3]), joint_units=['rad', 'm'],
+                    joint_names=['shoulder', 'slide'])
+    assert m.ote_unit == 'rad and m'
+    text = format_run(m)
+    assert 'max OTE (whole run)' in text and '0.5 rad and m' in text
+    assert 'OTE mixes rad and m: slide is prismatic (m)' in text
+
+
+def test_a_short_loop_prints_the_fitted_window(config_path):
+    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'loop', '--params-file',
+                           config_path('example1_proposed'), '--duration', '0.2'],
+                          capture_output=True, text=True, timeout=300, env=subprocess_env())
+    assert done.returncode == 0, done.stderr
+    assert 'RMS OTE after 0.0995 s ' in done.stdout and 'nan' not in done.stdout  # t <= 0.199

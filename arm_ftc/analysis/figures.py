@@ -14,7 +14,7 @@ to a min/max envelope per bucket, which keeps the peaks (and the chattering band
 """
 from pathlib import Path
 
-from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START, ote
+from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START, ote, ote_unit
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 import numpy as np
@@ -73,21 +73,25 @@ def _title(kind, name):
     return f'{kind} -- {name}' if name else kind
 
 
-def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', joint_names=None):
+def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', joint_names=None,
+                        joint_units=None):
     """
     Draw one panel per joint with two signals.
 
-    `signals` is ((key, style, TeX label), (key, style, TeX label)).
+    `signals` is ((key, style, TeX label), (key, style, TeX label)); `unit` is the revolute
+    joints', and 'rad' in it becomes 'm' for a prismatic joint of `joint_units`.
     """
     names = _joint_names(trajectory, joint_names)
+    units = list(joint_units or ()) + ['rad'] * len(names)
     figure, axes = _figure(len(names))
     for j, (ax, joint) in enumerate(zip(axes, names)):
+        joint_unit = unit.replace('rad', 'm') if units[j] == 'm' else unit
         columns = np.column_stack([trajectory[key][:, j] for key, _, _ in signals])
         t, y = decimate(trajectory.t, columns)
         for i, (_, style, label) in enumerate(signals):
             width = 1.1 if style.endswith('--') else 1.0
             ax.plot(t, y[:, i], style, lw=width, label=f'{label} ({joint})')
-        ax.set_ylabel(f'{joint} ({unit})')
+        ax.set_ylabel(f'{joint} ({joint_unit})')
         ax.legend(loc='upper right', fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel('t (s)')
@@ -95,12 +99,12 @@ def _joint_pairs_figure(trajectory, path, signals, unit, title, *, name='', join
     return _save(figure, path)
 
 
-def tracking_figure(trajectory, path, *, name='', joint_names=None):
+def tracking_figure(trajectory, path, *, name='', joint_names=None, joint_units=None):
     """Plot q_j and xd_j against t, one panel per joint (Figs 1 and 8)."""
     signals = (('xd', 'k--', '$x_d$'), ('q', 'C0', '$q$'))
     return _joint_pairs_figure(trajectory, path, signals, 'rad',
                                'Joint position q and reference $x_d$',
-                               name=name, joint_names=joint_names)
+                               name=name, joint_names=joint_names, joint_units=joint_units)
 
 
 def theta_hat_figure(trajectory, path, *, name='', parameter_names=None, theta_true=None):
@@ -138,17 +142,18 @@ def _positive(y):
     return np.where(y > 0, y, np.nan)
 
 
-def ote_figure(trajectory, path, *, name='', band=DEFAULT_BAND, start=DEFAULT_START):
+def ote_figure(trajectory, path, *, name='', band=DEFAULT_BAND, start=DEFAULT_START,
+               unit='rad'):
     """Plot OTE against t on a log scale, with the settling band and the steady window's start."""
     figure, axes = _figure(1, height=3.0)
     ax = axes[0]
     t, y = decimate(trajectory.t, ote(trajectory))
     ax.semilogy(t, _positive(y), 'C0', lw=1.0, label='OTE = $\\|q - x_d\\|$')
-    ax.axhline(band, color='C3', ls=':', lw=1.0, label=f'band {band:g} rad')
+    ax.axhline(band, color='C3', ls=':', lw=1.0, label=f'band {band:g} {unit}')
     if len(trajectory.t) and trajectory.t[-1] >= start:
         ax.axvline(start, color='0.4', ls='--', lw=0.8, label=f'steady window t >= {start:g} s')
     ax.set_xlabel('t (s)')
-    ax.set_ylabel('OTE (rad)')
+    ax.set_ylabel(f'OTE ({unit})')
     ax.set_title(_title('Output tracking error', name))
     ax.legend(loc='upper right', fontsize=8)
     ax.grid(alpha=0.3, which='both')
@@ -173,16 +178,18 @@ def torque_figure(trajectory, path, *, name='', joint_names=None):
 
 
 def run_figures(trajectory, out, *, name='', joint_names=None, parameter_names=None,
-                theta_true=None, band=DEFAULT_BAND, start=DEFAULT_START):
+                theta_true=None, band=DEFAULT_BAND, start=DEFAULT_START, joint_units=None):
     """Draw every per-run figure into directory `out`; return {kind: path}."""
     out = Path(out)
     joints = {'name': name, 'joint_names': joint_names}
     return {
-        'tracking': tracking_figure(trajectory, out / 'tracking.png', **joints),
+        'tracking': tracking_figure(trajectory, out / 'tracking.png', joint_units=joint_units,
+                                    **joints),
         'theta_hat': theta_hat_figure(trajectory, out / 'theta_hat.png', name=name,
                                       parameter_names=parameter_names, theta_true=theta_true),
         'filter': filter_figure(trajectory, out / 'filter.png', **joints),
-        'ote': ote_figure(trajectory, out / 'ote.png', name=name, band=band, start=start),
+        'ote': ote_figure(trajectory, out / 'ote.png', name=name, band=band, start=start,
+                          unit=ote_unit(joint_units or ())),
         'torque': torque_figure(trajectory, out / 'torque.png', **joints),
     }
 

@@ -10,8 +10,11 @@ Conventions:
 * the settling time is the time of the first sample after which OTE never leaves the band
   (OTE <= band from that sample to the end): 0 if OTE is inside the band throughout, inf if the
   last sample is still outside;
-* the steady-state window is t >= start. A run that ends before `start` has no sample in it:
-  its steady figures are NaN and `steady_complete` is False, with `steady_note` saying why;
+* the steady-state window is t >= start. A run that ends before `start` gets the window fitted
+  to it, its second half (`fitted_start`): `steady_complete` is False and `steady_note` says so;
+  only a run without samples has NaN steady figures;
+* units: a joint's q is in rad (revolute) or m (prismatic, `joint_units`); OTE mixes them when
+  the joints do, and `ote_unit` says so ('rad', 'm' or 'rad and m').
 * torques: peak |.| and RMS per joint over the whole run, of tau (the controller's command,
   before the backlash) and psi (after it; NaN entries -- the last row of a recorded run -- are
   ignored).
@@ -48,6 +51,18 @@ def settling_time(t, error, band=DEFAULT_BAND):
         return 0.0
     last = outside[-1]
     return math.inf if last + 1 >= len(t) else float(t[last + 1])
+
+
+def fitted_start(t, start=DEFAULT_START):
+    """Return `start`, or half the run's end time for a run that ends before it."""
+    end = float(t[-1]) if len(t) else math.nan
+    return start if not len(t) or end >= start else end / 2
+
+
+def ote_unit(units):
+    """Return the unit of OTE over joints of `units`: 'rad', 'm', or 'rad and m' (mixed)."""
+    kinds = sorted(set(units) or {'rad'}, reverse=True)
+    return ' and '.join(kinds)
 
 
 def steady_window(t, start=DEFAULT_START):
@@ -91,7 +106,7 @@ class RunMetrics:
     max_ote: float                  # rad, over the whole run
     final_ote: float                # rad
     joint_names: list
-    joint_rms: list                 # rad, RMS of q_j - xd_j over t >= start
+    joint_rms: list                 # rad (or m), RMS of q_j - xd_j over t >= start
     tau_peak: list                  # N m, per joint
     tau_rms: list
     psi_peak: list
@@ -102,6 +117,12 @@ class RunMetrics:
     wall: dict = field(default_factory=dict)
     stop_reason: str = ''
     model: str = ''
+    joint_units: list = field(default_factory=list)  # 'rad' or 'm' per joint; empty: all rad
+
+    @property
+    def ote_unit(self):
+        """Return the unit of OTE: 'rad', 'm', or 'rad and m' for a run that mixes them."""
+        return ote_unit(self.joint_units)
 
     @property
     def peak_tau(self):
@@ -137,7 +158,7 @@ def _json_safe(value):
 
 
 def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', joint_names=None,
-                parameter_names=None, run_info=None, model=''):
+                parameter_names=None, run_info=None, model='', joint_units=None):
     """
     Compute every figure of merit of one run.
 
@@ -153,17 +174,21 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
                        else [f'theta{i + 1}' for i in range(theta_hat.shape[1])])
     error = ote(trajectory)
     settle = settling_time(t, error, band)
+    asked, start = start, fitted_start(t, start)
     window = steady_window(t, start)
-    complete = bool(window.any())
-    if complete:
+    complete = start == asked and bool(window.any())
+    note = ''
+    if window.any():
         steady_rms, steady_max = float(rms(error[window])), float(np.max(error[window]))
         joint_rms = rms((q - xd)[window], axis=0).tolist()
-        note = ''
     else:
         steady_rms = steady_max = math.nan
         joint_rms = [math.nan] * n
+    if not complete:
         end = f'{t[-1]:.6g} s' if len(t) else 'its start (no samples)'
-        note = f'run ends at t = {end}, before the steady-state window t >= {start:g} s'
+        note = f'run ends at t = {end}, before the steady-state window t >= {asked:g} s'
+        if window.any():
+            note += f': the steady figures are over its second half, t >= {start:g} s'
     tau_peak, tau_rms = nan_peak_rms(trajectory['tau'])
     psi_peak, psi_rms = nan_peak_rms(trajectory['psi'])
     final_theta = theta_hat[-1] if len(theta_hat) else np.full(len(parameter_names), np.nan)
@@ -186,4 +211,5 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
         tau_rms=tau_rms.tolist(), psi_peak=psi_peak.tolist(), psi_rms=psi_rms.tolist(),
         parameter_names=parameter_names,
         theta_hat_final={k: float(v) for k, v in zip(parameter_names, final_theta)},
-        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model)
+        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model,
+        joint_units=list(joint_units or ()))

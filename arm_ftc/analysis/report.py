@@ -69,6 +69,7 @@ class Run:
         """Draw this run's figures into `out`; with `arm` and a URDF model, the arm's too."""
         paths = figures.run_figures(self.trajectory, out, name=self.name,
                                     joint_names=self.model.joint_names,
+                                    joint_units=self.metrics.joint_units,
                                     parameter_names=self.model.parameter_names,
                                     theta_true=self.model.theta, band=band, start=start)
         if arm and hasattr(self.model, 'skeleton'):
@@ -138,7 +139,8 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     name = name or (path.name if path.is_dir() else path.stem)
     metrics = run_metrics(trajectory, band=band, start=start, name=name,
                           joint_names=model.joint_names, parameter_names=model.parameter_names,
-                          run_info=info, model=parameters.get('model', ''))
+                          run_info=info, model=parameters.get('model', ''),
+                          joint_units=getattr(model, 'joint_units', ()))
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
 
 
@@ -201,19 +203,25 @@ def format_run(m):
                  for topic, count in m.wall.get('kept_apart', {}).items()]
     if rejected:
         rows.append(('rejected messages', '; '.join(rejected)))
+    unit = m.ote_unit
     rows += [
-        (f'settling time (band {m.band:g} rad)', _settling(m)),
-        ('max OTE (whole run)', fmt(m.max_ote, 'rad')),
-        ('final OTE', fmt(m.final_ote, 'rad')),
-        (f'steady RMS OTE (t >= {m.start:g} s)', fmt(m.steady_rms, 'rad')),
-        (f'steady max OTE (t >= {m.start:g} s)', fmt(m.steady_max, 'rad')),
+        (f'settling time (band {m.band:g} {unit})', _settling(m)),
+        ('max OTE (whole run)', fmt(m.max_ote, unit)),
+        ('final OTE', fmt(m.final_ote, unit)),
+        (f'steady RMS OTE (t >= {m.start:g} s)', fmt(m.steady_rms, unit)),
+        (f'steady max OTE (t >= {m.start:g} s)', fmt(m.steady_max, unit)),
     ]
+    if ' and ' in unit:
+        prismatic = [j for j, u in zip(m.joint_names, m.joint_units) if u == 'm']
+        rows.append(('  note', f"OTE mixes rad and m: {', '.join(prismatic)} "
+                               f"{'is' if len(prismatic) == 1 else 'are'} prismatic (m)"))
     if not m.steady_complete:
         rows.append(('  note', m.steady_note))
     rows.append(('wall clock', _speed(m)))
     width = max(len(r[0]) for r in rows)
     lines = [f'{k:<{width}}  {v}' for k, v in rows]
-    joints = [('', m.joint_names), (f'RMS error t >= {m.start:g} s (rad)', m.joint_rms),
+    joints = [('', m.joint_names), ('unit', m.joint_units or ['rad'] * len(m.joint_names)),
+              (f'RMS error t >= {m.start:g} s', m.joint_rms),
               ('peak |tau| (N m)', m.tau_peak), ('RMS tau (N m)', m.tau_rms),
               ('peak |psi| (N m)', m.psi_peak), ('RMS psi (N m)', m.psi_rms)]
     per_joint = [(k, [v if isinstance(v, str) else fmt(v) for v in values])
@@ -238,10 +246,10 @@ def _grid(rows):
 COMPARE_ROWS = (
     ('controller', lambda r: r.controller_label),
     ('settling time', lambda r: _settling(r.metrics)),
-    ('steady RMS OTE', lambda r: fmt(r.metrics.steady_rms, 'rad')),
-    ('steady max OTE', lambda r: fmt(r.metrics.steady_max, 'rad')),
-    ('max OTE', lambda r: fmt(r.metrics.max_ote, 'rad')),
-    ('final OTE', lambda r: fmt(r.metrics.final_ote, 'rad')),
+    ('steady RMS OTE', lambda r: fmt(r.metrics.steady_rms, r.metrics.ote_unit)),
+    ('steady max OTE', lambda r: fmt(r.metrics.steady_max, r.metrics.ote_unit)),
+    ('max OTE', lambda r: fmt(r.metrics.max_ote, r.metrics.ote_unit)),
+    ('final OTE', lambda r: fmt(r.metrics.final_ote, r.metrics.ote_unit)),
     ('peak |tau|', lambda r: fmt(r.metrics.peak_tau, 'N m')),
     ('peak |psi|', lambda r: fmt(r.metrics.peak_psi, 'N m')),
     ('steps', lambda r: str(r.metrics.steps)),

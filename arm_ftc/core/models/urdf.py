@@ -97,6 +97,8 @@ class UrdfArm(ArmModel):
             raise UrdfError('locked_positions', f'must have one entry per locked joint '
                             f"({len(locked)}: {', '.join(locked) or 'none'})")
         self.joint_names = tuple(controlled)
+        self.joint_units = tuple('m' if self.tree.joints[name].prismatic else 'rad'
+                                 for name in controlled)
         self.locked_joints = dict(zip(locked, locked_positions.tolist()))
         # A mimic joint of a locked leader is locked where its leader puts it; one of a
         # controlled leader is driven (the linear map below).
