@@ -484,7 +484,7 @@ def graph_readers(node, name):
 
 def declare_and_resolve(node, sections, graph=None):
     """
-    Check the node's parameters as parameters.py does, then declare them with ROS descriptors.
+    Check the node's parameters as arm_ftc.parameters does, then declare them with ROS descriptors.
 
     The values are checked before they are declared, so a bad one is the schema's one-line
     error, not rclpy's. With `graph` (the GraphParameters of the node's ROS arguments), what rcl

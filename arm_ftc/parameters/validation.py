@@ -1,0 +1,297 @@
+"""
+Validation: check given values against the schema and return a Config with defaults filled.
+
+Every value is checked for its kind and rule (`_coerce`), then across parameters (timing, the
+plant's limits, the controller's gamma and Remark 3); the arm model is built first, since the
+per-joint and per-parameter lengths depend on it.
+"""
+import difflib
+from fractions import Fraction
+import math
+from pathlib import Path
+import sys
+
+from arm_ftc.core.models import make_model
+from arm_ftc.parameters.schema import (
+    ConfigError,
+    MAX_STEPS,
+    parameters_of,
+    ROS_OWNED_PREFIXES,
+    SCHEMA,
+    SECTIONS,
+    URDF_OPTIONS,
+)
+import numpy as np
+
+
+class Config(dict):
+    """Validated parameters by full name, plus the model they were checked against."""
+
+    def __init__(self, values, model, warnings):
+        super().__init__(values)
+        self.model = model
+        self.warnings = warnings
+
+    @property
+    def gamma(self):
+        return Fraction(self['controller.gamma_numerator'], self['controller.gamma_denominator'])
+
+    @property
+    def period_ns(self):
+        return round(self['control_period'] * 1e9)
+
+    @property
+    def steps(self):
+        return int(round(self['duration'] / self['control_period']))
+
+
+def resolve(given, sections=SECTIONS, model=None):
+    """
+    Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
+
+    Only the parameters of `sections` (and the shared run parameters) are checked and returned,
+    so each node validates what it uses; names that belong to no section are always an error.
+    `model`, the arm model `given` names when the caller has built it already, saves building it
+    again (a URDF model takes a while).
+    """
+    for name in given:
+        check_known(name)
+    declared = parameters_of(*sections)
+    model = make_run_model(given) if model is None else model
+    values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    _check_timing(values)
+    if 'plant' in sections:
+        _check_plant(values)
+    warnings = []
+    if 'controller' in sections:
+        _check_controller(values, model, warnings)
+    return Config(values, model, warnings)
+
+
+def check_known(name):
+    """Raise ConfigError for a name that is neither in the schema nor ROS's own."""
+    if name not in SCHEMA and not name.startswith(ROS_OWNED_PREFIXES):
+        close = difflib.get_close_matches(name, SCHEMA, n=1)
+        hint = f'; did you mean {close[0]!r}?' if close else ''
+        raise ConfigError(f'unknown parameter {name!r}{hint}')
+
+
+def make_run_model(given, description=None):
+    """
+    Build the arm model that `given` ({full name: value}) names, its urdf.* options checked.
+
+    With model urdf, `description` (the URDF text, as a bag holds it) stands in for urdf.file.
+    """
+    name = given.get('model', SCHEMA['model'].default)
+    _check_choice(SCHEMA['model'], name)
+    if name != 'urdf':
+        return make_model(name)
+    options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
+    if description is None:
+        if not options['urdf.file']:
+            raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
+                              "path, or one relative to the package's share directory, such as "
+                              'urdf/puma560.urdf)')
+        description = find_package_file(options['urdf.file'], 'urdf.file')
+    try:
+        return make_model('urdf', urdf=description, joints=options['urdf.joints'],
+                          locked_positions=options['urdf.locked_positions'],
+                          gravity=options['urdf.gravity'], armature=options['urdf.armature'],
+                          parameters=options['urdf.parameters'])
+    except ValueError as error:  # UrdfError names the option it rejects
+        option = 'urdf.' + getattr(error, 'option', 'file')
+        value = options[option]
+        value = value.tolist() if isinstance(value, np.ndarray) else value
+        raise ConfigError(f'parameter {option!r} = {value!r}: {error}') from None
+
+
+def share_directories():
+    """Where the package's data (config/, urdf/) may be: the checkout, then the installed share."""
+    candidates = [Path(__file__).resolve().parents[2]]
+    candidates += [Path(p) / 'share' / 'arm_ftc' for p in (sys.prefix, sys.base_prefix)]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('arm_ftc')))
+    except Exception:  # not installed through ament, or ament_index not importable
+        pass
+    return candidates
+
+
+def find_package_file(name, parameter):
+    """`name` as a path (absolute, or from the working directory), else in a share directory."""
+    path = Path(name).expanduser()
+    if path.is_file():
+        return str(path)
+    if not path.is_absolute():
+        for directory in share_directories():
+            if (directory / path).is_file():
+                return str(directory / path)
+    raise ConfigError(f'parameter {parameter!r} = {name!r}: no such file, neither from the '
+                      f"working directory nor in the package's share directory")
+
+
+def _coerce(parameter, value, model):
+    name = parameter.name
+
+    def fail(rule):
+        raise ConfigError(f'parameter {name!r} = {value!r}: {rule}')
+
+    if value is None:
+        fail(f'is required ({parameter.description})')
+    if parameter.kind == 'string':
+        if not isinstance(value, str):
+            fail('must be a string')
+        if parameter.rule == 'nonempty' and not value.strip():
+            fail('must not be empty')
+        _check_choice(parameter, value)
+        return value
+    if parameter.kind == 'bool':
+        if not isinstance(value, bool):
+            fail('must be true or false')
+        return value
+    if parameter.kind == 'strings':
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or \
+                not all(isinstance(v, str) for v in value):
+            fail('must be a list of strings')
+        return list(value)
+    if parameter.kind == 'per_parameter' and isinstance(value, (int, float)) and \
+            not isinstance(value, bool):
+        if not math.isfinite(value):
+            fail('must be finite')
+        return float(value) * model.theta
+    if parameter.kind == 'integer':
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer() and abs(value) < 2 ** 63:
+                fail(f'must be an integer (write {int(value)})')
+            fail('must be an integer')
+        if not -2 ** 63 <= value < 2 ** 63:
+            fail('must fit in 64 bits')
+        _check_sign(parameter, np.array([value]), fail)
+        if parameter.rule == 'positive_odd' and value % 2 == 0:
+            fail('must be an odd positive integer')
+        if parameter.maximum is not None and value > parameter.maximum:
+            fail(f'must be at most {parameter.maximum}')
+        return int(value)
+    if parameter.kind == 'double':
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            fail('must be a number')
+        if not math.isfinite(value):
+            fail('must be finite')
+        _check_sign(parameter, np.array([value]), fail)
+        return float(value)
+    # Arrays from YAML arrive as lists, from rclpy as lists or array.array.
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        fail('must be a list of numbers')
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        fail('must be a list of numbers')
+    array = np.array(value, dtype=float)
+    if not np.all(np.isfinite(array)):
+        fail('must be finite')
+    if parameter.kind == 'doubles':
+        _check_sign(parameter, array, fail)
+        return array
+    if parameter.kind == 'vector3':
+        if len(array) != 3:
+            fail('must have 3 entries (x, y, z)')
+        return array
+    n, p = model.n, model.p
+    if parameter.kind in ('per_joint', 'optional_per_joint'):
+        if len(array) == 0 and not parameter.required:
+            return np.zeros(n) if parameter.kind == 'per_joint' else np.zeros(0)
+        if len(array) != n:
+            fail(f'must have one entry per joint ({n} for model {type(model).__name__})')
+        _check_sign(parameter, array, fail)
+        return array
+    if parameter.kind == 'per_parameter':
+        if len(array) != p:
+            fail(f'must be one number (a factor of theta) or have one entry per model '
+                 f"parameter ({p}: {', '.join(model.parameter_names)})")
+        return array
+    if parameter.kind == 'gain_matrix':
+        if len(array) == p:
+            matrix = np.diag(array)
+        elif len(array) == p * p:
+            matrix = array.reshape(p, p)
+        else:
+            fail(f'must have {p} (diagonal) or {p * p} (full) entries '
+                 f"for the model's {p} parameters")
+        if not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12 * max(1.0, np.abs(matrix).max())):
+            fail('must be symmetric')
+        if np.linalg.eigvalsh(matrix).min() <= 0:
+            fail('must be positive definite')
+        return matrix
+    raise AssertionError(f'unknown parameter kind {parameter.kind}')  # a schema bug, not input
+
+
+def _check_choice(parameter, value):
+    choices = parameter.rule.split('|')
+    if '|' in parameter.rule and value not in choices:
+        raise ConfigError(
+            f"parameter {parameter.name!r} = {value!r}: must be one of {', '.join(choices)}")
+
+
+def _check_sign(parameter, array, fail):
+    rule = parameter.rule
+    if rule in ('positive', 'positive_odd') and np.any(array <= 0):
+        fail('must be > 0')
+    if rule == 'nonnegative' and np.any(array < 0):
+        fail('must be >= 0')
+    if rule == 'negative' and np.any(array >= 0):
+        fail('must be < 0')
+
+
+def _check_timing(values):
+    period, duration = values['control_period'], values['duration']
+    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
+    if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
+        raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
+                          'nanoseconds, at least 1 ns')
+    if duration < period:
+        raise ConfigError(f"parameter 'duration' = {duration!r}: must be at least one control "
+                          f'period ({period!r} s)')
+    exact = duration / period
+    if exact > MAX_STEPS:
+        raise ConfigError(f"parameter 'duration' = {duration!r}: {exact:.3g} steps of "
+                          f'{period!r} s; a run has at most {MAX_STEPS:.0e} steps '
+                          f'(duration <= {MAX_STEPS * period:.6g} s)')
+    if abs(exact - round(exact)) > 1e-6:
+        low = math.floor(exact)
+        raise ConfigError(f"parameter 'duration' = {duration!r}: must be a whole number of "
+                          f'control periods ({period!r} s): {low * period:.12g} s ({low} steps) '
+                          f'or {(low + 1) * period:.12g} s ({low + 1} steps)')
+
+
+def _check_plant(values):
+    lower, upper = values['plant.position_limit_lower'], values['plant.position_limit_upper']
+    q0, bound = values['plant.initial_position'], values['plant.state_bound']
+    if len(lower) and len(upper) and np.any(lower >= upper):
+        raise ConfigError(f"parameters 'plant.position_limit_lower' = {lower.tolist()} and "
+                          f"'plant.position_limit_upper' = {upper.tolist()}: lower must be < "
+                          'upper on every joint')
+    for name, limit, sign in (('plant.position_limit_lower', lower, 1.0),
+                              ('plant.position_limit_upper', upper, -1.0)):
+        if len(limit) and np.any(sign * (q0 - limit) < 0):
+            raise ConfigError(f"parameter {name!r} = {limit.tolist()}: 'plant.initial_position' = "
+                              f'{q0.tolist()} lies beyond it')
+    for name in ('plant.initial_position', 'plant.initial_velocity'):
+        if np.any(np.abs(values[name]) > bound):
+            raise ConfigError(f'parameter {name!r} = {values[name].tolist()}: beyond '
+                              f"'plant.state_bound' = {bound!r}")
+
+
+def _check_controller(values, model, warnings):
+    g1, g2 = values['controller.gamma_numerator'], values['controller.gamma_denominator']
+    if not Fraction(1, 2) < Fraction(g1, g2) < 1:
+        raise ConfigError("parameters 'controller.gamma_numerator'/'controller.gamma_denominator'"
+                          f' = {g1}/{g2}: gamma must lie strictly between 1/2 and 1')
+    gamma = g1 / g2
+    k1, k2 = values['controller.k1'], values['controller.k2']
+    kappa1, phi1 = values['controller.kappa1'], values['controller.phi1']
+    # Remark 3 (42) is sufficient, not necessary; the paper's own baselines break it on purpose.
+    for broken, text in ((k1 <= 1, f'k1 = {k1} <= 1'), (k2 <= 0.5, f'k2 = {k2} <= 1/2'),
+                         (kappa1 <= 0.5, f'kappa1 = {kappa1} <= 1/2'),
+                         (phi1 <= kappa1 / (1 + gamma), f'phi1 = {phi1} <= kappa1/(1+gamma) = '
+                          f'{kappa1 / (1 + gamma):.4g}')):
+        if broken:
+            warnings.append(
+                f'Remark 3 condition not met: {text}; finite-time convergence is not guaranteed')
