@@ -101,7 +101,7 @@ def cmd_sim(args):
     if args.output is not None and not args.output.strip():
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
     arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
-    overrides = {'duration': args.duration} if args.duration is not None else {}
+    overrides = _overrides(args)
     graph = GraphParameters(arguments, overrides)
     if not graph.files:
         raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
@@ -131,6 +131,14 @@ def cmd_sim(args):
     return 1 if result.fault else 0
 
 
+def _overrides(args):
+    """Return what the command line's own flags override: --duration, --xacro-arg."""
+    overrides = {'duration': args.duration} if args.duration is not None else {}
+    if args.xacro_arg:
+        overrides['urdf.xacro_args'] = list(args.xacro_arg)
+    return overrides
+
+
 def default_output(params_file):
     """Return the bag directory of a run of `params_file`: output/<its name>."""
     from pathlib import Path
@@ -145,8 +153,7 @@ def cmd_loop(args):
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import check_in_memory, load_config
     import numpy as np
-    config = load_config(args.params_file,
-                         {'duration': args.duration} if args.duration is not None else None)
+    config = load_config(args.params_file, _overrides(args) or None)
     check_in_memory(config)
     start = time.perf_counter()
     trajectory = simulate(config)
@@ -359,6 +366,8 @@ def build_parser():
     sim.add_argument('--params-file', help='the ROS 2 parameter file of the run (or give it '
                                            'after --ros-args)')
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
+    sim.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                     help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     sim.add_argument('--output', help='bag directory (default: recorder.output if the '
                                       'parameters set it, else output/<params file name>)')
     sim.add_argument('--overwrite', action='store_true',
@@ -376,6 +385,8 @@ def build_parser():
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
     loop.add_argument('--params-file', required=True)
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')
+    loop.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                      help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     loop.set_defaults(func=cmd_loop)
 
     params = sub.add_parser('params', help='print the parameter reference (Markdown)')

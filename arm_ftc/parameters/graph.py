@@ -6,6 +6,7 @@ What each node of the graph reads: ROS arguments, parameter files and -p rules m
 """
 import difflib
 import math
+from pathlib import Path
 import re
 
 from arm_ftc.parameters.rcl_yaml import file_sections, parse_yaml
@@ -21,6 +22,24 @@ from arm_ftc.parameters.validation import check_known, make_run_model, resolve
 
 _FLAGS_WITH_ARGUMENT = ('-e', '--enclave', '--log-level', '--log-config-file',
                         '--log-file-name')
+
+
+# Parameters that name a file: a relative path in a parameter file is from the file's folder.
+FILE_PARAMETERS = ('urdf.file',)
+
+
+def from_folder(name, value, params_file):
+    """
+    Return a relative file path `value` of a parameter file as the path from the file's folder.
+
+    Only when something is there: otherwise the value stays as written, and find_package_file
+    looks it up in the package's share directory (the shipped files' urdf/puma560.urdf).
+    """
+    if name not in FILE_PARAMETERS or not isinstance(value, str) or not value or \
+            '://' in value or Path(value).expanduser().is_absolute():
+        return value
+    there = Path(params_file).parent / value
+    return str(there.absolute()) if there.exists() else value
 
 
 def ros_arguments(argv):
@@ -110,7 +129,8 @@ class GraphParameters:
                 self.files.append(given)
                 for key, values in file_sections(given):
                     origin = f'section {key!r} of {given!r}'
-                    self._enter(key, {n: (v, origin) for n, v in values.items()})
+                    self._enter(key, {n: (from_folder(n, v, given), origin)
+                                      for n, v in values.items()})
             elif flag in ('-p', '--param') and given is not None:
                 key, name, value = self._parse_rule(given)
                 origin = f'-p {given}'

@@ -110,8 +110,12 @@ _RUN = [
 
 # Read with model: urdf only (see arm_ftc.core.models.urdf); every node builds the model.
 _URDF = [
-    Parameter('urdf.file', '', 'With model urdf: the URDF file, a path or relative to the '
-              "package's share directory (urdf/puma560.urdf).", 'string'),
+    Parameter('urdf.file', '', 'With model urdf: the URDF or xacro (.xacro, .urdf.xacro) file: '
+              'package://PKG/PATH or file:///PATH as ROS resolves them, an absolute path, or a '
+              "relative one: from the parameter file's folder, else in the package's share "
+              'directory (urdf/puma560.urdf), else from the working directory.', 'string'),
+    Parameter('urdf.xacro_args', [], "With a xacro urdf.file: its arguments, 'name:=value' each "
+              '(the command line: --xacro-arg name:=value).', 'strings'),
     Parameter('urdf.joints', [], "The joints to control, in the URDF's order; the other movable "
               'joints are locked. Empty means every movable joint.', 'strings'),
     Parameter('urdf.locked_positions', [], "Position of each locked joint, in the URDF's order, "

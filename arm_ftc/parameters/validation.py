@@ -12,6 +12,7 @@ from pathlib import Path
 import sys
 
 from arm_ftc.core.models import make_model
+from arm_ftc.core.models.urdf_text import expand_xacro, is_xacro
 from arm_ftc.parameters.schema import (
     ConfigError,
     MAX_STEPS,
@@ -94,6 +95,8 @@ def make_run_model(given, description=None):
                               'urdf/puma560.urdf)')
         description = find_package_file(options['urdf.file'], 'urdf.file')
     try:
+        if is_xacro(description) and not description.lstrip().startswith('<'):
+            description = expand_xacro(description, options['urdf.xacro_args'])
         return make_model('urdf', urdf=description, joints=options['urdf.joints'],
                           locked_positions=options['urdf.locked_positions'],
                           gravity=options['urdf.gravity'], armature=options['urdf.armature'],
@@ -118,16 +121,53 @@ def share_directories():
 
 
 def find_package_file(name, parameter):
-    """`name` as a path (absolute, or from the working directory), else in a share directory."""
-    path = Path(name).expanduser()
-    if path.is_file():
-        return str(path)
-    if not path.is_absolute():
-        for directory in share_directories():
-            if (directory / path).is_file():
-                return str(directory / path)
-    raise ConfigError(f'parameter {parameter!r} = {name!r}: no such file, neither from the '
-                      f"working directory nor in the package's share directory")
+    """
+    Return the path of the file `name` names, as ROS resolves it; ConfigError if there is none.
+
+    package://PKG/PATH: PATH in PKG's share directory (the ament index; this package's own
+    share directories for arm_ftc); file:///PATH and absolute paths: themselves. A relative
+    path is looked up in the package's share directory first, then from the working directory,
+    so that a same-named file in the working directory never shadows the shipped one (a
+    parameter file's own relative paths are made absolute when the file is read, from its
+    folder: GraphParameters).
+    """
+    text = str(name)
+    if text.startswith('package://'):
+        package, _, rest = text[len('package://'):].partition('/')
+        folders = package_share_directories(package)
+        if not folders:
+            raise ConfigError(f'parameter {parameter!r} = {name!r}: package {package!r} is not '
+                              'found (not in the ament index: source its workspace, or give a '
+                              'path)')
+        candidates = [folder / rest for folder in folders]
+    elif text.startswith('file://'):
+        candidates = [Path(text[len('file://'):])]
+    else:
+        path = Path(text).expanduser()
+        candidates = [path] if path.is_absolute() else [
+            directory / path for directory in share_directories()] + [path]
+    for candidate in candidates:
+        if candidate.is_dir():
+            raise ConfigError(f'parameter {parameter!r} = {name!r}: {str(candidate)!r} is a '
+                              'directory; name the URDF file in it')
+        if candidate.is_file():
+            return str(candidate)
+    where = ('in that package' if text.startswith('package://') else 'there'
+             if text.startswith('file://') or Path(text).expanduser().is_absolute() else
+             "neither next to the parameter file, nor in the package's share directory, nor "
+             'from the working directory')
+    raise ConfigError(f'parameter {parameter!r} = {name!r}: no such file, {where}')
+
+
+def package_share_directories(package):
+    """Return the share directories of ROS package `package` that exist, best first."""
+    if package == 'arm_ftc':
+        return [d for d in share_directories() if d.is_dir()]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return [Path(get_package_share_directory(package))]
+    except Exception:  # not in the index, or ament_index not importable
+        return []
 
 
 def _coerce(parameter, value, model):

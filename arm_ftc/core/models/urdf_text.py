@@ -22,6 +22,9 @@ and what to change; what it accepts Pinocchio reads as it is written. The rules:
 
 Continuous joints reach Pinocchio as revolute joints without position limits (`pinocchio_text`):
 the dynamics are the same functions of the angle, and the model's q stays one angle per joint.
+
+`expand_xacro` turns a .xacro file into URDF text with ROS's own `xacro` package, as
+`xacro FILE name:=value ...` does; the expanded text is the arm's robot_description.
 """
 from dataclasses import dataclass
 import math
@@ -229,6 +232,36 @@ def _read_joint(element, links):
                       _number(mimic, 'offset', owner, 0.0))
     return Joint(name, kind, ends[0], ends[1], xyz, rpy, axis, lower, upper, effort, velocity,
                  mimic)
+
+
+XACRO_SUFFIX = '.xacro'
+
+
+def is_xacro(path):
+    """Tell whether `path` names a xacro file (.xacro, .urdf.xacro)."""
+    return str(path).endswith(XACRO_SUFFIX)
+
+
+def expand_xacro(path, arguments=()):
+    """
+    Return the URDF text of the xacro file `path`, `arguments` being 'name:=value' strings.
+
+    A xacro error (an undefined property or macro, a missing argument, bad XML) is one line:
+    UrdfError('xacro_args') for a malformed argument, UrdfError('file') for the rest.
+    """
+    import xacro
+    mappings = {}
+    for argument in arguments:
+        name, separator, value = str(argument).partition(':=')
+        if not separator or not name.strip():
+            raise UrdfError('xacro_args', f'{argument!r} is not name:=value')
+        mappings[name.strip()] = value
+    try:
+        document = xacro.process_file(str(path), mappings=mappings)
+    except Exception as error:  # xacro raises XacroException, XML and name errors
+        detail = ' '.join(str(error).split()) or type(error).__name__
+        raise UrdfError('file', f'xacro cannot expand it ({detail})') from None
+    return document.toprettyxml(indent='  ')
 
 
 def read_urdf(text):
