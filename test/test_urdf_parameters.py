@@ -54,7 +54,10 @@ def test_six_joint_configs_resolve(run):
     np.testing.assert_allclose(config['controller.initial_estimate'], config.model.theta / 2)
     assert config['plant.backlash.right'].shape == (6,)
     # Remark 3 holds for the proposed gains; the baselines break it (kappa1 = 0), as the paper's
-    assert (config.warnings == []) == (run == 'proposed'), config.warnings
+    # The published inertia of link 3 breaks the triangle inequality (urdf/puma560.urdf).
+    inertia, others = config.warnings[:1], config.warnings[1:]
+    assert len(inertia) == 1 and inertia[0].startswith("link 'link3' <inertia>: principal")
+    assert (others == []) == (run == 'proposed'), config.warnings
 
 
 def test_initial_estimate_as_a_factor_of_theta():

@@ -14,12 +14,14 @@
   with Corke's r_i and principal inertias I_i (about the centre of mass, in DH frame i).
 
   Link 1 has 0.35 kg m^2 about joint 1 (Corke's I = [0 0.35 0], about its y axis, which is
-  joint 1's) and no mass. A URDF's inertial must be physical (arm_ftc.core.models.urdf_text):
-  a mass > 0 and moments that obey the triangle inequality, so link 1 is a flat disc normal to
-  joint 1 (0.175, 0.35, 0.175) of 1e-300 kg at the origin; neither the mass (on the vertical
-  axis of joint 1) nor the other moments act on any torque, and the values are bit for bit
-  those of Corke's. Motor inertia (Jm G^2: 0.784, 2.325, 0.577, 0.191, 0.171, 0.194 kg m^2)
-  has no URDF field; it is the parameter urdf.armature. Gravity acts along -z of base_link.
+  joint 1's) and no mass. A URDF's inertial needs a mass > 0 (arm_ftc.core.models.urdf_text),
+  so link 1 is a flat disc normal to joint 1, moments (0.175, 0.35, 0.175), of 1e-300 kg at the
+  origin: neither the mass (on the vertical axis of joint 1) nor the other moments act on any
+  torque, and the values are bit for bit those of Corke's. Link 3's principal moments (0.066,
+  0.086, 0.0125) break the triangle inequality (0.066 + 0.0125 < 0.086), which no mass
+  distribution does: they are kept as published, and the reader says so in a warning (M(q)
+  stays positive definite). Motor inertia (Jm G^2: 0.784, 2.325, 0.577, 0.191, 0.171,
+  0.194 kg m^2) has no URDF field; it is the parameter urdf.armature. Gravity acts along -z of base_link.
 
   The limits are not the PUMA's (Corke's qlim is -160..160, -225..45, -45..225, -110..170,
   -100..100, -266..266 deg): the dynamics does not use them, and the examples' references go

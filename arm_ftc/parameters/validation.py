@@ -64,6 +64,8 @@ def resolve(given, sections=SECTIONS, model=None):
     if 'plant' in sections:
         _check_plant(values)
     warnings = []
+    if 'plant' in sections:  # what the URDF reader found odd but not wrong: said once, here
+        warnings += list(getattr(model, 'warnings', ()))
     if 'controller' in sections:
         _check_controller(values, model, warnings)
     return Config(values, model, warnings)
