@@ -124,3 +124,35 @@ def test_a_spatial_arm_is_drawn_in_3d(tmp_path):
             gif.seek(index)
             frames.append(np.asarray(gif.convert('RGB')))
     assert len(frames) == 5 and not np.array_equal(frames[0], frames[-1])
+
+
+def test_robot_description_is_served_from_start_up(config_path):
+    """A plant waiting for its peers already serves the URDF, as robot_state_publisher does."""
+    from arm_ftc.nodes.plant import PlantNode
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    params = config_path('example1_urdf_proposed')
+    context = rclpy.Context()
+    rclpy.init(args=['plant', '--ros-args', '--params-file', params,
+                     '-r', '__ns:=/startup_probe'], context=context)
+    got = []
+    try:
+        plant = PlantNode(context=context)
+        reader = Node('reader', namespace='/startup_probe', context=context)
+        reader.create_subscription(String, topics.ROBOT_DESCRIPTION.name,
+                                   lambda message: got.append(message.data), topics.LATCHED_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(reader)
+        for _ in range(100):
+            executor.spin_once(timeout_sec=0.05)
+            if got:
+                break
+        assert not plant.started  # no peer yet: step 0 is not published
+        assert got == [(ROOT / 'urdf' / 'two_link.urdf').read_text()]
+        executor.shutdown()
+        reader.destroy_node()
+        plant.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

@@ -64,10 +64,17 @@ class PlantNode(GraphNode):
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
-        # GraphPublisher sends CDR bytes, as raw subscriptions and the recorder take them
-        self.latched_publishers = [(self.graph_publisher(String, topic, topics.LATCHED_QOS),
-                                    serialize_message(String(data=cfg.model.description)))
-                                   for topic in topics.latched_topics(cfg.model)]
+        # robot_description is served from start-up, as robot_state_publisher serves it: DDS
+        # keeps it (transient local) for every reader, the recorder and rviz alike. Step 0 hands
+        # the same bytes to this process's in-process readers only (the one-process recorder
+        # and bus), so the bag holds it where it always does.
+        self.latched_publishers = []
+        for topic in topics.latched_topics(cfg.model):
+            publisher = self.graph_publisher(String, topic, topics.LATCHED_QOS)
+            data = serialize_message(String(data=cfg.model.description))
+            publisher.publisher.publish(data)
+            publisher.dds = False
+            self.latched_publishers.append((publisher, data))
         if cfg['lockstep']:  # each step's tau answers its /clock and joint_states
             self.answered_topics = {topics.CLOCK, topics.JOINT_STATES}
         self.started = False
