@@ -114,3 +114,14 @@ def test_the_foxglove_layout_shows_the_arm_and_the_signals(path):
         assert f'"{topic}"' in script['sourceCode']
     for field in ('ote', 'tau', 'theta_hat'):
         assert f'{output}.{field}[0]' in paths
+
+
+def test_a_mimic_arm_in_the_graph_is_the_loop_to_the_bit(tmp_path):
+    from arm_ftc.analysis.run import load_run
+    from arm_ftc.blocks import simulate
+    from arm_ftc.parameters import load_config
+    bag, _ = gripper_run(tmp_path, 0.05)
+    recorded = load_run(bag)
+    loop = simulate(load_config(tmp_path / 'gripper.yaml', {'duration': 0.05}))
+    for name in ('q', 'qd', 'tau', 'theta_hat'):
+        np.testing.assert_array_equal(recorded[name], loop[name][:len(recorded.t)], name)

@@ -27,7 +27,7 @@ import sys
 import time
 
 from arm_ftc import topics
-from arm_ftc.messages import clock_message, codecs, JointStateCodec
+from arm_ftc.messages import clock_message, codecs, joint_states_codec, JointStateCodec
 from arm_ftc.nodes.rclpy_private import raw_publisher
 from arm_ftc.nodes.spinning import make_executor
 from arm_ftc.parameters import load_config
@@ -63,10 +63,12 @@ WARM_UP_STEPS = 200  # not timed: the first steps pay for allocation and matchin
 def payloads(model):
     """Return the bytes of every topic, sized as the graph sends them for `model` (zeros)."""
     zeros = np.zeros(model.n)
-    joint_states = JointStateCodec(model.joint_names)
+    joint_states = joint_states_codec(model)  # a URDF arm's locked and mimic joints too
+    every = np.zeros(joint_states.width)
     data = {topics.CLOCK: clock_message(0),
-            topics.JOINT_STATES: joint_states.encode(0, zeros, zeros, zeros),
-            topics.DESIRED_JOINT_STATES: joint_states.encode(0, zeros, zeros)}
+            topics.JOINT_STATES: joint_states.encode(0, every, every, every),
+            topics.DESIRED_JOINT_STATES: JointStateCodec(model.joint_names).encode(
+                0, zeros, zeros)}
     for topic, codec in codecs(model, stamped=True).items():  # as in lockstep
         data[topic] = codec.encode(*np.zeros((len(codec.rows), len(codec.columns))), stamp_ns=0)
     return data

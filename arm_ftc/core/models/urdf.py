@@ -3,9 +3,13 @@ Any serial arm described by a URDF, with Pinocchio's rigid-body algorithms behin
 
 The model
 ---------
-The URDF's movable joints are either controlled (`joints`, in the URDF's order) or locked at
-given positions (`locked_positions`); Pinocchio's `buildReducedModel` merges the bodies of the
-locked joints into their parents. Gravity is `gravity` in the base frame; `armature` adds each
+The URDF is read strictly first (`urdf_text.read_urdf`: one line naming the element at fault).
+Its movable joints (revolute, continuous, prismatic) are either controlled (`joints`, in the
+URDF's order, on one chain) or locked at given positions (`locked_positions`); Pinocchio's
+`buildReducedModel` merges the bodies of the locked joints into their parents. A mimic joint
+follows its leader: locked with a locked leader, driven with a controlled one through the
+linear map of `_mimic_map`. `joint_state` and `transforms` give every movable joint's state
+and transform, for joint_states and /tf. Gravity is `gravity` in the base frame; `armature` adds each
 controlled joint's reflected motor inertia G^2 Jm to the diagonal of M (`model.armature`, which
 CRBA, ABA and RNEA include), as a URDF has no field for it.
 
@@ -220,10 +224,8 @@ class UrdfArm(ArmModel):
         reference = pin.neutral(full)
         for name, position in {**self.locked_joints, **self.mimic_locked}.items():
             joint = full.joints[full.getJointId(name)]
-            if joint.nq == 1:
+            if joint.nq == 1:  # continuous joints are revolute ones here (urdf_text)
                 reference[joint.idx_q] = position
-            elif joint.nq == 2 and joint.nv == 1:  # continuous: (cos, sin) of the angle
-                reference[joint.idx_q:joint.idx_q + 2] = (math.cos(position), math.sin(position))
             else:
                 raise UrdfError('joints', f'{name!r} is a {joint.shortname()} joint, which '
                                 f'cannot be locked at one position')
@@ -447,7 +449,7 @@ class UrdfArm(ArmModel):
         self._tf_origin = np.array([r[2] for r in rows]).reshape(-1, 3)
         self._tf_quaternion = np.array([r[3] for r in rows]).reshape(-1, 4)
         self._tf_turned = np.array([r[4] for r in rows]).reshape(-1, 4)
-        self._tf_slide = np.array([r[5] * p for r in rows for p in [r[1]]]).reshape(-1, 3)
+        self._tf_slide = np.array([r[5] * r[1] for r in rows]).reshape(-1, 3)  # prismatic only
 
     def joint_state(self, q, qd):
         """Return the position and velocity of every joint of `state_names`, from q and q'."""
