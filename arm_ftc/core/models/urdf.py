@@ -9,9 +9,9 @@ URDF's order, on one chain) or locked at given positions (`locked_positions`); P
 `buildReducedModel` merges the bodies of the locked joints into their parents. A mimic joint
 follows its leader: locked with a locked leader, driven with a controlled one through the
 linear map of `_mimic_map`. `joint_state` and `transforms` give every movable joint's state
-and transform, for joint_states and /tf. Gravity is `gravity` in the base frame; `armature` adds each
-controlled joint's reflected motor inertia G^2 Jm to the diagonal of M (`model.armature`, which
-CRBA, ABA and RNEA include), as a URDF has no field for it.
+and transform, for joint_states and /tf. Gravity is `gravity` in the base frame; `armature`
+adds each controlled joint's reflected motor inertia G^2 Jm to the diagonal of M
+(`model.armature`, which CRBA, ABA and RNEA include), as a URDF has no field for it.
 
 M(q) is CRBA's, C(q, q') Pinocchio's Coriolis matrix (the Christoffel form, so that
 x^T (dM/dt - 2 C) x = 0), G(q) the generalized gravity; forward dynamics is ABA.
