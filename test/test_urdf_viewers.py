@@ -32,6 +32,14 @@ def gripper_run(tmp_path, duration=0.03, bag='bag'):
     return tmp_path / bag, model
 
 
+@pytest.fixture(scope='module')
+def gripper_bag(tmp_path_factory):
+    """One graph run of the gripper, shared by the tests that read its bag."""
+    folder = tmp_path_factory.mktemp('gripper')
+    bag, model = gripper_run(folder, 0.03, 'a/bag')
+    return folder, bag, model
+
+
 def read_bag(bag):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
@@ -47,8 +55,8 @@ def placement(transform):
                    np.array([t.x, t.y, t.z]))
 
 
-def test_tf_is_the_models_forward_kinematics(tmp_path):
-    bag, model = gripper_run(tmp_path)
+def test_tf_is_the_models_forward_kinematics(gripper_bag):
+    _, bag, model = gripper_bag
     messages = read_bag(bag)
     topics = [topic for topic, *_ in messages]
     assert topics[:2] == ['/robot_description', '/tf_static']
@@ -83,9 +91,9 @@ def test_tf_is_the_models_forward_kinematics(tmp_path):
                                [0.0, 0.0, 0.3])
 
 
-def test_the_same_run_writes_the_same_bag(tmp_path):
-    first, _ = gripper_run(tmp_path, 0.01, 'a/bag')
-    second, _ = gripper_run(tmp_path, 0.01, 'b/bag')
+def test_the_same_run_writes_the_same_bag(gripper_bag):
+    folder, first, _ = gripper_bag
+    second, _ = gripper_run(folder, 0.03, 'b/bag')
     assert (first / 'bag_0.mcap').read_bytes() == (second / 'bag_0.mcap').read_bytes()
 
 
@@ -116,12 +124,12 @@ def test_the_foxglove_layout_shows_the_arm_and_the_signals(path):
         assert f'{output}.{field}[0]' in paths
 
 
-def test_a_mimic_arm_in_the_graph_is_the_loop_to_the_bit(tmp_path):
+def test_a_mimic_arm_in_the_graph_is_the_loop_to_the_bit(gripper_bag):
     from arm_ftc.analysis.run import load_run
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import load_config
-    bag, _ = gripper_run(tmp_path, 0.05)
+    folder, bag, _ = gripper_bag
     recorded = load_run(bag)
-    loop = simulate(load_config(tmp_path / 'gripper.yaml', {'duration': 0.05}))
+    loop = simulate(load_config(folder / 'gripper.yaml', {'duration': 0.03}))
     for name in ('q', 'qd', 'tau', 'theta_hat'):
         np.testing.assert_array_equal(recorded[name], loop[name][:len(recorded.t)], name)
