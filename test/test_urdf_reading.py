@@ -22,7 +22,7 @@ def chain(links, movable=None):
 
 
 BAD = [
-    ('malformed number', MASS_37 and two_joints(link2=MASS_37),
+    ('malformed number', two_joints(link2=MASS_37),
      """link 'link2' <mass value="3,7">: value '3,7' is not a number"""),
     ('zero mass', two_joints(link2=link('link2', 0.0)),
      """link 'link2' <mass value="0.0">: the mass must be > 0 kg"""),
