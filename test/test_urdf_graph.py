@@ -156,3 +156,53 @@ def test_robot_description_is_served_from_start_up(config_path):
         plant.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_a_node_given_no_urdf_file_takes_the_plants_robot_description(config_path, tmp_path):
+    """As ros2_control's controller manager: the arm is set in one place, the plant's file."""
+    from arm_ftc.nodes.controller import ControllerNode
+    from arm_ftc.nodes.plant import PlantNode
+    import rclpy
+    import yaml
+    document = yaml.safe_load(Path(config_path('example1_urdf_proposed')).read_text())
+    del document['/**']['ros__parameters']['urdf']['file']
+    bare = tmp_path / 'no_urdf_file.yaml'
+    bare.write_text(yaml.safe_dump(document))
+    contexts = [rclpy.Context(), rclpy.Context()]
+    rclpy.init(args=['plant', '--ros-args', '--params-file', config_path('example1_urdf_proposed'),
+                     '-r', '__ns:=/description_probe'], context=contexts[0])
+    rclpy.init(args=['controller', '--ros-args', '--params-file', str(bare),
+                     '-r', '__ns:=/description_probe'], context=contexts[1])
+    try:
+        plant = PlantNode(context=contexts[0])
+        controller = ControllerNode(context=contexts[1])
+        assert controller.config.model.description == plant.config.model.description
+        assert controller.config.model.joint_names == ('joint1', 'joint2')
+        controller.destroy_node()
+        plant.destroy_node()
+    finally:
+        for context in contexts:
+            rclpy.shutdown(context=context)
+
+
+def test_no_urdf_file_and_no_plant_is_one_line(config_path, tmp_path):
+    from arm_ftc.nodes.controller import ControllerNode
+    from arm_ftc.parameters import ConfigError
+    import rclpy
+    import yaml
+    document = yaml.safe_load(Path(config_path('example1_urdf_proposed')).read_text())
+    del document['/**']['ros__parameters']['urdf']['file']
+    document['/**']['ros__parameters']['peer_timeout'] = 0.2
+    bare = tmp_path / 'no_urdf_file.yaml'
+    bare.write_text(yaml.safe_dump(document))
+    context = rclpy.Context()
+    rclpy.init(args=['controller', '--ros-args', '--params-file', str(bare),
+                     '-r', '__ns:=/no_plant_probe'], context=context)
+    try:
+        with pytest.raises(ConfigError) as error:
+            ControllerNode(context=context)
+        assert str(error.value) == (
+            "parameter 'urdf.file' = '': not given, and no robot_description came in 0.4 s "
+            '(start the plant with urdf.file, or give this node urdf.file)')
+    finally:
+        rclpy.shutdown(context=context)

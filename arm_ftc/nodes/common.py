@@ -28,10 +28,12 @@ from arm_ftc.parameters import (
     check_known,
     ConfigError,
     GraphParameters,
+    make_run_model,
     NODES,
     parameters_of,
     resolve,
     same_value,
+    SCHEMA,
     split_ros_arguments,
 )
 from arm_ftc.topics import GRAPH_QOS
@@ -506,10 +508,45 @@ def declare_and_resolve(node, sections, graph=None):
                 origin = graph.origins[name].get(parameter.name, 'no file or rule')
                 raise ConfigError(f'parameter {parameter.name!r}: rcl gave the node {got!r}, but '
                                   f'{origin} sets {want!r}')
-    config = resolve(given, sections)
+    model = None
+    if given.get('model') == 'urdf' and not given.get('urdf.file') and name != 'plant':
+        model = make_run_model(given, wait_for_description(node, given))
+    config = resolve(given, sections, model)
     for parameter in declared:
         node.declare_parameter(parameter.name, parameter.default, descriptor_of(parameter))
     return config
+
+
+def wait_for_description(node, given):
+    """
+    Return the URDF the plant serves on robot_description, for a node given no urdf.file.
+
+    As ros2_control's controller manager takes the robot from robot_description, so that a user
+    sets the arm in one place (the plant's urdf.file). The topic is transient local: a plant
+    already up has it waiting. Waits twice peer_timeout, as a node waits for its first input.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    got = []
+    subscription = node.create_subscription(
+        String, topics.ROBOT_DESCRIPTION.name, lambda message: got.append(message.data),
+        topics.LATCHED_QOS)
+    timeout = 2 * given.get('peer_timeout', SCHEMA['peer_timeout'].default)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    try:
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0)
+        node.destroy_subscription(subscription)
+    if not got:
+        raise ConfigError(f"parameter 'urdf.file' = '': not given, and no robot_description "
+                          f'came in {timeout:g} s (start the plant with urdf.file, or give this '
+                          'node urdf.file)')
+    return got[0]
 
 
 def descriptor_of(parameter):

@@ -113,7 +113,8 @@ _URDF = [
     Parameter('urdf.file', '', 'With model urdf: the URDF or xacro (.xacro, .urdf.xacro) file: '
               'package://PKG/PATH or file:///PATH as ROS resolves them, an absolute path, or a '
               "relative one: from the parameter file's folder, else in the package's share "
-              'directory (urdf/puma560.urdf), else from the working directory.', 'string'),
+              'directory (urdf/puma560.urdf), else from the working directory. A node other '
+              'than the plant given none takes the URDF from robot_description.', 'string'),
     Parameter('urdf.xacro_args', [], "With a xacro urdf.file: its arguments, 'name:=value' each "
               '(the command line: --xacro-arg name:=value).', 'strings'),
     Parameter('urdf.joints', [], "The joints to control, in the URDF's order; the other movable "
