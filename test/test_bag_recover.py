@@ -286,3 +286,44 @@ def test_a_run_recovered_around_a_lost_chunk_keeps_its_steps_aligned(tmp_path):
     # psi is unknown only where the next step's joint_states is lost: at the end, and before
     # the gap unless that joint_states survived in an intact chunk (a chunk may split a step)
     assert not (unknown & later).any() and unknown[-1]
+
+
+def test_a_urdf_runs_bag_keeps_every_step(tmp_path):
+    """robot_description, published once at t = 0, is no per-step topic: it ends no step."""
+    from arm_ftc.runner import run_graph
+    run_graph(str(CONFIG / 'example1_urdf_proposed.yaml'), {'duration': 0.2},
+              output=tmp_path / 'run')
+    assert recover(tmp_path / 'run', tmp_path / 'new').losses == []
+    counts = {topic: entry['message_count'] for topic, entry in
+              bag_topics(tmp_path / 'new').items()}
+    assert counts.pop('/robot_description') == 1 and set(counts.values()) == {200}, counts
+
+
+def test_a_damaged_magic_loses_nothing_else(finished, tmp_path, capsys):
+    broken = copy_with(tmp_path, finished[0], lambda d: d.__setitem__(1, ord('X')))
+    status, out, _ = run_recover(capsys, broken, tmp_path / 'new')
+    assert status == 1 and 'lost bytes 0-8: the MCAP magic is damaged' in out, out
+    assert messages_of(tmp_path / 'new') == [(t, time_ns, d) for t, d, time_ns in expected(
+        range(900))]
+    noise = copy_with(tmp_path, finished[0], lambda d: bytes(len(d)))
+    status, out, err = run_recover(capsys, noise, tmp_path / 'other')
+    assert (status, err) == (2, f'arm-ftc recover: {noise}: not a readable MCAP file (it does '
+                                'not begin with the MCAP magic), and no record of it is intact\n')
+
+
+def test_a_recovered_run_without_its_parameters_is_named_so(tmp_path):
+    from arm_ftc.analysis.report import load, ReportError
+    from arm_ftc.runner import run_graph
+    run_graph(str(CONFIG / 'example1_proposed.yaml'), {'duration': 0.1}, output=tmp_path / 'run')
+    path = tmp_path / 'run' / 'run_0.mcap'
+    with open(path, 'rb') as file:
+        record = next(index for index in make_reader(file).get_summary().metadata_indexes
+                      if index.name == CONFIG_RECORD)
+    broken = copy_with(tmp_path, path, lambda d: d.__setitem__(record.offset + 70,
+                                                               d[record.offset + 70] ^ 1))
+    assert len(recover(broken, tmp_path / 'new').losses) == 1
+    with pytest.raises(ReportError) as error:
+        load(tmp_path / 'new')
+    assert str(error.value) == (
+        f"{tmp_path / 'new'}: a bag of arm_ftc without its arm_ftc.parameters metadata record "
+        "(the run's parameters), lost to damage before `arm-ftc recover`; the report needs them")

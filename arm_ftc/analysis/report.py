@@ -100,7 +100,7 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     """Load a bag into a Run; ReportError if it is not a readable arm_ftc bag."""
     from arm_ftc.analysis.run import load_run, run_info
     from arm_ftc.bag.reader import bag_files, bag_metadata, BagError
-    from arm_ftc.nodes.recorder import CONFIG_RECORD
+    from arm_ftc.nodes.recorder import CONFIG_RECORD, TOPICS_RECORD
     from arm_ftc.parameters import from_parameter_file, make_run_model
     path = Path(bag)
     if not path.exists():
@@ -110,11 +110,16 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     except FileNotFoundError:
         raise ReportError(f'{bag}: not a bag (no .mcap file in it)') from None
     try:
-        record = bag_metadata(path).get(CONFIG_RECORD)
+        records = bag_metadata(path)
     except BagError as error:  # says what is wrong, and what to do
         raise ReportError(str(error)) from None
     except Exception as error:  # mcap raises its own errors, struct.error, ... on a non-MCAP file
         raise ReportError(f'{bag}: not a readable MCAP bag ({_one_line(error)})') from None
+    record = records.get(CONFIG_RECORD)
+    if (record is None or 'parameters_yaml' not in record) and TOPICS_RECORD in records:
+        raise ReportError(  # recorded by arm_ftc (it has the recorder's topic record)
+            f'{bag}: a bag of arm_ftc without its {CONFIG_RECORD} metadata record (the run\'s '
+            'parameters), lost to damage before `arm-ftc recover`; the report needs them')
     if record is None or 'parameters_yaml' not in record:
         raise ReportError(
             f'{bag}: no {CONFIG_RECORD} metadata record; not a bag recorded by arm_ftc')

@@ -4,12 +4,17 @@
 The file is walked record by record. A chunk is kept if its CRC matches, a metadata record if
 its CRC_KEY does, the writer's catalog of schemas and channels if its CRC does. Where a record
 cannot be parsed or runs past the end, the walk resumes at the next chunk whose CRC matches:
-only a chunk proves where it starts. The new bag of a lockstep run ends at its last complete
-step. Each loss is listed: its bytes and why.
+only a chunk proves where it starts; so a file whose magic is damaged is walked all the same,
+and refused only when no record of it is intact. The new bag of a lockstep run ends at its last
+complete step: the last step that every per-step topic reached (topics.TOPICS under the names
+the bag records them with), so neither a topic published once (robot_description) nor the
+messages the recorder kept apart (`<topic>/rejected`) cut it short. Each loss is listed: its
+bytes and why.
 """
 from dataclasses import dataclass, field
 import io
 import mmap
+import os
 from pathlib import Path
 import struct
 import zlib
@@ -22,7 +27,8 @@ import yaml
 
 from .reader import BagError, error_text, MAGIC, NOT_MCAP
 from .rosbag2 import CRC_KEY, metadata_crc, parse_qos_profiles
-from .writer import BagWriter, CATALOG, CONFIG_RECORD, ROSBAG2_RECORD
+from .writer import BagWriter, CATALOG, CONFIG_RECORD, REJECTED, ROSBAG2_RECORD, TOPICS_RECORD
+from .. import topics as graph_topics
 
 _RECORD = struct.Struct('<BQ')
 _CHUNK_HEAD = 8 + 8 + 8 + 4 + 4  # times, size, CRC, length of the compression name
@@ -147,6 +153,17 @@ def _lockstep(metadata):
         return False
 
 
+def _per_step(metadata, channels):
+    """Return the ids of the channels of per-step topics: every step has one message on each."""
+    recorded = dict(metadata).get(TOPICS_RECORD)
+    if recorded:
+        names = {recorded.get(topic.name) for topic in graph_topics.TOPICS}
+        return [key for key, channel in channels.items() if channel.topic in names]
+    once = tuple('/' + topic.name for topic in graph_topics.LATCHED_TOPICS)
+    return [key for key, channel in channels.items()  # its names were lost: by their ends
+            if not channel.topic.endswith(REJECTED) and not channel.topic.endswith(once)]
+
+
 def recover(source, out_directory, *, compression='zstd', overwrite=False):
     """Write every intact message of `source` (an .mcap file or its bag) as a new bag."""
     files = sorted(Path(source).glob('*.mcap')) if Path(source).is_dir() else [Path(source)]
@@ -155,11 +172,16 @@ def recover(source, out_directory, *, compression='zstd', overwrite=False):
     if Path(out_directory).resolve() == files[0].parent.resolve():
         raise BagError(f'{out_directory}: the new bag needs a directory of its own')
     with open(files[0], 'rb') as file:
-        if file.read(8) != MAGIC:
+        if os.fstat(file.fileno()).st_size <= len(MAGIC):
             raise BagError(f'{files[0]}: {NOT_MCAP}')
         with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as data:
             walk = _Walk(data)
             walk.run()
+            if data[:len(MAGIC)] != MAGIC:
+                if not (walk.starts or walk.metadata):
+                    raise BagError(f'{files[0]}: {NOT_MCAP}, and no record of it is intact')
+                walk.losses.insert(0, [f'bytes 0-{len(MAGIC)}: the MCAP magic is damaged (the '
+                                       'new bag has its own)', 0])
             return _write(walk, Path(out_directory), compression, overwrite)
 
 
@@ -167,8 +189,8 @@ def _write(walk, out, compression, overwrite):
     schemas = {**walk.schemas[True], **walk.schemas[False]}
     channels = {key: channel for key, channel in {**walk.channels[True], **walk.channels[False]}
                 .items() if channel.schema_id in schemas}
-    last = min((walk.ends[key] for key in channels if key in walk.ends),
-               default=None) if _lockstep(walk.metadata) else None
+    ends = [walk.ends[key] for key in _per_step(walk.metadata, channels) if key in walk.ends]
+    last = min(ends, default=None) if _lockstep(walk.metadata) else None
     result, orphans, after = RecoveryResult(out, chunks=len(walk.starts)), 0, 0
     with BagWriter(out, compression=compression, overwrite=overwrite) as bag:
         for name, data in walk.metadata:

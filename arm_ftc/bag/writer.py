@@ -30,6 +30,8 @@ LIBRARY = f'arm_ftc.bag/{__version__} mcap-python/{mcap_version}'
 CATALOG = 'arm_ftc/channels.mcap'
 ROSBAG2_RECORD = 'rosbag2'
 CONFIG_RECORD = 'arm_ftc.parameters'  # the run's resolved parameters: {'parameters_yaml': ...}
+TOPICS_RECORD = 'arm_ftc.topics'  # {graph topic name: the name it was recorded under}
+REJECTED = '/rejected'  # a message the recorder filed under no step goes to '<topic>/rejected'
 DEFAULT_CHUNK_SIZE = 768 * 1024  # mcap's C++ default, which rosbag2_storage_mcap keeps
 COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                'none': CompressionType.NONE}

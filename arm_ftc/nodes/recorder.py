@@ -4,7 +4,7 @@ from functools import partial
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag import CONFIG_RECORD
+from arm_ftc.bag.writer import CONFIG_RECORD, REJECTED, TOPICS_RECORD
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.nodes.rclpy_private import parameter_values
@@ -25,8 +25,6 @@ import yaml
 MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
                  'std_msgs/msg/Float64MultiArray': Float64MultiArray,
                  'std_msgs/msg/String': String}
-TOPICS_RECORD = 'arm_ftc.topics'  # {graph topic name: the name it was recorded under}
-REJECTED = '/rejected'  # a message filed under no step goes to '<topic>/rejected'
 RUN_INFO_FILE = 'run_info.yaml'
 
 
