@@ -308,7 +308,9 @@ def cmd_recover(args):
         result = recover(args.broken, args.out, compression=args.compression,
                          overwrite=args.overwrite)
     except (OSError, ValueError) as error:
-        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) else ''
+        from arm_ftc.bag.writer import DirectoryTaken
+        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) and not (
+            isinstance(error, DirectoryTaken)) else ''
         print(f"arm-ftc recover: {' '.join(str(error).split())}{hint}", file=sys.stderr)
         return 2
     print(f'recovered {result.messages} messages from {result.chunks} intact chunks of '

@@ -586,6 +586,54 @@ def test_ctrl_c_at_start_up_of_a_real_entry_point(tmp_path):
                      ['arm-ftc sim: interrupted'], []), lines
 
 
+# -- one bag directory, one writer -------------------------------------------------------------
+
+def test_a_bag_directory_is_claimed_by_one_writer_at_a_time(tmp_path):
+    """A second writer (a second `sim --overwrite`, or one into the same new --output) refuses."""
+    from arm_ftc.bag import BagWriter
+    from arm_ftc.bag.writer import DirectoryTaken
+    first = BagWriter(tmp_path / 'bag')
+    first.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    with pytest.raises(DirectoryTaken) as info:
+        BagWriter(tmp_path / 'bag', overwrite=True)
+    assert str(info.value) == (f'another run (pid {os.getpid()}) is writing a bag into '
+                               f"{tmp_path / 'bag'}: wait for it to end, or write elsewhere")
+    assert (tmp_path / 'bag' / 'bag_0.mcap').exists()  # the second took nothing away
+    status, _, err = main_of('arm-ftc', 'sim', '--params-file', str(EXAMPLE), '--duration',
+                             '0.01', '--output', str(tmp_path / 'bag'), '--overwrite')
+    assert (status, err) == (2, [f'arm-ftc sim: {info.value}'])
+    first.close()
+    BagWriter(tmp_path / 'bag', overwrite=True).close()  # let go at close
+
+
+def test_the_claim_on_a_bag_directory_dies_with_its_process(tmp_path):
+    from arm_ftc.bag.writer import claim
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import sys, time; from arm_ftc.bag.writer import claim; '
+         'lock = claim(sys.argv[1]); print("held", flush=True); time.sleep(60)',
+         str(tmp_path / 'bag')], env=subprocess_env(), stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == 'held\n'
+        with pytest.raises(FileExistsError):
+            claim(tmp_path / 'bag')
+    finally:
+        holder.kill()
+        holder.wait(timeout=60)
+    claim(tmp_path / 'bag').close()  # SIGKILL left no stale claim
+
+
+def test_overwrite_removes_what_the_old_bag_owned(tmp_path):
+    """The old run's .mcap (of another name), run_info.yaml and report figures go with it."""
+    from arm_ftc.bag import BagWriter
+    bag = tmp_path / 'bag'
+    (bag / 'report').mkdir(parents=True)
+    for name in ('old_0.mcap', 'metadata.yaml', 'run_info.yaml', 'report/ote.png', 'notes.txt'):
+        (bag / name).write_text('old')
+    BagWriter(bag, overwrite=True).close()
+    assert sorted(p.name for p in bag.iterdir()) == [
+        '.arm_ftc.lock', 'bag_0.mcap', 'metadata.yaml', 'notes.txt']
+
+
 # -- every entry point over a corpus of bad inputs ---------------------------------------------
 
 def corpus_files(folder):

@@ -118,7 +118,7 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     record = records.get(CONFIG_RECORD)
     if (record is None or 'parameters_yaml' not in record) and TOPICS_RECORD in records:
         raise ReportError(  # recorded by arm_ftc (it has the recorder's topic record)
-            f'{bag}: a bag of arm_ftc without its {CONFIG_RECORD} metadata record (the run\'s '
+            f"{bag}: a bag of arm_ftc without its {CONFIG_RECORD} metadata record (the run's "
             'parameters), lost to damage before `arm-ftc recover`; the report needs them')
     if record is None or 'parameters_yaml' not in record:
         raise ReportError(

@@ -14,6 +14,8 @@ first message after new topics the writer adds the attachment CATALOG: a small M
 every schema and channel. Attachments carry a CRC, as chunks do; metadata records do not, so
 each one added here holds the CRC of its record under CRC_KEY.
 """
+import contextlib
+import fcntl
 import io
 import os
 from pathlib import Path
@@ -37,8 +39,54 @@ COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                'none': CompressionType.NONE}
 
 
+LOCK_FILE = '.arm_ftc.lock'  # held (flock) by the process that writes the bag: one at a time
+RUN_INFO_FILE = 'run_info.yaml'  # the runner's wall-clock figures of the run, beside the bag
+REPORT_DIRECTORY = 'report'  # `arm-ftc report`'s figures of the bag, by default
+
+
+class DirectoryTaken(FileExistsError):
+    """Another process is writing a bag into the directory (it holds its lock)."""
+
+
+def claim(directory):
+    """
+    Claim the bag directory for this process; return the lock file, to keep open while writing.
+
+    The lock (fcntl.flock on LOCK_FILE, exclusive, not waiting) is the open file's: it ends when
+    the file is closed or the process (and every child it was handed to) ends, even by SIGKILL,
+    so a killed run leaves no stale claim. A directory already claimed raises DirectoryTaken.
+    """
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise NotADirectoryError(f'{directory} is not a directory')
+    directory.mkdir(parents=True, exist_ok=True)
+    lock = open(directory / LOCK_FILE, 'a+')
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.seek(0)
+        holder = lock.read().strip()
+        lock.close()
+        raise DirectoryTaken(f'another run{f" (pid {holder})" if holder.isdigit() else ""} is '
+                             f'writing a bag into {directory}: wait for it to end, or write '
+                             'elsewhere') from None
+    except BaseException:
+        lock.close()
+        raise
+    lock.truncate(0)
+    lock.write(str(os.getpid()))
+    lock.flush()
+    return lock
+
+
 def prepare(directory, overwrite):
-    """Make the bag directory; return its .mcap and metadata.yaml paths, neither there."""
+    """
+    Make the bag directory; return its .mcap and metadata.yaml paths, neither there.
+
+    With `overwrite`, what belongs to the bag there goes: its metadata.yaml, every .mcap file,
+    the run's run_info.yaml and the figures `arm-ftc report` drew into report/, so that the
+    directory holds one run. Call it once the directory is claimed (claim()).
+    """
     directory = Path(directory)
     if directory.exists() and not directory.is_dir():
         raise NotADirectoryError(f'{directory} is not a directory')
@@ -46,6 +94,14 @@ def prepare(directory, overwrite):
     paths = directory / f'{directory.resolve().name}_0.mcap', directory / 'metadata.yaml'
     if any(path.exists() for path in paths) and not overwrite:
         raise FileExistsError(f'a bag already exists in {directory}')
+    if overwrite:
+        old = [*directory.glob('*.mcap'), directory / RUN_INFO_FILE,
+               *(directory / REPORT_DIRECTORY).glob('*.png')]
+        for path in old:
+            if path.is_file() or path.is_symlink():
+                path.unlink()
+        with contextlib.suppress(OSError):  # only when nothing else is in it
+            (directory / REPORT_DIRECTORY).rmdir()
     for path in paths:
         path.unlink(missing_ok=True)
     return paths
@@ -55,6 +111,13 @@ class Bag:
     """What every bag writer shares: a context manager, closed once."""
 
     closed = False
+    _lock = None  # the claim on the directory (claim()), while this object writes there
+
+    def release(self):
+        """Let the bag directory go: another run may claim it."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     def __enter__(self):
         return self
@@ -76,18 +139,27 @@ class BagWriter(Bag):
     """
 
     def __init__(self, directory, *, compression='zstd', chunk_size=DEFAULT_CHUNK_SIZE,
-                 custom_data=None, ros_distro='jazzy', overwrite=False):
+                 custom_data=None, ros_distro='jazzy', overwrite=False, claimed=False):
         if compression not in COMPRESSION:
             raise ValueError(f"compression: one of {', '.join(COMPRESSION)}, not {compression!r}")
         self.directory = Path(directory)
-        self.mcap_path, self.metadata_path = prepare(directory, overwrite)
+        self._lock = None if claimed else claim(directory)  # `claimed`: by the caller
+        try:
+            self.mcap_path, self.metadata_path = prepare(directory, overwrite)
+        except BaseException:
+            self.release()
+            raise
         self._custom_data, self._ros_distro = dict(custom_data or {}), ros_distro
         self._schemas = {}   # type -> (schema id, encoding, data)
         self._channels = []  # (topic, message encoding, schema id, metadata), by channel id
         self._topics = {}    # topic -> [channel id, messages, its rosbag2 TopicMetadata]
         self._start, self._duration = INT64_MAX, 0  # SequentialWriter's running min and span
         self._catalog_due = False
-        self._file = open(self.mcap_path, 'wb')
+        try:
+            self._file = open(self.mcap_path, 'wb')
+        except BaseException:
+            self.release()
+            raise
         self._mcap = Writer(self._file, chunk_size=chunk_size,
                             compression=COMPRESSION[compression])
         self._mcap.start(PROFILE, LIBRARY)
@@ -190,10 +262,13 @@ class BagWriter(Bag):
             return
         self.closed = True
         try:
-            self._write_rosbag2_record()
-            self._mcap.finish()
+            try:
+                self._write_rosbag2_record()
+                self._mcap.finish()
+            finally:
+                self._file.close()
+            partial = self.metadata_path.with_name('metadata.yaml.partial')
+            partial.write_text(dump({'rosbag2_bagfile_information': self._metadata}), 'utf-8')
+            os.replace(partial, self.metadata_path)
         finally:
-            self._file.close()
-        partial = self.metadata_path.with_name('metadata.yaml.partial')
-        partial.write_text(dump({'rosbag2_bagfile_information': self._metadata}), 'utf-8')
-        os.replace(partial, self.metadata_path)
+            self.release()

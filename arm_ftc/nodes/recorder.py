@@ -4,7 +4,13 @@ from functools import partial
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag.writer import CONFIG_RECORD, REJECTED, TOPICS_RECORD
+from arm_ftc.bag.writer import (
+    CONFIG_RECORD,
+    DirectoryTaken,
+    REJECTED,
+    RUN_INFO_FILE,
+    TOPICS_RECORD,
+)
 from arm_ftc.messages import clock_ns
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.nodes.rclpy_private import parameter_values
@@ -25,7 +31,6 @@ import yaml
 MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState': JointState,
                  'std_msgs/msg/Float64MultiArray': Float64MultiArray,
                  'std_msgs/msg/String': String}
-RUN_INFO_FILE = 'run_info.yaml'
 
 
 class RecorderNode(GraphNode):
@@ -71,6 +76,8 @@ class RecorderNode(GraphNode):
         try:
             self.bag = BackgroundBagWriter(cfg['recorder.output'],
                                            overwrite=cfg['recorder.overwrite'])
+        except DirectoryTaken as error:  # two runs into one directory: the later one refuses
+            raise ConfigError(str(error)) from None
         except OSError as error:
             raise ConfigError(f"cannot write the bag to {cfg['recorder.output']!r}: "
                               f'{error.strerror or error}') from None

@@ -21,7 +21,7 @@ import sys
 import threading
 
 from arm_ftc.bag.rosbag2 import qos_profiles
-from arm_ftc.bag.writer import Bag, BagWriter, prepare
+from arm_ftc.bag.writer import Bag, BagWriter, claim, prepare
 
 _BATCH = 1024  # messages handed to the writer process at once
 _QUEUED = 8  # batches the caller may get ahead of the pipe before it waits (lost if it dies)
@@ -42,12 +42,19 @@ class BackgroundBagWriter(Bag):
 
     def __init__(self, directory, *, overwrite=False, **options):
         self.directory = Path(directory)
-        self.mcap_path, self.metadata_path = prepare(self.directory, overwrite)
-        path = os.pathsep.join(filter(None, (str(Path(__file__).resolve().parents[2]),
-                                             os.environ.get('PYTHONPATH'))))
-        self._process = subprocess.Popen(
-            [sys.executable, '-c', 'from arm_ftc.nodes.writer_process import serve; serve()'],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, 'PYTHONPATH': path})
+        # The writer process inherits the claim on the directory: it holds until both are gone.
+        self._lock = claim(self.directory)
+        try:
+            self.mcap_path, self.metadata_path = prepare(self.directory, overwrite)
+            path = os.pathsep.join(filter(None, (str(Path(__file__).resolve().parents[2]),
+                                                 os.environ.get('PYTHONPATH'))))
+            self._process = subprocess.Popen(
+                [sys.executable, '-c', 'from arm_ftc.nodes.writer_process import serve; serve()'],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(self._lock.fileno(),),
+                env={**os.environ, 'PYTHONPATH': path})
+        except BaseException:
+            self.release()
+            raise
         try:
             fcntl.fcntl(self._process.stdin, fcntl.F_SETPIPE_SZ, 1 << 20)  # room for batches
         except OSError:
@@ -56,7 +63,7 @@ class BackgroundBagWriter(Bag):
         self._calls = queue.Queue(_QUEUED)
         self._sender = threading.Thread(target=self._pipe, daemon=True)
         self._sender.start()
-        self._send('open', str(self.directory), **options)
+        self._send('open', str(self.directory), claimed=True, **options)
 
     def add_topic(self, name, type_name, offered_qos_profiles=None, **options):
         """Add a topic, as BagWriter.add_topic does; return its channel id."""
@@ -135,6 +142,7 @@ class BackgroundBagWriter(Bag):
             with contextlib.suppress(OSError):
                 self._process.stdin.close()
             self._process.wait()
+            self.release()
 
 
 def serve():
