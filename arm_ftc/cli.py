@@ -281,7 +281,9 @@ def add_analysis_commands(sub):
     compare = sub.add_parser('compare', help='metrics of several runs side by side, OTE overlay')
     compare.add_argument('bags', metavar='BAG', nargs='+')
     compare.add_argument('--json', action='store_true', help='print the metrics as JSON')
-    compare.add_argument('--out', help="figure directory (default <first BAG's parent>/compare)")
+    compare.add_argument('--out', help='figure directory, which gets ote_compare.png (default '
+                                       "<first BAG's parent>/compare, which gets "
+                                       'ote_<run names>.png)')
     _analysis_options(compare)
     compare.set_defaults(func=_analysis_errors(cmd_compare))
 

@@ -9,9 +9,9 @@ def directory_problem(path):
 
     Nothing is created: the nearest existing ancestor must be a writable directory.
     """
-    path = Path(path)
-    if not str(path).strip():
+    if not str(path).strip():  # before Path(), which reads '' as '.'
         return 'the path is empty'
+    path = Path(path)
     existing = path
     while not existing.exists():
         if existing.parent == existing:

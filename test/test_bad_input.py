@@ -634,6 +634,213 @@ def test_overwrite_removes_what_the_old_bag_owned(tmp_path):
         '.arm_ftc.lock', 'bag_0.mcap', 'metadata.yaml', 'notes.txt']
 
 
+# -- studies: a name is a name, an output folder is one study's -------------------------------
+
+def study_file(folder, text='', name='study.yaml'):
+    return write(folder, name, f'base: {EXAMPLE}\nvary:\n'
+                 '  controller.k1: {values: [5.0, 10.0]}\n' + text)
+
+
+@pytest.mark.parametrize('name', ['../../../../elsewhere/x', '/tmp/x', '..', '.hidden', 'a b'])
+def test_a_study_name_is_never_a_path(tmp_path, name):
+    from arm_ftc.study.spec import load_study, StudyError
+    with pytest.raises(StudyError) as info:
+        load_study(study_file(tmp_path, f'name: {json.dumps(name)}\n'))
+    assert str(info.value) == (f'name: {name!r} is not a name (letters, digits, _ . -, not '
+                               'starting with a dot; no /): it names the folder '
+                               'output/studies/NAME; give --out DIR to write elsewhere')
+
+
+def test_a_study_out_of_another_study_or_version_is_refused(tmp_path):
+    from arm_ftc.study.run import check_out
+    from arm_ftc.study.spec import load_study, StudyError
+    study = load_study(study_file(tmp_path, 'name: mine\n'))
+    out = tmp_path / 'out'
+    (out / 'runs').mkdir(parents=True)
+    (out / 'runs' / '0.json').write_text('{}')
+    (out / 'study.yaml').write_text('name: theirs\nbase: x.yaml\n')
+    with pytest.raises(StudyError) as info:
+        check_out(out, study, restart=True)
+    assert str(info.value) == (f"{out} holds the results of study 'theirs', not of 'mine': "
+                               'give another --out')
+    (out / 'study.yaml').write_text(study.text + '# edited\n')
+    with pytest.raises(StudyError) as info:
+        check_out(out, study)
+    assert str(info.value) == (f"{out} holds the runs of another version of study 'mine' "
+                               f"({out / 'study.yaml'} differs from {study.path}): give "
+                               '--restart to delete them and start over, or another --out')
+    (out / 'notes.txt').write_text('mine')
+    check_out(out, study, restart=True)
+    assert sorted(p.name for p in out.iterdir()) == ['notes.txt']
+    (out / 'results.csv').write_text('')
+    with pytest.raises(StudyError, match='left no study.yaml'):
+        check_out(out, study)
+    (out / 'study.yaml').write_text(study.text)
+    check_out(out, study)  # the same study: resumed
+
+
+@pytest.mark.parametrize('arguments, line', [
+    (['--timeout', 'nan'], '--timeout nan: must be a number > 0'),
+    (['--duration', 'nan'], '--duration nan: must be a number > 0'),
+    (['--timeout', 'inf'], '--timeout inf: must be a number > 0'),
+])
+def test_study_options_that_are_not_numbers(tmp_path, arguments, line):
+    status, _, err = main_of('arm-ftc', 'study', study_file(tmp_path), '--dry-run', *arguments)
+    assert (status, err) == (2, [f'arm-ftc study: {line}'])
+
+
+def test_study_metrics_that_are_not_numbers(tmp_path):
+    from arm_ftc.study.spec import load_study, StudyError
+    for text, line in (('{band: -1}', 'metrics: band -1.0: must be a number > 0 (rad)'),
+                       ('{start: .nan}', 'metrics: start nan: must be a number >= 0 (s)')):
+        with pytest.raises(StudyError) as info:
+            load_study(study_file(tmp_path, f'metrics: {text}\n'))
+        assert str(info.value) == line
+
+
+def test_a_study_address_that_is_no_address(tmp_path):
+    status, _, err = main_of('arm-ftc', 'study', study_file(tmp_path), '--address', 'garbage',
+                             '--out', str(tmp_path / 'out'), '--quiet')
+    assert (status, err) == (2, ['arm-ftc study: --address garbage: cannot reach a Dask '
+                                 "scheduler (missing port number in address 'garbage'); give "
+                                 'tcp://HOST:PORT'])
+
+
+# -- reports of bags that hold part of a run, or two runs --------------------------------------
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """Record a 0.1 s run of example 1 and one of example 1 from its URDF."""
+    from arm_ftc.runner import run_graph
+    folder = tmp_path_factory.mktemp('recorded')
+    for name in ('example1_proposed', 'example1_urdf_proposed'):
+        run_graph(str(CONFIG / f'{name}.yaml'), {'duration': 0.1}, output=folder / name)
+    return folder
+
+
+def copy_bag(source, target, keep=lambda topic, time_ns: True, change=lambda topic, data: data,
+             drop=()):
+    """Write bag `source` as `target`: the messages `keep` accepts, changed, without `drop`."""
+    from arm_ftc.bag import bag_metadata, bag_topics, BagWriter, read_raw
+    from arm_ftc.bag.reader import bag_files
+    from mcap.reader import make_reader
+    with open(bag_files(source)[0], 'rb') as file:
+        channels = make_reader(file).get_summary().channels.values()
+    qos = {c.topic: c.metadata['offered_qos_profiles'] for c in channels}
+    with BagWriter(target) as bag:
+        for name, data in bag_metadata(source).items():
+            if name != 'rosbag2':
+                bag.add_metadata(name, data)
+        from arm_ftc.bag.rosbag2 import parse_qos_profiles
+        for topic, info in bag_topics(source).items():
+            if topic not in drop:
+                bag.add_topic(topic, info['type'], parse_qos_profiles(qos[topic]))
+        for message in read_raw(source):
+            if message.topic not in drop and keep(message.topic, message.log_time_ns):
+                bag.write(message.topic, change(message.topic, message.data),
+                          message.log_time_ns)
+    return target
+
+
+def report_lines(bag):
+    """Return the lines of the report of `bag`, each run of spaces made one."""
+    from arm_ftc.analysis.report import format_run, load
+    return [' '.join(line.split()) for line in format_run(load(bag).metrics).splitlines()]
+
+
+def test_a_report_names_every_gap_and_starts_where_the_bag_starts(recorded, tmp_path):
+    def keep(topic, time_ns):
+        return not (10 <= time_ns // 1_000_000 < 20 or 50 <= time_ns // 1_000_000 < 60
+                    or time_ns // 1_000_000 < 5)
+    bag = copy_bag(recorded / 'example1_proposed', tmp_path / 'gaps', keep)
+    lines = report_lines(bag)
+    assert lines[0] == 'run gaps (model two_link, 75 steps, t = 0.005 .. 0.099 s)'
+    assert lines[1] == ("PARTIAL the bag holds 75 of the run's 100 steps (t = 0.005 "
+                        '.. 0.099 s of 0.1 s): a recovered or cut recording')
+    assert lines[2] == ('MISSING STEPS t = 0 .. 0.004 s (5 steps); t = 0.01 .. 0.019 s (10 '
+                        'steps); t = 0.05 .. 0.059 s (10 steps): the metrics cover the steps the '
+                        'bag holds, not the steps in a gap')
+
+
+def test_a_report_of_an_interrupted_run_says_so(recorded, tmp_path):
+    import shutil
+    import yaml
+    bag = tmp_path / 'interrupted'
+    shutil.copytree(recorded / 'example1_proposed', bag)
+    info = yaml.safe_load((bag / 'run_info.yaml').read_text())
+    (bag / 'run_info.yaml').write_text(yaml.safe_dump(dict(info, interrupted='SIGINT')))
+    assert report_lines(bag)[1] == (
+        'PARTIAL interrupted by SIGINT after 100 of 100 steps (0.1 s)')
+    assert report_lines(recorded / 'example1_proposed')[1].startswith('settling time')
+
+
+def test_a_robot_description_of_another_arm_is_refused(recorded, tmp_path):
+    from arm_ftc.analysis.report import load, ReportError
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import String
+
+    def change(topic, data):
+        if topic != '/robot_description':
+            return data
+        text = deserialize_message(data, String).data
+        return serialize_message(String(data=text.replace('joint1', 'shoulder')))
+    bag = copy_bag(recorded / 'example1_urdf_proposed', tmp_path / 'mixed', change=change)
+    with pytest.raises(ReportError) as info:
+        load(bag)
+    assert str(info.value) == (
+        f"{bag}: its robot_description is not the arm of the run's parameters (parameter "
+        "'urdf.joints' = ['joint1', 'joint2']: 'joint1' is not a movable joint of the URDF "
+        '(movable: shoulder, joint2)): the bag holds two runs; record the run again')
+
+
+def test_bags_that_lack_a_topic_or_a_file(recorded, tmp_path):
+    from arm_ftc.analysis.report import load, ReportError
+    cases = {
+        'no_state': (['/controller/state'],
+                     'it has no topic /controller/state, which every arm_ftc run records (it '
+                     'holds /clock, /command_filter/input, /command_filter/output, '
+                     '/command_filter/state, /controller/parameter_estimates, '
+                     '/desired_joint_states)'),
+        'no_steps': ([],
+                     'no message on /joint_states: the bag holds no complete step'),
+    }
+    for name, (drop, says) in cases.items():
+        bag = copy_bag(recorded / 'example1_proposed', tmp_path / name,
+                       keep=lambda topic, time_ns: bool(drop), drop=drop)
+        with pytest.raises(ReportError) as info:
+            load(bag)
+        assert str(info.value) == f'{bag}: {says}', name
+    bag = tmp_path / 'no_steps'
+    (bag / 'no_steps_0.mcap').rename(bag / 'renamed.mcap')
+    with pytest.raises(ReportError) as info:
+        load(bag)
+    assert str(info.value) == (f"{bag / 'metadata.yaml'} names 'no_steps_0.mcap', which is not "
+                               f"in {bag} (it holds 'renamed.mcap'): rename the file back, or "
+                               'move metadata.yaml away to read the .mcap files there')
+    (bag / 'metadata.yaml').write_text('{: [')
+    with pytest.raises(ReportError) as info:
+        load(bag)
+    assert str(info.value) == (f"{bag / 'metadata.yaml'} is not rosbag2 metadata; move it away "
+                               f'to read the .mcap files of {bag}')
+
+
+def test_compare_into_one_parent_keeps_each_figure(recorded):
+    from arm_ftc.analysis.report import compare
+    one, two = recorded / 'example1_proposed', recorded / 'example1_urdf_proposed'
+    first = compare([one, two])[1]
+    second = compare([one])[1]
+    assert (first.name, second.name) == ('ote_example1_proposed_vs_example1_urdf_proposed.png',
+                                         'ote_example1_proposed.png')
+    assert first.parent == second.parent == recorded / 'compare' and first.exists()
+
+
+def test_report_out_empty_is_refused(recorded):
+    status, _, err = main_of('arm-ftc', 'report', str(recorded / 'example1_proposed'),
+                             '--out', '')
+    assert (status, err) == (2, ["arm-ftc report: --out '': cannot write there: the path is "
+                                 'empty'])
+
+
 # -- every entry point over a corpus of bad inputs ---------------------------------------------
 
 def corpus_files(folder):

@@ -102,6 +102,9 @@ class RunMetrics:
     wall: dict = field(default_factory=dict)
     stop_reason: str = ''
     model: str = ''
+    start_time: float = 0.0         # t of the first sample, s
+    gaps: list = field(default_factory=list)  # [t first, t last, steps] of each missing run
+    partial: str = ''               # why the samples are part of the run only, or ''
 
     @property
     def peak_tau(self):
@@ -136,12 +139,26 @@ def _json_safe(value):
     return value
 
 
+def gaps(t, period):
+    """
+    Return [t first, t last, count] of each run of steps missing from samples `t`.
+
+    A run starts at step 0 (t = 0): samples that start later miss their first steps too.
+    """
+    steps = np.rint(np.asarray(t, dtype=float) / period).astype(np.int64)
+    steps = np.concatenate([[-1], steps])
+    jumps = np.flatnonzero(np.diff(steps) > 1)
+    return [[float((steps[i] + 1) * period), float((steps[i + 1] - 1) * period),
+             int(steps[i + 1] - steps[i] - 1)] for i in jumps]
+
+
 def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', joint_names=None,
-                parameter_names=None, run_info=None, model=''):
+                parameter_names=None, run_info=None, model='', period=None):
     """
     Compute every figure of merit of one run.
 
-    `run_info` is analysis.run.run_info's dict (or None).
+    `run_info` is analysis.run.run_info's dict (or None). With `period` (the control period, s)
+    the steps missing between samples are listed (`gaps`); the figures are of the samples.
     """
     t = np.asarray(trajectory.t, dtype=float)
     q, xd = np.asarray(trajectory['q']), np.asarray(trajectory['xd'])
@@ -186,4 +203,6 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
         tau_rms=tau_rms.tolist(), psi_peak=psi_peak.tolist(), psi_rms=psi_rms.tolist(),
         parameter_names=parameter_names,
         theta_hat_final={k: float(v) for k, v in zip(parameter_names, final_theta)},
-        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model)
+        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model,
+        start_time=float(t[0]) if len(t) else math.nan,
+        gaps=gaps(t, period) if period and len(t) else [])

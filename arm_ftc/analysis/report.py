@@ -98,10 +98,10 @@ def _roman(number):
 
 def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     """Load a bag into a Run; ReportError if it is not a readable arm_ftc bag."""
-    from arm_ftc.analysis.run import load_run, run_info
+    from arm_ftc.analysis.run import load_run, run_info, RunError
     from arm_ftc.bag.reader import bag_files, bag_metadata, BagError
     from arm_ftc.nodes.recorder import CONFIG_RECORD, TOPICS_RECORD
-    from arm_ftc.parameters import from_parameter_file, make_run_model
+    from arm_ftc.parameters import ConfigError, from_parameter_file, make_run_model
     path = Path(bag)
     if not path.exists():
         raise ReportError(f'{bag}: no such file or directory')
@@ -109,6 +109,8 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         bag_files(path)
     except FileNotFoundError:
         raise ReportError(f'{bag}: not a bag (no .mcap file in it)') from None
+    except BagError as error:  # a metadata.yaml that is not rosbag2's, or names a lost file
+        raise ReportError(str(error)) from None
     try:
         records = bag_metadata(path)
     except BagError as error:  # says what is wrong, and what to do
@@ -126,25 +128,75 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     try:
         text = record['parameters_yaml']
         parameters = from_parameter_file(text)
-        model = make_run_model(parameters, robot_description(path))
+        description = robot_description(path)
+        try:
+            model = make_run_model(parameters, description)
+        except ConfigError as error:
+            if description is None:
+                raise
+            raise ReportError(f"{bag}: its robot_description is not the arm of the run's "
+                              f'parameters ({_one_line(error)}): the bag holds two runs; record '
+                              'the run again') from None
         trajectory = load_run(path)
     except ReportError:
         raise
     except BagError as error:
         raise ReportError(str(error)) from None
+    except RunError as error:
+        raise ReportError(f'{bag}: {error}') from None
     except Exception as error:
         raise ReportError(f'{bag}: cannot read the run ({_one_line(error)})') from None
     if len(trajectory.t) == 0:
         raise ReportError(f'{bag}: the bag holds no complete step')
-    info = dict(run_info(path))
+    if list(model.joint_names) != trajectory.joint_names:
+        raise ReportError(
+            f'{bag}: its robot_description is of another arm than its joint_states (joints '
+            f'{_names(model.joint_names)} against {_names(trajectory.joint_names)}): the bag '
+            'holds two runs; record the run again')
+    try:
+        info = dict(run_info(path))
+    except Exception as error:  # a run_info.yaml that is not the runner's
+        raise ReportError(f'{bag}: its run_info.yaml cannot be read ({_one_line(error)}); move '
+                          'it away') from None
     kept_apart = kept_apart_counts(path)
     if kept_apart:
         info['kept_apart'] = kept_apart
     name = name or (path.name if path.is_dir() else path.stem)
     metrics = run_metrics(trajectory, band=band, start=start, name=name,
                           joint_names=model.joint_names, parameter_names=model.parameter_names,
-                          run_info=info, model=parameters.get('model', ''))
+                          run_info=info, model=parameters.get('model', ''),
+                          period=parameters['control_period'])
+    metrics.partial = partial_run(metrics, info, parameters)
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
+
+
+def _names(names, most=6):
+    """Return a list of names for a message, cut after `most`."""
+    names = list(names)
+    shown = ', '.join(names[:most]) + (f', ... ({len(names)} in all)' if len(names) > most else '')
+    return f'[{shown}]'
+
+
+def partial_run(metrics, info, parameters):
+    """
+    Return why the bag holds only part of its run ('' when it holds all of it or faulted).
+
+    The runner's run_info.yaml names the signal that interrupted a run; a bag without the
+    configured number of steps from step 0 (recovered, or cut) is partial too. A run that
+    faulted stopped early on purpose: the STOPPED row says so.
+    """
+    period, duration = parameters['control_period'], parameters['duration']
+    configured = int(round(duration / period))
+    if metrics.stop_reason or info.get('fault'):
+        return ''
+    if info.get('interrupted'):
+        return (f"interrupted by {info['interrupted']} after {info.get('steps', metrics.steps)} "
+                f'of {configured} steps ({duration:g} s)')
+    if metrics.steps < configured:
+        return (f"the bag holds {metrics.steps} of the run's {configured} steps (t = "
+                f'{metrics.start_time:.6g} .. {metrics.end_time:.6g} s of {duration:g} s): a '
+                'recovered or cut recording')
+    return ''
 
 
 def kept_apart_counts(bag):
@@ -196,8 +248,15 @@ def _speed(m):
 
 def format_run(m):
     """Format the human-readable metrics table of one run."""
-    header = f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)"
+    header = (f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = {m.start_time:.4g} .. "
+              f'{m.end_time:.4g} s)')
     rows = [('run', header)]
+    if m.partial:
+        rows.append(('PARTIAL', m.partial))
+    if m.gaps:
+        rows.append(('MISSING STEPS', '; '.join(
+            f't = {first:.6g} .. {last:.6g} s ({count} steps)' for first, last, count in m.gaps)
+            + ': the metrics cover the steps the bag holds, not the steps in a gap'))
     if m.stop_reason or m.wall.get('fault'):
         rows.append(('STOPPED', f'after step {m.steps - 1} (t = {m.end_time:.6g} s), the last '
                      f"the bag holds whole: {m.stop_reason or m.wall.get('fault')}"))
@@ -306,14 +365,26 @@ def compare(bags, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
     if not bags:
         raise ReportError('give at least one bag')
     runs = [load(b, band=band, start=start, name=n) for b, n in zip(bags, unique_names(bags))]
-    out = Path(out) if out is not None else Path(bags[0]).resolve().parent / 'compare'
+    if out is not None:
+        path = Path(out) / 'ote_compare.png'
+    else:  # one parent may hold several comparisons: each set of runs has its own figure
+        path = Path(bags[0]).resolve().parent / 'compare' / f'{comparison_name(runs)}.png'
     if len(runs) <= 3:
         title = 'Output tracking error: ' + ', '.join(r.name for r in runs)
     else:
         title = 'Output tracking error'
-    path = figures.compare_figure([(r.name, r.trajectory) for r in runs],
-                                  out / 'ote_compare.png', title=title, band=band)
+    path = figures.compare_figure([(r.name, r.trajectory) for r in runs], path, title=title,
+                                  band=band)
     return runs, path
+
+
+def comparison_name(runs):
+    """Return a file name for the comparison of `runs`: their names, or a digest of long lists."""
+    import hashlib
+    names = '_vs_'.join(re.sub(r'[^A-Za-z0-9_.-]', '_', r.name) for r in runs)
+    if len(names) > 100:
+        names = names[:90] + '_' + hashlib.sha1(names.encode()).hexdigest()[:8]
+    return f'ote_{names}'
 
 
 def config_directory():

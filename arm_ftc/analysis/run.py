@@ -3,7 +3,7 @@ import functools
 from pathlib import Path
 
 from arm_ftc import topics
-from arm_ftc.bag import bag_metadata, CONFIG_RECORD, read_payloads
+from arm_ftc.bag import bag_metadata, bag_topics, CONFIG_RECORD, read_payloads
 from arm_ftc.core.closed_loop import Trajectory
 from arm_ftc.messages import decode_arrays
 from arm_ftc.nodes.recorder import TOPICS_RECORD
@@ -19,9 +19,11 @@ def load_run(bag):
     A row is a step that every topic holds (by log time, the step's time in lockstep), so a
     recovered bag with a lost chunk has a gap, not misaligned rows. joint_states of step k
     carries the effort psi_{k-1} (what drove the arm to q_k), so psi is taken from the next step
-    to sit beside the tau_k it came from; where that step is not in the bag, it is NaN. Topics
+    to sit beside the tau_k it came from; where that step is not in the bag, it is NaN. A bag
+    without one of the topics, or without a message on one, raises RunError. Topics
     are read under the names they were recorded with (a namespace, a remap); an array's values
-    start at its data_offset (a lockstep array's stamp precedes them: arm_ftc.messages).
+    start at its data_offset (a lockstep array's stamp precedes them: arm_ftc.messages). The
+    Trajectory's `joint_names` are those joint_states carries.
     """
     array_topics = ((topics.FILTER_INPUT, ('alpha1',)),
                     (topics.FILTER_OUTPUT, ('x2c', 'x2c_dot')),
@@ -31,7 +33,17 @@ def load_run(bag):
     recorded = recorded_names(bag)
     names = [recorded[topic.name] for topic in (
         topics.JOINT_STATES, topics.DESIRED_JOINT_STATES, *(topic for topic, _ in array_topics))]
-    tables = [decode_arrays(name, *found) for name, found in read_payloads(bag, names).items()]
+    try:
+        payloads = read_payloads(bag, names)
+    except KeyError:  # a topic the recorder records is not in the bag at all
+        found = set(bag_topics(bag))
+        missing = [name for name in names if name not in found]
+        raise RunError(f'it has no topic {missing[0]}, which every arm_ftc run records (it '
+                       f"holds {', '.join(sorted(found)[:6]) or 'no topic'})") from None
+    empty = [name for name, (_, times, _) in payloads.items() if not times]
+    if empty:
+        raise RunError(f'no message on {empty[0]}: the bag holds no complete step')
+    tables = [decode_arrays(name, *found) for name, found in payloads.items()]
     steps = tables[0].log_time_ns
     if not all(np.array_equal(table.log_time_ns, steps) for table in tables):  # a gap, say
         steps = functools.reduce(np.intersect1d, [table.log_time_ns for table in tables])
@@ -59,7 +71,13 @@ def load_run(bag):
     limit = np.asarray(parameters.get('plant.effort_limit') or [])
     signals['tau_applied'] = np.clip(signals['tau'], -limit, limit) if len(limit) else signals[
         'tau']
-    return Trajectory(joint.stamp_ns[at] / 1e9, signals)
+    trajectory = Trajectory(joint.stamp_ns[at] / 1e9, signals)
+    trajectory.joint_names = list(joint.names)  # as joint_states names them
+    return trajectory
+
+
+class RunError(ValueError):
+    """A bag that holds no run the report can read; str() says what it lacks."""
 
 
 def recorded_names(bag):

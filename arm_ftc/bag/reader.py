@@ -65,7 +65,15 @@ def bag_files(path):
             raise BagError(f'{listing} is not rosbag2 metadata; move it away to read the .mcap '
                            f'files of {path}') from None
         if names:
-            return [path / name for name in names]
+            files = [path / str(name) for name in names]
+            lost = next((file for file in files if not file.is_file()), None)
+            if lost is not None:
+                others = sorted({p.name for p in path.glob('*.mcap')} - set(map(str, names)))
+                holds = f'it holds {others[0]!r}' if others else 'it holds no other .mcap file'
+                raise BagError(f'{listing} names {lost.name!r}, which is not in {path} ({holds}'
+                               '): rename the file back, or move metadata.yaml away to read the '
+                               '.mcap files there')
+            return files
     files = sorted(path.glob('*.mcap'))
     if not files:
         raise FileNotFoundError(f'no .mcap file in {path}')

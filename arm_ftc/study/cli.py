@@ -1,4 +1,5 @@
 """`arm-ftc study STUDY.yaml [...]`; hooked into arm_ftc.cli by `add_study_parser(sub)`."""
+import math
 import signal
 import sys
 
@@ -31,6 +32,9 @@ def add_study_parser(subparsers):
     study.add_argument('--timeout', type=float, metavar='S',
                        help='wall seconds a run may take before it is killed '
                             "(default: the study's, else none)")
+    study.add_argument('--restart', action='store_true',
+                       help="start over: delete OUT's runs of an earlier version of the study "
+                            '(refused without it)')
     study.add_argument('--retry-failed', action='store_true',
                        help='redo stored runs that faulted, timed out or failed, instead of '
                             'keeping them')
@@ -50,8 +54,9 @@ def cmd_study(args):
         raise StudyError('--address is for --engine dask')
     if args.workers is not None and args.workers < 1:
         raise StudyError('--workers must be at least 1')
-    if args.timeout is not None and args.timeout <= 0:
-        raise StudyError('--timeout must be > 0')
+    for option, value in (('--timeout', args.timeout), ('--duration', args.duration)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise StudyError(f'{option} {value!r}: must be a number > 0')
     study = load_study(args.study, duration=args.duration)
     if args.dry_run:
         for spec in expand(study):
@@ -67,6 +72,7 @@ def cmd_study(args):
         outcome = run_study(study, args.out, engine=engine, workers=args.workers,
                             address=args.address, keep_bags=args.keep_bags,
                             timeout=args.timeout, retry_failed=args.retry_failed,
+                            restart=args.restart,
                             progress=None if args.quiet else sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)

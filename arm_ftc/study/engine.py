@@ -86,9 +86,10 @@ class DaskEngine:
         if address:
             try:
                 self.client = Client(address, timeout='30s')
-            except (OSError, TimeoutError) as error:
-                raise StudyError(
-                    f'--address {address}: cannot reach a Dask scheduler ({error})') from None
+            except (OSError, TimeoutError, ValueError) as error:  # ValueError: not an address
+                raise StudyError(f'--address {address}: cannot reach a Dask scheduler '
+                                 f"({' '.join(str(error).split())}); give tcp://HOST:PORT"
+                                 ) from None
             members = self.client.scheduler_info().get('workers', {}).values()
             threads = sum(w.get('nthreads', 1) for w in members)
             self.description = f'Dask cluster at {address}, {threads} worker threads'

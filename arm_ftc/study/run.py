@@ -24,7 +24,7 @@ import sys
 import time
 
 from arm_ftc.study import table
-from arm_ftc.study.spec import expand, load_study
+from arm_ftc.study.spec import expand, load_study, StudyError
 
 
 @dataclass
@@ -136,13 +136,57 @@ def default_out(study):
     return Path('output') / 'studies' / study.name
 
 
+OWNED = ('runs', 'results.csv', 'timings.csv', 'report.md', 'figures', 'bags', 'study.yaml')
+
+
+def check_out(out, study, restart=False):
+    """
+    Refuse an output folder that holds another study's results, or an earlier version's.
+
+    OUT/study.yaml is the study file its runs were made with. Another study (another name) is
+    refused; the same study edited since is refused too, since its runs' numbers no longer name
+    the same runs, unless `restart`: then what the study wrote there (OWNED) is deleted first.
+    A folder with a study's results but no study.yaml is refused.
+    """
+    import shutil
+    import yaml
+    recorded = out / 'study.yaml'
+    if not recorded.is_file():
+        if (out / 'results.csv').exists() or (out / 'runs').is_dir():
+            raise StudyError(f'{out} holds the results of a study that left no study.yaml: '
+                             'give another --out')
+        return
+    text = recorded.read_text(encoding='utf-8', errors='replace')
+    if text == study.text:
+        return
+    try:
+        name = (yaml.safe_load(text) or {}).get('name')
+    except (yaml.YAMLError, AttributeError):
+        name = None
+    if name is not None and str(name) != study.name:
+        raise StudyError(f'{out} holds the results of study {str(name)[:80]!r}, not of '
+                         f'{study.name!r}: give another --out')
+    if not restart:
+        raise StudyError(f'{out} holds the runs of another version of study {study.name!r} '
+                         f'({recorded} differs from {study.path}): give --restart to delete '
+                         'them and start over, or another --out')
+    for name in OWNED:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
+
+
 def run_study(study, out=None, *, engine='local', workers=None, address=None, keep_bags=False,
-              duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True):
+              duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True,
+              restart=False):
     """
     Run a study (a Study or the path of a study file); return a StudyOutcome.
 
     `timeout` (wall s per run) overrides the study's; `duration` every run's duration.
     `retry_failed` redoes stored runs whose status is not ok. `progress`: a stream or None.
+    `restart` deletes the runs of an earlier version of the study in `out` (check_out).
     """
     from arm_ftc.study.engine import default_workers, open_engine
     if not hasattr(study, 'axes'):
@@ -151,6 +195,7 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
         study = load_study(study.path, duration=duration)
     timeout = timeout if timeout is not None else study.timeout
     out = Path(out) if out is not None else default_out(study)
+    check_out(out, study, restart)
     runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
     (out / 'study.yaml').write_text(study.text)

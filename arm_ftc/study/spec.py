@@ -13,6 +13,7 @@ import itertools
 import json
 import math
 from pathlib import Path
+import re
 
 from arm_ftc.parameters import (
     ConfigError,
@@ -257,6 +258,27 @@ def _parse_axis(name, spec):
     return Axis(name, 'random', spec, [], log or kind == 'loguniform')
 
 
+NAME = re.compile(r'[A-Za-z0-9_][A-Za-z0-9_.-]*')
+
+
+def study_name(given, path):
+    """
+    Return the study's name: `given` (its `name:`), else the file's name without .yaml.
+
+    A name is one folder name of letters, digits, '_', '.' and '-' (not starting with '.'),
+    never a path: the default output folder is output/studies/<name>, which a name must not
+    leave. A file's name that is none is made one ('_' for the rest).
+    """
+    if given is None or given == '':
+        return re.sub(r'[^A-Za-z0-9_.-]', '_', path.stem).lstrip('.') or 'study'
+    text = str(given)
+    if not NAME.fullmatch(text):
+        raise StudyError(f'name: {text[:80]!r} is not a name (letters, digits, _ . -, not '
+                         'starting with a dot; no /): it names the folder output/studies/NAME; '
+                         'give --out DIR to write elsewhere')
+    return text
+
+
 def load_study(path, *, duration=None):
     """Parse and check a study file; return a Study. `duration` overrides every run's."""
     path = Path(path)
@@ -334,7 +356,8 @@ def load_study(path, *, duration=None):
     if duration is not None:
         if 'duration' in by_name:
             raise StudyError("--duration: the study varies 'duration' itself")
-        if not isinstance(duration, (int, float)) or duration <= 0:
+        if not isinstance(duration, (int, float)) or not (math.isfinite(duration)
+                                                          and duration > 0):
             raise StudyError(f'--duration = {duration!r}: must be > 0')
 
     random = document.get('random') or {}
@@ -364,10 +387,14 @@ def load_study(path, *, duration=None):
     from arm_ftc.analysis.metrics import DEFAULT_BAND, DEFAULT_START
     band = float(_number(metrics.get('band', DEFAULT_BAND), 'metrics: band'))
     start = float(_number(metrics.get('start', DEFAULT_START), 'metrics: start'))
+    if not (math.isfinite(band) and band > 0):
+        raise StudyError(f'metrics: band {band!r}: must be a number > 0 (rad)')
+    if not (math.isfinite(start) and start >= 0):
+        raise StudyError(f'metrics: start {start!r}: must be a number >= 0 (s)')
     timeout = document.get('timeout')
     if timeout is not None and (_number(timeout, 'timeout') <= 0):
         raise StudyError('timeout must be > 0 (wall seconds per run)')
-    return Study(path=path, name=str(document.get('name') or path.stem),
+    return Study(path=path, name=study_name(document.get('name'), path),
                  description=str(document.get('description') or '').strip(), base=base,
                  controllers=controllers, fixed=fixed, axes=axes,
                  samples=samples if has_random else 0, seed=seed, band=band, start=start,
