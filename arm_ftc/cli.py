@@ -100,7 +100,9 @@ def cmd_sim(args):
                           f"{'--output' if args.output is not None else '--overwrite'}")
     if args.output is not None and not args.output.strip():
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
-    arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
+    # Each --params-file, in order, then the ROS arguments: rcl merges every file it is given.
+    files = [part for path in args.params_file or () for part in ('--params-file', path)]
+    arguments = files + args.ros_args
     overrides = {'duration': args.duration} if args.duration is not None else {}
     graph = GraphParameters(arguments, overrides)
     if not graph.files:
@@ -117,10 +119,10 @@ def cmd_sim(args):
               f"{config['control_period']:g} s, {mode}, "
               f"{f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
 
-    result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
+    result = run_graph(None, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer(),
-                       ros_args=args.ros_args, on_start=start_line)
+                       ros_args=arguments, on_start=start_line)
     if sys.stderr.isatty():
         sys.stderr.write('\n')
     print(result.summary())
@@ -144,7 +146,10 @@ def cmd_loop(args):
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import check_in_memory, load_config
     import numpy as np
-    config = load_config(args.params_file,
+    if len(args.params_file) > 1:
+        raise ConfigError('--params-file: the loop reads one file; give it once (sim merges '
+                          'several, as rcl does)')
+    config = load_config(args.params_file[0],
                          {'duration': args.duration} if args.duration is not None else None)
     check_in_memory(config)
     start = time.perf_counter()
@@ -357,8 +362,9 @@ def build_parser():
     sim = sub.add_parser('sim', help='run the node graph in one process', epilog=SIM_EPILOG,
                          formatter_class=argparse.RawDescriptionHelpFormatter,
                          usage='%(prog)s [options] [--ros-args ROS_ARGUMENTS ...]')
-    sim.add_argument('--params-file', help='the ROS 2 parameter file of the run (or give it '
-                                           'after --ros-args)')
+    sim.add_argument('--params-file', action='append',
+                     help='the ROS 2 parameter file of the run (or give it after --ros-args); '
+                          'given more than once, the files are merged in order, as rcl does')
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
     sim.add_argument('--output', help='bag directory (default: recorder.output if the '
                                       'parameters set it, else output/<params file name>)')
@@ -375,7 +381,7 @@ def build_parser():
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
-    loop.add_argument('--params-file', required=True)
+    loop.add_argument('--params-file', required=True, action='append')
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')
     loop.set_defaults(func=cmd_loop)
 

@@ -17,7 +17,13 @@ from arm_ftc.parameters.schema import (
     ROS_OWNED_PREFIXES,
     SCHEMA,
 )
-from arm_ftc.parameters.validation import check_known, make_run_model, resolve
+from arm_ftc.parameters.validation import (
+    check_known,
+    coerce,
+    make_run_model,
+    resolve,
+    SCALAR_KINDS,
+)
 
 _FLAGS_WITH_ARGUMENT = ('-e', '--enclave', '--log-level', '--log-config-file',
                         '--log-file-name')
@@ -184,8 +190,11 @@ class GraphParameters:
                 hint = f'; did you mean {close[0]!r}?' if close else ''
                 raise ConfigError(f'{where} is for no node of the graph '
                                   f"({', '.join(self.names)}){hint}")
-            for name, (_, where) in values.items():
+            for name, (value, where) in values.items():
                 check_known(name)
+                if name == 'use_sim_time' and not isinstance(value, bool):
+                    raise ConfigError(f'parameter {name!r} = {value!r} ({where}): must be true '
+                                      'or false (rclpy declares it a bool)')
                 if name.startswith(ROS_OWNED_PREFIXES):
                     continue
                 matched = self._matched(key)
@@ -197,12 +206,16 @@ class GraphParameters:
                         f"it: move it to section {readers[0]!r} or '/**'")
         for name in self.overrides:
             check_known(name)
-        for key, name, value, where, text in self.rules:
+        for index, (key, name, value, where, text) in enumerate(self.rules):
+            later = {rule[3] for rule in self.rules[index + 1:] if rule[1] == name}
             for node in self._matched(key):
                 seen = self.origins[node].get(name)
-                if node not in readers_of(name) or seen == where \
+                if node not in readers_of(name) or seen == where or seen in later \
                         or same_value(self.views[node][name], value):
-                    continue
+                    continue  # a later -p of the name wins, as in rcl (the last rule applies)
+                parameter = SCHEMA.get(name)
+                if parameter is not None and parameter.kind in SCALAR_KINDS:
+                    coerce(parameter, value, None)  # a value that is wrong anyway says so first
                 if seen == OVERRIDDEN:
                     raise ConfigError(f'{where} conflicts with {seen}, which sets {name} = '
                                       f'{self.views[node][name]!r}: give one of them')

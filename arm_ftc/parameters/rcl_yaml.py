@@ -5,7 +5,9 @@ PyYAML alone types `1e1`, `on` or `0x10` as YAML 1.1 does, not as a node would r
 reader types them as rcl does, and turns every way a file can be unusable into one ConfigError.
 """
 import math
+import os
 import re
+import stat
 
 from arm_ftc.parameters.schema import ConfigError, MAX_FILE_BYTES, MAX_NESTING
 import yaml
@@ -140,6 +142,16 @@ def read_yaml(path, what='parameter file'):
     `what` names the file in the message ("parameter file 'x.yaml' is a directory").
     """
     what = f'{what} {str(path)!r}'
+    try:  # before open(), which waits forever for the writer of a FIFO
+        mode = os.stat(path).st_mode
+    except OSError:
+        mode = None  # open() says why
+    if mode is not None and not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+        kind = ('a FIFO or pipe' if stat.S_ISFIFO(mode) else 'a socket' if stat.S_ISSOCK(mode)
+                else 'a device')
+        raise ConfigError(f'{what} is {kind}, not a regular file, and is read more than once '
+                          '(a parameter file by each node and by rcl): save it to a file and '
+                          'give that')
     try:
         with open(path, 'rb') as stream:
             data = stream.read(MAX_FILE_BYTES + 1)

@@ -5,6 +5,7 @@ This is the one table of parameters; the other modules of the package read, merg
 values against it, and the README's reference is generated from it (`describe_markdown`).
 """
 from dataclasses import dataclass
+import re
 import sys
 
 from arm_ftc.core.models import MODEL_NAMES, MODELS
@@ -25,7 +26,30 @@ MAX_LOOP_BYTES = 2 << 30
 
 
 class ConfigError(ValueError):
-    """A bad parameter or parameter file; str() is the one line a user sees."""
+    """
+    A bad parameter or parameter file; str() is the one line a user sees.
+
+    A value too long for one line (a list of 150,000 numbers, a long string) is cut to its start
+    and its size: the line names the value, it does not echo it.
+    """
+
+    def __init__(self, message='', *args):
+        super().__init__(cut_values(str(message)), *args)
+
+
+_LONG_LIST = re.compile(r'\[([^\[\]]{120,})\]')
+_LONG_STRING = re.compile(r"'([^'\n]{200,})'")  # longer than a path
+
+
+def cut_values(text):
+    """Return `text` with each list over 120 characters, quoted string over 200, cut short."""
+    def cut_list(match):
+        items = match.group(1).split(', ')
+        return '[' + ', '.join(items[:6]) + f', ... ({len(items)} entries)]'
+
+    def cut_string(match):
+        return f"'{match.group(1)[:60]}...' ({len(match.group(1))} characters)"
+    return _LONG_STRING.sub(cut_string, _LONG_LIST.sub(cut_list, text))
 
 
 @dataclass(frozen=True)

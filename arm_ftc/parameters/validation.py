@@ -1,7 +1,7 @@
 """
 Validation: check given values against the schema and return a Config with defaults filled.
 
-Every value is checked for its kind and rule (`_coerce`), then across parameters (timing, the
+Every value is checked for its kind and rule (`coerce`), then across parameters (timing, the
 plant's limits, the controller's gamma and Remark 3); the arm model is built first, since the
 per-joint and per-parameter lengths depend on it.
 """
@@ -58,7 +58,7 @@ def resolve(given, sections=SECTIONS, model=None):
         check_known(name)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
-    values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    values = {p.name: coerce(p, given.get(p.name, p.default), model) for p in declared}
     _check_timing(values)
     if 'plant' in sections:
         _check_plant(values)
@@ -86,7 +86,7 @@ def make_run_model(given, description=None):
     _check_choice(SCHEMA['model'], name)
     if name != 'urdf':
         return make_model(name)
-    options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
+    options = {p.name: coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
     if description is None:
         if not options['urdf.file']:
             raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
@@ -130,7 +130,11 @@ def find_package_file(name, parameter):
                       f"working directory nor in the package's share directory")
 
 
-def _coerce(parameter, value, model):
+SCALAR_KINDS = ('string', 'bool', 'integer', 'double')  # checked without the model
+
+
+def coerce(parameter, value, model):
+    """Return `value` as `parameter` takes it, checked; ConfigError naming the rule it breaks."""
     name = parameter.name
 
     def fail(rule):
@@ -242,7 +246,11 @@ def _check_sign(parameter, array, fail):
 
 def _check_timing(values):
     period, duration = values['control_period'], values['duration']
-    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
+    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns), in 64 bits.
+    for name, value in (('control_period', period), ('duration', duration)):
+        if value * 1e9 >= 2 ** 63:
+            raise ConfigError(f'parameter {name!r} = {value!r}: must be below 2^63 ns '
+                              f'({2 ** 63 / 1e9:.4g} s)')
     if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
         raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
                           'nanoseconds, at least 1 ns')
