@@ -237,7 +237,12 @@ def cmd_reproduce(args):
 
 
 def cmd_bench(args):
+    from pathlib import Path
+
     from arm_ftc.benchmark import EXAMPLES
+    if Path(args.json).is_dir():  # checked before the timings, which take minutes
+        raise ConfigError(f'--json {args.json!r}: is a directory; give the file to write')
+    _writable('--json', str(Path(args.json).parent))
     from arm_ftc.benchmark.run import main as bench_main
     return bench_main(args.json, repeats=args.repeats, quick=args.quick,
                       config_dir=args.config_dir,

@@ -27,11 +27,15 @@ TARGETS = {
 def launch(name):
     """Import the main of console script `name` and run it; return its exit status."""
     module, _, function = TARGETS[name].partition(':')
-    try:
-        main = getattr(importlib.import_module(module), function)
+    try:  # a middleware rcl cannot load ends the process as rclpy is imported: check it before
+        problem = importlib.import_module('arm_ftc.paths').middleware_problem()
+        main = None if problem else getattr(importlib.import_module(module), function)
     except KeyboardInterrupt:
         print(f'{name}: interrupted while starting', file=sys.stderr)
         return 130
+    if problem:
+        print(f'{name}: {problem}', file=sys.stderr)
+        return 2
     try:
         return main()
     except KeyboardInterrupt:

@@ -88,26 +88,38 @@ def fault_of(nodes):
 
 @contextmanager
 def graph_context(ros_args, join_network=False):
-    """Yield an initialised rclpy context for one graph; isolated unless `join_network`."""
-    saved = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-    if not join_network:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    """
+    Yield an initialised rclpy context for one graph; isolated unless `join_network`.
+
+    Isolated means ROS_AUTOMATIC_DISCOVERY_RANGE=OFF for the context, whatever the user's
+    environment says: ROS_LOCALHOST_ONLY, which rcl would let override the range (with a
+    warning), is left out of it (and ROS_STATIC_PEERS, which would add peers), for the call.
+    """
+    isolating = {} if join_network else {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF',
+                                         'ROS_LOCALHOST_ONLY': None, 'ROS_STATIC_PEERS': None}
+    saved = {name: os.environ.get(name) for name in isolating}
+    for name, value in isolating.items():
+        _set_environ(name, value)
     context = rclpy.Context()
     try:
         # The runner handles SIGINT and SIGTERM itself (see run_graph), so that an interrupted
         # run ends like a finished one, with its bag closed and indexed.
         init_ros(['arm_ftc_sim', '--ros-args', *ros_args], context)
     finally:
-        if not join_network:
-            if saved is None:
-                os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
-            else:
-                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = saved
+        for name, value in saved.items():
+            _set_environ(name, value)
     try:
         yield context
     finally:
         if context.ok():
             rclpy.shutdown(context=context)
+
+
+def _set_environ(name, value):
+    if value is None:
+        os.environ.pop(name, None)
+    else:
+        os.environ[name] = value
 
 
 def ros_arguments(params_file, overrides=None):

@@ -586,6 +586,111 @@ def test_ctrl_c_at_start_up_of_a_real_entry_point(tmp_path):
                      ['arm-ftc sim: interrupted'], []), lines
 
 
+# -- round three: values rcl reads its own way, files that are not files ----------------------
+
+def test_a_later_p_rule_of_a_name_wins_as_in_rcl():
+    graph = GraphParameters(['--params-file', str(EXAMPLE), '-p', 'duration:=0.1',
+                             '-p', 'duration:=0.2'])
+    assert graph.config()['duration'] == 0.2
+
+
+def test_a_wrong_p_value_is_named_before_any_advice(tmp_path):
+    path = sections_file(tmp_path)
+    for rule in ('controller.k1:=abc', 'controller:controller.k1:=abc'):
+        status, _, err = main_of('sim', '--no-record', '--ros-args', '--params-file', path,
+                                 '-p', rule)
+        assert (status, err) == (2, ["arm-ftc sim: parameter 'controller.k1' = 'abc': must be a "
+                                     'number']), rule
+
+
+def test_use_sim_time_that_is_not_a_bool():
+    status, _, err = main_of('sim', '--no-record', '--ros-args', '--params-file', str(EXAMPLE),
+                             '-p', 'use_sim_time:=maybe')
+    assert (status, err) == (2, ["arm-ftc sim: parameter 'use_sim_time' = 'maybe' (-p "
+                                 'use_sim_time:=maybe): must be true or false (rclpy declares '
+                                 'it a bool)'])
+
+
+def test_params_files_given_twice_are_merged_as_rcl_merges_them(tmp_path):
+    short = write(tmp_path, 'short.yaml', '/**:\n  ros__parameters:\n    duration: 0.02\n')
+    status, out, err = main_of('arm-ftc', 'sim', '--no-record', '--params-file', str(EXAMPLE),
+                               '--params-file', short)
+    assert status == 0 and out[0].startswith('steps 20 '), (out, err)
+    status, _, err = main_of('arm-ftc', 'loop', '--params-file', short, '--params-file', short)
+    assert (status, err) == (2, ['arm-ftc loop: --params-file: the loop reads one file; give it '
+                                 'once (sim merges several, as rcl does)'])
+
+
+def test_a_period_that_overflows_and_a_list_too_long_to_echo(tmp_path):
+    assert refused(EXAMPLE, {'control_period': 1e300}) == (
+        "parameter 'control_period' = 1e+300: must be below 2^63 ns (9.223e+09 s)")
+    assert refused(EXAMPLE, {'plant.initial_position': [0.5] * 150_000}) == (
+        "parameter 'plant.initial_position' = [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, ... (150000 "
+        'entries)]: must have one entry per joint (2 for model TwoLinkArm)')
+
+
+def test_a_parameter_file_on_a_fifo_is_refused_before_it_is_opened(tmp_path):
+    path = fifo(tmp_path / 'fifo.yaml')
+    assert refused(path) == (f"parameter file '{path}' is a FIFO or pipe, not a regular file, "
+                             'and is read more than once (a parameter file by each node and by '
+                             'rcl): save it to a file and give that')
+
+
+@pytest.mark.parametrize('variable, value, line', [
+    ('ROS_DOMAIN_ID', '300', "ROS_DOMAIN_ID='300': must be an integer from 0 to 232 (0 to 101 "
+                             'keeps clear of the ephemeral ports); set one, or unset it'),
+    ('ROS_DOMAIN_ID', 'abc', "ROS_DOMAIN_ID='abc': must be an integer from 0 to 232 (0 to 101 "
+                             'keeps clear of the ephemeral ports); set one, or unset it'),
+    ('RMW_IMPLEMENTATION', 'rmw_bogus_cpp', "RMW_IMPLEMENTATION='rmw_bogus_cpp': no such "
+                                            'middleware is installed (no librmw_bogus_cpp.so on '
+                                            'the library path); use rmw_fastrtps_cpp, or unset '
+                                            'it'),
+    ('HOME', None, 'HOME is not set, nor ROS_HOME or ROS_LOG_DIR: rcl writes its logs under '
+                   'HOME/.ros/log; set HOME, or ROS_LOG_DIR to a writable directory'),
+    ('ROS_LOG_DIR', 'FILE', "ROS_LOG_DIR: the ROS log directory 'FILE' cannot be written "
+                            "('FILE' is a file, not a directory); set ROS_LOG_DIR to a writable "
+                            'directory'),
+])
+def test_an_environment_ros_cannot_start_in_is_one_line(tmp_path, monkeypatch, variable, value,
+                                                        line):
+    """Before ROS starts: rcl would exit 102 (RMW), 1 (a DDS line) or print a bare errno."""
+    blocker = write(tmp_path, 'blocker', '')
+    for name in ('ROS_HOME', 'ROS_LOG_DIR', 'ROS_DOMAIN_ID') if value is None else ():
+        monkeypatch.delenv(name, raising=False)
+    if value is None:
+        monkeypatch.delenv(variable)
+    else:
+        monkeypatch.setenv(variable, value.replace('FILE', blocker))
+    for script, prefix in (('sim', 'arm-ftc sim'), ('plant', 'plant')):
+        status, _, err = main_of(script, *(['--no-record'] if script == 'sim' else []),
+                                 '--ros-args', '--params-file', str(EXAMPLE))
+        prefix = script if variable == 'RMW_IMPLEMENTATION' else prefix
+        assert (status, err) == (2, [f"{prefix}: {line.replace('FILE', blocker)}"]), script
+
+
+def test_bench_checks_its_output_before_the_timings(tmp_path):
+    blocker = write(tmp_path, 'blocker', '')
+    status, out, err = main_of('arm-ftc', 'bench', '--quick', '--json', f'{blocker}/bench.json')
+    assert (status, out, err) == (2, [], [f'arm-ftc bench: --json {blocker!r}: cannot write '
+                                          f"there: {blocker!r} is a file, not a directory"])
+
+
+def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path):
+    """ROS_LOCALHOST_ONLY=1 would widen the isolated graph's discovery to the machine."""
+    env = subprocess_env(ROS_LOCALHOST_ONLY='1', ROS_DOMAIN_ID='77')
+    command = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(EXAMPLE),
+               '--duration', '1', '--no-record', '--transport', 'dds']
+    runs = [subprocess.Popen(command, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+    try:
+        outputs = [run.communicate(timeout=300)[0] for run in runs]
+    finally:
+        for run in runs:
+            run.kill()
+    for run, output in zip(runs, outputs):
+        assert run.returncode == 0 and output.rstrip().endswith('finished'), output
+
+
 # -- one bag directory, one writer -------------------------------------------------------------
 
 def test_a_bag_directory_is_claimed_by_one_writer_at_a_time(tmp_path):
@@ -870,8 +975,18 @@ def corpus_files(folder):
         'huge_duration': write(folder, 'huge.yaml', GOOD.replace('duration: 20.0',
                                                                  'duration: 1.0e+12')),
         'invalid_yaml': write(folder, 'invalid.yaml', '/**:\n  ros__parameters: [unclosed\n'),
+        'huge_period': write(folder, 'period.yaml', GOOD.replace('control_period: 0.001',
+                                                                 'control_period: 1.0e+300')),
+        'fifo': fifo(folder / 'fifo.yaml'),
     }
     return files
+
+
+def fifo(path):
+    """Make a FIFO at `path` that nobody writes: open() would wait for ever."""
+    if not path.exists():
+        os.mkfifo(path)
+    return str(path)
 
 
 def node_cases(folder):
@@ -918,6 +1033,9 @@ def cli_cases(folder):
                       '{linspace: [1.0, 20.0, 1000000000]}\n'),
         'bomb': write(folder, 'bomb_study.yaml', alias_bomb()),
         'base': write(folder, 'base_study.yaml', f"base: {files['alias_bomb']}\n"),
+        'path_name': study_file(folder, 'name: ../../../../elsewhere/x\n', 'path_name.yaml'),
+        'metrics': study_file(folder, 'metrics: {band: -1, start: .nan}\n', 'metrics.yaml'),
+        'plain': study_file(folder, '', 'plain.yaml'),
     }
     arm_ftc = []
     for path in files.values():
@@ -945,6 +1063,18 @@ def cli_cases(folder):
         ['recover', str(folder / 'none.mcap'), str(folder / 'out')],
         ['recover', blocker, str(folder / 'out')],
         ['loop', '--params-file', str(EXAMPLE), '--ros-args', '-p', 'duration:=1.0'],
+        ['loop', '--params-file', str(EXAMPLE), '--params-file', str(EXAMPLE)],
+        ['sim', '--no-record', '--params-file', write(folder, 'long.yaml', GOOD.replace(
+            Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 150_000) + ']\n'))],
+        ['sim', '--params-file', str(EXAMPLE), '--no-record', '--ros-args',
+         '-p', 'use_sim_time:=maybe'],
+        ['study', files['fifo']], ['study', study_files['path_name'], '--dry-run'],
+        ['study', study_files['metrics'], '--dry-run'],
+        ['study', study_files['plain'], '--dry-run', '--timeout', 'nan'],
+        ['study', study_files['plain'], '--dry-run', '--duration', 'nan'],
+        ['study', study_files['plain'], '--address', 'garbage', '--quiet'],
+        ['report', str(folder), '--out', ''],
+        ['bench', '--quick', '--json', f'{blocker}/bench.json'],
     ]
     sim = [['--ros-args', '--params-file', path] for path in files.values()]
     sim += [['--no-record'], ['--no-record', '--ros-args', '--params-file', str(EXAMPLE),
@@ -985,6 +1115,8 @@ def test_the_corpus_names_every_file_problem_as_its_own_line(tmp_path):
         'empty': 'must map node names', 'too_large': 'is larger than 1 MiB',
         'partial_periods': 'must be a whole number of control periods',
         'huge_duration': 'a run has at most', 'invalid_yaml': 'is not valid YAML at line 3',
+        'huge_period': 'must be below 2^63 ns',
+        'fifo': 'is a FIFO or pipe, not a regular file',
     }
     files = corpus_files(tmp_path)
     assert set(files) == set(expected)

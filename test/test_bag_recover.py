@@ -327,3 +327,18 @@ def test_a_recovered_run_without_its_parameters_is_named_so(tmp_path):
     assert str(error.value) == (
         f"{tmp_path / 'new'}: a bag of arm_ftc without its arm_ftc.parameters metadata record "
         "(the run's parameters), lost to damage before `arm-ftc recover`; the report needs them")
+
+
+def test_recover_onto_a_full_disk_leaves_no_half_written_bag(finished, tmp_path):
+    """The new .mcap may not grow past 20 kB, as on a full disk (RLIMIT_FSIZE)."""
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'recover', str(finished[0]),
+                           str(tmp_path / 'new')], preexec_fn=limit, capture_output=True,
+                          text=True, env=subprocess_env(), timeout=300)
+    mcap = tmp_path / 'new' / 'new_0.mcap'
+    assert (done.returncode, done.stdout, done.stderr) == (2, '', (
+        f'arm-ftc recover: cannot write {mcap}: File too large; the part written is removed: '
+        'free some space, or recover into another directory\n'))
+    assert sorted(p.name for p in (tmp_path / 'new').iterdir()) == ['.arm_ftc.lock']

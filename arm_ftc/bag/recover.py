@@ -182,10 +182,24 @@ def recover(source, out_directory, *, compression='zstd', overwrite=False):
                     raise BagError(f'{files[0]}: {NOT_MCAP}, and no record of it is intact')
                 walk.losses.insert(0, [f'bytes 0-{len(MAGIC)}: the MCAP magic is damaged (the '
                                        'new bag has its own)', 0])
-            return _write(walk, Path(out_directory), compression, overwrite)
+            return _write_whole(walk, Path(out_directory), compression, overwrite)
 
 
-def _write(walk, out, compression, overwrite):
+def _write_whole(walk, out, compression, overwrite):
+    """Write the new bag, or nothing: a bag that cannot be written whole (a full disk) goes."""
+    made = []
+    try:
+        return _write(walk, out, compression, overwrite, made)
+    except OSError as error:
+        if not made:  # the directory was not ours to write in (taken, not writable)
+            raise
+        for path in (*made, made[0].with_name('metadata.yaml.partial')):
+            path.unlink(missing_ok=True)
+        raise BagError(f'cannot write {made[0]}: {error.strerror or error}; the part written is '
+                       'removed: free some space, or recover into another directory') from None
+
+
+def _write(walk, out, compression, overwrite, made):
     schemas = {**walk.schemas[True], **walk.schemas[False]}
     channels = {key: channel for key, channel in {**walk.channels[True], **walk.channels[False]}
                 .items() if channel.schema_id in schemas}
@@ -193,6 +207,7 @@ def _write(walk, out, compression, overwrite):
     last = min(ends, default=None) if _lockstep(walk.metadata) else None
     result, orphans, after = RecoveryResult(out, chunks=len(walk.starts)), 0, 0
     with BagWriter(out, compression=compression, overwrite=overwrite) as bag:
+        made += [bag.mcap_path, bag.metadata_path]
         for name, data in walk.metadata:
             bag.add_metadata(name, data)
         for key, channel in sorted(channels.items()):

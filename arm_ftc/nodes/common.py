@@ -34,6 +34,7 @@ from arm_ftc.parameters import (
     same_value,
     split_ros_arguments,
 )
+from arm_ftc.paths import ros_environment_problem
 from arm_ftc.topics import GRAPH_QOS
 from arm_ftc.usage import node_usage
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -532,8 +533,12 @@ def init_ros(args, context=None):
     Call rclpy.init with rclpy's signal handlers off; rcl's argument errors are a ConfigError.
 
     rcl also logs such an error on stderr, a second line: what it writes there during the call
-    is held back, and passed on only when the call succeeds.
+    is held back, and passed on only when the call succeeds. An environment ROS cannot start in
+    (paths.ros_environment_problem) is a ConfigError before the call.
     """
+    problem = ros_environment_problem()
+    if problem:
+        raise ConfigError(problem)
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as held:

@@ -247,10 +247,9 @@ def _check_sign(parameter, array, fail):
 def _check_timing(values):
     period, duration = values['control_period'], values['duration']
     # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns), in 64 bits.
-    for name, value in (('control_period', period), ('duration', duration)):
-        if value * 1e9 >= 2 ** 63:
-            raise ConfigError(f'parameter {name!r} = {value!r}: must be below 2^63 ns '
-                              f'({2 ** 63 / 1e9:.4g} s)')
+    if period * 1e9 >= 2 ** 63:  # the steps bound the duration (MAX_STEPS)
+        raise ConfigError(f"parameter 'control_period' = {period!r}: must be below 2^63 ns "
+                          f'({2 ** 63 / 1e9:.4g} s)')
     if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
         raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
                           'nanoseconds, at least 1 ns')
