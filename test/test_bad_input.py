@@ -672,7 +672,7 @@ def test_bench_checks_its_output_before_the_timings(tmp_path):
     blocker = write(tmp_path, 'blocker', '')
     status, out, err = main_of('arm-ftc', 'bench', '--quick', '--json', f'{blocker}/bench.json')
     assert (status, out, err) == (2, [], [f'arm-ftc bench: --json {blocker!r}: cannot write '
-                                          f"there: {blocker!r} is a file, not a directory"])
+                                          f'there: {blocker!r} is a file, not a directory'])
 
 
 def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path):
