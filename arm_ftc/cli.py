@@ -352,9 +352,11 @@ SIM_EPILOG = """\
 The graph: the nodes plant, reference, command_filter, controller and, unless --no-record, the
 recorder, in one process, isolated from other ROS processes unless --join-network. Their topics
 and parameters: `plant --help` (and the other node executables), `arm-ftc params`. ROS arguments
-after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads its
-own section and '/**'), -p [NODE:]NAME:=VALUE (after the files), -r FROM:=TO (remaps, also
--r __ns:=/NAMESPACE); --duration and --output win over both."""
+after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads '/**'
+and the section of its full name, as rcl matches it: 'plant' in the root namespace, '/arm1/plant'
+under -r __ns:=/arm1, where a section 'plant' is ignored, with a warning), -p [NODE:]NAME:=VALUE
+(after the files), -r FROM:=TO (remaps, also -r __ns:=/NAMESPACE); --duration and --output win
+over both."""
 
 
 def build_parser():

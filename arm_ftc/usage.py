@@ -29,7 +29,10 @@ def node_usage(node, doc=''):
             lines += [_wrapped(f'{t.name} ({t.type_name}): {t.content}', '  ', '      ')
                       for t in chosen]
             lines.append('')
-    lines.append(f"parameters, from the sections '{node}' and '/**' of FILE and from -p:")
+    lines += [_wrapped(f"parameters, from the sections of FILE that match the node's full name, "
+                       f"as rcl matches them: '/**' and '{node}' in the root namespace; under "
+                       f"-r __ns:=/arm1, '/arm1/{node}' (or 'arm1: {node}:') and '/**', and a "
+                       f"section '{node}' is ignored; then from -p:", '')]
     for parameter in parameters_of(*NODES[node]):
         default = 'required' if parameter.required else f'default {parameter.default!r}'
         rule = f'; {parameter.constraint}' if parameter.constraint else ''

@@ -312,7 +312,21 @@ def test_a_namespaced_graph_reads_its_sections(tmp_path):
     message = str(pytest.raises(ConfigError, graph.config, 'plant').value)
     assert message == (f"plant.initial_position is required by node 'plant', but only section "
                        f"'/arm1/**' of {path!r} sets it, which does not match /arm2/plant: set "
-                       "it in section 'plant' or '/**'")
+                       "it in section '/arm2/plant' or '/**'")
+
+
+def test_a_section_a_namespace_hides_is_a_warning(tmp_path):
+    """Under -r __ns:=/arm1 rcl reads no section 'controller': the node says so."""
+    path = write(tmp_path, 'hidden.yaml', GOOD + 'controller:\n  ros__parameters:\n'
+                                                 '    controller:\n      k1: 12.0\n')
+    graph = GraphParameters(['--params-file', path, '-r', '__ns:=/arm1'])
+    config = graph.config('controller')
+    assert config['controller.k1'] == 10.0  # as rcl gives it: from '/**'
+    assert f"section 'controller' of {path!r} is not read: it matches no node of this run, " \
+        'whose controller is /arm1/controller (rcl matches sections against the full name: ' \
+        "write '/arm1/controller' or '/**')" in config.warnings
+    assert not [w for w in GraphParameters(['--params-file', path]).config('controller').warnings
+                if 'is not read' in w]
 
 
 def test_yaml_numbers_are_typed_as_rcl_types_them(tmp_path, monkeypatch):

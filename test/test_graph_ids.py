@@ -236,6 +236,36 @@ def test_a_second_sim_on_the_network_refuses_and_the_first_runs_on(tmp_path):
     assert_equals_the_closed_loop(first, len(load_run(first).t))
 
 
+def test_a_sim_started_while_another_settles_refuses_and_the_first_runs_on(tmp_path):
+    """
+    Start a second `sim --join-network` as soon as the first's nodes exist, in its discovery wait.
+
+    The first saw no other graph when it started, so the later one is the other's: the first
+    runs to its end, the second refuses before its first step (both refused before).
+    """
+    env = ros_env()
+
+    def sim(bag, duration):
+        return subprocess.Popen(
+            [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1,
+             '--duration', duration, '--join-network', '--output', str(bag)],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    first = sim(tmp_path / 'first', '8')
+    try:
+        started = first.stderr.readline()  # 'sim: ...': the nodes are made, discovery begins
+        assert started.startswith('sim: '), started
+        results = wait_all({'second': sim(tmp_path / 'second', '0.3'), 'first': first},
+                           'two sims')
+    finally:
+        first.kill()
+    status, out, err = results['second']
+    assert status == 1 and 'another graph runs on this ROS domain' in out, (out, err)
+    status, out, err = results['first']
+    assert status == 0 and out.splitlines()[-2].endswith('finished'), (out, err)
+    assert_equals_the_closed_loop(tmp_path / 'first', len(load_run(tmp_path / 'first').t))
+
+
 # ---------------------------------------------------------------- node and recorder, in-process
 
 PERIOD = 1_000_000  # ns: example1's control period

@@ -83,6 +83,7 @@ class GraphNode(Node):
         self._done = False
         self.fault = None
         self.rejected = 0
+        self._strangers_said = False  # warned once of another graph on the topics
         self.done_callbacks = []
         self.steps_answered = 0
         self.expecting = None
@@ -380,7 +381,9 @@ class GraphNode(Node):
         Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run.
 
         With `topic`, the fault names the nodes that publish on it when there are several: the
-        message may be theirs.
+        message may be theirs. A node under way whose topic has a second publisher of the
+        graph's name (another graph, started later, which refuses before its first step) only
+        counts such messages, with one warning: a later graph never stops a running one.
         """
         self.rejected += 1
         if not self.lockstep:
@@ -394,6 +397,15 @@ class GraphNode(Node):
             name = self.resolved(topic)
             nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                            for i in self.get_publishers_info_by_topic(name))
+            own = f"{self.get_namespace().rstrip('/')}/{topic.publisher}"
+            if self.steps_answered and nodes.count(own) > 1:
+                if not self._strangers_said:
+                    self._strangers_said = True
+                    self.get_logger().warning(
+                        f'another graph publishes on {name} ({nodes.count(own)} nodes named '
+                        f'{own}): its messages are rejected and counted, this run goes on; '
+                        f'first: {error}')
+                return
             if len(nodes) > 1:
                 reason += f" (publishers of {name}: {', '.join(nodes)})"
         self.stop(reason)

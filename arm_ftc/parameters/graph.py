@@ -267,6 +267,7 @@ class GraphParameters:
             if parameter.required and parameter.name not in view:
                 self._explain_missing(node, parameter.name)
         config = resolve(view, NODES[node], self._model())
+        config.warnings.extend(self.unmatched(node))
         for (key, name), (old, old_where, where) in self.kept.items():
             if self.origins[node].get(name) == where and name in config:
                 new = self.views[node][name]
@@ -275,6 +276,23 @@ class GraphParameters:
                     f'keeps the earlier {_RCL_TYPES[_rcl_type(old)]} over a later '
                     f'{_RCL_TYPES[_rcl_type(new)]}: write both as {_RCL_TYPES[_rcl_type(new)]}s')
         return config
+
+    def unmatched(self, node):
+        """
+        Return a warning for each section (or -p rule) for `node`'s name that misses the node.
+
+        rcl matches a section against the node's full name: under -r __ns:=/arm1 the controller
+        is /arm1/controller, so a section 'controller' (of the root namespace) is not read.
+        """
+        warnings = []
+        for key, values in self.entries.items():
+            leaf = key.rstrip('/').rsplit('/', 1)[-1]
+            if self.names.get(leaf) == node and not _key_pattern(key).fullmatch(self.fqn[node]):
+                where = next(iter(values.values()))[1] if values else f'section {key!r}'
+                warnings.append(f'{where} is not read: it matches no node of this run, whose '
+                                f'{node} is {self.fqn[node]} (rcl matches sections against the '
+                                f"full name: write {self._section_of(node)!r} or '/**')")
+        return warnings
 
     def _model(self):
         """Build the arm model once: every node reads the run parameters that name it alike."""
@@ -287,8 +305,12 @@ class GraphParameters:
             if name in values:
                 raise ConfigError(
                     f'{name} is required by node {node!r}, but only {values[name][1]} sets it, '
-                    f'which does not match {self.fqn[node]}: set it in section {node!r} or '
-                    "'/**'")
+                    f'which does not match {self.fqn[node]}: set it in section '
+                    f"{self._section_of(node)!r} or '/**'")
+
+    def _section_of(self, node):
+        """Return the section key that names `node` alone: its name, or its full name."""
+        return self.fqn[node] if self.fqn[node].count('/') > 1 else self.fqn[node][1:]
 
 
 def load_config(path, overrides=None, sections=None):
