@@ -236,36 +236,6 @@ def test_a_second_sim_on_the_network_refuses_and_the_first_runs_on(tmp_path):
     assert_equals_the_closed_loop(first, len(load_run(first).t))
 
 
-def test_a_sim_started_while_another_settles_refuses_and_the_first_runs_on(tmp_path):
-    """
-    Start a second `sim --join-network` as soon as the first's nodes exist, in its discovery wait.
-
-    The first saw no other graph when it started, so the later one is the other's: the first
-    runs to its end, the second refuses before its first step (both refused before).
-    """
-    env = ros_env()
-
-    def sim(bag, duration):
-        return subprocess.Popen(
-            [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1,
-             '--duration', duration, '--join-network', '--output', str(bag)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-    first = sim(tmp_path / 'first', '8')
-    try:
-        started = first.stderr.readline()  # 'sim: ...': the nodes are made, discovery begins
-        assert started.startswith('sim: '), started
-        results = wait_all({'second': sim(tmp_path / 'second', '0.3'), 'first': first},
-                           'two sims')
-    finally:
-        first.kill()
-    status, out, err = results['second']
-    assert status == 1 and 'another graph runs on this ROS domain' in out, (out, err)
-    status, out, err = results['first']
-    assert status == 0 and out.splitlines()[-2].endswith('finished'), (out, err)
-    assert_equals_the_closed_loop(tmp_path / 'first', len(load_run(tmp_path / 'first').t))
-
-
 # ---------------------------------------------------------------- node and recorder, in-process
 
 PERIOD = 1_000_000  # ns: example1's control period
@@ -341,6 +311,29 @@ def test_each_node_rejects_a_message_for_another_step(graph_node):
         'plant: rejected message in lockstep: effort_controller/commands: a message stamped 0 s '
         '([0, 0]): for step 0, while none is awaited (a duplicate, or one from outside the '
         'graph)')
+
+
+def test_a_running_node_counts_another_graphs_messages_and_goes_on(graph_node):
+    """Two nodes named plant publish its clock: another graph, whose messages never stop this."""
+    from arm_ftc.nodes.reference import ReferenceNode
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    reference = graph_node(ReferenceNode)
+    plants = [Node('plant', context=reference.context) for _ in range(2)]
+    try:
+        for plant in plants:
+            plant.create_publisher(Clock, 'clock', 10)
+        deadline = time.monotonic() + WAIT
+        while reference.count_publishers('/clock') < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for ns in (0, PERIOD, 0, 7 * PERIOD):
+            reference._on_clock(clock_message(ns))
+        assert (reference.steps_answered, reference.rejected, reference.fault) == (2, 2, None)
+        reference._on_clock(clock_message(2 * PERIOD))  # its own next step is taken
+        assert reference.steps_answered == 3
+    finally:
+        for plant in plants:
+            plant.destroy_node()
 
 
 def test_a_message_from_another_graph_before_the_first_step_says_so(graph_node):

@@ -18,11 +18,6 @@ from std_msgs.msg import Float64MultiArray, String
 # Fast DDS announces each participant again every 3 s, so one that missed the first
 # announcements is known by then.
 DISCOVERY_SETTLE = 3.0  # s
-# Another graph seen this soon after the plant was made was there first (its nodes are found in
-# the first discovery round): this graph is the later one and refuses. One that appears later
-# came after this one, which runs on; the later graph refuses, before its first step, once it
-# sees this one, or as soon as one of this graph's messages reaches it.
-FIRST_SEEN = 0.75  # s
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw_dds_common's name for a node not yet discovered
 
 
@@ -34,11 +29,9 @@ class PlantNode(GraphNode):
     (lockstep) or integrates on a wall-clock timer with the latest tau held (lockstep: false).
     Before step 0 it waits until every topic of the graph has its publisher and subscribers
     (and the recorder, with wait_for_recorder), so that no step is published into the void,
-    and it refuses to start when another node of a graph node's name publishes on one of them
-    from the plant's start (FIRST_SEEN): another graph runs on the domain under the same names,
-    started earlier; one that appears later is the later graph's, which refuses. Over DDS it
-    gives discovery `settle` s (DISCOVERY_SETTLE; the runner sets 0 for an isolated graph)
-    before it decides.
+    and it refuses to start when another node of a graph node's name publishes on one of them:
+    another graph runs on the domain under the same names. Over DDS it gives discovery
+    `settle` s (DISCOVERY_SETTLE; the runner sets 0 for an isolated graph) before it decides.
     In lockstep each tau must carry the stamp of the step under way (nodes.stamps).
 
     It checks every command against controller.torque_bound before applying it and the state it
@@ -76,7 +69,6 @@ class PlantNode(GraphNode):
         self.halted = False
         self._last_progress = self._created = time.monotonic()
         self.settle = DISCOVERY_SETTLE
-        self._other_since = None  # s after creation when another graph was first seen
         self._last_command = None  # when the last command came (free-running)
         self._slow_said = False
         self._watchdog = self.wall_timer(0.02, self._check_peers)
@@ -135,11 +127,7 @@ class PlantNode(GraphNode):
         waited = time.monotonic() - self._last_progress
         if not self.started:
             other = self.other_graph()
-            if other and self._other_since is None:
-                self._other_since = time.monotonic() - self._created
-                if self._other_since >= FIRST_SEEN:  # it came after this graph: it refuses
-                    self.get_logger().warning(f'{other}; it came later, this graph runs on')
-            if other and self._other_since < FIRST_SEEN:
+            if other:
                 self.stop(f'plant: {other}')
                 return
             missing = self.missing_peers()
