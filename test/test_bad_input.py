@@ -643,6 +643,12 @@ def test_a_period_that_overflows_and_a_list_too_long_to_echo(tmp_path):
         'entries)]: must have one entry per joint (2 for model TwoLinkArm)')
 
 
+def test_a_gravity_that_overflows_is_named_not_the_dynamics_it_breaks():
+    assert refused(CONFIG / 'example1_urdf_proposed.yaml', {'urdf.gravity': [0, -1e308, 0]}) == (
+        "parameter 'urdf.gravity' = [0, -1e+308, 0]: each entry must be at most 10000 in "
+        'magnitude')
+
+
 def test_a_parameter_file_on_a_fifo_is_refused_before_it_is_opened(tmp_path):
     path = fifo(tmp_path / 'fifo.yaml')
     assert refused(path) == (f"parameter file '{path}' is a FIFO or pipe, not a regular file, "

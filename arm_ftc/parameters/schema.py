@@ -66,7 +66,7 @@ class Parameter:
     rule: str = ''
     section: str = 'run'
     readers: tuple = ()  # further sections whose node declares and reads it too
-    maximum: object = None  # the largest value an integer may take
+    maximum: object = None  # the largest value an integer may take (a vector3: |entry|)
 
     @property
     def required(self):
@@ -140,8 +140,10 @@ _URDF = [
               'joints are locked. Empty means every movable joint.', 'strings'),
     Parameter('urdf.locked_positions', [], "Position of each locked joint, in the URDF's order, "
               'rad (or m); empty means 0.', 'doubles'),
+    # At most 1e4 m/s^2 in each direction (1000 g): beyond, the model's terms overflow and the
+    # failure would be blamed on the dynamics it breaks (urdf.parameters, adaptation_gain).
     Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2.",
-              'vector3'),
+              'vector3', maximum=1e4),
     Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
               "kg m^2, added to M's diagonal (a URDF has no field for it); empty means 0.",
               'doubles', 'nonnegative'),

@@ -197,6 +197,8 @@ def coerce(parameter, value, model):
     if parameter.kind == 'vector3':
         if len(array) != 3:
             fail('must have 3 entries (x, y, z)')
+        if parameter.maximum is not None and np.any(np.abs(array) > parameter.maximum):
+            fail(f'each entry must be at most {parameter.maximum:g} in magnitude')
         return array
     n, p = model.n, model.p
     if parameter.kind in ('per_joint', 'optional_per_joint'):
