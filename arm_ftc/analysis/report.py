@@ -162,10 +162,12 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     if kept_apart:
         info['kept_apart'] = kept_apart
     name = name or (path.name if path.is_dir() else path.stem)
+    # Free-running, a node skips the steps it falls behind on: rows missing there are no gap.
+    lockstep = parameters.get('lockstep', True) is not False
     metrics = run_metrics(trajectory, band=band, start=start, name=name,
                           joint_names=model.joint_names, parameter_names=model.parameter_names,
                           run_info=info, model=parameters.get('model', ''),
-                          period=parameters['control_period'])
+                          period=parameters['control_period'] if lockstep else None)
     metrics.partial = partial_run(metrics, info, parameters)
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
 
@@ -182,8 +184,8 @@ def partial_run(metrics, info, parameters):
     Return why the bag holds only part of its run ('' when it holds all of it or faulted).
 
     The runner's run_info.yaml names the signal that interrupted a run; a bag without the
-    configured number of steps from step 0 (recovered, or cut) is partial too. A run that
-    faulted stopped early on purpose: the STOPPED row says so.
+    configured number of steps from step 0 (recovered, or cut) is partial too, in lockstep (a
+    free-running node skips steps). A run that faulted stopped early: the STOPPED row says so.
     """
     period, duration = parameters['control_period'], parameters['duration']
     configured = int(round(duration / period))
@@ -192,7 +194,7 @@ def partial_run(metrics, info, parameters):
     if info.get('interrupted'):
         return (f"interrupted by {info['interrupted']} after {info.get('steps', metrics.steps)} "
                 f'of {configured} steps ({duration:g} s)')
-    if metrics.steps < configured:
+    if metrics.steps < configured and parameters.get('lockstep', True) is not False:
         return (f"the bag holds {metrics.steps} of the run's {configured} steps (t = "
                 f'{metrics.start_time:.6g} .. {metrics.end_time:.6g} s of {duration:g} s): a '
                 'recovered or cut recording')
