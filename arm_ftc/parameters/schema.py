@@ -5,6 +5,7 @@ This is the one table of parameters; the other modules of the package read, merg
 values against it, and the README's reference is generated from it (`describe_markdown`).
 """
 from dataclasses import dataclass
+import re
 import sys
 
 from arm_ftc.core.models import MODEL_NAMES, MODELS
@@ -25,7 +26,30 @@ MAX_LOOP_BYTES = 2 << 30
 
 
 class ConfigError(ValueError):
-    """A bad parameter or parameter file; str() is the one line a user sees."""
+    """
+    A bad parameter or parameter file; str() is the one line a user sees.
+
+    A value too long for one line (a list of 150,000 numbers, a long string) is cut to its start
+    and its size: the line names the value, it does not echo it.
+    """
+
+    def __init__(self, message='', *args):
+        super().__init__(cut_values(str(message)), *args)
+
+
+_LONG_LIST = re.compile(r'\[([^\[\]]{120,})\]')
+_LONG_STRING = re.compile(r"'([^'\n]{200,})'")  # longer than a path
+
+
+def cut_values(text):
+    """Return `text` with each list over 120 characters, quoted string over 200, cut short."""
+    def cut_list(match):
+        items = match.group(1).split(', ')
+        return '[' + ', '.join(items[:6]) + f', ... ({len(items)} entries)]'
+
+    def cut_string(match):
+        return f"'{match.group(1)[:60]}...' ({len(match.group(1))} characters)"
+    return _LONG_STRING.sub(cut_string, _LONG_LIST.sub(cut_list, text))
 
 
 @dataclass(frozen=True)
@@ -42,7 +66,7 @@ class Parameter:
     rule: str = ''
     section: str = 'run'
     readers: tuple = ()  # further sections whose node declares and reads it too
-    maximum: object = None  # the largest value an integer may take
+    maximum: object = None  # the largest value an integer may take (a vector3: |entry|)
 
     @property
     def required(self):
@@ -121,8 +145,10 @@ _URDF = [
               'joints are locked. Empty means every movable joint.', 'strings'),
     Parameter('urdf.locked_positions', [], "Position of each locked joint, in the URDF's order, "
               'rad (or m); empty means 0.', 'doubles'),
+    # At most 1e4 m/s^2 in each direction (1000 g): beyond, the model's terms overflow and the
+    # failure would be blamed on the dynamics it breaks (urdf.parameters, adaptation_gain).
     Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2.",
-              'vector3'),
+              'vector3', maximum=1e4),
     Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
               "kg m^2, added to M's diagonal (a URDF has no field for it); empty means 0.",
               'doubles', 'nonnegative'),

@@ -1,7 +1,7 @@
 """
 Validation: check given values against the schema and return a Config with defaults filled.
 
-Every value is checked for its kind and rule (`_coerce`), then across parameters (timing, the
+Every value is checked for its kind and rule (`coerce`), then across parameters (timing, the
 plant's limits, the controller's gamma and Remark 3); the arm model is built first, since the
 per-joint and per-parameter lengths depend on it.
 """
@@ -59,7 +59,7 @@ def resolve(given, sections=SECTIONS, model=None):
         check_known(name)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
-    values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    values = {p.name: coerce(p, given.get(p.name, p.default), model) for p in declared}
     _check_timing(values)
     if 'plant' in sections:
         _check_plant(values)
@@ -89,7 +89,7 @@ def make_run_model(given, description=None):
     _check_choice(SCHEMA['model'], name)
     if name != 'urdf':
         return make_model(name)
-    options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
+    options = {p.name: coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
     if description is None:
         if not options['urdf.file']:
             raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
@@ -172,7 +172,11 @@ def package_share_directories(package):
         return []
 
 
-def _coerce(parameter, value, model):
+SCALAR_KINDS = ('string', 'bool', 'integer', 'double')  # checked without the model
+
+
+def coerce(parameter, value, model):
+    """Return `value` as `parameter` takes it, checked; ConfigError naming the rule it breaks."""
     name = parameter.name
 
     def fail(rule):
@@ -235,6 +239,8 @@ def _coerce(parameter, value, model):
     if parameter.kind == 'vector3':
         if len(array) != 3:
             fail('must have 3 entries (x, y, z)')
+        if parameter.maximum is not None and np.any(np.abs(array) > parameter.maximum):
+            fail(f'each entry must be at most {parameter.maximum:g} in magnitude')
         return array
     n, p = model.n, model.p
     if parameter.kind in ('per_joint', 'optional_per_joint'):
@@ -284,7 +290,10 @@ def _check_sign(parameter, array, fail):
 
 def _check_timing(values):
     period, duration = values['control_period'], values['duration']
-    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
+    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns), in 64 bits.
+    if period * 1e9 >= 2 ** 63:  # the steps bound the duration (MAX_STEPS)
+        raise ConfigError(f"parameter 'control_period' = {period!r}: must be below 2^63 ns "
+                          f'({2 ** 63 / 1e9:.4g} s)')
     if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
         raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
                           'nanoseconds, at least 1 ns')
