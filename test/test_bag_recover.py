@@ -289,14 +289,16 @@ def test_a_run_recovered_around_a_lost_chunk_keeps_its_steps_aligned(tmp_path):
 
 
 def test_a_urdf_runs_bag_keeps_every_step(tmp_path):
-    """robot_description, published once at t = 0, is no per-step topic: it ends no step."""
+    """robot_description and /tf_static, written once at t = 0, are no per-step topics."""
     from arm_ftc.runner import run_graph
     run_graph(str(CONFIG / 'example1_urdf_proposed.yaml'), {'duration': 0.2},
               output=tmp_path / 'run')
     assert recover(tmp_path / 'run', tmp_path / 'new').losses == []
     counts = {topic: entry['message_count'] for topic, entry in
               bag_topics(tmp_path / 'new').items()}
-    assert counts.pop('/robot_description') == 1 and set(counts.values()) == {200}, counts
+    once = {topic: counts.pop(topic) for topic in ('/robot_description', '/tf_static')}
+    assert once == {'/robot_description': 1, '/tf_static': 1} and set(counts.values()) == {200}, (
+        once, counts)
 
 
 def test_a_damaged_magic_loses_nothing_else(finished, tmp_path, capsys):
