@@ -28,6 +28,8 @@
   <exec_depend>python3-mcap</exec_depend>
   <!-- model: urdf (any arm from a URDF); from PyPI: `pip install pin==4.1.0`. -->
   <exec_depend>pinocchio</exec_depend>
+  <!-- the core's compiled substep loops; from PyPI: `pip install numba==0.68.1`. -->
+  <exec_depend>python3-numba</exec_depend>
 
   <!-- Optional: studies on the Dask engine need python3-distributed; the local pool needs nothing. -->
 

@@ -51,6 +51,7 @@ With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and 
 """
 from math import copysign, sqrt
 
+from arm_ftc.core.compiled import elementwise
 from arm_ftc.core.signal import sig
 import numpy as np
 
@@ -211,41 +212,46 @@ class CommandFilter:
                 raise ValueError(f'{name} must have shape ({self._n},), got {x.shape}') from None
         return x
 
-    # The substep loops run on Python floats, joint by joint: they are sequential in time, and
-    # for arm-sized n the per-call overhead of numpy on tiny arrays costs several times the
-    # arithmetic. One loop per discretisation keeps one definition of each update.
+    # One compiled kernel per discretisation (module level below), in place on the state.
     def _advance_explicit(self, a):
-        s, substeps = self._s, self._substeps
-        phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2) in enumerate(zip(a.tolist(), self._sr1.tolist(),
-                                               self._sr2.tolist())):
-            p1, p2 = phi1[j], phi2[j]
-            for _ in range(substeps):
-                d = p1 - aj                                   # phi1 - alpha
-                p1 += s * p2 - sr1 * copysign(sqrt(abs(d)), d)  # phi1 + s l1
-                # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
-                if d > 0.0:
-                    p2 -= sr2
-                elif d < 0.0:
-                    p2 += sr2
-            phi1[j], phi2[j] = p1, p2
-        self._phi1[:] = phi1
-        self._phi2[:] = phi2
+        _explicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
+                           self._substeps)
 
     def _advance_implicit(self, a):
-        s, substeps = self._s, self._substeps
-        phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2, sr1_sq) in enumerate(zip(a.tolist(), self._sr1.tolist(),
-                                                       self._sr2.tolist(), self._sr1_sq.tolist())):
-            p1, p2 = phi1[j], phi2[j]
-            for _ in range(substeps):
-                d = (p1 - aj) / s
-                v = d + p2                                    # w / s
-                t = abs(v) - sr2
-                t = t if t > 0.0 else 0.0                     # c = s t
-                p2 = copysign(t, v) - d                       # phi2+ (both cases)
-                x = 2.0 * s * t / (sr1 + sqrt(sr1_sq + 4.0 * s * t))  # |e+|^(1/2)
-                p1 = aj + copysign(x * x, v)                  # phi1+ = alpha + e+
-            phi1[j], phi2[j] = p1, p2
-        self._phi1[:] = phi1
-        self._phi2[:] = phi2
+        _implicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
+                           self._sr1_sq, self._substeps)
+
+
+@elementwise
+def _explicit_substeps(phi1, phi2, alpha, s, sr1, sr2, substeps):
+    """Forward Euler of (15), `substeps` steps of s, alpha held, each element on its own."""
+    for i in range(phi1.size):
+        a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
+        p1, p2 = phi1.flat[i], phi2.flat[i]
+        for _ in range(substeps):
+            d = p1 - a                                   # phi1 - alpha
+            p1 += s * p2 - r1s * copysign(sqrt(abs(d)), d)  # phi1 + s l1
+            # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
+            if d > 0.0:
+                p2 -= r2s
+            elif d < 0.0:
+                p2 += r2s
+        phi1.flat[i], phi2.flat[i] = p1, p2
+
+
+@elementwise
+def _implicit_substeps(phi1, phi2, alpha, s, sr1, sr2, sr1_sq, substeps):
+    """The implicit Euler scheme of the module docstring, `substeps` steps of s, alpha held."""
+    for i in range(phi1.size):
+        a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
+        r1s_sq = sr1_sq.flat[i % sr1_sq.size]
+        p1, p2 = phi1.flat[i], phi2.flat[i]
+        for _ in range(substeps):
+            d = (p1 - a) / s
+            v = d + p2                                    # w / s
+            t = abs(v) - r2s
+            t = t if t > 0.0 else 0.0                     # c = s t
+            p2 = copysign(t, v) - d                       # phi2+ (both cases)
+            x = 2.0 * s * t / (r1s + sqrt(r1s_sq + 4.0 * s * t))  # |e+|^(1/2)
+            p1 = a + copysign(x * x, v)                   # phi1+ = alpha + e+
+        phi1.flat[i], phi2.flat[i] = p1, p2

@@ -14,6 +14,7 @@ with phi1 = phi2 = kappa1 = 0.
 from fractions import Fraction
 from math import copysign
 
+from arm_ftc.core.compiled import elementwise
 from arm_ftc.core.signal import sig
 import numpy as np
 
@@ -52,6 +53,8 @@ class BacksteppingController:
             gain, self.rho, self.period, leakage)
         self.theta_hat = np.array(initial_estimate, dtype=float)
         self.xi1 = np.zeros(model.n)
+        # k1, kappa1 and gamma as the compensation's kernel reads them (core.compiled).
+        self._kernel_gains = tuple(np.array([g]) for g in (self.k1, self.kappa1, self.gamma))
         # Diagnostics of the last step, for the /controller/state topic.
         self.x1_tilde = np.zeros(model.n)
         self.v1 = np.zeros(model.n)
@@ -89,16 +92,23 @@ class BacksteppingController:
         single Euler step of a whole period would leave a limit cycle of amplitude about
         (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
         """
-        h, k1, kappa1, gamma = self.period / self.substeps, self.k1, self.kappa1, self.gamma
-        # Python floats, joint by joint: a sequential loop on arm-sized vectors, where numpy's
-        # per-call overhead would cost several times the arithmetic.
-        xi1 = self.xi1.tolist()
-        for j, error in enumerate(filter_error.tolist()):
-            x = xi1[j]
-            for _ in range(self.substeps):
-                x += h * (-k1 * x + error - kappa1 * copysign(abs(x) ** gamma, x))
-            xi1[j] = x
-        self.xi1 = np.array(xi1)
+        xi1 = np.array(self.xi1, dtype=float)  # a new array: a reader of the last one keeps it
+        k1, kappa1, gamma = self._kernel_gains
+        _compensation_substeps(xi1, filter_error, self.period / self.substeps, k1, kappa1, gamma,
+                               self.substeps)
+        self.xi1 = xi1
+
+
+@elementwise
+def _compensation_substeps(xi1, filter_error, h, k1, kappa1, gamma, substeps):
+    """Forward Euler of (19) in place, `substeps` steps of h, each element of xi1 on its own."""
+    for i in range(xi1.size):
+        error = filter_error.flat[i % filter_error.size]
+        k, kappa, g = k1.flat[i % k1.size], kappa1.flat[i % kappa1.size], gamma.flat[i % gamma.size]
+        x = xi1.flat[i]
+        for _ in range(substeps):
+            x += h * (-k * x + error - kappa * copysign(abs(x) ** g, x))
+        xi1.flat[i] = x
 
 
 LEAKAGES = ('gamma', 'identity')

@@ -1,0 +1,19 @@
+"""
+The compiler of the core's elementwise loops: numba's `njit`, cached on disk, no fast-math.
+
+The loops it compiles are sequential in time (substeps) and run on arrays of a few joints, where
+numpy's per-call overhead costs many times the arithmetic; compiled, each is one call per step.
+Without fast-math the compiled code does the same IEEE operations in the same order as the
+equations read, so results do not depend on the compiler.
+
+Conventions of the kernels (`elementwise`): the state arrays have any shape, e.g. (n,) for one arm
+or (runs, n) for a batch of runs, and are updated in place; every other array argument is read
+as `x.flat[i % x.size]` for element i of the state, so it holds one value for all, one value per
+joint (n,) broadcast over the leading axes, or one value per element (the state's shape).
+"""
+import numba
+
+
+def elementwise(function):
+    """Compile a kernel of the core: no Python objects, cached in __pycache__, GIL released."""
+    return numba.njit(cache=True, nogil=True)(function)
