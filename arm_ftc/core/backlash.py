@@ -1,4 +1,5 @@
 """Backlash (2): the play operator on each joint's torque, psi = phi(tau)."""
+from arm_ftc.core.compiled import elementwise
 import numpy as np
 
 
@@ -26,10 +27,24 @@ class Backlash:
 
     def step(self, torque):
         """Apply the commanded torque; return (and hold) the torque the gear passes on."""
-        self.output = np.minimum(np.maximum(self.output, self.slope * (torque - self.right)),
-                                 self.slope * (torque - self.left))
-        return self.output
+        output = np.empty_like(self.output)  # a new array: a reader of the last one keeps it
+        _play(self.output, np.asarray(torque, dtype=float), self.slope, self.right, self.left,
+              output)
+        self.output = output
+        return output
 
     def disturbance_bound(self):
         """Return lambda of Assumption 2, per joint: |d(tau)| = |phi(tau) - D tau| <= lambda."""
         return np.maximum(self.slope * self.right, -self.slope * self.left)
+
+
+@elementwise
+def _play(last, torque, slope, right, left, out):
+    """
+    The play operator, elementwise (core.compiled): out has the shape of `last`, e.g. (n,) or
+    (runs, n); torque and the gear's constants are read modulo their size.
+    """
+    for i in range(out.size):
+        tau, d = torque.flat[i % torque.size], slope.flat[i % slope.size]
+        out.flat[i] = np.minimum(np.maximum(last.flat[i], d * (tau - right.flat[i % right.size])),
+                                 d * (tau - left.flat[i % left.size]))

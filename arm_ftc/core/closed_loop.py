@@ -77,34 +77,38 @@ class ClosedLoop:
     def run(self, steps):
         n, p = self.plant.model.n, self.plant.model.p
         widths = {'n': n, 'p': p}
-        out = {name: np.empty((steps, widths[w])) for name, w in SIGNALS}
+        # One row per step holds every signal, in SIGNALS' order: one copy per step.
+        columns, start = {}, 0
+        for name, w in SIGNALS:
+            columns[name] = slice(start, start + widths[w])
+            start += widths[w]
+        rows = np.empty((steps, start))
         t = np.arange(steps) * self.period_ns / 1e9
-        plant, controller = self.plant, self.controller
+        plant, controller, reference = self.plant, self.controller, self.reference
+        command_filter = self.command_filter
         state_bound, torque_bound = self.state_bound, self.torque_bound
+        period_ns = self.period_ns
         not_applied = np.full(n, np.nan)
         stop_reason = ''
         for k in range(steps):
             q, qd = plant.q, plant.qd
-            xd, xd_dot = self.reference.evaluate((k * self.period_ns) / 1e9)
+            xd, xd_dot = reference.evaluate((k * period_ns) / 1e9)
             theta_hat, xi1 = controller.theta_hat, controller.xi1
             alpha1 = controller.virtual_control(q, xd, xd_dot)
-            x2c, x2c_dot = self.command_filter.step(alpha1)
+            x2c, x2c_dot = command_filter.step(alpha1)
             tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
             psi, stop_reason = plant.guarded_step(
-                k, tau, t[k], ((k + 1) * self.period_ns) / 1e9,
+                k, tau, t[k], ((k + 1) * period_ns) / 1e9,
                 torque_bound=torque_bound, state_bound=state_bound)
             if psi is None:
                 psi = tau_applied = not_applied
             else:
                 tau_applied = plant.tau_applied
-            for name, value in (('q', q), ('qd', qd), ('xd', xd), ('xd_dot', xd_dot),
-                                ('alpha1', alpha1), ('x2c', x2c), ('x2c_dot', x2c_dot),
-                                ('tau', tau), ('psi', psi),
-                                ('theta_hat', theta_hat), ('x1_tilde', controller.x1_tilde),
-                                ('v1', controller.v1), ('v2', controller.v2), ('xi1', xi1),
-                                ('tau_applied', tau_applied)):
-                out[name][k] = value
+            np.concatenate((q, qd, xd, xd_dot, alpha1, x2c, x2c_dot, tau, psi, theta_hat,
+                            controller.x1_tilde, controller.v1, controller.v2, xi1, tau_applied),
+                           out=rows[k])
             if stop_reason:
                 steps = k + 1
                 break
-        return Trajectory(t[:steps], {name: a[:steps] for name, a in out.items()}, stop_reason)
+        signals = {name: np.ascontiguousarray(rows[:steps, columns[name]]) for name, _ in SIGNALS}
+        return Trajectory(t[:steps], signals, stop_reason)

@@ -52,7 +52,6 @@ With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and 
 from math import copysign, sqrt
 
 from arm_ftc.core.compiled import elementwise
-from arm_ftc.core.signal import sig
 import numpy as np
 
 DISCRETISATIONS = ('explicit', 'implicit')
@@ -188,7 +187,9 @@ class CommandFilter:
         a = self._vector(alpha, 'alpha')
         if self._x2c_dot_sample == 'held_input' and held is not None:
             a = held
-        return phi1.copy(), phi2 - self._r1 * sig(phi1 - a, 0.5)
+        x2c_dot = np.empty_like(phi2)
+        _output(phi1, phi2, a, self._r1, x2c_dot)
+        return phi1.copy(), x2c_dot
 
     def step(self, alpha):
         """
@@ -220,6 +221,15 @@ class CommandFilter:
     def _advance_implicit(self, a):
         _implicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
                            self._sr1_sq, self._substeps)
+
+
+@elementwise
+def _output(phi1, phi2, alpha, r1, x2c_dot):
+    """x2c' = l1 = -r1 sig^(1/2)(phi1 - alpha) + phi2, elementwise, written as phi2 - r1 sig."""
+    for i in range(x2c_dot.size):
+        d = phi1.flat[i % phi1.size] - alpha.flat[i % alpha.size]
+        x2c_dot.flat[i] = (phi2.flat[i % phi2.size]
+                           - r1.flat[i % r1.size] * copysign(sqrt(abs(d)), d))
 
 
 @elementwise

@@ -15,7 +15,6 @@ from fractions import Fraction
 from math import copysign
 
 from arm_ftc.core.compiled import elementwise
-from arm_ftc.core.signal import sig
 import numpy as np
 
 
@@ -53,8 +52,10 @@ class BacksteppingController:
             gain, self.rho, self.period, leakage)
         self.theta_hat = np.array(initial_estimate, dtype=float)
         self.xi1 = np.zeros(model.n)
-        # k1, kappa1 and gamma as the compensation's kernel reads them (core.compiled).
-        self._kernel_gains = tuple(np.array([g]) for g in (self.k1, self.kappa1, self.gamma))
+        # The gains as the kernels read them (one-element arrays, core.compiled).
+        self._virtual_gains = _arrays(self.k1, self.phi1, self.gamma)
+        self._torque_gains = _arrays(self.k2, self.phi2, self.gamma)
+        self._compensation_gains = _arrays(self.k1, self.kappa1, self.gamma)
         # Diagnostics of the last step, for the /controller/state topic.
         self.x1_tilde = np.zeros(model.n)
         self.v1 = np.zeros(model.n)
@@ -62,10 +63,12 @@ class BacksteppingController:
 
     def virtual_control(self, q, xd, xd_dot):
         """alpha1 = -k1 x1~ + xd' - phi1 sig^gamma(v1), with v1 = x1~ - xi1 (14), (16), (18)."""
-        x1_tilde = q - xd
-        v1 = x1_tilde - self.xi1
-        self.x1_tilde, self.v1 = x1_tilde, v1
-        return -self.k1 * x1_tilde + xd_dot - self.phi1 * sig(v1, self.gamma)
+        q = np.asarray(q, dtype=float)
+        alpha1, self.x1_tilde, self.v1 = np.empty_like(q), np.empty_like(q), np.empty_like(q)
+        k1, phi1, gamma = self._virtual_gains
+        _virtual_control(q, xd, xd_dot, self.xi1, k1, phi1, gamma, alpha1, self.x1_tilde,
+                         self.v1)
+        return alpha1
 
     def step(self, q, qd, alpha1, x2c, x2c_dot):
         """
@@ -74,17 +77,18 @@ class BacksteppingController:
         Then advance xi1 (19) and theta^ (17) over the period. Call after virtual_control for the
         same sample, with the command filter's answer to it.
         """
-        x2_tilde = qd - x2c
-        v2 = x2_tilde  # (18)
-        self.v2 = v2
         regressor = self.model.regressor(q, qd, x2c, x2c_dot)
-        tau = -self.k2 * x2_tilde - self.phi2 * sig(v2, self.gamma) + regressor @ self.theta_hat
-        self._advance_compensation(x2c - alpha1)
+        qd = np.asarray(qd, dtype=float)
+        tau, v2 = np.empty_like(qd), np.empty_like(qd)
+        k2, phi2, gamma = self._torque_gains
+        _torque(qd, x2c, regressor @ self.theta_hat, k2, phi2, gamma, tau, v2)
+        self.v2 = v2  # x2~ = q' - x2c, which (18) names v2
+        self._advance_compensation(x2c, alpha1)
         self.theta_hat = (self.estimate_transition @ self.theta_hat
                           + self.estimate_input @ (regressor.T @ v2))
         return tau
 
-    def _advance_compensation(self, filter_error):
+    def _advance_compensation(self, x2c, alpha1):
         """
         (19): xi1' = -k1 xi1 + (x2c - alpha1) - kappa1 sig^gamma(xi1), filter error held.
 
@@ -92,23 +96,52 @@ class BacksteppingController:
         single Euler step of a whole period would leave a limit cycle of amplitude about
         (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
         """
-        xi1 = np.array(self.xi1, dtype=float)  # a new array: a reader of the last one keeps it
-        k1, kappa1, gamma = self._kernel_gains
-        _compensation_substeps(xi1, filter_error, self.period / self.substeps, k1, kappa1, gamma,
-                               self.substeps)
+        xi1 = np.empty_like(self.xi1)  # a new array: a reader of the last one keeps it
+        k1, kappa1, gamma = self._compensation_gains
+        _compensation_substeps(self.xi1, x2c, alpha1, self.period / self.substeps, k1, kappa1,
+                               gamma, self.substeps, xi1)
         self.xi1 = xi1
 
 
+def _arrays(*gains):
+    return tuple(np.array([g], dtype=float) for g in gains)
+
+
+# The kernels of (16) and (19), elementwise (core.compiled): xi1, x1~, v1, v2 and tau have the
+# shape of q, e.g. (n,) or (runs, n); every other array is read modulo its size.
 @elementwise
-def _compensation_substeps(xi1, filter_error, h, k1, kappa1, gamma, substeps):
-    """Forward Euler of (19) in place, `substeps` steps of h, each element of xi1 on its own."""
-    for i in range(xi1.size):
-        error = filter_error.flat[i % filter_error.size]
+def _virtual_control(q, xd, xd_dot, xi1, k1, phi1, gamma, alpha1, x1_tilde, v1):
+    """alpha1 = -k1 x1~ + xd' - phi1 sig^gamma(v1), x1~ = q - xd, v1 = x1~ - xi1."""
+    for i in range(q.size):
+        e = q.flat[i] - xd.flat[i % xd.size]
+        v = e - xi1.flat[i % xi1.size]
+        g = gamma.flat[i % gamma.size]
+        x1_tilde.flat[i], v1.flat[i] = e, v
+        alpha1.flat[i] = (-k1.flat[i % k1.size] * e + xd_dot.flat[i % xd_dot.size]
+                          - phi1.flat[i % phi1.size] * copysign(abs(v) ** g, v))
+
+
+@elementwise
+def _torque(qd, x2c, y_theta, k2, phi2, gamma, tau, v2):
+    """tau = -k2 x2~ - phi2 sig^gamma(v2) + Y theta^, with v2 = x2~ = q' - x2c."""
+    for i in range(qd.size):
+        v = qd.flat[i] - x2c.flat[i % x2c.size]
+        g = gamma.flat[i % gamma.size]
+        v2.flat[i] = v
+        tau.flat[i] = (-k2.flat[i % k2.size] * v - phi2.flat[i % phi2.size]
+                       * copysign(abs(v) ** g, v) + y_theta.flat[i % y_theta.size])
+
+
+@elementwise
+def _compensation_substeps(xi1, x2c, alpha1, h, k1, kappa1, gamma, substeps, out):
+    """Forward Euler of (19), `substeps` steps of h from xi1 into out, the error x2c - alpha1."""
+    for i in range(out.size):
+        error = x2c.flat[i % x2c.size] - alpha1.flat[i % alpha1.size]
         k, kappa, g = k1.flat[i % k1.size], kappa1.flat[i % kappa1.size], gamma.flat[i % gamma.size]
-        x = xi1.flat[i]
+        x = xi1.flat[i % xi1.size]
         for _ in range(substeps):
             x += h * (-k * x + error - kappa * copysign(abs(x) ** g, x))
-        xi1.flat[i] = x
+        out.flat[i] = x
 
 
 LEAKAGES = ('gamma', 'identity')

@@ -2,6 +2,7 @@
 import math
 
 from arm_ftc.core.backlash import Backlash
+from arm_ftc.core.compiled import elementwise
 import numpy as np
 
 
@@ -11,8 +12,9 @@ class Plant:
 
     The commanded torque is held over the period (zero-order hold). Backlash is rate independent,
     so its output psi is exact once per sample and is constant over the period too; the rigid-body
-    ODE is then smooth within the period and classical RK4 with `substeps` fixed steps is
-    fourth-order accurate (tests check energy conservation and step-size convergence).
+    ODE is then smooth within the period and classical RK4 with `substeps` fixed steps
+    (`model.integrate`, core.integrator) is fourth-order accurate (tests check energy
+    conservation and step-size convergence).
 
     Two optional limits of a real arm, both off by default (empty or None), so that the paper's
     runs stay bit-identical to a plant without them:
@@ -57,12 +59,11 @@ class Plant:
         psi = self.backlash.step(torque)
         h = self.period / self.substeps
         if self.position_lower is None and self.position_upper is None:
-            self.q, self.qd = rk4(self.model.forward_dynamics, self.q, self.qd, psi, h,
-                                  self.substeps)
+            self.q, self.qd = self.model.integrate(self.q, self.qd, psi, h, self.substeps)
         else:
             q, qd = self.q, self.qd
             for _ in range(self.substeps):
-                q, qd = self._hard_stop(*rk4(self.model.forward_dynamics, q, qd, psi, h, 1))
+                q, qd = self._hard_stop(*self.model.integrate(q, qd, psi, h, 1))
             self.q, self.qd = q, qd
         self.effort = psi
         return psi
@@ -103,22 +104,6 @@ def _optional(values):
     return np.array(values, dtype=float)
 
 
-def rk4(acceleration, q, qd, torque, h, steps):
-    """Classical RK4 for q'' = acceleration(q, q', torque) with torque constant."""
-    half = 0.5 * h
-    for _ in range(steps):
-        a1 = acceleration(q, qd, torque)
-        q2, qd2 = q + half * qd, qd + half * a1
-        a2 = acceleration(q2, qd2, torque)
-        q3, qd3 = q + half * qd2, qd + half * a2
-        a3 = acceleration(q3, qd3, torque)
-        q4, qd4 = q + h * qd3, qd + h * a3
-        a4 = acceleration(q4, qd4, torque)
-        q = q + (h / 6.0) * (qd + 2.0 * qd2 + 2.0 * qd3 + qd4)
-        qd = qd + (h / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-    return q, qd
-
-
 def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None, qd=None,
                state_bound=math.inf):
     """
@@ -133,12 +118,13 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
         out-of-bounds plant state after step 223 (t = 0.224000 s): qd[joint_3] = 1043.21 exceeds
         plant.state_bound = 1000
     """
-    # The common case first, cheaply: on Python floats (numpy's per-call overhead dominates at
-    # arm-sized n), and `abs(x) <= bound` is False for NaN as for too large a value.
+    # The common case first, cheaply: one compiled pass (numpy's per-call overhead dominates at
+    # arm-sized n).
     if tau is not None:
-        if all(abs(x) <= torque_bound for x in tau.tolist()):
+        if _within(np.asarray(tau, dtype=float), float(torque_bound)):
             return ''
-    elif all(abs(x) <= state_bound for x in q.tolist() + qd.tolist()):
+    elif _within(np.asarray(q, dtype=float), float(state_bound)) and \
+            _within(np.asarray(qd, dtype=float), float(state_bound)):
         return ''
     if tau is not None:
         checks = (('tau', tau, torque_bound, 'controller.torque_bound'),)
@@ -159,3 +145,12 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
             return f'out-of-bounds {where}{value:.6g} exceeds {parameter} = {bound:g}'
         return f'non-finite {where}{value} ({parameter} = {bound:g})'
     return ''
+
+
+@elementwise
+def _within(values, bound):
+    """Return whether every |value| <= bound, of an array of any shape (False for NaN)."""
+    for i in range(values.size):
+        if not abs(values.flat[i]) <= bound:
+            return False
+    return True

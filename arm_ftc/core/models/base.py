@@ -1,6 +1,7 @@
 """The interface every arm model implements: the paper's (1) with Properties 1-3."""
 from abc import ABC, abstractmethod
 
+from arm_ftc.core.integrator import model_acceleration, rk4
 import numpy as np
 
 
@@ -50,6 +51,15 @@ class ArmModel(ABC):
         """Return q'' = M^-1 (torque - C q' - G); a model may override it with a closed form."""
         rhs = torque - self.coriolis_matrix(q, qd) @ qd - self.gravity_torque(q)
         return np.linalg.solve(self.mass_matrix(q), rhs)
+
+    def integrate(self, q, qd, torque, h, steps):
+        """
+        Return (q, q') after `steps` classical RK4 steps of h with the torque held.
+
+        `core.integrator.rk4` on forward_dynamics; a closed-form model runs the same scheme
+        compiled with its own acceleration kernel, one call for the whole period.
+        """
+        return rk4(model_acceleration, q, qd, torque, h, steps, self)
 
     def kinetic_energy(self, q, qd):
         return 0.5 * qd @ self.mass_matrix(q) @ qd

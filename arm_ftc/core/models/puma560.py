@@ -39,6 +39,8 @@ With h = a2 (fore_mx c3 - fore_mz s3) and k = a2 (fore_mx s3 + fore_mz c3) = -dh
 """
 import math
 
+from arm_ftc.core import integrator
+from arm_ftc.core.compiled import elementwise
 from arm_ftc.core.models.base import ArmModel
 import numpy as np
 
@@ -132,20 +134,47 @@ class Puma560ShoulderElbow(ArmModel):
         ])
 
     def forward_dynamics(self, q, qd, torque):
-        # Closed-form 2x2 solve: the plant calls this 4 times per RK4 substep, and numpy's
-        # general solver costs more than the arithmetic on arrays this small.
-        p11, p12, p22, ux, uy, fx, fz = self.theta.tolist()
-        a2, g = self.a2, self.g
-        q2, q3 = q[0], q[1]
-        qd2, qd3 = qd[0], qd[1]
-        c3, s3 = math.cos(q3), math.sin(q3)
-        q23 = q2 + q3
-        h = a2 * (fx * c3 - fz * s3)
-        k = a2 * (fx * s3 + fz * c3)
-        m11, m12 = p11 + 2.0 * h, p12 + h
-        g3 = g * (fx * math.cos(q23) - fz * math.sin(q23))
-        g2 = g * (ux * math.cos(q2) - uy * math.sin(q2)) + g3
-        r1 = torque[0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2
-        r2 = torque[1] - k * qd2 * qd2 - g3
-        det = m11 * p22 - m12 * m12
-        return np.array([(p22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+        return _acceleration(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                             np.asarray(torque, dtype=float), self._kernel_parameters())
+
+    def integrate(self, q, qd, torque, h, steps):
+        return _integrate(q, qd, torque, h, steps, self._kernel_parameters())
+
+    def _kernel_parameters(self):
+        """theta, a2 and g in one array, as the kernels read them."""
+        return np.append(self.theta, (self.a2, self.g))
+
+
+@elementwise
+def _acceleration(q, qd, torque, parameters):
+    """
+    q'' = M^-1 (torque - C q' - G) in closed form (a 2x2 solve), for q of shape (..., 2).
+
+    Compiled: RK4 calls it 4 times a substep, and numpy's general solver costs more than the
+    arithmetic on arrays this small. `parameters` is theta, then a2 and g.
+    """
+    p11, p12, p22, ux, uy, fx, fz = (parameters[0], parameters[1], parameters[2],
+                                     parameters[3], parameters[4], parameters[5], parameters[6])
+    a2, g = parameters[7], parameters[8]
+    q2, q3 = q[..., 0], q[..., 1]
+    qd2, qd3 = qd[..., 0], qd[..., 1]
+    c3, s3 = np.cos(q3), np.sin(q3)
+    q23 = q2 + q3
+    h = a2 * (fx * c3 - fz * s3)
+    k = a2 * (fx * s3 + fz * c3)
+    m11, m12 = p11 + 2.0 * h, p12 + h
+    g3 = g * (fx * np.cos(q23) - fz * np.sin(q23))
+    g2 = g * (ux * np.cos(q2) - uy * np.sin(q2)) + g3
+    r1 = torque[..., 0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2
+    r2 = torque[..., 1] - k * qd2 * qd2 - g3
+    det = m11 * p22 - m12 * m12
+    out = np.empty_like(q)
+    out[..., 0] = (p22 * r1 - m12 * r2) / det
+    out[..., 1] = (m11 * r2 - m12 * r1) / det
+    return out
+
+
+@elementwise
+def _integrate(q, qd, torque, h, steps, parameters):
+    """RK4 (core.integrator) on `_acceleration`, compiled into one call."""
+    return integrator.compiled(_acceleration, q, qd, torque, h, steps, parameters)

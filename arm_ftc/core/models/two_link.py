@@ -1,6 +1,8 @@
 """Example 1 of the paper: a two-link arm in the horizontal plane (G = 0)."""
 import math
 
+from arm_ftc.core import integrator
+from arm_ftc.core.compiled import elementwise
 from arm_ftc.core.models.base import ArmModel
 import numpy as np
 
@@ -45,13 +47,36 @@ class TwoLinkArm(ArmModel):
         ])
 
     def forward_dynamics(self, q, qd, torque):
-        # Closed-form 2x2 solve: the plant calls this 4 times per RK4 substep, and numpy's
-        # general solver costs more than the arithmetic on arrays this small.
-        a1, a2, a3 = self.theta
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        m11, m12, m22 = a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3
-        h = a2 * s2
-        r1 = torque[0] + h * qd[1] * qd[0] + h * (qd[0] + qd[1]) * qd[1]
-        r2 = torque[1] - h * qd[0] * qd[0]
-        det = m11 * m22 - m12 * m12
-        return np.array([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+        return _acceleration(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                             np.asarray(torque, dtype=float), self.theta)
+
+    def integrate(self, q, qd, torque, h, steps):
+        return _integrate(q, qd, torque, h, steps, self.theta)
+
+
+@elementwise
+def _acceleration(q, qd, torque, theta):
+    """
+    q'' = M^-1 (torque - C q') in closed form (a 2x2 solve), for q of shape (..., 2).
+
+    Compiled: RK4 calls it 4 times a substep, and numpy's general solver costs more than the
+    arithmetic on arrays this small.
+    """
+    a1, a2, a3 = theta[0], theta[1], theta[2]
+    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+    m11, m12, m22 = a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3
+    h = a2 * s2
+    qd1, qd2 = qd[..., 0], qd[..., 1]
+    r1 = torque[..., 0] + h * qd2 * qd1 + h * (qd1 + qd2) * qd2
+    r2 = torque[..., 1] - h * qd1 * qd1
+    det = m11 * m22 - m12 * m12
+    out = np.empty_like(q)
+    out[..., 0] = (m22 * r1 - m12 * r2) / det
+    out[..., 1] = (m11 * r2 - m12 * r1) / det
+    return out
+
+
+@elementwise
+def _integrate(q, qd, torque, h, steps, theta):
+    """RK4 (core.integrator) on `_acceleration`, compiled into one call."""
+    return integrator.compiled(_acceleration, q, qd, torque, h, steps, theta)
