@@ -1,0 +1,153 @@
+"""
+The compiled core: equal to c8ab612's numbers, to plain-Python equations, and batch-shaped.
+
+test/data/core_c8ab612.json holds sampled rows of 2 s (2000 steps) of both examples, proposed
+and baseline, from the core of c8ab612 (the last one with per-joint Python loops), written
+with 17 significant digits.
+"""
+import json
+from math import copysign, sqrt
+from pathlib import Path
+
+from arm_ftc.blocks import simulate
+from arm_ftc.core import integrator
+from arm_ftc.core.backlash import Backlash
+from arm_ftc.core.command_filter import _explicit_substeps, _implicit_substeps, CommandFilter
+from arm_ftc.core.controller import _compensation_substeps, _torque, _virtual_control
+from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
+from arm_ftc.parameters import load_config
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+
+REFERENCE = json.loads((Path(__file__).parent / 'data' / 'core_c8ab612.json').read_text())
+
+
+@pytest.mark.parametrize('name', sorted(REFERENCE['runs']))
+def test_the_core_equals_c8ab612_within_1e_12(name):
+    """Every sampled row of q, q', alpha1, x2c, x2c', tau, psi, theta^, xi1 to 1e-12 relative."""
+    trajectory = simulate(load_config(CONFIG / f'{name}.yaml', {'duration': 2.0}))
+    assert len(trajectory.t) == 2000 and not trajectory.stop_reason
+    rows = REFERENCE['rows']
+    for signal, expected in REFERENCE['runs'][name].items():
+        expected = np.array(expected)
+        scale = np.abs(expected).max()
+        np.testing.assert_allclose(trajectory[signal][rows], expected, rtol=1e-12,
+                                   atol=1e-12 * scale, err_msg=f'{name}: {signal}')
+
+
+def explicit_filter_reference(phi1, phi2, alpha, s, r1, r2, substeps):
+    """(15) by forward Euler, joint by joint, on Python floats, as the equations read."""
+    phi1, phi2 = list(phi1), list(phi2)
+    for j, a in enumerate(alpha):
+        for _ in range(substeps):
+            d = phi1[j] - a
+            l1 = -r1[j] * copysign(sqrt(abs(d)), d) + phi2[j]
+            phi1[j], phi2[j] = phi1[j] + s * l1, phi2[j] - s * r2[j] * (d > 0) + s * r2[j] * (d < 0)
+    return np.array(phi1), np.array(phi2)
+
+
+def test_the_explicit_filter_is_the_scalar_equation():
+    rng = np.random.default_rng(3)
+    f = CommandFilter([30.0, 20.0, 5.0], [30.0, 25.0, 8.0], 1e-3, 10)
+    f.reset(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3))
+    phi1, phi2 = f.state
+    for _ in range(50):
+        alpha = rng.uniform(-1, 1, 3)
+        f.step(alpha)
+        phi1, phi2 = explicit_filter_reference(phi1, phi2, alpha, 1e-4, f.r1, f.r2, 10)
+    np.testing.assert_allclose(f.phi1, phi1, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(f.phi2, phi2, rtol=1e-13, atol=1e-15)
+
+
+def test_the_compensation_is_the_scalar_equation():
+    h, k1, kappa1, gamma = 1e-4, 10.0, 10.0, 0.6
+    xi1, x2c, alpha1 = np.array([0.01, -0.02, 0.0]), np.array([0.3, -0.1, 0.2]), np.zeros(3)
+    out = np.empty(3)
+    _compensation_substeps(xi1, x2c, alpha1, h, *(np.array([g]) for g in (k1, kappa1, gamma)),
+                           10, out)
+    for j in range(3):
+        x = xi1[j]
+        for _ in range(10):
+            x = x + h * (-k1 * x + (x2c[j] - alpha1[j]) - kappa1 * copysign(abs(x) ** gamma, x))
+        assert out[j] == pytest.approx(x, rel=1e-14, abs=1e-18)
+
+
+# -- a batch axis: (runs, n) through each kernel gives each run's (n,) answer, to the bit
+RUNS = 4
+
+
+def rows(rng, n, scale=1.0):
+    return rng.uniform(-scale, scale, (RUNS, n))
+
+
+@pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
+def test_the_filter_kernels_take_a_batch_axis(discretisation):
+    rng = np.random.default_rng(4)
+    s, r1, r2 = 1e-4, np.array([30.0, 20.0]), np.array([30.0, 25.0])
+    gains = (s * r1, s * r2) + ((np.square(s * r1),) if discretisation == 'implicit' else ())
+    kernel = _explicit_substeps if discretisation == 'explicit' else _implicit_substeps
+    phi1, phi2, alpha = rows(rng, 2), rows(rng, 2), rows(rng, 2)
+    batch = (phi1.copy(), phi2.copy())
+    kernel(*batch, alpha, s, *gains, 10)
+    for r in range(RUNS):
+        one = (phi1[r].copy(), phi2[r].copy())
+        kernel(*one, alpha[r], s, *gains, 10)
+        assert np.array_equal(batch[0][r], one[0]) and np.array_equal(batch[1][r], one[1])
+
+
+def test_the_controller_kernels_take_a_batch_axis():
+    rng = np.random.default_rng(5)
+    gains = tuple(np.array([g]) for g in (10.0, 10.0, 0.6))
+    q, xd, xd_dot, xi1 = rows(rng, 2), rows(rng, 2), rows(rng, 2), rows(rng, 2, 0.01)
+    qd, x2c, y_theta = rows(rng, 2), rows(rng, 2), rows(rng, 2)
+    batch = [np.empty((RUNS, 2)) for _ in range(6)]
+    _virtual_control(q, xd, xd_dot, xi1, *gains, *batch[:3])
+    _torque(qd, x2c, y_theta, *gains, *batch[3:5])
+    _compensation_substeps(xi1, x2c, batch[0], 1e-4, *gains, 10, batch[5])
+    for r in range(RUNS):
+        single = [np.empty(2) for _ in range(6)]
+        _virtual_control(q[r], xd[r], xd_dot[r], xi1[r], *gains, *single[:3])
+        _torque(qd[r], x2c[r], y_theta[r], *gains, *single[3:5])
+        _compensation_substeps(xi1[r], x2c[r], single[0], 1e-4, *gains, 10, single[5])
+        for b, s in zip(batch, single):
+            assert np.array_equal(b[r], s)
+
+
+def test_per_joint_arrays_broadcast_over_the_runs():
+    """A (n,) reference or gain is read for every run: the same as writing it per run."""
+    rng = np.random.default_rng(6)
+    gains = tuple(np.array([g]) for g in (10.0, 10.0, 0.6))
+    q, xi1, xd, xd_dot = rows(rng, 2), rows(rng, 2, 0.01), rng.uniform(-1, 1, 2), np.ones(2)
+    shared = [np.empty((RUNS, 2)) for _ in range(3)]
+    tiled = [np.empty((RUNS, 2)) for _ in range(3)]
+    _virtual_control(q, xd, xd_dot, xi1, *gains, *shared)
+    _virtual_control(q, np.tile(xd, (RUNS, 1)), np.tile(xd_dot, (RUNS, 1)), xi1, *gains, *tiled)
+    for a, b in zip(shared, tiled):
+        assert np.array_equal(a, b)
+
+
+def test_backlash_takes_a_batch_axis():
+    rng = np.random.default_rng(7)
+    torque, last = rows(rng, 2, 3.0), rows(rng, 2, 1.0)
+    batch = Backlash([1.0, 1.0], [1.0, 0.5], [-1.0, -0.5], last.copy())
+    out = batch.step(torque)
+    for r in range(RUNS):
+        one = Backlash([1.0, 1.0], [1.0, 0.5], [-1.0, -0.5], last[r])
+        assert np.array_equal(out[r], one.step(torque[r]))
+
+
+@pytest.mark.parametrize('model', [TwoLinkArm(), Puma560ShoulderElbow()],
+                         ids=['two_link', 'puma560'])
+def test_the_integrator_takes_a_batch_axis(model):
+    """A closed form's compiled RK4, and the Python RK4 on its acceleration, run by run."""
+    rng = np.random.default_rng(8)
+    q, qd, torque = rows(rng, 2), rows(rng, 2), rows(rng, 2, 5.0)
+    q_batch, qd_batch = model.integrate(q, qd, torque, 1e-3, 3)
+    for r in range(RUNS):
+        q_one, qd_one = model.integrate(q[r], qd[r], torque[r], 1e-3, 3)
+        q_py, qd_py = integrator.rk4(integrator.model_acceleration, q[r], qd[r], torque[r],
+                                     1e-3, 3, model)
+        for a, b, c in ((q_batch[r], q_one, q_py), (qd_batch[r], qd_one, qd_py)):
+            assert np.array_equal(a, b) and np.array_equal(b, c)
