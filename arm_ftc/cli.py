@@ -236,7 +236,7 @@ def cmd_bench(args):
     from arm_ftc.benchmark.run import main as bench_main
     return bench_main(args.json, repeats=args.repeats, quick=args.quick,
                       config_dir=args.config_dir,
-                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)))
+                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)), base=args.base)
 
 
 def add_bench_command(sub):
@@ -258,6 +258,9 @@ def add_bench_command(sub):
                             '(default: all)')
     bench.add_argument('--config-dir',
                        help="directory of example1/2_proposed.yaml (default: the package's)")
+    bench.add_argument('--base', metavar='CHECKOUT',
+                       help='a checkout of arm_ftc (e.g. a git worktree of an older commit) whose '
+                            "core is timed beside this one's, arm by arm")
     bench.set_defaults(func=cmd_bench)
 
 

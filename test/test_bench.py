@@ -24,7 +24,9 @@ PER_EXAMPLE = {
 RECORDER_RATES = ('messages_per_second', 'background_handover_messages_per_cpu_second',
                   'background_messages_per_second')
 TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_steps_per_second',
-           'memory_ratio', 'report_seconds', 'six_graph_to_six_core', 'six_graph_to_two_graph'}
+           'memory_ratio', 'report_seconds', 'six_graph_to_six_core', 'six_graph_to_two_graph',
+           'chain7_to_chain2', 'real_time_skipped'}
+ARMS = ('example1_proposed', 'example2_proposed', 'puma560_six_proposed', 'chain2', 'chain7')
 
 
 def bench(folder, *arguments, **env):
@@ -74,6 +76,14 @@ def test_quick_bench_writes_every_field(tmp_path):
     assert recorder['background_same_bytes'] is True
     for key in ('seconds', 'peak_rss_mib', 'messages'):
         assert key in results['report'], key
+    assert tuple(results['arms']['arms']) == ARMS
+    for figures in results['arms']['arms'].values():
+        assert figures['head_cpu_us'] > 0 and figures['head_wall_us'] > 0
+    assert results['arms']['head_cpu_chain7_to_chain2'] > 0
+    for placement in ('one_process', 'processes'):
+        run = results['real_time'][placement]['runs'][0]
+        assert run['steps'] > 0 and set(run['skipped']) >= {'controller'}, run
+        assert 0 <= run['share'] <= 1 and 0 <= run['late'] <= 1, run
     assert {t['target'] for t in results['targets']} == TARGETS
     assert all(isinstance(t['pass'], bool) for t in results['targets'])
 

@@ -16,10 +16,9 @@ from arm_ftc.core.command_filter import _explicit_substeps, _implicit_substeps, 
 from arm_ftc.core.controller import _compensation_substeps, _torque, _virtual_control
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
 from arm_ftc.parameters import load_config
+from conftest import CONFIG
 import numpy as np
 import pytest
-
-from conftest import CONFIG
 
 REFERENCE = json.loads((Path(__file__).parent / 'data' / 'core_c8ab612.json').read_text())
 
@@ -44,7 +43,8 @@ def explicit_filter_reference(phi1, phi2, alpha, s, r1, r2, substeps):
         for _ in range(substeps):
             d = phi1[j] - a
             l1 = -r1[j] * copysign(sqrt(abs(d)), d) + phi2[j]
-            phi1[j], phi2[j] = phi1[j] + s * l1, phi2[j] - s * r2[j] * (d > 0) + s * r2[j] * (d < 0)
+            sign = (d > 0) - (d < 0)  # sign(phi2 - l1) = sign(d), since phi2 - l1 = r1 sig(d)
+            phi1[j], phi2[j] = phi1[j] + s * l1, phi2[j] - s * r2[j] * sign
     return np.array(phi1), np.array(phi2)
 
 

@@ -233,7 +233,7 @@ def format_result(result):
         lines.append('target: new/base <= 0.333 for example1, example2 and the six-joint PUMA')
     loads = ', '.join(f'{x:.2f}' for x in result['load_average'])
     lines.append(f"{result['repeats']} repeats of {result['duration_s']:g} s, medians; "
-                 f"load average (1 min) at each repeat: {loads}, at the end "
+                 f'load average (1 min) at each repeat: {loads}, at the end '
                  f"{result['load_average_end']:.2f}, on {result['cpus']} CPUs")
     for side, path in result['checkouts'].items():
         lines.append(f'{side}: {path}')

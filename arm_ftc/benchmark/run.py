@@ -57,7 +57,7 @@ from arm_ftc import topics
 from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_metadata, bag_topics, read_raw
 from arm_ftc.bag.writer import BagWriter
-from arm_ftc.benchmark import EXAMPLES, split, urdf
+from arm_ftc.benchmark import core as core_arms, EXAMPLES, realtime, split, urdf
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
 from arm_ftc.nodes.writer_process import BackgroundBagWriter
@@ -75,13 +75,15 @@ ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_f
 FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
         'process_long': 6.0, 'writer_steps': 50_000, 'template_duration': 1.0,
         'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
-        'floor_steps': 20_000, 'floor_process_steps': 6_000}
+        'floor_steps': 20_000, 'floor_process_steps': 6_000, 'arms_duration': 2.0,
+        'realtime_duration': 5.0}
 # Quick: each section runs, but as briefly as it can; its time is mostly processes starting.
 QUICK = {'core_duration': 0.1, 'graph_duration': 0.1, 'process_short': 0.02,
          'process_long': 0.1, 'writer_steps': 2_000, 'template_duration': 0.05,
          'report_messages': 2_000, 'memory_short': 0.05, 'memory_long': 0.1,
          'floor_steps': split.WARM_UP_STEPS + 100,
-         'floor_process_steps': split.WARM_UP_STEPS + 100}
+         'floor_process_steps': split.WARM_UP_STEPS + 100, 'arms_duration': 0.05,
+         'realtime_duration': 0.2}
 
 TARGETS = {
     'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
@@ -93,6 +95,13 @@ TARGETS = {
                               "six-joint graph's time per step / its core loop's"),
     'six_graph_to_two_graph': ('<=', urdf.TARGETS['six_graph_to_two_graph'],
                                "six-joint graph's time per step / the two-joint graph's"),
+    'chain7_to_chain2': ('<=', core_arms.TARGETS['chain7_to_chain2'][1],
+                         "core: 7-joint chain's time per step / the 2-joint chain's"),
+    'core_to_base': ('<=', core_arms.TARGETS['base_ratio'][1],
+                     "core's time per step / the base checkout's (--base)"),
+    'real_time_skipped': ('<', realtime.TARGET,
+                          'one process at real_time_factor 1.0: share of steps skipped or late '
+                          '(at load <= 2)'),
 }
 
 
@@ -365,6 +374,20 @@ def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None)
         elif statuses[name] != 0:
             errors[name] = f'exit {statuses[name]}: {_tail(text)}'
     return wall, statuses, errors
+
+
+def free_running_processes(domain):
+    """Return a function that runs one node per process at real_time_factor 1.0 (realtime)."""
+    def run(config_path, duration, work):
+        work = Path(work)
+        load = os.getloadavg()[0]
+        overrides = {key: str(value).lower() for key, value in realtime.FREE_RUNNING.items()}
+        _wall, _statuses, errors = run_processes(config_path, duration, work / 'bag',
+                                                 _processes_env(domain, work), work / 'logs',
+                                                 60.0 + 3 * duration, overrides)
+        return realtime.from_run_info(work / 'bag', load,
+                                      '; '.join(f'{n}: {e}' for n, e in errors.items()))
+    return run
 
 
 def bag_complete(bag, steps):
@@ -699,9 +722,11 @@ def _check(key, value):
     return {'>=': value >= limit, '<=': value <= limit, '<': value < limit}[op]
 
 
-def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None):
+def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=None, base=None):
     """
     Run every measurement, of each of `examples` and of the recording; return a JSON-ready dict.
+
+    With `base` (a checkout of arm_ftc), the core's time per step per arm is timed beside it.
 
     A ROS_DOMAIN_ID the bench cannot use is a ConfigError, raised before any work.
     """
@@ -729,6 +754,16 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
         (tmp / 'urdf').mkdir()
         results['urdf'] = _guarded(log, 'six joints', urdf.measure, config_dir,
                                    sizes['graph_duration'], repeats, tmp / 'urdf')
+        log(f"[bench] the core per arm, 2 and 7 joints{', beside ' + str(base) if base else ''}"
+            f' ({repeats} x)')
+        results['arms'] = _guarded(log, 'core per arm', core_arms.measure, base,
+                                   sizes['arms_duration'], repeats, tmp / 'arms', config_dir, log)
+        log(f'[bench] free-running at real_time_factor 1.0, one process and one node per '
+            f'process ({repeats} x)')
+        results['real_time'] = _guarded(log, 'real time', realtime.measure,
+                                        config_dir / f'{examples[0]}.yaml',
+                                        sizes['realtime_duration'], repeats, tmp / 'realtime',
+                                        free_running_processes(domain), log)
     results['wall_s'] = time.perf_counter() - started
     results['load_average_end'] = list(os.getloadavg())
     results['targets'] = target_checks(results)
@@ -811,6 +846,24 @@ def target_checks(results):
         checks.append({'example': urdf.SIX_JOINTS, 'target': key, 'value': ratios.get(key),
                        'limit': f'{TARGETS[key][0]} {TARGETS[key][1]:g}',
                        'pass': _check(key, ratios.get(key))})
+    arms = results.get('arms', {})
+    value = arms.get('head_cpu_chain7_to_chain2')
+    checks.append({'example': 'chain7', 'target': 'chain7_to_chain2', 'value': value,
+                   'limit': f"<= {TARGETS['chain7_to_chain2'][1]:g}",
+                   'pass': _check('chain7_to_chain2', value)})
+    if 'base' in arms.get('checkouts', {}):
+        for arm in core_arms.CLOSED_FORMS:
+            value = arms['arms'][arm].get('cpu_ratio_to_base')
+            checks.append({'example': arm, 'target': 'core_to_base', 'value': value,
+                           'limit': f"<= {TARGETS['core_to_base'][1]:.3f}",
+                           'pass': _check('core_to_base', value)})
+    one = results.get('real_time', {}).get('one_process', {})
+    shares = [one.get('median_share'), one.get('median_late')]
+    value = None if None in shares else max(shares)
+    checks.append({'example': results.get('real_time', {}).get('config', ''),
+                   'target': 'real_time_skipped', 'value': value,
+                   'limit': f"< {TARGETS['real_time_skipped'][1]:g} at load <= 2",
+                   'pass': _check('real_time_skipped', value)})
     return checks
 
 
@@ -892,6 +945,27 @@ def format_table(results):
         row(f'{TARGETS[key][2]} ({urdf.SIX_JOINTS})', first(_num(ratios.get(key), 2) + verdict),
             f'{TARGETS[key][0]} {TARGETS[key][1]:g}')
 
+    arms = results.get('arms', {})
+    for arm, figures in arms.get('arms', {}).items():
+        base = (f", base {_num(figures.get('base_cpu_us'), 1)} us, new/base "
+                f"{_num(figures.get('cpu_ratio_to_base'), 3)}") if 'base_cpu_us' in figures else ''
+        row(f'core, {arm}, CPU us per step', first(_num(figures.get('head_cpu_us'), 1) + base))
+    value = arms.get('head_cpu_chain7_to_chain2')
+    verdict = ' PASS' if passed.get(('chain7', 'chain7_to_chain2')) else ' FAIL'
+    row(TARGETS['chain7_to_chain2'][2], first(_num(value, 2) + verdict), '<= 1.5')
+    if 'base' in arms.get('checkouts', {}):
+        met = all(passed.get((arm, 'core_to_base')) for arm in core_arms.CLOSED_FORMS)
+        row(TARGETS['core_to_base'][2] + ', each closed form and PUMA',
+            first('PASS' if met else 'FAIL'), '<= 0.333')
+    real = results.get('real_time', {})
+    for placement in ('one_process', 'processes'):
+        section = real.get(placement, {})
+        row(f"real_time_factor 1.0, {placement.replace('_', ' ')}: skipped / late, %",
+            first(f"{_num(_pct(section.get('median_share')), 2)} / "
+                  f"{_num(_pct(section.get('median_late')), 2)} at load <= "
+                  f"{_num(section.get('max_load_average'), 1)}"),
+            '< 1 % (one process, load <= 2)' if placement == 'one_process' else '')
+
     header = ['figure (median of %d)' % results['repeats']] + examples + ['target']
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
 
@@ -912,6 +986,10 @@ def format_table(results):
     return '\n'.join(out)
 
 
+def _pct(share):
+    return None if share is None else 100 * share
+
+
 def _problems(section):
     """Return the problems a section noted, as lines (its errors are a dict or a list)."""
     errors = section.get('errors') or {}
@@ -923,9 +1001,10 @@ def _problems(section):
 
 
 def main(json_path='output/bench.json', repeats=3, quick=False, config_dir=None,
-         examples=EXAMPLES):
+         examples=EXAMPLES, base=None):
     """Run the benchmark, print its table and write the figures to `json_path`."""
-    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir, examples=examples)
+    results = run_bench(repeats=repeats, quick=quick, config_dir=config_dir, examples=examples,
+                        base=base)
     print(format_table(results))
     path = Path(json_path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -41,8 +41,10 @@ class Backlash:
 @elementwise
 def _play(last, torque, slope, right, left, out):
     """
-    The play operator, elementwise (core.compiled): out has the shape of `last`, e.g. (n,) or
-    (runs, n); torque and the gear's constants are read modulo their size.
+    Apply the play operator elementwise (core.compiled), from the outputs `last` into `out`.
+
+    out has the shape of `last`, e.g. (n,) or (runs, n); the torque and the gear's constants
+    are read modulo their size.
     """
     for i in range(out.size):
         tau, d = torque.flat[i % torque.size], slope.flat[i % slope.size]

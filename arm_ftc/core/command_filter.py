@@ -251,7 +251,7 @@ def _explicit_substeps(phi1, phi2, alpha, s, sr1, sr2, substeps):
 
 @elementwise
 def _implicit_substeps(phi1, phi2, alpha, s, sr1, sr2, sr1_sq, substeps):
-    """The implicit Euler scheme of the module docstring, `substeps` steps of s, alpha held."""
+    """Step the implicit Euler scheme of the module docstring `substeps` times, alpha held."""
     for i in range(phi1.size):
         a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
         r1s_sq = sr1_sq.flat[i % sr1_sq.size]

@@ -123,7 +123,7 @@ def _virtual_control(q, xd, xd_dot, xi1, k1, phi1, gamma, alpha1, x1_tilde, v1):
 
 @elementwise
 def _torque(qd, x2c, y_theta, k2, phi2, gamma, tau, v2):
-    """tau = -k2 x2~ - phi2 sig^gamma(v2) + Y theta^, with v2 = x2~ = q' - x2c."""
+    """Torque (16): tau = -k2 x2~ - phi2 sig^gamma(v2) + Y theta^, v2 = x2~ = q' - x2c."""
     for i in range(qd.size):
         v = qd.flat[i] - x2c.flat[i % x2c.size]
         g = gamma.flat[i % gamma.size]
@@ -137,7 +137,8 @@ def _compensation_substeps(xi1, x2c, alpha1, h, k1, kappa1, gamma, substeps, out
     """Forward Euler of (19), `substeps` steps of h from xi1 into out, the error x2c - alpha1."""
     for i in range(out.size):
         error = x2c.flat[i % x2c.size] - alpha1.flat[i % alpha1.size]
-        k, kappa, g = k1.flat[i % k1.size], kappa1.flat[i % kappa1.size], gamma.flat[i % gamma.size]
+        k, kappa = k1.flat[i % k1.size], kappa1.flat[i % kappa1.size]
+        g = gamma.flat[i % gamma.size]
         x = xi1.flat[i % xi1.size]
         for _ in range(substeps):
             x += h * (-k * x + error - kappa * copysign(abs(x) ** g, x))

@@ -64,5 +64,5 @@ compiled = numba.njit(inline='always')(rk4)
 
 
 def model_acceleration(q, qd, torque, model):
-    """The acceleration `rk4` takes, of a model with a Python forward_dynamics."""
+    """Return model.forward_dynamics(q, q', torque): `rk4`'s acceleration of a Python model."""
     return model.forward_dynamics(q, qd, torque)

@@ -148,7 +148,7 @@ class Puma560ShoulderElbow(ArmModel):
 @elementwise
 def _acceleration(q, qd, torque, parameters):
     """
-    q'' = M^-1 (torque - C q' - G) in closed form (a 2x2 solve), for q of shape (..., 2).
+    Return q'' = M^-1 (torque - C q' - G) in closed form (a 2x2 solve), for q of shape (..., 2).
 
     Compiled: RK4 calls it 4 times a substep, and numpy's general solver costs more than the
     arithmetic on arrays this small. `parameters` is theta, then a2 and g.

@@ -57,7 +57,7 @@ class TwoLinkArm(ArmModel):
 @elementwise
 def _acceleration(q, qd, torque, theta):
     """
-    q'' = M^-1 (torque - C q') in closed form (a 2x2 solve), for q of shape (..., 2).
+    Return q'' = M^-1 (torque - C q') in closed form (a 2x2 solve), for q of shape (..., 2).
 
     Compiled: RK4 calls it 4 times a substep, and numpy's general solver costs more than the
     arithmetic on arrays this small.
