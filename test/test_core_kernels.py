@@ -43,7 +43,7 @@ def explicit_filter_reference(phi1, phi2, alpha, s, r1, r2, substeps):
         for _ in range(substeps):
             d = phi1[j] - a
             l1 = -r1[j] * copysign(sqrt(abs(d)), d) + phi2[j]
-            sign = (d > 0) - (d < 0)  # sign(phi2 - l1) = sign(d), since phi2 - l1 = r1 sig(d)
+            sign = float(d > 0) - float(d < 0)  # sign(phi2 - l1) = sign(d): phi2 - l1 = r1 sig(d)
             phi1[j], phi2[j] = phi1[j] + s * l1, phi2[j] - s * r2[j] * sign
     return np.array(phi1), np.array(phi2)
 

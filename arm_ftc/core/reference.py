@@ -1,4 +1,5 @@
 """The reference trajectory xd(t) and its derivative xd'(t), per joint."""
+from arm_ftc.core.compiled import elementwise
 import numpy as np
 
 
@@ -10,15 +11,15 @@ class SinusoidReference:
     """
 
     def __init__(self, amplitude, frequency, phase, offset):
-        self.amplitude = np.asarray(amplitude, dtype=float)
-        self.frequency = np.asarray(frequency, dtype=float)
-        self.phase = np.asarray(phase, dtype=float)
-        self.offset = np.asarray(offset, dtype=float)
+        # all four of one shape, e.g. (n,) or (runs, n): xd has it
+        self.amplitude, self.frequency, self.phase, self.offset = (
+            np.array(a, dtype=float) for a in np.broadcast_arrays(amplitude, frequency, phase,
+                                                                  offset))
 
     def evaluate(self, t):
-        angle = self.frequency * t + self.phase
-        return (self.offset + self.amplitude * np.sin(angle),
-                self.amplitude * self.frequency * np.cos(angle))
+        xd, xd_dot = np.empty_like(self.offset), np.empty_like(self.offset)
+        _sinusoid(float(t), self.amplitude, self.frequency, self.phase, self.offset, xd, xd_dot)
+        return xd, xd_dot
 
 
 class SetpointReference:
@@ -30,3 +31,13 @@ class SetpointReference:
 
     def evaluate(self, t):
         return self.value.copy(), self._zero.copy()
+
+
+@elementwise
+def _sinusoid(t, amplitude, frequency, phase, offset, xd, xd_dot):
+    """Write xd = offset + A sin(w t + phase) and xd' = A w cos(w t + phase), elementwise."""
+    for i in range(xd.size):
+        a, w = amplitude.flat[i % amplitude.size], frequency.flat[i % frequency.size]
+        angle = w * t + phase.flat[i % phase.size]
+        xd.flat[i] = offset.flat[i % offset.size] + a * np.sin(angle)
+        xd_dot.flat[i] = a * w * np.cos(angle)
