@@ -151,3 +151,23 @@ def test_the_integrator_takes_a_batch_axis(model):
                                      1e-3, 3, model)
         for a, b, c in ((q_batch[r], q_one, q_py), (qd_batch[r], qd_one, qd_py)):
             assert np.array_equal(a, b) and np.array_equal(b, c)
+
+
+def test_a_diagonal_gain_updates_theta_as_its_matrices_do():
+    """(17) with a diagonal Gamma, done with A's and B's diagonals: A theta^ + B Y^T v2, exactly."""
+    from arm_ftc.core.controller import BacksteppingController
+    rng = np.random.default_rng(9)
+    controller = BacksteppingController(
+        TwoLinkArm(), k1=7.0, k2=4.5, phi1=3.0, phi2=2.0, kappa1=5.0, gamma=(3, 5),
+        adaptation_gain=np.diag([0.1, 0.2, 0.3]), rho=0.8, initial_estimate=[1.6, 1.2, 2.0],
+        period=1e-3)
+    assert controller._diagonal_update is not None
+    for _ in range(20):
+        q, qd, x2c, x2c_dot = (rng.uniform(-1, 1, 2) for _ in range(4))
+        theta_hat = controller.theta_hat
+        alpha1 = controller.virtual_control(q, rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 2))
+        controller.step(q, qd, alpha1, x2c, x2c_dot)
+        y = controller.model.regressor(q, qd, x2c, x2c_dot)
+        expected = (controller.estimate_transition @ theta_hat
+                    + controller.estimate_input @ (y.T @ (qd - x2c)))
+        assert np.array_equal(controller.theta_hat, expected)

@@ -50,6 +50,13 @@ class BacksteppingController:
         self.leakage = leakage
         self.estimate_transition, self.estimate_input = _exact_adaptation_update(
             gain, self.rho, self.period, leakage)
+        # A diagonal Gamma (the examples') makes A and B diagonal: their diagonals then do the
+        # update with the same products, the off-diagonal terms being exact zeros.
+        self._diagonal_update = None
+        if all(np.array_equal(m, np.diag(np.diag(m)))
+               for m in (self.estimate_transition, self.estimate_input)):
+            self._diagonal_update = (np.diag(self.estimate_transition).copy(),
+                                     np.diag(self.estimate_input).copy())
         self.theta_hat = np.array(initial_estimate, dtype=float)
         self.xi1 = np.zeros(model.n)
         # The gains as the kernels read them (one-element arrays, core.compiled).
@@ -84,8 +91,12 @@ class BacksteppingController:
         _torque(qd, x2c, regressor @ self.theta_hat, k2, phi2, gamma, tau, v2)
         self.v2 = v2  # x2~ = q' - x2c, which (18) names v2
         self._advance_compensation(x2c, alpha1)
-        self.theta_hat = (self.estimate_transition @ self.theta_hat
-                          + self.estimate_input @ (regressor.T @ v2))
+        if self._diagonal_update is None:
+            self.theta_hat = (self.estimate_transition @ self.theta_hat
+                              + self.estimate_input @ (regressor.T @ v2))
+        else:
+            a, b = self._diagonal_update
+            self.theta_hat = a * self.theta_hat + b * (regressor.T @ v2)
         return tau
 
     def _advance_compensation(self, x2c, alpha1):
