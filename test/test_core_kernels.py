@@ -154,7 +154,7 @@ def test_the_integrator_takes_a_batch_axis(model):
 
 
 def test_a_diagonal_gain_updates_theta_as_its_matrices_do():
-    """(17) with a diagonal Gamma, done with A's and B's diagonals: A theta^ + B Y^T v2, exactly."""
+    """(17) with a diagonal Gamma, by the diagonals of A and B: A theta^ + B Y^T v2, exactly."""
     from arm_ftc.core.controller import BacksteppingController
     rng = np.random.default_rng(9)
     controller = BacksteppingController(
