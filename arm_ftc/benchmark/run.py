@@ -960,10 +960,14 @@ def format_table(results):
     real = results.get('real_time', {})
     for placement in ('one_process', 'processes'):
         section = real.get(placement, {})
+        verdict = ''
+        if placement == 'one_process':
+            verdict = ' PASS' if passed.get((real.get('config', ''), 'real_time_skipped')) \
+                else ' FAIL'
         row(f"real_time_factor 1.0, {placement.replace('_', ' ')}: skipped / late, %",
             first(f"{_num(_pct(section.get('median_share')), 2)} / "
                   f"{_num(_pct(section.get('median_late')), 2)} at load <= "
-                  f"{_num(section.get('max_load_average'), 1)}"),
+                  f"{_num(section.get('max_load_average'), 1)}{verdict}"),
             '< 1 % (one process, load <= 2)' if placement == 'one_process' else '')
 
     header = ['figure (median of %d)' % results['repeats']] + examples + ['target']
