@@ -1,6 +1,7 @@
 """`arm-ftc`: the user-facing command. Each subcommand is a thin shell over a library function."""
 import argparse
 import math
+from pathlib import Path
 import sys
 
 from arm_ftc.parameters import ConfigError, split_ros_arguments
@@ -234,6 +235,9 @@ def cmd_reproduce(args):
 def cmd_bench(args):
     from arm_ftc.benchmark import EXAMPLES
     from arm_ftc.benchmark.run import main as bench_main
+    if args.base and not (Path(args.base) / 'arm_ftc' / 'blocks.py').is_file():
+        raise ConfigError(f'--base {args.base!r}: not a checkout of arm_ftc (no arm_ftc/blocks.py '
+                          'in it); make one with `git worktree add DIR COMMIT`')
     return bench_main(args.json, repeats=args.repeats, quick=args.quick,
                       config_dir=args.config_dir,
                       examples=tuple(dict.fromkeys(args.example or EXAMPLES)), base=args.base)

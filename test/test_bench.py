@@ -123,3 +123,12 @@ def test_an_unknown_example_is_one_line_naming_the_examples(tmp_path):
     assert (run.returncode, len(lines)) == (2, 1), run.stderr
     assert lines[0].startswith('arm-ftc bench: argument --example: '), lines
     assert all(name in lines[0] for name in ('example3_proposed',) + EXAMPLES), lines
+
+
+def test_a_base_that_is_no_checkout_is_one_line(tmp_path):
+    run = bench(tmp_path, '--base', str(tmp_path / 'nowhere'), '--json', str(tmp_path / 'b.json'))
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert lines == [f"arm-ftc bench: --base '{tmp_path / 'nowhere'}': not a checkout of arm_ftc "
+                     '(no arm_ftc/blocks.py in it); make one with `git worktree add DIR COMMIT`']
+    assert not (tmp_path / 'b.json').exists()
