@@ -1,6 +1,7 @@
 """`arm-ftc`: the user-facing command. Each subcommand is a thin shell over a library function."""
 import argparse
 import math
+from pathlib import Path
 import sys
 
 from arm_ftc.parameters import ConfigError, split_ros_arguments
@@ -254,9 +255,12 @@ def cmd_bench(args):
         raise ConfigError(f'--json {args.json!r}: is a directory; give the file to write')
     _writable('--json', str(Path(args.json).parent))
     from arm_ftc.benchmark.run import main as bench_main
+    if args.base and not (Path(args.base) / 'arm_ftc' / 'blocks.py').is_file():
+        raise ConfigError(f'--base {args.base!r}: not a checkout of arm_ftc (no arm_ftc/blocks.py '
+                          'in it); make one with `git worktree add DIR COMMIT`')
     return bench_main(args.json, repeats=args.repeats, quick=args.quick,
                       config_dir=args.config_dir,
-                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)))
+                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)), base=args.base)
 
 
 def add_bench_command(sub):
@@ -278,6 +282,9 @@ def add_bench_command(sub):
                             '(default: all)')
     bench.add_argument('--config-dir',
                        help="directory of example1/2_proposed.yaml (default: the package's)")
+    bench.add_argument('--base', metavar='CHECKOUT',
+                       help='a checkout of arm_ftc (e.g. a git worktree of an older commit) whose '
+                            "core is timed beside this one's, arm by arm")
     bench.set_defaults(func=cmd_bench)
 
 
