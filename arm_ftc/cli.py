@@ -1,7 +1,6 @@
 """`arm-ftc`: the user-facing command. Each subcommand is a thin shell over a library function."""
 import argparse
 import math
-from pathlib import Path
 import sys
 
 from arm_ftc.parameters import ConfigError, split_ros_arguments
