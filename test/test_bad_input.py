@@ -537,27 +537,54 @@ def test_descriptors_carry_the_ranges_and_rules(monkeypatch):
     assert all(d.read_only and d.dynamic_typing for d in described.values())
 
 
-def test_ctrl_c_while_importing_is_one_line_and_130(tmp_path):
-    """The console scripts' wrapper, with a module whose import blocks until the signal."""
-    (tmp_path / 'slow_module.py').write_text(textwrap.dedent("""\
+def run_slow_entry(tmp_path, module):
+    """Start console script 'slow' of arm_ftc.entry, whose module is the source `module`."""
+    (tmp_path / 'slow_module.py').write_text(textwrap.dedent(module))
+    script = ('import sys; from arm_ftc import entry; '
+              "entry.TARGETS['slow'] = 'slow_module:main'; sys.exit(entry.launch('slow'))")
+    env = subprocess_env()
+    env['PYTHONPATH'] = f"{tmp_path}{os.pathsep}{env['PYTHONPATH']}"
+    return subprocess.Popen([sys.executable, '-c', script], env=env, stdin=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_ctrl_c_while_importing_is_one_line_and_130(tmp_path, signum):
+    """
+    The console scripts' wrapper, with a module whose import waits for its stdin to close.
+
+    The signal, sent meanwhile, is held until the import is done; then it ends the program:
+    one line, 128 + its number.
+    """
+    proc = run_slow_entry(tmp_path, """\
         import sys
         print('importing', flush=True)
         sys.stdin.readline()
         def main():
             return 0
-    """))
-    script = ('import sys; from arm_ftc import entry; '
-              "entry.TARGETS['slow'] = 'slow_module:main'; sys.exit(entry.launch('slow'))")
-    env = subprocess_env()
-    env['PYTHONPATH'] = f"{tmp_path}{os.pathsep}{env['PYTHONPATH']}"
-    proc = subprocess.Popen([sys.executable, '-c', script], env=env, stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """)
     try:
         assert proc.stdout.readline() == 'importing\n'
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60)  # closes stdin
     finally:
         proc.kill()
+    how = 'interrupted' if signum == signal.SIGINT else f'interrupted by {signum.name}'
+    assert (proc.returncode, err.splitlines()) == (128 + signum, [f'slow: {how} while starting'])
+
+
+def test_any_error_that_ctrl_c_causes_as_a_program_starts_is_one_line(tmp_path):
+    """A Ctrl-C that a C extension, imported once the program runs, turns into an ImportError."""
+    proc = run_slow_entry(tmp_path, """\
+        import os
+        import signal
+        def main():
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+            except KeyboardInterrupt:
+                raise ImportError('PyCapsule_Import could not import module "datetime"')
+    """)
+    _, err = proc.communicate(timeout=60)
     assert (proc.returncode, err.splitlines()) == (130, ['slow: interrupted while starting'])
 
 

@@ -216,36 +216,58 @@ def test_sim_prints_progress_every_10_s_off_a_terminal():
 
 # -- signals --------------------------------------------------------------------------------------
 
-def wait_for_library(process, name, timeout=60.0):
-    """Wait until `process` has mapped a shared library whose path contains `name`."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and process.poll() is None:
-        try:
-            if name in Path(f'/proc/{process.pid}/maps').read_text():
-                return
-        except OSError:
-            pass
-        time.sleep(0.002)
-    raise AssertionError(f'{name} not loaded within {timeout:g} s (exit {process.poll()})')
+SIGNAL_ON_IMPORT = """
+import importlib.abc
+import os
+import sys
+
+module, signum, name = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 
 
-@pytest.mark.parametrize('argv, marker, name', [
-    (node_command('plant'), 'librcl', 'plant'),
-    ([*ARM_FTC, 'sim', '--params-file', PARAMS, '--no-record'], '_multiarray_umath',
-     'arm-ftc')])
-@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
-def test_ctrl_c_while_loading_is_one_line(argv, marker, name, tmp_path):
-    process = subprocess.Popen(argv, env=dds_env(3), cwd=tmp_path, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for_library(process, marker)  # its imports are under way
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=60)
-    finally:
-        process.kill()
-    lines = err.strip().splitlines()
-    assert process.returncode == 130, err
-    assert len(lines) == 1 and lines[0].startswith(f'{name}') and 'interrupted' in lines[0], err
+class SignalOnImport(importlib.abc.MetaPathFinder):
+    \"\"\"Send the signal to this process as `module` starts to load (its first import).\"\"\"
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == module:
+            sys.meta_path.remove(self)
+            print(f'signal at the import of {fullname}', flush=True)
+            os.kill(os.getpid(), signum)  # delivered before kill returns
+        return None
+
+
+sys.meta_path.insert(0, SignalOnImport())
+sys.argv = sys.argv[3:]
+from arm_ftc import entry
+sys.exit(entry.launch(name))
+"""
+
+
+SIM = ['sim', '--params-file', PARAMS, '--no-record']
+NODE = ['--ros-args', '--params-file', PARAMS]
+
+
+@pytest.mark.parametrize('name, argv, module, signum, line', [
+    # numpy's C extension imports datetime while it initialises: a KeyboardInterrupt there
+    # becomes an ImportError ("PyCapsule_Import could not import module datetime")
+    ('plant', NODE, 'datetime', signal.SIGINT, 'plant: interrupted while starting'),
+    ('arm-ftc', SIM, 'datetime', signal.SIGINT, 'arm-ftc: interrupted while starting'),
+    ('plant', NODE, 'rclpy', signal.SIGTERM, 'plant: interrupted by SIGTERM while starting'),
+    ('recorder', NODE, 'numpy', signal.SIGHUP,
+     'recorder: interrupted by SIGHUP while starting'),
+    # `sim` imports the runner (rclpy) once it runs
+    ('arm-ftc', SIM, 'rclpy', signal.SIGINT, 'arm-ftc sim: interrupted')])
+def test_a_signal_while_loading_is_one_line(name, argv, module, signum, line, tmp_path):
+    """
+    A signal as a module starts to load, sent from its import: the window is hit every time.
+
+    Whatever the module (one that a C extension imports as it initialises, one that the program
+    imports once it runs), the program ends with one line and 128 + the signal's number.
+    """
+    done = subprocess.run([sys.executable, '-c', SIGNAL_ON_IMPORT, module, str(int(signum)),
+                           name, *argv], env=dds_env(3), cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert done.stdout == f'signal at the import of {module}\n', done
+    assert (done.returncode, done.stderr.splitlines()) == (128 + signum, [line]), done
 
 
 def test_ctrl_c_while_waiting_for_peers_ends_cleanly(tmp_path):
