@@ -94,8 +94,8 @@ def graph_context(ros_args, join_network=False):
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     context = rclpy.Context()
     try:
-        # The runner handles SIGINT and SIGTERM itself (see run_graph), so that an interrupted
-        # run ends like a finished one, with its bag closed and indexed.
+        # The runner handles SIGINT, SIGTERM and SIGHUP itself (see run_graph), so that an
+        # interrupted run ends like a finished one, with its bag closed and indexed.
         init_ros(['arm_ftc_sim', '--ros-args', *ros_args], context)
     finally:
         if not join_network:

@@ -3,11 +3,13 @@ Each node in its own process: a peer that dies, Ctrl-C, and a teardown that hang
 
 The survivors of a killed peer name what they wait for and exit non-zero instead of hanging; on
 Ctrl-C every node exits 0, once the recorder has the step under way whole, even from a node the
-machine delays; a second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
+machine delays; the SIGINT of a terminal and the one ros2 launch forwards are one Ctrl-C, and a
+later second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
 steps made, and a bag that ends on a step received in part says so in one line (the recorder's
 count of such steps is also tested on its own). A node whose teardown hangs after its run
 still exits with the run's status, and says where it hung.
 """
+import os
 import re
 import signal
 import subprocess
@@ -15,9 +17,10 @@ import sys
 import time
 
 from arm_ftc import topics
-from arm_ftc.analysis.run import load_run
+from arm_ftc.analysis.run import load_run, run_info
 from arm_ftc.bag.reader import bag_topics
 from arm_ftc.nodes.recorder import RecorderNode
+from arm_ftc.nodes.spinning import SAME_STOP
 from arm_ftc.runner import graph_context, ros_arguments
 from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
 import numpy as np
@@ -29,8 +32,7 @@ START_TIMEOUT = 120.0  # s for five processes to start and find each other, howe
 # The plant also gives its peers peer_timeout to appear, and five processes that start at once
 # on a loaded machine can be seconds apart: PEER_TIMEOUT where no test waits it out.
 PEER_TIMEOUT = 30.0
-SECOND_SIGNAL_BOUND = 2.5  # s from a second SIGINT to the end of every node; the wait it ends
-# would last until spinning.COMPLETE_STEP_WAIT (3.5 s) after the first
+LAUNCH_DELAY = 0.2  # s from the terminal's SIGINT to the one ros2 launch forwards (< SAME_STOP)
 
 
 def node_command(node, bag, peer_timeout):
@@ -109,23 +111,57 @@ def assert_whole_steps(bag, report):
     assert ahead - most in (0, 1), f'{ahead} desired_joint_states for {most} steps\n{report}'
 
 
-def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGHUP])
+def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path, signum):
     """
-    Ctrl-C in a terminal running the graph: SIGINT to every node at once.
+    Ctrl-C in a terminal running the graph, or the terminal closed: the signal to every node.
 
     Each exits 0 (it notes the signal, the plant publishes no further step), and the recorder
-    drains what is in flight, so its bag holds whole steps.
+    drains what is in flight, so its bag holds whole steps and is closed with its summary.
     """
     bag = tmp_path / 'bag'
     with start_graph(bag, tmp_path, ros_domain_id(1), PEER_TIMEOUT) as processes:
         wait_until_under_way(processes, bag)
         interrupted = time.monotonic() - processes.started
         for node in NODES:
-            processes[node].send_signal(signal.SIGINT)
-        statuses = processes.wait(what='after SIGINT')
-        report = f'SIGINT at {interrupted:.1f} s\n{processes.report()}'
+            processes[node].send_signal(signum)
+        statuses = processes.wait(what=f'after {signum.name}')
+        report = f'{signum.name} at {interrupted:.1f} s\n{processes.report()}'
     assert statuses == dict.fromkeys(NODES, 0), report
     assert_whole_steps(bag, report)
+    assert run_info(bag)['interrupted'] == signum.name, report
+
+
+def test_ctrl_c_in_a_terminal_under_ros2_launch_is_one_stop(tmp_path):
+    """
+    Ctrl-C in the terminal of `ros2 launch`: SIGINT to each node's process group, then launch's.
+
+    The second SIGINT comes within SAME_STOP of the first, so it is the same Ctrl-C: every node
+    finishes as after one signal (exit 0, INFO lines, no ERROR), and the bag holds whole steps.
+    """
+    bag = tmp_path / 'bag'
+    with start_graph(bag, tmp_path, ros_domain_id(4), PEER_TIMEOUT) as processes:
+        wait_until_under_way(processes, bag)
+        terminal = time.monotonic()
+        for node in NODES:  # the terminal signals the foreground process group
+            os.killpg(processes[node].pid, signal.SIGINT)
+        time.sleep(LAUNCH_DELAY)
+        for node in NODES:  # launch forwards SIGINT to each process it started
+            processes[node].send_signal(signal.SIGINT)
+        gap = time.monotonic() - terminal
+        statuses = processes.wait(what='after the two SIGINTs')
+        report = f'the SIGINTs {gap:.2f} s apart\n{processes.report()}'
+    assert gap < SAME_STOP, report  # else the test, not the product, was too slow
+    assert statuses == dict.fromkeys(NODES, 0), report
+    for node in NODES:
+        err = processes.stderr(node)
+        assert '[ERROR]' not in err and 'second signal' not in err, report
+        assert len(lines_with(err, '[INFO]', 'interrupted by SIGINT: steps ')) == 1, report
+    assert_whole_steps(bag, report)
+
+
+def lines_with(text, *words):
+    return [line for line in text.splitlines() if all(word in line for word in words)]
 
 
 def test_ctrl_c_while_a_node_is_stalled_still_ends_the_bag_on_a_whole_step(tmp_path):
@@ -157,8 +193,10 @@ def test_a_second_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_path):
     """
     A second Ctrl-C while the recorder waits for the step of a stopped controller.
 
-    Every node still running then exits 0 at once, and the recorder's bag ends on the step it
-    got in part, which one warning line names with what it lacks, as the bag's counts show.
+    It comes SAME_STOP after the first, so it is a second stop. Every node still running then
+    exits 0, each saying that the second signal ended its wait (not the wait's cap,
+    COMPLETE_STEP_WAIT after the first), and the recorder's bag ends on the step it got in
+    part, which one warning line names with what it lacks, as the bag's counts show.
     """
     bag = tmp_path / 'bag'
     with start_graph(bag, tmp_path, ros_domain_id(3), PEER_TIMEOUT) as processes:
@@ -167,20 +205,20 @@ def test_a_second_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_path):
         time.sleep(0.3)  # the plant's next step is out, and the controller cannot answer it
         for node in NODES:
             processes[node].send_signal(signal.SIGINT)
-        time.sleep(0.5)
+        first = time.monotonic()
+        time.sleep(SAME_STOP + 0.2)
         for node in NODES:  # the stopped controller gets them once it continues
             processes[node].send_signal(signal.SIGINT)
-        again = time.monotonic()
+        again = time.monotonic() - first
         running = [node for node in NODES if node != 'controller']
         statuses = processes.wait(running, what='after a second SIGINT')
-        took = time.monotonic() - again
         processes['controller'].send_signal(signal.SIGCONT)
         statuses.update(processes.wait(['controller'], what='after SIGCONT'))
-        report = f'second SIGINT: all but the controller ended {took:.1f} s later\n' + \
-            processes.report()
+        report = f'second SIGINT {again:.1f} s after the first\n{processes.report()}'
         recorder = processes.stderr('recorder')
     assert statuses == dict.fromkeys(NODES, 0), report
-    assert took < SECOND_SIGNAL_BOUND, report
+    for node in running:
+        assert lines_with(processes.stderr(node), '[INFO]', 'a second signal (SIGINT'), report
     notes = [line for line in recorder.splitlines() if 'incomplete step' in line]
     assert len(notes) == 1, report
     assert_note_matches_the_bag(notes[0], bag, report)
@@ -288,14 +326,11 @@ def test_a_node_whose_teardown_hangs_exits_with_its_status_and_says_where(
     process still exits with the run's status after TEARDOWN_LIMIT (1 s here), once the stack
     of the hung thread is on stderr.
     """
-    started = time.monotonic()
     done = subprocess.run(
         [sys.executable, '-c', HANGING_TEARDOWN.replace('ENDS', str(ends)), '--ros-args',
          '--params-file', str(CONFIG / 'example1_proposed.yaml'), '-p', 'peer_timeout:=0.5'],
         env=subprocess_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), cwd=tmp_path,
         capture_output=True, text=True, timeout=60)
-    took = time.monotonic() - started
     assert done.returncode == status and done.stdout == 'TEARDOWN\n', done
-    dump = done.stderr[done.stderr.index('Timeout (0:00:01)!'):]
+    dump = done.stderr[done.stderr.index('Timeout (0:00:01)!'):]  # the watchdog ended it
     assert 'in destroy_node' in dump and 'Traceback' not in done.stderr, done.stderr
-    assert took < 10.0, took

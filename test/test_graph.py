@@ -10,7 +10,7 @@ import sys
 import time
 
 from arm_ftc import topics
-from arm_ftc.analysis.run import load_run, run_parameters
+from arm_ftc.analysis.run import load_run, run_info, run_parameters
 from arm_ftc.bag.reader import bag_topics, read_bag
 from arm_ftc.blocks import simulate
 from arm_ftc.core.closed_loop import SIGNALS
@@ -282,7 +282,9 @@ def test_free_running_mode_holds_the_last_valid_command(config_path):
     assert result.final_ote < 0.05
 
 
-def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_leave_a_complete_bag(config_path, tmp_path, signum):
+    """SIGTERM, and SIGHUP (the terminal closed), stop `sim` as Ctrl-C does: the bag is whole."""
     bag = tmp_path / 'bag'
     run = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim',
                             '--params-file', config_path('example1_proposed'),
@@ -296,13 +298,14 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
                 f'no {STARTED_BYTES} bytes of bag after {START_TIMEOUT:g} s '
                 f'(exit status {run.poll()})')
             time.sleep(0.1)
-        run.send_signal(signal.SIGTERM)
+        run.send_signal(signum)
         out, _ = run.communicate(timeout=60)
     finally:
         run.kill()
         run.wait()
-    assert run.returncode == 128 + signal.SIGTERM
-    assert b'interrupted by SIGTERM' in out
+    assert run.returncode == 128 + signum
+    assert f'interrupted by {signum.name}'.encode() in out
+    assert run_info(bag)['interrupted'] == signum.name  # the recorder closed the bag
     recorded = load_run(bag)
     assert len(recorded.t) > 100
     oracle = simulate(resolve(run_parameters(bag)), steps=len(recorded.t))

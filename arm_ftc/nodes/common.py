@@ -569,10 +569,10 @@ def run_node(node_class, args=None):
     Run a node on its own (`ros2 run arm_ftc <node>`); return its exit status.
 
     The status is 2 on bad parameters or arguments, 1 on a fault during the run, 0 when the run
-    completes or a signal (SIGINT, SIGTERM) ends it, and 130 for a Ctrl-C during start-up,
-    before the node took over the signals (one line, no traceback; arm_ftc.entry guards the
-    imports). The arguments and parameters are checked before ROS starts (GraphParameters), so a
-    bad file or value is one line and no DDS participant is made; `-h` or `--help` prints the
+    completes or a signal (SIGINT, SIGTERM, SIGHUP) ends it, and 130 for a Ctrl-C during
+    start-up, before the node took over the signals (one line, no traceback; arm_ftc.entry
+    guards the imports). The arguments and parameters are checked before ROS starts
+    (GraphParameters), so a bad file or value is one line and no DDS participant is made; `-h` or `--help` prints the
     node's usage (arm_ftc.usage). The node is spun like the one-process runner spins the graph
     (arm_ftc.nodes.spinning): EventsExecutor in a worker thread, signals noted in the main
     thread. After a signal the plant publishes no further step and the other nodes answer what

@@ -13,7 +13,10 @@ in ways that shape this module:
   idle EventsExecutor returns from a timed spin.
 - rclpy's own signal handlers are off (SignalHandlerOptions.NO at init): a stop must end like a
   finished run, with the recorder's bag closed and indexed, not as a KeyboardInterrupt raised
-  somewhere inside a callback.
+  somewhere inside a callback. SIGINT, SIGTERM and SIGHUP (the terminal closed) all stop it so.
+- One Ctrl-C may come twice: in a terminal it signals the process group, and `ros2 launch`
+  forwards SIGINT to each node as well. A signal within SAME_STOP of the first is the same stop;
+  only a later one is a second signal (which ends the wait for the step under way).
 
 After a signal the worker winds down: it answers what is in flight (see drain), longer while
 the node's step is incomplete, and the main thread watches it. A worker whose spin has not
@@ -40,6 +43,12 @@ DRAIN_AFTER_SIGNAL = 0.4  # s at most that a signalled node answers what is in f
 # s at most that it goes on while its step is incomplete (node.incomplete()): longer than Fast
 # DDS's heartbeat period (3 s), after which a reliable writer sends a lost sample again
 COMPLETE_STEP_WAIT = 3.5
+# s after the first signal within which another is the same stop, not a second one: launch's
+# SIGINT follows the terminal's by milliseconds, up to some hundred on a loaded machine; a
+# user's deliberate second Ctrl-C, after seeing the first do nothing, comes later. STOP_BUDGET
+# after the first still catches a stuck callback.
+SAME_STOP = 1.0
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 class ExecutorStuck(Exception):
@@ -56,26 +65,31 @@ class Stopping:
     """
     What a worker and the main thread tell each other (in_worker).
 
-    The main thread counts the signals (`signals`; the first at `first_at`, the second at
-    `again_at`, time.monotonic). The worker notes `beat` each time a spin returns.
+    The main thread counts the signals: `seen` of them came, `signals` stops (those within
+    SAME_STOP of the first are one); the first at `first_at`, the second stop at `again_at`
+    (time.monotonic), its name `second`. The worker notes `beat` each time a spin
+    returns.
     """
 
     def __init__(self):
-        self.signals = 0
-        self.first_at = self.again_at = None
+        self.signals = self.seen = 0
+        self.first_at = self.again_at = self.second = None
         self.beat = time.monotonic()
 
     def is_set(self):
         """Tell whether a signal came."""
         return self.signals > 0
 
-    def note(self, signals, now):
-        """Note that `signals` have come by `now`."""
-        if self.first_at is None:
-            self.first_at = now
-        elif self.again_at is None:
-            self.again_at = now
-        self.signals = signals
+    def note(self, received, now):
+        """Note the signals `received` by `now` (their names, in order)."""
+        for name in received[self.seen:]:
+            if self.first_at is None:
+                self.first_at, self.signals = now, 1
+            elif now - self.first_at >= SAME_STOP:
+                if self.again_at is None:
+                    self.again_at, self.second = now, name
+                self.signals += 1
+        self.seen = len(received)
 
     def stuck(self, now, signals):
         """
@@ -92,7 +106,7 @@ class Stopping:
         if now - self.first_at > STOP_BUDGET + COMPLETE_STEP_WAIT:
             return ExecutorStuck(first, STOP_BUDGET + COMPLETE_STEP_WAIT)
         if self.again_at is not None and now - self.again_at > STOP_BUDGET:
-            return ExecutorStuck(first, STOP_BUDGET, f'a second signal, {signals[1]}')
+            return ExecutorStuck(first, STOP_BUDGET, f'a second signal, {self.second}')
         return None
 
 
@@ -115,7 +129,7 @@ def make_executor(context, kind='events'):
 @contextmanager
 def stop_signals():
     """
-    Note SIGINT and SIGTERM in the yielded list instead of raising, while the block runs.
+    Note STOP_SIGNALS (by name) in the yielded list instead of raising, while the block runs.
 
     Only in the main thread: elsewhere signals cannot be caught and the list stays empty.
     """
@@ -127,7 +141,7 @@ def stop_signals():
 
     saved = {}
     if threading.current_thread() is threading.main_thread():
-        saved = {s: signal.signal(s, note) for s in (signal.SIGINT, signal.SIGTERM)}
+        saved = {s: signal.signal(s, note) for s in STOP_SIGNALS}
     try:
         yield received
     finally:
@@ -166,7 +180,7 @@ def in_worker(work, interrupted, halt=None, every_second=None):
     notes in it a beat each time a spin returns: ExecutorStuck is raised (the worker is left
     running) when no spin returned for STOP_BUDGET after a signal, or when the work goes on
     STOP_BUDGET + COMPLETE_STEP_WAIT after the first signal, or STOP_BUDGET after a second
-    one. An exception of `work` is raised here.
+    stop (Stopping). An exception of `work` is raised here.
     """
     failure = []
     stop = Stopping()
@@ -182,10 +196,10 @@ def in_worker(work, interrupted, halt=None, every_second=None):
     shown = time.monotonic()
     while worker.is_alive():
         worker.join(0.05)
-        if len(interrupted) > stop.signals:
-            if not stop.signals and halt is not None:
+        if len(interrupted) > stop.seen:
+            if not stop.seen and halt is not None:
                 halt()
-            stop.note(len(interrupted), time.monotonic())
+            stop.note(interrupted, time.monotonic())
         if stop.signals and worker.is_alive():
             stuck = stop.stuck(time.monotonic(), interrupted)
             if stuck is not None:
@@ -209,7 +223,8 @@ def drain(spinner, node, halt=None, quiet=0.05, limit=2.0, stop=None):
     `progress()`) nothing new. After a signal (`stop` set) it lasts DRAIN_AFTER_SIGNAL from the
     signal at most, but goes on while the node is `incomplete()`, up to COMPLETE_STEP_WAIT: a
     step that a node the machine delayed, or a sample Fast DDS has yet to repair, completes
-    in the bag. Another signal ends it at once.
+    in the bag. A second stop (a signal SAME_STOP or more after the first) ends it at once, and
+    the node logs that it did.
     """
     if halt is not None:
         halt()
@@ -221,6 +236,10 @@ def drain(spinner, node, halt=None, quiet=0.05, limit=2.0, stop=None):
         if stop is not None:
             stop.beat = time.monotonic()
             if stop.signals > signals:
+                node.get_logger().info(
+                    f'a second signal ({stop.second}, '
+                    f'{stop.again_at - stop.first_at:.1f} s after the first): not waiting '
+                    'for what is still in flight')
                 return
         waiting = signals > 0 and node.incomplete()
         if waiting:

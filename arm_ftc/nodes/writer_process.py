@@ -45,9 +45,12 @@ class BackgroundBagWriter(Bag):
         self.mcap_path, self.metadata_path = prepare(self.directory, overwrite)
         path = os.pathsep.join(filter(None, (str(Path(__file__).resolve().parents[2]),
                                              os.environ.get('PYTHONPATH'))))
+        # In a process group of its own: a terminal's Ctrl-C or hangup, which signals the
+        # caller's group, does not reach it; it ends when the caller closes the pipe (or dies).
         self._process = subprocess.Popen(
             [sys.executable, '-c', 'from arm_ftc.nodes.writer_process import serve; serve()'],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, 'PYTHONPATH': path})
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env={**os.environ, 'PYTHONPATH': path},
+            process_group=0)
         try:
             fcntl.fcntl(self._process.stdin, fcntl.F_SETPIPE_SZ, 1 << 20)  # room for batches
         except OSError:
@@ -139,7 +142,7 @@ class BackgroundBagWriter(Bag):
 
 def serve():
     """Be a BackgroundBagWriter's writer process: make its calls, from stdin."""
-    for signum in (signal.SIGINT, signal.SIGTERM):  # the caller ends the bag, or its exit does
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the caller ends the bag
         signal.signal(signum, signal.SIG_IGN)
     bag, error = None, None
 
