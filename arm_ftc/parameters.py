@@ -112,10 +112,16 @@ _RUN = [
     Parameter('real_time_factor', 1.0, 'With lockstep false: simulated seconds per wall second.',
               'double', 'positive'),
     Parameter('peer_timeout', 5.0, "Wall seconds (steady clock) a node waits for a peer's "
-              'message before it reports the missing topic and stops, free-running too (plus a '
-              "step's wall period there). Before step 0 the plant waits this long for every "
-              'peer and names the missing ones; the other nodes wait twice as long for their '
-              'first message, so that the plant reports first.', 'double', 'positive'),
+              'message once the run has started before it reports the missing topic and stops, '
+              "free-running too (plus a step's wall period there).", 'double', 'positive'),
+    Parameter('startup_timeout', 0.0, 'Wall seconds the nodes wait for their peers before the '
+              'first step; 0: no deadline, as ROS nodes wait for their peers (each says every '
+              'few seconds what it waits for). With a deadline the plant then names the missing '
+              'topics and stops, and the other nodes wait peer_timeout longer for their first '
+              'message, so that the plant reports first. `arm-ftc sim` sets it to peer_timeout '
+              "and the launch file to 30 s, as they start every node; it is not in a bag's "
+              'parameter record, which is the same however the graph was started.', 'double',
+              'nonnegative'),
     Parameter('wait_for_recorder', False, 'The plant starts only once a recorder subscribes to '
               'every topic (the runner and the launch file set it when they record).', 'bool'),
 ]

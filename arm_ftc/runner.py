@@ -236,6 +236,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     _check_remaps(ros_args)
     graph = GraphParameters(arguments, overrides)
     config = graph.config()
+    if not config['startup_timeout']:
+        # The runner makes every node itself, so a peer that does not come is a fault of the
+        # run: the nodes keep a deadline before the first step too (see startup_timeout).
+        overrides['startup_timeout'] = config['peer_timeout']
+        graph = GraphParameters(arguments, overrides)
+        config = graph.config()
     if output is not None:
         check_bag_output(output, overwrite)
     with graph_context(arguments, join_network) as context:

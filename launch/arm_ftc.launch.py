@@ -22,6 +22,8 @@ from launch_ros.parameter_descriptions import ParameterValue
 
 PACKAGE = 'arm_ftc'
 GRAPH_NODES = ('plant', 'reference', 'command_filter', 'controller')
+STARTUP_TIMEOUT = 30.0  # s the nodes wait for their peers before the first step: five Python
+# processes starting at once on a loaded machine take some seconds each
 
 
 def generate_launch_description():
@@ -49,11 +51,14 @@ def generate_launch_description():
     # make the plant wait for a recorder that was not started), and the bag's parameter record
     # is the one `arm-ftc sim` writes.
     run = {'wait_for_recorder': ParameterValue(record, value_type=bool)}
-    nodes = [Node(package=PACKAGE, executable=executable, parameters=[params_file, run],
+    # Launch starts every node, so a peer that never comes is a fault: a deadline before the
+    # first step (nodes started by hand wait without one), which the parameter file may change.
+    startup = {'startup_timeout': STARTUP_TIMEOUT}
+    nodes = [Node(package=PACKAGE, executable=executable, parameters=[startup, params_file, run],
                   namespace=namespace, output='screen')
              for executable in GRAPH_NODES]
     nodes.append(Node(package=PACKAGE, executable='recorder', output='screen', namespace=namespace,
-                      parameters=[params_file, run,
+                      parameters=[startup, params_file, run,
                                   {'recorder.output': ParameterValue(output_dir, value_type=str)}],
                       condition=IfCondition(record)))
 

@@ -175,10 +175,11 @@ def test_free_running_run_ends_with_the_plant(record, config_path, tmp_path):
 
 
 @pytest.mark.parametrize('left_out, named', [
-    ('plant', 'clock (plant)'), ('reference', 'desired_joint_states (publisher reference)'),
-    ('command_filter', 'command_filter/output (publisher command_filter)'),
-    ('controller', 'effort_controller/commands (publisher controller)'),
-    ('recorder', 'controller/state (0 of 1 subscribers: recorder)')])
+    ('plant', '/clock (plant)'),
+    ('reference', '/desired_joint_states (publisher reference missing)'),
+    ('command_filter', '/command_filter/output (publisher command_filter missing)'),
+    ('controller', '/effort_controller/commands (publisher controller missing)'),
+    ('recorder', '/controller/state (subscriber recorder missing, 0 of 1)')])
 def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
     result = run_graph(config_path('example1_proposed'), {'duration': 0.2, 'peer_timeout': 0.5},
                        output=tmp_path / 'bag', leave_out=(left_out,))

@@ -10,6 +10,7 @@ on a clock of its own, and a process that hangs forever is what the others prove
 import io
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -201,6 +202,94 @@ def test_node_logs_start_progress_and_end(capfd):
     finally:
         rclpy.shutdown(context=context)
     assert 'step 500 of 2000 (25 %), real-time factor 0.25' in capfd.readouterr().err
+
+
+# -- waiting for peers ----------------------------------------------------------------------------
+
+def isolated_node(node_class, *ros_args):
+    """Yield a node of `node_class` alone in a context of its own (discovery off)."""
+    from arm_ftc.runner import graph_context
+    with graph_context(['--params-file', PARAMS, *ros_args]) as context:
+        node = node_class(context=context)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+
+
+def test_before_the_first_step_the_plant_waits_without_a_deadline(capfd):
+    """
+    Started by hand, the plant waits for its peers as long as it takes and says whom it lacks.
+
+    Every WAIT_LOG_PERIOD it names each topic's missing publisher or subscribers, by the name
+    the topic has after the namespace and remaps.
+    """
+    from arm_ftc.nodes.common import WAIT_LOG_PERIOD
+    from arm_ftc.nodes.plant import PlantNode
+    for node in isolated_node(PlantNode, '-r', '__ns:=/arm1', '-r', 'joint_states:=js'):
+        for waited in (1.0, WAIT_LOG_PERIOD + 0.1, WAIT_LOG_PERIOD + 1.0, 1e6):
+            node._gather_peers(waited)
+        assert not node.done and node.fault is None
+    lines = lines_with(capfd.readouterr().err, 'the graph still lacks')
+    assert len(lines) == 2, lines  # at WAIT_LOG_PERIOD, then 1e6 s: every period, not every check
+    assert lines[0].split('[arm1.plant]: ')[1].startswith(
+        'after 5 s the graph still lacks /arm1/clock (subscriber reference missing, 0 of 1); '
+        '/arm1/js (subscriber controller missing, 0 of 1); /arm1/desired_joint_states '
+        '(publisher reference missing; subscriber controller missing, 0 of 1);'), lines[0]
+    assert lines[0].endswith('waiting without a deadline before the first step '
+                             '(startup_timeout sets one)'), lines[0]
+
+
+def test_startup_timeout_is_a_deadline_for_the_first_peers(capfd):
+    """With startup_timeout the plant stops once it passed, naming it and what is missing."""
+    from arm_ftc.nodes.plant import PlantNode
+    for node in isolated_node(PlantNode, '-p', 'startup_timeout:=2.0', '-p', 'peer_timeout:=1.0'):
+        node._gather_peers(1.9)
+        assert node.fault is None
+        node._gather_peers(2.1)
+        assert node.fault.startswith('plant: after 2.1 s (startup_timeout 2 s) the graph still '
+                                     'lacks /clock (subscriber reference missing, 0 of 1); '), \
+            node.fault
+
+
+@pytest.mark.parametrize('startup, waited, fault', [
+    (0.0, 1e6, None),  # started by hand: no deadline before the first step
+    (2.0, 2.9, None),
+    (2.0, 3.1, 'controller: waited W s for /arm1/js (plant) and /arm1/desired_joint_states '
+               '(reference) before the first step (startup_timeout 2 s + peer_timeout 1 s)')])
+def test_the_other_nodes_wait_for_their_first_input_as_long(startup, waited, fault):
+    """Before its first input a node waits startup_timeout and then peer_timeout, or for ever."""
+    from arm_ftc.nodes.controller import ControllerNode
+    for node in isolated_node(ControllerNode, '-r', '__ns:=/arm1', '-r', 'joint_states:=js',
+                              '-p', f'startup_timeout:={startup}', '-p', 'peer_timeout:=1.0'):
+        node._since = time.monotonic() - waited
+        node._check_waiting()
+        assert node.fault == fault or re.sub(r'waited [0-9.]+ s', 'waited W s',
+                                             node.fault) == fault, node.fault
+
+
+def test_once_the_run_has_started_peer_timeout_applies():
+    """After the first input a node stops after peer_timeout, whatever startup_timeout says."""
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    for node in isolated_node(CommandFilterNode, '-p', 'peer_timeout:=1.0'):
+        node.wait_for(node.expecting)  # its first input came
+        node._since = time.monotonic() - 1.5
+        node._check_waiting()
+        assert node.fault.startswith('command_filter: waited 1.5 s for /command_filter/input '
+                                     '(controller) (peer_timeout 1 s)'), node.fault
+
+
+def test_a_one_node_remap_names_the_topic_and_the_node_it_lacks(config_path):
+    """
+    `-r controller:joint_states:=js` leaves /joint_states without the controller.
+
+    sim sets startup_timeout (to peer_timeout), so the plant stops and says so.
+    """
+    result = run_graph(config_path('example1_proposed'), {'duration': 0.1, 'peer_timeout': 0.5},
+                       ros_args=['-r', 'controller:joint_states:=js'])
+    assert result.fault.startswith('plant: after ') and result.fault.endswith(
+        '(startup_timeout 0.5 s) the graph still lacks /joint_states (subscriber controller '
+        'missing, 0 of 1)'), result.fault
 
 
 def test_sim_prints_progress_every_10_s_off_a_terminal():

@@ -48,6 +48,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a node run on its own
+WAIT_LOG_PERIOD = 5.0  # s of wall time between the lines of a node waiting for its first peers
 TEARDOWN_LIMIT = 5.0  # s for destroy_node and rclpy.shutdown once a node run on its own ended
 RECORDER = 'recorder'  # the recorder's node name: the reader each lockstep node stays for
 
@@ -87,6 +88,8 @@ class GraphNode(Node):
         self.expecting = None
         self._heard_any = False
         self._since = time.monotonic()
+        self._wait_logged = 0.0  # s of waiting for the first peers when that was last logged
+        self._resolving = None  # how resolved_names rewrites the topic names (made once)
         self._plant_seen = False
         # Wall-clock figures of the run (time.monotonic): from the node's first step to its end.
         self.started_at = self.ended_at = None
@@ -333,7 +336,56 @@ class GraphNode(Node):
 
     def awaited_inputs(self):
         """Return what the node waits for, as 'topic (publisher)', for the watchdog's report."""
-        return self.expecting
+        return self.resolved_names(self.expecting)
+
+    def resolved_names(self, text):
+        """Return `text` with each graph topic's name as this node resolves it (remaps, ns)."""
+        if self._resolving is None:
+            names = sorted((t.name for t in topics.TOPICS), key=len, reverse=True)
+            pattern = re.compile(r'(?<![\w/])(' + '|'.join(map(re.escape, names)) + r')(?![\w/])')
+            by_name = {t.name: self.resolved(t) for t in topics.TOPICS}
+            self._resolving = pattern, by_name
+        pattern, by_name = self._resolving
+        return pattern.sub(lambda found: by_name[found[1]], text or '')
+
+    def topic_gaps(self, topic):
+        """
+        Return what graph topic `topic` lacks, as [] or ['NAME (what is missing)'].
+
+        NAME is the topic as this node resolves it; what may be missing is its publisher, or
+        subscribers the graph expects (its nodes, and the recorder with wait_for_recorder),
+        named.
+        """
+        name = self.resolved(topic)
+        publishers, have = self.peer_counts(topic)
+        missing = []
+        if publishers < 1:
+            missing.append(f'publisher {topic.publisher} missing')
+        expected = topic.subscribers + ((RECORDER,) if self.recorder_readers else ())
+        if have < len(expected):
+            if self.bus is not None:
+                present = self.bus.readers[name]
+            else:
+                present = {i.node_name for i in self.get_subscriptions_info_by_topic(name)
+                           if i.qos_profile.reliability == ReliabilityPolicy.RELIABLE}
+            absent = [n for n in expected if n not in present] or expected
+            missing.append(f"subscriber{'s' if len(absent) > 1 else ''} {', '.join(absent)} "
+                           f'missing, {have} of {len(expected)}')
+        return [f"{name} ({'; '.join(missing)})"] if missing else []
+
+    def startup_deadline(self):
+        """Return the s a node waits for its peers before the first step (None: no deadline)."""
+        return self.config['startup_timeout'] or None
+
+    def log_waiting(self, waited, missing):
+        """Say, every WAIT_LOG_PERIOD, what is `missing` before the first step, after `waited`."""
+        if waited < self._wait_logged + WAIT_LOG_PERIOD:
+            return
+        self._wait_logged = waited
+        deadline = self.startup_deadline()
+        until = (f'up to startup_timeout, {deadline:g} s' if deadline is not None else
+                 'without a deadline before the first step (startup_timeout sets one)')
+        self.get_logger().info(f'after {waited:.0f} s {missing}: waiting {until}')
 
     def _check_waiting(self):
         if self.done:
@@ -345,14 +397,23 @@ class GraphNode(Node):
             self.get_logger().info('the plant left the graph: the run is over')
             self.done = True
             return
-        # Before the first input the plant is still gathering its peers and reports them itself,
-        # so the others give it twice the time.
-        limit = cfg['peer_timeout'] * (1 if self._heard_any else 2)
-        if not cfg['lockstep']:
-            limit += cfg['control_period'] / cfg['real_time_factor']  # a step's wall period
         waited = time.monotonic() - self._since
-        if waited > limit:
-            self.stop(f'{self.get_name()}: waited {waited:.1f} s for {self.awaited_inputs()}')
+        period = 0.0 if cfg['lockstep'] else cfg['control_period'] / cfg['real_time_factor']
+        if not self._heard_any:
+            # Before its first input the plant is still gathering its peers, which it reports
+            # itself; once it starts, the first input is due within peer_timeout.
+            deadline = self.startup_deadline()
+            if deadline is None:
+                self.log_waiting(waited, f'still no {self.awaited_inputs()}')
+            elif waited > deadline + cfg['peer_timeout'] + period:
+                self.stop(f'{self.get_name()}: waited {waited:.1f} s for '
+                          f'{self.awaited_inputs()} before the first step (startup_timeout '
+                          f"{deadline:g} s + peer_timeout {cfg['peer_timeout']:g} s)")
+            else:
+                self.log_waiting(waited, f'still no {self.awaited_inputs()}')
+        elif waited > cfg['peer_timeout'] + period:
+            self.stop(f'{self.get_name()}: waited {waited:.1f} s for {self.awaited_inputs()} '
+                      f"(peer_timeout {cfg['peer_timeout']:g} s)")
 
     def plant_left(self):
         """Tell whether the plant was in the graph and has left it (no joint_states publisher)."""
@@ -454,13 +515,21 @@ class GraphPublisher:
             send(data)
 
     def _readers_matched(self):
-        """Wait up to peer_timeout for the expected DDS readers; stop the node if none come."""
-        deadline = time.monotonic() + self.node.config['peer_timeout']
+        """
+        Wait up to peer_timeout for the expected DDS readers; stop the node if none come.
+
+        The first message of a node is its first step's (the plant starts once the graph shows
+        every reader), so this is a wait of the run, not of its start-up.
+        """
+        timeout = self.node.config['peer_timeout']
+        deadline = time.monotonic() + timeout
         while self.publisher.get_subscription_count() < self.expected + self._best_effort():
             if time.monotonic() > deadline:
-                self.node.stop(f'{self.node.get_name()}: {self.topic.name} has '
-                               f'{self.publisher.get_subscription_count()} of {self.expected} '
-                               f"subscribers after {self.node.config['peer_timeout']} s")
+                gaps = '; '.join(self.node.topic_gaps(self.topic)) or (
+                    f'{self.publisher.topic_name} ({self.publisher.get_subscription_count()} '
+                    f'of {self.expected} subscribers matched)')
+                self.node.stop(f'{self.node.get_name()}: after {timeout:g} s (peer_timeout) '
+                               f'its first message still lacks readers: {gaps}')
                 return False
             time.sleep(0.001)  # matching happens in the middleware's threads
         return True
@@ -569,24 +638,27 @@ def run_node(node_class, args=None):
     Run a node on its own (`ros2 run arm_ftc <node>`); return its exit status.
 
     The status is 2 on bad parameters or arguments, 1 on a fault during the run, 0 when the run
-    completes or a signal (SIGINT, SIGTERM, SIGHUP) ends it, and 130 for a Ctrl-C during
-    start-up, before the node took over the signals (one line, no traceback; arm_ftc.entry
-    guards the imports). The arguments and parameters are checked before ROS starts
-    (GraphParameters), so a bad file or value is one line and no DDS participant is made; `-h` or `--help` prints the
+    completes or a signal (SIGINT, SIGTERM, SIGHUP) ends it, and 130 for a Ctrl-C during start-up,
+    before the node took over the signals (one line, no traceback; arm_ftc.entry guards the
+    imports). The arguments and parameters are checked before ROS starts (GraphParameters), so a
+    bad file or value is one line and no DDS participant is made; `-h` or `--help` prints the
     node's usage (arm_ftc.usage). The node is spun like the one-process runner spins the graph
-    (arm_ftc.nodes.spinning): EventsExecutor in a worker thread, signals noted in the main
-    thread. After a signal the plant publishes no further step and the other nodes answer what
-    is in flight: the recorder closes its bag once its last step is whole (or after
-    spinning.COMPLETE_STEP_WAIT), and the others leave once it has (GraphNode.incomplete); a
-    second signal ends the wait at once. A signal ends the process within about a second when
-    nothing is delayed: if a callback does not return (spinning.ExecutorStuck), the recorder's
-    bag is closed from the main thread and the process exits with 128 + the signal's number. If
-    the teardown after the run (rcl node fini) has not ended within TEARDOWN_LIMIT, the process
-    writes the stacks of its threads and exits with the run's status (spinning.exit_if_hung).
+    (arm_ftc.nodes.spinning): EventsExecutor in a worker thread, signals noted in the main thread.
+    After a signal the plant publishes no further step and the other nodes answer what is in
+    flight: the recorder closes its bag once its last step is whole (or after
+    spinning.COMPLETE_STEP_WAIT), and the others leave once it has (GraphNode.incomplete); a second
+    signal (spinning.SAME_STOP or more after the first: launch forwards the terminal's SIGINT) ends
+    the wait at once. A signal ends the process within about a second when nothing is delayed: if a
+    callback does not return (spinning.ExecutorStuck), the recorder's bag is closed from the main
+    thread and the process exits with 128 + the signal's number. If the teardown after the run (rcl
+    node fini) has not ended within TEARDOWN_LIMIT, the process writes the stacks of its threads
+    and exits with the run's status (spinning.exit_if_hung).
 
-    The node logs one INFO line at start (what it waits for, the parameter file), one every
-    PROGRESS_PERIOD s of wall time while it runs, and one at its end (steps, sim time, wall
-    time, real-time factor; finished, interrupted or fault).
+    Before its first step a node waits for its peers without a deadline unless startup_timeout
+    sets one, saying every WAIT_LOG_PERIOD s what it still lacks; once the run has started,
+    peer_timeout applies. The node logs one INFO line at start (what it waits for, the
+    parameter file), one every PROGRESS_PERIOD s of wall time while it runs, and one at its end
+    (steps, sim time, wall time, real-time factor; finished, interrupted or fault).
     """
     name = node_class.node_name
     argv = list(sys.argv if args is None else args)

@@ -40,6 +40,7 @@ class InProcessBus:
         self.queue = deque()
         self.subscribers = defaultdict(list)  # resolved topic name -> callbacks taking the bytes
         self.publishers = Counter()  # resolved topic name -> graph publishers on it
+        self.readers = defaultdict(set)  # resolved topic name -> names of the nodes reading it
         self.clocks = Counter()  # resolved topic name -> ROS clocks it sets (use_sim_time)
         self._armed = self._delivering = False
         # A steady clock of its own: the EventsExecutor evaluates the timers of one clock
@@ -118,6 +119,7 @@ def connect(nodes):
                     Time(nanoseconds=clock_ns(data), clock_type=ClockType.ROS_TIME)))
         for subscription, callback in node.graph_subscriptions:
             bus.subscribers[subscription.topic_name].append(callback)
+            bus.readers[subscription.topic_name].add(node.get_name())
             node.destroy_subscription(subscription)
         node.graph_subscriptions = []
         for publisher in node.graph_publishers:

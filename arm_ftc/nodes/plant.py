@@ -84,18 +84,8 @@ class PlantNode(GraphNode):
         return None  # the plant makes every step; the others may skip
 
     def missing_peers(self):
-        """Return the topics still lacking their publisher or a subscriber, as 'topic (node)'."""
-        extra = self.recorder_readers
-        missing = []
-        for topic in topics.TOPICS:
-            publishers, have = self.peer_counts(topic)
-            if publishers < 1:
-                missing.append(f'{topic.name} (publisher {topic.publisher})')
-            need = len(topic.subscribers) + extra
-            if have < need:
-                readers = ', '.join(topic.subscribers + (('recorder',) if extra else ()))
-                missing.append(f'{topic.name} ({have} of {need} subscribers: {readers})')
-        return missing
+        """Return what the graph's topics still lack (GraphNode.topic_gaps), resolved names."""
+        return [gap for topic in topics.TOPICS for gap in self.topic_gaps(topic)]
 
     def other_graph(self):
         """
@@ -126,28 +116,46 @@ class PlantNode(GraphNode):
     def _check_peers(self):
         waited = time.monotonic() - self._last_progress
         if not self.started:
-            other = self.other_graph()
-            if other:
-                self.stop(f'plant: {other}')
-                return
-            missing = self.missing_peers()
-            settled = (self.bus is not None
-                       or other is not None and time.monotonic() - self._created >= self.settle)
-            if not missing and settled:
-                self.start()
-            elif waited > self.config['peer_timeout'] and missing:
-                self.stop(f'plant: no peer after {waited:.1f} s on ' + '; '.join(missing))
-            elif waited > self.config['peer_timeout']:
-                self.stop("plant: a publisher on the graph's topics still has no known node "
-                          f'after {waited:.1f} s (a DDS participant outside ROS?)')
+            self._gather_peers(waited)
         elif self.done or self.halted:
             return
         elif self.config['lockstep']:
             if waited > self.config['peer_timeout']:
-                self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
-                          f'(controller) at step {self.step_index}')
+                self.stop(f'plant: waited {waited:.1f} s for {self.awaited_command()} at step '
+                          f"{self.step_index} (peer_timeout {self.config['peer_timeout']:g} s)")
         else:
             self._check_free_running()
+
+    def _gather_peers(self, waited):
+        """
+        Start once every topic has its publisher and subscribers, after `waited` s of waiting.
+
+        Without startup_timeout the plant waits for them without a deadline, as ROS nodes wait
+        for their peers, and says every WAIT_LOG_PERIOD what is missing; with it, it stops once
+        that has passed, naming what was missing.
+        """
+        other = self.other_graph()
+        if other:
+            self.stop(f'plant: {other}')
+            return
+        missing = self.missing_peers()
+        settled = (self.bus is not None
+                   or other is not None and time.monotonic() - self._created >= self.settle)
+        if not missing and settled:
+            self.start()
+            return
+        missing = ('the graph still lacks ' + '; '.join(missing) if missing else
+                   "a publisher on the graph's topics still has no known node (a DDS "
+                   'participant outside ROS?)')
+        deadline = self.startup_deadline()
+        if deadline is not None and waited > deadline:
+            self.stop(f'plant: after {waited:.1f} s (startup_timeout {deadline:g} s) {missing}')
+        else:
+            self.log_waiting(waited, missing)
+
+    def awaited_command(self):
+        """Return the plant's input as 'topic (publisher)', its name resolved."""
+        return f'{self.resolved(topics.EFFORT_COMMANDS)} ({topics.EFFORT_COMMANDS.publisher})'
 
     def _check_free_running(self):
         """Stop when no command came for peer_timeout; say once when the plant falls behind."""
@@ -155,8 +163,8 @@ class PlantNode(GraphNode):
         now = time.monotonic()
         waited = now - (self._last_command or self.started_at)
         if waited > cfg['peer_timeout'] + cfg['control_period'] / cfg['real_time_factor']:
-            self.stop(f'plant: waited {waited:.1f} s for {topics.EFFORT_COMMANDS.name} '
-                      f'(controller) at step {self.step_index}')
+            self.stop(f'plant: waited {waited:.1f} s for {self.awaited_command()} at step '
+                      f"{self.step_index} (peer_timeout {cfg['peer_timeout']:g} s)")
             return
         factor = self.run_figures()['real_time_factor']
         if not self._slow_said and now - self.started_at > 1.0 and factor is not None and \

@@ -28,6 +28,9 @@ MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState':
 TOPICS_RECORD = 'arm_ftc.topics'  # {graph topic name: the name it was recorded under}
 REJECTED = '/rejected'  # a message filed under no step goes to '<topic>/rejected'
 RUN_INFO_FILE = 'run_info.yaml'
+# Not in the bag's parameter record: how the graph was started (by hand, by launch, by `sim`),
+# not what it computed, so that the same run records the same bag however it was started.
+NOT_RECORDED = ('startup_timeout',)
 
 
 class RecorderNode(GraphNode):
@@ -76,8 +79,9 @@ class RecorderNode(GraphNode):
         except OSError as error:
             raise ConfigError(f"cannot write the bag to {cfg['recorder.output']!r}: "
                               f'{error.strerror or error}') from None
+        recorded = {name: value for name, value in run.items() if name not in NOT_RECORDED}
         self.bag.add_metadata(CONFIG_RECORD,
-                              {'parameters_yaml': to_parameter_file(run, RUN_SECTIONS)})
+                              {'parameters_yaml': to_parameter_file(recorded, RUN_SECTIONS)})
         self.queues = {}
         self.written = {}
         self.clock_ns = 0
