@@ -71,6 +71,9 @@ class RunResult:
         """Return the one line `arm-ftc sim` prints at the end of a run."""
         status = (f'FAULT: {self.fault}' if self.fault else
                   f'interrupted by {self.interrupted}' if self.interrupted else 'finished')
+        if not self.steps:  # no figure of a run that did not start means anything
+            return (f'no step ran  executor {self.executor}  transport {self.transport}  '
+                    f'{status}')
         asked = '' if self.asked is None else f' (asked {self.asked:g})'
         skipped = ', '.join(f'{node} {count}' for node, count in self.skipped.items())
         skipped = f'  skipped steps: {skipped}' if skipped else ''
@@ -266,11 +269,14 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             def ends_run():
                 return plant.done
 
-        finished_at = []  # the run's wall time ends here, before what is in flight is drained
+        # The run's wall time, as GraphNode defines it: the steady clock from the plant's step 0
+        # to the end of the run (its last step, a fault, or the signal that stopped it), before
+        # what is in flight is drained.
+        finished_at = []
 
         def on_done(_node):
             if not finished.done() and (any(n.fault for n in nodes.values()) or ends_run()):
-                finished_at.append(time.perf_counter())
+                finished_at.append(time.monotonic())
                 finished.set_result(True)
 
         for node in list(nodes.values()) + extras:
@@ -278,14 +284,17 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 node.done_callbacks.append(on_done)
             spinner.add_node(node)
 
-        halt = plant.halt if plant is not None else None
+        def halt():  # the first signal
+            finished_at.append(time.monotonic())
+            if plant is not None:
+                plant.halt()
+
         every_second = None
         if progress is not None and plant is not None:
             every_second = partial(_report_progress, progress, plant, config.steps)
         # the last node a step reaches answers what is still in flight
         last = nodes.get('recorder') or (
             nodes.get('controller') if not config['lockstep'] else None)
-        start = time.perf_counter()
         with stop_signals() as interrupted:
             stuck = None
             try:
@@ -295,7 +304,9 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             except ExecutorStuck as error:
                 stuck = error
             finally:
-                wall = (finished_at[0] if finished_at else time.perf_counter()) - start
+                began = plant.started_at if plant is not None else None
+                wall = 0.0 if began is None else (
+                    (finished_at[0] if finished_at else time.monotonic()) - began)
                 steps = plant.step_index if plant is not None else 0
                 fault = fault_of(nodes)
                 signal_name = interrupted[0] if interrupted else ''

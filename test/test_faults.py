@@ -129,7 +129,11 @@ def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path, signum
         report = f'{signum.name} at {interrupted:.1f} s\n{processes.report()}'
     assert statuses == dict.fromkeys(NODES, 0), report
     assert_whole_steps(bag, report)
-    assert run_info(bag)['interrupted'] == signum.name, report
+    info = run_info(bag)
+    assert info['interrupted'] == signum.name, report
+    # one wall time: the recorder's end line and run_info.yaml, from its first step to the signal
+    (end,) = lines_with(processes.stderr('recorder'), f'interrupted by {signum.name}: steps ')
+    assert f"wall time {info['wall_time_s']:.3f} s" in end, (end, info)
 
 
 def test_ctrl_c_in_a_terminal_under_ros2_launch_is_one_stop(tmp_path):
@@ -328,7 +332,7 @@ def test_a_node_whose_teardown_hangs_exits_with_its_status_and_says_where(
     """
     done = subprocess.run(
         [sys.executable, '-c', HANGING_TEARDOWN.replace('ENDS', str(ends)), '--ros-args',
-         '--params-file', str(CONFIG / 'example1_proposed.yaml'), '-p', 'peer_timeout:=0.5'],
+         '--params-file', str(CONFIG / 'example1_proposed.yaml'), '-p', 'startup_timeout:=0.5'],
         env=subprocess_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), cwd=tmp_path,
         capture_output=True, text=True, timeout=60)
     assert done.returncode == status and done.stdout == 'TEARDOWN\n', done

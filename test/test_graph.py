@@ -184,6 +184,12 @@ def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
     result = run_graph(config_path('example1_proposed'), {'duration': 0.2, 'peer_timeout': 0.5},
                        output=tmp_path / 'bag', leave_out=(left_out,))
     assert result.fault and named in result.fault
+    # no figure of a run that made no step (real-time factor, final OTE) means anything
+    assert result.summary().startswith('no step ran  executor ') and 'FAULT: ' in \
+        result.summary(), result.summary()
+    if left_out != 'recorder':
+        info = run_info(tmp_path / 'bag')
+        assert (info['steps'], info['wall_time_s'], info['real_time_factor']) == (0, 0.0, None)
 
 
 class BadMessagePublisher:

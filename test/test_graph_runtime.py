@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 
+from arm_ftc import topics
 from arm_ftc.analysis.run import load_run, run_info
 from arm_ftc.bag.reader import bag_topics
 from arm_ftc.blocks import simulate
@@ -290,6 +291,44 @@ def test_a_one_node_remap_names_the_topic_and_the_node_it_lacks(config_path):
     assert result.fault.startswith('plant: after ') and result.fault.endswith(
         '(startup_timeout 0.5 s) the graph still lacks /joint_states (subscriber controller '
         'missing, 0 of 1)'), result.fault
+
+
+def test_log_level_debug_shows_the_steps_matched_and_the_bag_batches(tmp_path):
+    """`--log-level NODE:=debug`: each step a node matched and answered, the recorder's batches."""
+    done = subprocess.run(
+        [*ARM_FTC, 'sim', '--params-file', PARAMS, '--duration', '0.003', '--output',
+         str(tmp_path / 'bag'), '--ros-args', *[arg for node in NODES for arg in (
+             '--log-level', f'{node}:=debug')]],
+        env=subprocess_env(), capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    assert done.returncode == 0, done.stderr
+    debug = lines_with(done.stderr, '[DEBUG]')
+    for line in ('[plant]: step 2 of 3 made, tau [',
+                 '[controller]: step 2 of 3 answered (joint_states, desired_joint_states and '
+                 'the filter state of stamp 2000000 ns matched): tau [',
+                 '[reference]: answered step 2 of 3; next: /clock (plant)',
+                 '[command_filter]: answered step 2 of 3; next: /command_filter/input',
+                 '[recorder]: bag: 27 messages, t = 0.000 .. 0.002 s, handed to the writer '
+                 'process (3 steps written)'):
+        assert any(line in d for d in debug), (line, debug)
+
+
+def test_log_level_debug_shows_every_rejected_message_in_full(capfd):
+    """Free-running, a rejected message is an ERROR at most once a second, a DEBUG line each."""
+    from arm_ftc.messages import MessageError
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    from rclpy.logging import LoggingSeverity, set_logger_level
+    try:
+        for node in isolated_node(CommandFilterNode, '-p', 'lockstep:=false', '-r',
+                                  'command_filter/input:=alpha', '--log-level',
+                                  'command_filter:=debug'):
+            for k in range(3):
+                node.reject(MessageError(f'bad message {k}'), topics.FILTER_INPUT)
+    finally:
+        set_logger_level('command_filter', LoggingSeverity.INFO)
+    err = capfd.readouterr().err
+    assert len(lines_with(err, '[ERROR]')) == 1, err
+    assert [line.split('[command_filter]: ')[1] for line in lines_with(err, '[DEBUG]')] == [
+        f'rejected message {k + 1} on /alpha: bad message {k}' for k in range(3)], err
 
 
 def test_sim_prints_progress_every_10_s_off_a_terminal():

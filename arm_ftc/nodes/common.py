@@ -42,6 +42,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException
 from rclpy.executors import ExternalShutdownException
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -80,6 +81,10 @@ class GraphNode(Node):
         self.lockstep = self.config['lockstep']
         for warning in self.config.warnings:
             self.get_logger().warning(warning)
+        # DEBUG lines (`--log-level NODE:=debug`: each step matched, each rejected message, the
+        # recorder's batches) are made only when asked for: the step path runs thousands of
+        # times a second. The level is read once, here.
+        self.debug = self.get_logger().is_enabled_for(LoggingSeverity.DEBUG)
         self._done = False
         self.fault = None
         self.rejected = 0
@@ -91,7 +96,9 @@ class GraphNode(Node):
         self._wait_logged = 0.0  # s of waiting for the first peers when that was last logged
         self._resolving = None  # how resolved_names rewrites the topic names (made once)
         self._plant_seen = False
-        # Wall-clock figures of the run (time.monotonic): from the node's first step to its end.
+        # The run's wall time, one definition for the end line, run_info.yaml and sim: the steady
+        # clock (time.monotonic) from the node's first step (the plant's step 0, another node's
+        # first input) to the run's end: its last step, a fault, or the signal that stopped it.
         self.started_at = self.ended_at = None
         self.interrupted = ''  # the signal that stopped the node, if one did
         self.stuck = ''  # why the process was abandoned (spinning.ExecutorStuck), if it was
@@ -153,6 +160,11 @@ class GraphNode(Node):
         skipped = self.skipped_steps()
         return '' if skipped is None else f'skipped steps {skipped}'
 
+    def mark_ended(self):
+        """End the run's wall time now (a signal stopped the node), if it began and goes on."""
+        if self.ended_at is None and self.started_at is not None:
+            self.ended_at = time.monotonic()
+
     def run_figures(self):
         """Return steps, sim time, wall time and real-time factor of the node's run so far."""
         sim_ns = self.sim_time_ns()
@@ -180,10 +192,12 @@ class GraphNode(Node):
         if self.fault:
             outcome = 'fault'
         elif self.interrupted:
-            outcome = f'interrupted by {self.interrupted}' + (
-                ' before its first step' if self.started_at is None else '')
+            outcome = f'interrupted by {self.interrupted}'
         else:
             outcome = 'finished'
+        if self.started_at is None and not figures['steps']:  # no figure means anything
+            line = f'{outcome} before its first step: steps 0 of {self.steps}'
+            return f'{line}; {self.fault}' if self.fault else line
         factor, sim = figures['real_time_factor'], figures['sim_time_s']
         parts = [f"steps {figures['steps']} of {self.steps}",
                  'sim time ' + ('-' if sim is None else f'{sim:.3f} s'),
@@ -222,6 +236,9 @@ class GraphNode(Node):
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
         self.steps_answered += 1
+        if self.debug:
+            self.get_logger().debug(f'answered step {self.steps_answered - 1} of {self.steps}; '
+                                    f'next: {self.resolved_names(expecting)}')
         if self.steps_answered >= self.steps:
             self.done = True
         else:
@@ -443,6 +460,9 @@ class GraphNode(Node):
         message may be theirs.
         """
         self.rejected += 1
+        if self.debug:  # every one, in full: the lines below are throttled, or only the first
+            where = f' on {self.resolved(topic)}' if topic is not None else ''
+            self.get_logger().debug(f'rejected message {self.rejected}{where}: {error}')
         if not self.lockstep:
             self.get_logger().error(f'rejected message: {error}', throttle_duration_sec=1.0,
                                     throttle_time_source_type=self.steady_clock)
@@ -696,9 +716,14 @@ def run_node(node_class, args=None):
             # under way whole and has left, so that step completes in the bag. The recorder
             # also drains after a normal end, for the last messages of the others, and so does
             # every node of a free-running graph, whose end comes from the plant.
+            def stopped():  # the first signal: the run's wall time ends here
+                node.mark_ended()
+                if hasattr(node, 'halt'):
+                    node.halt()
+
             with stop_signals() as interrupted:
                 node.get_logger().info(node.start_line(params_files))
-                spin_until(spinner, finished, interrupted, getattr(node, 'halt', None),
+                spin_until(spinner, finished, interrupted, stopped,
                            drain_node=node, quiet=0.2,
                            drain_at_end=name == 'recorder' or not node.config['lockstep'])
         except ExternalShutdownException:

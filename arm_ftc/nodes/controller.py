@@ -181,6 +181,10 @@ class ControllerNode(GraphNode):
                                          (self.state_out, (c.x1_tilde, c.v1, c.v2, xi1))):
             publisher.publish(codec.encode(*rows, stamp_ns=stamp))
         self.steps_answered += 1
+        if self.debug:
+            self.get_logger().debug(f'step {stamp // self.period_ns} of {self.steps} answered '
+                                    f'(joint_states, desired_joint_states and the filter state '
+                                    f'of stamp {stamp} ns matched): tau {tau.tolist()}')
         if self.steps_answered >= self.steps:
             self.wait_for(AWAIT_FILTER)  # its answer to the last alpha1: then done
         elif self.step_stamp == self.last_stamp and not self.config['lockstep']:

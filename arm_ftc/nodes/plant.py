@@ -236,6 +236,8 @@ class PlantNode(GraphNode):
         if psi is not None:
             self.step_index += 1
             self._last_progress = time.monotonic()
+            if self.debug:
+                self.get_logger().debug(f'step {k} of {self.steps} made, tau {torque.tolist()}')
             if self.plant.effort_limit is not None and self.plant.saturated.any():
                 self.saturated_steps += 1
                 joints = ', '.join(

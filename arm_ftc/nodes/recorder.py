@@ -79,6 +79,8 @@ class RecorderNode(GraphNode):
         except OSError as error:
             raise ConfigError(f"cannot write the bag to {cfg['recorder.output']!r}: "
                               f'{error.strerror or error}') from None
+        if self.debug:
+            self.bag.on_batch = self._log_batch
         recorded = {name: value for name, value in run.items() if name not in NOT_RECORDED}
         self.bag.add_metadata(CONFIG_RECORD,
                               {'parameters_yaml': to_parameter_file(recorded, RUN_SECTIONS)})
@@ -194,9 +196,17 @@ class RecorderNode(GraphNode):
         if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
             self._check_done()
 
+    def _log_batch(self, messages, first_ns, last_ns):
+        self.get_logger().debug(f'bag: {messages} messages, t = {first_ns / 1e9:.3f} .. '
+                                f'{last_ns / 1e9:.3f} s, handed to the writer process '
+                                f'({self.steps_made()} steps written)')
+
     def _keep_apart(self, name, data, reason):
         """Record a message that is no step's on '<name>/rejected', and count it."""
         self.rejected += 1
+        if self.debug:
+            self.get_logger().debug(f'kept apart {self.rejected} on {name}{REJECTED} '
+                                    f'({len(data)} bytes): {reason}')
         self.get_logger().warning(f'kept apart on {name}{REJECTED}: {reason}',
                                   throttle_duration_sec=1.0,
                                   throttle_time_source_type=self.steady_clock)

@@ -56,6 +56,7 @@ class BackgroundBagWriter(Bag):
         except OSError:
             pass
         self._channels, self._rows, self._failed = {}, [], None
+        self.on_batch = None  # called with (messages, first time, last time) of each hand-over
         self._calls = queue.Queue(_QUEUED)
         self._sender = threading.Thread(target=self._pipe, daemon=True)
         self._sender.start()
@@ -91,6 +92,8 @@ class BackgroundBagWriter(Bag):
     def _hand_over(self):
         if self._rows:
             self._send('write_many', self._rows)
+            if self.on_batch is not None:
+                self.on_batch(len(self._rows), self._rows[0][2], self._rows[-1][2])
             self._rows = []
         if select.select([self._process.stdout], [], [], 0)[0]:
             self._reply()  # the writer process speaks unasked only when it failed: raises
