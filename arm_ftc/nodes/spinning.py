@@ -43,10 +43,10 @@ DRAIN_AFTER_SIGNAL = 0.4  # s at most that a signalled node answers what is in f
 # s at most that it goes on while its step is incomplete (node.incomplete()): longer than Fast
 # DDS's heartbeat period (3 s), after which a reliable writer sends a lost sample again
 COMPLETE_STEP_WAIT = 3.5
-# s after the first signal within which another is the same stop, not a second one: launch's
-# SIGINT follows the terminal's by milliseconds, up to some hundred on a loaded machine; a
-# user's deliberate second Ctrl-C, after seeing the first do nothing, comes later. STOP_BUDGET
-# after the first still catches a stuck callback.
+# s after the first signal within which another is the same stop, not a second one: launch
+# forwards the terminal's SIGINT as soon as its event loop runs, milliseconds later, some
+# hundred on a loaded machine; a user's deliberate second Ctrl-C, after seeing the first do
+# nothing, comes later. STOP_BUDGET after the first still catches a stuck callback.
 SAME_STOP = 1.0
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -67,8 +67,7 @@ class Stopping:
 
     The main thread counts the signals: `seen` of them came, `signals` stops (those within
     SAME_STOP of the first are one); the first at `first_at`, the second stop at `again_at`
-    (time.monotonic), its name `second`. The worker notes `beat` each time a spin
-    returns.
+    (time.monotonic), its name `second`. The worker notes `beat` each time a spin returns.
     """
 
     def __init__(self):
