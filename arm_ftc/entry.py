@@ -37,7 +37,9 @@ TARGETS = {
     'controller': 'arm_ftc.nodes.controller:main',
     'recorder': 'arm_ftc.nodes.recorder:main',
 }
-HELD = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)  # blocked while the module is imported
+# blocked while the module is imported (SIGHUP where there is one)
+HELD = tuple(getattr(signal, name) for name in ('SIGINT', 'SIGTERM', 'SIGHUP')
+             if hasattr(signal, name))
 
 
 def import_held(path):
@@ -45,10 +47,12 @@ def import_held(path):
     Import `path` ('module:function') with HELD blocked; return (function, first signal or None).
 
     The signals that came meanwhile are taken from the pending set, so none is delivered late.
-    Where signals cannot be blocked (not the main thread, no pthread_sigmask), import as is.
+    Where they cannot be held and taken back (no pthread_sigmask or sigtimedwait), import as is.
     """
     module, _, function = path.partition(':')
     try:
+        if not hasattr(signal, 'sigtimedwait'):  # not POSIX enough to take them back
+            raise AttributeError('sigtimedwait')
         before = signal.pthread_sigmask(signal.SIG_BLOCK, HELD)
     except (AttributeError, OSError, ValueError):
         return getattr(importlib.import_module(module), function), None

@@ -344,13 +344,15 @@ def test_launch_file_is_installed_and_starts_the_graph(workspace, tmp_path, monk
     for executable, node in nodes.items():
         assert node.kwargs['package'] == PACKAGE
         parameters = node.kwargs['parameters']
-        assert parameters[0] == params_file, executable
-        overrides = {k: v for p in parameters[1:] for k, v in p.items()}
-        unknown = set(overrides) - set(SCHEMA)
+        # a deadline before the first step, which the parameter file after it may change
+        startup, file = parameters[0], parameters[1]
+        assert startup['startup_timeout'] > 0 and file == params_file, executable
+        overrides = {k: v for p in parameters[2:] for k, v in p.items()}
+        unknown = (set(overrides) | set(startup)) - set(SCHEMA)
         assert not unknown, f'{executable}: unknown parameters {unknown}'
         assert overrides['wait_for_recorder'] == c['ParameterValue'](record, value_type=bool)
     recorder = nodes['recorder']
     assert recorder.kwargs['condition'] == c['IfCondition'](record)
     assert any('recorder.output' in p
-               for p in recorder.kwargs['parameters'][1:] if isinstance(p, dict))
+               for p in recorder.kwargs['parameters'][2:] if isinstance(p, dict))
     assert all('condition' not in nodes[name].kwargs for name in NODES)

@@ -48,7 +48,8 @@ COMPLETE_STEP_WAIT = 3.5
 # hundred on a loaded machine; a user's deliberate second Ctrl-C, after seeing the first do
 # nothing, comes later. STOP_BUDGET after the first still catches a stuck callback.
 SAME_STOP = 1.0
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ('SIGINT', 'SIGTERM', 'SIGHUP')
+                     if hasattr(signal, name))  # SIGHUP where there is one
 
 
 class ExecutorStuck(Exception):
