@@ -105,6 +105,8 @@ def cmd_sim(args):
     graph = GraphParameters(arguments, overrides)
     if not graph.files:
         raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
+    for warning in graph.warnings:
+        print(f'sim: warning: {warning}', file=sys.stderr)
     recorder = graph.view('recorder')
     output = None if args.no_record else (
         args.output or recorder.get('recorder.output') or default_output(graph.files[0]))

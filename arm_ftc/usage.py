@@ -29,7 +29,10 @@ def node_usage(node, doc=''):
             lines += [_wrapped(f'{t.name} ({t.type_name}): {t.content}', '  ', '      ')
                       for t in chosen]
             lines.append('')
-    lines.append(f"parameters, from the sections '{node}' and '/**' of FILE and from -p:")
+    lines.append(_wrapped(
+        f"parameters, from the sections '{node}' and '/**' of FILE and from -p (under a "
+        f"namespace, from '/NS/{node}' or '/**/{node}': rcl gives a section '{node}' to "
+        f"/{node} only):", ''))
     for parameter in parameters_of(*NODES[node]):
         default = 'required' if parameter.required else f'default {parameter.default!r}'
         rule = f'; {parameter.constraint}' if parameter.constraint else ''

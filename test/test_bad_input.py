@@ -495,6 +495,27 @@ def test_every_executable_answers_help_without_starting_a_node():
         status, out, err = main_of(name, *argv)
         assert status == 0 and err == [] and out[0].startswith('usage: arm-ftc '), name
     assert '--ros-args' in '\n'.join(main_of('sim', '--help')[1])
+    help_text = ' '.join(main_of('controller', '--help')[1])
+    assert "under a namespace, from '/NS/controller' or '/**/controller': rcl gives a section " \
+        "'controller' to /controller only" in help_text, help_text
+
+
+def test_a_section_that_no_node_of_the_run_reads_is_a_warning(tmp_path):
+    """Under a namespace a section `controller:` is rcl's /controller: nobody reads it."""
+    from arm_ftc.parameters import GraphParameters
+    extra = tmp_path / 'extra.yaml'
+    extra.write_text('controller:\n  ros__parameters:\n    controller.k1: 12.0\n')
+    arguments = ['--params-file', str(EXAMPLE), '--params-file', str(extra)]
+    assert GraphParameters(arguments).warnings == []
+    moved = GraphParameters([*arguments, '-r', '__ns:=/arm1'])
+    assert moved.warnings == [
+        f"section 'controller' of {str(extra)!r} matches no node of this run (/arm1/plant, "
+        '/arm1/reference, /arm1/command_filter, /arm1/controller, /arm1/recorder), so none '
+        "reads it: for node 'controller' here write '/arm1/controller' or '/**/controller'"]
+    assert moved.view('controller')['controller.k1'] != 12.0  # as rcl: the section is ignored
+    extra.write_text('/**/controller:\n  ros__parameters:\n    controller.k1: 12.0\n')
+    moved = GraphParameters([*arguments, '-r', '__ns:=/arm1'])
+    assert moved.warnings == [] and moved.view('controller')['controller.k1'] == 12.0
 
 
 def test_descriptors_carry_the_ranges_and_rules(monkeypatch):

@@ -708,6 +708,8 @@ def run_node(node_class, args=None):
             finished.set_result(True)
         spinner.add_node(node)
         node.log_run = True
+        for warning in graph.warnings:  # a section for this node that rcl gives to none
+            node.get_logger().warning(warning)
         node.wall_timer(PROGRESS_PERIOD, node.log_progress)
         interrupted = []
         try:

@@ -176,14 +176,22 @@ class GraphParameters:
         return [node for node in NODES if pattern.fullmatch(self.fqn[node])]
 
     def _check(self):
+        self.warnings = []  # what is accepted but likely not meant: said, not refused
         for key, values in self.entries.items():
             leaf = key.rstrip('/').rsplit('/', 1)[-1]
+            where = next(iter(values.values()))[1] if values else f'section {key!r}'
             if leaf not in ('*', '**') and leaf not in self.names:
-                where = next(iter(values.values()))[1] if values else f'section {key!r}'
                 close = difflib.get_close_matches(leaf, self.names, n=1)
                 hint = f'; did you mean {close[0]!r}?' if close else ''
                 raise ConfigError(f'{where} is for no node of the graph '
                                   f"({', '.join(self.names)}){hint}")
+            if values and not self._matched(key):
+                # rcl's rule: a key without a namespace is the root namespace's node
+                node = self.names.get(leaf)
+                hint = (f": for node {node!r} here write '{self.fqn[node]}' or '/**/{leaf}'"
+                        if node else '')
+                self.warnings.append(f"{where} matches no node of this run "
+                                     f"({', '.join(self.fqn.values())}), so none reads it{hint}")
             for name, (_, where) in values.items():
                 check_known(name)
                 if name.startswith(ROS_OWNED_PREFIXES):
