@@ -32,7 +32,7 @@ def node_usage(node, doc=''):
     lines.append(_wrapped(
         f"parameters, from the sections '{node}' and '/**' of FILE and from -p (under a "
         f"namespace, from '/NS/{node}' or '/**/{node}': rcl gives a section '{node}' to "
-        f"/{node} only):", ''))
+        f'/{node} only):', ''))
     for parameter in parameters_of(*NODES[node]):
         default = 'required' if parameter.required else f'default {parameter.default!r}'
         rule = f'; {parameter.constraint}' if parameter.constraint else ''

@@ -190,7 +190,7 @@ class GraphParameters:
                 node = self.names.get(leaf)
                 hint = (f": for node {node!r} here write '{self.fqn[node]}' or '/**/{leaf}'"
                         if node else '')
-                self.warnings.append(f"{where} matches no node of this run "
+                self.warnings.append(f'{where} matches no node of this run '
                                      f"({', '.join(self.fqn.values())}), so none reads it{hint}")
             for name, (_, where) in values.items():
                 check_known(name)
