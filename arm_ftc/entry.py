@@ -42,29 +42,28 @@ HELD = tuple(getattr(signal, name) for name in ('SIGINT', 'SIGTERM', 'SIGHUP')
              if hasattr(signal, name))
 
 
-def import_held(path):
+def held(load):
     """
-    Import `path` ('module:function') with HELD blocked; return (function, first signal or None).
+    Call `load()` with HELD blocked; return (its value, the first signal that came, or None).
 
     The signals that came meanwhile are taken from the pending set, so none is delivered late.
-    Where they cannot be held and taken back (no pthread_sigmask or sigtimedwait), import as is.
+    Where they cannot be held and taken back (no pthread_sigmask or sigtimedwait), call as is.
     """
-    module, _, function = path.partition(':')
     try:
         if not hasattr(signal, 'sigtimedwait'):  # not POSIX enough to take them back
             raise AttributeError('sigtimedwait')
         before = signal.pthread_sigmask(signal.SIG_BLOCK, HELD)
     except (AttributeError, OSError, ValueError):
-        return getattr(importlib.import_module(module), function), None
+        return load(), None
     try:
-        main = getattr(importlib.import_module(module), function)
+        value = load()
     finally:
         pending = signal.sigpending() & set(HELD)
         for _ in pending:
             signal.sigtimedwait(pending, 0)
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
     first = signal.SIGINT if signal.SIGINT in pending else min(pending, default=None)
-    return main, first
+    return value, first
 
 
 def interrupted_line(name, signum, when='while starting'):
@@ -76,13 +75,23 @@ def interrupted_line(name, signum, when='while starting'):
 
 def launch(name):
     """Import the main of console script `name` and run it; return its exit status."""
+    module, _, function = TARGETS[name].partition(':')
+
+    def load():
+        # a middleware rcl cannot load ends the process as rclpy is imported: check it before
+        problem = importlib.import_module('arm_ftc.paths').middleware_problem()
+        return problem, None if problem else getattr(importlib.import_module(module), function)
+
     try:
-        main, pending = import_held(TARGETS[name])
+        (problem, main), pending = held(load)
     except KeyboardInterrupt:  # signals could not be held
-        pending = signal.SIGINT
+        problem, main, pending = None, None, signal.SIGINT
     if pending is not None:
         print(interrupted_line(name, pending), file=sys.stderr)
         return 128 + pending
+    if problem:
+        print(f'{name}: {problem}', file=sys.stderr)
+        return 2
     noted = []
     previous = signal.getsignal(signal.SIGINT)
 

@@ -69,6 +69,7 @@ class Run:
         """Draw this run's figures into `out`; with `arm` and a URDF model, the arm's too."""
         paths = figures.run_figures(self.trajectory, out, name=self.name,
                                     joint_names=self.model.joint_names,
+                                    joint_units=self.metrics.joint_units,
                                     parameter_names=self.model.parameter_names,
                                     theta_true=self.model.theta, band=band, start=start)
         if arm and hasattr(self.model, 'skeleton'):
@@ -98,10 +99,10 @@ def _roman(number):
 
 def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     """Load a bag into a Run; ReportError if it is not a readable arm_ftc bag."""
-    from arm_ftc.analysis.run import load_run, run_info
+    from arm_ftc.analysis.run import load_run, run_info, RunError
     from arm_ftc.bag.reader import bag_files, bag_metadata, BagError
-    from arm_ftc.nodes.recorder import CONFIG_RECORD
-    from arm_ftc.parameters import from_parameter_file, make_run_model
+    from arm_ftc.nodes.recorder import CONFIG_RECORD, TOPICS_RECORD
+    from arm_ftc.parameters import ConfigError, from_parameter_file, make_run_model
     path = Path(bag)
     if not path.exists():
         raise ReportError(f'{bag}: no such file or directory')
@@ -109,37 +110,97 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
         bag_files(path)
     except FileNotFoundError:
         raise ReportError(f'{bag}: not a bag (no .mcap file in it)') from None
+    except BagError as error:  # a metadata.yaml that is not rosbag2's, or names a lost file
+        raise ReportError(str(error)) from None
     try:
-        record = bag_metadata(path).get(CONFIG_RECORD)
+        records = bag_metadata(path)
     except BagError as error:  # says what is wrong, and what to do
         raise ReportError(str(error)) from None
     except Exception as error:  # mcap raises its own errors, struct.error, ... on a non-MCAP file
         raise ReportError(f'{bag}: not a readable MCAP bag ({_one_line(error)})') from None
+    record = records.get(CONFIG_RECORD)
+    if (record is None or 'parameters_yaml' not in record) and TOPICS_RECORD in records:
+        raise ReportError(  # recorded by arm_ftc (it has the recorder's topic record)
+            f"{bag}: a bag of arm_ftc without its {CONFIG_RECORD} metadata record (the run's "
+            'parameters), lost to damage before `arm-ftc recover`; the report needs them')
     if record is None or 'parameters_yaml' not in record:
         raise ReportError(
             f'{bag}: no {CONFIG_RECORD} metadata record; not a bag recorded by arm_ftc')
     try:
         text = record['parameters_yaml']
         parameters = from_parameter_file(text)
-        model = make_run_model(parameters, robot_description(path))
+        description = robot_description(path)
+        try:
+            model = make_run_model(parameters, description)
+        except ConfigError as error:
+            if description is None:
+                raise
+            raise ReportError(f"{bag}: its robot_description is not the arm of the run's "
+                              f'parameters ({_one_line(error)}): the bag holds two runs; record '
+                              'the run again') from None
         trajectory = load_run(path)
     except ReportError:
         raise
     except BagError as error:
         raise ReportError(str(error)) from None
+    except RunError as error:
+        raise ReportError(f'{bag}: {error}') from None
     except Exception as error:
         raise ReportError(f'{bag}: cannot read the run ({_one_line(error)})') from None
     if len(trajectory.t) == 0:
         raise ReportError(f'{bag}: the bag holds no complete step')
-    info = dict(run_info(path))
+    if list(model.joint_names) != trajectory.joint_names:
+        raise ReportError(
+            f'{bag}: its robot_description is of another arm than its joint_states (joints '
+            f'{_names(model.joint_names)} against {_names(trajectory.joint_names)}): the bag '
+            'holds two runs; record the run again')
+    try:
+        info = dict(run_info(path))
+    except Exception as error:  # a run_info.yaml that is not the runner's
+        raise ReportError(f'{bag}: its run_info.yaml cannot be read ({_one_line(error)}); move '
+                          'it away') from None
     kept_apart = kept_apart_counts(path)
     if kept_apart:
         info['kept_apart'] = kept_apart
     name = name or (path.name if path.is_dir() else path.stem)
+    # Free-running, a node skips the steps it falls behind on: rows missing there are no gap.
+    lockstep = parameters.get('lockstep', True) is not False
     metrics = run_metrics(trajectory, band=band, start=start, name=name,
                           joint_names=model.joint_names, parameter_names=model.parameter_names,
-                          run_info=info, model=parameters.get('model', ''))
+                          run_info=info, model=parameters.get('model', ''),
+                          joint_units=getattr(model, 'joint_units', ()),
+                          period=parameters['control_period'] if lockstep else None)
+    metrics.partial = partial_run(metrics, info, parameters)
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
+
+
+def _names(names, most=6):
+    """Return a list of names for a message, cut after `most`."""
+    names = list(names)
+    shown = ', '.join(names[:most]) + (f', ... ({len(names)} in all)' if len(names) > most else '')
+    return f'[{shown}]'
+
+
+def partial_run(metrics, info, parameters):
+    """
+    Return why the bag holds only part of its run ('' when it holds all of it or faulted).
+
+    The runner's run_info.yaml names the signal that interrupted a run; a bag without the
+    configured number of steps from step 0 (recovered, or cut) is partial too, in lockstep (a
+    free-running node skips steps). A run that faulted stopped early: the STOPPED row says so.
+    """
+    period, duration = parameters['control_period'], parameters['duration']
+    configured = int(round(duration / period))
+    if metrics.stop_reason or info.get('fault'):
+        return ''
+    if info.get('interrupted'):
+        return (f"interrupted by {info['interrupted']} after {info.get('steps', metrics.steps)} "
+                f'of {configured} steps ({duration:g} s)')
+    if metrics.steps < configured and parameters.get('lockstep', True) is not False:
+        return (f"the bag holds {metrics.steps} of the run's {configured} steps (t = "
+                f'{metrics.start_time:.6g} .. {metrics.end_time:.6g} s of {duration:g} s): a '
+                'recovered or cut recording')
+    return ''
 
 
 def kept_apart_counts(bag):
@@ -191,8 +252,15 @@ def _speed(m):
 
 def format_run(m):
     """Format the human-readable metrics table of one run."""
-    header = f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)"
+    header = (f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = {m.start_time:.4g} .. "
+              f'{m.end_time:.4g} s)')
     rows = [('run', header)]
+    if m.partial:
+        rows.append(('PARTIAL', m.partial))
+    if m.gaps:
+        rows.append(('MISSING STEPS', '; '.join(
+            f't = {first:.6g} .. {last:.6g} s ({count} steps)' for first, last, count in m.gaps)
+            + ': the metrics cover the steps the bag holds, not the steps in a gap'))
     if m.stop_reason or m.wall.get('fault'):
         rows.append(('STOPPED', f'after step {m.steps - 1} (t = {m.end_time:.6g} s), the last '
                      f"the bag holds whole: {m.stop_reason or m.wall.get('fault')}"))
@@ -201,19 +269,25 @@ def format_run(m):
                  for topic, count in m.wall.get('kept_apart', {}).items()]
     if rejected:
         rows.append(('rejected messages', '; '.join(rejected)))
+    unit = m.ote_unit
     rows += [
-        (f'settling time (band {m.band:g} rad)', _settling(m)),
-        ('max OTE (whole run)', fmt(m.max_ote, 'rad')),
-        ('final OTE', fmt(m.final_ote, 'rad')),
-        (f'steady RMS OTE (t >= {m.start:g} s)', fmt(m.steady_rms, 'rad')),
-        (f'steady max OTE (t >= {m.start:g} s)', fmt(m.steady_max, 'rad')),
+        (f'settling time (band {m.band:g} {unit})', _settling(m)),
+        ('max OTE (whole run)', fmt(m.max_ote, unit)),
+        ('final OTE', fmt(m.final_ote, unit)),
+        (f'steady RMS OTE (t >= {m.start:g} s)', fmt(m.steady_rms, unit)),
+        (f'steady max OTE (t >= {m.start:g} s)', fmt(m.steady_max, unit)),
     ]
+    if ' and ' in unit:
+        prismatic = [j for j, u in zip(m.joint_names, m.joint_units) if u == 'm']
+        rows.append(('  note', f"OTE mixes rad and m: {', '.join(prismatic)} "
+                               f"{'is' if len(prismatic) == 1 else 'are'} prismatic (m)"))
     if not m.steady_complete:
         rows.append(('  note', m.steady_note))
     rows.append(('wall clock', _speed(m)))
     width = max(len(r[0]) for r in rows)
     lines = [f'{k:<{width}}  {v}' for k, v in rows]
-    joints = [('', m.joint_names), (f'RMS error t >= {m.start:g} s (rad)', m.joint_rms),
+    joints = [('', m.joint_names), ('unit', m.joint_units or ['rad'] * len(m.joint_names)),
+              (f'RMS error t >= {m.start:g} s', m.joint_rms),
               ('peak |tau| (N m)', m.tau_peak), ('RMS tau (N m)', m.tau_rms),
               ('peak |psi| (N m)', m.psi_peak), ('RMS psi (N m)', m.psi_rms)]
     per_joint = [(k, [v if isinstance(v, str) else fmt(v) for v in values])
@@ -238,10 +312,10 @@ def _grid(rows):
 COMPARE_ROWS = (
     ('controller', lambda r: r.controller_label),
     ('settling time', lambda r: _settling(r.metrics)),
-    ('steady RMS OTE', lambda r: fmt(r.metrics.steady_rms, 'rad')),
-    ('steady max OTE', lambda r: fmt(r.metrics.steady_max, 'rad')),
-    ('max OTE', lambda r: fmt(r.metrics.max_ote, 'rad')),
-    ('final OTE', lambda r: fmt(r.metrics.final_ote, 'rad')),
+    ('steady RMS OTE', lambda r: fmt(r.metrics.steady_rms, r.metrics.ote_unit)),
+    ('steady max OTE', lambda r: fmt(r.metrics.steady_max, r.metrics.ote_unit)),
+    ('max OTE', lambda r: fmt(r.metrics.max_ote, r.metrics.ote_unit)),
+    ('final OTE', lambda r: fmt(r.metrics.final_ote, r.metrics.ote_unit)),
     ('peak |tau|', lambda r: fmt(r.metrics.peak_tau, 'N m')),
     ('peak |psi|', lambda r: fmt(r.metrics.peak_psi, 'N m')),
     ('steps', lambda r: str(r.metrics.steps)),
@@ -301,14 +375,26 @@ def compare(bags, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
     if not bags:
         raise ReportError('give at least one bag')
     runs = [load(b, band=band, start=start, name=n) for b, n in zip(bags, unique_names(bags))]
-    out = Path(out) if out is not None else Path(bags[0]).resolve().parent / 'compare'
+    if out is not None:
+        path = Path(out) / 'ote_compare.png'
+    else:  # one parent may hold several comparisons: each set of runs has its own figure
+        path = Path(bags[0]).resolve().parent / 'compare' / f'{comparison_name(runs)}.png'
     if len(runs) <= 3:
         title = 'Output tracking error: ' + ', '.join(r.name for r in runs)
     else:
         title = 'Output tracking error'
-    path = figures.compare_figure([(r.name, r.trajectory) for r in runs],
-                                  out / 'ote_compare.png', title=title, band=band)
+    path = figures.compare_figure([(r.name, r.trajectory) for r in runs], path, title=title,
+                                  band=band)
     return runs, path
+
+
+def comparison_name(runs):
+    """Return a file name for the comparison of `runs`: their names, or a digest of long lists."""
+    import hashlib
+    names = '_vs_'.join(re.sub(r'[^A-Za-z0-9_.-]', '_', r.name) for r in runs)
+    if len(names) > 100:
+        names = names[:90] + '_' + hashlib.sha1(names.encode()).hexdigest()[:8]
+    return f'ote_{names}'
 
 
 def config_directory():
