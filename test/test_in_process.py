@@ -108,5 +108,7 @@ def test_a_message_chain_leaves_the_executor_to_timers_between_batches(host):
     spin_until(host, lambda: bool(halted) and not bus.queue)
     assert at_halt, 'the timer never fired'
     timer.cancel()
-    assert in_process.BATCH < at_halt[0] < cap  # the timer fired while the chain ran, batches in
+    # the timer fired while the chain ran, between two batches (after the first, on a loaded
+    # machine, where a batch outlasts the timer's period)
+    assert in_process.BATCH <= at_halt[0] < cap and at_halt[0] % in_process.BATCH == 0, at_halt
     assert delivered[0] - at_halt[0] <= 1  # and stopped at once: one message was in flight
