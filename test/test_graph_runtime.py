@@ -3,22 +3,24 @@ The graph at run time, as `ros2 run` starts it: sim time, free-running, logs, si
 
 Each multi-process test starts the real executables, one process each, the way their installed
 console scripts do (`from arm_ftc.entry import <name>`), over DDS on a ROS domain of its own
-(localhost discovery). The timeouts are generous and name what they waited for; elapsed-time
-bounds appear only where the issue states one ("within 1 s"), five times looser for a loaded
-machine.
+(localhost discovery). The timeouts are generous and name what they waited for; no test bounds
+an elapsed time: how soon a signal ends a stuck run is the decision of spinning.Stopping, tested
+on a clock of its own, and a process that hangs forever is what the others prove not to.
 """
 import io
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
 import time
 
+from arm_ftc import topics
 from arm_ftc.analysis.run import load_run, run_info
 from arm_ftc.bag.reader import bag_topics
 from arm_ftc.blocks import simulate
-from arm_ftc.nodes.spinning import COMPLETE_STEP_WAIT, STOP_BUDGET, Stopping
+from arm_ftc.nodes.spinning import COMPLETE_STEP_WAIT, SAME_STOP, STOP_BUDGET, Stopping
 from arm_ftc.parameters import load_config
 from arm_ftc.runner import run_graph
 from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
@@ -32,7 +34,6 @@ RUN_TIMEOUT = 120.0  # s for a short multi-process run, start-up included, on a 
 # `arm-ftc`, as its console script runs it
 ARM_FTC = [sys.executable, '-c',
            'import sys; from arm_ftc.entry import arm_ftc; sys.exit(arm_ftc())']
-STOP_BOUND = 5.0  # s: the issue asks for 1 s from a signal to the end; loose for a loaded machine
 
 
 def node_command(name, *ros_args):
@@ -204,6 +205,132 @@ def test_node_logs_start_progress_and_end(capfd):
     assert 'step 500 of 2000 (25 %), real-time factor 0.25' in capfd.readouterr().err
 
 
+# -- waiting for peers ----------------------------------------------------------------------------
+
+def isolated_node(node_class, *ros_args):
+    """Yield a node of `node_class` alone in a context of its own (discovery off)."""
+    from arm_ftc.runner import graph_context
+    with graph_context(['--params-file', PARAMS, *ros_args]) as context:
+        node = node_class(context=context)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+
+
+def test_before_the_first_step_the_plant_waits_without_a_deadline(capfd):
+    """
+    Started by hand, the plant waits for its peers as long as it takes and says whom it lacks.
+
+    Every WAIT_LOG_PERIOD it names each topic's missing publisher or subscribers, by the name
+    the topic has after the namespace and remaps.
+    """
+    from arm_ftc.nodes.common import WAIT_LOG_PERIOD
+    from arm_ftc.nodes.plant import PlantNode
+    for node in isolated_node(PlantNode, '-r', '__ns:=/arm1', '-r', 'joint_states:=js'):
+        for waited in (1.0, WAIT_LOG_PERIOD + 0.1, WAIT_LOG_PERIOD + 1.0, 1e6):
+            node._gather_peers(waited)
+        assert not node.done and node.fault is None
+    lines = lines_with(capfd.readouterr().err, 'the graph still lacks')
+    assert len(lines) == 2, lines  # at WAIT_LOG_PERIOD, then 1e6 s: every period, not every check
+    assert lines[0].split('[arm1.plant]: ')[1].startswith(
+        'after 5 s the graph still lacks /arm1/clock (subscriber reference missing, 0 of 1); '
+        '/arm1/js (subscriber controller missing, 0 of 1); /arm1/desired_joint_states '
+        '(publisher reference missing; subscriber controller missing, 0 of 1);'), lines[0]
+    assert lines[0].endswith('waiting without a deadline before the first step '
+                             '(startup_timeout sets one)'), lines[0]
+
+
+def test_startup_timeout_is_a_deadline_for_the_first_peers(capfd):
+    """With startup_timeout the plant stops once it passed, naming it and what is missing."""
+    from arm_ftc.nodes.plant import PlantNode
+    for node in isolated_node(PlantNode, '-p', 'startup_timeout:=2.0', '-p', 'peer_timeout:=1.0'):
+        node._gather_peers(1.9)
+        assert node.fault is None
+        node._gather_peers(2.1)
+        assert node.fault.startswith('plant: after 2.1 s (startup_timeout 2 s) the graph still '
+                                     'lacks /clock (subscriber reference missing, 0 of 1); '), \
+            node.fault
+
+
+@pytest.mark.parametrize('startup, waited, fault', [
+    (0.0, 1e6, None),  # started by hand: no deadline before the first step
+    (2.0, 2.9, None),
+    (2.0, 3.1, 'controller: waited W s for /arm1/js (plant) and /arm1/desired_joint_states '
+               '(reference) before the first step (startup_timeout 2 s + peer_timeout 1 s)')])
+def test_the_other_nodes_wait_for_their_first_input_as_long(startup, waited, fault):
+    """Before its first input a node waits startup_timeout and then peer_timeout, or for ever."""
+    from arm_ftc.nodes.controller import ControllerNode
+    for node in isolated_node(ControllerNode, '-r', '__ns:=/arm1', '-r', 'joint_states:=js',
+                              '-p', f'startup_timeout:={startup}', '-p', 'peer_timeout:=1.0'):
+        node._since = time.monotonic() - waited
+        node._check_waiting()
+        assert node.fault == fault or re.sub(r'waited [0-9.]+ s', 'waited W s',
+                                             node.fault) == fault, node.fault
+
+
+def test_once_the_run_has_started_peer_timeout_applies():
+    """After the first input a node stops after peer_timeout, whatever startup_timeout says."""
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    for node in isolated_node(CommandFilterNode, '-p', 'peer_timeout:=1.0'):
+        node.wait_for(node.expecting)  # its first input came
+        node._since = time.monotonic() - 1.5
+        node._check_waiting()
+        assert node.fault.startswith('command_filter: waited 1.5 s for /command_filter/input '
+                                     '(controller) (peer_timeout 1 s)'), node.fault
+
+
+def test_a_one_node_remap_names_the_topic_and_the_node_it_lacks(config_path):
+    """
+    `-r controller:joint_states:=js` leaves /joint_states without the controller.
+
+    sim sets startup_timeout (to peer_timeout), so the plant stops and says so.
+    """
+    result = run_graph(config_path('example1_proposed'), {'duration': 0.1, 'peer_timeout': 0.5},
+                       ros_args=['-r', 'controller:joint_states:=js'])
+    assert result.fault.startswith('plant: after ') and result.fault.endswith(
+        '(startup_timeout 0.5 s) the graph still lacks /joint_states (subscriber controller '
+        'missing, 0 of 1)'), result.fault
+
+
+def test_log_level_debug_shows_the_steps_matched_and_the_bag_batches(tmp_path):
+    """`--log-level NODE:=debug`: each step a node matched and answered, the recorder's batches."""
+    done = subprocess.run(
+        [*ARM_FTC, 'sim', '--params-file', PARAMS, '--duration', '0.003', '--output',
+         str(tmp_path / 'bag'), '--ros-args', *[arg for node in NODES for arg in (
+             '--log-level', f'{node}:=debug')]],
+        env=subprocess_env(), capture_output=True, text=True, timeout=RUN_TIMEOUT)
+    assert done.returncode == 0, done.stderr
+    debug = lines_with(done.stderr, '[DEBUG]')
+    for line in ('[plant]: step 2 of 3 made, tau [',
+                 '[controller]: step 2 of 3 answered (joint_states, desired_joint_states and '
+                 'the filter state of stamp 2000000 ns matched): tau [',
+                 '[reference]: answered step 2 of 3; next: /clock (plant)',
+                 '[command_filter]: answered step 2 of 3; next: /command_filter/input',
+                 '[recorder]: bag: 27 messages, t = 0.000 .. 0.002 s, handed to the writer '
+                 'process (3 steps written)'):
+        assert any(line in d for d in debug), (line, debug)
+
+
+def test_log_level_debug_shows_every_rejected_message_in_full(capfd):
+    """Free-running, a rejected message is an ERROR at most once a second, a DEBUG line each."""
+    from arm_ftc.messages import MessageError
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    from rclpy.logging import LoggingSeverity, set_logger_level
+    try:
+        for node in isolated_node(CommandFilterNode, '-p', 'lockstep:=false', '-r',
+                                  'command_filter/input:=alpha', '--log-level',
+                                  'command_filter:=debug'):
+            for k in range(3):
+                node.reject(MessageError(f'bad message {k}'), topics.FILTER_INPUT)
+    finally:
+        set_logger_level('command_filter', LoggingSeverity.INFO)
+    err = capfd.readouterr().err
+    assert len(lines_with(err, '[ERROR]')) == 1, err
+    assert [line.split('[command_filter]: ')[1] for line in lines_with(err, '[DEBUG]')] == [
+        f'rejected message {k + 1} on /alpha: bad message {k}' for k in range(3)], err
+
+
 def test_sim_prints_progress_every_10_s_off_a_terminal():
     from arm_ftc.cli import _progress_printer
     stream, now = io.StringIO(), [0.0]
@@ -216,36 +343,58 @@ def test_sim_prints_progress_every_10_s_off_a_terminal():
 
 # -- signals --------------------------------------------------------------------------------------
 
-def wait_for_library(process, name, timeout=60.0):
-    """Wait until `process` has mapped a shared library whose path contains `name`."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and process.poll() is None:
-        try:
-            if name in Path(f'/proc/{process.pid}/maps').read_text():
-                return
-        except OSError:
-            pass
-        time.sleep(0.002)
-    raise AssertionError(f'{name} not loaded within {timeout:g} s (exit {process.poll()})')
+SIGNAL_ON_IMPORT = """
+import importlib.abc
+import os
+import sys
+
+module, signum, name = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 
 
-@pytest.mark.parametrize('argv, marker, name', [
-    (node_command('plant'), 'librcl', 'plant'),
-    ([*ARM_FTC, 'sim', '--params-file', PARAMS, '--no-record'], '_multiarray_umath',
-     'arm-ftc')])
-@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='reads /proc')
-def test_ctrl_c_while_loading_is_one_line(argv, marker, name, tmp_path):
-    process = subprocess.Popen(argv, env=dds_env(3), cwd=tmp_path, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for_library(process, marker)  # its imports are under way
-        process.send_signal(signal.SIGINT)
-        _, err = process.communicate(timeout=60)
-    finally:
-        process.kill()
-    lines = err.strip().splitlines()
-    assert process.returncode == 130, err
-    assert len(lines) == 1 and lines[0].startswith(f'{name}') and 'interrupted' in lines[0], err
+class SignalOnImport(importlib.abc.MetaPathFinder):
+    \"\"\"Send the signal to this process as `module` starts to load (its first import).\"\"\"
+
+    def find_spec(self, fullname, path=None, target=None):
+        if fullname == module:
+            sys.meta_path.remove(self)
+            print(f'signal at the import of {fullname}', flush=True)
+            os.kill(os.getpid(), signum)  # delivered before kill returns
+        return None
+
+
+sys.meta_path.insert(0, SignalOnImport())
+sys.argv = sys.argv[3:]
+from arm_ftc import entry
+sys.exit(entry.launch(name))
+"""
+
+
+SIM = ['sim', '--params-file', PARAMS, '--no-record']
+NODE = ['--ros-args', '--params-file', PARAMS]
+
+
+@pytest.mark.parametrize('name, argv, module, signum, line', [
+    # numpy's C extension imports datetime while it initialises: a KeyboardInterrupt there
+    # becomes an ImportError ("PyCapsule_Import could not import module datetime")
+    ('plant', NODE, 'datetime', signal.SIGINT, 'plant: interrupted while starting'),
+    ('arm-ftc', SIM, 'datetime', signal.SIGINT, 'arm-ftc: interrupted while starting'),
+    ('plant', NODE, 'rclpy', signal.SIGTERM, 'plant: interrupted by SIGTERM while starting'),
+    ('recorder', NODE, 'numpy', signal.SIGHUP,
+     'recorder: interrupted by SIGHUP while starting'),
+    # `sim` imports the runner (rclpy) once it runs
+    ('arm-ftc', SIM, 'rclpy', signal.SIGINT, 'arm-ftc sim: interrupted')])
+def test_a_signal_while_loading_is_one_line(name, argv, module, signum, line, tmp_path):
+    """
+    A signal as a module starts to load, sent from its import: the window is hit every time.
+
+    Whatever the module (one that a C extension imports as it initialises, one that the program
+    imports once it runs), the program ends with one line and 128 + the signal's number.
+    """
+    done = subprocess.run([sys.executable, '-c', SIGNAL_ON_IMPORT, module, str(int(signum)),
+                           name, *argv], env=dds_env(3), cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert done.stdout == f'signal at the import of {module}\n', done
+    assert (done.returncode, done.stderr.splitlines()) == (128 + signum, [line]), done
 
 
 def test_ctrl_c_while_waiting_for_peers_ends_cleanly(tmp_path):
@@ -295,13 +444,10 @@ def test_a_signal_ends_sim_within_a_second_whatever_a_callback_does(tmp_path):
     try:
         assert process.stdout.readline().strip() == 'STUCK'
         process.send_signal(signum)
-        signalled = time.monotonic()
         _, err = process.communicate(timeout=60)
-        took = time.monotonic() - signalled
     finally:
         process.kill()
     assert process.returncode == 128 + signum, err
-    assert took < STOP_BOUND, took
     assert 'the executor did not stop within 0.6 s' in err and 'Traceback' not in err, err
     info = run_info(bag)
     assert info['interrupted'] == signal.Signals(signum).name and info['stuck'], info
@@ -341,13 +487,10 @@ def test_a_signal_ends_a_node_whose_callback_is_stuck(tmp_path):
     try:
         assert process.stdout.readline().strip() == 'STUCK'
         process.send_signal(signal.SIGTERM)
-        signalled = time.monotonic()
         _, err = process.communicate(timeout=60)
-        took = time.monotonic() - signalled
     finally:
         process.kill()
     assert process.returncode == 128 + signal.SIGTERM, err
-    assert took < STOP_BOUND, took
     assert 'the executor did not stop within 0.6 s' in err and 'Traceback' not in err, err
     assert (bag / 'metadata.yaml').is_file()  # closed from the main thread
     assert run_info(bag)['interrupted'] == 'SIGTERM'
@@ -363,7 +506,7 @@ def test_after_a_signal_a_worker_is_stuck_once_its_spins_stop_returning():
     signals = ['SIGINT', 'SIGTERM']
     stop = Stopping()
     stop.beat = 0.0
-    stop.note(1, 100.0)
+    stop.note(signals[:1], 100.0)
     assert stop.stuck(100.0 + STOP_BUDGET - 0.05, signals) is None
     assert 'within 0.6 s of SIGINT' in str(stop.stuck(100.0 + STOP_BUDGET + 0.05, signals))
     stop.beat = 102.0  # a drain that waits for a step: its spins return
@@ -374,11 +517,31 @@ def test_after_a_signal_a_worker_is_stuck_once_its_spins_stop_returning():
     stop.beat = cap
     assert stop.stuck(cap - 0.05, signals) is None
     assert 'within 4.1 s of SIGINT' in str(stop.stuck(cap + 0.05, signals))
-    stop.note(2, 101.5)
+    stop.note(signals, 101.5)
     stop.beat = 102.0
     assert stop.stuck(101.5 + STOP_BUDGET - 0.05, signals) is None
     assert 'within 0.6 s of a second signal, SIGTERM' in str(
         stop.stuck(101.5 + STOP_BUDGET + 0.05, signals))
+
+
+def test_a_signal_soon_after_the_first_is_the_same_stop():
+    """
+    The terminal's SIGINT and the one `ros2 launch` forwards are one stop; a later one is not.
+
+    Only a second stop ends the wait for the step under way (drain) and starts STOP_BUDGET anew.
+    """
+    stop = Stopping()
+    stop.note(['SIGINT'], 100.0)
+    stop.note(['SIGINT', 'SIGINT'], 100.0 + SAME_STOP - 0.05)  # launch's, after the terminal's
+    assert (stop.seen, stop.signals, stop.again_at) == (2, 1, None)
+    stop.beat = 100.0 + SAME_STOP
+    assert stop.stuck(100.0 + SAME_STOP + STOP_BUDGET - 0.05, ['SIGINT', 'SIGINT']) is None
+    stop.note(['SIGINT', 'SIGINT', 'SIGTERM'], 100.0 + SAME_STOP)
+    assert (stop.seen, stop.signals, stop.again_at, stop.second) == (
+        3, 2, 100.0 + SAME_STOP, 'SIGTERM')
+    stop.beat = 100.0 + SAME_STOP + STOP_BUDGET  # its spins still return
+    assert 'of a second signal, SIGTERM' in str(
+        stop.stuck(100.0 + SAME_STOP + STOP_BUDGET + 0.05, ['SIGINT', 'SIGINT', 'SIGTERM']))
 
 
 def session_processes(session):

@@ -48,10 +48,12 @@ class BackgroundBagWriter(Bag):
             self.mcap_path, self.metadata_path = prepare(self.directory, overwrite)
             path = os.pathsep.join(filter(None, (str(Path(__file__).resolve().parents[2]),
                                                  os.environ.get('PYTHONPATH'))))
+            # In a process group of its own: a terminal's Ctrl-C or hangup, which signals the
+            # caller's group, does not reach it; it ends when the caller closes the pipe.
             self._process = subprocess.Popen(
                 [sys.executable, '-c', 'from arm_ftc.nodes.writer_process import serve; serve()'],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, pass_fds=(self._lock.fileno(),),
-                env={**os.environ, 'PYTHONPATH': path})
+                env={**os.environ, 'PYTHONPATH': path}, process_group=0)
         except BaseException:
             self.release()
             raise
@@ -60,6 +62,7 @@ class BackgroundBagWriter(Bag):
         except OSError:
             pass
         self._channels, self._rows, self._failed = {}, [], None
+        self.on_batch = None  # called with (messages, first time, last time) of each hand-over
         self._calls = queue.Queue(_QUEUED)
         self._sender = threading.Thread(target=self._pipe, daemon=True)
         self._sender.start()
@@ -95,6 +98,8 @@ class BackgroundBagWriter(Bag):
     def _hand_over(self):
         if self._rows:
             self._send('write_many', self._rows)
+            if self.on_batch is not None:
+                self.on_batch(len(self._rows), self._rows[0][2], self._rows[-1][2])
             self._rows = []
         if select.select([self._process.stdout], [], [], 0)[0]:
             self._reply()  # the writer process speaks unasked only when it failed: raises
@@ -147,7 +152,7 @@ class BackgroundBagWriter(Bag):
 
 def serve():
     """Be a BackgroundBagWriter's writer process: make its calls, from stdin."""
-    for signum in (signal.SIGINT, signal.SIGTERM):  # the caller ends the bag, or its exit does
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the caller ends the bag
         signal.signal(signum, signal.SIG_IGN)
     bag, error = None, None
 
