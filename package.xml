@@ -28,6 +28,8 @@
   <exec_depend>python3-mcap</exec_depend>
   <!-- model: urdf (any arm from a URDF); from PyPI: `pip install pin==4.1.0`. -->
   <exec_depend>pinocchio</exec_depend>
+  <!-- plant.engine: mujoco; a pip key (`pip install mujoco==4.2.0`). -->
+  <exec_depend>python3-mujoco-pip</exec_depend>
 
   <!-- Optional: studies on the Dask engine need python3-distributed; the local pool needs nothing. -->
 

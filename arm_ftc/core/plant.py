@@ -55,6 +55,12 @@ class Plant:
             torque = applied
         self.tau_applied = torque
         psi = self.backlash.step(torque)
+        self._integrate(psi)
+        self.effort = psi
+        return psi
+
+    def _integrate(self, psi):
+        """Advance (q, q') over the period under psi: the engine (`mujoco_plant` has another)."""
         h = self.period / self.substeps
         if self.position_lower is None and self.position_upper is None:
             self.q, self.qd = rk4(self.model.forward_dynamics, self.q, self.qd, psi, h,
@@ -64,8 +70,6 @@ class Plant:
             for _ in range(self.substeps):
                 q, qd = self._hard_stop(*rk4(self.model.forward_dynamics, q, qd, psi, h, 1))
             self.q, self.qd = q, qd
-        self.effort = psi
-        return psi
 
     def guarded_step(self, k, torque, t_k, t_next, *, torque_bound=math.inf, state_bound=math.inf):
         """
