@@ -11,16 +11,26 @@ from arm_ftc.core.command_filter import CommandFilter
 from arm_ftc.core.controller import BacksteppingController, SaturatingController
 from arm_ftc.core.plant import Plant
 from arm_ftc.core.reference import SetpointReference, SinusoidReference
+from arm_ftc.parameters import make_run_physics
 
 
 def make_plant(config):
+    """Build the plant of plant.engine: the model's dynamics (Plant) or MuJoCo's (MujocoPlant)."""
     backlash = Backlash(config['plant.backlash.slope'], config['plant.backlash.right'],
                         config['plant.backlash.left'], config['plant.backlash.initial_output'])
-    return Plant(config.model, backlash, config['control_period'], config['plant.substeps'],
-                 config['plant.initial_position'], config['plant.initial_velocity'],
-                 effort_limit=config['plant.effort_limit'],
-                 position_lower=config['plant.position_limit_lower'],
-                 position_upper=config['plant.position_limit_upper'])
+    arguments = (config.model, backlash, config['control_period'], config['plant.substeps'],
+                 config['plant.initial_position'], config['plant.initial_velocity'])
+    limits = {'effort_limit': config['plant.effort_limit'],
+              'position_lower': config['plant.position_limit_lower'],
+              'position_upper': config['plant.position_limit_upper']}
+    if config['plant.engine'] == 'mujoco':
+        from arm_ftc.core.mujoco_plant import MujocoPlant  # MuJoCo loads only when it runs
+        return MujocoPlant(*arguments, **limits, physics=make_run_physics(config, config.model),
+                           integrator=config['plant.mujoco.integrator'],
+                           damping=config['plant.mujoco.damping'],
+                           frictionloss=config['plant.mujoco.frictionloss'],
+                           armature=config['plant.mujoco.armature'])
+    return Plant(*arguments, **limits)
 
 
 def make_reference(config):

@@ -141,7 +141,8 @@ _URDF = [
 ]
 
 _PLANT = [
-    Parameter('plant.substeps', 1, 'RK4 steps per control period.', 'integer', 'positive',
+    Parameter('plant.substeps', 1, 'Integrator steps per control period (RK4; with engine '
+              "mujoco, MuJoCo's timestep is control_period / substeps).", 'integer', 'positive',
               'plant', maximum=MAX_SUBSTEPS),
     Parameter('plant.initial_position', None, 'q(0) in rad.', 'per_joint', '', 'plant'),
     Parameter('plant.initial_velocity', [], "q'(0) in rad/s; empty means zero.", 'per_joint', '',
@@ -165,6 +166,28 @@ _PLANT = [
               'optional_per_joint', '', 'plant'),
     Parameter('plant.state_bound', 1e3, "The run stops with a fault when a joint's q (rad) or q' "
               '(rad/s) is non-finite or beyond +-this bound.', 'double', 'positive', 'plant'),
+]
+
+# The plant's engine (core.plant, core.mujoco_plant); the controller's model stays `model`'s.
+_ENGINE = [
+    Parameter('plant.engine', 'model', "model: the arm model's dynamics under RK4; mujoco: the "
+              "MuJoCo physics engine, built from the run's URDF (a closed form: its shipped URDF) "
+              'or from plant.mujoco.mjcf (docs/mujoco.md).', 'string', 'model|mujoco', 'plant'),
+    Parameter('plant.mujoco.mjcf', '', 'With engine mujoco: an MJCF file the plant steps instead '
+              "of the run's URDF, a path or relative to the package's share directory; its "
+              "joints must be the model's.", 'string', '', 'plant'),
+    Parameter('plant.mujoco.integrator', 'RK4', "With engine mujoco: MuJoCo's integrator (RK4 "
+              'integrates as the model engine does).', 'string',
+              'RK4|implicitfast|implicit|Euler', 'plant'),
+    Parameter('plant.mujoco.damping', [], 'With engine mujoco: viscous joint damping, N m s/rad '
+              "per joint; empty means the model file's (a URDF's <dynamics damping>, else 0).",
+              'optional_per_joint', 'nonnegative', 'plant'),
+    Parameter('plant.mujoco.frictionloss', [], 'With engine mujoco: dry joint friction, N m per '
+              "joint; empty means the model file's (a URDF's <dynamics friction>, else 0).",
+              'optional_per_joint', 'nonnegative', 'plant'),
+    Parameter('plant.mujoco.armature', [], 'With engine mujoco: reflected motor inertia, kg m^2 '
+              "per joint; empty means the model's (urdf.armature, a closed form's G^2 Jm, or "
+              "the MJCF's).", 'optional_per_joint', 'nonnegative', 'plant'),
 ]
 
 _REFERENCE = [
@@ -243,7 +266,7 @@ _RECORDER = [
 ]
 
 SCHEMA = {p.name: p for p in
-          _RUN + _URDF + _PLANT + _REFERENCE + _COMMAND_FILTER + _CONTROLLER + _RECORDER}
+          _RUN + _URDF + _PLANT + _ENGINE + _REFERENCE + _COMMAND_FILTER + _CONTROLLER + _RECORDER}
 SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller', 'recorder')
 # The sections that describe the simulated run itself (what a bag must carry to be re-run).
 RUN_SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller')
@@ -806,6 +829,8 @@ def resolve(given, sections=SECTIONS, model=None):
     _check_timing(values)
     if 'plant' in sections:
         _check_plant(values)
+        if values['plant.engine'] == 'mujoco':
+            make_run_physics(values, model)  # a file MuJoCo cannot take fails here, not in a node
     warnings = []
     if 'controller' in sections:
         _check_controller(values, model, warnings)
@@ -847,6 +872,52 @@ def make_run_model(given, description=None):
         value = options[option]
         value = value.tolist() if isinstance(value, np.ndarray) else value
         raise ConfigError(f'parameter {option!r} = {value!r}: {error}') from None
+
+
+# The shipped URDF of each closed-form model, as the MuJoCo engine builds it: the controlled
+# joints, the locked ones at 0, and the closed form's motor inertia G^2 Jm as armature.
+CLOSED_FORM_URDFS = {
+    'two_link': {'file': 'urdf/two_link.urdf', 'joints': ('joint1', 'joint2'), 'locked': {},
+                 'armature': None},
+    'puma560': {'file': 'urdf/puma560.urdf', 'joints': ('joint2', 'joint3'),
+                'locked': {'joint1': 0.0, 'joint4': 0.0, 'joint5': 0.0, 'joint6': 0.0},
+                'armature': (2.324814845, 0.576873331938)},
+}
+
+
+def make_run_physics(values, model):
+    """
+    Compile the MuJoCo model the plant steps with engine mujoco (core.mujoco_plant).
+
+    plant.mujoco.mjcf when given; else the run's URDF (model urdf: its joints, locked joints,
+    gravity and armature), or the closed form's shipped URDF (CLOSED_FORM_URDFS). A file MuJoCo
+    cannot take is a ConfigError naming the parameter.
+    """
+    from arm_ftc.core import mujoco_plant
+    option = 'plant.mujoco.mjcf'
+    try:
+        if values['plant.mujoco.mjcf']:
+            path = find_package_file(values['plant.mujoco.mjcf'], option)
+            physics = mujoco_plant.from_mjcf(path)
+        else:
+            option = 'model'
+            if hasattr(model, 'description'):
+                description, joints, locked = (model.description, model.joint_names,
+                                               model.locked_joints)
+                gravity, armature = model.model.gravity.linear, np.array(model.model.armature)
+            else:
+                source = CLOSED_FORM_URDFS[values['model']]
+                path = find_package_file(source['file'], 'model')
+                description = Path(path).read_text(encoding='utf-8')
+                joints, locked = source['joints'], source['locked']
+                gravity, armature = (0.0, 0.0, -9.81), source['armature']
+            physics = mujoco_plant.from_urdf(description, joints, locked, gravity, armature)
+        mujoco_plant.check_joints(physics, model.joint_names)
+    except mujoco_plant.MujocoError as error:
+        value = values.get(option, '')
+        raise ConfigError(f'parameter {option!r} = {value!r}: {error} (plant.engine mujoco)') \
+            from None
+    return physics
 
 
 def share_directories():

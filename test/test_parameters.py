@@ -74,8 +74,14 @@ URDF_CONFIGS = [name.replace('_', '_urdf_', 1) for name in PAPER] + [
                                      'baseline_case3')]
 
 
+# Example 1 on the MuJoCo plant (test/test_mujoco_engine.py).
+MUJOCO_CONFIGS = [name.replace('_', '_mujoco_', 1) for name in PAPER
+                  if name.startswith('example1')]
+
+
 def test_every_config_is_listed():
-    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted([*PAPER, *URDF_CONFIGS])
+    assert sorted(p.stem for p in CONFIG.glob('*.yaml')) == sorted(
+        [*PAPER, *URDF_CONFIGS, *MUJOCO_CONFIGS])
 
 
 @pytest.mark.parametrize('name', sorted(PAPER))

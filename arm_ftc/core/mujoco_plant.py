@@ -247,6 +247,11 @@ def _set_inertia(model, body, mass, position, tensor):
     model.body_inertia[body] = np.maximum(moments, 0.0)
 
 
+def check_joints(physics, names):
+    """Raise MujocoError unless `physics` moves exactly the joints `names`, each one-dof."""
+    _joint_addresses(physics, names)
+
+
 def _joint_addresses(physics, names):
     qpos, dof = [], []
     for name in names:

@@ -1,0 +1,163 @@
+"""
+plant.engine: mujoco wired in: the ROS-free loop and the graph step MuJoCo, to the bit alike.
+
+The fast tests run a second or less. The paper's claims for Example 1 over whole 20 s runs on
+the MuJoCo plant are marked `slow`. Measured (h = 1 ms, steady = t >= 5 s, 20 s runs): see
+docs/mujoco.md.
+"""
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+from arm_ftc.analysis.run import load_run, run_parameters
+from arm_ftc.blocks import make_plant, simulate
+from arm_ftc.core.closed_loop import SIGNALS
+from arm_ftc.core.mujoco_plant import MujocoPlant
+from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
+from arm_ftc.runner import run_graph
+from conftest import CONFIG
+import numpy as np
+import pytest
+
+RUNS = ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')
+
+
+def config(name, **overrides):
+    given = load_parameter_file(CONFIG / f'{name}.yaml')
+    given.update(overrides)
+    return resolve(given)
+
+
+def run(name, **overrides):
+    trajectory = simulate(config(name, **overrides))
+    assert trajectory.stop_reason == '', (name, trajectory.stop_reason)
+    return trajectory
+
+
+def mcap_bytes(bag):
+    return next(Path(bag).glob('*.mcap')).read_bytes()
+
+
+@pytest.mark.parametrize('run', RUNS)
+def test_example1_mujoco_configs_are_the_urdf_ones_with_engine_mujoco(run):
+    mujoco = load_parameter_file(CONFIG / f'example1_mujoco_{run}.yaml')
+    urdf = load_parameter_file(CONFIG / f'example1_urdf_{run}.yaml')
+    engine = {name: mujoco.pop(name) for name in list(mujoco) if name.startswith('plant.mujoco')}
+    assert mujoco.pop('plant.engine') == 'mujoco'
+    assert engine == {'plant.mujoco.integrator': 'RK4', 'plant.mujoco.damping': [],
+                      'plant.mujoco.frictionloss': [], 'plant.mujoco.armature': []}
+    assert mujoco == urdf
+
+
+def test_example1_on_mujoco_is_the_model_plants_run():
+    """RK4 at the same step, nothing added: the engines agree to rounding, closed loop too."""
+    cfg = config('example1_mujoco_proposed', duration=1.0)
+    assert isinstance(make_plant(cfg), MujocoPlant)
+    mujoco = simulate(cfg)
+    model = run('example1_urdf_proposed', duration=1.0)
+    for signal in ('q', 'qd', 'tau', 'theta_hat'):
+        np.testing.assert_allclose(mujoco[signal], model[signal], rtol=0, atol=1e-9,
+                                   err_msg=signal)
+
+
+@pytest.mark.parametrize('name, duration', [('example1_proposed', 1.0),
+                                            ('example2_proposed', 0.5)])
+def test_a_closed_form_runs_on_its_shipped_urdf(name, duration):
+    """Two-link and PUMA shoulder-elbow (locked joints, motor inertia as armature)."""
+    mujoco = run(name, duration=duration, **{'plant.engine': 'mujoco'})
+    model = run(name, duration=duration)
+    np.testing.assert_allclose(mujoco['q'], model['q'], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(mujoco['tau'], model['tau'], rtol=1e-6, atol=1e-6)
+
+
+def test_joint_parameters_reach_mujoco():
+    cfg = config('puma560_six_proposed', **{
+        'plant.engine': 'mujoco', 'plant.mujoco.integrator': 'implicitfast',
+        'plant.mujoco.damping': [1.0] * 6, 'plant.mujoco.frictionloss': [0.5] * 6})
+    plant = make_plant(cfg)
+    assert plant.integrator == 'implicitfast'
+    parameters = plant.joint_parameters
+    np.testing.assert_array_equal(parameters['damping'], np.ones(6))
+    np.testing.assert_array_equal(parameters['frictionloss'], np.full(6, 0.5))
+    # armature empty: the model's, urdf.armature (the closed form's motor inertia)
+    np.testing.assert_array_equal(parameters['armature'], cfg['urdf.armature'])
+    trajectory = simulate(cfg, steps=300)
+    assert trajectory.stop_reason == '' and trajectory.ote.max() < 0.05
+
+
+@pytest.mark.parametrize('name, duration, overrides', [
+    ('example1_mujoco_proposed', 1.0, {}),
+    ('puma560_six_proposed', 0.3, {
+        'plant.engine': 'mujoco', 'plant.mujoco.damping': [0.5] * 6,
+        'plant.mujoco.frictionloss': [0.2] * 6, 'plant.mujoco.integrator': 'implicitfast'}),
+])
+def test_graph_equals_closed_loop_to_the_bit(name, duration, overrides, config_path, tmp_path):
+    result = run_graph(config_path(name), {'duration': duration, **overrides},
+                       output=tmp_path / 'bag')
+    steps = round(duration * 1000)
+    assert not result.fault and result.steps == steps
+    parameters = run_parameters(tmp_path / 'bag')
+    assert parameters['plant.engine'] == 'mujoco'
+    recorded = load_run(tmp_path / 'bag')
+    oracle = simulate(resolve(parameters))
+    assert len(recorded.t) == len(oracle.t) == steps
+    for signal, _ in SIGNALS:
+        graph, loop = recorded[signal], oracle[signal]
+        if signal == 'psi':  # the bag holds psi_k in the next step's joint_states
+            graph, loop = graph[:-1], loop[:-1]
+        np.testing.assert_array_equal(graph, loop, err_msg=signal)
+
+
+def test_same_configuration_same_bag(config_path, tmp_path):
+    overrides = {'duration': 0.3, 'plant.mujoco.frictionloss': [0.3, 0.3]}
+    for attempt in ('first', 'second'):
+        result = run_graph(config_path('example1_mujoco_proposed'), overrides,
+                           output=tmp_path / attempt / 'bag')
+        assert not result.fault and result.steps == 300
+    assert mcap_bytes(tmp_path / 'first' / 'bag') == mcap_bytes(tmp_path / 'second' / 'bag')
+
+
+MJCF_WRONG_JOINTS = """<mujoco><worldbody><body name="l1"><joint name="shoulder" axis="0 0 1"/>
+<inertial pos="1 0 0" mass="1" diaginertia="0.1 0.1 0.1"/></body></worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize('overrides, message', [
+    ({'plant.engine': 'bullet'}, "parameter 'plant.engine' = 'bullet': must be one of model, "
+                                 'mujoco'),
+    ({'plant.mujoco.integrator': 'rk4'}, "parameter 'plant.mujoco.integrator' = 'rk4': must be "
+                                         'one of RK4, implicitfast, implicit, Euler'),
+    ({'plant.mujoco.damping': [1.0]}, "parameter 'plant.mujoco.damping' = [1.0]: must have one "
+                                      'entry per joint (2 for model UrdfArm)'),
+    ({'plant.mujoco.armature': [1.0, -1.0]}, "parameter 'plant.mujoco.armature' = [1.0, -1.0]: "
+                                             'must be >= 0'),
+    ({'plant.mujoco.mjcf': 'no/such/arm.xml'}, "parameter 'plant.mujoco.mjcf' = "
+                                               "'no/such/arm.xml': no such file"),
+    ({'plant.mujoco.mjcf': 'WRONG'}, "parameter 'plant.mujoco.mjcf' = 'WRONG': the MuJoCo model "
+                                     "has no joint 'joint1' (plant.engine mujoco)"),
+])
+def test_bad_engine_parameters_are_one_line(overrides, message, tmp_path):
+    if overrides.get('plant.mujoco.mjcf') == 'WRONG':
+        (tmp_path / 'arm.xml').write_text(MJCF_WRONG_JOINTS)
+        overrides = {'plant.mujoco.mjcf': str(tmp_path / 'arm.xml')}
+        message = message.replace("'WRONG'", repr(str(tmp_path / 'arm.xml')))
+    with pytest.raises(ConfigError) as error:
+        config('example1_mujoco_proposed', **overrides)
+    assert str(error.value).startswith(message), str(error.value)
+    assert '\n' not in str(error.value)
+
+
+def _steady(name):
+    trajectory = run(name)
+    ote, t = trajectory.ote, trajectory.t
+    window = t >= 5.0
+    return (float(np.sqrt(np.mean(ote[window] ** 2))), float(ote[window].max()),
+            bool(ote[t >= 3.0].max() < 0.1))
+
+
+@pytest.mark.slow
+def test_example1_claims_hold_on_the_mujoco_plant():
+    names = [f'example1_mujoco_{run}' for run in RUNS]
+    with ProcessPoolExecutor(max_workers=2, mp_context=get_context('spawn')) as pool:
+        (proposed, _, settled), *baselines = pool.map(_steady, names)
+    assert settled
+    assert all(proposed < rms for rms, _, _ in baselines), (proposed, baselines)
