@@ -294,9 +294,10 @@ def add_analysis_commands(sub):
     reproduce.add_argument('--config-dir',
                            help="directory of the example*.yaml files (default: the package's)")
     reproduce.add_argument('--executor', choices=('events', 'single'), default='events')
-    reproduce.add_argument('--runs', choices=('paper', 'urdf'), default='paper',
+    reproduce.add_argument('--runs', choices=('paper', 'urdf', 'mujoco'), default='paper',
                            help="paper: the paper's eight runs (default); urdf: Examples 1 and 2 "
-                                'from their URDFs and the six-joint PUMA 560')
+                                'from their URDFs and the six-joint PUMA 560; mujoco: Example 1 '
+                                'on the model plant and on the MuJoCo plant')
     _analysis_options(reproduce)
     reproduce.set_defaults(func=_analysis_errors(cmd_reproduce))
 

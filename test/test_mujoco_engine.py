@@ -9,6 +9,7 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+from arm_ftc.analysis.report import format_run, load
 from arm_ftc.analysis.run import load_run, run_parameters
 from arm_ftc.blocks import make_plant, simulate
 from arm_ftc.core.closed_loop import SIGNALS
@@ -98,6 +99,10 @@ def test_graph_equals_closed_loop_to_the_bit(name, duration, overrides, config_p
     assert not result.fault and result.steps == steps
     parameters = run_parameters(tmp_path / 'bag')
     assert parameters['plant.engine'] == 'mujoco'
+    integrator = overrides.get('plant.mujoco.integrator', 'RK4')
+    metrics = load(tmp_path / 'bag').metrics
+    assert metrics.engine == f'mujoco {integrator}'
+    assert f'plant engine mujoco {integrator},' in format_run(metrics).splitlines()[0]
     recorded = load_run(tmp_path / 'bag')
     oracle = simulate(resolve(parameters))
     assert len(recorded.t) == len(oracle.t) == steps

@@ -102,6 +102,7 @@ class RunMetrics:
     wall: dict = field(default_factory=dict)
     stop_reason: str = ''
     model: str = ''
+    engine: str = ''  # the plant's engine: model, or mujoco and its integrator
 
     @property
     def peak_tau(self):
@@ -137,7 +138,7 @@ def _json_safe(value):
 
 
 def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', joint_names=None,
-                parameter_names=None, run_info=None, model=''):
+                parameter_names=None, run_info=None, model='', engine=''):
     """
     Compute every figure of merit of one run.
 
@@ -186,4 +187,5 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
         tau_rms=tau_rms.tolist(), psi_peak=psi_peak.tolist(), psi_rms=psi_rms.tolist(),
         parameter_names=parameter_names,
         theta_hat_final={k: float(v) for k, v in zip(parameter_names, final_theta)},
-        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model)
+        wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model,
+        engine=engine)

@@ -36,7 +36,12 @@ URDF_EXAMPLES = {
 URDF_EXAMPLES['PUMA 560, six joints'] = tuple(
     f'puma560_six_{run}' for run in ('proposed', 'baseline_case1', 'baseline_case2',
                                      'baseline_case3'))
-RUN_SETS = {'paper': EXAMPLES, 'urdf': URDF_EXAMPLES}
+# Example 1 on both plant engines, the model's and MuJoCo's: `arm-ftc reproduce --runs mujoco`.
+MUJOCO_EXAMPLES = {
+    f'Example 1, {engine} plant': tuple(f'example1_{kind}_{run}' for run in (
+        'proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3'))
+    for engine, kind in (('model', 'urdf'), ('MuJoCo', 'mujoco'))}
+RUN_SETS = {'paper': EXAMPLES, 'urdf': URDF_EXAMPLES, 'mujoco': MUJOCO_EXAMPLES}
 
 
 class ReportError(ValueError):
@@ -138,8 +143,17 @@ def load(bag, *, band=DEFAULT_BAND, start=DEFAULT_START, name=None):
     name = name or (path.name if path.is_dir() else path.stem)
     metrics = run_metrics(trajectory, band=band, start=start, name=name,
                           joint_names=model.joint_names, parameter_names=model.parameter_names,
-                          run_info=info, model=parameters.get('model', ''))
+                          run_info=info, model=parameters.get('model', ''),
+                          engine=engine_label(parameters))
     return Run(path, name, trajectory, parameters, text, info, model, metrics)
+
+
+def engine_label(parameters):
+    """Name the plant's engine of a run: 'model', or e.g. 'mujoco RK4'."""
+    engine = parameters.get('plant.engine', 'model')
+    if engine == 'mujoco':
+        engine += ' ' + parameters.get('plant.mujoco.integrator', 'RK4')
+    return engine
 
 
 def kept_apart_counts(bag):
@@ -191,7 +205,8 @@ def _speed(m):
 
 def format_run(m):
     """Format the human-readable metrics table of one run."""
-    header = f"{m.name}  (model {m.model or '?'}, {m.steps} steps, t = 0 .. {m.end_time:.4g} s)"
+    header = (f"{m.name}  (model {m.model or '?'}, plant engine {m.engine or 'model'}, "
+              f'{m.steps} steps, t = 0 .. {m.end_time:.4g} s)')
     rows = [('run', header)]
     if m.stop_reason or m.wall.get('fault'):
         rows.append(('STOPPED', f'after step {m.steps - 1} (t = {m.end_time:.6g} s), the last '
@@ -480,7 +495,8 @@ def write_reproduce_report(out, loaded, faults, *, duration=None, band=DEFAULT_B
     for example, runs in groups:
         slug = re.sub('[^a-z0-9]', '', example.lower())
         model = runs[0].parameters.get('model', '?')
-        lines += [f'## {example} (model `{model}`)', '']
+        engines = ', '.join(sorted({r.metrics.engine for r in runs}))
+        lines += [f'## {example} (model `{model}`, plant engine `{engines}`)', '']
         header = ['run', 'controller', 'gains', f'settling time (band {band:g} rad)',
                   f'steady RMS OTE (t >= {start:g} s)', f'max OTE (t >= {start:g} s)',
                   'max OTE (all t)', 'peak abs(tau)', 'steps/s']
