@@ -37,7 +37,8 @@ def run_parameters(out, row):
 # ------------------------------------------------------------------------------ study files
 EXPECTED_RUNS = {'backlash_example1': 18, 'backlash_example2': 18, 'model_error_example1': 22,
                  'model_error_example2': 22, 'control_period_example1': 10,
-                 'control_period_example2': 10}
+                 'control_period_example2': 10, 'mujoco_damping_example1': 12,
+                 'mujoco_frictionloss_example1': 12, 'mujoco_armature_example1': 12}
 
 
 def test_every_shipped_study_is_listed():
@@ -55,14 +56,17 @@ def test_shipped_study_parses_and_expands(name):
     # Example 2's step-size study compares with case III, the baseline that beats the proposed
     # controller at 1 ms; the others with case I.
     case = 'baseline_case3' if name == 'control_period_example2' else 'baseline_case1'
-    assert set(study.controllers) == {'proposed', case}
-    baseline = load_config(CONFIG / f'{example}_{case}.yaml')
+    # The MuJoCo plant's studies compare with case III too, the best baseline of Example 1.
+    cases = {case, 'baseline_case3'} if name.startswith('mujoco') else {case}
+    assert set(study.controllers) == {'proposed', *cases}
+    baselines = {c: load_config(CONFIG / f'{example}_{c}.yaml') for c in cases}
     for run in runs:
         config = resolve(yaml_to_given(run.params_yaml))
         assert config['duration'] == 20.0  # the paper's
-        if run.controller == case:  # exactly the paper's gains of that baseline case
+        if run.controller in cases:  # exactly the paper's gains of that baseline case
             for gain in ('k1', 'k2', 'phi1', 'phi2', 'kappa1'):
-                assert config[f'controller.{gain}'] == baseline[f'controller.{gain}']
+                assert config[f'controller.{gain}'] == baselines[run.controller][
+                    f'controller.{gain}']
         else:
             assert config['controller.phi1'] > 0
     if name.startswith('backlash'):
@@ -81,6 +85,13 @@ def test_shipped_study_parses_and_expands(name):
             config = resolve(yaml_to_given(run.params_yaml))
             np.testing.assert_allclose(config['controller.initial_estimate'],
                                        (1 + run.point['model_error']) * theta, rtol=1e-15)
+    if name.startswith('mujoco'):
+        joint = name.split('_')[1]  # damping, frictionloss, armature
+        assert {r.point[f'plant.mujoco.{joint}'] for r in runs} >= {0.0}
+        for run in runs:
+            config = resolve(yaml_to_given(run.params_yaml))
+            assert config['plant.engine'] == 'mujoco'
+            assert np.all(config[f'plant.mujoco.{joint}'] == run.point[f'plant.mujoco.{joint}'])
     if name.startswith('control_period'):
         assert sorted({r.point['control_period'] for r in runs}) == [
                       0.00025, 0.0005, 0.001, 0.002, 0.004]

@@ -1,0 +1,25 @@
+# Viscous joint damping the controller does not model, Example 1 on the MuJoCo plant:
+# the proposed finite-time controller against the baselines, case I (k1 = k2 = 10) and case III
+# (k1 = k2 = 20, the best of the three), finite-time terms off. The controller's model stays
+# Pinocchio's two-link arm without damping; MuJoCo adds plant.mujoco.damping on both joints.
+# At Example 1's joint speeds (~2 rad/s) 2 N m s/rad costs ~4 N m, 10 about the torque the
+# tracking needs at joint 1 (~20 N m), 50 several times it.
+# Level 0 is Example 1 itself (the MuJoCo plant is then the model plant's arm, docs/mujoco.md).
+# Run:  arm-ftc study config/studies/mujoco_damping_example1.yaml [--duration 10]
+name: mujoco_damping_example1
+description: >-
+  Example 1 on the MuJoCo plant, viscous joint damping of 0.0, 2.0, 10.0, 50.0 N m s/rad on both joints,
+  unknown to the controller: proposed controller vs baseline cases I and III.
+base: ../example1_mujoco_proposed.yaml
+controllers:
+  proposed: {}
+  baseline_case1:          # config/example1_baseline_case1.yaml: the same gains, finite-time terms off
+    from: ../example1_mujoco_baseline_case1.yaml
+  baseline_case3:          # k1 = k2 = 20, finite-time terms off
+    from: ../example1_mujoco_baseline_case3.yaml
+vary:
+  plant.mujoco.damping: {values: [0.0, 2.0, 10.0, 50.0]}   # N m s/rad, every joint
+set:
+  duration: 20.0           # the paper's; --duration overrides it for quicker runs
+metrics: {band: 0.1, start: 5.0}
+timeout: 1800              # wall seconds per run
