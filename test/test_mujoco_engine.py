@@ -166,3 +166,19 @@ def test_example1_claims_hold_on_the_mujoco_plant():
         (proposed, _, settled), *baselines = pool.map(_steady, names)
     assert settled
     assert all(proposed < rms for rms, _, _ in baselines), (proposed, baselines)
+
+
+def test_the_mujoco_bench_measures_every_row(tmp_path):
+    """A smoke run of `python -m arm_ftc.benchmark.mujoco`: the rows and ratios it reports."""
+    from arm_ftc.benchmark.mujoco import format_result, measure
+    result = measure(CONFIG, duration=0.02, repeats=1, work=tmp_path)
+    assert set(result['time_per_step_us']) == {
+        'two_plant_model', 'two_plant_mujoco', 'six_plant_model', 'six_plant_mujoco',
+        'six_core_mujoco', 'six_graph_mujoco'}
+    assert all(value > 0 for value in result['time_per_step_us'].values())
+    assert set(result['ratios']) == {'two_mujoco_plant_to_model_plant',
+                                     'six_mujoco_plant_to_model_plant',
+                                     'mujoco_graph_to_mujoco_core'}
+    text = format_result(result)
+    assert 'six joints, plant alone, MuJoCo engine' in text
+    assert 'mujoco_graph_to_mujoco_core' in text and 'target <= 2.5' in text
