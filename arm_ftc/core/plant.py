@@ -14,6 +14,9 @@ class Plant:
     ODE is then smooth within the period and classical RK4 with `substeps` fixed steps is
     fourth-order accurate (tests check energy conservation and step-size convergence).
 
+    This is the model engine; `core.mujoco_plant.MujocoPlant` is the same drive and limits with
+    MuJoCo integrating instead (it replaces `_integrate`).
+
     Two optional limits of a real arm, both off by default (empty or None), so that the paper's
     runs stay bit-identical to a plant without them:
 

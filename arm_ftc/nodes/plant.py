@@ -23,7 +23,10 @@ UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw_dds_common's name for a node not yet
 
 class PlantNode(GraphNode):
     """
-    The arm with backlash: steps the plant model on each tau and publishes the state.
+    The arm with backlash: steps the plant on each tau and publishes the state.
+
+    The plant is `blocks.make_plant`'s, of plant.engine: the model's dynamics under RK4 or
+    MuJoCo (core.mujoco_plant); the messages are the same either way.
 
     It publishes /clock and joint_states for step k at t_k = k h, then waits for tau_k
     (lockstep) or integrates on a wall-clock timer with the latest tau held (lockstep: false).
