@@ -71,10 +71,10 @@ def from_urdf(description, joints, locked_positions=None, gravity=(0.0, 0.0, -9.
     for body in range(1, model.nbody):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
         _set_inertia(model, body, *inertials[name])
-    mujoco.mj_setConst(model, mujoco.MjData(model))  # what the compiler derives from them
     model.opt.gravity[:] = np.asarray(gravity, dtype=float)
     if armature is not None:
         _per_dof(model, joints, 'dof_armature', armature)
+    mujoco.mj_setConst(model, mujoco.MjData(model))  # what the compiler derives from them
     return model
 
 
@@ -99,6 +99,7 @@ class MujocoPlant(Plant):
     and each must be a hinge or slide joint of `physics` (a compiled `mujoco.MjModel`), whose
     degrees of freedom must be those joints and no others. `damping`, `frictionloss` and
     `armature` (one value per joint, None or empty: the model file's) replace the model's.
+    `physics` becomes the plant's own: it sets its timestep, integrator and joint terms.
     """
 
     def __init__(self, model, backlash, period, substeps, initial_position,
@@ -117,6 +118,7 @@ class MujocoPlant(Plant):
                               ('dof_armature', armature)):
             if values is not None and len(values):
                 _per_dof(physics, names, field, values)
+        mujoco.mj_setConst(physics, mujoco.MjData(physics))  # the constraints' scaling, from M
         self.physics = physics
         self.integrator = integrator
         self.data = mujoco.MjData(physics)
