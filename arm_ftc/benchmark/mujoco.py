@@ -62,7 +62,7 @@ def time_graph(path, duration, output):
 
 
 def _torques(config):
-    """The proposed controller's torques of a short model-engine run: a realistic sequence."""
+    """Return the proposed controller's torques of a short model-engine run, a real sequence."""
     from arm_ftc.blocks import simulate
     return simulate(config)['tau']
 
