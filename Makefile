@@ -9,7 +9,7 @@ JS := $(VENV)/js
 SOURCES := $(shell find arm_ftc config launch urdf -type f -name '*.py' -o -name '*.yaml' -o -name '*.urdf' 2>/dev/null)
 PARAMS ?= config/example1_proposed.yaml
 
-.PHONY: venv sim reproduce reproduce-urdf test test-slow bench clean
+.PHONY: venv sim reproduce reproduce-urdf reproduce-mujoco test test-slow bench clean
 
 venv: $(STAMP)
 
@@ -41,6 +41,10 @@ reproduce: $(STAMP)
 # Examples 1 and 2 from their URDFs and the six-joint PUMA 560 (model: urdf, Pinocchio).
 reproduce-urdf: $(STAMP)
 	$(BIN)/arm-ftc reproduce --runs urdf --out docs/results/urdf
+
+# Example 1 on the model plant and on the MuJoCo plant (plant.engine: mujoco), side by side.
+reproduce-mujoco: $(STAMP)
+	$(BIN)/arm-ftc reproduce --runs mujoco --out docs/results/mujoco
 
 # On pytest-xdist workers, one per core; worksteal evens out the long and the short tests.
 test: $(STAMP) $(JS)/.installed

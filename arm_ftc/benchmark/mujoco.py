@@ -115,7 +115,7 @@ def measure(config_dir=None, duration=2.0, repeats=3, work=None):
 def format_result(result):
     """Format the figures as a plain-text table, the ratios and the target beside them."""
     per_step = result['time_per_step_us']
-    lines = [f"{'':<40}{'us/step':>10}{'steps/s':>10}"]
+    lines = [f"{'':<50}{'us/step':>10}{'steps/s':>10}"]
     labels = {'plant_model': 'plant alone, model engine',
               'plant_mujoco': 'plant alone, MuJoCo engine',
               'core_mujoco': 'core loop, MuJoCo engine',
@@ -123,7 +123,7 @@ def format_result(result):
     for key, value in per_step.items():
         arm, kind = key.split('_', 1)
         label = f"{'two' if arm == 'two' else 'six'} joints, {labels[kind]}"
-        lines.append(f'{label:<40}{value:>10.1f}{1e6 / value:>10.0f}')
+        lines.append(f'{label:<50}{value:>10.1f}{1e6 / value:>10.0f}')
     for name, ratio in result['ratios'].items():
         runs = ', '.join(f'{r:.2f}' for r in result['runs_ratios'][name])
         target = ''
