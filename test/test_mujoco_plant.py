@@ -223,3 +223,19 @@ def test_bad_input_is_named():
         from_urdf('<robot', ['joint1'])
     with pytest.raises(MujocoError, match='MuJoCo cannot read it'):
         from_mjcf('/nonexistent/arm.xml')
+
+
+def test_a_blow_up_stops_the_run_and_leaves_no_log_file(tmp_path, monkeypatch):
+    """MuJoCo's instability warning becomes Python's; the divergence check names the joint."""
+    monkeypatch.chdir(tmp_path)
+    arm = UrdfArm(URDF / 'puma560.urdf')  # no armature: a wrist of ~1e-4 kg m^2
+    plant = MujocoPlant(arm, backlash(6), PERIOD, 1, np.zeros(6), physics=mujoco_of(arm))
+    reason = ''
+    with pytest.warns(RuntimeWarning, match='MuJoCo: .*unstable'):
+        for k in range(100):
+            psi, reason = plant.guarded_step(k, np.full(6, 1e12), k * PERIOD, (k + 1) * PERIOD,
+                                             state_bound=1e3)
+            if reason:
+                break
+    assert reason.startswith('out-of-bounds plant state after step 0') or 'non-finite' in reason
+    assert not list(tmp_path.iterdir())

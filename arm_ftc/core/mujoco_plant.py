@@ -26,6 +26,7 @@ From a URDF it is built so that it is the arm Pinocchio reads from the same file
 
 docs/mujoco.md says what differs between the engines and what was measured.
 """
+import warnings
 import xml.etree.ElementTree as ElementTree
 
 from arm_ftc.core.plant import Plant
@@ -37,6 +38,11 @@ INTEGRATORS = {'RK4': mujoco.mjtIntegrator.mjINT_RK4,
                'implicit': mujoco.mjtIntegrator.mjINT_IMPLICIT,
                'Euler': mujoco.mjtIntegrator.mjINT_EULER}
 _ONE_DOF = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+
+
+def _warning(message):
+    """Pass MuJoCo's warnings on as Python's, instead of its MUJOCO_LOG.TXT in the cwd."""
+    warnings.warn(f'MuJoCo: {message.strip()}', RuntimeWarning, stacklevel=2)
 
 
 class MujocoError(ValueError):
@@ -123,6 +129,8 @@ class MujocoPlant(Plant):
         self.integrator = integrator
         self.data = mujoco.MjData(physics)
         self._write_state()
+        if mujoco.get_mju_user_warning() is None:  # a handler of the process's own stays
+            mujoco.set_mju_user_warning(_warning)
 
     def _write_state(self):
         self.data.qpos[self.qpos] = self.q
