@@ -39,7 +39,9 @@ import numpy as np
 import pytest
 
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi)
-PAPER_RUNS = sorted(p.stem for p in CONFIG.glob('*.yaml'))
+# The model engine's runs: paper_loop integrates with its RK4. The MuJoCo engine's configs
+# (example1_mujoco_*) agree with it to rounding, not to the bit (test/test_mujoco_engine.py).
+PAPER_RUNS = sorted(p.stem for p in CONFIG.glob('*.yaml') if '_mujoco_' not in p.stem)
 
 
 def config(name, **overrides):
