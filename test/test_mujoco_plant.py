@@ -226,7 +226,7 @@ def test_bad_input_is_named():
 
 
 def test_a_blow_up_stops_the_run_and_leaves_no_log_file(tmp_path, monkeypatch):
-    """MuJoCo's instability warning becomes Python's; the divergence check names the joint."""
+    """Turn MuJoCo's instability warning into Python's; the divergence check names the joint."""
     monkeypatch.chdir(tmp_path)
     arm = UrdfArm(URDF / 'puma560.urdf')  # no armature: a wrist of ~1e-4 kg m^2
     plant = MujocoPlant(arm, backlash(6), PERIOD, 1, np.zeros(6), physics=mujoco_of(arm))
