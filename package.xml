@@ -30,6 +30,7 @@
   <exec_depend>pinocchio</exec_depend>
   <!-- plant.engine: mujoco; a pip key (`pip install mujoco==4.2.0`). -->
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>xacro</exec_depend>
 
   <!-- Optional: studies on the Dask engine need python3-distributed; the local pool needs nothing. -->
 

@@ -49,7 +49,8 @@ def test_the_bag_holds_the_urdf_before_step_0(config_path, tmp_path):
     from arm_ftc.bag.reader import read_bag
     assert next(read_bag(tmp_path / 'bag', [DESCRIPTION])).message.data == urdf
     counts = {name: info['message_count'] for name, info in bag_topics(tmp_path / 'bag').items()}
-    assert counts == {DESCRIPTION: 1, **{'/' + t.name.lstrip('/'): 50 for t in topics.TOPICS}}
+    assert counts == {DESCRIPTION: 1, **{'/' + t.name.lstrip('/'): 50 for t in topics.TOPICS},
+                      '/tf': 50, '/tf_static': 1}
 
 
 def test_a_closed_form_run_has_no_robot_description(config_path, tmp_path):
@@ -123,3 +124,85 @@ def test_a_spatial_arm_is_drawn_in_3d(tmp_path):
             gif.seek(index)
             frames.append(np.asarray(gif.convert('RGB')))
     assert len(frames) == 5 and not np.array_equal(frames[0], frames[-1])
+
+
+def test_robot_description_is_served_from_start_up(config_path):
+    """A plant waiting for its peers already serves the URDF, as robot_state_publisher does."""
+    from arm_ftc.nodes.plant import PlantNode
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    params = config_path('example1_urdf_proposed')
+    context = rclpy.Context()
+    rclpy.init(args=['plant', '--ros-args', '--params-file', params,
+                     '-r', '__ns:=/startup_probe'], context=context)
+    got = []
+    try:
+        plant = PlantNode(context=context)
+        reader = Node('reader', namespace='/startup_probe', context=context)
+        reader.create_subscription(String, topics.ROBOT_DESCRIPTION.name,
+                                   lambda message: got.append(message.data), topics.LATCHED_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(reader)
+        for _ in range(100):
+            executor.spin_once(timeout_sec=0.05)
+            if got:
+                break
+        assert not plant.started  # no peer yet: step 0 is not published
+        assert got == [(ROOT / 'urdf' / 'two_link.urdf').read_text()]
+        executor.shutdown()
+        reader.destroy_node()
+        plant.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_a_node_given_no_urdf_file_takes_the_plants_robot_description(config_path, tmp_path):
+    """As ros2_control's controller manager: the arm is set in one place, the plant's file."""
+    from arm_ftc.nodes.controller import ControllerNode
+    from arm_ftc.nodes.plant import PlantNode
+    import rclpy
+    import yaml
+    document = yaml.safe_load(Path(config_path('example1_urdf_proposed')).read_text())
+    del document['/**']['ros__parameters']['urdf']['file']
+    bare = tmp_path / 'no_urdf_file.yaml'
+    bare.write_text(yaml.safe_dump(document))
+    contexts = [rclpy.Context(), rclpy.Context()]
+    rclpy.init(args=['plant', '--ros-args', '--params-file', config_path('example1_urdf_proposed'),
+                     '-r', '__ns:=/description_probe'], context=contexts[0])
+    rclpy.init(args=['controller', '--ros-args', '--params-file', str(bare),
+                     '-r', '__ns:=/description_probe'], context=contexts[1])
+    try:
+        plant = PlantNode(context=contexts[0])
+        controller = ControllerNode(context=contexts[1])
+        assert controller.config.model.description == plant.config.model.description
+        assert controller.config.model.joint_names == ('joint1', 'joint2')
+        controller.destroy_node()
+        plant.destroy_node()
+    finally:
+        for context in contexts:
+            rclpy.shutdown(context=context)
+
+
+def test_no_urdf_file_and_no_plant_is_one_line(config_path, tmp_path):
+    from arm_ftc.nodes.controller import ControllerNode
+    from arm_ftc.parameters import ConfigError
+    import rclpy
+    import yaml
+    document = yaml.safe_load(Path(config_path('example1_urdf_proposed')).read_text())
+    del document['/**']['ros__parameters']['urdf']['file']
+    document['/**']['ros__parameters']['peer_timeout'] = 0.2
+    bare = tmp_path / 'no_urdf_file.yaml'
+    bare.write_text(yaml.safe_dump(document))
+    context = rclpy.Context()
+    rclpy.init(args=['controller', '--ros-args', '--params-file', str(bare),
+                     '-r', '__ns:=/no_plant_probe'], context=context)
+    try:
+        with pytest.raises(ConfigError) as error:
+            ControllerNode(context=context)
+        assert str(error.value) == (
+            "parameter 'urdf.file' = '': not given, and no robot_description came in 0.4 s "
+            '(start the plant with urdf.file, or give this node urdf.file)')
+    finally:
+        rclpy.shutdown(context=context)

@@ -6,6 +6,7 @@ What each node of the graph reads: ROS arguments, parameter files and -p rules m
 """
 import difflib
 import math
+from pathlib import Path
 import re
 
 from arm_ftc.parameters.rcl_yaml import file_sections, parse_yaml
@@ -17,10 +18,34 @@ from arm_ftc.parameters.schema import (
     ROS_OWNED_PREFIXES,
     SCHEMA,
 )
-from arm_ftc.parameters.validation import check_known, make_run_model, resolve
+from arm_ftc.parameters.validation import (
+    check_known,
+    coerce,
+    make_run_model,
+    resolve,
+    SCALAR_KINDS,
+)
 
 _FLAGS_WITH_ARGUMENT = ('-e', '--enclave', '--log-level', '--log-config-file',
                         '--log-file-name')
+
+
+# Parameters that name a file: a relative path in a parameter file is from the file's folder.
+FILE_PARAMETERS = ('urdf.file',)
+
+
+def from_folder(name, value, params_file):
+    """
+    Return a relative file path `value` of a parameter file as the path from the file's folder.
+
+    Only when something is there: otherwise the value stays as written, and find_package_file
+    looks it up in the package's share directory (the shipped files' urdf/puma560.urdf).
+    """
+    if name not in FILE_PARAMETERS or not isinstance(value, str) or not value or \
+            '://' in value or Path(value).expanduser().is_absolute():
+        return value
+    there = Path(params_file).parent / value
+    return str(there.absolute()) if there.exists() else value
 
 
 def ros_arguments(argv):
@@ -110,7 +135,8 @@ class GraphParameters:
                 self.files.append(given)
                 for key, values in file_sections(given):
                     origin = f'section {key!r} of {given!r}'
-                    self._enter(key, {n: (v, origin) for n, v in values.items()})
+                    self._enter(key, {n: (from_folder(n, v, given), origin)
+                                      for n, v in values.items()})
             elif flag in ('-p', '--param') and given is not None:
                 key, name, value = self._parse_rule(given)
                 origin = f'-p {given}'
@@ -184,8 +210,11 @@ class GraphParameters:
                 hint = f'; did you mean {close[0]!r}?' if close else ''
                 raise ConfigError(f'{where} is for no node of the graph '
                                   f"({', '.join(self.names)}){hint}")
-            for name, (_, where) in values.items():
+            for name, (value, where) in values.items():
                 check_known(name)
+                if name == 'use_sim_time' and not isinstance(value, bool):
+                    raise ConfigError(f'parameter {name!r} = {value!r} ({where}): must be true '
+                                      'or false (rclpy declares it a bool)')
                 if name.startswith(ROS_OWNED_PREFIXES):
                     continue
                 matched = self._matched(key)
@@ -197,12 +226,16 @@ class GraphParameters:
                         f"it: move it to section {readers[0]!r} or '/**'")
         for name in self.overrides:
             check_known(name)
-        for key, name, value, where, text in self.rules:
+        for index, (key, name, value, where, text) in enumerate(self.rules):
+            later = {rule[3] for rule in self.rules[index + 1:] if rule[1] == name}
             for node in self._matched(key):
                 seen = self.origins[node].get(name)
-                if node not in readers_of(name) or seen == where \
+                if node not in readers_of(name) or seen == where or seen in later \
                         or same_value(self.views[node][name], value):
-                    continue
+                    continue  # a later -p of the name wins, as in rcl (the last rule applies)
+                parameter = SCHEMA.get(name)
+                if parameter is not None and parameter.kind in SCALAR_KINDS:
+                    coerce(parameter, value, None)  # a value that is wrong anyway says so first
                 if seen == OVERRIDDEN:
                     raise ConfigError(f'{where} conflicts with {seen}, which sets {name} = '
                                       f'{self.views[node][name]!r}: give one of them')
@@ -254,6 +287,7 @@ class GraphParameters:
             if parameter.required and parameter.name not in view:
                 self._explain_missing(node, parameter.name)
         config = resolve(view, NODES[node], self._model())
+        config.warnings.extend(self.unmatched(node))
         for (key, name), (old, old_where, where) in self.kept.items():
             if self.origins[node].get(name) == where and name in config:
                 new = self.views[node][name]
@@ -262,6 +296,23 @@ class GraphParameters:
                     f'keeps the earlier {_RCL_TYPES[_rcl_type(old)]} over a later '
                     f'{_RCL_TYPES[_rcl_type(new)]}: write both as {_RCL_TYPES[_rcl_type(new)]}s')
         return config
+
+    def unmatched(self, node):
+        """
+        Return a warning for each section (or -p rule) for `node`'s name that misses the node.
+
+        rcl matches a section against the node's full name: under -r __ns:=/arm1 the controller
+        is /arm1/controller, so a section 'controller' (of the root namespace) is not read.
+        """
+        warnings = []
+        for key, values in self.entries.items():
+            leaf = key.rstrip('/').rsplit('/', 1)[-1]
+            if self.names.get(leaf) == node and not _key_pattern(key).fullmatch(self.fqn[node]):
+                where = next(iter(values.values()))[1] if values else f'section {key!r}'
+                warnings.append(f'{where} is not read: it matches no node of this run, whose '
+                                f'{node} is {self.fqn[node]} (rcl matches sections against the '
+                                f"full name: write {self._section_of(node)!r} or '/**')")
+        return warnings
 
     def _model(self):
         """Build the arm model once: every node reads the run parameters that name it alike."""
@@ -274,8 +325,12 @@ class GraphParameters:
             if name in values:
                 raise ConfigError(
                     f'{name} is required by node {node!r}, but only {values[name][1]} sets it, '
-                    f'which does not match {self.fqn[node]}: set it in section {node!r} or '
-                    "'/**'")
+                    f'which does not match {self.fqn[node]}: set it in section '
+                    f"{self._section_of(node)!r} or '/**'")
+
+    def _section_of(self, node):
+        """Return the section key that names `node` alone: its name, or its full name."""
+        return self.fqn[node] if self.fqn[node].count('/') > 1 else self.fqn[node][1:]
 
 
 def load_config(path, overrides=None, sections=None):

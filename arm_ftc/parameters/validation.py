@@ -1,7 +1,7 @@
 """
 Validation: check given values against the schema and return a Config with defaults filled.
 
-Every value is checked for its kind and rule (`_coerce`), then across parameters (timing, the
+Every value is checked for its kind and rule (`coerce`), then across parameters (timing, the
 plant's limits, the controller's gamma and Remark 3); the arm model is built first, since the
 per-joint and per-parameter lengths depend on it.
 """
@@ -12,6 +12,7 @@ from pathlib import Path
 import sys
 
 from arm_ftc.core.models import make_model
+from arm_ftc.core.models.urdf_text import expand_xacro, is_xacro
 from arm_ftc.parameters.schema import (
     ConfigError,
     MAX_STEPS,
@@ -58,13 +59,15 @@ def resolve(given, sections=SECTIONS, model=None):
         check_known(name)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
-    values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    values = {p.name: coerce(p, given.get(p.name, p.default), model) for p in declared}
     _check_timing(values)
     if 'plant' in sections:
         _check_plant(values)
         if values['plant.engine'] == 'mujoco':
             make_run_physics(values, model)  # a file MuJoCo cannot take fails here, not in a node
     warnings = []
+    if 'plant' in sections:  # what the URDF reader found odd but not wrong: said once, here
+        warnings += list(getattr(model, 'warnings', ()))
     if 'controller' in sections:
         _check_controller(values, model, warnings)
     return Config(values, model, warnings)
@@ -88,7 +91,7 @@ def make_run_model(given, description=None):
     _check_choice(SCHEMA['model'], name)
     if name != 'urdf':
         return make_model(name)
-    options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
+    options = {p.name: coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
     if description is None:
         if not options['urdf.file']:
             raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
@@ -96,6 +99,8 @@ def make_run_model(given, description=None):
                               'urdf/puma560.urdf)')
         description = find_package_file(options['urdf.file'], 'urdf.file')
     try:
+        if is_xacro(description) and not description.lstrip().startswith('<'):
+            description = expand_xacro(description, options['urdf.xacro_args'])
         return make_model('urdf', urdf=description, joints=options['urdf.joints'],
                           locked_positions=options['urdf.locked_positions'],
                           gravity=options['urdf.gravity'], armature=options['urdf.armature'],
@@ -166,19 +171,60 @@ def share_directories():
 
 
 def find_package_file(name, parameter):
-    """`name` as a path (absolute, or from the working directory), else in a share directory."""
-    path = Path(name).expanduser()
-    if path.is_file():
-        return str(path)
-    if not path.is_absolute():
-        for directory in share_directories():
-            if (directory / path).is_file():
-                return str(directory / path)
-    raise ConfigError(f'parameter {parameter!r} = {name!r}: no such file, neither from the '
-                      f"working directory nor in the package's share directory")
+    """
+    Return the path of the file `name` names, as ROS resolves it; ConfigError if there is none.
+
+    package://PKG/PATH: PATH in PKG's share directory (the ament index; this package's own
+    share directories for arm_ftc); file:///PATH and absolute paths: themselves. A relative
+    path is looked up in the package's share directory first, then from the working directory,
+    so that a same-named file in the working directory never shadows the shipped one (a
+    parameter file's own relative paths are made absolute when the file is read, from its
+    folder: GraphParameters).
+    """
+    text = str(name)
+    if text.startswith('package://'):
+        package, _, rest = text[len('package://'):].partition('/')
+        folders = package_share_directories(package)
+        if not folders:
+            raise ConfigError(f'parameter {parameter!r} = {name!r}: package {package!r} is not '
+                              'found (not in the ament index: source its workspace, or give a '
+                              'path)')
+        candidates = [folder / rest for folder in folders]
+    elif text.startswith('file://'):
+        candidates = [Path(text[len('file://'):])]
+    else:
+        path = Path(text).expanduser()
+        candidates = [path] if path.is_absolute() else [
+            directory / path for directory in share_directories()] + [path]
+    for candidate in candidates:
+        if candidate.is_dir():
+            raise ConfigError(f'parameter {parameter!r} = {name!r}: {str(candidate)!r} is a '
+                              'directory; name the URDF file in it')
+        if candidate.is_file():
+            return str(candidate)
+    where = ('in that package' if text.startswith('package://') else 'there'
+             if text.startswith('file://') or Path(text).expanduser().is_absolute() else
+             "neither next to the parameter file, nor in the package's share directory, nor "
+             'from the working directory')
+    raise ConfigError(f'parameter {parameter!r} = {name!r}: no such file, {where}')
 
 
-def _coerce(parameter, value, model):
+def package_share_directories(package):
+    """Return the share directories of ROS package `package` that exist, best first."""
+    if package == 'arm_ftc':
+        return [d for d in share_directories() if d.is_dir()]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return [Path(get_package_share_directory(package))]
+    except Exception:  # not in the index, or ament_index not importable
+        return []
+
+
+SCALAR_KINDS = ('string', 'bool', 'integer', 'double')  # checked without the model
+
+
+def coerce(parameter, value, model):
+    """Return `value` as `parameter` takes it, checked; ConfigError naming the rule it breaks."""
     name = parameter.name
 
     def fail(rule):
@@ -241,6 +287,8 @@ def _coerce(parameter, value, model):
     if parameter.kind == 'vector3':
         if len(array) != 3:
             fail('must have 3 entries (x, y, z)')
+        if parameter.maximum is not None and np.any(np.abs(array) > parameter.maximum):
+            fail(f'each entry must be at most {parameter.maximum:g} in magnitude')
         return array
     n, p = model.n, model.p
     if parameter.kind in ('per_joint', 'optional_per_joint'):
@@ -290,7 +338,10 @@ def _check_sign(parameter, array, fail):
 
 def _check_timing(values):
     period, duration = values['control_period'], values['duration']
-    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
+    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns), in 64 bits.
+    if period * 1e9 >= 2 ** 63:  # the steps bound the duration (MAX_STEPS)
+        raise ConfigError(f"parameter 'control_period' = {period!r}: must be below 2^63 ns "
+                          f'({2 ** 63 / 1e9:.4g} s)')
     if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
         raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
                           'nanoseconds, at least 1 ns')
