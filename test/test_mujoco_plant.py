@@ -239,3 +239,15 @@ def test_a_blow_up_stops_the_run_and_leaves_no_log_file(tmp_path, monkeypatch):
                 break
     assert reason.startswith('out-of-bounds plant state after step 0') or 'non-finite' in reason
     assert not list(tmp_path.iterdir())
+
+
+def test_a_mimic_joint_is_refused_by_name():
+    """MuJoCo's URDF import makes a mimic joint a degree of freedom of its own."""
+    urdf = (URDF / 'two_link.urdf').read_text().replace(
+        '<limit lower="-6.283185307179586" upper="6.283185307179586" effort="10000" '
+        'velocity="100"/>\n  </joint>\n\n  <link name="link2">',
+        '<limit lower="-6.283185307179586" upper="6.283185307179586" effort="10000" '
+        'velocity="100"/>\n    <mimic joint="joint1"/>\n  </joint>\n\n  <link name="link2">')
+    assert '<mimic' in urdf
+    with pytest.raises(MujocoError, match=r'does not control \(joint2\)'):
+        from_urdf(urdf, ['joint1'])

@@ -78,6 +78,7 @@ def from_urdf(description, joints, locked_positions=None, gravity=(0.0, 0.0, -9.
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
         _set_inertia(model, body, *inertials[name])
     model.opt.gravity[:] = np.asarray(gravity, dtype=float)
+    _joint_addresses(model, tuple(joints))  # a joint MuJoCo moves that the arm does not control
     if armature is not None:
         _per_dof(model, joints, 'dof_armature', armature)
     mujoco.mj_setConst(model, mujoco.MjData(model))  # what the compiler derives from them
