@@ -242,7 +242,7 @@ def test_a_blow_up_stops_the_run_and_leaves_no_log_file(tmp_path, monkeypatch):
 
 
 def test_a_mimic_joint_is_refused_by_name():
-    """MuJoCo's URDF import makes a mimic joint a degree of freedom of its own."""
+    """Refuse a mimic joint: MuJoCo's URDF import makes it a degree of freedom of its own."""
     urdf = (URDF / 'two_link.urdf').read_text().replace(
         '<limit lower="-6.283185307179586" upper="6.283185307179586" effort="10000" '
         'velocity="100"/>\n  </joint>\n\n  <link name="link2">',
