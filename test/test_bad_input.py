@@ -906,7 +906,8 @@ def test_a_report_names_every_gap_and_starts_where_the_bag_starts(recorded, tmp_
                     or time_ns // 1_000_000 < 5)
     bag = copy_bag(recorded / 'example1_proposed', tmp_path / 'gaps', keep)
     lines = report_lines(bag)
-    assert lines[0] == 'run gaps (model two_link, 75 steps, t = 0.005 .. 0.099 s)'
+    assert lines[0] == ('run gaps (model two_link, plant engine model, 75 steps, '
+                        't = 0.005 .. 0.099 s)')
     assert lines[1] == ("PARTIAL the bag holds 75 of the run's 100 steps (t = 0.005 "
                         '.. 0.099 s of 0.1 s): a recovered or cut recording')
     assert lines[2] == ('MISSING STEPS t = 0 .. 0.004 s (5 steps); t = 0.01 .. 0.019 s (10 '

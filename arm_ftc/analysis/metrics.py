@@ -117,6 +117,7 @@ class RunMetrics:
     wall: dict = field(default_factory=dict)
     stop_reason: str = ''
     model: str = ''
+    engine: str = ''  # the plant's engine: model, or mujoco and its integrator
     start_time: float = 0.0         # t of the first sample, s
     gaps: list = field(default_factory=list)  # [t first, t last, steps] of each missing run
     partial: str = ''               # why the samples are part of the run only, or ''
@@ -175,7 +176,7 @@ def gaps(t, period):
 
 def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', joint_names=None,
                 parameter_names=None, run_info=None, model='', joint_units=None,
-                period=None):
+                period=None, engine=''):
     """
     Compute every figure of merit of one run.
 
@@ -230,6 +231,6 @@ def run_metrics(trajectory, *, band=DEFAULT_BAND, start=DEFAULT_START, name='', 
         parameter_names=parameter_names,
         theta_hat_final={k: float(v) for k, v in zip(parameter_names, final_theta)},
         wall=wall, stop_reason=getattr(trajectory, 'stop_reason', '') or '', model=model,
-        joint_units=list(joint_units or ()),
+        engine=engine, joint_units=list(joint_units or ()),
         start_time=float(t[0]) if len(t) else math.nan,
         gaps=gaps(t, period) if period and len(t) else [])

@@ -59,6 +59,7 @@ from arm_ftc.parameters.validation import (
     Config,
     find_package_file,
     make_run_model,
+    make_run_physics,
     resolve,
     share_directories,
 )
@@ -66,7 +67,8 @@ from arm_ftc.parameters.validation import (
 __all__ = [
     'check_bag_output', 'check_in_memory', 'check_known', 'Config', 'ConfigError',
     'describe_markdown', 'file_sections', 'find_package_file', 'flatten', 'from_parameter_file',
-    'GraphParameters', 'load_config', 'load_parameter_file', 'make_run_model', 'MAX_FILE_BYTES',
+    'GraphParameters', 'load_config', 'load_parameter_file', 'make_run_model', 'make_run_physics',
+    'MAX_FILE_BYTES',
     'MAX_GAMMA_TERM', 'MAX_LOOP_BYTES', 'MAX_NESTING', 'MAX_STEPS', 'MAX_SUBSTEPS', 'NODES',
     'OVERRIDDEN', 'Parameter', 'parameters_of', 'parse_yaml', 'read_yaml', 'readers_of',
     'resolve', 'ros_arguments', 'ROS_OWNED_PREFIXES', 'RUN_SECTIONS', 'same_value',
