@@ -23,7 +23,8 @@ from arm_ftc.core.backlash import Backlash
 from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.core.controller import BacksteppingController, SaturatingController
 from arm_ftc.core.models import make_model
-from arm_ftc.core.plant import divergence, Plant, rk4
+from arm_ftc.core.integrator import model_acceleration, rk4
+from arm_ftc.core.plant import divergence, Plant
 from arm_ftc.parameters import (
     ConfigError,
     from_parameter_file,
@@ -90,7 +91,7 @@ def paper_loop(cfg, steps):
         out['tau'].append(tau)
         out['psi'].append(psi.copy())
         substeps = cfg['plant.substeps']
-        q, qd = rk4(model.forward_dynamics, q, qd, psi, h / substeps, substeps)
+        q, qd = rk4(model_acceleration, q, qd, psi, h / substeps, substeps, model)
     return {name: np.array(values) for name, values in out.items()}
 
 
