@@ -21,6 +21,8 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 	# editable mode would honour; a wheel install puts them in the venv's bin.
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
 	rm -rf build *.egg-info
+	# numba compiles the core's kernels on first use: once here, into their on-disk cache.
+	$(BIN)/python tools/warm_kernels.py
 	touch $@
 
 # Foxglove's @mcap/core, one more reader of the bags (test/test_bag.py), where npm is.
