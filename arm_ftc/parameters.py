@@ -17,6 +17,7 @@ from pathlib import Path
 import re
 import sys
 
+from arm_ftc import defaults
 from arm_ftc.core.models import make_model, MODEL_NAMES, MODELS
 import numpy as np
 import yaml
@@ -49,7 +50,8 @@ class Parameter:
     description: str
     kind: str  # "string", "double", "integer", "bool", "per_joint", "optional_per_joint",
     #            "per_parameter", "gain_matrix"; optional_per_joint: empty stays empty (= off);
-    #            "strings", "doubles" (lists of any length), "vector3"
+    #            "strings", "doubles" (lists of any length), "vector3";
+    #            "gain": one number for every joint, or one per joint
     # "positive", "nonnegative", "negative", "positive_odd", "nonempty" or "a|b|c" choices
     rule: str = ''
     section: str = 'run'
@@ -92,7 +94,8 @@ class Parameter:
         shape = {'per_joint': 'one value per joint',
                  'optional_per_joint': 'empty (off) or one value per joint',
                  'per_parameter': 'one value per model parameter, or one factor of the true one',
-                 'gain_matrix': 'p diagonal or p*p entries, symmetric positive definite',
+                 'gain_matrix': 'one number (times I), p diagonal or p*p entries, symmetric '
+                 'positive definite', 'gain': 'one number, or one per joint',
                  'strings': 'a list of names', 'doubles': 'a list of numbers',
                  'vector3': 'three numbers'}.get(self.kind, '')
         if shape and rule:
@@ -131,8 +134,13 @@ _URDF = [
     Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2.",
               'vector3'),
     Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
-              "kg m^2, added to M's diagonal (a URDF has no field for it); empty means 0.",
-              'doubles', 'nonnegative'),
+              "kg m^2 (kg), added to M's diagonal (a URDF has no field for it); one number for "
+              f'every joint; empty means {defaults.ARMATURE:g} per joint, a small geared drive '
+              '(docs/urdf.md).', 'doubles', 'nonnegative'),
+    Parameter('urdf.limits', True, "true: the URDF's effort limits are the defaults of "
+              'plant.effort_limit and controller.effort_limit, its position limits those of the '
+              "plant's hard stops, and a reference beyond a joint's range is refused; false: "
+              'none of them.', 'bool'),
     Parameter('urdf.parameters', 'base', 'theta: base (the identifiable base parameters, by QR '
               'with pivoting), full (10 per link and the armature), or ' +
               ', '.join(sorted(MODELS)) + " (the base parameters in that closed-form model's "
@@ -167,18 +175,21 @@ _PLANT = [
               '(rad/s) is non-finite or beyond +-this bound.', 'double', 'positive', 'plant'),
 ]
 
+# The plant and the controller read the reference too: with model urdf, q(0) = xd(0) and the
+# gains' inertias over the reference's range are derived from it (arm_ftc.defaults).
+_REFERENCE_READERS = ('plant', 'controller')
 _REFERENCE = [
     Parameter('reference.type', 'sinusoid', 'sinusoid: offset + amplitude sin(frequency t + '
               'phase); setpoint: the constant offset.', 'string', 'sinusoid|setpoint',
-              'reference'),
+              'reference', _REFERENCE_READERS),
     Parameter('reference.amplitude', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
-              'reference'),
+              'reference', _REFERENCE_READERS),
     Parameter('reference.frequency', [], 'Per joint, rad/s; empty means 0.', 'per_joint', '',
-              'reference'),
+              'reference', _REFERENCE_READERS),
     Parameter('reference.phase', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
-              'reference'),
+              'reference', _REFERENCE_READERS),
     Parameter('reference.offset', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
-              'reference'),
+              'reference', _REFERENCE_READERS),
 ]
 
 _COMMAND_FILTER = [
@@ -199,21 +210,22 @@ _COMMAND_FILTER = [
 
 _CONTROLLER = [
     Parameter('controller.k1', None, 'Gain k1 of alpha1 and of the compensation (16), (19).',
-              'double', 'nonnegative', 'controller'),
-    Parameter('controller.k2', None, 'Gain k2 of tau (16).', 'double', 'nonnegative',
+              'gain', 'nonnegative', 'controller'),
+    Parameter('controller.k2', None, 'Gain k2 of tau (16).', 'gain', 'nonnegative',
               'controller'),
     Parameter('controller.phi1', None, 'Finite-time gain phi1 of alpha1 (16); 0 in the baseline.',
-              'double', 'nonnegative', 'controller'),
+              'gain', 'nonnegative', 'controller'),
     Parameter('controller.phi2', None, 'Finite-time gain phi2 of tau (16); 0 in the baseline.',
-              'double', 'nonnegative', 'controller'),
+              'gain', 'nonnegative', 'controller'),
     Parameter('controller.kappa1', None, 'Finite-time gain kappa1 of the compensation (19); 0 in '
-              'the baseline.', 'double', 'nonnegative', 'controller'),
+              'the baseline.', 'gain', 'nonnegative', 'controller'),
     Parameter('controller.gamma_numerator', 3, 'g1 of gamma = g1/g2, odd, 1/2 < gamma < 1.',
               'integer', 'positive_odd', 'controller', maximum=MAX_GAMMA_TERM),
     Parameter('controller.gamma_denominator', 5, 'g2 of gamma = g1/g2, odd.', 'integer',
               'positive_odd', 'controller', maximum=MAX_GAMMA_TERM),
-    Parameter('controller.adaptation_gain', None, 'Gamma of (17): p diagonal entries, or p*p '
-              'entries row by row; symmetric positive definite.', 'gain_matrix', '', 'controller'),
+    Parameter('controller.adaptation_gain', None, 'Gamma of (17): one number (that times I), p '
+              'diagonal entries, or p*p entries row by row; symmetric positive definite.',
+              'gain_matrix', '', 'controller'),
     Parameter('controller.rho', None, 'Leakage rho of the adaptive law (17).', 'double',
               'nonnegative', 'controller'),
     Parameter('controller.leakage', 'gamma', "Where Gamma acts in (17), lost from the paper's "
@@ -278,10 +290,11 @@ def readers_of(name):
 class Config(dict):
     """Validated parameters by full name, plus the model they were checked against."""
 
-    def __init__(self, values, model, warnings):
+    def __init__(self, values, model, warnings, derived=None):
         super().__init__(values)
         self.model = model
         self.warnings = warnings
+        self.derived = derived or {}  # name -> the note of a value derived from the arm
 
     @property
     def gamma(self):
@@ -802,14 +815,49 @@ def resolve(given, sections=SECTIONS, model=None):
         check_known(name)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
-    values = {p.name: _coerce(p, given.get(p.name, p.default), model) for p in declared}
+    derived = _derived_defaults(given, declared, model)
+    values = {p.name: _coerce(p, given[p.name] if _is_set(given, p.name) else
+                              derived[p.name].value if p.name in derived else p.default, model)
+              for p in declared}
     _check_timing(values)
+    warnings = []
+    if 'reference.offset' in values:
+        _check_reference(values, model, warnings)
     if 'plant' in sections:
         _check_plant(values)
-    warnings = []
     if 'controller' in sections:
-        _check_controller(values, model, warnings)
-    return Config(values, model, warnings)
+        _check_controller(values, model, warnings, 'controller.k2' in derived)
+    return Config(values, model, warnings, {name: d.note for name, d in derived.items()
+                                            if name in values})
+
+
+def _is_set(given, name):
+    """Whether `given` sets `name`: an empty list, as rclpy declares one unset, is not."""
+    value = given.get(name)
+    return value is not None and not (isinstance(value, (list, tuple)) and len(value) == 0)
+
+
+def _derived_defaults(given, declared, model):
+    """
+    Return {name: defaults.Derived} of what the arm gives the parameters `given` does not set.
+
+    Only a URDF arm has them (arm_ftc.defaults); the closed-form models keep the schema's
+    defaults, and their required parameters stay required. The derivation reads the parameters
+    it depends on (the reference, control_period, urdf.limits) checked, so that each node of
+    the graph, which reads them all, derives the same values.
+    """
+    if not defaults.has_limits(model) or \
+            not any(p.name in defaults.DERIVED for p in declared):
+        return {}
+    explicit = {}
+    for name in defaults.DERIVED + ('reference.type', 'control_period', 'urdf.limits'):
+        if _is_set(given, name):
+            explicit[name] = _coerce(SCHEMA[name], given[name], model)
+    limits_on = explicit.get('urdf.limits', SCHEMA['urdf.limits'].default)
+    period = explicit.get('control_period', SCHEMA['control_period'].default)
+    explicit = {name: value for name, value in explicit.items() if name in defaults.DERIVED
+                or name == 'reference.type'}
+    return defaults.derive(model, explicit, period, limits_on)
 
 
 def check_known(name):
@@ -830,7 +878,15 @@ def make_run_model(given, description=None):
     _check_choice(SCHEMA['model'], name)
     if name != 'urdf':
         return make_model(name)
+    armature = given.get('urdf.armature')
+    if isinstance(armature, (int, float)) and not isinstance(armature, bool):
+        given = dict(given, **{'urdf.armature': [armature]})  # one number: every joint
     options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in _URDF}
+    # Empty: the default armature of a geared drive on every joint; one number: on every joint.
+    if len(options['urdf.armature']) == 0:
+        options['urdf.armature'] = np.float64(defaults.ARMATURE)
+    elif isinstance(armature, (int, float)):
+        options['urdf.armature'] = options['urdf.armature'][0]
     if description is None:
         if not options['urdf.file']:
             raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
@@ -903,6 +959,11 @@ def _coerce(parameter, value, model):
         if not math.isfinite(value):
             fail('must be finite')
         return float(value) * model.theta
+    if parameter.kind == 'gain_matrix' and isinstance(value, (int, float)) and \
+            not isinstance(value, bool):
+        if not math.isfinite(value) or value <= 0:
+            fail('must be a finite number > 0 (Gamma = that times I)')
+        return float(value) * np.eye(model.p)
     if parameter.kind == 'integer':
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer() and abs(value) < 2 ** 63:
@@ -916,7 +977,8 @@ def _coerce(parameter, value, model):
         if parameter.maximum is not None and value > parameter.maximum:
             fail(f'must be at most {parameter.maximum}')
         return int(value)
-    if parameter.kind == 'double':
+    if parameter.kind == 'double' or parameter.kind == 'gain' and \
+            (isinstance(value, (int, float)) and not isinstance(value, bool)):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail('must be a number')
         if not math.isfinite(value):
@@ -939,6 +1001,12 @@ def _coerce(parameter, value, model):
             fail('must have 3 entries (x, y, z)')
         return array
     n, p = model.n, model.p
+    if parameter.kind == 'gain':
+        if len(array) != n:
+            fail(f'must be one number, or have one entry per joint ({n} for model '
+                 f'{type(model).__name__})')
+        _check_sign(parameter, array, fail)
+        return array
     if parameter.kind in ('per_joint', 'optional_per_joint'):
         if len(array) == 0 and not parameter.required:
             return np.zeros(n) if parameter.kind == 'per_joint' else np.zeros(0)
@@ -1023,7 +1091,7 @@ def _check_plant(values):
                               f"'plant.state_bound' = {bound!r}")
 
 
-def _check_controller(values, model, warnings):
+def _check_controller(values, model, warnings, derived_gains=False):
     g1, g2 = values['controller.gamma_numerator'], values['controller.gamma_denominator']
     if not Fraction(1, 2) < Fraction(g1, g2) < 1:
         raise ConfigError("parameters 'controller.gamma_numerator'/'controller.gamma_denominator'"
@@ -1032,13 +1100,58 @@ def _check_controller(values, model, warnings):
     k1, k2 = values['controller.k1'], values['controller.k2']
     kappa1, phi1 = values['controller.kappa1'], values['controller.phi1']
     # Remark 3 (42) is sufficient, not necessary; the paper's own baselines break it on purpose.
-    for broken, text in ((k1 <= 1, f'k1 = {k1} <= 1'), (k2 <= 0.5, f'k2 = {k2} <= 1/2'),
-                         (kappa1 <= 0.5, f'kappa1 = {kappa1} <= 1/2'),
-                         (phi1 <= kappa1 / (1 + gamma), f'phi1 = {phi1} <= kappa1/(1+gamma) = '
-                          f'{kappa1 / (1 + gamma):.4g}')):
-        if broken:
+    shown = {name: _shown(values[f'controller.{name}']) for name in ('k1', 'k2', 'kappa1', 'phi1')}
+    bound = kappa1 / (1 + gamma)
+    for broken, text in ((k1 <= 1, f"k1 = {shown['k1']} <= 1"),
+                         (k2 <= 0.5, f"k2 = {shown['k2']} <= 1/2"),
+                         (kappa1 <= 0.5, f"kappa1 = {shown['kappa1']} <= 1/2"),
+                         (phi1 <= bound, f"phi1 = {shown['phi1']} <= kappa1/(1+gamma) = "
+                          + (f'{bound:.4g}' if np.ndim(bound) == 0 else
+                             str([float(f'{b:.4g}') for b in bound])))):
+        if np.any(broken):
             warnings.append(
                 f'Remark 3 condition not met: {text}; finite-time convergence is not guaranteed')
+    if derived_gains:
+        for name, inertia in defaults.light_joints(model, values, values['control_period']):
+            warnings.append(
+                f"joint {name}: M_jj >= {inertia:.3g} over the reference's range is too light "
+                f'for the default gains at h = {values["control_period"]:g} s (their floor k2 = '
+                f'{defaults.K2_MIN:g} breaks h (k2 + phi2) / M_jj < 2): raise urdf.armature '
+                'for it, or give controller.k2 and controller.phi2')
+    else:
+        warnings.extend(defaults.stability_warnings(model, values, values['control_period']))
+
+
+def _shown(value):
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+def _check_reference(values, model, warnings):
+    """
+    Refuse a reference beyond a joint's URDF range (urdf.limits true), one line naming both.
+
+    A reference faster than a joint's URDF velocity limit is a warning: the arm may still
+    follow it, the URDF's drive could not.
+    """
+    if not defaults.has_limits(model) or not values.get('urdf.limits'):
+        return
+    limits = defaults.joint_limits(model)
+    low, high = defaults.reference_box(values, model.n)
+    for j, name in enumerate(model.joint_names):
+        unit = defaults.unit(limits, j)
+        if limits.ranged(j) and (low[j] < limits.lower[j] or high[j] > limits.upper[j]):
+            raise ConfigError(
+                f'reference of joint {name!r} spans [{low[j]:.6g}, {high[j]:.6g}] {unit}, outside '
+                f'its URDF range [{limits.lower[j]:.6g}, {limits.upper[j]:.6g}] {unit}: change '
+                'reference.offset or reference.amplitude (or set urdf.limits: false)')
+    if values['reference.type'] == 'sinusoid':
+        speed = np.abs(values['reference.amplitude'] * values['reference.frequency'])
+        for j, name in enumerate(model.joint_names):
+            if np.isfinite(limits.velocity[j]) and speed[j] > limits.velocity[j]:
+                warnings.append(
+                    f'reference of joint {name!r} peaks at {speed[j]:.4g} '
+                    f'{defaults.unit(limits, j)}/s, beyond its URDF velocity limit '
+                    f'{limits.velocity[j]:.4g}: lower reference.frequency or reference.amplitude')
 
 
 def check_bag_output(path, overwrite):

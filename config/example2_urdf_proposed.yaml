@@ -17,6 +17,7 @@
       gravity: [0.0, 0.0, -9.81]
       armature: [2.324814845, 0.576873331938]
       parameters: puma560
+      limits: false                # the paper's unlimited drives, not the URDF's limits
     control_period: 0.001
     duration: 20.0
     # The paper gives no initial state, theta^(0) or backlash for this example. We start at the

@@ -31,6 +31,7 @@
       # Jm = 200e-6 (joints 1-3), 33e-6 kg m^2 (4-6)): the closed form's motor inertia
       armature: [0.784029968642, 2.324814845, 0.576873331938, 0.19079062612368, 0.170706291657, 0.194064505668]
       parameters: base
+      limits: false                # the paper's unlimited drives, not the URDF's limits
     control_period: 0.001
     duration: 20.0
     plant:

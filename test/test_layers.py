@@ -11,7 +11,7 @@ CONFIG = ROOT / '.importlinter'
 PACKAGE = ROOT / 'arm_ftc'
 # Top to bottom, as .importlinter declares them: a module imports only from layers below its own.
 LAYERS = ['entry', 'cli', 'benchmark | study', 'analysis', 'runner', 'nodes',
-          'blocks : messages : parameters : paths : topics : usage : bag', 'core']
+          'blocks : defaults : messages : parameters : paths : topics : usage : bag', 'core']
 LINT = ('import sys; from importlinter.cli import lint_imports_command; '
         'sys.exit(lint_imports_command())')
 # The one module that may use rclpy's private API (see its docstring).

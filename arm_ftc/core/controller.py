@@ -40,8 +40,12 @@ class BacksteppingController:
         if leakage not in LEAKAGES:
             raise ValueError(f'leakage must be one of {LEAKAGES}, got {leakage!r}')
         self.model = model
-        self.k1, self.k2 = float(k1), float(k2)
-        self.phi1, self.phi2, self.kappa1 = float(phi1), float(phi2), float(kappa1)
+        # Each gain one number for every joint, or one per joint.
+        self.k1, self.k2 = _gain(k1, model.n), _gain(k2, model.n)
+        self.phi1, self.phi2 = _gain(phi1, model.n), _gain(phi2, model.n)
+        self.kappa1 = _gain(kappa1, model.n)
+        self._k1s = np.broadcast_to(self.k1, (model.n,)).tolist()
+        self._kappa1s = np.broadcast_to(self.kappa1, (model.n,)).tolist()
         self.gamma = float(Fraction(int(gamma[0]), int(gamma[1])))
         self.rho = float(rho)
         self.period = float(period)
@@ -89,12 +93,12 @@ class BacksteppingController:
         single Euler step of a whole period would leave a limit cycle of amplitude about
         (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
         """
-        h, k1, kappa1, gamma = self.period / self.substeps, self.k1, self.kappa1, self.gamma
+        h, gamma = self.period / self.substeps, self.gamma
         # Python floats, joint by joint: a sequential loop on arm-sized vectors, where numpy's
         # per-call overhead would cost several times the arithmetic.
         xi1 = self.xi1.tolist()
         for j, error in enumerate(filter_error.tolist()):
-            x = xi1[j]
+            x, k1, kappa1 = xi1[j], self._k1s[j], self._kappa1s[j]
             for _ in range(self.substeps):
                 x += h * (-k1 * x + error - kappa1 * copysign(abs(x) ** gamma, x))
             xi1[j] = x
@@ -102,6 +106,16 @@ class BacksteppingController:
 
 
 LEAKAGES = ('gamma', 'identity')
+
+
+def _gain(value, n):
+    """Return a gain as a float (one for every joint) or an array of n (one per joint)."""
+    if np.ndim(value) == 0:
+        return float(value)
+    array = np.array(value, dtype=float).ravel()
+    if array.shape != (n,):
+        raise ValueError(f'a gain must be one number or {n} (one per joint), got {array.size}')
+    return array
 
 
 def _exact_adaptation_update(gain, rho, period, leakage='gamma'):

@@ -104,6 +104,8 @@ class UrdfArm(ArmModel):
         self.model = self._reduce(locked)
         self.model.gravity = pin.Motion(np.asarray(gravity, dtype=float), np.zeros(3))
         self.full_model.gravity = self.model.gravity
+        if np.ndim(armature) == 0:  # one number: every controlled joint
+            armature = np.full(self.n, float(armature))
         armature = np.array(armature, dtype=float).ravel()
         if len(armature) == 0:
             armature = np.zeros(self.n)
