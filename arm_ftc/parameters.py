@@ -959,6 +959,11 @@ def _coerce(parameter, value, model):
         if not math.isfinite(value):
             fail('must be finite')
         return float(value) * model.theta
+    if parameter.name == 'urdf.armature' and isinstance(value, (int, float)) and \
+            not isinstance(value, bool):
+        if not math.isfinite(value) or value < 0:
+            fail('must be a finite number >= 0 (one for every joint)')
+        return float(value)
     if parameter.kind == 'gain_matrix' and isinstance(value, (int, float)) and \
             not isinstance(value, bool):
         if not math.isfinite(value) or value <= 0:
