@@ -102,18 +102,21 @@ def cmd_sim(args):
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
     arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
     overrides = {'duration': args.duration} if args.duration is not None else {}
+    overrides.update(urdf_overrides(args.urdf))
     graph = GraphParameters(arguments, overrides)
-    if not graph.files:
-        raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
+    if not graph.files and not args.urdf:
+        raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE), or '
+                          '--urdf FILE')
     recorder = graph.view('recorder')
     output = None if args.no_record else (
-        args.output or recorder.get('recorder.output') or default_output(graph.files[0]))
+        args.output or recorder.get('recorder.output')
+        or default_output(graph.files[0] if graph.files else args.urdf))
     overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
 
     def start_line(config):
         mode = ('lockstep' if config['lockstep'] else
                 f"free-running at real_time_factor {config['real_time_factor']:g}")
-        print(f"sim: {', '.join(graph.files)}: {config.steps} steps of "
+        print(f"sim: {', '.join(graph.files) or args.urdf}: {config.steps} steps of "
               f"{config['control_period']:g} s, {mode}, "
               f"{f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
 
@@ -131,6 +134,32 @@ def cmd_sim(args):
     return 1 if result.fault else 0
 
 
+def urdf_overrides(urdf):
+    """
+    Return the parameters of `--urdf FILE`: model urdf and that file, every other default derived.
+
+    A FILE that exists from the working directory is taken as its absolute path; else it is
+    looked for in the package's share directory, as urdf.file is.
+    """
+    if not urdf:
+        return {}
+    from pathlib import Path
+    path = Path(urdf).expanduser()
+    return {'model': 'urdf', 'urdf.file': str(path.resolve()) if path.is_file() else urdf}
+
+
+def run_config(args):
+    """Return the whole graph's Config of --params-file and --urdf (either, or both)."""
+    from arm_ftc.parameters import GraphParameters
+    if not args.params_file and not args.urdf:
+        raise ConfigError('give --params-file FILE or --urdf FILE')
+    overrides = {'duration': args.duration} if getattr(args, 'duration', None) is not None else {}
+    overrides.update(urdf_overrides(args.urdf))
+    graph = GraphParameters(['--params-file', args.params_file] if args.params_file else [],
+                            overrides)
+    return graph, graph.config()
+
+
 def default_output(params_file):
     """Return the bag directory of a run of `params_file`: output/<its name>."""
     from pathlib import Path
@@ -142,10 +171,11 @@ def cmd_loop(args):
     import time
 
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import check_in_memory, load_config
+    from arm_ftc.parameters import check_in_memory
     import numpy as np
-    config = load_config(args.params_file,
-                         {'duration': args.duration} if args.duration is not None else None)
+    _, config = run_config(args)
+    for warning in config.warnings:
+        print(f'loop: warning: {warning}', file=sys.stderr)
     check_in_memory(config)
     start = time.perf_counter()
     trajectory = simulate(config)
@@ -157,6 +187,40 @@ def cmd_loop(args):
           f'RMS OTE after 5 s {steady:.3g} rad'
           + (f'  STOPPED: {trajectory.stop_reason}' if trajectory.stop_reason else ''))
     return 1 if trajectory.stop_reason else 0
+
+
+def cmd_config(args):
+    """
+    Write the full parameter file of a run: every value, and a comment on each derived one.
+
+    To --output, else to stdout; the model's base parameters (count and names) go to stdout
+    after it is written, or to stderr when the file goes to stdout.
+    """
+    from pathlib import Path
+
+    from arm_ftc.parameters import annotated_parameter_file
+    graph, config = run_config(args)
+    name = Path(args.urdf or args.params_file).name
+    header = (f'# The parameters of a run of {name}, as `arm-ftc config` wrote them. A value with a '
+              'comment above it\n# was derived from the arm (docs/urdf.md): the comment says '
+              'where from and what to change.\n# Edit this file and run it: '
+              'arm-ftc sim --params-file THIS (or loop, ros2 launch ... params_file:=THIS).\n')
+    text = header + annotated_parameter_file(config, graph.given())
+    model = config.model
+    summary = (f"{model.p} base parameters (theta, urdf.parameters: "
+               f"{config.get('urdf.parameters', 'closed form')}): "
+               + ', '.join(model.parameter_names))
+    for warning in config.warnings:
+        print(f'config: warning: {warning}', file=sys.stderr)
+    if args.output:
+        Path(args.output).write_text(text)
+        print(f'wrote {args.output}: {len(config)} parameters, {len(config.derived)} derived '
+              'from the arm')
+        print(summary)
+    else:
+        sys.stdout.write(text)
+        print(summary, file=sys.stderr)
+    return 0
 
 
 def cmd_params(args):
@@ -355,6 +419,8 @@ def build_parser():
                          usage='%(prog)s [options] [--ros-args ROS_ARGUMENTS ...]')
     sim.add_argument('--params-file', help='the ROS 2 parameter file of the run (or give it '
                                            'after --ros-args)')
+    sim.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
+                     'parameter not set is derived from it (docs/urdf.md)')
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
     sim.add_argument('--output', help='bag directory (default: recorder.output if the '
                                       'parameters set it, else output/<params file name>)')
@@ -371,9 +437,19 @@ def build_parser():
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
-    loop.add_argument('--params-file', required=True)
+    loop.add_argument('--params-file', help='the ROS 2 parameter file of the run')
+    loop.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
+                      'parameter not set is derived from it (docs/urdf.md)')
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')
     loop.set_defaults(func=cmd_loop)
+
+    config = sub.add_parser('config', help='write the full parameter file of a run, with a '
+                            'comment on each value derived from the arm')
+    config.add_argument('--urdf', metavar='FILE', help='the URDF arm (model urdf)')
+    config.add_argument('--params-file', help='a parameter file to start from (its values are '
+                        'kept; --urdf wins over its urdf.file)')
+    config.add_argument('--output', metavar='FILE', help='write it here (default: stdout)')
+    config.set_defaults(func=cmd_config)
 
     params = sub.add_parser('params', help='print the parameter reference (Markdown)')
     params.set_defaults(func=cmd_params)

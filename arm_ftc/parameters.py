@@ -12,6 +12,7 @@ it helps, what to write instead.
 from dataclasses import dataclass
 import difflib
 from fractions import Fraction
+import json
 import math
 from pathlib import Path
 import re
@@ -294,7 +295,7 @@ class Config(dict):
         super().__init__(values)
         self.model = model
         self.warnings = warnings
-        self.derived = derived or {}  # name -> the note of a value derived from the arm
+        self.derived = derived or {}  # name -> defaults.Derived: a value from the arm
 
     @property
     def gamma(self):
@@ -827,7 +828,7 @@ def resolve(given, sections=SECTIONS, model=None):
         _check_plant(values)
     if 'controller' in sections:
         _check_controller(values, model, warnings, 'controller.k2' in derived)
-    return Config(values, model, warnings, {name: d.note for name, d in derived.items()
+    return Config(values, model, warnings, {name: d for name, d in derived.items()
                                             if name in values})
 
 
@@ -1199,6 +1200,68 @@ def to_parameter_file(config, sections=RUN_SECTIONS):
             node = node.setdefault(part, {})
         node[leaf] = value
     return yaml.safe_dump({'/**': {'ros__parameters': nested}}, sort_keys=False)
+
+
+def annotated_parameter_file(config, given, sections=RUN_SECTIONS):
+    """
+    Return the ROS 2 parameter YAML of a run with a comment on each value derived from the arm.
+
+    `config` is the resolved whole graph, `given` what the user set ({full name: value}). Each
+    value is written as the user gave it, as it was derived (`config.derived`: the note above
+    it says where it came from and what to change it to), or as the schema's default, so that a
+    run of the file derives nothing and is the run of `given`, bit for bit.
+    """
+    nested = {}
+    for name, parameter in SCHEMA.items():
+        if parameter.section not in sections:
+            continue
+        note = ''
+        if _is_set(given, name):
+            value = given[name]
+        elif name in config.derived:
+            value, note = config.derived[name].value, config.derived[name].note
+        elif name == 'urdf.armature' and config['model'] == 'urdf':
+            value = defaults.ARMATURE
+            note = (f'{defaults.ARMATURE:g} kg m^2 (kg) per joint: the reflected rotor inertia '
+                    "G^2 Jm of a small geared drive, as the URDF has no field for it; your "
+                    "motors' here, one number or one per joint")
+        else:
+            value = parameter.default
+        if name == 'urdf.file' and value:
+            value = str(Path(find_package_file(value, name)).resolve())
+        node = nested
+        *parents, leaf = name.split('.')
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = (value, note)
+    lines = ['/**:', '  ros__parameters:']
+
+    def emit(tree, indent):
+        for key, item in tree.items():
+            if isinstance(item, dict):
+                lines.append(f"{' ' * indent}{key}:")
+                emit(item, indent + 2)
+                continue
+            value, note = item
+            if note:
+                lines.append(f"{' ' * indent}# {note}")
+            lines.append(f"{' ' * indent}{key}: {_yaml_value(value)}")
+
+    emit(nested, 4)
+    return '\n'.join(lines) + '\n'
+
+
+def _yaml_value(value):
+    """Write a value as rcl reads it back: floats exactly (repr), strings quoted."""
+    if isinstance(value, (np.ndarray, np.generic)):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (int, float)):
+        return repr(value)
+    return json.dumps(str(value))
 
 
 def from_parameter_file(text):
