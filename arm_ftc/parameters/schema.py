@@ -278,11 +278,17 @@ def readers_of(name):
 
 
 def describe_markdown():
-    """Return the README's parameter reference, generated from SCHEMA so that it cannot drift."""
+    """
+    Return the README's parameter reference, generated from SCHEMA so that it cannot drift.
+
+    A parameter that a URDF arm derives when it is not set says so in its default column.
+    """
     lines = ['| parameter | node | default | description |', '| --- | --- | --- | --- |']
     for p in SCHEMA.values():
         default = 'required' if p.required else f'`{p.default!r}`' if p.default == '' else \
             f'`{p.default}`'
+        if p.name in defaults.DERIVED:
+            default += ' (urdf: from the arm)'  # docs/urdf.md, parameters/defaults.py
         node = 'all' if p.section == 'run' else ', '.join((p.section,) + p.readers)
         lines.append(f'| `{p.name}` | {node} | {default} | {p.description} |')
     return '\n'.join(lines)
