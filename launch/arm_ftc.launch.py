@@ -9,14 +9,19 @@ recorder to subscribe to every topic before step 0, so the bag holds the whole r
         output_dir:=output/example2_proposed
     ros2 launch arm_ftc arm_ftc.launch.py record:=false
     ros2 launch arm_ftc arm_ftc.launch.py namespace:=/arm1   # one graph of several on a domain
+    ros2 launch arm_ftc arm_ftc.launch.py urdf:=/abs/my_arm.urdf   # any arm, defaults derived
+
+With urdf:=FILE every node is given model urdf and that file instead of the parameter file, and
+derives every other parameter from the arm (docs/urdf.md); to change them, write them with
+`arm-ftc config --urdf FILE --output my_arm.yaml` and launch params_file:=my_arm.yaml.
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration
+from launch.conditions import IfCondition, UnlessCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
@@ -31,6 +36,7 @@ def generate_launch_description():
     record = LaunchConfiguration('record')
     output_dir = LaunchConfiguration('output_dir')
     namespace = LaunchConfiguration('namespace')
+    urdf = LaunchConfiguration('urdf')
 
     arguments = [
         DeclareLaunchArgument('params_file', default_value=default_params,
@@ -42,6 +48,9 @@ def generate_launch_description():
         DeclareLaunchArgument('namespace', default_value='',
                               description='Namespace of every node and topic, the clock '
                                           'included: one per graph to run several on a domain.'),
+        DeclareLaunchArgument('urdf', default_value='',
+                              description='A URDF file: run that arm (model urdf), every '
+                                          'parameter derived from it, instead of params_file.'),
     ]
 
     # wait_for_recorder follows record, for every node as run_graph does when it records: the
@@ -49,12 +58,22 @@ def generate_launch_description():
     # make the plant wait for a recorder that was not started), and the bag's parameter record
     # is the one `arm-ftc sim` writes.
     run = {'wait_for_recorder': ParameterValue(record, value_type=bool)}
-    nodes = [Node(package=PACKAGE, executable=executable, parameters=[params_file, run],
-                  namespace=namespace, output='screen')
-             for executable in GRAPH_NODES]
+    arm = {'model': 'urdf', 'urdf.file': ParameterValue(urdf, value_type=str)}
+    bag = {'recorder.output': ParameterValue(output_dir, value_type=str)}
+    # Each node twice: from params_file unless urdf is given, from the URDF alone if it is.
+    by_urdf = PythonExpression(["'", urdf, "' != ''"])
+    record_by_urdf = PythonExpression(["'", record, "'.lower() == 'true' and '", urdf, "' != ''"])
+    record_by_file = PythonExpression(["'", record, "'.lower() == 'true' and '", urdf, "' == ''"])
+    nodes = []
+    for executable in GRAPH_NODES:
+        nodes.append(Node(package=PACKAGE, executable=executable, parameters=[arm, run],
+                          namespace=namespace, output='screen', condition=IfCondition(by_urdf)))
+        nodes.append(Node(package=PACKAGE, executable=executable, parameters=[params_file, run],
+                          namespace=namespace, output='screen',
+                          condition=UnlessCondition(by_urdf)))
     nodes.append(Node(package=PACKAGE, executable='recorder', output='screen', namespace=namespace,
-                      parameters=[params_file, run,
-                                  {'recorder.output': ParameterValue(output_dir, value_type=str)}],
-                      condition=IfCondition(record)))
+                      parameters=[arm, run, bag], condition=IfCondition(record_by_urdf)))
+    nodes.append(Node(package=PACKAGE, executable='recorder', output='screen', namespace=namespace,
+                      parameters=[params_file, run, bag], condition=IfCondition(record_by_file)))
 
     return LaunchDescription(arguments + nodes)

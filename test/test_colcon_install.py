@@ -306,11 +306,11 @@ class _StandIn:
 
 def _stand_in_modules():
     classes = {name: type(name, (_StandIn,), {}) for name in (
-        'LaunchDescription', 'DeclareLaunchArgument', 'IfCondition', 'LaunchConfiguration', 'Node',
-        'ParameterValue')}
+        'LaunchDescription', 'DeclareLaunchArgument', 'IfCondition', 'UnlessCondition',
+        'LaunchConfiguration', 'PythonExpression', 'Node', 'ParameterValue')}
     layout = {'launch': ['LaunchDescription'], 'launch.actions': ['DeclareLaunchArgument'],
-              'launch.conditions': ['IfCondition'],
-              'launch.substitutions': ['LaunchConfiguration'],
+              'launch.conditions': ['IfCondition', 'UnlessCondition'],
+              'launch.substitutions': ['LaunchConfiguration', 'PythonExpression'],
               'launch_ros': [], 'launch_ros.actions': ['Node'],
               'launch_ros.parameter_descriptions': ['ParameterValue']}
     modules = {}
@@ -336,21 +336,37 @@ def test_launch_file_is_installed_and_starts_the_graph(workspace, tmp_path, monk
                  for e in entities if isinstance(e, c['DeclareLaunchArgument'])}
     assert arguments['params_file'] == str(workspace.config / CONFIG)
     assert arguments['record'] == 'true' and arguments['output_dir']
-    nodes = {e.kwargs['executable']: e for e in entities if isinstance(e, c['Node'])}
-    assert set(nodes) == set(NODES) | {'recorder'}
+    assert arguments['urdf'] == ''
     params_file = c['LaunchConfiguration']('params_file')
     record = c['LaunchConfiguration']('record')
+    urdf = c['LaunchConfiguration']('urdf')
+    # Each node twice: from params_file unless urdf:=FILE is given, from the URDF alone if it is.
+    all_nodes = [e for e in entities if isinstance(e, c['Node'])]
+    by_file = {e.kwargs['executable']: e for e in all_nodes
+               if e.kwargs['parameters'][0] == params_file}
+    by_urdf = {e.kwargs['executable']: e for e in all_nodes
+               if e.kwargs['parameters'][0] != params_file}
+    assert len(all_nodes) == 2 * len(set(NODES) | {'recorder'})
+    assert set(by_file) == set(by_urdf) == set(NODES) | {'recorder'}
     from arm_ftc.parameters import SCHEMA
-    for executable, node in nodes.items():
-        assert node.kwargs['package'] == PACKAGE
-        parameters = node.kwargs['parameters']
-        assert parameters[0] == params_file, executable
-        overrides = {k: v for p in parameters[1:] for k, v in p.items()}
-        unknown = set(overrides) - set(SCHEMA)
-        assert not unknown, f'{executable}: unknown parameters {unknown}'
-        assert overrides['wait_for_recorder'] == c['ParameterValue'](record, value_type=bool)
-    recorder = nodes['recorder']
-    assert recorder.kwargs['condition'] == c['IfCondition'](record)
-    assert any('recorder.output' in p
-               for p in recorder.kwargs['parameters'][1:] if isinstance(p, dict))
-    assert all('condition' not in nodes[name].kwargs for name in NODES)
+    for nodes, first in ((by_file, 1), (by_urdf, 0)):
+        for executable, node in nodes.items():
+            assert node.kwargs['package'] == PACKAGE
+            overrides = {k: v for p in node.kwargs['parameters'][first:] for k, v in p.items()}
+            unknown = set(overrides) - set(SCHEMA)
+            assert not unknown, f'{executable}: unknown parameters {unknown}'
+            assert overrides['wait_for_recorder'] == c['ParameterValue'](record, value_type=bool)
+            if nodes is by_urdf:
+                assert overrides['model'] == 'urdf'
+                assert overrides['urdf.file'] == c['ParameterValue'](urdf, value_type=str)
+    for nodes in (by_file, by_urdf):
+        recorder = nodes['recorder']
+        condition = recorder.kwargs['condition']
+        assert isinstance(condition, c['IfCondition'])
+        assert record in condition.args[0].args[0] and urdf in condition.args[0].args[0]
+        assert any('recorder.output' in p
+                   for p in recorder.kwargs['parameters'] if isinstance(p, dict))
+    for name in NODES:
+        assert isinstance(by_file[name].kwargs['condition'], c['UnlessCondition'])
+        assert isinstance(by_urdf[name].kwargs['condition'], c['IfCondition'])
+        assert by_file[name].kwargs['condition'].args == by_urdf[name].kwargs['condition'].args
