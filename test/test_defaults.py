@@ -228,3 +228,56 @@ def test_shipped_configurations_run_as_before(name):
     config = load_config(HERE.parent / 'config' / f'{name}.yaml', {'duration': 0.5})
     assert not config.derived
     assert _trajectory_digest(simulate(config)) == json.loads(FIXTURE.read_text())[name]
+
+
+def test_the_graph_with_defaults_equals_the_loop_to_the_bit(tmp_path):
+    """A random arm (a prismatic joint, a light tip) from urdf.file alone: graph == loop."""
+    from arm_ftc.analysis.run import load_run, run_parameters
+    from arm_ftc.core.closed_loop import SIGNALS
+    from arm_ftc.runner import run_graph
+    path, info = write_arm(tmp_path, 16)
+    assert 'prismatic' in info['types']
+    given = urdf_given(path, duration=0.3)
+    result = run_graph(None, given, output=tmp_path / 'bag')
+    assert not result.fault and result.steps == 300
+    recorded = load_run(tmp_path / 'bag')
+    oracle = simulate(resolve(given))
+    again = simulate(resolve(run_parameters(tmp_path / 'bag')))  # the bag's own record
+    for signal, _ in SIGNALS:
+        graph, loop = recorded[signal], oracle[signal]
+        if signal == 'psi':  # the bag holds psi_k in the next step's joint_states
+            graph, loop = graph[:-1], loop[:-1]
+        np.testing.assert_array_equal(graph, loop, err_msg=signal)
+        np.testing.assert_array_equal(again[signal], oracle[signal], err_msg=signal)
+
+
+def test_the_written_configuration_is_the_run_of_the_urdf(tmp_path, capsys):
+    """`arm-ftc config --urdf` writes a file whose run is the --urdf run, bit for bit."""
+    from arm_ftc.cli import main
+    path, _ = write_arm(tmp_path, 3)
+    output = tmp_path / 'my_arm.yaml'
+    assert main(['config', '--urdf', str(path), '--output', str(output)]) == 0
+    printed = capsys.readouterr().out
+    config = resolve(urdf_given(path, duration=0.2))
+    assert f'{config.model.p} base parameters' in printed
+    assert all(name in printed for name in config.model.parameter_names)
+    text = output.read_text()
+    assert '# xd(0): the arm starts on the reference' in text
+    notes = [line for line in text.splitlines() if line.startswith('    ') and
+             line.lstrip().startswith('# ')]
+    assert len(notes) == len(config.derived) + 1  # and the armature's
+    written = load_config(output, {'duration': 0.2})
+    assert not written.derived
+    for name, value in config.items():
+        np.testing.assert_array_equal(written[name], value, err_msg=name)
+    a, b = simulate(config), simulate(written)
+    for name in a.signals:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_loop_and_config_want_a_file_or_a_urdf(capsys):
+    from arm_ftc.cli import main
+    assert main(['loop']) == 2
+    assert 'give --params-file FILE or --urdf FILE' in capsys.readouterr().err
+    assert main(['config', '--urdf', 'no/such.urdf']) == 2
+    assert "'urdf.file'" in capsys.readouterr().err
