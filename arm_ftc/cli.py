@@ -201,13 +201,13 @@ def cmd_config(args):
     from arm_ftc.parameters import annotated_parameter_file
     graph, config = run_config(args)
     name = Path(args.urdf or args.params_file).name
-    header = (f'# The parameters of a run of {name}, as `arm-ftc config` wrote them. A value with a '
-              'comment above it\n# was derived from the arm (docs/urdf.md): the comment says '
-              'where from and what to change.\n# Edit this file and run it: '
+    header = (f'# The parameters of a run of {name}, as `arm-ftc config` wrote them. A value '
+              'with a comment above it\n# was derived from the arm (docs/urdf.md): the comment '
+              'says where from and what to change.\n# Edit this file and run it: '
               'arm-ftc sim --params-file THIS (or loop, ros2 launch ... params_file:=THIS).\n')
     text = header + annotated_parameter_file(config, graph.given())
     model = config.model
-    summary = (f"{model.p} base parameters (theta, urdf.parameters: "
+    summary = (f'{model.p} base parameters (theta, urdf.parameters: '
                f"{config.get('urdf.parameters', 'closed form')}): "
                + ', '.join(model.parameter_names))
     for warning in config.warnings:

@@ -526,13 +526,14 @@ def test_descriptors_carry_the_ranges_and_rules(monkeypatch):
     odd = described['controller.gamma_numerator'].integer_range[0]
     assert (odd.from_value, odd.to_value, odd.step) == (1, 999, 2)
     assert described['controller.k1'].floating_point_range[0].from_value == 0.0
-    assert described['controller.k1'].additional_constraints == '>= 0'
+    assert described['controller.k1'].additional_constraints == (
+        'one number, or one per joint, each >= 0')
     assert described['duration'].additional_constraints == '> 0'
     assert described['controller.leakage'].additional_constraints == 'one of gamma, identity'
     assert not described['controller.leakage'].floating_point_range
     gain = described['controller.adaptation_gain']
     assert gain.additional_constraints == (
-        'p diagonal or p*p entries, symmetric positive definite')
+        'one number (times I), p diagonal or p*p entries, symmetric positive definite')
     assert not gain.floating_point_range and not gain.integer_range
     assert all(d.read_only and d.dynamic_typing for d in described.values())
 

@@ -1,13 +1,13 @@
-"""The defaults derived from a URDF arm (arm_ftc/parameters/defaults.py): a run from `urdf.file` alone."""
+"""The defaults derived from a URDF arm (parameters/defaults.py): a run from urdf.file alone."""
 import hashlib
 import json
 import os
 from pathlib import Path
 
-from arm_ftc.parameters import defaults
 from arm_ftc.blocks import make_reference, simulate
 from arm_ftc.core import stability
-from arm_ftc.parameters import ConfigError, GraphParameters, load_config, NODES, resolve
+from arm_ftc.parameters import ConfigError, defaults, GraphParameters, load_config, NODES
+from arm_ftc.parameters import resolve
 from arms import write_arm
 import numpy as np
 import pytest

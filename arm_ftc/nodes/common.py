@@ -506,7 +506,8 @@ def declare_and_resolve(node, sections, graph=None):
                 origin = graph.origins[name].get(parameter.name, 'no file or rule')
                 raise ConfigError(f'parameter {parameter.name!r}: rcl gave the node {got!r}, but '
                                   f'{origin} sets {want!r}')
-    config = resolve(given, sections)
+    # The whole graph's parameters, which the defaults of a URDF arm derive from, as the loop.
+    config = resolve(given, sections, context=graph.given() if graph is not None else None)
     for parameter in declared:
         node.declare_parameter(parameter.name, parameter.default, descriptor_of(parameter))
     return config

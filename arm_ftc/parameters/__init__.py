@@ -65,7 +65,8 @@ from arm_ftc.parameters.validation import (
 )
 
 __all__ = [
-    'annotated_parameter_file', 'check_bag_output', 'check_in_memory', 'check_known', 'Config', 'ConfigError',
+    'annotated_parameter_file', 'check_bag_output', 'check_in_memory', 'check_known', 'Config',
+    'ConfigError',
     'describe_markdown', 'file_sections', 'find_package_file', 'flatten', 'from_parameter_file',
     'GraphParameters', 'load_config', 'load_parameter_file', 'make_run_model', 'MAX_FILE_BYTES',
     'MAX_GAMMA_TERM', 'MAX_LOOP_BYTES', 'MAX_NESTING', 'MAX_STEPS', 'MAX_SUBSTEPS', 'NODES',

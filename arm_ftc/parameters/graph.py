@@ -253,7 +253,7 @@ class GraphParameters:
         for parameter in parameters_of(*NODES[node]):
             if parameter.required and parameter.name not in view:
                 self._explain_missing(node, parameter.name)
-        config = resolve(view, NODES[node], self._model())
+        config = resolve(view, NODES[node], self._model(), context=self.given())
         for (key, name), (old, old_where, where) in self.kept.items():
             if self.origins[node].get(name) == where and name in config:
                 new = self.views[node][name]

@@ -2,7 +2,8 @@
 Checks and files of a run's outputs: the bag directory, the in-memory trajectory, the YAML.
 
 `to_parameter_file` writes the file that reproduces a run (a bag carries it); `from_parameter_file`
-reads it back; `annotated_parameter_file` writes a run's file for a user to edit (`arm-ftc config`).
+reads it back; `annotated_parameter_file` writes a run's file for a user to edit
+(`arm-ftc config`).
 """
 import json
 from pathlib import Path
@@ -78,7 +79,7 @@ def annotated_parameter_file(config, given, sections=RUN_SECTIONS):
         elif name == 'urdf.armature' and config['model'] == 'urdf':
             value = defaults.ARMATURE
             note = (f'{defaults.ARMATURE:g} kg m^2 (kg) per joint: the reflected rotor inertia '
-                    "G^2 Jm of a small geared drive, as the URDF has no field for it; your "
+                    'G^2 Jm of a small geared drive, as the URDF has no field for it; your '
                     "motors' here, one number or one per joint")
         else:
             value = parameter.default

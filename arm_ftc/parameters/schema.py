@@ -66,7 +66,8 @@ class Parameter:
             low = 1 if self.rule in ('positive', 'positive_odd') else -(2 ** 63)
             high = self.maximum if self.maximum is not None else 2 ** 63 - 1
             return 'integer', low, high, 2 if self.rule == 'positive_odd' else 1
-        if self.kind == 'double' and self.rule in ('positive', 'nonnegative'):
+        # rclpy applies a floating-point range to a double only: a gain's list is checked here
+        if self.kind in ('double', 'gain') and self.rule in ('positive', 'nonnegative'):
             return 'double', 0.0, sys.float_info.max, 0.0
         return None
 
@@ -163,21 +164,18 @@ _PLANT = [
               '(rad/s) is non-finite or beyond +-this bound.', 'double', 'positive', 'plant'),
 ]
 
-# The plant and the controller read the reference too: with model urdf, q(0) = xd(0) and the
-# gains' inertias over the reference's range are derived from it (parameters.defaults).
-_REFERENCE_READERS = ('plant', 'controller')
 _REFERENCE = [
     Parameter('reference.type', 'sinusoid', 'sinusoid: offset + amplitude sin(frequency t + '
               'phase); setpoint: the constant offset.', 'string', 'sinusoid|setpoint',
-              'reference', _REFERENCE_READERS),
+              'reference'),
     Parameter('reference.amplitude', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
-              'reference', _REFERENCE_READERS),
+              'reference'),
     Parameter('reference.frequency', [], 'Per joint, rad/s; empty means 0.', 'per_joint', '',
-              'reference', _REFERENCE_READERS),
+              'reference'),
     Parameter('reference.phase', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
-              'reference', _REFERENCE_READERS),
+              'reference'),
     Parameter('reference.offset', [], 'Per joint, rad; empty means 0.', 'per_joint', '',
-              'reference', _REFERENCE_READERS),
+              'reference'),
 ]
 
 _COMMAND_FILTER = [

@@ -47,23 +47,34 @@ class Config(dict):
         return int(round(self['duration'] / self['control_period']))
 
 
-def resolve(given, sections=SECTIONS, model=None):
+def resolve(given, sections=SECTIONS, model=None, context=None):
     """
     Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
 
     Only the parameters of `sections` (and the shared run parameters) are checked and returned,
     so each node validates what it uses; names that belong to no section are always an error.
     `model`, the arm model `given` names when the caller has built it already, saves building it
-    again (a URDF model takes a while).
+    again (a URDF model takes a while). `context`, the whole graph's parameters when `given` is
+    one node's, is what the defaults derived from a URDF arm depend on (the plant's q(0) on the
+    reference, the controller's gains on the reference's range), so that every node derives
+    what the whole graph does.
     """
     for name in given:
         check_known(name)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
-    derived = _derived_defaults(given, declared, model)
-    values = {p.name: _coerce(p, given[p.name] if is_set(given, p.name) else
-                              derived[p.name].value if p.name in derived else p.default, model)
-              for p in declared}
+    source = given if context is None else context
+    derived = _derived_defaults(source, declared, model)
+
+    def value_of(parameter, given):
+        name = parameter.name
+        return _coerce(parameter, given[name] if is_set(given, name) else
+                       derived[name].value if name in derived else parameter.default, model)
+
+    values = {p.name: value_of(p, given) for p in declared}
+    # The reference the run follows, for the checks that depend on it in every node.
+    reference = {name: values[name] if name in values else value_of(SCHEMA[name], source)
+                 for name in SCHEMA if name.startswith('reference.')}
     _check_timing(values)
     warnings = []
     if 'reference.offset' in values:
@@ -71,11 +82,9 @@ def resolve(given, sections=SECTIONS, model=None):
     if 'plant' in sections:
         _check_plant(values)
     if 'controller' in sections:
-        _check_controller(values, model, warnings, 'controller.k2' in derived)
+        _check_controller(dict(reference, **values), model, warnings, 'controller.k2' in derived)
     return Config(values, model, warnings, {name: d for name, d in derived.items()
                                             if name in values})
-
-
 
 
 def is_set(given, name):
@@ -230,7 +239,7 @@ def _coerce(parameter, value, model):
             fail(f'must be at most {parameter.maximum}')
         return int(value)
     if parameter.kind == 'double' or parameter.kind == 'gain' and \
-            (isinstance(value, (int, float)) and not isinstance(value, bool)):
+            (isinstance(value, (str, bytes)) or not hasattr(value, '__len__')):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail('must be a number')
         if not math.isfinite(value):
@@ -372,8 +381,6 @@ def _check_controller(values, model, warnings, derived_gains=False):
                 'for it, or give controller.k2 and controller.phi2')
     else:
         warnings.extend(defaults.stability_warnings(model, values, values['control_period']))
-
-
 
 
 def _shown(value):
