@@ -102,15 +102,16 @@ def test_the_default_gains_meet_the_rule_with_its_margin(tmp_path):
 
 
 def test_every_node_derives_what_the_loop_derives(tmp_path):
-    """A node given only urdf.file (-p rules, no file) gets the values of the whole graph."""
+    """A node given only urdf.file (a -p rule, no file) gets the values of the whole graph."""
     path, _ = write_arm(tmp_path, 16)
-    graph = GraphParameters(['-p', 'model:=urdf', '-p', f'urdf.file:={path}'])
+    graph = GraphParameters(['-p', f'urdf.file:={path}'])
     whole = graph.config()
     for node in NODES:
         config = graph.config(node)
         for name, value in config.items():
             np.testing.assert_array_equal(value, whole[name], err_msg=f'{node}: {name}')
-    again = GraphParameters(['-p', 'model:=urdf', '-p', f'urdf.file:={path}']).config()
+    assert whole['model'] == 'urdf' and whole.derived
+    again = GraphParameters(['-p', f'urdf.file:={path}']).config()
     for name, value in whole.items():
         np.testing.assert_array_equal(value, again[name], err_msg=name)
 
@@ -281,3 +282,34 @@ def test_loop_and_config_want_a_file_or_a_urdf(capsys):
     assert 'give --params-file FILE or --urdf FILE' in capsys.readouterr().err
     assert main(['config', '--urdf', 'no/such.urdf']) == 2
     assert "'urdf.file'" in capsys.readouterr().err
+
+
+def test_five_node_processes_given_only_the_urdf_agree_with_the_one_process_run(tmp_path):
+    """`ros2 run arm_ftc <node> --ros-args -p urdf.file:=FILE` for each node: the same bag."""
+    import sys
+
+    from arm_ftc.runner import run_graph
+    from conftest import NodeProcesses, ros_domain_id, subprocess_env
+    path, _ = write_arm(tmp_path, 21)
+    bag = tmp_path / 'processes' / 'bag'
+    bag.parent.mkdir()
+    rules = ['-p', f'urdf.file:={path}', '-p', 'duration:=0.1', '-p', 'wait_for_recorder:=true']
+    commands = {name: [sys.executable, '-c', f'import sys; from arm_ftc.entry import {name}; '
+                       f'sys.exit({name}())', '--ros-args', *rules]
+                for name in ('recorder', 'reference', 'command_filter', 'controller', 'plant')}
+    commands['recorder'] += ['-p', f'recorder.output:={bag}']
+    env = subprocess_env(ROS_DOMAIN_ID=str(ros_domain_id(6)),
+                         ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    with NodeProcesses(commands, env, bag.parent) as processes:
+        statuses = processes.wait(timeout=120.0, what='a 100-step run of a random arm')
+    assert set(statuses.values()) == {0}, processes.report()
+    one = tmp_path / 'one' / 'bag'
+    run_graph(None, {'urdf.file': str(path), 'duration': 0.1}, output=one)
+    # Not the bags' bytes: over DDS the robot_description string's CDR is padded to 4 bytes
+    # (rmw), in one process it is not, which shows when the URDF's length is not a multiple of 4.
+    from arm_ftc.analysis.run import load_run, run_parameters
+    assert run_parameters(bag) == run_parameters(one)
+    recorded, single = load_run(bag), load_run(one)
+    assert len(recorded.t) == 100
+    for signal in single.signals:
+        np.testing.assert_array_equal(recorded[signal], single[signal], err_msg=signal)

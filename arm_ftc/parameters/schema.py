@@ -94,7 +94,8 @@ class Parameter:
 
 _RUN = [
     Parameter('model', 'two_link', 'Arm model: ' + ', '.join(sorted(MODELS)) + ' (closed forms), '
-              'or urdf (any serial arm from a URDF, through Pinocchio: the urdf.* parameters).',
+              'or urdf (any serial arm from a URDF, through Pinocchio: the urdf.* parameters; '
+              'the default when urdf.file is set).',
               'string', '|'.join(MODEL_NAMES)),
     Parameter('control_period', 0.001, 'Control period h in s; every node steps at this period.',
               'double', 'positive'),

@@ -61,6 +61,8 @@ def resolve(given, sections=SECTIONS, model=None, context=None):
     """
     for name in given:
         check_known(name)
+    given = with_implied_model(given)
+    context = None if context is None else with_implied_model(context)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
     source = given if context is None else context
@@ -72,6 +74,8 @@ def resolve(given, sections=SECTIONS, model=None, context=None):
                        derived[name].value if name in derived else parameter.default, model)
 
     values = {p.name: value_of(p, given) for p in declared}
+    if values['model'] == 'urdf' and np.size(values['urdf.armature']) == 0:
+        values['urdf.armature'] = defaults.ARMATURE  # as make_run_model built it: on record
     # The reference the run follows, for the checks that depend on it in every node.
     reference = {name: values[name] if name in values else value_of(SCHEMA[name], source)
                  for name in SCHEMA if name.startswith('reference.')}
@@ -85,6 +89,13 @@ def resolve(given, sections=SECTIONS, model=None, context=None):
         _check_controller(dict(reference, **values), model, warnings, 'controller.k2' in derived)
     return Config(values, model, warnings, {name: d for name, d in derived.items()
                                             if name in values})
+
+
+def with_implied_model(given):
+    """Return `given` with model urdf when it sets urdf.file and no model: the file is the arm."""
+    if 'model' not in given and is_set(given, 'urdf.file'):
+        return dict(given, model='urdf')
+    return given
 
 
 def is_set(given, name):
@@ -130,6 +141,7 @@ def make_run_model(given, description=None):
 
     With model urdf, `description` (the URDF text, as a bag holds it) stands in for urdf.file.
     """
+    given = with_implied_model(given)
     name = given.get('model', SCHEMA['model'].default)
     _check_choice(SCHEMA['model'], name)
     if name != 'urdf':
