@@ -313,3 +313,15 @@ def test_five_node_processes_given_only_the_urdf_agree_with_the_one_process_run(
     assert len(recorded.t) == 100
     for signal in single.signals:
         np.testing.assert_array_equal(recorded[signal], single[signal], err_msg=signal)
+
+
+def test_sim_and_loop_run_a_urdf_alone(tmp_path, capfd, monkeypatch):
+    from arm_ftc.cli import main
+    path, _ = write_arm(tmp_path, 11)
+    monkeypatch.chdir(tmp_path)
+    assert main(['loop', '--urdf', path.name, '--duration', '0.2']) == 0
+    assert 'steps 200' in capfd.readouterr().out
+    assert main(['sim', '--urdf', path.name, '--duration', '0.05']) == 0
+    out = capfd.readouterr().out
+    assert 'finished' in out and f"bag: {Path('output') / path.stem}" in out
+    assert (tmp_path / 'output' / path.stem / 'metadata.yaml').is_file()
