@@ -101,7 +101,7 @@ def cmd_sim(args):
     if args.output is not None and not args.output.strip():
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
     arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
-    overrides = {'duration': args.duration} if args.duration is not None else {}
+    overrides = _overrides(args)
     overrides.update(urdf_overrides(args.urdf))
     graph = GraphParameters(arguments, overrides)
     if not graph.files and not args.urdf:
@@ -134,6 +134,14 @@ def cmd_sim(args):
     return 1 if result.fault else 0
 
 
+def _overrides(args):
+    """Return what the command line's own flags override: --duration, --xacro-arg."""
+    overrides = {'duration': args.duration} if getattr(args, 'duration', None) is not None else {}
+    if getattr(args, 'xacro_arg', None):
+        overrides['urdf.xacro_args'] = list(args.xacro_arg)
+    return overrides
+
+
 def urdf_overrides(urdf):
     """
     Return the parameters of `--urdf FILE`: model urdf and that file, every other default derived.
@@ -153,7 +161,7 @@ def run_config(args):
     from arm_ftc.parameters import GraphParameters
     if not args.params_file and not args.urdf:
         raise ConfigError('give --params-file FILE or --urdf FILE')
-    overrides = {'duration': args.duration} if getattr(args, 'duration', None) is not None else {}
+    overrides = _overrides(args)
     overrides.update(urdf_overrides(args.urdf))
     graph = GraphParameters(['--params-file', args.params_file] if args.params_file else [],
                             overrides)
@@ -170,6 +178,7 @@ def cmd_loop(args):
     """Run the ROS-free closed loop, for comparison and for users without ROS."""
     import time
 
+    from arm_ftc.analysis.metrics import DEFAULT_START, fitted_start, ote_unit
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import check_in_memory
     import numpy as np
@@ -181,10 +190,12 @@ def cmd_loop(args):
     trajectory = simulate(config)
     wall = time.perf_counter() - start
     ote, t = trajectory.ote, trajectory.t
-    steady = np.sqrt(np.mean(ote[t >= 5] ** 2)) if t[-1] >= 5 else float('nan')
+    start = fitted_start(t, DEFAULT_START)  # a short run: its second half
+    steady = np.sqrt(np.mean(ote[t >= start] ** 2))
+    unit = ote_unit(getattr(config.model, 'joint_units', ()))
     print(f"steps {len(t)}  sim time {len(t) * config['control_period']:.3f} s  "
-          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  '
-          f'RMS OTE after 5 s {steady:.3g} rad'
+          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} {unit}  '
+          f'RMS OTE after {start:g} s {steady:.3g} {unit}'
           + (f'  STOPPED: {trajectory.stop_reason}' if trajectory.stop_reason else ''))
     return 1 if trajectory.stop_reason else 0
 
@@ -422,6 +433,8 @@ def build_parser():
     sim.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
                      'parameter not set is derived from it (docs/urdf.md)')
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
+    sim.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                     help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     sim.add_argument('--output', help='bag directory (default: recorder.output if the '
                                       'parameters set it, else output/<params file name>)')
     sim.add_argument('--overwrite', action='store_true',
@@ -441,6 +454,8 @@ def build_parser():
     loop.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
                       'parameter not set is derived from it (docs/urdf.md)')
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')
+    loop.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                      help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     loop.set_defaults(func=cmd_loop)
 
     config = sub.add_parser('config', help='write the full parameter file of a run, with a '
@@ -449,6 +464,8 @@ def build_parser():
     config.add_argument('--params-file', help='a parameter file to start from (its values are '
                         'kept; --urdf wins over its urdf.file)')
     config.add_argument('--output', metavar='FILE', help='write it here (default: stdout)')
+    config.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                        help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     config.set_defaults(func=cmd_config)
 
     params = sub.add_parser('params', help='print the parameter reference (Markdown)')
