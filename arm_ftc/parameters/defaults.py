@@ -18,8 +18,8 @@ comes with a note (`Derived.note`): where it came from and what to change, which
 * gains per joint, so that the discrete-time loop is stable at h with a margin of 4
   (core.stability, docs/urdf.md): K = diag(k2 + phi2) in proportion to each joint's smallest
   free inertia 1 / (M^-1)_jj over the reference's range, scaled so that the largest eigenvalue
-  of h M^-1 K there is 2 / 4; phi2 = 0.4 k2; k1 = min(k2 / max M_jj, 0.05 / h), at least 2;
-  phi1 = kappa1 = 0.4 k1; command filter r1 = r2 = 80 (Example 2's);
+  of h M^-1 K there is 2 / 4; phi2 = 0.2 k2; k1 = min(k2 / max M_jj, 0.05 / h), at least 3;
+  phi1 = kappa1 = 0.2 k1; command filter r1 = r2 = 80 (Example 2's);
 * adaptation: Gamma = 0.1 I, rho = 0.01, theta^(0) = the URDF's theta.
 """
 from dataclasses import dataclass
@@ -35,10 +35,10 @@ SPEED_FRACTION = 0.5       # of the URDF's velocity limit, at the reference's pe
 UNLIMITED_AMPLITUDE = {'revolute': 0.5, 'prismatic': 0.05}
 BACKLASH = 0.01            # Sr = -Sl, N m (N): a small play, as the URDF has no field for it
 MARGIN = 4.0               # on the rule's bound 2: lambda_max(h M^-1 K) = 0.5
-FINITE_TIME_RATIO = 0.4    # phi2 / k2, phi1 / k1, kappa1 / k1
+FINITE_TIME_RATIO = 0.2    # phi2 / k2, phi1 / k1, kappa1 / k1
 DAMPING = 1.0              # k1 = k2 / (DAMPING max M_jj): damping ratio 1/2 at the heaviest
 POSITION_STEP = 0.05       # k1 h at most
-K1_MIN, K2_MIN = 2.0, 1.0  # Remark 3 asks k1 > 1, k2 > 1/2, kappa1 > 1/2
+K1_MIN, K2_MIN = 3.0, 1.0  # Remark 3 asks k1 > 1, k2 > 1/2, kappa1 = 0.2 k1 > 1/2
 FILTER_GAIN = 80.0
 ADAPTATION_GAIN = 0.1
 RHO = 0.01
