@@ -1,6 +1,7 @@
 """`arm-ftc`: the user-facing command. Each subcommand is a thin shell over a library function."""
 import argparse
 import math
+from pathlib import Path
 import sys
 
 from arm_ftc.parameters import ConfigError, split_ros_arguments
@@ -100,7 +101,9 @@ def cmd_sim(args):
                           f"{'--output' if args.output is not None else '--overwrite'}")
     if args.output is not None and not args.output.strip():
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
-    arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
+    # Each --params-file, in order, then the ROS arguments: rcl merges every file it is given.
+    files = [part for path in args.params_file or () for part in ('--params-file', path)]
+    arguments = files + args.ros_args
     overrides = _overrides(args)
     overrides.update(urdf_overrides(args.urdf))
     graph = GraphParameters(arguments, overrides)
@@ -120,10 +123,10 @@ def cmd_sim(args):
               f"{config['control_period']:g} s, {mode}, "
               f"{f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
 
-    result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
+    result = run_graph(None, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer(),
-                       ros_args=args.ros_args, on_start=start_line)
+                       ros_args=arguments, on_start=start_line)
     if sys.stderr.isatty():
         sys.stderr.write('\n')
     print(result.summary())
@@ -151,7 +154,6 @@ def urdf_overrides(urdf):
     """
     if not urdf:
         return {}
-    from pathlib import Path
     path = Path(urdf).expanduser()
     return {'model': 'urdf', 'urdf.file': str(path.resolve()) if path.is_file() else urdf}
 
@@ -163,14 +165,14 @@ def run_config(args):
         raise ConfigError('give --params-file FILE or --urdf FILE')
     overrides = _overrides(args)
     overrides.update(urdf_overrides(args.urdf))
-    graph = GraphParameters(['--params-file', args.params_file] if args.params_file else [],
+    files = [args.params_file] if isinstance(args.params_file, str) else args.params_file or []
+    graph = GraphParameters([arg for path in files for arg in ('--params-file', path)],
                             overrides)
     return graph, graph.config()
 
 
 def default_output(params_file):
     """Return the bag directory of a run of `params_file`: output/<its name>."""
-    from pathlib import Path
     return str(Path('output') / Path(params_file).stem)
 
 
@@ -182,6 +184,9 @@ def cmd_loop(args):
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import check_in_memory
     import numpy as np
+    if args.params_file and len(args.params_file) > 1:
+        raise ConfigError('--params-file: the loop reads one file; give it once (sim merges '
+                          'several, as rcl does)')
     _, config = run_config(args)
     for warning in config.warnings:
         print(f'loop: warning: {warning}', file=sys.stderr)
@@ -207,8 +212,6 @@ def cmd_config(args):
     To --output, else to stdout; the model's base parameters (count and names) go to stdout
     after it is written, or to stderr when the file goes to stdout.
     """
-    from pathlib import Path
-
     from arm_ftc.parameters import annotated_parameter_file
     graph, config = run_config(args)
     name = Path(args.urdf or args.params_file).name
@@ -307,11 +310,18 @@ def cmd_reproduce(args):
 
 
 def cmd_bench(args):
+
     from arm_ftc.benchmark import EXAMPLES
+    if Path(args.json).is_dir():  # checked before the timings, which take minutes
+        raise ConfigError(f'--json {args.json!r}: is a directory; give the file to write')
+    _writable('--json', str(Path(args.json).parent))
     from arm_ftc.benchmark.run import main as bench_main
+    if args.base and not (Path(args.base) / 'arm_ftc' / 'blocks.py').is_file():
+        raise ConfigError(f'--base {args.base!r}: not a checkout of arm_ftc (no arm_ftc/blocks.py '
+                          'in it); make one with `git worktree add DIR COMMIT`')
     return bench_main(args.json, repeats=args.repeats, quick=args.quick,
                       config_dir=args.config_dir,
-                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)))
+                      examples=tuple(dict.fromkeys(args.example or EXAMPLES)), base=args.base)
 
 
 def add_bench_command(sub):
@@ -333,6 +343,9 @@ def add_bench_command(sub):
                             '(default: all)')
     bench.add_argument('--config-dir',
                        help="directory of example1/2_proposed.yaml (default: the package's)")
+    bench.add_argument('--base', metavar='CHECKOUT',
+                       help='a checkout of arm_ftc (e.g. a git worktree of an older commit) whose '
+                            "core is timed beside this one's, arm by arm")
     bench.set_defaults(func=cmd_bench)
 
 
@@ -356,7 +369,9 @@ def add_analysis_commands(sub):
     compare = sub.add_parser('compare', help='metrics of several runs side by side, OTE overlay')
     compare.add_argument('bags', metavar='BAG', nargs='+')
     compare.add_argument('--json', action='store_true', help='print the metrics as JSON')
-    compare.add_argument('--out', help="figure directory (default <first BAG's parent>/compare)")
+    compare.add_argument('--out', help='figure directory, which gets ote_compare.png (default '
+                                       "<first BAG's parent>/compare, which gets "
+                                       'ote_<run names>.png)')
     _analysis_options(compare)
     compare.set_defaults(func=_analysis_errors(cmd_compare))
 
@@ -383,7 +398,9 @@ def cmd_recover(args):
         result = recover(args.broken, args.out, compression=args.compression,
                          overwrite=args.overwrite)
     except (OSError, ValueError) as error:
-        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) else ''
+        from arm_ftc.bag.writer import DirectoryTaken
+        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) and not (
+            isinstance(error, DirectoryTaken)) else ''
         print(f"arm-ftc recover: {' '.join(str(error).split())}{hint}", file=sys.stderr)
         return 2
     print(f'recovered {result.messages} messages from {result.chunks} intact chunks of '
@@ -413,9 +430,11 @@ SIM_EPILOG = """\
 The graph: the nodes plant, reference, command_filter, controller and, unless --no-record, the
 recorder, in one process, isolated from other ROS processes unless --join-network. Their topics
 and parameters: `plant --help` (and the other node executables), `arm-ftc params`. ROS arguments
-after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads its
-own section and '/**'), -p [NODE:]NAME:=VALUE (after the files), -r FROM:=TO (remaps, also
--r __ns:=/NAMESPACE); --duration and --output win over both."""
+after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads '/**'
+and the section of its full name, as rcl matches it: 'plant' in the root namespace, '/arm1/plant'
+under -r __ns:=/arm1, where a section 'plant' is ignored, with a warning), -p [NODE:]NAME:=VALUE
+(after the files), -r FROM:=TO (remaps, also -r __ns:=/NAMESPACE); --duration and --output win
+over both."""
 
 
 def build_parser():
@@ -428,8 +447,9 @@ def build_parser():
     sim = sub.add_parser('sim', help='run the node graph in one process', epilog=SIM_EPILOG,
                          formatter_class=argparse.RawDescriptionHelpFormatter,
                          usage='%(prog)s [options] [--ros-args ROS_ARGUMENTS ...]')
-    sim.add_argument('--params-file', help='the ROS 2 parameter file of the run (or give it '
-                                           'after --ros-args)')
+    sim.add_argument('--params-file', action='append',
+                     help='the ROS 2 parameter file of the run (or give it after --ros-args); '
+                          'given more than once, the files are merged in order, as rcl does')
     sim.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
                      'parameter not set is derived from it (docs/urdf.md)')
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
@@ -450,7 +470,8 @@ def build_parser():
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
-    loop.add_argument('--params-file', help='the ROS 2 parameter file of the run')
+    loop.add_argument('--params-file', action='append',
+                      help='the ROS 2 parameter file of the run')
     loop.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
                       'parameter not set is derived from it (docs/urdf.md)')
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')

@@ -312,7 +312,21 @@ def test_a_namespaced_graph_reads_its_sections(tmp_path):
     message = str(pytest.raises(ConfigError, graph.config, 'plant').value)
     assert message == (f"plant.initial_position is required by node 'plant', but only section "
                        f"'/arm1/**' of {path!r} sets it, which does not match /arm2/plant: set "
-                       "it in section 'plant' or '/**'")
+                       "it in section '/arm2/plant' or '/**'")
+
+
+def test_a_section_a_namespace_hides_is_a_warning(tmp_path):
+    """Under -r __ns:=/arm1 rcl reads no section 'controller': the node says so."""
+    path = write(tmp_path, 'hidden.yaml', GOOD + 'controller:\n  ros__parameters:\n'
+                                                 '    controller:\n      k1: 12.0\n')
+    graph = GraphParameters(['--params-file', path, '-r', '__ns:=/arm1'])
+    config = graph.config('controller')
+    assert config['controller.k1'] == 10.0  # as rcl gives it: from '/**'
+    assert f"section 'controller' of {path!r} is not read: it matches no node of this run, " \
+        'whose controller is /arm1/controller (rcl matches sections against the full name: ' \
+        "write '/arm1/controller' or '/**')" in config.warnings
+    assert not [w for w in GraphParameters(['--params-file', path]).config('controller').warnings
+                if 'is not read' in w]
 
 
 def test_yaml_numbers_are_typed_as_rcl_types_them(tmp_path, monkeypatch):
@@ -587,6 +601,372 @@ def test_ctrl_c_at_start_up_of_a_real_entry_point(tmp_path):
                      ['arm-ftc sim: interrupted'], []), lines
 
 
+# -- round three: values rcl reads its own way, files that are not files ----------------------
+
+def test_a_later_p_rule_of_a_name_wins_as_in_rcl():
+    graph = GraphParameters(['--params-file', str(EXAMPLE), '-p', 'duration:=0.1',
+                             '-p', 'duration:=0.2'])
+    assert graph.config()['duration'] == 0.2
+
+
+def test_a_wrong_p_value_is_named_before_any_advice(tmp_path):
+    path = sections_file(tmp_path)
+    for rule in ('controller.k1:=abc', 'controller:controller.k1:=abc'):
+        status, _, err = main_of('sim', '--no-record', '--ros-args', '--params-file', path,
+                                 '-p', rule)
+        assert (status, err) == (2, ["arm-ftc sim: parameter 'controller.k1' = 'abc': must be a "
+                                     'number']), rule
+
+
+def test_use_sim_time_that_is_not_a_bool():
+    status, _, err = main_of('sim', '--no-record', '--ros-args', '--params-file', str(EXAMPLE),
+                             '-p', 'use_sim_time:=maybe')
+    assert (status, err) == (2, ["arm-ftc sim: parameter 'use_sim_time' = 'maybe' (-p "
+                                 'use_sim_time:=maybe): must be true or false (rclpy declares '
+                                 'it a bool)'])
+
+
+def test_params_files_given_twice_are_merged_as_rcl_merges_them(tmp_path):
+    short = write(tmp_path, 'short.yaml', '/**:\n  ros__parameters:\n    duration: 0.02\n')
+    status, out, err = main_of('arm-ftc', 'sim', '--no-record', '--params-file', str(EXAMPLE),
+                               '--params-file', short)
+    assert status == 0 and out[0].startswith('steps 20 '), (out, err)
+    status, _, err = main_of('arm-ftc', 'loop', '--params-file', short, '--params-file', short)
+    assert (status, err) == (2, ['arm-ftc loop: --params-file: the loop reads one file; give it '
+                                 'once (sim merges several, as rcl does)'])
+
+
+def test_a_period_that_overflows_and_a_list_too_long_to_echo(tmp_path):
+    assert refused(EXAMPLE, {'control_period': 1e300}) == (
+        "parameter 'control_period' = 1e+300: must be below 2^63 ns (9.223e+09 s)")
+    assert refused(EXAMPLE, {'plant.initial_position': [0.5] * 150_000}) == (
+        "parameter 'plant.initial_position' = [0.5, 0.5, 0.5, 0.5, 0.5, 0.5, ... (150000 "
+        'entries)]: must have one entry per joint (2 for model TwoLinkArm)')
+
+
+def test_a_gravity_that_overflows_is_named_not_the_dynamics_it_breaks():
+    assert refused(CONFIG / 'example1_urdf_proposed.yaml', {'urdf.gravity': [0, -1e308, 0]}) == (
+        "parameter 'urdf.gravity' = [0, -1e+308, 0]: each entry must be at most 10000 in "
+        'magnitude')
+
+
+def test_a_parameter_file_on_a_fifo_is_refused_before_it_is_opened(tmp_path):
+    path = fifo(tmp_path / 'fifo.yaml')
+    assert refused(path) == (f"parameter file '{path}' is a FIFO or pipe, not a regular file, "
+                             'and is read more than once (a parameter file by each node and by '
+                             'rcl): save it to a file and give that')
+
+
+@pytest.mark.parametrize('variable, value, line', [
+    ('ROS_DOMAIN_ID', '300', "ROS_DOMAIN_ID='300': must be an integer from 0 to 232 (0 to 101 "
+                             'keeps clear of the ephemeral ports); set one, or unset it'),
+    ('ROS_DOMAIN_ID', 'abc', "ROS_DOMAIN_ID='abc': must be an integer from 0 to 232 (0 to 101 "
+                             'keeps clear of the ephemeral ports); set one, or unset it'),
+    ('RMW_IMPLEMENTATION', 'rmw_bogus_cpp', "RMW_IMPLEMENTATION='rmw_bogus_cpp': no such "
+                                            'middleware is installed (no librmw_bogus_cpp.so on '
+                                            'the library path); use rmw_fastrtps_cpp, or unset '
+                                            'it'),
+    ('HOME', None, 'HOME is not set, nor ROS_HOME or ROS_LOG_DIR: rcl writes its logs under '
+                   'HOME/.ros/log; set HOME, or ROS_LOG_DIR to a writable directory'),
+    ('ROS_LOG_DIR', 'FILE', "ROS_LOG_DIR: the ROS log directory 'FILE' cannot be written "
+                            "('FILE' is a file, not a directory); set ROS_LOG_DIR to a writable "
+                            'directory'),
+])
+def test_an_environment_ros_cannot_start_in_is_one_line(tmp_path, monkeypatch, variable, value,
+                                                        line):
+    """Before ROS starts: rcl would exit 102 (RMW), 1 (a DDS line) or print a bare errno."""
+    blocker = write(tmp_path, 'blocker', '')
+    for name in ('ROS_HOME', 'ROS_LOG_DIR', 'ROS_DOMAIN_ID') if value is None else ():
+        monkeypatch.delenv(name, raising=False)
+    if value is None:
+        monkeypatch.delenv(variable)
+    else:
+        monkeypatch.setenv(variable, value.replace('FILE', blocker))
+    for script, prefix in (('sim', 'arm-ftc sim'), ('plant', 'plant')):
+        status, _, err = main_of(script, *(['--no-record'] if script == 'sim' else []),
+                                 '--ros-args', '--params-file', str(EXAMPLE))
+        prefix = script if variable == 'RMW_IMPLEMENTATION' else prefix
+        assert (status, err) == (2, [f"{prefix}: {line.replace('FILE', blocker)}"]), script
+
+
+def test_bench_checks_its_output_before_the_timings(tmp_path):
+    blocker = write(tmp_path, 'blocker', '')
+    status, out, err = main_of('arm-ftc', 'bench', '--quick', '--json', f'{blocker}/bench.json')
+    assert (status, out, err) == (2, [], [f'arm-ftc bench: --json {blocker!r}: cannot write '
+                                          f'there: {blocker!r} is a file, not a directory'])
+
+
+def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path):
+    """ROS_LOCALHOST_ONLY=1 would widen the isolated graph's discovery to the machine."""
+    env = subprocess_env(ROS_LOCALHOST_ONLY='1', ROS_DOMAIN_ID='77')
+    command = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(EXAMPLE),
+               '--duration', '1', '--no-record', '--transport', 'dds']
+    runs = [subprocess.Popen(command, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+    try:
+        outputs = [run.communicate(timeout=300)[0] for run in runs]
+    finally:
+        for run in runs:
+            run.kill()
+    for run, output in zip(runs, outputs):
+        assert run.returncode == 0 and output.rstrip().endswith('finished'), output
+
+
+# -- one bag directory, one writer -------------------------------------------------------------
+
+def test_a_bag_directory_is_claimed_by_one_writer_at_a_time(tmp_path):
+    """A second writer (a second `sim --overwrite`, or one into the same new --output) refuses."""
+    from arm_ftc.bag import BagWriter
+    from arm_ftc.bag.writer import DirectoryTaken
+    first = BagWriter(tmp_path / 'bag')
+    first.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    with pytest.raises(DirectoryTaken) as info:
+        BagWriter(tmp_path / 'bag', overwrite=True)
+    assert str(info.value) == (f'another run (pid {os.getpid()}) is writing a bag into '
+                               f"{tmp_path / 'bag'}: wait for it to end, or write elsewhere")
+    assert (tmp_path / 'bag' / 'bag_0.mcap').exists()  # the second took nothing away
+    status, _, err = main_of('arm-ftc', 'sim', '--params-file', str(EXAMPLE), '--duration',
+                             '0.01', '--output', str(tmp_path / 'bag'), '--overwrite')
+    assert (status, err) == (2, [f'arm-ftc sim: {info.value}'])
+    first.close()
+    BagWriter(tmp_path / 'bag', overwrite=True).close()  # let go at close
+
+
+def test_the_claim_on_a_bag_directory_dies_with_its_process(tmp_path):
+    from arm_ftc.bag.writer import claim
+    holder = subprocess.Popen(
+        [sys.executable, '-c', 'import sys, time; from arm_ftc.bag.writer import claim; '
+         'lock = claim(sys.argv[1]); print("held", flush=True); time.sleep(60)',
+         str(tmp_path / 'bag')], env=subprocess_env(), stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == 'held\n'
+        with pytest.raises(FileExistsError):
+            claim(tmp_path / 'bag')
+    finally:
+        holder.kill()
+        holder.wait(timeout=60)
+    claim(tmp_path / 'bag').close()  # SIGKILL left no stale claim
+
+
+def test_overwrite_removes_what_the_old_bag_owned(tmp_path):
+    """The old run's .mcap (of another name), run_info.yaml and report figures go with it."""
+    from arm_ftc.bag import BagWriter
+    bag = tmp_path / 'bag'
+    (bag / 'report').mkdir(parents=True)
+    for name in ('old_0.mcap', 'metadata.yaml', 'run_info.yaml', 'report/ote.png', 'notes.txt'):
+        (bag / name).write_text('old')
+    BagWriter(bag, overwrite=True).close()
+    assert sorted(p.name for p in bag.iterdir()) == [
+        '.arm_ftc.lock', 'bag_0.mcap', 'metadata.yaml', 'notes.txt']
+
+
+# -- studies: a name is a name, an output folder is one study's -------------------------------
+
+def study_file(folder, text='', name='study.yaml'):
+    return write(folder, name, f'base: {EXAMPLE}\nvary:\n'
+                 '  controller.k1: {values: [5.0, 10.0]}\n' + text)
+
+
+@pytest.mark.parametrize('name', ['../../../../elsewhere/x', '/tmp/x', '..', '.hidden', 'a b'])
+def test_a_study_name_is_never_a_path(tmp_path, name):
+    from arm_ftc.study.spec import load_study, StudyError
+    with pytest.raises(StudyError) as info:
+        load_study(study_file(tmp_path, f'name: {json.dumps(name)}\n'))
+    assert str(info.value) == (f'name: {name!r} is not a name (letters, digits, _ . -, not '
+                               'starting with a dot; no /): it names the folder '
+                               'output/studies/NAME; give --out DIR to write elsewhere')
+
+
+def test_a_study_out_of_another_study_or_version_is_refused(tmp_path):
+    from arm_ftc.study.run import check_out
+    from arm_ftc.study.spec import load_study, StudyError
+    study = load_study(study_file(tmp_path, 'name: mine\n'))
+    out = tmp_path / 'out'
+    (out / 'runs').mkdir(parents=True)
+    (out / 'runs' / '0.json').write_text('{}')
+    (out / 'study.yaml').write_text('name: theirs\nbase: x.yaml\n')
+    with pytest.raises(StudyError) as info:
+        check_out(out, study, restart=True)
+    assert str(info.value) == (f"{out} holds the results of study 'theirs', not of 'mine': "
+                               'give another --out')
+    (out / 'study.yaml').write_text(study.text + '# edited\n')
+    with pytest.raises(StudyError) as info:
+        check_out(out, study)
+    assert str(info.value) == (f"{out} holds the runs of another version of study 'mine' "
+                               f"({out / 'study.yaml'} differs from {study.path}): give "
+                               '--restart to delete them and start over, or another --out')
+    (out / 'notes.txt').write_text('mine')
+    check_out(out, study, restart=True)
+    assert sorted(p.name for p in out.iterdir()) == ['notes.txt']
+    (out / 'results.csv').write_text('')
+    with pytest.raises(StudyError, match='left no study.yaml'):
+        check_out(out, study)
+    (out / 'study.yaml').write_text(study.text)
+    check_out(out, study)  # the same study: resumed
+
+
+@pytest.mark.parametrize('arguments, line', [
+    (['--timeout', 'nan'], '--timeout nan: must be a number > 0'),
+    (['--duration', 'nan'], '--duration nan: must be a number > 0'),
+    (['--timeout', 'inf'], '--timeout inf: must be a number > 0'),
+])
+def test_study_options_that_are_not_numbers(tmp_path, arguments, line):
+    status, _, err = main_of('arm-ftc', 'study', study_file(tmp_path), '--dry-run', *arguments)
+    assert (status, err) == (2, [f'arm-ftc study: {line}'])
+
+
+def test_study_metrics_that_are_not_numbers(tmp_path):
+    from arm_ftc.study.spec import load_study, StudyError
+    for text, line in (('{band: -1}', 'metrics: band -1.0: must be a number > 0 (rad)'),
+                       ('{start: .nan}', 'metrics: start nan: must be a number >= 0 (s)')):
+        with pytest.raises(StudyError) as info:
+            load_study(study_file(tmp_path, f'metrics: {text}\n'))
+        assert str(info.value) == line
+
+
+def test_a_study_address_that_is_no_address(tmp_path):
+    status, _, err = main_of('arm-ftc', 'study', study_file(tmp_path), '--address', 'garbage',
+                             '--out', str(tmp_path / 'out'), '--quiet')
+    assert (status, err) == (2, ['arm-ftc study: --address garbage: cannot reach a Dask '
+                                 "scheduler (missing port number in address 'garbage'); give "
+                                 'tcp://HOST:PORT'])
+
+
+# -- reports of bags that hold part of a run, or two runs --------------------------------------
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """Record a 0.1 s run of example 1 and one of example 1 from its URDF."""
+    from arm_ftc.runner import run_graph
+    folder = tmp_path_factory.mktemp('recorded')
+    for name in ('example1_proposed', 'example1_urdf_proposed'):
+        run_graph(str(CONFIG / f'{name}.yaml'), {'duration': 0.1}, output=folder / name)
+    return folder
+
+
+def copy_bag(source, target, keep=lambda topic, time_ns: True, change=lambda topic, data: data,
+             drop=()):
+    """Write bag `source` as `target`: the messages `keep` accepts, changed, without `drop`."""
+    from arm_ftc.bag import bag_metadata, bag_topics, BagWriter, read_raw
+    from arm_ftc.bag.reader import bag_files
+    from mcap.reader import make_reader
+    with open(bag_files(source)[0], 'rb') as file:
+        channels = make_reader(file).get_summary().channels.values()
+    qos = {c.topic: c.metadata['offered_qos_profiles'] for c in channels}
+    with BagWriter(target) as bag:
+        for name, data in bag_metadata(source).items():
+            if name != 'rosbag2':
+                bag.add_metadata(name, data)
+        from arm_ftc.bag.rosbag2 import parse_qos_profiles
+        for topic, info in bag_topics(source).items():
+            if topic not in drop:
+                bag.add_topic(topic, info['type'], parse_qos_profiles(qos[topic]))
+        for message in read_raw(source):
+            if message.topic not in drop and keep(message.topic, message.log_time_ns):
+                bag.write(message.topic, change(message.topic, message.data),
+                          message.log_time_ns)
+    return target
+
+
+def report_lines(bag):
+    """Return the lines of the report of `bag`, each run of spaces made one."""
+    from arm_ftc.analysis.report import format_run, load
+    return [' '.join(line.split()) for line in format_run(load(bag).metrics).splitlines()]
+
+
+def test_a_report_names_every_gap_and_starts_where_the_bag_starts(recorded, tmp_path):
+    def keep(topic, time_ns):
+        return not (10 <= time_ns // 1_000_000 < 20 or 50 <= time_ns // 1_000_000 < 60
+                    or time_ns // 1_000_000 < 5)
+    bag = copy_bag(recorded / 'example1_proposed', tmp_path / 'gaps', keep)
+    lines = report_lines(bag)
+    assert lines[0] == 'run gaps (model two_link, 75 steps, t = 0.005 .. 0.099 s)'
+    assert lines[1] == ("PARTIAL the bag holds 75 of the run's 100 steps (t = 0.005 "
+                        '.. 0.099 s of 0.1 s): a recovered or cut recording')
+    assert lines[2] == ('MISSING STEPS t = 0 .. 0.004 s (5 steps); t = 0.01 .. 0.019 s (10 '
+                        'steps); t = 0.05 .. 0.059 s (10 steps): the metrics cover the steps the '
+                        'bag holds, not the steps in a gap')
+
+
+def test_a_report_of_an_interrupted_run_says_so(recorded, tmp_path):
+    import shutil
+    import yaml
+    bag = tmp_path / 'interrupted'
+    shutil.copytree(recorded / 'example1_proposed', bag)
+    info = yaml.safe_load((bag / 'run_info.yaml').read_text())
+    (bag / 'run_info.yaml').write_text(yaml.safe_dump(dict(info, interrupted='SIGINT')))
+    assert report_lines(bag)[1] == (
+        'PARTIAL interrupted by SIGINT after 100 of 100 steps (0.1 s)')
+    assert report_lines(recorded / 'example1_proposed')[1].startswith('settling time')
+
+
+def test_a_robot_description_of_another_arm_is_refused(recorded, tmp_path):
+    from arm_ftc.analysis.report import load, ReportError
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import String
+
+    def change(topic, data):
+        if topic != '/robot_description':
+            return data
+        text = deserialize_message(data, String).data
+        return serialize_message(String(data=text.replace('joint1', 'shoulder')))
+    bag = copy_bag(recorded / 'example1_urdf_proposed', tmp_path / 'mixed', change=change)
+    with pytest.raises(ReportError) as info:
+        load(bag)
+    assert str(info.value) == (
+        f"{bag}: its robot_description is not the arm of the run's parameters (parameter "
+        "'urdf.joints' = ['joint1', 'joint2']: 'joint1' is not a movable joint of the URDF "
+        '(movable: shoulder, joint2)): the bag holds two runs; record the run again')
+
+
+def test_bags_that_lack_a_topic_or_a_file(recorded, tmp_path):
+    from arm_ftc.analysis.report import load, ReportError
+    cases = {
+        'no_state': (['/controller/state'],
+                     'it has no topic /controller/state, which every arm_ftc run records (it '
+                     'holds /clock, /command_filter/input, /command_filter/output, '
+                     '/command_filter/state, /controller/parameter_estimates, '
+                     '/desired_joint_states)'),
+        'no_steps': ([],
+                     'no message on /joint_states: the bag holds no complete step'),
+    }
+    for name, (drop, says) in cases.items():
+        bag = copy_bag(recorded / 'example1_proposed', tmp_path / name,
+                       keep=lambda topic, time_ns: bool(drop), drop=drop)
+        with pytest.raises(ReportError) as info:
+            load(bag)
+        assert str(info.value) == f'{bag}: {says}', name
+    bag = tmp_path / 'no_steps'
+    (bag / 'no_steps_0.mcap').rename(bag / 'renamed.mcap')
+    with pytest.raises(ReportError) as info:
+        load(bag)
+    assert str(info.value) == (f"{bag / 'metadata.yaml'} names 'no_steps_0.mcap', which is not "
+                               f"in {bag} (it holds 'renamed.mcap'): rename the file back, or "
+                               'move metadata.yaml away to read the .mcap files there')
+    (bag / 'metadata.yaml').write_text('{: [')
+    with pytest.raises(ReportError) as info:
+        load(bag)
+    assert str(info.value) == (f"{bag / 'metadata.yaml'} is not rosbag2 metadata; move it away "
+                               f'to read the .mcap files of {bag}')
+
+
+def test_compare_into_one_parent_keeps_each_figure(recorded):
+    from arm_ftc.analysis.report import compare
+    one, two = recorded / 'example1_proposed', recorded / 'example1_urdf_proposed'
+    first = compare([one, two])[1]
+    second = compare([one])[1]
+    assert (first.name, second.name) == ('ote_example1_proposed_vs_example1_urdf_proposed.png',
+                                         'ote_example1_proposed.png')
+    assert first.parent == second.parent == recorded / 'compare' and first.exists()
+
+
+def test_report_out_empty_is_refused(recorded):
+    status, _, err = main_of('arm-ftc', 'report', str(recorded / 'example1_proposed'),
+                             '--out', '')
+    assert (status, err) == (2, ["arm-ftc report: --out '': cannot write there: the path is "
+                                 'empty'])
+
+
 # -- every entry point over a corpus of bad inputs ---------------------------------------------
 
 def corpus_files(folder):
@@ -616,8 +996,18 @@ def corpus_files(folder):
         'huge_duration': write(folder, 'huge.yaml', GOOD.replace('duration: 20.0',
                                                                  'duration: 1.0e+12')),
         'invalid_yaml': write(folder, 'invalid.yaml', '/**:\n  ros__parameters: [unclosed\n'),
+        'huge_period': write(folder, 'period.yaml', GOOD.replace('control_period: 0.001',
+                                                                 'control_period: 1.0e+300')),
+        'fifo': fifo(folder / 'fifo.yaml'),
     }
     return files
+
+
+def fifo(path):
+    """Make a FIFO at `path` that nobody writes: open() would wait for ever."""
+    if not path.exists():
+        os.mkfifo(path)
+    return str(path)
 
 
 def node_cases(folder):
@@ -664,6 +1054,9 @@ def cli_cases(folder):
                       '{linspace: [1.0, 20.0, 1000000000]}\n'),
         'bomb': write(folder, 'bomb_study.yaml', alias_bomb()),
         'base': write(folder, 'base_study.yaml', f"base: {files['alias_bomb']}\n"),
+        'path_name': study_file(folder, 'name: ../../../../elsewhere/x\n', 'path_name.yaml'),
+        'metrics': study_file(folder, 'metrics: {band: -1, start: .nan}\n', 'metrics.yaml'),
+        'plain': study_file(folder, '', 'plain.yaml'),
     }
     arm_ftc = []
     for path in files.values():
@@ -691,6 +1084,18 @@ def cli_cases(folder):
         ['recover', str(folder / 'none.mcap'), str(folder / 'out')],
         ['recover', blocker, str(folder / 'out')],
         ['loop', '--params-file', str(EXAMPLE), '--ros-args', '-p', 'duration:=1.0'],
+        ['loop', '--params-file', str(EXAMPLE), '--params-file', str(EXAMPLE)],
+        ['sim', '--no-record', '--params-file', write(folder, 'long.yaml', GOOD.replace(
+            Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 150_000) + ']\n'))],
+        ['sim', '--params-file', str(EXAMPLE), '--no-record', '--ros-args',
+         '-p', 'use_sim_time:=maybe'],
+        ['study', files['fifo']], ['study', study_files['path_name'], '--dry-run'],
+        ['study', study_files['metrics'], '--dry-run'],
+        ['study', study_files['plain'], '--dry-run', '--timeout', 'nan'],
+        ['study', study_files['plain'], '--dry-run', '--duration', 'nan'],
+        ['study', study_files['plain'], '--address', 'garbage', '--quiet'],
+        ['report', str(folder), '--out', ''],
+        ['bench', '--quick', '--json', f'{blocker}/bench.json'],
     ]
     sim = [['--ros-args', '--params-file', path] for path in files.values()]
     sim += [['--no-record'], ['--no-record', '--ros-args', '--params-file', str(EXAMPLE),
@@ -731,6 +1136,8 @@ def test_the_corpus_names_every_file_problem_as_its_own_line(tmp_path):
         'empty': 'must map node names', 'too_large': 'is larger than 1 MiB',
         'partial_periods': 'must be a whole number of control periods',
         'huge_duration': 'a run has at most', 'invalid_yaml': 'is not valid YAML at line 3',
+        'huge_period': 'must be below 2^63 ns',
+        'fifo': 'is a FIFO or pipe, not a regular file',
     }
     files = corpus_files(tmp_path)
     assert set(files) == set(expected)

@@ -36,6 +36,7 @@ from arm_ftc.parameters import (
     SCHEMA,
     split_ros_arguments,
 )
+from arm_ftc.paths import ros_environment_problem
 from arm_ftc.topics import GRAPH_QOS
 from arm_ftc.usage import node_usage
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -84,6 +85,7 @@ class GraphNode(Node):
         self._done = False
         self.fault = None
         self.rejected = 0
+        self._strangers_said = False  # warned once of another graph on the topics
         self.done_callbacks = []
         self.steps_answered = 0
         self.expecting = None
@@ -381,7 +383,9 @@ class GraphNode(Node):
         Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run.
 
         With `topic`, the fault names the nodes that publish on it when there are several: the
-        message may be theirs.
+        message may be theirs. A node under way whose topic has a second publisher of the
+        graph's name (another graph, started later, which refuses before its first step) only
+        counts such messages, with one warning: a later graph never stops a running one.
         """
         self.rejected += 1
         if not self.lockstep:
@@ -395,6 +399,15 @@ class GraphNode(Node):
             name = self.resolved(topic)
             nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                            for i in self.get_publishers_info_by_topic(name))
+            own = f"{self.get_namespace().rstrip('/')}/{topic.publisher}"
+            if self.steps_answered and nodes.count(own) > 1:
+                if not self._strangers_said:
+                    self._strangers_said = True
+                    self.get_logger().warning(
+                        f'another graph publishes on {name} ({nodes.count(own)} nodes named '
+                        f'{own}): its messages are rejected and counted, this run goes on; '
+                        f'first: {error}')
+                return
             if len(nodes) > 1:
                 reason += f" (publishers of {name}: {', '.join(nodes)})"
         self.stop(reason)
@@ -571,8 +584,12 @@ def init_ros(args, context=None):
     Call rclpy.init with rclpy's signal handlers off; rcl's argument errors are a ConfigError.
 
     rcl also logs such an error on stderr, a second line: what it writes there during the call
-    is held back, and passed on only when the call succeeds.
+    is held back, and passed on only when the call succeeds. An environment ROS cannot start in
+    (paths.ros_environment_problem) is a ConfigError before the call.
     """
+    problem = ros_environment_problem()
+    if problem:
+        raise ConfigError(problem)
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as held:

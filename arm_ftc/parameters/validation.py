@@ -1,7 +1,7 @@
 """
 Validation: check given values against the schema and return a Config with defaults filled.
 
-Every value is checked for its kind and rule (`_coerce`), then across parameters (timing, the
+Every value is checked for its kind and rule (`coerce`), then across parameters (timing, the
 plant's limits, the controller's gamma and Remark 3); the arm model is built first, since the
 per-joint and per-parameter lengths depend on it.
 """
@@ -71,8 +71,8 @@ def resolve(given, sections=SECTIONS, model=None, context=None):
 
     def value_of(parameter, given):
         name = parameter.name
-        return _coerce(parameter, given[name] if is_set(given, name) else
-                       derived[name].value if name in derived else parameter.default, model)
+        return coerce(parameter, given[name] if is_set(given, name) else
+                      derived[name].value if name in derived else parameter.default, model)
 
     values = {p.name: value_of(p, given) for p in declared}
     if values['model'] == 'urdf' and np.size(values['urdf.armature']) == 0:
@@ -122,7 +122,7 @@ def _derived_defaults(given, declared, model):
     explicit = {}
     for name in defaults.DERIVED + ('reference.type', 'control_period', 'urdf.limits'):
         if is_set(given, name):
-            explicit[name] = _coerce(SCHEMA[name], given[name], model)
+            explicit[name] = coerce(SCHEMA[name], given[name], model)
     limits_on = explicit.get('urdf.limits', SCHEMA['urdf.limits'].default)
     period = explicit.get('control_period', SCHEMA['control_period'].default)
     explicit = {name: value for name, value in explicit.items() if name in defaults.DERIVED
@@ -152,7 +152,7 @@ def make_run_model(given, description=None):
     armature = given.get('urdf.armature')
     if isinstance(armature, (int, float)) and not isinstance(armature, bool):
         given = dict(given, **{'urdf.armature': [armature]})  # one number: every joint
-    options = {p.name: _coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
+    options = {p.name: coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
     # Empty: the default armature of a geared drive on every joint; one number: on every joint.
     if len(options['urdf.armature']) == 0:
         options['urdf.armature'] = np.float64(defaults.ARMATURE)
@@ -240,7 +240,11 @@ def package_share_directories(package):
         return []
 
 
-def _coerce(parameter, value, model):
+SCALAR_KINDS = ('string', 'bool', 'integer', 'double')  # checked without the model
+
+
+def coerce(parameter, value, model):
+    """Return `value` as `parameter` takes it, checked; ConfigError naming the rule it breaks."""
     name = parameter.name
 
     def fail(rule):
@@ -314,6 +318,8 @@ def _coerce(parameter, value, model):
     if parameter.kind == 'vector3':
         if len(array) != 3:
             fail('must have 3 entries (x, y, z)')
+        if parameter.maximum is not None and np.any(np.abs(array) > parameter.maximum):
+            fail(f'each entry must be at most {parameter.maximum:g} in magnitude')
         return array
     n, p = model.n, model.p
     if parameter.kind == 'gain':
@@ -369,7 +375,10 @@ def _check_sign(parameter, array, fail):
 
 def _check_timing(values):
     period, duration = values['control_period'], values['duration']
-    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns).
+    # The graph carries time as integer nanoseconds, t_k = k * round(h / 1 ns), in 64 bits.
+    if period * 1e9 >= 2 ** 63:  # the steps bound the duration (MAX_STEPS)
+        raise ConfigError(f"parameter 'control_period' = {period!r}: must be below 2^63 ns "
+                          f'({2 ** 63 / 1e9:.4g} s)')
     if round(period * 1e9) < 1 or abs(period * 1e9 - round(period * 1e9)) > 1e-6 * period * 1e9:
         raise ConfigError(f"parameter 'control_period' = {period!r}: must be a whole number of "
                           'nanoseconds, at least 1 ns')
