@@ -153,6 +153,7 @@ def urdf_overrides(urdf):
     """
     if not urdf:
         return {}
+    from pathlib import Path
     path = Path(urdf).expanduser()
     return {'model': 'urdf', 'urdf.file': str(path.resolve()) if path.is_file() else urdf}
 
@@ -172,6 +173,7 @@ def run_config(args):
 
 def default_output(params_file):
     """Return the bag directory of a run of `params_file`: output/<its name>."""
+    from pathlib import Path
     return str(Path('output') / Path(params_file).stem)
 
 
@@ -211,6 +213,8 @@ def cmd_config(args):
     To --output, else to stdout; the model's base parameters (count and names) go to stdout
     after it is written, or to stderr when the file goes to stdout.
     """
+    from pathlib import Path
+
     from arm_ftc.parameters import annotated_parameter_file
     graph, config = run_config(args)
     name = Path(args.urdf or args.params_file).name
@@ -309,6 +313,7 @@ def cmd_reproduce(args):
 
 
 def cmd_bench(args):
+    from pathlib import Path
 
     from arm_ftc.benchmark import EXAMPLES
     if Path(args.json).is_dir():  # checked before the timings, which take minutes
