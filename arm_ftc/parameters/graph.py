@@ -234,7 +234,8 @@ class GraphParameters:
                         or same_value(self.views[node][name], value):
                     continue  # a later -p of the name wins, as in rcl (the last rule applies)
                 parameter = SCHEMA.get(name)
-                if parameter is not None and parameter.kind in SCALAR_KINDS:
+                if parameter is not None and (parameter.kind in SCALAR_KINDS or parameter.kind
+                                              == 'gain' and not isinstance(value, list)):
                     coerce(parameter, value, None)  # a value that is wrong anyway says so first
                 if seen == OVERRIDDEN:
                     raise ConfigError(f'{where} conflicts with {seen}, which sets {name} = '
