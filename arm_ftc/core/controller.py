@@ -40,8 +40,10 @@ class BacksteppingController:
         if leakage not in LEAKAGES:
             raise ValueError(f'leakage must be one of {LEAKAGES}, got {leakage!r}')
         self.model = model
-        self.k1, self.k2 = float(k1), float(k2)
-        self.phi1, self.phi2, self.kappa1 = float(phi1), float(phi2), float(kappa1)
+        # Each gain one number for every joint, or one per joint.
+        self.k1, self.k2 = _gain(k1, model.n), _gain(k2, model.n)
+        self.phi1, self.phi2 = _gain(phi1, model.n), _gain(phi2, model.n)
+        self.kappa1 = _gain(kappa1, model.n)
         self.gamma = float(Fraction(int(gamma[0]), int(gamma[1])))
         self.rho = float(rho)
         self.period = float(period)
@@ -59,7 +61,7 @@ class BacksteppingController:
                                      np.diag(self.estimate_input).copy())
         self.theta_hat = np.array(initial_estimate, dtype=float)
         self.xi1 = np.zeros(model.n)
-        # The gains as the kernels read them (one-element arrays, core.compiled).
+        # The gains as the kernels read them (arrays of one or n elements, core.compiled).
         self._virtual_gains = _arrays(self.k1, self.phi1, self.gamma)
         self._torque_gains = _arrays(self.k2, self.phi2, self.gamma)
         self._compensation_gains = _arrays(self.k1, self.kappa1, self.gamma)
@@ -115,7 +117,19 @@ class BacksteppingController:
 
 
 def _arrays(*gains):
-    return tuple(np.array([g], dtype=float) for g in gains)
+    """Return each gain as a kernel reads it, modulo its size: one element, or one per joint."""
+    return tuple(np.array(g, dtype=float).ravel() if np.ndim(g) else np.array([g], dtype=float)
+                 for g in gains)
+
+
+def _gain(value, n):
+    """Return a gain as a float (one for every joint) or an array of n (one per joint)."""
+    if np.ndim(value) == 0:
+        return float(value)
+    array = np.array(value, dtype=float).ravel()
+    if array.shape != (n,):
+        raise ValueError(f'a gain must be one number or {n} (one per joint), got {array.size}')
+    return array
 
 
 # The kernels of (16) and (19), elementwise (core.compiled): xi1, x1~, v1, v2 and tau have the

@@ -613,7 +613,9 @@ def declare_and_resolve(node, sections, graph=None):
     model = None
     if given.get('model') == 'urdf' and not given.get('urdf.file') and name != 'plant':
         model = make_run_model(given, wait_for_description(node, given))
-    config = resolve(given, sections, model)
+    # The whole graph's parameters, which the defaults of a URDF arm derive from, as the loop.
+    config = resolve(given, sections, model,
+                     context=graph.given() if graph is not None else None)
     for parameter in declared:
         node.declare_parameter(parameter.name, parameter.default, descriptor_of(parameter))
     return config

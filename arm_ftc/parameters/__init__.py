@@ -23,6 +23,7 @@ from arm_ftc.parameters.graph import (
     split_ros_arguments,
 )
 from arm_ftc.parameters.outputs import (
+    annotated_parameter_file,
     check_bag_output,
     check_in_memory,
     from_parameter_file,
@@ -65,7 +66,8 @@ from arm_ftc.parameters.validation import (
 )
 
 __all__ = [
-    'check_bag_output', 'check_in_memory', 'check_known', 'Config', 'ConfigError',
+    'annotated_parameter_file', 'check_bag_output', 'check_in_memory', 'check_known', 'Config',
+    'ConfigError',
     'describe_markdown', 'file_sections', 'find_package_file', 'flatten', 'from_parameter_file',
     'GraphParameters', 'load_config', 'load_parameter_file', 'make_run_model', 'make_run_physics',
     'MAX_FILE_BYTES',

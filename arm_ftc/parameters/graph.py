@@ -234,7 +234,8 @@ class GraphParameters:
                         or same_value(self.views[node][name], value):
                     continue  # a later -p of the name wins, as in rcl (the last rule applies)
                 parameter = SCHEMA.get(name)
-                if parameter is not None and parameter.kind in SCALAR_KINDS:
+                if parameter is not None and (parameter.kind in SCALAR_KINDS or parameter.kind
+                                              == 'gain' and not isinstance(value, list)):
                     coerce(parameter, value, None)  # a value that is wrong anyway says so first
                 if seen == OVERRIDDEN:
                     raise ConfigError(f'{where} conflicts with {seen}, which sets {name} = '
@@ -286,7 +287,7 @@ class GraphParameters:
         for parameter in parameters_of(*NODES[node]):
             if parameter.required and parameter.name not in view:
                 self._explain_missing(node, parameter.name)
-        config = resolve(view, NODES[node], self._model())
+        config = resolve(view, NODES[node], self._model(), context=self.given())
         config.warnings.extend(self.unmatched(node))
         for (key, name), (old, old_where, where) in self.kept.items():
             if self.origins[node].get(name) == where and name in config:

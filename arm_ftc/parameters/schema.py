@@ -9,6 +9,7 @@ import re
 import sys
 
 from arm_ftc.core.models import MODEL_NAMES, MODELS
+from arm_ftc.parameters import defaults
 
 # Parameters ROS itself may put into any node's file; they are not ours to reject.
 ROS_OWNED_PREFIXES = ('use_sim_time', 'qos_overrides.', 'start_type_description_service')
@@ -61,7 +62,8 @@ class Parameter:
     description: str
     kind: str  # "string", "double", "integer", "bool", "per_joint", "optional_per_joint",
     #            "per_parameter", "gain_matrix"; optional_per_joint: empty stays empty (= off);
-    #            "strings", "doubles" (lists of any length), "vector3"
+    #            "strings", "doubles" (lists of any length), "vector3";
+    #            "gain": one number for every joint, or one per joint
     # "positive", "nonnegative", "negative", "positive_odd", "nonempty" or "a|b|c" choices
     rule: str = ''
     section: str = 'run'
@@ -88,7 +90,8 @@ class Parameter:
             low = 1 if self.rule in ('positive', 'positive_odd') else -(2 ** 63)
             high = self.maximum if self.maximum is not None else 2 ** 63 - 1
             return 'integer', low, high, 2 if self.rule == 'positive_odd' else 1
-        if self.kind == 'double' and self.rule in ('positive', 'nonnegative'):
+        # rclpy applies a floating-point range to a double only: a gain's list is checked here
+        if self.kind in ('double', 'gain') and self.rule in ('positive', 'nonnegative'):
             return 'double', 0.0, sys.float_info.max, 0.0
         return None
 
@@ -104,7 +107,8 @@ class Parameter:
         shape = {'per_joint': 'one value per joint',
                  'optional_per_joint': 'empty (off) or one value per joint',
                  'per_parameter': 'one value per model parameter, or one factor of the true one',
-                 'gain_matrix': 'p diagonal or p*p entries, symmetric positive definite',
+                 'gain_matrix': 'one number (times I), p diagonal or p*p entries, symmetric '
+                 'positive definite', 'gain': 'one number, or one per joint',
                  'strings': 'a list of names', 'doubles': 'a list of numbers',
                  'vector3': 'three numbers'}.get(self.kind, '')
         if shape and rule:
@@ -114,7 +118,8 @@ class Parameter:
 
 _RUN = [
     Parameter('model', 'two_link', 'Arm model: ' + ', '.join(sorted(MODELS)) + ' (closed forms), '
-              'or urdf (any serial arm from a URDF, through Pinocchio: the urdf.* parameters).',
+              'or urdf (any serial arm from a URDF, through Pinocchio: the urdf.* parameters; '
+              'the default when urdf.file is set).',
               'string', '|'.join(MODEL_NAMES)),
     Parameter('control_period', 0.001, 'Control period h in s; every node steps at this period.',
               'double', 'positive'),
@@ -156,8 +161,13 @@ _URDF = [
     Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2.",
               'vector3', maximum=1e4),
     Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
-              "kg m^2, added to M's diagonal (a URDF has no field for it); empty means 0.",
-              'doubles', 'nonnegative'),
+              "kg m^2 (kg), added to M's diagonal (a URDF has no field for it); one number for "
+              f'every joint; empty means {defaults.ARMATURE:g} per joint, a small geared drive '
+              '(docs/urdf.md).', 'doubles', 'nonnegative'),
+    Parameter('urdf.limits', True, "true: the URDF's effort limits are the defaults of "
+              'plant.effort_limit and controller.effort_limit, its position limits those of the '
+              "plant's hard stops, and a reference beyond a joint's range is refused; false: "
+              'none of them.', 'bool'),
     Parameter('urdf.parameters', 'base', 'theta: base (the identifiable base parameters, by QR '
               'with pivoting), full (10 per link and the armature), or ' +
               ', '.join(sorted(MODELS)) + " (the base parameters in that closed-form model's "
@@ -247,21 +257,22 @@ _COMMAND_FILTER = [
 
 _CONTROLLER = [
     Parameter('controller.k1', None, 'Gain k1 of alpha1 and of the compensation (16), (19).',
-              'double', 'nonnegative', 'controller'),
-    Parameter('controller.k2', None, 'Gain k2 of tau (16).', 'double', 'nonnegative',
+              'gain', 'nonnegative', 'controller'),
+    Parameter('controller.k2', None, 'Gain k2 of tau (16).', 'gain', 'nonnegative',
               'controller'),
     Parameter('controller.phi1', None, 'Finite-time gain phi1 of alpha1 (16); 0 in the baseline.',
-              'double', 'nonnegative', 'controller'),
+              'gain', 'nonnegative', 'controller'),
     Parameter('controller.phi2', None, 'Finite-time gain phi2 of tau (16); 0 in the baseline.',
-              'double', 'nonnegative', 'controller'),
+              'gain', 'nonnegative', 'controller'),
     Parameter('controller.kappa1', None, 'Finite-time gain kappa1 of the compensation (19); 0 in '
-              'the baseline.', 'double', 'nonnegative', 'controller'),
+              'the baseline.', 'gain', 'nonnegative', 'controller'),
     Parameter('controller.gamma_numerator', 3, 'g1 of gamma = g1/g2, odd, 1/2 < gamma < 1.',
               'integer', 'positive_odd', 'controller', maximum=MAX_GAMMA_TERM),
     Parameter('controller.gamma_denominator', 5, 'g2 of gamma = g1/g2, odd.', 'integer',
               'positive_odd', 'controller', maximum=MAX_GAMMA_TERM),
-    Parameter('controller.adaptation_gain', None, 'Gamma of (17): p diagonal entries, or p*p '
-              'entries row by row; symmetric positive definite.', 'gain_matrix', '', 'controller'),
+    Parameter('controller.adaptation_gain', None, 'Gamma of (17): one number (that times I), p '
+              'diagonal entries, or p*p entries row by row; symmetric positive definite.',
+              'gain_matrix', '', 'controller'),
     Parameter('controller.rho', None, 'Leakage rho of the adaptive law (17).', 'double',
               'nonnegative', 'controller'),
     Parameter('controller.leakage', 'gamma', "Where Gamma acts in (17), lost from the paper's "
@@ -326,11 +337,17 @@ def readers_of(name):
 
 
 def describe_markdown():
-    """Return the README's parameter reference, generated from SCHEMA so that it cannot drift."""
+    """
+    Return the README's parameter reference, generated from SCHEMA so that it cannot drift.
+
+    A parameter that a URDF arm derives when it is not set says so in its default column.
+    """
     lines = ['| parameter | node | default | description |', '| --- | --- | --- | --- |']
     for p in SCHEMA.values():
         default = 'required' if p.required else f'`{p.default!r}`' if p.default == '' else \
             f'`{p.default}`'
+        if p.name in defaults.DERIVED:
+            default += ' (urdf: from the arm)'  # docs/urdf.md, parameters/defaults.py
         node = 'all' if p.section == 'run' else ', '.join((p.section,) + p.readers)
         lines.append(f'| `{p.name}` | {node} | {default} | {p.description} |')
     return '\n'.join(lines)

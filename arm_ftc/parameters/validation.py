@@ -13,6 +13,7 @@ import sys
 
 from arm_ftc.core.models import make_model
 from arm_ftc.core.models.urdf_text import expand_xacro, is_xacro
+from arm_ftc.parameters import defaults
 from arm_ftc.parameters.schema import (
     ConfigError,
     MAX_STEPS,
@@ -28,10 +29,11 @@ import numpy as np
 class Config(dict):
     """Validated parameters by full name, plus the model they were checked against."""
 
-    def __init__(self, values, model, warnings):
+    def __init__(self, values, model, warnings, derived=None):
         super().__init__(values)
         self.model = model
         self.warnings = warnings
+        self.derived = derived or {}  # name -> defaults.Derived: a value from the arm
 
     @property
     def gamma(self):
@@ -46,31 +48,88 @@ class Config(dict):
         return int(round(self['duration'] / self['control_period']))
 
 
-def resolve(given, sections=SECTIONS, model=None):
+def resolve(given, sections=SECTIONS, model=None, context=None):
     """
     Check `given` ({full name: value}) against the schema; return a Config with defaults filled.
 
     Only the parameters of `sections` (and the shared run parameters) are checked and returned,
     so each node validates what it uses; names that belong to no section are always an error.
     `model`, the arm model `given` names when the caller has built it already, saves building it
-    again (a URDF model takes a while).
+    again (a URDF model takes a while). `context`, the whole graph's parameters when `given` is
+    one node's, is what the defaults derived from a URDF arm depend on (the plant's q(0) on the
+    reference, the controller's gains on the reference's range), so that every node derives
+    what the whole graph does.
     """
     for name in given:
         check_known(name)
+    given = with_implied_model(given)
+    context = None if context is None else with_implied_model(context)
     declared = parameters_of(*sections)
     model = make_run_model(given) if model is None else model
-    values = {p.name: coerce(p, given.get(p.name, p.default), model) for p in declared}
+    source = given if context is None else context
+    derived = _derived_defaults(source, declared, model)
+
+    def value_of(parameter, given):
+        name = parameter.name
+        return coerce(parameter, given[name] if is_set(given, name) else
+                      derived[name].value if name in derived else parameter.default, model)
+
+    values = {p.name: value_of(p, given) for p in declared}
+    if values['model'] == 'urdf' and np.size(values['urdf.armature']) == 0:
+        values['urdf.armature'] = defaults.ARMATURE  # as make_run_model built it: on record
     _check_timing(values)
+    warnings = []
+    if 'reference.offset' in values:
+        _check_reference(values, model, warnings)
     if 'plant' in sections:
         _check_plant(values)
         if values['plant.engine'] == 'mujoco':
             make_run_physics(values, model)  # a file MuJoCo cannot take fails here, not in a node
-    warnings = []
     if 'plant' in sections:  # what the URDF reader found odd but not wrong: said once, here
         warnings += list(getattr(model, 'warnings', ()))
     if 'controller' in sections:
-        _check_controller(values, model, warnings)
-    return Config(values, model, warnings)
+        # the reference the run follows: the gains' check depends on its range
+        reference = {name: values[name] if name in values else value_of(SCHEMA[name], source)
+                     for name in SCHEMA if name.startswith('reference.')}
+        _check_controller(dict(reference, **values), model, warnings, 'controller.k2' in derived)
+    return Config(values, model, warnings, {name: d for name, d in derived.items()
+                                            if name in values})
+
+
+def with_implied_model(given):
+    """Return `given` with model urdf when it sets urdf.file and no model: the file is the arm."""
+    if 'model' not in given and is_set(given, 'urdf.file'):
+        return dict(given, model='urdf')
+    return given
+
+
+def is_set(given, name):
+    """Whether `given` sets `name`: an empty list, as rclpy declares one unset, is not."""
+    value = given.get(name)
+    return value is not None and not (isinstance(value, (list, tuple)) and len(value) == 0)
+
+
+def _derived_defaults(given, declared, model):
+    """
+    Return {name: defaults.Derived} of what the arm gives the parameters `given` does not set.
+
+    Only a URDF arm has them (arm_ftc.defaults); the closed-form models keep the schema's
+    defaults, and their required parameters stay required. The derivation reads the parameters
+    it depends on (the reference, control_period, urdf.limits) checked, so that each node of
+    the graph, which reads them all, derives the same values.
+    """
+    if not defaults.has_limits(model) or \
+            not any(p.name in defaults.DERIVED for p in declared):
+        return {}
+    explicit = {}
+    for name in defaults.DERIVED + ('reference.type', 'control_period', 'urdf.limits'):
+        if is_set(given, name):
+            explicit[name] = coerce(SCHEMA[name], given[name], model)
+    limits_on = explicit.get('urdf.limits', SCHEMA['urdf.limits'].default)
+    period = explicit.get('control_period', SCHEMA['control_period'].default)
+    explicit = {name: value for name, value in explicit.items() if name in defaults.DERIVED
+                or name == 'reference.type'}
+    return defaults.derive(model, explicit, period, limits_on)
 
 
 def check_known(name):
@@ -87,11 +146,20 @@ def make_run_model(given, description=None):
 
     With model urdf, `description` (the URDF text, as a bag holds it) stands in for urdf.file.
     """
+    given = with_implied_model(given)
     name = given.get('model', SCHEMA['model'].default)
     _check_choice(SCHEMA['model'], name)
     if name != 'urdf':
         return make_model(name)
+    armature = given.get('urdf.armature')
+    if isinstance(armature, (int, float)) and not isinstance(armature, bool):
+        given = dict(given, **{'urdf.armature': [armature]})  # one number: every joint
     options = {p.name: coerce(p, given.get(p.name, p.default), None) for p in URDF_OPTIONS}
+    # Empty: the default armature of a geared drive on every joint; one number: on every joint.
+    if len(options['urdf.armature']) == 0:
+        options['urdf.armature'] = np.float64(defaults.ARMATURE)
+    elif isinstance(armature, (int, float)):
+        options['urdf.armature'] = options['urdf.armature'][0]
     if description is None:
         if not options['urdf.file']:
             raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
@@ -253,6 +321,16 @@ def coerce(parameter, value, model):
         if not math.isfinite(value):
             fail('must be finite')
         return float(value) * model.theta
+    if parameter.name == 'urdf.armature' and isinstance(value, (int, float)) and \
+            not isinstance(value, bool):
+        if not math.isfinite(value) or value < 0:
+            fail('must be a finite number >= 0 (one for every joint)')
+        return float(value)
+    if parameter.kind == 'gain_matrix' and isinstance(value, (int, float)) and \
+            not isinstance(value, bool):
+        if not math.isfinite(value) or value <= 0:
+            fail('must be a finite number > 0 (Gamma = that times I)')
+        return float(value) * np.eye(model.p)
     if parameter.kind == 'integer':
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer() and abs(value) < 2 ** 63:
@@ -266,7 +344,8 @@ def coerce(parameter, value, model):
         if parameter.maximum is not None and value > parameter.maximum:
             fail(f'must be at most {parameter.maximum}')
         return int(value)
-    if parameter.kind == 'double':
+    if parameter.kind == 'double' or parameter.kind == 'gain' and \
+            (isinstance(value, (str, bytes)) or not hasattr(value, '__len__')):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             fail('must be a number')
         if not math.isfinite(value):
@@ -291,6 +370,12 @@ def coerce(parameter, value, model):
             fail(f'each entry must be at most {parameter.maximum:g} in magnitude')
         return array
     n, p = model.n, model.p
+    if parameter.kind == 'gain':
+        if len(array) != n:
+            fail(f'must be one number, or have one entry per joint ({n} for model '
+                 f'{type(model).__name__})')
+        _check_sign(parameter, array, fail)
+        return array
     if parameter.kind in ('per_joint', 'optional_per_joint'):
         if len(array) == 0 and not parameter.required:
             return np.zeros(n) if parameter.kind == 'per_joint' else np.zeros(0)
@@ -378,7 +463,7 @@ def _check_plant(values):
                               f"'plant.state_bound' = {bound!r}")
 
 
-def _check_controller(values, model, warnings):
+def _check_controller(values, model, warnings, derived_gains=False):
     g1, g2 = values['controller.gamma_numerator'], values['controller.gamma_denominator']
     if not Fraction(1, 2) < Fraction(g1, g2) < 1:
         raise ConfigError("parameters 'controller.gamma_numerator'/'controller.gamma_denominator'"
@@ -387,10 +472,55 @@ def _check_controller(values, model, warnings):
     k1, k2 = values['controller.k1'], values['controller.k2']
     kappa1, phi1 = values['controller.kappa1'], values['controller.phi1']
     # Remark 3 (42) is sufficient, not necessary; the paper's own baselines break it on purpose.
-    for broken, text in ((k1 <= 1, f'k1 = {k1} <= 1'), (k2 <= 0.5, f'k2 = {k2} <= 1/2'),
-                         (kappa1 <= 0.5, f'kappa1 = {kappa1} <= 1/2'),
-                         (phi1 <= kappa1 / (1 + gamma), f'phi1 = {phi1} <= kappa1/(1+gamma) = '
-                          f'{kappa1 / (1 + gamma):.4g}')):
-        if broken:
+    shown = {name: _shown(values[f'controller.{name}']) for name in ('k1', 'k2', 'kappa1', 'phi1')}
+    bound = kappa1 / (1 + gamma)
+    for broken, text in ((k1 <= 1, f"k1 = {shown['k1']} <= 1"),
+                         (k2 <= 0.5, f"k2 = {shown['k2']} <= 1/2"),
+                         (kappa1 <= 0.5, f"kappa1 = {shown['kappa1']} <= 1/2"),
+                         (phi1 <= bound, f"phi1 = {shown['phi1']} <= kappa1/(1+gamma) = "
+                          + (f'{bound:.4g}' if np.ndim(bound) == 0 else
+                             str([float(f'{b:.4g}') for b in bound])))):
+        if np.any(broken):
             warnings.append(
                 f'Remark 3 condition not met: {text}; finite-time convergence is not guaranteed')
+    if derived_gains:
+        for name, inertia in defaults.light_joints(model, values, values['control_period']):
+            warnings.append(
+                f"joint {name}: M_jj >= {inertia:.3g} over the reference's range is too light "
+                f'for the default gains at h = {values["control_period"]:g} s (their floor k2 = '
+                f'{defaults.K2_MIN:g} breaks h (k2 + phi2) / M_jj < 2): raise urdf.armature '
+                'for it, or give controller.k2 and controller.phi2')
+    else:
+        warnings.extend(defaults.stability_warnings(model, values, values['control_period']))
+
+
+def _shown(value):
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+def _check_reference(values, model, warnings):
+    """
+    Refuse a reference beyond a joint's URDF range (urdf.limits true), one line naming both.
+
+    A reference faster than a joint's URDF velocity limit is a warning: the arm may still
+    follow it, the URDF's drive could not.
+    """
+    if not defaults.has_limits(model) or not values.get('urdf.limits'):
+        return
+    limits = defaults.joint_limits(model)
+    low, high = defaults.reference_box(values, model.n)
+    for j, name in enumerate(model.joint_names):
+        unit = defaults.unit(limits, j)
+        if limits.ranged(j) and (low[j] < limits.lower[j] or high[j] > limits.upper[j]):
+            raise ConfigError(
+                f'reference of joint {name!r} spans [{low[j]:.6g}, {high[j]:.6g}] {unit}, outside '
+                f'its URDF range [{limits.lower[j]:.6g}, {limits.upper[j]:.6g}] {unit}: change '
+                'reference.offset or reference.amplitude (or set urdf.limits: false)')
+    if values['reference.type'] == 'sinusoid':
+        speed = np.abs(values['reference.amplitude'] * values['reference.frequency'])
+        for j, name in enumerate(model.joint_names):
+            if np.isfinite(limits.velocity[j]) and speed[j] > limits.velocity[j]:
+                warnings.append(
+                    f'reference of joint {name!r} peaks at {speed[j]:.4g} '
+                    f'{defaults.unit(limits, j)}/s, beyond its URDF velocity limit '
+                    f'{limits.velocity[j]:.4g}: lower reference.frequency or reference.amplitude')
