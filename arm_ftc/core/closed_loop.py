@@ -74,6 +74,23 @@ class ClosedLoop:
         self.state_bound = float(state_bound)
         self.torque_bound = float(torque_bound)
 
+    def control(self, k):
+        """
+        Make the controller's half of step k, up to tau_k; return the step's signals.
+
+        (q, q', xd, xd', theta^, xi1, alpha1, x2c, x2c', tau), theta^ and xi1 as they were
+        when tau_k was computed. The plant's half is `plant.guarded_step` (or, for a batch of
+        runs, the study's batch engine, which checks each run on its own).
+        """
+        plant, controller = self.plant, self.controller
+        q, qd = plant.q, plant.qd
+        xd, xd_dot = self.reference.evaluate((k * self.period_ns) / 1e9)
+        theta_hat, xi1 = controller.theta_hat, controller.xi1
+        alpha1 = controller.virtual_control(q, xd, xd_dot)
+        x2c, x2c_dot = self.command_filter.step(alpha1)
+        tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
+        return q, qd, xd, xd_dot, theta_hat, xi1, alpha1, x2c, x2c_dot, tau
+
     def run(self, steps):
         n, p = self.plant.model.n, self.plant.model.p
         widths = {'n': n, 'p': p}
@@ -84,12 +101,7 @@ class ClosedLoop:
         not_applied = np.full(n, np.nan)
         stop_reason = ''
         for k in range(steps):
-            q, qd = plant.q, plant.qd
-            xd, xd_dot = self.reference.evaluate((k * self.period_ns) / 1e9)
-            theta_hat, xi1 = controller.theta_hat, controller.xi1
-            alpha1 = controller.virtual_control(q, xd, xd_dot)
-            x2c, x2c_dot = self.command_filter.step(alpha1)
-            tau = controller.step(q, qd, alpha1, x2c, x2c_dot)
+            q, qd, xd, xd_dot, theta_hat, xi1, alpha1, x2c, x2c_dot, tau = self.control(k)
             psi, stop_reason = plant.guarded_step(
                 k, tau, t[k], ((k + 1) * self.period_ns) / 1e9,
                 torque_bound=torque_bound, state_bound=state_bound)

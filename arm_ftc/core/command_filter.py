@@ -49,8 +49,6 @@ since the first case has t = 0 (x = 0) and the second has
 
 With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
 """
-from math import copysign, sqrt
-
 from arm_ftc.core.signal import sig
 import numpy as np
 
@@ -204,48 +202,35 @@ class CommandFilter:
 
     def _vector(self, x, name):
         x = np.asarray(x, dtype=float)
-        if x.shape != (self._n,):
+        if x.shape != self._phi1.shape:
             try:
-                x = np.broadcast_to(x, (self._n,))
+                x = np.broadcast_to(x, self._phi1.shape)
             except ValueError:
-                raise ValueError(f'{name} must have shape ({self._n},), got {x.shape}') from None
+                raise ValueError(
+                    f'{name} must have shape {self._phi1.shape}, got {x.shape}') from None
         return x
 
-    # The substep loops run on Python floats, joint by joint: they are sequential in time, and
-    # for arm-sized n the per-call overhead of numpy on tiny arrays costs several times the
-    # arithmetic. One loop per discretisation keeps one definition of each update.
+    # The substep loops are elementwise over the joints (and over any leading axes, such as the
+    # runs of a batch): one loop per discretisation keeps one definition of each update.
     def _advance_explicit(self, a):
-        s, substeps = self._s, self._substeps
-        phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2) in enumerate(zip(a.tolist(), self._sr1.tolist(),
-                                               self._sr2.tolist())):
-            p1, p2 = phi1[j], phi2[j]
-            for _ in range(substeps):
-                d = p1 - aj                                   # phi1 - alpha
-                p1 += s * p2 - sr1 * copysign(sqrt(abs(d)), d)  # phi1 + s l1
-                # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
-                if d > 0.0:
-                    p2 -= sr2
-                elif d < 0.0:
-                    p2 += sr2
-            phi1[j], phi2[j] = p1, p2
-        self._phi1[:] = phi1
-        self._phi2[:] = phi2
+        s, sr1, sr2 = self._s, self._sr1, self._sr2
+        p1, p2 = self._phi1, self._phi2
+        for _ in range(self._substeps):
+            d = p1 - a                                                # phi1 - alpha
+            p1 = p1 + (s * p2 - sr1 * np.copysign(np.sqrt(np.abs(d)), d))  # phi1 + s l1
+            # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
+            p2 = p2 - sr2 * np.sign(d)
+        self._phi1, self._phi2 = p1, p2
 
     def _advance_implicit(self, a):
-        s, substeps = self._s, self._substeps
-        phi1, phi2 = self._phi1.tolist(), self._phi2.tolist()
-        for j, (aj, sr1, sr2, sr1_sq) in enumerate(zip(a.tolist(), self._sr1.tolist(),
-                                                       self._sr2.tolist(), self._sr1_sq.tolist())):
-            p1, p2 = phi1[j], phi2[j]
-            for _ in range(substeps):
-                d = (p1 - aj) / s
-                v = d + p2                                    # w / s
-                t = abs(v) - sr2
-                t = t if t > 0.0 else 0.0                     # c = s t
-                p2 = copysign(t, v) - d                       # phi2+ (both cases)
-                x = 2.0 * s * t / (sr1 + sqrt(sr1_sq + 4.0 * s * t))  # |e+|^(1/2)
-                p1 = aj + copysign(x * x, v)                  # phi1+ = alpha + e+
-            phi1[j], phi2[j] = p1, p2
-        self._phi1[:] = phi1
-        self._phi2[:] = phi2
+        s, sr1, sr2, sr1_sq = self._s, self._sr1, self._sr2, self._sr1_sq
+        p1, p2 = self._phi1, self._phi2
+        for _ in range(self._substeps):
+            d = (p1 - a) / s
+            v = d + p2                                                # w / s
+            t = np.abs(v) - sr2
+            t = np.where(t > 0.0, t, 0.0)                             # c = s t
+            p2 = np.copysign(t, v) - d                                # phi2+ (both cases)
+            x = 2.0 * s * t / (sr1 + np.sqrt(sr1_sq + 4.0 * s * t))   # |e+|^(1/2)
+            p1 = a + np.copysign(x * x, v)                            # phi1+ = alpha + e+
+        self._phi1, self._phi2 = p1, p2

@@ -12,7 +12,6 @@ the estimate theta^ (17). The traditional command-filtered baseline of the paper
 with phi1 = phi2 = kappa1 = 0.
 """
 from fractions import Fraction
-from math import copysign
 
 from arm_ftc.core.signal import sig
 import numpy as np
@@ -75,10 +74,12 @@ class BacksteppingController:
         v2 = x2_tilde  # (18)
         self.v2 = v2
         regressor = self.model.regressor(q, qd, x2c, x2c_dot)
-        tau = -self.k2 * x2_tilde - self.phi2 * sig(v2, self.gamma) + regressor @ self.theta_hat
+        tau = (-self.k2 * x2_tilde - self.phi2 * sig(v2, self.gamma)
+               + _matvec(regressor, self.theta_hat))
         self._advance_compensation(x2c - alpha1)
-        self.theta_hat = (self.estimate_transition @ self.theta_hat
-                          + self.estimate_input @ (regressor.T @ v2))
+        self.theta_hat = (_matvec(self.estimate_transition, self.theta_hat)
+                          + _matvec(self.estimate_input,
+                                    _matvec(np.swapaxes(regressor, -1, -2), v2)))
         return tau
 
     def _advance_compensation(self, filter_error):
@@ -90,15 +91,17 @@ class BacksteppingController:
         (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
         """
         h, k1, kappa1, gamma = self.period / self.substeps, self.k1, self.kappa1, self.gamma
-        # Python floats, joint by joint: a sequential loop on arm-sized vectors, where numpy's
-        # per-call overhead would cost several times the arithmetic.
-        xi1 = self.xi1.tolist()
-        for j, error in enumerate(filter_error.tolist()):
-            x = xi1[j]
-            for _ in range(self.substeps):
-                x += h * (-k1 * x + error - kappa1 * copysign(abs(x) ** gamma, x))
-            xi1[j] = x
-        self.xi1 = np.array(xi1)
+        x = self.xi1
+        for _ in range(self.substeps):
+            x = x + h * (-k1 * x + filter_error - kappa1 * np.copysign(np.abs(x) ** gamma, x))
+        self.xi1 = x
+
+
+def _matvec(matrix, vector):
+    """Return matrix @ vector, or over leading axes: (..., m, k) and (..., k) -> (..., m)."""
+    if matrix.ndim == 2 and vector.ndim == 1:
+        return matrix @ vector
+    return np.matmul(matrix, vector[..., None])[..., 0]
 
 
 LEAKAGES = ('gamma', 'identity')

@@ -14,8 +14,11 @@ def add_study_parser(subparsers):
                     'resumes where it stopped when started again with the same OUT.')
     study.add_argument('study', metavar='STUDY.yaml', help='the study file (see config/studies/)')
     study.add_argument('--engine', choices=ENGINES, default=None,
-                       help='local: a process pool on this machine (default); '
-                            'dask: Dask distributed')
+                       help='local: a process pool of graphs on this machine (default); '
+                            'dask: the same on Dask distributed; batch: batches of runs in '
+                            'one vectorised core loop each, on the local pool, a sample of '
+                            'them also as graphs and compared; dask-batch: those batches on '
+                            'Dask')
     study.add_argument('--address', metavar='ADDR',
                        help='Dask scheduler to run on, e.g. tcp://host:8786 '
                             '(implies --engine dask); without it --engine dask starts a '
@@ -34,6 +37,11 @@ def add_study_parser(subparsers):
     study.add_argument('--retry-failed', action='store_true',
                        help='redo stored runs that faulted, timed out or failed, instead of '
                             'keeping them')
+    study.add_argument('--batch-size', type=int, metavar='N',
+                       help='batch engines: at most N runs per batch (default 128)')
+    study.add_argument('--check', type=int, metavar='N',
+                       help='batch engines: runs also made as graphs and compared with the '
+                            'batch (default 2; 0: none)')
     study.add_argument('--dry-run', action='store_true', help='list the runs and stop')
     study.add_argument('--quiet', action='store_true', help='no progress on stderr')
     study.set_defaults(func=cmd_study)
@@ -46,8 +54,16 @@ def cmd_study(args):
     from arm_ftc.study.spec import expand, load_study, StudyError
     from arm_ftc.study.table import cell
     engine = args.engine or ('dask' if args.address else 'local')
-    if args.address and engine != 'dask':
-        raise StudyError('--address is for --engine dask')
+    if args.address and engine == 'batch':
+        engine = 'dask-batch'
+    if args.address and engine not in ('dask', 'dask-batch'):
+        raise StudyError('--address is for --engine dask or batch')
+    if (args.batch_size is not None or args.check is not None) and 'batch' not in engine:
+        raise StudyError('--batch-size and --check are for --engine batch or dask-batch')
+    if args.batch_size is not None and args.batch_size < 1:
+        raise StudyError('--batch-size must be at least 1')
+    if args.check is not None and args.check < 0:
+        raise StudyError('--check must be 0 or more')
     if args.workers is not None and args.workers < 1:
         raise StudyError('--workers must be at least 1')
     if args.timeout is not None and args.timeout <= 0:
@@ -67,6 +83,7 @@ def cmd_study(args):
         outcome = run_study(study, args.out, engine=engine, workers=args.workers,
                             address=args.address, keep_bags=args.keep_bags,
                             timeout=args.timeout, retry_failed=args.retry_failed,
+                            batch_size=args.batch_size, check=args.check,
                             progress=None if args.quiet else sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)

@@ -2,9 +2,11 @@
 Where the runs execute: a local process pool, or a Dask distributed cluster.
 
 Both look the same to `run_study`: `submit(task)` returns a concurrent.futures.Future of
-`execute.run_task(task)`, `stop()` abandons what has not started. The runs themselves are
-the same child processes either way (see `execute`), so the engine changes only where and
-how many at once, never a row of the table.
+`execute.run_task(task)` (or of `submit(task, function)`: the batch engine's
+`batch.run_batch`), `stop()` abandons what has not started. The runs themselves are the same
+child processes either way (see `execute`), so the engine changes only where and how many at
+once, never a row of the table. The batch engines ('batch', 'dask-batch') are these two with
+batches of runs as their tasks (`batch`) and a sample of graph runs beside them.
 
 Why Dask and not Ray: Dask distributed is pure Python, installs as two small wheels
 (dask, distributed) with no daemon, object store or native runtime of its own; it gives a
@@ -23,7 +25,8 @@ import threading
 from arm_ftc.study.execute import run_task, worker_initializer
 from arm_ftc.study.spec import StudyError
 
-ENGINES = ('local', 'dask')
+ENGINES = ('local', 'dask', 'batch', 'dask-batch')
+BATCH_ENGINES = {'batch': 'local', 'dask-batch': 'dask'}  # and where their batches run
 
 
 def default_workers():
@@ -48,9 +51,9 @@ class LocalEngine:
         plural = 's' if self.workers > 1 else ''
         self.description = f'local process pool, {self.workers} worker{plural}'
 
-    def submit(self, task):
-        """Start `execute.run_task(task)`; return its Future."""
-        return self.executor.submit(run_task, task)
+    def submit(self, task, function=run_task):
+        """Start `function(task)` (a run: `execute.run_task`); return its Future."""
+        return self.executor.submit(function, task)
 
     def stop(self):
         """Cancel what has not started; SIGTERM the workers, whose run_task then stops its run."""
@@ -112,9 +115,9 @@ class DaskEngine:
             self.description = f'Dask LocalCluster, {workers} worker process{plural}'
         self.executor = self.client.get_executor(pure=False)
 
-    def submit(self, task):
-        """Start `execute.run_task(task)` on the cluster; return its Future."""
-        return self.executor.submit(run_task, task)
+    def submit(self, task, function=run_task):
+        """Start `function(task)` (a run: `execute.run_task`) on the cluster; return its Future."""
+        return self.executor.submit(function, task)
 
     def stop(self):
         """Abandon the tasks that have not started."""
@@ -131,6 +134,7 @@ class DaskEngine:
 
 def open_engine(engine='local', workers=None, address=None):
     """Return the engine named `engine` ('local' or 'dask'); StudyError for a bad choice."""
+    engine = BATCH_ENGINES.get(engine, engine)
     if engine == 'local':
         if address:
             raise StudyError('--address is for --engine dask')

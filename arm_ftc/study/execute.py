@@ -236,6 +236,8 @@ def execute(task):
                                   name=task.get('name', ''), joint_names=model.joint_names,
                                   parameter_names=model.parameter_names, model=config['model'])
             result['metrics'] = flat_metrics(metrics)
+            from arm_ftc.study.figures import ote_bins
+            result['ote_bins'] = ote_bins(trajectory, config.steps).tolist()
     except Exception as error:
         reason = f'reading the bag: {type(error).__name__}: {error}'
         result.update(status='error', reason=_one_line(reason))

@@ -17,6 +17,7 @@ done when its key -- a hash of the run's resolved parameters and the metric opti
 so a changed study or a changed --duration redoes exactly the runs it changed.
 """
 from concurrent.futures import FIRST_COMPLETED, wait
+import csv
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
@@ -25,6 +26,7 @@ import time
 
 from arm_ftc.study import table
 from arm_ftc.study.spec import expand, load_study
+import numpy as np
 
 
 @dataclass
@@ -40,6 +42,7 @@ class StudyOutcome:
     engine: str = ''
     wall_time: float = 0.0
     paths: dict = field(default_factory=dict)
+    check: list = field(default_factory=list)  # batch engines: the runs compared with graphs
 
     @property
     def counts(self):
@@ -137,14 +140,17 @@ def default_out(study):
 
 
 def run_study(study, out=None, *, engine='local', workers=None, address=None, keep_bags=False,
-              duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True):
+              duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True,
+              batch_size=None, check=None):
     """
     Run a study (a Study or the path of a study file); return a StudyOutcome.
 
     `timeout` (wall s per run) overrides the study's; `duration` every run's duration.
     `retry_failed` redoes stored runs whose status is not ok. `progress`: a stream or None.
+    With a batch engine ('batch', 'dask-batch'): at most `batch_size` runs per batch
+    (batch.DEFAULT_BATCH_SIZE), and `check` runs (CHECK_RUNS) also run as graphs and compared.
     """
-    from arm_ftc.study.engine import default_workers, open_engine
+    from arm_ftc.study.engine import BATCH_ENGINES, default_workers, open_engine
     if not hasattr(study, 'axes'):
         study = load_study(study, duration=duration)
     elif duration is not None:
@@ -172,6 +178,8 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
                 and stored.get('status') in table.STATUSES
                 and not (retry_failed and stored['status'] != 'ok')):
             rows[spec.index] = dict(stored, **base)
+            if stored.get('ote_bins') is not None:
+                rows[spec.index]['ote_bins'] = np.asarray(stored['ote_bins'], dtype=float)
             continue
         bag = (out / 'bags' / f'{stem}_{spec.controller}').resolve() if keep_bags else None
         pending.append((spec, stem, base, {
@@ -190,8 +198,17 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
         meter.note(f'study {study.name}: {reused} of {total} runs already done in {out}; '
                    f'{len(pending)} to run')
     started = time.perf_counter()
-    executed, interrupted, description = 0, False, ''
-    if pending:
+    executed, interrupted, description, checked = 0, False, '', []
+    if pending and engine in BATCH_ENGINES:
+        if keep_bags:
+            from arm_ftc.study.spec import StudyError
+            raise StudyError('--keep-bags: a batch engine records no bags (run the study with '
+                             '--engine local for them, or `arm-ftc sim` a run: runs/NNNN.yaml)')
+        executed, interrupted, description, checked = _run_batched(
+            study, pending, rows, runs_dir, meter, engine=engine, workers=workers,
+            address=address, batch_size=batch_size, check=CHECK_RUNS if check is None else check,
+            out=out)
+    elif pending:
         if keep_bags:
             (out / 'bags').mkdir(exist_ok=True)
         count = workers if address else min(workers or default_workers(), len(pending))
@@ -226,7 +243,7 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
     ordered = [rows[i] for i in sorted(rows)]
     outcome = StudyOutcome(out=out, rows=ordered, executed=executed, reused=reused, total=total,
                            interrupted=interrupted or len(rows) < total, engine=description,
-                           wall_time=time.perf_counter() - started)
+                           wall_time=time.perf_counter() - started, check=checked)
     outcome.paths['results'] = table.write_csv(out / 'results.csv', ordered, varied)
     outcome.paths['timings'] = table.write_timings(out / 'timings.csv', ordered)
     if report:
@@ -257,11 +274,141 @@ def _collect(future, what, rows, runs_dir, meter):
         meter.note(f"run {spec.index} [{spec.controller}]: {result.get('reason', 'interrupted')}; "
                    'not kept, it is done again when the study is resumed')
         return 0
+    return _store(result, what, rows, runs_dir, meter)
+
+
+def _store(result, what, rows, runs_dir, meter):
+    """Store a finished run's row (OUT/runs/NNNN.json and .yaml); return 1."""
+    spec, stem, base = what
     row = dict(result, **base, params_file=f'runs/{stem}.yaml')
     row.setdefault('metrics', {})
     row.setdefault('reason', '')
     (runs_dir / f'{stem}.yaml').write_text(spec.params_yaml)
     table.write_json_atomic(runs_dir / f'{stem}.json', row)
+    if row.get('ote_bins') is not None:  # kept compact in memory: the bands' summary
+        row['ote_bins'] = np.asarray(row['ote_bins'], dtype=float)
     rows[spec.index] = row
     meter.finished(row, row['status'] in table.FAILED)
     return 1
+
+
+CHECK_RUNS = 2  # runs of a batch study also run as graphs, by default
+
+
+def check_sample(indices, count):
+    """Return `count` of `indices` (the pending runs, by index), evenly spaced, first and last."""
+    indices = sorted(indices)
+    if count <= 0 or not indices:
+        return []
+    if count == 1 or len(indices) == 1:
+        return indices[:1]
+    count = min(count, len(indices))
+    return sorted({indices[round(i * (len(indices) - 1) / (count - 1))] for i in range(count)})
+
+
+def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, address, batch_size,
+                 check, out):
+    """
+    Run `pending` as batches (`batch.run_batch`), a sample of them also as graphs; store rows.
+
+    The rows of the batches are stored once the sample's graphs agree with them (`compare`,
+    written to OUT/check.csv); until then they are held, and a disagreement raises StudyError
+    (nothing of the batches is stored). Return (executed, interrupted, engine description,
+    the comparisons).
+    """
+    from arm_ftc.study.batch import compare, DEFAULT_BATCH_SIZE, plan, run_batch
+    from arm_ftc.study.engine import default_workers, open_engine
+    from arm_ftc.study.figures import BINS
+    from arm_ftc.study.spec import StudyError
+    size = batch_size or DEFAULT_BATCH_SIZE
+    try:
+        batches = plan([(spec, task) for spec, _, _, task in pending], size)
+    except ValueError as error:
+        raise StudyError(f'--batch-size: {error}') from None
+    what = {spec.index: (spec, stem, base) for spec, stem, base, _ in pending}
+    tasks = {spec.index: task for spec, _, _, task in pending}
+    sample = check_sample(tasks, check)
+    count = workers if address else min(workers or default_workers(), len(batches) + len(sample))
+    engine_ = open_engine(engine, count, address)
+    description = (f"{engine_.description}: {len(batches)} batch{'es' if len(batches) > 1 else ''}"
+                   f' of at most {size} runs, {len(sample)} of them also as graphs')
+    if meter.stream is not None:
+        meter.note(f'study {study.name}: {len(pending)} runs on {description}')
+    futures = {}
+    for index in sample:
+        futures[engine_.submit(dict(tasks[index], bag=None))] = ('graph', [index])
+    for batch in batches:
+        task = {'runs': [{k: t[k] for k in ('index', 'key', 'params_yaml', 'name')}
+                         for _, t in batch],
+                'band': study.band, 'start': study.start, 'bins': BINS}
+        futures[engine_.submit(task, run_batch)] = ('batch', [spec.index for spec, _ in batch])
+    held, graphs, comparisons = {}, {}, []
+    verified = not sample
+    executed, interrupted = 0, False
+    try:
+        waiting = set(futures)
+        while waiting:
+            done, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
+            for future in done:
+                kind, indices = futures[future]
+                try:
+                    result = future.result()
+                except KeyboardInterrupt:
+                    raise
+                except BaseException as error:
+                    reason = ' '.join(f'{type(error).__name__}: {error}'.split())
+                    result = {'rows': [{'index': i, 'status': 'error', 'metrics': {},
+                                        'reason': f'the engine lost the run: {reason}'}
+                                       for i in indices]}
+                    result = result if kind == 'batch' else result['rows'][0]
+                if kind == 'graph':
+                    graphs[indices[0]] = result
+                else:
+                    held.update((row['index'], row) for row in result['rows'])
+            if not verified and all(i in graphs and i in held for i in sample):
+                comparisons = [compare(held[i], graphs[i], index=i,
+                                       controller=what[i][0].controller) for i in sample]
+                write_check(out / 'check.csv', comparisons)
+                wrong = [c for c in comparisons if not c['ok']]
+                if wrong:
+                    raise StudyError(
+                        f"the batch engine disagrees with the graph on run {wrong[0]['run']}: "
+                        f"{wrong[0]['detail']} (OUT/check.csv; batch rows not kept). Run the "
+                        'study with --engine local, and report this')
+                verified = True
+                if meter.stream is not None:
+                    worst = max(c['worst_relative'] for c in comparisons)
+                    meter.note(f'study {study.name}: runs {", ".join(map(str, sample))} as '
+                               f'graphs agree with the batch (worst relative difference '
+                               f'{worst:.2g})')
+            if verified:
+                for index in sorted(held):
+                    executed += _store(held.pop(index), what[index], rows, runs_dir, meter)
+            meter.tick()
+    except KeyboardInterrupt:
+        interrupted = True
+        if meter.stream is not None:
+            meter.note(f'study {study.name}: interrupted; stopping (finished batches are kept '
+                       'once checked; run the same command again to resume)')
+        engine_.stop()
+    except BaseException:
+        engine_.stop()
+        raise
+    finally:
+        try:
+            engine_.close()
+        except BaseException:
+            pass
+    return executed, interrupted, description, comparisons
+
+
+def write_check(path, comparisons):
+    """Write the batch-against-graph comparisons (OUT/check.csv); return `path`."""
+    names = ('run', 'controller', 'ok', 'status_batch', 'status_graph', 'worst_relative',
+             'worst_metric', 'detail')
+    with open(path, 'w', newline='', encoding='utf-8') as stream:
+        writer = csv.writer(stream, lineterminator='\n')
+        writer.writerow(names)
+        for c in comparisons:
+            writer.writerow([table.cell(c[name]) for name in names])
+    return path

@@ -37,9 +37,7 @@ With h = a2 (fore_mx c3 - fore_mz s3) and k = a2 (fore_mx s3 + fore_mz c3) = -dh
   G = [g (upper_mx c2 - upper_my s2) + g3,  g3],  g3 = g (fore_mx c23 - fore_mz s23)
   U = g (upper_mx s2 + upper_my c2 + fore_mx s23 + fore_mz c23),  so dU/dq = G.
 """
-import math
-
-from arm_ftc.core.models.base import ArmModel
+from arm_ftc.core.models.base import ArmModel, assemble, entries, trig
 import numpy as np
 
 
@@ -85,50 +83,57 @@ class Puma560ShoulderElbow(ArmModel):
         upper_my = m2 * upper_y
         self.theta = np.array([m11_const, ip, m22, upper_mx, upper_my, fore_mx, fore_mz])
 
+    batched = True
+
     def mass_matrix(self, q):
         p11, p12, p22, _, _, fx, fz = self.theta.tolist()
-        c3, s3 = math.cos(q[1]), math.sin(q[1])
+        c3, s3 = trig(entries(q)[1])
         h = self.a2 * (fx * c3 - fz * s3)
-        return np.array([[p11 + 2.0 * h, p12 + h],
+        return assemble([[p11 + 2.0 * h, p12 + h],
                          [p12 + h, p22]])
 
     def coriolis_matrix(self, q, qd):
-        fx, fz = self.theta[5], self.theta[6]
-        c3, s3 = math.cos(q[1]), math.sin(q[1])
+        fx, fz = self.theta[5:7].tolist()
+        c3, s3 = trig(entries(q)[1])
+        qd2, qd3 = entries(qd)
         k = self.a2 * (fx * s3 + fz * c3)
-        return np.array([[-k * qd[1], -k * (qd[0] + qd[1])],
-                         [k * qd[0], 0.0]])
+        return assemble([[-k * qd3, -k * (qd2 + qd3)],
+                         [k * qd2, 0.0]])
 
     def gravity_torque(self, q):
         _, _, _, ux, uy, fx, fz = self.theta.tolist()
         g = self.g
-        q23 = q[0] + q[1]
-        g3 = g * (fx * math.cos(q23) - fz * math.sin(q23))
-        return np.array([g * (ux * math.cos(q[0]) - uy * math.sin(q[0])) + g3, g3])
+        q2, q3 = entries(q)
+        c2, s2 = trig(q2)
+        c23, s23 = trig(q2 + q3)
+        g3 = g * (fx * c23 - fz * s23)
+        return assemble([g * (ux * c2 - uy * s2) + g3, g3])
 
     def potential_energy(self, q):
         _, _, _, ux, uy, fx, fz = self.theta.tolist()
-        q23 = q[0] + q[1]
-        return self.g * (ux * math.sin(q[0]) + uy * math.cos(q[0])
-                         + fx * math.sin(q23) + fz * math.cos(q23))
+        q2, q3 = entries(q)
+        c2, s2 = trig(q2)
+        c23, s23 = trig(q2 + q3)
+        return self.g * (ux * s2 + uy * c2 + fx * s23 + fz * c23)
 
     def regressor(self, q, qd, v, a):
         a2, g = self.a2, self.g
-        c2, s2 = math.cos(q[0]), math.sin(q[0])
-        c3, s3 = math.cos(q[1]), math.sin(q[1])
-        q23 = q[0] + q[1]
-        c23, s23 = math.cos(q23), math.sin(q23)
+        (q2, q3), (qd2, qd3), (v2, v3), (acc2, acc3) = entries(q), entries(qd), entries(v), \
+            entries(a)
+        c2, s2 = trig(q2)
+        c3, s3 = trig(q3)
+        c23, s23 = trig(q2 + q3)
         # Velocity products that multiply k in C v, row by row.
-        w1 = qd[1] * v[0] + (qd[0] + qd[1]) * v[1]
-        w2 = qd[0] * v[0]
-        acc1 = 2.0 * a[0] + a[1]
-        return np.array([
-            [a[0], a[1], 0.0, g * c2, -g * s2,
+        w1 = qd3 * v2 + (qd2 + qd3) * v3
+        w2 = qd2 * v2
+        acc1 = 2.0 * acc2 + acc3
+        return assemble([
+            [acc2, acc3, 0.0, g * c2, -g * s2,
              a2 * (c3 * acc1 - s3 * w1) + g * c23,
              -a2 * (s3 * acc1 + c3 * w1) - g * s23],
-            [0.0, a[0], a[1], 0.0, 0.0,
-             a2 * (c3 * a[0] + s3 * w2) + g * c23,
-             a2 * (c3 * w2 - s3 * a[0]) - g * s23],
+            [0.0, acc2, acc3, 0.0, 0.0,
+             a2 * (c3 * acc2 + s3 * w2) + g * c23,
+             a2 * (c3 * w2 - s3 * acc2) - g * s23],
         ])
 
     def forward_dynamics(self, q, qd, torque):
@@ -136,16 +141,16 @@ class Puma560ShoulderElbow(ArmModel):
         # general solver costs more than the arithmetic on arrays this small.
         p11, p12, p22, ux, uy, fx, fz = self.theta.tolist()
         a2, g = self.a2, self.g
-        q2, q3 = q[0], q[1]
-        qd2, qd3 = qd[0], qd[1]
-        c3, s3 = math.cos(q3), math.sin(q3)
-        q23 = q2 + q3
+        (q2, q3), (qd2, qd3), (tau2, tau3) = entries(q), entries(qd), entries(torque)
+        c3, s3 = trig(q3)
+        c2, s2 = trig(q2)
+        c23, s23 = trig(q2 + q3)
         h = a2 * (fx * c3 - fz * s3)
         k = a2 * (fx * s3 + fz * c3)
         m11, m12 = p11 + 2.0 * h, p12 + h
-        g3 = g * (fx * math.cos(q23) - fz * math.sin(q23))
-        g2 = g * (ux * math.cos(q2) - uy * math.sin(q2)) + g3
-        r1 = torque[0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2
-        r2 = torque[1] - k * qd2 * qd2 - g3
+        g3 = g * (fx * c23 - fz * s23)
+        g2 = g * (ux * c2 - uy * s2) + g3
+        r1 = tau2 + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2
+        r2 = tau3 - k * qd2 * qd2 - g3
         det = m11 * p22 - m12 * m12
-        return np.array([(p22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+        return assemble([(p22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])

@@ -1,7 +1,5 @@
 """Example 1 of the paper: a two-link arm in the horizontal plane (G = 0)."""
-import math
-
-from arm_ftc.core.models.base import ArmModel
+from arm_ftc.core.models.base import ArmModel, assemble, entries, trig
 import numpy as np
 
 
@@ -20,38 +18,42 @@ class TwoLinkArm(ArmModel):
         a3 = I2 + m2 * Lc2 ** 2
         self.theta = np.array([a1, a2, a3])
 
+    batched = True
+
     def mass_matrix(self, q):
-        a1, a2, a3 = self.theta
-        c2 = math.cos(q[1])
-        return np.array([[a1 + 2.0 * a2 * c2, a3 + a2 * c2],
+        a1, a2, a3 = self.theta.tolist()
+        c2, _ = trig(entries(q)[1])
+        return assemble([[a1 + 2.0 * a2 * c2, a3 + a2 * c2],
                          [a3 + a2 * c2, a3]])
 
     def coriolis_matrix(self, q, qd):
-        a2 = self.theta[1]
-        h = a2 * math.sin(q[1])
-        return np.array([[-h * qd[1], -h * (qd[0] + qd[1])],
-                         [h * qd[0], 0.0]])
+        a2 = float(self.theta[1])
+        _, s2 = trig(entries(q)[1])
+        qd1, qd2 = entries(qd)
+        h = a2 * s2
+        return assemble([[-h * qd2, -h * (qd1 + qd2)],
+                         [h * qd1, 0.0]])
 
     def gravity_torque(self, q):
-        return np.zeros(2)
+        return np.zeros(np.shape(q))
 
     def regressor(self, q, qd, v, a):
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        return np.array([
-            [a[0],
-             2.0 * c2 * a[0] + c2 * a[1] - s2 * qd[1] * v[0] - s2 * (qd[0] + qd[1]) * v[1],
-             a[1]],
-            [0.0, c2 * a[0] + s2 * qd[0] * v[0], a[0] + a[1]],
+        c2, s2 = trig(entries(q)[1])
+        (qd1, qd2), (v1, v2), (a1, a2) = entries(qd), entries(v), entries(a)
+        return assemble([
+            [a1, 2.0 * c2 * a1 + c2 * a2 - s2 * qd2 * v1 - s2 * (qd1 + qd2) * v2, a2],
+            [0.0, c2 * a1 + s2 * qd1 * v1, a1 + a2],
         ])
 
     def forward_dynamics(self, q, qd, torque):
         # Closed-form 2x2 solve: the plant calls this 4 times per RK4 substep, and numpy's
         # general solver costs more than the arithmetic on arrays this small.
-        a1, a2, a3 = self.theta
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        a1, a2, a3 = self.theta.tolist()
+        c2, s2 = trig(entries(q)[1])
+        (qd1, qd2), (tau1, tau2) = entries(qd), entries(torque)
         m11, m12, m22 = a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3
         h = a2 * s2
-        r1 = torque[0] + h * qd[1] * qd[0] + h * (qd[0] + qd[1]) * qd[1]
-        r2 = torque[1] - h * qd[0] * qd[0]
+        r1 = tau1 + h * qd2 * qd1 + h * (qd1 + qd2) * qd2
+        r2 = tau2 - h * qd1 * qd1
         det = m11 * m22 - m12 * m12
-        return np.array([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+        return assemble([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])

@@ -1,0 +1,318 @@
+"""
+The batch engine: many runs of a study in one vectorised core loop, the runs as a batch axis.
+
+`plan(specs, batch_size)` splits a study's pending runs into batches: runs whose structure
+differs (model, number of steps, substeps, discretisation, which limits are set: everything but
+the numbers in BATCHED) go to separate batches, and a batch holds at most `batch_size` runs, in
+run-index order. The split depends only on the study and the batch size, never on the number of
+workers, so the same batches -- hence the same rows -- come out of every engine.
+
+`run_batch(task)` runs one batch where an engine puts it (a local pool worker, a Dask worker).
+It builds each run's blocks exactly as the graph's nodes and the ROS-free loop do
+(`blocks.make_closed_loop` on the run's resolved parameter file), stacks them into one block of
+each kind whose parameters and state carry a leading run axis (`stack`), and steps them through
+`ClosedLoop.control` and `Plant.step`: the same code, the same equations, on (runs, n) arrays.
+The closed-form models (two-link, PUMA shoulder-elbow) evaluate a batch of states at once; a
+URDF model (Pinocchio) is evaluated run by run inside the batched step (`PerRun`).
+
+Each run is checked on its own, as `Plant.guarded_step` checks one (tau_k against
+controller.torque_bound before the plant applies it, the state reached against
+plant.state_bound, with the one `plant.divergence` for the reason): a run that faults ends
+there, alone, with its reason, and leaves the batch (its blocks' rows are dropped, `take`); the
+others go on. An exception ends the whole batch, each of its runs an `error` row.
+
+No trajectory is kept: the figures of merit are accumulated step by step (`Figures`), with the
+definitions of `analysis.metrics.run_metrics` on what a graph's bag holds (psi of a run's last
+row is NaN there: the plant publishes no state after its last step), plus the run's mean OTE in
+`BINS` equal time bins, which the Monte Carlo report's percentile bands are drawn from. Memory
+is a few arrays of (runs, n) per batch, whatever the duration.
+
+Not bit-equal to the graph: a batch's matrix-vector products (Y theta^, the estimate update) go
+through numpy's stacked matmul instead of one BLAS call per run, and the closed forms' cos/sin
+through numpy's vectorised ufuncs instead of libm's scalar ones; both may round the last bit
+differently. Those differences stay at the rounding level over a run (the closed loop is
+stable); the study checks a sample of its runs against their graphs within CHECK_RTOL
+(`study.run`).
+"""
+import copy
+import math
+import socket
+import time
+import types
+
+from arm_ftc.blocks import make_closed_loop
+from arm_ftc.core.models.base import ArmModel
+from arm_ftc.core.plant import divergence
+from arm_ftc.parameters import flatten, resolve
+from arm_ftc.study.execute import _one_line, flat_metrics
+from arm_ftc.study.figures import BINS, Figures
+import numpy as np
+import yaml
+
+DEFAULT_BATCH_SIZE = 128
+CHECK_RTOL = 1e-9   # batch against graph, relative
+CHECK_ATOL = 1e-12  # and absolute, for figures that are zero up to rounding
+# The parameters that may differ between the runs of one batch: numbers the blocks hold per
+# run. Any other parameter that differs puts runs into separate batches.
+BATCHED = frozenset((
+    'plant.initial_position', 'plant.initial_velocity', 'plant.backlash.slope',
+    'plant.backlash.right', 'plant.backlash.left', 'plant.backlash.initial_output',
+    'plant.state_bound', 'controller.k1', 'controller.k2', 'controller.phi1', 'controller.phi2',
+    'controller.kappa1', 'controller.adaptation_gain', 'controller.rho',
+    'controller.initial_estimate', 'controller.torque_bound', 'command_filter.r1',
+    'command_filter.r2', 'reference.amplitude', 'reference.frequency', 'reference.phase',
+    'reference.offset'))
+
+
+# ------------------------------------------------------------------------------ planning
+def structure(given):
+    """Return what must be equal between the runs of one batch: every unbatched parameter."""
+    import json
+    from arm_ftc.study.spec import _jsonable
+    return json.dumps({k: _jsonable(v) for k, v in given.items() if k not in BATCHED},
+                      sort_keys=True)
+
+
+def plan(runs, batch_size=DEFAULT_BATCH_SIZE):
+    """
+    Split `runs` ([(spec, task)], in run-index order) into batches; return [[(spec, task)]].
+
+    Runs of one structure, in index order, are cut into batches of at most `batch_size`.
+    """
+    if batch_size < 1:
+        raise ValueError(f'batch size must be at least 1, got {batch_size}')
+    groups = {}
+    for spec, task in runs:
+        groups.setdefault(structure(spec.given), []).append((spec, task))
+    batches = []
+    for members in groups.values():
+        batches += [members[i:i + batch_size] for i in range(0, len(members), batch_size)]
+    return sorted(batches, key=lambda batch: batch[0][0].index)
+
+
+# ------------------------------------------------------------------------------ stacking
+class PerRun:
+    """A model without batched closed forms (a URDF's, Pinocchio), evaluated run by run."""
+
+    batched = True
+
+    def __init__(self, model):
+        self.model = model
+
+    def __getattr__(self, name):
+        return getattr(self.model, name)
+
+    def _each(self, method, *arrays):
+        arrays = [np.asarray(a, dtype=float) for a in arrays]
+        if arrays[0].ndim == 1:
+            return getattr(self.model, method)(*arrays)
+        lead = arrays[0].shape[:-1]
+        flat = [a.reshape(-1, a.shape[-1]) for a in arrays]
+        out = [getattr(self.model, method)(*(f[i] for f in flat)) for i in range(len(flat[0]))]
+        return np.stack(out).reshape(lead + np.shape(out[0]))
+
+    def forward_dynamics(self, q, qd, torque):
+        return self._each('forward_dynamics', q, qd, torque)
+
+    def regressor(self, q, qd, v, a):
+        return self._each('regressor', q, qd, v, a)
+
+    def mass_matrix(self, q):
+        return self._each('mass_matrix', q)
+
+
+def stack(blocks, model):
+    """
+    Return one block of `blocks`' kind holding their parameters and states along a leading axis.
+
+    Arrays become (runs, ...); a float that differs between the runs becomes a (runs, 1) column,
+    which broadcasts against (runs, n); equal floats and everything else stay as they are (and
+    must be equal). The arm model is `model`; sub-blocks (the plant's backlash) are stacked too.
+    """
+    first = blocks[0]
+    out = copy.copy(first)
+    for name, value in vars(first).items():
+        values = [vars(block)[name] for block in blocks]
+        if isinstance(value, ArmModel):
+            new = model
+        elif isinstance(value, np.ndarray):
+            new = np.stack(values)
+        elif isinstance(value, float):
+            new = value if all(v == value for v in values) else np.array(values)[:, None]
+        elif isinstance(value, types.MethodType) and value.__self__ is first:
+            new = types.MethodType(value.__func__, out)
+        elif hasattr(value, '__dict__') and not isinstance(value, type):
+            new = stack(values, model)
+        else:
+            if any(v != value for v in values):
+                raise ValueError(f'{type(first).__name__}.{name} differs between the runs of a '
+                                 'batch (a parameter missing from batch.BATCHED?)')
+            new = value
+        setattr(out, name, new)
+    return out
+
+
+def take(block, keep, size):
+    """Keep the runs `keep` (a boolean mask of `size`) of a stacked block, in place."""
+    for name, value in vars(block).items():
+        if isinstance(value, np.ndarray) and value.ndim and value.shape[0] == size:
+            setattr(block, name, value[keep])
+        elif (hasattr(value, '__dict__') and not isinstance(value, (type, types.MethodType,
+                                                                     ArmModel, PerRun))):
+            take(value, keep, size)
+
+
+# ------------------------------------------------------------------------------ the batch
+def run_batch(task):
+    """
+    Run one batch; return {'rows': [a row per run, as execute.run_task returns], 'bins': ...}.
+
+    `task`: runs ([{index, key, params_yaml, name}]), band, start, bins.
+    """
+    started = time.perf_counter()
+    runs = task['runs']
+    try:
+        rows = _run(task, started)
+    except Exception as error:  # a bug, or a model that cannot take these states: every run
+        reason = _one_line(f'batch engine: {type(error).__name__}: {error}')
+        rows = [{'index': r['index'], 'key': r['key'], 'status': 'error', 'reason': reason,
+                 'metrics': {}} for r in runs]
+    wall = round(time.perf_counter() - started, 3)
+    for row in rows:
+        timing = row.setdefault('timing', {})
+        timing.update(total_wall_s=wall, host=socket.gethostname(), batch_runs=len(runs))
+    return {'rows': rows, 'wall_s': wall}
+
+
+def _read_parameters(text):
+    """Read a run's parameter file (`to_parameter_file`'s YAML) as from_parameter_file does."""
+    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's parser, where built
+    return dict(flatten(yaml.load(text, Loader=loader)['/**']['ros__parameters']))
+
+
+def _run(task, started):
+    runs, band, start = task['runs'], task['band'], task['start']
+    configs, model = [], None
+    for run in runs:
+        config = resolve(_read_parameters(run['params_yaml']), model=model)
+        model = config.model
+        configs.append(config)
+    batched = model if model.batched else PerRun(model)
+    loops = [make_closed_loop(config) for config in configs]
+    plant = stack([loop.plant for loop in loops], batched)
+    reference = stack([loop.reference for loop in loops], batched)
+    command_filter = stack([loop.command_filter for loop in loops], batched)
+    controller = stack([loop.controller for loop in loops], batched)
+    loop = copy.copy(loops[0])
+    loop.plant, loop.reference = plant, reference
+    loop.command_filter, loop.controller = command_filter, controller
+
+    size = len(runs)
+    steps, period_ns = configs[0].steps, loop.period_ns
+    names = model.joint_names
+    torque_bound = np.array([loop_.torque_bound for loop_ in loops])
+    state_bound = np.array([loop_.state_bound for loop_ in loops])
+    figures = Figures(size, model.n, model.p, steps, period_ns, band, start, task.get('bins', BINS))
+    figures.start_buffer(model.n)
+    alive = np.arange(size)     # the batch's runs still running, by position in `runs`
+    rows = [None] * size
+    loop_started = time.perf_counter()
+
+    def end(i, status, reason=''):
+        run = runs[alive[i]]
+        metrics, bins = figures.metrics(
+            i, name=run['name'], joint_names=names, parameter_names=model.parameter_names,
+            model=configs[alive[i]]['model'], stop_reason=reason)
+        rows[alive[i]] = {'index': run['index'], 'key': run['key'], 'status': status,
+                          'reason': _one_line(reason) if reason else '',
+                          'metrics': flat_metrics(metrics), 'ote_bins': bins.tolist()}
+
+    def drop(keep):
+        nonlocal alive, torque_bound, state_bound
+        current = len(alive)
+        for block in (plant, reference, command_filter, controller):
+            take(block, keep, current)
+        figures.take(keep)
+        alive, torque_bound, state_bound = alive[keep], torque_bound[keep], state_bound[keep]
+
+    with np.errstate(all='ignore'):  # a diverging run's NaN and inf are checked, not warned
+        for k in range(steps):
+            q, _, xd, _, theta_hat, _, _, _, _, tau = loop.control(k)
+            figures.row(k, q, xd, tau, theta_hat)
+            within = np.all(np.abs(tau) <= torque_bound[:, None], axis=-1)
+            if not within.all():
+                for i in np.flatnonzero(~within):
+                    reason = divergence(k, k * period_ns / 1e9, names, tau=tau[i],
+                                        torque_bound=torque_bound[i])
+                    end(i, 'fault', f'plant: {reason}')
+                drop(within)
+                tau = tau[within]
+                if not len(alive):
+                    break
+            plant.step(tau)
+            within = (np.all(np.abs(plant.q) <= state_bound[:, None], axis=-1)
+                      & np.all(np.abs(plant.qd) <= state_bound[:, None], axis=-1))
+            if not within.all():
+                for i in np.flatnonzero(~within):
+                    reason = divergence(k, (k + 1) * period_ns / 1e9, names, q=plant.q[i],
+                                        qd=plant.qd[i], state_bound=state_bound[i])
+                    end(i, 'fault', f'plant: {reason}')
+                drop(within)
+                if not len(alive):
+                    break
+            if k + 1 < steps:
+                figures.row_psi(plant.effort)
+        for i in range(len(alive)):
+            end(i, 'ok')
+    wall = time.perf_counter() - loop_started
+    rate = round(steps * size / wall, 1) if wall > 0 else None
+    for row in rows:
+        row['timing'] = {'wall_time_s': round(wall, 3), 'steps_per_second': rate,
+                         'setup_s': round(loop_started - started, 3)}
+    return rows
+
+
+# ------------------------------------------------------------------------------ the check
+def compare(batch, graph, *, index, controller, rtol=CHECK_RTOL, atol=CHECK_ATOL):
+    """
+    Compare a run's row from a batch with its row from its graph; return the comparison.
+
+    Status and reason must be equal; every metric within `atol` + `rtol` max(|a|, |b|) (NaN
+    and None, a stored non-finite value, equal to each other; infinities equal only to
+    themselves; flags and counts exactly). Returns a dict: run, controller, ok, the statuses,
+    worst_relative and worst_metric, and `detail`, the first disagreement ("" if none).
+    """
+    out = {'run': index, 'controller': controller, 'status_batch': batch.get('status'),
+           'status_graph': graph.get('status'), 'worst_relative': 0.0, 'worst_metric': '',
+           'detail': ''}
+    problems = []
+    if batch.get('status') != graph.get('status'):
+        problems.append(f"status {batch.get('status')} (batch) against {graph.get('status')} "
+                        f"(graph: {graph.get('reason', '')})")
+    elif batch.get('reason', '') != graph.get('reason', ''):
+        problems.append(f"reason {batch.get('reason')!r} (batch) against "
+                        f"{graph.get('reason')!r} (graph)")
+    mine, theirs = batch.get('metrics') or {}, graph.get('metrics') or {}
+    for name in sorted(set(mine) | set(theirs)):
+        a, b = mine.get(name), theirs.get(name)
+        if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, int) and isinstance(b, int):
+            if a != b:
+                problems.append(f'{name} = {a!r} (batch) against {b!r} (graph)')
+            continue
+        a = math.nan if a is None else float(a)
+        b = math.nan if b is None else float(b)
+        if (math.isnan(a) and math.isnan(b)) or a == b:
+            continue
+        if not (math.isfinite(a) and math.isfinite(b)):
+            problems.append(f'{name} = {a!r} (batch) against {b!r} (graph)')
+            continue
+        scale = max(abs(a), abs(b))
+        relative = abs(a - b) / scale
+        if relative > out['worst_relative']:
+            out['worst_relative'], out['worst_metric'] = relative, name
+        if abs(a - b) > atol + rtol * scale:
+            problems.append(f'{name} = {a!r} (batch) against {b!r} (graph), relative '
+                            f'difference {relative:.3g} > {rtol:g}')
+    out['ok'] = not problems
+    out['detail'] = problems[0] if problems else ''
+    return out
