@@ -44,7 +44,7 @@ from arm_ftc.blocks import make_closed_loop
 from arm_ftc.core.models.base import ArmModel
 from arm_ftc.core.plant import divergence
 from arm_ftc.parameters import flatten, resolve
-from arm_ftc.study.execute import _one_line, flat_metrics
+from arm_ftc.study.execute import flat_metrics, one_line
 from arm_ftc.study.figures import BINS, Figures
 import numpy as np
 import yaml
@@ -68,9 +68,8 @@ BATCHED = frozenset((
 def structure(given):
     """Return what must be equal between the runs of one batch: every unbatched parameter."""
     import json
-    from arm_ftc.study.spec import _jsonable
-    return json.dumps({k: _jsonable(v) for k, v in given.items() if k not in BATCHED},
-                      sort_keys=True)
+    return json.dumps({k: v for k, v in given.items() if k not in BATCHED}, sort_keys=True,
+                      default=lambda v: np.asarray(v).tolist())
 
 
 def plan(runs, batch_size=DEFAULT_BATCH_SIZE):
@@ -125,12 +124,19 @@ def stack(blocks, model):
     """
     Return one block of `blocks`' kind holding their parameters and states along a leading axis.
 
-    Arrays become (runs, ...); a float that differs between the runs becomes a (runs, 1) column,
-    which broadcasts against (runs, n); equal floats and everything else stay as they are (and
+    Arrays become (runs, ...). A float that differs between the runs becomes a (runs, n) array,
+    one value per element of the joints' states, which broadcasts against (runs, n) and is what
+    the core's elementwise kernels read per element (`core.compiled`); so does a one-element
+    array in a tuple (a kernel's gains). Equal floats and everything else stay as they are (and
     must be equal). The arm model is `model`; sub-blocks (the plant's backlash) are stacked too.
     """
     first = blocks[0]
     out = copy.copy(first)
+    size, n = len(blocks), model.n
+
+    def per_run(values):
+        return np.repeat(np.asarray(values, dtype=float).reshape(size, 1), n, axis=1)
+
     for name, value in vars(first).items():
         values = [vars(block)[name] for block in blocks]
         if isinstance(value, ArmModel):
@@ -138,7 +144,12 @@ def stack(blocks, model):
         elif isinstance(value, np.ndarray):
             new = np.stack(values)
         elif isinstance(value, float):
-            new = value if all(v == value for v in values) else np.array(values)[:, None]
+            new = value if all(v == value for v in values) else per_run(values)
+        elif isinstance(value, tuple) and all(isinstance(v, np.ndarray) and v.size == 1
+                                              for v in value):
+            new = tuple(column[0] if all(np.array_equal(c, column[0]) for c in column)
+                        else per_run([c.item() for c in column])
+                        for column in zip(*values))
         elif isinstance(value, types.MethodType) and value.__self__ is first:
             new = types.MethodType(value.__func__, out)
         elif hasattr(value, '__dict__') and not isinstance(value, type):
@@ -157,8 +168,11 @@ def take(block, keep, size):
     for name, value in vars(block).items():
         if isinstance(value, np.ndarray) and value.ndim and value.shape[0] == size:
             setattr(block, name, value[keep])
-        elif (hasattr(value, '__dict__') and not isinstance(value, (type, types.MethodType,
-                                                                     ArmModel, PerRun))):
+        elif isinstance(value, tuple) and all(isinstance(v, np.ndarray) for v in value):
+            setattr(block, name, tuple(v[keep] if v.ndim and v.shape[0] == size else v
+                                       for v in value))
+        elif hasattr(value, '__dict__') and not isinstance(
+                value, (type, types.MethodType, ArmModel, PerRun)):
             take(value, keep, size)
 
 
@@ -174,7 +188,7 @@ def run_batch(task):
     try:
         rows = _run(task, started)
     except Exception as error:  # a bug, or a model that cannot take these states: every run
-        reason = _one_line(f'batch engine: {type(error).__name__}: {error}')
+        reason = one_line(f'batch engine: {type(error).__name__}: {error}')
         rows = [{'index': r['index'], 'key': r['key'], 'status': 'error', 'reason': reason,
                  'metrics': {}} for r in runs]
     wall = round(time.perf_counter() - started, 3)
@@ -212,7 +226,8 @@ def _run(task, started):
     names = model.joint_names
     torque_bound = np.array([loop_.torque_bound for loop_ in loops])
     state_bound = np.array([loop_.state_bound for loop_ in loops])
-    figures = Figures(size, model.n, model.p, steps, period_ns, band, start, task.get('bins', BINS))
+    figures = Figures(size, model.n, model.p, steps, period_ns, band, start,
+                      task.get('bins', BINS))
     figures.start_buffer(model.n)
     alive = np.arange(size)     # the batch's runs still running, by position in `runs`
     rows = [None] * size
@@ -224,7 +239,7 @@ def _run(task, started):
             i, name=run['name'], joint_names=names, parameter_names=model.parameter_names,
             model=configs[alive[i]]['model'], stop_reason=reason)
         rows[alive[i]] = {'index': run['index'], 'key': run['key'], 'status': status,
-                          'reason': _one_line(reason) if reason else '',
+                          'reason': one_line(reason) if reason else '',
                           'metrics': flat_metrics(metrics), 'ote_bins': bins.tolist()}
 
     def drop(keep):

@@ -34,7 +34,7 @@ STDERR_TAIL = 2000  # characters of a failed run's stderr kept for its reason
 GRACE = 5.0         # s a run is given to stop after SIGTERM before it is killed
 
 
-def _one_line(text, limit=400):
+def one_line(text, limit=400):
     text = ' '.join(str(text).split())
     return text if len(text) <= limit else text[:limit - 3] + '...'
 
@@ -96,9 +96,9 @@ def run_task(task):
             last = next((line for line in reversed(tail) if line.strip()), '')
             reason = f"the run's process exited with status {child.returncode}"
             result.update(status='error',
-                          reason=_one_line(reason + (f': {last}' if last else '')))
+                          reason=one_line(reason + (f': {last}' if last else '')))
     except Exception as error:  # the supervisor itself failed (no temp space, ...): still a row
-        result.update(status='error', reason=_one_line(f'{type(error).__name__}: {error}'))
+        result.update(status='error', reason=one_line(f'{type(error).__name__}: {error}'))
     finally:
         shutil.rmtree(folder, ignore_errors=True)
     timing = result.setdefault('timing', {})
@@ -217,15 +217,15 @@ def execute(task):
         config = load_config(params)
         run = run_graph(params, {}, output=bag, overwrite=True)
     except ConfigError as error:
-        return {'status': 'invalid', 'reason': _one_line(error)}
+        return {'status': 'invalid', 'reason': one_line(error)}
     except Exception as error:
-        return {'status': 'error', 'reason': _one_line(f'{type(error).__name__}: {error}')}
+        return {'status': 'error', 'reason': one_line(f'{type(error).__name__}: {error}')}
     rate = round(run.steps / run.wall_time, 1) if run.wall_time > 0 else None
     result = {'timing': {'wall_time_s': round(run.wall_time, 3), 'steps_per_second': rate}}
     if run.interrupted:
         return dict(result, status='interrupted', reason=f'stopped by {run.interrupted}')
     result.update(status='fault' if run.fault else 'ok',
-                  reason=_one_line(run.fault) if run.fault else '')
+                  reason=one_line(run.fault) if run.fault else '')
     try:
         from arm_ftc.analysis.metrics import run_metrics
         from arm_ftc.analysis.run import load_run
@@ -240,7 +240,7 @@ def execute(task):
             result['ote_bins'] = ote_bins(trajectory, config.steps).tolist()
     except Exception as error:
         reason = f'reading the bag: {type(error).__name__}: {error}'
-        result.update(status='error', reason=_one_line(reason))
+        result.update(status='error', reason=one_line(reason))
     return result
 
 

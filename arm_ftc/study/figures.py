@@ -115,7 +115,7 @@ class Figures:
             a['bin_count'][b] += int((where == b).sum())
 
     def psi(self, psi):
-        """Take the psi (runs, K, n) of rows a graph's bag holds psi for."""
+        """Take psi (runs, K, n) of the rows whose psi a graph's bag holds."""
         self._peak('psi', psi)
 
     def _peak(self, signal, x):

@@ -7,10 +7,18 @@ with status ok are drawn; a run that never settled is a marker at the top of its
 other parameters vary too, each combination of them is its own line when there are at most
 four, else the median over them is drawn with the min-max range shaded. Random axes are drawn
 as points, not lines.
+
+A Monte Carlo study (one with random axes) also gets, per controller, the summary statistics of
+its metrics over the ok runs (`figures.statistics`: mean, std, percentiles; also OUT/summary.csv)
+and a figure of the OTE's 5-25-50-75-95 percentile bands over time (`figures.bands`, from each
+run's mean OTE per time bin).
 """
 import math
 from pathlib import Path
 
+import csv
+
+from arm_ftc.study.figures import bands, PERCENTILES, statistics, SUMMARISED
 from arm_ftc.study.table import cell, FAILED
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -146,6 +154,81 @@ def parameter_figure(study, rows, axis, path):
     return path
 
 
+def band_figure(study, rows, path):
+    """Draw each controller's OTE percentile bands over time (one panel each); return `path`."""
+    controllers = list(study.controllers)
+    figure = Figure(figsize=(10.5, 3.4 * len(controllers)), dpi=DPI)
+    FigureCanvasAgg(figure)
+    panels = figure.subplots(len(controllers), 1, squeeze=False, sharex=True).ravel()
+    duration = None
+    for panel, controller in zip(panels, controllers):
+        runs, values = bands(rows, controller)
+        if values:
+            bins = len(values[50])
+            duration = duration or _duration(rows, controller)
+            t = (np.arange(bins) + 0.5) * duration / bins
+            panel.fill_between(t, values[5], values[95], alpha=0.2, color='C0', linewidth=0,
+                               label='5-95 %')
+            panel.fill_between(t, values[25], values[75], alpha=0.4, color='C0', linewidth=0,
+                               label='25-75 %')
+            panel.plot(t, values[50], color='C0', label='median')
+            positive = values[5][values[5] > 0]
+            if positive.size and values[95].max() / positive.min() > 30:
+                panel.set_yscale('log')
+            panel.legend(fontsize=8, loc='upper right')
+        else:
+            panel.text(0.5, 0.5, 'no full-length ok run', ha='center', va='center',
+                       transform=panel.transAxes, fontsize=8)
+        panel.set_title(f'{controller}: OTE over {runs} runs (mean per time bin)', fontsize=9)
+        panel.set_ylabel('OTE (rad)', fontsize=8)
+        panel.grid(True, which='both', alpha=0.3)
+    panels[-1].set_xlabel('t (s)', fontsize=8)
+    figure.suptitle(f'{study.name}: OTE percentile bands', fontsize=11)
+    figure.tight_layout(rect=(0, 0, 1, 0.97))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=DPI)
+    return path
+
+
+def _duration(rows, controller):
+    for row in rows:
+        if row['controller'] == controller and row['status'] == 'ok':
+            metrics = row['metrics']
+            steps, end = metrics.get('steps'), metrics.get('end_time')
+            if steps and end is not None:
+                return end * steps / (steps - 1) if steps > 1 else end
+    return 1.0
+
+
+def write_summary(path, summary):
+    """Write the per-controller statistics (OUT/summary.csv); return `path`."""
+    fields = ('ok_runs', 'runs', 'never', 'mean', 'std') + tuple(f'p{q}' for q in PERCENTILES)
+    with open(path, 'w', newline='', encoding='utf-8') as stream:
+        writer = csv.writer(stream, lineterminator='\n')
+        writer.writerow(('controller', 'metric') + fields)
+        for controller, metrics in summary.items():
+            for metric, entry in metrics.items():
+                writer.writerow([controller, metric] + [cell(entry[f]) for f in fields])
+    return path
+
+
+def _summary_lines(summary):
+    lines = ['## Monte Carlo summary', '',
+             'Over the ok runs of each controller: mean, standard deviation and percentiles '
+             '(a settling time is over the runs that settled; `never`: those that did not). '
+             'Also `summary.csv`.', '']
+    header = ['controller', 'metric', 'runs', 'mean', 'std'] + [f'p{q}' for q in PERCENTILES]
+    lines += ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
+    labels = dict(SUMMARISED)
+    for controller, metrics in summary.items():
+        for metric, e in metrics.items():
+            runs = f"{e['runs']}" + (f" ({e['never']} never)" if e['never'] else '')
+            lines.append('| ' + ' | '.join(
+                [controller, labels.get(metric, metric), runs, _fmt(e['mean']), _fmt(e['std'])]
+                + [_fmt(e[f'p{q}']) for q in PERCENTILES]) + ' |')
+    return lines + ['']
+
+
 def _controller_text(inherited, overrides):
     parts = [f'`{k}` = {_fmt(v)}' for k, v in overrides.items()]
     if inherited and not overrides:
@@ -162,6 +245,12 @@ def write_report(study, outcome):
         safe = ''.join(ch if ch.isalnum() or ch in '._-' else '_' for ch in axis.name)
         paths[f'figure:{axis.name}'] = parameter_figure(study, rows, axis,
                                                         out / 'figures' / f'{safe}.png')
+    summary = None
+    if study.samples:
+        summary = statistics(rows, list(study.controllers))
+        paths['summary'] = write_summary(out / 'summary.csv', summary)
+        paths['figure:OTE percentile bands'] = band_figure(study, rows,
+                                                           out / 'figures' / 'ote_bands.png')
     counts = outcome.counts
     lines = [f'# Study `{study.name}`', '']
     if study.description:
@@ -187,8 +276,14 @@ def write_report(study, outcome):
         lines.append(f'- this session: {outcome.executed} runs on {outcome.engine} in '
                      f'{outcome.wall_time:.1f} s wall ({outcome.reused} were already done); '
                      'per-run wall times in `timings.csv`')
+    for c in outcome.check:
+        lines.append(f"- checked: run {c['run']} ({c['controller']}) as a graph against the "
+                     f"batch: {'agree' if c['ok'] else 'DISAGREE'}, worst relative difference "
+                     f"{c['worst_relative']:.2g} ({c['worst_metric'] or 'none'}); `check.csv`")
     lines += ['', 'The full table, with per-joint figures and final estimates, is `results.csv`; '
               "each run's parameter file is `runs/NNNN.yaml`.", '']
+    if summary:
+        lines += _summary_lines(summary)
 
     header = (['run', 'controller'] + [f'`{c}`' for c in study.columns] + ['status']
               + [t for _, t in TABLE])
@@ -212,7 +307,9 @@ def write_report(study, outcome):
         lines += ['', '## Figures', '']
         for key, path in paths.items():
             if key.startswith('figure:'):
-                lines += [f'![metrics against {key[7:]}]({path.relative_to(out)})', '']
+                title = key[7:] if key == 'figure:OTE percentile bands' else (
+                    f'metrics against {key[7:]}')
+                lines += [f'![{title}]({path.relative_to(out)})', '']
     report = out / 'report.md'
     report.write_text('\n'.join(lines).rstrip() + '\n', encoding='utf-8')
     paths['report'] = report
