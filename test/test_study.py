@@ -37,7 +37,7 @@ def run_parameters(out, row):
 # ------------------------------------------------------------------------------ study files
 EXPECTED_RUNS = {'backlash_example1': 18, 'backlash_example2': 18, 'model_error_example1': 22,
                  'model_error_example2': 22, 'control_period_example1': 10,
-                 'control_period_example2': 10}
+                 'control_period_example2': 10, 'monte_carlo_example1': 256}
 
 
 def test_every_shipped_study_is_listed():

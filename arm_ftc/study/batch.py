@@ -253,7 +253,7 @@ def _run(task, started):
     with np.errstate(all='ignore'):  # a diverging run's NaN and inf are checked, not warned
         for k in range(steps):
             q, _, xd, _, theta_hat, _, _, _, _, tau = loop.control(k)
-            figures.row(k, q, xd, tau, theta_hat)
+            figures.row(k, q, xd, tau, theta_hat, plant.effort if k else None)
             within = np.all(np.abs(tau) <= torque_bound[:, None], axis=-1)
             if not within.all():
                 for i in np.flatnonzero(~within):
@@ -275,8 +275,6 @@ def _run(task, started):
                 drop(within)
                 if not len(alive):
                     break
-            if k + 1 < steps:
-                figures.row_psi(plant.effort)
         for i in range(len(alive)):
             end(i, 'ok')
     wall = time.perf_counter() - loop_started

@@ -58,14 +58,24 @@ class Figures:
     def start_buffer(self, n, chunk=CHUNK):
         """Buffer `chunk` rows of n joints between `row` calls and the figures."""
         size = len(self.arrays['rows'])
-        self.buffer = {name: np.full((size, chunk, n), math.nan)
-                       for name in ('q', 'xd', 'tau', 'psi')}
-        self.filled, self.k0, self.last_theta = 0, 0, None
+        self.buffer = {name: np.empty((size, chunk, n)) for name in ('q', 'xd', 'tau', 'psi')}
+        self.filled, self.k0, self.last_theta, self.psi_filled = 0, 0, None, 0
 
-    def row(self, k, q, xd, tau, theta_hat):
-        """Take row k of every run in the batch: q, xd, tau (runs, n), theta^ (runs, p)."""
+    def row(self, k, q, xd, tau, theta_hat, psi_before=None):
+        """
+        Take row k of every run in the batch: q, xd, tau (runs, n), theta^ (runs, p).
+
+        `psi_before` is psi of row k - 1, the torque that drove the arm from q_k-1 to q_k: a
+        graph's bag holds a row's psi only with the state of the next step, so a run's last
+        row never has one.
+        """
+        if psi_before is not None:
+            if self.psi_filled == self.buffer['psi'].shape[1]:
+                self._flush_psi()
+            self.buffer['psi'][:, self.psi_filled] = psi_before
+            self.psi_filled += 1
         if self.filled == self.buffer['q'].shape[1]:
-            self.flush()
+            self._flush_rows()
         if not self.filled:
             self.k0 = k
         for name, value in (('q', q), ('xd', xd), ('tau', tau)):
@@ -73,19 +83,22 @@ class Figures:
         self.last_theta = theta_hat
         self.filled += 1
 
-    def row_psi(self, psi):
-        """Take the psi (runs, n) of the last row, for the rows a graph's bag holds it for."""
-        self.buffer['psi'][:, self.filled - 1] = psi
-
     def flush(self):
         """Take the buffered rows into the figures."""
-        if not getattr(self, 'filled', 0):
-            return
+        if getattr(self, 'buffer', None) is not None:
+            self._flush_rows()
+            self._flush_psi()
+
+    def _flush_rows(self):
         f, b = self.filled, self.buffer
-        self.rows(self.k0, b['q'][:, :f], b['xd'][:, :f], b['tau'][:, :f], self.last_theta)
-        self.psi(b['psi'][:, :f])
-        b['psi'][:] = math.nan
+        if f:
+            self.rows(self.k0, b['q'][:, :f], b['xd'][:, :f], b['tau'][:, :f], self.last_theta)
         self.filled = 0
+
+    def _flush_psi(self):
+        if self.psi_filled:
+            self.psi(self.buffer['psi'][:, :self.psi_filled])
+        self.psi_filled = 0
 
     def rows(self, k0, q, xd, tau, theta_hat):
         """Take rows k0 .. k0 + K - 1: q, xd, tau (runs, K, n), theta^ of the last (runs, p)."""

@@ -320,7 +320,7 @@ def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, addr
     from arm_ftc.study.engine import default_workers, open_engine
     from arm_ftc.study.figures import BINS
     from arm_ftc.study.spec import StudyError
-    size = batch_size or DEFAULT_BATCH_SIZE
+    size = DEFAULT_BATCH_SIZE if batch_size is None else batch_size
     try:
         batches = plan([(spec, task) for spec, _, _, task in pending], size)
     except ValueError as error:
