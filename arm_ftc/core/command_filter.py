@@ -49,6 +49,9 @@ since the first case has t = 0 (x = 0) and the second has
 
 With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and x2c' = 0.
 """
+from math import copysign, sqrt
+
+from arm_ftc.core.compiled import elementwise
 from arm_ftc.core.signal import sig
 import numpy as np
 
@@ -210,27 +213,46 @@ class CommandFilter:
                     f'{name} must have shape {self._phi1.shape}, got {x.shape}') from None
         return x
 
-    # The substep loops are elementwise over the joints (and over any leading axes, such as the
-    # runs of a batch): one loop per discretisation keeps one definition of each update.
+    # One compiled kernel per discretisation (module level below), in place on the state.
     def _advance_explicit(self, a):
-        s, sr1, sr2 = self._s, self._sr1, self._sr2
-        p1, p2 = self._phi1, self._phi2
-        for _ in range(self._substeps):
-            d = p1 - a                                                # phi1 - alpha
-            p1 = p1 + (s * p2 - sr1 * np.copysign(np.sqrt(np.abs(d)), d))  # phi1 + s l1
-            # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
-            p2 = p2 - sr2 * np.sign(d)
-        self._phi1, self._phi2 = p1, p2
+        _explicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
+                           self._substeps)
 
     def _advance_implicit(self, a):
-        s, sr1, sr2, sr1_sq = self._s, self._sr1, self._sr2, self._sr1_sq
-        p1, p2 = self._phi1, self._phi2
-        for _ in range(self._substeps):
+        _implicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
+                           self._sr1_sq, self._substeps)
+
+
+@elementwise
+def _explicit_substeps(phi1, phi2, alpha, s, sr1, sr2, substeps):
+    """Forward Euler of (15), `substeps` steps of s, alpha held, each element on its own."""
+    for i in range(phi1.size):
+        a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
+        p1, p2 = phi1.flat[i], phi2.flat[i]
+        for _ in range(substeps):
+            d = p1 - a                                   # phi1 - alpha
+            p1 += s * p2 - r1s * copysign(sqrt(abs(d)), d)  # phi1 + s l1
+            # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
+            if d > 0.0:
+                p2 -= r2s
+            elif d < 0.0:
+                p2 += r2s
+        phi1.flat[i], phi2.flat[i] = p1, p2
+
+
+@elementwise
+def _implicit_substeps(phi1, phi2, alpha, s, sr1, sr2, sr1_sq, substeps):
+    """The implicit Euler scheme of the module docstring, `substeps` steps of s, alpha held."""
+    for i in range(phi1.size):
+        a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
+        r1s_sq = sr1_sq.flat[i % sr1_sq.size]
+        p1, p2 = phi1.flat[i], phi2.flat[i]
+        for _ in range(substeps):
             d = (p1 - a) / s
-            v = d + p2                                                # w / s
-            t = np.abs(v) - sr2
-            t = np.where(t > 0.0, t, 0.0)                             # c = s t
-            p2 = np.copysign(t, v) - d                                # phi2+ (both cases)
-            x = 2.0 * s * t / (sr1 + np.sqrt(sr1_sq + 4.0 * s * t))   # |e+|^(1/2)
-            p1 = a + np.copysign(x * x, v)                            # phi1+ = alpha + e+
-        self._phi1, self._phi2 = p1, p2
+            v = d + p2                                    # w / s
+            t = abs(v) - r2s
+            t = t if t > 0.0 else 0.0                     # c = s t
+            p2 = copysign(t, v) - d                       # phi2+ (both cases)
+            x = 2.0 * s * t / (r1s + sqrt(r1s_sq + 4.0 * s * t))  # |e+|^(1/2)
+            p1 = a + copysign(x * x, v)                   # phi1+ = alpha + e+
+        phi1.flat[i], phi2.flat[i] = p1, p2
