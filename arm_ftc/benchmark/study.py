@@ -1,0 +1,137 @@
+"""
+A Monte Carlo study with the batch engine beside the local pool of graphs, in one sitting.
+
+    python -m arm_ftc.benchmark.study [--runs 256] [--duration 20] [--pool-runs 4]
+                                      [--workers 2] [--batch-size 128] [--check 2]
+                                      [--base CHECKOUT] [--json FILE]
+
+The study is config/studies/monte_carlo_example1.yaml (random backlash width and model error,
+two controllers) with as many draws as make `--runs` runs, each `--duration` simulated seconds.
+The pool of graphs (`--engine local`, `--workers` processes) makes only the first `--pool-runs`
+of them -- a graph of Example 1 takes tens of seconds -- and its time is scaled to all the runs;
+the batch engine makes all of them, its sample of graphs (`--check`) included. With `--base`,
+the pool is that checkout's (`arm-ftc study` of, say, main), else this one's. The load average
+is printed beside each figure: the two share the machine with whatever else runs on it.
+"""
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+STUDY = ROOT / 'config' / 'studies' / 'monte_carlo_example1.yaml'
+TARGET = 20.0  # batch engine at least this many times faster than the pool, over all the runs
+
+
+def write_study(folder, runs, duration):
+    """Write the Monte Carlo study with runs / 2 draws (two controllers); return its path."""
+    document = yaml.safe_load(STUDY.read_text())
+    controllers = len(document['controllers'])
+    document['random']['samples'] = max(1, runs // controllers)
+    document['base'] = str((STUDY.parent / document['base']).resolve())
+    document['set']['duration'] = duration
+    path = Path(folder) / f'monte_carlo_{runs}.yaml'
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def run_cli(checkout, arguments, cwd):
+    """Run `arm-ftc study ARGUMENTS` of `checkout` in a child; return (wall s, loads)."""
+    env = dict(os.environ, PYTHONPATH=str(checkout))
+    before = os.getloadavg()[0]
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'study', *arguments, '--quiet'],
+                          cwd=cwd, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - started
+    if done.returncode:
+        raise SystemExit(f'arm-ftc study {" ".join(arguments)} failed ({done.returncode}): '
+                         + (done.stderr.strip().splitlines() or [''])[-1])
+    return wall, (round(before, 2), round(os.getloadavg()[0], 2))
+
+
+def measure(runs, duration, pool_runs, workers, batch_size, check, base=None, log=print):
+    """Time the pool on `pool_runs` runs and the batch engine on `runs`; return the figures."""
+    with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_study_') as work:
+        work = Path(work)
+        full = write_study(work, runs, duration)
+        subset = write_study(work, pool_runs, duration)
+        pool_checkout = Path(base).resolve() if base else ROOT
+        log(f'pool of graphs ({pool_checkout}): {pool_runs} runs of {duration:g} s, '
+            f'{workers} workers ...')
+        pool_wall, pool_load = run_cli(pool_checkout, [str(subset), '--engine', 'local',
+                                                       '--workers', str(workers),
+                                                       '--out', str(work / 'pool')], work)
+        log(f'  {pool_wall:.1f} s (load {pool_load[0]} -> {pool_load[1]})')
+        log(f'batch engine: {runs} runs of {duration:g} s, {workers} workers, batches of '
+            f'{batch_size}, {check} checked as graphs ...')
+        batch_wall, batch_load = run_cli(ROOT, [str(full), '--engine', 'batch', '--workers',
+                                                str(workers), '--batch-size', str(batch_size),
+                                                '--check', str(check),
+                                                '--out', str(work / 'batch')], work)
+        log(f'  {batch_wall:.1f} s (load {batch_load[0]} -> {batch_load[1]})')
+        rows = list((work / 'batch' / 'runs').glob('*.json'))
+        loop = max(json.loads(p.read_text())['timing'].get('wall_time_s', 0) for p in rows)
+        checks = (work / 'batch' / 'check.csv').read_text().strip().splitlines()[1:]
+    pool_scaled = pool_wall * runs / pool_runs
+    return {
+        'runs': runs, 'duration_s': duration, 'workers': workers, 'batch_size': batch_size,
+        'pool_checkout': str(pool_checkout), 'pool_runs': pool_runs,
+        'pool_wall_s': round(pool_wall, 2), 'pool_load': pool_load,
+        'pool_scaled_s': round(pool_scaled, 1), 'batch_wall_s': round(batch_wall, 2),
+        'batch_longest_loop_s': loop, 'batch_load': batch_load, 'check': checks,
+        'speed_up': round(pool_scaled / batch_wall, 1), 'cpus': os.cpu_count(),
+    }
+
+
+def format_result(r):
+    """Return the figures as a few lines of text, with the target."""
+    met = 'met' if r['speed_up'] >= TARGET else 'NOT met'
+    return '\n'.join([
+        f"Monte Carlo of Example 1: {r['runs']} runs of {r['duration_s']:g} s, "
+        f"{r['workers']} workers, {r['cpus']} CPUs",
+        f"  pool of graphs: {r['pool_runs']} runs in {r['pool_wall_s']:.1f} s "
+        f"(load {r['pool_load'][0]} -> {r['pool_load'][1]}), scaled to {r['runs']}: "
+        f"{r['pool_scaled_s']:.0f} s",
+        f"  batch engine:   {r['runs']} runs in {r['batch_wall_s']:.1f} s "
+        f"(load {r['batch_load'][0]} -> {r['batch_load'][1]}; longest batch loop "
+        f"{r['batch_longest_loop_s']:.1f} s; batches of {r['batch_size']})",
+        f"  speed-up: {r['speed_up']:.1f}x (target >= {TARGET:g}x: {met})",
+        '  check (run, controller, ok, ..., worst relative difference):',
+        *(f'    {line}' for line in r['check']),
+    ])
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog='python -m arm_ftc.benchmark.study',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--runs', type=int, default=256)
+    parser.add_argument('--duration', type=float, default=20.0, help='simulated s per run')
+    parser.add_argument('--pool-runs', type=int, default=4, help='runs the pool makes')
+    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
+    parser.add_argument('--batch-size', type=int, default=128)
+    parser.add_argument('--check', type=int, default=2)
+    parser.add_argument('--base', help='a checkout whose pool of graphs is timed')
+    parser.add_argument('--json', help='write the figures to this file')
+    args = parser.parse_args(argv)
+    if min(args.runs, args.pool_runs, args.workers, args.batch_size) < 1 or args.duration <= 0:
+        print('arm_ftc.benchmark.study: --runs, --pool-runs, --workers and --batch-size must be '
+              '>= 1, --duration > 0', file=sys.stderr)
+        return 2
+    result = measure(args.runs, args.duration, args.pool_runs, args.workers, args.batch_size,
+                     args.check, args.base,
+                     log=lambda text: print(text, file=sys.stderr, flush=True))
+    print(format_result(result))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
