@@ -1,8 +1,9 @@
 """
 Parameter studies: many runs of the node graph, one table, one report.
 
-    arm-ftc study config/studies/backlash_example1.yaml [--engine local|dask] [--address ADDR]
-                  [--workers N] [--out DIR] [--keep-bags] [--duration S] [--timeout S]
+    arm-ftc study config/studies/backlash_example1.yaml [--engine local|dask|batch|dask-batch]
+                  [--address ADDR] [--workers N] [--out DIR] [--keep-bags] [--duration S]
+                  [--timeout S] [--batch-size N] [--check N]
 
 A study file (YAML) names a base parameter file, the controllers to compare and the parameters
 to vary::
@@ -66,7 +67,10 @@ yet (or whose parameters changed); `--retry-failed` redoes the failed ones too.
 os.cpu_count() workers by default). `dask` runs the same tasks on Dask distributed: on the
 cluster at `--address tcp://host:8786` (workers need this package installed, and with
 --keep-bags OUT must be a path they can write), or on a LocalCluster of worker processes when
-no address is given. Dask rather than Ray: see `engine`.
+no address is given. Dask rather than Ray: see `engine`. `batch` makes the runs in batches,
+each one vectorised core loop with the runs as a batch axis, on the local pool (`dask-batch`: on
+Dask), and a sample of them (`--check`) also as graphs, compared with the batch's rows before
+any is kept: see `batch`.
 
 Outputs: see `run` (OUT/results.csv, timings.csv, report.md, figures/, runs/, bags/).
 """
