@@ -48,10 +48,12 @@ model at half the true values, 0 the exact one. It can be varied (`model_error: 
 controller.initial_estimate. The paper's own theta^(0) for Example 1 is (1.6, 1.2, 2.0) against
 the true (12.114, 4.08, 2.858), errors of -87, -71 and -30 %.
 
-**Determinism.** Every run is one isolated lockstep node graph (`runner.run_graph`, as
-`arm-ftc sim`) in a fresh process of its own (`execute`), so its trajectory, hence its row, is
-the same bit for bit whatever the engine, the number of workers or the order the runs finish
-in. The table is sorted by run index and holds no wall-clock field: on the same software stack
+**Determinism.** On the graph engines every run is one isolated lockstep node graph
+(`runner.run_graph`, as `arm-ftc sim`) in a fresh process of its own (`execute`), so its
+trajectory, hence its row, is the same bit for bit whatever the engine, the number of workers
+or the order the runs finish in. The batch engines' rows depend only on the study and the
+batch size (not on the workers or the engine) and agree with the graphs' within 1e-9 relative,
+not to the bit (`batch`). The table is sorted by run index and holds no wall-clock field: on the same software stack
 two runs of a study give byte-identical `results.csv` files. Wall times go to `timings.csv`.
 
 **Failures are rows.** A run that diverges (the plant or the torque leaves its bound,
