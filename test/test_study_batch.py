@@ -40,7 +40,7 @@ def batch_rows(study, bins=10):
 
 
 def loop_row(spec, study):
-    """The row of one run from the per-run ROS-free loop, as a graph's bag gives it."""
+    """Return one run's row from the per-run ROS-free loop, as a graph's bag gives it."""
     config = resolve(from_parameter_file(spec.params_yaml))
     trajectory = simulate(config)
     trajectory.signals['psi'] = trajectory.signals['psi'].copy()
@@ -215,8 +215,8 @@ def test_the_batch_table_is_the_graphs(tmp_path):
                       batch_size=3, progress=None)
     assert graphs.counts == batch.counts == {'ok': 4}
     assert [c['ok'] for c in batch.check] == [True] and batch.check[0]['run'] == 0
-    mine, theirs = read(tmp_path / 'batch' / 'results.csv'), read(tmp_path / 'local' /
-                                                                   'results.csv')
+    mine = read(tmp_path / 'batch' / 'results.csv')
+    theirs = read(tmp_path / 'local' / 'results.csv')
     assert mine[0] == theirs[0]
     for a_row, b_row in zip(mine[1:], theirs[1:]):
         for name, a, b in zip(mine[0], a_row, b_row):

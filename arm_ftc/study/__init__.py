@@ -53,8 +53,9 @@ the true (12.114, 4.08, 2.858), errors of -87, -71 and -30 %.
 trajectory, hence its row, is the same bit for bit whatever the engine, the number of workers
 or the order the runs finish in. The batch engines' rows depend only on the study and the
 batch size (not on the workers or the engine) and agree with the graphs' within 1e-9 relative,
-not to the bit (`batch`). The table is sorted by run index and holds no wall-clock field: on the same software stack
-two runs of a study give byte-identical `results.csv` files. Wall times go to `timings.csv`.
+not to the bit (`batch`). The table is sorted by run index and holds no wall-clock field: on
+the same software stack two runs of a study give byte-identical `results.csv` files. Wall
+times go to `timings.csv`.
 
 **Failures are rows.** A run that diverges (the plant or the torque leaves its bound,
 RunResult.fault), exceeds the timeout, raises, crashes its process or has an invalid parameter

@@ -128,7 +128,7 @@ class Figures:
             a['bin_count'][b] += int((where == b).sum())
 
     def psi(self, psi):
-        """Take psi (runs, K, n) of the rows whose psi a graph's bag holds."""
+        """Take the psi of rows a graph's bag holds it for, an array of (runs, K, n)."""
         self._peak('psi', psi)
 
     def _peak(self, signal, x):

@@ -13,10 +13,9 @@ its metrics over the ok runs (`figures.statistics`: mean, std, percentiles; also
 and a figure of the OTE's 5-25-50-75-95 percentile bands over time (`figures.bands`, from each
 run's mean OTE per time bin).
 """
+import csv
 import math
 from pathlib import Path
-
-import csv
 
 from arm_ftc.study.figures import bands, PERCENTILES, statistics, SUMMARISED
 from arm_ftc.study.table import cell, FAILED
