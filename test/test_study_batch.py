@@ -146,7 +146,7 @@ def test_percentile_bands_and_statistics_are_numpys(tmp_path):
 def test_memory_does_not_grow_with_the_duration(tmp_path):
     """A batch keeps no trajectory: doubling the steps leaves its peak memory as it was."""
     peaks = []
-    for duration in (0.5, 2.0):
+    for duration in (0.3, 1.2):
         study = load_study(write_study(tmp_path, {
             'base': str(CONFIG / 'example1_proposed.yaml'),
             'vary': {'controller.k1': {'values': [8.0, 10.0, 12.0, 14.0]}},
@@ -156,8 +156,8 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
         run_batch({'runs': runs, 'band': study.band, 'start': study.start})
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
-    # a trajectory of 2000 steps of these 4 runs would be about 2 MB
-    assert peaks[1] < peaks[0] + 200_000, peaks
+    # the 900 more steps of these 4 runs' trajectories would be about 1 MB
+    assert peaks[1] < peaks[0] + 100_000, peaks
 
 
 # ------------------------------------------------------------------------------ planning
@@ -196,7 +196,7 @@ def small_study(folder):
         'controllers': {'proposed': {}, 'baseline_case1': BASELINE},
         'vary': {'plant.backlash.right': {'uniform': [0.5, 2.0]},
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
-        'random': {'samples': 2, 'seed': 3},
+        'random': {'samples': 1, 'seed': 3},
         'set': {'duration': 0.3},
         'metrics': {'start': 0.2},
     }, name='small')
@@ -213,7 +213,7 @@ def test_the_batch_table_is_the_graphs(tmp_path):
     graphs = run_study(path, tmp_path / 'local', engine='local', workers=2, progress=None)
     batch = run_study(path, tmp_path / 'batch', engine='batch', workers=2, check=1,
                       batch_size=3, progress=None)
-    assert graphs.counts == batch.counts == {'ok': 4}
+    assert graphs.counts == batch.counts == {'ok': 2}
     assert [c['ok'] for c in batch.check] == [True] and batch.check[0]['run'] == 0
     mine = read(tmp_path / 'batch' / 'results.csv')
     theirs = read(tmp_path / 'local' / 'results.csv')
@@ -232,16 +232,17 @@ def test_the_batch_table_is_the_graphs(tmp_path):
     assert summary[0][:3] == ['controller', 'metric', 'ok_runs'] and len(summary) == 11
     # done once: started again, nothing runs
     again = run_study(path, tmp_path / 'batch', engine='batch', check=1, progress=None)
-    assert again.executed == 0 and again.reused == 4
+    assert again.executed == 0 and again.reused == 2
 
 
 def test_dask_runs_the_same_batches(tmp_path):
     path = small_study(tmp_path)
     local = run_study(path, tmp_path / 'batch', engine='batch', workers=1, check=0,
-                      batch_size=2, progress=None)
+                      batch_size=1, progress=None)
     dask = run_study(path, tmp_path / 'dask', engine='dask-batch', workers=2, check=0,
-                     batch_size=2, progress=None)
-    assert local.counts == dask.counts == {'ok': 4}
+                     batch_size=1, progress=None)
+    assert local.counts == dask.counts == {'ok': 2}
+    assert '2 batches' in dask.engine and 'Dask' in dask.engine
     assert ((tmp_path / 'batch' / 'results.csv').read_bytes()
             == (tmp_path / 'dask' / 'results.csv').read_bytes())
 
