@@ -52,7 +52,6 @@ With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and 
 from math import copysign, sqrt
 
 from arm_ftc.core.compiled import elementwise
-from arm_ftc.core.signal import sig
 import numpy as np
 
 DISCRETISATIONS = ('explicit', 'implicit')
@@ -188,7 +187,9 @@ class CommandFilter:
         a = self._vector(alpha, 'alpha')
         if self._x2c_dot_sample == 'held_input' and held is not None:
             a = held
-        return phi1.copy(), phi2 - self._r1 * sig(phi1 - a, 0.5)
+        x2c_dot = np.empty_like(phi2)
+        _output(phi1, phi2, a, self._r1, x2c_dot)
+        return phi1.copy(), x2c_dot
 
     def step(self, alpha):
         """
@@ -224,6 +225,15 @@ class CommandFilter:
 
 
 @elementwise
+def _output(phi1, phi2, alpha, r1, x2c_dot):
+    """x2c' = l1 = -r1 sig^(1/2)(phi1 - alpha) + phi2, elementwise, written as phi2 - r1 sig."""
+    for i in range(x2c_dot.size):
+        d = phi1.flat[i % phi1.size] - alpha.flat[i % alpha.size]
+        x2c_dot.flat[i] = (phi2.flat[i % phi2.size]
+                           - r1.flat[i % r1.size] * copysign(sqrt(abs(d)), d))
+
+
+@elementwise
 def _explicit_substeps(phi1, phi2, alpha, s, sr1, sr2, substeps):
     """Forward Euler of (15), `substeps` steps of s, alpha held, each element on its own."""
     for i in range(phi1.size):
@@ -242,7 +252,7 @@ def _explicit_substeps(phi1, phi2, alpha, s, sr1, sr2, substeps):
 
 @elementwise
 def _implicit_substeps(phi1, phi2, alpha, s, sr1, sr2, sr1_sq, substeps):
-    """The implicit Euler scheme of the module docstring, `substeps` steps of s, alpha held."""
+    """Step the implicit Euler scheme of the module docstring `substeps` times, alpha held."""
     for i in range(phi1.size):
         a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
         r1s_sq = sr1_sq.flat[i % sr1_sq.size]

@@ -113,6 +113,14 @@ class PerRun:
     def forward_dynamics(self, q, qd, torque):
         return self._each('forward_dynamics', q, qd, torque)
 
+    def integrate(self, q, qd, torque, h, steps):
+        """Integrate each run on its own with the model's `integrate`, as a single run is."""
+        q, qd, torque = (np.asarray(a, dtype=float) for a in (q, qd, torque))
+        if q.ndim == 1:
+            return self.model.integrate(q, qd, torque, h, steps)
+        out = [self.model.integrate(a, b, c, h, steps) for a, b, c in zip(q, qd, torque)]
+        return np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+
     def regressor(self, q, qd, v, a):
         return self._each('regressor', q, qd, v, a)
 
