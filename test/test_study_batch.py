@@ -146,18 +146,18 @@ def test_percentile_bands_and_statistics_are_numpys(tmp_path):
 def test_memory_does_not_grow_with_the_duration(tmp_path):
     """A batch keeps no trajectory: doubling the steps leaves its peak memory as it was."""
     peaks = []
-    for duration in (0.3, 1.2):
+    for duration in (0.2, 0.8):
         study = load_study(write_study(tmp_path, {
             'base': str(CONFIG / 'example1_proposed.yaml'),
-            'vary': {'controller.k1': {'values': [8.0, 10.0, 12.0, 14.0]}},
+            'vary': {'controller.k1': {'values': [8.0, 12.0]}},
             'set': {'duration': duration}}, name=f'memory{duration}'))
         _, runs = tasks(study)
         tracemalloc.start()
         run_batch({'runs': runs, 'band': study.band, 'start': study.start})
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
-    # the 900 more steps of these 4 runs' trajectories would be about 1 MB
-    assert peaks[1] < peaks[0] + 100_000, peaks
+    # the 600 more steps of these 2 runs' trajectories would be about 300 kB
+    assert peaks[1] < peaks[0] + 30_000, peaks
 
 
 # ------------------------------------------------------------------------------ planning
