@@ -66,13 +66,18 @@ def assert_rows_equal(batch, loop):
     ('example2_proposed.yaml', {}),
     ('example2_proposed.yaml', {'command_filter.discretisation': 'implicit'}),
     ('example1_urdf_proposed.yaml', {}),      # Pinocchio, run by run inside the batch
+    ('example1_proposed.yaml', 'full Gamma'),  # one controller's Gamma not diagonal
 ])
 def test_a_batch_equals_the_per_run_loop(tmp_path, base, extra):
     """Four runs differing in gains, backlash and model error: each row as its own loop's."""
+    baseline = dict(BASELINE, **{'controller.k1': 12.0, 'command_filter.r2': 40.0})
+    if extra == 'full Gamma':
+        extra = {}
+        baseline['controller.adaptation_gain'] = [0.1, 0.02, 0.0, 0.02, 0.1, 0.01, 0.0, 0.01,
+                                                  0.1]
     study = load_study(write_study(tmp_path, {
         'base': str(CONFIG / base),
-        'controllers': {'proposed': {}, 'baseline_case1': dict(BASELINE, **{
-            'controller.k1': 12.0, 'command_filter.r2': 40.0})},
+        'controllers': {'proposed': {}, 'baseline_case1': baseline},
         'vary': {'plant.backlash.right': {'values': [0.5, 1.5]},
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0},
                  'model_error': {'uniform': [-0.3, 0.3]}},

@@ -136,7 +136,10 @@ def stack(blocks, model):
     one value per element of the joints' states, which broadcasts against (runs, n) and is what
     the core's elementwise kernels read per element (`core.compiled`); so does a one-element
     array in a tuple (a kernel's gains). Equal floats and everything else stay as they are (and
-    must be equal). The arm model is `model`; sub-blocks (the plant's backlash) are stacked too.
+    must be equal). An attribute that is None for some runs and set for others (an optional
+    shortcut, such as the controller's diagonal adaptation update) is None for the batch, whose
+    runs then all take the general path. The arm model is `model`; sub-blocks (the plant's
+    backlash) are stacked too.
     """
     first = blocks[0]
     out = copy.copy(first)
@@ -153,11 +156,10 @@ def stack(blocks, model):
             new = np.stack(values)
         elif isinstance(value, float):
             new = value if all(v == value for v in values) else per_run(values)
-        elif isinstance(value, tuple) and all(isinstance(v, np.ndarray) and v.size == 1
-                                              for v in value):
-            new = tuple(column[0] if all(np.array_equal(c, column[0]) for c in column)
-                        else per_run([c.item() for c in column])
-                        for column in zip(*values))
+        elif any(v is None for v in values) and not all(v is None for v in values):
+            new = None  # an optional shortcut some runs lack: all take the general path
+        elif isinstance(value, tuple) and all(isinstance(v, np.ndarray) for v in value):
+            new = tuple(_stack_column(list(column), per_run) for column in zip(*values))
         elif isinstance(value, types.MethodType) and value.__self__ is first:
             new = types.MethodType(value.__func__, out)
         elif hasattr(value, '__dict__') and not isinstance(value, type):
@@ -169,6 +171,15 @@ def stack(blocks, model):
             new = value
         setattr(out, name, new)
     return out
+
+
+def _stack_column(column, per_run):
+    """Stack one entry of a tuple of arrays: a kernel's one-element gains as stack() does."""
+    if all(c.size == 1 for c in column):
+        if all(np.array_equal(c, column[0]) for c in column):
+            return column[0]
+        return per_run([c.item() for c in column])
+    return np.stack(column)
 
 
 def take(block, keep, size):
