@@ -27,10 +27,10 @@ row is NaN there: the plant publishes no state after its last step), plus the ru
 `BINS` equal time bins, which the Monte Carlo report's percentile bands are drawn from. Memory
 is a few arrays of (runs, n) per batch, whatever the duration.
 
-Not bit-equal to the graph: a batch's matrix-vector products (Y theta^, the estimate update) go
-through numpy's stacked matmul instead of one BLAS call per run, and the closed forms' cos/sin
-through numpy's vectorised ufuncs instead of libm's scalar ones; both may round the last bit
-differently. Those differences stay at the rounding level over a run (the closed loop is
+Not bit-equal to the graph: a batch's matrix-vector products (Y theta^, a full Gamma's estimate
+update) go through numpy's stacked matmul instead of one product per run, and the closed forms'
+regressor takes cos/sin from numpy's vectorised ufuncs instead of libm's scalar ones; both may
+round the last bit differently (the compiled kernels do the same operations either way). Those differences stay at the rounding level over a run (the closed loop is
 stable); the study checks a sample of its runs against their graphs within CHECK_RTOL
 (`study.run`).
 """

@@ -29,9 +29,11 @@ class Figures:
     """
     The figures of merit of a batch's runs, accumulated row by row; no trajectory is kept.
 
-    `rows(k0, q, xd, tau, theta_hat)` takes rows k0 .. k0 + K - 1 of every run still in the
-    batch, as (runs, K, n) arrays (theta_hat: (runs, p), the last row's); `psi(psi)` the
-    (runs, K, n) psi of rows whose psi a graph's bag holds. Definitions: `analysis.metrics`.
+    Step by step, `row(k, ...)` takes row k of every run still in the batch (buffered, CHUNK
+    rows at a time, after `start_buffer`); `rows(k0, q, xd, tau, theta_hat)` takes rows k0 ..
+    k0 + K - 1 at once as (runs, K, n) arrays (theta_hat: (runs, p), the last row's) and `psi`
+    the psi of the rows a graph's bag holds it for. `take` drops runs, `metrics` gives one
+    run's RunMetrics. Definitions: `analysis.metrics`.
     """
 
     def __init__(self, size, n, p, steps, period_ns, band, start, bins=BINS):
