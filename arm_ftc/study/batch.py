@@ -30,9 +30,9 @@ is a few arrays of (runs, n) per batch, whatever the duration.
 Not bit-equal to the graph: a batch's matrix-vector products (Y theta^, a full Gamma's estimate
 update) go through numpy's stacked matmul instead of one product per run, and the closed forms'
 regressor takes cos/sin from numpy's vectorised ufuncs instead of libm's scalar ones; both may
-round the last bit differently (the compiled kernels do the same operations either way). Those differences stay at the rounding level over a run (the closed loop is
-stable); the study checks a sample of its runs against their graphs within CHECK_RTOL
-(`study.run`).
+round the last bit differently (the compiled kernels do the same operations either way). Those
+differences stay at the rounding level over a run (the closed loop is stable); the study
+checks a sample of its runs against their graphs within CHECK_RTOL (`study.run`).
 """
 import copy
 import math
