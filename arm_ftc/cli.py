@@ -101,8 +101,10 @@ def cmd_sim(args):
                           f"{'--output' if args.output is not None else '--overwrite'}")
     if args.output is not None and not args.output.strip():
         raise ConfigError('--output is empty: give the bag directory, or --no-record')
-    arguments = (['--params-file', args.params_file] if args.params_file else []) + args.ros_args
-    overrides = {'duration': args.duration} if args.duration is not None else {}
+    # Each --params-file, in order, then the ROS arguments: rcl merges every file it is given.
+    files = [part for path in args.params_file or () for part in ('--params-file', path)]
+    arguments = files + args.ros_args
+    overrides = _overrides(args)
     graph = GraphParameters(arguments, overrides)
     if not graph.files:
         raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE)')
@@ -118,10 +120,10 @@ def cmd_sim(args):
               f"{config['control_period']:g} s, {mode}, "
               f"{f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
 
-    result = run_graph(args.params_file, overrides, output=output, overwrite=overwrite,
+    result = run_graph(None, overrides, output=output, overwrite=overwrite,
                        join_network=args.join_network, executor=args.executor,
                        transport=args.transport, progress=_progress_printer(),
-                       ros_args=args.ros_args, on_start=start_line)
+                       ros_args=arguments, on_start=start_line)
     if sys.stderr.isatty():
         sys.stderr.write('\n')
     print(result.summary())
@@ -130,6 +132,14 @@ def cmd_sim(args):
     if result.interrupted:
         return 128 + int(getattr(__import__('signal'), result.interrupted))
     return 1 if result.fault else 0
+
+
+def _overrides(args):
+    """Return what the command line's own flags override: --duration, --xacro-arg."""
+    overrides = {'duration': args.duration} if args.duration is not None else {}
+    if args.xacro_arg:
+        overrides['urdf.xacro_args'] = list(args.xacro_arg)
+    return overrides
 
 
 def default_output(params_file):
@@ -142,20 +152,25 @@ def cmd_loop(args):
     """Run the ROS-free closed loop, for comparison and for users without ROS."""
     import time
 
+    from arm_ftc.analysis.metrics import DEFAULT_START, fitted_start, ote_unit
     from arm_ftc.blocks import simulate
     from arm_ftc.parameters import check_in_memory, load_config
     import numpy as np
-    config = load_config(args.params_file,
-                         {'duration': args.duration} if args.duration is not None else None)
+    if len(args.params_file) > 1:
+        raise ConfigError('--params-file: the loop reads one file; give it once (sim merges '
+                          'several, as rcl does)')
+    config = load_config(args.params_file[0], _overrides(args) or None)
     check_in_memory(config)
     start = time.perf_counter()
     trajectory = simulate(config)
     wall = time.perf_counter() - start
     ote, t = trajectory.ote, trajectory.t
-    steady = np.sqrt(np.mean(ote[t >= 5] ** 2)) if t[-1] >= 5 else float('nan')
+    start = fitted_start(t, DEFAULT_START)  # a short run: its second half
+    steady = np.sqrt(np.mean(ote[t >= start] ** 2))
+    unit = ote_unit(getattr(config.model, 'joint_units', ()))
     print(f"steps {len(t)}  sim time {len(t) * config['control_period']:.3f} s  "
-          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} rad  '
-          f'RMS OTE after 5 s {steady:.3g} rad'
+          f'wall time {wall:.3f} s  final OTE {ote[-1]:.3g} {unit}  '
+          f'RMS OTE after {start:g} s {steady:.3g} {unit}'
           + (f'  STOPPED: {trajectory.stop_reason}' if trajectory.stop_reason else ''))
     return 1 if trajectory.stop_reason else 0
 
@@ -233,7 +248,12 @@ def cmd_reproduce(args):
 
 
 def cmd_bench(args):
+    from pathlib import Path
+
     from arm_ftc.benchmark import EXAMPLES
+    if Path(args.json).is_dir():  # checked before the timings, which take minutes
+        raise ConfigError(f'--json {args.json!r}: is a directory; give the file to write')
+    _writable('--json', str(Path(args.json).parent))
     from arm_ftc.benchmark.run import main as bench_main
     if args.base and not (Path(args.base) / 'arm_ftc' / 'blocks.py').is_file():
         raise ConfigError(f'--base {args.base!r}: not a checkout of arm_ftc (no arm_ftc/blocks.py '
@@ -288,7 +308,9 @@ def add_analysis_commands(sub):
     compare = sub.add_parser('compare', help='metrics of several runs side by side, OTE overlay')
     compare.add_argument('bags', metavar='BAG', nargs='+')
     compare.add_argument('--json', action='store_true', help='print the metrics as JSON')
-    compare.add_argument('--out', help="figure directory (default <first BAG's parent>/compare)")
+    compare.add_argument('--out', help='figure directory, which gets ote_compare.png (default '
+                                       "<first BAG's parent>/compare, which gets "
+                                       'ote_<run names>.png)')
     _analysis_options(compare)
     compare.set_defaults(func=_analysis_errors(cmd_compare))
 
@@ -315,7 +337,9 @@ def cmd_recover(args):
         result = recover(args.broken, args.out, compression=args.compression,
                          overwrite=args.overwrite)
     except (OSError, ValueError) as error:
-        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) else ''
+        from arm_ftc.bag.writer import DirectoryTaken
+        hint = '; --overwrite replaces it' if isinstance(error, FileExistsError) and not (
+            isinstance(error, DirectoryTaken)) else ''
         print(f"arm-ftc recover: {' '.join(str(error).split())}{hint}", file=sys.stderr)
         return 2
     print(f'recovered {result.messages} messages from {result.chunks} intact chunks of '
@@ -345,9 +369,11 @@ SIM_EPILOG = """\
 The graph: the nodes plant, reference, command_filter, controller and, unless --no-record, the
 recorder, in one process, isolated from other ROS processes unless --join-network. Their topics
 and parameters: `plant --help` (and the other node executables), `arm-ftc params`. ROS arguments
-after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads its
-own section and '/**'), -p [NODE:]NAME:=VALUE (after the files), -r FROM:=TO (remaps, also
--r __ns:=/NAMESPACE); --duration and --output win over both."""
+after --ros-args go to every node, as with `ros2 run`: --params-file FILE (each node reads '/**'
+and the section of its full name, as rcl matches it: 'plant' in the root namespace, '/arm1/plant'
+under -r __ns:=/arm1, where a section 'plant' is ignored, with a warning), -p [NODE:]NAME:=VALUE
+(after the files), -r FROM:=TO (remaps, also -r __ns:=/NAMESPACE); --duration and --output win
+over both."""
 
 
 def build_parser():
@@ -360,9 +386,12 @@ def build_parser():
     sim = sub.add_parser('sim', help='run the node graph in one process', epilog=SIM_EPILOG,
                          formatter_class=argparse.RawDescriptionHelpFormatter,
                          usage='%(prog)s [options] [--ros-args ROS_ARGUMENTS ...]')
-    sim.add_argument('--params-file', help='the ROS 2 parameter file of the run (or give it '
-                                           'after --ros-args)')
+    sim.add_argument('--params-file', action='append',
+                     help='the ROS 2 parameter file of the run (or give it after --ros-args); '
+                          'given more than once, the files are merged in order, as rcl does')
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
+    sim.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                     help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     sim.add_argument('--output', help='bag directory (default: recorder.output if the '
                                       'parameters set it, else output/<params file name>)')
     sim.add_argument('--overwrite', action='store_true',
@@ -378,8 +407,10 @@ def build_parser():
     sim.set_defaults(func=cmd_sim)
 
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
-    loop.add_argument('--params-file', required=True)
+    loop.add_argument('--params-file', required=True, action='append')
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')
+    loop.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
+                      help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
     loop.set_defaults(func=cmd_loop)
 
     params = sub.add_parser('params', help='print the parameter reference (Markdown)')

@@ -313,6 +313,29 @@ def test_each_node_rejects_a_message_for_another_step(graph_node):
         'graph)')
 
 
+def test_a_running_node_counts_another_graphs_messages_and_goes_on(graph_node):
+    """Two nodes named plant publish its clock: another graph, whose messages never stop this."""
+    from arm_ftc.nodes.reference import ReferenceNode
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    reference = graph_node(ReferenceNode)
+    plants = [Node('plant', context=reference.context) for _ in range(2)]
+    try:
+        for plant in plants:
+            plant.create_publisher(Clock, 'clock', 10)
+        deadline = time.monotonic() + WAIT
+        while reference.count_publishers('/clock') < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        for ns in (0, PERIOD, 0, 7 * PERIOD):
+            reference._on_clock(clock_message(ns))
+        assert (reference.steps_answered, reference.rejected, reference.fault) == (2, 2, None)
+        reference._on_clock(clock_message(2 * PERIOD))  # its own next step is taken
+        assert reference.steps_answered == 3
+    finally:
+        for plant in plants:
+            plant.destroy_node()
+
+
 def test_a_message_from_another_graph_before_the_first_step_says_so(graph_node):
     from arm_ftc.nodes.reference import ReferenceNode
     reference = graph_node(ReferenceNode)

@@ -54,7 +54,10 @@ def test_six_joint_configs_resolve(run):
     np.testing.assert_allclose(config['controller.initial_estimate'], config.model.theta / 2)
     assert config['plant.backlash.right'].shape == (6,)
     # Remark 3 holds for the proposed gains; the baselines break it (kappa1 = 0), as the paper's
-    assert (config.warnings == []) == (run == 'proposed'), config.warnings
+    # The published inertia of link 3 breaks the triangle inequality (urdf/puma560.urdf).
+    inertia, others = config.warnings[:1], config.warnings[1:]
+    assert len(inertia) == 1 and inertia[0].startswith("link 'link3' <inertia>: principal")
+    assert (others == []) == (run == 'proposed'), config.warnings
 
 
 def test_initial_estimate_as_a_factor_of_theta():
@@ -116,7 +119,9 @@ def test_bad_urdf_parameters_are_one_line(overrides, message):
 def test_a_broken_urdf_file_is_one_line(tmp_path):
     broken = tmp_path / 'broken.urdf'
     broken.write_text('<robot name="x"><link name="a"/><joint name="j" type="revolute">'
-                      '<parent link="a"/><child link="b"/></joint></robot>')
+                      '<parent link="a"/><child link="b"/></joint><link name="b"><inertial>'
+                      '<mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
+                      'iyz="0"/></inertial></link></robot>')
     with pytest.raises(ConfigError) as error:
         resolve(given(**{'urdf.file': str(broken)}))
     text = str(error.value)

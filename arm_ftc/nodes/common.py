@@ -28,12 +28,15 @@ from arm_ftc.parameters import (
     check_known,
     ConfigError,
     GraphParameters,
+    make_run_model,
     NODES,
     parameters_of,
     resolve,
     same_value,
+    SCHEMA,
     split_ros_arguments,
 )
+from arm_ftc.paths import ros_environment_problem
 from arm_ftc.topics import GRAPH_QOS
 from arm_ftc.usage import node_usage
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -82,6 +85,7 @@ class GraphNode(Node):
         self._done = False
         self.fault = None
         self.rejected = 0
+        self._strangers_said = False  # warned once of another graph on the topics
         self.done_callbacks = []
         self.steps_answered = 0
         self.expecting = None
@@ -379,7 +383,9 @@ class GraphNode(Node):
         Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run.
 
         With `topic`, the fault names the nodes that publish on it when there are several: the
-        message may be theirs.
+        message may be theirs. A node under way whose topic has a second publisher of the
+        graph's name (another graph, started later, which refuses before its first step) only
+        counts such messages, with one warning: a later graph never stops a running one.
         """
         self.rejected += 1
         if not self.lockstep:
@@ -393,6 +399,15 @@ class GraphNode(Node):
             name = self.resolved(topic)
             nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                            for i in self.get_publishers_info_by_topic(name))
+            own = f"{self.get_namespace().rstrip('/')}/{topic.publisher}"
+            if self.steps_answered and nodes.count(own) > 1:
+                if not self._strangers_said:
+                    self._strangers_said = True
+                    self.get_logger().warning(
+                        f'another graph publishes on {name} ({nodes.count(own)} nodes named '
+                        f'{own}): its messages are rejected and counted, this run goes on; '
+                        f'first: {error}')
+                return
             if len(nodes) > 1:
                 reason += f" (publishers of {name}: {', '.join(nodes)})"
         self.stop(reason)
@@ -506,10 +521,45 @@ def declare_and_resolve(node, sections, graph=None):
                 origin = graph.origins[name].get(parameter.name, 'no file or rule')
                 raise ConfigError(f'parameter {parameter.name!r}: rcl gave the node {got!r}, but '
                                   f'{origin} sets {want!r}')
-    config = resolve(given, sections)
+    model = None
+    if given.get('model') == 'urdf' and not given.get('urdf.file') and name != 'plant':
+        model = make_run_model(given, wait_for_description(node, given))
+    config = resolve(given, sections, model)
     for parameter in declared:
         node.declare_parameter(parameter.name, parameter.default, descriptor_of(parameter))
     return config
+
+
+def wait_for_description(node, given):
+    """
+    Return the URDF the plant serves on robot_description, for a node given no urdf.file.
+
+    As ros2_control's controller manager takes the robot from robot_description, so that a user
+    sets the arm in one place (the plant's urdf.file). The topic is transient local: a plant
+    already up has it waiting. Waits twice peer_timeout, as a node waits for its first input.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+    got = []
+    subscription = node.create_subscription(
+        String, topics.ROBOT_DESCRIPTION.name, lambda message: got.append(message.data),
+        topics.LATCHED_QOS)
+    timeout = 2 * given.get('peer_timeout', SCHEMA['peer_timeout'].default)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = time.monotonic() + timeout
+    try:
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown(timeout_sec=0)
+        node.destroy_subscription(subscription)
+    if not got:
+        raise ConfigError(f"parameter 'urdf.file' = '': not given, and no robot_description "
+                          f'came in {timeout:g} s (start the plant with urdf.file, or give this '
+                          'node urdf.file)')
+    return got[0]
 
 
 def descriptor_of(parameter):
@@ -532,8 +582,12 @@ def init_ros(args, context=None):
     Call rclpy.init with rclpy's signal handlers off; rcl's argument errors are a ConfigError.
 
     rcl also logs such an error on stderr, a second line: what it writes there during the call
-    is held back, and passed on only when the call succeeds.
+    is held back, and passed on only when the call succeeds. An environment ROS cannot start in
+    (paths.ros_environment_problem) is a ConfigError before the call.
     """
+    problem = ros_environment_problem()
+    if problem:
+        raise ConfigError(problem)
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as held:

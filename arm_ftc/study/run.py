@@ -25,7 +25,7 @@ import sys
 import time
 
 from arm_ftc.study import table
-from arm_ftc.study.spec import expand, load_study
+from arm_ftc.study.spec import expand, load_study, StudyError
 import numpy as np
 
 
@@ -139,14 +139,58 @@ def default_out(study):
     return Path('output') / 'studies' / study.name
 
 
+OWNED = ('runs', 'results.csv', 'timings.csv', 'report.md', 'figures', 'bags', 'study.yaml',
+         'check.csv', 'summary.csv')
+
+
+def check_out(out, study, restart=False):
+    """
+    Refuse an output folder that holds another study's results, or an earlier version's.
+
+    OUT/study.yaml is the study file its runs were made with. Another study (another name) is
+    refused; the same study edited since is refused too, since its runs' numbers no longer name
+    the same runs, unless `restart`: then what the study wrote there (OWNED) is deleted first.
+    A folder with a study's results but no study.yaml is refused.
+    """
+    import shutil
+    import yaml
+    recorded = out / 'study.yaml'
+    if not recorded.is_file():
+        if (out / 'results.csv').exists() or (out / 'runs').is_dir():
+            raise StudyError(f'{out} holds the results of a study that left no study.yaml: '
+                             'give another --out')
+        return
+    text = recorded.read_text(encoding='utf-8', errors='replace')
+    if text == study.text:
+        return
+    try:
+        name = (yaml.safe_load(text) or {}).get('name')
+    except (yaml.YAMLError, AttributeError):
+        name = None
+    if name is not None and str(name) != study.name:
+        raise StudyError(f'{out} holds the results of study {str(name)[:80]!r}, not of '
+                         f'{study.name!r}: give another --out')
+    if not restart:
+        raise StudyError(f'{out} holds the runs of another version of study {study.name!r} '
+                         f'({recorded} differs from {study.path}): give --restart to delete '
+                         'them and start over, or another --out')
+    for name in OWNED:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
+
+
 def run_study(study, out=None, *, engine='local', workers=None, address=None, keep_bags=False,
               duration=None, timeout=None, retry_failed=False, progress=sys.stderr, report=True,
-              batch_size=None, check=None):
+              restart=False, batch_size=None, check=None):
     """
     Run a study (a Study or the path of a study file); return a StudyOutcome.
 
     `timeout` (wall s per run) overrides the study's; `duration` every run's duration.
     `retry_failed` redoes stored runs whose status is not ok. `progress`: a stream or None.
+    `restart` deletes the runs of an earlier version of the study in `out` (check_out).
     With a batch engine ('batch', 'dask-batch'): at most `batch_size` runs per batch
     (batch.DEFAULT_BATCH_SIZE), and `check` runs (CHECK_RUNS) also run as graphs and compared.
     """
@@ -157,6 +201,7 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
         study = load_study(study.path, duration=duration)
     timeout = timeout if timeout is not None else study.timeout
     out = Path(out) if out is not None else default_out(study)
+    check_out(out, study, restart)
     runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
     (out / 'study.yaml').write_text(study.text)
@@ -201,7 +246,6 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
     executed, interrupted, description, checked = 0, False, '', []
     if pending and engine in BATCH_ENGINES:
         if keep_bags:
-            from arm_ftc.study.spec import StudyError
             raise StudyError('--keep-bags: a batch engine records no bags (run the study with '
                              '--engine local for them, or `arm-ftc sim` a run: runs/NNNN.yaml)')
         executed, interrupted, description, checked = _run_batched(
@@ -319,7 +363,6 @@ def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, addr
     from arm_ftc.study.batch import compare, DEFAULT_BATCH_SIZE, plan, run_batch
     from arm_ftc.study.engine import default_workers, open_engine
     from arm_ftc.study.figures import BINS
-    from arm_ftc.study.spec import StudyError
     size = DEFAULT_BATCH_SIZE if batch_size is None else batch_size
     try:
         batches = plan([(spec, task) for spec, _, _, task in pending], size)
