@@ -88,11 +88,8 @@ def cmd_study(args):
         outcome = run_study(study, args.out, engine=engine, workers=args.workers,
                             address=args.address, keep_bags=args.keep_bags,
                             timeout=args.timeout, retry_failed=args.retry_failed,
-<<<<<<< HEAD
                             batch_size=args.batch_size, check=args.check,
-=======
                             restart=args.restart,
->>>>>>> main
                             progress=None if args.quiet else sys.stderr)
     finally:
         signal.signal(signal.SIGTERM, previous)
