@@ -155,7 +155,8 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
         study = load_study(write_study(tmp_path, {
             'base': str(CONFIG / 'example1_proposed.yaml'),
             'vary': {'controller.k1': {'values': [8.0, 12.0]}},
-            'set': {'duration': duration}}, name=f'memory{duration}'))
+            'set': {'duration': duration}, 'metrics': {'start': 0.1}},
+            name=f'memory{duration}'))
         _, runs = tasks(study)
         tracemalloc.start()
         run_batch({'runs': runs, 'band': study.band, 'start': study.start})

@@ -25,7 +25,9 @@ No trajectory is kept: the figures of merit are accumulated step by step (`Figur
 definitions of `analysis.metrics.run_metrics` on what a graph's bag holds (psi of a run's last
 row is NaN there: the plant publishes no state after its last step), plus the run's mean OTE in
 `BINS` equal time bins, which the Monte Carlo report's percentile bands are drawn from. Memory
-is a few arrays of (runs, n) per batch, whatever the duration.
+is a few arrays of (runs, n) per batch, whatever the duration, and the tracking error of the
+rows before the steady window's start (a run that ends before it has its steady figures over
+its second half).
 
 Not bit-equal to the graph: a batch's matrix-vector products (Y theta^, a full Gamma's estimate
 update) go through numpy's stacked matmul instead of one product per run, and the closed forms'

@@ -13,7 +13,7 @@ beside its rows (8 MB for 10,000 runs) and no trajectory.
 """
 import math
 
-from arm_ftc.analysis.metrics import RunMetrics
+from arm_ftc.analysis.metrics import fitted_start, rms, RunMetrics, steady_window
 import numpy as np
 
 CHUNK = 200           # rows buffered between updates of the figures
@@ -47,6 +47,10 @@ class Figures:
             'theta_hat': np.full((size, p), math.nan),
             'bin_sum': np.zeros((size, self.bins)), 'bin_count': np.zeros(self.bins, dtype=int),
         }
+        # The rows before `start`: a run that ends before it has its steady figures over its
+        # second half (analysis.metrics.fitted_start), which only its end decides.
+        self.before_start = int(np.count_nonzero(np.arange(steps) * period_ns / 1e9 < start))
+        self.arrays['early_error'] = np.empty((size, self.before_start, n))
         for signal in ('tau', 'psi'):
             self.arrays[f'{signal}_peak'] = np.full((size, n), math.nan)
             self.arrays[f'{signal}_sq'] = np.zeros((size, n))
@@ -109,6 +113,9 @@ class Figures:
         error = q - xd
         ote = np.linalg.norm(error, axis=-1)                      # (runs, K)
         a['rows'] += count
+        early = max(0, min(count, self.before_start - k0))
+        if early:
+            a['early_error'][:, k0:k0 + early] = error[:, :early]
         outside = ~(ote <= self.band)
         last = k0 + count - 1 - np.argmax(outside[:, ::-1], axis=1)
         a['last_outside'] = np.where(outside.any(axis=1), last, a['last_outside'])
@@ -162,7 +169,18 @@ class Figures:
             settle = math.inf if last + 1 >= steps else t_of(last + 1)
         count = int(a['steady_count'][i])
         n = len(joint_names)
-        if count:
+        end_time = t_of(steps - 1) if steps else math.nan
+        if steps and end_time < self.start:  # the window fitted to the run: its second half
+            fitted = fitted_start(np.arange(steps) * self.period_ns / 1e9, self.start)
+            error = a['early_error'][i, :steps]
+            window = steady_window(np.arange(steps) * self.period_ns / 1e9, fitted)
+            ote = np.linalg.norm(error, axis=-1)
+            steady_rms, steady_max = float(rms(ote[window])), float(np.max(ote[window]))
+            joint_rms = rms(error[window], axis=0).tolist()
+            note = (f'run ends at t = {end_time:.6g} s, before the steady-state window t >= '
+                    f'{self.start:g} s: the steady figures are over its second half, t >= '
+                    f'{fitted:g} s')
+        elif count:
             steady_rms = math.sqrt(a['steady_sq'][i] / count)
             steady_max = float(a['steady_max'][i])
             joint_rms = np.sqrt(a['joint_sq'][i] / count).tolist()
