@@ -71,6 +71,9 @@ class RunResult:
         """Return the one line `arm-ftc sim` prints at the end of a run."""
         status = (f'FAULT: {self.fault}' if self.fault else
                   f'interrupted by {self.interrupted}' if self.interrupted else 'finished')
+        if not self.steps:  # no figure of a run that did not start means anything
+            return (f'no step ran  executor {self.executor}  transport {self.transport}  '
+                    f'{status}')
         asked = '' if self.asked is None else f' (asked {self.asked:g})'
         skipped = ', '.join(f'{node} {count}' for node, count in self.skipped.items())
         skipped = f'  skipped steps: {skipped}' if skipped else ''
@@ -102,8 +105,8 @@ def graph_context(ros_args, join_network=False):
         _set_environ(name, value)
     context = rclpy.Context()
     try:
-        # The runner handles SIGINT and SIGTERM itself (see run_graph), so that an interrupted
-        # run ends like a finished one, with its bag closed and indexed.
+        # The runner handles SIGINT, SIGTERM and SIGHUP itself (see run_graph), so that an
+        # interrupted run ends like a finished one, with its bag closed and indexed.
         init_ros(['arm_ftc_sim', '--ros-args', *ros_args], context)
     finally:
         for name, value in saved.items():
@@ -248,6 +251,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     _check_remaps(ros_args)
     graph = GraphParameters(arguments, overrides)
     config = graph.config()
+    if not config['startup_timeout']:
+        # The runner makes every node itself, so a peer that does not come is a fault of the
+        # run: the nodes keep a deadline before the first step too (see startup_timeout).
+        overrides['startup_timeout'] = config['peer_timeout']
+        graph = GraphParameters(arguments, overrides)
+        config = graph.config()
     if output is not None:
         check_bag_output(output, overwrite)
     with graph_context(arguments, join_network) as context:
@@ -272,11 +281,14 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             def ends_run():
                 return plant.done
 
-        finished_at = []  # the run's wall time ends here, before what is in flight is drained
+        # The run's wall time, as GraphNode defines it: the steady clock from the plant's step 0
+        # to the end of the run (its last step, a fault, or the signal that stopped it), before
+        # what is in flight is drained.
+        finished_at = []
 
         def on_done(_node):
             if not finished.done() and (any(n.fault for n in nodes.values()) or ends_run()):
-                finished_at.append(time.perf_counter())
+                finished_at.append(time.monotonic())
                 finished.set_result(True)
 
         for node in list(nodes.values()) + extras:
@@ -284,14 +296,17 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
                 node.done_callbacks.append(on_done)
             spinner.add_node(node)
 
-        halt = plant.halt if plant is not None else None
+        def halt():  # the first signal
+            finished_at.append(time.monotonic())
+            if plant is not None:
+                plant.halt()
+
         every_second = None
         if progress is not None and plant is not None:
             every_second = partial(_report_progress, progress, plant, config.steps)
         # the last node a step reaches answers what is still in flight
         last = nodes.get('recorder') or (
             nodes.get('controller') if not config['lockstep'] else None)
-        start = time.perf_counter()
         with stop_signals() as interrupted:
             stuck = None
             try:
@@ -301,7 +316,9 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             except ExecutorStuck as error:
                 stuck = error
             finally:
-                wall = (finished_at[0] if finished_at else time.perf_counter()) - start
+                began = plant.started_at if plant is not None else None
+                wall = 0.0 if began is None else (
+                    (finished_at[0] if finished_at else time.monotonic()) - began)
                 steps = plant.step_index if plant is not None else 0
                 fault = fault_of(nodes)
                 signal_name = interrupted[0] if interrupted else ''

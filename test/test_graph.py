@@ -10,7 +10,7 @@ import sys
 import time
 
 from arm_ftc import topics
-from arm_ftc.analysis.run import load_run, run_parameters
+from arm_ftc.analysis.run import load_run, run_info, run_parameters
 from arm_ftc.bag.reader import bag_topics, read_bag
 from arm_ftc.blocks import simulate
 from arm_ftc.core.closed_loop import SIGNALS
@@ -175,14 +175,21 @@ def test_free_running_run_ends_with_the_plant(record, config_path, tmp_path):
 
 
 @pytest.mark.parametrize('left_out, named', [
-    ('plant', 'clock (plant)'), ('reference', 'desired_joint_states (publisher reference)'),
-    ('command_filter', 'command_filter/output (publisher command_filter)'),
-    ('controller', 'effort_controller/commands (publisher controller)'),
-    ('recorder', 'controller/state (0 of 1 subscribers: recorder)')])
+    ('plant', '/clock (plant)'),
+    ('reference', '/desired_joint_states (publisher reference missing)'),
+    ('command_filter', '/command_filter/output (publisher command_filter missing)'),
+    ('controller', '/effort_controller/commands (publisher controller missing)'),
+    ('recorder', '/controller/state (subscriber recorder missing, 0 of 1)')])
 def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
     result = run_graph(config_path('example1_proposed'), {'duration': 0.2, 'peer_timeout': 0.5},
                        output=tmp_path / 'bag', leave_out=(left_out,))
     assert result.fault and named in result.fault
+    # no figure of a run that made no step (real-time factor, final OTE) means anything
+    assert result.summary().startswith('no step ran  executor ') and 'FAULT: ' in \
+        result.summary(), result.summary()
+    if left_out != 'recorder':
+        info = run_info(tmp_path / 'bag')
+        assert (info['steps'], info['wall_time_s'], info['real_time_factor']) == (0, 0.0, None)
 
 
 class BadMessagePublisher:
@@ -282,7 +289,9 @@ def test_free_running_mode_holds_the_last_valid_command(config_path):
     assert result.final_ote < 0.05
 
 
-def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
+@pytest.mark.parametrize('signum', [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_leave_a_complete_bag(config_path, tmp_path, signum):
+    """SIGTERM, and SIGHUP (the terminal closed), stop `sim` as Ctrl-C does: the bag is whole."""
     bag = tmp_path / 'bag'
     run = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', 'sim',
                             '--params-file', config_path('example1_proposed'),
@@ -296,13 +305,14 @@ def test_sigterm_leaves_a_complete_bag(config_path, tmp_path):
                 f'no {STARTED_BYTES} bytes of bag after {START_TIMEOUT:g} s '
                 f'(exit status {run.poll()})')
             time.sleep(0.1)
-        run.send_signal(signal.SIGTERM)
+        run.send_signal(signum)
         out, _ = run.communicate(timeout=60)
     finally:
         run.kill()
         run.wait()
-    assert run.returncode == 128 + signal.SIGTERM
-    assert b'interrupted by SIGTERM' in out
+    assert run.returncode == 128 + signum
+    assert f'interrupted by {signum.name}'.encode() in out
+    assert run_info(bag)['interrupted'] == signum.name  # the recorder closed the bag
     recorded = load_run(bag)
     assert len(recorded.t) > 100
     oracle = simulate(resolve(run_parameters(bag)), steps=len(recorded.t))

@@ -23,7 +23,8 @@ from arm_ftc.core.backlash import Backlash
 from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.core.controller import BacksteppingController, SaturatingController
 from arm_ftc.core.models import make_model
-from arm_ftc.core.plant import divergence, Plant, rk4
+from arm_ftc.core.integrator import model_acceleration, rk4
+from arm_ftc.core.plant import divergence, Plant
 from arm_ftc.parameters import (
     ConfigError,
     from_parameter_file,
@@ -39,7 +40,9 @@ import numpy as np
 import pytest
 
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi)
-PAPER_RUNS = sorted(p.stem for p in CONFIG.glob('*.yaml'))
+# The model engine's runs: paper_loop integrates with its RK4. The MuJoCo engine's configs
+# (example1_mujoco_*) agree with it to rounding, not to the bit (test/test_mujoco_engine.py).
+PAPER_RUNS = sorted(p.stem for p in CONFIG.glob('*.yaml') if '_mujoco_' not in p.stem)
 
 
 def config(name, **overrides):
@@ -88,7 +91,7 @@ def paper_loop(cfg, steps):
         out['tau'].append(tau)
         out['psi'].append(psi.copy())
         substeps = cfg['plant.substeps']
-        q, qd = rk4(model.forward_dynamics, q, qd, psi, h / substeps, substeps)
+        q, qd = rk4(model_acceleration, q, qd, psi, h / substeps, substeps, model)
     return {name: np.array(values) for name, values in out.items()}
 
 

@@ -260,3 +260,12 @@ def test_batch_options_are_checked(tmp_path):
     with pytest.raises(StudyError, match='batch-size'):
         run_study(small_study(tmp_path), tmp_path / 'out', engine='batch', batch_size=0,
                   progress=None)
+
+
+def test_the_mujoco_plant_is_refused(tmp_path):
+    path = write_study(tmp_path, {
+        'base': str(CONFIG / 'example1_proposed.yaml'),
+        'vary': {'controller.k1': {'values': [8.0, 12.0]}},
+        'set': {'duration': 0.1, 'plant.engine': 'mujoco'}})
+    with pytest.raises(StudyError, match='mujoco'):
+        run_study(path, tmp_path / 'out', engine='batch', progress=None)

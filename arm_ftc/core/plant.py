@@ -16,6 +16,9 @@ class Plant:
     (`model.integrate`, core.integrator) is fourth-order accurate (tests check energy
     conservation and step-size convergence).
 
+    This is the model engine; `core.mujoco_plant.MujocoPlant` is the same drive and limits with
+    MuJoCo integrating instead (it replaces `_integrate`).
+
     Two optional limits of a real arm, both off by default (empty or None), so that the paper's
     runs stay bit-identical to a plant without them:
 
@@ -57,6 +60,12 @@ class Plant:
             torque = applied
         self.tau_applied = torque
         psi = self.backlash.step(torque)
+        self._integrate(psi)
+        self.effort = psi
+        return psi
+
+    def _integrate(self, psi):
+        """Advance (q, q') over the period under psi: the engine (`mujoco_plant` has another)."""
         h = self.period / self.substeps
         if self.position_lower is None and self.position_upper is None:
             self.q, self.qd = self.model.integrate(self.q, self.qd, psi, h, self.substeps)
@@ -65,8 +74,6 @@ class Plant:
             for _ in range(self.substeps):
                 q, qd = self._hard_stop(*self.model.integrate(q, qd, psi, h, 1))
             self.q, self.qd = q, qd
-        self.effort = psi
-        return psi
 
     def guarded_step(self, k, torque, t_k, t_next, *, torque_bound=math.inf, state_bound=math.inf):
         """

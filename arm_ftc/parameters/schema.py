@@ -124,10 +124,16 @@ _RUN = [
     Parameter('real_time_factor', 1.0, 'With lockstep false: simulated seconds per wall second.',
               'double', 'positive'),
     Parameter('peer_timeout', 5.0, "Wall seconds (steady clock) a node waits for a peer's "
-              'message before it reports the missing topic and stops, free-running too (plus a '
-              "step's wall period there). Before step 0 the plant waits this long for every "
-              'peer and names the missing ones; the other nodes wait twice as long for their '
-              'first message, so that the plant reports first.', 'double', 'positive'),
+              'message once the run has started before it reports the missing topic and stops, '
+              "free-running too (plus a step's wall period there).", 'double', 'positive'),
+    Parameter('startup_timeout', 0.0, 'Wall seconds the nodes wait for their peers before the '
+              'first step; 0: no deadline, as ROS nodes wait for their peers (each says every '
+              'few seconds what it waits for). With a deadline the plant then names the missing '
+              'topics and stops, and the other nodes wait peer_timeout longer for their first '
+              'message, so that the plant reports first. `arm-ftc sim` sets it to peer_timeout '
+              "and the launch file to 30 s, as they start every node; it is not in a bag's "
+              'parameter record, which is the same however the graph was started.', 'double',
+              'nonnegative'),
     Parameter('wait_for_recorder', False, 'The plant starts only once a recorder subscribes to '
               'every topic (the runner and the launch file set it when they record).', 'bool'),
 ]
@@ -160,7 +166,8 @@ _URDF = [
 ]
 
 _PLANT = [
-    Parameter('plant.substeps', 1, 'RK4 steps per control period.', 'integer', 'positive',
+    Parameter('plant.substeps', 1, 'Integrator steps per control period (RK4; with engine '
+              "mujoco, MuJoCo's timestep is control_period / substeps).", 'integer', 'positive',
               'plant', maximum=MAX_SUBSTEPS),
     Parameter('plant.initial_position', None, 'q(0) in rad.', 'per_joint', '', 'plant'),
     Parameter('plant.initial_velocity', [], "q'(0) in rad/s; empty means zero.", 'per_joint', '',
@@ -184,6 +191,28 @@ _PLANT = [
               'optional_per_joint', '', 'plant'),
     Parameter('plant.state_bound', 1e3, "The run stops with a fault when a joint's q (rad) or q' "
               '(rad/s) is non-finite or beyond +-this bound.', 'double', 'positive', 'plant'),
+]
+
+# The plant's engine (core.plant, core.mujoco_plant); the controller's model stays `model`'s.
+_ENGINE = [
+    Parameter('plant.engine', 'model', "model: the arm model's dynamics under RK4; mujoco: the "
+              "MuJoCo physics engine, built from the run's URDF (a closed form: its shipped URDF) "
+              'or from plant.mujoco.mjcf (docs/mujoco.md).', 'string', 'model|mujoco', 'plant'),
+    Parameter('plant.mujoco.mjcf', '', 'With engine mujoco: an MJCF file the plant steps instead '
+              "of the run's URDF, a path or relative to the package's share directory; its "
+              "joints must be the model's.", 'string', '', 'plant'),
+    Parameter('plant.mujoco.integrator', 'RK4', "With engine mujoco: MuJoCo's integrator (RK4 "
+              'integrates as the model engine does).', 'string',
+              'RK4|implicitfast|implicit|Euler', 'plant'),
+    Parameter('plant.mujoco.damping', [], 'With engine mujoco: viscous joint damping, N m s/rad '
+              "per joint; empty means the model file's (a URDF's <dynamics damping>, else 0).",
+              'optional_per_joint', 'nonnegative', 'plant'),
+    Parameter('plant.mujoco.frictionloss', [], 'With engine mujoco: dry joint friction, N m per '
+              "joint; empty means the model file's (a URDF's <dynamics friction>, else 0).",
+              'optional_per_joint', 'nonnegative', 'plant'),
+    Parameter('plant.mujoco.armature', [], 'With engine mujoco: reflected motor inertia, kg m^2 '
+              "per joint; empty means the model's (urdf.armature, a closed form's G^2 Jm, or "
+              "the MJCF's).", 'optional_per_joint', 'nonnegative', 'plant'),
 ]
 
 _REFERENCE = [
@@ -262,7 +291,7 @@ _RECORDER = [
 ]
 
 SCHEMA = {p.name: p for p in
-          _RUN + _URDF + _PLANT + _REFERENCE + _COMMAND_FILTER + _CONTROLLER + _RECORDER}
+          _RUN + _URDF + _PLANT + _ENGINE + _REFERENCE + _COMMAND_FILTER + _CONTROLLER + _RECORDER}
 SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller', 'recorder')
 # The sections that describe the simulated run itself (what a bag must carry to be re-run).
 RUN_SECTIONS = ('run', 'plant', 'reference', 'command_filter', 'controller')

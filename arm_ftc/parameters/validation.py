@@ -63,6 +63,8 @@ def resolve(given, sections=SECTIONS, model=None):
     _check_timing(values)
     if 'plant' in sections:
         _check_plant(values)
+        if values['plant.engine'] == 'mujoco':
+            make_run_physics(values, model)  # a file MuJoCo cannot take fails here, not in a node
     warnings = []
     if 'plant' in sections:  # what the URDF reader found odd but not wrong: said once, here
         warnings += list(getattr(model, 'warnings', ()))
@@ -108,6 +110,52 @@ def make_run_model(given, description=None):
         value = options[option]
         value = value.tolist() if isinstance(value, np.ndarray) else value
         raise ConfigError(f'parameter {option!r} = {value!r}: {error}') from None
+
+
+# The shipped URDF of each closed-form model, as the MuJoCo engine builds it: the controlled
+# joints, the locked ones at 0, and the closed form's motor inertia G^2 Jm as armature.
+CLOSED_FORM_URDFS = {
+    'two_link': {'file': 'urdf/two_link.urdf', 'joints': ('joint1', 'joint2'), 'locked': {},
+                 'armature': None},
+    'puma560': {'file': 'urdf/puma560.urdf', 'joints': ('joint2', 'joint3'),
+                'locked': {'joint1': 0.0, 'joint4': 0.0, 'joint5': 0.0, 'joint6': 0.0},
+                'armature': (2.324814845, 0.576873331938)},
+}
+
+
+def make_run_physics(values, model):
+    """
+    Compile the MuJoCo model the plant steps with engine mujoco (core.mujoco_plant).
+
+    plant.mujoco.mjcf when given; else the run's URDF (model urdf: its joints, locked joints,
+    gravity and armature), or the closed form's shipped URDF (CLOSED_FORM_URDFS). A file MuJoCo
+    cannot take is a ConfigError naming the parameter.
+    """
+    from arm_ftc.core import mujoco_plant  # MuJoCo loads only for a run that uses it
+    option = 'plant.mujoco.mjcf'
+    try:
+        if values['plant.mujoco.mjcf']:
+            path = find_package_file(values['plant.mujoco.mjcf'], option)
+            physics = mujoco_plant.from_mjcf(path)
+        else:
+            option = 'model'
+            if hasattr(model, 'description'):
+                description, joints, locked = (model.description, model.joint_names,
+                                               model.locked_joints)
+                gravity, armature = model.model.gravity.linear, np.array(model.model.armature)
+            else:
+                source = CLOSED_FORM_URDFS[values['model']]
+                path = find_package_file(source['file'], 'model')
+                description = Path(path).read_text(encoding='utf-8')
+                joints, locked = source['joints'], source['locked']
+                gravity, armature = (0.0, 0.0, -9.81), source['armature']
+            physics = mujoco_plant.from_urdf(description, joints, locked, gravity, armature)
+        mujoco_plant.check_joints(physics, model.joint_names)
+    except mujoco_plant.MujocoError as error:
+        value = values.get(option, '')
+        raise ConfigError(f'parameter {option!r} = {value!r}: {error} (plant.engine mujoco)') \
+            from None
+    return physics
 
 
 def share_directories():

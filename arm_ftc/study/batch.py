@@ -84,6 +84,10 @@ def plan(runs, batch_size=DEFAULT_BATCH_SIZE):
         raise ValueError(f'batch size must be at least 1, got {batch_size}')
     groups = {}
     for spec, task in runs:
+        if spec.given.get('plant.engine') == 'mujoco':
+            from arm_ftc.study.spec import StudyError
+            raise StudyError(f'run {spec.index}: plant.engine mujoco: the batch engine steps the '
+                             "core's plant only; run this study with --engine local or dask")
         groups.setdefault(structure(spec.given), []).append((spec, task))
     batches = []
     for members in groups.values():
