@@ -206,11 +206,12 @@ class CommandFilter:
 
     def _vector(self, x, name):
         x = np.asarray(x, dtype=float)
-        if x.shape != (self._n,):
+        if x.shape != self._phi1.shape:
             try:
-                x = np.broadcast_to(x, (self._n,))
+                x = np.broadcast_to(x, self._phi1.shape)
             except ValueError:
-                raise ValueError(f'{name} must have shape ({self._n},), got {x.shape}') from None
+                raise ValueError(
+                    f'{name} must have shape {self._phi1.shape}, got {x.shape}') from None
         return x
 
     # One compiled kernel per discretisation (module level below), in place on the state.

@@ -90,15 +90,16 @@ class BacksteppingController:
         qd = np.asarray(qd, dtype=float)
         tau, v2 = np.empty_like(qd), np.empty_like(qd)
         k2, phi2, gamma = self._torque_gains
-        _torque(qd, x2c, regressor @ self.theta_hat, k2, phi2, gamma, tau, v2)
+        _torque(qd, x2c, _matvec(regressor, self.theta_hat), k2, phi2, gamma, tau, v2)
         self.v2 = v2  # x2~ = q' - x2c, which (18) names v2
         self._advance_compensation(x2c, alpha1)
         if self._diagonal_update is None:
-            self.theta_hat = (self.estimate_transition @ self.theta_hat
-                              + self.estimate_input @ (regressor.T @ v2))
+            self.theta_hat = (_matvec(self.estimate_transition, self.theta_hat)
+                              + _matvec(self.estimate_input,
+                                        _matvec(np.swapaxes(regressor, -1, -2), v2)))
         else:
             a, b = self._diagonal_update
-            self.theta_hat = a * self.theta_hat + b * (regressor.T @ v2)
+            self.theta_hat = a * self.theta_hat + b * _matvec(np.swapaxes(regressor, -1, -2), v2)
         return tau
 
     def _advance_compensation(self, x2c, alpha1):
@@ -168,6 +169,13 @@ def _compensation_substeps(xi1, x2c, alpha1, h, k1, kappa1, gamma, substeps, out
         for _ in range(substeps):
             x += h * (-k * x + error - kappa * copysign(abs(x) ** g, x))
         out.flat[i] = x
+
+
+def _matvec(matrix, vector):
+    """Return matrix @ vector, or over leading axes: (..., m, k) and (..., k) -> (..., m)."""
+    if matrix.ndim == 2 and vector.ndim == 1:
+        return matrix @ vector
+    return np.matmul(matrix, vector[..., None])[..., 0]
 
 
 LEAKAGES = ('gamma', 'identity')

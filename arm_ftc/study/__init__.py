@@ -1,8 +1,9 @@
 """
 Parameter studies: many runs of the node graph, one table, one report.
 
-    arm-ftc study config/studies/backlash_example1.yaml [--engine local|dask] [--address ADDR]
-                  [--workers N] [--out DIR] [--keep-bags] [--duration S] [--timeout S]
+    arm-ftc study config/studies/backlash_example1.yaml [--engine local|dask|batch|dask-batch]
+                  [--address ADDR] [--workers N] [--out DIR] [--keep-bags] [--duration S]
+                  [--timeout S] [--batch-size N] [--check N]
 
 A study file (YAML) names a base parameter file, the controllers to compare and the parameters
 to vary::
@@ -47,11 +48,14 @@ model at half the true values, 0 the exact one. It can be varied (`model_error: 
 controller.initial_estimate. The paper's own theta^(0) for Example 1 is (1.6, 1.2, 2.0) against
 the true (12.114, 4.08, 2.858), errors of -87, -71 and -30 %.
 
-**Determinism.** Every run is one isolated lockstep node graph (`runner.run_graph`, as
-`arm-ftc sim`) in a fresh process of its own (`execute`), so its trajectory, hence its row, is
-the same bit for bit whatever the engine, the number of workers or the order the runs finish
-in. The table is sorted by run index and holds no wall-clock field: on the same software stack
-two runs of a study give byte-identical `results.csv` files. Wall times go to `timings.csv`.
+**Determinism.** On the graph engines every run is one isolated lockstep node graph
+(`runner.run_graph`, as `arm-ftc sim`) in a fresh process of its own (`execute`), so its
+trajectory, hence its row, is the same bit for bit whatever the engine, the number of workers
+or the order the runs finish in. The batch engines' rows depend only on the study and the
+batch size (not on the workers or the engine) and agree with the graphs' within 1e-9 relative,
+not to the bit (`batch`). The table is sorted by run index and holds no wall-clock field: on
+the same software stack two runs of a study give byte-identical `results.csv` files. Wall
+times go to `timings.csv`.
 
 **Failures are rows.** A run that diverges (the plant or the torque leaves its bound,
 RunResult.fault), exceeds the timeout, raises, crashes its process or has an invalid parameter
@@ -66,7 +70,10 @@ yet (or whose parameters changed); `--retry-failed` redoes the failed ones too.
 os.cpu_count() workers by default). `dask` runs the same tasks on Dask distributed: on the
 cluster at `--address tcp://host:8786` (workers need this package installed, and with
 --keep-bags OUT must be a path they can write), or on a LocalCluster of worker processes when
-no address is given. Dask rather than Ray: see `engine`.
+no address is given. Dask rather than Ray: see `engine`. `batch` makes the runs in batches,
+each one vectorised core loop with the runs as a batch axis, on the local pool (`dask-batch`: on
+Dask), and a sample of them (`--check`) also as graphs, compared with the batch's rows before
+any is kept: see `batch`.
 
 Outputs: see `run` (OUT/results.csv, timings.csv, report.md, figures/, runs/, bags/).
 """
