@@ -22,8 +22,8 @@ from arm_ftc.blocks import (
 from arm_ftc.core.backlash import Backlash
 from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.core.controller import BacksteppingController, SaturatingController
-from arm_ftc.core.models import make_model
 from arm_ftc.core.integrator import model_acceleration, rk4
+from arm_ftc.core.models import make_model
 from arm_ftc.core.plant import divergence, Plant
 from arm_ftc.parameters import (
     ConfigError,
