@@ -13,6 +13,8 @@
       file: urdf/two_link.urdf     # relative to the package's share directory
       joints: [joint1, joint2]
       parameters: two_link
+      armature: [0.0, 0.0]         # the paper's arm: no motor inertia (the default is 0.1)
+      limits: false                # the paper's unlimited drives, not the URDF's limits
     control_period: 0.001
     duration: 20.0
     plant:
