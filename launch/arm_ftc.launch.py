@@ -73,12 +73,13 @@ def generate_launch_description():
     for executable in GRAPH_NODES:
         nodes.append(Node(package=PACKAGE, executable=executable, parameters=[startup, arm, run],
                           namespace=namespace, output='screen', condition=IfCondition(by_urdf)))
-        nodes.append(Node(package=PACKAGE, executable=executable, parameters=[startup, params_file, run],
-                          namespace=namespace, output='screen',
-                          condition=UnlessCondition(by_urdf)))
+        nodes.append(Node(package=PACKAGE, executable=executable,
+                          parameters=[startup, params_file, run], namespace=namespace,
+                          output='screen', condition=UnlessCondition(by_urdf)))
     nodes.append(Node(package=PACKAGE, executable='recorder', output='screen', namespace=namespace,
                       parameters=[startup, arm, run, bag], condition=IfCondition(record_by_urdf)))
     nodes.append(Node(package=PACKAGE, executable='recorder', output='screen', namespace=namespace,
-                      parameters=[startup, params_file, run, bag], condition=IfCondition(record_by_file)))
+                      parameters=[startup, params_file, run, bag],
+                      condition=IfCondition(record_by_file)))
 
     return LaunchDescription(arguments + nodes)

@@ -22,10 +22,17 @@ VARIANTS = ({}, {'command_filter.discretisation': 'implicit'})
 def warm():
     """Run every shipped configuration (explicit and implicit filter) for a few steps."""
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import load_config
+    from arm_ftc.parameters import load_config, to_parameter_file
+    from arm_ftc.study.batch import run_batch
     for path in sorted((ROOT / 'config').glob('*.yaml')):
         for variant in VARIANTS:
-            simulate(load_config(str(path), {'duration': DURATION, **variant}))
+            config = load_config(str(path), {'duration': DURATION, **variant})
+            simulate(config)
+            # and as two runs of a study's batch engine: the kernels with a run axis
+            text = to_parameter_file(config)
+            runs = [{'index': i, 'key': str(i), 'params_yaml': text, 'name': f'warm{i}'}
+                    for i in range(2)]
+            run_batch({'runs': runs, 'band': 0.1, 'start': 0.0, 'bins': 2})
 
 
 def main():
