@@ -229,7 +229,9 @@ def test_a_second_sim_on_the_network_refuses_and_the_first_runs_on(tmp_path):
     [fault] = [line for line in second_out.splitlines() if 'FAULT' in line]
     assert ("before this graph's first step: another graph publishes on this graph's topics; "
             'give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID' in fault
-            or 'another graph runs on this ROS domain under the same names' in fault), fault
+            or 'another graph runs on this ROS domain under the same names' in fault
+            # the first graph's clock, past this run's last step, reached a node first
+            or "from outside the graph: another graph on this graph's topics" in fault), fault
     assert running.returncode == 128 + signal.SIGINT and 'interrupted by SIGINT' in out, out
     counts = message_counts(first)
     assert not [name for name in counts if name.endswith('/rejected')], counts

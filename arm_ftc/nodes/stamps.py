@@ -51,7 +51,10 @@ def check_step(topic, stamp_ns, awaited, period_ns, steps, values=None, first=Fa
         why = ("before this graph's first step: another graph publishes on this graph's "
                'topics; give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
     elif step is None or step >= steps:
-        why = f'no step of this run (steps 0 to {steps - 1}, h = {period_ns / 1e9:g} s)'
+        # our plant stamps no other: the message came from outside the graph
+        why = (f'no step of this run (steps 0 to {steps - 1}, h = {period_ns / 1e9:g} s), so '
+               "from outside the graph: another graph on this graph's topics, or a probe; give "
+               'each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
     elif awaited is None:
         why = (f'for step {step}, while none is awaited (a duplicate, or one from outside the '
                'graph)')
