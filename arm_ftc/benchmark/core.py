@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 
+from arm_ftc.benchmark.output import log, print_and_save
 import numpy as np
 import yaml
 
@@ -256,12 +257,8 @@ def main(argv=None):
         print(f'arm_ftc.benchmark.core: --base {args.base}: not a checkout of arm_ftc '
               '(no arm_ftc/blocks.py in it)', file=sys.stderr)
         return 2
-    result = measure(args.base, args.duration, args.repeats,
-                     log=lambda text: print(text, file=sys.stderr, flush=True))
-    print(format_result(result))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+    result = measure(args.base, args.duration, args.repeats, log=log)
+    print_and_save(result, format_result(result), args.json)
     return 0
 
 

@@ -12,12 +12,13 @@ repeats, ratios are taken within a repeat and the medians reported. Target: the 
 MuJoCo engine takes at most 2.5 times its own core loop's time per step.
 """
 import argparse
-import json
 from pathlib import Path
 import statistics
 import sys
 import tempfile
 import time
+
+from arm_ftc.benchmark.output import print_and_save
 
 ARMS = {'two': 'example1_urdf_proposed', 'six': 'puma560_six_proposed'}
 GRAPH_ARM = 'six'
@@ -148,10 +149,7 @@ def main(argv=None):
               file=sys.stderr)
         return 2
     result = measure(args.config_dir, args.duration, args.repeats)
-    print(format_result(result))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+    print_and_save(result, format_result(result), args.json)
     return 0 if all(result['targets_met'].values()) else 1
 
 

@@ -15,12 +15,12 @@ the load average before each run beside it: a free-running graph shares the core
 else runs, so its skips say as much about the machine as about the code.
 """
 import argparse
-import json
 import os
 from pathlib import Path
 import sys
 import tempfile
 
+from arm_ftc.benchmark.output import log, print_and_save
 import yaml
 
 FREE_RUNNING = {'lockstep': False, 'real_time_factor': 1.0}
@@ -139,11 +139,8 @@ def main(argv=None):
         from arm_ftc.analysis.report import config_directory
         config = config_directory() / 'example1_proposed.yaml'
     result = measure(config, args.duration, args.repeats,
-                     log=lambda text: print(text, file=sys.stderr, flush=True))
-    print(format_result(result))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+                     log=log)
+    print_and_save(result, format_result(result), args.json)
     return 0
 
 

@@ -22,6 +22,7 @@ import sys
 import tempfile
 import time
 
+from arm_ftc.benchmark.output import log, print_and_save
 import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -125,11 +126,8 @@ def main(argv=None):
         return 2
     result = measure(args.runs, args.duration, args.pool_runs, args.workers, args.batch_size,
                      args.check, args.base,
-                     log=lambda text: print(text, file=sys.stderr, flush=True))
-    print(format_result(result))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+                     log=log)
+    print_and_save(result, format_result(result), args.json)
     return 0
 
 

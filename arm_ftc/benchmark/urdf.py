@@ -11,12 +11,13 @@ configurations; every ratio is taken within one repeat, and the median over repe
 reported, so a noisy machine shifts both sides of a ratio alike.
 """
 import argparse
-import json
 from pathlib import Path
 import statistics
 import sys
 import tempfile
 import time
+
+from arm_ftc.benchmark.output import print_and_save
 
 SIX_JOINTS = 'puma560_six_proposed'
 TWO_JOINTS = 'example1_proposed'
@@ -118,10 +119,7 @@ def main(argv=None):
         print('arm_ftc.benchmark.urdf: --repeats must be >= 1 and --duration > 0', file=sys.stderr)
         return 2
     result = measure(args.config_dir, args.duration, args.repeats)
-    print(format_result(result))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=2) + '\n')
+    print_and_save(result, format_result(result), args.json)
     return 0 if all(result['targets_met'].values()) else 1
 
 
