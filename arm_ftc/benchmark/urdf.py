@@ -10,14 +10,13 @@ graph with recording (`runner.run_graph(..., output=)`, as `arm-ftc sim` runs it
 configurations; every ratio is taken within one repeat, and the median over repeats is
 reported, so a noisy machine shifts both sides of a ratio alike.
 """
-import argparse
 from pathlib import Path
 import statistics
 import sys
 import tempfile
 import time
 
-from arm_ftc.benchmark.output import print_and_save
+from arm_ftc.benchmark.output import run_arm_bench
 
 SIX_JOINTS = 'puma560_six_proposed'
 TWO_JOINTS = 'example1_proposed'
@@ -107,20 +106,9 @@ def format_result(result):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='python -m arm_ftc.benchmark.urdf',
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument('--duration', type=float, default=5.0, help='simulated s per run')
-    parser.add_argument('--repeats', type=int, default=3, help='repeats; the median is reported')
-    parser.add_argument('--json', help='write the figures to this file')
-    parser.add_argument('--config-dir',
-                        help="directory of the configurations (default: the package's)")
-    args = parser.parse_args(argv)
-    if args.repeats < 1 or args.duration <= 0:
-        print('arm_ftc.benchmark.urdf: --repeats must be >= 1 and --duration > 0', file=sys.stderr)
-        return 2
-    result = measure(args.config_dir, args.duration, args.repeats)
-    print_and_save(result, format_result(result), args.json)
-    return 0 if all(result['targets_met'].values()) else 1
+    """Time the arms and print the figures; exit 1 when a target is not met."""
+    return run_arm_bench('arm_ftc.benchmark.urdf', __doc__.splitlines()[0], 5.0,
+                         measure, format_result, argv)
 
 
 if __name__ == '__main__':
