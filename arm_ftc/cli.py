@@ -104,21 +104,22 @@ def cmd_sim(args):
     files = [part for path in args.params_file or () for part in ('--params-file', path)]
     arguments = files + args.ros_args
     overrides = _overrides(args)
-    overrides.update(urdf_overrides(args.urdf))
+    overrides.update(arm_overrides(args))
+    arm = _arm_file(args)
     graph = GraphParameters(arguments, overrides)
-    if not graph.files and not args.urdf:
+    if not graph.files and not arm:
         raise ConfigError('give --params-file FILE (or --ros-args --params-file FILE), or '
-                          '--urdf FILE')
+                          '--urdf FILE (--mjcf FILE)')
     recorder = graph.view('recorder')
     output = None if args.no_record else (
         args.output or recorder.get('recorder.output')
-        or default_output(graph.files[0] if graph.files else args.urdf))
+        or default_output(graph.files[0] if graph.files else arm))
     overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
 
     def start_line(config):
         mode = ('lockstep' if config['lockstep'] else
                 f"free-running at real_time_factor {config['real_time_factor']:g}")
-        print(f"sim: {', '.join(graph.files) or args.urdf}: {config.steps} steps of "
+        print(f"sim: {', '.join(graph.files) or arm}: {config.steps} steps of "
               f"{config['control_period']:g} s, {mode}, "
               f"{f'bag {output}' if output else 'no bag'}", file=sys.stderr, flush=True)
 
@@ -158,13 +159,45 @@ def urdf_overrides(urdf):
     return {'model': 'urdf', 'urdf.file': str(path.resolve()) if path.is_file() else urdf}
 
 
+def _arm_file(args):
+    """Return the file of --urdf or --mjcf (argparse lets only one be given), or None."""
+    return getattr(args, 'urdf', None) or getattr(args, 'mjcf', None)
+
+
+def arm_overrides(args):
+    """
+    Return the parameters of `--urdf FILE` or `--mjcf FILE`.
+
+    An MJCF is urdf.file too (arm_ftc.parameters.schema says why): the run reads the
+    controller's model from it through Pinocchio and, unless plant.engine is set, steps it with
+    MuJoCo; `--mjcf` only insists that the file is one, so that a URDF given there is one line.
+    """
+    if not getattr(args, 'mjcf', None):
+        return urdf_overrides(getattr(args, 'urdf', None))
+    overrides = urdf_overrides(args.mjcf)
+    from arm_ftc.core.models.mjcf import MjcfError, root_tag
+    from arm_ftc.parameters import find_package_file
+    try:
+        path = find_package_file(overrides['urdf.file'], '--mjcf')
+    except ConfigError as error:  # "parameter '--mjcf' = 'FILE': what is wrong"
+        raise ConfigError(f"--mjcf {args.mjcf!r}: {str(error).split(': ', 1)[1]}") from None
+    try:
+        tag = root_tag(path)
+    except MjcfError as error:
+        raise ConfigError(f'--mjcf {args.mjcf!r}: {error}') from None
+    if tag != 'mujoco':
+        raise ConfigError(f'--mjcf {args.mjcf!r}: not an MJCF file (its root element is '
+                          f'<{tag}>, not <mujoco>; a URDF goes with --urdf)')
+    return overrides
+
+
 def run_config(args):
     """Return the whole graph's Config of --params-file and --urdf (either, or both)."""
     from arm_ftc.parameters import GraphParameters
-    if not args.params_file and not args.urdf:
-        raise ConfigError('give --params-file FILE or --urdf FILE')
+    if not args.params_file and not _arm_file(args):
+        raise ConfigError('give --params-file FILE or --urdf FILE (--mjcf FILE)')
     overrides = _overrides(args)
-    overrides.update(urdf_overrides(args.urdf))
+    overrides.update(arm_overrides(args))
     files = [args.params_file] if isinstance(args.params_file, str) else args.params_file or []
     graph = GraphParameters([arg for path in files for arg in ('--params-file', path)],
                             overrides)
@@ -217,7 +250,7 @@ def cmd_config(args):
 
     from arm_ftc.parameters import annotated_parameter_file
     graph, config = run_config(args)
-    name = Path(args.urdf or args.params_file).name
+    name = Path(_arm_file(args) or args.params_file).name
     header = (f'# The parameters of a run of {name}, as `arm-ftc config` wrote them. A value '
               'with a comment above it\n# was derived from the arm (docs/urdf.md): the comment '
               'says where from and what to change.\n# Edit this file and run it: '
@@ -431,6 +464,16 @@ def add_recover_command(sub):
     recover.set_defaults(func=cmd_recover)
 
 
+def _arm_options(parser):
+    """Add --urdf FILE and --mjcf FILE, one or the other, to a subcommand's parser."""
+    arm = parser.add_mutually_exclusive_group()
+    arm.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
+                     'parameter not set is derived from it (docs/urdf.md)')
+    arm.add_argument('--mjcf', metavar='FILE', help='run this MJCF arm as --urdf runs a URDF: '
+                     "the controller's model is Pinocchio's reading of it, the plant MuJoCo's "
+                     '(docs/mujoco.md)')
+
+
 SIM_EPILOG = """\
 The graph: the nodes plant, reference, command_filter, controller and, unless --no-record, the
 recorder, in one process, isolated from other ROS processes unless --join-network. Their topics
@@ -455,8 +498,7 @@ def build_parser():
     sim.add_argument('--params-file', action='append',
                      help='the ROS 2 parameter file of the run (or give it after --ros-args); '
                           'given more than once, the files are merged in order, as rcl does')
-    sim.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
-                     'parameter not set is derived from it (docs/urdf.md)')
+    _arm_options(sim)
     sim.add_argument('--duration', type=positive, help='override the configured duration, s')
     sim.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
                      help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
@@ -477,8 +519,7 @@ def build_parser():
     loop = sub.add_parser('loop', help='run the ROS-free closed loop')
     loop.add_argument('--params-file', action='append',
                       help='the ROS 2 parameter file of the run')
-    loop.add_argument('--urdf', metavar='FILE', help='run this URDF arm (model urdf): every '
-                      'parameter not set is derived from it (docs/urdf.md)')
+    _arm_options(loop)
     loop.add_argument('--duration', type=positive, help='override the configured duration, s')
     loop.add_argument('--xacro-arg', action='append', metavar='NAME:=VALUE',
                       help='an argument of a xacro urdf.file (repeat for more; urdf.xacro_args)')
@@ -486,7 +527,7 @@ def build_parser():
 
     config = sub.add_parser('config', help='write the full parameter file of a run, with a '
                             'comment on each value derived from the arm')
-    config.add_argument('--urdf', metavar='FILE', help='the URDF arm (model urdf)')
+    _arm_options(config)
     config.add_argument('--params-file', help='a parameter file to start from (its values are '
                         'kept; --urdf wins over its urdf.file)')
     config.add_argument('--output', metavar='FILE', help='write it here (default: stdout)')

@@ -8,7 +8,8 @@ timestep is period / substeps and its integrator a parameter (RK4 integrates as 
 does; implicitfast, implicit and Euler are MuJoCo's others). Joint damping, friction loss and
 armature are the model file's unless given.
 
-The MuJoCo model comes from the run's URDF (`from_urdf`) or from an MJCF file (`from_mjcf`).
+The MuJoCo model comes from the run's URDF (`from_urdf`) or from an MJCF file (`from_mjcf`):
+plant.mujoco.mjcf, or the arm's own MJCF when the controller's model is read from it.
 From a URDF it is built so that it is the arm Pinocchio reads from the same file:
 
 * visual and collision elements are dropped (neither engine has contacts; meshes need not be
@@ -85,8 +86,14 @@ def from_urdf(description, joints, locked_positions=None, gravity=(0.0, 0.0, -9.
     return model
 
 
-def from_mjcf(path_or_text):
-    """Compile an MJCF file (a path, or the XML text itself) as it stands."""
+def from_mjcf(path_or_text, joints=(), locked_positions=None, gravity=None, armature=None):
+    """
+    Compile an MJCF file (a path, or the XML text itself), as it stands unless told otherwise.
+
+    For an arm whose controller's model is read from the same file (core.models.mjcf):
+    `locked_positions` ({name: position}) welds joints as `from_urdf` does, `gravity` replaces
+    `<option gravity>`, and `armature`, one value per joint of `joints`, the file's.
+    """
     text = str(path_or_text)
     try:
         if text.lstrip().startswith('<'):
@@ -95,7 +102,15 @@ def from_mjcf(path_or_text):
             spec = mujoco.MjSpec.from_file(text)
     except ValueError as error:
         raise MujocoError('mjcf', f'MuJoCo cannot read it ({_first_line(error)})') from None
-    return _compile(spec, 'mjcf')
+    for name, position in (locked_positions or {}).items():
+        _weld(spec, name, position)
+    model = _compile(spec, 'mjcf')
+    if gravity is not None:
+        model.opt.gravity[:] = np.asarray(gravity, dtype=float)
+    if armature is not None:
+        _per_dof(model, tuple(joints), 'dof_armature', armature)
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model
 
 
 class MujocoPlant(Plant):
@@ -185,9 +200,12 @@ def _compile(spec, option):
     except ValueError as error:
         raise MujocoError(option, f'MuJoCo cannot compile it ({_first_line(error)})') from None
     # No contacts (the model plant has none); no reset to qpos0 when the state blows up, so
-    # that the plant's divergence check sees it as with the model plant.
+    # that the plant's divergence check sees it as with the model plant; no actuators (an
+    # MJCF's position or velocity servo would pull the joints at ctrl = 0): the drive is psi,
+    # applied as qfrc_applied.
     model.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
-                               | mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+                               | mujoco.mjtDisableBit.mjDSBL_AUTORESET
+                               | mujoco.mjtDisableBit.mjDSBL_ACTUATION)
     model.jnt_limited[:] = 0
     return model
 

@@ -20,7 +20,9 @@ comes with a note (`Derived.note`): where it came from and what to change, which
   free inertia 1 / (M^-1)_jj over the reference's range, scaled so that the largest eigenvalue
   of h M^-1 K there is 2 / 4; phi2 = 0.2 k2; k1 = min(k2 / max M_jj, 0.05 / h), at least 3;
   phi1 = kappa1 = 0.2 k1; command filter r1 = r2 = 80 (Example 2's);
-* adaptation: Gamma = 0.1 I, rho = 0.01, theta^(0) = the URDF's theta.
+* adaptation: Gamma = 0.1 I, rho = 0.01, theta^(0) = the URDF's theta;
+* an arm given as MJCF (core.models.mjcf) derives the same from its joints' range and
+  actuatorfrcrange, and the plant is MuJoCo's (plant.engine mujoco) on the same file.
 """
 from dataclasses import dataclass
 import math
@@ -53,7 +55,7 @@ DERIVED = ('reference.amplitude', 'reference.frequency', 'reference.phase', 'ref
            'plant.position_limit_lower', 'plant.position_limit_upper', 'command_filter.r1',
            'command_filter.r2', 'controller.k1', 'controller.k2', 'controller.phi1',
            'controller.phi2', 'controller.kappa1', 'controller.adaptation_gain', 'controller.rho',
-           'controller.initial_estimate', 'controller.effort_limit')
+           'controller.initial_estimate', 'controller.effort_limit', 'plant.engine')
 
 
 @dataclass(frozen=True)
@@ -173,6 +175,10 @@ def derive(model, explicit, period, limits_on=True):
             out[name] = Derived(value, note)
             values[name] = value
 
+    if getattr(model, 'mjcf', None):
+        put('plant.engine', 'mujoco', 'the arm was modelled for MuJoCo: the plant steps its '
+            "MJCF, the controller's model is Pinocchio's reading of it; model: the Pinocchio "
+            'model as the plant')
     _derive_reference(limits, n, put)
     reference = _reference_at_zero(values, n)
     put('plant.initial_position', reference[0].tolist(), 'xd(0): the arm starts on the reference')

@@ -76,6 +76,10 @@ def annotated_parameter_file(config, given, sections=RUN_SECTIONS):
             value = given[name]
         elif name in config.derived:
             value, note = config.derived[name].value, config.derived[name].note
+        elif name in ('urdf.armature', 'urdf.gravity') and getattr(config.model, 'mjcf', None):
+            value = config[name]
+            note = ("the MJCF's joint armature" if name == 'urdf.armature' else
+                    "the MJCF's <option gravity>")
         elif name == 'urdf.armature' and config['model'] == 'urdf':
             value = defaults.ARMATURE
             note = (f'{defaults.ARMATURE:g} kg m^2 (kg) per joint: the reflected rotor inertia '

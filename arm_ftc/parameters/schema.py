@@ -118,8 +118,8 @@ class Parameter:
 
 _RUN = [
     Parameter('model', 'two_link', 'Arm model: ' + ', '.join(sorted(MODELS)) + ' (closed forms), '
-              'or urdf (any serial arm from a URDF, through Pinocchio: the urdf.* parameters; '
-              'the default when urdf.file is set).',
+              'or urdf (any serial arm from a URDF or MJCF file, through Pinocchio: the urdf.* '
+              'parameters; the default when urdf.file is set).',
               'string', '|'.join(MODEL_NAMES)),
     Parameter('control_period', 0.001, 'Control period h in s; every node steps at this period.',
               'double', 'positive'),
@@ -145,7 +145,11 @@ _RUN = [
 
 # Read with model: urdf only (see arm_ftc.core.models.urdf); every node builds the model.
 _URDF = [
-    Parameter('urdf.file', '', 'With model urdf: the URDF or xacro (.xacro, .urdf.xacro) file: '
+    # An MJCF is taken here rather than by a parameter of its own: like a xacro file, it is
+    # turned into the URDF the run uses (robot_description), and every urdf.* option applies to
+    # it as to a URDF (docs/mujoco.md, "Arms given as MJCF").
+    Parameter('urdf.file', '', 'With model urdf: the URDF, xacro (.xacro, .urdf.xacro) or MJCF '
+              '(a <mujoco> root; the plant then defaults to engine mujoco on it) file: '
               'package://PKG/PATH or file:///PATH as ROS resolves them, an absolute path, or a '
               "relative one: from the parameter file's folder, else in the package's share "
               'directory (urdf/puma560.urdf), else from the working directory. A node other '
@@ -158,12 +162,12 @@ _URDF = [
               'rad (or m); empty means 0.', 'doubles'),
     # At most 1e4 m/s^2 in each direction (1000 g): beyond, the model's terms overflow and the
     # failure would be blamed on the dynamics it breaks (urdf.parameters, adaptation_gain).
-    Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2.",
-              'vector3', maximum=1e4),
+    Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2 (an "
+              "MJCF's <option gravity> when not given).", 'vector3', maximum=1e4),
     Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
               "kg m^2 (kg), added to M's diagonal (a URDF has no field for it); one number for "
               f'every joint; empty means {defaults.ARMATURE:g} per joint, a small geared drive '
-              '(docs/urdf.md).', 'doubles', 'nonnegative'),
+              "(docs/urdf.md), or an MJCF's joint armature.", 'doubles', 'nonnegative'),
     Parameter('urdf.limits', True, "true: the URDF's effort limits are the defaults of "
               'plant.effort_limit and controller.effort_limit, its position limits those of the '
               "plant's hard stops, and a reference beyond a joint's range is refused; false: "
@@ -207,7 +211,8 @@ _PLANT = [
 _ENGINE = [
     Parameter('plant.engine', 'model', "model: the arm model's dynamics under RK4; mujoco: the "
               "MuJoCo physics engine, built from the run's URDF (a closed form: its shipped URDF) "
-              'or from plant.mujoco.mjcf (docs/mujoco.md).', 'string', 'model|mujoco', 'plant'),
+              'or MJCF, or from plant.mujoco.mjcf (docs/mujoco.md); an MJCF urdf.file makes '
+              'mujoco the default.', 'string', 'model|mujoco', 'plant'),
     Parameter('plant.mujoco.mjcf', '', 'With engine mujoco: an MJCF file the plant steps instead '
               "of the run's URDF, a path or relative to the package's share directory; its "
               "joints must be the model's.", 'string', '', 'plant'),

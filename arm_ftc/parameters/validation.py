@@ -12,6 +12,7 @@ from pathlib import Path
 import sys
 
 from arm_ftc.core.models import make_model
+from arm_ftc.core.models.mjcf import is_mjcf, MjcfError, read_mjcf
 from arm_ftc.core.models.urdf_text import expand_xacro, is_xacro
 from arm_ftc.parameters import defaults
 from arm_ftc.parameters.schema import (
@@ -77,6 +78,11 @@ def resolve(given, sections=SECTIONS, model=None, context=None):
     values = {p.name: value_of(p, given) for p in declared}
     if values['model'] == 'urdf' and np.size(values['urdf.armature']) == 0:
         values['urdf.armature'] = defaults.ARMATURE  # as make_run_model built it: on record
+    if getattr(model, 'mjcf', None) and values['model'] == 'urdf':  # an MJCF's own, on record
+        if not is_set(given, 'urdf.armature'):
+            values['urdf.armature'] = np.array(model.model.armature, dtype=float)
+        if not is_set(given, 'urdf.gravity'):
+            values['urdf.gravity'] = np.array(model.model.gravity.linear, dtype=float)
     _check_timing(values)
     warnings = []
     if 'reference.offset' in values:
@@ -145,6 +151,10 @@ def make_run_model(given, description=None):
     Build the arm model that `given` ({full name: value}) names, its urdf.* options checked.
 
     With model urdf, `description` (the URDF text, as a bag holds it) stands in for urdf.file.
+    A urdf.file that is an MJCF file (a <mujoco> root) is read by core.models.mjcf into the URDF
+    of Pinocchio's reading of it (the run's robot_description); its joint armature and
+    `<option gravity>` are the defaults of urdf.armature and urdf.gravity, and the model keeps
+    the file's path as `mjcf`, which the MuJoCo plant steps (make_run_physics).
     """
     given = with_implied_model(given)
     name = given.get('model', SCHEMA['model'].default)
@@ -160,24 +170,51 @@ def make_run_model(given, description=None):
         options['urdf.armature'] = np.float64(defaults.ARMATURE)
     elif isinstance(armature, (int, float)):
         options['urdf.armature'] = options['urdf.armature'][0]
+    mjcf = None
     if description is None:
         if not options['urdf.file']:
             raise ConfigError("parameter 'urdf.file' = '': is required with model urdf (a URDF "
                               "path, or one relative to the package's share directory, such as "
                               'urdf/puma560.urdf)')
         description = find_package_file(options['urdf.file'], 'urdf.file')
+        if is_mjcf(description):
+            mjcf = description
+            description = _read_mjcf_arm(options, given, mjcf)
     try:
         if is_xacro(description) and not description.lstrip().startswith('<'):
             description = expand_xacro(description, options['urdf.xacro_args'])
-        return make_model('urdf', urdf=description, joints=options['urdf.joints'],
-                          locked_positions=options['urdf.locked_positions'],
-                          gravity=options['urdf.gravity'], armature=options['urdf.armature'],
-                          parameters=options['urdf.parameters'])
+        model = make_model('urdf', urdf=description, joints=options['urdf.joints'],
+                           locked_positions=options['urdf.locked_positions'],
+                           gravity=options['urdf.gravity'], armature=options['urdf.armature'],
+                           parameters=options['urdf.parameters'])
+        model.mjcf = mjcf
+        return model
     except ValueError as error:  # UrdfError names the option it rejects
         option = 'urdf.' + getattr(error, 'option', 'file')
         value = options[option]
         value = value.tolist() if isinstance(value, np.ndarray) else value
         raise ConfigError(f'parameter {option!r} = {value!r}: {error}') from None
+
+
+def _read_mjcf_arm(options, given, path):
+    """
+    Return the URDF of the MJCF arm at `path`, and set `options`' defaults from the file.
+
+    urdf.armature not given: the MJCF's joint armature (of the controlled joints); urdf.gravity
+    not given: its `<option gravity>`.
+    """
+    try:
+        arm = read_mjcf(path)
+    except MjcfError as error:
+        raise ConfigError(f"parameter 'urdf.file' = {options['urdf.file']!r}: {error}") from None
+    if not is_set(given, 'urdf.armature'):
+        controlled = options['urdf.joints'] or arm.joints
+        index = {name: j for j, name in enumerate(arm.joints)}
+        options['urdf.armature'] = np.array([arm.armature[index[name]] for name in controlled
+                                             if name in index])  # an unknown one: UrdfArm says
+    if not is_set(given, 'urdf.gravity'):
+        options['urdf.gravity'] = arm.gravity
+    return arm.urdf
 
 
 # The shipped URDF of each closed-form model, as the MuJoCo engine builds it: the controlled
@@ -195,7 +232,8 @@ def make_run_physics(values, model):
     """
     Compile the MuJoCo model the plant steps with engine mujoco (core.mujoco_plant).
 
-    plant.mujoco.mjcf when given; else the run's URDF (model urdf: its joints, locked joints,
+    plant.mujoco.mjcf when given; else the arm's own MJCF (urdf.file an MJCF: its locked joints,
+    gravity and armature as the model's), the run's URDF (model urdf: its joints, locked joints,
     gravity and armature), or the closed form's shipped URDF (CLOSED_FORM_URDFS). A file MuJoCo
     cannot take is a ConfigError naming the parameter.
     """
@@ -205,6 +243,11 @@ def make_run_physics(values, model):
         if values['plant.mujoco.mjcf']:
             path = find_package_file(values['plant.mujoco.mjcf'], option)
             physics = mujoco_plant.from_mjcf(path)
+        elif getattr(model, 'mjcf', None):
+            option = 'urdf.file'
+            physics = mujoco_plant.from_mjcf(
+                model.mjcf, model.joint_names, model.locked_joints, model.model.gravity.linear,
+                np.array(model.model.armature))
         else:
             option = 'model'
             if hasattr(model, 'description'):
