@@ -169,7 +169,7 @@ class _quiet_stdout:  # noqa: N801 (a context manager, used as a statement)
 
 
 def _check_same_arm(model, physics, joints, mujoco, pin):
-    """MjcfError unless Pinocchio's M and bias forces equal MuJoCo's at seeded states."""
+    """Raise MjcfError unless Pinocchio's M and bias forces equal MuJoCo's at seeded states."""
     data, mj = model.createData(), mujoco.MjData(physics)
     rng = np.random.default_rng(CHECK_SEED)
     n = model.nv
@@ -273,6 +273,6 @@ def _numbers(values):
 
 
 def _positive(value):
-    """A limit as URDF writes it: the value when finite and > 0, else 0 (none)."""
+    """Write a limit as URDF does: the value when finite and > 0, else 0 (none)."""
     value = float(value)
     return repr(value) if np.isfinite(value) and value > 0 else '0'
