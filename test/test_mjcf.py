@@ -231,3 +231,32 @@ def test_read_mjcf_refuses_readings_that_differ(arm, monkeypatch):
     monkeypatch.setattr(mjcf, '_pinocchio_model', heavier)
     with pytest.raises(mjcf.MjcfError, match='readings are not the same arm'):
         read_mjcf(arm)
+
+
+def test_the_graph_runs_an_mjcf_arm_as_the_loop_does(arm, tmp_path):
+    """The node graph, to the bit; its bag carries the URDF of the arm and re-runs it alone."""
+    from arm_ftc.analysis.report import format_run, load
+    from arm_ftc.analysis.run import load_run, run_parameters
+    from arm_ftc.blocks import simulate
+    from arm_ftc.core.closed_loop import SIGNALS
+    from arm_ftc.runner import run_graph
+    from rosbags.highlevel import AnyReader
+    result = run_graph(None, {'model': 'urdf', 'urdf.file': arm, 'duration': 0.2},
+                       output=tmp_path / 'bag')
+    assert not result.fault and result.steps == 200
+    parameters = run_parameters(tmp_path / 'bag')
+    assert parameters['plant.engine'] == 'mujoco'
+    assert list(parameters['urdf.armature']) == ARMATURE  # on record, as the run took it
+    metrics = load(tmp_path / 'bag').metrics
+    assert 'plant engine mujoco RK4,' in format_run(metrics).splitlines()[0]
+    recorded, oracle = load_run(tmp_path / 'bag'), simulate(resolve(parameters))
+    for signal, _ in SIGNALS:
+        graph, loop = recorded[signal], oracle[signal]
+        if signal == 'psi':  # the bag holds psi_k in the next step's joint_states
+            graph, loop = graph[:-1], loop[:-1]
+        np.testing.assert_array_equal(graph, loop, err_msg=signal)
+    with AnyReader([tmp_path / 'bag']) as reader:
+        (connection,) = [c for c in reader.connections if c.topic == '/robot_description']
+        (_, _, raw), = reader.messages(connections=[connection])
+        description = reader.deserialize(raw, connection.msgtype).data
+    assert description == make_run_model({'urdf.file': arm}).description
