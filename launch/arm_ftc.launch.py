@@ -51,8 +51,9 @@ def generate_launch_description():
                               description='Namespace of every node and topic, the clock '
                                           'included: one per graph to run several on a domain.'),
         DeclareLaunchArgument('urdf', default_value='',
-                              description='A URDF file: run that arm (model urdf), every '
-                                          'parameter derived from it, instead of params_file.'),
+                              description='A URDF (or MJCF) file: run that arm (model urdf), '
+                                          'every parameter derived from it, instead of '
+                                          'params_file.'),
     ]
 
     # wait_for_recorder follows record, for every node as run_graph does when it records: the

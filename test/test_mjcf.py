@@ -204,7 +204,7 @@ def test_urdf_and_mjcf_exclude_each_other(arm, capsys):
     assert 'not allowed with argument --mjcf' in err
 
 
-def test_a_mjcf_run_reads_as_its_written_file(arm, tmp_path, capsys):
+def test_config_writes_what_an_mjcf_run_derived(arm, tmp_path, capsys):
     """`config --mjcf` writes the armature, gravity and engine it derived; the file runs alike."""
     out = tmp_path / 'arm.yaml'
     assert main(['config', '--mjcf', arm, '--output', str(out)]) == 0

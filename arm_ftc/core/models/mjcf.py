@@ -53,11 +53,17 @@ class MjcfArm:
 
 
 def root_tag(path):
-    """Return the root element's tag of the XML file `path`; MjcfError if it is not XML."""
+    """
+    Return the root element's tag of the XML file `path`; MjcfError if it does not start as XML.
+
+    Only the start of the file is parsed (a URDF's size is checked before it is read whole).
+    """
     try:
-        return ElementTree.parse(path).getroot().tag
+        for _, element in ElementTree.iterparse(path, events=('start',)):
+            return element.tag
     except ElementTree.ParseError as error:
         raise MjcfError(f'not XML ({error})') from None
+    raise MjcfError('not XML (no element)')
 
 
 def is_mjcf(path):
