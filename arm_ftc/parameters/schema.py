@@ -149,7 +149,7 @@ _URDF = [
     # turned into the URDF the run uses (robot_description), and every urdf.* option applies to
     # it as to a URDF (docs/mujoco.md, "Arms given as MJCF").
     Parameter('urdf.file', '', 'With model urdf: the URDF, xacro (.xacro, .urdf.xacro) or MJCF '
-              '(a <mujoco> root; the plant then defaults to engine mujoco on it) file: '
+              '(root element mujoco; the plant then defaults to engine mujoco on it) file: '
               'package://PKG/PATH or file:///PATH as ROS resolves them, an absolute path, or a '
               "relative one: from the parameter file's folder, else in the package's share "
               'directory (urdf/puma560.urdf), else from the working directory. A node other '
@@ -163,7 +163,7 @@ _URDF = [
     # At most 1e4 m/s^2 in each direction (1000 g): beyond, the model's terms overflow and the
     # failure would be blamed on the dynamics it breaks (urdf.parameters, adaptation_gain).
     Parameter('urdf.gravity', [0.0, 0.0, -9.81], "Gravity in the URDF's base frame, m/s^2 (an "
-              "MJCF's <option gravity> when not given).", 'vector3', maximum=1e4),
+              "MJCF's option gravity when not given).", 'vector3', maximum=1e4),
     Parameter('urdf.armature', [], 'Reflected motor inertia G^2 Jm per controlled joint, '
               "kg m^2 (kg), added to M's diagonal (a URDF has no field for it); one number for "
               f'every joint; empty means {defaults.ARMATURE:g} per joint, a small geared drive '
