@@ -61,6 +61,12 @@ def arm(tmp_path):
     return str(path)
 
 
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
 def mujoco_terms(physics, q, v):
     """Return MuJoCo's M(q) and bias forces C(q, q') q' + G(q)."""
     data = mujoco.MjData(physics)
@@ -131,6 +137,30 @@ def test_defaults_come_from_the_mjcf(arm):
     assert resolve({'urdf.file': arm, 'plant.engine': 'model'})['plant.engine'] == 'model'
 
 
+ACTUATED = """<mujoco><compiler angle="radian"/><worldbody>
+<body name="a">{body}<joint name="j1" axis="0 0 1" range="-1 1"/>
+<body name="b" pos="0.3 0 0">{body}<joint name="j2" axis="0 1 0" range="-1 1"/>
+<body name="c" pos="0.3 0 0">{body}<joint name="j3" axis="0 1 0" range="-1 1"
+ actuatorfrcrange="-7 5"/></body></body></body></worldbody><actuator>
+<motor joint="j1" gear="50" ctrlrange="-1 1"/><motor joint="j1" gear="10" forcerange="-1 1"/>
+<position joint="j2" kp="100" gear="2" forcerange="-30 30"/>{more}</actuator></mujoco>"""
+
+
+@pytest.mark.parametrize('more, efforts', [
+    ('', [60.0, 60.0, 7.0]),  # gear * ctrlrange, summed; gear * forcerange; actuatorfrcrange
+    ('<position joint="j2" kp="10"/>', None),  # a servo bounded by nothing: no drive limit
+])
+def test_drive_limits_from_the_actuators(more, efforts, tmp_path):
+    body = '<inertial pos="0.1 0 0" mass="1" diaginertia="0.01 0.02 0.03"/>'
+    path = write(tmp_path, 'arm.xml', ACTUATED.format(body=body, more=more))
+    config = resolve({'urdf.file': path})
+    if efforts is None:
+        assert len(config['plant.effort_limit']) == 0 and 'plant.effort_limit' not in \
+            config.derived
+    else:
+        np.testing.assert_array_equal(config['plant.effort_limit'], efforts)
+
+
 def test_the_plant_steps_the_same_file(arm):
     """The MuJoCo plant: the file's damping, the model's armature and gravity, no actuators."""
     config = resolve({'urdf.file': arm, 'urdf.armature': [0.2, 0.2, 0.1, 0.1]})
@@ -157,12 +187,6 @@ def test_loop_tracks_an_mjcf_arm(arm, capsys):
     final = float(re.search(r'final OTE (\S+) rad', line).group(1))
     steady = float(re.search(r'RMS OTE after \S+ s (\S+) rad', line).group(1))
     assert final < 1e-4 and steady < 1e-4, line  # about 1e-5 rad
-
-
-def write(tmp_path, name, text):
-    path = tmp_path / name
-    path.write_text(text)
-    return str(path)
 
 
 BODY = '<inertial pos="0 0 0" mass="1" diaginertia="0.1 0.1 0.1"/>'

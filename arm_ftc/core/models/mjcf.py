@@ -105,17 +105,48 @@ def _limits(physics, mujoco):
     Return {joint: (lower, upper, effort)} as MuJoCo compiled them; NaN where there is none.
 
     From MuJoCo, not from Pinocchio's model: Pinocchio 4.1's reader converts a slide joint's
-    range as an angle (degrees to radians). The effort limit is actuatorfrcrange's larger
-    magnitude (the drive's saturation is symmetric).
+    range as an angle (degrees to radians). The effort limit (symmetric, the larger magnitude)
+    is the joint's actuatorfrcrange, else what its actuators can apply (`_actuator_limits`).
     """
+    actuators = _actuator_limits(physics, mujoco)
     out = {}
     for j in range(physics.njnt):
         name = mujoco.mj_id2name(physics, mujoco.mjtObj.mjOBJ_JOINT, j)
         lower, upper = (physics.jnt_range[j] if physics.jnt_limited[j] else (np.nan, np.nan))
         force = physics.jnt_actfrcrange[j]
-        effort = np.abs(force).max() if physics.jnt_actfrclimited[j] else np.nan
+        effort = np.abs(force).max() if physics.jnt_actfrclimited[j] else actuators.get(j, np.nan)
         out[name] = (float(lower), float(upper), float(effort))
     return out
+
+
+def _actuator_limits(physics, mujoco):
+    """
+    Return {joint id: the largest torque its actuators apply}, for joints they all limit.
+
+    An actuator on a joint applies gear * force, its force clamped to forcerange; a motor (fixed
+    gain, no bias) without a forcerange is bounded by gain * ctrlrange. A joint with an
+    actuator bounded by neither has no limit. The plant applies psi itself (actuators are off
+    there), so this is the drive's saturation the file describes, not a force MuJoCo applies.
+    """
+    total, unbounded = {}, set()
+    for a in range(physics.nu):
+        if physics.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            continue
+        joint = int(physics.actuator_trnid[a, 0])
+        gear = abs(float(physics.actuator_gear[a, 0]))
+        motor = (physics.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+                 and physics.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED)
+        if physics.actuator_forcelimited[a]:
+            force = np.abs(physics.actuator_forcerange[a]).max()
+        elif motor and physics.actuator_ctrllimited[a]:
+            force = abs(float(physics.actuator_gainprm[a, 0])) * np.abs(
+                physics.actuator_ctrlrange[a]).max()
+        else:
+            unbounded.add(joint)
+            continue
+        total[joint] = total.get(joint, 0.0) + gear * float(force)
+    return {joint: value for joint, value in total.items()
+            if joint not in unbounded and value > 0}
 
 
 def _check_joints(physics, mujoco):
