@@ -213,10 +213,15 @@ def one_body(inside):
      'it has no movable joint'),
     (lambda tmp: ['--mjcf', write(tmp, 'a.xml', '<mujoco><worldbody><bad/></worldbody></mujoco>')],
      'MuJoCo cannot read it'),
+    (lambda tmp: ['--mjcf', write(tmp, 'a.xml', one_body('<joint name="j"/>').replace(
+        '<worldbody>', '<asset><hfield name="h" nrow="2" ncol="2" size="1 1 1 0.1"/></asset>'
+        '<worldbody>'))], "Pinocchio's MJCF reader cannot read it (hfields are not supported"),
 ])
-def test_bad_mjcf_is_one_line(argv, message, tmp_path, capsys):
+def test_bad_mjcf_is_one_line(argv, message, tmp_path, capfd):
+    """What MuJoCo or Pinocchio would print from C++ is in capfd's lines too."""
     assert main(['loop', *argv(tmp_path), '--duration', '0.01']) == 2
-    err = capsys.readouterr().err
+    out, err = capfd.readouterr()
+    assert out == '', out
     assert len(err.strip().splitlines()) == 1 and message in err and 'Traceback' not in err, err
 
 

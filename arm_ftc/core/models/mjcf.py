@@ -187,8 +187,9 @@ def _pinocchio_model(path):
         try:
             return pin.buildModelFromMJCF(path)
         except (ValueError, RuntimeError) as error:
-            raise MjcfError("Pinocchio's MJCF reader cannot read it "
-                            f"({' '.join(str(error).split())})") from None
+            # "From file: ... in function: ... at line: N message: what": the what
+            text = ' '.join(str(error).split()).rpartition(' message: ')[2]
+            raise MjcfError(f"Pinocchio's MJCF reader cannot read it ({text})") from None
 
 
 class _quiet_stdout:  # noqa: N801 (a context manager, used as a statement)
