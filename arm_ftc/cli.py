@@ -341,7 +341,10 @@ def add_bench_command(sub):
     bench.add_argument('--repeats', type=positive_int, default=3, metavar='N',
                        help='runs per timed figure, the median is reported (default 3)')
     bench.add_argument('--quick', action='store_true',
-                       help='short runs: a smoke test, figures not meaningful')
+                       help='a smoke test, figures not meaningful: every section runs a few '
+                            'dozen steps; the node processes start once (no short run, so '
+                            'their time per step includes the start-up); all arms are timed '
+                            'in one child; the real-time section runs in one process only')
     bench.add_argument('--example', action='append', choices=EXAMPLES, metavar='NAME',
                        help='time only this example, one of %(choices)s; repeat it for more '
                             '(default: all)')

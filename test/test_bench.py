@@ -1,21 +1,26 @@
-"""`arm-ftc bench --quick` runs and writes every figure: a smoke test, no timing is asserted."""
+"""
+`arm-ftc bench --quick` runs every section and writes every figure: a smoke test.
+
+No timing is asserted; the figures must be there, of the right kind, and the table's verdicts
+the JSON's. The bench runs in this process (`cli.main`), its node processes as its children.
+"""
 import json
+import math
 import re
-import subprocess
-import sys
 
 from arm_ftc import topics
-from conftest import ros_domain_id, subprocess_env
+from arm_ftc.cli import main
+from conftest import ros_domain_id
 import pytest
+import yaml
 
 EXAMPLES = ('example1_proposed', 'example2_proposed')
+# per example, per section: the figures that must be finite numbers > 0
 PER_EXAMPLE = {
     'core': ('steps_per_second',),
-    'graph': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core', 'transport'),
-    'graph_dds': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core',
-                  'transport'),
-    'processes': ('steps_per_second', 'real_time_factor', 'time_per_step_s', 'complete',
-                  'placement_independent', 'ros_domain_id'),
+    'graph': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core'),
+    'graph_dds': ('steps_per_second', 'real_time_factor', 'time_per_step_ratio_to_core'),
+    'processes': ('steps_per_second', 'real_time_factor', 'time_per_step_s'),
     'split': ('in_process_steps_per_second', 'direct_steps_per_second', 'added_steps_per_second',
               'processes_steps_per_second', 'ratio_to_core_bound'),
     'memory': ('short_peak_rss_mib', 'long_peak_rss_mib', 'ratio'),
@@ -29,74 +34,112 @@ TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_s
 ARMS = ('example1_proposed', 'example2_proposed', 'puma560_six_proposed', 'chain2', 'chain7')
 
 
-def bench(folder, *arguments, **env):
-    """Run `arm-ftc bench ARGUMENTS` in `folder`, with `env` added to the environment."""
-    # a quick bench is a few dozen short runs and child processes: a minute on a loaded machine
-    return subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'bench', *arguments],
-                          cwd=folder, env=subprocess_env(**env), capture_output=True, text=True,
-                          timeout=600)
+def positive(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value) and value > 0
 
 
-def test_quick_bench_writes_every_field(tmp_path):
+def bench(capfd, *arguments):
+    """Run `arm-ftc bench ARGUMENTS` here; return (exit status, stdout, stderr)."""
+    status = main(['bench', *arguments])
+    out, err = capfd.readouterr()
+    return status, out, err
+
+
+def test_quick_bench_writes_every_field(tmp_path, capfd, monkeypatch):
     """Every section of one example, on the ROS_DOMAIN_ID it is given."""
+    from arm_ftc.benchmark.run import QUICK
     # example 2, since the six-joint section runs example 1's graph beside its own anyway
     out, example, domain = tmp_path / 'bench.json', EXAMPLES[1], ros_domain_id()
-    run = bench(tmp_path, '--quick', '--repeats', '1', '--example', example, '--json', str(out),
-                ROS_DOMAIN_ID=str(domain))
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.chdir(tmp_path)
+    status, stdout, stderr = bench(capfd, '--quick', '--repeats', '1', '--example', example,
+                                   '--json', str(out))
+    assert status == 0, stdout[-2000:] + stderr[-3000:]
+    assert ' failed: ' not in stderr, stderr[-3000:]  # no section raised
     results = json.loads(out.read_text())
     # the table shows each target's verdict, as the JSON has it
-    verdicts = re.findall(r' (PASS|FAIL)\b', run.stdout)
+    verdicts = re.findall(r' (PASS|FAIL)\b', stdout)
     assert sorted(verdicts) == sorted('PASS' if t['pass'] else 'FAIL' for t in results['targets'])
-    assert results['quick'] is True and results['repeats'] == 1
+    assert results['quick'] is True and results['repeats'] == 1 and results['sizes'] == QUICK
     assert (results['ros_domain_id'], results['ros_domain_from']) == (domain, 'ROS_DOMAIN_ID')
     assert list(results['examples']) == [example]
     figures = results['examples'][example]
     assert figures['control_period_s'] == 0.001
     for section, keys in PER_EXAMPLE.items():
         for key in keys:
-            assert key in figures[section], (section, key)
+            assert positive(figures[section].get(key)), (section, key, figures[section])
     assert (figures['graph']['transport'], figures['graph_dds']['transport']) == (
         'in_process', 'dds')
-    assert figures['processes']['ros_domain_id'] == domain
-    assert isinstance(figures['processes']['complete'], bool)
-    assert isinstance(figures['processes']['placement_independent'], bool)
-    split = figures['split']
-    for key in ('in_process_steps_per_second', 'direct_steps_per_second',
-                'processes_steps_per_second'):
-        assert split[key] > 0, (key, split)
-    assert split['ratio_to_core_bound'] > 1
+    processes = figures['processes']
+    assert processes['ros_domain_id'] == domain
+    assert processes['complete'] is True and processes['placement_independent'] is True
+    assert processes['start_up_s'] is None  # quick: no short run to take the start-up from
+    assert figures['split']['ratio_to_core_bound'] > 1
     recorder = results['recorder']
     assert recorder['topics'] == len(topics.TOPICS)
     assert recorder['messages'] == recorder['steps'] * recorder['topics']
-    for key in RECORDER_RATES:  # each figure in the JSON, and as the table prints it
-        assert recorder[key] > 0, (key, recorder)
-        assert f' {recorder[key]:,.0f}\n' in run.stdout, key
-    assert recorder['background_start_up_s'] > 0
+    for key in RECORDER_RATES + ('background_start_up_s',):  # in the JSON, and in the table
+        assert positive(recorder[key]), (key, recorder)
+    for key in RECORDER_RATES:
+        assert f' {recorder[key]:,.0f}\n' in stdout, key
     assert recorder['background_same_bytes'] is True
-    for key in ('seconds', 'peak_rss_mib', 'messages'):
-        assert key in results['report'], key
+    report = results['report']
+    assert report['messages'] >= QUICK['report_messages'] and not report['errors'], report
+    assert positive(report['seconds']) and positive(report['peak_rss_mib']), report
+    assert all(positive(results['urdf']['ratios'][key])
+               for key in ('six_graph_to_six_core', 'six_graph_to_two_graph')), results['urdf']
     assert tuple(results['arms']['arms']) == ARMS
-    for figures in results['arms']['arms'].values():
-        assert figures['head_cpu_us'] > 0 and figures['head_wall_us'] > 0
-    assert results['arms']['head_cpu_chain7_to_chain2'] > 0
-    for placement in ('one_process', 'processes'):
-        run = results['real_time'][placement]['runs'][0]
-        assert run['steps'] > 0 and set(run['skipped']) >= {'controller'}, run
-        assert 0 <= run['share'] <= 1 and 0 <= run['late'] <= 1, run
+    for arm in results['arms']['arms'].values():
+        assert positive(arm['head_cpu_us']) and positive(arm['head_wall_us']), arm
+    assert positive(results['arms']['head_cpu_chain7_to_chain2'])
+    # quick: the real-time section in one process only
+    assert set(results['real_time']) >= {'one_process'} and 'processes' not in results['real_time']
+    (run,) = results['real_time']['one_process']['runs']
+    assert run['steps'] > 0 and set(run['skipped']) >= {'controller'}, run
+    assert 0 <= run['share'] <= 1 and 0 <= run['late'] <= 1, run
     assert {t['target'] for t in results['targets']} == TARGETS
-    assert all(isinstance(t['pass'], bool) for t in results['targets'])
+    for target in results['targets']:
+        assert isinstance(target['pass'], bool), target
+        assert target['value'] is not None and math.isfinite(target['value']), target
+    assert f'json: {out}' in stdout
 
 
-@pytest.mark.parametrize('value', ['abc', '300'])
-def test_a_ros_domain_id_the_bench_cannot_use_is_one_line(tmp_path, value):
-    run = bench(tmp_path, '--quick', '--json', str(tmp_path / 'bench.json'),
-                ROS_DOMAIN_ID=value)
-    lines = run.stderr.splitlines()
-    assert (run.returncode, len(lines)) == (2, 1), run.stderr
-    assert lines[0].startswith(f'arm-ftc bench: ROS_DOMAIN_ID={value!r}: '), lines
-    assert 'an integer in 0..101' in lines[0], lines
-    assert not (tmp_path / 'bench.json').exists()
+def test_free_running_processes_take_their_figures_from_the_bag(tmp_path, monkeypatch):
+    """
+    The full bench's real-time run of one node per process, with the processes stood in for.
+
+    Free-running, at real_time_factor 1.0, on the bench's domain; the figures are the recorder's
+    run_info.yaml (test_graph_runtime.py runs the processes and checks that file).
+    """
+    from arm_ftc.benchmark import run
+    calls = []
+
+    def run_processes(config_path, duration, bag, env, cwd, timeout, overrides=None):
+        calls.append((config_path, duration, bag, env['ROS_DOMAIN_ID'], overrides))
+        bag.mkdir(parents=True)
+        (bag / 'run_info.yaml').write_text(yaml.safe_dump({
+            'steps': 200, 'real_time_factor': 0.75,
+            'skipped_steps': {'reference': 0, 'controller': 20, 'command_filter': 4}}))
+        return 1.5, {}, {'recorder': 'exit 1: a reason'}
+    monkeypatch.setattr(run, 'run_processes', run_processes)
+    figures = run.free_running_processes(7)('params.yaml', 0.2, tmp_path)
+    assert calls == [('params.yaml', 0.2, tmp_path / 'bag', '7',
+                      {'lockstep': 'false', 'real_time_factor': '1.0'})]
+    assert (figures['steps'], figures['share'], figures['late']) == (200, 0.1, 0.25)
+    assert figures['skipped'] == {'reference': 0, 'controller': 20, 'command_filter': 4}
+    assert figures['problem'] == 'recorder: exit 1: a reason'
+
+
+def test_a_ros_domain_id_the_bench_cannot_use_is_one_line(tmp_path, capfd, monkeypatch):
+    for value in ('abc', '300'):
+        monkeypatch.setenv('ROS_DOMAIN_ID', value)
+        status, _out, err = bench(capfd, '--quick', '--json', str(tmp_path / 'bench.json'))
+        lines = err.splitlines()
+        assert (status, len(lines)) == (2, 1), err
+        assert lines[0].startswith(f'arm-ftc bench: ROS_DOMAIN_ID={value!r}: '), lines
+        assert 'an integer in 0..101' in lines[0], lines
+        assert not (tmp_path / 'bench.json').exists()
 
 
 @pytest.mark.parametrize('environ, domain', [
@@ -117,18 +160,20 @@ def test_the_bench_refuses_any_other_ros_domain_id(value):
         requested_domain({'ROS_DOMAIN_ID': value})
 
 
-def test_an_unknown_example_is_one_line_naming_the_examples(tmp_path):
-    run = bench(tmp_path, '--example', 'example3_proposed')
-    lines = run.stderr.splitlines()
-    assert (run.returncode, len(lines)) == (2, 1), run.stderr
+def test_an_unknown_example_is_one_line_naming_the_examples(capfd):
+    with pytest.raises(SystemExit) as stop:
+        main(['bench', '--example', 'example3_proposed'])
+    lines = capfd.readouterr().err.splitlines()
+    assert (stop.value.code, len(lines)) == (2, 1), lines
     assert lines[0].startswith('arm-ftc bench: argument --example: '), lines
     assert all(name in lines[0] for name in ('example3_proposed',) + EXAMPLES), lines
 
 
-def test_a_base_that_is_no_checkout_is_one_line(tmp_path):
-    run = bench(tmp_path, '--base', str(tmp_path / 'nowhere'), '--json', str(tmp_path / 'b.json'))
-    assert run.returncode == 2
-    lines = run.stderr.strip().splitlines()
-    assert lines == [f"arm-ftc bench: --base '{tmp_path / 'nowhere'}': not a checkout of arm_ftc "
-                     '(no arm_ftc/blocks.py in it); make one with `git worktree add DIR COMMIT`']
+def test_a_base_that_is_no_checkout_is_one_line(tmp_path, capfd):
+    status, _out, err = bench(capfd, '--base', str(tmp_path / 'nowhere'),
+                              '--json', str(tmp_path / 'b.json'))
+    assert status == 2
+    assert err.strip().splitlines() == [
+        f"arm-ftc bench: --base '{tmp_path / 'nowhere'}': not a checkout of arm_ftc "
+        '(no arm_ftc/blocks.py in it); make one with `git worktree add DIR COMMIT`']
     assert not (tmp_path / 'b.json').exists()

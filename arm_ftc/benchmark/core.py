@@ -38,20 +38,22 @@ TARGETS = {
     'chain7_to_chain2': ('<=', 1.5, "7-joint chain's time per step / the 2-joint chain's"),
 }
 
-# The child: put the checkout first on sys.path, warm up, time one run, print s per step.
+# The child: put the checkout first on sys.path; for each parameter file, warm up, time one
+# run, print s per step (wall and CPU) on a line of its own.
 _CHILD = r"""
 import sys, time
 sys.path.insert(0, sys.argv[1])
 from arm_ftc.blocks import simulate
 from arm_ftc.parameters import load_config
-config = load_config(sys.argv[2], {'duration': float(sys.argv[3])})
-simulate(config, 20)
-start, cpu = time.perf_counter(), time.process_time()
-trajectory = simulate(config)
-wall, cpu = time.perf_counter() - start, time.process_time() - cpu
-if trajectory.stop_reason:
-    raise SystemExit(f'{sys.argv[2]}: {trajectory.stop_reason}')
-print(wall / len(trajectory.t), cpu / len(trajectory.t))
+for path in sys.argv[3:]:
+    config = load_config(path, {'duration': float(sys.argv[2])})
+    simulate(config, 20)
+    start, cpu = time.perf_counter(), time.process_time()
+    trajectory = simulate(config)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    if trajectory.stop_reason:
+        raise SystemExit(f'{path}: {trajectory.stop_reason}')
+    print(wall / len(trajectory.t), cpu / len(trajectory.t), flush=True)
 """
 
 
@@ -145,27 +147,33 @@ def arm_configs(directory, config_dir=None):
     return arms
 
 
-def time_in_child(checkout, config_path, duration):
-    """Run the core of `checkout` on `config_path` in a child; return (wall, CPU) s per step."""
+def time_in_child(checkout, config_paths, duration):
+    """
+    Run the core of `checkout` on each of `config_paths` in turn, in one child.
+
+    Return [{'wall', 'cpu'}: s per step], one per parameter file.
+    """
     env = dict(os.environ, PYTHONPATH=str(checkout))
-    done = subprocess.run([sys.executable, '-c', _CHILD, str(checkout), str(config_path),
-                           repr(float(duration))], capture_output=True, text=True, env=env,
+    done = subprocess.run([sys.executable, '-c', _CHILD, str(checkout), repr(float(duration)),
+                           *map(str, config_paths)], capture_output=True, text=True, env=env,
                           timeout=600)
     if done.returncode != 0:
         lines = (done.stderr or done.stdout).strip().splitlines()
         raise RuntimeError(f'{checkout}: {lines[-1] if lines else f"exit {done.returncode}"}')
-    wall, cpu = done.stdout.strip().splitlines()[-1].split()
-    return {'wall': float(wall), 'cpu': float(cpu)}
+    rows = [line.split() for line in done.stdout.strip().splitlines()[-len(config_paths):]]
+    return [{'wall': float(wall), 'cpu': float(cpu)} for wall, cpu in rows]
 
 
-def measure(base=None, duration=2.0, repeats=3, work=None, config_dir=None, log=None):
+def measure(base=None, duration=2.0, repeats=3, work=None, config_dir=None, log=None,
+            one_child=False):
     """
     Time each arm's core, this checkout's and (with `base`) the base's, alternating.
 
     Return a JSON-ready dict: per arm and checkout the median us per step, in wall time and in
     the child's CPU time (which a loaded machine shifts less: the loop waits for nothing), the
     medians of the per-repeat ratios to the base, the 7/2 chain ratios, and the load average
-    of each repeat.
+    of each repeat. With `one_child` (a smoke test) each checkout times every arm of a repeat
+    in one child, one after the other, rather than each arm in a child of its own.
     """
     log = log or (lambda text: None)
     work = Path(work or tempfile.mkdtemp(prefix='arm_ftc_bench_core_'))
@@ -177,11 +185,13 @@ def measure(base=None, duration=2.0, repeats=3, work=None, config_dir=None, log=
     for repeat in range(repeats):
         order = names[repeat % len(names):] + names[:repeat % len(names)]
         loads.append(os.getloadavg()[0])
-        for i, arm in enumerate(order):
+        for i, group in enumerate([order] if one_child else [[arm] for arm in order]):
             # alternate which checkout goes first, arm by arm and repeat by repeat
             first = list(sides) if (i + repeat) % 2 == 0 else list(sides)[::-1]
             for side in first:
-                runs[side][arm].append(time_in_child(sides[side], arms[arm], duration))
+                timed = time_in_child(sides[side], [arms[arm] for arm in group], duration)
+                for arm, figures in zip(group, timed):
+                    runs[side][arm].append(figures)
         log(f'[bench core] repeat {repeat + 1}/{repeats}, load {loads[-1]:.2f}: '
             + ', '.join(f'{arm} {1e6 * runs["head"][arm][-1]["cpu"]:.1f} us' for arm in names))
     result = {'duration_s': duration, 'repeats': repeats, 'checkouts': {

@@ -38,6 +38,10 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              over DDS takes about their sum a step, so the floor bounds it: its time per step over
              the core's is at least (floor + core) / core. The in-process graph runs close to
              `direct` (the executor's dispatch is what it adds).
+
+`--quick` (QUICK) is a smoke test of every section's code, its figures not meaningful: a few
+dozen steps a run and the fewest child processes (see QUICK); the full bench (FULL) measures
+everything above.
 """
 from concurrent.futures import ThreadPoolExecutor
 import json
@@ -76,14 +80,17 @@ FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
         'process_long': 6.0, 'writer_steps': 50_000, 'template_duration': 1.0,
         'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
         'floor_steps': 20_000, 'floor_process_steps': 6_000, 'arms_duration': 2.0,
-        'realtime_duration': 5.0}
-# Quick: each section runs, but as briefly as it can; its time is mostly processes starting.
-QUICK = {'core_duration': 0.1, 'graph_duration': 0.1, 'process_short': 0.02,
-         'process_long': 0.1, 'writer_steps': 2_000, 'template_duration': 0.05,
-         'report_messages': 2_000, 'memory_short': 0.05, 'memory_long': 0.1,
-         'floor_steps': split.WARM_UP_STEPS + 100,
-         'floor_process_steps': split.WARM_UP_STEPS + 100, 'arms_duration': 0.05,
-         'realtime_duration': 0.2}
+        'realtime_duration': 5.0, 'realtime_processes': True, 'arms_one_child': False}
+# Quick, a smoke test: each section's code runs, as briefly as it can, with the fewest child
+# processes: a few dozen steps a run, one launch of the node processes (the long run alone, so
+# its time per step includes the start-up: process_short 0), all arms timed in one child
+# (arms_one_child), and the real-time section in one process only (no realtime_processes).
+QUICK = {'core_duration': 0.05, 'graph_duration': 0.05, 'process_short': 0.0,
+         'process_long': 0.05, 'writer_steps': 500, 'template_duration': 0.02,
+         'report_messages': 500, 'memory_short': 0.02, 'memory_long': 0.05,
+         'floor_steps': split.WARM_UP_STEPS + 50,
+         'floor_process_steps': split.WARM_UP_STEPS + 50, 'arms_duration': 0.03,
+         'realtime_duration': 0.05, 'realtime_processes': False, 'arms_one_child': True}
 
 TARGETS = {
     'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
@@ -417,16 +424,24 @@ def _processes_env(domain, work):
 
 def bench_processes(config_path, short, long, repeats, work,
                     domain, overrides=None, tag='processes'):
-    """Time one node per process, from a short and a long run (see the module's docstring)."""
-    config_s, config_l = _config(config_path, short), _config(config_path, long)
-    period, steps_s, steps_l = config_l['control_period'], config_s.steps, config_l.steps
+    """
+    Time one node per process, from a short and a long run (see the module's docstring).
+
+    With `short` 0 (--quick) only the long run is made: its time per step then includes the
+    start-up, and start_up_s is None.
+    """
+    config_l = _config(config_path, long)
+    period, steps_l = config_l['control_period'], config_l.steps
+    steps_s = _config(config_path, short).steps if short else 0
     env = _processes_env(domain, work)
     walls = {'short': [], 'long': []}
     per_step, complete, errors = [], True, {}
     last_long = None
     for repeat in range(repeats):
-        pair = {}
+        pair = {'short': 0.0}  # no short run: nothing of the start-up is cancelled
         for kind, duration, steps in (('short', short, steps_s), ('long', long, steps_l)):
+            if not duration:
+                continue
             bag = work / f'{tag}_{kind}_{repeat}'
             timeout = 60.0 + 0.05 * steps  # start-up plus 50 ms a step: a hang, not a slow run
             wall, statuses, failed = run_processes(config_path, duration, bag, env,
@@ -757,13 +772,15 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
         log(f"[bench] the core per arm, 2 and 7 joints{', beside ' + str(base) if base else ''}"
             f' ({repeats} x)')
         results['arms'] = _guarded(log, 'core per arm', core_arms.measure, base,
-                                   sizes['arms_duration'], repeats, tmp / 'arms', config_dir, log)
-        log(f'[bench] free-running at real_time_factor 1.0, one process and one node per '
-            f'process ({repeats} x)')
-        results['real_time'] = _guarded(log, 'real time', realtime.measure,
-                                        config_dir / f'{examples[0]}.yaml',
-                                        sizes['realtime_duration'], repeats, tmp / 'realtime',
-                                        free_running_processes(domain), log)
+                                   sizes['arms_duration'], repeats, tmp / 'arms', config_dir, log,
+                                   sizes['arms_one_child'])
+        log(f'[bench] free-running at real_time_factor 1.0, one process'
+            f"{' and one node per process' if sizes['realtime_processes'] else ''} "
+            f'({repeats} x)')
+        results['real_time'] = _guarded(
+            log, 'real time', realtime.measure, config_dir / f'{examples[0]}.yaml',
+            sizes['realtime_duration'], repeats, tmp / 'realtime',
+            free_running_processes(domain) if sizes['realtime_processes'] else None, log)
     results['wall_s'] = time.perf_counter() - started
     results['load_average_end'] = list(os.getloadavg())
     results['targets'] = target_checks(results)
@@ -959,6 +976,8 @@ def format_table(results):
             first('PASS' if met else 'FAIL'), '<= 0.333')
     real = results.get('real_time', {})
     for placement in ('one_process', 'processes'):
+        if placement != 'one_process' and placement not in real:
+            continue  # not measured (--quick)
         section = real.get(placement, {})
         verdict = ''
         if placement == 'one_process':

@@ -22,16 +22,17 @@ than its floor. `arm-ftc bench` prints both beside the targets.
 """
 import argparse
 import json
+from pathlib import Path
+import pickle
 import subprocess
 import sys
+import tempfile
 import time
 
 from arm_ftc import topics
 from arm_ftc.messages import clock_message, codecs, joint_states_codec, JointStateCodec
 from arm_ftc.nodes.rclpy_private import raw_publisher
 from arm_ftc.nodes.spinning import make_executor
-from arm_ftc.parameters import load_config
-from arm_ftc.runner import graph_context, make_nodes, ros_arguments
 import numpy as np
 import rclpy
 from rclpy.node import Node
@@ -193,6 +194,7 @@ def measure_in_process(model, steps, sink=False):
     Return {'steps_per_second', 'messages'}: with `sink`, the messages the stand-in recorder
     took, by topic; else None.
     """
+    from arm_ftc.runner import graph_context
     with graph_context([]) as context:
         executor, _ = make_executor(context)
         data = payloads(model)
@@ -224,6 +226,8 @@ def measure_direct(config_path, duration, output):
 
     See the module's docstring: no middleware, no executor.
     """
+    from arm_ftc.parameters import load_config
+    from arm_ftc.runner import graph_context, make_nodes, ros_arguments
     overrides = {'duration': duration, 'recorder.output': str(output), 'recorder.overwrite': True,
                  'wait_for_recorder': True, 'lockstep': True}
     load_config(config_path, overrides)
@@ -246,12 +250,19 @@ def measure_direct(config_path, duration, output):
                 node.destroy_node()
 
 
-def run_node_process(config_path, name, steps):
-    """Run one stand-in in this process (--node); the plant prints its steps per second."""
+def run_node_process(payloads_file, name, steps):
+    """
+    Run one stand-in in this process (--node); the plant prints its steps per second.
+
+    The messages' bytes come from `payloads_file` (written by measure_processes), so that a
+    stand-in imports rclpy and the message codecs and nothing of the arm.
+    """
+    data = pickle.loads(Path(payloads_file).read_bytes())
+    by_name = {topic.name: topic for topic in topics.TOPICS}
     rclpy.init()
     executor, _ = make_executor(rclpy.get_default_context())
     finished = Future()
-    node, start = make_node(name, payloads(load_config(config_path).model), steps,
+    node, start = make_node(name, {by_name[t]: d for t, d in data.items()}, steps,
                             rclpy.get_default_context(), finished)
     executor.add_node(node)
     _spin(executor, finished, start if name == 'plant' else None)
@@ -265,22 +276,28 @@ def run_node_process(config_path, name, steps):
 
 def measure_processes(config_path, steps, env=None, timeout=120.0):
     """Return the steps per second of the five stand-ins, one per process (as `bench` runs)."""
-    processes = {name: subprocess.Popen(
-        [sys.executable, '-m', 'arm_ftc.benchmark.split', str(config_path), '--node', name,
-         '--steps', str(steps)],
-        env=env, stdout=subprocess.PIPE if name == 'plant' else subprocess.DEVNULL,
-        stderr=subprocess.PIPE, text=True) for name in NODES}
-    try:
-        out, err = processes['plant'].communicate(timeout=timeout)
-        if processes['plant'].returncode != 0:
-            last = (err.strip().splitlines() or [''])[-1]
-            raise RuntimeError(f"floor plant exited {processes['plant'].returncode}: {last}")
-        return json.loads(out.strip().splitlines()[-1])['steps_per_second']
-    finally:
-        for process in processes.values():
-            if process.poll() is None:
-                process.kill()
-            process.communicate()
+    from arm_ftc.parameters import load_config
+    data = payloads(load_config(config_path).model)
+    with tempfile.TemporaryDirectory(prefix='arm_ftc_floor_') as work:
+        payloads_file = Path(work) / 'payloads.pickle'
+        payloads_file.write_bytes(pickle.dumps({t.name: bytes(d) for t, d in data.items()}))
+        processes = {name: subprocess.Popen(
+            [sys.executable, '-m', 'arm_ftc.benchmark.split', str(config_path), '--node', name,
+             '--payloads', str(payloads_file), '--steps', str(steps)],
+            env=env, stdout=subprocess.PIPE if name == 'plant' else subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True) for name in NODES}
+        try:
+            out, err = processes['plant'].communicate(timeout=timeout)
+            if processes['plant'].returncode != 0:
+                last = (err.strip().splitlines() or [''])[-1]
+                raise RuntimeError(
+                    f"floor plant exited {processes['plant'].returncode}: {last}")
+            return json.loads(out.strip().splitlines()[-1])['steps_per_second']
+        finally:
+            for process in processes.values():
+                if process.poll() is None:
+                    process.kill()
+                process.communicate()
 
 
 def main(argv=None):
@@ -296,11 +313,14 @@ def main(argv=None):
                      help='the floor with one stand-in per process')
     how.add_argument('--direct', metavar='BAG',
                      help='our nodes with no middleware, recording into BAG')
-    parser.add_argument('--node', choices=NODES, help=argparse.SUPPRESS)  # a child of --processes
+    # a child of --processes: one stand-in, the messages' bytes from a file
+    parser.add_argument('--node', choices=NODES, help=argparse.SUPPRESS)
+    parser.add_argument('--payloads', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.node:
-        run_node_process(args.config, args.node, args.steps)
+        run_node_process(args.payloads, args.node, args.steps)
         return 0
+    from arm_ftc.parameters import load_config
     config = load_config(args.config)
     if args.direct:
         steps, seconds = measure_direct(args.config, args.steps * config['control_period'],
