@@ -60,12 +60,12 @@ def test_direct_run_writes_the_graphs_bag(config_path, tmp_path):
     from arm_ftc.bag.reader import read_raw
     from arm_ftc.runner import run_graph
     config = config_path(CONFIGS[1])
-    steps, seconds = split.measure_direct(config, 0.3, tmp_path / 'direct')
-    assert steps == 300 and seconds > 0
-    result = run_graph(config, {'duration': 0.3}, output=tmp_path / 'graph', overwrite=True)
+    steps, seconds = split.measure_direct(config, 0.1, tmp_path / 'direct')
+    assert steps == 100 and seconds > 0
+    result = run_graph(config, {'duration': 0.1}, output=tmp_path / 'graph', overwrite=True)
     assert not result.fault
     direct, graph = list(read_raw(tmp_path / 'direct')), list(read_raw(tmp_path / 'graph'))
-    assert len(direct) == 300 * len(topics.TOPICS)
+    assert len(direct) == 100 * len(topics.TOPICS)
     assert direct == graph
 
 

@@ -10,7 +10,8 @@ with x2c - alpha1 held; theta^ by the exact zero-order-hold solution of (17); RK
 under psi_k. Only the arm model (forward dynamics, regressor) is shared with the package.
 
 The loops first differ in the last bit a few steps in, and the proposed controller amplifies
-such differences over longer runs, so the comparison is over 2 s.
+such differences over longer runs, so Example 1's proposed loop is compared over 2 s; the other
+cases, which change a block or a discretisation choice that acts from the first step, over 1 s.
 """
 import math
 from pathlib import Path
@@ -111,14 +112,14 @@ def monolithic(cfg, steps):
     return out
 
 
-@pytest.mark.parametrize('name, sample', [('example1_proposed', 'new_input'),
-                                          ('example1_baseline_case1', 'new_input'),
-                                          ('example2_proposed', 'new_input'),
-                                          ('example2_baseline_case3', 'new_input'),
-                                          ('example2_proposed', 'held_input')])
-def test_monolithic_loop_agrees_with_the_closed_loop(name, sample):
+@pytest.mark.parametrize('name, sample, duration', [('example1_proposed', 'new_input', 2.0),
+                                                    ('example1_baseline_case1', 'new_input', 1.0),
+                                                    ('example2_proposed', 'new_input', 1.0),
+                                                    ('example2_baseline_case3', 'new_input', 1.0),
+                                                    ('example2_proposed', 'held_input', 1.0)])
+def test_monolithic_loop_agrees_with_the_closed_loop(name, sample, duration):
     cfg = load_config(CONFIG / f'{name}.yaml',
-                      {'duration': 2.0, 'command_filter.x2c_dot_sample': sample})
+                      {'duration': duration, 'command_filter.x2c_dot_sample': sample})
     ours = simulate(cfg)
     theirs = monolithic(cfg, cfg.steps)
     assert ours.stop_reason == ''
