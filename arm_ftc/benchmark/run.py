@@ -797,7 +797,8 @@ def bench_example(log, config_path, sizes, repeats, work, domain):
     trio = _guarded(log, f'{example} in process', bench_in_process, config_path,
                     sizes['core_duration'], sizes['graph_duration'], repeats, work)
     core, graph, graph_dds = (trio, trio, trio) if isinstance(trio, dict) else trio
-    log(f'[bench] {example}: one node per process ({repeats} x short + long)')
+    log(f'[bench] {example}: one node per process ({repeats} x '
+        f"{'short + long' if sizes['process_short'] else 'long alone'})")
     processes = _guarded(log, f'{example} processes', bench_processes, config_path,
                          sizes['process_short'], sizes['process_long'], repeats, work, domain)
     log(f"[bench] {example}: the middleware's floor and our nodes without it ({repeats} x)")
