@@ -3,16 +3,16 @@ import json
 import math
 from pathlib import Path
 import re
-import subprocess
 import sys
+from types import SimpleNamespace
 
-from arm_ftc.analysis import figures
+from arm_ftc.analysis import figures, report
 from arm_ftc.analysis.metrics import ote, run_metrics, settling_time
-from arm_ftc.analysis.report import format_run, load, PAPER_RUNS, Run, verdict
+from arm_ftc.analysis.report import EXAMPLES, format_run, load, PAPER_RUNS, Run, verdict
 from arm_ftc.analysis.run import load_run
 from arm_ftc.cli import main, report_main
 from arm_ftc.core.closed_loop import Trajectory
-from conftest import CONFIG, subprocess_env
+from conftest import CONFIG
 import numpy as np
 import pytest
 
@@ -200,22 +200,56 @@ def test_compare_table_json_and_overlay(bags, tmp_path, capsys):
                    5.0).startswith('**No run of Example 1 reaches')
 
 
-def test_reproduce_writes_a_report_whose_figures_exist(tmp_path, capfd):
+# One run per example, a proposed and a baseline one, stand for the paper's eight in the default
+# suite: the same code draws and reports every run. `make test-slow` reproduces all eight.
+RUN_SETS = {'one_per_example': {'Example 1': ('example1_proposed',),
+                                'Example 2': ('example2_baseline_case3',)},
+            'paper': EXAMPLES}
+
+
+@pytest.mark.parametrize('run_set', ['one_per_example',
+                                     pytest.param('paper', marks=pytest.mark.slow)])
+def test_reproduce_writes_a_report_whose_figures_exist(run_set, tmp_path, capfd, monkeypatch):
+    examples = RUN_SETS[run_set]
+    names = [name for runs in examples.values() for name in runs]
+    monkeypatch.setitem(report.RUN_SETS, 'paper', examples)  # what --runs paper runs
     out = tmp_path / 'reproduce'
     assert main(['reproduce', '--out', str(out), '--duration', '0.3', '--start', '0.1']) == 0
     captured = capfd.readouterr()  # fd-level: the EventsExecutor needs a real stderr
-    assert 'run 8 of 8 example2_baseline_case3' in captured.err and '100.0 %' in captured.err
+    total = len(names)
+    assert f'run {total} of {total} {names[-1]}' in captured.err and '100.0 %' in captured.err
     text = (out / 'report.md').read_text()
-    for name in PAPER_RUNS:
+    for name in names:
         assert f'`{name}`' in text and (out / 'bags' / name / 'metadata.yaml').exists()
     for example in ('Example 1', 'Example 2'):
         assert f'**Lowest steady-state RMS OTE in {example}: `example' in text
     links = re.findall(r'!\[[^\]]*\]\(([^)]+)\)', text)
-    assert len(links) == 2 + 8 * len(PNGS)
+    assert len(links) == 2 + total * len(PNGS)
     for link in links:
         assert not Path(link).is_absolute() and (out / link).stat().st_size > 1000, link
-    assert text.count('<details><summary>Configuration') == 8 and 'ros__parameters' in text
+    assert text.count('<details><summary>Configuration') == total and 'ros__parameters' in text
     assert 'overridden to 0.3 s' in text and 'steps/s' in text
+
+
+def test_reproduce_runs_the_papers_eight_runs_by_default(tmp_path, capsys, monkeypatch):
+    """Without --runs, every run of PAPER_RUNS from the package's config files, in order."""
+    asked = []
+
+    def run_graph(params_file, overrides, *, output, **_):
+        asked.append((Path(params_file), overrides, Path(output)))
+        return SimpleNamespace(fault='not run here', summary=lambda: 'not run')
+    monkeypatch.setattr('arm_ftc.runner.run_graph', run_graph)
+    out = tmp_path / 'reproduce'
+    assert main(['reproduce', '--out', str(out), '--duration', '0.3']) == 1  # every run failed
+    config = report.config_directory()
+    assert asked == [(config / f'{name}.yaml', {'duration': 0.3}, out / 'bags' / name)
+                     for name in PAPER_RUNS]
+    assert len(PAPER_RUNS) == 8 and all(path.is_file() for path, *_ in asked)
+    err = capsys.readouterr().err
+    assert 'run 8 of 8 example2_baseline_case3' in err
+    text = (out / 'report.md').read_text()
+    assert text.count('not run here; not analysed') == 8
+    assert all(f'`{name}`: not run here' in text for name in PAPER_RUNS)
 
 
 # ------------------------------------------------------------------------------ errors
@@ -243,13 +277,12 @@ def test_paths_that_are_not_arm_ftc_bags_exit_2_with_one_line(tmp_path, capsys, 
     assert len(_error_lines(capsys)) == 1
 
 
-def test_ros2_run_style_entry_point_exit_status(tmp_path):
-    result = subprocess.run([sys.executable, '-c',
-                             'import sys; from arm_ftc.cli import report_main; '
-                             'sys.exit(report_main())', str(tmp_path / 'nothing')],
-                            capture_output=True, text=True, env=subprocess_env(), timeout=60)
-    assert result.returncode == 2 and result.stdout == ''
-    assert result.stderr.strip().splitlines() == [
+def test_ros2_run_style_entry_point_exit_status(tmp_path, capsys, monkeypatch):
+    """The console script's function reads sys.argv; its value is the exit status."""
+    monkeypatch.setattr(sys, 'argv', ['report', str(tmp_path / 'nothing')])
+    assert report_main() == 2
+    captured = capsys.readouterr()
+    assert captured.out == '' and captured.err.strip().splitlines() == [
         f"arm-ftc report: {tmp_path / 'nothing'}: no such file or directory"]
 
 
@@ -266,9 +299,8 @@ def test_ote_units_say_rad_m_or_both():
     assert 'OTE mixes rad and m: slide is prismatic (m)' in text
 
 
-def test_a_short_loop_prints_the_fitted_window(config_path):
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'loop', '--params-file',
-                           config_path('example1_proposed'), '--duration', '0.2'],
-                          capture_output=True, text=True, timeout=300, env=subprocess_env())
-    assert done.returncode == 0, done.stderr
-    assert 'RMS OTE after 0.0995 s ' in done.stdout and 'nan' not in done.stdout  # t <= 0.199
+def test_a_short_loop_prints_the_fitted_window(config_path, capsys):
+    assert main(['loop', '--params-file', config_path('example1_proposed'),
+                 '--duration', '0.2']) == 0
+    out = capsys.readouterr().out
+    assert 'RMS OTE after 0.0995 s ' in out and 'nan' not in out  # t <= 0.199

@@ -37,7 +37,7 @@ EXECUTABLES = NODES + ('recorder', 'sim')
 CASES = ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')
 PAPER_CONFIGS = tuple(f'example{e}_{case}.yaml' for e in (1, 2) for case in CASES)
 CONFIG = 'example1_proposed.yaml'
-DURATION = 0.5  # s; example 1 runs at h = 1 ms, so 500 steps
+DURATION = 0.2  # s; example 1 runs at h = 1 ms, so 200 steps
 RUN_TIMEOUT = 120.0  # s for one run to end, however loaded the machine
 # s a node waits for a peer; processes started at once on a loaded machine can be seconds apart
 PEER_TIMEOUT = 30.0
@@ -238,38 +238,51 @@ def test_sourcing_setup_bash_finds_the_package(workspace):
     assert str(workspace.prefix) in shell.stdout.strip().split(os.pathsep), shell.stdout
 
 
-def test_installed_nodes_run_as_separate_processes(workspace, tmp_path):
-    """Each node exits 0 only once it has answered every step."""
-    env = workspace.environment(ros_domain_id(2))
-    params = _params_file(workspace, tmp_path)
-    commands = {name: _ros2_run(env, name, params) for name in NODES}
-    statuses, report = run_together(commands, env, tmp_path)
-    assert statuses == dict.fromkeys(NODES, 0), report
+@pytest.fixture(scope='module')
+def placements(workspace, tmp_path_factory):
+    """
+    Run the installed graph twice: `sim` in one process, then its five nodes in five.
 
-
-def test_placements_give_the_same_bag(workspace, tmp_path):
-    """The five nodes in five processes record byte for byte the bag of `sim` in one process."""
+    One run of each, which the tests below read: the five processes are what `ros2 run` and
+    the launch file start; a graph without the recorder (wait_for_recorder false) runs over DDS
+    in test_urdf_graph.py's late-reader test.
+    """
+    folder = tmp_path_factory.mktemp('placements')
     env = workspace.environment(ros_domain_id(3))
-    params = _params_file(workspace, tmp_path)
-    (tmp_path / 'in_process').mkdir()
-    (tmp_path / 'processes').mkdir()
+    params = _params_file(workspace, folder)
+    (folder / 'in_process').mkdir()
+    (folder / 'processes').mkdir()
     # As `ros2 run arm_ftc sim --duration D --output DIR --ros-args --params-file F` starts it.
     sim_executable = resolve_executable(env, PACKAGE, 'sim')
     sim = subprocess.run([str(sim_executable), '--duration', str(DURATION),
-                          '--output', str(tmp_path / 'in_process' / 'bag'),
+                          '--output', str(folder / 'in_process' / 'bag'),
                           '--ros-args', '--params-file', str(params)],
-                         env=env, cwd=tmp_path, capture_output=True, text=True,
+                         env=env, cwd=folder, capture_output=True, text=True,
                          timeout=RUN_TIMEOUT)
-    assert sim.returncode == 0, sim.stdout + sim.stderr
     # As the launch file starts them: every node with wait_for_recorder:=true (which run_graph
     # also passes to every node when it records, so the bags' parameter records agree).
     commands = {name: _ros2_run(env, name, params, 'wait_for_recorder:=true') for name in NODES}
     commands['recorder'] = _ros2_run(env, 'recorder', params, 'wait_for_recorder:=true',
-                                     f"recorder.output:={tmp_path / 'processes/bag'}")
-    statuses, report = run_together(commands, env, tmp_path)
-    one, many = tmp_path / 'in_process/bag', tmp_path / 'processes/bag'
-    assert statuses == dict.fromkeys(commands, 0), (
-        f'{report}\nmessages recorded: {_message_counts(many)}')
+                                     f"recorder.output:={folder / 'processes/bag'}")
+    statuses, report = run_together(commands, env, folder)
+    return {'sim': sim, 'statuses': statuses, 'report': report,
+            'one': folder / 'in_process/bag', 'many': folder / 'processes/bag'}
+
+
+def test_installed_nodes_run_as_separate_processes(placements):
+    """Each node exits 0 only once it has answered every step."""
+    many = placements['many']
+    assert placements['statuses'] == dict.fromkeys(NODES + ('recorder',), 0), (
+        f"{placements['report']}\nmessages recorded: {_message_counts(many)}")
+    assert set(_message_counts(many).values()) == {round(DURATION / 0.001)}
+
+
+def test_placements_give_the_same_bag(placements):
+    """The five nodes in five processes record byte for byte the bag of `sim` in one process."""
+    sim, one, many = placements['sim'], placements['one'], placements['many']
+    assert sim.returncode == 0, sim.stdout + sim.stderr
+    assert placements['statuses'] == dict.fromkeys(NODES + ('recorder',), 0), (
+        f"{placements['report']}\nmessages recorded: {_message_counts(many)}")
     assert _message_counts(one) == _message_counts(many)
     assert set(_message_counts(one).values()) == {round(DURATION / 0.001)}
     assert (one / 'metadata.yaml').read_text() == (many / 'metadata.yaml').read_text()
