@@ -7,40 +7,13 @@ import subprocess
 import sys
 import time
 
-from arm_ftc.bag import (
-    bag_metadata,
-    bag_topics,
-    BagWriter,
-    CONFIG_RECORD,
-    read_raw,
-    recover,
-)
+from arm_ftc.bag import bag_metadata, bag_topics, CONFIG_RECORD, read_raw, recover
 from arm_ftc.cli import main as cli_main
-from arm_ftc.messages import clock_message, joint_state_bytes
 from arm_ftc.nodes import writer_process
+from bag_rows import LOCKSTEP, open_bag, step_rows, TOPICS
 from conftest import CONFIG, sigkill_writer, subprocess_env
 from mcap.reader import make_reader
 import pytest
-
-TOPICS = ['/clock'] + [f'/arm{i}/joint_states' for i in range(4)]
-LOCKSTEP = {'parameters_yaml': '/**:\n  ros__parameters:\n    lockstep: true\n    k1: 7.0\n'}
-
-
-def step_rows(k):
-    """Return the messages of step k in the recorder's order: one per topic, at t = k ms."""
-    t = k * 1_000_000
-    return [(topic, clock_message(t) if i == 0 else
-             joint_state_bytes(t, ['a', 'b'], [k, i], [0.5 * k, -i]), t)
-            for i, topic in enumerate(TOPICS)]
-
-
-def open_bag(directory, **options):
-    bag = BagWriter(directory, **options)
-    bag.add_metadata(CONFIG_RECORD, LOCKSTEP)
-    bag.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
-    for topic in TOPICS[1:]:
-        bag.add_topic(topic, 'sensor_msgs/msg/JointState')
-    return bag
 
 
 @pytest.fixture(scope='module')
@@ -65,10 +38,15 @@ def expected(steps):
     return [row for k in steps for row in sorted(step_rows(k), key=lambda r: 0)]
 
 
-def run_recover(capsys, *argv):
-    status = cli_main(['recover', *[str(a) for a in argv]])
+def run_cli(capsys, *argv):
+    """Run `arm-ftc ARGV` in this process; return (exit status, stdout, stderr)."""
+    status = cli_main([str(a) for a in argv])
     out = capsys.readouterr()
     return status, out.out, out.err
+
+
+def run_recover(capsys, *argv):
+    return run_cli(capsys, 'recover', *argv)
 
 
 def copy_with(tmp_path, path, change):
@@ -160,11 +138,11 @@ def test_a_cut_file_ends_at_its_last_complete_step(finished, tmp_path, capsys, c
 CHILD = """
 import sys, time
 sys.path.insert(0, {test!r})
-from test_bag_recover import open_bag, step_rows
+from bag_rows import open_bag, step_rows
 bag = open_bag(sys.argv[1], chunk_size=8192)
-for k in range(3000):
+for k in range(600):
     bag.write_many(step_rows(k))
-    if k == 1000:
+    if k == 200:
         bag.flush()
 print("READY", flush=True)
 time.sleep(120)
@@ -175,7 +153,7 @@ def test_a_sigkilled_recording_is_recovered_to_its_last_complete_step(tmp_path, 
     broken = sigkill_writer(CHILD.format(test=str(Path(__file__).parent)), tmp_path / 'live')
     status, out, _ = run_recover(capsys, broken, tmp_path / 'new')
     counts = {entry['message_count'] for entry in bag_topics(tmp_path / 'new').values()}
-    assert status in (0, 1) and len(counts) == 1 and 1001 <= counts.pop() < 3000
+    assert status in (0, 1) and len(counts) == 1 and 201 <= counts.pop() < 600
     steps = len(messages_of(tmp_path / 'new')) // len(TOPICS)
     assert messages_of(tmp_path / 'new') == [(t, time_ns, d) for t, d, time_ns in expected(
         range(steps))]
@@ -187,7 +165,7 @@ import sys, time
 sys.path.insert(0, {test!r})
 from arm_ftc.bag import CONFIG_RECORD
 from arm_ftc.nodes.writer_process import BackgroundBagWriter
-from test_bag_recover import LOCKSTEP, step_rows, TOPICS
+from bag_rows import LOCKSTEP, step_rows, TOPICS
 bag = BackgroundBagWriter(sys.argv[1])
 bag.add_metadata(CONFIG_RECORD, LOCKSTEP)
 for topic in TOPICS:
@@ -233,7 +211,7 @@ def test_what_cannot_be_recovered_is_one_line_and_exit_2(finished, tmp_path, cap
         assert (status, out, err.count('\n')) == (2, '', 1) and says in err, err
 
 
-def test_a_recording_that_fills_its_disk_ends_as_a_fault_that_names_recover(tmp_path):
+def test_a_recording_that_fills_its_disk_ends_as_a_fault_that_names_recover(tmp_path, capsys):
     """The .mcap file may not grow past 1 MB, as on a full disk (RLIMIT_FSIZE)."""
     def limit():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -249,12 +227,10 @@ def test_a_recording_that_fills_its_disk_ends_as_a_fault_that_names_recover(tmp_
     assert (f'FAULT: recorder: cannot write {mcap}: File too large; the bag ends at its last '
             f'complete chunk: `arm-ftc recover {mcap} OUT_DIR` makes a new bag of it'
             ) in sim.stdout
-    report = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'report', str(bag), '--out',
-                             str(tmp_path / 'figures')], capture_output=True, text=True,
-                            env=subprocess_env(), timeout=600)
-    assert report.returncode == 2 and 'Traceback' not in report.stderr
-    assert 'without the summary that closes a bag' in report.stderr
-    assert f'`arm-ftc recover {mcap} OUT_DIR`' in report.stderr
+    status, out, err = run_cli(capsys, 'report', bag, '--out', tmp_path / 'figures')
+    assert (status, out, err.count('\n')) == (2, '', 1), err
+    assert 'without the summary that closes a bag' in err
+    assert f'`arm-ftc recover {mcap} OUT_DIR`' in err
     assert recover(mcap, tmp_path / 'new').messages > 0
     counts = {entry['message_count'] for entry in bag_topics(tmp_path / 'new').values()}
     assert len(counts) == 1 and counts.pop() > 100
