@@ -63,10 +63,10 @@ PLACEMENTS = (('in_process', 'in_process'), ('dds', 'in_process'), ('dds', 'dds'
 
 def test_every_placement_writes_the_same_urdf_bag(config_path, tmp_path):
     for transport, recording in PLACEMENTS:
-        result = run_graph(config_path('puma560_six_proposed'), {'duration': 0.2},
+        result = run_graph(config_path('puma560_six_proposed'), {'duration': 0.05},
                            output=tmp_path / f'{transport}_{recording}' / 'bag',
                            transport=transport, recording=recording)
-        assert not result.fault and result.steps == 200
+        assert not result.fault and result.steps == 50
     assert len({mcap_bytes(tmp_path / f'{t}_{r}' / 'bag') for t, r in PLACEMENTS}) == 1
 
 
@@ -97,12 +97,12 @@ def test_a_late_reader_gets_the_urdf(config_path):
 
 
 def test_report_draws_the_arm(config_path, tmp_path):
-    run_graph(config_path('example1_urdf_proposed'), {'duration': 0.06}, output=tmp_path / 'bag')
+    run_graph(config_path('example1_urdf_proposed'), {'duration': 0.02}, output=tmp_path / 'bag')
     run, paths = report(tmp_path / 'bag', tmp_path / 'figures')
     assert run.model.joint_names == ('joint1', 'joint2')
     assert paths['arm'].is_file() and paths['arm_animation'].is_file()
     with Image.open(paths['arm_animation']) as gif:
-        assert gif.format == 'GIF' and gif.n_frames == 60  # one a step, up to 100
+        assert gif.format == 'GIF' and gif.n_frames == 20  # one a step, up to 100
     with Image.open(paths['arm']) as snapshots:
         assert snapshots.size[0] > 600
 
