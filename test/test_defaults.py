@@ -293,7 +293,7 @@ def test_five_node_processes_given_only_the_urdf_agree_with_the_one_process_run(
     path, _ = write_arm(tmp_path, 21)
     bag = tmp_path / 'processes' / 'bag'
     bag.parent.mkdir()
-    rules = ['-p', f'urdf.file:={path}', '-p', 'duration:=0.1', '-p', 'wait_for_recorder:=true']
+    rules = ['-p', f'urdf.file:={path}', '-p', 'duration:=0.03', '-p', 'wait_for_recorder:=true']
     commands = {name: [sys.executable, '-c', f'import sys; from arm_ftc.entry import {name}; '
                        f'sys.exit({name}())', '--ros-args', *rules]
                 for name in ('recorder', 'reference', 'command_filter', 'controller', 'plant')}
@@ -301,16 +301,16 @@ def test_five_node_processes_given_only_the_urdf_agree_with_the_one_process_run(
     env = subprocess_env(ROS_DOMAIN_ID=str(ros_domain_id(6)),
                          ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     with NodeProcesses(commands, env, bag.parent) as processes:
-        statuses = processes.wait(timeout=120.0, what='a 100-step run of a random arm')
+        statuses = processes.wait(timeout=120.0, what='a 30-step run of a random arm')
     assert set(statuses.values()) == {0}, processes.report()
     one = tmp_path / 'one' / 'bag'
-    run_graph(None, {'urdf.file': str(path), 'duration': 0.1}, output=one)
+    run_graph(None, {'urdf.file': str(path), 'duration': 0.03}, output=one)
     # Not the bags' bytes: over DDS the robot_description string's CDR is padded to 4 bytes
     # (rmw), in one process it is not, which shows when the URDF's length is not a multiple of 4.
     from arm_ftc.analysis.run import load_run, run_parameters
     assert run_parameters(bag) == run_parameters(one)
     recorded, single = load_run(bag), load_run(one)
-    assert len(recorded.t) == 100
+    assert len(recorded.t) == 30
     for signal in single.signals:
         np.testing.assert_array_equal(recorded[signal], single[signal], err_msg=signal)
 

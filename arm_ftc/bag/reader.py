@@ -26,6 +26,8 @@ MAGIC = b'\x89MCAP0\r\n'
 NOT_MCAP = 'not a readable MCAP file (it does not begin with the MCAP magic)'
 _FOOTER = 29  # opcode, length, summary start, summary offset start, summary CRC
 _INDEX = struct.Struct('<BQHI')  # a MessageIndex record: opcode, length, channel, entries' size
+# libyaml's parser where PyYAML was built with it: every read of a bag parses metadata.yaml
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 class BagError(ValueError):
@@ -59,7 +61,7 @@ def bag_files(path):
     listing = path / 'metadata.yaml'
     if listing.is_file():
         try:
-            info = yaml.safe_load(listing.read_text(encoding='utf-8'))
+            info = yaml.load(listing.read_text(encoding='utf-8'), Loader=_YAML_LOADER)
             names = info['rosbag2_bagfile_information']['relative_file_paths']
         except (OSError, ValueError, yaml.YAMLError, LookupError, TypeError):
             raise BagError(f'{listing} is not rosbag2 metadata; move it away to read the .mcap '
