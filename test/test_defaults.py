@@ -293,7 +293,10 @@ def test_five_node_processes_given_only_the_urdf_agree_with_the_one_process_run(
     path, _ = write_arm(tmp_path, 21)
     bag = tmp_path / 'processes' / 'bag'
     bag.parent.mkdir()
-    rules = ['-p', f'urdf.file:={path}', '-p', 'duration:=0.03', '-p', 'wait_for_recorder:=true']
+    # peer_timeout: processes started at once on a loaded machine can be seconds apart, and a
+    # node's first step loads its compiled kernels; the one-process run gets it too (same bag).
+    rules = ['-p', f'urdf.file:={path}', '-p', 'duration:=0.03', '-p', 'wait_for_recorder:=true',
+             '-p', 'peer_timeout:=30.0']
     commands = {name: [sys.executable, '-c', f'import sys; from arm_ftc.entry import {name}; '
                        f'sys.exit({name}())', '--ros-args', *rules]
                 for name in ('recorder', 'reference', 'command_filter', 'controller', 'plant')}
@@ -304,7 +307,8 @@ def test_five_node_processes_given_only_the_urdf_agree_with_the_one_process_run(
         statuses = processes.wait(timeout=120.0, what='a 30-step run of a random arm')
     assert set(statuses.values()) == {0}, processes.report()
     one = tmp_path / 'one' / 'bag'
-    run_graph(None, {'urdf.file': str(path), 'duration': 0.03}, output=one)
+    run_graph(None, {'urdf.file': str(path), 'duration': 0.03, 'peer_timeout': 30.0},
+              output=one)
     # Not the bags' bytes: over DDS the robot_description string's CDR is padded to 4 bytes
     # (rmw), in one process it is not, which shows when the URDF's length is not a multiple of 4.
     from arm_ftc.analysis.run import load_run, run_parameters
