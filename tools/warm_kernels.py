@@ -22,8 +22,10 @@ VARIANTS = ({}, {'command_filter.discretisation': 'implicit'})
 def warm():
     """Run every shipped configuration (explicit and implicit filter) for a few steps."""
     from arm_ftc.blocks import simulate
+    from arm_ftc.core.compiled import load_compiler
     from arm_ftc.parameters import load_config, to_parameter_file
     from arm_ftc.study.batch import run_batch
+    load_compiler()  # its kernel too (nodes.common.run_node)
     for path in sorted((ROOT / 'config').glob('*.yaml')):
         for variant in VARIANTS:
             config = load_config(str(path), {'duration': DURATION, **variant})

@@ -12,8 +12,27 @@ as `x.flat[i % x.size]` for element i of the state, so it holds one value for al
 joint (n,) broadcast over the leading axes, or one value per element (the state's shape).
 """
 import numba
+import numpy as np
 
 
 def elementwise(function):
     """Compile a kernel of the core: no Python objects, cached in __pycache__, GIL released."""
     return numba.njit(cache=True, nogil=True)(function)
+
+
+def load_compiler():
+    """
+    Load numba's compiler state now, which the first kernel call of a process pays otherwise.
+
+    That first call spends most of a second (seconds on a loaded machine) on numba's registries
+    before it loads its kernel from the cache: a node run on its own calls this while it waits
+    for its peers, so that the graph's first step does not wait for it in each node in turn.
+    """
+    _fill(np.zeros(1), 0.0)
+
+
+@elementwise
+def _fill(out, value):
+    """Write `value` into every element of `out` (the kernel load_compiler calls)."""
+    for i in range(out.size):
+        out.flat[i] = value

@@ -7,6 +7,7 @@ import tempfile
 import time
 
 from arm_ftc import topics
+from arm_ftc.core.compiled import load_compiler
 from arm_ftc.messages import MessageError
 from arm_ftc.nodes.rclpy_private import (
     parameter_values,
@@ -70,6 +71,7 @@ class GraphNode(Node):
     """
 
     section = None
+    kernels = True  # it steps the core's numba kernels: run_node loads numba before the run
 
     def __init__(self, name, sections=None, graph=None, **kwargs):
         """Make the node; `graph`, the GraphParameters of its arguments, checks what rcl gave."""
@@ -732,7 +734,8 @@ def run_node(node_class, args=None):
 
     Before its first step a node waits for its peers without a deadline unless startup_timeout
     sets one, saying every WAIT_LOG_PERIOD s what it still lacks; once the run has started,
-    peer_timeout applies. The node logs one INFO line at start (what it waits for, the
+    peer_timeout applies; it loads numba (core.compiled.load_compiler) while it waits, so that
+    no node's first step waits for that. The node logs one INFO line at start (what it waits for, the
     parameter file), one every PROGRESS_PERIOD s of wall time while it runs, and one at its end
     (steps, sim time, wall time, real-time factor; finished, interrupted or fault).
     """
@@ -779,6 +782,8 @@ def run_node(node_class, args=None):
 
             with stop_signals() as interrupted:
                 node.get_logger().info(node.start_line(params_files))
+                if node.kernels:  # while discovery runs, not on the path of the first step
+                    load_compiler()
                 spin_until(spinner, finished, interrupted, stopped,
                            drain_node=node, quiet=0.2,
                            drain_at_end=name == 'recorder' or not node.config['lockstep'])

@@ -63,6 +63,7 @@ class RecorderNode(GraphNode):
 
     node_name = 'recorder'
     section = 'recorder'
+    kernels = False
 
     def __init__(self, subscribe=True, **kwargs):
         """
