@@ -735,9 +735,9 @@ def run_node(node_class, args=None):
     Before its first step a node waits for its peers without a deadline unless startup_timeout
     sets one, saying every WAIT_LOG_PERIOD s what it still lacks; once the run has started,
     peer_timeout applies; it loads numba (core.compiled.load_compiler) while it waits, so that
-    no node's first step waits for that. The node logs one INFO line at start (what it waits for, the
-    parameter file), one every PROGRESS_PERIOD s of wall time while it runs, and one at its end
-    (steps, sim time, wall time, real-time factor; finished, interrupted or fault).
+    no node's first step waits for that. The node logs one INFO line at start (what it waits
+    for, the parameter file), one every PROGRESS_PERIOD s of wall time while it runs, and one at
+    its end (steps, sim time, wall time, real-time factor; finished, interrupted or fault).
     """
     name = node_class.node_name
     argv = list(sys.argv if args is None else args)
