@@ -189,6 +189,14 @@ class NodeProcesses:
     def stderr(self, name):
         return (self.folder / f'{name}.stderr').read_text(errors='replace')
 
+    def wait_for_line(self, name, text, timeout=120.0):
+        """Wait up to `timeout` s until the stderr of `name` holds `text`; fail if any ended."""
+        deadline = time.monotonic() + timeout
+        while text not in self.stderr(name):
+            assert time.monotonic() < deadline and not self.poll(), (
+                f'no {text!r} from {name} after {timeout:g} s\n{self.report()}')
+            time.sleep(0.05)
+
     def report(self, lines=8):
         """Each process: exit status and when it ended (s after the start), last stderr lines."""
         self.poll()
@@ -207,6 +215,22 @@ class NodeProcesses:
             if process.poll() is None:
                 process.kill()
             process.wait()
+
+
+def plant_first(commands, env, folder, timeout=120.0):
+    """
+    Return the NodeProcesses of `commands`, the plant's started first, the others once it runs.
+
+    A plant over DDS publishes step 0 no sooner than DISCOVERY_SETTLE after it started
+    (nodes/plant.py): the others start up meanwhile, instead of delaying the plant's start.
+    """
+    processes = NodeProcesses({'plant': commands['plant']}, env, folder)
+    with processes.killed_on_error():
+        processes.wait_for_line('plant', 'waiting for', timeout)
+        for name, argv in commands.items():
+            if name != 'plant':
+                processes.start(name, argv)
+    return processes
 
 
 def sigkill_writer(script, directory):

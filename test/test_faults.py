@@ -1,13 +1,16 @@
 """
-Each node in its own process: a peer that dies, Ctrl-C, and a teardown that hangs.
+Each node in its own process: a peer that dies, Ctrl-C, a closed terminal, a hung teardown.
 
 The survivors of a killed peer name what they wait for and exit non-zero instead of hanging; on
-Ctrl-C every node exits 0, once the recorder has the step under way whole, even from a node the
-machine delays; the SIGINT of a terminal and the one ros2 launch forwards are one Ctrl-C, and a
-later second Ctrl-C ends that wait at once. Either way the recorder's bag keeps the
-steps made, and a bag that ends on a step received in part says so in one line (the recorder's
-count of such steps is also tested on its own). A node whose teardown hangs after its run
-still exits with the run's status, and says where it hung.
+Ctrl-C (SIGINT) or a closed terminal (SIGHUP) every node exits 0, once the recorder has the step
+under way whole, even from a node the machine delays; the SIGINT of a terminal and the one ros2
+launch forwards are one Ctrl-C, and a later second Ctrl-C ends that wait at once. Either way the
+recorder's bag keeps the steps made, and a bag that ends on a step received in part says so in
+one line (the recorder's count of such steps is also tested on its own). A node whose teardown
+hangs after its run still exits with the run's status, and says where it hung.
+
+Each graph's run is under way once the recorder has handed its first batch of steps to its
+writer process (its DEBUG line; some hundred steps): the signals come then.
 """
 import os
 import re
@@ -22,55 +25,41 @@ from arm_ftc.bag.reader import bag_topics
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.spinning import SAME_STOP
 from arm_ftc.runner import graph_context, ros_arguments
-from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
+from conftest import CONFIG, plant_first, ros_domain_id, subprocess_env
 import numpy as np
-import pytest
 
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
-STARTED_BYTES = 200_000  # bag bytes on disk: the run is some hundred steps in
 START_TIMEOUT = 120.0  # s for five processes to start and find each other, however loaded
-# The plant also gives its peers peer_timeout to appear, and five processes that start at once
-# on a loaded machine can be seconds apart: PEER_TIMEOUT where no test waits it out.
+# A running graph on a loaded machine may stall for seconds: PEER_TIMEOUT where no test waits it
+# out. Where one does, the default, longer than the 3 s in which Fast DDS repairs a lost sample.
 PEER_TIMEOUT = 30.0
+DEFAULT_PEER_TIMEOUT = 5.0
 LAUNCH_DELAY = 0.2  # s from the terminal's SIGINT to the one ros2 launch forwards (< SAME_STOP)
+STALL = 1.0  # s that a stopped controller holds up the step in flight (> DRAIN_AFTER_SIGNAL)
+UNDER_WAY = 'handed to the writer process'  # the recorder's DEBUG line of each batch of steps
 
 
 def node_command(node, bag, peer_timeout):
-    return [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args',
-            '--params-file', str(CONFIG / 'example1_proposed.yaml'),
-            '-p', 'duration:=600.0', '-p', f'peer_timeout:={peer_timeout}',
-            '-p', 'wait_for_recorder:=true',
-            '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
+    command = [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args',
+               '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+               '-p', 'duration:=600.0', '-p', f'peer_timeout:={peer_timeout}',
+               '-p', 'wait_for_recorder:=true',
+               '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
+    if node == 'recorder':
+        command += ['--log-level', 'recorder:=debug']  # UNDER_WAY
+    return command
 
 
-def start_graph(bag, folder, domain_id, peer_timeout, plant_last=False):
-    """
-    Start the five nodes, each in its own process, at once.
-
-    With plant_last, the plant starts only once the recorder made its bag, so that the plant's
-    wait for its peers starts when they are (nearly) up, however slowly processes start.
-    """
+def start_graph(bag, folder, domain_id, peer_timeout=PEER_TIMEOUT):
+    """Start the five nodes, each in its own process (the plant first: conftest.plant_first)."""
     env = subprocess_env(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    first = [n for n in NODES if not (plant_last and n == 'plant')]
-    processes = NodeProcesses({n: node_command(n, bag, peer_timeout) for n in first}, env, folder)
-    if plant_last:
-        with processes.killed_on_error():
-            deadline = time.monotonic() + START_TIMEOUT
-            while not list(bag.glob('*.mcap')):
-                assert time.monotonic() < deadline and not processes.poll(), (
-                    f'no bag after {START_TIMEOUT:g} s\n{processes.report()}')
-                time.sleep(0.1)
-            processes.start('plant', node_command('plant', bag, peer_timeout))
-    return processes
+    return plant_first({n: node_command(n, bag, peer_timeout) for n in NODES}, env, folder,
+                       START_TIMEOUT)
 
 
-def wait_until_under_way(processes, bag):
-    """Wait until the bag holds STARTED_BYTES, that is until chunks of steps are on disk."""
-    deadline = time.monotonic() + START_TIMEOUT
-    while sum(f.stat().st_size for f in bag.glob('*.mcap')) < STARTED_BYTES:
-        assert time.monotonic() < deadline and not processes.poll(), (
-            f'no {STARTED_BYTES} bytes of bag after {START_TIMEOUT:g} s\n{processes.report()}')
-        time.sleep(0.1)
+def wait_until_under_way(processes):
+    """Wait until the recorder handed a batch of steps to its writer: some hundred steps in."""
+    processes.wait_for_line('recorder', UNDER_WAY, START_TIMEOUT)
 
 
 def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
@@ -79,11 +68,11 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
 
     The reference and the filter do too, but only after they gave up waiting for the dead
     controller to acknowledge their last messages (GraphNode.flush_publishers), so they are
-    not waited for. peer_timeout is waited out here, so it is short, and the plant starts last.
+    not waited for. peer_timeout is waited out here: the default (DEFAULT_PEER_TIMEOUT).
     """
     bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(0), 10.0, plant_last=True) as processes:
-        wait_until_under_way(processes, bag)
+    with start_graph(bag, tmp_path, ros_domain_id(0), DEFAULT_PEER_TIMEOUT) as processes:
+        wait_until_under_way(processes)
         processes['controller'].send_signal(signal.SIGKILL)
         statuses = processes.wait(['plant', 'recorder'], what='after the controller was killed')
         plant, report = processes.stderr('plant'), processes.report()
@@ -111,41 +100,27 @@ def assert_whole_steps(bag, report):
     assert ahead - most in (0, 1), f'{ahead} desired_joint_states for {most} steps\n{report}'
 
 
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGHUP])
-def test_ctrl_c_ends_every_node_cleanly_and_the_bag_is_complete(tmp_path, signum):
+def test_ctrl_c_under_ros2_launch_is_one_stop_that_waits_for_a_stalled_node(tmp_path):
     """
-    Ctrl-C in a terminal running the graph, or the terminal closed: the signal to every node.
+    Ctrl-C in a terminal while the controller does not run for a second, as a loaded machine may.
 
-    Each exits 0 (it notes the signal, the plant publishes no further step), and the recorder
-    drains what is in flight, so its bag holds whole steps and is closed with its summary.
-    """
-    bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(1), PEER_TIMEOUT) as processes:
-        wait_until_under_way(processes, bag)
-        interrupted = time.monotonic() - processes.started
-        for node in NODES:
-            processes[node].send_signal(signum)
-        statuses = processes.wait(what=f'after {signum.name}')
-        report = f'{signum.name} at {interrupted:.1f} s\n{processes.report()}'
-    assert statuses == dict.fromkeys(NODES, 0), report
-    assert_whole_steps(bag, report)
-    info = run_info(bag)
-    assert info['interrupted'] == signum.name, report
-    # one wall time: the recorder's end line and run_info.yaml, from its first step to the signal
-    (end,) = lines_with(processes.stderr('recorder'), f'interrupted by {signum.name}: steps ')
-    assert f"wall time {info['wall_time_s']:.3f} s" in end, (end, info)
+    The terminal sends SIGINT to each node's process group, and `ros2 launch` forwards one to each
+    node within SAME_STOP, so it is the same Ctrl-C: every node exits 0 as after one signal (it
+    notes the signal, the plant publishes no further step; INFO lines, no ERROR), and the
+    recorder's bag holds whole steps, is closed with its summary, and its end line and
+    run_info.yaml give one wall time.
 
-
-def test_ctrl_c_in_a_terminal_under_ros2_launch_is_one_stop(tmp_path):
-    """
-    Ctrl-C in the terminal of `ros2 launch`: SIGINT to each node's process group, then launch's.
-
-    The second SIGINT comes within SAME_STOP of the first, so it is the same Ctrl-C: every node
-    finishes as after one signal (exit 0, INFO lines, no ERROR), and the bag holds whole steps.
+    The controller is stopped (SIGSTOP) before the signals and continued a second later, so the
+    step in flight completes only then: the recorder waits for it (a second stop would end that
+    wait: launch's SIGINT is not one), and the other nodes go on answering until it has left
+    (GraphNode.incomplete). The same wait covers a sample the recorder's reader lost in a full
+    transport buffer: reliable delivery repairs it only after Fast DDS's next heartbeat, up to
+    3 s later, and only while its writer is still there.
     """
     bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(4), PEER_TIMEOUT) as processes:
-        wait_until_under_way(processes, bag)
+    with start_graph(bag, tmp_path, ros_domain_id(4)) as processes:
+        wait_until_under_way(processes)
+        processes['controller'].send_signal(signal.SIGSTOP)
         terminal = time.monotonic()
         for node in NODES:  # the terminal signals the foreground process group
             os.killpg(processes[node].pid, signal.SIGINT)
@@ -153,6 +128,8 @@ def test_ctrl_c_in_a_terminal_under_ros2_launch_is_one_stop(tmp_path):
         for node in NODES:  # launch forwards SIGINT to each process it started
             processes[node].send_signal(signal.SIGINT)
         gap = time.monotonic() - terminal
+        time.sleep(STALL - LAUNCH_DELAY)
+        processes['controller'].send_signal(signal.SIGCONT)
         statuses = processes.wait(what='after the two SIGINTs')
         report = f'the SIGINTs {gap:.2f} s apart\n{processes.report()}'
     assert gap < SAME_STOP, report  # else the test, not the product, was too slow
@@ -162,70 +139,60 @@ def test_ctrl_c_in_a_terminal_under_ros2_launch_is_one_stop(tmp_path):
         assert '[ERROR]' not in err and 'second signal' not in err, report
         assert len(lines_with(err, '[INFO]', 'interrupted by SIGINT: steps ')) == 1, report
     assert_whole_steps(bag, report)
+    recorder = processes.stderr('recorder')
+    assert 'incomplete step' not in recorder, report
+    assert_one_wall_time(bag, recorder, 'SIGINT', report)
+
+
+def assert_one_wall_time(bag, recorder, signal_name, report):
+    """Assert that run_info.yaml and the recorder's end line name the signal and one wall time."""
+    info = run_info(bag)
+    assert info['interrupted'] == signal_name, report
+    # one wall time: the recorder's end line and run_info.yaml, from its first step to the signal
+    (end,) = lines_with(recorder, f'interrupted by {signal_name}: steps ')
+    assert f"wall time {info['wall_time_s']:.3f} s" in end, (end, info)
 
 
 def lines_with(text, *words):
     return [line for line in text.splitlines() if all(word in line for word in words)]
 
 
-def test_ctrl_c_while_a_node_is_stalled_still_ends_the_bag_on_a_whole_step(tmp_path):
+def test_closing_the_terminal_after_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_path):
     """
-    Ctrl-C while the controller does not run for a second, as a loaded machine may do.
+    The terminal closed (SIGHUP) while the recorder waits, after Ctrl-C, for a stopped node.
 
-    The controller is stopped (SIGSTOP) before the signals and continued a second later, so
-    the step in flight completes only then: the recorder waits for it, and the other nodes go on
-    answering until it has left (GraphNode.incomplete). The same wait covers a sample the
-    recorder's reader lost in a full transport buffer: reliable delivery repairs it only after
-    Fast DDS's next heartbeat, up to 3 s later, and only while its writer is still there.
-    """
-    bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(2), PEER_TIMEOUT) as processes:
-        wait_until_under_way(processes, bag)
-        processes['controller'].send_signal(signal.SIGSTOP)
-        for node in NODES:
-            processes[node].send_signal(signal.SIGINT)
-        time.sleep(1.0)
-        processes['controller'].send_signal(signal.SIGCONT)
-        statuses = processes.wait(what='after SIGINT')
-        report = processes.report()
-    assert statuses == dict.fromkeys(NODES, 0), report
-    assert_whole_steps(bag, report)
-    assert 'incomplete step' not in processes.stderr('recorder'), report
-
-
-def test_a_second_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_path):
-    """
-    A second Ctrl-C while the recorder waits for the step of a stopped controller.
-
-    It comes SAME_STOP after the first, so it is a second stop. Every node still running then
-    exits 0, each saying that the second signal ended its wait (not the wait's cap,
-    COMPLETE_STEP_WAIT after the first), and the recorder's bag ends on the step it got in
-    part, which one warning line names with what it lacks, as the bag's counts show.
+    SIGHUP stops a node as SIGINT does; to each process group, it reaches the recorder's writer
+    process too, which leaves ending the bag to the recorder. It comes SAME_STOP after the
+    Ctrl-C, so it is a second stop. Every node still running then exits 0, each saying that the
+    second signal ended its wait (not the wait's cap, COMPLETE_STEP_WAIT after the first), and
+    the recorder's bag ends on the step it got in part, which one warning line names with what
+    it lacks, as the bag's counts show.
     """
     bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(3), PEER_TIMEOUT) as processes:
-        wait_until_under_way(processes, bag)
+    with start_graph(bag, tmp_path, ros_domain_id(3)) as processes:
+        wait_until_under_way(processes)
         processes['controller'].send_signal(signal.SIGSTOP)
         time.sleep(0.3)  # the plant's next step is out, and the controller cannot answer it
-        for node in NODES:
-            processes[node].send_signal(signal.SIGINT)
+        for node in NODES:  # Ctrl-C: the terminal signals each foreground process group
+            os.killpg(processes[node].pid, signal.SIGINT)
         first = time.monotonic()
         time.sleep(SAME_STOP + 0.2)
-        for node in NODES:  # the stopped controller gets them once it continues
-            processes[node].send_signal(signal.SIGINT)
+        for node in NODES:  # the stopped controller gets it once it continues
+            os.killpg(processes[node].pid, signal.SIGHUP)
         again = time.monotonic() - first
         running = [node for node in NODES if node != 'controller']
-        statuses = processes.wait(running, what='after a second SIGINT')
+        statuses = processes.wait(running, what='after SIGHUP')
         processes['controller'].send_signal(signal.SIGCONT)
         statuses.update(processes.wait(['controller'], what='after SIGCONT'))
-        report = f'second SIGINT {again:.1f} s after the first\n{processes.report()}'
+        report = f'SIGHUP {again:.1f} s after SIGINT\n{processes.report()}'
         recorder = processes.stderr('recorder')
     assert statuses == dict.fromkeys(NODES, 0), report
     for node in running:
-        assert lines_with(processes.stderr(node), '[INFO]', 'a second signal (SIGINT'), report
+        assert lines_with(processes.stderr(node), '[INFO]', 'a second signal (SIGHUP'), report
     notes = [line for line in recorder.splitlines() if 'incomplete step' in line]
     assert len(notes) == 1, report
     assert_note_matches_the_bag(notes[0], bag, report)
+    assert run_info(bag)['interrupted'] == 'SIGINT', report
 
 
 def assert_note_matches_the_bag(note, bag, report):
@@ -320,21 +287,31 @@ sys.exit(common.run_node(HangingPlant))
 """
 
 
-@pytest.mark.parametrize('ends, status', [(False, 1), (True, 0)])
-def test_a_node_whose_teardown_hangs_exits_with_its_status_and_says_where(
-        tmp_path, ends, status):
+def test_a_node_whose_teardown_hangs_exits_with_its_status_and_says_where(tmp_path):
     """
-    A plant whose destroy_node never returns, alone: a fault (no peers) or a run that ended.
+    A plant whose destroy_node never returns, alone: a fault (no peers), and a run that ended.
 
     Its teardown hangs inside a C call that holds the GIL, where no Python code runs again; the
     process still exits with the run's status after TEARDOWN_LIMIT (1 s here), once the stack
-    of the hung thread is on stderr.
+    of the hung thread is on stderr. The two plants run at once, each isolated.
     """
-    done = subprocess.run(
-        [sys.executable, '-c', HANGING_TEARDOWN.replace('ENDS', str(ends)), '--ros-args',
-         '--params-file', str(CONFIG / 'example1_proposed.yaml'), '-p', 'startup_timeout:=0.5'],
-        env=subprocess_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), cwd=tmp_path,
-        capture_output=True, text=True, timeout=60)
-    assert done.returncode == status and done.stdout == 'TEARDOWN\n', done
-    dump = done.stderr[done.stderr.index('Timeout (0:00:01)!'):]  # the watchdog ended it
-    assert 'in destroy_node' in dump and 'Traceback' not in done.stderr, done.stderr
+    processes = {}
+    try:
+        for ends, status in ((False, 1), (True, 0)):
+            processes[status] = subprocess.Popen(
+                [sys.executable, '-c', HANGING_TEARDOWN.replace('ENDS', str(ends)), '--ros-args',
+                 '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+                 '-p', 'startup_timeout:=0.5'],
+                env=subprocess_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), cwd=tmp_path,
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        ended = {status: process.communicate(timeout=60)
+                 for status, process in processes.items()}
+    finally:
+        for process in processes.values():
+            process.kill()
+            process.wait()
+    for status, (out, err) in ended.items():
+        done = (status, processes[status].returncode, out, err)
+        assert processes[status].returncode == status and out == 'TEARDOWN\n', done
+        dump = err[err.index('Timeout (0:00:01)!'):]  # the watchdog ended it
+        assert 'in destroy_node' in dump and 'Traceback' not in err, done
