@@ -556,8 +556,12 @@ class GraphPublisher:
         Wait up to peer_timeout for the expected DDS readers; stop the node if none come.
 
         The first message of a node is its first step's (the plant starts once the graph shows
-        every reader), so this is a wait of the run, not of its start-up.
+        every reader), so this is a wait of the run, not of its start-up. Once the node has
+        stopped, nothing waits: the inputs queued meanwhile (free-running, a /clock a tick)
+        would each wait peer_timeout again, and the node would not exit.
         """
+        if self.node.fault is not None:
+            return False
         timeout = self.node.config['peer_timeout']
         deadline = time.monotonic() + timeout
         while self.publisher.get_subscription_count() < self.expected + self._best_effort():
