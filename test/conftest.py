@@ -217,18 +217,22 @@ class NodeProcesses:
             process.wait()
 
 
-def plant_first(commands, env, folder, timeout=120.0):
+def start_in_stages(commands, env, folder, first=('plant',), timeout=120.0):
     """
-    Return the NodeProcesses of `commands`, the plant's started first, the others once it runs.
+    Return the NodeProcesses of `commands`: those named in `first`, then the others.
 
-    A plant over DDS publishes step 0 no sooner than DISCOVERY_SETTLE after it started
-    (nodes/plant.py): the others start up meanwhile, instead of delaying the plant's start.
+    The others start once each of the first logs that it waits for its peers. The plant first:
+    its DISCOVERY_SETTLE (nodes/plant.py: no step 0 sooner after it started) runs while the
+    others start. The plant last: the others get that settle to match one another, which each
+    one's first message waits for, up to peer_timeout; with a short one (a test that waits it
+    out), the plant starts last.
     """
-    processes = NodeProcesses({'plant': commands['plant']}, env, folder)
+    processes = NodeProcesses({name: commands[name] for name in first}, env, folder)
     with processes.killed_on_error():
-        processes.wait_for_line('plant', 'waiting for', timeout)
+        for name in first:
+            processes.wait_for_line(name, 'waiting for', timeout)
         for name, argv in commands.items():
-            if name != 'plant':
+            if name not in first:
                 processes.start(name, argv)
     return processes
 

@@ -7,7 +7,9 @@ under way whole, even from a node the machine delays; the SIGINT of a terminal a
 launch forwards are one Ctrl-C, and a later second Ctrl-C ends that wait at once. Either way the
 recorder's bag keeps the steps made, and a bag that ends on a step received in part says so in
 one line (the recorder's count of such steps is also tested on its own). A node whose teardown
-hangs after its run still exits with the run's status, and says where it hung.
+hangs after its run still exits with the run's status, and says where it hung. Under
+use_sim_time the watchdogs keep to wall time once /clock stops, and the steps recorded are the
+ROS-free closed loop's, bit for bit.
 
 Each graph's run is under way once the recorder has handed its first batch of steps to its
 writer process (its DEBUG line; some hundred steps): the signals come then.
@@ -22,12 +24,15 @@ import time
 from arm_ftc import topics
 from arm_ftc.analysis.run import load_run, run_info
 from arm_ftc.bag.reader import bag_topics
+from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.spinning import SAME_STOP
+from arm_ftc.parameters import load_config
 from arm_ftc.runner import graph_context, ros_arguments
-from conftest import CONFIG, plant_first, ros_domain_id, subprocess_env
+from conftest import CONFIG, ros_domain_id, start_in_stages, subprocess_env
 import numpy as np
 
+PARAMS = str(CONFIG / 'example1_proposed.yaml')
 NODES = ('recorder', 'reference', 'command_filter', 'controller', 'plant')
 START_TIMEOUT = 120.0  # s for five processes to start and find each other, however loaded
 # A running graph on a loaded machine may stall for seconds: PEER_TIMEOUT where no test waits it
@@ -39,22 +44,29 @@ STALL = 1.0  # s that a stopped controller holds up the step in flight (> DRAIN_
 UNDER_WAY = 'handed to the writer process'  # the recorder's DEBUG line of each batch of steps
 
 
-def node_command(node, bag, peer_timeout):
+def node_command(node, bag, peer_timeout, *parameters):
     command = [sys.executable, '-m', f'arm_ftc.nodes.{node}', '--ros-args',
-               '--params-file', str(CONFIG / 'example1_proposed.yaml'),
-               '-p', 'duration:=600.0', '-p', f'peer_timeout:={peer_timeout}',
-               '-p', 'wait_for_recorder:=true',
+               '--params-file', PARAMS, '-p', 'duration:=600.0',
+               '-p', f'peer_timeout:={peer_timeout}', '-p', 'wait_for_recorder:=true',
                '-p', f'recorder.output:={bag}', '-p', 'recorder.overwrite:=true']
+    for parameter in parameters:
+        command += ['-p', parameter]
     if node == 'recorder':
         command += ['--log-level', 'recorder:=debug']  # UNDER_WAY
     return command
 
 
-def start_graph(bag, folder, domain_id, peer_timeout=PEER_TIMEOUT):
-    """Start the five nodes, each in its own process (the plant first: conftest.plant_first)."""
+def start_graph(bag, folder, domain_id, peer_timeout=PEER_TIMEOUT, parameters=()):
+    """
+    Start the five nodes, each in its own process, the plant first (conftest.start_in_stages).
+
+    With a peer_timeout shorter than PEER_TIMEOUT the plant starts last instead, after the
+    others, so that they match one another before step 0 however loaded the machine.
+    """
     env = subprocess_env(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return plant_first({n: node_command(n, bag, peer_timeout) for n in NODES}, env, folder,
-                       START_TIMEOUT)
+    first = ('plant',) if peer_timeout >= PEER_TIMEOUT else NODES[:-1]
+    return start_in_stages({n: node_command(n, bag, peer_timeout, *parameters) for n in NODES},
+                           env, folder, first, START_TIMEOUT)
 
 
 def wait_until_under_way(processes):
@@ -69,18 +81,31 @@ def test_killed_controller_is_reported_and_the_bag_survives(tmp_path):
     The reference and the filter do too, but only after they gave up waiting for the dead
     controller to acknowledge their last messages (GraphNode.flush_publishers), so they are
     not waited for. peer_timeout is waited out here: the default (DEFAULT_PEER_TIMEOUT).
+
+    Every node runs with use_sim_time:=true: they start (their waits are on the steady clock),
+    their ROS clocks follow /clock, the watchdogs still fire once /clock stopped with the
+    controller, and the steps recorded are the ROS-free closed loop's, bit for bit (sim time
+    changes nothing: in one process, test_graph_runtime compares whole bags).
     """
     bag = tmp_path / 'bag'
-    with start_graph(bag, tmp_path, ros_domain_id(0), DEFAULT_PEER_TIMEOUT) as processes:
+    with start_graph(bag, tmp_path, ros_domain_id(0), DEFAULT_PEER_TIMEOUT,
+                     ['use_sim_time:=true']) as processes:
         wait_until_under_way(processes)
         processes['controller'].send_signal(signal.SIGKILL)
         statuses = processes.wait(['plant', 'recorder'], what='after the controller was killed')
         plant, report = processes.stderr('plant'), processes.report()
     assert statuses == {'plant': 1, 'recorder': 1}, report
     assert 'plant: waited' in plant and 'effort_controller/commands (controller)' in plant, plant
+    for node in ('plant', 'recorder'):
+        (end,) = lines_with(processes.stderr(node), '[INFO]', 'fault: steps ')
+        sim = float(end.split('sim time ')[1].split(' s')[0])
+        clock = float(end.split('ROS clock ')[1].split(' s (use_sim_time)')[0])
+        assert 0 < clock <= sim, end  # the stamp of a step it heard: t_k = k h, k < its steps
     recorded = load_run(bag)
     assert len(recorded.t) > 100
-    assert np.all(np.isfinite(recorded['q']))
+    oracle = simulate(load_config(PARAMS), steps=len(recorded.t))
+    for name in ('q', 'qd', 'xd', 'tau', 'theta_hat', 'x2c', 'xi1'):
+        np.testing.assert_array_equal(recorded[name], oracle[name], err_msg=name)
 
 
 def assert_whole_steps(bag, report):

@@ -3,9 +3,10 @@ The graph at run time, as `ros2 run` starts it: sim time, free-running, logs, si
 
 Each multi-process test starts the real executables, one process each, the way their installed
 console scripts do (`from arm_ftc.entry import <name>`), over DDS on a ROS domain of its own
-(localhost discovery). The timeouts are generous and name what they waited for; no test bounds
-an elapsed time: how soon a signal ends a stuck run is the decision of spinning.Stopping, tested
-on a clock of its own, and a process that hangs forever is what the others prove not to.
+(localhost discovery), in stages (conftest.start_in_stages). The timeouts are generous
+and name what they waited for; no test bounds an elapsed time: how soon a signal ends a stuck
+run is the decision of spinning.Stopping, tested on a clock of its own, and a process that
+hangs forever is what the others prove not to.
 """
 import io
 import os
@@ -23,7 +24,7 @@ from arm_ftc.blocks import simulate
 from arm_ftc.nodes.spinning import COMPLETE_STEP_WAIT, SAME_STOP, STOP_BUDGET, Stopping
 from arm_ftc.parameters import load_config
 from arm_ftc.runner import run_graph
-from conftest import CONFIG, NodeProcesses, ros_domain_id, subprocess_env
+from conftest import CONFIG, ros_domain_id, start_in_stages, subprocess_env
 import numpy as np
 import pytest
 import yaml
@@ -59,13 +60,22 @@ def lines_with(text, word):
 
 
 def graph(bag, *parameters):
-    """Return the five nodes' commands, recording into `bag`, with `parameters` on top."""
-    common = ['-p', 'wait_for_recorder:=true']
+    """
+    Return the five nodes' commands, recording into `bag`, with `parameters` on top.
+
+    peer_timeout is long: no test waits it out, and a node's first message waits up to
+    peer_timeout for its readers to match, which takes seconds on a loaded machine.
+    """
+    common = ['-p', 'wait_for_recorder:=true', '-p', 'peer_timeout:=30.0']
     for parameter in parameters:
         common += ['-p', parameter]
     commands = {name: node_command(name, *common) for name in NODES}
-    commands['recorder'] += ['-p', f'recorder.output:={bag}']
+    # its DEBUG line of each batch handed to its writer (some hundred steps) shows a run under way
+    commands['recorder'] += ['-p', f'recorder.output:={bag}', '--log-level', 'recorder:=debug']
     return commands
+
+
+UNDER_WAY = 'handed to the writer process'  # the recorder's DEBUG line of a batch of steps
 
 
 def dds_env(offset):
@@ -76,40 +86,30 @@ def dds_env(offset):
 
 # -- sim time -------------------------------------------------------------------------------------
 
-def test_sim_time_on_every_node_changes_nothing(tmp_path):
+def test_sim_time_changes_nothing_and_the_clocks_follow_the_plant(tmp_path):
     """
-    Run five processes with use_sim_time:=true: same bag as without.
+    Run the graph with use_sim_time:=true: the same bag as without, byte for byte.
 
-    They start (their watchdogs and waits are on the steady clock), their ROS clock follows
-    /clock, and the bag is the one-process run's without sim time, byte for byte.
+    Every node's ROS clock follows /clock (the in-process bus hands it to the nodes' ROS
+    clocks; over DDS, in a process each, test_faults' killed-controller graph runs with sim
+    time: there the recorded steps are the closed loop's, bit for bit).
     """
-    (tmp_path / 'processes').mkdir()
-    bag = tmp_path / 'processes' / 'bag'
-    with NodeProcesses(graph(bag, 'duration:=0.3', 'use_sim_time:=true'), dds_env(0),
-                       tmp_path) as processes:
-        results = results_of(processes, 'the end of a 300-step lockstep run with use_sim_time')
-    assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
-        report(results)
-    for name, (_, stderr) in results.items():
-        (end,) = lines_with(stderr, 'finished: steps 300 of 300')
-        clock = float(end.split('ROS clock ')[1].split(' s (use_sim_time)')[0])
-        assert 0 < clock <= 0.299, end  # the stamp of a step it heard: t_k = k h, k < 300
-    one = tmp_path / 'in_process' / 'bag'
-    run_graph(PARAMS, {'duration': 0.3}, output=one)
-    for name in ('bag_0.mcap', 'metadata.yaml'):
-        assert (bag / name).read_bytes() == (one / name).read_bytes(), name
-    assert run_info(bag)['use_sim_time'] is True and run_info(one)['use_sim_time'] is False
-
-
-def test_sim_time_in_one_process_follows_the_plant(tmp_path):
-    """In one process too (the in-process bus hands /clock to the nodes' ROS clocks)."""
-    result = run_graph(PARAMS, {'duration': 0.2, 'use_sim_time': True}, output=tmp_path / 'bag')
+    bag, without = tmp_path / 'bag', tmp_path / 'without' / 'bag'
+    result = run_graph(PARAMS, {'duration': 0.2, 'use_sim_time': True}, output=bag)
     assert not result.fault and result.steps == 200
     for name, node in result.nodes.items():
         assert node.get_clock().now().nanoseconds == 199_000_000, name
+    run_graph(PARAMS, {'duration': 0.2}, output=without)
+    for name in ('bag_0.mcap', 'metadata.yaml'):
+        assert (bag / name).read_bytes() == (without / name).read_bytes(), name
+    assert run_info(bag)['use_sim_time'] is True and run_info(without)['use_sim_time'] is False
 
 
 # -- free-running ---------------------------------------------------------------------------------
+
+# A free-running plant steps on its clock from step 0, whoever is still starting: it starts last,
+# once the others wait for it (conftest.start_in_stages).
+FREE_RUNNING_FIRST = NODES[:-1]
 
 def test_free_running_processes_end_and_report(tmp_path):
     """
@@ -119,8 +119,8 @@ def test_free_running_processes_end_and_report(tmp_path):
     against the one asked and the steps each node skipped.
     """
     bag = tmp_path / 'bag'
-    with NodeProcesses(graph(bag, 'duration:=0.5', 'lockstep:=false', 'real_time_factor:=0.25'),
-                       dds_env(1), tmp_path) as processes:
+    commands = graph(bag, 'duration:=0.5', 'lockstep:=false', 'real_time_factor:=0.25')
+    with start_in_stages(commands, dds_env(1), tmp_path, FREE_RUNNING_FIRST) as processes:
         results = results_of(processes,
                              'the end of a free-running run of 500 steps at real_time_factor 0.25')
     assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
@@ -143,25 +143,28 @@ def test_free_running_nodes_end_when_the_plant_leaves(tmp_path):
     """
     End the free-running nodes when the plant leaves the graph.
 
-    The plant is stopped mid-run (Ctrl-C to it alone); the others, which never see the last
-    step, end too. use_sim_time:=true on all: their watchdogs keep to wall time.
+    The plant is stopped mid-run (Ctrl-C to it alone, once the recorder has some hundred steps);
+    the others, which never see the last step, end too. use_sim_time:=true on all: their
+    watchdogs keep to wall time, and their ROS clocks followed /clock.
     """
     bag = tmp_path / 'bag'
-    with NodeProcesses(graph(bag, 'duration:=600.0', 'lockstep:=false', 'real_time_factor:=0.25',
-                             'use_sim_time:=true'), dds_env(2), tmp_path) as processes:
-        deadline = time.monotonic() + RUN_TIMEOUT
-        while time.monotonic() < deadline and 'every peer is there' not in \
-                processes.stderr('plant'):
-            time.sleep(0.1)
-        time.sleep(1.0)  # the run is under way
+    commands = graph(bag, 'duration:=600.0', 'lockstep:=false', 'real_time_factor:=0.25',
+                     'use_sim_time:=true')
+    with start_in_stages(commands, dds_env(2), tmp_path, FREE_RUNNING_FIRST) as processes:
+        processes.wait_for_line('recorder', UNDER_WAY, RUN_TIMEOUT)
         processes['plant'].send_signal(signal.SIGINT)
         results = results_of(processes, 'the nodes to notice that the plant left the graph')
     assert {name: status for name, (status, _) in results.items()} == dict.fromkeys(NODES, 0), \
         report(results)
-    assert lines_with(results['plant'][1], 'interrupted by SIGINT: steps ')
+    (stopped,) = lines_with(results['plant'][1], 'interrupted by SIGINT: steps ')
     for name in NODES[:-1]:
         assert lines_with(results[name][1], 'the plant left the graph'), results[name][1]
         assert lines_with(results[name][1], 'finished: steps '), results[name][1]
+    made = float(stopped.split('sim time ')[1].split(' s')[0])  # the last /clock: t_k = k h
+    for name, (_, stderr) in results.items():
+        (end,) = lines_with(stderr, 'ROS clock ')
+        clock = float(end.split('ROS clock ')[1].split(' s (use_sim_time)')[0])
+        assert 0 < clock <= made, (end, stopped)
     assert run_info(bag)['steps'] > 0
 
 
@@ -278,6 +281,25 @@ def test_once_the_run_has_started_peer_timeout_applies():
         node._check_waiting()
         assert node.fault.startswith('command_filter: waited 1.5 s for /command_filter/input '
                                      '(controller) (peer_timeout 1 s)'), node.fault
+
+
+def test_a_first_message_that_lacks_readers_stops_the_node_once(monkeypatch):
+    """
+    A node whose first message still lacks its readers after peer_timeout stops, naming them.
+
+    What it is asked to send after that (free-running, each queued /clock) waits no more.
+    """
+    from arm_ftc.nodes import common
+    from arm_ftc.nodes.reference import ReferenceNode
+    for node in isolated_node(ReferenceNode, '-p', 'peer_timeout:=0.1'):
+        node.publisher.publish(b'')
+        assert node.fault == (
+            'reference: after 0.1 s (peer_timeout) its first message still lacks readers: '
+            '/desired_joint_states (subscriber controller missing, 0 of 1)'), node.fault
+        waits = []
+        monkeypatch.setattr(common.time, 'sleep', waits.append)
+        node.publisher.publish(b'')
+        assert waits == [] and not node.publisher.matched
 
 
 def test_a_one_node_remap_names_the_topic_and_the_node_it_lacks(config_path):
