@@ -111,6 +111,7 @@ def test_sim_time_changes_nothing_and_the_clocks_follow_the_plant(tmp_path):
 # once the others wait for it (conftest.start_in_stages).
 FREE_RUNNING_FIRST = NODES[:-1]
 
+
 def test_free_running_processes_end_and_report(tmp_path):
     """
     End free-running processes after the plant's last step, and report.
