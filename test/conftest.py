@@ -189,6 +189,14 @@ class NodeProcesses:
     def stderr(self, name):
         return (self.folder / f'{name}.stderr').read_text(errors='replace')
 
+    def wait_for_line(self, name, text, timeout=120.0):
+        """Wait up to `timeout` s until the stderr of `name` holds `text`; fail if any ended."""
+        deadline = time.monotonic() + timeout
+        while text not in self.stderr(name):
+            assert time.monotonic() < deadline and not self.poll(), (
+                f'no {text!r} from {name} after {timeout:g} s\n{self.report()}')
+            time.sleep(0.05)
+
     def report(self, lines=8):
         """Each process: exit status and when it ended (s after the start), last stderr lines."""
         self.poll()
@@ -207,6 +215,26 @@ class NodeProcesses:
             if process.poll() is None:
                 process.kill()
             process.wait()
+
+
+def start_in_stages(commands, env, folder, first=('plant',), timeout=120.0):
+    """
+    Return the NodeProcesses of `commands`: those named in `first`, then the others.
+
+    The others start once each of the first logs that it waits for its peers. The plant first:
+    its DISCOVERY_SETTLE (nodes/plant.py: no step 0 sooner after it started) runs while the
+    others start. The plant last: the others get that settle to match one another, which each
+    one's first message waits for, up to peer_timeout; with a short one (a test that waits it
+    out), the plant starts last.
+    """
+    processes = NodeProcesses({name: commands[name] for name in first}, env, folder)
+    with processes.killed_on_error():
+        for name in first:
+            processes.wait_for_line(name, 'waiting for', timeout)
+        for name, argv in commands.items():
+            if name not in first:
+                processes.start(name, argv)
+    return processes
 
 
 def sigkill_writer(script, directory):

@@ -7,6 +7,7 @@ import tempfile
 import time
 
 from arm_ftc import topics
+from arm_ftc.core.compiled import load_compiler
 from arm_ftc.messages import MessageError
 from arm_ftc.nodes.rclpy_private import (
     parameter_values,
@@ -70,6 +71,7 @@ class GraphNode(Node):
     """
 
     section = None
+    kernels = True  # it steps the core's numba kernels: run_node loads numba before the run
 
     def __init__(self, name, sections=None, graph=None, **kwargs):
         """Make the node; `graph`, the GraphParameters of its arguments, checks what rcl gave."""
@@ -554,8 +556,12 @@ class GraphPublisher:
         Wait up to peer_timeout for the expected DDS readers; stop the node if none come.
 
         The first message of a node is its first step's (the plant starts once the graph shows
-        every reader), so this is a wait of the run, not of its start-up.
+        every reader), so this is a wait of the run, not of its start-up. Once the node has
+        stopped, nothing waits: the inputs queued meanwhile (free-running, a /clock a tick)
+        would each wait peer_timeout again, and the node would not exit.
         """
+        if self.node.fault is not None:
+            return False
         timeout = self.node.config['peer_timeout']
         deadline = time.monotonic() + timeout
         while self.publisher.get_subscription_count() < self.expected + self._best_effort():
@@ -732,9 +738,10 @@ def run_node(node_class, args=None):
 
     Before its first step a node waits for its peers without a deadline unless startup_timeout
     sets one, saying every WAIT_LOG_PERIOD s what it still lacks; once the run has started,
-    peer_timeout applies. The node logs one INFO line at start (what it waits for, the
-    parameter file), one every PROGRESS_PERIOD s of wall time while it runs, and one at its end
-    (steps, sim time, wall time, real-time factor; finished, interrupted or fault).
+    peer_timeout applies; it loads numba (core.compiled.load_compiler) while it waits, so that
+    no node's first step waits for that. The node logs one INFO line at start (what it waits
+    for, the parameter file), one every PROGRESS_PERIOD s of wall time while it runs, and one at
+    its end (steps, sim time, wall time, real-time factor; finished, interrupted or fault).
     """
     name = node_class.node_name
     argv = list(sys.argv if args is None else args)
@@ -779,6 +786,8 @@ def run_node(node_class, args=None):
 
             with stop_signals() as interrupted:
                 node.get_logger().info(node.start_line(params_files))
+                if node.kernels:  # while discovery runs, not on the path of the first step
+                    load_compiler()
                 spin_until(spinner, finished, interrupted, stopped,
                            drain_node=node, quiet=0.2,
                            drain_at_end=name == 'recorder' or not node.config['lockstep'])
