@@ -55,6 +55,11 @@ PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a node ru
 WAIT_LOG_PERIOD = 5.0  # s of wall time between the lines of a node waiting for its first peers
 TEARDOWN_LIMIT = 5.0  # s for destroy_node and rclpy.shutdown once a node run on its own ended
 RECORDER = 'recorder'  # the recorder's node name: the reader each lockstep node stays for
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw_dds_common's name for a node not yet discovered
+# s a node under way waits for a rejected message's publisher to be named (GraphNode.reject):
+# rmw_dds_common learns a remote node's name over ros_discovery_info, after its endpoints,
+# seconds later on a loaded machine.
+STRANGER_SETTLE = 5.0
 
 
 class GraphNode(Node):
@@ -92,6 +97,8 @@ class GraphNode(Node):
         self.fault = None
         self.rejected = 0
         self._strangers_said = False  # warned once of another graph on the topics
+        self._unsure = {}  # topic: (first rejected error, deadline, extra publisher seen)
+        self._unsure_timer = None
         self.done_callbacks = []
         self.steps_answered = 0
         self.expecting = None
@@ -461,9 +468,11 @@ class GraphNode(Node):
         Log a bad input (throttled) and keep the last valid one; in lockstep, stop the run.
 
         With `topic`, the fault names the nodes that publish on it when there are several: the
-        message may be theirs. A node under way whose topic has a second publisher of the
-        graph's name (another graph, started later, which refuses before its first step) only
-        counts such messages, with one warning: a later graph never stops a running one.
+        message may be theirs. A node under way never stops for another graph's messages (one
+        started later on the same topics, which refuses before its first step): it only counts
+        them, with one warning. It knows them by their publisher, a second node of the graph's
+        name on the topic (publisher_verdict); while that is not yet known, the verdict waits
+        (the message is not used either way).
         """
         self.rejected += 1
         if self.debug:  # every one, in full: the lines below are throttled, or only the first
@@ -475,22 +484,82 @@ class GraphNode(Node):
             return
         if self.fault is not None:
             return  # the run is over: what else comes is only counted
-        reason = f'{self.get_name()}: rejected message in lockstep: {error}'
-        if topic is not None and self.bus is None:
-            name = self.resolved(topic)
-            nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                           for i in self.get_publishers_info_by_topic(name))
+        if topic is None or self.bus is not None:
+            self.stop(f'{self.get_name()}: rejected message in lockstep: {error}')
+            return
+        if topic in self._unsure:
+            return  # a verdict on this topic's publishers is pending: counted
+        verdict, nodes = self.publisher_verdict(topic)
+        if self.started_at is None or verdict == 'foreign':
+            self._stop_rejected(error, topic, nodes)
+        elif verdict == 'another graph':
+            self._strangers(error, topic, nodes)
+        else:  # 'unsure': decided by _check_unsure within STRANGER_SETTLE
+            self._unsure[topic] = (error, time.monotonic() + STRANGER_SETTLE, len(nodes) > 1)
+            if self._unsure_timer is None:
+                self._unsure_timer = self.wall_timer(0.1, self._check_unsure)
+
+    def publisher_verdict(self, topic):
+        """
+        Return (verdict, publishers by full name) of a graph topic, to place a rejected message.
+
+        'another graph': two or more nodes of the graph's publisher name (its namespace too)
+        publish the topic. 'foreign': a node of another name does (a probe, an injector).
+        'unsure': neither, yet: a publisher whose node rmw_dds_common has not named (it learns
+        a remote node's name after its endpoints, and its messages may come first), or none but
+        the graph's own (the sender's endpoint not yet in the graph, or gone).
+        """
+        infos = self.get_publishers_info_by_topic(self.resolved(topic))
+        nodes = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos)
+        own = f"{self.get_namespace().rstrip('/')}/{topic.publisher}"
+        if nodes.count(own) > 1:
+            return 'another graph', nodes
+        if any(n != own and not n.endswith('/' + UNKNOWN_NODE) for n in nodes):
+            return 'foreign', nodes
+        return 'unsure', nodes
+
+    def _check_unsure(self):
+        """
+        Decide the pending verdicts on rejected messages (a timer, every 0.1 s).
+
+        A publisher named as the graph's (another graph) or as a foreign node settles it; one
+        seen unnamed that left unnamed was another ROS process's, gone: another graph's too.
+        After STRANGER_SETTLE, a publisher still unnamed (a DDS participant outside ROS) or
+        none but the graph's own is a fault, as before the first step.
+        """
+        now = time.monotonic()
+        for topic, (error, deadline, seen_other) in list(self._unsure.items()):
+            if self.fault is not None:
+                break
+            verdict, nodes = self.publisher_verdict(topic)
+            seen_other = seen_other or len(nodes) > 1
+            if verdict == 'another graph' or (verdict == 'unsure' and seen_other
+                                              and len(nodes) == 1):
+                del self._unsure[topic]
+                self._strangers(error, topic, nodes)
+            elif verdict == 'foreign' or now > deadline:
+                self._stop_rejected(error, topic, nodes)
+            else:
+                self._unsure[topic] = (error, deadline, seen_other)
+        if (not self._unsure or self.fault is not None) and self._unsure_timer is not None:
+            self._unsure_timer.cancel()
+            self._unsure_timer = None
+
+    def _strangers(self, error, topic, nodes):
+        """Say once that another graph publishes on the topics: its messages are only counted."""
+        if not self._strangers_said:
+            self._strangers_said = True
             own = f"{self.get_namespace().rstrip('/')}/{topic.publisher}"
-            if self.steps_answered and nodes.count(own) > 1:
-                if not self._strangers_said:
-                    self._strangers_said = True
-                    self.get_logger().warning(
-                        f'another graph publishes on {name} ({nodes.count(own)} nodes named '
-                        f'{own}): its messages are rejected and counted, this run goes on; '
-                        f'first: {error}')
-                return
-            if len(nodes) > 1:
-                reason += f" (publishers of {name}: {', '.join(nodes)})"
+            self.get_logger().warning(
+                f'another graph publishes on {self.resolved(topic)} ({nodes.count(own)} nodes '
+                f'named {own}): its messages are rejected and counted, this run goes on; '
+                f'first: {error}')
+
+    def _stop_rejected(self, error, topic, nodes):
+        """Stop the run for a rejected message, naming the topic's publishers if several."""
+        reason = f'{self.get_name()}: rejected message in lockstep: {error}'
+        if len(nodes) > 1:
+            reason += f" (publishers of {self.resolved(topic)}: {', '.join(nodes)})"
         self.stop(reason)
 
     def stop(self, reason):
@@ -546,8 +615,41 @@ class GraphPublisher:
                 return
             sends = self.sends = (((raw_publisher(self.publisher),) if self.dds else ())
                                   + tuple(self.taps))
-        for send in sends:
-            send(data)
+        try:
+            for send in sends:
+                send(data)
+        except RCLError:  # only the DDS send, the first, calls rcl
+            self._publish_held_up(data)
+
+    def _publish_held_up(self, data):
+        """
+        Send `data` again until DDS takes it; stop the node if none takes it for peer_timeout.
+
+        A reliable KEEP_ALL writer keeps each message until every matched reader has it, and
+        Fast DDS refuses a write ("cannot publish data") once its history is full: a reader
+        that takes nothing holds it up, such as another graph's node that refused and has not
+        yet left. The message is then in no reader's hands, not even this graph's, so it is
+        sent again (the step waits) until that reader takes or leaves.
+        """
+        send = self.sends[0]
+        timeout = self.node.config['peer_timeout']
+        deadline = time.monotonic() + timeout
+        while True:
+            time.sleep(0.01)
+            try:
+                send(data)
+                break
+            except RCLError:
+                if time.monotonic() > deadline:
+                    readers = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in
+                                     self.node.get_subscriptions_info_by_topic(
+                                         self.publisher.topic_name))
+                    self.node.stop(f'{self.node.get_name()}: for {timeout:g} s (peer_timeout) '
+                                   f'DDS refused its messages on {self.publisher.topic_name}: '
+                                   f"a reader takes none of them (readers: {', '.join(readers)})")
+                    return
+        for tap in self.sends[1:]:
+            tap(data)
 
     def _readers_matched(self):
         """
