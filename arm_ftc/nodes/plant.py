@@ -4,7 +4,7 @@ import time
 from arm_ftc import topics
 from arm_ftc.blocks import make_plant
 from arm_ftc.messages import clock_message, codecs, joint_states_codec, MessageError
-from arm_ftc.nodes.common import GraphNode, run_node
+from arm_ftc.nodes.common import GraphNode, run_node, UNKNOWN_NODE
 import numpy as np
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -18,7 +18,12 @@ from std_msgs.msg import Float64MultiArray, String
 # Fast DDS announces each participant again every 3 s, so one that missed the first
 # announcements is known by then.
 DISCOVERY_SETTLE = 3.0  # s
-UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw_dds_common's name for a node not yet discovered
+# s from the plant's first look at the graph (its first check, once this process's nodes are
+# made) within which another graph under the same names counts as there before it: this one
+# refuses. One that shows up later was started later and refuses on its side; this plant waits
+# for it to leave, then starts. (Discovery slower than this makes both wait, up to their
+# startup_timeout: both refuse, and neither ever mixes its steps with the other's.)
+FIRST_LOOK = 0.5  # s
 
 
 class PlantNode(GraphNode):
@@ -85,6 +90,8 @@ class PlantNode(GraphNode):
         self._last_progress = self._created = time.monotonic()
         self.settle = DISCOVERY_SETTLE
         self._last_command = None  # when the last command came (free-running)
+        self._first_look = None  # when _gather_peers first ran
+        self._came_later = None  # whether the other graph seen showed up after FIRST_LOOK
         self._slow_said = False
         self._watchdog = self.wall_timer(0.02, self._check_peers)
 
@@ -149,19 +156,30 @@ class PlantNode(GraphNode):
         for their peers, and says every WAIT_LOG_PERIOD what is missing; with it, it stops once
         that has passed, naming what was missing.
         """
+        now = time.monotonic()
+        if self._first_look is None:
+            self._first_look = now
         other = self.other_graph()
         if other:
-            self.stop(f'plant: {other}')
-            return
-        missing = self.missing_peers()
-        settled = (self.bus is not None
-                   or other is not None and time.monotonic() - self._created >= self.settle)
-        if not missing and settled:
-            self.start()
-            return
-        missing = ('the graph still lacks ' + '; '.join(missing) if missing else
-                   "a publisher on the graph's topics still has no known node (a DDS "
-                   'participant outside ROS?)')
+            if self._came_later is None:
+                self._came_later = now - self._first_look > FIRST_LOOK
+            if not self._came_later:
+                self.stop(f'plant: {other}')
+                return
+            missing = (f'{other}; that graph came after this one, which waits for it to '
+                       'leave (it refuses before its first step)')
+        else:
+            if other == '':
+                self._came_later = None  # gone: one that comes next is judged afresh
+            missing = self.missing_peers()
+            settled = (self.bus is not None
+                       or other is not None and now - self._created >= self.settle)
+            if not missing and settled:
+                self.start()
+                return
+            missing = ('the graph still lacks ' + '; '.join(missing) if missing else
+                       "a publisher on the graph's topics still has no known node (a DDS "
+                       'participant outside ROS?)')
         deadline = self.startup_deadline()
         if deadline is not None and waited > deadline:
             self.stop(f'plant: after {waited:.1f} s (startup_timeout {deadline:g} s) {missing}')
