@@ -124,6 +124,7 @@ class RecorderNode(GraphNode):
         self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
         self.latched = []  # (name, bytes) of once-published topics, written ahead of the next step
         self.latched_names = []
+        self.latched_taken = set()  # the once-published topics whose message came
         for topic in topics.latched_topics(cfg.model):
             name = self.resolve_topic_name(topic.name)
             self.latched_names.append(name)
@@ -213,6 +214,13 @@ class RecorderNode(GraphNode):
             self._write_step()
 
     def _file_latched(self, name, data):
+        if name in self.latched_taken:
+            # the graph's plant publishes it once: another is another graph's (a later one,
+            # which refuses), and never replaces this run's arm in the bag
+            self._keep_apart(name, data, f'{name}: a second message on a topic the plant '
+                             "publishes once, another graph's")
+            return
+        self.latched_taken.add(name)
         if not self.lockstep:
             self.bag.write(name, data, self.clock_ns)
             return
