@@ -91,48 +91,35 @@ def message_counts(bag):
     return {name: info['message_count'] for name, info in bag_topics(bag).items()}
 
 
-def test_remapped_topics_and_clock_over_processes(tmp_path):
+def test_a_remapped_graph_and_a_namespaced_one_over_processes_on_one_domain(tmp_path):
     """
-    Run a graph with -r joint_states:=arm_js and -r /clock:=/arm1/clock on every node.
+    Run -r joint_states:=arm_js -r /clock:=/arm1/clock, and -r __ns:=/arm2, at once.
 
-    The nodes count their peers under the remapped names, the graph runs, and the bag holds the
-    remapped topics.
-    """
-    bag = tmp_path / 'bag'
-    results = wait_all(start_graph(EXAMPLE1, bag, ros_env(), '-r', 'joint_states:=arm_js',
-                                   '-r', '/clock:=/arm1/clock'), 'the remapped graph')
-    assert {node: status for node, (status, *_) in results.items()} == dict.fromkeys(NODES, 0), \
-        results
-    counts = message_counts(bag)
-    assert counts['/arm_js'] == counts['/arm1/clock'] == 300
-    assert '/joint_states' not in counts and '/clock' not in counts
-    assert_equals_the_closed_loop(bag, 300)
-    # the same remaps on the one-process graph write the same bag, byte for byte
-    from arm_ftc.runner import run_graph
-    run_graph(EXAMPLE1, {'duration': 0.3, 'peer_timeout': 20.0}, output=tmp_path / 'one' / 'bag',
-              ros_args=('-r', 'joint_states:=arm_js', '-r', '/clock:=/arm1/clock'))
-    assert mcap_bytes(tmp_path / 'one' / 'bag') == mcap_bytes(bag)
-
-
-def test_two_namespaced_graphs_on_one_domain(tmp_path):
-    """
-    Run -r __ns:=/arm1 and -r __ns:=/arm2 at once, ten processes on one domain.
-
-    Each graph keeps its clock in its namespace, so each runs as alone and each bag holds its
-    own graph only.
+    Ten processes on one domain: the nodes count their peers under the remapped names, each
+    graph keeps its clock to itself, so each runs as alone, and each bag holds its own graph
+    only, under its names. The remaps on the one-process graph write the same bag, byte for
+    byte.
     """
     env = ros_env()
-    graphs = {'arm1': (EXAMPLE1, tmp_path / 'arm1'), 'arm2': (EXAMPLE2, tmp_path / 'arm2')}
+    remaps = ('-r', 'joint_states:=arm_js', '-r', '/clock:=/arm1/clock')
     processes = {}
-    for name, (params, bag) in graphs.items():
-        started = start_graph(params, bag, env, '-r', f'__ns:=/{name}')
+    for name, params, ros_args in (('remapped', EXAMPLE1, remaps),
+                                   ('arm2', EXAMPLE2, ('-r', '__ns:=/arm2'))):
+        started = start_graph(params, tmp_path / name / 'bag', env, *ros_args)
         processes.update({f'{name} {node}': p for node, p in started.items()})
     results = wait_all(processes, 'two graphs on one domain')
     assert {n: status for n, (status, *_) in results.items()} == dict.fromkeys(processes, 0), \
         results
-    for name, (_, bag) in graphs.items():
-        assert message_counts(bag) == {f'/{name}/{t.name}': 300 for t in topics.TOPICS}
-        assert_equals_the_closed_loop(bag, 300)
+    counts = message_counts(tmp_path / 'remapped' / 'bag')
+    assert counts['/arm_js'] == counts['/arm1/clock'] == 300
+    assert '/joint_states' not in counts and '/clock' not in counts
+    assert message_counts(tmp_path / 'arm2' / 'bag') == {f'/arm2/{t.name}': 300 for t in topics.TOPICS}
+    for name in ('remapped', 'arm2'):
+        assert_equals_the_closed_loop(tmp_path / name / 'bag', 300)
+    from arm_ftc.runner import run_graph
+    run_graph(EXAMPLE1, {'duration': 0.3, 'peer_timeout': 20.0}, output=tmp_path / 'one' / 'bag',
+              ros_args=remaps)
+    assert mcap_bytes(tmp_path / 'one' / 'bag') == mcap_bytes(tmp_path / 'remapped' / 'bag')
 
 
 INJECTOR = """
@@ -197,45 +184,62 @@ def test_a_foreign_command_over_dds_is_a_fault_and_the_bag_reads(tmp_path, capsy
                      r'/effort_controller/commands/rejected\n', report), report
 
 
-def test_a_second_sim_on_the_network_refuses_and_the_first_runs_on(tmp_path):
+def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
     """
-    Start a second `sim --join-network` on the domain of a running one.
+    Start `sim --join-network` twice more on the domain of a first one.
 
-    The second stops before its first step with one line saying why; the first never hears it,
-    and its bag is the closed loop's.
+    The second starts while the first still waits for its peers (as a user starts two a second
+    apart), the third once the first has steps. Each later one stops before its first step with
+    one line saying why; the first waits for the second to leave, then runs, never hears
+    either, and its bag is the closed loop's.
     """
     env = ros_env()
-    first, second = tmp_path / 'first', tmp_path / 'second'
 
-    def sim(bag, duration):
-        return subprocess.Popen(
-            [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1,
-             '--duration', duration, '--join-network', '--output', str(bag)],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    def sim(name, duration, *ros_args):
+        with open(tmp_path / f'{name}.out', 'w') as out, \
+                open(tmp_path / f'{name}.err', 'w') as err:
+            return subprocess.Popen(
+                [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1,
+                 '--duration', duration, '--join-network', '--output', str(tmp_path / name),
+                 *ros_args], env=env, stdout=out, stderr=err)
 
-    running = sim(first, '600')
-    try:
+    def said(name):
+        return tuple((tmp_path / f'{name}.{s}').read_text() for s in ('out', 'err'))
+
+    def wait_until(condition, what):
         deadline = time.monotonic() + WAIT
-        while recorded_bytes(first) < 100_000 and time.monotonic() < deadline:
-            time.sleep(0.1)  # the first sim's steps are on disk: it is under way
-        assert recorded_bytes(first) >= 100_000, f'the first sim made no steps in {WAIT} s'
-        results = wait_all({'second': sim(second, '0.3')}, 'the second sim')
-        running.send_signal(signal.SIGINT)
-        out, _ = running.communicate(timeout=WAIT)
+        while not condition() and first.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert condition(), f'{what}: exit {first.poll()}, %s' % (said('first'),)
+
+    # the first waits for the second to leave, longer than sim's start-up deadline
+    first = sim('first', '600', '--ros-args', '-p', 'peer_timeout:=60.0')
+    later = {}
+    try:
+        wait_until(lambda: 'sim: ' in said('first')[1], 'the first sim made its nodes')
+        later['second'] = wait_all({'second': sim('second', '0.3')}, 'the second')['second']
+        wait_until(lambda: recorded_bytes(tmp_path / 'first') >= 100_000, 'the first ran')
+        later['third'] = wait_all({'third': sim('third', '0.3')}, 'the third')['third']
+        first.send_signal(signal.SIGINT)
+        first.wait(timeout=WAIT)
     finally:
-        running.kill()
-    status, second_out, err = results['second']
-    assert status == 1, err
-    [fault] = [line for line in second_out.splitlines() if 'FAULT' in line]
-    assert ("before this graph's first step: another graph publishes on this graph's topics; "
-            'give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID' in fault
-            or 'another graph runs on this ROS domain under the same names' in fault
-            # the first graph's clock, past this run's last step, reached a node first
-            or "from outside the graph: another graph on this graph's topics" in fault), fault
-    assert running.returncode == 128 + signal.SIGINT and 'interrupted by SIGINT' in out, out
-    counts = message_counts(first)
+        first.kill()
+    for name, (status, *_) in later.items():
+        out, err = said(name)
+        assert status == 1, (name, out, err)
+        [fault] = [line for line in out.splitlines() if 'FAULT' in line]
+        assert ("before this graph's first step: another graph publishes on this graph's "
+                'topics; give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID'
+                in fault or 'another graph runs on this ROS domain under the same names' in fault
+                # the first graph's clock, past this run's last step, reached a node first
+                or "from outside the graph: another graph on this graph's topics" in fault), \
+            (name, fault)
+    out, err = said('first')
+    assert first.returncode == 128 + signal.SIGINT and 'interrupted by SIGINT' in out, \
+        f'exit {first.returncode}\nstdout:\n{out}\nstderr:\n{err}'
+    counts = message_counts(tmp_path / 'first')
     assert not [name for name in counts if name.endswith('/rejected')], counts
-    assert_equals_the_closed_loop(first, len(load_run(first).t))
+    assert_equals_the_closed_loop(tmp_path / 'first', len(load_run(tmp_path / 'first').t))
 
 
 # ---------------------------------------------------------------- node and recorder, in-process
@@ -251,6 +255,13 @@ def make_node(node_class, overrides=None):
     for publisher in node.graph_publishers:
         publisher.sends = ()  # no receivers: the test calls the callbacks
     return node, context
+
+
+def verdicts_due(node):
+    """Pass the deadline of every verdict the node defers (GraphNode.reject), then decide it."""
+    for topic, (error, _, other) in list(node._unsure.items()):
+        node._unsure[topic] = error, 0.0, other
+    node._check_unsure()
 
 
 @pytest.fixture
@@ -284,6 +295,7 @@ def test_each_node_rejects_a_message_for_another_step(graph_node):
     reference = graph_node(ReferenceNode)
     for ns in (0, PERIOD, 0):
         reference._on_clock(clock_message(ns))
+    verdicts_due(reference)  # no other publisher of the topic came
     assert reference.steps_answered == 2 and reference.rejected == 1
     assert reference.fault == (
         'reference: rejected message in lockstep: clock: a message stamped 0 s at step 2: for '
@@ -293,6 +305,7 @@ def test_each_node_rejects_a_message_for_another_step(graph_node):
     alpha = arrays[topics.FILTER_INPUT]
     command_filter._on_input(alpha.encode(np.array([0.5, -0.25]), stamp_ns=0))
     command_filter._on_input(alpha.encode(np.array([1.0, 2.0]), stamp_ns=3 * PERIOD))
+    verdicts_due(command_filter)
     assert command_filter.fault == (
         'command_filter: rejected message in lockstep: command_filter/input: a message stamped '
         '0.003 s ([1, 2]) at step 1: for step 3, ahead of step 1')
@@ -301,6 +314,7 @@ def test_each_node_rejects_a_message_for_another_step(graph_node):
     state = joints.encode(0, np.zeros(2), np.zeros(2), np.zeros(2))
     controller._on_joint_states(state)
     controller._on_joint_states(state)  # step 0's again, while its desired state is on its way
+    verdicts_due(controller)
     assert controller.fault == (
         'controller: rejected message in lockstep: joint_states: a message stamped 0 s ([0, 0]): '
         'for step 0, while none is awaited (a duplicate, or one from outside the graph)')
@@ -414,3 +428,90 @@ def test_the_in_process_bus_resolves_remaps_as_dds_does(tmp_path):
         assert not result.fault and result.steps == 200
     assert mcap_bytes(tmp_path / 'in_process' / 'bag') == mcap_bytes(tmp_path / 'dds' / 'bag')
     assert message_counts(tmp_path / 'dds' / 'bag')['/arm_js'] == 200
+
+
+def publishers(*names):
+    """Return what get_publishers_info_by_topic gives for nodes `names` ('' for unnamed)."""
+    from types import SimpleNamespace
+    return [SimpleNamespace(node_name=name or '_NODE_NAME_UNKNOWN_', node_namespace='/')
+            for name in names]
+
+
+@pytest.mark.parametrize('seen, fault', [
+    # a second plant named at last: another graph, counted
+    ([('plant', ''), ('plant', 'plant')], None),
+    # an unnamed one that left unnamed: another ROS process's, gone
+    ([('plant', ''), ('plant',)], None),
+    # named, and of another name: a probe or an injector
+    ([('plant', ''), ('injector', 'plant')], ' (publishers of /clock: /injector, /plant)'),
+    # none but the graph's own, until the verdict's deadline
+    ([('plant',), ('plant',)], ''),
+])
+def test_a_running_node_waits_to_name_a_rejected_messages_publisher(graph_node, seen, fault):
+    """
+    Reject a clock for an answered step while its sender's node is not yet named.
+
+    rmw_dds_common names a remote node after its endpoints: the verdict waits for the name
+    (GraphNode.reject), and the run goes on unless the sender is no node of the graph's name.
+    """
+    from arm_ftc.nodes.reference import ReferenceNode
+    reference = graph_node(ReferenceNode)
+    shown = iter(seen)
+    reference.get_publishers_info_by_topic = lambda name: publishers(*next(shown))
+    reference._on_clock(clock_message(0))
+    reference._on_clock(clock_message(0))  # a duplicate: whose?
+    assert (reference.rejected, reference.fault, list(reference._unsure)) == (
+        1, None, [topics.CLOCK])
+    if fault == '':
+        verdicts_due(reference)
+    else:
+        reference._check_unsure()
+    assert reference._unsure == {}
+    assert reference.fault == (None if fault is None else (
+        'reference: rejected message in lockstep: clock: a message stamped 0 s at step 1: for '
+        'step 0, which had its message already (a duplicate, or one from outside the graph)'
+        + fault))
+
+
+def test_a_message_dds_refuses_is_sent_again(graph_node):
+    """A reader that takes nothing fills a KEEP_ALL writer's history; the step waits for it."""
+    from arm_ftc.nodes.rclpy_private import RCLError
+    from arm_ftc.nodes.reference import ReferenceNode
+    publisher = graph_node(ReferenceNode).graph_publishers[0]
+    tries, tapped = [], []
+
+    def refused_twice(data):
+        tries.append(data)
+        if len(tries) < 3:
+            raise RCLError('cannot publish data')
+    publisher.sends = (refused_twice, tapped.append)
+    publisher.publish(b'step')
+    assert (tries, tapped, publisher.node.fault) == ([b'step'] * 3, [b'step'], None)
+
+
+def test_a_stopped_recorder_only_counts_strangers_and_drains_at_once(graph_node, tmp_path):
+    """
+    Give a recorder another graph's clocks before and after it was stopped before step 0.
+
+    Before, it keeps the message apart in its bag; after, it only counts them, and its drain
+    ends after one quiet spin however many keep coming.
+    """
+    from arm_ftc.nodes.recorder import RecorderNode
+    from arm_ftc.nodes.spinning import drain
+    recorder = graph_node(RecorderNode, {'recorder.output': str(tmp_path / 'bag')})
+    clock = recorder.intake[topics.CLOCK]
+    clock(clock_message(7 * PERIOD))
+    recorder.stop('recorder: refused')
+    taken = recorder.progress()
+
+    class Flood:  # a spin delivers one more of another graph's clocks
+        spins = 0
+
+        def spin_until_future_complete(self, future, timeout_sec=None):
+            self.spins += 1
+            clock(clock_message((8 + self.spins) * PERIOD))
+    flood = Flood()
+    drain(flood, recorder, quiet=0.01)
+    assert (flood.spins, recorder.rejected, recorder.progress()) == (1, 2, taken)
+    recorder.finish()
+    assert message_counts(tmp_path / 'bag')['/clock/rejected'] == 1

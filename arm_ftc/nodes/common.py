@@ -538,6 +538,7 @@ class GraphNode(Node):
                 del self._unsure[topic]
                 self._strangers(error, topic, nodes)
             elif verdict == 'foreign' or now > deadline:
+                self._unsure.clear()  # the run is over: what else comes is only counted
                 self._stop_rejected(error, topic, nodes)
             else:
                 self._unsure[topic] = (error, deadline, seen_other)

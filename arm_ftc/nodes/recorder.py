@@ -265,8 +265,17 @@ class RecorderNode(GraphNode):
             self.tf_static = []
 
     def _keep_apart(self, name, data, reason):
-        """Record a message that is no step's on '<name>/rejected', and count it."""
+        """
+        Record a message that is no step's on '<name>/rejected', and count it.
+
+        Once the recorder's run is over (its last step, a fault, a refusal before step 0) such
+        a message is only counted: it belongs to no step the bag can still get, and another
+        graph's traffic, thousands a second, must not keep a stopped recorder busy writing and
+        warning while it drains and leaves.
+        """
         self.rejected += 1
+        if self.done:
+            return
         if self.debug:
             self.get_logger().debug(f'kept apart {self.rejected} on {name}{REJECTED} '
                                     f'({len(data)} bytes): {reason}')
