@@ -99,6 +99,7 @@ class GraphNode(Node):
         self._strangers_said = False  # warned once of another graph on the topics
         self._unsure = {}  # topic: (first rejected error, deadline, extra publisher seen)
         self._unsure_timer = None
+        self._strangers_on = set()  # topics another graph was seen publishing on
         self.done_callbacks = []
         self.steps_answered = 0
         self.expecting = None
@@ -487,8 +488,10 @@ class GraphNode(Node):
         if topic is None or self.bus is not None:
             self.stop(f'{self.get_name()}: rejected message in lockstep: {error}')
             return
-        if topic in self._unsure:
-            return  # a verdict on this topic's publishers is pending: counted
+        if topic in self._unsure or topic in self._strangers_on:
+            # a verdict on this topic's publishers is pending, or another graph was seen on it,
+            # whose messages in flight may come after it left: counted
+            return
         verdict, nodes = self.publisher_verdict(topic)
         if self.started_at is None or verdict == 'foreign':
             self._stop_rejected(error, topic, nodes)
@@ -548,13 +551,16 @@ class GraphNode(Node):
 
     def _strangers(self, error, topic, nodes):
         """Say once that another graph publishes on the topics: its messages are only counted."""
+        self._strangers_on.add(topic)
         if not self._strangers_said:
             self._strangers_said = True
             own = f"{self.get_namespace().rstrip('/')}/{topic.publisher}"
+            count = nodes.count(own)
+            who = (f'{count} nodes named {own}' if count > 1 else
+                   'a node that left before it was named')
             self.get_logger().warning(
-                f'another graph publishes on {self.resolved(topic)} ({nodes.count(own)} nodes '
-                f'named {own}): its messages are rejected and counted, this run goes on; '
-                f'first: {error}')
+                f'another graph publishes on {self.resolved(topic)} ({who}): its messages are '
+                f'rejected and counted, this run goes on; first: {error}')
 
     def _stop_rejected(self, error, topic, nodes):
         """Stop the run for a rejected message, naming the topic's publishers if several."""
@@ -632,6 +638,8 @@ class GraphPublisher:
         yet left. The message is then in no reader's hands, not even this graph's, so it is
         sent again (the step waits) until that reader takes or leaves.
         """
+        if self.node.fault is not None:
+            return  # the run is over: no step waits for this message
         send = self.sends[0]
         timeout = self.node.config['peer_timeout']
         deadline = time.monotonic() + timeout
