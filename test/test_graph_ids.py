@@ -113,13 +113,15 @@ def test_a_remapped_graph_and_a_namespaced_one_over_processes_on_one_domain(tmp_
     counts = message_counts(tmp_path / 'remapped' / 'bag')
     assert counts['/arm_js'] == counts['/arm1/clock'] == 300
     assert '/joint_states' not in counts and '/clock' not in counts
-    assert message_counts(tmp_path / 'arm2' / 'bag') == {f'/arm2/{t.name}': 300 for t in topics.TOPICS}
+    assert message_counts(tmp_path / 'arm2' / 'bag') == {
+        f'/arm2/{t.name}': 300 for t in topics.TOPICS}
     for name in ('remapped', 'arm2'):
         assert_equals_the_closed_loop(tmp_path / name / 'bag', 300)
     from arm_ftc.runner import run_graph
     run_graph(EXAMPLE1, {'duration': 0.3, 'peer_timeout': 20.0}, output=tmp_path / 'one' / 'bag',
               ros_args=remaps)
-    assert mcap_bytes(tmp_path / 'one' / 'bag') == mcap_bytes(tmp_path / 'remapped' / 'bag')
+    one_process = mcap_bytes(tmp_path / 'one' / 'bag')
+    assert one_process == mcap_bytes(tmp_path / 'remapped' / 'bag')
 
 
 INJECTOR = """
@@ -217,14 +219,22 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
     later = {}
     try:
         wait_until(lambda: 'sim: ' in said('first')[1], 'the first sim made its nodes')
-        later['second'] = wait_all({'second': sim('second', '0.3')}, 'the second')['second']
-        wait_until(lambda: recorded_bytes(tmp_path / 'first') >= 100_000, 'the first ran')
-        later['third'] = wait_all({'third': sim('third', '0.3')}, 'the third')['third']
+        for name in ('second', 'third'):
+            if name == 'third':
+                wait_until(lambda: recorded_bytes(tmp_path / 'first') >= 100_000, 'the first ran')
+            process = sim(name, '0.3')
+            try:
+                later[name] = process.wait(timeout=WAIT)
+            except subprocess.TimeoutExpired:
+                pytest.fail(f'the {name} sim did not exit in {WAIT} s: %s; the first: %s'
+                            % (said(name), said('first')))
+            finally:
+                process.kill()
         first.send_signal(signal.SIGINT)
         first.wait(timeout=WAIT)
     finally:
         first.kill()
-    for name, (status, *_) in later.items():
+    for name, status in later.items():
         out, err = said(name)
         assert status == 1, (name, out, err)
         [fault] = [line for line in out.splitlines() if 'FAULT' in line]
@@ -515,3 +525,37 @@ def test_a_stopped_recorder_only_counts_strangers_and_drains_at_once(graph_node,
     assert (flood.spins, recorder.rejected, recorder.progress()) == (1, 2, taken)
     recorder.finish()
     assert message_counts(tmp_path / 'bag')['/clock/rejected'] == 1
+
+
+def test_a_waiting_plant_lets_a_later_graph_refuse_and_then_starts(graph_node):
+    """
+    Show a plant that waits for its peers another graph under its names: at once, or later.
+
+    There at its first look, the other graph came first: the plant refuses. Coming after
+    FIRST_LOOK, it came later and refuses on its side: the plant waits until it has left, then
+    starts (as two sims started a second apart).
+    """
+    from arm_ftc.nodes.plant import FIRST_LOOK, PlantNode
+    other = ('2 nodes named /plant publish /clock: another graph runs on this ROS domain under '
+             'the same names; give each graph its own namespace (-r __ns:=/arm2) or '
+             'ROS_DOMAIN_ID')
+    for later in (False, True):
+        plant = graph_node(PlantNode)
+        plant.settle = 0.0
+        plant.start = lambda: setattr(plant, 'started', True)
+        missing = [['/joint_states (subscriber controller missing, 1 of 2)']]
+        plant.missing_peers = lambda: missing[0]
+        shown = iter(['', other, other, ''] if later else [other])
+        plant.other_graph = lambda: next(shown)
+        if later:
+            plant._gather_peers(0.0)  # its first look: alone, a peer still to come
+            plant._first_look -= 2 * FIRST_LOOK
+            missing[0] = []
+            for _ in range(2):
+                plant._gather_peers(0.0)
+                assert (plant.fault, plant.started) == (None, False)
+            plant._gather_peers(0.0)  # it has left
+            assert (plant.fault, plant.started) == (None, True)
+        else:
+            plant._gather_peers(0.0)
+            assert plant.fault == f'plant: {other}' and not plant.started
