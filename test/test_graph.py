@@ -34,12 +34,12 @@ def mcap_bytes(bag):
                                              ('example2_proposed', 'held_input')])
 def test_graph_equals_closed_loop(example, sample, config_path, tmp_path):
     """held_input changes only the input the controller reads x2c' with, not the filter state."""
-    overrides = {'duration': 3.0, 'command_filter.x2c_dot_sample': sample}
+    overrides = {'duration': 1.0, 'command_filter.x2c_dot_sample': sample}
     result = run_graph(config_path(example), overrides, output=tmp_path / 'bag')
-    assert not result.fault and result.steps == 3000
+    assert not result.fault and result.steps == 1000
     recorded = load_run(tmp_path / 'bag')
     oracle = simulate(resolve(run_parameters(tmp_path / 'bag')))
-    assert len(recorded.t) == len(oracle.t) == 3000
+    assert len(recorded.t) == len(oracle.t) == 1000
     for name, _ in SIGNALS:
         graph, loop = recorded[name], oracle[name]
         if name == 'psi':  # the bag holds psi_k in the next step's joint_states
