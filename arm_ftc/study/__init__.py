@@ -97,10 +97,10 @@ def load_study(path, *, duration=None):
     return load(path, duration=duration)
 
 
-def expand(study):
-    """Return every run of a study as a RunSpec, in run-index order (see `spec.expand`)."""
+def expand(study, only=None):
+    """Return every run of a study (or those `only` names) as RunSpecs (see `spec.expand`)."""
     from arm_ftc.study.spec import expand as expand_
-    return expand_(study)
+    return expand_(study, only)
 
 
 def run_study(study, out=None, **options):

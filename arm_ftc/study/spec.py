@@ -504,23 +504,28 @@ def run_key(params_yaml, band, start):
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def expand(study):
+def expand(study, only=None):
     """
-    Return every run of the study as a RunSpec, in run-index order.
+    Return every run of the study as a RunSpec, in run-index order; with `only`, those indices.
 
     The order is each point, each controller (controllers vary fastest). Invalid parameter sets
-    come back with .error set, not raised.
+    come back with .error set, not raised. `only` (run indices) makes just those runs, a sample
+    of a large study, without resolving the parameters of the others.
     """
     base = load_parameter_file(study.base)
-    runs = []
+    only = None if only is None else set(only)
+    runs, index = [], -1
     for point in points(study):
         for controller, (inherited, overrides) in study.controllers.items():
+            index += 1
+            if only is not None and index not in only:
+                continue
             given = dict(base)
             for layer in (inherited, overrides, study.fixed, point):
                 given.update(layer)
             if study.duration is not None:
                 given['duration'] = study.duration
-            spec = RunSpec(index=len(runs), controller=controller, point=dict(point), given={})
+            spec = RunSpec(index=index, controller=controller, point=dict(point), given={})
             try:
                 error = given.pop(MODEL_ERROR, None)
                 model = make_run_model(given)
