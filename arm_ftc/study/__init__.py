@@ -64,7 +64,11 @@ error, invalid) and `reason`; the study goes on.
 
 **Resume.** Each finished run is stored at once in OUT/runs/NNNN.json (beside NNNN.yaml, its
 full parameter file). Started again with the same OUT, a study does only the runs not stored
-yet (or whose parameters changed); `--retry-failed` redoes the failed ones too.
+yet; `--retry-failed` redoes the failed ones too. The table must be the one an uninterrupted
+study writes: an OUT whose runs were made by an edited study file, or with another `--duration`,
+by a graph engine instead of a batch engine (or the reverse) or with another `--batch-size`
+(OUT/options.json), is refused in one line naming what changed, unless `--restart` deletes
+them first. --workers, --address, --check, --keep-bags and --timeout change no stored row.
 
 **Engines** (`engine`): `local` is a concurrent.futures.ProcessPoolExecutor ('spawn' context,
 os.cpu_count() workers by default). `dask` runs the same tasks on Dask distributed: on the

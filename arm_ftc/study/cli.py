@@ -36,8 +36,9 @@ def add_study_parser(subparsers):
                        help='wall seconds a run may take before it is killed '
                             "(default: the study's, else none)")
     study.add_argument('--restart', action='store_true',
-                       help="start over: delete OUT's runs of an earlier version of the study "
-                            '(refused without it)')
+                       help="start over: delete OUT's runs of an earlier version of the study, "
+                            'or made with another --duration, engine kind (graph or batch) or '
+                            '--batch-size (refused without it)')
     study.add_argument('--retry-failed', action='store_true',
                        help='redo stored runs that faulted, timed out or failed, instead of '
                             'keeping them')

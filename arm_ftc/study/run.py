@@ -13,8 +13,10 @@ Output folder (OUT):
 
 A run's JSON is written (atomically) as soon as it finishes, so an interrupted study keeps its
 finished runs; started again with the same OUT it does only the others. A stored run counts as
-done when its key -- a hash of the run's resolved parameters and the metric options -- matches,
-so a changed study or a changed --duration redoes exactly the runs it changed.
+done when its key -- a hash of the run's resolved parameters and the metric options -- matches.
+A resume must end with the table one uninterrupted study would have written, so an OUT whose
+runs were made by an edited study file or with other run options (`run_options`, kept in
+OUT/options.json) is refused, unless `restart` deletes them first (`check_out`).
 """
 from concurrent.futures import FIRST_COMPLETED, wait
 import csv
@@ -140,19 +142,72 @@ def default_out(study):
 
 
 OWNED = ('runs', 'results.csv', 'timings.csv', 'report.md', 'figures', 'bags', 'study.yaml',
-         'check.csv', 'summary.csv')
+         'check.csv', 'summary.csv', 'options.json')
 
 
-def check_out(out, study, restart=False):
+def run_options(study, engine, batch_size):
+    """
+    Return the options of the command line that change what a run computes (OUT/options.json).
+
+    `--duration` changes every run's parameters. The batch engines' rows differ from the graphs'
+    in the last bits and depend on the batch size (`batch`), so a table of both is neither
+    study's. The other options change where, how fast or which runs are made, never a stored
+    row: --workers, --address, local or dask (the graphs' rows are the same to the bit), batch
+    or dask-batch (the same batches), --check, --keep-bags, --retry-failed, and --timeout: a run
+    it cuts is a `timeout` row naming it, which --retry-failed redoes with a longer one.
+    """
+    from arm_ftc.study.engine import BATCH_ENGINES
+    if engine not in BATCH_ENGINES:
+        return {'duration': study.duration, 'engine': 'graph', 'batch_size': None}
+    from arm_ftc.study.batch import DEFAULT_BATCH_SIZE
+    return {'duration': study.duration, 'engine': 'batch',
+            'batch_size': DEFAULT_BATCH_SIZE if batch_size is None else batch_size}
+
+
+def _made_with(options):
+    """Describe in a user's words the options that made a study's runs, one per changed one."""
+    duration = options.get('duration')
+    if options.get('engine') == 'batch':
+        engine = f"--engine batch or dask-batch, --batch-size {options.get('batch_size')}"
+    else:
+        engine = 'a graph engine (--engine local or dask)'
+    return {'duration': f'--duration {duration:.12g}' if isinstance(duration, (int, float))
+            else "the study's own duration",
+            'engine': engine}
+
+
+def _changed_options(out, options):
+    """
+    Return 'made with X, not Y' for each run option that differs from the runs stored in `out`.
+
+    Nothing when `out` stores no finished run yet, or no record of its options (a folder of a
+    version before the record: its runs are taken as they are).
+    """
+    if options is None or not any((out / 'runs').glob('*.json')):
+        return []
+    recorded = table.load_row(out / 'options.json')
+    if not isinstance(recorded, dict):
+        return []
+    before, now = _made_with(recorded), _made_with(options)
+    changed = []
+    if recorded.get('duration') != options['duration']:
+        changed.append('duration')
+    if (recorded.get('engine'), recorded.get('batch_size')) != (options['engine'],
+                                                                options['batch_size']):
+        changed.append('engine')
+    return [f'made with {before[name]}, not {now[name]}' for name in changed]
+
+
+def check_out(out, study, restart=False, options=None):
     """
     Refuse an output folder that holds another study's results, or an earlier version's.
 
     OUT/study.yaml is the study file its runs were made with. Another study (another name) is
     refused; the same study edited since is refused too, since its runs' numbers no longer name
-    the same runs, unless `restart`: then what the study wrote there (OWNED) is deleted first.
-    A folder with a study's results but no study.yaml is refused.
+    the same runs, and so is the same study given other run `options` (`run_options`) than its
+    stored runs were made with, unless `restart`: then what the study wrote there (OWNED) is
+    deleted first. A folder with a study's results but no study.yaml is refused.
     """
-    import shutil
     import yaml
     recorded = out / 'study.yaml'
     if not recorded.is_file():
@@ -162,6 +217,12 @@ def check_out(out, study, restart=False):
         return
     text = recorded.read_text(encoding='utf-8', errors='replace')
     if text == study.text:
+        changed = _changed_options(out, options)
+        if changed and not restart:
+            raise StudyError(f"{out} holds runs of study {study.name!r} {'; '.join(changed)}: "
+                             'give --restart to delete them and start over, or another --out')
+        if changed:
+            _delete_owned(out)
         return
     try:
         name = (yaml.safe_load(text) or {}).get('name')
@@ -174,6 +235,12 @@ def check_out(out, study, restart=False):
         raise StudyError(f'{out} holds the runs of another version of study {study.name!r} '
                          f'({recorded} differs from {study.path}): give --restart to delete '
                          'them and start over, or another --out')
+    _delete_owned(out)
+
+
+def _delete_owned(out):
+    """Delete what a study writes in `out` (OWNED), nothing else."""
+    import shutil
     for name in OWNED:
         path = out / name
         if path.is_dir() and not path.is_symlink():
@@ -190,7 +257,8 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
 
     `timeout` (wall s per run) overrides the study's; `duration` every run's duration.
     `retry_failed` redoes stored runs whose status is not ok. `progress`: a stream or None.
-    `restart` deletes the runs of an earlier version of the study in `out` (check_out).
+    `restart` deletes the runs in `out` of an earlier version of the study, or made with other
+    run options (`run_options`: duration, graph or batch engine, batch size; check_out).
     With a batch engine ('batch', 'dask-batch'): at most `batch_size` runs per batch
     (batch.DEFAULT_BATCH_SIZE), and `check` runs (CHECK_RUNS) also run as graphs and compared.
     """
@@ -201,10 +269,12 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
         study = load_study(study.path, duration=duration)
     timeout = timeout if timeout is not None else study.timeout
     out = Path(out) if out is not None else default_out(study)
-    check_out(out, study, restart)
+    options = run_options(study, engine, batch_size)
+    check_out(out, study, restart, options)
     runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
     (out / 'study.yaml').write_text(study.text)
+    table.write_json_atomic(out / 'options.json', options)
     specs = expand(study)
     total = len(specs)
     varied = study.columns
