@@ -1,13 +1,20 @@
 """Parameter studies (`arm_ftc.study`): study files, expansion, engines, failures, resume."""
 import argparse
+from concurrent.futures import Future
+import copy
 import csv
 import json
 import math
+import os
+from pathlib import Path
+import shutil
+import sys
 
 from arm_ftc.core.models import make_model
-from arm_ftc.parameters import from_parameter_file, load_config, resolve
+from arm_ftc.parameters import flatten, from_parameter_file, load_config, resolve
 from arm_ftc.study import add_study_parser, cmd_study, expand, load_study, run_study
-from arm_ftc.study.spec import StudyError
+from arm_ftc.study.execute import execute, run_task
+from arm_ftc.study.spec import points, StudyError
 from conftest import CONFIG
 import numpy as np
 import pytest
@@ -46,12 +53,64 @@ def test_every_shipped_study_is_listed():
     assert sorted(p.stem for p in STUDIES.glob('*.yaml')) == sorted(EXPECTED_RUNS)
 
 
+def sample_of(study):
+    """Return the runs of the first, middle and last points of a study, every controller's."""
+    width = len(study.controllers)
+    last = len(points(study)) - 1
+    return sorted({p * width + c for p in (0, last // 2, last) for c in range(width)})
+
+
 @pytest.mark.parametrize('name', sorted(EXPECTED_RUNS))
 def test_shipped_study_parses_and_expands(name):
+    """
+    Every shipped study: its run count, its axes' values, and a sample of its runs resolved.
+
+    The runs of the first, middle and last points are resolved and checked; every run is in
+    test_every_run_of_every_shipped_study (slow).
+    """
+    study = load_study(STUDIES / f'{name}.yaml')
+    every = points(study)
+    assert len(every) * len(study.controllers) == EXPECTED_RUNS[name]
+    only = sample_of(study)
+    runs = expand(study, only)
+    assert [r.index for r in runs] == only
+    check_shipped_runs(name, study, runs)
+    if name.startswith('backlash'):
+        rights = sorted({p['plant.backlash.right'] for p in every})
+        assert rights[0] == 0.01 and rights[-1] == 4.0  # Sr > 0 per the schema: 0.01, not 0
+        assert all(p['plant.backlash.left'] == -p['plant.backlash.right'] for p in every)
+    if name.startswith('model_error'):
+        errors = [p['model_error'] for p in every]
+        assert errors[0] == -0.5 and errors[-1] == 0.5 and 0.0 in errors
+    if name.startswith('mujoco'):
+        joint = name.split('_')[1]  # damping, frictionloss, armature
+        assert {p[f'plant.mujoco.{joint}'] for p in every} >= {0.0}
+        assert all(p[f'plant.mujoco.{joint}'] >= 0.0 for p in every)
+    if name.startswith('control_period'):
+        assert sorted({p['control_period'] for p in every}) == [
+                      0.00025, 0.0005, 0.001, 0.002, 0.004]
+    if name == 'monte_carlo_example1':  # every draw in its range
+        for point in every:
+            assert 0.1 <= point['plant.backlash.right'] <= 2.0
+            # a tie's value is rounded to 12 digits, to read as typed
+            assert point['plant.backlash.left'] == pytest.approx(-point['plant.backlash.right'],
+                                                                 rel=1e-11)
+            assert len(point['model_error']) == 3
+            assert all(-0.5 <= e <= 0.5 for e in point['model_error'])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(EXPECTED_RUNS))
+def test_every_run_of_every_shipped_study(name):
+    """The full sweep of the sample above: every run of every shipped study resolved."""
     study = load_study(STUDIES / f'{name}.yaml')
     runs = expand(study)
-    assert len(runs) == EXPECTED_RUNS[name]
-    assert [r.index for r in runs] == list(range(len(runs)))
+    assert [r.index for r in runs] == list(range(EXPECTED_RUNS[name]))
+    check_shipped_runs(name, study, runs)
+
+
+def check_shipped_runs(name, study, runs):
+    """Check the resolved parameter files of `runs` of the shipped study `name`."""
     assert not [r.error for r in runs if r.error]
     example = 'example1' if name.endswith('example1') else 'example2'
     # Example 2's step-size study compares with case III, the baseline that beats the proposed
@@ -60,52 +119,46 @@ def test_shipped_study_parses_and_expands(name):
     # The MuJoCo plant's studies compare with case III too, the best baseline of Example 1.
     cases = {case, 'baseline_case3'} if name.startswith('mujoco') else {case}
     assert set(study.controllers) == {'proposed', *cases}
+    assert {r.controller for r in runs} == set(study.controllers)
     baselines = {c: load_config(CONFIG / f'{example}_{c}.yaml') for c in cases}
-    for run in runs:
-        config = resolve(yaml_to_given(run.params_yaml))
-        assert config['duration'] == 20.0  # the paper's
+    assert yaml_to_given(runs[0].params_yaml) == from_parameter_file(runs[0].params_yaml)
+    # a run's file holds its resolved parameters: read back, not resolved again
+    files = [{k: np.asarray(v) if isinstance(v, list) else v
+              for k, v in yaml_to_given(run.params_yaml).items()} for run in runs]
+    for run, values in zip(runs, files):
+        assert values['duration'] == 20.0  # the paper's
         if run.controller in cases:  # exactly the paper's gains of that baseline case
             for gain in ('k1', 'k2', 'phi1', 'phi2', 'kappa1'):
-                assert config[f'controller.{gain}'] == baselines[run.controller][
-                    f'controller.{gain}']
+                np.testing.assert_array_equal(values[f'controller.{gain}'],
+                                              baselines[run.controller][f'controller.{gain}'])
         else:
-            assert config['controller.phi1'] > 0
+            assert np.all(values['controller.phi1'] > 0)
+        for varied, value in run.point.items():  # each varied value in the run's file
+            if varied == 'model_error':
+                theta = make_model(values['model']).theta
+                np.testing.assert_allclose(values['controller.initial_estimate'],
+                                           (1 + np.asarray(value)) * theta, rtol=1e-15)
+            else:
+                assert np.all(values[varied] == value), varied
     if name.startswith('backlash'):
-        rights = sorted({r.point['plant.backlash.right'] for r in runs})
-        assert rights[0] == 0.01 and rights[-1] == 4.0  # Sr > 0 per the schema: 0.01, not 0
-        for run in runs:
-            config = resolve(yaml_to_given(run.params_yaml))
-            np.testing.assert_array_equal(config['plant.backlash.left'],
-                                          -config['plant.backlash.right'])
-            assert np.all(config['plant.backlash.right'] == run.point['plant.backlash.right'])
-    if name.startswith('model_error'):
-        errors = [r.point['model_error'] for r in runs[::2]]
-        assert errors[0] == -0.5 and errors[-1] == 0.5 and 0.0 in errors
-        theta = make_model('two_link' if example == 'example1' else 'puma560').theta
-        for run in runs:
-            config = resolve(yaml_to_given(run.params_yaml))
-            np.testing.assert_allclose(config['controller.initial_estimate'],
-                                       (1 + run.point['model_error']) * theta, rtol=1e-15)
+        for values in files:
+            np.testing.assert_array_equal(values['plant.backlash.left'],
+                                          -values['plant.backlash.right'])
     if name.startswith('mujoco'):
-        joint = name.split('_')[1]  # damping, frictionloss, armature
-        assert {r.point[f'plant.mujoco.{joint}'] for r in runs} >= {0.0}
-        for run in runs:
-            config = resolve(yaml_to_given(run.params_yaml))
-            assert config['plant.engine'] == 'mujoco'
-            assert np.all(config[f'plant.mujoco.{joint}'] == run.point[f'plant.mujoco.{joint}'])
-    if name.startswith('control_period'):
-        assert sorted({r.point['control_period'] for r in runs}) == [
-                      0.00025, 0.0005, 0.001, 0.002, 0.004]
+        assert all(values['plant.engine'] == 'mujoco' for values in files)
 
 
 def yaml_to_given(text):
-    return from_parameter_file(text)
+    """Read a run's parameter file as `from_parameter_file` does, with libyaml's parser."""
+    loaded = yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))
+    return dict(flatten(loaded['/**']['ros__parameters']))
 
 
 def test_duration_override_applies_to_every_run():
-    runs = expand(load_study(STUDIES / 'backlash_example1.yaml', duration=0.5))
+    runs = expand(load_study(STUDIES / 'control_period_example1.yaml', duration=0.5))
+    assert len(runs) == 10
     assert {resolve(yaml_to_given(r.params_yaml))['duration'] for r in runs} == {0.5}
-    full = expand(load_study(STUDIES / 'backlash_example1.yaml'))
+    full = expand(load_study(STUDIES / 'control_period_example1.yaml'), only=[0])
     assert runs[0].key != full[0].key  # a stored 20 s run is not taken for a 0.5 s one
 
 
@@ -123,8 +176,9 @@ def test_grid_ties_broadcast_and_controllers(tmp_path):
                  'command_filter': {'discretisation': {'values': ['explicit', 'implicit']}},
                  'plant.substeps': {'values': [1.0, 2.0]}},
     })
-    runs = expand(load_study(path))
-    assert len(runs) == 3 * 2 * 2 * 3
+    study = load_study(path)
+    assert len(points(study)) * len(study.controllers) == 3 * 2 * 2 * 3
+    runs = expand(study, only=range(4))
     first = runs[0]
     assert first.point == {'plant.backlash.right': 0.5, 'plant.backlash.left': -0.9,
                            'command_filter.discretisation': 'explicit', 'plant.substeps': 1.0}
@@ -150,16 +204,16 @@ def test_random_draws_are_seeded(tmp_path):
                      'model_error': {'normal': [0.0, 0.1]},
                      'control_period': {'values': [0.001, 0.002]}},
             'random': {'samples': 4, 'seed': seed}})
-        return expand(load_study(path))
+        return points(load_study(path))  # the points of the runs, in run order (one controller)
     first, again, other = draws(7), draws(7), draws(8)
     assert len(first) == 2 * 4
-    assert [r.point for r in first] == [r.point for r in again]
-    assert [r.point for r in first] != [r.point for r in other]
+    assert first == again
+    assert first != other
     # the same draws per grid point
-    assert first[0].point['command_filter.r1'] == first[4].point['command_filter.r1']
-    for run in first:
-        assert all(20.0 <= v <= 40.0 for v in run.point['command_filter.r1'])
-        assert run.point['command_filter.r2'] == run.point['command_filter.r1']
+    assert first[0]['command_filter.r1'] == first[4]['command_filter.r1']
+    for point in first:
+        assert all(20.0 <= v <= 40.0 for v in point['command_filter.r1'])
+        assert point['command_filter.r2'] == point['command_filter.r1']
 
 
 def test_model_error_sets_the_initial_estimate_from_the_true_theta(tmp_path):
@@ -200,51 +254,203 @@ def test_base_is_found_relative_to_the_study_file(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------------------ running
-def small_study(folder):
-    return write_study(folder, 'small', {
-        'name': 'small',
+BASELINE = {'controller.phi1': 0.0, 'controller.phi2': 0.0, 'controller.kappa1': 0.0}
+
+
+def tiny_study(folder):
+    """Two runs of 0.2 s: both controllers at one random backlash, Sl = -Sr."""
+    return write_study(folder, 'tiny', {
+        'name': 'tiny',
         'base': str(CONFIG / 'example1_proposed.yaml'),
-        'controllers': {'proposed': {},
-                        'baseline_case1': {'controller.phi1': 0.0, 'controller.phi2': 0.0,
-                                           'controller.kappa1': 0.0}},
-        'vary': {'plant.backlash.right': {'values': [0.5, 2.0]},
+        'controllers': {'proposed': {}, 'baseline_case1': BASELINE},
+        'vary': {'plant.backlash.right': {'uniform': [0.5, 2.0]},
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
-        'set': {'duration': 0.3},
-        'metrics': {'start': 0.2},
+        'random': {'samples': 1, 'seed': 3},
+        'set': {'duration': 0.2},
+        'metrics': {'start': 0.1},
     })
 
 
 def test_engines_and_worker_counts_give_identical_tables(tmp_path):
-    """One local worker, its runs in order, and two Dask workers write the same table."""
-    path = small_study(tmp_path)
-    outcomes = {
-        'local1': run_study(path, tmp_path / 'local1', engine='local', workers=1, progress=None,
-                            keep_bags=True),
-        'dask': run_study(path, tmp_path / 'dask', engine='dask', workers=2, progress=None),
-    }
-    tables = {name: (outcome.out / 'results.csv').read_bytes()
-              for name, outcome in outcomes.items()}
+    """
+    One local worker, its runs in order, and Dask write the same table, to the byte.
+
+    The batch engine's table is theirs within 1e-9 (the same columns), and the same on one local
+    worker and on two of Dask's, whatever order its batches end in (its check of a sample
+    against graphs is the next test's).
+    Dask's workers here are two threads of a LocalCluster given by its address
+    (a graph's run is a process of its own either way; the LocalCluster `--engine dask` starts
+    without an address is test_dask_without_an_address_starts_a_local_cluster's).
+    """
+    from distributed import LocalCluster
+    path = tiny_study(tmp_path)
+    local = run_study(path, tmp_path / 'local1', engine='local', workers=1, progress=None,
+                      keep_bags=True, report=False)
+    batch = run_study(path, tmp_path / 'batch', engine='batch', workers=1, check=0,
+                      batch_size=1, progress=None)
+    # Dask makes run 1 again, in a copy of local1's OUT that lost it: a resume on another
+    # graph engine, which must give the same row, to the byte
+    shutil.copytree(tmp_path / 'local1', tmp_path / 'dask', ignore=shutil.ignore_patterns('bags'))
+    for stale in ('runs/0001.json', 'runs/0001.yaml', 'results.csv'):
+        (tmp_path / 'dask' / stale).unlink()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        dask = run_study(path, tmp_path / 'dask', engine='dask',
+                         address=cluster.scheduler_address, progress=None, report=False)
+        dask_batch = run_study(path, tmp_path / 'dask-batch', engine='dask-batch',
+                               address=cluster.scheduler_address, check=0, batch_size=1,
+                               progress=None, report=False)
+    tables = {name: (outcome.out / 'results.csv').read_bytes() for name, outcome in
+              {'local1': local, 'dask': dask, 'batch': batch, 'dask-batch': dask_batch}.items()}
+    for outcome in (local, batch, dask_batch):
+        assert outcome.executed == 2 and outcome.counts == {'ok': 2} and not outcome.interrupted
+    assert (dask.executed, dask.reused, dask.counts) == (1, 1, {'ok': 2})
+    assert '2 worker threads' in dask.engine
+
+    # the graph engines: the same table to the byte
     assert tables['local1'] == tables['dask']
-    for outcome in outcomes.values():
-        assert outcome.executed == 4 and outcome.counts == {'ok': 4} and not outcome.interrupted
     rows = read_table(tmp_path / 'local1' / 'results.csv')
-    assert [int(r['run']) for r in rows] == [0, 1, 2, 3]
+    assert [int(r['run']) for r in rows] == [0, 1]
     assert not WALL_CLOCK_COLUMNS & set(rows[0])
-    assert [r['controller'] for r in rows] == ['proposed', 'baseline_case1'] * 2
+    assert [r['controller'] for r in rows] == ['proposed', 'baseline_case1']
     for row in rows:
         assert row['status'] == 'ok' and row['reason'] == ''
-        assert float(row['plant.backlash.left']) == -float(row['plant.backlash.right'])
-        assert int(row['steps']) == 300 and math.isfinite(float(row['steady_rms']))
+        right = float(row['plant.backlash.right'])
+        assert 0.5 <= right <= 2.0 and row['plant.backlash.right'] == rows[0][
+            'plant.backlash.right']  # one draw, both controllers
+        # a tie's value is rounded to 12 digits, to read as typed
+        assert float(row['plant.backlash.left']) == pytest.approx(-right, rel=1e-11)
+        assert int(row['steps']) == 200 and math.isfinite(float(row['steady_rms']))
         config = run_parameters(tmp_path / 'local1', row)
-        assert config['plant.backlash.right'].tolist() == [float(row['plant.backlash.right'])] * 2
+        assert config['plant.backlash.right'].tolist() == [right] * 2
     # the baseline's peak torque differs from the proposed one's: the controllers really differ
     assert rows[0]['peak_tau'] != rows[1]['peak_tau']
     timings = read_table(tmp_path / 'local1' / 'timings.csv')
-    assert len(timings) == 4 and all(float(t['wall_time_s']) > 0 for t in timings)
-    assert (tmp_path / 'local1' / 'report.md').read_text().count('| ok |') == 4
-    assert (tmp_path / 'local1' / 'figures' / 'plant.backlash.right.png').stat().st_size > 10_000
-    assert len(list((tmp_path / 'local1' / 'bags').glob('*/metadata.yaml'))) == 4
+    assert len(timings) == 2 and all(float(t['wall_time_s']) > 0 for t in timings)
+    assert len(list((tmp_path / 'local1' / 'bags').glob('*/metadata.yaml'))) == 2
     assert not (tmp_path / 'dask' / 'bags').exists()
+
+    # the batch engines: the graphs' values within 1e-9, the same batches on Dask to the byte
+    mine, theirs = (list(csv.reader(t.decode().splitlines()))
+                    for t in (tables['batch'], tables['local1']))
+    assert mine[0] == theirs[0]
+    for a_row, b_row in zip(mine[1:], theirs[1:], strict=True):
+        for name, a, b in zip(mine[0], a_row, b_row, strict=True):
+            try:
+                assert float(a) == pytest.approx(float(b), rel=1e-9, abs=1e-12), name
+            except ValueError:
+                assert a == b, name
+    assert tables['batch'] == tables['dask-batch']
+    assert '2 batches' in dask_batch.engine and 'Dask' in dask_batch.engine
+
+    # the report (the same for every engine), with a Monte Carlo's summary and bands
+    report = (tmp_path / 'batch' / 'report.md').read_text()
+    assert report.count('| ok |') == 2
+    assert 'Monte Carlo summary' in report and 'ote_bands.png' in report
+    for figure in ('plant.backlash.right.png', 'ote_bands.png'):
+        assert (tmp_path / 'batch' / 'figures' / figure).stat().st_size > 10_000
+    summary = read_table(tmp_path / 'batch' / 'summary.csv')
+    assert list(summary[0])[:3] == ['controller', 'metric', 'ok_runs'] and len(summary) == 10
+    # done once: started again, nothing runs
+    again = run_study(path, tmp_path / 'batch', engine='batch', check=2, batch_size=1,
+                      progress=None, report=False)
+    assert again.executed == 0 and again.reused == 2 and again.check == []
+
+
+def test_dask_without_an_address_starts_a_local_cluster():
+    """`--engine dask` without --address: a LocalCluster of worker processes, closed after."""
+    from arm_ftc.study.engine import DaskEngine
+    engine = DaskEngine(workers=1)
+    try:
+        assert engine.description == 'Dask LocalCluster, 1 worker process'
+        assert engine.submit(-3, abs).result(timeout=60) == 3
+        (pid,) = engine.client.run(os.getpid).values()  # its one worker, a process of its own
+        assert pid != os.getpid()
+    finally:
+        engine.close()
+    assert engine.cluster.status.name == 'closed'
+
+
+class InProcessEngine:
+    """
+    An engine that makes each run and each batch in this process, not in processes of its own.
+
+    A run is `execute.execute` in a folder of its own, a batch `batch.run_batch`. For the
+    study's own logic (which runs it makes, keeps and writes); the engines and the runs'
+    processes are tested above. `made` lists the runs it was given (a batch's in a list). A run
+    made once (the same key) is not made again: its first result is served, since a run's row
+    is the same every time it is made (the engines' test shows it, to the byte).
+    """
+
+    description = 'this process'
+
+    def __init__(self, folder, made_before):
+        self.folder, self.made, self.made_before = folder, [], made_before
+
+    def submit(self, task, function=None):
+        if function is not None and function is not run_task:  # a batch (`batch.run_batch`)
+            future = Future()
+            future.set_result(function(task))
+            self.made.append([run['index'] for run in task['runs']])
+            return future
+        self.made.append(task['index'])
+        if task['key'] not in self.made_before:
+            folder = self.folder / f"{task['index']}"
+            folder.mkdir(parents=True)
+            cwd = os.getcwd()
+            os.chdir(folder)
+            try:
+                result = execute(task)
+            finally:
+                os.chdir(cwd)
+            self.made_before[task['key']] = dict(result, index=task['index'], key=task['key'])
+        future = Future()
+        future.set_result(copy.deepcopy(self.made_before[task['key']]))
+        return future
+
+    def stop(self):
+        pass
+
+    def close(self):
+        pass
+
+
+@pytest.fixture
+def in_process(tmp_path, monkeypatch):
+    """Make the engines' runs and batches in this process; return the engines opened."""
+    from arm_ftc.study import engine
+    opened, made_before = [], {}
+
+    def open_engine(name='local', workers=None, address=None):
+        opened.append(InProcessEngine(tmp_path / 'engines' / f'{len(opened)}', made_before))
+        return opened[-1]
+    monkeypatch.setattr(engine, 'open_engine', open_engine)
+    return opened
+
+
+def test_a_batch_study_checks_a_sample_against_its_graphs(tmp_path, in_process, monkeypatch):
+    """The sample's graphs agree with the batch (OUT/check.csv); on a disagreement none is kept."""
+    from arm_ftc.study import run
+    path = tiny_study(tmp_path)
+    batch = run_study(path, tmp_path / 'out', engine='batch', check=1, batch_size=1,
+                      progress=None, report=False)
+    assert in_process[-1].made == [0, [0], [1]]  # run 0 as a graph, then the two batches
+    assert batch.counts == {'ok': 2}
+    (check,) = batch.check
+    assert check['ok'] and check['run'] == 0 and 0 < check['worst_relative'] < 1e-9
+    assert (tmp_path / 'out' / 'check.csv').read_text().count('true') == 1
+
+    def compare(row, graph, **where):  # as if the graph's steady RMS were 1e-6 off
+        graph = dict(graph, metrics=dict(graph['metrics'],
+                                         steady_rms=graph['metrics']['steady_rms'] * 1.000001))
+        return compare_(row, graph, **where)
+    from arm_ftc.study.batch import compare as compare_
+    monkeypatch.setattr('arm_ftc.study.batch.compare', compare)
+    with pytest.raises(StudyError) as info:
+        run.run_study(path, tmp_path / 'wrong', engine='batch', check=1, batch_size=1,
+                      progress=None, report=False)
+    assert 'the batch engine disagrees with the graph on run 0: steady_rms' in str(info.value)
+    assert not list((tmp_path / 'wrong' / 'runs').iterdir())  # no batch row kept
 
 
 def failing_study(folder):
@@ -255,17 +461,18 @@ def failing_study(folder):
     """
     return write_study(folder, 'failing', {
         'base': str(CONFIG / 'example2_proposed.yaml'),
-        'vary': {'plant.initial_position': {'values': [[0.0, 2.0], EXAMPLE1_START]},
-                 'plant.backlash.right': {'values': [1.0, -1.0]}},
+        'controllers': {'proposed': {}, 'negative_backlash': {'plant.backlash.right': -1.0}},
+        'vary': {'plant.initial_position': {'values': [[0.0, 2.0], EXAMPLE1_START]}},
         'set': {'duration': 0.3},
         'metrics': {'start': 0.2},
     })
 
 
-def test_failed_runs_are_rows_and_a_study_resumes(tmp_path):
+def test_failed_runs_are_rows_and_a_study_resumes(tmp_path, in_process):
     path, out = failing_study(tmp_path), tmp_path / 'out'
     first = run_study(path, out, workers=2, progress=None)
     assert first.executed == 2 and first.reused == 0 and not first.interrupted
+    assert in_process[-1].made == [0, 2]  # the invalid runs 1 and 3 never start
     rows = {int(r['run']): r for r in read_table(out / 'results.csv')}
     assert [rows[i]['status'] for i in range(4)] == ['ok', 'invalid', 'fault', 'invalid'], \
         [rows[i]['reason'] for i in range(4)]
@@ -277,26 +484,74 @@ def test_failed_runs_are_rows_and_a_study_resumes(tmp_path):
     assert 'fault' in (out / 'report.md').read_text()
     table = (out / 'results.csv').read_bytes()
 
-    again = run_study(path, out, workers=2, progress=None)
-    assert again.executed == 0 and again.reused == 2
+    again = run_study(path, out, workers=2, progress=None, report=False)
+    assert again.executed == 0 and again.reused == 2 and len(in_process) == 1  # nothing to run
     assert (out / 'results.csv').read_bytes() == table
 
     (out / 'runs' / '0000.json').unlink()  # as if the study had been stopped before run 0 ended
-    resumed = run_study(path, out, workers=2, progress=None)
-    assert resumed.executed == 1 and resumed.reused == 1
+    resumed = run_study(path, out, workers=2, progress=None, report=False)
+    assert resumed.executed == 1 and resumed.reused == 1 and in_process[-1].made == [0]
     assert (out / 'results.csv').read_bytes() == table
 
-    retried = run_study(path, out, workers=2, progress=None, retry_failed=True)
-    assert retried.executed == 1 and retried.reused == 1  # the fault again, not the ok run
+    retried = run_study(path, out, workers=2, progress=None, retry_failed=True, report=False)
+    assert retried.executed == 1 and retried.reused == 1
+    assert in_process[-1].made == [2]  # the fault again, not the ok run
     assert (out / 'results.csv').read_bytes() == table
+
+
+def test_a_resume_with_other_run_options_is_refused(tmp_path, in_process):
+    """An OUT holds the runs of one study file, one --duration and one kind of engine."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from run_entry_points import capture, run_case
+    path = write_study(tmp_path, 'one', {'base': str(CONFIG / 'example1_proposed.yaml'),
+                                         'set': {'duration': 0.2}})
+    out = tmp_path / 'out'
+    run_study(path, out, duration=0.05, progress=None, report=False)
+    assert read_table(out / 'results.csv')[0]['steps'] == '50'
+
+    def study(*options):
+        status, _, stderr = capture(lambda: run_case(
+            'arm-ftc', ['study', str(path), '--out', str(out), '--quiet', *options]))
+        return status, stderr.splitlines()
+    refused = (f"{out} holds runs of study 'one' made with %s, not %s: give --restart to "
+               'delete them and start over, or another --out')
+    graph, batch = ('a graph engine (--engine local or dask)',
+                    '--engine batch or dask-batch, --batch-size %d')
+    assert study() == (2, ['arm-ftc study: ' + refused % ('--duration 0.05',
+                                                          "the study's own duration")])
+    assert study('--duration', '0.1') == (
+        2, ['arm-ftc study: ' + refused % ('--duration 0.05', '--duration 0.1')])
+    assert study('--duration', '0.05', '--engine', 'batch') == (
+        2, ['arm-ftc study: ' + refused % (graph, batch % 128)])
+    assert len(in_process) == 1  # nothing ran
+    # the same options resume
+    assert run_study(path, out, duration=0.05, progress=None, report=False).reused == 1
+    table = (out / 'results.csv').read_bytes()
+    # an OUT of a batch engine is refused to a graph engine, and to another batch size
+    (out / 'options.json').write_text(json.dumps(
+        {'duration': 0.05, 'engine': 'batch', 'batch_size': 64}))
+    for engine, now in (('local', graph), ('dask-batch', batch % 128)):
+        with pytest.raises(StudyError) as info:
+            run_study(path, out, engine=engine, duration=0.05, progress=None)
+        assert str(info.value) == refused % (batch % 64, now)
+    # what changes no row changes no study: workers, timeout, check, batch or dask-batch
+    assert run_study(path, out, engine='dask-batch', duration=0.05, batch_size=64, workers=1,
+                     timeout=5.0, check=0, progress=None, report=False).reused == 1
+    # --restart deletes the runs and starts over
+    (out / 'runs' / 'stray.json').write_text('{}')
+    restarted = run_study(path, out, duration=0.05, restart=True, progress=None, report=False)
+    assert restarted.executed == 1 and restarted.reused == 0 and in_process[-1].made == [0]
+    assert sorted(p.name for p in (out / 'runs').iterdir()) == ['0000.json', '0000.yaml']
+    assert (out / 'results.csv').read_bytes() == table
+    assert json.loads((out / 'options.json').read_text())['engine'] == 'graph'
 
 
 def test_a_run_past_its_timeout_is_a_row(tmp_path):
     path = write_study(tmp_path, 'slow', {'base': str(CONFIG / 'example1_proposed.yaml'),
-                                          'set': {'duration': 60.0}, 'timeout': 2.5})
-    outcome = run_study(path, tmp_path / 'out', progress=None)
+                                          'set': {'duration': 60.0}, 'timeout': 1.0})
+    outcome = run_study(path, tmp_path / 'out', progress=None, report=False)
     (row,) = read_table(tmp_path / 'out' / 'results.csv')
-    assert row['status'] == 'timeout' and '2.5 s' in row['reason']
+    assert row['status'] == 'timeout' and '1 s' in row['reason']
     assert outcome.counts == {'timeout': 1}
 
 
@@ -304,11 +559,12 @@ def test_cli_dry_run_lists_the_runs(capsys):
     parser = argparse.ArgumentParser()
     add_study_parser(parser.add_subparsers(dest='command'))
     args = parser.parse_args(
-        ['study', str(STUDIES / 'model_error_example1.yaml'), '--dry-run', '--duration', '1'])
+        ['study', str(STUDIES / 'control_period_example1.yaml'), '--dry-run', '--duration', '1'])
     assert args.func is not None and cmd_study(args) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 22 and 'model_error=-0.5' in lines[0] and 'baseline_case1' in lines[1]
-    args = parser.parse_args(['study', str(STUDIES / 'model_error_example1.yaml'),
+    assert len(lines) == 10 and 'control_period=0.00025' in lines[0]
+    assert 'baseline_case1' in lines[1]
+    args = parser.parse_args(['study', str(STUDIES / 'control_period_example1.yaml'),
                               '--address', 'tcp://x:1', '--engine', 'local'])
     with pytest.raises(StudyError, match='--address'):
         cmd_study(args)

@@ -1,5 +1,8 @@
-"""The batch engine: runs as a batch axis of the core loop, against the per-run loop and graphs."""
-import csv
+"""
+The batch engine: runs as a batch axis of the core loop, against the per-run loop.
+
+Its tables against the graphs' and on Dask are test_study.py's (one study, every engine).
+"""
 import math
 import tracemalloc
 
@@ -82,8 +85,8 @@ def test_a_batch_equals_the_per_run_loop(tmp_path, base, extra):
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0},
                  'model_error': {'uniform': [-0.3, 0.3]}},
         'random': {'samples': 1, 'seed': 4},
-        'set': dict({'duration': 0.6 if 'urdf' in base else 1.2}, **extra),
-        'metrics': {'start': 0.4},
+        'set': dict({'duration': 0.3 if 'urdf' in base else 0.5}, **extra),
+        'metrics': {'start': 0.2},
     }))
     specs, rows = batch_rows(study)
     assert len(rows) == 4 and [r['index'] for r in rows] == [0, 1, 2, 3]
@@ -99,8 +102,8 @@ def test_a_diverging_run_ends_alone_with_its_reason(tmp_path):
         'base': str(CONFIG / 'example1_proposed.yaml'),
         'vary': {'controller.torque_bound': {'values': [1e9, 300.0]},
                  'plant.state_bound': {'values': [1e6, 5.0]}},
-        'set': {'duration': 1.0},
-        'metrics': {'start': 0.5},
+        'set': {'duration': 0.2},  # the faults come after about 0.05 s
+        'metrics': {'start': 0.1},
     }))
     specs, rows = batch_rows(study)
     statuses = [r['status'] for r in rows]
@@ -112,7 +115,7 @@ def test_a_diverging_run_ends_alone_with_its_reason(tmp_path):
         assert_rows_equal(row, loop)
     assert 'out-of-bounds plant state' in rows[1]['reason']
     assert 'out-of-bounds torque' in rows[2]['reason']
-    assert rows[0]['metrics']['steps'] == 1000 > rows[2]['metrics']['steps'] > 1
+    assert rows[0]['metrics']['steps'] == 200 > rows[2]['metrics']['steps'] > 1
     assert all(math.isnan(b) for r in rows[1:] for b in r['ote_bins'])
 
 
@@ -123,15 +126,15 @@ def test_percentile_bands_and_statistics_are_numpys(tmp_path):
         'vary': {'plant.backlash.right': {'uniform': [0.2, 2.0]},
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
         'random': {'samples': 5, 'seed': 7},
-        'set': {'duration': 1.0},
-        'metrics': {'start': 0.5},
+        'set': {'duration': 0.4},
+        'metrics': {'start': 0.2},
     }))
     specs, rows = batch_rows(study, bins=8)
     own = []
     for spec, row in zip(specs, rows):
         _, trajectory = loop_row(spec, study)
         ote = np.linalg.norm(trajectory['q'] - trajectory['xd'], axis=1)
-        own.append([np.mean(part) for part in np.split(ote, 8)])  # 1000 steps, 125 a bin
+        own.append([np.mean(part) for part in np.split(ote, 8)])  # 400 steps, 50 a bin
         np.testing.assert_allclose(row['ote_bins'], own[-1], rtol=RTOL)
         row['controller'] = spec.controller
     runs, values = bands(rows, spec.controller)
@@ -151,7 +154,7 @@ def test_percentile_bands_and_statistics_are_numpys(tmp_path):
 def test_memory_does_not_grow_with_the_duration(tmp_path):
     """A batch keeps no trajectory: doubling the steps leaves its peak memory as it was."""
     peaks = []
-    for duration in (0.2, 0.8):
+    for duration in (0.2, 0.5):
         study = load_study(write_study(tmp_path, {
             'base': str(CONFIG / 'example1_proposed.yaml'),
             'vary': {'controller.k1': {'values': [8.0, 12.0]}},
@@ -162,7 +165,7 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
         run_batch({'runs': runs, 'band': study.band, 'start': study.start})
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
-    # the 600 more steps of these 2 runs' trajectories would be about 300 kB
+    # the 300 more steps of these 2 runs' trajectories would be about 150 kB
     assert peaks[1] < peaks[0] + 30_000, peaks
 
 
@@ -206,51 +209,6 @@ def small_study(folder):
         'set': {'duration': 0.3},
         'metrics': {'start': 0.2},
     }, name='small')
-
-
-def read(path):
-    with open(path, newline='') as stream:
-        return list(csv.reader(stream))
-
-
-def test_the_batch_table_is_the_graphs(tmp_path):
-    """Same columns and values as the local pool of graphs; the sample's graphs agree."""
-    path = small_study(tmp_path)
-    graphs = run_study(path, tmp_path / 'local', engine='local', workers=2, progress=None)
-    batch = run_study(path, tmp_path / 'batch', engine='batch', workers=2, check=1,
-                      batch_size=3, progress=None)
-    assert graphs.counts == batch.counts == {'ok': 2}
-    assert [c['ok'] for c in batch.check] == [True] and batch.check[0]['run'] == 0
-    mine = read(tmp_path / 'batch' / 'results.csv')
-    theirs = read(tmp_path / 'local' / 'results.csv')
-    assert mine[0] == theirs[0]
-    for a_row, b_row in zip(mine[1:], theirs[1:]):
-        for name, a, b in zip(mine[0], a_row, b_row):
-            try:
-                assert float(a) == pytest.approx(float(b), rel=RTOL, abs=1e-12), name
-            except ValueError:
-                assert a == b, name
-    assert (tmp_path / 'batch' / 'check.csv').read_text().count('true') == 1
-    report = (tmp_path / 'batch' / 'report.md').read_text()
-    assert 'Monte Carlo summary' in report and 'ote_bands.png' in report
-    assert (tmp_path / 'batch' / 'figures' / 'ote_bands.png').stat().st_size > 10_000
-    summary = read(tmp_path / 'batch' / 'summary.csv')
-    assert summary[0][:3] == ['controller', 'metric', 'ok_runs'] and len(summary) == 11
-    # done once: started again, nothing runs
-    again = run_study(path, tmp_path / 'batch', engine='batch', check=1, progress=None)
-    assert again.executed == 0 and again.reused == 2
-
-
-def test_dask_runs_the_same_batches(tmp_path):
-    path = small_study(tmp_path)
-    local = run_study(path, tmp_path / 'batch', engine='batch', workers=1, check=0,
-                      batch_size=1, progress=None)
-    dask = run_study(path, tmp_path / 'dask', engine='dask-batch', workers=2, check=0,
-                     batch_size=1, progress=None)
-    assert local.counts == dask.counts == {'ok': 2}
-    assert '2 batches' in dask.engine and 'Dask' in dask.engine
-    assert ((tmp_path / 'batch' / 'results.csv').read_bytes()
-            == (tmp_path / 'dask' / 'results.csv').read_bytes())
 
 
 def test_batch_options_are_checked(tmp_path):
