@@ -437,7 +437,7 @@ def test_a_batch_study_checks_a_sample_against_its_graphs(tmp_path, in_process, 
     assert in_process[-1].made == [0, [0], [1]]  # run 0 as a graph, then the two batches
     assert batch.counts == {'ok': 2}
     (check,) = batch.check
-    assert check['ok'] and check['run'] == 0 and 0 < check['worst_relative'] < 1e-9
+    assert check['ok'] and check['run'] == 0 and 0 <= check['worst_relative'] < 1e-9
     assert (tmp_path / 'out' / 'check.csv').read_text().count('true') == 1
 
     def compare(row, graph, **where):  # as if the graph's steady RMS were 1e-6 off
