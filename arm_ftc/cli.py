@@ -3,10 +3,9 @@ import argparse
 import math
 import sys
 
-from arm_ftc.parameters import ConfigError, split_ros_arguments
-
-# The subcommands import what they run when they run it, so that `arm-ftc params` or a bad
-# argument answers without loading rclpy and matplotlib.
+# The subcommands import what they run when they run it, so that `arm-ftc --help` or a bad
+# argument answers without loading the parameters (numba, through the models), rclpy or
+# matplotlib. ConfigError, the one-line refusal of every command, comes with the parameters.
 
 
 class Parser(argparse.ArgumentParser):
@@ -49,6 +48,7 @@ def _writable(option, path):
     from arm_ftc.paths import directory_problem
     problem = directory_problem(path) if path is not None else ''
     if problem:
+        from arm_ftc.parameters import ConfigError
         raise ConfigError(f'{option} {path!r}: cannot write there: {problem}')
 
 
@@ -90,8 +90,7 @@ def cmd_sim(args):
     output/<params file name>; an existing bag is replaced only with --overwrite (or
     recorder.overwrite: true).
     """
-    from arm_ftc.parameters import GraphParameters
-    from arm_ftc.runner import run_graph
+    from arm_ftc.parameters import ConfigError, GraphParameters
     if args.join_network and args.transport == 'in_process':
         raise ConfigError('--transport in_process keeps every message inside the process; '
                           '--join-network needs dds')
@@ -114,6 +113,7 @@ def cmd_sim(args):
         args.output or recorder.get('recorder.output')
         or default_output(graph.files[0] if graph.files else args.urdf))
     overwrite = args.overwrite or recorder.get('recorder.overwrite') is True
+    from arm_ftc.runner import run_graph
 
     def start_line(config):
         mode = ('lockstep' if config['lockstep'] else
@@ -160,7 +160,7 @@ def urdf_overrides(urdf):
 
 def run_config(args):
     """Return the whole graph's Config of --params-file and --urdf (either, or both)."""
-    from arm_ftc.parameters import GraphParameters
+    from arm_ftc.parameters import ConfigError, GraphParameters
     if not args.params_file and not args.urdf:
         raise ConfigError('give --params-file FILE or --urdf FILE')
     overrides = _overrides(args)
@@ -183,7 +183,7 @@ def cmd_loop(args):
 
     from arm_ftc.analysis.metrics import DEFAULT_START, fitted_start, ote_unit
     from arm_ftc.blocks import simulate
-    from arm_ftc.parameters import check_in_memory
+    from arm_ftc.parameters import check_in_memory, ConfigError
     import numpy as np
     if args.params_file and len(args.params_file) > 1:
         raise ConfigError('--params-file: the loop reads one file; give it once (sim merges '
@@ -316,6 +316,7 @@ def cmd_bench(args):
     from pathlib import Path
 
     from arm_ftc.benchmark import EXAMPLES
+    from arm_ftc.parameters import ConfigError
     if Path(args.json).is_dir():  # checked before the timings, which take minutes
         raise ConfigError(f'--json {args.json!r}: is a directory; give the file to write')
     _writable('--json', str(Path(args.json).parent))
@@ -503,23 +504,29 @@ def build_parser():
     return parser
 
 
+def split_arguments(argv):
+    """Return (the arguments of the program, its ROS arguments) of a command line."""
+    if '--ros-args' not in argv:  # nothing to split: the parameters stay unloaded
+        return list(argv), []
+    from arm_ftc.parameters import split_ros_arguments
+    return split_ros_arguments(argv)
+
+
 def main(argv=None):
     """Run `arm-ftc ARGS`: exit 2 with one line on stderr for any error the user can cause."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    program, ros_args = split_ros_arguments(argv)
+    program, ros_args = split_arguments(argv)
     try:
         args = build_parser().parse_args(program)
     except KeyboardInterrupt:
         print('arm-ftc: interrupted while starting', file=sys.stderr)
         return 130
     args.ros_args = ros_args
-    try:
-        if '--ros-args' in argv and args.command != 'sim':
-            raise ConfigError('takes no --ros-args (only sim does)')
-        return args.func(args)
-    except ConfigError as error:
-        print(f'arm-ftc {args.command}: {error}', file=sys.stderr)
+    if '--ros-args' in argv and args.command != 'sim':
+        print(f'arm-ftc {args.command}: takes no --ros-args (only sim does)', file=sys.stderr)
         return 2
+    try:
+        return args.func(args)
     except OSError as error:  # a file or directory the command cannot read or write
         where = f': {error.filename!r}' if error.filename else ''
         print(f'arm-ftc {args.command}: {error.strerror or error}{where}', file=sys.stderr)
@@ -527,6 +534,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f'arm-ftc {args.command}: interrupted', file=sys.stderr)
         return 130
+    except Exception as error:
+        from arm_ftc.parameters import ConfigError  # loaded already by whatever raised one
+        if not isinstance(error, ConfigError):
+            raise
+        print(f'arm-ftc {args.command}: {error}', file=sys.stderr)
+        return 2
 
 
 def sim_main(argv=None):
@@ -538,7 +551,7 @@ def report_main(argv=None):
     """Run `ros2 run arm_ftc report BAG [options]` as `arm-ftc report BAG [options]`."""
     argv = list(sys.argv[1:] if argv is None else argv)
     # a launch file may append ROS arguments (a node name); the report reads no topic
-    return main(['report', *split_ros_arguments(argv)[0]])
+    return main(['report', *split_arguments(argv)[0]])
 
 
 if __name__ == '__main__':

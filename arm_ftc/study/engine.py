@@ -23,8 +23,9 @@ import signal
 import threading
 
 from arm_ftc.study.execute import run_task, worker_initializer
-from arm_ftc.study.spec import StudyError
 
+# StudyError is imported where it is raised: its module (spec) loads the parameters, and
+# `arm-ftc --help` reads ENGINES.
 ENGINES = ('local', 'dask', 'batch', 'dask-batch')
 BATCH_ENGINES = {'batch': 'local', 'dask-batch': 'dask'}  # and where their batches run
 
@@ -80,6 +81,7 @@ class DaskEngine:
     """
 
     def __init__(self, workers=None, address=None):
+        from arm_ftc.study.spec import StudyError
         try:
             from distributed import Client, LocalCluster
         except ImportError:
@@ -135,6 +137,7 @@ class DaskEngine:
 
 def open_engine(engine='local', workers=None, address=None):
     """Return the engine named `engine` ('local' or 'dask'); StudyError for a bad choice."""
+    from arm_ftc.study.spec import StudyError
     engine = BATCH_ENGINES.get(engine, engine)
     if engine == 'local':
         if address:
