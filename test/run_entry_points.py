@@ -6,6 +6,8 @@ console script would (arm_ftc.entry.launch, with sys.argv set), with file descri
 captured, so that what rcl writes from C is caught too. stdout gets one JSON list of
 {status, stdout, stderr}. An exception that escapes the script is recorded as its traceback,
 which is what the console script would have printed.
+
+`run_script` runs one case so in the calling process (the tests' in-process cases).
 """
 import json
 import os
@@ -44,8 +46,9 @@ def capture(function):
 
 
 def run_case(name, arguments):
+    """Run console script `name` with `arguments` as its sys.argv; return its exit status."""
     from arm_ftc.entry import launch
-    sys.argv = [name, *arguments]
+    saved, sys.argv = sys.argv, [name, *arguments]
     try:
         return launch(name)
     except SystemExit as exit_:
@@ -53,6 +56,14 @@ def run_case(name, arguments):
     except BaseException:
         sys.stderr.write(traceback.format_exc())
         return 1
+    finally:
+        sys.argv = saved
+
+
+def run_script(name, *arguments):
+    """Run console script `name` in this process; return (status, stdout lines, stderr lines)."""
+    status, out, err = capture(lambda: run_case(name, list(arguments)))
+    return status, out.splitlines(), err.splitlines()
 
 
 def main():

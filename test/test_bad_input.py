@@ -3,8 +3,9 @@ Bad input, one test per class of failure: each is refused with exit status 2 and
 
 The corpus test at the end runs every entry point (arm-ftc and its subcommands, sim, report and
 each node executable) over a corpus of bad inputs, through the console scripts' own wrapper
-(arm_ftc.entry), in one process per entry point, and checks exit status 2, one line on stderr
-and no traceback. The node cases fail before ROS starts, so no case waits for a peer.
+(arm_ftc.entry), all in one child process, and checks exit status 2, one line on stderr, no
+traceback and nothing written. The node cases fail before ROS starts, so no case waits for a
+peer. test_cli runs one case of each console script as a process of its own.
 """
 import json
 import os
@@ -28,6 +29,7 @@ from arm_ftc.parameters import (
 )
 from conftest import CONFIG, ROOT, subprocess_env
 import pytest
+from run_entry_points import run_script as main_of  # (status, stdout, stderr lines)
 
 EXAMPLE = CONFIG / 'example1_proposed.yaml'
 GOOD = EXAMPLE.read_text()
@@ -355,14 +357,6 @@ def test_yaml_numbers_are_typed_as_rcl_types_them(tmp_path, monkeypatch):
 
 # -- the command line --------------------------------------------------------------------------
 
-def main_of(name, *arguments):
-    """Run console script `name` in this process; return (status, stdout lines, stderr lines)."""
-    sys.path.insert(0, str(Path(__file__).parent))
-    from run_entry_points import capture, run_case
-    status, out, err = capture(lambda: run_case(name, list(arguments)))
-    return status, out.splitlines(), err.splitlines()
-
-
 def fake_bag(folder):
     folder.mkdir(parents=True)
     (folder / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
@@ -445,18 +439,18 @@ def test_a_study_too_large_to_expand(tmp_path):
 
 # -- ROS usage: --ros-args of sim, --help, descriptors -----------------------------------------
 
-def test_sim_honours_p_overrides_and_remaps(tmp_path):
-    """`ros2 run arm_ftc sim --ros-args --params-file F -p ... -r ...`, as a process."""
+def test_sim_honours_p_overrides_and_remaps(tmp_path, monkeypatch):
+    """`ros2 run arm_ftc sim --ros-args --params-file F -p ... -r ...`: the console script."""
     from arm_ftc.analysis.run import run_parameters
     from arm_ftc.bag.reader import bag_topics
     bag = tmp_path / 'bag'
-    done = subprocess.run(
-        [sys.executable, '-m', 'arm_ftc.entry', 'sim', '--ros-args', '--params-file',
-         str(EXAMPLE), '-p', 'duration:=0.05', '-p', f'recorder.output:={bag}',
-         '-p', 'controller:controller.k1:=12.0', '-r', 'joint_states:=arm_js'],
-        env=subprocess_env(), capture_output=True, text=True, timeout=300, cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.splitlines()[-1] == f'bag: {bag}'
+    monkeypatch.chdir(tmp_path)
+    status, out, err = main_of(
+        'sim', '--ros-args', '--params-file', str(EXAMPLE), '-p', 'duration:=0.05',
+        '-p', f'recorder.output:={bag}', '-p', 'controller:controller.k1:=12.0',
+        '-r', 'joint_states:=arm_js')
+    assert status == 0, err
+    assert out[-1] == f'bag: {bag}'
     counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
     assert counts['/arm_js'] == 50 and '/joint_states' not in counts
     recorded = run_parameters(bag)
@@ -723,20 +717,29 @@ def test_bench_checks_its_output_before_the_timings(tmp_path):
                                           f'there: {blocker!r} is a file, not a directory'])
 
 
-def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path):
-    """ROS_LOCALHOST_ONLY=1 would widen the isolated graph's discovery to the machine."""
-    env = subprocess_env(ROS_LOCALHOST_ONLY='1', ROS_DOMAIN_ID='77')
-    command = [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', str(EXAMPLE),
-               '--duration', '1', '--no-record', '--transport', 'dds']
-    runs = [subprocess.Popen(command, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path, monkeypatch):
+    """
+    ROS_LOCALHOST_ONLY=1 would widen the isolated graph's discovery to the machine.
+
+    A sim in a process of its own, and once its nodes are up (its start line), a second one in
+    this process, on the same domain: neither hears the other's steps.
+    """
+    monkeypatch.setenv('ROS_LOCALHOST_ONLY', '1')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '77')
+    monkeypatch.chdir(tmp_path)
+    command = ['sim', '--params-file', str(EXAMPLE), '--no-record', '--transport', 'dds']
+    first = subprocess.Popen([sys.executable, '-m', 'arm_ftc.entry', 'arm-ftc', *command,
+                              '--duration', '1'], env=subprocess_env(),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        outputs = [run.communicate(timeout=300)[0] for run in runs]
+        assert first.stderr.readline().startswith('sim: '), first.communicate(timeout=300)
+        second = main_of('arm-ftc', *command, '--duration', '0.2')
+        output, errors = first.communicate(timeout=300)
     finally:
-        for run in runs:
-            run.kill()
-    for run, output in zip(runs, outputs):
-        assert run.returncode == 0 and output.rstrip().endswith('finished'), output
+        first.kill()
+    assert first.returncode == 0 and output.rstrip().endswith('finished'), (output, errors)
+    assert second[0] == 0 and second[1][0].rstrip().endswith('finished'), second
+    assert list(tmp_path.iterdir()) == []
 
 
 # -- one bag directory, one writer -------------------------------------------------------------
@@ -1006,8 +1009,10 @@ def corpus_files(folder):
         'random_bytes': write(folder, 'noise.yaml', random.Random(0).randbytes(4096)),
         'not_utf8': write(folder, 'latin.yaml', GOOD.replace('two_link', 'two_link  # caf\xe9')
                           .encode('latin-1')),
-        'deep': write(folder, 'deep.yaml', '/**:\n  ros__parameters:\n    x: ' + '[' * 3000
-                      + ']' * 3000 + '\n'),
+        # deeper than a file may nest (PyYAML's scanner takes 0.3 s to refuse the 3000 levels
+        # of test_yaml_nested_3000_deep, which would exhaust a recursive loader)
+        'deep': write(folder, 'deep.yaml', '/**:\n  ros__parameters:\n    x: ' + '[' * 200
+                      + ']' * 200 + '\n'),
         'alias_bomb': write(folder, 'bomb.yaml', alias_bomb()),
         'duplicate_key': write(folder, 'duplicate.yaml', GOOD.replace(
             '      k1: 10.0\n', '      k1: -5.0\n      k1: 10.0\n')),
@@ -1113,8 +1118,10 @@ def cli_cases(folder):
         ['recover', blocker, str(folder / 'out')],
         ['loop', '--params-file', str(EXAMPLE), '--ros-args', '-p', 'duration:=1.0'],
         ['loop', '--params-file', str(EXAMPLE), '--params-file', str(EXAMPLE)],
+        # a refused list too long to echo (PyYAML reads 150,000 entries in seconds: the list of
+        # test_a_period_that_overflows_and_a_list_too_long_to_echo is given as an override)
         ['sim', '--no-record', '--params-file', write(folder, 'long.yaml', GOOD.replace(
-            Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 150_000) + ']\n'))],
+            Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 1500) + ']\n'))],
         ['sim', '--params-file', str(EXAMPLE), '--no-record', '--ros-args',
          '-p', 'use_sim_time:=maybe'],
         ['study', files['fifo']], ['study', study_files['path_name'], '--dry-run'],
@@ -1135,22 +1142,31 @@ def cli_cases(folder):
     return {'arm-ftc': arm_ftc, 'sim': sim, 'report': report}
 
 
-@pytest.mark.parametrize('script', ('arm-ftc', 'sim', 'report') + NODE_NAMES)
-def test_every_entry_point_refuses_bad_input_with_one_line(script, tmp_path):
-    cases = {**cli_cases(tmp_path), **node_cases(tmp_path)}[script]
-    batch = tmp_path / 'cases.json'
-    batch.write_text(json.dumps([[script, arguments] for arguments in cases]))
+SCRIPTS = ('arm-ftc', 'sim', 'report') + NODE_NAMES
+
+
+def test_every_entry_point_refuses_bad_input_with_one_line(tmp_path):
+    cases = {**cli_cases(tmp_path), **node_cases(tmp_path)}
+    batch = [[script, arguments] for script in SCRIPTS for arguments in cases[script]]
+    (tmp_path / 'cases.json').write_text(json.dumps(batch))
+    before = set(tmp_path.rglob('*'))
     done = subprocess.run([sys.executable, str(ROOT / 'test' / 'run_entry_points.py'),
-                           str(batch)], env=subprocess_env(), capture_output=True, text=True,
-                          timeout=600, cwd=tmp_path)
+                           str(tmp_path / 'cases.json')], env=subprocess_env(),
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    for arguments, result in zip(cases, json.loads(done.stdout)):
+    results = json.loads(done.stdout)
+    assert len(results) == len(batch) and set(cases) == set(SCRIPTS)
+    for (script, arguments), result in zip(batch, results):
         lines = result['stderr'].splitlines()
         case = f"{script} {' '.join(arguments)}"[:300]
         assert 'Traceback' not in result['stderr'], (case, result['stderr'])
         assert (result['status'], len(lines)) == (2, 1), (case, result)
         assert lines[0].startswith(f"{'arm-ftc' if script in ('sim', 'report') else script}"), (
             case, lines)
+    written = {str(path.relative_to(tmp_path)) for path in set(tmp_path.rglob('*')) - before}
+    # No case writes a file, but a study makes its output folder before it reaches the engine.
+    assert written <= {'output', 'output/studies', 'output/studies/plain',
+                       'output/studies/plain/study.yaml', 'output/studies/plain/runs'}, written
 
 
 def test_the_corpus_names_every_file_problem_as_its_own_line(tmp_path):

@@ -1,69 +1,118 @@
-"""Bad input at the command line: exit status 2, one line naming what was wrong, no traceback."""
+"""
+Bad input at the command line: exit status 2, one line naming what was wrong, no traceback.
+
+Each console script refuses one bad input as a process of its own (the exit status and stderr
+of the real program); the other cases run the same console script in this process
+(run_entry_points.run_script), in an empty working directory that must stay empty.
+"""
 import subprocess
 import sys
+import textwrap
 
 from conftest import CONFIG, subprocess_env
 import numpy as np
 import pytest
+from run_entry_points import run_script
+
+GOOD = (CONFIG / 'example1_proposed.yaml').read_text()
 
 
-def run(*argv):
-    done = subprocess.run([sys.executable, *argv], env=subprocess_env(), capture_output=True,
-                          text=True, timeout=120)
-    return done.returncode, done.stderr.strip().splitlines()
-
-
-def bad_file(tmp_path, text):
-    path = tmp_path / 'bad.yaml'
+def bad_file(tmp_path, text, name='bad.yaml'):
+    path = tmp_path / name
     path.write_text(text)
     return str(path)
 
 
-GOOD = (CONFIG / 'example1_proposed.yaml').read_text()
+@pytest.fixture
+def empty_cwd(tmp_path, monkeypatch):
+    """Run in an empty working directory; check at the end that nothing was written there."""
+    cwd = tmp_path / 'cwd'
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    yield cwd
+    assert list(cwd.iterdir()) == []
+
+
+def in_process(*argv):
+    """Run console script argv[0] with argv[1:] here; return (status, stderr lines)."""
+    status, _, err = run_script(*argv)
+    return status, err
+
+
+# One bad input per console script, run as the process `ros2 run` or a shell starts:
+# (script, its arguments given the folder of the bad files, what its one line says).
+AS_PROCESSES = [
+    ('arm-ftc', lambda tmp: ['sim', '--params-file', bad_file(tmp, GOOD.replace(
+        '    duration: 20.0\n', '    duration: 20.0\n    durration: 1.0\n')), '--no-record'],
+     "arm-ftc sim: unknown parameter 'durration'; did you mean 'duration'?"),
+    ('sim', lambda tmp: ['--no-record', '--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('gamma_numerator: 3', 'gamma_numerator: 4'))],
+     "'controller.gamma_numerator' = 4: must be an odd positive integer"),
+    ('report', lambda tmp: [str(tmp / 'no_bag'), '--ros-args', '-r', '__node:=report'],
+     'no such file or directory'),
+    ('controller', lambda tmp: ['--ros-args', '--params-file',
+                                bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n')],
+     'is not valid YAML'),
+    ('plant', lambda tmp: ['--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'))], "'plant.backlash.left'"),
+    ('command_filter', lambda tmp: ['--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'))],
+     'must be one of explicit, implicit'),
+    ('reference', lambda tmp: ['--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('type: sinusoid', 'type: chirp'))], 'must be one of sinusoid, setpoint'),
+    ('recorder', lambda tmp: ['--ros-args', '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+                              '-p', f"recorder.output:={tmp / 'bag'}"],
+     'holds a bag already: replace it with --overwrite'),
+]
+
+
+@pytest.mark.parametrize('script, arguments, message', AS_PROCESSES,
+                         ids=[case[0] for case in AS_PROCESSES])
+def test_each_console_script_refuses_bad_input_as_a_process(script, arguments, message,
+                                                            tmp_path):
+    (tmp_path / 'bag').mkdir()
+    (tmp_path / 'bag' / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
+    cwd = tmp_path / 'cwd'
+    cwd.mkdir()
+    done = subprocess.run([sys.executable, '-m', 'arm_ftc.entry', script, *arguments(tmp_path)],
+                          env=subprocess_env(), capture_output=True, text=True, timeout=120,
+                          cwd=cwd)
+    lines = done.stderr.splitlines()
+    prefix = f"{'arm-ftc ' if script in ('sim', 'report') else ''}{script}"
+    assert (done.returncode, len(lines)) == (2, 1), done.stderr
+    assert lines[0].startswith(prefix) and message in lines[0], lines
+    assert list(cwd.iterdir()) == []
 
 
 @pytest.mark.parametrize('make, message', [
     (lambda tmp: str(tmp / 'missing.yaml'), 'does not exist'),
     (lambda tmp: bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n'), 'is not valid YAML'),
-    (lambda tmp: bad_file(tmp, GOOD.replace('    duration: 20.0\n',
-                                            '    duration: 20.0\n    durration: 1.0\n')),
-     "unknown parameter 'durration'; did you mean 'duration'?"),
-    (lambda tmp: bad_file(tmp, GOOD.replace('gamma_numerator: 3', 'gamma_numerator: 4')),
-     "'controller.gamma_numerator' = 4: must be an odd positive integer"),
     (lambda tmp: bad_file(tmp, GOOD.replace('right: [1.0, 1.0]', 'right: [1.0, -1.0]')),
      "'plant.backlash.right'"),
     (lambda tmp: bad_file(tmp, GOOD.replace('control_period: 0.001', 'control_period: .nan')),
      "'control_period' = nan: must be finite"),
 ])
-def test_sim_rejects_bad_configuration(make, message, tmp_path):
-    status, lines = run('-m', 'arm_ftc.cli', 'sim', '--params-file', make(tmp_path), '--no-record')
+def test_sim_rejects_bad_configuration(make, message, tmp_path, empty_cwd):
+    status, lines = in_process('arm-ftc', 'sim', '--params-file', make(tmp_path), '--no-record')
     assert status == 2
-    assert len(lines) == 1 and message in lines[0], lines
+    assert len(lines) == 1 and lines[0].startswith('arm-ftc sim: ') and message in lines[0], lines
 
 
-def test_sim_refuses_in_process_transport_on_the_network():
-    status, lines = run('-m', 'arm_ftc.cli', 'sim',
-                        '--params-file', str(CONFIG / 'example1_proposed.yaml'),
-                        '--no-record', '--join-network', '--transport', 'in_process')
+def test_sim_refuses_in_process_transport_on_the_network(empty_cwd):
+    status, lines = in_process('arm-ftc', 'sim',
+                               '--params-file', str(CONFIG / 'example1_proposed.yaml'),
+                               '--no-record', '--join-network', '--transport', 'in_process')
     assert status == 2
     assert len(lines) == 1 and '--join-network needs dds' in lines[0], lines
 
 
-@pytest.mark.parametrize('node, text, message', [
-    ('controller', '/**:\n  ros__parameters: [unclosed\n', 'is not valid YAML'),
-    ('plant', GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'), "'plant.backlash.left'"),
-    ('command_filter', GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'),
-     'must be one of explicit, implicit'),
-    ('reference', GOOD.replace('type: sinusoid', 'type: chirp'),
-     'must be one of sinusoid, setpoint'),
-    ('controller', GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]', 'adaptation_gain: [0.1, 0.1]'),
-     'must have 3 (diagonal) or 9 (full) entries'),
-])
-def test_a_node_rejects_bad_configuration(node, text, message, tmp_path):
-    status, lines = run('-m', f'arm_ftc.nodes.{node}',
-                        '--ros-args', '--params-file', bad_file(tmp_path, text))
+def test_a_node_rejects_bad_configuration(tmp_path, empty_cwd):
+    path = bad_file(tmp_path, GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]',
+                                           'adaptation_gain: [0.1, 0.1]'))
+    status, lines = in_process('controller', '--ros-args', '--params-file', path)
     assert status == 2
-    assert len(lines) == 1 and message in lines[0] and lines[0].startswith(node), lines
+    assert len(lines) == 1 and lines[0].startswith('controller: ') and (
+        'must have 3 (diagonal) or 9 (full) entries' in lines[0]), lines
 
 
 def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
@@ -78,7 +127,7 @@ def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
     whole = next((tmp_path / 'bag').glob('*.mcap')).read_bytes()
     broken = tmp_path / 'broken.mcap'
     broken.write_bytes(whole[:len(whole) * 2 // 3])  # what SIGKILL leaves: no summary, a torn end
-    status, lines = run('-m', 'arm_ftc.cli', 'recover', str(broken), str(tmp_path / 'recovered'))
+    status, lines = in_process('arm-ftc', 'recover', str(broken), str(tmp_path / 'recovered'))
     assert status == 1 and lines == []  # 1: the torn end was lost
     recovered, original = load_run(tmp_path / 'recovered'), load_run(tmp_path / 'bag')
     assert 0 < len(recovered.t) < len(original.t)
@@ -93,3 +142,27 @@ def test_every_command_has_its_own_help():
         text = parser.format_help()
         assert text.startswith(f'usage: {parser.prog}'), name
     assert 'broken' in commands['recover'].format_help()
+
+
+def test_help_and_argument_errors_load_neither_numba_nor_rclpy():
+    """`arm-ftc --help` and bad arguments answer before the parameters, numba or rclpy load."""
+    script = textwrap.dedent("""\
+        import sys
+        from arm_ftc import entry
+        for argv in (['--help'], ['sim', '--duration', 'nan'], ['report', 'BAG', '--band', '-1']):
+            sys.argv = ['arm-ftc', *argv]
+            try:
+                status = entry.launch('arm-ftc')
+            except SystemExit as exit_:
+                status = exit_.code
+            print(status, file=sys.stderr)
+        print(sorted({'numba', 'rclpy', 'arm_ftc.parameters', 'matplotlib'} & set(sys.modules)),
+              file=sys.stderr)
+    """)
+    done = subprocess.run([sys.executable, '-c', script], env=subprocess_env(),
+                          capture_output=True, text=True, timeout=120)
+    lines = done.stderr.splitlines()
+    assert done.returncode == 0 and len(lines) == 6, done.stderr
+    assert lines[0] == '0' and lines[1].startswith('arm-ftc sim: argument --duration: ')
+    assert lines[2] == '2' and lines[3].startswith('arm-ftc report: argument --band: ')
+    assert lines[4:] == ['2', '[]'], lines
