@@ -1,10 +1,14 @@
 """
 Bad input at the command line: exit status 2, one line naming what was wrong, no traceback.
 
-Each console script refuses one bad input as a process of its own (the exit status and stderr
-of the real program); the other cases run the same console script in this process
-(run_entry_points.run_script), in an empty working directory that must stay empty.
+The console scripts arm-ftc, sim and report, and two of the five node executables, refuse a bad
+input as processes of their own (the exit status and stderr of the real program); the nodes
+share one wrapper (arm_ftc.entry.launch) and run_node, so the controller (the kernels) and the
+recorder (the bag writer) stand for the others. The other cases run the console script in
+this process (run_entry_points.run_script), in an empty working directory that stays empty;
+test_bad_input runs every console script over its corpus of bad inputs.
 """
+from pathlib import Path
 import subprocess
 import sys
 import textwrap
@@ -14,7 +18,8 @@ import numpy as np
 import pytest
 from run_entry_points import run_script
 
-GOOD = (CONFIG / 'example1_proposed.yaml').read_text()
+EXAMPLE = str(CONFIG / 'example1_proposed.yaml')
+GOOD = Path(EXAMPLE).read_text()
 
 
 def bad_file(tmp_path, text, name='bad.yaml'):
@@ -39,8 +44,8 @@ def in_process(*argv):
     return status, err
 
 
-# One bad input per console script, run as the process `ros2 run` or a shell starts:
-# (script, its arguments given the folder of the bad files, what its one line says).
+# One bad input per program, run as the process `ros2 run` or a shell starts: (script, its
+# arguments given the folder of the bad files, what its one line says).
 AS_PROCESSES = [
     ('arm-ftc', lambda tmp: ['sim', '--params-file', bad_file(tmp, GOOD.replace(
         '    duration: 20.0\n', '    duration: 20.0\n    durration: 1.0\n')), '--no-record'],
@@ -48,20 +53,14 @@ AS_PROCESSES = [
     ('sim', lambda tmp: ['--no-record', '--ros-args', '--params-file', bad_file(
         tmp, GOOD.replace('gamma_numerator: 3', 'gamma_numerator: 4'))],
      "'controller.gamma_numerator' = 4: must be an odd positive integer"),
-    ('report', lambda tmp: [str(tmp / 'no_bag'), '--ros-args', '-r', '__node:=report'],
-     'no such file or directory'),
+    # a launch file appends ROS arguments, which the report ignores
+    ('report', lambda tmp: [str(tmp / 'bag'), '--band', 'nan', '--ros-args', '-r',
+                            '__node:=report'], "argument --band: 'nan' is not a number > 0"),
     ('controller', lambda tmp: ['--ros-args', '--params-file',
                                 bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n')],
      'is not valid YAML'),
-    ('plant', lambda tmp: ['--ros-args', '--params-file', bad_file(
-        tmp, GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'))], "'plant.backlash.left'"),
-    ('command_filter', lambda tmp: ['--ros-args', '--params-file', bad_file(
-        tmp, GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'))],
-     'must be one of explicit, implicit'),
-    ('reference', lambda tmp: ['--ros-args', '--params-file', bad_file(
-        tmp, GOOD.replace('type: sinusoid', 'type: chirp'))], 'must be one of sinusoid, setpoint'),
-    ('recorder', lambda tmp: ['--ros-args', '--params-file', str(CONFIG / 'example1_proposed.yaml'),
-                              '-p', f"recorder.output:={tmp / 'bag'}"],
+    ('recorder', lambda tmp: ['--ros-args', '--params-file', EXAMPLE, '-p',
+                              f"recorder.output:={tmp / 'bag'}"],
      'holds a bag already: replace it with --overwrite'),
 ]
 
@@ -84,6 +83,21 @@ def test_each_console_script_refuses_bad_input_as_a_process(script, arguments, m
     assert list(cwd.iterdir()) == []
 
 
+@pytest.mark.parametrize('node, text, message', [
+    ('plant', GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'), "'plant.backlash.left'"),
+    ('command_filter', GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'),
+     'must be one of explicit, implicit'),
+    ('reference', GOOD.replace('type: sinusoid', 'type: chirp'),
+     'must be one of sinusoid, setpoint'),
+    ('controller', GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]', 'adaptation_gain: [0.1, 0.1]'),
+     'must have 3 (diagonal) or 9 (full) entries'),
+])
+def test_a_node_rejects_bad_configuration(node, text, message, tmp_path, empty_cwd):
+    status, lines = in_process(node, '--ros-args', '--params-file', bad_file(tmp_path, text))
+    assert status == 2
+    assert len(lines) == 1 and message in lines[0] and lines[0].startswith(f'{node}: '), lines
+
+
 @pytest.mark.parametrize('make, message', [
     (lambda tmp: str(tmp / 'missing.yaml'), 'does not exist'),
     (lambda tmp: bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n'), 'is not valid YAML'),
@@ -99,20 +113,10 @@ def test_sim_rejects_bad_configuration(make, message, tmp_path, empty_cwd):
 
 
 def test_sim_refuses_in_process_transport_on_the_network(empty_cwd):
-    status, lines = in_process('arm-ftc', 'sim',
-                               '--params-file', str(CONFIG / 'example1_proposed.yaml'),
-                               '--no-record', '--join-network', '--transport', 'in_process')
+    status, lines = in_process('arm-ftc', 'sim', '--params-file', EXAMPLE, '--no-record',
+                               '--join-network', '--transport', 'in_process')
     assert status == 2
     assert len(lines) == 1 and '--join-network needs dds' in lines[0], lines
-
-
-def test_a_node_rejects_bad_configuration(tmp_path, empty_cwd):
-    path = bad_file(tmp_path, GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]',
-                                           'adaptation_gain: [0.1, 0.1]'))
-    status, lines = in_process('controller', '--ros-args', '--params-file', path)
-    assert status == 2
-    assert len(lines) == 1 and lines[0].startswith('controller: ') and (
-        'must have 3 (diagonal) or 9 (full) entries' in lines[0]), lines
 
 
 def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
@@ -123,7 +127,8 @@ def test_recover_turns_a_killed_recording_into_a_readable_bag(tmp_path):
     """
     from arm_ftc.analysis.run import load_run
     from arm_ftc.runner import run_graph
-    run_graph(str(CONFIG / 'example1_proposed.yaml'), {'duration': 2.0}, output=tmp_path / 'bag')
+    # 1 s of example 1: two chunks, the first of them in the first two thirds of the file
+    run_graph(EXAMPLE, {'duration': 1.0}, output=tmp_path / 'bag')
     whole = next((tmp_path / 'bag').glob('*.mcap')).read_bytes()
     broken = tmp_path / 'broken.mcap'
     broken.write_bytes(whole[:len(whole) * 2 // 3])  # what SIGKILL leaves: no summary, a torn end
