@@ -3,9 +3,10 @@ Bad input, one test per class of failure: each is refused with exit status 2 and
 
 The corpus test at the end runs every entry point (arm-ftc and its subcommands, sim, report and
 each node executable) over a corpus of bad inputs, through the console scripts' own wrapper
-(arm_ftc.entry), all in one child process, and checks exit status 2, one line on stderr, no
-traceback and nothing written. The node cases fail before ROS starts, so no case waits for a
-peer. test_cli runs one case of each console script as a process of its own.
+(arm_ftc.entry) in this process, with file descriptors 1 and 2 captured, and checks exit status
+2, one line on stderr, no traceback, nothing written and nothing left behind (threads, signal
+handlers, a ROS context, the environment). The node cases fail before ROS starts, so no case
+waits for a peer. test_cli runs console scripts as processes of their own.
 """
 import json
 import os
@@ -27,7 +28,7 @@ from arm_ftc.parameters import (
     scalar_value,
     to_parameter_file,
 )
-from conftest import CONFIG, ROOT, subprocess_env
+from conftest import CONFIG, subprocess_env
 import pytest
 from run_entry_points import run_script as main_of  # (status, stdout, stderr lines)
 
@@ -728,12 +729,13 @@ def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path, monkeypatch):
     monkeypatch.setenv('ROS_DOMAIN_ID', '77')
     monkeypatch.chdir(tmp_path)
     command = ['sim', '--params-file', str(EXAMPLE), '--no-record', '--transport', 'dds']
+    patient = ['--ros-args', '-p', 'peer_timeout:=60']  # a loaded machine delays DDS, not this
     first = subprocess.Popen([sys.executable, '-m', 'arm_ftc.entry', 'arm-ftc', *command,
-                              '--duration', '1'], env=subprocess_env(),
+                              '--duration', '1', *patient], env=subprocess_env(),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert first.stderr.readline().startswith('sim: '), first.communicate(timeout=300)
-        second = main_of('arm-ftc', *command, '--duration', '0.2')
+        second = main_of('arm-ftc', *command, '--duration', '0.2', *patient)
         output, errors = first.communicate(timeout=300)
     finally:
         first.kill()
@@ -1121,7 +1123,7 @@ def cli_cases(folder):
         # a refused list too long to echo (PyYAML reads 150,000 entries in seconds: the list of
         # test_a_period_that_overflows_and_a_list_too_long_to_echo is given as an override)
         ['sim', '--no-record', '--params-file', write(folder, 'long.yaml', GOOD.replace(
-            Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 1500) + ']\n'))],
+            Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 300) + ']\n'))],
         ['sim', '--params-file', str(EXAMPLE), '--no-record', '--ros-args',
          '-p', 'use_sim_time:=maybe'],
         ['study', files['fifo']], ['study', study_files['path_name'], '--dry-run'],
@@ -1138,32 +1140,38 @@ def cli_cases(folder):
             ['--ros-args', '--params-file', str(EXAMPLE), '-p', f'recorder.output:={existing}'],
             ['--no-record', '--ros-args', '--params-file', str(EXAMPLE), '--bogus']]
     report = [[str(folder / 'no_bag')], [str(folder), '--band', 'nan'],
-              [str(folder), '--out', blocker], ['--bogus']]
+              [str(folder), '--out', blocker], ['--bogus'],
+              [str(folder / 'no_bag'), '--ros-args', '-r', '__node:=report']]
     return {'arm-ftc': arm_ftc, 'sim': sim, 'report': report}
 
 
 SCRIPTS = ('arm-ftc', 'sim', 'report') + NODE_NAMES
 
 
-def test_every_entry_point_refuses_bad_input_with_one_line(tmp_path):
+def test_every_entry_point_refuses_bad_input_with_one_line(tmp_path, monkeypatch):
+    """Every console script over the corpus, in this process: it takes nothing from it."""
+    import rclpy
+    import threading
     cases = {**cli_cases(tmp_path), **node_cases(tmp_path)}
-    batch = [[script, arguments] for script in SCRIPTS for arguments in cases[script]]
-    (tmp_path / 'cases.json').write_text(json.dumps(batch))
-    before = set(tmp_path.rglob('*'))
-    done = subprocess.run([sys.executable, str(ROOT / 'test' / 'run_entry_points.py'),
-                           str(tmp_path / 'cases.json')], env=subprocess_env(),
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
-    assert done.returncode == 0, done.stderr
-    results = json.loads(done.stdout)
-    assert len(results) == len(batch) and set(cases) == set(SCRIPTS)
-    for (script, arguments), result in zip(batch, results):
-        lines = result['stderr'].splitlines()
-        case = f"{script} {' '.join(arguments)}"[:300]
-        assert 'Traceback' not in result['stderr'], (case, result['stderr'])
-        assert (result['status'], len(lines)) == (2, 1), (case, result)
-        assert lines[0].startswith(f"{'arm-ftc' if script in ('sim', 'report') else script}"), (
-            case, lines)
-    written = {str(path.relative_to(tmp_path)) for path in set(tmp_path.rglob('*')) - before}
+    assert set(cases) == set(SCRIPTS)
+    monkeypatch.chdir(tmp_path)
+
+    def state():
+        return (set(threading.enumerate()), dict(os.environ), list(sys.argv), os.getcwd(),
+                [signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)],
+                rclpy.ok())
+    before, files = state(), set(tmp_path.rglob('*'))
+    for script in SCRIPTS:
+        for arguments in cases[script]:
+            status, _, lines = main_of(script, *arguments)
+            case = f"{script} {' '.join(arguments)}"[:300]
+            assert not any('Traceback' in line for line in lines), (case, lines)
+            assert (status, len(lines)) == (2, 1), (case, status, lines)
+            assert lines[0].startswith(
+                f"{'arm-ftc' if script in ('sim', 'report') else script}"), (case, lines)
+    after = state()
+    assert after[0] <= before[0] and after[1:] == before[1:]  # no thread, handler, context left
+    written = {str(path.relative_to(tmp_path)) for path in set(tmp_path.rglob('*')) - files}
     # No case writes a file, but a study makes its output folder before it reaches the engine.
     assert written <= {'output', 'output/studies', 'output/studies/plain',
                        'output/studies/plain/study.yaml', 'output/studies/plain/runs'}, written

@@ -2,16 +2,16 @@
 Bad input at the command line: exit status 2, one line naming what was wrong, no traceback.
 
 The console scripts arm-ftc, sim and report, and two of the five node executables, refuse a bad
-input as processes of their own (the exit status and stderr of the real program); the nodes
-share one wrapper (arm_ftc.entry.launch) and run_node, so the controller (the kernels) and the
-recorder (the bag writer) stand for the others. The other cases run the console script in
-this process (run_entry_points.run_script), in an empty working directory that stays empty;
-test_bad_input runs every console script over its corpus of bad inputs.
+input as processes of their own (the exit status and stderr of the real program; arm-ftc and
+report without loading numba or rclpy). The nodes share one wrapper (arm_ftc.entry.launch) and
+run_node, so the controller (the kernels) and the recorder (the bag writer) stand for the
+others. The other cases run the console script in this process (run_entry_points.run_script),
+in an empty working directory that stays empty; test_bad_input runs every console script over
+its corpus of bad inputs.
 """
 from pathlib import Path
 import subprocess
 import sys
-import textwrap
 
 from conftest import CONFIG, subprocess_env
 import numpy as np
@@ -44,43 +44,66 @@ def in_process(*argv):
     return status, err
 
 
+# What `arm-ftc --help` and an argument error must not load: the parameters, numba (which the
+# parameters load with the arm models), rclpy, matplotlib.
+HEAVY = {'arm_ftc.parameters', 'numba', 'rclpy', 'matplotlib'}
+
+
+def run_process(*argv, cwd):
+    """
+    Run `python -X importtime -m arm_ftc.entry ARGV` in `cwd`.
+
+    Return (exit status, stdout, the lines of stderr, the modules imported).
+    """
+    done = subprocess.run([sys.executable, '-X', 'importtime', '-m', 'arm_ftc.entry', *argv],
+                          env=subprocess_env(), capture_output=True, text=True, timeout=120,
+                          cwd=cwd)
+    lines = done.stderr.splitlines()
+    imported = {line.split('|')[-1].strip() for line in lines if line.startswith('import time:')}
+    return (done.returncode, done.stdout,
+            [line for line in lines if not line.startswith('import time:')], imported)
+
+
 # One bad input per program, run as the process `ros2 run` or a shell starts: (script, its
-# arguments given the folder of the bad files, what its one line says).
+# arguments given the folder of the bad files, what its one line says, whether it must answer
+# without the HEAVY modules).
 AS_PROCESSES = [
-    ('arm-ftc', lambda tmp: ['sim', '--params-file', bad_file(tmp, GOOD.replace(
-        '    duration: 20.0\n', '    duration: 20.0\n    durration: 1.0\n')), '--no-record'],
-     "arm-ftc sim: unknown parameter 'durration'; did you mean 'duration'?"),
+    ('arm-ftc', lambda tmp: ['sim', '--params-file', EXAMPLE, '--duration', 'nan'],
+     "arm-ftc sim: argument --duration: 'nan' is not a number > 0", True),
     ('sim', lambda tmp: ['--no-record', '--ros-args', '--params-file', bad_file(
         tmp, GOOD.replace('gamma_numerator: 3', 'gamma_numerator: 4'))],
-     "'controller.gamma_numerator' = 4: must be an odd positive integer"),
-    # a launch file appends ROS arguments, which the report ignores
-    ('report', lambda tmp: [str(tmp / 'bag'), '--band', 'nan', '--ros-args', '-r',
-                            '__node:=report'], "argument --band: 'nan' is not a number > 0"),
+     "'controller.gamma_numerator' = 4: must be an odd positive integer", False),
+    ('report', lambda tmp: [str(tmp / 'bag'), '--band', 'nan'],
+     "arm-ftc report: argument --band: 'nan' is not a number > 0", True),
     ('controller', lambda tmp: ['--ros-args', '--params-file',
                                 bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n')],
-     'is not valid YAML'),
+     'is not valid YAML', False),
     ('recorder', lambda tmp: ['--ros-args', '--params-file', EXAMPLE, '-p',
                               f"recorder.output:={tmp / 'bag'}"],
-     'holds a bag already: replace it with --overwrite'),
+     'holds a bag already: replace it with --overwrite', False),
 ]
 
 
-@pytest.mark.parametrize('script, arguments, message', AS_PROCESSES,
+@pytest.mark.parametrize('script, arguments, message, light', AS_PROCESSES,
                          ids=[case[0] for case in AS_PROCESSES])
-def test_each_console_script_refuses_bad_input_as_a_process(script, arguments, message,
+def test_each_console_script_refuses_bad_input_as_a_process(script, arguments, message, light,
                                                             tmp_path):
     (tmp_path / 'bag').mkdir()
     (tmp_path / 'bag' / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
     cwd = tmp_path / 'cwd'
     cwd.mkdir()
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.entry', script, *arguments(tmp_path)],
-                          env=subprocess_env(), capture_output=True, text=True, timeout=120,
-                          cwd=cwd)
-    lines = done.stderr.splitlines()
+    status, _, lines, imported = run_process(script, *arguments(tmp_path), cwd=cwd)
     prefix = f"{'arm-ftc ' if script in ('sim', 'report') else ''}{script}"
-    assert (done.returncode, len(lines)) == (2, 1), done.stderr
+    assert (status, len(lines)) == (2, 1), lines
     assert lines[0].startswith(prefix) and message in lines[0], lines
+    assert not (light and HEAVY & imported), HEAVY & imported
     assert list(cwd.iterdir()) == []
+
+
+def test_help_loads_neither_numba_nor_rclpy(tmp_path):
+    status, out, lines, imported = run_process('arm-ftc', '--help', cwd=tmp_path)
+    assert (status, lines) == (0, []) and out.startswith('usage: arm-ftc ')
+    assert not HEAVY & imported, HEAVY & imported
 
 
 @pytest.mark.parametrize('node, text, message', [
@@ -100,6 +123,9 @@ def test_a_node_rejects_bad_configuration(node, text, message, tmp_path, empty_c
 
 @pytest.mark.parametrize('make, message', [
     (lambda tmp: str(tmp / 'missing.yaml'), 'does not exist'),
+    (lambda tmp: bad_file(tmp, GOOD.replace('    duration: 20.0\n',
+                                            '    duration: 20.0\n    durration: 1.0\n')),
+     "unknown parameter 'durration'; did you mean 'duration'?"),
     (lambda tmp: bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n'), 'is not valid YAML'),
     (lambda tmp: bad_file(tmp, GOOD.replace('right: [1.0, 1.0]', 'right: [1.0, -1.0]')),
      "'plant.backlash.right'"),
@@ -147,27 +173,3 @@ def test_every_command_has_its_own_help():
         text = parser.format_help()
         assert text.startswith(f'usage: {parser.prog}'), name
     assert 'broken' in commands['recover'].format_help()
-
-
-def test_help_and_argument_errors_load_neither_numba_nor_rclpy():
-    """`arm-ftc --help` and bad arguments answer before the parameters, numba or rclpy load."""
-    script = textwrap.dedent("""\
-        import sys
-        from arm_ftc import entry
-        for argv in (['--help'], ['sim', '--duration', 'nan'], ['report', 'BAG', '--band', '-1']):
-            sys.argv = ['arm-ftc', *argv]
-            try:
-                status = entry.launch('arm-ftc')
-            except SystemExit as exit_:
-                status = exit_.code
-            print(status, file=sys.stderr)
-        print(sorted({'numba', 'rclpy', 'arm_ftc.parameters', 'matplotlib'} & set(sys.modules)),
-              file=sys.stderr)
-    """)
-    done = subprocess.run([sys.executable, '-c', script], env=subprocess_env(),
-                          capture_output=True, text=True, timeout=120)
-    lines = done.stderr.splitlines()
-    assert done.returncode == 0 and len(lines) == 6, done.stderr
-    assert lines[0] == '0' and lines[1].startswith('arm-ftc sim: argument --duration: ')
-    assert lines[2] == '2' and lines[3].startswith('arm-ftc report: argument --band: ')
-    assert lines[4:] == ['2', '[]'], lines
