@@ -1,15 +1,11 @@
 """
-Run console scripts over a batch of command lines in one process (test_bad_input's driver).
+Run a console script in the calling process, as the tests' in-process cases do (`run_script`).
 
-argv[1] is a JSON file of cases, [[script name, [arguments]], ...]; each case runs as the
-console script would (arm_ftc.entry.launch, with sys.argv set), with file descriptors 1 and 2
-captured, so that what rcl writes from C is caught too. stdout gets one JSON list of
-{status, stdout, stderr}. An exception that escapes the script is recorded as its traceback,
-which is what the console script would have printed.
-
-`run_script` runs one case so in the calling process (the tests' in-process cases).
+The script runs as it would as a program (arm_ftc.entry.launch, with sys.argv set, and put back
+after), with file descriptors 1 and 2 captured, so that what rcl writes from C is caught too.
+An exception that escapes the script is recorded as its traceback, which is what the console
+script would have printed.
 """
-import json
 import os
 import sys
 import tempfile
@@ -64,17 +60,3 @@ def run_script(name, *arguments):
     """Run console script `name` in this process; return (status, stdout lines, stderr lines)."""
     status, out, err = capture(lambda: run_case(name, list(arguments)))
     return status, out.splitlines(), err.splitlines()
-
-
-def main():
-    with open(sys.argv[1]) as stream:
-        cases = json.load(stream)
-    results = []
-    for name, arguments in cases:
-        status, out, err = capture(lambda: run_case(name, arguments))
-        results.append({'status': status, 'stdout': out, 'stderr': err})
-    print(json.dumps(results))
-
-
-if __name__ == '__main__':
-    main()

@@ -734,7 +734,8 @@ def test_two_isolated_sims_ignore_ros_localhost_only(tmp_path, monkeypatch):
                               '--duration', '1', *patient], env=subprocess_env(),
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        assert first.stderr.readline().startswith('sim: '), first.communicate(timeout=300)
+        started = any(line.startswith('sim: ') for line in first.stderr)  # its nodes are up
+        assert started, first.communicate(timeout=300)
         second = main_of('arm-ftc', *command, '--duration', '0.2', *patient)
         output, errors = first.communicate(timeout=300)
     finally:
@@ -1011,8 +1012,8 @@ def corpus_files(folder):
         'random_bytes': write(folder, 'noise.yaml', random.Random(0).randbytes(4096)),
         'not_utf8': write(folder, 'latin.yaml', GOOD.replace('two_link', 'two_link  # caf\xe9')
                           .encode('latin-1')),
-        # deeper than a file may nest (PyYAML's scanner takes 0.3 s to refuse the 3000 levels
-        # of test_yaml_nested_3000_deep, which would exhaust a recursive loader)
+        # deeper than a file may nest (test_yaml_nested_3000_deep reads 3000 levels, which
+        # would exhaust a recursive loader and which PyYAML's scanner is slow to refuse)
         'deep': write(folder, 'deep.yaml', '/**:\n  ros__parameters:\n    x: ' + '[' * 200
                       + ']' * 200 + '\n'),
         'alias_bomb': write(folder, 'bomb.yaml', alias_bomb()),
@@ -1120,8 +1121,8 @@ def cli_cases(folder):
         ['recover', blocker, str(folder / 'out')],
         ['loop', '--params-file', str(EXAMPLE), '--ros-args', '-p', 'duration:=1.0'],
         ['loop', '--params-file', str(EXAMPLE), '--params-file', str(EXAMPLE)],
-        # a refused list too long to echo (PyYAML reads 150,000 entries in seconds: the list of
-        # test_a_period_that_overflows_and_a_list_too_long_to_echo is given as an override)
+        # a refused list too long to echo; the test of a list of 150,000 entries gives it as an
+        # override, which PyYAML is slow to read from a file
         ['sim', '--no-record', '--params-file', write(folder, 'long.yaml', GOOD.replace(
             Q0_LINE, '      initial_position: [' + ', '.join(['0.5'] * 300) + ']\n'))],
         ['sim', '--params-file', str(EXAMPLE), '--no-record', '--ros-args',
