@@ -1,13 +1,11 @@
 """
 Bad input at the command line: exit status 2, one line naming what was wrong, no traceback.
 
-The console scripts arm-ftc, sim and report, and two of the five node executables, refuse a bad
-input as processes of their own (the exit status and stderr of the real program; arm-ftc and
-report without loading numba or rclpy). The nodes share one wrapper (arm_ftc.entry.launch) and
-run_node, so the controller (the kernels) and the recorder (the bag writer) stand for the
-others. The other cases run the console script in this process (run_entry_points.run_script),
-in an empty working directory that stays empty; test_bad_input runs every console script over
-its corpus of bad inputs.
+Each console script (arm-ftc, sim, report and the five node executables) refuses one bad input
+as a process of its own: the exit status and stderr of the real program, and for arm-ftc and
+report an answer without loading numba or rclpy. The other cases run the console script in
+this process (run_entry_points.run_script), in an empty working directory that stays empty;
+test_bad_input runs every console script over its corpus of bad inputs.
 """
 from pathlib import Path
 import subprocess
@@ -78,6 +76,15 @@ AS_PROCESSES = [
     ('controller', lambda tmp: ['--ros-args', '--params-file',
                                 bad_file(tmp, '/**:\n  ros__parameters: [unclosed\n')],
      'is not valid YAML', False),
+    ('plant', lambda tmp: ['--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'))], "'plant.backlash.left'",
+     False),
+    ('command_filter', lambda tmp: ['--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'))],
+     'must be one of explicit, implicit', False),
+    ('reference', lambda tmp: ['--ros-args', '--params-file', bad_file(
+        tmp, GOOD.replace('type: sinusoid', 'type: chirp'))], 'must be one of sinusoid, setpoint',
+     False),
     ('recorder', lambda tmp: ['--ros-args', '--params-file', EXAMPLE, '-p',
                               f"recorder.output:={tmp / 'bag'}"],
      'holds a bag already: replace it with --overwrite', False),
@@ -106,19 +113,13 @@ def test_help_loads_neither_numba_nor_rclpy(tmp_path):
     assert not HEAVY & imported, HEAVY & imported
 
 
-@pytest.mark.parametrize('node, text, message', [
-    ('plant', GOOD.replace('left: [-1.0, -1.0]', 'left: [-1.0, 1.0]'), "'plant.backlash.left'"),
-    ('command_filter', GOOD.replace('discretisation: explicit', 'discretisation: trapezoid'),
-     'must be one of explicit, implicit'),
-    ('reference', GOOD.replace('type: sinusoid', 'type: chirp'),
-     'must be one of sinusoid, setpoint'),
-    ('controller', GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]', 'adaptation_gain: [0.1, 0.1]'),
-     'must have 3 (diagonal) or 9 (full) entries'),
-])
-def test_a_node_rejects_bad_configuration(node, text, message, tmp_path, empty_cwd):
-    status, lines = in_process(node, '--ros-args', '--params-file', bad_file(tmp_path, text))
+def test_a_node_rejects_bad_configuration(tmp_path, empty_cwd):
+    path = bad_file(tmp_path, GOOD.replace('adaptation_gain: [0.1, 0.1, 0.1]',
+                                           'adaptation_gain: [0.1, 0.1]'))
+    status, lines = in_process('controller', '--ros-args', '--params-file', path)
     assert status == 2
-    assert len(lines) == 1 and message in lines[0] and lines[0].startswith(f'{node}: '), lines
+    assert len(lines) == 1 and lines[0].startswith('controller: ') and (
+        'must have 3 (diagonal) or 9 (full) entries' in lines[0]), lines
 
 
 @pytest.mark.parametrize('make, message', [
