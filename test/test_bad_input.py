@@ -1175,7 +1175,8 @@ def test_every_entry_point_refuses_bad_input_with_one_line(tmp_path, monkeypatch
     written = {str(path.relative_to(tmp_path)) for path in set(tmp_path.rglob('*')) - files}
     # No case writes a file, but a study makes its output folder before it reaches the engine.
     assert written <= {'output', 'output/studies', 'output/studies/plain',
-                       'output/studies/plain/study.yaml', 'output/studies/plain/runs'}, written
+                       'output/studies/plain/study.yaml', 'output/studies/plain/options.json',
+                       'output/studies/plain/runs'}, written
 
 
 def test_the_corpus_names_every_file_problem_as_its_own_line(tmp_path):
