@@ -8,9 +8,6 @@ to the plain blocks. The anti-windup is a per-arm choice, not a default: it keep
 bounded under a drive limit and costs Example 2 its tracking. Thresholds sit between the values
 measured on the two sides, given beside them.
 """
-import subprocess
-import sys
-
 from arm_ftc.analysis.run import load_run
 from arm_ftc.blocks import (
     make_command_filter,
@@ -34,8 +31,9 @@ from arm_ftc.parameters import (
     SCHEMA,
     to_parameter_file,
 )
+from arm_ftc.cli import main
 from arm_ftc.runner import run_graph
-from conftest import CONFIG, subprocess_env
+from conftest import CONFIG
 import numpy as np
 import pytest
 
@@ -97,7 +95,8 @@ def paper_loop(cfg, steps):
 
 @pytest.mark.parametrize('name', PAPER_RUNS)
 def test_defaults_leave_the_paper_runs_bit_identical(name):
-    cfg = config(name, duration=2.0)
+    """Half a second of each run: the start-up transient, where the torques are largest."""
+    cfg = config(name, duration=0.5)
     for parameter in ('plant.effort_limit', 'plant.position_limit_lower',
                       'plant.position_limit_upper', 'controller.effort_limit'):
         assert len(cfg[parameter]) == 0, parameter          # off
@@ -170,14 +169,15 @@ def assert_frozen_while_saturated(trajectory, limit):
     assert np.any(theta[1:][~clipped] != theta[:-1][~clipped])   # and it adapts otherwise
 
 
-@pytest.mark.parametrize('limit', [600.0, 700.0, 800.0])
+@pytest.mark.parametrize('limit', [600.0, 700.0, pytest.param(800.0, marks=pytest.mark.slow)])
 def test_anti_windup_keeps_theta_hat_near_and_the_loop_bounded(limit):
     """
     Keep theta^ near theta^(0) under a drive limit that Example 1's start-up transient hits.
 
     Without anti-windup theta^ winds up (3.3x to 100x further from theta^(0)) and at 700 N m
     the loop diverges; with it theta^ is frozen on every clipped step and the loop tracks at
-    every limit.
+    every limit. 600 and 700 N m take both branches (the windup run tracks, or diverges); 800
+    N m repeats the first (`slow`).
     """
     limits = [limit, limit]
     windup = run('example1_proposed', duration=10.0, plant__effort_limit=limits)
@@ -249,9 +249,9 @@ def test_hard_stop_holds_and_lets_go():
 
 @pytest.mark.parametrize('substeps', [1, 4])
 def test_position_limits_hold_in_the_closed_loop(substeps):
-    """The reference (amplitude 2 rad) runs past the stops; q never does."""
+    """The reference (amplitude 2 rad) runs past the stops; q never does (each is hit by 3 s)."""
     lower, upper = np.array([-1.5, -1.7]), np.array([1.5, 1.0])
-    tr = run('example1_proposed', duration=10.0, plant__substeps=substeps,
+    tr = run('example1_proposed', duration=4.0, plant__substeps=substeps,
              plant__position_limit_lower=lower.tolist(),
              plant__position_limit_upper=upper.tolist(),
              plant__effort_limit=[700.0, 700.0], controller__effort_limit=[700.0, 700.0])
@@ -395,32 +395,31 @@ def test_graph_stops_at_the_torque_bound(config_path, tmp_path):
 def test_graph_with_limits_equals_the_closed_loop(config_path, tmp_path):
     limits = {'plant.effort_limit': [700.0, 700.0], 'controller.effort_limit': [700.0, 700.0],
               'plant.position_limit_lower': [-1.5, -1.7], 'plant.position_limit_upper': [1.5, 1.0],
-              'duration': 1.0}
+              'duration': 0.5}
     result = run_graph(config_path('example1_proposed'), limits, output=tmp_path / 'bag')
-    assert not result.fault and result.steps == 1000
+    assert not result.fault and result.steps == 500
     oracle = simulate(config('example1_proposed', **
                       {k.replace('.', '__'): v for k, v in limits.items()}))
     assert_bag_equals_loop(load_run(tmp_path / 'bag'), oracle)
     assert result.nodes['plant'].saturated_steps == 0        # the controller clips first
-    assert np.any(oracle['q'] == [1.5, 1.0])                 # and a stop was reached
+    assert np.any(oracle['q'] == [1.5, 1.0])                 # and a stop was reached (step 228)
 
 
 def test_plant_node_counts_its_saturated_steps(config_path):
     result = run_graph(config_path('example1_proposed'), {'plant.effort_limit': [700.0, 700.0],
-                                                          'duration': 1.0})
-    oracle = run('example1_proposed', plant__effort_limit=[700.0, 700.0], duration=1.0)
-    clipped = int(np.any(oracle['tau_applied'] != oracle['tau'], axis=1).sum())
+                                                          'duration': 0.5})
+    oracle = run('example1_proposed', plant__effort_limit=[700.0, 700.0], duration=0.5)
+    clipped = int(np.any(oracle['tau_applied'] != oracle['tau'], axis=1).sum())  # from step 278
     assert clipped > 0 and result.nodes['plant'].saturated_steps == clipped
 
 
-def test_runner_exits_nonzero_naming_the_divergence(tmp_path):
+def test_runner_exits_nonzero_naming_the_divergence(tmp_path, capfd):
+    """`arm-ftc sim` returns its exit status 1 (the process's: cli's __main__ exits with it)."""
     params = tmp_path / 'diverging.yaml'
     params.write_text(to_parameter_file(config('example2_proposed',
                                                plant__initial_position=EXAMPLE1_START)))
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'sim',
-                           '--params-file', str(params), '--output', str(tmp_path / 'bag')],
-                          env=subprocess_env(),
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 1, done.stderr
-    assert 'FAULT: plant: out-of-bounds plant state after step 223' in done.stdout
+    status = main(['sim', '--params-file', str(params), '--output', str(tmp_path / 'bag')])
+    out, err = capfd.readouterr()
+    assert status == 1, err
+    assert 'FAULT: plant: out-of-bounds plant state after step 223' in out
     assert len(load_run(tmp_path / 'bag').t) == 224
