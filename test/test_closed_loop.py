@@ -1,9 +1,13 @@
 """
 The paper's closed-loop claims, as our issue states them, on the ROS-free closed loop.
 
-Steady RMS is the RMS of the OTE over 5-20 s of the paper's 20 s runs at h = 1 ms unless named.
-Every 20 s run is simulated once per session, whichever xdist worker asks first (`run`). The
-measured values and what they mean are in docs/fidelity.md.
+Steady RMS is the RMS of the OTE from 5 s to the end of a run at h = 1 ms unless named. Example
+2's runs are the paper's 20 s: its proposed controller's error comes in bursts, and its ordering
+against baseline case III turns over a shorter window. Example 1's claims hold by 10 s with wide
+margins (the proposed controller below a third of the best baseline's steady RMS), so the
+default suite asserts them on 10 s runs and `test_example1_claims_over_the_paper_s_20_s_runs`
+(slow) on the paper's 20 s. Every run is simulated once per session, whichever xdist worker asks
+first (`run`). The measured values and what they mean are in docs/fidelity.md.
 """
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
@@ -17,11 +21,15 @@ import pytest
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]   # (0.43 pi, -0.52 pi)
 HELD_INPUT = {'command_filter__x2c_dot_sample': 'held_input'}
+CASES = ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')
+SHORT = {'duration': 10.0}  # Example 1's runs in the default suite (module docstring)
+R200 = {'command_filter__r1': [200.0, 200.0], 'command_filter__r2': [200.0, 200.0]}
 VARIANTS = {  # a run's key: (configuration, overrides); a key not listed is a configuration
-    'example2_proposed_r200': ('example2_proposed', {'command_filter__r1': [200.0, 200.0],
-                                                     'command_filter__r2': [200.0, 200.0]}),
-    **{f'example{e}_{case}_held_input': (f'example{e}_{case}', HELD_INPUT) for e in (1, 2)
-       for case in ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')},
+    'example2_proposed_r200': ('example2_proposed', {**R200, **SHORT}),
+    **{f'example2_{case}_held_input': (f'example2_{case}', HELD_INPUT) for case in CASES},
+    **{f'example1_{case}': (f'example1_{case}', SHORT) for case in CASES},
+    **{f'example1_{case}_held_input': (f'example1_{case}', {**HELD_INPUT, **SHORT})
+       for case in CASES},
 }
 
 
@@ -36,9 +44,9 @@ def steady_rms(trajectory, start=5.0, end=20.0):
     return float(np.sqrt(np.mean(trajectory.ote[window] ** 2)))
 
 
-def full_run(key):
-    name, overrides = VARIANTS.get(key, (key, {}))
-    cfg = config(name, **overrides)
+def full_run(key, **overrides):
+    name, variant = VARIANTS.get(key, (key, {}))
+    cfg = config(name, **{**variant, **overrides})
     trajectory = simulate(cfg)
     assert trajectory.stop_reason == '', (key, trajectory.stop_reason)
     assert len(trajectory.t) == cfg.steps
@@ -51,12 +59,15 @@ def run(shared):
     return lambda key: shared(f'closed_loop_{key}', lambda _folder: full_run(key))
 
 
-# -- Example 1: the two-link arm ---------------------------------------------------------------
+# -- Example 1: the two-link arm (10 s runs; the paper's 20 s in the slow test below) ----------
 
-def test_example1_proposed_tracks_within_3_s(run):
-    tr = run('example1_proposed')
+def assert_tracks_within_3_s(tr):
     assert tr.ote[0] > 3.0                     # starts far away: ||(0.43 pi, -0.52 pi - 2)||
     assert tr.ote[tr.t >= 3.0].max() < 0.1     # below 0.1 rad by 3 s, never above afterwards
+
+
+def test_example1_proposed_tracks_within_3_s(run):
+    assert_tracks_within_3_s(run('example1_proposed'))
 
 
 @pytest.mark.parametrize('case', [1, 2, 3])
@@ -64,6 +75,23 @@ def test_example1_proposed_beats_baseline(run, case):
     proposed = steady_rms(run('example1_proposed'))
     baseline = steady_rms(run(f'example1_baseline_case{case}'))
     assert proposed < baseline, (proposed, baseline)
+
+
+def _example1_20_s(key):
+    trajectory = full_run(key, duration=20.0)
+    return trajectory if key == 'example1_proposed' else steady_rms(trajectory)
+
+
+@pytest.mark.slow
+def test_example1_claims_over_the_paper_s_20_s_runs():
+    """Example 1's claims of this module over the paper's whole 20 s runs, steady RMS 5-20 s."""
+    keys = [f'example1_{case}{reading}' for reading in ('', '_held_input') for case in CASES]
+    with ProcessPoolExecutor(max_workers=2, mp_context=get_context('spawn')) as pool:
+        proposed, *baselines, held, held_case1, held_case2, held_case3 = pool.map(
+            _example1_20_s, keys)
+    assert_tracks_within_3_s(proposed)
+    assert all(steady_rms(proposed) < rms for rms in baselines), (proposed, baselines)
+    assert all(held < rms for rms in (held_case1, held_case2, held_case3))
 
 
 # -- Example 2: PUMA 560 shoulder and elbow ----------------------------------------------------
@@ -123,21 +151,24 @@ def test_example2_known_gap_case3_beats_proposed_at_1_ms(run):
     assert proposed < 1.5 * case3, (proposed, case3)   # a gap, not a breakdown
 
 
-@pytest.mark.parametrize('case, issue_figure', [(1, 0.009), (3, 0.0023)])
+@pytest.mark.parametrize('case, issue_figure', [pytest.param(1, 0.009, marks=pytest.mark.slow),
+                                                 (3, 0.0023)])
 def test_example2_issue_baseline_figures_follow_the_identity_leakage(case, issue_figure):
     """
     Reproduce the issue's Example 2 baseline figures with the other reading of (17).
 
     The figures came from a monolithic explicit-Euler run; theta^' = -Gamma Y^T v2 - 2 rho
     theta^ (controller.leakage: identity) gives them to within 10 %, the default reading does
-    not (docs/fidelity.md).
+    not (docs/fidelity.md). Case III's (measured 0.00229) by default, case I's (0.00860) `slow`.
     """
     trajectory = simulate(config(f'example2_baseline_case{case}', controller__leakage='identity'))
     assert trajectory.stop_reason == ''
     assert abs(steady_rms(trajectory) / issue_figure - 1) < 0.1, steady_rms(trajectory)
 
 
-@pytest.mark.parametrize('example, case', [(e, c) for e in (1, 2) for c in (1, 2, 3)])
+@pytest.mark.parametrize('example, case', [
+    (1, 1), (1, 2), (1, 3), (2, 3),
+    *(pytest.param(2, c, marks=pytest.mark.slow) for c in (1, 2))])
 def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseline(run, example,
                                                                                    case):
     """
@@ -145,7 +176,9 @@ def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseli
 
     command_filter.x2c_dot_sample: held_input reads x2c' = l1 with alpha1_k-1. At h = 1 ms the
     two readings bracket the h -> 0 limit from opposite sides and neither is the closer in both
-    examples, so the default stays the literal reading of (15) (docs/fidelity.md).
+    examples, so the default stays the literal reading of (15) (docs/fidelity.md). In Example 2
+    case III is the close one (0.00175 against 0.00193 rad); cases I and II, 1.6 and 3.8 times
+    the proposed RMS, are `slow`.
     """
     proposed = steady_rms(run(f'example{example}_proposed_held_input'))
     baseline = steady_rms(run(f'example{example}_baseline_case{case}_held_input'))
@@ -153,11 +186,16 @@ def test_with_x2c_dot_before_the_jump_the_proposed_controller_beats_every_baseli
 
 
 def test_example2_faster_filter_beats_case3(run):
-    """With r1 = r2 = 200 (not the paper's 80) the proposed controller beats baseline case III."""
-    proposed = steady_rms(run('example2_proposed_r200'))
-    case3 = steady_rms(run('example2_baseline_case3'))
+    """
+    With r1 = r2 = 200 (not the paper's 80) the proposed controller beats baseline case III.
+
+    Over 5-10 s of a 10 s run, against 5-10 s of the others' (measured 0.00023 against 0.00203
+    and, for r1 = r2 = 80, 0.00185 rad; over 5-20 s 0.00032, 0.00186, 0.00230).
+    """
+    proposed = steady_rms(run('example2_proposed_r200'), 5.0, 10.0)
+    case3 = steady_rms(run('example2_baseline_case3'), 5.0, 10.0)
     assert proposed < case3, (proposed, case3)
-    assert proposed < 0.5 * steady_rms(run('example2_proposed'))
+    assert proposed < 0.5 * steady_rms(run('example2_proposed'), 5.0, 10.0)
 
 
 def test_example2_diverges_from_example1_start():
@@ -205,7 +243,7 @@ def test_step_size_convergence_example1(run):
     rms = []
     for h in (0.002, 0.001, 0.0005, 0.00025):
         if h == 0.001:
-            tr = run('example1_proposed')      # the 10 s run is the prefix of the 20 s one
+            tr = run('example1_proposed')      # the 10 s run
             tr_rms = steady_rms(tr, 5.0, 10.0 - 1e-9)
         else:
             cfg = config('example1_proposed', control_period=h, duration=10.0)
