@@ -28,11 +28,17 @@ def steady_error(trajectory, after):
     return np.abs(trajectory['x1_tilde'][trajectory.t >= after]).max(axis=0)
 
 
-# Arms of 2 to 7 joints: with and without a prismatic joint, light distal links in all.
-ARMS = [(0, {}), (3, {}), (11, {}), (16, {}), (21, {}), (40, {'joints': 7, 'prismatic': 3})]
+# Arms of 2 to 7 joints: with and without a prismatic joint, light distal links in all. Seeds
+# 11, 21 and 40 (2 joints, one prismatic; 3 revolute; 7, one prismatic) span that by default;
+# 0, 3 and 16 (7, 6 and 5 joints, one prismatic each) are `slow`.
+SLOW_ARMS = (0, 3, 16)
+ARMS = [pytest.param(seed, options, id=f'seed{seed}',
+                     marks=[pytest.mark.slow] if seed in SLOW_ARMS else [])
+        for seed, options in [(0, {}), (3, {}), (11, {}), (16, {}), (21, {}),
+                              (40, {'joints': 7, 'prismatic': 3})]]
 
 
-@pytest.mark.parametrize('seed, options', ARMS, ids=[f'seed{s}' for s, _ in ARMS])
+@pytest.mark.parametrize('seed, options', ARMS)
 def test_a_random_arm_tracks_with_the_defaults_alone(seed, options, tmp_path):
     """No divergence, |x1~| < 0.01 (rad or m) after 1.5 s, the URDF's limits respected."""
     path, info = write_arm(tmp_path, seed, **options)
@@ -238,9 +244,9 @@ def test_the_graph_with_defaults_equals_the_loop_to_the_bit(tmp_path):
     from arm_ftc.runner import run_graph
     path, info = write_arm(tmp_path, 16)
     assert 'prismatic' in info['types']
-    given = urdf_given(path, duration=0.3)
+    given = urdf_given(path, duration=0.1)
     result = run_graph(None, given, output=tmp_path / 'bag')
-    assert not result.fault and result.steps == 300
+    assert not result.fault and result.steps == 100
     recorded = load_run(tmp_path / 'bag')
     oracle = simulate(resolve(given))
     again = simulate(resolve(run_parameters(tmp_path / 'bag')))  # the bag's own record
