@@ -16,6 +16,7 @@ from arm_ftc.blocks import (
     make_reference,
     simulate,
 )
+from arm_ftc.cli import main
 from arm_ftc.core.backlash import Backlash
 from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.core.controller import BacksteppingController, SaturatingController
@@ -31,7 +32,6 @@ from arm_ftc.parameters import (
     SCHEMA,
     to_parameter_file,
 )
-from arm_ftc.cli import main
 from arm_ftc.runner import run_graph
 from conftest import CONFIG
 import numpy as np
@@ -365,12 +365,24 @@ def assert_bag_equals_loop(recorded, oracle, skip=()):
         np.testing.assert_array_equal(graph, loop, err_msg=name)
 
 
-def test_graph_stops_at_the_state_bound_with_a_complete_bag(config_path, tmp_path):
-    overrides = {'plant.initial_position': EXAMPLE1_START}
-    result = run_graph(config_path('example2_proposed'), overrides, output=tmp_path / 'bag')
-    assert result.fault.startswith('plant: out-of-bounds plant state after step 223 '
-                                   '(t = 0.224000 s): qd[joint3] = '), result.fault
-    assert result.steps == 224
+def test_sim_stops_at_the_state_bound_exits_1_and_keeps_a_complete_bag(tmp_path, capfd):
+    """
+    `arm-ftc sim` names the divergence, returns 1 and leaves the bag of every step before it.
+
+    main's status is the process's (cli's __main__ exits with it); the summary line is the
+    graph's result: its step count and fault.
+    """
+    params = tmp_path / 'diverging.yaml'
+    params.write_text(to_parameter_file(config('example2_proposed',
+                                               plant__initial_position=EXAMPLE1_START)))
+    status = main(['sim', '--params-file', str(params), '--output', str(tmp_path / 'bag')])
+    out, err = capfd.readouterr()
+    assert status == 1, err
+    summary = next(line for line in out.splitlines() if 'FAULT: ' in line)
+    fault = summary.split('FAULT: ', 1)[1]
+    assert fault.startswith('plant: out-of-bounds plant state after step 223 '
+                            '(t = 0.224000 s): qd[joint3] = '), fault
+    assert summary.startswith('steps 224 '), summary
     recorded = load_run(tmp_path / 'bag')
     assert len(recorded.t) == 224
     for name, values in recorded.signals.items():
@@ -378,7 +390,7 @@ def test_graph_stops_at_the_state_bound_with_a_complete_bag(config_path, tmp_pat
         values = values[:-1] if name == 'psi' else values
         assert np.all(np.isfinite(values)), name
     oracle = simulate(config('example2_proposed', plant__initial_position=EXAMPLE1_START))
-    assert result.fault == 'plant: ' + oracle.stop_reason
+    assert fault == 'plant: ' + oracle.stop_reason
     assert_bag_equals_loop(recorded, oracle)
 
 
@@ -411,15 +423,3 @@ def test_plant_node_counts_its_saturated_steps(config_path):
     oracle = run('example1_proposed', plant__effort_limit=[700.0, 700.0], duration=0.5)
     clipped = int(np.any(oracle['tau_applied'] != oracle['tau'], axis=1).sum())  # from step 278
     assert clipped > 0 and result.nodes['plant'].saturated_steps == clipped
-
-
-def test_runner_exits_nonzero_naming_the_divergence(tmp_path, capfd):
-    """`arm-ftc sim` returns its exit status 1 (the process's: cli's __main__ exits with it)."""
-    params = tmp_path / 'diverging.yaml'
-    params.write_text(to_parameter_file(config('example2_proposed',
-                                               plant__initial_position=EXAMPLE1_START)))
-    status = main(['sim', '--params-file', str(params), '--output', str(tmp_path / 'bag')])
-    out, err = capfd.readouterr()
-    assert status == 1, err
-    assert 'FAULT: plant: out-of-bounds plant state after step 223' in out
-    assert len(load_run(tmp_path / 'bag').t) == 224
