@@ -151,8 +151,8 @@ def test_example2_known_gap_case3_beats_proposed_at_1_ms(run):
     assert proposed < 1.5 * case3, (proposed, case3)   # a gap, not a breakdown
 
 
-@pytest.mark.parametrize('case, issue_figure', [pytest.param(1, 0.009, marks=pytest.mark.slow),
-                                                 (3, 0.0023)])
+@pytest.mark.parametrize('case, issue_figure', [
+    pytest.param(1, 0.009, marks=pytest.mark.slow), (3, 0.0023)])
 def test_example2_issue_baseline_figures_follow_the_identity_leakage(case, issue_figure):
     """
     Reproduce the issue's Example 2 baseline figures with the other reading of (17).
