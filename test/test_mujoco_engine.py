@@ -86,24 +86,28 @@ def test_joint_parameters_reach_mujoco():
     assert trajectory.stop_reason == '' and trajectory.ote.max() < 0.05
 
 
-@pytest.mark.parametrize('name, duration, overrides', [
-    ('example1_mujoco_proposed', 1.0, {}),
-    ('puma560_six_proposed', 0.3, {
-        'plant.engine': 'mujoco', 'plant.mujoco.damping': [0.5] * 6,
-        'plant.mujoco.frictionloss': [0.2] * 6, 'plant.mujoco.integrator': 'implicitfast'}),
-])
-def test_graph_equals_closed_loop_to_the_bit(name, duration, overrides, config_path, tmp_path):
-    result = run_graph(config_path(name), {'duration': duration, **overrides},
-                       output=tmp_path / 'bag')
-    steps = round(duration * 1000)
-    assert not result.fault and result.steps == steps
-    parameters = run_parameters(tmp_path / 'bag')
+# Example 1 on MuJoCo with a joint parameter MuJoCo adds, run twice as a graph (`example1_bags`).
+EXAMPLE1_GRAPH = {'duration': 0.3, 'plant.mujoco.frictionloss': [0.3, 0.3]}
+
+
+@pytest.fixture(scope='module')
+def example1_bags(tmp_path_factory):
+    """Return the folder of two graph runs of one configuration, first/bag and second/bag."""
+    folder = tmp_path_factory.mktemp('example1_mujoco')
+    for attempt in ('first', 'second'):
+        result = run_graph(str(CONFIG / 'example1_mujoco_proposed.yaml'), EXAMPLE1_GRAPH,
+                           output=folder / attempt / 'bag')
+        assert not result.fault and result.steps == 300
+    return folder
+
+
+def assert_graph_equals_closed_loop(bag, steps, integrator):
+    parameters = run_parameters(bag)
     assert parameters['plant.engine'] == 'mujoco'
-    integrator = overrides.get('plant.mujoco.integrator', 'RK4')
-    metrics = load(tmp_path / 'bag').metrics
+    metrics = load(bag).metrics
     assert metrics.engine == f'mujoco {integrator}'
     assert f'plant engine mujoco {integrator},' in format_run(metrics).splitlines()[0]
-    recorded = load_run(tmp_path / 'bag')
+    recorded = load_run(bag)
     oracle = simulate(resolve(parameters))
     assert len(recorded.t) == len(oracle.t) == steps
     for signal, _ in SIGNALS:
@@ -113,13 +117,21 @@ def test_graph_equals_closed_loop_to_the_bit(name, duration, overrides, config_p
         np.testing.assert_array_equal(graph, loop, err_msg=signal)
 
 
-def test_same_configuration_same_bag(config_path, tmp_path):
-    overrides = {'duration': 0.3, 'plant.mujoco.frictionloss': [0.3, 0.3]}
-    for attempt in ('first', 'second'):
-        result = run_graph(config_path('example1_mujoco_proposed'), overrides,
-                           output=tmp_path / attempt / 'bag')
-        assert not result.fault and result.steps == 300
-    assert mcap_bytes(tmp_path / 'first' / 'bag') == mcap_bytes(tmp_path / 'second' / 'bag')
+def test_example1_graph_equals_closed_loop_to_the_bit(example1_bags):
+    assert_graph_equals_closed_loop(example1_bags / 'first' / 'bag', 300, 'RK4')
+
+
+def test_six_joint_graph_equals_closed_loop_to_the_bit(config_path, tmp_path):
+    overrides = {'duration': 0.3, 'plant.engine': 'mujoco', 'plant.mujoco.damping': [0.5] * 6,
+                 'plant.mujoco.frictionloss': [0.2] * 6, 'plant.mujoco.integrator': 'implicitfast'}
+    result = run_graph(config_path('puma560_six_proposed'), overrides, output=tmp_path / 'bag')
+    assert not result.fault and result.steps == 300
+    assert_graph_equals_closed_loop(tmp_path / 'bag', 300, 'implicitfast')
+
+
+def test_same_configuration_same_bag(example1_bags):
+    assert mcap_bytes(example1_bags / 'first' / 'bag') == mcap_bytes(
+        example1_bags / 'second' / 'bag')
 
 
 MJCF_WRONG_JOINTS = """<mujoco><worldbody><body name="l1"><joint name="shoulder" axis="0 0 1"/>
