@@ -1,11 +1,8 @@
 """Where urdf.file is found (package://, file://, the parameter file's folder) and xacro files."""
-import os
 from pathlib import Path
-import subprocess
-import sys
 
+from arm_ftc.cli import main
 from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
-from conftest import subprocess_env
 import pytest
 from urdf_arms import gripper, two_joints, XACRO
 import yaml
@@ -96,15 +93,15 @@ def test_a_broken_xacro_is_one_line(tmp_path):
     assert '\n' not in str(error.value)
 
 
-def test_the_command_line_takes_xacro_arguments(tmp_path):
+def test_the_command_line_takes_xacro_arguments(tmp_path, monkeypatch, capsys):
+    """In-process: main's status is the process's; test_bad_input runs the processes."""
     (tmp_path / 'arm.urdf.xacro').write_text(XACRO)
     path = params(tmp_path, 'arm.urdf.xacro')
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'loop', '--params-file',
-                           str(path), '--duration', '0.01', '--xacro-arg', 'links:=2',
-                           '--xacro-arg', 'mass:=x'], capture_output=True, text=True,
-                          timeout=300, env=subprocess_env(), cwd=os.fspath(tmp_path))
-    assert done.returncode == 2
-    lines = done.stderr.strip().splitlines()
+    monkeypatch.chdir(tmp_path)
+    status = main(['loop', '--params-file', str(path), '--duration', '0.01',
+                   '--xacro-arg', 'links:=2', '--xacro-arg', 'mass:=x'])
+    assert status == 2
+    lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(  # mass:=x reached xacro
         f"arm-ftc loop: parameter 'urdf.file' = '{tmp_path / 'arm.urdf.xacro'}': xacro cannot "
         "expand it (can't multiply sequence by non-int"), lines

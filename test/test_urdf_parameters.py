@@ -1,9 +1,7 @@
 """The urdf.* parameters and the URDF configurations: declared, validated, one line each."""
-import os
 from pathlib import Path
-import subprocess
-import sys
 
+from arm_ftc.cli import main
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
 from arm_ftc.parameters import (
     ConfigError,
@@ -11,7 +9,6 @@ from arm_ftc.parameters import (
     resolve,
     to_parameter_file,
 )
-from conftest import subprocess_env
 import numpy as np
 import pytest
 import yaml
@@ -129,15 +126,14 @@ def test_a_broken_urdf_file_is_one_line(tmp_path):
                            'is of type REVOLUTE but it does not specify limits'), text
 
 
-def test_the_command_line_exits_2_with_one_line(tmp_path):
+def test_the_command_line_exits_2_with_one_line(tmp_path, monkeypatch, capsys):
+    """In-process: main's status is the process's; test_bad_input runs the processes."""
     path = tmp_path / 'bad.yaml'
     document = yaml.safe_load((CONFIG / 'example2_urdf_proposed.yaml').read_text())
     document['/**']['ros__parameters']['urdf']['joints'] = ['joint2', 'joint7']
     path.write_text(yaml.safe_dump(document))
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'loop', '--params-file', str(path),
-                           '--duration', '0.01'], capture_output=True, text=True, timeout=300,
-                          env=subprocess_env(), cwd=os.fspath(tmp_path))
-    assert done.returncode == 2
-    assert done.stderr.strip().splitlines() == [
+    monkeypatch.chdir(tmp_path)
+    assert main(['loop', '--params-file', str(path), '--duration', '0.01']) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
         "arm-ftc loop: parameter 'urdf.joints' = ['joint2', 'joint7']: 'joint7' is not a movable "
         'joint of the URDF (movable: joint1, joint2, joint3, joint4, joint5, joint6)']

@@ -1,12 +1,8 @@
 """Strict reading of a URDF: each bad input is one line naming the element, never a crash."""
-import os
-import subprocess
-import sys
-
+from arm_ftc.cli import main
 from arm_ftc.core.models import make_model
 from arm_ftc.core.models.urdf_text import MAX_DEPTH, MAX_LINKS, MAX_MOVABLE, read_urdf
 from arm_ftc.core.models.urdf_text import UrdfError
-from conftest import subprocess_env
 import pytest
 from urdf_arms import gripper, joint, LIMIT, link, robot, two_joints
 
@@ -125,16 +121,16 @@ def test_a_mimic_joint_is_not_controlled():
     assert make_model('urdf', urdf=gripper()).joint_names == ('joint1', 'joint2', 'finger1')
 
 
-def test_the_command_line_exits_2_naming_the_element(tmp_path):
+def test_the_command_line_exits_2_naming_the_element(tmp_path, monkeypatch, capsys):
+    """In-process: main's status is the process's; test_bad_input runs the processes."""
     (tmp_path / 'arm.urdf').write_text(two_joints(link2=MASS_37))
     (tmp_path / 'arm.yaml').write_text(
         '/**:\n  ros__parameters:\n    model: urdf\n    urdf:\n'
         f"      file: {tmp_path / 'arm.urdf'}\n")
-    done = subprocess.run([sys.executable, '-m', 'arm_ftc.cli', 'loop', '--params-file',
-                           str(tmp_path / 'arm.yaml'), '--duration', '0.01'],
-                          capture_output=True, text=True, timeout=300, env=subprocess_env(),
-                          cwd=os.fspath(tmp_path))
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
+    monkeypatch.chdir(tmp_path)
+    status = main(['loop', '--params-file', str(tmp_path / 'arm.yaml'), '--duration', '0.01'])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith('arm-ftc loop: parameter'), lines
     assert """link 'link2' <mass value="3,7">: value '3,7' is not a number""" in lines[0]
