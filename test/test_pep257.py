@@ -13,6 +13,8 @@ COLCON_FOLDERS = ('build', 'install', 'log')
 @pytest.mark.linter
 @pytest.mark.pep257
 def test_pep257(monkeypatch):
-    monkeypatch.chdir(ROOT)  # the paths are the package's root and its tests
-    rc = main(argv=['.', 'test', '--exclude', *(str(ROOT / f) for f in COLCON_FOLDERS)])
+    # The package's root, tests included: the ROS template's ['.', 'test'] names test/ twice,
+    # and pydocstyle would check each test file twice (as ./test/x.py and as test/x.py).
+    monkeypatch.chdir(ROOT)
+    rc = main(argv=['.', '--exclude', *(str(ROOT / f) for f in COLCON_FOLDERS)])
     assert rc == 0, 'Found code style errors / warnings'
