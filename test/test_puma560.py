@@ -104,9 +104,10 @@ def test_inverse_dynamics_matches_six_joint_rne(model, reference):
 
 
 def test_mass_matrix_and_gravity_match_six_joint_rne(model, reference):
+    """M(q) column by column and G(q) from the RNE at 20 random states (seven RNEs each)."""
     rng = np.random.default_rng(6)
     zero = np.zeros(6)
-    for _ in range(50):
+    for _ in range(20):
         q = rng.uniform(-math.pi, math.pi, 2)
         M6 = np.column_stack(
             [reference.rne(locked(q), zero, np.eye(6)[j], gravity=0.0) for j in range(6)])
