@@ -37,11 +37,17 @@ def run(name, **overrides):
     return trajectory
 
 
-def test_example1_from_its_urdf_is_the_closed_form_run():
-    urdf = run('example1_urdf_proposed', duration=1.5)
+@pytest.fixture(scope='module')
+def example1_urdf():
+    """Run Example 1 from its URDF for 3.5 s; its first 1.5 s are the 1.5 s run."""
+    return run('example1_urdf_proposed', duration=3.5)
+
+
+def test_example1_from_its_urdf_is_the_closed_form_run(example1_urdf):
     closed = run('example1_proposed', duration=1.5)
     for signal in ('q', 'qd', 'tau', 'theta_hat'):
-        np.testing.assert_allclose(urdf[signal], closed[signal], rtol=0, atol=1e-9, err_msg=signal)
+        np.testing.assert_allclose(example1_urdf[signal][:1500], closed[signal], rtol=0,
+                                   atol=1e-9, err_msg=signal)
 
 
 def test_example2_from_its_urdf_starts_as_the_closed_form_run():
@@ -57,8 +63,8 @@ def test_example2_from_its_urdf_starts_as_the_closed_form_run():
     np.testing.assert_allclose(urdf['tau'], closed['tau'], rtol=1e-6, atol=1e-6)
 
 
-def test_example1_from_its_urdf_settles_within_3_s():
-    trajectory = run('example1_urdf_proposed', duration=3.5)
+def test_example1_from_its_urdf_settles_within_3_s(example1_urdf):
+    trajectory = example1_urdf
     assert trajectory.ote[0] > 3.0
     assert trajectory.ote[trajectory.t >= 3.0].max() < 0.1
 
