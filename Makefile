@@ -23,6 +23,8 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 	rm -rf build *.egg-info
 	# numba compiles the core's kernels on first use: once here, into their on-disk cache.
 	$(BIN)/python tools/warm_kernels.py
+	# ament_flake8 walks the whole checkout for folders to skip; this marker keeps it out of the venv.
+	touch $(VENV)/AMENT_IGNORE
 	touch $@
 
 # Foxglove's @mcap/core, one more reader of the bags (test/test_bag.py), where npm is.
