@@ -231,17 +231,23 @@ def test_determinism(run):
         np.testing.assert_array_equal(a[name], full[name][:k], err_msg=name)
 
 
-def test_step_size_convergence_example1(run):
+@pytest.mark.parametrize('periods', [
+    (0.002, 0.001, 0.0005),
+    pytest.param((0.002, 0.001, 0.0005, 0.00025), marks=pytest.mark.slow),
+], ids=['to_0.5_ms', 'to_0.25_ms'])
+def test_step_size_convergence_example1(run, periods):
     """
     Change the steady RMS by shrinking amounts as h halves: 2, 1, 0.5, 0.25 ms.
 
     Halving the control period with every substep count fixed halves every internal step
     (plant RK4, command filter, compensation). The steady RMS here is over 5-10 s of a 10 s
     run, the study the issue asks for; over 5-20 s of the 20 s runs the changes are not
-    monotone (tools/convergence_study.py, docs/fidelity.md).
+    monotone (tools/convergence_study.py, docs/fidelity.md). The default suite halves h twice;
+    the issue's third halving, to 0.25 ms (40,000 steps), is `slow`. Measured: RMS 0.01015,
+    0.01127, 0.01216, 0.01296 rad, changes 1.12e-3, 0.89e-3, 0.81e-3.
     """
     rms = []
-    for h in (0.002, 0.001, 0.0005, 0.00025):
+    for h in periods:
         if h == 0.001:
             tr = run('example1_proposed')      # the 10 s run
             tr_rms = steady_rms(tr, 5.0, 10.0 - 1e-9)
