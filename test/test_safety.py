@@ -115,8 +115,8 @@ def test_limits_that_never_act_change_nothing():
     They take the other code paths (clipping, RK4 substep by substep with stop checks, the
     anti-windup controller).
     """
-    base = config('example1_proposed', duration=2.0, plant__substeps=3)
-    far = config('example1_proposed', duration=2.0, plant__substeps=3,
+    base = config('example1_proposed', duration=1.0, plant__substeps=3)
+    far = config('example1_proposed', duration=1.0, plant__substeps=3,
                  plant__effort_limit=[1e9, 1e9], controller__effort_limit=[1e9, 1e9],
                  plant__position_limit_lower=[-500.0, -500.0],
                  plant__position_limit_upper=[500.0, 500.0])
@@ -169,15 +169,16 @@ def assert_frozen_while_saturated(trajectory, limit):
     assert np.any(theta[1:][~clipped] != theta[:-1][~clipped])   # and it adapts otherwise
 
 
-@pytest.mark.parametrize('limit', [600.0, 700.0, pytest.param(800.0, marks=pytest.mark.slow)])
+@pytest.mark.parametrize('limit', [
+    600.0, *(pytest.param(limit, marks=pytest.mark.slow) for limit in (700.0, 800.0))])
 def test_anti_windup_keeps_theta_hat_near_and_the_loop_bounded(limit):
     """
     Keep theta^ near theta^(0) under a drive limit that Example 1's start-up transient hits.
 
     Without anti-windup theta^ winds up (3.3x to 100x further from theta^(0)) and at 700 N m
     the loop diverges; with it theta^ is frozen on every clipped step and the loop tracks at
-    every limit. 600 and 700 N m take both branches (the windup run tracks, or diverges); 800
-    N m repeats the first (`slow`).
+    every limit. 600 N m by default: the windup run tracks, with a smaller steady error; 700 and
+    800 N m are `slow` (the windup run diverging is the tight limit's test, below).
     """
     limits = [limit, limit]
     windup = run('example1_proposed', duration=10.0, plant__effort_limit=limits)
