@@ -188,9 +188,9 @@ def test_closing_the_terminal_after_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_
 
     SIGHUP stops a node as SIGINT does; to each process group, it reaches the recorder's writer
     process too, which leaves ending the bag to the recorder. It comes SAME_STOP after the
-    Ctrl-C, so it is a second stop. Every node still running then exits 0, each saying that the
-    second signal ended its wait (not the wait's cap, COMPLETE_STEP_WAIT after the first), and
-    the recorder's bag ends on the step it got in part, which one warning line names with what
+    Ctrl-C, so it is a second stop. Every node still running then exits 0; the recorder says
+    that the second signal ended its wait (not the wait's cap, COMPLETE_STEP_WAIT after the
+    first), and its bag ends on the step it got in part, which one warning line names with what
     it lacks, as the bag's counts show.
     """
     bag = tmp_path / 'bag'
@@ -212,8 +212,15 @@ def test_closing_the_terminal_after_ctrl_c_ends_the_wait_for_a_stalled_node(tmp_
         report = f'SIGHUP {again:.1f} s after SIGINT\n{processes.report()}'
         recorder = processes.stderr('recorder')
     assert statuses == dict.fromkeys(NODES, 0), report
+    # The recorder lacks the stopped controller's messages of the step under way, so it is
+    # still waiting when SIGHUP comes. The others wait only while a message of theirs is
+    # unacknowledged; one whose wait was over, and that is still shutting down on a loaded
+    # machine, takes SIGHUP as nothing more to end.
+    assert lines_with(recorder, '[INFO]', 'a second signal (SIGHUP'), report
     for node in running:
-        assert lines_with(processes.stderr(node), '[INFO]', 'a second signal (SIGHUP'), report
+        err = processes.stderr(node)
+        assert '[ERROR]' not in err, report
+        assert len(lines_with(err, '[INFO]', 'interrupted by SIG')) == 1, report
     notes = [line for line in recorder.splitlines() if 'incomplete step' in line]
     assert len(notes) == 1, report
     assert_note_matches_the_bag(notes[0], bag, report)
