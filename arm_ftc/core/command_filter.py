@@ -208,7 +208,8 @@ class CommandFilter:
         x = np.asarray(x, dtype=float)
         if x.shape != self._phi1.shape:
             try:
-                x = np.broadcast_to(x, self._phi1.shape)
+                # a writable copy: a read-only broadcast view is a new signature to the kernels
+                x = np.broadcast_to(x, self._phi1.shape).copy()
             except ValueError:
                 raise ValueError(
                     f'{name} must have shape {self._phi1.shape}, got {x.shape}') from None
