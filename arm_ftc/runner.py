@@ -23,7 +23,7 @@ from arm_ftc.nodes import in_process
 from arm_ftc.nodes.command_filter import CommandFilterNode
 from arm_ftc.nodes.common import init_ros
 from arm_ftc.nodes.controller import ControllerNode
-from arm_ftc.nodes.plant import PlantNode
+from arm_ftc.nodes.plant import DISCOVERY_SETTLE, PlantNode
 from arm_ftc.nodes.recorder import RecorderNode
 from arm_ftc.nodes.reference import ReferenceNode
 from arm_ftc.nodes.spinning import (
@@ -253,8 +253,12 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
     config = graph.config()
     if not config['startup_timeout']:
         # The runner makes every node itself, so a peer that does not come is a fault of the
-        # run: the nodes keep a deadline before the first step too (see startup_timeout).
-        overrides['startup_timeout'] = config['peer_timeout']
+        # run: the nodes keep a deadline before the first step too (see startup_timeout). On a
+        # shared network the plant first gives discovery DISCOVERY_SETTLE to show another graph
+        # under the same names; the deadline leaves it that time, so that a later graph's nodes
+        # refuse saying why, not that the plant was late.
+        settle = DISCOVERY_SETTLE if join_network else 0.0
+        overrides['startup_timeout'] = config['peer_timeout'] + settle
         graph = GraphParameters(arguments, overrides)
         config = graph.config()
     if output is not None:

@@ -222,7 +222,9 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
         for name in ('second', 'third'):
             if name == 'third':
                 wait_until(lambda: recorded_bytes(tmp_path / 'first') >= 100_000, 'the first ran')
-            process = sim(name, '0.3')
+            # a loaded machine may take seconds to name the first graph's nodes: the later
+            # ones wait long enough to say why they refuse, not only that a peer was late
+            process = sim(name, '0.3', '--ros-args', '-p', 'peer_timeout:=30.0')
             try:
                 later[name] = process.wait(timeout=WAIT)
             except subprocess.TimeoutExpired:
