@@ -30,7 +30,12 @@ RECORDER_RATES = ('messages_per_second', 'background_handover_messages_per_cpu_s
                   'background_messages_per_second')
 TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_steps_per_second',
            'memory_ratio', 'report_seconds', 'six_graph_to_six_core', 'six_graph_to_two_graph',
-           'chain7_to_chain2', 'real_time_skipped'}
+           'chain7_to_chain2', 'real_time_skipped', 'mujoco_graph_to_mujoco_core'}
+# the MuJoCo section: each plant alone on both arms, the six-joint core loop and graph on MuJoCo
+MUJOCO_STEPS = ('two_plant_model', 'two_plant_mujoco', 'six_plant_model', 'six_plant_mujoco',
+                'six_core_mujoco', 'six_graph_mujoco')
+MUJOCO_RATIOS = ('two_mujoco_plant_to_model_plant', 'six_mujoco_plant_to_model_plant',
+                 'mujoco_graph_to_mujoco_core')
 ARMS = ('example1_proposed', 'example2_proposed', 'puma560_six_proposed', 'chain2', 'chain7')
 
 
@@ -98,6 +103,11 @@ def test_quick_bench_writes_every_field(tmp_path, capfd, monkeypatch):
     (run,) = results['real_time']['one_process']['runs']
     assert run['steps'] > 0 and set(run['skipped']) >= {'controller'}, run
     assert 0 <= run['share'] <= 1 and 0 <= run['late'] <= 1, run
+    mujoco = results['mujoco']
+    assert mujoco['duration_s'] == QUICK['mujoco_duration'] and mujoco['repeats'] == 1, mujoco
+    for group, keys in (('time_per_step_us', MUJOCO_STEPS), ('ratios', MUJOCO_RATIOS)):
+        assert set(mujoco[group]) == set(keys), mujoco[group]
+        assert all(positive(mujoco[group][key]) for key in keys), mujoco[group]
     assert {t['target'] for t in results['targets']} == TARGETS
     for target in results['targets']:
         assert isinstance(target['pass'], bool), target

@@ -38,6 +38,9 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              over DDS takes about their sum a step, so the floor bounds it: its time per step over
              the core's is at least (floor + core) / core. The in-process graph runs close to
              `direct` (the executor's dispatch is what it adds).
+8. mujoco    the MuJoCo plant beside the model plant (arm_ftc.benchmark.mujoco): each plant's
+             `step` alone on the two-link and the six-joint arm, and the six-joint arm's core
+             loop and one-process graph with recording on the MuJoCo engine, side by side.
 
 `--quick` (QUICK) is a smoke test of every section's code, its figures not meaningful: a few
 dozen steps a run and the fewest child processes (see QUICK); the full bench (FULL) measures
@@ -62,6 +65,7 @@ from arm_ftc.analysis.run import load_run
 from arm_ftc.bag.reader import bag_metadata, bag_topics, read_raw
 from arm_ftc.bag.writer import BagWriter
 from arm_ftc.benchmark import core as core_arms, EXAMPLES, realtime, split, urdf
+from arm_ftc.benchmark import mujoco as mujoco_bench
 from arm_ftc.blocks import simulate
 from arm_ftc.nodes.recorder import CONFIG_RECORD
 from arm_ftc.nodes.writer_process import BackgroundBagWriter
@@ -72,6 +76,7 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 import yaml
 
+MUJOCO_ARM = mujoco_bench.ARMS[mujoco_bench.GRAPH_ARM]  # the arm of the MuJoCo graph's target
 NODE_PROCESSES = ('plant', 'reference', 'command_filter', 'controller', 'recorder')
 ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_ftc package
 
@@ -80,7 +85,8 @@ FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
         'process_long': 6.0, 'writer_steps': 50_000, 'template_duration': 1.0,
         'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
         'floor_steps': 20_000, 'floor_process_steps': 6_000, 'arms_duration': 2.0,
-        'realtime_duration': 5.0, 'realtime_processes': True, 'arms_one_child': False}
+        'realtime_duration': 5.0, 'realtime_processes': True, 'arms_one_child': False,
+        'mujoco_duration': 2.0}
 # Quick, a smoke test: each section's code runs, as briefly as it can, with the fewest child
 # processes: a few dozen steps a run, one launch of the node processes (the long run alone, so
 # its time per step includes the start-up: process_short 0), all arms timed in one child
@@ -90,7 +96,8 @@ QUICK = {'core_duration': 0.05, 'graph_duration': 0.05, 'process_short': 0.0,
          'report_messages': 500, 'memory_short': 0.02, 'memory_long': 0.05,
          'floor_steps': split.WARM_UP_STEPS + 50,
          'floor_process_steps': split.WARM_UP_STEPS + 50, 'arms_duration': 0.03,
-         'realtime_duration': 0.05, 'realtime_processes': False, 'arms_one_child': True}
+         'realtime_duration': 0.05, 'realtime_processes': False, 'arms_one_child': True,
+         'mujoco_duration': 0.03}
 
 TARGETS = {
     'graph_steps_per_second': ('>=', 5000.0, 'one-process graph with recording, steps/s'),
@@ -109,6 +116,9 @@ TARGETS = {
     'real_time_skipped': ('<', realtime.TARGET,
                           'one process at real_time_factor 1.0: share of steps skipped or late '
                           '(at load <= 2)'),
+    'mujoco_graph_to_mujoco_core': ('<=', mujoco_bench.TARGETS['mujoco_graph_to_mujoco_core'],
+                                    "six-joint graph's time per step / its core loop's, "
+                                    'MuJoCo engine'),
 }
 
 
@@ -781,6 +791,11 @@ def run_bench(repeats=3, quick=False, config_dir=None, examples=EXAMPLES, log=No
             log, 'real time', realtime.measure, config_dir / f'{examples[0]}.yaml',
             sizes['realtime_duration'], repeats, tmp / 'realtime',
             free_running_processes(domain) if sizes['realtime_processes'] else None, log)
+        log(f'[bench] the MuJoCo plant beside the model plant, two and six joints; the six-joint '
+            f'graph beside its core loop, MuJoCo engine ({repeats} x)')
+        (tmp / 'mujoco').mkdir()
+        results['mujoco'] = _guarded(log, 'mujoco', mujoco_bench.measure, config_dir,
+                                     sizes['mujoco_duration'], repeats, tmp / 'mujoco')
     results['wall_s'] = time.perf_counter() - started
     results['load_average_end'] = list(os.getloadavg())
     results['targets'] = target_checks(results)
@@ -882,6 +897,11 @@ def target_checks(results):
                    'target': 'real_time_skipped', 'value': value,
                    'limit': f"< {TARGETS['real_time_skipped'][1]:g} at load <= 2",
                    'pass': _check('real_time_skipped', value)})
+    value = results.get('mujoco', {}).get('ratios', {}).get('mujoco_graph_to_mujoco_core')
+    checks.append({'example': MUJOCO_ARM, 'target': 'mujoco_graph_to_mujoco_core',
+                   'value': value,
+                   'limit': f"<= {TARGETS['mujoco_graph_to_mujoco_core'][1]:g}",
+                   'pass': _check('mujoco_graph_to_mujoco_core', value)})
     return checks
 
 
@@ -990,6 +1010,21 @@ def format_table(results):
                   f"{_num(section.get('max_load_average'), 1)}{verdict}"),
             '< 1 % (one process, load <= 2)' if placement == 'one_process' else '')
 
+    mujoco = results.get('mujoco', {})
+    per_step, mujoco_ratios = mujoco.get('time_per_step_us', {}), mujoco.get('ratios', {})
+    for arm in ('two', 'six'):
+        row(f'{arm} joints, plant alone, model / MuJoCo engine, us per step',
+            first(f"{_num(per_step.get(f'{arm}_plant_model'), 1)} / "
+                  f"{_num(per_step.get(f'{arm}_plant_mujoco'), 1)}, ratio "
+                  f"{_num(mujoco_ratios.get(f'{arm}_mujoco_plant_to_model_plant'), 2)}"))
+    row('six joints, MuJoCo engine, core loop / graph + bag, us per step',
+        first(f"{_num(per_step.get('six_core_mujoco'), 1)} / "
+              f"{_num(per_step.get('six_graph_mujoco'), 1)}"))
+    value = mujoco_ratios.get('mujoco_graph_to_mujoco_core')
+    verdict = ' PASS' if passed.get((MUJOCO_ARM, 'mujoco_graph_to_mujoco_core')) else ' FAIL'
+    row(f"{TARGETS['mujoco_graph_to_mujoco_core'][2]} ({MUJOCO_ARM})",
+        first(_num(value, 2) + verdict), f"<= {TARGETS['mujoco_graph_to_mujoco_core'][1]:g}")
+
     header = ['figure (median of %d)' % results['repeats']] + examples + ['target']
     widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
 
@@ -1005,7 +1040,7 @@ def format_table(results):
     sections = [(f'{e} {name}', ex[e][name]) for e in examples
                 for name in ('core', 'graph', 'graph_dds', 'processes', 'split', 'memory')
                 if name in ex[e]]
-    for what, section in sections + [('recorder', rec), ('report', rep)]:
+    for what, section in sections + [('recorder', rec), ('report', rep), ('mujoco', mujoco)]:
         out += [f'{what}: {text}' for text in _problems(section)]
     return '\n'.join(out)
 
