@@ -294,9 +294,15 @@ def _analysis_errors(command):
 def cmd_report(args):
     import json
 
+    if args.video:  # before MuJoCo is imported: it reads MUJOCO_GL then
+        from arm_ftc.analysis.video import headless_default
+        headless_default()
     from arm_ftc.analysis.report import format_run, report
     _writable('--out', args.out)
-    run, paths = report(args.bag, args.out, band=args.band, start=args.start)
+    run, paths = report(args.bag, args.out, band=args.band, start=args.start,
+                        video=args.video)
+    if run.video_skipped:  # on stderr, so that --json stays one JSON document
+        print(f'report: video skipped: {run.video_skipped}', file=sys.stderr)
     if args.json:
         print(json.dumps(dict(run.metrics.to_dict(), bag=str(run.bag),
                               figures={k: str(p) for k, p in paths.items()}), indent=2))
@@ -404,6 +410,12 @@ def add_analysis_commands(sub):
     report.add_argument('bag', metavar='BAG', help='bag directory (or its .mcap file)')
     report.add_argument('--json', action='store_true', help='print the metrics as JSON')
     report.add_argument('--out', help='figure directory (default BAG/report)')
+    report.add_argument('--video', action='store_true',
+                        help='also the run rendered by MuJoCo, OUT/mujoco.gif (480x360, ~25 '
+                             "fps at the run's speed, <= 250 frames; a GIF, since an MP4 needs "
+                             'an encoder the package does not ship); needs an OpenGL context '
+                             '(MUJOCO_GL=egl is set when unset and there is no display), else '
+                             'skipped with one line')
     _analysis_options(report)
     report.set_defaults(func=_analysis_errors(cmd_report))
 

@@ -64,6 +64,7 @@ class Run:
     info: dict
     model: object
     metrics: object
+    video_skipped: str = ''  # why `report(video=True)` wrote no video ('' when it did)
 
     @property
     def controller_label(self):
@@ -370,18 +371,29 @@ def unique_names(bags):
 
 
 # ------------------------------------------------------------------------------ commands
-def report(bag, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
+def report(bag, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START, video=False):
     """
     Compute the metrics and draw the figures of one bag; return (Run, {kind: png path}).
 
-    The figures go to `out`, by default BAG/report.
+    The figures go to `out`, by default BAG/report. With `video`, the run rendered by MuJoCo
+    too (analysis.video, {'video': gif path}); where it cannot be made, the rest is written and
+    Run.video_skipped says why.
     """
     run = load(bag, band=band, start=start)
     if out is not None:
         out = Path(out)
     else:
         out = (run.bag if run.bag.is_dir() else run.bag.parent) / 'report'
-    return run, run.figures(out, band, start)
+    paths = run.figures(out, band, start)
+    if video:
+        from arm_ftc.analysis.video import FILE_NAME, render_video, VideoError
+        try:
+            paths['video'] = render_video(run, out / FILE_NAME)
+        except VideoError as error:
+            run.video_skipped = str(error)
+        except Exception as error:  # the video is optional: it never fails the report
+            run.video_skipped = f'MuJoCo rendering failed ({_one_line(error)})'
+    return run, paths
 
 
 def compare(bags, out=None, *, band=DEFAULT_BAND, start=DEFAULT_START):
