@@ -94,7 +94,7 @@ class _Poser:
 
 
 def _camera(physics, points):
-    """A free camera at the centre of `points`, far enough back to see them all."""
+    """Return a free camera at the centre of `points`, far enough back to see them all."""
     import mujoco
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
