@@ -51,12 +51,13 @@ reproduce-mujoco: $(STAMP)
 	$(BIN)/arm-ftc reproduce --runs mujoco --out docs/results/mujoco
 
 # On pytest-xdist workers, one per core; worksteal evens out the long and the short tests.
+# The slowest twenty are listed at the end, to keep the suite within its budget.
 test: $(STAMP) $(JS)/.installed
-	$(BIN)/python -m pytest -q -n auto --dist worksteal test
+	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=20 test
 
 # The whole suite with the tests marked `slow` too: the paper's claims over whole long runs.
 test-slow: $(STAMP) $(JS)/.installed
-	ARM_FTC_SLOW=1 $(BIN)/python -m pytest -q -n auto --dist worksteal test
+	ARM_FTC_SLOW=1 $(BIN)/python -m pytest -q -n auto --dist worksteal --durations=20 test
 
 bench: $(STAMP)
 	$(BIN)/arm-ftc bench --json docs/bench.json
