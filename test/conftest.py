@@ -30,6 +30,10 @@ SLOW = os.environ.get('ARM_FTC_SLOW') == '1'  # make test-slow: the tests marked
 
 
 def pytest_configure(config):
+    # MuJoCo picks its OpenGL backend when first imported, and the MuJoCo plant tests import it
+    # before any `report --video` could choose egl, as the command does on a headless machine.
+    if not os.environ.get('DISPLAY') and not os.environ.get('WAYLAND_DISPLAY'):
+        os.environ.setdefault('MUJOCO_GL', 'egl')
     # A suite started in the background (nohup, `&` in a script) inherits SIGINT ignored, and
     # children then start with it ignored too: the Ctrl-C tests would signal nothing. Python's
     # own handler here makes every child start with the default disposition again.
@@ -37,8 +41,16 @@ def pytest_configure(config):
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
+# The modules whose tests start node processes and take seconds each run first, so that the
+# xdist workers share them out early and the suite does not end on one worker's long test.
+HEAVY_FIRST = ('test_bench.py', 'test_graph_ids.py', 'test_colcon_install.py', 'test_flake8.py',
+               'test_faults.py', 'test_graph_runtime.py', 'test_study.py', 'test_defaults.py')
+
+
 def pytest_collection_modifyitems(config, items):
-    """Skip the tests marked `slow` (whole long runs) unless ARM_FTC_SLOW=1."""
+    """Run HEAVY_FIRST's modules first; skip the tests marked `slow` unless ARM_FTC_SLOW=1."""
+    order = {name: rank for rank, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: order.get(item.path.name, len(HEAVY_FIRST)))  # stable
     if SLOW:
         return
     skip = pytest.mark.skip(reason='slow: make test-slow (ARM_FTC_SLOW=1) runs it')

@@ -276,16 +276,17 @@ class GraphNode(Node):
             return self.bus.counts(name)
         return self.count_publishers(name), graph_readers(self, name)
 
-    def check_step(self, topic, stamp_ns, awaited, values=None, first=None):
+    def check_step(self, topic, stamp_ns, awaited, values=None, first=None, unstarted=False):
         """
         Raise MessageError unless a message on `topic` stamped `stamp_ns` is step `awaited`'s.
 
-        `first`: the node has taken no input yet (by default: it answered no step).
+        `first`: the node has taken no input yet (by default: it answered no step);
+        `unstarted`: see stamps.check_step.
         """
         if awaited is not None and stamp_ns == awaited * self.period_ns:
             return  # the graph's own message: the step path, thousands of times a second
         check_step(topic.name, stamp_ns, awaited, self.period_ns, self.steps, values,
-                   self.steps_answered == 0 if first is None else first)
+                   self.steps_answered == 0 if first is None else first, unstarted)
 
     def graph_publisher(self, msg_type, topic, qos=GRAPH_QOS):
         """

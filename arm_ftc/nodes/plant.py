@@ -249,7 +249,7 @@ class PlantNode(GraphNode):
             if self.lockstep:
                 self.check_step(topics.EFFORT_COMMANDS, stamp,
                                 self.step_index if self.started and not self.done else None,
-                                torque, first=not self.started)
+                                torque, first=not self.started, unstarted=not self.started)
         except MessageError as error:
             self.reject(error, topics.EFFORT_COMMANDS)
             return

@@ -211,7 +211,7 @@ class RecorderNode(GraphNode):
         queues = self.queues
         queues[name].append(data)
         self.empty.discard(name)
-        if not self.empty:
+        while not self.empty:
             self._write_step()
 
     def _file_latched(self, name, data):
@@ -227,7 +227,7 @@ class RecorderNode(GraphNode):
             return
         self.latched.append((name, data))
         self.empty.discard(name)
-        if not self.empty:
+        while not self.empty:  # a late one may complete many queued steps
             self._write_step()
 
     def _write_step(self):

@@ -31,13 +31,16 @@ def step_of(stamp_ns, period_ns):
     return step if rest == 0 and step >= 0 else None
 
 
-def check_step(topic, stamp_ns, awaited, period_ns, steps, values=None, first=False):
+def check_step(topic, stamp_ns, awaited, period_ns, steps, values=None, first=False,
+               unstarted=False):
     """
     Raise MessageError unless a message stamped `stamp_ns` on `topic` is for step `awaited`.
 
     `awaited` is None when the node waits for no message on the topic (before its first step
     came, or after the last). `first`: the node has taken no input yet, so a message for a
-    later step is another graph's. `values`, what the message carried, go into the error.
+    later step is another graph's. `unstarted`: the node publishes the graph's first step and
+    has not (the plant before step 0), so any message is another graph's. `values`, what the
+    message carried, go into the error.
     """
     step = step_of(stamp_ns, period_ns)
     if step is not None and step == awaited:
@@ -47,7 +50,7 @@ def check_step(topic, stamp_ns, awaited, period_ns, steps, values=None, first=Fa
         arrived += f' ({_show(values)})'
     if awaited is not None:
         arrived += f' at step {awaited}'
-    if first and step != 0:
+    if unstarted or first and step != 0:
         why = ("before this graph's first step: another graph publishes on this graph's "
                'topics; give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
     elif step is None or step >= steps:
