@@ -366,6 +366,11 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
     return outcome
 
 
+def _lost(error):
+    """Return, on one line, why the engine lost a task (its worker died, cannot import, ...)."""
+    return ' '.join(f'{type(error).__name__}: {error}'.split())
+
+
 def _collect(future, what, rows, runs_dir, meter):
     """Store a finished run's row; 1 if it counts as executed, 0 if it was interrupted."""
     spec, stem, base = what
@@ -378,8 +383,8 @@ def _collect(future, what, rows, runs_dir, meter):
     except BaseException as error:
         # The engine lost the task (its worker died, the cluster cannot import arm_ftc, ...):
         # a row for this session, but not stored, so a resumed study tries it again.
-        reason = ' '.join(f'{type(error).__name__}: {error}'.split())
-        row = dict(base, status='error', reason=f'the engine lost the run (not kept): {reason}',
+        row = dict(base, status='error',
+                   reason=f'the engine lost the run (not kept): {_lost(error)}',
                    metrics={}, params_file='')
         rows[spec.index] = row
         meter.finished(row, True)
@@ -469,9 +474,8 @@ def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, addr
                 except KeyboardInterrupt:
                     raise
                 except BaseException as error:
-                    reason = ' '.join(f'{type(error).__name__}: {error}'.split())
                     result = {'rows': [{'index': i, 'status': 'error', 'metrics': {},
-                                        'reason': f'the engine lost the run: {reason}'}
+                                        'reason': f'the engine lost the run: {_lost(error)}'}
                                        for i in indices]}
                     result = result if kind == 'batch' else result['rows'][0]
                 if kind == 'graph':
