@@ -179,6 +179,12 @@ def measure(base=None, duration=2.0, repeats=3, work=None, config_dir=None, log=
     work = Path(work or tempfile.mkdtemp(prefix='arm_ftc_bench_core_'))
     arms = arm_configs(work / 'arms', config_dir)
     sides = {'head': ROOT} | ({'base': Path(base).resolve()} if base else {})
+    # Each checkout runs the shipped arms from its own config/ (a file may set parameters an
+    # older checkout does not know); the chains are written once, for both.
+    paths = {side: dict(arms) for side in sides}
+    if base and config_dir is None and (sides['base'] / 'config').is_dir():
+        paths['base'].update({name: sides['base'] / 'config' / f'{name}.yaml'
+                              for name in CLOSED_FORMS})
     runs = {side: {arm: [] for arm in arms} for side in sides}
     loads = []
     names = list(arms)
@@ -189,7 +195,8 @@ def measure(base=None, duration=2.0, repeats=3, work=None, config_dir=None, log=
             # alternate which checkout goes first, arm by arm and repeat by repeat
             first = list(sides) if (i + repeat) % 2 == 0 else list(sides)[::-1]
             for side in first:
-                timed = time_in_child(sides[side], [arms[arm] for arm in group], duration)
+                timed = time_in_child(sides[side], [paths[side][arm] for arm in group],
+                                      duration)
                 for arm, figures in zip(group, timed):
                     runs[side][arm].append(figures)
         log(f'[bench core] repeat {repeat + 1}/{repeats}, load {loads[-1]:.2f}: '
