@@ -98,7 +98,7 @@ def test_transforms_are_pinocchios_forward_kinematics(urdf):
     model = make_model('urdf', urdf=urdf)
     full, data = model.full_model, model.full_model.createData()
     for q, *_ in states(model, 4, 5):
-        values = model.transforms(model.joint_state(q, q)[0])
+        values = np.array(model.transforms(model.joint_state(q, q)[0]))
         pin.framesForwardKinematics(full, data, model.full_configuration(q))
         place = {f.name: data.oMf[k] for k, f in enumerate(full.frames)
                  if f.type == pin.FrameType.BODY}

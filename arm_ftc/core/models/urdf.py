@@ -445,13 +445,12 @@ class UrdfArm(ArmModel):
             turned = np.concatenate([w * axis + np.cross(vector, axis), [-vector @ axis]])
             rows.append((index[joint.name], joint.prismatic, np.array(joint.xyz), quaternion,
                          turned, rotation @ axis))
-        self._tf_index = np.array([r[0] for r in rows], dtype=int)
-        prismatic = np.array([r[1] for r in rows], dtype=bool)
-        self._tf_turns = (~prismatic).astype(float)
-        self._tf_origin = np.array([r[2] for r in rows]).reshape(-1, 3)
-        self._tf_quaternion = np.array([r[3] for r in rows]).reshape(-1, 4)
-        self._tf_turned = np.array([r[4] for r in rows]).reshape(-1, 4)
-        self._tf_slide = np.array([r[5] * r[1] for r in rows]).reshape(-1, 3)  # prismatic only
+        # Per moving joint: its index in state_names, half its turn per unit (0 if prismatic),
+        # then the constants of `transforms`, as floats for a loop of plain arithmetic.
+        self._tf_rows = [(int(i), 0.0 if prismatic else 0.5, *map(float, xyz),
+                          *map(float, axis_slide * prismatic), *map(float, quaternion),
+                          *map(float, turned))
+                         for i, prismatic, xyz, quaternion, turned, axis_slide in rows]
 
     def joint_state(self, q, qd):
         """Return the position and velocity of every joint of `state_names`, from q and q'."""
@@ -462,21 +461,22 @@ class UrdfArm(ArmModel):
 
     def transforms(self, positions):
         """
-        Return each movable joint's transform (`tf_moving`), an (m, 7) array: x y z qx qy qz qw.
+        Return each movable joint's transform (`tf_moving`): a list of (x, y, z, qx, qy, qz, qw).
 
         From the URDF's joint origin T_o and axis u, as robot_state_publisher: T_o Rot(u, q)
         for a revolute joint, T_o Trans(u q) for a prismatic one, at `positions` over
         `state_names`. The quaternion is q_o (cos q/2, sin q/2 u), written as
-        cos(q/2) q_o + sin(q/2) (w_o u + v_o x u, -v_o . u) with the constants precomputed, so
-        that a step costs a few numpy calls (test/test_urdf_viewers.py checks it against
-        Pinocchio's forward kinematics).
+        cos(q/2) q_o + sin(q/2) (w_o u + v_o x u, -v_o . u) with the constants precomputed
+        (test/test_urdf_joints.py checks it against Pinocchio's forward kinematics). A loop of
+        float arithmetic: on a few joints it costs less than the numpy calls of the same sums.
         """
-        values = np.asarray(positions, dtype=float)[self._tf_index]
-        half = 0.5 * values * self._tf_turns
-        out = np.empty((len(values), 7))
-        out[:, :3] = self._tf_origin + self._tf_slide * values[:, None]
-        out[:, 3:] = np.cos(half)[:, None] * self._tf_quaternion
-        out[:, 3:] += np.sin(half)[:, None] * self._tf_turned
+        out = []
+        for (i, turn, ox, oy, oz, sx, sy, sz, q0, q1, q2, q3, u0, u1, u2, u3) in self._tf_rows:
+            value = float(positions[i])
+            half = value * turn
+            c, s = math.cos(half), math.sin(half)
+            out.append((ox + sx * value, oy + sy * value, oz + sz * value,
+                        c * q0 + s * u0, c * q1 + s * u1, c * q2 + s * u2, c * q3 + s * u3))
         return out
 
     def skeleton(self, q):
