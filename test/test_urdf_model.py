@@ -105,6 +105,48 @@ def test_two_call_regressor_equals_the_three_call_form():
         np.testing.assert_allclose(model.link_regressor(q, qd, v, a), three, rtol=0, atol=1e-11)
 
 
+# Each arm with the parameter sets whose A picks columns and, where it has one, a closed form's.
+PARAMETER_SETS = [(name, parameters) for name in MODELS for parameters in ('base', 'full')]
+PARAMETER_SETS += [('two_link', 'two_link'), ('puma560 joints 2-3', 'puma560')]
+
+
+@pytest.mark.parametrize('name, parameters', PARAMETER_SETS,
+                         ids=[f'{n}-{p}' for n, p in PARAMETER_SETS])
+def test_the_regressor_is_its_product_form_to_the_bit(name, parameters):
+    """Y = Y_links A + diag(a) B exactly, whether A picks (base, full) or combines columns."""
+    model = MODELS[name](parameters)
+    for q, qd, v, a in random_states(model.n, 20, seed=17):
+        product = (model.link_regressor(q, qd, v, a) @ model._links_to_theta
+                   + a[:, None] * model._armature_to_theta)
+        assert np.array_equal(model.regressor(q, qd, v, a), product)
+
+
+def test_the_integrator_is_classical_rk4_on_aba_to_the_bit():
+    """Three RK4 steps by `integrate` are the textbook formula on Pinocchio's ABA, bitwise."""
+    model = puma_six()
+
+    def aba(q, qd, tau):
+        return pin.aba(model.model, model.data, q, qd, tau)
+
+    h = 1e-3
+    for q, qd, _, tau in random_states(model.n, 5, seed=18):
+        given = q.copy(), qd.copy()
+        x, xd = q, qd
+        for _ in range(3):
+            a1 = aba(x, xd, tau)
+            x2, xd2 = x + 0.5 * h * xd, xd + 0.5 * h * a1
+            a2 = aba(x2, xd2, tau)
+            x3, xd3 = x + 0.5 * h * xd2, xd + 0.5 * h * a2
+            a3 = aba(x3, xd3, tau)
+            x4, xd4 = x + h * xd3, xd + h * a3
+            a4 = aba(x4, xd4, tau)
+            x, xd = (x + h / 6.0 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4),
+                     xd + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
+        q_out, qd_out = model.integrate(q, qd, tau, h, 3)
+        assert np.array_equal(q_out, x) and np.array_equal(qd_out, xd)
+        assert np.array_equal(q, given[0]) and np.array_equal(qd, given[1])
+
+
 def test_coriolis_matrix_is_the_christoffel_form_in_six_joints():
     """C(q, x) y = C(q, y) x, so C(q, q') e_j = (h(q' + e_j) - h(q' - e_j)) / 4, h = C(q, u) u."""
     model = puma_six()

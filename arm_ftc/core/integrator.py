@@ -13,48 +13,52 @@ import numpy as np
 
 
 def rk4(acceleration, q, qd, torque, h, steps, parameters):
-    """Return (q, q') after `steps` RK4 steps of h; acceleration(q, q', torque, parameters)."""
+    """
+    Return (q, q') after `steps` RK4 steps of h; acceleration(q, q', torque, parameters).
+
+    The stages' points go into arrays allocated once per call and each step's result into two
+    new ones (q and q' are the caller's and are not written): no kernel returns an array, as
+    from Python a kernel's call costs several times more when it allocates what it returns.
+    """
     half = 0.5 * h
+    q_stage = np.empty_like(q)
+    qd2, qd3, qd4 = np.empty_like(qd), np.empty_like(qd), np.empty_like(qd)
     for _ in range(steps):
         a1 = acceleration(q, qd, torque, parameters)
-        q2, qd2 = _stage(q, qd, qd, a1, half)
-        a2 = acceleration(q2, qd2, torque, parameters)
-        q3, qd3 = _stage(q, qd, qd2, a2, half)
-        a3 = acceleration(q3, qd3, torque, parameters)
-        q4, qd4 = _stage(q, qd, qd3, a3, h)
-        a4 = acceleration(q4, qd4, torque, parameters)
-        q, qd = _combine(q, qd, (qd2, qd3, qd4), (a1, a2, a3, a4), h)
+        _stage(q, qd, qd, a1, half, q_stage, qd2)
+        a2 = acceleration(q_stage, qd2, torque, parameters)
+        _stage(q, qd, qd2, a2, half, q_stage, qd3)
+        a3 = acceleration(q_stage, qd3, torque, parameters)
+        _stage(q, qd, qd3, a3, h, q_stage, qd4)
+        a4 = acceleration(q_stage, qd4, torque, parameters)
+        q_next, qd_next = np.empty_like(q), np.empty_like(qd)
+        _combine(q, qd, qd2, qd3, qd4, a1, a2, a3, a4, h, q_next, qd_next)
+        q, qd = q_next, qd_next
     return q, qd
 
 
 @elementwise
-def _stage(q, qd, velocity, acceleration, c):
-    """Return the stage's point (q + c velocity, q' + c acceleration), elementwise."""
-    q_out, qd_out = np.empty_like(q), np.empty_like(qd)
+def _stage(q, qd, velocity, acceleration, c, q_out, qd_out):
+    """Write the stage's point (q + c velocity, q' + c acceleration) into q_out, qd_out."""
     for i in range(q.size):
         q_out.flat[i] = q.flat[i] + c * velocity.flat[i]
         qd_out.flat[i] = qd.flat[i] + c * acceleration.flat[i]
-    return q_out, qd_out
 
 
 @elementwise
-def _combine(q, qd, velocities, accelerations, h):
+def _combine(q, qd, qd2, qd3, qd4, a1, a2, a3, a4, h, q_out, qd_out):
     """
-    Return q + h/6 (q' + 2 q2' + 2 q3' + q4'), q' + h/6 (a1 + 2 a2 + 2 a3 + a4), elementwise.
+    Write q + h/6 (q' + 2 q2' + 2 q3' + q4'), q' + h/6 (a1 + 2 a2 + 2 a3 + a4) into the outs.
 
-    velocities = (q2', q3', q4') and accelerations = (a1, a2, a3, a4) of the four stages.
+    q2', q3', q4' and a1 .. a4 are the four stages' velocities and accelerations.
     """
-    qd2, qd3, qd4 = velocities
-    a1, a2, a3, a4 = accelerations
     sixth = h / 6.0
-    q_out, qd_out = np.empty_like(q), np.empty_like(qd)
     for i in range(q.size):
         v = qd.flat[i]
         q_out.flat[i] = q.flat[i] + sixth * (v + 2.0 * qd2.flat[i] + 2.0 * qd3.flat[i]
                                              + qd4.flat[i])
         qd_out.flat[i] = v + sixth * (a1.flat[i] + 2.0 * a2.flat[i] + 2.0 * a3.flat[i]
                                       + a4.flat[i])
-    return q_out, qd_out
 
 
 # The same function for a compiled caller (a closed-form model's `integrate` kernel): inlined

@@ -57,6 +57,8 @@ import os
 from pathlib import Path
 import tempfile
 
+from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.integrator import rk4
 from arm_ftc.core.models.base import ArmModel
 from arm_ftc.core.models.urdf_text import read_urdf, UrdfError
 import numpy as np
@@ -131,6 +133,8 @@ class UrdfArm(ArmModel):
             self.model.armature = full_armature
         self.data = self.model.createData()
         self._zero = np.zeros(self.n)
+        # Pinocchio's velocity and acceleration arguments of the regressor, reused every call
+        self._arguments = tuple(np.zeros(self.n) for _ in range(3))
         self._zero_v = np.zeros(self.model.nv)
         self._check_inertia()
         self._tf_frames()
@@ -242,10 +246,23 @@ class UrdfArm(ArmModel):
                             'the joint and the link of that name different names') from None
 
     def _use_columns(self, selection):
-        """Make theta's regressor [Y_links, diag(a)] @ selection (11 n x p)."""
+        """
+        Make theta's regressor [Y_links, diag(a)] @ selection (11 n x p).
+
+        A selection that only picks columns (each of its columns a unit vector: the base and the
+        full set) is also kept as the picked column of each parameter (`_picked`), which
+        `regressor` copies instead of multiplying.
+        """
         links = 10 * (self.model.njoints - 1)
         self._links_to_theta = np.ascontiguousarray(selection[:links])
         self._armature_to_theta = np.ascontiguousarray(selection[links:])
+        self._picked = None
+        if np.all((selection == 0.0) | (selection == 1.0)) and \
+                np.all(np.count_nonzero(selection, axis=0) == 1):
+            column = np.argmax(selection, axis=0)
+            # link parameters: their column of Y_links, else -1; armatures: their joint, else -1
+            self._picked = (np.where(column < links, column, -1),
+                            np.where(column >= links, column - links, -1))
 
     def _body_names(self):
         names = []
@@ -348,13 +365,19 @@ class UrdfArm(ArmModel):
         return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float))
 
     def forward_dynamics(self, q, qd, torque):
-        """Return q'' by ABA, armature included (RK4 calls it four times a substep)."""
+        """Return q'' by ABA, armature included."""
         if self._select is not None:
             q_full = self._full_q(q)
             bias = pin.rnea(self.model, self.data, q_full, self._select @ qd, self._zero_v)
             mass = self._select_t @ self._full_mass(q_full) @ self._select
             return np.linalg.solve(mass, torque - self._select_t @ bias)
         return pin.aba(self.model, self.data, q, qd, torque)
+
+    def integrate(self, q, qd, torque, h, steps):
+        """Return (q, q') after `steps` RK4 steps of h (core.integrator), four ABAs a step."""
+        if self._select is not None:
+            return super().integrate(q, qd, torque, h, steps)
+        return rk4(_aba, q, qd, torque, h, steps, self)
 
     def potential_energy(self, q):
         if self._select is not None:
@@ -381,12 +404,28 @@ class UrdfArm(ArmModel):
         """
         Y(q, q', v, a) of `theta`: Y_links A + diag(a) B, A and B fixed for the parameter set.
 
-        A and B pick (and, for a model's basis, combine) the columns of the full set's regressor
-        [Y_links, diag(a)]; written as two products, it takes a few numpy calls on top of
-        Pinocchio's two, and no n x 11 n intermediate.
+        A and B pick (base, full) or combine (a model's basis) the columns of the full set's
+        regressor [Y_links, diag(a)]. Picked, Y is copied from Pinocchio's two regressors of
+        `link_regressor` column by column in one kernel, Y_links as 2 Y1 - Y1' entry by entry as
+        there (a product by A's ones and zeros gives the same numbers, up to the sign of a
+        zero); combined, Y_links A is a matrix product and diag(a) B is added in a kernel.
         """
-        out = self.link_regressor(q, qd, v, a) @ self._links_to_theta
-        out += a[:, None] * self._armature_to_theta
+        if self._select is not None:
+            out = self.link_regressor(q, qd, v, a) @ self._links_to_theta
+            out += a[:, None] * self._armature_to_theta
+            return out
+        model, data, regressor = self.model, self.data, pin.computeJointTorqueRegressor
+        fast, half_a, slow = self._arguments
+        _regressor_arguments(qd, v, a, fast, half_a, slow)
+        first = regressor(model, data, q, fast, half_a).reshape(self.n, -1)
+        second = regressor(model, data, q, slow, self._zero).reshape(self.n, -1)
+        if self._picked is not None:
+            out = np.empty((self.n, self.p))
+            _picked_columns(first, second, a, *self._picked, out)
+            return out
+        _two_minus(first, second)
+        out = first @ self._links_to_theta
+        _add_armature(out, a, self._armature_to_theta)
         return out
 
     def full_regressor(self, q, qd, v, a):
@@ -504,6 +543,61 @@ class UrdfArm(ArmModel):
 
 
 _ROOT8 = 1.0 / math.sqrt(8.0)  # (q' + v) / (2 sqrt 2)
+
+
+def _aba(q, qd, torque, arm):
+    """Return q'' by ABA: `rk4`'s acceleration of a URDF arm without a driven mimic joint."""
+    return pin.aba(arm.model, arm.data, q, qd, torque)
+
+
+# The kernels of `regressor` (core.compiled), one arm's arrays: the same operations in the same
+# order as the numpy expressions of `link_regressor`, in a call each.
+@elementwise
+def _regressor_arguments(qd, v, a, fast, half_a, slow):
+    """Write Pinocchio's arguments (q' + v) / (2 sqrt 2), a / 2 and (q' - v) / 2."""
+    for i in range(qd.size):
+        fast[i] = (qd[i] + v[i]) * _ROOT8
+        half_a[i] = 0.5 * a[i]
+        slow[i] = 0.5 * (qd[i] - v[i])
+
+
+@elementwise
+def _picked_columns(first, second, a, link_column, armature_joint, out):
+    """
+    Write Y's columns into out: 2 first - second for a link parameter, a_j in row j for joint j's.
+
+    link_column[k] is parameter k's column of Y_links (-1 for an armature), armature_joint[k]
+    its joint (-1 for a link parameter); the armature's 0.0 + a_j and 0.0 elsewhere are what
+    the product by ones and zeros gives.
+    """
+    rows, columns = out.shape
+    for i in range(rows):
+        for k in range(columns):
+            c = link_column[k]
+            if c >= 0:
+                out[i, k] = first[i, c] * 2.0 - second[i, c]
+            elif armature_joint[k] == i:
+                out[i, k] = 0.0 + a[i]
+            else:
+                out[i, k] = 0.0
+
+
+@elementwise
+def _two_minus(first, second):
+    """Write Y_links = first * 2 - second into first: Pinocchio's two regressors combined."""
+    rows, columns = first.shape
+    for i in range(rows):
+        for k in range(columns):
+            first[i, k] = first[i, k] * 2.0 - second[i, k]
+
+
+@elementwise
+def _add_armature(out, a, armature_to_theta):
+    """Add a[:, None] * armature_to_theta to out, entry by entry (diag(a) B)."""
+    rows, columns = out.shape
+    for i in range(rows):
+        for k in range(columns):
+            out[i, k] += a[i] * armature_to_theta[i, k]
 
 
 def pivoted_qr_basis(matrix, tolerance):
