@@ -9,7 +9,6 @@ when `acceleration` takes that shape.
 """
 from arm_ftc.core.compiled import elementwise
 import numba
-import numpy as np
 
 
 def rk4(acceleration, q, qd, torque, h, steps, parameters):
@@ -21,8 +20,9 @@ def rk4(acceleration, q, qd, torque, h, steps, parameters):
     from Python a kernel's call costs several times more when it allocates what it returns.
     """
     half = 0.5 * h
-    q_stage = np.empty_like(q)
-    qd2, qd3, qd4 = np.empty_like(qd), np.empty_like(qd), np.empty_like(qd)
+    # new arrays of q's and q''s shape: a copy is numpy's cheapest call that makes one
+    q_stage = q.copy()
+    qd2, qd3, qd4 = qd.copy(), qd.copy(), qd.copy()
     for _ in range(steps):
         a1 = acceleration(q, qd, torque, parameters)
         _stage(q, qd, qd, a1, half, q_stage, qd2)
@@ -31,7 +31,7 @@ def rk4(acceleration, q, qd, torque, h, steps, parameters):
         a3 = acceleration(q_stage, qd3, torque, parameters)
         _stage(q, qd, qd3, a3, h, q_stage, qd4)
         a4 = acceleration(q_stage, qd4, torque, parameters)
-        q_next, qd_next = np.empty_like(q), np.empty_like(qd)
+        q_next, qd_next = q.copy(), qd.copy()
         _combine(q, qd, qd2, qd3, qd4, a1, a2, a3, a4, h, q_next, qd_next)
         q, qd = q_next, qd_next
     return q, qd

@@ -417,11 +417,14 @@ class UrdfArm(ArmModel):
         model, data, regressor = self.model, self.data, pin.computeJointTorqueRegressor
         fast, half_a, slow = self._arguments
         _regressor_arguments(qd, v, a, fast, half_a, slow)
-        first = regressor(model, data, q, fast, half_a).reshape(self.n, -1)
-        second = regressor(model, data, q, slow, self._zero).reshape(self.n, -1)
+        first = regressor(model, data, q, fast, half_a)
+        second = regressor(model, data, q, slow, self._zero)
+        if first.ndim == 1:  # one joint: Pinocchio's 1 x 10 arrives flat
+            first, second = first.reshape(1, -1), second.reshape(1, -1)
         if self._picked is not None:
-            out = np.empty((self.n, self.p))
-            _picked_columns(first, second, a, *self._picked, out)
+            link_column, armature_joint = self._picked
+            out = np.empty((len(a), len(link_column)))
+            _picked_columns(first, second, a, link_column, armature_joint, out)
             return out
         _two_minus(first, second)
         out = first @ self._links_to_theta
