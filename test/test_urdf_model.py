@@ -2,6 +2,7 @@
 import math
 from pathlib import Path
 
+from arm_ftc.benchmark.core import chain_urdf
 from arm_ftc.core.models import make_model, Puma560ShoulderElbow, TwoLinkArm
 from arm_ftc.core.models.urdf import pivoted_qr_basis, UrdfError
 import numpy as np
@@ -108,13 +109,18 @@ def test_two_call_regressor_equals_the_three_call_form():
 # Each arm with the parameter sets whose A picks columns and, where it has one, a closed form's.
 PARAMETER_SETS = [(name, parameters) for name in MODELS for parameters in ('base', 'full')]
 PARAMETER_SETS += [('two_link', 'two_link'), ('puma560 joints 2-3', 'puma560')]
+PARAMETER_SETS += [('one joint', 'base'), ('one joint', 'full')]  # Pinocchio's Y arrives flat
+
+
+def one_joint(parameters):
+    return make_model('urdf', urdf=chain_urdf(1), armature=[0.2], parameters=parameters)
 
 
 @pytest.mark.parametrize('name, parameters', PARAMETER_SETS,
                          ids=[f'{n}-{p}' for n, p in PARAMETER_SETS])
 def test_the_regressor_is_its_product_form_to_the_bit(name, parameters):
     """Y = Y_links A + diag(a) B exactly, whether A picks (base, full) or combines columns."""
-    model = MODELS[name](parameters)
+    model = {**MODELS, 'one joint': one_joint}[name](parameters)
     for q, qd, v, a in random_states(model.n, 20, seed=17):
         product = (model.link_regressor(q, qd, v, a) @ model._links_to_theta
                    + a[:, None] * model._armature_to_theta)
