@@ -23,6 +23,25 @@ def _renderer_problem():
 RENDER_PROBLEM = _renderer_problem()
 
 
+@pytest.fixture
+def quick_figures(monkeypatch):
+    """
+    Stand in for Run.figures, which draws before the video is tried: one file a figure.
+
+    The tests of a video that cannot be made check what the report does around it; the figures
+    themselves are drawn (seconds of matplotlib) by test_video_is_the_recorded_run and the
+    report tests of test_analysis.py.
+    """
+    from arm_ftc.analysis.report import Run
+
+    def figures(self, out, band, start, arm=True):
+        out.mkdir(parents=True, exist_ok=True)
+        for name in FIGURES:
+            (out / name).write_bytes(b'figure')
+        return {name: out / name for name in FIGURES}
+    monkeypatch.setattr(Run, 'figures', figures)
+
+
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
     """Record 0.2 s of Example 1 with its arm from the URDF."""
@@ -51,6 +70,7 @@ def test_video_is_the_recorded_run(bag, tmp_path, capsys):
     out = tmp_path / 'report'
     assert main(['report', str(bag), '--video', '--out', str(out)]) == 0
     assert 'video skipped' not in capsys.readouterr().err
+    assert all((out / name).stat().st_size > 1000 for name in FIGURES)
     with Image.open(out / video.FILE_NAME) as gif:
         assert gif.size == (video.WIDTH, video.HEIGHT)
         assert gif.n_frames == 6  # 0.2 s at 25 frames a second, both ends
@@ -68,7 +88,7 @@ def test_video_is_the_recorded_run(bag, tmp_path, capsys):
 
 
 def test_no_gl_context_writes_the_rest_and_says_so_in_one_line(bag, tmp_path, capsys,
-                                                               monkeypatch):
+                                                               monkeypatch, quick_figures):
     def no_context(*args, **kwargs):
         raise RuntimeError('cannot create an EGL context\nsecond line')
 
@@ -83,7 +103,8 @@ def test_no_gl_context_writes_the_rest_and_says_so_in_one_line(bag, tmp_path, ca
     assert not (out / video.FILE_NAME).exists()
 
 
-def test_a_renderer_failing_later_is_skipped_too(bag, tmp_path, capsys, monkeypatch):
+def test_a_renderer_failing_later_is_skipped_too(bag, tmp_path, capsys, monkeypatch,
+                                                 quick_figures):
     def broken(*args, **kwargs):
         raise ValueError('GL error 0x502')
 
