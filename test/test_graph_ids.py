@@ -142,7 +142,9 @@ while publisher.get_subscription_count() < 2 and time.monotonic() < deadline:
     time.sleep(0.01)  # the plant and the recorder: a volatile message reaches matched readers
 publisher.publish(Float64MultiArray(data=[50.0, -50.0]))
 print('sent' if len(seen) >= 50 else 'saw no run', flush=True)
-time.sleep(2.0)  # reliable delivery: stay until it is taken
+# stay until the graph has left: the plant names this node among the publishers of its fault
+while node.count_publishers('joint_states') and time.monotonic() < deadline:
+    time.sleep(0.05)
 """
 
 
@@ -186,6 +188,11 @@ def test_a_foreign_command_over_dds_is_a_fault_and_the_bag_reads(tmp_path, capsy
                      r'/effort_controller/commands/rejected\n', report), report
 
 
+# `arm-ftc sim ARGS` once a line (or the end) comes on stdin, its modules loaded before
+GATED_SIM = ('import sys; from arm_ftc.cli import main; import arm_ftc.runner; '
+             'sys.stdin.readline(); sys.exit(main(sys.argv[1:]))')
+
+
 def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
     """
     Start `sim --join-network` twice more on the domain of a first one.
@@ -193,17 +200,24 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
     The second starts while the first still waits for its peers (as a user starts two a second
     apart), the third once the first has steps. Each later one stops before its first step with
     one line saying why; the first waits for the second to leave, then runs, is never stopped
-    by either, and its bag is the closed loop's.
+    by either, and its bag is the closed loop's. The third records no bag: its nodes, which
+    publish, are what could stop the first, while a recorder (the second's) only reads, and
+    one under the first's running traffic drains it for seconds before it leaves.
     """
     env = ros_env()
 
     def sim(name, duration, *ros_args):
+        bag = ['--output', str(tmp_path / name)] if name != 'third' else ['--no-record']
+        # the third loads what `arm-ftc sim` imports while the others start, and runs its
+        # `sim` once let go (a line on its stdin): seconds of start-up off the first's run
+        entry = ['-c', GATED_SIM] if name == 'third' else ['-m', 'arm_ftc.cli']
         with open(tmp_path / f'{name}.out', 'w') as out, \
                 open(tmp_path / f'{name}.err', 'w') as err:
             return subprocess.Popen(
-                [sys.executable, '-m', 'arm_ftc.cli', 'sim', '--params-file', EXAMPLE1,
-                 '--duration', duration, '--join-network', '--output', str(tmp_path / name),
-                 *ros_args], env=env, stdout=out, stderr=err)
+                [sys.executable, *entry, 'sim', '--params-file', EXAMPLE1,
+                 '--duration', duration, '--join-network', *bag, *ros_args],
+                env=env, stdout=out, stderr=err,
+                stdin=subprocess.PIPE if name == 'third' else subprocess.DEVNULL)
 
     def said(name):
         return tuple((tmp_path / f'{name}.{s}').read_text() for s in ('out', 'err'))
@@ -216,15 +230,19 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
 
     # the first waits for the second to leave, longer than sim's start-up deadline
     first = sim('first', '600', '--ros-args', '-p', 'peer_timeout:=60.0')
+    # a loaded machine may take seconds to name the first graph's nodes: the later ones wait
+    # long enough to say why they refuse, not only that a peer was late
+    third = sim('third', '0.3', '--ros-args', '-p', 'peer_timeout:=30.0')
     later = {}
     try:
         wait_until(lambda: 'sim: ' in said('first')[1], 'the first sim made its nodes')
         for name in ('second', 'third'):
             if name == 'third':
                 wait_until(lambda: recorded_bytes(tmp_path / 'first') >= 100_000, 'the first ran')
-            # a loaded machine may take seconds to name the first graph's nodes: the later
-            # ones wait long enough to say why they refuse, not only that a peer was late
-            process = sim(name, '0.3', '--ros-args', '-p', 'peer_timeout:=30.0')
+                process = third
+                process.stdin.close()  # let go: its `sim` starts
+            else:
+                process = sim(name, '0.3', '--ros-args', '-p', 'peer_timeout:=30.0')
             try:
                 later[name] = process.wait(timeout=WAIT)
             except subprocess.TimeoutExpired:
@@ -236,6 +254,7 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
         first.wait(timeout=WAIT)
     finally:
         first.kill()
+        third.kill()
     for name, status in later.items():
         out, err = said(name)
         assert status == 1, (name, out, err)
