@@ -43,12 +43,14 @@ def quick_figures(monkeypatch):
 
 
 @pytest.fixture(scope='module')
-def bag(tmp_path_factory):
-    """Record 0.2 s of Example 1 with its arm from the URDF."""
-    path = tmp_path_factory.mktemp('video') / 'bag'
-    assert main(['sim', '--params-file', str(CONFIG / 'example1_urdf_proposed.yaml'),
-                 '--duration', '0.2', '--output', str(path)]) == 0
-    return path
+def bag(shared):
+    """Record 0.2 s of Example 1 with its arm from the URDF, once per session for every worker."""
+    def record(folder):
+        path = folder / 'bag'
+        assert main(['sim', '--params-file', str(CONFIG / 'example1_urdf_proposed.yaml'),
+                     '--duration', '0.2', '--output', str(path)]) == 0
+        return path
+    return shared('report_video_bag', record)
 
 
 def test_headless_default_is_egl_only_without_display_and_choice():
