@@ -294,6 +294,13 @@ def run_graph(params_file, overrides=None, *, output=None, overwrite=False, join
             if not finished.done() and (any(n.fault for n in nodes.values()) or ends_run()):
                 finished_at.append(time.monotonic())
                 finished.set_result(True)
+                recorder = nodes.get('recorder')
+                if recorder is not None and plant is not None and not plant.started:
+                    # Refused before step 0 (another graph on the network, a missing peer): no
+                    # step is in flight, so the recorder's run is over too and it only counts
+                    # what comes from outside the graph. Another graph's traffic would
+                    # otherwise keep it writing and warning while it drains, seconds on end.
+                    recorder.done = True
 
         for node in list(nodes.values()) + extras:
             if hasattr(node, 'done_callbacks'):

@@ -190,6 +190,8 @@ def test_a_missing_node_is_named(left_out, named, config_path, tmp_path):
     if left_out != 'recorder':
         info = run_info(tmp_path / 'bag')
         assert (info['steps'], info['wall_time_s'], info['real_time_factor']) == (0, 0.0, None)
+    if left_out not in ('recorder', 'plant'):  # refused before step 0: only counts strangers
+        assert result.nodes['recorder'].done
 
 
 class BadMessagePublisher:

@@ -200,14 +200,11 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
     The second starts while the first still waits for its peers (as a user starts two a second
     apart), the third once the first has steps. Each later one stops before its first step with
     one line saying why; the first waits for the second to leave, then runs, is never stopped
-    by either, and its bag is the closed loop's. The third records no bag: its nodes, which
-    publish, are what could stop the first, while a recorder (the second's) only reads, and
-    one under the first's running traffic drains it for seconds before it leaves.
+    by either, and its bag is the closed loop's.
     """
     env = ros_env()
 
     def sim(name, duration, *ros_args):
-        bag = ['--output', str(tmp_path / name)] if name != 'third' else ['--no-record']
         # the third loads what `arm-ftc sim` imports while the others start, and runs its
         # `sim` once let go (a line on its stdin): seconds of start-up off the first's run
         entry = ['-c', GATED_SIM] if name == 'third' else ['-m', 'arm_ftc.cli']
@@ -215,7 +212,8 @@ def test_later_sims_on_the_network_refuse_and_the_first_runs_on(tmp_path):
                 open(tmp_path / f'{name}.err', 'w') as err:
             return subprocess.Popen(
                 [sys.executable, *entry, 'sim', '--params-file', EXAMPLE1,
-                 '--duration', duration, '--join-network', *bag, *ros_args],
+                 '--duration', duration, '--join-network', '--output', str(tmp_path / name),
+                 *ros_args],
                 env=env, stdout=out, stderr=err,
                 stdin=subprocess.PIPE if name == 'third' else subprocess.DEVNULL)
 
