@@ -12,8 +12,8 @@ from pathlib import Path
 from arm_ftc.blocks import simulate
 from arm_ftc.core import integrator
 from arm_ftc.core.backlash import Backlash
-from arm_ftc.core.command_filter import _explicit_substeps, _implicit_substeps, CommandFilter
-from arm_ftc.core.controller import _compensation_substeps, _torque, _virtual_control
+from arm_ftc.core.command_filter import _step, CommandFilter
+from arm_ftc.core.controller import _torque_and_compensation, _virtual_control
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
 from arm_ftc.parameters import load_config
 from conftest import CONFIG
@@ -64,9 +64,10 @@ def test_the_explicit_filter_is_the_scalar_equation():
 def test_the_compensation_is_the_scalar_equation():
     h, k1, kappa1, gamma = 1e-4, 10.0, 10.0, 0.6
     xi1, x2c, alpha1 = np.array([0.01, -0.02, 0.0]), np.array([0.3, -0.1, 0.2]), np.zeros(3)
-    out = np.empty(3)
-    _compensation_substeps(xi1, x2c, alpha1, h, *(np.array([g]) for g in (k1, kappa1, gamma)),
-                           10, out)
+    out, tau, v2 = np.empty(3), np.empty(3), np.empty(3)
+    torque_gains = (np.array([4.5]), np.array([2.0]))  # k2, phi2: the torque's, not read here
+    _torque_and_compensation(np.zeros(3), x2c, np.zeros(3), alpha1, xi1, *torque_gains,
+                             *(np.array([g]) for g in (k1, kappa1, gamma)), h, 10, tau, v2, out)
     for j in range(3):
         x = xi1[j]
         for _ in range(10):
@@ -83,34 +84,35 @@ def rows(rng, n, scale=1.0):
 
 
 @pytest.mark.parametrize('discretisation', ['explicit', 'implicit'])
-def test_the_filter_kernels_take_a_batch_axis(discretisation):
+def test_the_filter_kernel_takes_a_batch_axis(discretisation):
     rng = np.random.default_rng(4)
     s, r1, r2 = 1e-4, np.array([30.0, 20.0]), np.array([30.0, 25.0])
-    gains = (s * r1, s * r2) + ((np.square(s * r1),) if discretisation == 'implicit' else ())
-    kernel = _explicit_substeps if discretisation == 'explicit' else _implicit_substeps
-    phi1, phi2, alpha = rows(rng, 2), rows(rng, 2), rows(rng, 2)
+    gains = (r1, s, s * r1, s * r2, np.square(s * r1), 10, discretisation == 'implicit')
+    phi1, phi2, alpha, sample = rows(rng, 2), rows(rng, 2), rows(rng, 2), rows(rng, 2)
     batch = (phi1.copy(), phi2.copy())
-    kernel(*batch, alpha, s, *gains, 10)
+    batch_out = (np.empty((RUNS, 2)), np.empty((RUNS, 2)))
+    _step(*batch, alpha, sample, *gains, *batch_out)
     for r in range(RUNS):
-        one = (phi1[r].copy(), phi2[r].copy())
-        kernel(*one, alpha[r], s, *gains, 10)
-        assert np.array_equal(batch[0][r], one[0]) and np.array_equal(batch[1][r], one[1])
+        one, out = (phi1[r].copy(), phi2[r].copy()), (np.empty(2), np.empty(2))
+        _step(*one, alpha[r], sample[r], *gains, *out)
+        for b, o in zip(batch + batch_out, one + out):
+            assert np.array_equal(b[r], o)
 
 
 def test_the_controller_kernels_take_a_batch_axis():
     rng = np.random.default_rng(5)
     gains = tuple(np.array([g]) for g in (10.0, 10.0, 0.6))
+    law_gains = tuple(np.array([g]) for g in (4.5, 2.0, 10.0, 10.0, 0.6))
     q, xd, xd_dot, xi1 = rows(rng, 2), rows(rng, 2), rows(rng, 2), rows(rng, 2, 0.01)
     qd, x2c, y_theta = rows(rng, 2), rows(rng, 2), rows(rng, 2)
     batch = [np.empty((RUNS, 2)) for _ in range(6)]
     _virtual_control(q, xd, xd_dot, xi1, *gains, *batch[:3])
-    _torque(qd, x2c, y_theta, *gains, *batch[3:5])
-    _compensation_substeps(xi1, x2c, batch[0], 1e-4, *gains, 10, batch[5])
+    _torque_and_compensation(qd, x2c, y_theta, batch[0], xi1, *law_gains, 1e-4, 10, *batch[3:])
     for r in range(RUNS):
         single = [np.empty(2) for _ in range(6)]
         _virtual_control(q[r], xd[r], xd_dot[r], xi1[r], *gains, *single[:3])
-        _torque(qd[r], x2c[r], y_theta[r], *gains, *single[3:5])
-        _compensation_substeps(xi1[r], x2c[r], single[0], 1e-4, *gains, 10, single[5])
+        _torque_and_compensation(qd[r], x2c[r], y_theta[r], single[0], xi1[r], *law_gains,
+                                 1e-4, 10, *single[3:])
         for b, s in zip(batch, single):
             assert np.array_equal(b[r], s)
 

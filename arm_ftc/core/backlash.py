@@ -1,5 +1,5 @@
 """Backlash (2): the play operator on each joint's torque, psi = phi(tau)."""
-from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.compiled import elementwise, floats
 import numpy as np
 
 
@@ -27,9 +27,8 @@ class Backlash:
 
     def step(self, torque):
         """Apply the commanded torque; return (and hold) the torque the gear passes on."""
-        output = np.empty_like(self.output)  # a new array: a reader of the last one keeps it
-        _play(self.output, np.asarray(torque, dtype=float), self.slope, self.right, self.left,
-              output)
+        output = np.empty(self.output.shape)  # a new array: a reader of the last one keeps it
+        _play(self.output, floats(torque), self.slope, self.right, self.left, output)
         self.output = output
         return output
 

@@ -51,7 +51,7 @@ With alpha constant the filter reaches e = 0, phi2 = 0 exactly: x2c = alpha and 
 """
 from math import copysign, sqrt
 
-from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.compiled import elementwise, floats, inline
 import numpy as np
 
 DISCRETISATIONS = ('explicit', 'implicit')
@@ -137,8 +137,7 @@ class CommandFilter:
         self._phi2 = np.zeros(n)
         self._x2c_dot_sample = x2c_dot_sample
         self._held = None  # the input held over the last period
-        self._advance = (self._advance_implicit if discretisation == 'implicit'
-                         else self._advance_explicit)
+        self._implicit = discretisation == 'implicit'
 
     # -- read-only configuration -------------------------------------------------------------
     n = property(lambda self: self._n)
@@ -187,7 +186,7 @@ class CommandFilter:
         a = self._vector(alpha, 'alpha')
         if self._x2c_dot_sample == 'held_input' and held is not None:
             a = held
-        x2c_dot = np.empty_like(phi2)
+        x2c_dot = np.empty(phi2.shape)
         _output(phi1, phi2, a, self._r1, x2c_dot)
         return phi1.copy(), x2c_dot
 
@@ -196,16 +195,19 @@ class CommandFilter:
         Return (x2c, x2c') at t_k, then advance the state over one period with alpha held.
 
         x2c' is l1 with alpha_k ("new_input") or with the input of the last period
-        ("held_input"; at k = 0, which has none, with alpha_0).
+        ("held_input"; at k = 0, which has none, with alpha_0). One compiled call does both.
         """
         a = self._vector(alpha, 'alpha')
-        out = self.output_from((self._phi1, self._phi2), a, self._held)
-        self._advance(a)
-        self._held = a.copy()
-        return out
+        x2c, x2c_dot = np.empty(a.shape), np.empty(a.shape)
+        _step(self._phi1, self._phi2, a, a if self._held is None else self._held, self._r1,
+              self._s, self._sr1, self._sr2, self._sr1_sq, self._substeps, self._implicit, x2c,
+              x2c_dot)
+        if self._x2c_dot_sample == 'held_input':
+            self._held = a.copy()
+        return x2c, x2c_dot
 
     def _vector(self, x, name):
-        x = np.asarray(x, dtype=float)
+        x = floats(x)
         if x.shape != self._phi1.shape:
             try:
                 # a writable copy: a read-only broadcast view is a new signature to the kernels
@@ -215,55 +217,67 @@ class CommandFilter:
                     f'{name} must have shape {self._phi1.shape}, got {x.shape}') from None
         return x
 
-    # One compiled kernel per discretisation (module level below), in place on the state.
-    def _advance_explicit(self, a):
-        _explicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
-                           self._substeps)
-
-    def _advance_implicit(self, a):
-        _implicit_substeps(self._phi1, self._phi2, a, self._s, self._sr1, self._sr2,
-                           self._sr1_sq, self._substeps)
-
-
 @elementwise
 def _output(phi1, phi2, alpha, r1, x2c_dot):
-    """x2c' = l1 = -r1 sig^(1/2)(phi1 - alpha) + phi2, elementwise, written as phi2 - r1 sig."""
+    """x2c' = l1 = -r1 sig^(1/2)(phi1 - alpha) + phi2, elementwise."""
     for i in range(x2c_dot.size):
-        d = phi1.flat[i % phi1.size] - alpha.flat[i % alpha.size]
-        x2c_dot.flat[i] = (phi2.flat[i % phi2.size]
-                           - r1.flat[i % r1.size] * copysign(sqrt(abs(d)), d))
+        x2c_dot.flat[i] = _l1(phi1.flat[i % phi1.size], phi2.flat[i % phi2.size],
+                              alpha.flat[i % alpha.size], r1.flat[i % r1.size])
 
 
 @elementwise
-def _explicit_substeps(phi1, phi2, alpha, s, sr1, sr2, substeps):
-    """Forward Euler of (15), `substeps` steps of s, alpha held, each element on its own."""
+def _step(phi1, phi2, alpha, sample, r1, s, sr1, sr2, sr1_sq, substeps, implicit, x2c,
+          x2c_dot):
+    """
+    Write the output (x2c, x2c') at the state, x2c' with input `sample`; then advance the state.
+
+    The state (phi1, phi2) is advanced in place, `substeps` steps of s with alpha held, by the
+    implicit scheme or by forward Euler, each element on its own.
+    """
     for i in range(phi1.size):
         a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
         p1, p2 = phi1.flat[i], phi2.flat[i]
-        for _ in range(substeps):
-            d = p1 - a                                   # phi1 - alpha
-            p1 += s * p2 - r1s * copysign(sqrt(abs(d)), d)  # phi1 + s l1
-            # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
-            if d > 0.0:
-                p2 -= r2s
-            elif d < 0.0:
-                p2 += r2s
+        x2c.flat[i] = p1
+        x2c_dot.flat[i] = _l1(p1, p2, sample.flat[i % sample.size], r1.flat[i % r1.size])
+        if implicit:
+            p1, p2 = _implicit_substeps(p1, p2, a, s, r1s, r2s, sr1_sq.flat[i % sr1_sq.size],
+                                        substeps)
+        else:
+            p1, p2 = _explicit_substeps(p1, p2, a, s, r1s, r2s, substeps)
         phi1.flat[i], phi2.flat[i] = p1, p2
 
 
-@elementwise
-def _implicit_substeps(phi1, phi2, alpha, s, sr1, sr2, sr1_sq, substeps):
-    """Step the implicit Euler scheme of the module docstring `substeps` times, alpha held."""
-    for i in range(phi1.size):
-        a, r1s, r2s = alpha.flat[i % alpha.size], sr1.flat[i % sr1.size], sr2.flat[i % sr2.size]
-        r1s_sq = sr1_sq.flat[i % sr1_sq.size]
-        p1, p2 = phi1.flat[i], phi2.flat[i]
-        for _ in range(substeps):
-            d = (p1 - a) / s
-            v = d + p2                                    # w / s
-            t = abs(v) - r2s
-            t = t if t > 0.0 else 0.0                     # c = s t
-            p2 = copysign(t, v) - d                       # phi2+ (both cases)
-            x = 2.0 * s * t / (r1s + sqrt(r1s_sq + 4.0 * s * t))  # |e+|^(1/2)
-            p1 = a + copysign(x * x, v)                   # phi1+ = alpha + e+
-        phi1.flat[i], phi2.flat[i] = p1, p2
+# The equations, per element, inlined into the kernels above.
+@inline
+def _l1(p1, p2, a, r1):
+    """l1 = -r1 sig^(1/2)(phi1 - alpha) + phi2, written as phi2 - r1 sig."""
+    d = p1 - a
+    return p2 - r1 * copysign(sqrt(abs(d)), d)
+
+
+@inline
+def _explicit_substeps(p1, p2, a, s, r1s, r2s, substeps):
+    """Forward Euler of (15), `substeps` steps of s, alpha held; r1s = s r1, r2s = s r2."""
+    for _ in range(substeps):
+        d = p1 - a                                   # phi1 - alpha
+        p1 += s * p2 - r1s * copysign(sqrt(abs(d)), d)  # phi1 + s l1
+        # phi2 - l1 = r1 sig^(1/2)(d), so sign(phi2 - l1) = sign(d)
+        if d > 0.0:
+            p2 -= r2s
+        elif d < 0.0:
+            p2 += r2s
+    return p1, p2
+
+
+@inline
+def _implicit_substeps(p1, p2, a, s, r1s, r2s, r1s_sq, substeps):
+    """The implicit Euler scheme of the module docstring, `substeps` times, alpha held."""
+    for _ in range(substeps):
+        d = (p1 - a) / s
+        v = d + p2                                    # w / s
+        t = abs(v) - r2s
+        t = t if t > 0.0 else 0.0                     # c = s t
+        p2 = copysign(t, v) - d                       # phi2+ (both cases)
+        x = 2.0 * s * t / (r1s + sqrt(r1s_sq + 4.0 * s * t))  # |e+|^(1/2)
+        p1 = a + copysign(x * x, v)                   # phi1+ = alpha + e+
+    return p1, p2

@@ -20,6 +20,11 @@ def elementwise(function):
     return numba.njit(cache=True, nogil=True)(function)
 
 
+def inline(function):
+    """Compile an equation of one element, inlined into the kernels that call it."""
+    return numba.njit(inline='always')(function)
+
+
 def load_compiler():
     """
     Load numba's compiler state now, which the first kernel call of a process pays otherwise.
@@ -36,3 +41,8 @@ def _fill(out, value):
     """Write `value` into every element of `out` (the kernel load_compiler calls)."""
     for i in range(out.size):
         out.flat[i] = value
+
+
+def floats(x):
+    """Return x as a float array: x itself when it is an ndarray already, as on the hot paths."""
+    return x if type(x) is np.ndarray else np.asarray(x, dtype=float)

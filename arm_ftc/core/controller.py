@@ -14,7 +14,7 @@ with phi1 = phi2 = kappa1 = 0.
 from fractions import Fraction
 from math import copysign
 
-from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.compiled import elementwise, floats
 import numpy as np
 
 
@@ -63,8 +63,7 @@ class BacksteppingController:
         self.xi1 = np.zeros(model.n)
         # The gains as the kernels read them (arrays of one or n elements, core.compiled).
         self._virtual_gains = _arrays(self.k1, self.phi1, self.gamma)
-        self._torque_gains = _arrays(self.k2, self.phi2, self.gamma)
-        self._compensation_gains = _arrays(self.k1, self.kappa1, self.gamma)
+        self._law_gains = _arrays(self.k2, self.phi2, self.k1, self.kappa1, self.gamma)
         # Diagnostics of the last step, for the /controller/state topic.
         self.x1_tilde = np.zeros(model.n)
         self.v1 = np.zeros(model.n)
@@ -72,8 +71,8 @@ class BacksteppingController:
 
     def virtual_control(self, q, xd, xd_dot):
         """alpha1 = -k1 x1~ + xd' - phi1 sig^gamma(v1), with v1 = x1~ - xi1 (14), (16), (18)."""
-        q = np.asarray(q, dtype=float)
-        alpha1, self.x1_tilde, self.v1 = np.empty_like(q), np.empty_like(q), np.empty_like(q)
+        q = floats(q)
+        alpha1, self.x1_tilde, self.v1 = np.empty(q.shape), np.empty(q.shape), np.empty(q.shape)
         k1, phi1, gamma = self._virtual_gains
         _virtual_control(q, xd, xd_dot, self.xi1, k1, phi1, gamma, alpha1, self.x1_tilde,
                          self.v1)
@@ -84,37 +83,31 @@ class BacksteppingController:
         Return tau = -k2 x2~ - phi2 sig^gamma(v2) + Y(q, q', x2c, x2c') theta^ (16).
 
         Then advance xi1 (19) and theta^ (17) over the period. Call after virtual_control for the
-        same sample, with the command filter's answer to it.
+        same sample, with the command filter's answer to it. xi1, theta^, tau and the
+        diagnostics are new arrays each step: a reader of the last ones keeps them.
+
+        Compensation (19), xi1' = -k1 xi1 + (x2c - alpha1) - kappa1 sig^gamma(xi1) with the
+        filter error held, runs by forward Euler in substeps: the finite-time term's slope is
+        unbounded at xi1 = 0, so a single Euler step of a whole period would leave a limit cycle
+        of amplitude about (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by
+        N^(1/(1 - gamma)).
         """
         regressor = self.model.regressor(q, qd, x2c, x2c_dot)
-        qd = np.asarray(qd, dtype=float)
-        tau, v2 = np.empty_like(qd), np.empty_like(qd)
-        k2, phi2, gamma = self._torque_gains
-        _torque(qd, x2c, _matvec(regressor, self.theta_hat), k2, phi2, gamma, tau, v2)
-        self.v2 = v2  # x2~ = q' - x2c, which (18) names v2
-        self._advance_compensation(x2c, alpha1)
+        qd = floats(qd)
+        tau, self.v2, xi1 = np.empty(qd.shape), np.empty(qd.shape), np.empty(qd.shape)
+        _torque_and_compensation(qd, x2c, _matvec(regressor, self.theta_hat), alpha1, self.xi1,
+                                 *self._law_gains, self.period / self.substeps, self.substeps,
+                                 tau, self.v2, xi1)  # v2 = x2~ = q' - x2c (18)
+        self.xi1 = xi1
+        correlation = _matvec_transposed(regressor, self.v2)  # Y^T v2
         if self._diagonal_update is None:
             self.theta_hat = (_matvec(self.estimate_transition, self.theta_hat)
-                              + _matvec(self.estimate_input,
-                                        _matvec(np.swapaxes(regressor, -1, -2), v2)))
+                              + _matvec(self.estimate_input, correlation))
         else:
-            a, b = self._diagonal_update
-            self.theta_hat = a * self.theta_hat + b * _matvec(np.swapaxes(regressor, -1, -2), v2)
+            theta_hat = np.empty(self.theta_hat.shape)
+            _diagonal_update(*self._diagonal_update, self.theta_hat, correlation, theta_hat)
+            self.theta_hat = theta_hat
         return tau
-
-    def _advance_compensation(self, x2c, alpha1):
-        """
-        (19): xi1' = -k1 xi1 + (x2c - alpha1) - kappa1 sig^gamma(xi1), filter error held.
-
-        Forward Euler in substeps: the finite-time term's slope is unbounded at xi1 = 0, so a
-        single Euler step of a whole period would leave a limit cycle of amplitude about
-        (kappa1 h)^(1/(1 - gamma)); with substeps of h/N it shrinks by N^(1/(1 - gamma)).
-        """
-        xi1 = np.empty_like(self.xi1)  # a new array: a reader of the last one keeps it
-        k1, kappa1, gamma = self._compensation_gains
-        _compensation_substeps(self.xi1, x2c, alpha1, self.period / self.substeps, k1, kappa1,
-                               gamma, self.substeps, xi1)
-        self.xi1 = xi1
 
 
 def _arrays(*gains):
@@ -148,27 +141,35 @@ def _virtual_control(q, xd, xd_dot, xi1, k1, phi1, gamma, alpha1, x1_tilde, v1):
 
 
 @elementwise
-def _torque(qd, x2c, y_theta, k2, phi2, gamma, tau, v2):
-    """Torque (16): tau = -k2 x2~ - phi2 sig^gamma(v2) + Y theta^, v2 = x2~ = q' - x2c."""
+def _torque_and_compensation(qd, x2c, y_theta, alpha1, xi1, k2, phi2, k1, kappa1, gamma, h,
+                             substeps, tau, v2, xi1_out):
+    """
+    Torque (16) and compensation (19) elementwise: tau, v2 and xi1 after `substeps` Euler steps.
+
+    tau = -k2 x2~ - phi2 sig^gamma(v2) + Y theta^ with v2 = x2~ = q' - x2c; xi1 is advanced by
+    steps of h with the error x2c - alpha1 held, from xi1 into xi1_out.
+    """
     for i in range(qd.size):
-        v = qd.flat[i] - x2c.flat[i % x2c.size]
+        c = x2c.flat[i % x2c.size]
         g = gamma.flat[i % gamma.size]
+        v = qd.flat[i] - c
         v2.flat[i] = v
         tau.flat[i] = (-k2.flat[i % k2.size] * v - phi2.flat[i % phi2.size]
                        * copysign(abs(v) ** g, v) + y_theta.flat[i % y_theta.size])
-
-
-@elementwise
-def _compensation_substeps(xi1, x2c, alpha1, h, k1, kappa1, gamma, substeps, out):
-    """Forward Euler of (19), `substeps` steps of h from xi1 into out, the error x2c - alpha1."""
-    for i in range(out.size):
-        error = x2c.flat[i % x2c.size] - alpha1.flat[i % alpha1.size]
+        error = c - alpha1.flat[i % alpha1.size]
         k, kappa = k1.flat[i % k1.size], kappa1.flat[i % kappa1.size]
-        g = gamma.flat[i % gamma.size]
         x = xi1.flat[i % xi1.size]
         for _ in range(substeps):
             x += h * (-k * x + error - kappa * copysign(abs(x) ** g, x))
-        out.flat[i] = x
+        xi1_out.flat[i] = x
+
+
+@elementwise
+def _diagonal_update(a, b, theta_hat, correlation, out):
+    """(17) with diagonal A and B: theta^_k+1 = a theta^_k + b (Y^T v2), elementwise."""
+    for i in range(out.size):
+        out.flat[i] = (a.flat[i % a.size] * theta_hat.flat[i]
+                       + b.flat[i % b.size] * correlation.flat[i])
 
 
 def _matvec(matrix, vector):
@@ -176,6 +177,13 @@ def _matvec(matrix, vector):
     if matrix.ndim == 2 and vector.ndim == 1:
         return matrix @ vector
     return np.matmul(matrix, vector[..., None])[..., 0]
+
+
+def _matvec_transposed(matrix, vector):
+    """Return matrix^T @ vector, or over leading axes: (..., m, k) and (..., m) -> (..., k)."""
+    if matrix.ndim == 2 and vector.ndim == 1:
+        return matrix.T @ vector
+    return np.matmul(np.swapaxes(matrix, -1, -2), vector[..., None])[..., 0]
 
 
 LEAKAGES = ('gamma', 'identity')

@@ -2,7 +2,7 @@
 import math
 
 from arm_ftc.core.backlash import Backlash
-from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.compiled import elementwise, floats
 import numpy as np
 
 
@@ -53,7 +53,7 @@ class Plant:
 
     def step(self, torque):
         """Apply torque for one period; return psi, the torque after the backlash."""
-        torque = np.asarray(torque, dtype=float)
+        torque = floats(torque)
         if self.effort_limit is not None:
             applied = np.minimum(np.maximum(torque, -self.effort_limit), self.effort_limit)
             self.saturated = applied != torque
@@ -83,12 +83,15 @@ class Plant:
         reason is "" or why the run must stop now; psi is None when tau_k failed its check and
         nothing was applied.
         """
-        names = self.model.joint_names
-        reason = divergence(k, t_k, names, tau=torque, torque_bound=torque_bound)
-        if reason:
-            return None, reason
+        torque = floats(torque)
+        if not _within(torque, torque_bound):  # the common case first: one compiled check
+            return None, divergence(k, t_k, self.model.joint_names, tau=torque,
+                                    torque_bound=torque_bound)
         psi = self.step(torque)
-        return psi, divergence(k, t_next, names, q=self.q, qd=self.qd, state_bound=state_bound)
+        if _state_within(self.q, self.qd, state_bound):
+            return psi, ''
+        return psi, divergence(k, t_next, self.model.joint_names, q=self.q, qd=self.qd,
+                               state_bound=state_bound)
 
     def _hard_stop(self, q, qd):
         if self.position_lower is not None:
@@ -152,6 +155,12 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
             return f'out-of-bounds {where}{value:.6g} exceeds {parameter} = {bound:g}'
         return f'non-finite {where}{value} ({parameter} = {bound:g})'
     return ''
+
+
+@elementwise
+def _state_within(q, qd, bound):
+    """Return whether every |q| and |q'| <= bound (False for NaN)."""
+    return _within(q, bound) and _within(qd, bound)
 
 
 @elementwise

@@ -17,7 +17,7 @@ class SinusoidReference:
                                                                   offset))
 
     def evaluate(self, t):
-        xd, xd_dot = np.empty_like(self.offset), np.empty_like(self.offset)
+        xd, xd_dot = np.empty(self.offset.shape), np.empty(self.offset.shape)
         _sinusoid(float(t), self.amplitude, self.frequency, self.phase, self.offset, xd, xd_dot)
         return xd, xd_dot
 

@@ -38,8 +38,9 @@ With h = a2 (fore_mx c3 - fore_mz s3) and k = a2 (fore_mx s3 + fore_mz c3) = -dh
   U = g (upper_mx s2 + upper_my c2 + fore_mx s23 + fore_mz c23),  so dU/dq = G.
 """
 from arm_ftc.core import integrator
-from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.compiled import elementwise, floats
 from arm_ftc.core.models.base import ArmModel, assemble, entries, trig
+from arm_ftc.core.models.closed_form import solve_2x2, write_state
 import numpy as np
 
 
@@ -119,35 +120,55 @@ class Puma560ShoulderElbow(ArmModel):
         return self.g * (ux * s2 + uy * c2 + fx * s23 + fz * c23)
 
     def regressor(self, q, qd, v, a):
-        a2, g = self.a2, self.g
-        (q2, q3), (qd2, qd3), (v2, v3), (acc2, acc3) = entries(q), entries(qd), entries(v), \
-            entries(a)
-        c2, s2 = trig(q2)
-        c3, s3 = trig(q3)
-        c23, s23 = trig(q2 + q3)
-        # Velocity products that multiply k in C v, row by row.
-        w1 = qd3 * v2 + (qd2 + qd3) * v3
-        w2 = qd2 * v2
-        acc1 = 2.0 * acc2 + acc3
-        return assemble([
-            [acc2, acc3, 0.0, g * c2, -g * s2,
-             a2 * (c3 * acc1 - s3 * w1) + g * c23,
-             -a2 * (s3 * acc1 + c3 * w1) - g * s23],
-            [0.0, acc2, acc3, 0.0, 0.0,
-             a2 * (c3 * acc2 + s3 * w2) + g * c23,
-             a2 * (c3 * w2 - s3 * acc2) - g * s23],
-        ])
+        q = floats(q)
+        out = np.empty(q.shape[:-1] + (2, 7))
+        _regressor(q, floats(qd), floats(v), floats(a), self.a2, self.g, out)
+        return out
 
     def forward_dynamics(self, q, qd, torque):
         return _acceleration(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
                              np.asarray(torque, dtype=float), self._kernel_parameters())
 
     def integrate(self, q, qd, torque, h, steps):
-        return _integrate(q, qd, torque, h, steps, self._kernel_parameters())
+        q_out, qd_out = np.empty(np.shape(q)), np.empty(np.shape(qd))
+        _integrate(q, qd, torque, h, steps, self._kernel_parameters(), q_out, qd_out)
+        return q_out, qd_out
 
     def _kernel_parameters(self):
         """theta, a2 and g in one array, as the kernels read them."""
         return np.append(self.theta, (self.a2, self.g))
+
+
+@elementwise
+def _regressor(q, qd, v, a, a2, g, out):
+    """
+    Y(q, q', v, a) into out, shape (..., 2, 7), one matrix per leading index.
+
+    The inputs are read modulo their size (core.compiled), two entries per matrix.
+    """
+    for r in range(out.size // 14):
+        j = 2 * r
+        q2, q3 = q.flat[j % q.size], q.flat[(j + 1) % q.size]
+        qd2, qd3 = qd.flat[j % qd.size], qd.flat[(j + 1) % qd.size]
+        v2, v3 = v.flat[j % v.size], v.flat[(j + 1) % v.size]
+        acc2, acc3 = a.flat[j % a.size], a.flat[(j + 1) % a.size]
+        c2, s2 = np.cos(q2), np.sin(q2)
+        c3, s3 = np.cos(q3), np.sin(q3)
+        q23 = q2 + q3
+        c23, s23 = np.cos(q23), np.sin(q23)
+        # Velocity products that multiply k in C v, row by row.
+        w1 = qd3 * v2 + (qd2 + qd3) * v3
+        w2 = qd2 * v2
+        acc1 = 2.0 * acc2 + acc3
+        row, k = out.flat, 14 * r
+        row[k], row[k + 1], row[k + 2], row[k + 3], row[k + 4] = (
+            acc2, acc3, 0.0, g * c2, -g * s2)
+        row[k + 5] = a2 * (c3 * acc1 - s3 * w1) + g * c23
+        row[k + 6] = -a2 * (s3 * acc1 + c3 * w1) - g * s23
+        row[k + 7], row[k + 8], row[k + 9], row[k + 10], row[k + 11] = (
+            0.0, acc2, acc3, 0.0, 0.0)
+        row[k + 12] = a2 * (c3 * acc2 + s3 * w2) + g * c23
+        row[k + 13] = a2 * (c3 * w2 - s3 * acc2) - g * s23
 
 
 @elementwise
@@ -167,19 +188,18 @@ def _acceleration(q, qd, torque, parameters):
     q23 = q2 + q3
     h = a2 * (fx * c3 - fz * s3)
     k = a2 * (fx * s3 + fz * c3)
-    m11, m12 = p11 + 2.0 * h, p12 + h
     g3 = g * (fx * np.cos(q23) - fz * np.sin(q23))
     g2 = g * (ux * np.cos(q2) - uy * np.sin(q2)) + g3
-    r1 = torque[..., 0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2
-    r2 = torque[..., 1] - k * qd2 * qd2 - g3
-    det = m11 * p22 - m12 * m12
     out = np.empty_like(q)
-    out[..., 0] = (p22 * r1 - m12 * r2) / det
-    out[..., 1] = (m11 * r2 - m12 * r1) / det
+    out[..., 0], out[..., 1] = solve_2x2(
+        p11 + 2.0 * h, p12 + h, p22,
+        torque[..., 0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2,
+        torque[..., 1] - k * qd2 * qd2 - g3)
     return out
 
 
 @elementwise
-def _integrate(q, qd, torque, h, steps, parameters):
-    """RK4 (core.integrator) on `_acceleration`, compiled into one call."""
-    return integrator.compiled(_acceleration, q, qd, torque, h, steps, parameters)
+def _integrate(q, qd, torque, h, steps, parameters, q_out, qd_out):
+    """RK4 (core.integrator) on `_acceleration`, compiled into one call, into q_out, qd_out."""
+    q_end, qd_end = integrator.compiled(_acceleration, q, qd, torque, h, steps, parameters)
+    write_state(q_end, qd_end, q_out, qd_out)

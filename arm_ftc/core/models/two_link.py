@@ -1,7 +1,8 @@
 """Example 1 of the paper: a two-link arm in the horizontal plane (G = 0)."""
 from arm_ftc.core import integrator
-from arm_ftc.core.compiled import elementwise
+from arm_ftc.core.compiled import elementwise, floats
 from arm_ftc.core.models.base import ArmModel, assemble, entries, trig
+from arm_ftc.core.models.closed_form import solve_2x2, write_state
 import numpy as np
 
 
@@ -40,19 +41,40 @@ class TwoLinkArm(ArmModel):
         return np.zeros(np.shape(q))
 
     def regressor(self, q, qd, v, a):
-        c2, s2 = trig(entries(q)[1])
-        (qd1, qd2), (v1, v2), (a1, a2) = entries(qd), entries(v), entries(a)
-        return assemble([
-            [a1, 2.0 * c2 * a1 + c2 * a2 - s2 * qd2 * v1 - s2 * (qd1 + qd2) * v2, a2],
-            [0.0, c2 * a1 + s2 * qd1 * v1, a1 + a2],
-        ])
+        q = floats(q)
+        out = np.empty(q.shape[:-1] + (2, 3))
+        _regressor(q, floats(qd), floats(v), floats(a), out)
+        return out
 
     def forward_dynamics(self, q, qd, torque):
         return _acceleration(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
                              np.asarray(torque, dtype=float), self.theta)
 
     def integrate(self, q, qd, torque, h, steps):
-        return _integrate(q, qd, torque, h, steps, self.theta)
+        q_out, qd_out = np.empty(np.shape(q)), np.empty(np.shape(qd))
+        _integrate(q, qd, torque, h, steps, self.theta, q_out, qd_out)
+        return q_out, qd_out
+
+
+@elementwise
+def _regressor(q, qd, v, a, out):
+    """
+    Y(q, q', v, a) of Example 1 into out, shape (..., 2, 3), one matrix per leading index.
+
+    The inputs are read modulo their size (core.compiled), two entries per matrix.
+    """
+    for r in range(out.size // 6):
+        j = 2 * r
+        q2 = q.flat[(j + 1) % q.size]
+        qd1, qd2 = qd.flat[j % qd.size], qd.flat[(j + 1) % qd.size]
+        v1, v2 = v.flat[j % v.size], v.flat[(j + 1) % v.size]
+        a1, a2 = a.flat[j % a.size], a.flat[(j + 1) % a.size]
+        c2, s2 = np.cos(q2), np.sin(q2)
+        row = out.flat
+        k = 6 * r
+        row[k], row[k + 1], row[k + 2] = (
+            a1, 2.0 * c2 * a1 + c2 * a2 - s2 * qd2 * v1 - s2 * (qd1 + qd2) * v2, a2)
+        row[k + 3], row[k + 4], row[k + 5] = 0.0, c2 * a1 + s2 * qd1 * v1, a1 + a2
 
 
 @elementwise
@@ -65,19 +87,17 @@ def _acceleration(q, qd, torque, theta):
     """
     a1, a2, a3 = theta[0], theta[1], theta[2]
     c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
-    m11, m12, m22 = a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3
     h = a2 * s2
     qd1, qd2 = qd[..., 0], qd[..., 1]
-    r1 = torque[..., 0] + h * qd2 * qd1 + h * (qd1 + qd2) * qd2
-    r2 = torque[..., 1] - h * qd1 * qd1
-    det = m11 * m22 - m12 * m12
     out = np.empty_like(q)
-    out[..., 0] = (m22 * r1 - m12 * r2) / det
-    out[..., 1] = (m11 * r2 - m12 * r1) / det
+    out[..., 0], out[..., 1] = solve_2x2(
+        a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3,
+        torque[..., 0] + h * qd2 * qd1 + h * (qd1 + qd2) * qd2, torque[..., 1] - h * qd1 * qd1)
     return out
 
 
 @elementwise
-def _integrate(q, qd, torque, h, steps, theta):
-    """RK4 (core.integrator) on `_acceleration`, compiled into one call."""
-    return integrator.compiled(_acceleration, q, qd, torque, h, steps, theta)
+def _integrate(q, qd, torque, h, steps, theta, q_out, qd_out):
+    """RK4 (core.integrator) on `_acceleration`, compiled into one call, into q_out, qd_out."""
+    q_end, qd_end = integrator.compiled(_acceleration, q, qd, torque, h, steps, theta)
+    write_state(q_end, qd_end, q_out, qd_out)
