@@ -127,16 +127,13 @@ class Puma560ShoulderElbow(ArmModel):
 
     def forward_dynamics(self, q, qd, torque):
         return _acceleration(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
-                             np.asarray(torque, dtype=float), self._kernel_parameters())
+                             np.asarray(torque, dtype=float), (self.theta, self.a2, self.g))
 
     def integrate(self, q, qd, torque, h, steps):
-        q_out, qd_out = np.empty(np.shape(q)), np.empty(np.shape(qd))
-        _integrate(q, qd, torque, h, steps, self._kernel_parameters(), q_out, qd_out)
+        q, qd = floats(q), floats(qd)
+        q_out, qd_out = np.empty(q.shape), np.empty(qd.shape)
+        _integrate(q, qd, floats(torque), h, steps, self.theta, self.a2, self.g, q_out, qd_out)
         return q_out, qd_out
-
-    def _kernel_parameters(self):
-        """theta, a2 and g in one array, as the kernels read them."""
-        return np.append(self.theta, (self.a2, self.g))
 
 
 @elementwise
@@ -177,29 +174,32 @@ def _acceleration(q, qd, torque, parameters):
     Return q'' = M^-1 (torque - C q' - G) in closed form (a 2x2 solve), for q of shape (..., 2).
 
     Compiled: RK4 calls it 4 times a substep, and numpy's general solver costs more than the
-    arithmetic on arrays this small. `parameters` is theta, then a2 and g.
+    arithmetic on arrays this small. `parameters` is (theta, a2, g); q' and the torque are read
+    modulo their size (core.compiled).
     """
-    p11, p12, p22, ux, uy, fx, fz = (parameters[0], parameters[1], parameters[2],
-                                     parameters[3], parameters[4], parameters[5], parameters[6])
-    a2, g = parameters[7], parameters[8]
-    q2, q3 = q[..., 0], q[..., 1]
-    qd2, qd3 = qd[..., 0], qd[..., 1]
-    c3, s3 = np.cos(q3), np.sin(q3)
-    q23 = q2 + q3
-    h = a2 * (fx * c3 - fz * s3)
-    k = a2 * (fx * s3 + fz * c3)
-    g3 = g * (fx * np.cos(q23) - fz * np.sin(q23))
-    g2 = g * (ux * np.cos(q2) - uy * np.sin(q2)) + g3
-    out = np.empty_like(q)
-    out[..., 0], out[..., 1] = solve_2x2(
-        p11 + 2.0 * h, p12 + h, p22,
-        torque[..., 0] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2,
-        torque[..., 1] - k * qd2 * qd2 - g3)
+    theta, a2, g = parameters
+    p11, p12, p22, ux, uy, fx, fz = (theta[0], theta[1], theta[2], theta[3], theta[4],
+                                     theta[5], theta[6])
+    out = np.empty(q.shape)
+    for r in range(q.size // 2):
+        j = 2 * r
+        q2, q3 = q.flat[j], q.flat[j + 1]
+        qd2, qd3 = qd.flat[j % qd.size], qd.flat[(j + 1) % qd.size]
+        c3, s3 = np.cos(q3), np.sin(q3)
+        q23 = q2 + q3
+        h = a2 * (fx * c3 - fz * s3)
+        k = a2 * (fx * s3 + fz * c3)
+        g3 = g * (fx * np.cos(q23) - fz * np.sin(q23))
+        g2 = g * (ux * np.cos(q2) - uy * np.sin(q2)) + g3
+        out.flat[j], out.flat[j + 1] = solve_2x2(
+            p11 + 2.0 * h, p12 + h, p22,
+            torque.flat[j % torque.size] + k * qd3 * qd2 + k * (qd2 + qd3) * qd3 - g2,
+            torque.flat[(j + 1) % torque.size] - k * qd2 * qd2 - g3)
     return out
 
 
 @elementwise
-def _integrate(q, qd, torque, h, steps, parameters, q_out, qd_out):
+def _integrate(q, qd, torque, h, steps, theta, a2, g, q_out, qd_out):
     """RK4 (core.integrator) on `_acceleration`, compiled into one call, into q_out, qd_out."""
-    q_end, qd_end = integrator.compiled(_acceleration, q, qd, torque, h, steps, parameters)
+    q_end, qd_end = integrator.compiled(_acceleration, q, qd, torque, h, steps, (theta, a2, g))
     write_state(q_end, qd_end, q_out, qd_out)

@@ -51,8 +51,9 @@ class TwoLinkArm(ArmModel):
                              np.asarray(torque, dtype=float), self.theta)
 
     def integrate(self, q, qd, torque, h, steps):
-        q_out, qd_out = np.empty(np.shape(q)), np.empty(np.shape(qd))
-        _integrate(q, qd, torque, h, steps, self.theta, q_out, qd_out)
+        q, qd = floats(q), floats(qd)
+        q_out, qd_out = np.empty(q.shape), np.empty(qd.shape)
+        _integrate(q, qd, floats(torque), h, steps, self.theta, q_out, qd_out)
         return q_out, qd_out
 
 
@@ -82,17 +83,21 @@ def _acceleration(q, qd, torque, theta):
     """
     Return q'' = M^-1 (torque - C q') in closed form (a 2x2 solve), for q of shape (..., 2).
 
+    q' and the torque are read modulo their size (core.compiled).
     Compiled: RK4 calls it 4 times a substep, and numpy's general solver costs more than the
     arithmetic on arrays this small.
     """
     a1, a2, a3 = theta[0], theta[1], theta[2]
-    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
-    h = a2 * s2
-    qd1, qd2 = qd[..., 0], qd[..., 1]
-    out = np.empty_like(q)
-    out[..., 0], out[..., 1] = solve_2x2(
-        a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3,
-        torque[..., 0] + h * qd2 * qd1 + h * (qd1 + qd2) * qd2, torque[..., 1] - h * qd1 * qd1)
+    out = np.empty(q.shape)
+    for r in range(q.size // 2):
+        j = 2 * r
+        c2, s2 = np.cos(q.flat[j + 1]), np.sin(q.flat[j + 1])
+        h = a2 * s2
+        qd1, qd2 = qd.flat[j % qd.size], qd.flat[(j + 1) % qd.size]
+        out.flat[j], out.flat[j + 1] = solve_2x2(
+            a1 + 2.0 * a2 * c2, a3 + a2 * c2, a3,
+            torque.flat[j % torque.size] + h * qd2 * qd1 + h * (qd1 + qd2) * qd2,
+            torque.flat[(j + 1) % torque.size] - h * qd1 * qd1)
     return out
 
 
