@@ -217,6 +217,7 @@ class CommandFilter:
                     f'{name} must have shape {self._phi1.shape}, got {x.shape}') from None
         return x
 
+
 @elementwise
 def _output(phi1, phi2, alpha, r1, x2c_dot):
     """x2c' = l1 = -r1 sig^(1/2)(phi1 - alpha) + phi2, elementwise."""
@@ -271,7 +272,7 @@ def _explicit_substeps(p1, p2, a, s, r1s, r2s, substeps):
 
 @inline
 def _implicit_substeps(p1, p2, a, s, r1s, r2s, r1s_sq, substeps):
-    """The implicit Euler scheme of the module docstring, `substeps` times, alpha held."""
+    """Step the implicit Euler scheme of the module docstring `substeps` times, alpha held."""
     for _ in range(substeps):
         d = (p1 - a) / s
         v = d + p2                                    # w / s
