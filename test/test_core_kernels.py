@@ -8,6 +8,8 @@ with 17 significant digits.
 import json
 from math import copysign, sqrt
 from pathlib import Path
+import subprocess
+import sys
 
 from arm_ftc.blocks import simulate
 from arm_ftc.core import integrator
@@ -16,7 +18,7 @@ from arm_ftc.core.command_filter import _step, CommandFilter
 from arm_ftc.core.controller import _torque_and_compensation, _virtual_control
 from arm_ftc.core.models import Puma560ShoulderElbow, TwoLinkArm
 from arm_ftc.parameters import load_config
-from conftest import CONFIG
+from conftest import CONFIG, ROOT, subprocess_env
 import numpy as np
 import pytest
 
@@ -143,11 +145,13 @@ def test_backlash_takes_a_batch_axis():
 @pytest.mark.parametrize('model', [TwoLinkArm(), Puma560ShoulderElbow()],
                          ids=['two_link', 'puma560'])
 def test_the_integrator_takes_a_batch_axis(model):
-    """A closed form's compiled RK4, and the Python RK4 on its acceleration, run by run."""
+    """A closed form's compiled RK4 and regressor, and the Python RK4, run by run."""
     rng = np.random.default_rng(8)
     q, qd, torque = rows(rng, 2), rows(rng, 2), rows(rng, 2, 5.0)
     q_batch, qd_batch = model.integrate(q, qd, torque, 1e-3, 3)
+    y_batch = model.regressor(q, qd, torque, q_batch)
     for r in range(RUNS):
+        assert np.array_equal(y_batch[r], model.regressor(q[r], qd[r], torque[r], q_batch[r]))
         q_one, qd_one = model.integrate(q[r], qd[r], torque[r], 1e-3, 3)
         q_py, qd_py = integrator.rk4(integrator.model_acceleration, q[r], qd[r], torque[r],
                                      1e-3, 3, model)
@@ -173,3 +177,13 @@ def test_a_diagonal_gain_updates_theta_as_its_matrices_do():
         expected = (controller.estimate_transition @ theta_hat
                     + controller.estimate_input @ (y.T @ (qd - x2c)))
         assert np.array_equal(controller.theta_hat, expected)
+
+
+def test_a_process_that_runs_no_kernel_does_not_load_numba():
+    """The recorder node and the report import the core's modules, not numba (core.compiled)."""
+    script = ('import sys; import arm_ftc.nodes.recorder, arm_ftc.analysis.run, arm_ftc.blocks; '
+              "print('numba' in sys.modules)")
+    out = subprocess.run([sys.executable, '-c', script], env=subprocess_env(), cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[-1] == 'False'

@@ -10,19 +10,64 @@ Conventions of the kernels (`elementwise`): the state arrays have any shape, e.g
 or (runs, n) for a batch of runs, and are updated in place; every other array argument is read
 as `x.flat[i % x.size]` for element i of the state, so it holds one value for all, one value per
 joint (n,) broadcast over the leading axes, or one value per element (the state's shape).
+
+numba is imported at the first kernel call, not when the core is imported: a process that runs
+no kernel (the recorder node, `arm-ftc report`) never loads it. Until then a kernel is a
+`Deferred`; its first call compiles it (and the deferred functions it calls) and puts the
+compiled kernel in its module in its place, so later calls go to numba directly.
 """
-import numba
+import functools
+import types
+
 import numpy as np
+
+
+class Deferred:
+    """A function that numba compiles at its first call, with `options` of `numba.njit`."""
+
+    def __init__(self, function, **options):
+        functools.update_wrapper(self, function)
+        self.function, self.options, self.kernel = function, options, None
+
+    def __call__(self, *args):
+        return (self.kernel or self.compile())(*args)
+
+    def compile(self):
+        """Compile with numba, after the deferred functions this one names; return the kernel."""
+        if self.kernel is None:
+            import numba
+            for namespace, name, called in _deferred_names(self.function):
+                namespace[name] = called.compile()  # what numba finds there when it types this
+            self.kernel = numba.njit(**self.options)(self.function)
+            namespace = self.function.__globals__
+            for name, value in list(namespace.items()):
+                if value is self:
+                    namespace[name] = self.kernel  # callers now reach numba's dispatcher
+        return self.kernel
+
+
+def _deferred_names(function):
+    """Return (namespace, name, Deferred) of each one `function` names: global, or in a module."""
+    names, namespace = function.__code__.co_names, function.__globals__
+    found = []
+    for name in names:
+        value = namespace.get(name)
+        if isinstance(value, types.ModuleType):
+            found += [(vars(value), a, getattr(value, a)) for a in names
+                      if isinstance(getattr(value, a, None), Deferred)]
+        elif isinstance(value, Deferred):
+            found.append((namespace, name, value))
+    return found
 
 
 def elementwise(function):
     """Compile a kernel of the core: no Python objects, cached in __pycache__, GIL released."""
-    return numba.njit(cache=True, nogil=True)(function)
+    return Deferred(function, cache=True, nogil=True)
 
 
 def inline(function):
     """Compile an equation of one element, inlined into the kernels that call it."""
-    return numba.njit(inline='always')(function)
+    return Deferred(function, inline='always')
 
 
 def load_compiler():

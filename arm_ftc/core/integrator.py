@@ -7,8 +7,7 @@ where the whole period is then one call. The stages' arithmetic is two elementwi
 (core.compiled), so q, q' and the torque may have any leading shape, e.g. (runs, n) for a batch,
 when `acceleration` takes that shape.
 """
-from arm_ftc.core.compiled import elementwise
-import numba
+from arm_ftc.core.compiled import elementwise, inline
 import numpy as np
 
 
@@ -60,7 +59,7 @@ def _combine(q, qd, velocities, accelerations, h):
 # The same function for a compiled caller (a closed-form model's `integrate` kernel): inlined
 # into it, so that the caller's acceleration kernel is a constant of the caller and the caller
 # can be cached on disk (a kernel passed as a run-time value cannot).
-compiled = numba.njit(inline='always')(rk4)
+compiled = inline(rk4)
 
 
 def model_acceleration(q, qd, torque, model):
