@@ -30,14 +30,14 @@ class Deferred:
         self.function, self.options, self.kernel = function, options, None
 
     def __call__(self, *args):
-        return (self.kernel or self.compile())(*args)
+        return (self.kernel or self.load())(*args)
 
-    def compile(self):
+    def load(self):
         """Compile with numba, after the deferred functions this one names; return the kernel."""
         if self.kernel is None:
             import numba
             for namespace, name, called in _deferred_names(self.function):
-                namespace[name] = called.compile()  # what numba finds there when it types this
+                namespace[name] = called.load()  # what numba finds there when it types this
             self.kernel = numba.njit(**self.options)(self.function)
             namespace = self.function.__globals__
             for name, value in list(namespace.items()):

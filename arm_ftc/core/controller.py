@@ -173,16 +173,20 @@ def _diagonal_update(a, b, theta_hat, correlation, out):
 
 
 def _matvec(matrix, vector):
-    """Return matrix @ vector, or over leading axes: (..., m, k) and (..., k) -> (..., m)."""
+    """
+    Return matrix @ vector, or over leading axes: (..., m, k) and (..., k) -> (..., m).
+
+    np.dot for one matrix: the same BLAS call as the @ operator, without the gufunc's overhead.
+    """
     if matrix.ndim == 2 and vector.ndim == 1:
-        return matrix @ vector
+        return np.dot(matrix, vector)
     return np.matmul(matrix, vector[..., None])[..., 0]
 
 
 def _matvec_transposed(matrix, vector):
     """Return matrix^T @ vector, or over leading axes: (..., m, k) and (..., m) -> (..., k)."""
     if matrix.ndim == 2 and vector.ndim == 1:
-        return matrix.T @ vector
+        return np.dot(vector, matrix)
     return np.matmul(np.swapaxes(matrix, -1, -2), vector[..., None])[..., 0]
 
 
