@@ -33,9 +33,9 @@ TARGETS = {'graph_steps_per_second', 'graph_to_core_time_per_step', 'processes_s
            'chain7_to_chain2', 'real_time_skipped', 'mujoco_graph_to_mujoco_core'}
 # the MuJoCo section: each plant alone on both arms, the six-joint core loop and graph on MuJoCo
 MUJOCO_STEPS = ('two_plant_model', 'two_plant_mujoco', 'six_plant_model', 'six_plant_mujoco',
-                'six_core_mujoco', 'six_graph_mujoco')
+                'six_core_mujoco', 'six_graph_mujoco', 'six_core_model', 'six_graph_model')
 MUJOCO_RATIOS = ('two_mujoco_plant_to_model_plant', 'six_mujoco_plant_to_model_plant',
-                 'mujoco_graph_to_mujoco_core')
+                 'mujoco_graph_to_mujoco_core', 'model_graph_to_model_core')
 ARMS = ('example1_proposed', 'example2_proposed', 'puma560_six_proposed', 'chain2', 'chain7')
 
 

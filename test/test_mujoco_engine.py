@@ -186,11 +186,16 @@ def test_the_mujoco_bench_measures_every_row(tmp_path):
     result = measure(CONFIG, duration=0.02, repeats=1, work=tmp_path)
     assert set(result['time_per_step_us']) == {
         'two_plant_model', 'two_plant_mujoco', 'six_plant_model', 'six_plant_mujoco',
-        'six_core_mujoco', 'six_graph_mujoco'}
+        'six_core_mujoco', 'six_graph_mujoco', 'six_core_model', 'six_graph_model'}
     assert all(value > 0 for value in result['time_per_step_us'].values())
     assert set(result['ratios']) == {'two_mujoco_plant_to_model_plant',
                                      'six_mujoco_plant_to_model_plant',
-                                     'mujoco_graph_to_mujoco_core'}
+                                     'mujoco_graph_to_mujoco_core', 'model_graph_to_model_core'}
+    # the CPU time beside the wall time, and what the graph adds per step, for either engine
+    assert set(result['cpu_ratios']) == {'mujoco_graph_to_mujoco_core',
+                                         'model_graph_to_model_core'}
+    assert all(value > 0 for value in result['cpu_time_per_step_us'].values())
+    assert set(result['graph_overhead_us']) == {'model', 'mujoco'}
     text = format_result(result)
     assert 'six joints, plant alone, MuJoCo engine' in text
     assert 'mujoco_graph_to_mujoco_core' in text and 'target <= 2.5' in text

@@ -86,7 +86,7 @@ FULL = {'core_duration': 20.0, 'graph_duration': 20.0, 'process_short': 1.0,
         'report_messages': 1_000_000, 'memory_short': 20.0, 'memory_long': 200.0,
         'floor_steps': 20_000, 'floor_process_steps': 6_000, 'arms_duration': 2.0,
         'realtime_duration': 5.0, 'realtime_processes': True, 'arms_one_child': False,
-        'mujoco_duration': 2.0}
+        'mujoco_duration': 5.0}
 # Quick, a smoke test: each section's code runs, as briefly as it can, with the fewest child
 # processes: a few dozen steps a run, one launch of the node processes (the long run alone, so
 # its time per step includes the start-up: process_short 0), all arms timed in one child
