@@ -40,7 +40,8 @@ to another are taken from runs made side by side (interleaved), so a noisy machi
              `direct` (the executor's dispatch is what it adds).
 8. mujoco    the MuJoCo plant beside the model plant (arm_ftc.benchmark.mujoco): each plant's
              `step` alone on the two-link and the six-joint arm, and the six-joint arm's core
-             loop and one-process graph with recording on the MuJoCo engine, side by side.
+             loop and one-process graph with recording on the MuJoCo engine and on the model
+             engine, side by side, wall and CPU time.
 
 `--quick` (QUICK) is a smoke test of every section's code, its figures not meaningful: a few
 dozen steps a run and the fewest child processes (see QUICK); the full bench (FULL) measures
