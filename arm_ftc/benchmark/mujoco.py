@@ -72,8 +72,11 @@ def time_graph(path, duration, output, engine='mujoco'):
     """
     from arm_ftc.runner import run_graph
     started = []
+
+    def on_start(_config):
+        started.append(time.process_time())
     result = run_graph(path, {'duration': duration, 'plant.engine': engine}, output=output,
-                       overwrite=True, on_start=lambda _config: started.append(time.process_time()))
+                       overwrite=True, on_start=on_start)
     cpu = time.process_time() - started[0]
     if result.fault or result.interrupted:
         raise RuntimeError(f'{path}: {result.fault or result.interrupted}')
@@ -159,7 +162,8 @@ def format_result(result):
     labels = {'plant': 'plant alone', 'core': 'core loop', 'graph': 'graph with recording'}
     for key, value in per_step.items():
         arm, kind, engine = key.split('_')
-        label = f"{arm} joints, {labels[kind]}, {'MuJoCo' if engine == 'mujoco' else 'model'} engine"
+        name = 'MuJoCo' if engine == 'mujoco' else 'model'
+        label = f'{arm} joints, {labels[kind]}, {name} engine'
         cpu_text = f'{cpu[key]:>10.1f}' if key in cpu else ''
         lines.append(f'{label:<50}{value:>10.1f}{1e6 / value:>10.0f}{cpu_text}')
     for name, ratio in result['ratios'].items():
