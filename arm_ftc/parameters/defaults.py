@@ -26,6 +26,7 @@ comes with a note (`Derived.note`): where it came from and what to change, which
 """
 from dataclasses import dataclass
 import math
+import weakref
 
 from arm_ftc.core import stability
 import numpy as np
@@ -127,13 +128,39 @@ def reference_box(values, n):
     return offset - amplitude, offset + amplitude
 
 
+# model -> {exact arguments: result} of the rule's checks below. A study checks the same arm at
+# the same gains for each of thousands of runs; the check is pure, so it is made once. Keyed on
+# the model object (weakly: it goes with the model) and the arguments' exact bits.
+_CHECKED = weakref.WeakKeyDictionary()
+CHECKED_ENTRIES = 256  # per model and kind, then the table starts again
+
+
+def _once(model, kind, arguments, compute):
+    """Return compute(), made once per `model`, `kind` and exact `arguments` (arrays, floats)."""
+    key = (kind,) + tuple((np.shape(a), np.asarray(a, dtype=float).tobytes()) for a in arguments)
+    try:
+        table = _CHECKED.setdefault(model, {})
+    except TypeError:  # a model that cannot be weakly referenced: no table
+        return compute()
+    if key not in table:
+        if sum(1 for k in table if k[0] == kind) >= CHECKED_ENTRIES:
+            for k in [k for k in table if k[0] == kind]:
+                del table[k]
+        table[key] = compute()
+    return table[key]
+
+
 def mass_matrices(model, low, high):
     """
-    Return M(q) at sampled q of the box [low, high] of joint positions.
+    Return M(q) at sampled q of the box [low, high] of joint positions (a tuple; do not edit).
 
     The samples are the box's centre, its corners (up to 2^7) and INERTIA_SAMPLES seeded
     points, the same in every process.
     """
+    return _once(model, 'mass', (low, high), lambda: _mass_matrices(model, low, high))
+
+
+def _mass_matrices(model, low, high):
     n = model.n
     low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
     points = [(low + high) / 2]
@@ -143,7 +170,7 @@ def mass_matrices(model, low, high):
             points.append(np.where(pick, high, low))
     rng = np.random.default_rng(INERTIA_SEED)
     points += list(low + (high - low) * rng.random((INERTIA_SAMPLES, n)))
-    return [model.mass_matrix(q) for q in points]
+    return tuple(model.mass_matrix(q) for q in points)
 
 
 def free_inertia(matrices):
@@ -305,13 +332,18 @@ def stability_warnings(model, values, period):
 
     `values` holds the resolved controller gains (a number or one per joint) and the reference.
     """
-    matrices = mass_matrices(model, *reference_box(values, model.n))
+    box = reference_box(values, model.n)
+    gains = [values[f'controller.{name}'] for name in ('k1', 'k2', 'phi1', 'phi2')]
+    return list(_once(model, 'warnings', (*box, *gains, period),
+                      lambda: _stability_warnings(model, box, *gains, period)))
+
+
+def _stability_warnings(model, box, k1, k2, phi1, phi2, period):
+    matrices = mass_matrices(model, *box)
     smallest, _ = inertia_range(matrices)
-    gain = np.broadcast_to(values['controller.k2'] + values['controller.phi2'], (model.n,))
+    gain = np.broadcast_to(k2 + phi2, (model.n,))
     out = []
-    for j, loop, number, bound in stability.broken_loops(
-            values['controller.k1'], values['controller.k2'], values['controller.phi1'],
-            values['controller.phi2'], matrices, period):
+    for j, loop, number, bound in stability.broken_loops(k1, k2, phi1, phi2, matrices, period):
         name = model.joint_names[j]
         if loop == 'velocity':
             limit = gain[j] * bound / number
@@ -324,4 +356,4 @@ def stability_warnings(model, values, period):
             out.append(f'joint {name}: h (k1 + phi1) = {number:.3g} >= {bound:g}: the discrete '
                        f'position loop diverges; lower controller.k1 + controller.phi1 below '
                        f'{bound / period:.4g}')
-    return out
+    return tuple(out)

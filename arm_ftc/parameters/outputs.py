@@ -55,7 +55,32 @@ def to_parameter_file(config, sections=RUN_SECTIONS):
         for part in parents:
             node = node.setdefault(part, {})
         node[leaf] = value
-    return yaml.safe_dump({'/**': {'ros__parameters': nested}}, sort_keys=False)
+    return safe_dump({'/**': {'ros__parameters': nested}})
+
+
+def safe_dump(document):
+    """
+    Return yaml.safe_dump(document, sort_keys=False): through libyaml's emitter when it can.
+
+    PyYAML's own emitter is pure Python, slow for a study of thousands of runs. libyaml's writes
+    the same text for every value a run's file holds except strings outside printable ASCII,
+    which it folds and escapes differently: a document with one of those takes PyYAML's.
+    """
+    dumper = getattr(yaml, 'CSafeDumper', None)
+    if dumper is None or not _plain_strings(document):
+        dumper = yaml.SafeDumper
+    return yaml.dump(document, Dumper=dumper, sort_keys=False)
+
+
+def _plain_strings(value):
+    """Whether every string in `value` (keys too) is printable ASCII."""
+    if isinstance(value, str):
+        return value.isascii() and value.isprintable()
+    if isinstance(value, dict):
+        return all(_plain_strings(k) and _plain_strings(v) for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return all(_plain_strings(v) for v in value)
+    return True
 
 
 def annotated_parameter_file(config, given, sections=RUN_SECTIONS):
@@ -126,4 +151,5 @@ def _yaml_value(value):
 
 def from_parameter_file(text):
     """Read the text `to_parameter_file` writes back into {full name: value}."""
-    return dict(flatten(yaml.safe_load(text)['/**']['ros__parameters']))
+    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's parser, where built
+    return dict(flatten(yaml.load(text, Loader=loader)['/**']['ros__parameters']))

@@ -45,11 +45,10 @@ import types
 from arm_ftc.blocks import make_closed_loop
 from arm_ftc.core.models.base import ArmModel
 from arm_ftc.core.plant import divergence
-from arm_ftc.parameters import flatten, resolve
+from arm_ftc.parameters import from_parameter_file, resolve
 from arm_ftc.study.execute import flat_metrics, one_line
 from arm_ftc.study.figures import BINS, Figures
 import numpy as np
-import yaml
 
 DEFAULT_BATCH_SIZE = 128
 CHECK_RTOL = 1e-9   # batch against graph, relative
@@ -223,17 +222,11 @@ def run_batch(task):
     return {'rows': rows, 'wall_s': wall}
 
 
-def _read_parameters(text):
-    """Read a run's parameter file (`to_parameter_file`'s YAML) as from_parameter_file does."""
-    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)  # libyaml's parser, where built
-    return dict(flatten(yaml.load(text, Loader=loader)['/**']['ros__parameters']))
-
-
 def _run(task, started):
     runs, band, start = task['runs'], task['band'], task['start']
     configs, model = [], None
     for run in runs:
-        config = resolve(_read_parameters(run['params_yaml']), model=model)
+        config = resolve(from_parameter_file(run['params_yaml']), model=model)
         model = config.model
         configs.append(config)
     batched = model if model.batched else PerRun(model)

@@ -6,7 +6,9 @@ four panels: steady RMS OTE, max OTE in the steady window, settling time, peak |
 with status ok are drawn; a run that never settled is a marker at the top of its panel. Where
 other parameters vary too, each combination of them is its own line when there are at most
 four, else the median over them is drawn with the min-max range shaded. Random axes are drawn
-as points, not lines.
+as points, not lines; a random axis of vectors (`size: N`) against the mean of each draw's
+entries, since every draw is a category of its own. Categories (lists, strings) get a tick
+label each up to MAX_CATEGORIES, else their draw order only.
 
 A Monte Carlo study (one with random axes) also gets, per controller, the summary statistics of
 its metrics over the ok runs (`figures.statistics`: mean, std, percentiles; also OUT/summary.csv)
@@ -35,6 +37,7 @@ TABLE = (('settling_time', 'settling time (s)'), ('steady_rms', 'steady RMS OTE 
          ('steady_max', 'max OTE t >= start (rad)'), ('max_ote', 'max OTE (rad)'),
          ('peak_tau', 'peak |tau| (N m)'))
 MAX_LINES = 4
+MAX_CATEGORIES = 24
 MAX_TABLE_ROWS = 200
 
 
@@ -54,15 +57,21 @@ def _numeric(values):
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
-def _x_positions(values):
-    """Numeric x for scalars; categories (in first-seen order) for lists and strings."""
+def _x_positions(values, axis):
+    """
+    Return (x, category labels or None, x axis label) of a varied parameter's `values`.
+
+    Numeric x for scalars and the mean entry of a random axis's vectors; categories, in
+    first-seen order, for other lists and strings.
+    """
     if _numeric(values):
-        return [float(v) for v in values], None
-    labels = []
+        return [float(v) for v in values], None, axis.name
+    if axis.kind == 'random' and all(isinstance(v, list) and _numeric(v) for v in values):
+        return [float(np.mean(v)) for v in values], None, f'{axis.name} (mean of the entries)'
+    index = {}
     for v in values:
-        if cell(v) not in labels:
-            labels.append(cell(v))
-    return [float(labels.index(cell(v))) for v in values], labels
+        index.setdefault(cell(v), float(len(index)))
+    return [index[cell(v)] for v in values], list(index), axis.name
 
 
 def parameter_figure(study, rows, axis, path):
@@ -74,7 +83,7 @@ def parameter_figure(study, rows, axis, path):
     controllers = list(study.controllers)
     others = [a.name for a in study.independent_axes if a.name != axis.name]
     ok = [r for r in rows if r['status'] == 'ok']
-    xs_all, labels = _x_positions([r['point'][axis.name] for r in rows])
+    xs_all, labels, xlabel = _x_positions([r['point'][axis.name] for r in rows], axis)
     x_of = {r['index']: x for r, x in zip(rows, xs_all)}
     figure = Figure(figsize=(10.5, 7.2), dpi=DPI)
     FigureCanvasAgg(figure)
@@ -127,11 +136,13 @@ def parameter_figure(study, rows, axis, path):
             panel.set_ylim(bottom=0)
         if axis.log and labels is None and min(xs_all) > 0:
             panel.set_xscale('log')
-        if labels is not None:
+        if labels is not None and len(labels) <= MAX_CATEGORIES:
             panel.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
+        elif labels is not None:
+            xlabel = f'{axis.name} ({len(labels)} values, in order)'
         never_note = ' (^: never settled)' if metric == 'settling_time' else ''
         panel.set_title(title + never_note, fontsize=9)
-        panel.set_xlabel(axis.name, fontsize=8)
+        panel.set_xlabel(xlabel, fontsize=8)
         panel.grid(True, which='both', alpha=0.3)
         if not panel.has_data():
             panel.text(0.5, 0.5, 'no data (no ok run has this metric)', ha='center', va='center',

@@ -24,6 +24,7 @@ from arm_ftc.parameters import (
     resolve,
     SCHEMA,
     to_parameter_file,
+    URDF_OPTIONS,
 )
 import numpy as np
 
@@ -480,14 +481,14 @@ def _broadcast(given, model):
     return out
 
 
-def apply_model_error(given, error):
+def apply_model_error(given, error, model=None):
     """
     Return theta^(0) = (1 + e) theta_true, the initial estimate with a relative model error.
 
     The controller's initial estimate is off the plant's true parameters by the relative error
-    e (a scalar, or one entry per model parameter).
+    e (a scalar, or one entry per model parameter). `model`: the arm `given` names, if built.
     """
-    model = make_run_model(given)
+    model = make_run_model(given) if model is None else model
     e = np.asarray(error, dtype=float)
     if e.ndim > 1 or (e.ndim == 1 and len(e) != model.p):
         raise ConfigError(f'model_error = {error!r}: give one number or one per model parameter '
@@ -496,6 +497,29 @@ def apply_model_error(given, error):
         raise ConfigError(
             f'model_error = {error!r}: must be > -1 (theta^(0) = (1 + e) theta_true)')
     return ((1.0 + e) * model.theta).tolist()
+
+
+class Models:
+    """
+    The arm models of a study's runs, each built once (`make_run_model`) and shared.
+
+    Runs that name the same arm (model and urdf.* options, as given) get the same model
+    object, so the arm is read once and the checks made on it (`parameters.defaults`) are
+    reused across runs instead of made again for each.
+    """
+
+    NAMES = ('model',) + tuple(p.name for p in URDF_OPTIONS)
+
+    def __init__(self):
+        self.built = {}
+
+    def of(self, given):
+        """Return the model `given` names; raise ConfigError as make_run_model does."""
+        key = json.dumps({name: _jsonable(given.get(name)) for name in self.NAMES},
+                         sort_keys=True, default=str)
+        if key not in self.built:
+            self.built[key] = make_run_model(given)
+        return self.built[key]
 
 
 def run_key(params_yaml, band, start):
@@ -514,6 +538,7 @@ def expand(study, only=None):
     """
     base = load_parameter_file(study.base)
     only = None if only is None else set(only)
+    models = Models()
     runs, index = [], -1
     for point in points(study):
         for controller, (inherited, overrides) in study.controllers.items():
@@ -528,12 +553,12 @@ def expand(study, only=None):
             spec = RunSpec(index=index, controller=controller, point=dict(point), given={})
             try:
                 error = given.pop(MODEL_ERROR, None)
-                model = make_run_model(given)
+                model = models.of(given)
                 if error is not None:
-                    given['controller.initial_estimate'] = apply_model_error(given, error)
+                    given['controller.initial_estimate'] = apply_model_error(given, error, model)
                 given = _broadcast(given, model)
                 spec.given = given
-                config = resolve(given)
+                config = resolve(given, model=models.of(given))
                 spec.params_yaml = to_parameter_file(config)
                 spec.warnings = list(config.warnings)
                 spec.key = run_key(spec.params_yaml, study.band, study.start)

@@ -1,0 +1,89 @@
+"""
+Studies of thousands of runs: what expanding one costs, and what a batch study holds.
+
+The figures (ms per run, peak memory of 1,000 against 10,000 runs) are the benchmark's
+(`python -m arm_ftc.benchmark.study --scale`); these tests check the structure behind them on
+values: each arm's stability check is made once per distinct gains and period, with the
+warnings a run resolved on its own gets; the run files libyaml writes are PyYAML's text; a
+batch study's rows hold scalars and the figures' summary only.
+"""
+from arm_ftc.core import stability
+from arm_ftc.parameters import resolve, to_parameter_file
+from arm_ftc.parameters.outputs import safe_dump
+from arm_ftc.study import expand, load_study
+from arm_ftc.study.figures import BINS
+from conftest import CONFIG
+import numpy as np
+import pytest
+import yaml
+
+
+def gains_study(folder):
+    """Example 1 at two periods and two gains, two random backlash draws each: 16 runs."""
+    path = folder / 'gains.yaml'
+    path.write_text(yaml.safe_dump({
+        'name': 'gains',
+        'base': str(CONFIG / 'example1_proposed.yaml'),
+        'controllers': {'proposed': {}, 'baseline': {'controller.phi1': 0.0,
+                                                     'controller.phi2': 0.0}},
+        'vary': {'control_period': {'values': [0.001, 0.05]},  # 0.05 s breaks the rule
+                 'controller.k2': {'values': [10.0, 12.0]},
+                 'plant.backlash.right': {'uniform': [0.5, 2.0]},
+                 'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
+        'random': {'samples': 2, 'seed': 5},
+        'set': {'duration': 0.1}}, sort_keys=False))
+    return load_study(path)
+
+
+def test_expansion_checks_each_gain_once_with_the_warnings_of_a_run_alone(tmp_path,
+                                                                           monkeypatch):
+    study = gains_study(tmp_path)
+    calls = []
+    broken_loops = stability.broken_loops
+
+    def counted(*arguments):
+        calls.append(arguments[-1])
+        return broken_loops(*arguments)
+    monkeypatch.setattr(stability, 'broken_loops', counted)
+    specs = expand(study)
+    assert len(specs) == 16 and not any(s.error for s in specs)
+    # one check per distinct (period, k2, phi2 of the controller), not one per run
+    assert len(calls) == 2 * 2 * 2
+    warned = 0
+    for spec in specs:
+        alone = resolve(spec.given)  # a model of its own: no check reused
+        assert spec.warnings == alone.warnings
+        assert spec.params_yaml == yaml.dump(yaml.safe_load(spec.params_yaml),
+                                             Dumper=yaml.SafeDumper, sort_keys=False)
+        assert spec.params_yaml == to_parameter_file(alone)
+        warned += any('discrete velocity loop diverges' in w for w in spec.warnings)
+    assert warned == 4  # h = 0.05 s with k2 + phi2 = 22 (the proposed controller, k2 = 12)
+    assert len(calls) == 8 + 16  # the runs alone made theirs
+
+
+@pytest.mark.parametrize('text', [
+    'urdf/puma560.urdf', '/a path/with spaces/arm.urdf', 'yes', '1e3', "it's", 'a: b # c',
+    'x' * 150, ' '.join(['word'] * 60), '', '~', '-', '"quoted"',
+    'caf\u00e9/arm.urdf', 'tab\there', 'line\nbreak', '\u4e2d' * 90],  # PyYAML's own for these
+    ids=lambda text: text[:10].encode('ascii', 'backslashreplace').decode())
+def test_run_files_written_by_libyaml_are_pyyamls_text(text):
+    document = {'/**': {'ros__parameters': {'model': 'urdf', 'urdf': {
+        'file': text, 'joints': [text, 'shoulder'], 'armature': [0.1, 1e-300]},
+        'duration': 20.0, 'flag': True, 'empty': [], 'nan': float('nan')}}}
+    assert safe_dump(document) == yaml.safe_dump(document, sort_keys=False)
+
+
+def test_a_batch_row_holds_scalars_and_the_bands_summary_only(tmp_path):
+    """What a study keeps of a run: its scalar metrics and BINS numbers, whatever the steps."""
+    from arm_ftc.study.batch import run_batch
+    study = gains_study(tmp_path)
+    specs = [s for s in expand(study) if s.given['control_period'] == 0.001][:4]
+    rows = run_batch({'runs': [{'index': s.index, 'key': s.key, 'params_yaml': s.params_yaml,
+                                'name': str(s.index)} for s in specs],
+                      'band': study.band, 'start': 0.05})['rows']
+    assert [r['status'] for r in rows] == ['ok'] * 4
+    for row in rows:
+        assert set(row) == {'index', 'key', 'status', 'reason', 'metrics', 'ote_bins', 'timing'}
+        assert np.shape(row['ote_bins']) == (BINS,)
+        assert all(np.ndim(v) == 0 for v in row['metrics'].values())
+        assert all(np.ndim(v) == 0 for v in row['timing'].values())
