@@ -453,6 +453,26 @@ def test_a_batch_study_checks_a_sample_against_its_graphs(tmp_path, in_process, 
     assert not list((tmp_path / 'wrong' / 'runs').iterdir())  # no batch row kept
 
 
+def test_a_batch_study_holds_rows_not_its_runs(tmp_path, in_process, monkeypatch):
+    """Once a run's row is stored, the study keeps its row (scalars, the bins), not its files."""
+    from arm_ftc.study import run
+    from arm_ftc.study.figures import BINS
+    stored, store = [], run._store
+
+    def spy(result, what, *rest):
+        stored.append(what[0])
+        return store(result, what, *rest)
+    monkeypatch.setattr(run, '_store', spy)
+    outcome = run_study(tiny_study(tmp_path), tmp_path / 'out', engine='batch', check=0,
+                        progress=None, report=False)
+    assert outcome.counts == {'ok': 2} and [s.index for s in stored] == [0, 1]
+    assert all(s.params_yaml is None and s.given is None for s in stored)
+    assert (tmp_path / 'out' / 'runs' / '0001.yaml').read_text().startswith('/**:')
+    for row in outcome.rows:
+        assert isinstance(row['ote_bins'], np.ndarray) and row['ote_bins'].shape == (BINS,)
+        assert all(np.ndim(v) == 0 for v in row['metrics'].values())
+
+
 def failing_study(folder):
     """
     Write a study with a run that diverges and runs that break the schema.

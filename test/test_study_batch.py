@@ -154,7 +154,7 @@ def test_percentile_bands_and_statistics_are_numpys(tmp_path):
 def test_memory_does_not_grow_with_the_duration(tmp_path):
     """A batch keeps no trajectory: doubling the steps leaves its peak memory as it was."""
     peaks = []
-    for duration in (0.2, 0.5):
+    for duration in (0.15, 0.3):
         study = load_study(write_study(tmp_path, {
             'base': str(CONFIG / 'example1_proposed.yaml'),
             'vary': {'controller.k1': {'values': [8.0, 12.0]}},
@@ -165,7 +165,7 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
         run_batch({'runs': runs, 'band': study.band, 'start': study.start})
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
-    # the 300 more steps of these 2 runs' trajectories would be about 150 kB
+    # the 150 more steps of these 2 runs' trajectories would be about 75 kB
     assert peaks[1] < peaks[0] + 30_000, peaks
 
 

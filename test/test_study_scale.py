@@ -19,7 +19,7 @@ import yaml
 
 
 def gains_study(folder):
-    """Example 1 at two periods and two gains, two random backlash draws each: 16 runs."""
+    """Write and load Example 1 at two periods and gains, two backlash draws each: 16 runs."""
     path = folder / 'gains.yaml'
     path.write_text(yaml.safe_dump({
         'name': 'gains',
@@ -35,8 +35,8 @@ def gains_study(folder):
     return load_study(path)
 
 
-def test_expansion_checks_each_gain_once_with_the_warnings_of_a_run_alone(tmp_path,
-                                                                           monkeypatch):
+def test_expansion_checks_each_gain_once_with_the_warnings_of_a_run_alone(
+        tmp_path, monkeypatch):
     study = gains_study(tmp_path)
     calls = []
     broken_loops = stability.broken_loops

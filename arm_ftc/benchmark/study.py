@@ -4,7 +4,7 @@ A Monte Carlo study with the batch engine beside the local pool of graphs, in on
     python -m arm_ftc.benchmark.study [--runs 256] [--duration 20] [--pool-runs 4]
                                       [--workers 2] [--batch-size 128] [--check 2]
                                       [--base CHECKOUT] [--json FILE]
-    python -m arm_ftc.benchmark.study --scale [1000 10000] [--duration 0.2] [--trace]
+    python -m arm_ftc.benchmark.study --scale [1000 10000] [--duration 0.2] [--check 0]
 
 The study is config/studies/monte_carlo_example1.yaml (random backlash width and model error,
 two controllers) with as many draws as make `--runs` runs, each `--duration` simulated seconds.
@@ -14,13 +14,13 @@ the batch engine makes all of them, its sample of graphs (`--check`) included. W
 the pool is that checkout's (`arm-ftc study` of, say, main), else this one's. The load average
 is printed beside each figure: the two share the machine with whatever else runs on it.
 
-`--scale N ...` measures a study of thousands of runs instead, each size in a fresh process:
-the expansion of the study (ms of CPU per run, `study.expand`) and, over the whole batch study
-with its report (`--check` graphs, none by default here), the study process's peak resident
-memory and, with `--trace`, tracemalloc's peak (slower: every allocation is traced); the
-growth from the smallest size to the largest, per run, is what each run costs the study to
-hold (its row and its share of the figures' summaries). Short runs (`--duration`, 0.2 s by
-default) keep the machine time small: a run's memory does not depend on its duration.
+`--scale N ...` measures studies of thousands of runs instead, each command a child of its own:
+the expansion (`arm-ftc study --dry-run`'s CPU time less a two-run study's, per run) and, over
+the whole batch study with its report (`--check` graphs, none by default here), its peak
+resident memory (os.wait4's: the study process's, or its largest worker's if that were
+larger). The growth from the smallest size to the largest, per run, is what each run costs the
+study to hold. Short runs (`--duration`, 0.2 s by default) keep the machine time small: a
+batch keeps no trajectory, so a run's memory does not depend on its duration.
 """
 import argparse
 import json
@@ -117,81 +117,68 @@ def format_result(r):
     ])
 
 
-def measure_scale(runs, duration, workers, batch_size, check, trace):
-    """Expand and run a batch study of `runs` runs in this process; return its figures."""
-    import gc
-    import resource
-    import tracemalloc
-    from arm_ftc.study import expand, load_study, run_study
+def run_child(arguments, cwd):
+    """Run `arm-ftc ARGUMENTS` of this checkout; return (CPU s, peak RSS MB, wall s, load)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    started = time.perf_counter()
+    with tempfile.TemporaryFile() as err:
+        child = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', *arguments], cwd=cwd,
+                                 env=env, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(child.pid, 0)
+        child.returncode = os.waitstatus_to_exitcode(status)
+        wall = time.perf_counter() - started
+        if child.returncode:
+            err.seek(0)
+            last = (err.read().decode(errors='replace').strip().splitlines() or [''])[-1]
+            raise SystemExit(f'arm-ftc {" ".join(arguments)} failed ({child.returncode}): '
+                             + last)
+    return (usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, wall,
+            round(os.getloadavg()[0], 2))
+
+
+def measure_scale(runs, duration, workers, batch_size, check, log=print):
+    """Expand, then run, a batch study of `runs` runs, each in a child; return its figures."""
     with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_scale_') as work:
-        path = write_study(work, runs, duration)
-        study = load_study(path)
-        started, load = time.process_time(), os.getloadavg()[0]
-        specs = expand(study)
-        expand_ms = 1000 * (time.process_time() - started) / len(specs)
-        del specs
-        gc.collect()
-        if trace:
-            tracemalloc.start()
-        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        started_wall = time.perf_counter()
-        outcome = run_study(study, Path(work) / 'out', engine='batch', workers=workers,
-                            batch_size=batch_size, check=check, progress=None)
-        wall = time.perf_counter() - started_wall
-        traced = tracemalloc.get_traced_memory()[1] / 2 ** 20 if trace else None
-        held = tracemalloc.get_traced_memory()[0] / 2 ** 20 if trace else None
-        if trace:
-            tracemalloc.stop()
-        return {'runs': len(outcome.rows), 'duration_s': duration, 'expand_ms_per_run':
-                round(expand_ms, 2), 'expand_load': round(load, 2),
-                'rss_before_mb': round(before, 1),
-                'rss_peak_mb': round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                                     1),
-                'worker_rss_peak_mb': round(
-                    resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
-                'traced_peak_mb': traced and round(traced, 1),
-                'traced_end_mb': held and round(held, 1), 'wall_s': round(wall, 1),
-                'load': round(os.getloadavg()[0], 2), 'ok': outcome.counts.get('ok', 0)}
+        small, path = write_study(work, 2, duration), write_study(work, runs, duration)
+        # expansion: a dry run's CPU time, less a two-run study's (the start of the process)
+        base = run_child(['study', str(small), '--dry-run'], work)
+        dry = run_child(['study', str(path), '--dry-run'], work)
+        expand_ms = 1000 * (dry[0] - base[0]) / (runs - 2)
+        log(f'  expansion: {expand_ms:.2f} ms CPU per run (load {dry[3]})')
+        cpu, rss, wall, load = run_child(
+            ['study', str(path), '--engine', 'batch', '--workers', str(workers), '--batch-size',
+             str(batch_size), '--check', str(check), '--quiet', '--out', str(Path(work) / 'out')],
+            work)
+        rows = len((Path(work) / 'out' / 'results.csv').read_text().splitlines()) - 1
+    return {'runs': rows, 'duration_s': duration, 'expand_ms_per_run': round(expand_ms, 2),
+            'expand_load': dry[3], 'rss_peak_mb': round(rss, 1), 'wall_s': round(wall, 1),
+            'load': load}
 
 
-def scale(sizes, duration, workers, batch_size, check, trace, log=print):
-    """Measure `measure_scale` for each size, each in a fresh process; return the figures."""
+def scale(sizes, duration, workers, batch_size, check, log=print):
+    """Measure `measure_scale` for each size; return the figures and the growth per run."""
     rows = []
     for runs in sizes:
         log(f'batch study of {runs} runs of {duration:g} s ...')
-        command = [sys.executable, '-m', 'arm_ftc.benchmark.study', '--scale-child', str(runs),
-                   '--duration', str(duration), '--workers', str(workers), '--batch-size',
-                   str(batch_size), '--check', str(check)] + (['--trace'] if trace else [])
-        env = dict(os.environ, PYTHONPATH=str(ROOT))
-        done = subprocess.run(command, capture_output=True, text=True, env=env)
-        if done.returncode:
-            raise SystemExit(f'{" ".join(command)} failed ({done.returncode}): '
-                             + (done.stderr.strip().splitlines() or [''])[-1])
-        rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+        rows.append(measure_scale(runs, duration, workers, batch_size, check, log))
         log(f'  {rows[-1]}')
     first, last = rows[0], rows[-1]
     extra = last['runs'] - first['runs']
-    growth = {name: round(1024 * (last[name] - first[name]) / extra, 1) if extra and
-              last[name] is not None else None for name in ('rss_peak_mb', 'traced_peak_mb')}
+    growth = round(1024 * (last['rss_peak_mb'] - first['rss_peak_mb']) / extra, 1) if extra \
+        else None
     return {'sizes': rows, 'workers': workers, 'batch_size': batch_size, 'check': check,
-            'kb_per_run': growth, 'cpus': os.cpu_count()}
+            'rss_kb_per_run': growth, 'cpus': os.cpu_count()}
 
 
 def format_scale(r):
     """Return the figures of `scale` as a few lines of text."""
     lines = [f"Batch studies of Example 1's Monte Carlo at scale ({r['workers']} workers, "
              f"batches of {r['batch_size']}, {r['check']} checked as graphs, {r['cpus']} CPUs)",
-             '  runs    expand ms/run  peak RSS MB  traced peak MB  worker RSS MB  wall s  load']
+             '    runs  expand ms/run (load)  peak RSS MB  wall s  load']
     for s in r['sizes']:
-        traced = f"{s['traced_peak_mb']:14.1f}" if s['traced_peak_mb'] is not None else \
-            f"{'-':>14}"
-        lines.append(f"  {s['runs']:6d}  {s['expand_ms_per_run']:13.2f}  {s['rss_peak_mb']:11.1f}"
-                     f"  {traced}  {s['worker_rss_peak_mb']:13.1f}  {s['wall_s']:6.1f}  "
-                     f"{s['load']:.2f}")
-    growth = r['kb_per_run']
-    lines.append(f"  growth per run: peak RSS {growth['rss_peak_mb']} kB"
-                 + (f", traced peak {growth['traced_peak_mb']} kB"
-                    if growth['traced_peak_mb'] is not None else ''))
+        lines.append(f"  {s['runs']:6d}  {s['expand_ms_per_run']:13.2f} ({s['expand_load']:4.1f})"
+                     f"  {s['rss_peak_mb']:11.1f}  {s['wall_s']:6.1f}  {s['load']:.2f}")
+    lines.append(f"  growth of the peak RSS per run: {r['rss_kb_per_run']} kB")
     return '\n'.join(lines)
 
 
@@ -208,23 +195,16 @@ def main(argv=None):
     parser.add_argument('--json', help='write the figures to this file')
     parser.add_argument('--scale', type=int, nargs='*',
                         help='measure batch studies of these sizes instead (default 1000 10000)')
-    parser.add_argument('--trace', action='store_true', help='with --scale: tracemalloc too')
-    parser.add_argument('--scale-child', type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.scale_child:
-        print(json.dumps(measure_scale(args.scale_child, args.duration, args.workers,
-                                       args.batch_size, args.check, args.trace)))
-        return 0
     if args.scale is not None:
         sizes = sorted(args.scale or [1000, 10000])
         duration = args.duration if '--duration' in (argv or sys.argv) else 0.2
         check = args.check if '--check' in (argv or sys.argv) else 0
-        if min(sizes) < 2 or duration <= 0:
-            print('arm_ftc.benchmark.study: --scale sizes must be >= 2, --duration > 0',
+        if min(sizes) < 4 or duration <= 0:
+            print('arm_ftc.benchmark.study: --scale sizes must be >= 4, --duration > 0',
                   file=sys.stderr)
             return 2
-        result = scale(sizes, duration, args.workers, args.batch_size, check, args.trace,
-                       log=log)
+        result = scale(sizes, duration, args.workers, args.batch_size, check, log=log)
         print_and_save(result, format_scale(result), args.json)
         return 0
     if min(args.runs, args.pool_runs, args.workers, args.batch_size) < 1 or args.duration <= 0:

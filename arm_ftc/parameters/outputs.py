@@ -60,7 +60,7 @@ def to_parameter_file(config, sections=RUN_SECTIONS):
 
 def safe_dump(document):
     """
-    Return yaml.safe_dump(document, sort_keys=False): through libyaml's emitter when it can.
+    Return the YAML text PyYAML's safe_dump writes, through libyaml's emitter when it can.
 
     PyYAML's own emitter is pure Python, slow for a study of thousands of runs. libyaml's writes
     the same text for every value a run's file holds except strings outside printable ASCII,

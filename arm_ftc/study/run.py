@@ -336,7 +336,7 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
             while waiting:
                 done, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
                 for future in done:
-                    executed += _collect(future, futures[future], rows, runs_dir, meter)
+                    executed += _collect(future, futures.pop(future), rows, runs_dir, meter)
                 meter.tick()
         except KeyboardInterrupt:
             interrupted = True
@@ -403,6 +403,7 @@ def _store(result, what, rows, runs_dir, meter):
     row.setdefault('metrics', {})
     row.setdefault('reason', '')
     (runs_dir / f'{stem}.yaml').write_text(spec.params_yaml)
+    spec.params_yaml = None  # on disk now
     table.write_json_atomic(runs_dir / f'{stem}.json', row)
     if row.get('ote_bins') is not None:  # kept compact in memory: the bands' summary
         row['ote_bins'] = np.asarray(row['ote_bins'], dtype=float)
@@ -460,6 +461,11 @@ def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, addr
                          for _, t in batch],
                 'band': study.band, 'start': study.start, 'bins': BINS}
         futures[engine_.submit(task, run_batch)] = ('batch', [spec.index for spec, _ in batch])
+    # The batches' tasks carry the runs' files now, and _store drops a run's once it is written:
+    # a study of many runs holds its rows, not its runs' parameters as well.
+    for spec, _, _, task in pending:
+        spec.given = None
+        task.pop('params_yaml')
     held, graphs, comparisons = {}, {}, []
     verified = not sample
     executed, interrupted = 0, False
@@ -468,7 +474,7 @@ def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, addr
         while waiting:
             done, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
             for future in done:
-                kind, indices = futures[future]
+                kind, indices = futures.pop(future)
                 try:
                     result = future.result()
                 except KeyboardInterrupt:
