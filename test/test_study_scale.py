@@ -87,3 +87,16 @@ def test_a_batch_row_holds_scalars_and_the_bands_summary_only(tmp_path):
         assert np.shape(row['ote_bins']) == (BINS,)
         assert all(np.ndim(v) == 0 for v in row['metrics'].values())
         assert all(np.ndim(v) == 0 for v in row['timing'].values())
+
+
+def test_the_report_draws_a_vector_axis_against_its_mean_and_many_categories_unlabelled():
+    """A Monte Carlo's model_error (size 3) is no category per draw: 5,000 labels would be."""
+    from arm_ftc.study.report import _x_positions, MAX_CATEGORIES
+    from arm_ftc.study.spec import Axis
+    draws = [[0.1, -0.2, 0.4], [0.3, 0.3, 0.3]]
+    x, labels, name = _x_positions(draws, Axis('model_error', 'random', {}))
+    assert x == pytest.approx([0.1, 0.3]) and labels is None and 'mean' in name
+    x, labels, name = _x_positions(draws + draws[:1], Axis('model_error', 'grid', {}))
+    assert x == [0.0, 1.0, 0.0] and len(labels) == 2 and name == 'model_error'
+    assert _x_positions([1, 2.5], Axis('k1', 'grid', {})) == ([1.0, 2.5], None, 'k1')
+    assert MAX_CATEGORIES < 100
