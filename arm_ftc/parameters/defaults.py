@@ -170,7 +170,10 @@ def _mass_matrices(model, low, high):
             points.append(np.where(pick, high, low))
     rng = np.random.default_rng(INERTIA_SEED)
     points += list(low + (high - low) * rng.random((INERTIA_SAMPLES, n)))
-    return tuple(model.mass_matrix(q) for q in points)
+    matrices = tuple(np.array(model.mass_matrix(q), dtype=float) for q in points)
+    for matrix in matrices:
+        matrix.setflags(write=False)  # shared by every caller of the same arm and box
+    return matrices
 
 
 def free_inertia(matrices):
