@@ -280,13 +280,14 @@ def _reference_at_zero(values, n):
 
 def _derive_gains(model, values, period, put):
     n = model.n
-    matrices = mass_matrices(model, *reference_box(values, n))
+    box = reference_box(values, n)
+    matrices = mass_matrices(model, *box)
     smallest, largest = inertia_range(matrices)
     # k2 + phi2 in proportion to each joint's smallest free inertia 1 / (M^-1)_jj (what it
     # feels with the other joints free), scaled so that the largest eigenvalue of h M^-1 K over
     # the samples is VELOCITY_BOUND / MARGIN: the coupling of M counted (core.stability).
-    free = free_inertia(matrices)
-    radius, _ = stability.velocity_loop_radius(free, matrices, period)
+    free, radius = _once(model, 'radius', (*box, period),
+                         lambda: _free_radius(matrices, period))
     budget = stability.VELOCITY_BOUND / MARGIN * free / radius  # k2 + phi2
     k2 = np.maximum(budget / (1.0 + FINITE_TIME_RATIO), K2_MIN)
     k1 = np.maximum(np.minimum(k2 / (DAMPING * largest), POSITION_STEP / period), K1_MIN)
@@ -299,6 +300,12 @@ def _derive_gains(model, values, period, put):
         f'h), at least {K1_MIN:g}')
     put('controller.phi1', _rounded(FINITE_TIME_RATIO * k1), f'{FINITE_TIME_RATIO:g} k1')
     put('controller.kappa1', _rounded(FINITE_TIME_RATIO * k1), f'{FINITE_TIME_RATIO:g} k1')
+
+
+def _free_radius(matrices, period):
+    free = free_inertia(matrices)
+    free.setflags(write=False)  # shared, as the matrices are
+    return free, stability.velocity_loop_radius(free, matrices, period)[0]
 
 
 def _rounded(values):
