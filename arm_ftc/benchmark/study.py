@@ -4,6 +4,7 @@ A Monte Carlo study with the batch engine beside the local pool of graphs, in on
     python -m arm_ftc.benchmark.study [--runs 256] [--duration 20] [--pool-runs 4]
                                       [--workers 2] [--batch-size 128] [--check 2]
                                       [--base CHECKOUT] [--json FILE]
+    python -m arm_ftc.benchmark.study --scale [1000 10000] [--duration 0.2] [--check 0]
 
 The study is config/studies/monte_carlo_example1.yaml (random backlash width and model error,
 two controllers) with as many draws as make `--runs` runs, each `--duration` simulated seconds.
@@ -12,6 +13,14 @@ of them -- a graph of Example 1 takes tens of seconds -- and its time is scaled 
 the batch engine makes all of them, its sample of graphs (`--check`) included. With `--base`,
 the pool is that checkout's (`arm-ftc study` of, say, main), else this one's. The load average
 is printed beside each figure: the two share the machine with whatever else runs on it.
+
+`--scale N ...` measures studies of thousands of runs instead, each command a child of its own:
+the expansion (`arm-ftc study --dry-run`'s CPU time less a two-run study's, per run) and, over
+the whole batch study with its report (`--check` graphs, none by default here), its peak
+resident memory (os.wait4's: the study process's, or its largest worker's if that were
+larger). The growth from the smallest size to the largest, per run, is what each run costs the
+study to hold. Short runs (`--duration`, 0.2 s by default) keep the machine time small: a
+batch keeps no trajectory, so a run's memory does not depend on its duration.
 """
 import argparse
 import json
@@ -108,6 +117,71 @@ def format_result(r):
     ])
 
 
+def run_child(arguments, cwd):
+    """Run `arm-ftc ARGUMENTS` of this checkout; return (CPU s, peak RSS MB, wall s, load)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    started = time.perf_counter()
+    with tempfile.TemporaryFile() as err:
+        child = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', *arguments], cwd=cwd,
+                                 env=env, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(child.pid, 0)
+        child.returncode = os.waitstatus_to_exitcode(status)
+        wall = time.perf_counter() - started
+        if child.returncode:
+            err.seek(0)
+            last = (err.read().decode(errors='replace').strip().splitlines() or [''])[-1]
+            raise SystemExit(f'arm-ftc {" ".join(arguments)} failed ({child.returncode}): '
+                             + last)
+    return (usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, wall,
+            round(os.getloadavg()[0], 2))
+
+
+def measure_scale(runs, duration, workers, batch_size, check, log=print):
+    """Expand, then run, a batch study of `runs` runs, each in a child; return its figures."""
+    with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_scale_') as work:
+        small, path = write_study(work, 2, duration), write_study(work, runs, duration)
+        # expansion: a dry run's CPU time, less a two-run study's (the start of the process)
+        base = run_child(['study', str(small), '--dry-run'], work)
+        dry = run_child(['study', str(path), '--dry-run'], work)
+        expand_ms = 1000 * (dry[0] - base[0]) / (runs - 2)
+        log(f'  expansion: {expand_ms:.2f} ms CPU per run (load {dry[3]})')
+        cpu, rss, wall, load = run_child(
+            ['study', str(path), '--engine', 'batch', '--workers', str(workers), '--batch-size',
+             str(batch_size), '--check', str(check), '--quiet', '--out', str(Path(work) / 'out')],
+            work)
+        rows = len((Path(work) / 'out' / 'results.csv').read_text().splitlines()) - 1
+    return {'runs': rows, 'duration_s': duration, 'expand_ms_per_run': round(expand_ms, 2),
+            'expand_load': dry[3], 'rss_peak_mb': round(rss, 1), 'wall_s': round(wall, 1),
+            'load': load}
+
+
+def scale(sizes, duration, workers, batch_size, check, log=print):
+    """Measure `measure_scale` for each size; return the figures and the growth per run."""
+    rows = []
+    for runs in sizes:
+        log(f'batch study of {runs} runs of {duration:g} s ...')
+        rows.append(measure_scale(runs, duration, workers, batch_size, check, log))
+        log(f'  {rows[-1]}')
+    first, last = rows[0], rows[-1]
+    extra = last['runs'] - first['runs']
+    growth = round(1024 * (last['rss_peak_mb'] - first['rss_peak_mb']) / extra, 1) if extra \
+        else None
+    return {'sizes': rows, 'workers': workers, 'batch_size': batch_size, 'check': check,
+            'rss_kb_per_run': growth, 'cpus': os.cpu_count()}
+
+
+def format_scale(r):
+    """Return the figures of `scale` as a few lines of text."""
+    lines = [f"Batch studies of Example 1's Monte Carlo at scale ({r['workers']} workers, "
+             f"batches of {r['batch_size']}, {r['check']} checked as graphs, {r['cpus']} CPUs)",
+             '    runs  expand ms/run (load)  peak RSS MB  wall s  load']
+    for s in r['sizes']:
+        lines.append(f"  {s['runs']:6d}  {s['expand_ms_per_run']:13.2f} ({s['expand_load']:4.1f})"
+                     f"  {s['rss_peak_mb']:11.1f}  {s['wall_s']:6.1f}  {s['load']:.2f}")
+    lines.append(f"  growth of the peak RSS per run: {r['rss_kb_per_run']} kB")
+    return '\n'.join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog='python -m arm_ftc.benchmark.study',
                                      description=__doc__.strip().splitlines()[0])
@@ -119,7 +193,20 @@ def main(argv=None):
     parser.add_argument('--check', type=int, default=2)
     parser.add_argument('--base', help='a checkout whose pool of graphs is timed')
     parser.add_argument('--json', help='write the figures to this file')
+    parser.add_argument('--scale', type=int, nargs='*',
+                        help='measure batch studies of these sizes instead (default 1000 10000)')
     args = parser.parse_args(argv)
+    if args.scale is not None:
+        sizes = sorted(args.scale or [1000, 10000])
+        duration = args.duration if '--duration' in (argv or sys.argv) else 0.2
+        check = args.check if '--check' in (argv or sys.argv) else 0
+        if min(sizes) < 4 or duration <= 0:
+            print('arm_ftc.benchmark.study: --scale sizes must be >= 4, --duration > 0',
+                  file=sys.stderr)
+            return 2
+        result = scale(sizes, duration, args.workers, args.batch_size, check, log=log)
+        print_and_save(result, format_scale(result), args.json)
+        return 0
     if min(args.runs, args.pool_runs, args.workers, args.batch_size) < 1 or args.duration <= 0:
         print('arm_ftc.benchmark.study: --runs, --pool-runs, --workers and --batch-size must be '
               '>= 1, --duration > 0', file=sys.stderr)
