@@ -8,56 +8,72 @@ where the whole period is then one call. The stages' arithmetic is two elementwi
 when `acceleration` takes that shape.
 """
 from arm_ftc.core.compiled import elementwise, inline
+import numpy as np
 
 
 def rk4(acceleration, q, qd, torque, h, steps, parameters):
     """
     Return (q, q') after `steps` RK4 steps of h; acceleration(q, q', torque, parameters).
 
-    The stages' points go into arrays allocated once per call and each step's result into two
-    new ones (q and q' are the caller's and are not written): no kernel returns an array, as
-    from Python a kernel's call costs several times more when it allocates what it returns.
+    Each step works in one new array of four rows: the stage's point (q, q'), where the step's
+    result ends, and the running sums of the velocities and accelerations, weighted as the
+    combination reads them, so that a kernel's call takes few arrays (its cost grows with them)
+    and returns none (a kernel that allocates what it returns costs several times more). q and
+    q' are the caller's and are not written; the results are rows of the last step's array.
     """
     half = 0.5 * h
-    # new arrays of q's and q''s shape: a copy is numpy's cheapest call that makes one
-    q_stage = q.copy()
-    qd2, qd3, qd4 = qd.copy(), qd.copy(), qd.copy()
     for _ in range(steps):
+        work = np.empty((4,) + q.shape)
+        q_stage, qd_stage = work[0], work[1]
         a1 = acceleration(q, qd, torque, parameters)
-        _stage(q, qd, qd, a1, half, q_stage, qd2)
-        a2 = acceleration(q_stage, qd2, torque, parameters)
-        _stage(q, qd, qd2, a2, half, q_stage, qd3)
-        a3 = acceleration(q_stage, qd3, torque, parameters)
-        _stage(q, qd, qd3, a3, h, q_stage, qd4)
-        a4 = acceleration(q_stage, qd4, torque, parameters)
-        q_next, qd_next = q.copy(), qd.copy()
-        _combine(q, qd, qd2, qd3, qd4, a1, a2, a3, a4, h, q_next, qd_next)
-        q, qd = q_next, qd_next
+        _stage(q, qd, a1, half, True, work)
+        a2 = acceleration(q_stage, qd_stage, torque, parameters)
+        _stage(q, qd, a2, half, False, work)
+        a3 = acceleration(q_stage, qd_stage, torque, parameters)
+        _stage(q, qd, a3, h, False, work)
+        a4 = acceleration(q_stage, qd_stage, torque, parameters)
+        _combine(q, qd, a4, h, work)
+        q, qd = q_stage, qd_stage
     return q, qd
 
 
 @elementwise
-def _stage(q, qd, velocity, acceleration, c, q_out, qd_out):
-    """Write the stage's point (q + c velocity, q' + c acceleration) into q_out, qd_out."""
-    for i in range(q.size):
-        q_out.flat[i] = q.flat[i] + c * velocity.flat[i]
-        qd_out.flat[i] = qd.flat[i] + c * acceleration.flat[i]
+def _stage(q, qd, acceleration, c, first, work):
+    """
+    Write the next stage's point (q + c v, q' + c a) over this one's in work[0], work[1].
+
+    v is this stage's velocity (q' at the first stage, else work[1]) and a its acceleration;
+    v and a are added into the sums work[2], work[3]: weight 1 at the first stage, else 2.
+    """
+    size = q.size
+    for i in range(size):
+        v = qd.flat[i] if first else work.flat[size + i]
+        a = acceleration.flat[i]
+        if first:
+            work.flat[2 * size + i] = v
+            work.flat[3 * size + i] = a
+        else:
+            work.flat[2 * size + i] = work.flat[2 * size + i] + 2.0 * v
+            work.flat[3 * size + i] = work.flat[3 * size + i] + 2.0 * a
+        work.flat[i] = q.flat[i] + c * v
+        work.flat[size + i] = qd.flat[i] + c * a
 
 
 @elementwise
-def _combine(q, qd, qd2, qd3, qd4, a1, a2, a3, a4, h, q_out, qd_out):
+def _combine(q, qd, acceleration, h, work):
     """
-    Write q + h/6 (q' + 2 q2' + 2 q3' + q4'), q' + h/6 (a1 + 2 a2 + 2 a3 + a4) into the outs.
+    Write q + h/6 (q' + 2 q2' + 2 q3' + q4'), q' + h/6 (a1 + 2 a2 + 2 a3 + a4) into work[0:2].
 
-    q2', q3', q4' and a1 .. a4 are the four stages' velocities and accelerations.
+    The last stage's velocity q4' is work[1], its acceleration a4 `acceleration`; work[2] and
+    work[3] hold the sums of the three stages before it (`_stage`), in the same order.
     """
     sixth = h / 6.0
-    for i in range(q.size):
-        v = qd.flat[i]
-        q_out.flat[i] = q.flat[i] + sixth * (v + 2.0 * qd2.flat[i] + 2.0 * qd3.flat[i]
-                                             + qd4.flat[i])
-        qd_out.flat[i] = v + sixth * (a1.flat[i] + 2.0 * a2.flat[i] + 2.0 * a3.flat[i]
-                                      + a4.flat[i])
+    size = q.size
+    for i in range(size):
+        v4 = work.flat[size + i]
+        work.flat[i] = q.flat[i] + sixth * (work.flat[2 * size + i] + v4)
+        work.flat[size + i] = qd.flat[i] + sixth * (work.flat[3 * size + i]
+                                                    + acceleration.flat[i])
 
 
 # The same function for a compiled caller (a closed-form model's `integrate` kernel): inlined

@@ -133,8 +133,10 @@ class UrdfArm(ArmModel):
             self.model.armature = full_armature
         self.data = self.model.createData()
         self._zero = np.zeros(self.n)
-        # Pinocchio's velocity and acceleration arguments of the regressor, reused every call
-        self._arguments = tuple(np.zeros(self.n) for _ in range(3))
+        # Pinocchio's velocity and acceleration arguments of the regressor, reused every call:
+        # the rows of one array, which their kernel fills in one argument
+        self._argument_rows = np.zeros((3, self.n))
+        self._arguments = tuple(self._argument_rows)
         self._zero_v = np.zeros(self.model.nv)
         self._check_inertia()
         self._tf_frames()
@@ -260,9 +262,9 @@ class UrdfArm(ArmModel):
         if np.all((selection == 0.0) | (selection == 1.0)) and \
                 np.all(np.count_nonzero(selection, axis=0) == 1):
             column = np.argmax(selection, axis=0)
-            # link parameters: their column of Y_links, else -1; armatures: their joint, else -1
-            self._picked = (np.where(column < links, column, -1),
-                            np.where(column >= links, column - links, -1))
+            # each parameter's column of [Y_links, diag(a)]: a link's below `links`, else the
+            # armature of joint column - links
+            self._picked = (column, links)
 
     def _body_names(self):
         names = []
@@ -416,15 +418,15 @@ class UrdfArm(ArmModel):
             return out
         model, data, regressor = self.model, self.data, pin.computeJointTorqueRegressor
         fast, half_a, slow = self._arguments
-        _regressor_arguments(qd, v, a, fast, half_a, slow)
+        _regressor_arguments(qd, v, a, self._argument_rows)
         first = regressor(model, data, q, fast, half_a)
         second = regressor(model, data, q, slow, self._zero)
         if first.ndim == 1:  # one joint: Pinocchio's 1 x 10 arrives flat
             first, second = first.reshape(1, -1), second.reshape(1, -1)
         if self._picked is not None:
-            link_column, armature_joint = self._picked
-            out = np.empty((len(a), len(link_column)))
-            _picked_columns(first, second, a, link_column, armature_joint, out)
+            column, links = self._picked
+            out = np.empty((len(a), len(column)))
+            _picked_columns(first, second, a, column, links, out)
             return out
         _two_minus(first, second)
         out = first @ self._links_to_theta
@@ -556,30 +558,30 @@ def _aba(q, qd, torque, arm):
 # The kernels of `regressor` (core.compiled), one arm's arrays: the same operations in the same
 # order as the numpy expressions of `link_regressor`, in a call each.
 @elementwise
-def _regressor_arguments(qd, v, a, fast, half_a, slow):
-    """Write Pinocchio's arguments (q' + v) / (2 sqrt 2), a / 2 and (q' - v) / 2."""
+def _regressor_arguments(qd, v, a, rows):
+    """Write Pinocchio's arguments (q' + v) / (2 sqrt 2), a / 2 and (q' - v) / 2 into rows."""
     for i in range(qd.size):
-        fast[i] = (qd[i] + v[i]) * _ROOT8
-        half_a[i] = 0.5 * a[i]
-        slow[i] = 0.5 * (qd[i] - v[i])
+        rows[0, i] = (qd[i] + v[i]) * _ROOT8
+        rows[1, i] = 0.5 * a[i]
+        rows[2, i] = 0.5 * (qd[i] - v[i])
 
 
 @elementwise
-def _picked_columns(first, second, a, link_column, armature_joint, out):
+def _picked_columns(first, second, a, column, links, out):
     """
     Write Y's columns into out: 2 first - second for a link parameter, a_j in row j for joint j's.
 
-    link_column[k] is parameter k's column of Y_links (-1 for an armature), armature_joint[k]
-    its joint (-1 for a link parameter); the armature's 0.0 + a_j and 0.0 elsewhere are what
+    column[k] is parameter k's column of [Y_links, diag(a)]: of Y_links below `links`, else the
+    armature of joint column[k] - links; the armature's 0.0 + a_j and 0.0 elsewhere are what
     the product by ones and zeros gives.
     """
     rows, columns = out.shape
     for i in range(rows):
         for k in range(columns):
-            c = link_column[k]
-            if c >= 0:
+            c = column[k]
+            if c < links:
                 out[i, k] = first[i, c] * 2.0 - second[i, c]
-            elif armature_joint[k] == i:
+            elif c - links == i:
                 out[i, k] = 0.0 + a[i]
             else:
                 out[i, k] = 0.0
