@@ -894,7 +894,7 @@ def target_checks(results):
     one = results.get('real_time', {}).get('one_process', {})
     shares = [one.get('median_share'), one.get('median_late')]
     value = None if None in shares else max(shares)
-    checks.append({'example': results.get('real_time', {}).get('config', ''),
+    checks.append({'example': Path(results.get('real_time', {}).get('config', '')).stem,
                    'target': 'real_time_skipped', 'value': value,
                    'limit': f"< {TARGETS['real_time_skipped'][1]:g} at load <= 2",
                    'pass': _check('real_time_skipped', value)})
@@ -1003,7 +1003,7 @@ def format_table(results):
         section = real.get(placement, {})
         verdict = ''
         if placement == 'one_process':
-            verdict = ' PASS' if passed.get((real.get('config', ''), 'real_time_skipped')) \
+            verdict = ' PASS' if passed.get((Path(real.get('config', '')).stem, 'real_time_skipped')) \
                 else ' FAIL'
         row(f"real_time_factor 1.0, {placement.replace('_', ' ')}: skipped / late, %",
             first(f"{_num(_pct(section.get('median_share')), 2)} / "
