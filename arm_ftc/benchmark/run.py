@@ -1003,8 +1003,8 @@ def format_table(results):
         section = real.get(placement, {})
         verdict = ''
         if placement == 'one_process':
-            verdict = ' PASS' if passed.get((Path(real.get('config', '')).stem, 'real_time_skipped')) \
-                else ' FAIL'
+            key = (Path(real.get('config', '')).stem, 'real_time_skipped')
+            verdict = ' PASS' if passed.get(key) else ' FAIL'
         row(f"real_time_factor 1.0, {placement.replace('_', ' ')}: skipped / late, %",
             first(f"{_num(_pct(section.get('median_share')), 2)} / "
                   f"{_num(_pct(section.get('median_late')), 2)} at load <= "
