@@ -863,6 +863,18 @@ def test_a_study_address_that_is_no_address(tmp_path):
     assert (status, err) == (2, ['arm-ftc study: --address garbage: cannot reach a Dask '
                                  "scheduler (missing port number in address 'garbage'); give "
                                  'tcp://HOST:PORT'])
+    assert not (tmp_path / 'out').exists()  # the folder it made for the study is gone again
+
+
+def test_a_refused_study_keeps_a_folder_it_did_not_make(tmp_path):
+    """Only a folder the refused call made (and that holds no stored run) is removed."""
+    out = tmp_path / 'out'
+    out.mkdir()
+    (out / 'mine.txt').write_text('kept')
+    status, _, _ = main_of('arm-ftc', 'study', study_file(tmp_path), '--address', 'garbage',
+                           '--out', str(out), '--quiet')
+    assert status == 2 and (out / 'mine.txt').read_text() == 'kept'
+    assert (out / 'study.yaml').is_file()  # the same command with a reachable address resumes
 
 
 # -- reports of bags that hold part of a run, or two runs --------------------------------------

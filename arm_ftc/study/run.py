@@ -261,8 +261,8 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
     run options (`run_options`: duration, graph or batch engine, batch size; check_out).
     With a batch engine ('batch', 'dask-batch'): at most `batch_size` runs per batch
     (batch.DEFAULT_BATCH_SIZE), and `check` runs (CHECK_RUNS) also run as graphs and compared.
+    A refusal before any run was stored leaves no output folder behind that this call made.
     """
-    from arm_ftc.study.engine import BATCH_ENGINES, default_workers, open_engine
     if not hasattr(study, 'axes'):
         study = load_study(study, duration=duration)
     elif duration is not None:
@@ -271,6 +271,38 @@ def run_study(study, out=None, *, engine='local', workers=None, address=None, ke
     out = Path(out) if out is not None else default_out(study)
     options = run_options(study, engine, batch_size)
     check_out(out, study, restart, options)
+    fresh = not out.exists()
+    try:
+        return _run(study, out, options, timeout, engine=engine, workers=workers,
+                    address=address, keep_bags=keep_bags, retry_failed=retry_failed,
+                    progress=progress, report=report, batch_size=batch_size, check=check)
+    except StudyError:
+        # Refused before anything ran (an engine that cannot start, an option the engine
+        # refuses): a folder this call made holds only the study's own files, so it goes too.
+        if fresh and _only_started(out):
+            _delete_owned(out)
+            try:
+                out.rmdir()
+            except OSError:  # something else was put there meanwhile: left as it is
+                pass
+        raise
+
+
+def _only_started(out):
+    """Return whether `out` holds just what a study writes before its first run."""
+    for path in out.iterdir():
+        if path.name in ('runs', 'bags') and path.is_dir() and not path.is_symlink():
+            if any(path.iterdir()):
+                return False
+        elif path.name not in ('study.yaml', 'options.json'):
+            return False
+    return True
+
+
+def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, retry_failed,
+         progress, report, batch_size, check):
+    """Run the study into `out`, checked by check_out (run_study); return a StudyOutcome."""
+    from arm_ftc.study.engine import BATCH_ENGINES, default_workers, open_engine
     runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
     (out / 'study.yaml').write_text(study.text)
