@@ -519,6 +519,24 @@ def test_failed_runs_are_rows_and_a_study_resumes(tmp_path, in_process):
     assert (out / 'results.csv').read_bytes() == table
 
 
+def test_a_resume_after_the_base_file_changed_says_which_runs_it_does_again(tmp_path,
+                                                                            in_process):
+    """The study file is the same, its base is not: the runs go again, and it says so."""
+    import io
+    base = tmp_path / 'base.yaml'
+    base.write_text((CONFIG / 'example1_proposed.yaml').read_text())
+    path = write_study(tmp_path, 'edited', {'base': str(base), 'set': {'duration': 0.05}})
+    out = tmp_path / 'out'
+    run_study(path, out, progress=None, report=False)
+    base.write_text(base.read_text().replace('control_period: 0.001', 'control_period: 0.0005'))
+    said = io.StringIO()
+    again = run_study(path, out, progress=said, report=False)
+    assert again.executed == 1 and again.reused == 0
+    assert read_table(out / 'results.csv')[0]['steps'] == '100'
+    assert (f'study edited: 1 stored run was made in {out} with other parameters (the base '
+            'file, or a file it names, changed since): run again') in said.getvalue()
+
+
 def test_a_resume_with_other_run_options_is_refused(tmp_path, in_process):
     """An OUT holds the runs of one study file, one --duration and one kind of engine."""
     sys.path.insert(0, str(Path(__file__).parent))

@@ -311,7 +311,7 @@ def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, r
     total = len(specs)
     varied = study.columns
 
-    rows, pending = {}, []
+    rows, pending, stale = {}, [], 0
     for spec in specs:
         stem = table.run_stem(spec.index, total)
         base = {'index': spec.index, 'controller': spec.controller, 'point': spec.point,
@@ -328,6 +328,8 @@ def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, r
             if stored.get('ote_bins') is not None:
                 rows[spec.index]['ote_bins'] = np.asarray(stored['ote_bins'], dtype=float)
             continue
+        # a stored row of other parameters: the base file (or a file it names) was edited
+        stale += stored is not None and stored.get('key') != spec.key
         bag = (out / 'bags' / f'{stem}_{spec.controller}').resolve() if keep_bags else None
         pending.append((spec, stem, base, {
             'index': spec.index, 'key': spec.key, 'params_yaml': spec.params_yaml,
@@ -341,6 +343,10 @@ def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, r
         for spec in specs:
             if spec.error:
                 meter.note(f'run {spec.index} [{spec.controller}]: invalid: {spec.error}')
+    if progress is not None and stale:
+        runs = f'{stale} stored run was' if stale == 1 else f'{stale} stored runs were'
+        meter.note(f'study {study.name}: {runs} made in {out} with other parameters (the base '
+                   'file, or a file it names, changed since): run again')
     if progress is not None and reused:
         meter.note(f'study {study.name}: {reused} of {total} runs already done in {out}; '
                    f'{len(pending)} to run')
