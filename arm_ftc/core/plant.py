@@ -133,8 +133,8 @@ def divergence(step, t, joint_names, *, tau=None, torque_bound=math.inf, q=None,
     if tau is not None:
         if _within(np.asarray(tau, dtype=float), float(torque_bound)):
             return ''
-    elif _within(np.asarray(q, dtype=float), float(state_bound)) and \
-            _within(np.asarray(qd, dtype=float), float(state_bound)):
+    elif _state_within(np.asarray(q, dtype=float), np.asarray(qd, dtype=float),
+                       float(state_bound)):
         return ''
     if tau is not None:
         checks = (('tau', tau, torque_bound, 'controller.torque_bound'),)

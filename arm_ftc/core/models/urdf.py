@@ -397,25 +397,17 @@ class UrdfArm(ArmModel):
             links -= regressor(model, data, q, 0.5 * (qd - v), self._zero_v).reshape(
                 model.nv, -1)
             return self._select_t @ links
-        links = regressor(model, data, q, (qd + v) * _ROOT8, 0.5 * a)
-        links *= 2.0
-        links -= regressor(model, data, q, 0.5 * (qd - v), self._zero)
-        return links.reshape(self.n, -1)  # one joint: Pinocchio's 1 x 10 arrives flat
+        first, second = self._two_regressors(q, qd, v, a)
+        _two_minus(first, second)
+        return first
 
-    def regressor(self, q, qd, v, a):
+    def _two_regressors(self, q, qd, v, a):
         """
-        Y(q, q', v, a) of `theta`: Y_links A + diag(a) B, A and B fixed for the parameter set.
+        Return Pinocchio's two regressors of the two-velocity form, Y1 and Y1', each n x 10 n.
 
-        A and B pick (base, full) or combine (a model's basis) the columns of the full set's
-        regressor [Y_links, diag(a)]. Picked, Y is copied from Pinocchio's two regressors of
-        `link_regressor` column by column in one kernel, Y_links as 2 Y1 - Y1' entry by entry as
-        there (a product by A's ones and zeros gives the same numbers, up to the sign of a
-        zero); combined, Y_links A is a matrix product and diag(a) B is added in a kernel.
+        Y_links = 2 Y1 - Y1': Y1 at velocity (q' + v) / (2 sqrt 2) and acceleration a / 2, Y1'
+        at velocity (q' - v) / 2 and none. For an arm without a driven mimic joint.
         """
-        if self._select is not None:
-            out = self.link_regressor(q, qd, v, a) @ self._links_to_theta
-            out += a[:, None] * self._armature_to_theta
-            return out
         model, data, regressor = self.model, self.data, pin.computeJointTorqueRegressor
         fast, half_a, slow = self._arguments
         _regressor_arguments(qd, v, a, self._argument_rows)
@@ -423,6 +415,23 @@ class UrdfArm(ArmModel):
         second = regressor(model, data, q, slow, self._zero)
         if first.ndim == 1:  # one joint: Pinocchio's 1 x 10 arrives flat
             first, second = first.reshape(1, -1), second.reshape(1, -1)
+        return first, second
+
+    def regressor(self, q, qd, v, a):
+        """
+        Y(q, q', v, a) of `theta`: Y_links A + diag(a) B, A and B fixed for the parameter set.
+
+        A and B pick (base, full) or combine (a model's basis) the columns of the full set's
+        regressor [Y_links, diag(a)]. Picked, Y is copied from Pinocchio's two regressors of
+        `_two_regressors` column by column in one kernel, Y_links as 2 Y1 - Y1' entry by entry as
+        there (a product by A's ones and zeros gives the same numbers, up to the sign of a
+        zero); combined, Y_links A is a matrix product and diag(a) B is added in a kernel.
+        """
+        if self._select is not None:
+            out = self.link_regressor(q, qd, v, a) @ self._links_to_theta
+            out += a[:, None] * self._armature_to_theta
+            return out
+        first, second = self._two_regressors(q, qd, v, a)
         if self._picked is not None:
             column, links = self._picked
             out = np.empty((len(a), len(column)))
@@ -555,8 +564,7 @@ def _aba(q, qd, torque, arm):
     return pin.aba(arm.model, arm.data, q, qd, torque)
 
 
-# The kernels of `regressor` (core.compiled), one arm's arrays: the same operations in the same
-# order as the numpy expressions of `link_regressor`, in a call each.
+# The kernels of the two-velocity regressor (core.compiled), one arm's arrays, a call each.
 @elementwise
 def _regressor_arguments(qd, v, a, rows):
     """Write Pinocchio's arguments (q' + v) / (2 sqrt 2), a / 2 and (q' - v) / 2 into rows."""
