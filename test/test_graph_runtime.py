@@ -284,6 +284,31 @@ def test_once_the_run_has_started_peer_timeout_applies():
                                      '(controller) (peer_timeout 1 s)'), node.fault
 
 
+def test_the_recorders_run_begins_at_its_first_step_message(tmp_path):
+    """
+    A recorder that got part of step 0 stops after peer_timeout, naming what step 0 lacks.
+
+    Before any step message it waits as the others wait for their first input, for ever here:
+    robot_description comes before step 0, and a message of no step is only kept apart.
+    """
+    from arm_ftc.messages import clock_message
+    from arm_ftc.nodes.recorder import RecorderNode
+    for node in isolated_node(RecorderNode, '-p', 'peer_timeout:=1.0',
+                              '-p', f"recorder.output:={tmp_path / 'bag'}"):
+        node.intake[topics.CLOCK](clock_message(7_000_000))  # no step of this run
+        node._since = time.monotonic() - 1e6
+        node._check_waiting()
+        assert node.fault is None and node.started_at is None
+        node.intake[topics.CLOCK](clock_message(0))  # the plant's step 0
+        node._since = time.monotonic() - 1.5
+        node._check_waiting()
+        assert node.fault is not None and node.fault.startswith(
+            'recorder: waited 1.5 s for step 0 on /joint_states (plant), /desired_joint_states '
+            '(reference), /command_filter/input (controller), '), node.fault
+        assert node.fault.endswith('/controller/state (controller) (peer_timeout 1 s)'), \
+            node.fault
+
+
 def test_a_first_message_that_lacks_readers_stops_the_node_once(monkeypatch):
     """
     A node whose first message still lacks its readers after peer_timeout stops, naming them.

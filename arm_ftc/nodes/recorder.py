@@ -208,11 +208,24 @@ class RecorderNode(GraphNode):
             if self.written[self.clock_name] >= self.steps:
                 self.done = True  # the plant's last step: what follows it is drained (run_node)
             return
+        if not self._heard_any:
+            self._run_began()
         queues = self.queues
         queues[name].append(data)
         self.empty.discard(name)
         while not self.empty:
             self._write_step()
+
+    def _run_began(self):
+        """
+        Take the run's first step message as the recorder's first input: peer_timeout applies.
+
+        Every message of a step follows the plant's step 0, so the run is under way; its first
+        whole step may never come (a peer that refuses its input of step 0, or dies), and until
+        a first input a node waits without a deadline (GraphNode._check_waiting). The message
+        robot_description, served before step 0, and messages kept apart do not count.
+        """
+        self.wait_for('the next step')
 
     def _file_latched(self, name, data):
         if name in self.latched_taken:
