@@ -328,6 +328,39 @@ def test_a_first_message_that_lacks_readers_stops_the_node_once(monkeypatch):
         assert waits == [] and not node.publisher.matched
 
 
+def test_a_first_message_waits_for_every_reader_listed_not_a_count(monkeypatch):
+    """
+    A reader the graph does not expect does not stand in for an expected one not yet matched.
+
+    Fast DDS lists a reader before the writer has matched it, and a volatile writer never sends
+    a reader what it wrote before: so with `ros2 topic echo` listed and matched, and the
+    controller listed but not yet matched, one matched reader is not enough. A reader that can
+    never match (another type, or transient local from a volatile writer) is not waited for.
+    """
+    from types import SimpleNamespace
+    from arm_ftc.nodes.reference import ReferenceNode
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    def reader(node_name, durability=DurabilityPolicy.VOLATILE,
+               topic_type='sensor_msgs/msg/JointState'):
+        return SimpleNamespace(node_name=node_name, node_namespace='/', topic_type=topic_type,
+                               qos_profile=SimpleNamespace(
+                                   reliability=ReliabilityPolicy.RELIABLE, durability=durability))
+    for node in isolated_node(ReferenceNode, '-p', 'peer_timeout:=0.1'):
+        listed = []
+        monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda _name: listed)
+        monkeypatch.setattr(node.publisher.publisher, 'get_subscription_count', lambda: 1)
+        assert node.publisher._readers_due() == 1  # the controller, before it is listed
+        listed += [reader('controller'), reader('_ros2cli_echo'),
+                   reader('viewer', DurabilityPolicy.TRANSIENT_LOCAL),
+                   reader('other', topic_type='std_msgs/msg/String')]
+        assert node.publisher._readers_due() == 2
+        node.publisher.publish(b'')
+        assert not node.publisher.matched and node.fault == (
+            'reference: after 0.1 s (peer_timeout) its first message still lacks readers: '
+            '/desired_joint_states (1 of 2 subscribers matched)'), node.fault
+
+
 def test_a_one_node_remap_names_the_topic_and_the_node_it_lacks(config_path):
     """
     `-r controller:joint_states:=js` leaves /joint_states without the controller.

@@ -48,7 +48,7 @@ from rclpy.exceptions import NameValidationException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
-from rclpy.qos import ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
@@ -676,21 +676,37 @@ class GraphPublisher:
             return False
         timeout = self.node.config['peer_timeout']
         deadline = time.monotonic() + timeout
-        while self.publisher.get_subscription_count() < self.expected + self._best_effort():
+        while self.publisher.get_subscription_count() < self._readers_due():
             if time.monotonic() > deadline:
                 gaps = '; '.join(self.node.topic_gaps(self.topic)) or (
                     f'{self.publisher.topic_name} ({self.publisher.get_subscription_count()} '
-                    f'of {self.expected} subscribers matched)')
+                    f'of {self._readers_due()} subscribers matched)')
                 self.node.stop(f'{self.node.get_name()}: after {timeout:g} s (peer_timeout) '
                                f'its first message still lacks readers: {gaps}')
                 return False
             time.sleep(0.001)  # matching happens in the middleware's threads
         return True
 
-    def _best_effort(self):
-        """Return the best-effort readers in the graph: matched, they are none of the expected."""
+    def _readers_due(self):
+        """
+        Return how many DDS readers must have matched this publisher before its first message.
+
+        The graph's expected readers, and every other reader the node sees on the topic that
+        can match it: a recorder not waited for, `ros2 topic echo`, the best-effort /clock
+        readers of use_sim_time. Fast DDS lists a reader in the graph before the writer has
+        matched it, and a volatile writer sends a reader nothing it wrote before that; so a
+        count that an extra reader fills would let the first message go while an expected
+        reader is listed but not yet matched, and that reader would never get it (a stall
+        at step 0). A reader of another type, or one asking a volatile writer for transient
+        local durability, never matches and is not waited for.
+        """
         infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
-        return sum(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE for i in infos)
+        volatile = self.publisher.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL
+        matchable = [i for i in infos if i.topic_type == self.topic.type_name and not (
+            volatile and i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)]
+        best_effort = sum(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE
+                          for i in matchable)
+        return max(self.expected + best_effort, len(matchable))
 
 
 def graph_readers(node, name):
