@@ -113,10 +113,10 @@ def test_a_peer_that_refuses_step_0_ends_the_recorder_and_the_bag_reads(tmp_path
     The controller, started by hand with Example 2's file, refuses Example 1's step 0.
 
     It stops on that message (another arm's joints), so step 0 never comes whole: the recorder,
-    which got the plant's and the reference's part of it, stops peer_timeout later, naming the
-    topics step 0 lacks and their publishers, as the plant does for its command; its bag holds
-    what came, on a step it says is incomplete. No startup_timeout: by hand, the nodes wait for
-    their first peers without a deadline, but not once the run has begun.
+    which got the plant's part of it, stops peer_timeout later, naming the topics step 0 lacks
+    and their publishers, as the plant does for its command; its bag holds what came, on a
+    step it says is incomplete. No startup_timeout: by hand, the nodes wait for their first
+    peers without a deadline, but not once the run has begun.
     """
     bag = tmp_path / 'bag'
     env = subprocess_env(ROS_DOMAIN_ID=str(ros_domain_id(0)),
@@ -131,9 +131,10 @@ def test_a_peer_that_refuses_step_0_ends_the_recorder_and_the_bag_reads(tmp_path
     assert statuses == {'controller': 1, 'plant': 1, 'recorder': 1}, report
     assert 'controller: rejected message in lockstep: ' in processes.stderr('controller'), report
     (fault,) = lines_with(recorder, '[ERROR]', 'recorder: waited ')
-    assert re.search(r'recorder: waited [0-9.]+ s for step 0 on /command_filter/input '
-                     r'\(controller\), .*/controller/state \(controller\) '
-                     r'\(peer_timeout 5 s\)$', fault), fault
+    # the reference's part of step 0 is lost too when the controller left before it matched
+    assert re.search(r'recorder: waited [0-9.]+ s for step 0 on (/desired_joint_states '
+                     r'\(reference\), )?/command_filter/input \(controller\), .*'
+                     r'/controller/state \(controller\) \(peer_timeout 5 s\)$', fault), fault
     assert 'the bag ends on 1 incomplete step: nothing came on step 0 on ' in recorder, report
     counts = {name: info['message_count'] for name, info in bag_topics(bag).items()}
     assert (counts['/clock'], counts['/joint_states']) == (1, 1), counts
