@@ -115,8 +115,10 @@ def test_a_peer_that_refuses_step_0_ends_the_recorder_and_the_bag_reads(tmp_path
     It stops on that message (another arm's joints), so step 0 never comes whole: the recorder,
     which got the plant's part of it, stops peer_timeout later, naming the topics step 0 lacks
     and their publishers, as the plant does for its command; its bag holds what came, on a
-    step it says is incomplete. No startup_timeout: by hand, the nodes wait for their first
-    peers without a deadline, but not once the run has begun.
+    step it says is incomplete. The plant and the reference stop after peer_timeout too, and
+    the command filter, which never got its first input, once the plant has left. No
+    startup_timeout: by hand, the nodes wait for their first peers without a deadline, but not
+    once the run has begun.
     """
     bag = tmp_path / 'bag'
     env = subprocess_env(ROS_DOMAIN_ID=str(ros_domain_id(0)),
@@ -125,11 +127,14 @@ def test_a_peer_that_refuses_step_0_ends_the_recorder_and_the_bag_reads(tmp_path
     commands['controller'][commands['controller'].index(PARAMS)] = str(
         CONFIG / 'example2_proposed.yaml')
     with start_in_stages(commands, env, tmp_path, NODES[:-1], START_TIMEOUT) as processes:
-        statuses = processes.wait(['controller', 'plant', 'recorder'], START_TIMEOUT,
-                                  'after the controller refused step 0')
+        statuses = processes.wait(timeout=START_TIMEOUT,
+                                  what='after the controller refused step 0')
         recorder, report = processes.stderr('recorder'), processes.report()
-    assert statuses == {'controller': 1, 'plant': 1, 'recorder': 1}, report
+    assert statuses == dict.fromkeys(NODES, 1), report
     assert 'controller: rejected message in lockstep: ' in processes.stderr('controller'), report
+    # its input never came: it stops once the plant has left
+    assert 'command_filter: the plant left the graph before /command_filter/input (controller) ' \
+        'came' in processes.stderr('command_filter'), report
     (fault,) = lines_with(recorder, '[ERROR]', 'recorder: waited ')
     # the reference's part of step 0 is lost too when the controller left before it matched
     assert re.search(r'recorder: waited [0-9.]+ s for step 0 on (/desired_joint_states '

@@ -284,6 +284,35 @@ def test_once_the_run_has_started_peer_timeout_applies():
                                      '(controller) (peer_timeout 1 s)'), node.fault
 
 
+def test_a_node_whose_plant_left_before_its_first_input_stops(monkeypatch):
+    """
+    In lockstep a node still waiting for its first input stops once the plant has left.
+
+    The plant leaves the graph when it stops (a fault on step 0, a refusal, a kill): no step
+    comes after that. A plant back within peer_timeout is waited for again.
+    """
+    from arm_ftc.nodes.command_filter import CommandFilterNode
+    for node in isolated_node(CommandFilterNode, '-p', 'peer_timeout:=1.0'):
+        plants = [1]
+        monkeypatch.setattr(node, 'count_publishers', lambda _name: plants[0])
+        node._check_waiting()
+        plants[0] = 0  # the plant left
+        node._check_waiting()
+        node._plant_left_at -= 0.9
+        node._check_waiting()
+        assert node.fault is None
+        plants[0] = 1  # started again
+        node._check_waiting()
+        assert node._plant_left_at is None and node.fault is None
+        plants[0] = 0
+        node._check_waiting()
+        node._plant_left_at -= 1.1
+        node._check_waiting()
+        assert node.fault == (
+            'command_filter: the plant left the graph before /command_filter/input (controller) '
+            'came, and none came back within peer_timeout (1 s): start the graph again')
+
+
 def test_the_recorders_run_begins_at_its_first_step_message(tmp_path):
     """
     A recorder that got part of step 0 stops after peer_timeout, naming what step 0 lacks.

@@ -110,6 +110,7 @@ class GraphNode(Node):
         self._wait_logged = 0.0  # s of waiting for the first peers when that was last logged
         self._resolving = None  # how resolved_names rewrites the topic names (made once)
         self._plant_seen = False
+        self._plant_left_at = None  # when the plant was last seen leaving the graph (plant_gone)
         # The run's wall time, one definition for the end line, run_info.yaml and sim: the steady
         # clock (time.monotonic) from the node's first step (the plant's step 0, another node's
         # first input) to the run's end: its last step, a fault, or the signal that stopped it.
@@ -434,6 +435,11 @@ class GraphNode(Node):
         if not self._heard_any:
             # Before its first input the plant is still gathering its peers, which it reports
             # itself; once it starts, the first input is due within peer_timeout.
+            if cfg['lockstep'] and self.plant_gone(cfg['peer_timeout']):
+                self.stop(f'{self.get_name()}: the plant left the graph before '
+                          f'{self.awaited_inputs()} came, and none came back within '
+                          f"peer_timeout ({cfg['peer_timeout']:g} s): start the graph again")
+                return
             deadline = self.startup_deadline()
             if deadline is None:
                 self.log_waiting(waited, f'still no {self.awaited_inputs()}')
@@ -453,6 +459,22 @@ class GraphNode(Node):
         if publishers:
             self._plant_seen = True
         return self._plant_seen and not publishers
+
+    def plant_gone(self, seconds):
+        """
+        Tell whether the plant left the graph `seconds` ago or more, and none came back.
+
+        In lockstep a node whose first input has not come when the plant has left (it faulted
+        on step 0, refused, was killed) would wait for ever: without a plant no step comes.
+        A plant started again within `seconds` (peer_timeout) is waited for.
+        """
+        if not self.plant_left():
+            self._plant_left_at = None
+            return False
+        now = time.monotonic()
+        if self._plant_left_at is None:
+            self._plant_left_at = now
+        return now - self._plant_left_at >= seconds
 
     @property
     def done(self):
