@@ -126,6 +126,9 @@ def test_a_peer_that_refuses_step_0_ends_the_recorder_and_the_bag_reads(tmp_path
     commands = {n: node_command(n, bag, DEFAULT_PEER_TIMEOUT) for n in NODES}
     commands['controller'][commands['controller'].index(PARAMS)] = str(
         CONFIG / 'example2_proposed.yaml')
+    # the filter sends nothing in this run, so nothing of it waits for readers: a short
+    # peer_timeout only ends its wait for a plant sooner
+    commands['command_filter'] = node_command('command_filter', bag, 1.0)
     with start_in_stages(commands, env, tmp_path, NODES[:-1], START_TIMEOUT) as processes:
         statuses = processes.wait(timeout=START_TIMEOUT,
                                   what='after the controller refused step 0')
