@@ -4,7 +4,7 @@ The batch engine: many runs of a study in one vectorised core loop, the runs as 
 `plan(specs, batch_size)` splits a study's pending runs into batches: runs whose structure
 differs (model, number of steps, substeps, discretisation, which limits are set: everything but
 the numbers in BATCHED) go to separate batches, and a batch holds at most `batch_size` runs, in
-run-index order. The split depends only on the study and the batch size, never on the number of
+run-index order (`iter_plan`: the same batches, each as soon as it fills). The split depends only on the study and the batch size, never on the number of
 workers, so the same batches -- hence the same rows -- come out of every engine.
 
 `run_batch(task)` runs one batch where an engine puts it (a local pool worker, a Dask worker).
@@ -77,21 +77,35 @@ def plan(runs, batch_size=DEFAULT_BATCH_SIZE):
     """
     Split `runs` ([(spec, task)], in run-index order) into batches; return [[(spec, task)]].
 
-    Runs of one structure, in index order, are cut into batches of at most `batch_size`.
+    Runs of one structure, in index order, are cut into batches of at most `batch_size`; the
+    batches are sorted by their first run (`iter_plan` makes the same batches as they fill).
+    """
+    return sorted(iter_plan(runs, batch_size), key=lambda batch: batch[0][0].index)
+
+
+def iter_plan(runs, batch_size=DEFAULT_BATCH_SIZE):
+    """
+    Yield the batches of `runs` (an iterable of tuples whose first item is a RunSpec).
+
+    The batches are plan's, each yielded as soon as it is full, the unfilled ones at the end:
+    runs are taken from `runs` only as the batches need them, and a run is held until its
+    batch is yielded (at most `batch_size` runs for each structure seen).
     """
     if batch_size < 1:
         raise ValueError(f'batch size must be at least 1, got {batch_size}')
-    groups = {}
-    for spec, task in runs:
+    filling = {}
+    for run in runs:
+        spec = run[0]
         if spec.given.get('plant.engine') == 'mujoco':
             from arm_ftc.study.spec import StudyError
             raise StudyError(f'run {spec.index}: plant.engine mujoco: the batch engine steps the '
                              "core's plant only; run this study with --engine local or dask")
-        groups.setdefault(structure(spec.given), []).append((spec, task))
-    batches = []
-    for members in groups.values():
-        batches += [members[i:i + batch_size] for i in range(0, len(members), batch_size)]
-    return sorted(batches, key=lambda batch: batch[0][0].index)
+        key = structure(spec.given)
+        members = filling.setdefault(key, [])
+        members.append(run)
+        if len(members) == batch_size:
+            yield filling.pop(key)
+    yield from sorted(filling.values(), key=lambda batch: batch[0][0].index)
 
 
 # ------------------------------------------------------------------------------ stacking

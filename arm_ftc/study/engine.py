@@ -3,7 +3,8 @@ Where the runs execute: a local process pool, or a Dask distributed cluster.
 
 Both look the same to `run_study`: `submit(task)` returns a concurrent.futures.Future of
 `execute.run_task(task)` (or of `submit(task, function)`: the batch engine's
-`batch.run_batch`), `stop()` abandons what has not started. The runs themselves are the same
+`batch.run_batch`), `stop()` abandons what has not started, and `slots` is how many tasks run
+at once (the study keeps a few times that many submitted, not all of its runs). The runs themselves are the same
 child processes either way (see `execute`), so the engine changes only where and how many at
 once, never a row of the table. The batch engines ('batch', 'dask-batch') are these two with
 batches of runs as their tasks (`batch`) and a sample of graph runs beside them.
@@ -44,7 +45,7 @@ class LocalEngine:
     """
 
     def __init__(self, workers=None):
-        self.workers = max(1, workers or default_workers())
+        self.workers = self.slots = max(1, workers or default_workers())
         self.executor = ProcessPoolExecutor(max_workers=self.workers,
                                             mp_context=multiprocessing.get_context('spawn'),
                                             initializer=worker_initializer,
@@ -98,6 +99,7 @@ class DaskEngine:
             members = self.client.scheduler_info().get('workers', {}).values()
             threads = sum(w.get('nthreads', 1) for w in members)
             self.description = f'Dask cluster at {address}, {threads} worker threads'
+            self.slots = max(1, threads)
         else:
             import logging
             workers = max(1, workers or default_workers())
@@ -115,6 +117,7 @@ class DaskEngine:
                     signal.signal(signal.SIGINT, previous)
             self.client = Client(self.cluster)
             plural = 'es' if workers > 1 else ''
+            self.slots = workers
             self.description = f'Dask LocalCluster, {workers} worker process{plural}'
         self.executor = self.client.get_executor(pure=False)
 

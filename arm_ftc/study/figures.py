@@ -8,10 +8,14 @@ equal time bins (`ote_bins` makes the same bins from a recorded trajectory, for 
 engines). From the rows, `statistics` gives the summary statistics per controller and `bands`
 the OTE percentiles per time bin over the runs, for the report.
 
-Memory: a row holds its BINS bin means, so a study of R runs keeps R x BINS floats for its bands
-beside its rows (8 MB for 10,000 runs) and no trajectory.
+Memory: both take the rows one at a time (a study's rows are read back from its folder, see
+`table.Rows`). The statistics keep one float per ok run and metric, exact percentiles needing
+them all; the bands' bin means go to a temporary file and are taken from it a few bins at a
+time, so a study holds a fixed size of them whatever its number of runs.
 """
+from array import array
 import math
+import tempfile
 
 from arm_ftc.analysis.metrics import fitted_start, rms, RunMetrics, steady_window
 import numpy as np
@@ -233,17 +237,24 @@ def statistics(rows, controllers, metrics=SUMMARISED):
     Per metric: runs (ok runs with a finite value), mean, std (over the runs, ddof 0) and the
     PERCENTILES (numpy's linear interpolation), over the finite values; a settling time is
     infinite for a run that never settled, so `never` counts those and the statistics are over
-    the runs that settled. NaN where no run has a finite value.
+    the runs that settled. NaN where no run has a finite value. One pass over `rows`.
     """
+    values = {c: {metric: array('d') for metric, _ in metrics} for c in controllers}
+    ok_runs = dict.fromkeys(controllers, 0)
+    for row in rows:
+        if row['status'] != 'ok' or row['controller'] not in values:
+            continue
+        ok_runs[row['controller']] += 1
+        for metric, kept in values[row['controller']].items():
+            kept.append(_number(row['metrics'].get(metric)))
     out = {}
     for controller in controllers:
-        ok = [r for r in rows if r['controller'] == controller and r['status'] == 'ok']
         out[controller] = {}
         for metric, _ in metrics:
-            values = np.array([_number(r['metrics'].get(metric)) for r in ok], dtype=float)
-            finite = values[np.isfinite(values)]
-            entry = {'ok_runs': len(ok), 'runs': int(finite.size),
-                     'never': int(np.isinf(values).sum())}
+            every = np.frombuffer(values[controller][metric], dtype=float)
+            finite = every[np.isfinite(every)]
+            entry = {'ok_runs': ok_runs[controller], 'runs': int(finite.size),
+                     'never': int(np.isinf(every).sum())}
             if finite.size:
                 entry.update(mean=float(np.mean(finite)), std=float(np.std(finite)))
                 entry.update({f'p{q}': float(v) for q, v in
@@ -261,18 +272,40 @@ def _number(value):
     return float(value)
 
 
+BAND_CHUNK = 8  # bins whose percentiles are taken at once (a column of each run's bins each)
+
+
 def bands(rows, controller):
     """
     Return (runs, {percentile: per-bin values}) of the OTE bin means of `controller`'s ok runs.
 
     Only runs with every bin (a full-length ok run) count; the percentiles are numpy's over the
-    runs, bin by bin. (0, {}) when no run has its bins.
+    runs, bin by bin. (0, {}) when no run has its bins. One pass over `rows`: the bins go to a
+    temporary file, then BAND_CHUNK bins of every run at a time to numpy.
     """
-    stack = [np.asarray(r['ote_bins'], dtype=float) for r in rows
-             if r['controller'] == controller and r['status'] == 'ok'
-             and r.get('ote_bins') is not None and len(r['ote_bins'])]
-    stack = [b for b in stack if np.all(np.isfinite(b))]
-    if not stack or len({b.size for b in stack}) != 1:
-        return 0, {}
-    values = np.vstack(stack)
-    return len(stack), dict(zip(PERCENTILES, np.percentile(values, PERCENTILES, axis=0)))
+    size, runs = None, 0
+    with tempfile.TemporaryFile() as spool:
+        for row in rows:
+            if row['controller'] != controller or row['status'] != 'ok':
+                continue
+            bins = row.get('ote_bins')
+            if bins is None or not len(bins):
+                continue
+            bins = np.asarray(bins, dtype=float)
+            if not np.all(np.isfinite(bins)):
+                continue
+            if size is not None and bins.size != size:
+                return 0, {}
+            size = bins.size
+            spool.write(bins.tobytes())
+            runs += 1
+        if not runs:
+            return 0, {}
+        spool.flush()
+        stacked = np.memmap(spool, dtype=float, mode='r', shape=(runs, size))
+        values = np.empty((len(PERCENTILES), size))
+        for b in range(0, size, BAND_CHUNK):
+            columns = np.array(stacked[:, b:b + BAND_CHUNK])
+            values[:, b:b + BAND_CHUNK] = np.percentile(columns, PERCENTILES, axis=0)
+        del stacked
+    return runs, dict(zip(PERCENTILES, values))

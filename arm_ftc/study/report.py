@@ -15,7 +15,9 @@ its metrics over the ok runs (`figures.statistics`: mean, std, percentiles; also
 and a figure of the OTE's 5-25-50-75-95 percentile bands over time (`figures.bands`, from each
 run's mean OTE per time bin).
 """
+from array import array
 import csv
+import itertools
 import math
 from pathlib import Path
 
@@ -62,29 +64,117 @@ def _x_positions(values, axis):
     Return (x, category labels or None, x axis label) of a varied parameter's `values`.
 
     Numeric x for scalars and the mean entry of a random axis's vectors; categories, in
-    first-seen order, for other lists and strings.
+    first-seen order, for other lists and strings (`AxisData`, which the figures use).
     """
-    if _numeric(values):
-        return [float(v) for v in values], None, axis.name
-    if axis.kind == 'random' and all(isinstance(v, list) and _numeric(v) for v in values):
-        return [float(np.mean(v)) for v in values], None, f'{axis.name} (mean of the entries)'
-    index = {}
-    for v in values:
-        index.setdefault(cell(v), float(len(index)))
-    return [index[cell(v)] for v in values], list(index), axis.name
+    rows = [{'point': {axis.name: v}} for v in values]
+    data = AxisData(axis, _axis_kinds(rows, [axis])[axis.name], [])
+    xs = [data.x(v) for v in values]
+    labels = list(data.categories) if data.kind == 'category' else None
+    return xs, labels, f'{axis.name} (mean of the entries)' if data.kind == 'mean' else axis.name
 
 
-def parameter_figure(study, rows, axis, path):
+def _axis_kinds(rows, axes):
     """
-    Draw the four metric panels of `rows` against the varied parameter `axis`; return `path`.
+    Return {axis name: 'numeric', 'mean' or 'category'}: how each axis's values are placed.
+
+    As `_x_positions` decides over all of an axis's values, in one pass over `rows`.
+    """
+    numeric = {a.name: True for a in axes}
+    vectors = {a.name: a.kind == 'random' for a in axes}
+    for row in rows:
+        for name in numeric:
+            value = row['point'][name]
+            numeric[name] = numeric[name] and _numeric([value])
+            vectors[name] = vectors[name] and isinstance(value, list) and _numeric(value)
+    return {name: 'numeric' if numeric[name] else 'mean' if vectors[name] else 'category'
+            for name in numeric}
+
+
+class AxisData:
+    """
+    What the panels of one varied parameter draw, gathered row by row: no row is kept.
+
+    Per controller, per line (a combination of the other parameters' values, up to MAX_LINES,
+    else one line of them all), the x of each ok run and its PANELS metrics, as float arrays.
+    """
+
+    def __init__(self, axis, kind, others):
+        self.axis, self.kind, self.others = axis, kind, others
+        self.categories = {}
+        self.smallest = math.inf  # of every run's x, for a log axis
+        self.lines = {}           # controller -> {combination: {'x': ..., metric: ...}}
+        self.aggregate = {}       # controller -> more than MAX_LINES combinations
+
+    def x(self, value):
+        """Return the x of a value of the axis (`_x_positions`)."""
+        if self.kind == 'numeric':
+            return float(value)
+        if self.kind == 'mean':
+            return float(np.mean(value))
+        return self.categories.setdefault(cell(value), float(len(self.categories)))
+
+    def add(self, row):
+        """Take a row (every run's x counts for the categories; ok runs are drawn)."""
+        x = self.x(row['point'][self.axis.name])
+        self.smallest = min(self.smallest, x)
+        if row['status'] != 'ok':
+            return
+        controller = row['controller']
+        lines = self.lines.setdefault(controller, {})
+        combination = () if self.aggregate.get(controller) else tuple(
+            cell(row['point'][o]) for o in self.others)
+        if combination not in lines:
+            if len(lines) == MAX_LINES:  # one more: a line of them all, as their median
+                self.aggregate[controller] = True
+                merged = _columns()
+                for line in lines.values():
+                    for name, values in line.items():
+                        merged[name].extend(values)
+                lines.clear()
+                combination = ()
+                lines[combination] = merged
+            else:
+                lines[combination] = _columns()
+        line = lines[combination]
+        line['x'].append(x)
+        for metric, _, _ in PANELS:
+            line[metric].append(_metric(row['metrics'].get(metric)))
+
+
+def _columns():
+    return {name: array('d') for name in ('x',) + tuple(m for m, _, _ in PANELS)}
+
+
+def _metric(value):
+    """A metric as a float: NaN for a stored null or a non-number (not drawn)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return math.nan
+    return float(value)
+
+
+def gather_axes(study, rows):
+    """Return an AxisData of each independent varied parameter, in two passes over `rows`."""
+    axes = study.independent_axes
+    kinds = _axis_kinds(rows, axes)
+    data = [AxisData(a, kinds[a.name], [o.name for o in axes if o.name != a.name])
+            for a in axes]
+    for row in rows:
+        for one in data:
+            one.add(row)
+    return data
+
+
+def parameter_figure(study, data, path):
+    """
+    Draw the four metric panels of an AxisData against its varied parameter; return `path`.
 
     Only ok runs are drawn; a run that never settled is a marker at the top of its panel.
     """
+    axis = data.axis
     controllers = list(study.controllers)
-    others = [a.name for a in study.independent_axes if a.name != axis.name]
-    ok = [r for r in rows if r['status'] == 'ok']
-    xs_all, labels, xlabel = _x_positions([r['point'][axis.name] for r in rows], axis)
-    x_of = {r['index']: x for r, x in zip(rows, xs_all)}
+    others = data.others
+    labels = list(data.categories) if data.kind == 'category' else None
+    xlabel = f'{axis.name} (mean of the entries)' if data.kind == 'mean' else axis.name
     figure = Figure(figsize=(10.5, 7.2), dpi=DPI)
     FigureCanvasAgg(figure)
     panels = figure.subplots(2, 2, squeeze=False).ravel()
@@ -92,40 +182,36 @@ def parameter_figure(study, rows, axis, path):
     for panel, (metric, title, logy) in zip(panels, PANELS):
         drawn_positive = []
         for c, controller in enumerate(controllers):
-            mine = [r for r in ok if r['controller'] == controller]
-            groups = {}
-            for r in mine:
-                groups.setdefault(tuple(cell(r['point'][o]) for o in others), []).append(r)
-            aggregate = len(groups) > MAX_LINES
-            if aggregate:
-                groups = {(): mine}
-            for g, (combo, members) in enumerate(sorted(groups.items())):
+            groups = data.lines.get(controller, {})
+            aggregate = data.aggregate.get(controller, False)
+            for g, (combo, line) in enumerate(sorted(groups.items())):
                 label = controller
                 if combo:
                     label += ' (' + ', '.join(f'{o}={v}' for o, v in zip(others, combo)) + ')'
-                points = sorted((x_of[r['index']], r['metrics'].get(metric)) for r in members)
-                finite = [(x, y) for x, y in points
-                          if isinstance(y, (int, float)) and math.isfinite(y)]
-                never = [x for x, y in points if isinstance(y, float) and math.isinf(y)]
+                xs = np.frombuffer(line['x'], dtype=float)
+                ys = np.frombuffer(line[metric], dtype=float)
+                order = np.lexsort((ys, xs))
+                xs, ys = xs[order], ys[order]
+                finite = np.isfinite(ys)
+                never = xs[np.isinf(ys)].tolist()
+                fx, fy = xs[finite], ys[finite]
                 style = {'color': colors[c % 10], 'linestyle': ('-', '--', ':', '-.')[g % 4]}
-                if aggregate and finite:
-                    by_x = {}
-                    for x, y in finite:
-                        by_x.setdefault(x, []).append(y)
-                    x = sorted(by_x)
-                    panel.plot(x, [float(np.median(by_x[k])) for k in x], marker='o', ms=3,
+                if aggregate and fx.size:
+                    x, first = np.unique(fx, return_index=True)
+                    parts = np.split(fy, first[1:])
+                    panel.plot(x, [float(np.median(p)) for p in parts], marker='o', ms=3,
                                label=f"{controller} (median over {', '.join(others)})", **style)
-                    panel.fill_between(x, [min(by_x[k]) for k in x], [max(by_x[k]) for k in x],
+                    panel.fill_between(x, [p.min() for p in parts], [p.max() for p in parts],
                                        color=style['color'], alpha=0.15, linewidth=0)
-                elif finite:
+                elif fx.size:
                     if axis.kind == 'random':
-                        panel.plot(*zip(*finite), linestyle='none', marker='o',
+                        panel.plot(fx, fy, linestyle='none', marker='o',
                                    ms=4, color=style['color'], label=label)
                     else:
-                        panel.plot(*zip(*finite), marker='o', ms=4, label=label, **style)
+                        panel.plot(fx, fy, marker='o', ms=4, label=label, **style)
                 elif never:
                     panel.plot([], [], label=label, **style)
-                drawn_positive += [y for _, y in finite if y > 0]
+                drawn_positive += fy[fy > 0].tolist()
                 if never:
                     top = blended_transform_factory(panel.transData, panel.transAxes)
                     panel.plot(never, [0.96] * len(never), transform=top, linestyle='none',
@@ -134,7 +220,7 @@ def parameter_figure(study, rows, axis, path):
             panel.set_yscale('log')
         elif metric == 'settling_time':
             panel.set_ylim(bottom=0)
-        if axis.log and labels is None and min(xs_all) > 0:
+        if axis.log and labels is None and data.smallest > 0:
             panel.set_xscale('log')
         if labels is not None and len(labels) <= MAX_CATEGORIES:
             panel.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
@@ -251,10 +337,10 @@ def write_report(study, outcome):
     out = Path(outcome.out)
     rows = outcome.rows
     paths = {}
-    for axis in study.independent_axes:
-        safe = ''.join(ch if ch.isalnum() or ch in '._-' else '_' for ch in axis.name)
-        paths[f'figure:{axis.name}'] = parameter_figure(study, rows, axis,
-                                                        out / 'figures' / f'{safe}.png')
+    for data in gather_axes(study, rows):
+        safe = ''.join(ch if ch.isalnum() or ch in '._-' else '_' for ch in data.axis.name)
+        paths[f'figure:{data.axis.name}'] = parameter_figure(study, data,
+                                                             out / 'figures' / f'{safe}.png')
     summary = None
     if study.samples:
         summary = statistics(rows, list(study.controllers))
@@ -298,7 +384,7 @@ def write_report(study, outcome):
     header = (['run', 'controller'] + [f'`{c}`' for c in study.columns] + ['status']
               + [t for _, t in TABLE])
     lines += ['## Results', '', '| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
-    for row in rows[:MAX_TABLE_ROWS]:
+    for row in itertools.islice(rows, MAX_TABLE_ROWS):
         metrics = row.get('metrics', {})
         cells = [str(row['index']), row['controller']]
         cells += [_fmt(row['point'].get(c)) for c in study.columns]
@@ -306,13 +392,13 @@ def write_report(study, outcome):
         lines.append('| ' + ' | '.join(cells) + ' |')
     if len(rows) > MAX_TABLE_ROWS:
         lines.append(f'\n({len(rows) - MAX_TABLE_ROWS} more rows in `results.csv`)')
-    failed = [r for r in rows if r['status'] in FAILED]
+    failed = [f"- run {r['index']} ({r['controller']}, "
+              + ', '.join(f'{k} = {_fmt(v)}' for k, v in r['point'].items())
+              + f"): **{r['status']}**: {r['reason']}"
+              for r in (rows if outcome.failed else ()) if r['status'] in FAILED]
     if failed:
         lines += ['', '## Runs that did not finish cleanly', '']
-        lines += [f"- run {r['index']} ({r['controller']}, "
-                  + ', '.join(f'{k} = {_fmt(v)}' for k, v in r['point'].items())
-                  + f"): **{r['status']}**: {r['reason']}"
-                  for r in failed]
+        lines += failed
     if any(k.startswith('figure:') for k in paths):
         lines += ['', '## Figures', '']
         for key, path in paths.items():

@@ -21,14 +21,16 @@ OUT/options.json) is refused, unless `restart` deletes them first (`check_out`).
 from concurrent.futures import FIRST_COMPLETED, wait
 import csv
 from dataclasses import dataclass, field
+import itertools
 import math
+import os
 from pathlib import Path
 import sys
 import time
 
 from arm_ftc.study import table
-from arm_ftc.study.spec import expand, load_study, StudyError
-import numpy as np
+from arm_ftc.study.execute import run_task
+from arm_ftc.study.spec import iter_runs, load_study, run_count, StudyError
 
 
 @dataclass
@@ -36,7 +38,7 @@ class StudyOutcome:
     """What `run_study` did: every run's row, how many ran now, where the outputs are."""
 
     out: Path
-    rows: list                 # every run's row, by index
+    rows: table.Rows           # every run's row, by index (read back from OUT/runs/)
     executed: int              # runs executed by this call
     reused: int                # runs found finished in OUT
     total: int
@@ -49,15 +51,12 @@ class StudyOutcome:
     @property
     def counts(self):
         """Return {status: number of runs}."""
-        counts = {}
-        for row in self.rows:
-            counts[row['status']] = counts.get(row['status'], 0) + 1
-        return counts
+        return self.rows.counts()
 
     @property
     def failed(self):
         """Return the number of runs whose status is a failure."""
-        return sum(1 for row in self.rows if row['status'] in table.FAILED)
+        return sum(n for status, n in self.counts.items() if status in table.FAILED)
 
 
 def _clock(seconds):
@@ -103,6 +102,11 @@ class Progress:
         else:
             self.stream.write(text + '\n')
         self.stream.flush()
+
+    def found(self, row):
+        """Count a run found done already (stored, or invalid: it never runs)."""
+        self.done += 1
+        self.failed += int(row['status'] in table.FAILED)
 
     def finished(self, row, failed):
         """Count a finished run and show it (on a terminal only if it failed)."""
@@ -299,90 +303,105 @@ def _only_started(out):
     return True
 
 
+IN_FLIGHT = 2  # tasks kept submitted per slot of the engine (one running, one waiting)
+
+
 def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, retry_failed,
          progress, report, batch_size, check):
-    """Run the study into `out`, checked by check_out (run_study); return a StudyOutcome."""
+    """
+    Run the study into `out`, checked by check_out (run_study); return a StudyOutcome.
+
+    The runs are expanded as the engine takes them (`spec.iter_runs`) and at most IN_FLIGHT
+    tasks per slot of the engine are submitted at a time: a run's parameter file is made when
+    its task (a run, or its batch) is about to be submitted and dropped once its row is stored.
+    The rows stay on disk (`table.Rows`), so a study holds a byte per run, not its rows.
+    """
     from arm_ftc.study.engine import BATCH_ENGINES, default_workers, open_engine
     runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
     (out / 'study.yaml').write_text(study.text)
     table.write_json_atomic(out / 'options.json', options)
-    specs = expand(study)
-    total = len(specs)
-    varied = study.columns
+    total = run_count(study)
+    rows = table.Rows(runs_dir, total)
+    meter = Progress(progress, total, 0, 0, study.name)
+    batched = engine in BATCH_ENGINES
+    if batched:
+        from arm_ftc.study.batch import DEFAULT_BATCH_SIZE
+        batch_size = DEFAULT_BATCH_SIZE if batch_size is None else batch_size
+        if batch_size < 1:
+            raise StudyError(f'--batch-size: batch size must be at least 1, got {batch_size}')
+    found = {'reused': 0, 'stale': 0, 'pending': 0}
 
-    rows, pending, stale = {}, [], 0
-    for spec in specs:
-        stem = table.run_stem(spec.index, total)
-        base = {'index': spec.index, 'controller': spec.controller, 'point': spec.point,
-                'key': spec.key}
-        if spec.error:
-            rows[spec.index] = dict(base, status='invalid', reason=spec.error, metrics={},
-                                    params_file='')
-            continue
-        stored = table.load_row(runs_dir / f'{stem}.json')
-        if (stored is not None and stored.get('key') == spec.key
-                and stored.get('status') in table.STATUSES
-                and not (retry_failed and stored['status'] != 'ok')):
-            rows[spec.index] = dict(stored, **base)
-            if stored.get('ote_bins') is not None:
-                rows[spec.index]['ote_bins'] = np.asarray(stored['ote_bins'], dtype=float)
-            continue
-        # a stored row of other parameters: the base file (or a file it names) was edited
-        stale += stored is not None and stored.get('key') != spec.key
-        bag = (out / 'bags' / f'{stem}_{spec.controller}').resolve() if keep_bags else None
-        pending.append((spec, stem, base, {
-            'index': spec.index, 'key': spec.key, 'params_yaml': spec.params_yaml,
-            'band': study.band, 'start': study.start, 'timeout': timeout,
-            'bag': str(bag) if bag else None, 'name': f'{stem}_{spec.controller}'}))
-    reused = sum(1 for spec in specs if not spec.error and spec.index in rows)
-
-    already_failed = sum(1 for r in rows.values() if r['status'] in table.FAILED)
-    meter = Progress(progress, total, len(rows), already_failed, study.name)
-    if progress is not None:
-        for spec in specs:
+    def pending():
+        """Yield (spec, stem, base, task) of each run to make; count the others in `rows`."""
+        for spec in iter_runs(study):
+            stem = rows.stem(spec.index)
+            base = {'index': spec.index, 'controller': spec.controller, 'point': spec.point,
+                    'key': spec.key}
             if spec.error:
+                row = dict(base, status='invalid', reason=spec.error, metrics={},
+                           params_file='')
+                rows.keep(row)
+                meter.found(row)
                 meter.note(f'run {spec.index} [{spec.controller}]: invalid: {spec.error}')
-    if progress is not None and stale:
-        runs = f'{stale} stored run was' if stale == 1 else f'{stale} stored runs were'
-        meter.note(f'study {study.name}: {runs} made in {out} with other parameters (the base '
-                   'file, or a file it names, changed since): run again')
-    if progress is not None and reused:
-        meter.note(f'study {study.name}: {reused} of {total} runs already done in {out}; '
-                   f'{len(pending)} to run')
+                continue
+            stored = table.load_row(runs_dir / f'{stem}.json')
+            if _usable(stored, retry_failed) and stored.get('key') == spec.key:
+                if any(stored.get(name) != value for name, value in base.items()):
+                    table.write_json_atomic(runs_dir / f'{stem}.json', dict(stored, **base))
+                rows.stored(spec.index, stored)
+                meter.found(stored)
+                found['reused'] += 1
+                continue
+            # a stored row of other parameters: the base file (or a file it names) was edited
+            found['stale'] += stored is not None and stored.get('key') != spec.key
+            found['pending'] += 1
+            bag = (out / 'bags' / f'{stem}_{spec.controller}').resolve() if keep_bags else None
+            yield spec, stem, base, _task(study, spec, stem, timeout, bag)
+        stale, reused = found['stale'], found['reused']
+        if stale:
+            runs = f'{stale} stored run was' if stale == 1 else f'{stale} stored runs were'
+            meter.note(f'study {study.name}: {runs} made in {out} with other parameters (the '
+                       'base file, or a file it names, changed since): run again')
+        if reused:
+            meter.note(f'study {study.name}: {reused} of {total} runs already done in {out}; '
+                       f"{found['pending']} to run")
+
+    stream = pending()
+    slots = workers or default_workers()
+    # the first runs, before an engine is opened: none (nothing to do) opens none, and a few
+    # open no more workers than they need
+    ahead = list(itertools.islice(stream, slots * (batch_size if batched else 1)))
     started = time.perf_counter()
     executed, interrupted, description, checked = 0, False, '', []
-    if pending and engine in BATCH_ENGINES:
+    if ahead and batched:
         if keep_bags:
             raise StudyError('--keep-bags: a batch engine records no bags (run the study with '
                              '--engine local for them, or `arm-ftc sim` a run: runs/NNNN.yaml)')
         executed, interrupted, description, checked = _run_batched(
-            study, pending, rows, runs_dir, meter, engine=engine, workers=workers,
-            address=address, batch_size=batch_size, check=CHECK_RUNS if check is None else check,
-            out=out)
-    elif pending:
+            study, itertools.chain(ahead, stream), ahead, rows, runs_dir, meter, engine=engine,
+            workers=workers, address=address, batch_size=batch_size, timeout=timeout,
+            check=CHECK_RUNS if check is None else check, retry_failed=retry_failed, out=out)
+    elif ahead:
         if keep_bags:
             (out / 'bags').mkdir(exist_ok=True)
-        count = workers if address else min(workers or default_workers(), len(pending))
+        count = workers if address else min(slots, len(ahead))
         engine_ = open_engine(engine, count, address)
         description = engine_.description
-        if progress is not None:
-            meter.note(f'study {study.name}: {len(pending)} runs on {description}')
-        futures = {engine_.submit(task): (spec, stem, base) for spec, stem, base, task in pending}
+        meter.note(f'study {study.name}: runs on {description}')
+        tasks = ((task, run_task, (spec, stem, base))
+                 for spec, stem, base, task in itertools.chain(ahead, stream))
+        del ahead
+        in_flight = {}
         try:
-            waiting = set(futures)
-            while waiting:
-                done, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
-                for future in done:
-                    executed += _collect(future, futures.pop(future), rows, runs_dir, meter)
-                meter.tick()
+            for future, what in _bounded(engine_, tasks, in_flight, meter):
+                executed += _collect(future, what, rows, runs_dir, meter)
         except KeyboardInterrupt:
             interrupted = True
-            if progress is not None:
-                meter.note(f'study {study.name}: interrupted; stopping the runs in progress '
-                           f'(finished runs are kept; run the same command again to resume)')
+            meter.note(f'study {study.name}: interrupted; stopping the runs in progress '
+                       f'(finished runs are kept; run the same command again to resume)')
             engine_.stop()
-            for future, what in futures.items():  # runs that finished before the stop
+            for future, what in in_flight.items():  # runs that finished before the stop
                 if (future.done() and not future.cancelled() and future.exception() is None
                         and what[0].index not in rows):
                     executed += _collect(future, what, rows, runs_dir, meter)
@@ -392,16 +411,55 @@ def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, r
             except BaseException:  # a second Ctrl-C, or a cluster already gone
                 pass
     meter.close()
-    ordered = [rows[i] for i in sorted(rows)]
-    outcome = StudyOutcome(out=out, rows=ordered, executed=executed, reused=reused, total=total,
-                           interrupted=interrupted or len(rows) < total, engine=description,
-                           wall_time=time.perf_counter() - started, check=checked)
-    outcome.paths['results'] = table.write_csv(out / 'results.csv', ordered, varied)
-    outcome.paths['timings'] = table.write_timings(out / 'timings.csv', ordered)
+    outcome = StudyOutcome(out=out, rows=rows, executed=executed, reused=found['reused'],
+                           total=total, interrupted=interrupted or len(rows) < total,
+                           engine=description, wall_time=time.perf_counter() - started,
+                           check=checked)
+    outcome.paths['results'] = table.write_csv(out / 'results.csv', rows, study.columns)
+    outcome.paths['timings'] = table.write_timings(out / 'timings.csv', rows)
     if report:
         from arm_ftc.study.report import write_report
         outcome.paths.update(write_report(study, outcome))
     return outcome
+
+
+def _usable(stored, retry_failed):
+    """Return whether a stored row counts as done (its key aside)."""
+    return (stored is not None and stored.get('status') in table.STATUSES
+            and not (retry_failed and stored['status'] != 'ok'))
+
+
+def _task(study, spec, stem, timeout, bag):
+    """Return the task of a graph run of `spec` (execute.run_task); bag: a folder or None."""
+    return {'index': spec.index, 'key': spec.key, 'params_yaml': spec.params_yaml,
+            'band': study.band, 'start': study.start, 'timeout': timeout,
+            'bag': str(bag) if bag else None, 'name': f'{stem}_{spec.controller}'}
+
+
+def _bounded(engine, tasks, in_flight, meter):
+    """
+    Submit `tasks` ((task, function, what), lazily) to `engine`, at most IN_FLIGHT a slot.
+
+    Yield (future, what) of each task as it finishes; `in_flight` holds the submitted ones not
+    yielded yet (for an interrupted study to collect the finished ones).
+    """
+    limit = IN_FLIGHT * max(1, getattr(engine, 'slots', 1))
+    tasks = iter(tasks)
+    more = True
+    while True:
+        while more and len(in_flight) < limit:
+            item = next(tasks, None)
+            if item is None:
+                more = False
+                break
+            task, function, what = item
+            in_flight[engine.submit(task, function)] = what
+        if not in_flight:
+            return
+        done, _ = wait(in_flight, timeout=1.0, return_when=FIRST_COMPLETED)
+        for future in done:
+            yield future, in_flight.pop(future)
+        meter.tick()
 
 
 def _lost(error):
@@ -424,7 +482,7 @@ def _collect(future, what, rows, runs_dir, meter):
         row = dict(base, status='error',
                    reason=f'the engine lost the run (not kept): {_lost(error)}',
                    metrics={}, params_file='')
-        rows[spec.index] = row
+        rows.keep(row)
         meter.finished(row, True)
         return 1
     if result.get('status') == 'interrupted':
@@ -434,20 +492,59 @@ def _collect(future, what, rows, runs_dir, meter):
     return _store(result, what, rows, runs_dir, meter)
 
 
-def _store(result, what, rows, runs_dir, meter):
-    """Store a finished run's row (OUT/runs/NNNN.json and .yaml); return 1."""
+def _row(result, what):
+    """Return a finished run's row: its result and what the study knows of it."""
     spec, stem, base = what
     row = dict(result, **base, params_file=f'runs/{stem}.yaml')
     row.setdefault('metrics', {})
     row.setdefault('reason', '')
+    return row
+
+
+def _store(result, what, rows, runs_dir, meter):
+    """Store a finished run's row (OUT/runs/NNNN.json and .yaml); return 1."""
+    spec, stem, base = what
+    row = _row(result, what)
     (runs_dir / f'{stem}.yaml').write_text(spec.params_yaml)
     spec.params_yaml = None  # on disk now
     table.write_json_atomic(runs_dir / f'{stem}.json', row)
-    if row.get('ote_bins') is not None:  # kept compact in memory: the bands' summary
-        row['ote_bins'] = np.asarray(row['ote_bins'], dtype=float)
-    rows[spec.index] = row
+    rows.stored(spec.index, row)
     meter.finished(row, row['status'] in table.FAILED)
     return 1
+
+
+HELD = '.held'  # suffix of a batch's run files until its check agrees (not a stored run)
+
+
+def _hold(result, what, rows, runs_dir, meter):
+    """Write a batch's row and file as held (NNNN.json.held, NNNN.yaml.held), not stored."""
+    spec, stem, base = what
+    row = _row(result, what)
+    (runs_dir / f'{stem}.yaml{HELD}').write_text(spec.params_yaml)
+    spec.params_yaml = None
+    table.write_json_atomic(runs_dir / f'{stem}.json{HELD}', row)
+    rows.hold(spec.index, row)
+    meter.finished(row, row['status'] in table.FAILED)
+    return row
+
+
+def _release(rows, runs_dir):
+    """Store the held rows (their check agreed); return how many."""
+    indices = rows.release()
+    for index in indices:
+        stem = rows.stem(index)
+        for name in (f'{stem}.yaml', f'{stem}.json'):  # the row last: a run stored is whole
+            os.replace(runs_dir / f'{name}{HELD}', runs_dir / name)
+    return len(indices)
+
+
+def _discard(rows, runs_dir):
+    """Delete the held rows (their check disagreed, or the study stopped before it)."""
+    for index in rows.held_indices():
+        stem = rows.stem(index)
+        for name in (f'{stem}.json', f'{stem}.yaml'):
+            (runs_dir / f'{name}{HELD}').unlink(missing_ok=True)
+    rows.drop_held()
 
 
 CHECK_RUNS = 2  # runs of a batch study also run as graphs, by default
@@ -459,76 +556,90 @@ def check_sample(indices, count):
     if count <= 0 or not indices:
         return []
     if count == 1 or len(indices) == 1:
-        return indices[:1]
+        return [int(indices[0])]
     count = min(count, len(indices))
-    return sorted({indices[round(i * (len(indices) - 1) / (count - 1))] for i in range(count)})
+    return sorted({int(indices[round(i * (len(indices) - 1) / (count - 1))])
+                   for i in range(count)})
 
 
-def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, address, batch_size,
-                 check, out):
+def _not_stored(rows, retry_failed):
+    """Return the indices of the runs with no stored row that counts as done (its key aside)."""
+    runs_dir = rows.runs_dir
+    names = {entry.name for entry in os.scandir(runs_dir) if entry.name.endswith('.json')}
+    return [index for index in range(rows.total) if f'{rows.stem(index)}.json' not in names
+            or not _usable(table.load_row(runs_dir / f'{rows.stem(index)}.json'), retry_failed)]
+
+
+def _run_batched(study, stream, ahead, rows, runs_dir, meter, *, engine, workers, address,
+                 batch_size, timeout, check, retry_failed, out):
     """
-    Run `pending` as batches (`batch.run_batch`), a sample of them also as graphs; store rows.
+    Run the runs of `stream` as batches (`batch.run_batch`), a sample also as graphs.
 
-    The rows of the batches are stored once the sample's graphs agree with them (`compare`,
-    written to OUT/check.csv); until then they are held, and a disagreement raises StudyError
-    (nothing of the batches is stored). Return (executed, interrupted, engine description,
-    the comparisons).
+    The sample is `check` runs evenly spaced over those not stored yet (check_sample), their
+    graphs submitted first. Until they agree with their batches' rows (`compare`, written to
+    OUT/check.csv), the batches' rows are held on disk (HELD), and a disagreement raises
+    StudyError (they are deleted: nothing of the batches is stored); then they are stored.
+    Return (executed, interrupted, engine description, the comparisons).
     """
-    from arm_ftc.study.batch import compare, DEFAULT_BATCH_SIZE, plan, run_batch
+    from arm_ftc.study.batch import compare, iter_plan, run_batch
     from arm_ftc.study.engine import default_workers, open_engine
     from arm_ftc.study.figures import BINS
-    size = DEFAULT_BATCH_SIZE if batch_size is None else batch_size
-    try:
-        batches = plan([(spec, task) for spec, _, _, task in pending], size)
-    except ValueError as error:
-        raise StudyError(f'--batch-size: {error}') from None
-    what = {spec.index: (spec, stem, base) for spec, stem, base, _ in pending}
-    tasks = {spec.index: task for spec, _, _, task in pending}
-    sample = check_sample(tasks, check)
-    count = workers if address else min(workers or default_workers(), len(batches) + len(sample))
+    sample = {}
+    if check > 0:
+        chosen = check_sample(_not_stored(rows, retry_failed), check)
+        sample = {spec.index: spec for spec in iter_runs(study, chosen) if not spec.error}
+    slots = workers or default_workers()
+    first = sum(1 for _ in iter_plan(ahead, batch_size))  # at least as many batches as these
+    count = workers if address else min(slots, first + len(sample))
     engine_ = open_engine(engine, count, address)
-    description = (f"{engine_.description}: {len(batches)} batch{'es' if len(batches) > 1 else ''}"
-                   f' of at most {size} runs, {len(sample)} of them also as graphs')
-    if meter.stream is not None:
-        meter.note(f'study {study.name}: {len(pending)} runs on {description}')
-    futures = {}
-    for index in sample:
-        futures[engine_.submit(dict(tasks[index], bag=None))] = ('graph', [index])
-    for batch in batches:
-        task = {'runs': [{k: t[k] for k in ('index', 'key', 'params_yaml', 'name')}
-                         for _, t in batch],
-                'band': study.band, 'start': study.start, 'bins': BINS}
-        futures[engine_.submit(task, run_batch)] = ('batch', [spec.index for spec, _ in batch])
-    # The batches' tasks carry the runs' files now, and _store drops a run's once it is written:
-    # a study of many runs holds its rows, not its runs' parameters as well.
-    for spec, _, _, task in pending:
-        spec.given = None
-        task.pop('params_yaml')
-    held, graphs, comparisons = {}, {}, []
+    size_text = f'of at most {batch_size} runs, {len(sample)} of them also as graphs'
+    meter.note(f'study {study.name}: runs on {engine_.description}: batches {size_text}')
+    batches = [0]
+
+    def tasks():
+        for index, spec in sample.items():
+            task = _task(study, spec, rows.stem(index), timeout, None)
+            yield task, run_task, ('graph', [index])
+        for batch in iter_plan(stream, batch_size):
+            task = {'runs': [{k: t[k] for k in ('index', 'key', 'params_yaml', 'name')}
+                             for _, _, _, t in batch],
+                    'band': study.band, 'start': study.start, 'bins': BINS}
+            # the batch's task carries the runs' files now: one copy until they are stored
+            for spec, _, _, t in batch:
+                spec.given = None
+                t.pop('params_yaml')
+            batches[0] += 1
+            yield task, run_batch, ('batch', {spec.index: (spec, stem, base)
+                                              for spec, stem, base, _ in batch})
+    del ahead
+    graphs, held, comparisons = {}, {}, []
     verified = not sample
     executed, interrupted = 0, False
+    in_flight = {}
     try:
-        waiting = set(futures)
-        while waiting:
-            done, waiting = wait(waiting, timeout=1.0, return_when=FIRST_COMPLETED)
-            for future in done:
-                kind, indices = futures.pop(future)
-                try:
-                    result = future.result()
-                except KeyboardInterrupt:
-                    raise
-                except BaseException as error:
-                    result = {'rows': [{'index': i, 'status': 'error', 'metrics': {},
-                                        'reason': f'the engine lost the run: {_lost(error)}'}
-                                       for i in indices]}
-                    result = result if kind == 'batch' else result['rows'][0]
-                if kind == 'graph':
-                    graphs[indices[0]] = result
-                else:
-                    held.update((row['index'], row) for row in result['rows'])
+        for future, (kind, what) in _bounded(engine_, tasks(), in_flight, meter):
+            try:
+                result = future.result()
+            except KeyboardInterrupt:
+                raise
+            except BaseException as error:
+                lost = [{'index': i, 'status': 'error', 'metrics': {},
+                         'reason': f'the engine lost the run: {_lost(error)}'} for i in what]
+                result = {'rows': lost} if kind == 'batch' else lost[0]
+            if kind == 'graph':
+                graphs[what[0]] = result
+            else:
+                for row in result['rows']:
+                    index = row['index']
+                    if verified:
+                        executed += _store(row, what[index], rows, runs_dir, meter)
+                    else:
+                        row = _hold(row, what[index], rows, runs_dir, meter)
+                        if index in sample:
+                            held[index] = row
             if not verified and all(i in graphs and i in held for i in sample):
                 comparisons = [compare(held[i], graphs[i], index=i,
-                                       controller=what[i][0].controller) for i in sample]
+                                       controller=sample[i].controller) for i in sample]
                 write_check(out / 'check.csv', comparisons)
                 wrong = [c for c in comparisons if not c['ok']]
                 if wrong:
@@ -537,30 +648,28 @@ def _run_batched(study, pending, rows, runs_dir, meter, *, engine, workers, addr
                         f"{wrong[0]['detail']} (OUT/check.csv; batch rows not kept). Run the "
                         'study with --engine local, and report this')
                 verified = True
-                if meter.stream is not None:
-                    worst = max(c['worst_relative'] for c in comparisons)
-                    meter.note(f'study {study.name}: runs {", ".join(map(str, sample))} as '
-                               f'graphs agree with the batch (worst relative difference '
-                               f'{worst:.2g})')
-            if verified:
-                for index in sorted(held):
-                    executed += _store(held.pop(index), what[index], rows, runs_dir, meter)
-            meter.tick()
+                worst = max(c['worst_relative'] for c in comparisons)
+                meter.note(f'study {study.name}: runs {", ".join(map(str, sample))} as '
+                           f'graphs agree with the batch (worst relative difference '
+                           f'{worst:.2g})')
+                executed += _release(rows, runs_dir)
     except KeyboardInterrupt:
         interrupted = True
-        if meter.stream is not None:
-            meter.note(f'study {study.name}: interrupted; stopping (finished batches are kept '
-                       'once checked; run the same command again to resume)')
+        meter.note(f'study {study.name}: interrupted; stopping (finished batches are kept '
+                   'once checked; run the same command again to resume)')
         engine_.stop()
     except BaseException:
         engine_.stop()
         raise
     finally:
+        _discard(rows, runs_dir)
         try:
             engine_.close()
         except BaseException:
             pass
-    return executed, interrupted, description, comparisons
+    plural = 'es' if batches[0] != 1 else ''
+    return (executed, interrupted, f'{engine_.description}: {batches[0]} batch{plural} '
+            f'{size_text}', comparisons)
 
 
 def write_check(path, comparisons):

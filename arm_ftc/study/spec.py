@@ -404,48 +404,68 @@ def load_study(path, *, duration=None):
 
 
 def _draw(rng, axis, samples):
-    """Draw `samples` values of a random axis from the generator `rng`."""
+    """
+    Draw `samples` values of a random axis from the generator `rng`, as one numpy array.
+
+    A choice axis gives the indices of its choices. `_drawn` makes sample i's value of it.
+    """
     spec = axis.spec
     size = spec.get('size')
     shape = (samples,) if size is None else (samples, size)
     if 'uniform' in spec:
         low, high = spec['uniform']
-        draws = rng.uniform(low, high, shape)
-    elif 'loguniform' in spec:
+        return rng.uniform(low, high, shape)
+    if 'loguniform' in spec:
         low, high = spec['loguniform']
-        draws = np.exp(rng.uniform(math.log(low), math.log(high), shape))
-    elif 'normal' in spec:
+        return np.exp(rng.uniform(math.log(low), math.log(high), shape))
+    if 'normal' in spec:
         mean, sd = spec['normal']
-        draws = rng.normal(mean, sd, shape)
-    else:
-        choices = spec['choice']
-        return [_clean(choices[i]) for i in rng.integers(0, len(choices), samples)]
-    return [v.tolist() if isinstance(v, np.ndarray) else float(v) for v in draws]
+        return rng.normal(mean, sd, shape)
+    return rng.integers(0, len(spec['choice']), samples)
 
 
-def points(study):
+def _drawn(axis, draws, sample):
+    """Return sample `sample` of a random axis's `draws` (`_draw`) as plain Python."""
+    if 'choice' in axis.spec:
+        return _clean(axis.spec['choice'][draws[sample]])
+    value = draws[sample]
+    return value.tolist() if isinstance(value, np.ndarray) else float(value)
+
+
+def iter_points(study):
     """
-    Return the points of the parameter space in order, each a {varied name: value}.
+    Yield the points of the parameter space in order, each a {varied name: value}.
 
     The order is the grid's product (in declaration order, the last axis fastest), times the
-    random samples.
+    random samples. Lazy: a point is made when it is asked for; only the random draws (one
+    array per random axis, drawn at once so that the draws do not depend on how many points
+    are asked for) are held.
     """
     grid = [a for a in study.axes if a.kind == 'grid']
     random = [a for a in study.axes if a.kind == 'random']
     rng = np.random.default_rng(study.seed)
-    draws = {a.name: _draw(rng, a, study.samples) for a in random}
+    draws = [(a, _draw(rng, a, study.samples)) for a in random]
     samples = range(study.samples) if random else [None]
     by_name = {a.name: a for a in study.axes}
-    out = []
     for combination in itertools.product(*(a.values for a in grid)):
         for sample in samples:
             point = {a.name: v for a, v in zip(grid, combination)}
-            point.update({name: values[sample] for name, values in draws.items()})
+            point.update({a.name: _drawn(a, values, sample) for a, values in draws})
             for axis in study.axes:
                 if axis.kind == 'tied':
                     point[axis.name] = _tied_value(axis, by_name, point)
-            out.append({a.name: point[a.name] for a in study.axes})
-    return out
+            yield {a.name: point[a.name] for a in study.axes}
+
+
+def points(study):
+    """Return every point of the parameter space in order, as a list (see `iter_points`)."""
+    return list(iter_points(study))
+
+
+def run_count(study):
+    """Return the number of runs of a study: points times controllers, none expanded."""
+    grid = math.prod(len(a.values) for a in study.axes if a.kind == 'grid')
+    return grid * (study.samples or 1) * len(study.controllers)
 
 
 def _tied_value(axis, by_name, point):
@@ -529,46 +549,57 @@ def run_key(params_yaml, band, start):
 
 
 def expand(study, only=None):
+    """Return every run of the study (or those `only` names) as a list (see `iter_runs`)."""
+    return list(iter_runs(study, only))
+
+
+def iter_runs(study, only=None):
     """
-    Return every run of the study as a RunSpec, in run-index order; with `only`, those indices.
+    Yield every run of the study as a RunSpec, in run-index order; with `only`, those indices.
 
     The order is each point, each controller (controllers vary fastest). Invalid parameter sets
-    come back with .error set, not raised. `only` (run indices) makes just those runs, a sample
-    of a large study, without resolving the parameters of the others.
+    come back with .error set, not raised. Lazy: a run's parameters are resolved and its file
+    written when it is asked for, so a study holds the runs it has not released yet, not all of
+    them. `only` (run indices) makes just those runs, a sample of a large study, without
+    resolving the parameters of the others.
     """
     base = load_parameter_file(study.base)
     only = None if only is None else set(only)
     models = Models()
-    runs, index = [], -1
-    for point in points(study):
+    index = -1
+    for point in iter_points(study):
         for controller, (inherited, overrides) in study.controllers.items():
             index += 1
             if only is not None and index not in only:
                 continue
-            given = dict(base)
-            for layer in (inherited, overrides, study.fixed, point):
-                given.update(layer)
-            if study.duration is not None:
-                given['duration'] = study.duration
-            spec = RunSpec(index=index, controller=controller, point=dict(point), given={})
-            try:
-                error = given.pop(MODEL_ERROR, None)
-                model = models.of(given)
-                if error is not None:
-                    given['controller.initial_estimate'] = apply_model_error(given, error, model)
-                given = _broadcast(given, model)
-                spec.given = given
-                config = resolve(given, model=models.of(given))
-                spec.params_yaml = to_parameter_file(config)
-                spec.warnings = list(config.warnings)
-                spec.key = run_key(spec.params_yaml, study.band, study.start)
-            except (ConfigError, ValueError) as problem:
-                spec.given = spec.given or given
-                spec.error = str(problem)
-                given_text = json.dumps(_jsonable(spec.given), sort_keys=True)
-                spec.key = run_key(given_text, study.band, study.start)
-            runs.append(spec)
-    return runs
+            yield _run_spec(study, base, models, index, controller, inherited, overrides, point)
+
+
+def _run_spec(study, base, models, index, controller, inherited, overrides, point):
+    """Return run `index`: `controller` at `point`, resolved (or with its .error)."""
+    given = dict(base)
+    for layer in (inherited, overrides, study.fixed, point):
+        given.update(layer)
+    if study.duration is not None:
+        given['duration'] = study.duration
+    spec = RunSpec(index=index, controller=controller, point=dict(point), given={})
+    try:
+        error = given.pop(MODEL_ERROR, None)
+        model = models.of(given)
+        if error is not None:
+            given['controller.initial_estimate'] = apply_model_error(given, error, model)
+        given = _broadcast(given, model)
+        spec.given = given
+        config = resolve(given, model=models.of(given))
+        spec.params_yaml = to_parameter_file(config)
+        spec.warnings = list(config.warnings)
+        spec.key = run_key(spec.params_yaml, study.band, study.start)
+    except (ConfigError, ValueError) as problem:
+        spec.given = spec.given or given
+        spec.error = str(problem)
+        given_text = json.dumps(_jsonable(spec.given), sort_keys=True)
+        spec.key = run_key(given_text, study.band, study.start)
+    return spec
 
 
 def _jsonable(value):
