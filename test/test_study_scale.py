@@ -5,12 +5,15 @@ The figures (ms per run, peak memory of 1,000 against 10,000 runs) are the bench
 (`python -m arm_ftc.benchmark.study --scale`); these tests check the structure behind them on
 values: each arm's stability check is made once per distinct gains and period, with the
 warnings a run resolved on its own gets; the run files libyaml writes are PyYAML's text; a
-batch study's rows hold scalars and the figures' summary only.
+batch study's rows hold scalars and the figures' summary only; the runs are expanded as their
+batches are submitted, a few at a time, and the rows stay on disk.
 """
+from concurrent.futures import Future
+
 from arm_ftc.core import stability
 from arm_ftc.parameters import resolve, to_parameter_file
 from arm_ftc.parameters.outputs import safe_dump
-from arm_ftc.study import expand, load_study
+from arm_ftc.study import expand, load_study, table
 from arm_ftc.study.figures import BINS
 from conftest import CONFIG
 import numpy as np
@@ -100,3 +103,96 @@ def test_the_report_draws_a_vector_axis_against_its_mean_and_many_categories_unl
     assert x == [0.0, 1.0, 0.0] and len(labels) == 2 and name == 'model_error'
     assert _x_positions([1, 2.5], Axis('k1', 'grid', {})) == ([1.0, 2.5], None, 'k1')
     assert MAX_CATEGORIES < 100
+
+
+def test_the_expansion_is_lazy(tmp_path, monkeypatch):
+    """iter_runs resolves a run when it is asked for it, not the study's other runs."""
+    from arm_ftc.study import spec
+    study = gains_study(tmp_path)
+    resolved = []
+    monkeypatch.setattr(spec, 'resolve', lambda given, **kw: resolved.append(1) or resolve(
+        given, **kw))
+    runs = spec.iter_runs(study)
+    assert not resolved and spec.run_count(study) == 16
+    first, second = next(runs), next(runs)
+    assert (first.index, second.index) == (0, 1) and len(resolved) == 2
+    assert first.params_yaml == expand(study, only=[0])[0].params_yaml
+    assert [r.index for r in runs] == list(range(2, 16)) and len(resolved) == 17
+
+
+class CountingEngine:
+    """Batches made in this process, at once; counts the tasks submitted and not collected."""
+
+    description = 'counting'
+    slots = 1
+
+    def __init__(self, resolved):
+        self.resolved, self.submitted, self.collected = resolved, [], 0
+        self.in_flight = []   # tasks submitted and not collected, at each submission
+
+    def submit(self, task, function):
+        engine = self
+
+        class Counted(Future):
+            def result(self, timeout=None):
+                engine.collected += 1
+                return super().result(timeout)
+        self.submitted.append((len(self.resolved), [r['index'] for r in task['runs']]))
+        self.in_flight.append(len(self.submitted) - self.collected)
+        future = Counted()
+        future.set_result(function(task))
+        return future
+
+    def stop(self):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_a_study_submits_a_few_batches_at_a_time_and_keeps_its_rows_on_disk(
+        tmp_path, monkeypatch):
+    """
+    The runs are expanded as their batches are submitted, IN_FLIGHT a slot at most.
+
+    8 runs in batches of 2 on one slot, each batch done at once: when batch k is submitted,
+    the runs of batches 0 .. k are resolved, no more.
+    """
+    from arm_ftc.study import engine, run, spec
+    path = tmp_path / 'gains.yaml'
+    gains_study(tmp_path)
+    document = yaml.safe_load(path.read_text())
+    document['vary'].pop('control_period')  # no run breaks the rule: one structure
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    resolved = []
+    monkeypatch.setattr(spec, 'resolve', lambda given, **kw: resolved.append(1) or resolve(
+        given, **kw))
+    counting = CountingEngine(resolved)
+    monkeypatch.setattr(engine, 'open_engine', lambda *a: counting)
+    outcome = run.run_study(path, tmp_path / 'out', engine='batch', workers=1, batch_size=2,
+                            check=0, progress=None, report=False)
+    assert outcome.counts == {'ok': 8} and outcome.executed == 8
+    assert [indices for _, indices in counting.submitted] == [[0, 1], [2, 3], [4, 5], [6, 7]]
+    assert max(counting.in_flight) == run.IN_FLIGHT * counting.slots
+    # each batch's runs are resolved as it is made, none ahead of it
+    assert [expanded for expanded, _ in counting.submitted] == [2, 4, 6, 8]
+    # the study holds a status a run; its rows are read back from OUT/runs
+    assert isinstance(outcome.rows, table.Rows) and not outcome.rows.memory
+    assert [row['index'] for row in outcome.rows] == list(range(8))
+    assert (tmp_path / 'out' / 'results.csv').read_text().count('\n') == 9
+
+
+def test_the_benchmark_finds_the_installed_study_outside_a_checkout(tmp_path, monkeypatch):
+    """Installed, the module's folder has no config/: the share directory's is taken."""
+    from arm_ftc.benchmark import study as bench
+    share = tmp_path / 'share' / 'arm_ftc'
+    (share / 'config' / 'studies').mkdir(parents=True)
+    for name in ('example1_proposed.yaml', 'studies/monte_carlo_example1.yaml'):
+        (share / 'config' / name).write_text((CONFIG / name).read_text())
+    monkeypatch.setattr(bench, 'share_directories', lambda: [tmp_path / 'site-packages', share])
+    written = yaml.safe_load(bench.write_study(tmp_path, 6, 0.1).read_text())
+    assert written['base'] == str(share / 'config' / 'example1_proposed.yaml')
+    assert written['random']['samples'] == 3 and written['set']['duration'] == 0.1
+    monkeypatch.setattr(bench, 'share_directories', lambda: [tmp_path / 'site-packages'])
+    with pytest.raises(SystemExit, match='no config/studies/monte_carlo_example1.yaml'):
+        bench.shipped_study()

@@ -5,6 +5,7 @@ A Monte Carlo study with the batch engine beside the local pool of graphs, in on
                                       [--workers 2] [--batch-size 128] [--check 2]
                                       [--base CHECKOUT] [--json FILE]
     python -m arm_ftc.benchmark.study --scale [1000 10000] [--duration 0.2] [--check 0]
+                                      [--base CHECKOUT]
 
 The study is config/studies/monte_carlo_example1.yaml (random backlash width and model error,
 two controllers) with as many draws as make `--runs` runs, each `--duration` simulated seconds.
@@ -16,11 +17,16 @@ is printed beside each figure: the two share the machine with whatever else runs
 
 `--scale N ...` measures studies of thousands of runs instead, each command a child of its own:
 the expansion (`arm-ftc study --dry-run`'s CPU time less a two-run study's, per run) and, over
-the whole batch study with its report (`--check` graphs, none by default here), its peak
-resident memory (os.wait4's: the study process's, or its largest worker's if that were
-larger). The growth from the smallest size to the largest, per run, is what each run costs the
-study to hold. Short runs (`--duration`, 0.2 s by default) keep the machine time small: a
-batch keeps no trajectory, so a run's memory does not depend on its duration.
+the whole batch study with its report (`--check` graphs, none by default here), the peak
+resident memory of the study's own process (getrusage(RUSAGE_SELF) at its exit) and of all of
+it (os.wait4's: the study's, or its largest worker's if that is larger). The growth of the
+study's own peak from the smallest size to the largest, per run, is what each run costs the
+study to hold. With `--base`, that checkout's study is measured too, beside this one's, size by
+size. Short runs (`--duration`, 0.2 s by default) keep the machine time small: a batch keeps no
+trajectory, so a run's memory does not depend on its duration.
+
+The study is the shipped one, found as the runs' files are (`parameters.share_directories`):
+in this checkout, else in the installed package's share directory.
 """
 import argparse
 import json
@@ -32,19 +38,30 @@ import tempfile
 import time
 
 from arm_ftc.benchmark.output import log, print_and_save
+from arm_ftc.parameters import share_directories
 import yaml
 
-ROOT = Path(__file__).resolve().parents[2]
-STUDY = ROOT / 'config' / 'studies' / 'monte_carlo_example1.yaml'
+ROOT = Path(__file__).resolve().parents[2]  # the directory that holds the arm_ftc package
+STUDY = Path('config') / 'studies' / 'monte_carlo_example1.yaml'
 TARGET = 20.0  # batch engine at least this many times faster than the pool, over all the runs
+
+
+def shipped_study():
+    """Return the path of the shipped Monte Carlo study: the checkout's, else the installed."""
+    for folder in share_directories():
+        if (folder / STUDY).is_file():
+            return folder / STUDY
+    raise SystemExit(f'arm_ftc.benchmark.study: no {STUDY} in this checkout nor in the '
+                     'installed package (its share/arm_ftc)')
 
 
 def write_study(folder, runs, duration):
     """Write the Monte Carlo study with runs / 2 draws (two controllers); return its path."""
-    document = yaml.safe_load(STUDY.read_text())
+    study = shipped_study()
+    document = yaml.safe_load(study.read_text())
     controllers = len(document['controllers'])
     document['random']['samples'] = max(1, runs // controllers)
-    document['base'] = str((STUDY.parent / document['base']).resolve())
+    document['base'] = str((study.parent / document['base']).resolve())
     document['set']['duration'] = duration
     path = Path(folder) / f'monte_carlo_{runs}.yaml'
     path.write_text(yaml.safe_dump(document, sort_keys=False))
@@ -117,12 +134,31 @@ def format_result(r):
     ])
 
 
-def run_child(arguments, cwd):
-    """Run `arm-ftc ARGUMENTS` of this checkout; return (CPU s, peak RSS MB, wall s, load)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+# Runs `arm-ftc` and writes, as it exits, its own peak resident memory (kB) to argv[1].
+PEAK = """
+import resource, sys
+output, sys.argv = sys.argv[1], ['arm-ftc'] + sys.argv[2:]
+from arm_ftc.cli import main
+try:
+    status = main()
+finally:
+    with open(output, 'w') as stream:
+        stream.write(str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss))
+sys.exit(status)
+"""
+
+
+def run_child(arguments, cwd, checkout=ROOT):
+    """
+    Run `arm-ftc ARGUMENTS` of `checkout`; return (CPU s, peak RSS MB, own peak MB, wall, load).
+
+    The peak RSS is os.wait4's (the largest of the process and its workers), the own peak the
+    study process's alone.
+    """
+    env = dict(os.environ, PYTHONPATH=str(checkout))
     started = time.perf_counter()
-    with tempfile.TemporaryFile() as err:
-        child = subprocess.Popen([sys.executable, '-m', 'arm_ftc.cli', *arguments], cwd=cwd,
+    with tempfile.TemporaryFile() as err, tempfile.NamedTemporaryFile('r') as peak:
+        child = subprocess.Popen([sys.executable, '-c', PEAK, peak.name, *arguments], cwd=cwd,
                                  env=env, stdout=subprocess.DEVNULL, stderr=err)
         _, status, usage = os.wait4(child.pid, 0)
         child.returncode = os.waitstatus_to_exitcode(status)
@@ -132,53 +168,67 @@ def run_child(arguments, cwd):
             last = (err.read().decode(errors='replace').strip().splitlines() or [''])[-1]
             raise SystemExit(f'arm-ftc {" ".join(arguments)} failed ({child.returncode}): '
                              + last)
-    return (usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, wall,
+        own = int(peak.read() or 0) / 1024
+    return (usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, own, wall,
             round(os.getloadavg()[0], 2))
 
 
-def measure_scale(runs, duration, workers, batch_size, check, log=print):
-    """Expand, then run, a batch study of `runs` runs, each in a child; return its figures."""
+def measure_scale(runs, duration, workers, batch_size, check, checkout=ROOT, log=print):
+    """Expand, then run, a batch study of `runs` runs of `checkout`; return its figures."""
     with tempfile.TemporaryDirectory(prefix='arm_ftc_bench_scale_') as work:
         small, path = write_study(work, 2, duration), write_study(work, runs, duration)
         # expansion: a dry run's CPU time, less a two-run study's (the start of the process)
-        base = run_child(['study', str(small), '--dry-run'], work)
-        dry = run_child(['study', str(path), '--dry-run'], work)
+        base = run_child(['study', str(small), '--dry-run'], work, checkout)
+        dry = run_child(['study', str(path), '--dry-run'], work, checkout)
         expand_ms = 1000 * (dry[0] - base[0]) / (runs - 2)
-        log(f'  expansion: {expand_ms:.2f} ms CPU per run (load {dry[3]})')
-        cpu, rss, wall, load = run_child(
+        log(f'  expansion: {expand_ms:.2f} ms CPU per run (load {dry[4]})')
+        cpu, rss, own, wall, load = run_child(
             ['study', str(path), '--engine', 'batch', '--workers', str(workers), '--batch-size',
              str(batch_size), '--check', str(check), '--quiet', '--out', str(Path(work) / 'out')],
-            work)
+            work, checkout)
         rows = len((Path(work) / 'out' / 'results.csv').read_text().splitlines()) - 1
     return {'runs': rows, 'duration_s': duration, 'expand_ms_per_run': round(expand_ms, 2),
-            'expand_load': dry[3], 'rss_peak_mb': round(rss, 1), 'wall_s': round(wall, 1),
-            'load': load}
+            'expand_load': dry[4], 'rss_peak_mb': round(rss, 1), 'own_peak_mb': round(own, 1),
+            'wall_s': round(wall, 1), 'load': load}
 
 
-def scale(sizes, duration, workers, batch_size, check, log=print):
-    """Measure `measure_scale` for each size; return the figures and the growth per run."""
-    rows = []
+def growth(rows, field):
+    """Return the growth of `field` (MB) per run, in bytes, from the first size to the last."""
+    extra = rows[-1]['runs'] - rows[0]['runs']
+    return round(2 ** 20 * (rows[-1][field] - rows[0][field]) / extra) if extra else None
+
+
+def scale(sizes, duration, workers, batch_size, check, base=None, log=print):
+    """Measure `measure_scale` for each size (and `base`'s, beside); return the figures."""
+    sides = {'head': ROOT} | ({'base': Path(base).resolve()} if base else {})
+    rows = {side: [] for side in sides}
     for runs in sizes:
-        log(f'batch study of {runs} runs of {duration:g} s ...')
-        rows.append(measure_scale(runs, duration, workers, batch_size, check, log))
-        log(f'  {rows[-1]}')
-    first, last = rows[0], rows[-1]
-    extra = last['runs'] - first['runs']
-    growth = round(1024 * (last['rss_peak_mb'] - first['rss_peak_mb']) / extra, 1) if extra \
-        else None
-    return {'sizes': rows, 'workers': workers, 'batch_size': batch_size, 'check': check,
-            'rss_kb_per_run': growth, 'cpus': os.cpu_count()}
+        for side, checkout in sides.items():
+            log(f'{side} ({checkout}): batch study of {runs} runs of {duration:g} s ...')
+            rows[side].append(measure_scale(runs, duration, workers, batch_size, check,
+                                            checkout, log))
+            log(f'  {rows[side][-1]}')
+    return {'sides': {side: {'checkout': str(sides[side]), 'sizes': rows[side],
+                             'own_bytes_per_run': growth(rows[side], 'own_peak_mb'),
+                             'rss_bytes_per_run': growth(rows[side], 'rss_peak_mb')}
+                      for side in sides},
+            'workers': workers, 'batch_size': batch_size, 'check': check,
+            'cpus': os.cpu_count()}
 
 
 def format_scale(r):
     """Return the figures of `scale` as a few lines of text."""
     lines = [f"Batch studies of Example 1's Monte Carlo at scale ({r['workers']} workers, "
-             f"batches of {r['batch_size']}, {r['check']} checked as graphs, {r['cpus']} CPUs)",
-             '    runs  expand ms/run (load)  peak RSS MB  wall s  load']
-    for s in r['sizes']:
-        lines.append(f"  {s['runs']:6d}  {s['expand_ms_per_run']:13.2f} ({s['expand_load']:4.1f})"
-                     f"  {s['rss_peak_mb']:11.1f}  {s['wall_s']:6.1f}  {s['load']:.2f}")
-    lines.append(f"  growth of the peak RSS per run: {r['rss_kb_per_run']} kB")
+             f"batches of {r['batch_size']}, {r['check']} checked as graphs, {r['cpus']} CPUs)"]
+    for side, figures in r['sides'].items():
+        lines += [f"{side}: {figures['checkout']}",
+                  '    runs  expand ms/run (load)  study peak MB  peak RSS MB  wall s  load']
+        for s in figures['sizes']:
+            lines.append(f"  {s['runs']:6d}  {s['expand_ms_per_run']:13.2f} "
+                         f"({s['expand_load']:4.1f})  {s['own_peak_mb']:13.1f}  "
+                         f"{s['rss_peak_mb']:11.1f}  {s['wall_s']:6.1f}  {s['load']:.2f}")
+        lines.append(f"  growth per run: study {figures['own_bytes_per_run']} B, peak RSS "
+                     f"{figures['rss_bytes_per_run']} B")
     return '\n'.join(lines)
 
 
@@ -191,7 +241,8 @@ def main(argv=None):
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1)
     parser.add_argument('--batch-size', type=int, default=128)
     parser.add_argument('--check', type=int, default=2)
-    parser.add_argument('--base', help='a checkout whose pool of graphs is timed')
+    parser.add_argument('--base', help='a checkout whose pool of graphs (with --scale: whose '
+                        'batch studies) is timed beside this one')
     parser.add_argument('--json', help='write the figures to this file')
     parser.add_argument('--scale', type=int, nargs='*',
                         help='measure batch studies of these sizes instead (default 1000 10000)')
@@ -204,7 +255,8 @@ def main(argv=None):
             print('arm_ftc.benchmark.study: --scale sizes must be >= 4, --duration > 0',
                   file=sys.stderr)
             return 2
-        result = scale(sizes, duration, args.workers, args.batch_size, check, log=log)
+        result = scale(sizes, duration, args.workers, args.batch_size, check, args.base,
+                       log=log)
         print_and_save(result, format_scale(result), args.json)
         return 0
     if min(args.runs, args.pool_runs, args.workers, args.batch_size) < 1 or args.duration <= 0:
