@@ -56,7 +56,7 @@ def add_study_parser(subparsers):
 def cmd_study(args):
     """Run (or with --dry-run list) the study `args` names; return the exit status."""
     from arm_ftc.study.run import run_study
-    from arm_ftc.study.spec import expand, load_study, StudyError
+    from arm_ftc.study.spec import iter_runs, load_study, StudyError
     from arm_ftc.study.table import cell
     engine = args.engine or ('dask' if args.address else 'local')
     if args.address and engine == 'batch':
@@ -76,7 +76,7 @@ def cmd_study(args):
             raise StudyError(f'{option} {value!r}: must be a number > 0')
     study = load_study(args.study, duration=args.duration)
     if args.dry_run:
-        for spec in expand(study):
+        for spec in iter_runs(study):
             point = '  '.join(f'{k}={cell(v)}' for k, v in spec.point.items())
             print(f'{spec.index:4d}  {spec.controller:<16} {point}'
                   + (f'  INVALID: {spec.error}' if spec.error else ''))
