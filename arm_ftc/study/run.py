@@ -12,7 +12,11 @@ Output folder (OUT):
     bags/NNNN_<controller>/   the runs' bags, with keep_bags
 
 A run's JSON is written (atomically) as soon as it finishes, so an interrupted study keeps its
-finished runs; started again with the same OUT it does only the others. A stored run counts as
+finished runs; started again with the same OUT it does only the others. (A batch study's rows
+are NNNN.json.held until its check agrees, and deleted if it does not: no stored run.) The
+table and the report read the rows back from runs/ one at a time: a study holds its runs'
+statuses, the tasks in flight and the report's figures, not its rows. An interrupted study's
+table holds the runs it found stored or finished before the stop. A stored run counts as
 done when its key -- a hash of the run's resolved parameters and the metric options -- matches.
 A resume must end with the table one uninterrupted study would have written, so an OUT whose
 runs were made by an edited study file or with other run options (`run_options`, kept in
@@ -319,6 +323,8 @@ def _run(study, out, options, timeout, *, engine, workers, address, keep_bags, r
     from arm_ftc.study.engine import BATCH_ENGINES, default_workers, open_engine
     runs_dir = out / 'runs'
     runs_dir.mkdir(parents=True, exist_ok=True)
+    for left in runs_dir.glob(f'*{HELD}'):  # unchecked rows of a study killed before its check
+        left.unlink()
     (out / 'study.yaml').write_text(study.text)
     table.write_json_atomic(out / 'options.json', options)
     total = run_count(study)
@@ -616,6 +622,30 @@ def _run_batched(study, stream, ahead, rows, runs_dir, meter, *, engine, workers
     verified = not sample
     executed, interrupted = 0, False
     in_flight = {}
+
+    def verify(final=False):
+        """Compare the sample once its graphs and batch rows are in; store the held rows."""
+        nonlocal verified, comparisons
+        ready = [i for i in sample if i in graphs and i in held]
+        if len(ready) < len(sample) and not final:
+            return 0
+        comparisons = [compare(held[i], graphs[i], index=i, controller=sample[i].controller)
+                       for i in ready]
+        if comparisons:
+            write_check(out / 'check.csv', comparisons)
+        wrong = [c for c in comparisons if not c['ok']]
+        if wrong:
+            raise StudyError(
+                f"the batch engine disagrees with the graph on run {wrong[0]['run']}: "
+                f"{wrong[0]['detail']} (OUT/check.csv; batch rows not kept). Run the "
+                'study with --engine local, and report this')
+        verified = True
+        if comparisons:
+            worst = max(c['worst_relative'] for c in comparisons)
+            meter.note(f'study {study.name}: runs {", ".join(map(str, ready))} as graphs '
+                       f'agree with the batch (worst relative difference {worst:.2g})')
+        return _release(rows, runs_dir)
+
     try:
         for future, (kind, what) in _bounded(engine_, tasks(), in_flight, meter):
             try:
@@ -637,22 +667,10 @@ def _run_batched(study, stream, ahead, rows, runs_dir, meter, *, engine, workers
                         row = _hold(row, what[index], rows, runs_dir, meter)
                         if index in sample:
                             held[index] = row
-            if not verified and all(i in graphs and i in held for i in sample):
-                comparisons = [compare(held[i], graphs[i], index=i,
-                                       controller=sample[i].controller) for i in sample]
-                write_check(out / 'check.csv', comparisons)
-                wrong = [c for c in comparisons if not c['ok']]
-                if wrong:
-                    raise StudyError(
-                        f"the batch engine disagrees with the graph on run {wrong[0]['run']}: "
-                        f"{wrong[0]['detail']} (OUT/check.csv; batch rows not kept). Run the "
-                        'study with --engine local, and report this')
-                verified = True
-                worst = max(c['worst_relative'] for c in comparisons)
-                meter.note(f'study {study.name}: runs {", ".join(map(str, sample))} as '
-                           f'graphs agree with the batch (worst relative difference '
-                           f'{worst:.2g})')
-                executed += _release(rows, runs_dir)
+            if not verified:
+                executed += verify()
+        if not verified:  # every task is done: a sampled run no batch made is not compared
+            executed += verify(final=True)
     except KeyboardInterrupt:
         interrupted = True
         meter.note(f'study {study.name}: interrupted; stopping (finished batches are kept '
