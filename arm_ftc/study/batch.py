@@ -4,8 +4,9 @@ The batch engine: many runs of a study in one vectorised core loop, the runs as 
 `plan(specs, batch_size)` splits a study's pending runs into batches: runs whose structure
 differs (model, number of steps, substeps, discretisation, which limits are set: everything but
 the numbers in BATCHED) go to separate batches, and a batch holds at most `batch_size` runs, in
-run-index order (`iter_plan`: the same batches, each as soon as it fills). The split depends only on the study and the batch size, never on the number of
-workers, so the same batches -- hence the same rows -- come out of every engine.
+run-index order (`iter_plan`: the same batches, each as soon as it fills). The split depends
+only on the study and the batch size, never on the number of workers, so the same batches --
+hence the same rows -- come out of every engine.
 
 `run_batch(task)` runs one batch where an engine puts it (a local pool worker, a Dask worker).
 It builds each run's blocks exactly as the graph's nodes and the ROS-free loop do

@@ -4,10 +4,11 @@ Where the runs execute: a local process pool, or a Dask distributed cluster.
 Both look the same to `run_study`: `submit(task)` returns a concurrent.futures.Future of
 `execute.run_task(task)` (or of `submit(task, function)`: the batch engine's
 `batch.run_batch`), `stop()` abandons what has not started, and `slots` is how many tasks run
-at once (the study keeps a few times that many submitted, not all of its runs). The runs themselves are the same
-child processes either way (see `execute`), so the engine changes only where and how many at
-once, never a row of the table. The batch engines ('batch', 'dask-batch') are these two with
-batches of runs as their tasks (`batch`) and a sample of graph runs beside them.
+at once (the study keeps a few times that many submitted, not all of its runs). The runs
+themselves are the same child processes either way (see `execute`), so the engine changes only
+where and how many at once, never a row of the table. The batch engines ('batch',
+'dask-batch') are these two with batches of runs as their tasks (`batch`) and a sample of graph
+runs beside them.
 
 Why Dask and not Ray: Dask distributed is pure Python, installs as two small wheels
 (dask, distributed) with no daemon, object store or native runtime of its own; it gives a

@@ -146,7 +146,7 @@ def _columns():
 
 
 def _metric(value):
-    """A metric as a float: NaN for a stored null or a non-number (not drawn)."""
+    """Return a metric as a float: NaN for a stored null or a non-number (not drawn)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return math.nan
     return float(value)

@@ -124,7 +124,7 @@ class Rows:
         self.columns, self.held_columns = Columns(), Columns()
 
     def stem(self, index):
-        """Return run `index`'s file stem (NNNN)."""
+        """Return the file stem of run `index` (NNNN, as run_stem)."""
         return run_stem(index, self.total)
 
     def stored(self, index, row):
