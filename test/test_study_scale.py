@@ -196,3 +196,18 @@ def test_the_benchmark_finds_the_installed_study_outside_a_checkout(tmp_path, mo
     monkeypatch.setattr(bench, 'share_directories', lambda: [tmp_path / 'site-packages'])
     with pytest.raises(SystemExit, match='no config/studies/monte_carlo_example1.yaml'):
         bench.shipped_study()
+
+
+def test_a_line_of_medians_has_a_fixed_number_of_points():
+    """Medians by x up to MAX_POINTS distinct x; beyond, SHARES equal shares of the runs."""
+    from arm_ftc.study.report import _medians, MAX_POINTS, SHARES
+    xs, ys = np.repeat([1.0, 2.0], 3), np.arange(6.0)
+    x, parts, over = _medians(xs, ys, ['k1'])
+    assert x.tolist() == [1.0, 2.0] and [p.tolist() for p in parts] == [[0, 1, 2], [3, 4, 5]]
+    assert over == 'k1'
+    runs = 40 * SHARES
+    xs = np.linspace(0.0, 1.0, runs)  # a random axis: every run its own x
+    assert runs > MAX_POINTS
+    x, parts, over = _medians(xs, xs ** 2, ['model_error'])
+    assert len(x) == len(parts) == SHARES and all(len(p) == 40 for p in parts)
+    assert x[0] == pytest.approx(np.median(xs[:40])) and over == 'model_error; 40 runs a point'

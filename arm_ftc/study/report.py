@@ -5,8 +5,10 @@ One PNG per independent varied parameter (ties, `same_as`, follow their target a
 four panels: steady RMS OTE, max OTE in the steady window, settling time, peak |tau|. Only runs
 with status ok are drawn; a run that never settled is a marker at the top of its panel. Where
 other parameters vary too, each combination of them is its own line when there are at most
-four, else the median over them is drawn with the min-max range shaded. Random axes are drawn
-as points, not lines; a random axis of vectors (`size: N`) against the mean of each draw's
+four, else the median over them is drawn with the min-max range shaded (over SHARES equal
+shares of the runs sorted by x where there are more than MAX_POINTS distinct x, as a random
+axis has: a figure of a fixed size, whatever the number of runs). Random axes are drawn as
+points, not lines; a random axis of vectors (`size: N`) against the mean of each draw's
 entries, since every draw is a category of its own. Categories (lists, strings) get a tick
 label each up to MAX_CATEGORIES, else their draw order only.
 
@@ -40,6 +42,8 @@ TABLE = (('settling_time', 'settling time (s)'), ('steady_rms', 'steady RMS OTE 
          ('peak_tau', 'peak |tau| (N m)'))
 MAX_LINES = 4
 MAX_CATEGORIES = 24
+MAX_POINTS = 100  # distinct x of a line of medians; more are drawn as SHARES shares of the runs
+SHARES = 50
 MAX_TABLE_ROWS = 200
 
 
@@ -141,6 +145,23 @@ class AxisData:
             line[metric].append(_metric(row['metrics'].get(metric)))
 
 
+def _medians(xs, ys, others):
+    """
+    Return (x, y of each x, what the median is over) of a line of many combinations.
+
+    `xs`, `ys` sorted by x. Each distinct x gets the y of its runs; more than MAX_POINTS of
+    them (a random axis: every run its own x) are SHARES equal shares of the runs instead, at
+    their median x, so that the line has a fixed number of points whatever the runs.
+    """
+    x, first = np.unique(xs, return_index=True)
+    if len(x) <= MAX_POINTS:
+        return x, np.split(ys, first[1:]), ', '.join(others)
+    edges = np.unique(np.linspace(0, len(xs), SHARES + 1).round().astype(int))
+    x = [float(np.median(xs[a:b])) for a, b in zip(edges[:-1], edges[1:])]
+    return x, [ys[a:b] for a, b in zip(edges[:-1], edges[1:])], (
+        f"{', '.join(others)}; {len(xs) // (len(edges) - 1)} runs a point")
+
+
 def _columns():
     return {name: array('d') for name in ('x',) + tuple(m for m, _, _ in PANELS)}
 
@@ -197,10 +218,9 @@ def parameter_figure(study, data, path):
                 fx, fy = xs[finite], ys[finite]
                 style = {'color': colors[c % 10], 'linestyle': ('-', '--', ':', '-.')[g % 4]}
                 if aggregate and fx.size:
-                    x, first = np.unique(fx, return_index=True)
-                    parts = np.split(fy, first[1:])
+                    x, parts, over = _medians(fx, fy, others)
                     panel.plot(x, [float(np.median(p)) for p in parts], marker='o', ms=3,
-                               label=f"{controller} (median over {', '.join(others)})", **style)
+                               label=f'{controller} (median over {over})', **style)
                     panel.fill_between(x, [p.min() for p in parts], [p.max() for p in parts],
                                        color=style['color'], alpha=0.15, linewidth=0)
                 elif fx.size:
