@@ -43,8 +43,12 @@ def stamp_ns(sec, nanosec):
     return sec * 1_000_000_000 + nanosec
 
 
+_CLOCK = struct.Struct('<4siI')
+
+
 def clock_message(ns):
-    return _ENCAPSULATION + _STAMP.pack(*divmod(ns, 1_000_000_000))
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return _CLOCK.pack(_ENCAPSULATION, sec, nsec)
 
 
 def _pad(out, size):
@@ -109,7 +113,8 @@ def decode_clock(data, topic):
     if len(data) != CLOCK_LENGTH:
         raise MessageError(f'{topic}: malformed Clock ({len(data)} bytes, expected '
                            f'{CLOCK_LENGTH})')
-    return clock_ns(data)
+    sec, nsec = _STAMP.unpack_from(data, _BODY)
+    return sec * 1_000_000_000 + nsec
 
 
 def format_stamp(ns):
@@ -244,11 +249,32 @@ class JointStateCodec:
                 tuple(itemgetter(slice(at, at + self.n)) for at in number_at),
                 itemgetter(slice(number_at[0], number_at[0] + self.width)))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
+        # encode's packs and segments, bound once
+        plain, full = self._by_effort[False], self._by_effort[True]
+        self._pack_plain, self._plain = plain.whole.pack, (plain.head, *plain.fixed)
+        self._pack_full, self._full = full.whole.pack, (full.head, *full.fixed)
 
     def encode(self, ns, position, velocity, effort=None):
+        """
+        Return the message at stamp `ns` of position, velocity (and effort), width values each.
+
+        One pack of arrays' tolist(): the fixed segments between the sequences make a sequence
+        of the wrong width a struct.error (a number where bytes go, or bytes where a number
+        goes), which the checked conversion below then names.
+        """
+        sec, nsec = divmod(ns, 1_000_000_000)
+        try:
+            if effort is None:
+                head, f0, f1, f2 = self._plain
+                return self._pack_plain(head, sec, nsec, f0, *position.tolist(), f1,
+                                        *velocity.tolist(), f2)
+            head, f0, f1, f2, f3 = self._full
+            return self._pack_full(head, sec, nsec, f0, *position.tolist(), f1,
+                                   *velocity.tolist(), f2, *effort.tolist(), f3)
+        except (AttributeError, TypeError, struct.error):  # not arrays, or the wrong widths
+            pass
         layout = self._by_effort[effort is not None]
         fixed = layout.fixed
-        sec, nsec = divmod(ns, 1_000_000_000)
         values = [layout.head, sec, nsec, fixed[0], *self._floats(position),
                   fixed[1], *self._floats(velocity), fixed[2]]
         if effort is not None:
@@ -256,7 +282,7 @@ class JointStateCodec:
         return layout.whole.pack(*values)
 
     def _floats(self, values):
-        values = values.tolist() if isinstance(values, np.ndarray) else list(values)
+        values = np.asarray(values, dtype=float).ravel().tolist()
         if len(values) != self.width:
             raise ValueError(f'{len(values)} values for {self.width} joints')
         return values
@@ -274,7 +300,7 @@ class JointStateCodec:
                 values = layout.whole.unpack(data)
                 # Equal fixed segments prove the names and the sequence lengths.
                 if layout.fixed_of(values) == layout.fixed:
-                    stamp = stamp_ns(values[1], values[2])
+                    stamp = values[1] * 1_000_000_000 + values[2]
                     numbers = layout.numbers_of
                     position, velocity = numbers[0](values), numbers[1](values)
                     if not all(map(isfinite, position + velocity)):
@@ -396,18 +422,32 @@ class ArrayCodec:
         self._data_offset = len(self._template) - 8 * (self.size + offset)
         self._head = self._template[:self._data_offset]
         self._length = len(self._template)
-        # decoded to Python floats: see JointStateCodec
-        self._values = struct.Struct(f'<{self.size + offset}d')
+        # The whole message, its fixed head and then the numbers, decoded to Python floats: see
+        # JointStateCodec
+        self._whole = struct.Struct(f'<{self._data_offset}s{self.size + offset}d')
+        self._shape = (len(self.rows), len(self.columns)) if len(self.rows) > 1 else None
 
     def encode(self, *rows, stamp_ns=None):
-        values = [stamp_ns / 1e9] if self.stamped else []
-        for row in rows:
-            values += row.ravel().tolist() if isinstance(row, np.ndarray) else row
-        if len(values) != self.size + self.stamped:
-            raise ValueError(f'{len(values) - self.stamped} values for '
+        """
+        Return the message of `rows` (then `stamp_ns`, stamped): one pack of arrays' tolist().
+
+        Rows of another kind (lists, a 2-D array) or of the wrong count of values make a
+        struct.error or a TypeError first, and are then converted and checked.
+        """
+        values = [self._head, stamp_ns / 1e9] if self.stamped else [self._head]
+        try:
+            for row in rows:
+                values += row.tolist()
+            return self._whole.pack(*values)
+        except (AttributeError, TypeError, struct.error):
+            pass
+        values = values[:1 + self.stamped] + np.concatenate(
+            [np.ravel(np.asarray(row, dtype=float)) for row in rows]).tolist()
+        if len(values) != self.size + self.stamped + 1:
+            raise ValueError(f'{len(values) - self.stamped - 1} values for '
                              f"{' then '.join(self.rows)} of {', '.join(self.columns)} "
                              f'({self.size} expected)')
-        return self._head + self._values.pack(*values)
+        return self._whole.pack(*values)
 
     def decode(self, data, topic):
         """Return the values of a message, checked (see decode_with_stamp)."""
@@ -421,21 +461,22 @@ class ArrayCodec:
         names, so it reads a stamped array's values too.
         """
         stamp = None
-        if len(data) == self._length and data[:self._data_offset] == self._head:
-            values = self._values.unpack_from(data, self._data_offset)
+        values = self._whole.unpack(data) if len(data) == self._length else None
+        if values is not None and values[0] == self._head:
             if self.stamped:
-                seconds, values = values[0], values[1:]
+                seconds, values = values[1], values[2:]
                 try:
                     stamp = round(seconds * 1e9)
                 except (ValueError, OverflowError):  # not finite
                     stamp = -1
                 if stamp < 0 or stamp / 1e9 != seconds:
                     _array_stamp(seconds, topic)  # raises, with the reason
+            else:
+                values = values[1:]
             finite = all(map(isfinite, values))
             values = np.array(values)
             if finite:
-                return stamp, (values.reshape(len(self.rows), len(self.columns))
-                               if len(self.rows) > 1 else values)
+                return stamp, values if self._shape is None else values.reshape(self._shape)
         else:
             offset, values = self._parse(data, topic)
             if self.stamped:

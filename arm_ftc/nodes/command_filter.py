@@ -19,6 +19,8 @@ from arm_ftc.messages import codecs, MessageError
 from arm_ftc.nodes.common import GraphNode, run_node
 from std_msgs.msg import Float64MultiArray
 
+AWAIT_INPUT = f'{topics.FILTER_INPUT.name} ({topics.FILTER_INPUT.publisher})'
+
 
 class CommandFilterNode(GraphNode):
     """The command filter (15): answers each alpha1 with its next state and the step's output."""
@@ -35,28 +37,32 @@ class CommandFilterNode(GraphNode):
                           table[topics.FILTER_STATE])
         self.output_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT),
                            table[topics.FILTER_OUTPUT])
+        # bound once: the step path runs thousands of times a second
+        self._send_state, self._encode_state = self.state_out[0].publish, self.state_out[1].encode
+        self._send_output, self._encode_output = (self.output_out[0].publish,
+                                                  self.output_out[1].encode)
         self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
-        self.wait_for(f'{topics.FILTER_INPUT.name} (controller)')
+        self.wait_for(AWAIT_INPUT)
 
     def sim_time_ns(self):
         """Return None when free-running: the filter cannot tell which steps its inputs are of."""
         return super().sim_time_ns() if self.config['lockstep'] else None
 
     def _on_input(self, msg):
+        answered = self.steps_answered
         try:
             stamp, alpha1 = self.input_codec.decode_with_stamp(msg, topics.FILTER_INPUT.name)
-            if self.lockstep:
+            if self.lockstep and (stamp != answered * self.period_ns or self._done):
                 self.check_step(topics.FILTER_INPUT, stamp,
-                                self.steps_answered if not self.done else None, alpha1)
+                                answered if not self._done else None, alpha1)
         except MessageError as error:
             self.reject(error, topics.FILTER_INPUT)
             return
-        output = self.filter.step(alpha1)
+        x2c, x2c_dot = self.filter.step(alpha1)
         # Both answers carry the stamp of the alpha1 they answer: they are step k's in the bag.
-        for (publisher, codec), rows in ((self.state_out, self.filter.state),
-                                         (self.output_out, output)):
-            publisher.publish(codec.encode(*rows, stamp_ns=stamp))
-        self.answered(f'{topics.FILTER_INPUT.name} (controller)')
+        self._send_state(self._encode_state(*self.filter.state, stamp_ns=stamp))
+        self._send_output(self._encode_output(x2c, x2c_dot, stamp_ns=stamp))
+        self.answered(AWAIT_INPUT)
 
 
 def main(args=None):

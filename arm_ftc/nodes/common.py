@@ -357,12 +357,13 @@ class GraphNode(Node):
         Called whenever an awaited input arrived; it restarts the lockstep watchdog.
         """
         now = time.monotonic()
-        if self.expecting is None:
-            self._watchdog = self.wall_timer(0.1, self._check_waiting)
-        else:
-            self._heard_any = True
-            if self.started_at is None:
-                self.started_at = now
+        if not self._heard_any:  # once the run is under way, the step path skips this
+            if self.expecting is None:
+                self._watchdog = self.wall_timer(0.1, self._check_waiting)
+            else:
+                self._heard_any = True
+                if self.started_at is None:
+                    self.started_at = now
         self.expecting = expecting
         self._since = now
 

@@ -55,6 +55,13 @@ class ControllerNode(GraphNode):
             (self.graph_publisher(Float64MultiArray, topic), table[topic])
             for topic in (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES,
                           topics.CONTROLLER_STATE))
+        # bound once, per output: its publish and its codec's encode
+        self._tau_out, self._alpha1_out, self._estimate_out, self._state_out = (
+            (publisher.publish, codec.encode) for publisher, codec in (
+                self.tau_out, self.alpha1_out, self.estimate_out, self.state_out))
+        self._decode_joint_states = self.joint_codec.decode
+        self._virtual_control, self._output_from = (self.controller.virtual_control,
+                                                    self.output_map.output_from)
         self.graph_subscription(JointState, topics.JOINT_STATES, self._on_joint_states)
         self.graph_subscription(JointState, topics.DESIRED_JOINT_STATES, self._on_desired)
         self.graph_subscription(Float64MultiArray, topics.FILTER_STATE, self._on_filter_state)
@@ -85,18 +92,19 @@ class ControllerNode(GraphNode):
 
     def _on_joint_states(self, msg):
         try:
-            stamp, q, qd, _ = self.joint_codec.decode(msg, topics.JOINT_STATES.name)
+            stamp, q, qd, _ = self._decode_joint_states(msg, topics.JOINT_STATES.name)
             if self.lockstep:
                 # the step under way's, unless it has one (held, or in its torque's making)
                 free = (self.measured is None and self.pending is None
                         and self.steps_answered < self.steps)
-                self.check_step(topics.JOINT_STATES, stamp,
-                                self.steps_answered if free else None, q)
+                if not free or stamp != self.steps_answered * self.period_ns:
+                    self.check_step(topics.JOINT_STATES, stamp,
+                                    self.steps_answered if free else None, q)
         except MessageError as error:
             self.reject(error, topics.JOINT_STATES)
             return
         self.states_received += 1
-        if self.measured is not None and not self.slow_said and not self.config['lockstep']:
+        if self.measured is not None and not self.slow_said and not self.lockstep:
             self.slow_said = True
             self.get_logger().warning(
                 'cannot keep up with the plant at real_time_factor '
@@ -108,17 +116,23 @@ class ControllerNode(GraphNode):
 
     def _on_desired(self, msg):
         try:
-            stamp, xd, xd_dot, _ = self.joint_codec.decode(msg, topics.DESIRED_JOINT_STATES.name)
+            stamp, xd, xd_dot, _ = self._decode_joint_states(
+                msg, topics.DESIRED_JOINT_STATES.name)
             if self.lockstep:
-                self.check_step(topics.DESIRED_JOINT_STATES, stamp,
-                                self.desired_step if self.desired_step < self.steps else None,
-                                xd)
-                self.desired_step += 1
+                step = self.desired_step
+                if step >= self.steps or stamp != step * self.period_ns:
+                    self.check_step(topics.DESIRED_JOINT_STATES, stamp,
+                                    step if step < self.steps else None, xd)
+                self.desired_step = step + 1
         except MessageError as error:
             self.reject(error, topics.DESIRED_JOINT_STATES)
             return
         self.desired.append((stamp, xd, xd_dot))
-        self._try_virtual_control()
+        if self.pending is None:
+            if self.measured is None:
+                self.wait_for(_MEASURED)  # as _try_virtual_control says it, in short
+            else:
+                self._try_virtual_control()
 
     def _try_virtual_control(self):
         """Start the step if both inputs of one stamp are here; else say what is awaited."""
@@ -137,7 +151,7 @@ class ControllerNode(GraphNode):
         self.measured = None
         self.step_stamp = stamp
         theta_hat, xi1 = self.controller.theta_hat, self.controller.xi1
-        alpha1 = self.controller.virtual_control(q, xd, xd_dot)
+        alpha1 = self._virtual_control(q, xd, xd_dot)
         self.pending = (stamp, q, qd, alpha1, theta_hat, xi1)
         if self.filter_states:
             self._torque()
@@ -146,13 +160,14 @@ class ControllerNode(GraphNode):
 
     def _on_filter_state(self, msg):
         try:
-            stamp, (phi1, phi2) = self.filter_state_codec.decode_with_stamp(
+            stamp, state = self.filter_state_codec.decode_with_stamp(
                 msg, topics.FILTER_STATE.name)
             if self.lockstep:
-                self.check_step(topics.FILTER_STATE, stamp,
-                                self.filter_step if self.filter_step < self.steps else None,
-                                (phi1, phi2))
-                self.filter_step += 1
+                step = self.filter_step
+                if step >= self.steps or stamp != step * self.period_ns:
+                    self.check_step(topics.FILTER_STATE, stamp,
+                                    step if step < self.steps else None, state)
+                self.filter_step = step + 1
         except MessageError as error:
             self.reject(error, topics.FILTER_STATE)
             return
@@ -163,23 +178,26 @@ class ControllerNode(GraphNode):
             self.stop('controller: a command filter state arrived two steps ahead of the step '
                       'it is for')
             return
-        self.filter_states.append((phi1, phi2))
+        self.filter_states.append(state)  # (phi1, phi2): the rows of the decoded array
         if self.pending is not None:
             self._torque()
 
     def _torque(self):
         stamp, q, qd, alpha1, theta_hat, xi1 = self.pending
         self.pending = None
-        x2c, x2c_dot = self.output_map.output_from(self.filter_states.popleft(), alpha1,
-                                                   self.held_alpha1)
+        x2c, x2c_dot = self._output_from(self.filter_states.popleft(), alpha1, self.held_alpha1)
         self.held_alpha1 = alpha1
         c = self.controller
         tau = c.step(q, qd, alpha1, x2c, x2c_dot)
         # tau first: the plant waits for it, while alpha1 is needed only at the next step
-        for (publisher, codec), rows in ((self.tau_out, (tau,)), (self.alpha1_out, (alpha1,)),
-                                         (self.estimate_out, (theta_hat,)),
-                                         (self.state_out, (c.x1_tilde, c.v1, c.v2, xi1))):
-            publisher.publish(codec.encode(*rows, stamp_ns=stamp))
+        send, encode = self._tau_out
+        send(encode(tau, stamp_ns=stamp))
+        send, encode = self._alpha1_out
+        send(encode(alpha1, stamp_ns=stamp))
+        send, encode = self._estimate_out
+        send(encode(theta_hat, stamp_ns=stamp))
+        send, encode = self._state_out
+        send(encode(c.x1_tilde, c.v1, c.v2, xi1, stamp_ns=stamp))
         self.steps_answered += 1
         if self.debug:
             self.get_logger().debug(f'step {stamp // self.period_ns} of {self.steps} answered '
@@ -187,7 +205,7 @@ class ControllerNode(GraphNode):
                                     f'of stamp {stamp} ns matched): tau {tau.tolist()}')
         if self.steps_answered >= self.steps:
             self.wait_for(AWAIT_FILTER)  # its answer to the last alpha1: then done
-        elif self.step_stamp == self.last_stamp and not self.config['lockstep']:
+        elif self.step_stamp == self.last_stamp and not self.lockstep:
             self.done = True  # free-running, the steps skipped before the last are not made up
         else:
             self._try_virtual_control()

@@ -42,7 +42,7 @@ class InProcessBus:
         self.publishers = Counter()  # resolved topic name -> graph publishers on it
         self.readers = defaultdict(set)  # resolved topic name -> names of the nodes reading it
         self.clocks = Counter()  # resolved topic name -> ROS clocks it sets (use_sim_time)
-        self._armed = self._delivering = False
+        self._quiet = True  # neither armed nor delivering: a send arms the timer
         # A steady clock of its own: the EventsExecutor evaluates the timers of one clock
         # together, and sharing one with the free-running plant's ticks delayed the deliveries
         # behind them (the controller then skipped most steps).
@@ -62,15 +62,18 @@ class InProcessBus:
         the subscribers there are.
         """
         callbacks = tuple(self.subscribers[name])
-        queue = self.queue
+        append = self.queue.append
 
         def send(data):
             for callback in callbacks:
-                queue.append((callback, data))
-            if not (self._armed or self._delivering):
-                self._armed = True
-                self._timer.reset()
+                append((callback, data))
+            if self._quiet:
+                self._arm()
         return send
+
+    def _arm(self):
+        self._quiet = False
+        self._timer.reset()
 
     def deliver_all(self):
         """
@@ -83,20 +86,19 @@ class InProcessBus:
 
     def _deliver(self):
         self._timer.cancel()
-        self._armed = False
-        self._delivering = True
+        self._quiet = False  # delivering: what the callbacks send is queued behind
         queue = self.queue
+        popleft = queue.popleft
         try:
             for _ in range(BATCH):
                 if not queue:
                     break
-                callback, data = queue.popleft()
+                callback, data = popleft()
                 callback(data)
         finally:
-            self._delivering = False
+            self._quiet = True
         if queue:
-            self._armed = True
-            self._timer.reset()
+            self._arm()
 
 
 def connect(nodes):

@@ -71,6 +71,11 @@ class PlantNode(GraphNode):
         self.latest_torque = np.zeros(cfg.model.n)
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
+        # bound once: the step path runs thousands of times a second
+        self._send_clock, self._send_state = (self.clock_publisher.publish,
+                                              self.state_publisher.publish)
+        self._encode_state = self.joint_codec.encode
+        self._decode_command = self.command_codec.decode_with_stamp
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
         # robot_description is served from start-up, as robot_state_publisher serves it: DDS
         # keeps it (transient local) for every reader, the recorder and rviz alike. Step 0 hands
@@ -224,15 +229,15 @@ class PlantNode(GraphNode):
 
     def _publish_state(self):
         ns = self.step_index * self.period_ns
-        self.clock_publisher.publish(clock_message(ns))
+        self._send_clock(clock_message(ns))
         plant = self.plant
         if self._whole_state is None:
-            message = self.joint_codec.encode(ns, plant.q, plant.qd, plant.effort)
+            message = self._encode_state(ns, plant.q, plant.qd, plant.effort)
         else:
             q, qd = self._whole_state(plant.q, plant.qd)
-            message = self.joint_codec.encode(
+            message = self._encode_state(
                 ns, q, qd, np.concatenate([plant.effort, self._no_effort]))
-        self.state_publisher.publish(message)
+        self._send_state(message)
 
     def progress(self):
         return self.step_index
@@ -245,10 +250,11 @@ class PlantNode(GraphNode):
         if self.halted:
             return
         try:
-            stamp, torque = self.command_codec.decode_with_stamp(msg, topics.EFFORT_COMMANDS.name)
-            if self.lockstep:
+            stamp, torque = self._decode_command(msg, topics.EFFORT_COMMANDS.name)
+            if self.lockstep and (stamp != self.step_index * self.period_ns
+                                  or not self.started or self._done):
                 self.check_step(topics.EFFORT_COMMANDS, stamp,
-                                self.step_index if self.started and not self.done else None,
+                                self.step_index if self.started and not self._done else None,
                                 torque, first=not self.started, unstarted=not self.started)
         except MessageError as error:
             self.reject(error, topics.EFFORT_COMMANDS)
@@ -269,15 +275,16 @@ class PlantNode(GraphNode):
 
     def _advance(self, torque):
         k = self.step_index
-        psi, reason = self.plant.guarded_step(
+        plant = self.plant
+        psi, reason = plant.guarded_step(
             k, torque, k * self.period_ns / 1e9, (k + 1) * self.period_ns / 1e9,
             torque_bound=self.torque_bound, state_bound=self.state_bound)
         if psi is not None:
-            self.step_index += 1
+            self.step_index = k + 1
             self._last_progress = time.monotonic()
             if self.debug:
                 self.get_logger().debug(f'step {k} of {self.steps} made, tau {torque.tolist()}')
-            if self.plant.effort_limit is not None and self.plant.saturated.any():
+            if plant.effort_limit is not None and plant.saturated.any():
                 self.saturated_steps += 1
                 joints = ', '.join(
                     n for n, s in zip(self.plant.model.joint_names, self.plant.saturated) if s)

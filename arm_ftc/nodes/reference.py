@@ -15,6 +15,8 @@ from arm_ftc.nodes.common import GraphNode, run_node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+AWAIT_CLOCK = f'{topics.CLOCK.name} ({topics.CLOCK.publisher})'
+
 
 class ReferenceNode(GraphNode):
     """The reference trajectory: answers /clock at t_k with xd, xd' of step k+1."""
@@ -27,29 +29,32 @@ class ReferenceNode(GraphNode):
         self.reference = make_reference(self.config)
         self.codec = JointStateCodec(self.config.model.joint_names)
         self.publisher = self.graph_publisher(JointState, topics.DESIRED_JOINT_STATES)
+        # bound once: the step path runs thousands of times a second
+        self._evaluate, self._encode = self.reference.evaluate, self.codec.encode
+        self._send = self.publisher.publish
         self.graph_subscription(Clock, topics.CLOCK, self._on_clock)
-        self.wait_for(f'{topics.CLOCK.name} (plant)')
+        self.wait_for(AWAIT_CLOCK)
 
     def _on_clock(self, msg):
+        answered = self.steps_answered
         try:
             ns = decode_clock(msg, topics.CLOCK.name)
-            if self.lockstep:
-                self.check_step(topics.CLOCK, ns,
-                                self.steps_answered if not self.done else None)
+            if self.lockstep and (ns != answered * self.period_ns or self._done):
+                self.check_step(topics.CLOCK, ns, answered if not self._done else None)
         except MessageError as error:
             self.reject(error, topics.CLOCK)
             return
-        if self.steps_answered == 0:
+        if answered == 0:
             self._publish(ns)
-        if self.steps_answered + 1 < self.steps:
+        if answered + 1 < self.steps:
             self._publish(ns + self.period_ns)
-        self.answered(f'{topics.CLOCK.name} (plant)')
+        self.answered(AWAIT_CLOCK)
 
     def _publish(self, ns):
         # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the
         # bit.
-        position, velocity = self.reference.evaluate(ns / 1e9)
-        self.publisher.publish(self.codec.encode(ns, position, velocity))
+        position, velocity = self._evaluate(ns / 1e9)
+        self._send(self._encode(ns, position, velocity))
 
 
 def main(args=None):
