@@ -292,8 +292,12 @@ class JointStateCodec:
         layout = self._layouts[len(data)]
         return layout.positions_of(layout.whole.unpack(data))
 
-    def decode(self, data, topic):
-        """Return (stamp_ns, position, velocity, effort or None), checked."""
+    def decode(self, data, topic, want_effort=True):
+        """
+        Return (stamp_ns, position, velocity, effort or None), checked.
+
+        want_effort=False: the caller reads no effort, which is then None (not converted).
+        """
         try:
             layout = self._layouts.get(len(data))
             if layout is not None:
@@ -303,9 +307,10 @@ class JointStateCodec:
                     stamp = values[1] * 1_000_000_000 + values[2]
                     numbers = layout.numbers_of
                     position, velocity = numbers[0](values), numbers[1](values)
-                    if not all(map(isfinite, position + velocity)):
+                    if not isfinite(sum(position) + sum(velocity)):  # a sum overflows too
                         self._check_finite(topic, np.array(position), np.array(velocity))
-                    effort = np.array(numbers[2](values)) if layout.with_effort else None
+                    effort = (np.array(numbers[2](values))
+                              if want_effort and layout.with_effort else None)
                     return stamp, np.array(position), np.array(velocity), effort
             stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
             names, offset = _read_names(data)
@@ -327,7 +332,7 @@ class JointStateCodec:
                 raise MessageError(f'{topic}: {field} has {len(values)} values, expected {self.n}')
         self._check_finite(topic, position, velocity)
         return (stamp, position.copy(), velocity.copy(),
-                effort.copy() if len(effort) == self.n else None)
+                effort.copy() if len(effort) == self.n and want_effort else None)
 
     def stamp_of(self, data, with_effort):
         """
@@ -473,7 +478,8 @@ class ArrayCodec:
                     _array_stamp(seconds, topic)  # raises, with the reason
             else:
                 values = values[1:]
-            finite = all(map(isfinite, values))
+            # a sum of finite values overflows only near the largest double: then looked at
+            finite = isfinite(sum(values)) or all(map(isfinite, values))
             values = np.array(values)
             if finite:
                 return stamp, values if self._shape is None else values.reshape(self._shape)

@@ -38,9 +38,8 @@ class CommandFilterNode(GraphNode):
         self.output_out = (self.graph_publisher(Float64MultiArray, topics.FILTER_OUTPUT),
                            table[topics.FILTER_OUTPUT])
         # bound once: the step path runs thousands of times a second
-        self._send_state, self._encode_state = self.state_out[0].publish, self.state_out[1].encode
-        self._send_output, self._encode_output = (self.output_out[0].publish,
-                                                  self.output_out[1].encode)
+        self._encode_state, self._encode_output = (self.state_out[1].encode,
+                                                   self.output_out[1].encode)
         self.graph_subscription(Float64MultiArray, topics.FILTER_INPUT, self._on_input)
         self.wait_for(AWAIT_INPUT)
 
@@ -60,8 +59,8 @@ class CommandFilterNode(GraphNode):
             return
         x2c, x2c_dot = self.filter.step(alpha1)
         # Both answers carry the stamp of the alpha1 they answer: they are step k's in the bag.
-        self._send_state(self._encode_state(*self.filter.state, stamp_ns=stamp))
-        self._send_output(self._encode_output(x2c, x2c_dot, stamp_ns=stamp))
+        self.state_out[0].send(self._encode_state(*self.filter.state, stamp_ns=stamp))
+        self.output_out[0].send(self._encode_output(x2c, x2c_dot, stamp_ns=stamp))
         self.answered(AWAIT_INPUT)
 
 

@@ -246,6 +246,7 @@ class GraphNode(Node):
         """Send nothing more, to DDS or in-process readers: a stuck callback may still publish."""
         for publisher in self.graph_publishers:
             publisher.sends = ()
+            publisher.send = publisher.publish
 
     def answered(self, expecting):
         """Count one answered step; then wait for `expecting`, or finish after the last step."""
@@ -586,7 +587,10 @@ class GraphPublisher:
     The publisher of one graph topic: each message's CDR bytes to DDS and to in-process readers.
 
     The first message waits until the DDS readers the graph expects have matched; from then on
-    every message goes to the same fixed list of receivers (`sends`).
+    every message goes to the same fixed list of receivers (`sends`). The nodes send each
+    message with `send`: `publish`, or, once the first message fixed the receivers to a single
+    in-process one (in_process.connect: the bus, which hands the recorder its copy), that
+    receiver itself, so a step's messages pay no call of their own here.
     """
 
     def __init__(self, node, publisher, topic):
@@ -596,6 +600,7 @@ class GraphPublisher:
         self.taps = []
         self.dds = True  # False once in_process.connect carries the messages: no DDS publish
         self.sends = None  # the receivers of every message, fixed by the first publish
+        self.send = self.publish
 
     @property
     def matched(self):
@@ -626,6 +631,8 @@ class GraphPublisher:
                 return
             sends = self.sends = (((raw_publisher(self.publisher),) if self.dds else ())
                                   + tuple(self.taps))
+            if len(sends) == 1 and not self.dds:
+                self.send = sends[0]
         try:
             for send in sends:
                 send(data)

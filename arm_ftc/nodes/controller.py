@@ -55,9 +55,9 @@ class ControllerNode(GraphNode):
             (self.graph_publisher(Float64MultiArray, topic), table[topic])
             for topic in (topics.EFFORT_COMMANDS, topics.FILTER_INPUT, topics.PARAMETER_ESTIMATES,
                           topics.CONTROLLER_STATE))
-        # bound once, per output: its publish and its codec's encode
+        # bound once, per output: its publisher and its codec's encode
         self._tau_out, self._alpha1_out, self._estimate_out, self._state_out = (
-            (publisher.publish, codec.encode) for publisher, codec in (
+            (publisher, codec.encode) for publisher, codec in (
                 self.tau_out, self.alpha1_out, self.estimate_out, self.state_out))
         self._decode_joint_states = self.joint_codec.decode
         self._virtual_control, self._output_from = (self.controller.virtual_control,
@@ -92,7 +92,8 @@ class ControllerNode(GraphNode):
 
     def _on_joint_states(self, msg):
         try:
-            stamp, q, qd, _ = self._decode_joint_states(msg, topics.JOINT_STATES.name)
+            stamp, q, qd, _ = self._decode_joint_states(msg, topics.JOINT_STATES.name,
+                                                        want_effort=False)
             if self.lockstep:
                 # the step under way's, unless it has one (held, or in its torque's making)
                 free = (self.measured is None and self.pending is None
@@ -178,7 +179,7 @@ class ControllerNode(GraphNode):
             self.stop('controller: a command filter state arrived two steps ahead of the step '
                       'it is for')
             return
-        self.filter_states.append(state)  # (phi1, phi2): the rows of the decoded array
+        self.filter_states.append((state[0], state[1]))  # (phi1, phi2)
         if self.pending is not None:
             self._torque()
 
@@ -190,14 +191,14 @@ class ControllerNode(GraphNode):
         c = self.controller
         tau = c.step(q, qd, alpha1, x2c, x2c_dot)
         # tau first: the plant waits for it, while alpha1 is needed only at the next step
-        send, encode = self._tau_out
-        send(encode(tau, stamp_ns=stamp))
-        send, encode = self._alpha1_out
-        send(encode(alpha1, stamp_ns=stamp))
-        send, encode = self._estimate_out
-        send(encode(theta_hat, stamp_ns=stamp))
-        send, encode = self._state_out
-        send(encode(c.x1_tilde, c.v1, c.v2, xi1, stamp_ns=stamp))
+        publisher, encode = self._tau_out
+        publisher.send(encode(tau, stamp_ns=stamp))
+        publisher, encode = self._alpha1_out
+        publisher.send(encode(alpha1, stamp_ns=stamp))
+        publisher, encode = self._estimate_out
+        publisher.send(encode(theta_hat, stamp_ns=stamp))
+        publisher, encode = self._state_out
+        publisher.send(encode(c.x1_tilde, c.v1, c.v2, xi1, stamp_ns=stamp))
         self.steps_answered += 1
         if self.debug:
             self.get_logger().debug(f'step {stamp // self.period_ns} of {self.steps} answered '
@@ -207,6 +208,8 @@ class ControllerNode(GraphNode):
             self.wait_for(AWAIT_FILTER)  # its answer to the last alpha1: then done
         elif self.step_stamp == self.last_stamp and not self.lockstep:
             self.done = True  # free-running, the steps skipped before the last are not made up
+        elif self.measured is None:  # as _try_virtual_control says it (lockstep: always)
+            self.wait_for(AWAIT_INPUTS[False, bool(self.desired)])
         else:
             self._try_virtual_control()
 

@@ -54,17 +54,19 @@ class InProcessBus:
         """Return (publishers, subscribers) on a resolved topic name, for the plant's check."""
         return self.publishers[name], len(self.subscribers.get(name, ())) - self.clocks[name]
 
-    def sender(self, name):
+    def sender(self, name, taps=()):
         """
         Return the function a publisher of `name` calls with each message's bytes.
 
-        It queues one delivery per subscriber. Call this once every node is connected: it binds
-        the subscribers there are.
+        It hands the bytes to `taps` (the recorder's intake), then queues one delivery per
+        subscriber. Call this once every node is connected: it binds the subscribers there are.
         """
-        callbacks = tuple(self.subscribers[name])
+        callbacks, taps = tuple(self.subscribers[name]), tuple(taps)
         append = self.queue.append
 
         def send(data):
+            for tap in taps:
+                tap(data)
             for callback in callbacks:
                 append((callback, data))
             if self._quiet:
@@ -129,7 +131,9 @@ def connect(nodes):
     for node in nodes:
         node.bus = bus
         for publisher in node.graph_publishers:
-            if publisher.publisher.topic_name in bus.subscribers:  # not the recorder-only topics
-                publisher.taps.append(bus.sender(publisher.publisher.topic_name))
+            name = publisher.publisher.topic_name
+            if name in bus.subscribers:  # not the recorder-only topics
+                # one receiver, which hands the recorder its copy first (GraphPublisher.send)
+                publisher.taps[:] = [bus.sender(name, publisher.taps)]
             publisher.dds = False
     return bus

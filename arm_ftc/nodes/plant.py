@@ -72,8 +72,6 @@ class PlantNode(GraphNode):
         self.clock_publisher = self.graph_publisher(Clock, topics.CLOCK)
         self.state_publisher = self.graph_publisher(JointState, topics.JOINT_STATES)
         # bound once: the step path runs thousands of times a second
-        self._send_clock, self._send_state = (self.clock_publisher.publish,
-                                              self.state_publisher.publish)
         self._encode_state = self.joint_codec.encode
         self._decode_command = self.command_codec.decode_with_stamp
         self.graph_subscription(Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command)
@@ -229,7 +227,7 @@ class PlantNode(GraphNode):
 
     def _publish_state(self):
         ns = self.step_index * self.period_ns
-        self._send_clock(clock_message(ns))
+        self.clock_publisher.send(clock_message(ns))
         plant = self.plant
         if self._whole_state is None:
             message = self._encode_state(ns, plant.q, plant.qd, plant.effort)
@@ -237,7 +235,7 @@ class PlantNode(GraphNode):
             q, qd = self._whole_state(plant.q, plant.qd)
             message = self._encode_state(
                 ns, q, qd, np.concatenate([plant.effort, self._no_effort]))
-        self._send_state(message)
+        self.state_publisher.send(message)
 
     def progress(self):
         return self.step_index

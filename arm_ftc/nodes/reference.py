@@ -31,7 +31,6 @@ class ReferenceNode(GraphNode):
         self.publisher = self.graph_publisher(JointState, topics.DESIRED_JOINT_STATES)
         # bound once: the step path runs thousands of times a second
         self._evaluate, self._encode = self.reference.evaluate, self.codec.encode
-        self._send = self.publisher.publish
         self.graph_subscription(Clock, topics.CLOCK, self._on_clock)
         self.wait_for(AWAIT_CLOCK)
 
@@ -54,7 +53,7 @@ class ReferenceNode(GraphNode):
         # Integer nanoseconds to seconds exactly as the closed loop does it, so both agree to the
         # bit.
         position, velocity = self._evaluate(ns / 1e9)
-        self._send(self._encode(ns, position, velocity))
+        self.publisher.send(self._encode(ns, position, velocity))
 
 
 def main(args=None):
