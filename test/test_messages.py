@@ -1,6 +1,8 @@
 """The graph's CDR codecs: the fast paths agree with the generic encoder and reject bad input."""
+from arm_ftc import messages
 from arm_ftc.messages import (
     ArrayCodec,
+    clock_message,
     float64_multi_array_bytes,
     joint_state_bytes,
     JointStateCodec,
@@ -87,3 +89,79 @@ def test_array_codec_rows_and_checks():
         [7.0, 8.0], [])), 'tau').tolist() == [7.0, 8.0]
     with pytest.raises(Exception):
         single.encode(np.array([1.0, 2.0, 3.0]))  # a wrong width never leaves as a message
+    # rows of another kind pack the same bytes as arrays; wrong widths never pass
+    assert codec.encode(np.array([[1.0, 2.0], [3.0, 4.0]])) == data == codec.encode(
+        [1.0, 2.0], (3, 4))
+    with pytest.raises(ValueError, match='3 values for x2c then x2c_dot'):
+        codec.encode(np.array([1.0, 2.0]), np.array([3.0]))
+    joints = JointStateCodec(JOINTS)
+    with pytest.raises(ValueError, match='3 values for 2 joints'):
+        joints.encode(0, np.array([1.0, 2.0, 3.0]), np.array([3.0]))
+
+
+
+def _same_but_padding(ours, rclpys, marked):
+    """
+    Tell whether our CDR is rclpy's but for its alignment padding, which we zero-fill.
+
+    rclpy leaves the padding bytes as they were in memory and pads the end to 8 bytes; `marked`
+    is our message with its padding written as 0xff (the positions to compare as zeros).
+    """
+    padding = [a != b for a, b in zip(ours, marked)]
+    return (len(ours) == len(marked) and 0 <= len(rclpys) - len(ours) < 8
+            and all(a == 0 if pad else a == b for a, b, pad in zip(ours, rclpys, padding)))
+
+
+def _marked(monkeypatch, build, *args):
+    """Return build(*args) with the generic encoder's padding written as 0xff."""
+    with monkeypatch.context() as patch:
+        patch.setattr(messages, '_pad', lambda out, size: out.extend(
+            b'\xff' * (-(len(out) - messages._BODY) % size)))
+        return bytes(build(*args))
+
+
+@pytest.mark.parametrize('effort, state_names', [
+    (None, None), ([0.25, -0.5], None), ([0.25, -0.5, float('nan')], JOINTS + ['mimic'])])
+def test_joint_state_bytes_are_rclpys(effort, state_names, monkeypatch):
+    """The codec writes what rclpy serialises (and deserialises back), padding zero-filled."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    codec = JointStateCodec(JOINTS, state_names)
+    position, velocity = np.arange(1.0, codec.width + 1), -np.arange(codec.width) / 4
+    data = codec.encode(12_345_678_901, position, velocity,
+                        None if effort is None else np.array(effort))
+    message = JointState(name=codec.names, position=position.tolist(),
+                         velocity=velocity.tolist(), effort=effort or [])
+    message.header.stamp.sec, message.header.stamp.nanosec = 12, 345_678_901
+    marked = _marked(monkeypatch, joint_state_bytes, 12_345_678_901, codec.names, position,
+                     velocity, effort or [])
+    assert _same_but_padding(data, serialize_message(message), marked)
+    back = deserialize_message(data, JointState)
+    assert (back.name, back.header.stamp.sec, back.header.stamp.nanosec) == (
+        codec.names, 12, 345_678_901)
+    assert list(back.position) == position.tolist() and list(back.velocity) == velocity.tolist()
+    np.testing.assert_array_equal(back.effort, effort or [])
+
+
+@pytest.mark.parametrize('rows, stamped', [(['tau'], True), (['x2c', 'x2c_dot'], True),
+                                           (['x1_tilde', 'v1', 'v2', 'xi1'], False)])
+def test_array_and_clock_bytes_are_rclpys(rows, stamped, monkeypatch):
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+    codec = ArrayCodec(rows, JOINTS, stamped)
+    values = np.arange(len(rows) * len(JOINTS), dtype=float).reshape(len(rows), -1) - 1.5
+    data = codec.encode(*values, stamp_ns=5_000_000 if stamped else None)
+    dims = [(','.join(JOINTS), 2, 2)]
+    if len(rows) > 1:
+        dims.insert(0, (','.join(rows), len(rows), values.size))
+    numbers = [0.005] * stamped + values.ravel().tolist()
+    message = Float64MultiArray(data=numbers, layout=MultiArrayLayout(
+        dim=[MultiArrayDimension(label=a, size=b, stride=c) for a, b, c in dims],
+        data_offset=int(stamped)))
+    marked = _marked(monkeypatch, float64_multi_array_bytes, numbers, dims, int(stamped))
+    assert _same_but_padding(data, serialize_message(message), marked)
+    assert codec.decode_with_stamp(data, 't')[0] == (5_000_000 if stamped else None)
+    clock = Clock()
+    clock.clock.sec, clock.clock.nanosec = 3, 7
+    assert clock_message(3_000_000_007) == serialize_message(clock)
