@@ -21,6 +21,7 @@ asks, reads the same values as from an unstamped array. Free-running (lockstep: 
 carry no stamp, so that a ros2_control forward command controller reads them as they are.
 """
 import dataclasses
+from functools import partial
 from math import isfinite
 from operator import itemgetter
 import struct
@@ -187,7 +188,7 @@ class _Layout(NamedTuple):
     fixed: tuple          # the fixed segments but the encapsulation header, as in a message
     fixed_of: object      # values of `whole` -> the fixed segments but the first
     numbers_of: tuple     # values of `whole` -> position, velocity (, effort), one getter each
-    positions_of: object  # values of `whole` -> the position of every state name
+    positions_of: object  # a message -> the position of every state name
 
 
 class JointStateCodec:
@@ -247,7 +248,7 @@ class JointStateCodec:
                 sequences == 3, segments[0], whole, tuple(segments[1:]),
                 itemgetter(*segment_at[1:]),
                 tuple(itemgetter(slice(at, at + self.n)) for at in number_at),
-                itemgetter(slice(number_at[0], number_at[0] + self.width)))
+                partial(struct.Struct(f'<{self.width}d').unpack_from, offset=numbers[0].start))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
         # encode's packs and segments, bound once
         plain, full = self._by_effort[False], self._by_effort[True]
@@ -289,8 +290,7 @@ class JointStateCodec:
 
     def positions(self, data):
         """Return the position of every state name in a message of the codec's own layout."""
-        layout = self._layouts[len(data)]
-        return layout.positions_of(layout.whole.unpack(data))
+        return self._layouts[len(data)].positions_of(data)
 
     def decode(self, data, topic, want_effort=True):
         """
@@ -362,8 +362,8 @@ class TransformCodec:
     tf2_msgs/msg/TFMessage bytes for fixed (parent, child) frame pairs: `encode` fills them in.
 
     Each TransformStamped is the header (stamp, frame_id = parent), child_frame_id, then the
-    translation and rotation (x y z, qx qy qz qw): one struct packs the fixed segments, the
-    stamps and the numbers, as JointStateCodec does.
+    translation and rotation (x y z, qx qy qz qw): the message is its fixed segments joined with
+    the stamp and each pair's 56 bytes of numbers, taken from the values' bytes as they are.
     """
 
     def __init__(self, frames):
@@ -373,33 +373,34 @@ class TransformCodec:
         holes = []
         for parent, child in self.frames:
             _pad(out, 4)
-            holes.append((len(out), 'iI'))
+            holes.append((len(out), 8))  # the stamp
             out += bytes(8)
             _put_string(out, parent)
             _put_string(out, child)
             _pad(out, 8)
-            holes.append((len(out), '7d'))
+            holes.append((len(out), 56))  # the numbers
             out += bytes(56)
-        fields, at, self._segments = '<', 0, []
-        for offset, kind in holes:
-            self._segments.append(bytes(out[at:offset]))
-            fields += f'{offset - at}s{kind}'
-            at = offset + struct.calcsize('<' + kind)
-        self._segments.append(bytes(out[at:]))
-        fields += f'{len(out) - at}s'
-        self._whole = struct.Struct(fields)
+        at, segments = 0, []
+        for offset, size in holes:
+            segments.append(bytes(out[at:offset]))
+            at = offset + size
+        self._pairs = [(segments[2 * k], segments[2 * k + 1], slice(56 * k, 56 * k + 56))
+                       for k in range(len(self.frames))]
+        self._last = bytes(out[at:])
 
     def encode(self, ns, values):
         """Return the message at stamp `ns` of the (m, 7) `values`, one row per frame pair."""
-        sec, nsec = divmod(ns, 1_000_000_000)
-        rows = values.tolist() if isinstance(values, np.ndarray) else list(values)
-        if len(rows) != len(self.frames):
-            raise ValueError(f'{len(rows)} transforms for {len(self.frames)} frame pairs')
-        segments, packed = self._segments, []
-        for k, row in enumerate(rows):
-            packed += (segments[2 * k], sec, nsec, segments[2 * k + 1], *row)
-        packed.append(segments[-1])
-        return self._whole.pack(*packed)
+        stamp = _STAMP.pack(*divmod(ns, 1_000_000_000))
+        numbers = np.asarray(values, dtype='<f8')
+        if numbers.shape != (len(self.frames), 7):
+            raise ValueError(f'{numbers.shape} transform values for {len(self.frames)} frame '
+                             'pairs of 7 (x y z qx qy qz qw)')
+        numbers = memoryview(numbers.tobytes())
+        parts = []
+        for head, middle, cut in self._pairs:
+            parts += (head, stamp, middle, numbers[cut])
+        parts.append(self._last)
+        return b''.join(parts)
 
 
 class ArrayCodec:
