@@ -99,7 +99,6 @@ def test_array_codec_rows_and_checks():
         joints.encode(0, np.array([1.0, 2.0, 3.0]), np.array([3.0]))
 
 
-
 def _same_but_padding(ours, rclpys, marked):
     """
     Tell whether our CDR is rclpy's but for its alignment padding, which we zero-fill.
