@@ -67,6 +67,9 @@ def test_direct_run_writes_the_graphs_bag(config_path, tmp_path):
     direct, graph = list(read_raw(tmp_path / 'direct')), list(read_raw(tmp_path / 'graph'))
     assert len(direct) == 100 * len(topics.TOPICS)
     assert direct == graph
+    # without the recorder (its share is the difference), the same steps and no bag
+    assert split.measure_direct(config, 0.1, tmp_path / 'none', recorder=False)[0] == 100
+    assert not (tmp_path / 'none').exists()
 
 
 def test_direct_run_reports_a_fault(config_path, tmp_path):

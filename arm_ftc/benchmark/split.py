@@ -18,7 +18,8 @@ side), so the floor bounds it: at least floor + core loop (the math); in-process
 plus the executor's dispatch of the bus's batches. Across processes the graph runs no faster
 than its floor. `arm-ftc bench` prints both beside the targets.
 
-    python -m arm_ftc.benchmark.split CONFIG [--steps N] [--sink] [--processes | --direct BAG]
+    python -m arm_ftc.benchmark.split CONFIG [--steps N] [--sink]
+        [--processes | --direct BAG [--no-recorder]]
 """
 import argparse
 import json
@@ -220,30 +221,34 @@ def measure_in_process(model, steps, sink=False):
     return {'steps_per_second': timed_steps / seconds, 'messages': taken}
 
 
-def measure_direct(config_path, duration, output):
+def measure_direct(config_path, duration, output, recorder=True):
     """
     Return (steps, seconds) of the graph's own nodes called directly, recording into `output`.
 
-    See the module's docstring: no middleware, no executor.
+    See the module's docstring: no middleware, no executor. With recorder=False the graph runs
+    without its recorder (`output` unused), so that the difference is the recorder's share.
     """
     from arm_ftc.parameters import load_config
     from arm_ftc.runner import graph_context, make_nodes, ros_arguments
-    overrides = {'duration': duration, 'recorder.output': str(output), 'recorder.overwrite': True,
-                 'wait_for_recorder': True, 'lockstep': True}
+    overrides = {'duration': duration, 'lockstep': True, 'wait_for_recorder': recorder}
+    if recorder:
+        overrides.update({'recorder.output': str(output), 'recorder.overwrite': True})
     load_config(config_path, overrides)
     with graph_context(ros_arguments(config_path, overrides)) as context:
-        nodes = make_nodes(context, 'in_process', 'in_process')
+        nodes = make_nodes(context, 'in_process', 'in_process', recorder=recorder)
         try:
-            plant, recorder = nodes['plant'], nodes['recorder']
+            plant = nodes['plant']
             start = time.perf_counter()
             plant.start()
             plant.bus.deliver_all()
             seconds = time.perf_counter() - start
             faults = [n.fault for n in nodes.values() if n.fault]
-            if faults or not recorder.done:
-                raise RuntimeError(f'direct run stopped at step {plant.step_index}: '
-                                   f"{faults[0] if faults else 'the recorder lacks steps'}")
-            recorder.finish()
+            last = nodes['recorder' if recorder else 'plant']
+            if faults or not last.done:
+                why = faults[0] if faults else f'the {last.get_name()} lacks steps'
+                raise RuntimeError(f'direct run stopped at step {plant.step_index}: {why}')
+            if recorder:
+                nodes['recorder'].finish()
             return plant.step_index, seconds
         finally:
             for node in nodes.values():
@@ -313,6 +318,8 @@ def main(argv=None):
                      help='the floor with one stand-in per process')
     how.add_argument('--direct', metavar='BAG',
                      help='our nodes with no middleware, recording into BAG')
+    parser.add_argument('--no-recorder', action='store_true',
+                        help='with --direct: the nodes without the recorder (BAG unused)')
     # a child of --processes: one stand-in, the messages' bytes from a file
     parser.add_argument('--node', choices=NODES, help=argparse.SUPPRESS)
     parser.add_argument('--payloads', help=argparse.SUPPRESS)
@@ -324,7 +331,7 @@ def main(argv=None):
     config = load_config(args.config)
     if args.direct:
         steps, seconds = measure_direct(args.config, args.steps * config['control_period'],
-                                        args.direct)
+                                        args.direct, recorder=not args.no_recorder)
         rate = steps / seconds
     elif args.processes:
         rate = measure_processes(args.config, args.steps)
