@@ -21,6 +21,7 @@ asks, reads the same values as from an unstamped array. Free-running (lockstep: 
 carry no stamp, so that a ros2_control forward command controller reads them as they are.
 """
 import dataclasses
+from functools import partial
 from math import isfinite
 from operator import itemgetter
 import struct
@@ -43,8 +44,12 @@ def stamp_ns(sec, nanosec):
     return sec * 1_000_000_000 + nanosec
 
 
+_CLOCK = struct.Struct('<4siI')
+
+
 def clock_message(ns):
-    return _ENCAPSULATION + _STAMP.pack(*divmod(ns, 1_000_000_000))
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return _CLOCK.pack(_ENCAPSULATION, sec, nsec)
 
 
 def _pad(out, size):
@@ -109,7 +114,8 @@ def decode_clock(data, topic):
     if len(data) != CLOCK_LENGTH:
         raise MessageError(f'{topic}: malformed Clock ({len(data)} bytes, expected '
                            f'{CLOCK_LENGTH})')
-    return clock_ns(data)
+    sec, nsec = _STAMP.unpack_from(data, _BODY)
+    return sec * 1_000_000_000 + nsec
 
 
 def format_stamp(ns):
@@ -182,7 +188,7 @@ class _Layout(NamedTuple):
     fixed: tuple          # the fixed segments but the encapsulation header, as in a message
     fixed_of: object      # values of `whole` -> the fixed segments but the first
     numbers_of: tuple     # values of `whole` -> position, velocity (, effort), one getter each
-    positions_of: object  # values of `whole` -> the position of every state name
+    positions_of: object  # a message -> the position of every state name
 
 
 class JointStateCodec:
@@ -242,13 +248,34 @@ class JointStateCodec:
                 sequences == 3, segments[0], whole, tuple(segments[1:]),
                 itemgetter(*segment_at[1:]),
                 tuple(itemgetter(slice(at, at + self.n)) for at in number_at),
-                itemgetter(slice(number_at[0], number_at[0] + self.width)))
+                partial(struct.Struct(f'<{self.width}d').unpack_from, offset=numbers[0].start))
         self._by_effort = {layout.with_effort: layout for layout in self._layouts.values()}
+        # encode's packs and segments, bound once
+        plain, full = self._by_effort[False], self._by_effort[True]
+        self._pack_plain, self._plain = plain.whole.pack, (plain.head, *plain.fixed)
+        self._pack_full, self._full = full.whole.pack, (full.head, *full.fixed)
 
     def encode(self, ns, position, velocity, effort=None):
+        """
+        Return the message at stamp `ns` of position, velocity (and effort), width values each.
+
+        One pack of arrays' tolist(): the fixed segments between the sequences make a sequence
+        of the wrong width a struct.error (a number where bytes go, or bytes where a number
+        goes), which the checked conversion below then names.
+        """
+        sec, nsec = divmod(ns, 1_000_000_000)
+        try:
+            if effort is None:
+                head, f0, f1, f2 = self._plain
+                return self._pack_plain(head, sec, nsec, f0, *position.tolist(), f1,
+                                        *velocity.tolist(), f2)
+            head, f0, f1, f2, f3 = self._full
+            return self._pack_full(head, sec, nsec, f0, *position.tolist(), f1,
+                                   *velocity.tolist(), f2, *effort.tolist(), f3)
+        except (AttributeError, TypeError, struct.error):  # not arrays, or the wrong widths
+            pass
         layout = self._by_effort[effort is not None]
         fixed = layout.fixed
-        sec, nsec = divmod(ns, 1_000_000_000)
         values = [layout.head, sec, nsec, fixed[0], *self._floats(position),
                   fixed[1], *self._floats(velocity), fixed[2]]
         if effort is not None:
@@ -256,30 +283,34 @@ class JointStateCodec:
         return layout.whole.pack(*values)
 
     def _floats(self, values):
-        values = values.tolist() if isinstance(values, np.ndarray) else list(values)
+        values = np.asarray(values, dtype=float).ravel().tolist()
         if len(values) != self.width:
             raise ValueError(f'{len(values)} values for {self.width} joints')
         return values
 
     def positions(self, data):
         """Return the position of every state name in a message of the codec's own layout."""
-        layout = self._layouts[len(data)]
-        return layout.positions_of(layout.whole.unpack(data))
+        return self._layouts[len(data)].positions_of(data)
 
-    def decode(self, data, topic):
-        """Return (stamp_ns, position, velocity, effort or None), checked."""
+    def decode(self, data, topic, want_effort=True):
+        """
+        Return (stamp_ns, position, velocity, effort or None), checked.
+
+        want_effort=False: the caller reads no effort, which is then None (not converted).
+        """
         try:
             layout = self._layouts.get(len(data))
             if layout is not None:
                 values = layout.whole.unpack(data)
                 # Equal fixed segments prove the names and the sequence lengths.
                 if layout.fixed_of(values) == layout.fixed:
-                    stamp = stamp_ns(values[1], values[2])
+                    stamp = values[1] * 1_000_000_000 + values[2]
                     numbers = layout.numbers_of
                     position, velocity = numbers[0](values), numbers[1](values)
-                    if not all(map(isfinite, position + velocity)):
+                    if not isfinite(sum(position) + sum(velocity)):  # a sum overflows too
                         self._check_finite(topic, np.array(position), np.array(velocity))
-                    effort = np.array(numbers[2](values)) if layout.with_effort else None
+                    effort = (np.array(numbers[2](values))
+                              if want_effort and layout.with_effort else None)
                     return stamp, np.array(position), np.array(velocity), effort
             stamp = stamp_ns(*_STAMP.unpack_from(data, _BODY))
             names, offset = _read_names(data)
@@ -301,7 +332,7 @@ class JointStateCodec:
                 raise MessageError(f'{topic}: {field} has {len(values)} values, expected {self.n}')
         self._check_finite(topic, position, velocity)
         return (stamp, position.copy(), velocity.copy(),
-                effort.copy() if len(effort) == self.n else None)
+                effort.copy() if len(effort) == self.n and want_effort else None)
 
     def stamp_of(self, data, with_effort):
         """
@@ -331,8 +362,8 @@ class TransformCodec:
     tf2_msgs/msg/TFMessage bytes for fixed (parent, child) frame pairs: `encode` fills them in.
 
     Each TransformStamped is the header (stamp, frame_id = parent), child_frame_id, then the
-    translation and rotation (x y z, qx qy qz qw): one struct packs the fixed segments, the
-    stamps and the numbers, as JointStateCodec does.
+    translation and rotation (x y z, qx qy qz qw): the message is its fixed segments joined with
+    the stamp and each pair's 56 bytes of numbers, taken from the values' bytes as they are.
     """
 
     def __init__(self, frames):
@@ -342,33 +373,34 @@ class TransformCodec:
         holes = []
         for parent, child in self.frames:
             _pad(out, 4)
-            holes.append((len(out), 'iI'))
+            holes.append((len(out), 8))  # the stamp
             out += bytes(8)
             _put_string(out, parent)
             _put_string(out, child)
             _pad(out, 8)
-            holes.append((len(out), '7d'))
+            holes.append((len(out), 56))  # the numbers
             out += bytes(56)
-        fields, at, self._segments = '<', 0, []
-        for offset, kind in holes:
-            self._segments.append(bytes(out[at:offset]))
-            fields += f'{offset - at}s{kind}'
-            at = offset + struct.calcsize('<' + kind)
-        self._segments.append(bytes(out[at:]))
-        fields += f'{len(out) - at}s'
-        self._whole = struct.Struct(fields)
+        at, segments = 0, []
+        for offset, size in holes:
+            segments.append(bytes(out[at:offset]))
+            at = offset + size
+        self._pairs = [(segments[2 * k], segments[2 * k + 1], slice(56 * k, 56 * k + 56))
+                       for k in range(len(self.frames))]
+        self._last = bytes(out[at:])
 
     def encode(self, ns, values):
         """Return the message at stamp `ns` of the (m, 7) `values`, one row per frame pair."""
-        sec, nsec = divmod(ns, 1_000_000_000)
-        rows = values.tolist() if isinstance(values, np.ndarray) else list(values)
-        if len(rows) != len(self.frames):
-            raise ValueError(f'{len(rows)} transforms for {len(self.frames)} frame pairs')
-        segments, packed = self._segments, []
-        for k, row in enumerate(rows):
-            packed += (segments[2 * k], sec, nsec, segments[2 * k + 1], *row)
-        packed.append(segments[-1])
-        return self._whole.pack(*packed)
+        stamp = _STAMP.pack(*divmod(ns, 1_000_000_000))
+        numbers = np.asarray(values, dtype='<f8')
+        if numbers.shape != (len(self.frames), 7):
+            raise ValueError(f'{numbers.shape} transform values for {len(self.frames)} frame '
+                             'pairs of 7 (x y z qx qy qz qw)')
+        numbers = memoryview(numbers.tobytes())
+        parts = []
+        for head, middle, cut in self._pairs:
+            parts += (head, stamp, middle, numbers[cut])
+        parts.append(self._last)
+        return b''.join(parts)
 
 
 class ArrayCodec:
@@ -396,18 +428,32 @@ class ArrayCodec:
         self._data_offset = len(self._template) - 8 * (self.size + offset)
         self._head = self._template[:self._data_offset]
         self._length = len(self._template)
-        # decoded to Python floats: see JointStateCodec
-        self._values = struct.Struct(f'<{self.size + offset}d')
+        # The whole message, its fixed head and then the numbers, decoded to Python floats: see
+        # JointStateCodec
+        self._whole = struct.Struct(f'<{self._data_offset}s{self.size + offset}d')
+        self._shape = (len(self.rows), len(self.columns)) if len(self.rows) > 1 else None
 
     def encode(self, *rows, stamp_ns=None):
-        values = [stamp_ns / 1e9] if self.stamped else []
-        for row in rows:
-            values += row.ravel().tolist() if isinstance(row, np.ndarray) else row
-        if len(values) != self.size + self.stamped:
-            raise ValueError(f'{len(values) - self.stamped} values for '
+        """
+        Return the message of `rows` (then `stamp_ns`, stamped): one pack of arrays' tolist().
+
+        Rows of another kind (lists, a 2-D array) or of the wrong count of values make a
+        struct.error or a TypeError first, and are then converted and checked.
+        """
+        values = [self._head, stamp_ns / 1e9] if self.stamped else [self._head]
+        try:
+            for row in rows:
+                values += row.tolist()
+            return self._whole.pack(*values)
+        except (AttributeError, TypeError, struct.error):
+            pass
+        values = values[:1 + self.stamped] + np.concatenate(
+            [np.ravel(np.asarray(row, dtype=float)) for row in rows]).tolist()
+        if len(values) != self.size + self.stamped + 1:
+            raise ValueError(f'{len(values) - self.stamped - 1} values for '
                              f"{' then '.join(self.rows)} of {', '.join(self.columns)} "
                              f'({self.size} expected)')
-        return self._head + self._values.pack(*values)
+        return self._whole.pack(*values)
 
     def decode(self, data, topic):
         """Return the values of a message, checked (see decode_with_stamp)."""
@@ -421,21 +467,23 @@ class ArrayCodec:
         names, so it reads a stamped array's values too.
         """
         stamp = None
-        if len(data) == self._length and data[:self._data_offset] == self._head:
-            values = self._values.unpack_from(data, self._data_offset)
+        values = self._whole.unpack(data) if len(data) == self._length else None
+        if values is not None and values[0] == self._head:
             if self.stamped:
-                seconds, values = values[0], values[1:]
+                seconds, values = values[1], values[2:]
                 try:
                     stamp = round(seconds * 1e9)
                 except (ValueError, OverflowError):  # not finite
                     stamp = -1
                 if stamp < 0 or stamp / 1e9 != seconds:
                     _array_stamp(seconds, topic)  # raises, with the reason
-            finite = all(map(isfinite, values))
+            else:
+                values = values[1:]
+            # a sum of finite values overflows only near the largest double: then looked at
+            finite = isfinite(sum(values)) or all(map(isfinite, values))
             values = np.array(values)
             if finite:
-                return stamp, (values.reshape(len(self.rows), len(self.columns))
-                               if len(self.rows) > 1 else values)
+                return stamp, values if self._shape is None else values.reshape(self._shape)
         else:
             offset, values = self._parse(data, topic)
             if self.stamped:

@@ -42,7 +42,7 @@ class InProcessBus:
         self.publishers = Counter()  # resolved topic name -> graph publishers on it
         self.readers = defaultdict(set)  # resolved topic name -> names of the nodes reading it
         self.clocks = Counter()  # resolved topic name -> ROS clocks it sets (use_sim_time)
-        self._armed = self._delivering = False
+        self._quiet = True  # neither armed nor delivering: a send arms the timer
         # A steady clock of its own: the EventsExecutor evaluates the timers of one clock
         # together, and sharing one with the free-running plant's ticks delayed the deliveries
         # behind them (the controller then skipped most steps).
@@ -54,23 +54,28 @@ class InProcessBus:
         """Return (publishers, subscribers) on a resolved topic name, for the plant's check."""
         return self.publishers[name], len(self.subscribers.get(name, ())) - self.clocks[name]
 
-    def sender(self, name):
+    def sender(self, name, taps=()):
         """
         Return the function a publisher of `name` calls with each message's bytes.
 
-        It queues one delivery per subscriber. Call this once every node is connected: it binds
-        the subscribers there are.
+        It hands the bytes to `taps` (the recorder's intake), then queues one delivery per
+        subscriber. Call this once every node is connected: it binds the subscribers there are.
         """
-        callbacks = tuple(self.subscribers[name])
-        queue = self.queue
+        callbacks, taps = tuple(self.subscribers[name]), tuple(taps)
+        append = self.queue.append
 
         def send(data):
+            for tap in taps:
+                tap(data)
             for callback in callbacks:
-                queue.append((callback, data))
-            if not (self._armed or self._delivering):
-                self._armed = True
-                self._timer.reset()
+                append((callback, data))
+            if self._quiet:
+                self._arm()
         return send
+
+    def _arm(self):
+        self._quiet = False
+        self._timer.reset()
 
     def deliver_all(self):
         """
@@ -83,20 +88,19 @@ class InProcessBus:
 
     def _deliver(self):
         self._timer.cancel()
-        self._armed = False
-        self._delivering = True
+        self._quiet = False  # delivering: what the callbacks send is queued behind
         queue = self.queue
+        popleft = queue.popleft
         try:
             for _ in range(BATCH):
                 if not queue:
                     break
-                callback, data = queue.popleft()
+                callback, data = popleft()
                 callback(data)
         finally:
-            self._delivering = False
+            self._quiet = True
         if queue:
-            self._armed = True
-            self._timer.reset()
+            self._arm()
 
 
 def connect(nodes):
@@ -127,7 +131,9 @@ def connect(nodes):
     for node in nodes:
         node.bus = bus
         for publisher in node.graph_publishers:
-            if publisher.publisher.topic_name in bus.subscribers:  # not the recorder-only topics
-                publisher.taps.append(bus.sender(publisher.publisher.topic_name))
+            name = publisher.publisher.topic_name
+            if name in bus.subscribers:  # not the recorder-only topics
+                # one receiver, which hands the recorder its copy first (GraphPublisher.send)
+                publisher.taps[:] = [bus.sender(name, publisher.taps)]
             publisher.dds = False
     return bus
