@@ -26,6 +26,7 @@ import types
 
 from conftest import NodeProcesses, ros_domain_id
 import pytest
+from tools.warm_kernels import copy_kernels
 import yaml
 
 REPO = Path(__file__).resolve().parent.parent
@@ -134,6 +135,11 @@ def _colcon_build(root):
                '--base-paths', 'src', '--build-base', 'build', '--install-base', 'install']
     build = subprocess.run(command, cwd=root, env=env, capture_output=True, text=True, timeout=600)
     if build.returncode == 0:
+        # The checkout's compiled kernels (make venv's warm-up), which numba loads for the same
+        # sources wherever they are installed: the runs below then compile none of them. The
+        # compile itself runs in make venv, from no cache.
+        for package in (root / 'install').glob(f'{PACKAGE}/lib/python*/site-packages/{PACKAGE}'):
+            copy_kernels(REPO / PACKAGE, package)
         return ''
     return (f'colcon build failed ({_setuptools()}):\n'
             f'{build.stdout[-3000:]}\n{build.stderr[-3000:]}')
