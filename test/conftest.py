@@ -64,6 +64,51 @@ def config_path():
     return lambda name: str(CONFIG / f'{name}.yaml')
 
 
+def shipped_config(name, **overrides):
+    """Return the resolved shipped configuration `name` (config/NAME.yaml) with `overrides`."""
+    from arm_ftc.parameters import load_parameter_file, resolve
+    given = load_parameter_file(CONFIG / f'{name}.yaml')
+    given.update(overrides)
+    return resolve(given)
+
+
+def shipped_run(name, **overrides):
+    """Return the ROS-free closed loop's run of shipped_config(name, **overrides), unstopped."""
+    from arm_ftc.blocks import simulate
+    trajectory = simulate(shipped_config(name, **overrides))
+    assert trajectory.stop_reason == '', (name, trajectory.stop_reason)
+    return trajectory
+
+
+def process_pool_map(function, *arguments):
+    """map(function, *arguments) on two spawned processes (the slow tests' whole runs)."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+    with ProcessPoolExecutor(max_workers=2, mp_context=get_context('spawn')) as pool:
+        return list(pool.map(function, *arguments))
+
+
+def mcap_bytes(bag):
+    """Return the bytes of the bag folder's .mcap file."""
+    return next(Path(bag).glob('*.mcap')).read_bytes()
+
+
+def assert_signals_equal(recorded, oracle):
+    """
+    Assert that a graph's recorded run is the ROS-free loop's `oracle`, to the bit.
+
+    Every signal of the closed loop; psi but its last step, which the bag holds in the next
+    step's joint_states.
+    """
+    from arm_ftc.core.closed_loop import SIGNALS
+    import numpy as np
+    for name, _ in SIGNALS:
+        graph, loop = recorded[name], oracle[name]
+        if name == 'psi':
+            graph, loop = graph[:-1], loop[:-1]
+        np.testing.assert_array_equal(graph, loop, err_msg=name)
+
+
 def subprocess_env(**extra):
     """
     Environment for a child Python that imports this checkout's arm_ftc.

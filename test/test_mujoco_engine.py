@@ -5,38 +5,18 @@ The fast tests run a second or less. The paper's claims for Example 1 over whole
 the MuJoCo plant are marked `slow`. Measured (h = 1 ms, steady = t >= 5 s, 20 s runs): see
 docs/mujoco.md.
 """
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
-from pathlib import Path
-
 from arm_ftc.analysis.report import format_run, load
 from arm_ftc.analysis.run import load_run, run_parameters
 from arm_ftc.blocks import make_plant, simulate
-from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.core.mujoco_plant import MujocoPlant
 from arm_ftc.parameters import ConfigError, load_parameter_file, resolve
 from arm_ftc.runner import run_graph
-from conftest import CONFIG
+from conftest import assert_signals_equal, CONFIG, mcap_bytes, process_pool_map, shipped_config
+from conftest import shipped_run
 import numpy as np
 import pytest
 
 RUNS = ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')
-
-
-def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f'{name}.yaml')
-    given.update(overrides)
-    return resolve(given)
-
-
-def run(name, **overrides):
-    trajectory = simulate(config(name, **overrides))
-    assert trajectory.stop_reason == '', (name, trajectory.stop_reason)
-    return trajectory
-
-
-def mcap_bytes(bag):
-    return next(Path(bag).glob('*.mcap')).read_bytes()
 
 
 @pytest.mark.parametrize('run', RUNS)
@@ -52,10 +32,10 @@ def test_example1_mujoco_configs_are_the_urdf_ones_with_engine_mujoco(run):
 
 def test_example1_on_mujoco_is_the_model_plants_run():
     """RK4 at the same step, nothing added: the engines agree to rounding, closed loop too."""
-    cfg = config('example1_mujoco_proposed', duration=1.0)
+    cfg = shipped_config('example1_mujoco_proposed', duration=1.0)
     assert isinstance(make_plant(cfg), MujocoPlant)
     mujoco = simulate(cfg)
-    model = run('example1_urdf_proposed', duration=1.0)
+    model = shipped_run('example1_urdf_proposed', duration=1.0)
     for signal in ('q', 'qd', 'tau', 'theta_hat'):
         np.testing.assert_allclose(mujoco[signal], model[signal], rtol=0, atol=1e-9,
                                    err_msg=signal)
@@ -65,14 +45,14 @@ def test_example1_on_mujoco_is_the_model_plants_run():
                                             ('example2_proposed', 0.5)])
 def test_a_closed_form_runs_on_its_shipped_urdf(name, duration):
     """Two-link and PUMA shoulder-elbow (locked joints, motor inertia as armature)."""
-    mujoco = run(name, duration=duration, **{'plant.engine': 'mujoco'})
-    model = run(name, duration=duration)
+    mujoco = shipped_run(name, duration=duration, **{'plant.engine': 'mujoco'})
+    model = shipped_run(name, duration=duration)
     np.testing.assert_allclose(mujoco['q'], model['q'], rtol=0, atol=1e-8)
     np.testing.assert_allclose(mujoco['tau'], model['tau'], rtol=1e-6, atol=1e-6)
 
 
 def test_joint_parameters_reach_mujoco():
-    cfg = config('puma560_six_proposed', **{
+    cfg = shipped_config('puma560_six_proposed', **{
         'plant.engine': 'mujoco', 'plant.mujoco.integrator': 'implicitfast',
         'plant.mujoco.damping': [1.0] * 6, 'plant.mujoco.frictionloss': [0.5] * 6})
     plant = make_plant(cfg)
@@ -110,11 +90,7 @@ def assert_graph_equals_closed_loop(bag, steps, integrator):
     recorded = load_run(bag)
     oracle = simulate(resolve(parameters))
     assert len(recorded.t) == len(oracle.t) == steps
-    for signal, _ in SIGNALS:
-        graph, loop = recorded[signal], oracle[signal]
-        if signal == 'psi':  # the bag holds psi_k in the next step's joint_states
-            graph, loop = graph[:-1], loop[:-1]
-        np.testing.assert_array_equal(graph, loop, err_msg=signal)
+    assert_signals_equal(recorded, oracle)
 
 
 def test_example1_graph_equals_closed_loop_to_the_bit(example1_bags):
@@ -158,13 +134,13 @@ def test_bad_engine_parameters_are_one_line(overrides, message, tmp_path):
         overrides = {'plant.mujoco.mjcf': str(tmp_path / 'arm.xml')}
         message = message.replace("'WRONG'", repr(str(tmp_path / 'arm.xml')))
     with pytest.raises(ConfigError) as error:
-        config('example1_mujoco_proposed', **overrides)
+        shipped_config('example1_mujoco_proposed', **overrides)
     assert str(error.value).startswith(message), str(error.value)
     assert '\n' not in str(error.value)
 
 
 def _steady(name):
-    trajectory = run(name)
+    trajectory = shipped_run(name)
     ote, t = trajectory.ote, trajectory.t
     window = t >= 5.0
     return (float(np.sqrt(np.mean(ote[window] ** 2))), float(ote[window].max()),
@@ -174,8 +150,7 @@ def _steady(name):
 @pytest.mark.slow
 def test_example1_claims_hold_on_the_mujoco_plant():
     names = [f'example1_mujoco_{run}' for run in RUNS]
-    with ProcessPoolExecutor(max_workers=2, mp_context=get_context('spawn')) as pool:
-        (proposed, _, settled), *baselines = pool.map(_steady, names)
+    (proposed, _, settled), *baselines = process_pool_map(_steady, names)
     assert settled
     assert all(proposed < rms for rms, _, _ in baselines), (proposed, baselines)
 

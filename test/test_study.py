@@ -18,18 +18,13 @@ from arm_ftc.study.spec import points, StudyError
 from conftest import CONFIG
 import numpy as np
 import pytest
+from studies import two_run_study, write_study
 import yaml
 
 STUDIES = CONFIG / 'studies'
 EXAMPLE1_START = [1.350884841043611, -1.6336281798666925]
 WALL_CLOCK_COLUMNS = {'wall_time_s', 'total_wall_s', 'steps_per_second', 'host',
                       'real_time_factor'}
-
-
-def write_study(folder, name, document):
-    path = folder / f'{name}.yaml'
-    path.write_text(yaml.safe_dump(document, sort_keys=False))
-    return path
 
 
 def read_table(path):
@@ -254,21 +249,9 @@ def test_base_is_found_relative_to_the_study_file(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------------------ running
-BASELINE = {'controller.phi1': 0.0, 'controller.phi2': 0.0, 'controller.kappa1': 0.0}
-
-
 def tiny_study(folder):
     """Two runs of 0.2 s: both controllers at one random backlash, Sl = -Sr."""
-    return write_study(folder, 'tiny', {
-        'name': 'tiny',
-        'base': str(CONFIG / 'example1_proposed.yaml'),
-        'controllers': {'proposed': {}, 'baseline_case1': BASELINE},
-        'vary': {'plant.backlash.right': {'uniform': [0.5, 2.0]},
-                 'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
-        'random': {'samples': 1, 'seed': 3},
-        'set': {'duration': 0.2},
-        'metrics': {'start': 0.1},
-    })
+    return two_run_study(folder, 'tiny', duration=0.2, start=0.1)
 
 
 def test_engines_and_worker_counts_give_identical_tables(tmp_path):

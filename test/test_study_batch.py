@@ -18,16 +18,9 @@ from arm_ftc.study.spec import StudyError
 from conftest import CONFIG
 import numpy as np
 import pytest
-import yaml
+from studies import BASELINE, two_run_study, write_study
 
 RTOL = 1e-9
-BASELINE = {'controller.phi1': 0.0, 'controller.phi2': 0.0, 'controller.kappa1': 0.0}
-
-
-def write_study(folder, document, name='batch'):
-    path = folder / f'{name}.yaml'
-    path.write_text(yaml.safe_dump(dict({'name': name}, **document), sort_keys=False))
-    return path
 
 
 def tasks(study):
@@ -78,7 +71,7 @@ def test_a_batch_equals_the_per_run_loop(tmp_path, base, extra):
         extra = {}
         baseline['controller.adaptation_gain'] = [0.1, 0.02, 0.0, 0.02, 0.1, 0.01, 0.0, 0.01,
                                                   0.1]
-    study = load_study(write_study(tmp_path, {
+    study = load_study(write_study(tmp_path, 'batch', {
         'base': str(CONFIG / base),
         'controllers': {'proposed': {}, 'baseline_case1': baseline},
         'vary': {'plant.backlash.right': {'values': [0.5, 1.5]},
@@ -98,7 +91,7 @@ def test_a_batch_equals_the_per_run_loop(tmp_path, base, extra):
 
 def test_a_diverging_run_ends_alone_with_its_reason(tmp_path):
     """A run that leaves its torque bound, one that leaves its state bound: the others go on."""
-    study = load_study(write_study(tmp_path, {
+    study = load_study(write_study(tmp_path, 'batch', {
         'base': str(CONFIG / 'example1_proposed.yaml'),
         'vary': {'controller.torque_bound': {'values': [1e9, 300.0]},
                  'plant.state_bound': {'values': [1e6, 5.0]}},
@@ -121,7 +114,7 @@ def test_a_diverging_run_ends_alone_with_its_reason(tmp_path):
 
 # ------------------------------------------------------------------------------ summaries
 def test_percentile_bands_and_statistics_are_numpys(tmp_path):
-    study = load_study(write_study(tmp_path, {
+    study = load_study(write_study(tmp_path, 'batch', {
         'base': str(CONFIG / 'example1_proposed.yaml'),
         'vary': {'plant.backlash.right': {'uniform': [0.2, 2.0]},
                  'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
@@ -155,11 +148,10 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
     """A batch keeps no trajectory: doubling the steps leaves its peak memory as it was."""
     peaks = []
     for duration in (0.15, 0.3):
-        study = load_study(write_study(tmp_path, {
+        study = load_study(write_study(tmp_path, f'memory{duration}', {
             'base': str(CONFIG / 'example1_proposed.yaml'),
             'vary': {'controller.k1': {'values': [8.0, 12.0]}},
-            'set': {'duration': duration}, 'metrics': {'start': 0.1}},
-            name=f'memory{duration}'))
+            'set': {'duration': duration}, 'metrics': {'start': 0.1}}))
         _, runs = tasks(study)
         tracemalloc.start()
         run_batch({'runs': runs, 'band': study.band, 'start': study.start})
@@ -171,7 +163,7 @@ def test_memory_does_not_grow_with_the_duration(tmp_path):
 
 # ------------------------------------------------------------------------------ planning
 def test_batches_split_by_structure_and_size(tmp_path):
-    study = load_study(write_study(tmp_path, {
+    study = load_study(write_study(tmp_path, 'batch', {
         'base': str(CONFIG / 'example1_proposed.yaml'),
         'vary': {'plant.substeps': {'values': [1, 2]},
                  'controller.k1': {'values': [8.0, 9.0, 10.0]}},
@@ -200,15 +192,7 @@ def test_a_disagreement_is_found():
 
 # ------------------------------------------------------------------------------ the study
 def small_study(folder):
-    return write_study(folder, {
-        'base': str(CONFIG / 'example1_proposed.yaml'),
-        'controllers': {'proposed': {}, 'baseline_case1': BASELINE},
-        'vary': {'plant.backlash.right': {'uniform': [0.5, 2.0]},
-                 'plant.backlash.left': {'same_as': 'plant.backlash.right', 'scale': -1.0}},
-        'random': {'samples': 1, 'seed': 3},
-        'set': {'duration': 0.3},
-        'metrics': {'start': 0.2},
-    }, name='small')
+    return two_run_study(folder, 'small', duration=0.3, start=0.2)
 
 
 def test_batch_options_are_checked(tmp_path):
@@ -221,7 +205,7 @@ def test_batch_options_are_checked(tmp_path):
 
 
 def test_the_mujoco_plant_is_refused(tmp_path):
-    path = write_study(tmp_path, {
+    path = write_study(tmp_path, 'batch', {
         'base': str(CONFIG / 'example1_proposed.yaml'),
         'vary': {'controller.k1': {'values': [8.0, 12.0]}},
         'set': {'duration': 0.1, 'plant.engine': 'mujoco'}})

@@ -13,38 +13,21 @@ Measured at the time of writing (h = 1 ms, steady = t >= 5 s, 20 s runs):
     0.01197-0.01292.
   Six joints: proposed 0.00044; baselines I 0.0066, II 0.0029, III 0.0020 rad.
 """
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
-from pathlib import Path
-
 from arm_ftc.blocks import simulate
 from arm_ftc.parameters import load_parameter_file, resolve
+from conftest import CONFIG, process_pool_map, shipped_run
 import numpy as np
 import pytest
-
-CONFIG = Path(__file__).resolve().parents[1] / 'config'
-
-
-def config(name, **overrides):
-    given = load_parameter_file(CONFIG / f'{name}.yaml')
-    given.update(overrides)
-    return resolve(given)
-
-
-def run(name, **overrides):
-    trajectory = simulate(config(name, **overrides))
-    assert trajectory.stop_reason == '', (name, trajectory.stop_reason)
-    return trajectory
 
 
 @pytest.fixture(scope='module')
 def example1_urdf():
     """Run Example 1 from its URDF for 3.5 s; its first 1.5 s are the 1.5 s run."""
-    return run('example1_urdf_proposed', duration=3.5)
+    return shipped_run('example1_urdf_proposed', duration=3.5)
 
 
 def test_example1_from_its_urdf_is_the_closed_form_run(example1_urdf):
-    closed = run('example1_proposed', duration=1.5)
+    closed = shipped_run('example1_proposed', duration=1.5)
     for signal in ('q', 'qd', 'tau', 'theta_hat'):
         np.testing.assert_allclose(example1_urdf[signal][:1500], closed[signal], rtol=0,
                                    atol=1e-9, err_msg=signal)
@@ -57,8 +40,8 @@ def test_example2_from_its_urdf_starts_as_the_closed_form_run():
     The proposed run is sensitive: q(0) moved by 1e-12 moves its steady RMS by ~1 %, and
     theta^(0) = theta / 2 differs from the closed-form file's 11 digits by ~1e-11.
     """
-    urdf = run('example2_urdf_proposed', duration=0.5)
-    closed = run('example2_proposed', duration=0.5)
+    urdf = shipped_run('example2_urdf_proposed', duration=0.5)
+    closed = shipped_run('example2_proposed', duration=0.5)
     np.testing.assert_allclose(urdf['q'], closed['q'], rtol=0, atol=1e-8)
     np.testing.assert_allclose(urdf['tau'], closed['tau'], rtol=1e-6, atol=1e-6)
 
@@ -70,7 +53,7 @@ def test_example1_from_its_urdf_settles_within_3_s(example1_urdf):
 
 
 def test_six_joints_track_from_the_start():
-    trajectory = run('puma560_six_proposed', duration=1.0)
+    trajectory = shipped_run('puma560_six_proposed', duration=1.0)
     assert trajectory.ote.max() < 0.02
     assert np.abs(trajectory['tau']).max() < 500.0
 
@@ -87,16 +70,11 @@ def _steady(name, delta=0.0):
     return float(np.sqrt(np.mean(ote[window] ** 2))), float(ote[window].max()), settled
 
 
-def _pool_map(function, *arguments):
-    with ProcessPoolExecutor(max_workers=2, mp_context=get_context('spawn')) as pool:
-        return list(pool.map(function, *arguments))
-
-
 @pytest.mark.slow
 def test_example1_claims_hold_from_its_urdf():
     names = [f'example1_urdf_{run}'
              for run in ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')]
-    (proposed, _, settled), *baselines = _pool_map(_steady, names)
+    (proposed, _, settled), *baselines = process_pool_map(_steady, names)
     assert settled
     assert all(proposed < rms for rms, _, _ in baselines), (proposed, baselines)
 
@@ -105,7 +83,7 @@ def test_example1_claims_hold_from_its_urdf():
 def test_example2_from_its_urdf_is_within_the_spread_of_q0():
     deltas = (0.0, 1e-12, -1e-12, 1e-10, -1e-10)
     names = ['example2_proposed'] * len(deltas) + ['example2_urdf_proposed']
-    *closed, urdf = _pool_map(_steady, names, deltas + (0.0,))
+    *closed, urdf = process_pool_map(_steady, names, deltas + (0.0,))
     for index, what in ((0, 'steady RMS'), (1, 'steady max')):
         values = [c[index] for c in closed]
         assert min(values) <= urdf[index] <= max(values), (what, urdf[index], values)
@@ -115,5 +93,5 @@ def test_example2_from_its_urdf_is_within_the_spread_of_q0():
 def test_six_joints_proposed_beats_every_baseline():
     names = [f'puma560_six_{run}'
              for run in ('proposed', 'baseline_case1', 'baseline_case2', 'baseline_case3')]
-    (proposed, _, _), *baselines = _pool_map(_steady, names)
+    (proposed, _, _), *baselines = process_pool_map(_steady, names)
     assert all(proposed < rms for rms, _, _ in baselines), (proposed, baselines)

@@ -6,19 +6,15 @@ from arm_ftc.analysis.report import report
 from arm_ftc.analysis.run import load_run, run_parameters
 from arm_ftc.bag.reader import bag_topics, read_raw
 from arm_ftc.blocks import simulate
-from arm_ftc.core.closed_loop import SIGNALS
 from arm_ftc.parameters import load_parameter_file, resolve
 from arm_ftc.runner import run_graph
+from conftest import assert_signals_equal, mcap_bytes
 import numpy as np
 from PIL import Image
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DESCRIPTION = '/' + topics.ROBOT_DESCRIPTION.name
-
-
-def mcap_bytes(bag):
-    return next(Path(bag).glob('*.mcap')).read_bytes()
 
 
 @pytest.mark.parametrize('name, duration', [('example1_urdf_proposed', 1.0),
@@ -31,11 +27,7 @@ def test_urdf_graph_equals_closed_loop_to_the_bit(name, duration, config_path, t
     recorded = load_run(tmp_path / 'bag')
     oracle = simulate(resolve(run_parameters(tmp_path / 'bag')))
     assert len(recorded.t) == len(oracle.t) == steps
-    for signal, _ in SIGNALS:
-        graph, loop = recorded[signal], oracle[signal]
-        if signal == 'psi':  # the bag holds psi_k in the next step's joint_states
-            graph, loop = graph[:-1], loop[:-1]
-        np.testing.assert_array_equal(graph, loop, err_msg=signal)
+    assert_signals_equal(recorded, oracle)
 
 
 def test_the_bag_holds_the_urdf_before_step_0(config_path, tmp_path):
