@@ -26,7 +26,7 @@ CACHE_FILES = ('*.nbi', '*.nbc')  # numba's index and compiled code, in each __p
 
 def warm():
     """Run every shipped configuration (explicit and implicit filter) for a few steps."""
-    from arm_ftc.blocks import simulate
+    from arm_ftc.blocks import make_command_filter, simulate
     from arm_ftc.core.compiled import load_compiler
     from arm_ftc.parameters import load_config, to_parameter_file
     from arm_ftc.study.batch import run_batch
@@ -39,6 +39,9 @@ def warm():
         for variant in VARIANTS:
             config = load_config(str(path), {'duration': DURATION, **variant})
             simulate(config)
+            # the filter's output map alone, which the controller node evaluates
+            output_map = make_command_filter(config)
+            output_map.output_from(output_map.state, output_map.state[0].copy())
             # and as two runs of a study's batch engine: the kernels with a run axis
             text = to_parameter_file(config)
             runs = [{'index': i, 'key': str(i), 'params_yaml': text, 'name': f'warm{i}'}
