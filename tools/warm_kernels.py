@@ -31,10 +31,6 @@ def warm():
     from arm_ftc.parameters import load_config, to_parameter_file
     from arm_ftc.study.batch import run_batch
     load_compiler()  # its kernel too (nodes.common.run_node)
-    # The graph's and the report's modules (rclpy, matplotlib): imported once here, they have
-    # their bytecode written before processes that start at once each import them.
-    import arm_ftc.analysis.report  # noqa: F401
-    import arm_ftc.runner  # noqa: F401
     for path in sorted((ROOT / 'config').glob('*.yaml')):
         for variant in VARIANTS:
             config = load_config(str(path), {'duration': DURATION, **variant})
