@@ -21,6 +21,9 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 	# editable mode would honour; a wheel install puts them in the venv's bin.
 	$(BIN)/pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
 	rm -rf build *.egg-info
+	# The checkout's bytecode, which the suite's processes import (PYTHONPATH): where
+	# PYTHONDONTWRITEBYTECODE is set, Python would compile it again in each of them.
+	$(BIN)/python -m compileall -q arm_ftc
 	# numba compiles the core's kernels on first use: once here, into their on-disk cache.
 	$(BIN)/python tools/warm_kernels.py
 	# ament_flake8 walks the whole checkout for folders to skip; this marker keeps it out of the venv.
