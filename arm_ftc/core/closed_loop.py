@@ -18,6 +18,7 @@ steps with the same `Plant.guarded_step`, so the graph stops at the same step.
 from dataclasses import dataclass
 import math
 
+from arm_ftc.core.compiled import elementwise, inline
 import numpy as np
 
 # Signals recorded per step, with their width: "n" joints or "p" model parameters.
@@ -94,12 +95,13 @@ class ClosedLoop:
     def run(self, steps):
         n, p = self.plant.model.n, self.plant.model.p
         widths = {'n': n, 'p': p}
-        # One row per step holds every signal, in SIGNALS' order: one copy per step.
-        columns, start = {}, 0
+        # One buffer holds every signal, each a (steps, width) block in SIGNALS' order, which
+        # `_record` fills a row of each per step (one call) and the Trajectory views as it is.
+        blocks, start = {}, 0
         for name, w in SIGNALS:
-            columns[name] = slice(start, start + widths[w])
+            blocks[name] = (start * steps, widths[w])
             start += widths[w]
-        rows = np.empty((steps, start))
+        record = np.empty(steps * start)
         t = np.arange(steps) * self.period_ns / 1e9
         plant, controller = self.plant, self.controller
         state_bound, torque_bound = self.state_bound, self.torque_bound
@@ -115,11 +117,44 @@ class ClosedLoop:
                 psi = tau_applied = not_applied
             else:
                 tau_applied = plant.tau_applied
-            np.concatenate((q, qd, xd, xd_dot, alpha1, x2c, x2c_dot, tau, psi, theta_hat,
-                            controller.x1_tilde, controller.v1, controller.v2, xi1, tau_applied),
-                           out=rows[k])
+            _record(record, steps, k, q, qd, xd, xd_dot, alpha1, x2c, x2c_dot, tau, psi,
+                    theta_hat, controller.x1_tilde, controller.v1, controller.v2, xi1,
+                    tau_applied)
             if stop_reason:
-                steps = k + 1
+                done = k + 1
                 break
-        signals = {name: np.ascontiguousarray(rows[:steps, columns[name]]) for name, _ in SIGNALS}
-        return Trajectory(t[:steps], signals, stop_reason)
+        else:
+            done = steps
+        signals = {name: record[offset:offset + done * w].reshape(done, w)
+                   for name, (offset, w) in blocks.items()}
+        return Trajectory(t[:done], signals, stop_reason)
+
+
+@inline
+def _put(record, steps, k, start, x):
+    """Copy x into row k of the (steps, x.size) block at `start` columns; return its end."""
+    base = start * steps + k * x.size
+    for j in range(x.size):
+        record[base + j] = x.flat[j]
+    return start + x.size
+
+
+@elementwise
+def _record(record, steps, k, q, qd, xd, xd_dot, alpha1, x2c, x2c_dot, tau, psi, theta_hat,
+            x1_tilde, v1, v2, xi1, tau_applied):
+    """Copy step k's signals, in SIGNALS' order, into their rows of `record` (core.compiled)."""
+    start = _put(record, steps, k, 0, q)
+    start = _put(record, steps, k, start, qd)
+    start = _put(record, steps, k, start, xd)
+    start = _put(record, steps, k, start, xd_dot)
+    start = _put(record, steps, k, start, alpha1)
+    start = _put(record, steps, k, start, x2c)
+    start = _put(record, steps, k, start, x2c_dot)
+    start = _put(record, steps, k, start, tau)
+    start = _put(record, steps, k, start, psi)
+    start = _put(record, steps, k, start, theta_hat)
+    start = _put(record, steps, k, start, x1_tilde)
+    start = _put(record, steps, k, start, v1)
+    start = _put(record, steps, k, start, v2)
+    start = _put(record, steps, k, start, xi1)
+    _put(record, steps, k, start, tau_applied)
