@@ -197,11 +197,14 @@ class CommandFilter:
         x2c' is l1 with alpha_k ("new_input") or with the input of the last period
         ("held_input"; at k = 0, which has none, with alpha_0). One compiled call does both.
         """
-        a = self._vector(alpha, 'alpha')
-        x2c, x2c_dot = np.empty(a.shape), np.empty(a.shape)
-        _step(self._phi1, self._phi2, a, a if self._held is None else self._held, self._r1,
-              self._s, self._sr1, self._sr2, self._sr1_sq, self._substeps, self._implicit, x2c,
-              x2c_dot)
+        a = floats(alpha)
+        phi1, held = self._phi1, self._held
+        if a.shape != phi1.shape:
+            a = self._vector(a, 'alpha')
+        shape = phi1.shape
+        x2c, x2c_dot = np.empty(shape), np.empty(shape)
+        _step(phi1, self._phi2, a, a if held is None else held, self._r1, self._s, self._sr1,
+              self._sr2, self._sr1_sq, self._substeps, self._implicit, x2c, x2c_dot)
         if self._x2c_dot_sample == 'held_input':
             self._held = a.copy()
         return x2c, x2c_dot

@@ -48,6 +48,7 @@ class BacksteppingController:
         self.rho = float(rho)
         self.period = float(period)
         self.substeps = int(substeps)
+        self._substep = self.period / self.substeps  # the Euler step of (19)
         gain = np.asarray(adaptation_gain, dtype=float)
         self.leakage = leakage
         self.estimate_transition, self.estimate_input = _exact_adaptation_update(
@@ -72,10 +73,11 @@ class BacksteppingController:
     def virtual_control(self, q, xd, xd_dot):
         """alpha1 = -k1 x1~ + xd' - phi1 sig^gamma(v1), with v1 = x1~ - xi1 (14), (16), (18)."""
         q = floats(q)
-        alpha1, self.x1_tilde, self.v1 = np.empty(q.shape), np.empty(q.shape), np.empty(q.shape)
+        shape = q.shape
+        alpha1, x1_tilde, v1 = np.empty(shape), np.empty(shape), np.empty(shape)
         k1, phi1, gamma = self._virtual_gains
-        _virtual_control(q, xd, xd_dot, self.xi1, k1, phi1, gamma, alpha1, self.x1_tilde,
-                         self.v1)
+        _virtual_control(q, xd, xd_dot, self.xi1, k1, phi1, gamma, alpha1, x1_tilde, v1)
+        self.x1_tilde, self.v1 = x1_tilde, v1
         return alpha1
 
     def step(self, q, qd, alpha1, x2c, x2c_dot):
@@ -94,19 +96,22 @@ class BacksteppingController:
         """
         regressor = self.model.regressor(q, qd, x2c, x2c_dot)
         qd = floats(qd)
-        tau, self.v2, xi1 = np.empty(qd.shape), np.empty(qd.shape), np.empty(qd.shape)
-        _torque_and_compensation(qd, x2c, _matvec(regressor, self.theta_hat), alpha1, self.xi1,
-                                 *self._law_gains, self.period / self.substeps, self.substeps,
-                                 tau, self.v2, xi1)  # v2 = x2~ = q' - x2c (18)
-        self.xi1 = xi1
-        correlation = _matvec_transposed(regressor, self.v2)  # Y^T v2
-        if self._diagonal_update is None:
-            self.theta_hat = (_matvec(self.estimate_transition, self.theta_hat)
+        shape, theta_hat = qd.shape, self.theta_hat
+        tau, v2, xi1 = np.empty(shape), np.empty(shape), np.empty(shape)
+        k2, phi2, k1, kappa1, gamma = self._law_gains
+        _torque_and_compensation(qd, x2c, _matvec(regressor, theta_hat), alpha1, self.xi1, k2,
+                                 phi2, k1, kappa1, gamma, self._substep, self.substeps, tau, v2,
+                                 xi1)  # v2 = x2~ = q' - x2c (18)
+        self.xi1, self.v2 = xi1, v2
+        correlation = _matvec_transposed(regressor, v2)  # Y^T v2
+        diagonal = self._diagonal_update
+        if diagonal is None:
+            self.theta_hat = (_matvec(self.estimate_transition, theta_hat)
                               + _matvec(self.estimate_input, correlation))
         else:
-            theta_hat = np.empty(self.theta_hat.shape)
-            _diagonal_update(*self._diagonal_update, self.theta_hat, correlation, theta_hat)
-            self.theta_hat = theta_hat
+            updated = np.empty(theta_hat.shape)
+            _diagonal_update(diagonal[0], diagonal[1], theta_hat, correlation, updated)
+            self.theta_hat = updated
         return tau
 
 
@@ -176,17 +181,18 @@ def _matvec(matrix, vector):
     """
     Return matrix @ vector, or over leading axes: (..., m, k) and (..., k) -> (..., m).
 
-    np.dot for one matrix: the same BLAS call as the @ operator, without the gufunc's overhead.
+    ndarray.dot for one matrix: np.dot's BLAS call (the same C function behind both), without
+    the gufunc's overhead of @ or np.dot's dispatch.
     """
     if matrix.ndim == 2 and vector.ndim == 1:
-        return np.dot(matrix, vector)
+        return matrix.dot(vector)
     return np.matmul(matrix, vector[..., None])[..., 0]
 
 
 def _matvec_transposed(matrix, vector):
     """Return matrix^T @ vector, or over leading axes: (..., m, k) and (..., m) -> (..., k)."""
     if matrix.ndim == 2 and vector.ndim == 1:
-        return np.dot(vector, matrix)
+        return vector.dot(matrix)
     return np.matmul(np.swapaxes(matrix, -1, -2), vector[..., None])[..., 0]
 
 

@@ -432,9 +432,10 @@ class UrdfArm(ArmModel):
             out += a[:, None] * self._armature_to_theta
             return out
         first, second = self._two_regressors(q, qd, v, a)
-        if self._picked is not None:
-            column, links = self._picked
-            out = np.empty((len(a), len(column)))
+        picked = self._picked
+        if picked is not None:
+            column, links = picked
+            out = np.empty((first.shape[0], column.shape[0]))
             _picked_columns(first, second, a, column, links, out)
             return out
         _two_minus(first, second)
