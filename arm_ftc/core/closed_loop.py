@@ -111,7 +111,7 @@ class ClosedLoop:
         for k in range(steps):
             q, qd, xd, xd_dot, theta_hat, xi1, alpha1, x2c, x2c_dot, tau = self.control(k)
             psi, stop_reason = plant.guarded_step(
-                k, tau, t[k], ((k + 1) * period_ns) / 1e9,
+                k, tau, (k * period_ns) / 1e9, ((k + 1) * period_ns) / 1e9,
                 torque_bound=torque_bound, state_bound=state_bound)
             if psi is None:
                 psi = tau_applied = not_applied
