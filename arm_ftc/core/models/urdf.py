@@ -263,8 +263,8 @@ class UrdfArm(ArmModel):
                 np.all(np.count_nonzero(selection, axis=0) == 1):
             column = np.argmax(selection, axis=0)
             # each parameter's column of [Y_links, diag(a)]: a link's below `links`, else the
-            # armature of joint column - links
-            self._picked = (column, links)
+            # armature of joint column - links; then Y's shape
+            self._picked = (column, links, (self.n, len(column)))
 
     def _body_names(self):
         names = []
@@ -434,8 +434,8 @@ class UrdfArm(ArmModel):
         first, second = self._two_regressors(q, qd, v, a)
         picked = self._picked
         if picked is not None:
-            column, links = picked
-            out = np.empty((first.shape[0], column.shape[0]))
+            column, links, shape = picked
+            out = np.empty(shape)
             _picked_columns(first, second, a, column, links, out)
             return out
         _two_minus(first, second)
