@@ -61,7 +61,19 @@ def _deferred_names(function):
 
 
 def elementwise(function):
-    """Compile a kernel of the core: no Python objects, cached in __pycache__, GIL released."""
+    """
+    Compile a kernel of the core: no Python objects, cached in __pycache__, GIL released.
+
+    It writes into the arrays it is given and allocates none, so it is compiled without numba's
+    reference-counting runtime (NRT): each array argument is then passed as a plain view, not
+    wrapped in a counted allocation per call, which is most of a small kernel's call cost. A
+    kernel that creates an array is `allocating`.
+    """
+    return Deferred(function, cache=True, nogil=True, _nrt=False)
+
+
+def allocating(function):
+    """Compile a kernel of the core that creates arrays (with NRT), else as `elementwise`."""
     return Deferred(function, cache=True, nogil=True)
 
 

@@ -38,7 +38,7 @@ With h = a2 (fore_mx c3 - fore_mz s3) and k = a2 (fore_mx s3 + fore_mz c3) = -dh
   U = g (upper_mx s2 + upper_my c2 + fore_mx s23 + fore_mz c23),  so dU/dq = G.
 """
 from arm_ftc.core import integrator
-from arm_ftc.core.compiled import elementwise, floats
+from arm_ftc.core.compiled import allocating, elementwise, floats
 from arm_ftc.core.models.base import ArmModel, assemble, entries, trig
 from arm_ftc.core.models.closed_form import solve_2x2, write_state
 import numpy as np
@@ -168,7 +168,7 @@ def _regressor(q, qd, v, a, a2, g, out):
         row[k + 13] = a2 * (c3 * w2 - s3 * acc2) - g * s23
 
 
-@elementwise
+@allocating
 def _acceleration(q, qd, torque, parameters):
     """
     Return q'' = M^-1 (torque - C q' - G) in closed form (a 2x2 solve), for q of shape (..., 2).
@@ -198,7 +198,7 @@ def _acceleration(q, qd, torque, parameters):
     return out
 
 
-@elementwise
+@allocating
 def _integrate(q, qd, torque, h, steps, theta, a2, g, q_out, qd_out):
     """RK4 (core.integrator) on `_acceleration`, compiled into one call, into q_out, qd_out."""
     q_end, qd_end = integrator.compiled(_acceleration, q, qd, torque, h, steps, (theta, a2, g))

@@ -1,6 +1,6 @@
 """Example 1 of the paper: a two-link arm in the horizontal plane (G = 0)."""
 from arm_ftc.core import integrator
-from arm_ftc.core.compiled import elementwise, floats
+from arm_ftc.core.compiled import allocating, elementwise, floats
 from arm_ftc.core.models.base import ArmModel, assemble, entries, trig
 from arm_ftc.core.models.closed_form import solve_2x2, write_state
 import numpy as np
@@ -78,7 +78,7 @@ def _regressor(q, qd, v, a, out):
         row[k + 3], row[k + 4], row[k + 5] = 0.0, c2 * a1 + s2 * qd1 * v1, a1 + a2
 
 
-@elementwise
+@allocating
 def _acceleration(q, qd, torque, theta):
     """
     Return q'' = M^-1 (torque - C q') in closed form (a 2x2 solve), for q of shape (..., 2).
@@ -101,7 +101,7 @@ def _acceleration(q, qd, torque, theta):
     return out
 
 
-@elementwise
+@allocating
 def _integrate(q, qd, torque, h, steps, theta, q_out, qd_out):
     """RK4 (core.integrator) on `_acceleration`, compiled into one call, into q_out, qd_out."""
     q_end, qd_end = integrator.compiled(_acceleration, q, qd, torque, h, steps, theta)
