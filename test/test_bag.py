@@ -267,6 +267,48 @@ def test_the_same_calls_give_the_same_bytes_in_the_background_too(tmp_path):
         assert len({(bag / name).read_bytes() for bag in bags}) == 1
 
 
+class LibraryWriter(BagWriter):
+    """A BagWriter that adds each message with mcap's own Writer.add_message."""
+
+    def _write(self, entries):
+        for channel, log_time, publish_time, sequence, data in entries:
+            if self._catalog_due:
+                self._write_catalog()
+            self._mcap.add_message(channel, log_time, bytes(data), publish_time, sequence)
+            self._by_channel[channel][1] += 1
+            self._start = min(self._start, log_time)
+            self._duration = max(self._duration, log_time - self._start)
+
+
+def test_messages_are_the_bytes_mcaps_add_message_writes(tmp_path):
+    """write_many and write_steps, through mcap's chunk builder, across many 4 KB chunks."""
+    rows = scenario(300)
+    names = ['/clock', '/joint_states', '/arm/command']
+    columns = [[data for topic, _, _, data in rows if topic == name] for name in names]
+    columns[2][150] = None  # no message
+    dropped = 3 * 150 + 2  # its row: three a step
+    assert rows[dropped][0] == '/arm/command'
+    bags = []
+    for writer, how in ((LibraryWriter, 'library'), (BagWriter, 'many'), (BagWriter, 'steps')):
+        with writer(tmp_path / how / 'bag', chunk_size=4096) as bag:
+            bag.add_metadata(CONFIG_RECORD, CONFIG)
+            for topic, type_name in zip(names, (CLK, JS, FMA)):
+                bag.add_topic(topic, type_name, [QOS])
+            if how == 'steps':
+                bag.write_many([(t, d, time_ns) for t, _, time_ns, d in rows[:30]])
+                bag.write_steps(names, [column[10:] for column in columns],
+                                3_000_000_000 + 10 * 1_000_000, 1_000_000)
+            else:
+                bag.write_many([(t, d, time_ns) for t, _, time_ns, d in rows[:dropped] +
+                                rows[dropped + 1:]])
+            bag.write('/clock', clock_message(5), 5, 9, sequence=3)  # earlier, out of order
+        bags.append(tmp_path / how / 'bag')
+    for name in ('bag_0.mcap', 'metadata.yaml'):
+        assert len({(bag / name).read_bytes() for bag in bags}) == 1
+    summary = make_reader(open(bags[0] / 'bag_0.mcap', 'rb')).get_summary()
+    assert len(summary.chunk_indexes) > 10 and summary.statistics.message_count == 900
+
+
 def test_a_closed_or_wrong_call_is_refused(tmp_path):
     directory = write_bag(tmp_path / 'bag', scenario(3))
     with pytest.raises(FileExistsError):

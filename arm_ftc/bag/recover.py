@@ -28,7 +28,6 @@ import yaml
 from .reader import BagError, error_text, MAGIC, NOT_MCAP
 from .rosbag2 import CRC_KEY, metadata_crc, parse_qos_profiles
 from .writer import BagWriter, CATALOG, CONFIG_RECORD, REJECTED, ROSBAG2_RECORD, TOPICS_RECORD
-from .. import topics as graph_topics
 
 _RECORD = struct.Struct('<BQ')
 _CHUNK_HEAD = 8 + 8 + 8 + 4 + 4  # times, size, CRC, length of the compression name
@@ -155,6 +154,9 @@ def _lockstep(metadata):
 
 def _per_step(metadata, channels):
     """Return the ids of the channels of per-step topics: every step has one message on each."""
+    # here, not at the top: the bag writer's process imports this package, and topics imports
+    # rclpy, which that process does not need
+    from .. import topics as graph_topics
     recorded = dict(metadata).get(TOPICS_RECORD)
     if recorded:
         names = {recorded.get(topic.name) for topic in graph_topics.TOPICS}

@@ -17,10 +17,14 @@ each one added here holds the CRC of its record under CRC_KEY.
 import contextlib
 import fcntl
 import io
+import itertools
 import os
 from pathlib import Path
+import struct
 
 from mcap.writer import __version__ as mcap_version
+from mcap.opcode import Opcode
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from . import rosbag2
@@ -38,6 +42,10 @@ DEFAULT_CHUNK_SIZE = 768 * 1024  # mcap's C++ default, which rosbag2_storage_mca
 COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                'none': CompressionType.NONE}
 
+
+# a Message record up to its data: opcode, length, channel id, sequence, log and publish time
+_MESSAGE = struct.Struct('<BQHIQQ')
+_MESSAGE_OPCODE = int(Opcode.MESSAGE)
 
 LOCK_FILE = '.arm_ftc.lock'  # held (flock) by the process that writes the bag: one at a time
 RUN_INFO_FILE = 'run_info.yaml'  # the runner's wall-clock figures of the run, beside the bag
@@ -107,6 +115,24 @@ def prepare(directory, overwrite):
     return paths
 
 
+class _MessageIndex(MessageIndex):
+    """mcap's MessageIndex, its (time, offset) pairs written with one pack instead of two each."""
+
+    def write(self, stream):
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(struct.pack(f'<{2 * len(self.records)}Q',
+                                 *itertools.chain.from_iterable(self.records)))
+        stream.finish_record()
+
+
+def _check(topic, log_time, publish_time, sequence):
+    if not (0 <= log_time < 2**64 and 0 <= publish_time < 2**64 and 0 <= sequence < 2**32):
+        raise ValueError(f'{topic}: MCAP times are non-negative nanoseconds below 2^64, '
+                         f'sequences below 2^32: not {log_time}, {publish_time}, {sequence}')
+
+
 class Bag:
     """What every bag writer shares: a context manager, closed once."""
 
@@ -153,6 +179,7 @@ class BagWriter(Bag):
         self._schemas = {}   # type -> (schema id, encoding, data)
         self._channels = []  # (topic, message encoding, schema id, metadata), by channel id
         self._topics = {}    # topic -> [channel id, messages, its rosbag2 TopicMetadata]
+        self._by_channel = {}  # channel id -> the same list
         self._start, self._duration = INT64_MAX, 0  # SequentialWriter's running min and span
         self._catalog_due = False
         try:
@@ -192,34 +219,112 @@ class BagWriter(Bag):
         self._topics[name] = [self._mcap.register_channel(*self._channels[-1]), 0, {
             'name': name, 'type': type_name, 'serialization_format': serialization_format,
             'offered_qos_profiles': profiles, 'type_description_hash': type_description_hash}]
+        self._by_channel[self._topics[name][0]] = self._topics[name]
         self._catalog_due = True
         return self._topics[name][0]
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None, *, sequence=0):
         """Write one serialized message."""
+        channel = self._channel_of(topic)
+        log_time, sequence = int(log_time_ns), int(sequence)
+        publish_time = log_time if publish_time_ns is None else int(publish_time_ns)
+        _check(topic, log_time, publish_time, sequence)
+        self._write([(channel, log_time, publish_time, sequence, data)])
+
+    def write_many(self, rows):
+        """Write (topic, data, time_ns) rows in order; return how many."""
+        channel_of = self._channel_of
+        entries = [(channel_of(topic), int(time_ns), int(time_ns), 0, data)
+                   for topic, data, time_ns in rows]
+        if entries and not (0 <= min(e[1] for e in entries) and
+                            max(e[1] for e in entries) < 2**64):
+            for channel, time_ns, *_ in entries:
+                _check(self._channels[channel - 1][0], time_ns, time_ns, 0)
+        self._write(entries)
+        return len(entries)
+
+    def write_steps(self, names, columns, first_ns, period_ns):
+        """
+        Write steps of one message per topic: step k's are (names[i], columns[i][k]), in order.
+
+        All at first_ns + k period_ns; a None in a column is no message. Return how many.
+        """
+        channels = [self._channel_of(name) for name in names]
+        steps = min(map(len, columns), default=0)
+        first_ns, period_ns = int(first_ns), int(period_ns)
+        if steps:
+            _check(names[0], first_ns, first_ns + (steps - 1) * period_ns, 0)
+        entries = []
+        append = entries.append
+        for k, step in enumerate(zip(*columns)):
+            time_ns = first_ns + k * period_ns
+            for channel, data in zip(channels, step):
+                if data is not None:
+                    append((channel, time_ns, time_ns, 0, data))
+        self._write(entries)
+        return len(entries)
+
+    def _channel_of(self, topic):
         entry = self._topics.get(topic)
         if entry is None or self.closed:
             self.check_open()
             raise KeyError(f'topic {topic!r} was not added before its first message')
-        log_time, sequence = int(log_time_ns), int(sequence)
-        publish_time = log_time if publish_time_ns is None else int(publish_time_ns)
-        if not (0 <= log_time < 2**64 and 0 <= publish_time < 2**64 and 0 <= sequence < 2**32):
-            raise ValueError(f'{topic}: MCAP times are non-negative nanoseconds below 2^64, '
-                             f'sequences below 2^32: not {log_time}, {publish_time}, {sequence}')
+        return entry[0]
+
+    def _write(self, entries):
+        """
+        Add (channel id, log time, publish time, sequence, data) messages, times checked.
+
+        The same records, chunks and statistics as mcap's Writer.add_message, one message after
+        another (test/test_bag.py compares the bytes), made here through the Writer's chunk
+        builder: add_message's dozen Python calls a message were most of the writer process's
+        time, beside the graph's steps. mcap is pinned (requirements.txt) for this.
+        """
+        if not entries:
+            return
         if self._catalog_due:
             self._write_catalog()
-        self._mcap.add_message(entry[0], log_time, bytes(data), publish_time, sequence)
-        entry[1] += 1
-        self._start = min(self._start, log_time)
-        self._duration = max(self._duration, log_time - self._start)
-
-    def write_many(self, rows):
-        """Write (topic, data, time_ns) rows in order; return how many."""
-        count = 0
-        for topic, data, time_ns in rows:
-            self.write(topic, data, time_ns)
-            count += 1
-        return count
+        mcap = self._mcap
+        statistics = mcap._Writer__statistics
+        chunk = mcap._Writer__chunk_builder
+        limit = mcap._Writer__chunk_size
+        counts = statistics.channel_message_counts
+        by_topic = self._by_channel
+        pack = _MESSAGE.pack
+        total, first, last = (statistics.message_count, statistics.message_start_time,
+                              statistics.message_end_time)
+        buffer, indices = chunk.record_writer._buffer, chunk.message_indices
+        size, held = chunk.count, chunk.num_messages
+        start, end = chunk.message_start_time, chunk.message_end_time
+        start_ns, duration = self._start, self._duration
+        for channel, log_time, publish_time, sequence, data in entries:
+            first = log_time if not total or log_time < first else first
+            last = log_time if log_time > last else last
+            total += 1
+            counts[channel] += 1
+            by_topic[channel][1] += 1
+            start_ns = log_time if log_time < start_ns else start_ns
+            duration = log_time - start_ns if log_time - start_ns > duration else duration
+            start = log_time if not held or log_time < start else start
+            end = log_time if log_time > end else end
+            index = indices.get(channel)
+            if not index:
+                index = indices[channel] = _MessageIndex(channel_id=channel, records=[])
+            index.records.append((log_time, size))
+            held += 1
+            buffer.write(pack(_MESSAGE_OPCODE, 22 + len(data), channel, sequence, log_time,
+                              publish_time))
+            buffer.write(data)
+            size += 31 + len(data)
+            if size > limit:
+                chunk.num_messages, chunk.message_start_time, chunk.message_end_time = (
+                    held, start, end)
+                mcap._Writer__finalize_chunk()
+                buffer, size, held, start, end = chunk.record_writer._buffer, chunk.count, 0, 0, 0
+        chunk.num_messages, chunk.message_start_time, chunk.message_end_time = held, start, end
+        statistics.message_count, statistics.message_start_time = total, first
+        statistics.message_end_time = last
+        self._start, self._duration = start_ns, duration
 
     def _write_catalog(self):
         catalog = io.BytesIO()
