@@ -1,5 +1,4 @@
 """The recorder node: every topic of the graph, as received, into a rosbag2 MCAP bag."""
-from collections import deque
 from functools import partial
 from pathlib import Path
 
@@ -34,6 +33,9 @@ MESSAGE_TYPES = {'rosgraph_msgs/msg/Clock': Clock, 'sensor_msgs/msg/JointState':
 # Not in the bag's parameter record: how the graph was started (by hand, by launch, by `sim`),
 # not what it computed, so that the same run records the same bag however it was started.
 NOT_RECORDED = ('startup_timeout',)
+# Lockstep: whole steps handed to the bag at once, at most; the writer process takes them in
+# batches of about as many messages as BackgroundBagWriter's own.
+HAND_OVER_STEPS = 128
 
 
 class RecorderNode(GraphNode):
@@ -94,26 +96,28 @@ class RecorderNode(GraphNode):
         recorded = {name: value for name, value in run.items() if name not in NOT_RECORDED}
         self.bag.add_metadata(CONFIG_RECORD,
                               {'parameters_yaml': to_parameter_file(recorded, RUN_SECTIONS)})
-        self.queues = {}
-        self.written = {}
+        self.pending = {}  # by recorded name: the messages taken and not yet handed to the bag
+        self.written = {}  # by recorded name: the messages handed to the bag
         self.clock_ns = 0
         self.bag_failed = False
         self.types = {}  # recorded topic name -> its type, for the '<topic>/rejected' topics
         self.names = []
         self.publisher_of = {}
+        self.lockstep = self.config['lockstep']
         self.intake = {}  # by topic: takes the bytes of one message, as a raw subscription would
         for topic in topics.TOPICS:
             name = self.resolve_topic_name(topic.name)
-            self.intake[topic] = partial(self._take, self._file, name)
-            if subscribe:
-                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
-                                         self.intake[topic], topics.GRAPH_QOS, raw=True)
             self.publisher_of[name] = topic.publisher
             self.bag.add_topic(name, topic.type_name, [topics.GRAPH_QOS])
             self.types[name] = topic.type_name
             self.names.append(name)
-            self.queues[name] = deque()
+            self.pending[name] = []
             self.written[name] = 0
+            self.intake[topic] = (self._intake_of(name) if self.lockstep else
+                                  partial(self._take, self._file, name))
+            if subscribe:
+                self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
+                                         self.intake[topic], topics.GRAPH_QOS, raw=True)
         recorded_as = {t.name: n for t, n in zip(topics.TOPICS, self.names)}
         # Fed in-process, the recorder takes only the messages of this process's publishers,
         # each step's once, in order: there is nothing to file apart.
@@ -121,8 +125,11 @@ class RecorderNode(GraphNode):
                              dict(zip(self.names, topics.TOPICS))) if subscribe else None
         self.clock_name = self.names[topics.TOPICS.index(topics.CLOCK)]
         self.ahead_name = self.names[topics.TOPICS.index(topics.DESIRED_JOINT_STATES)]
-        self.lockstep = self.config['lockstep']
-        self.empty = set(self.names)  # topics with nothing queued: a step is complete when none is
+        self.columns = [self.pending[n] for n in self.names]
+        # Steps to hand to the bag at once: a topic with as many messages queued has the bag
+        # take the whole steps if there are as many (the run's last ones as soon as they are)
+        self.due = min(HAND_OVER_STEPS, self.steps) if self.steps > 0 else 1
+        self.steps_seen = 0  # complete steps when the watchdog last looked (_check_waiting)
         self.latched = []  # (name, bytes) of once-published topics, written ahead of the next step
         self.latched_names = []
         self.latched_taken = set()  # the once-published topics whose message came
@@ -135,7 +142,6 @@ class RecorderNode(GraphNode):
                                          self.intake[topic], topics.LATCHED_QOS, raw=True)
             self.publisher_of[name] = topic.publisher
             self.bag.add_topic(name, topic.type_name, [topics.LATCHED_QOS])
-            self.empty.add(name)
             recorded_as[topic.name] = name
         self._add_tf(cfg.model)
         self.bag.add_metadata(TOPICS_RECORD, recorded_as)
@@ -160,14 +166,18 @@ class RecorderNode(GraphNode):
                                [topics.TF_STATIC_QOS])
             self.tf_static = [(topics.TF_STATIC.name, fixed.encode(0, values))]
 
-    def _tf_row(self, data, time_ns):
-        """Return the /tf row of a joint_states message, or None if it is in no known layout."""
+    def _tf(self, data, time_ns):
+        """Return the /tf message of a joint_states message, or None if in no known layout."""
         try:
             positions = self.tf_positions(data)
         except KeyError:
             return None
-        return topics.TF.name, self.tf_codec.encode(time_ns, self.tf_transforms(positions)), \
-            time_ns
+        return self.tf_codec.encode(time_ns, self.tf_transforms(positions))
+
+    def _tf_row(self, data, time_ns):
+        """Return the /tf row of a joint_states message, or None if it is in no known layout."""
+        tf = self._tf(data, time_ns)
+        return None if tf is None else (topics.TF.name, tf, time_ns)
 
     @staticmethod
     def preflight(config):
@@ -175,9 +185,36 @@ class RecorderNode(GraphNode):
         check_bag_output(config['recorder.output'], config['recorder.overwrite'])
 
     def awaited_inputs(self):
-        step = self.written[self.clock_name]
-        missing = [f'{n} ({self.publisher_of[n]})' for n in self.publisher_of if n in self.empty]
-        return f'step {step} on ' + ', '.join(missing)
+        complete = self._complete_steps()
+        missing = [f'{n} ({self.publisher_of[n]})' for n in self.publisher_of
+                   if (len(self.pending[n]) <= complete if n in self.pending else
+                       n not in self.latched_taken)]
+        return f'step {self.written[self.clock_name] + complete} on ' + ', '.join(missing)
+
+    def _intake_of(self, name):
+        """
+        Return the lockstep intake of topic `name`: queue the message under its topic's next step.
+
+        Steps are handed to the bag whole, many at once (_hand_over): when a topic has `due`
+        messages queued, every other topic has about as many, for a run's last steps as soon
+        as each topic has its last.
+        """
+        queue = self.pending[name]
+        written = self.written
+
+        def take(data):
+            if self.bag_failed:
+                return
+            filing = self.filing
+            if filing is not None:
+                reason = filing.reason(name, data, written[name] + len(queue))
+                if reason:
+                    self._take(partial(self._keep_apart, reason=reason), name, data)
+                    return
+            queue.append(data)
+            if len(queue) >= self.due:
+                self._hand_over()
+        return take
 
     def _take(self, file, name, data):
         """File one message with `file`; a bag that cannot be written ends the run once."""
@@ -189,30 +226,24 @@ class RecorderNode(GraphNode):
             self._bag_failed(error)
 
     def _file(self, name, data):
+        """Free-running: write a message as it comes, at the latest clock time."""
         if self.filing is not None:
-            reason = self.filing.reason(name, data, self.written[name] + len(self.queues[name]))
+            reason = self.filing.reason(name, data, self.written[name])
             if reason:
                 self._keep_apart(name, data, reason)
                 return
-        if not self.lockstep:
-            self.wait_for('any topic of the graph')
-            if name == self.clock_name:
-                self.clock_ns = clock_ns(data)
-            self._write_static(self.clock_ns)
-            self.bag.write(name, data, self.clock_ns)
-            self.written[name] += 1
-            if self.tf_codec is not None and name == self.joint_states_name:
-                row = self._tf_row(data, self.clock_ns)
-                if row is not None:
-                    self.bag.write(*row)
-            if self.written[self.clock_name] >= self.steps:
-                self.done = True  # the plant's last step: what follows it is drained (run_node)
-            return
-        queues = self.queues
-        queues[name].append(data)
-        self.empty.discard(name)
-        while not self.empty:
-            self._write_step()
+        self.wait_for('any topic of the graph')
+        if name == self.clock_name:
+            self.clock_ns = clock_ns(data)
+        self._write_static(self.clock_ns)
+        self.bag.write(name, data, self.clock_ns)
+        self.written[name] += 1
+        if self.tf_codec is not None and name == self.joint_states_name:
+            row = self._tf_row(data, self.clock_ns)
+            if row is not None:
+                self.bag.write(*row)
+        if self.written[self.clock_name] >= self.steps:
+            self.done = True  # the plant's last step: what follows it is drained (run_node)
 
     def _file_latched(self, name, data):
         if name in self.latched_taken:
@@ -226,34 +257,67 @@ class RecorderNode(GraphNode):
             self.bag.write(name, data, self.clock_ns)
             return
         self.latched.append((name, data))
-        self.empty.discard(name)
-        while not self.empty:  # a late one may complete many queued steps
-            self._write_step()
+        self._hand_over()  # a late one may complete many queued steps
 
-    def _write_step(self):
-        """Write the oldest queued step, once every topic has a message for it."""
-        queues = self.queues
-        self.wait_for('the next step')  # the watchdog restarts once a step is complete
-        step_ns = self.written[self.clock_name] * self.period_ns
-        rows = [(n, queues[n].popleft(), step_ns) for n in self.names]
-        if self.tf_codec is not None:
-            row = self._tf_row(rows[self.joint_states_at][1], step_ns)
-            if row is not None:
-                rows.append(row)
-        if self.tf_static:
-            rows = [(n, data, step_ns) for n, data in self.tf_static] + rows
-            self.tf_static = []
-        if self.latched:
-            rows = [(n, data, step_ns) for n, data in self.latched] + rows
-            self.latched = []
-        self.bag.write_many(rows)
+    def _complete_steps(self):
+        """Return how many steps are queued whole: every topic has their messages."""
+        if len(self.latched_taken) < len(self.latched_names):
+            return 0  # step 0 waits for the once-published topics
+        return min(map(len, self.columns))
+
+    def _hand_over(self, now=False):
+        """
+        Write the queued steps that are whole, in one call to the bag (`now`: even the first).
+
+        A step's messages go in the fixed order of topics.TOPICS, at the step's time, the /tf
+        a URDF arm's joint_states gives after them, and, ahead of the first step written, the
+        once-published topics and /tf_static.
+        """
+        if self.bag_failed:
+            return
+        count = self._complete_steps()
         written = self.written
-        for n in self.names:
-            written[n] += 1
-            if not queues[n]:
-                self.empty.add(n)
+        if count and self.started_at is None:
+            self.wait_for('the next step')  # the first step: the run is under way
+        if not count or not now and count < self.due:
+            return  # a topic ahead of the others (the reference's), or the first steps
+        step_ns = written[self.clock_name] * self.period_ns
+        columns = []
+        for queue in self.columns:
+            columns.append(queue[:count])
+            del queue[:count]
+        names = self.names
+        if self.tf_codec is not None:
+            names = names + [topics.TF.name]
+            columns.append([self._tf(data, step_ns + k * self.period_ns)
+                            for k, data in enumerate(columns[self.joint_states_at])])
+        for name in self.names:
+            written[name] += count  # as the bag's batch log line counts them
+        try:
+            ahead = self.latched + [(n, data) for n, data in self.tf_static]
+            if ahead:
+                self.bag.write_many([(n, data, step_ns) for n, data in ahead])
+                self.latched, self.tf_static = [], []
+            self.bag.write_steps(names, columns, step_ns, self.period_ns)
+        except BagWriteError as error:
+            for name in self.names:
+                written[name] -= count
+            self._bag_failed(error)
+            return
+        self.wait_for('the next step')  # the watchdog restarts once steps are complete
+        remaining = self.steps - written[self.clock_name]
+        self.due = min(HAND_OVER_STEPS, remaining) if remaining > 0 else 1
         if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
             self._check_done()
+
+    def _check_waiting(self):
+        """The watchdog (GraphNode): it restarts whenever whole steps came since it last looked."""
+        if self.lockstep:
+            steps = self.written[self.clock_name] + self._complete_steps()
+            if steps > self.steps_seen:
+                self.steps_seen = steps
+                self.wait_for('the next step')
+        super()._check_waiting()
 
     def _log_batch(self, messages, first_ns, last_ns):
         self.get_logger().debug(f'bag: {messages} messages, t = {first_ns / 1e9:.3f} .. '
@@ -277,6 +341,8 @@ class RecorderNode(GraphNode):
         self.rejected += 1
         if self.done:
             return
+        if self.lockstep:
+            self._hand_over(now=True)  # after the steps already whole, as each was written
         if self.debug:
             self.get_logger().debug(f'kept apart {self.rejected} on {name}{REJECTED} '
                                     f'({len(data)} bytes): {reason}')
@@ -291,7 +357,7 @@ class RecorderNode(GraphNode):
 
     def _bag_failed(self, error):
         self.bag_failed = True
-        for queue in self.queues.values():
+        for queue in self.columns:
             queue.clear()
         self.stop(f'recorder: {error}; the bag ends at its last complete chunk: '
                   f'`arm-ftc recover {self.bag.mcap_path} OUT_DIR` makes a new bag of it')
@@ -306,7 +372,7 @@ class RecorderNode(GraphNode):
 
     def progress(self):
         """Messages taken so far, written or still queued for their step."""
-        return self.message_count + sum(len(q) for q in self.queues.values())
+        return self.message_count + sum(map(len, self.columns))
 
     def _queued_steps(self):
         """
@@ -321,12 +387,14 @@ class RecorderNode(GraphNode):
         first = self.written[self.clock_name]
         if not self.lockstep:
             return first, 0, {}
-        have = {n: len(self.queues[n]) for n in self.names}
+        complete = self._complete_steps()  # whole, not yet handed to the bag
+        first += complete
+        have = {n: len(self.pending[n]) - complete for n in self.names}
         count = max(have[n] - (n == self.ahead_name) for n in self.names)
         if count <= 0:
             return first, 0, {}
         lacking = {n: first + have[n] for n in self.names if have[n] < count}
-        lacking.update({n: first for n in self.latched_names if n in self.empty})
+        lacking.update({n: first for n in self.latched_names if n not in self.latched_taken})
         return first, count, lacking
 
     def incomplete(self):
@@ -361,16 +429,19 @@ class RecorderNode(GraphNode):
         if note:
             self.get_logger().warning(note)
         try:
+            if self.lockstep:
+                self._hand_over(now=True)  # the whole steps first, as in a run that went on
             for n, data in self.latched:
                 self.bag.write(n, data, 0)
             self.latched = []
             self._write_static(0)
             for n in self.names:
-                for data in self.queues[n]:
-                    self.bag.write(n, data, self.written[n] * self.period_ns)
-                    self.written[n] += 1
-                self.queues[n].clear()
-            self.empty = set(self.names)
+                queue = self.pending[n]
+                first = self.written[n]
+                self.bag.write_many([(n, data, (first + k) * self.period_ns)
+                                     for k, data in enumerate(queue)])
+                self.written[n] += len(queue)
+                queue.clear()
             self.bag.close()
         except BagWriteError as error:
             self._bag_failed(error)
@@ -384,7 +455,7 @@ class RecorderNode(GraphNode):
             path.write_text(yaml.safe_dump(run_info))
 
     def steps_made(self):
-        return self.written[self.clock_name]
+        return self.written[self.clock_name] + (self._complete_steps() if self.lockstep else 0)
 
     def skipped_by_node(self):
         """Return {node: messages of its input it did not answer}, from the recorded counts."""

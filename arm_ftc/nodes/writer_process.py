@@ -87,13 +87,37 @@ class BackgroundBagWriter(Bag):
         """Write (topic, bytes, time_ns) rows in order; return how many."""
         rows = list(rows)
         for topic, _, _ in rows:
-            if topic not in self._channels or self.closed:
-                self.check_open()
-                raise KeyError(f'topic {topic!r} was not added before its first message')
+            self._check_topic(topic)
         self._rows += rows
         if len(self._rows) >= _BATCH:
             self._hand_over()
         return len(rows)
+
+    def write_steps(self, names, columns, first_ns, period_ns):
+        """
+        Write steps of one message per topic, as BagWriter.write_steps does; return how many.
+
+        They go to the writer process at once, as one batch (after the rows before them): the
+        caller hands over many steps a call.
+        """
+        names, columns = list(names), [list(column) for column in columns]
+        for name in names:
+            self._check_topic(name)
+        steps = min(map(len, columns), default=0)
+        messages = steps * len(columns) - sum(column[:steps].count(None) for column in columns)
+        if self._rows:
+            self._hand_over()
+        if messages:
+            self._send('write_steps', names, columns, first_ns, period_ns)
+            if self.on_batch is not None:
+                self.on_batch(messages, first_ns, first_ns + (steps - 1) * period_ns)
+            self._check_writer()
+        return messages
+
+    def _check_topic(self, topic):
+        if topic not in self._channels or self.closed:
+            self.check_open()
+            raise KeyError(f'topic {topic!r} was not added before its first message')
 
     def _hand_over(self):
         if self._rows:
@@ -101,6 +125,9 @@ class BackgroundBagWriter(Bag):
             if self.on_batch is not None:
                 self.on_batch(len(self._rows), self._rows[0][2], self._rows[-1][2])
             self._rows = []
+        self._check_writer()
+
+    def _check_writer(self):
         if select.select([self._process.stdout], [], [], 0)[0]:
             self._reply()  # the writer process speaks unasked only when it failed: raises
 
