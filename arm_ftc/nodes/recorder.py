@@ -51,9 +51,11 @@ class RecorderNode(GraphNode):
     message that is no step's (from outside the graph, a duplicate) goes to '<topic>/rejected'
     instead, logged at the step the recorder was at, and is counted (`rejected`).
 
-    A BackgroundBagWriter writes the bag, so that the mcap library's work per message runs in a
-    process of its own, beside the graph's steps. A bag that cannot be written (a full disk)
-    ends the run as a fault that names `arm-ftc recover`.
+    A BackgroundBagWriter writes the bag, so that the work per message runs in a process of its
+    own, beside the graph's steps. In lockstep the complete steps go to it HAND_OVER_STEPS at a
+    time, as one list of messages per topic, so that a step costs the stepping thread little
+    more than an append per message. A bag that cannot be written (a full disk) ends the run as
+    a fault that names `arm-ftc recover`.
 
     The topics published once (topics.latched_topics: robot_description) are written ahead of
     step 0, which waits for them, so their place in the bag does not depend on delivery order.
@@ -113,7 +115,7 @@ class RecorderNode(GraphNode):
             self.names.append(name)
             self.pending[name] = []
             self.written[name] = 0
-            self.intake[topic] = (self._intake_of(name) if self.lockstep else
+            self.intake[topic] = (self._intake_of(name, subscribe) if self.lockstep else
                                   partial(self._take, self._file, name))
             if subscribe:
                 self.create_subscription(MESSAGE_TYPES[topic.type_name], topic.name,
@@ -191,30 +193,32 @@ class RecorderNode(GraphNode):
                        n not in self.latched_taken)]
         return f'step {self.written[self.clock_name] + complete} on ' + ', '.join(missing)
 
-    def _intake_of(self, name):
+    def _intake_of(self, name, filed):
         """
         Return the lockstep intake of topic `name`: queue the message under its topic's next step.
 
         Steps are handed to the bag whole, many at once (_hand_over): when a topic has `due`
         messages queued, every other topic has about as many, for a run's last steps as soon
-        as each topic has its last.
+        as each topic has its last. With `filed` (subscribed, so from anywhere) a message is
+        first filed (nodes.stamps.Filing); a bag that failed takes none.
         """
         queue = self.pending[name]
         written = self.written
 
         def take(data):
-            if self.bag_failed:
-                return
-            filing = self.filing
-            if filing is not None:
-                reason = filing.reason(name, data, written[name] + len(queue))
-                if reason:
-                    self._take(partial(self._keep_apart, reason=reason), name, data)
-                    return
             queue.append(data)
             if len(queue) >= self.due:
                 self._hand_over()
-        return take
+
+        def take_filed(data):
+            if self.bag_failed:
+                return
+            reason = self.filing.reason(name, data, written[name] + len(queue))
+            if reason:
+                self._take(partial(self._keep_apart, reason=reason), name, data)
+            else:
+                take(data)
+        return take_filed if filed else take
 
     def _take(self, file, name, data):
         """File one message with `file`; a bag that cannot be written ends the run once."""
@@ -274,6 +278,8 @@ class RecorderNode(GraphNode):
         once-published topics and /tf_static.
         """
         if self.bag_failed:
+            for queue in self.columns:
+                queue.clear()  # nothing more goes to the bag
             return
         count = self._complete_steps()
         written = self.written
@@ -357,6 +363,7 @@ class RecorderNode(GraphNode):
 
     def _bag_failed(self, error):
         self.bag_failed = True
+        self.due = 1  # each message that still comes is dropped as it comes (_hand_over)
         for queue in self.columns:
             queue.clear()
         self.stop(f'recorder: {error}; the bag ends at its last complete chunk: '
