@@ -1,12 +1,12 @@
 """
 The recorder's bag writer, in a process of its own beside the graph's.
 
-The recorder sits on the path of every step in the one-process runner, and mcap's Writer makes
-a dozen Python calls for each message it adds. A BackgroundBagWriter takes the recorder's calls
-and hands them, messages in batches of _BATCH, over a pipe to a writer process that makes them
-on a BagWriter, so that this work runs on another core instead of between the steps. A sender
-thread feeds the pipe, so that a writer process that lags a little (while it starts, or on a
-busy machine) holds up the thread, not the steps.
+The recorder sits on the path of every step in the one-process runner, and adding a message to
+the bag is Python work for each message. A BackgroundBagWriter takes the recorder's calls and
+hands them, messages in batches of _BATCH (or a write_steps call's many steps at once), over a
+pipe to a writer process that makes them on a BagWriter, so that this work runs on another core
+instead of between the steps. A sender thread feeds the pipe, so that a writer process that lags
+a little (while it starts, or on a busy machine) holds up the thread, not the steps.
 """
 import contextlib
 import fcntl
@@ -111,7 +111,6 @@ class BackgroundBagWriter(Bag):
             self._send('write_steps', names, columns, first_ns, period_ns)
             if self.on_batch is not None:
                 self.on_batch(messages, first_ns, first_ns + (steps - 1) * period_ns)
-            self._check_writer()
         return messages
 
     def _check_topic(self, topic):
@@ -125,11 +124,6 @@ class BackgroundBagWriter(Bag):
             if self.on_batch is not None:
                 self.on_batch(len(self._rows), self._rows[0][2], self._rows[-1][2])
             self._rows = []
-        self._check_writer()
-
-    def _check_writer(self):
-        if select.select([self._process.stdout], [], [], 0)[0]:
-            self._reply()  # the writer process speaks unasked only when it failed: raises
 
     def _send(self, op, *args, **kwargs):
         if self._failed:
@@ -137,7 +131,12 @@ class BackgroundBagWriter(Bag):
         self._calls.put((op, args, kwargs))
 
     def _pipe(self):
-        """Pickle the calls into the pipe: the sender thread waits for the pipe, not the caller."""
+        """
+        Pickle the calls into the pipe: the sender thread waits for the pipe, not the caller.
+
+        It also notes the writer process's failure, which the caller's next call raises: the
+        caller makes no system call (which would hand this thread the GIL mid-pickle).
+        """
         gone = False
         while (call := self._calls.get()) is not None:
             try:
@@ -146,6 +145,10 @@ class BackgroundBagWriter(Bag):
                     self._process.stdin.flush()
             except OSError:  # the writer process is gone: its last words will say why
                 gone = True
+            if self._failed is None and select.select([self._process.stdout], [], [], 0)[0]:
+                # the writer process speaks unasked only when it failed
+                with contextlib.suppress(BagWriteError):
+                    self._reply()
 
     def _reply(self):
         try:
