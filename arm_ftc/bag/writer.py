@@ -22,9 +22,9 @@ import os
 from pathlib import Path
 import struct
 
-from mcap.writer import __version__ as mcap_version
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
+from mcap.writer import __version__ as mcap_version
 from mcap.writer import CompressionType, Writer
 
 from . import rosbag2

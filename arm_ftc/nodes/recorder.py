@@ -317,7 +317,7 @@ class RecorderNode(GraphNode):
             self._check_done()
 
     def _check_waiting(self):
-        """The watchdog (GraphNode): it restarts whenever whole steps came since it last looked."""
+        """Restart the watchdog (GraphNode's) whenever whole steps came since it last looked."""
         if self.lockstep:
             steps = self.written[self.clock_name] + self._complete_steps()
             if steps > self.steps_seen:
