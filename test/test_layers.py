@@ -16,6 +16,7 @@ LINT = ('import sys; from importlinter.cli import lint_imports_command; '
         'sys.exit(lint_imports_command())')
 # The one module that may use rclpy's private API (see its docstring).
 RCLPY_PRIVATE = PACKAGE / 'nodes' / 'rclpy_private.py'
+MCAP_PRIVATE = PACKAGE / 'bag' / 'mcap_private.py'  # as rclpy_private, for the mcap library
 # Public although their names start with an underscore.
 PUBLIC_UNDERSCORED = {'os._exit', 'sys._getframe', 'libc._exit'}
 NAMEDTUPLE_API = {'_asdict', '_fields', '_make', '_replace'}
@@ -87,9 +88,9 @@ def private_uses(source):
 
 
 def test_no_module_uses_a_private_name_of_another():
-    """Our own helpers used across modules are public; rclpy's private API stays in one module."""
+    """Our own helpers used across modules are public; rclpy's and mcap's private API, one each."""
     found = [f'{path.relative_to(ROOT)}:{line}: {code}'
-             for path in sorted(PACKAGE.rglob('*.py')) if path != RCLPY_PRIVATE
+             for path in sorted(PACKAGE.rglob('*.py')) if path not in (RCLPY_PRIVATE, MCAP_PRIVATE)
              for line, code in private_uses(path.read_text())]
     assert found == []
 

@@ -28,6 +28,7 @@ from mcap.writer import __version__ as mcap_version
 from mcap.writer import CompressionType, Writer
 
 from . import rosbag2
+from .mcap_private import chunk_buffer, chunk_state, finish_chunk
 from .rosbag2 import bag_metadata_node, CRC_KEY, dump, INT64_MAX, metadata_crc, qos_profiles
 from .. import __version__
 
@@ -277,23 +278,21 @@ class BagWriter(Bag):
 
         The same records, chunks and statistics as mcap's Writer.add_message, one message after
         another (test/test_bag.py compares the bytes), made here through the Writer's chunk
-        builder: add_message's dozen Python calls a message were most of the writer process's
-        time, beside the graph's steps. mcap is pinned (requirements.txt) for this.
+        builder (mcap_private): add_message's dozen Python calls a message were most of the
+        writer process's time, beside the graph's steps.
         """
         if not entries:
             return
         if self._catalog_due:
             self._write_catalog()
         mcap = self._mcap
-        statistics = mcap._Writer__statistics
-        chunk = mcap._Writer__chunk_builder
-        limit = mcap._Writer__chunk_size
+        statistics, chunk, limit = chunk_state(mcap)
         counts = statistics.channel_message_counts
         by_topic = self._by_channel
         pack = _MESSAGE.pack
         total, first, last = (statistics.message_count, statistics.message_start_time,
                               statistics.message_end_time)
-        buffer, indices = chunk.record_writer._buffer, chunk.message_indices
+        buffer, indices = chunk_buffer(chunk), chunk.message_indices
         size, held = chunk.count, chunk.num_messages
         start, end = chunk.message_start_time, chunk.message_end_time
         start_ns, duration = self._start, self._duration
@@ -319,8 +318,8 @@ class BagWriter(Bag):
             if size > limit:
                 chunk.num_messages, chunk.message_start_time, chunk.message_end_time = (
                     held, start, end)
-                mcap._Writer__finalize_chunk()
-                buffer, size, held, start, end = chunk.record_writer._buffer, chunk.count, 0, 0, 0
+                finish_chunk(mcap)
+                buffer, size, held, start, end = chunk_buffer(chunk), chunk.count, 0, 0, 0
         chunk.num_messages, chunk.message_start_time, chunk.message_end_time = held, start, end
         statistics.message_count, statistics.message_start_time = total, first
         statistics.message_end_time = last

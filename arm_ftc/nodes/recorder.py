@@ -36,6 +36,7 @@ NOT_RECORDED = ('startup_timeout',)
 # Lockstep: whole steps handed to the bag at once, at most; the writer process takes them in
 # batches of about as many messages as BackgroundBagWriter's own.
 HAND_OVER_STEPS = 128
+WATCH_PERIOD = 0.1  # s of wall time between two looks for whole steps not yet handed over
 
 
 class RecorderNode(GraphNode):
@@ -131,7 +132,9 @@ class RecorderNode(GraphNode):
         # Steps to hand to the bag at once: a topic with as many messages queued has the bag
         # take the whole steps if there are as many (the run's last ones as soon as they are)
         self.due = min(HAND_OVER_STEPS, self.steps) if self.steps > 0 else 1
-        self.steps_seen = 0  # complete steps when the watchdog last looked (_check_waiting)
+        self.steps_seen = 0  # complete steps at the last look (_watch_steps)
+        if self.lockstep:  # the watchdog restarts with whole steps, whatever the batches
+            self.wall_timer(WATCH_PERIOD, self._watch_steps)
         self.latched = []  # (name, bytes) of once-published topics, written ahead of the next step
         self.latched_names = []
         self.latched_taken = set()  # the once-published topics whose message came
@@ -316,14 +319,12 @@ class RecorderNode(GraphNode):
         if written[self.clock_name] >= self.steps:  # in lockstep every topic has as many
             self._check_done()
 
-    def _check_waiting(self):
-        """Restart the watchdog (GraphNode's) whenever whole steps came since it last looked."""
-        if self.lockstep:
-            steps = self.written[self.clock_name] + self._complete_steps()
-            if steps > self.steps_seen:
-                self.steps_seen = steps
-                self.wait_for('the next step')
-        super()._check_waiting()
+    def _watch_steps(self):
+        """Restart the watchdog (GraphNode.wait_for) if whole steps came since the last look."""
+        steps = self.written[self.clock_name] + self._complete_steps()
+        if steps > self.steps_seen:
+            self.steps_seen = steps
+            self.wait_for('the next step')
 
     def _log_batch(self, messages, first_ns, last_ns):
         self.get_logger().debug(f'bag: {messages} messages, t = {first_ns / 1e9:.3f} .. '
