@@ -363,10 +363,13 @@ def test_a_first_message_waits_for_every_reader_listed_not_a_count(monkeypatch):
 
     Fast DDS lists a reader before the writer has matched it, and a volatile writer never sends
     a reader what it wrote before: so with `ros2 topic echo` listed and matched, and the
-    controller listed but not yet matched, one matched reader is not enough. A reader that can
-    never match (another type, or transient local from a volatile writer) is not waited for.
+    controller listed but not yet matched, one matched reader is not enough: the message waits
+    until both have matched. A reader listed that never matches (its process died, its lease
+    not yet over) holds it up for LISTED_GRACE only, once the expected ones have matched; one
+    that can never match (another type, or transient local from a volatile writer) not at all.
     """
     from types import SimpleNamespace
+    from arm_ftc.nodes import common
     from arm_ftc.nodes.reference import ReferenceNode
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
@@ -375,19 +378,26 @@ def test_a_first_message_waits_for_every_reader_listed_not_a_count(monkeypatch):
         return SimpleNamespace(node_name=node_name, node_namespace='/', topic_type=topic_type,
                                qos_profile=SimpleNamespace(
                                    reliability=ReliabilityPolicy.RELIABLE, durability=durability))
-    for node in isolated_node(ReferenceNode, '-p', 'peer_timeout:=0.1'):
-        listed = []
+    monkeypatch.setattr(common, 'LISTED_GRACE', 0.05)
+    for node in isolated_node(ReferenceNode, '-p', 'peer_timeout:=30.0'):
+        listed, counts = [], []
         monkeypatch.setattr(node, 'get_subscriptions_info_by_topic', lambda _name: listed)
-        monkeypatch.setattr(node.publisher.publisher, 'get_subscription_count', lambda: 1)
-        assert node.publisher._readers_due() == 1  # the controller, before it is listed
+        publisher = node.publisher
+
+        def count():  # the echo matched; the controller on the fifth look
+            counts.append(len(counts))
+            return 2 if len(counts) >= 5 else 1
+        monkeypatch.setattr(publisher.publisher, 'get_subscription_count', count)
+        assert publisher._readers_due() == (1, 0)  # the controller, before it is listed
         listed += [reader('controller'), reader('_ros2cli_echo'),
                    reader('viewer', DurabilityPolicy.TRANSIENT_LOCAL),
                    reader('other', topic_type='std_msgs/msg/String')]
-        assert node.publisher._readers_due() == 2
-        node.publisher.publish(b'')
-        assert not node.publisher.matched and node.fault == (
-            'reference: after 0.1 s (peer_timeout) its first message still lacks readers: '
-            '/desired_joint_states (1 of 2 subscribers matched)'), node.fault
+        assert publisher._readers_due() == (1, 2)
+        assert publisher._readers_matched() and len(counts) == 5 and node.fault is None
+        # a listed reader that never matches: the message goes after the grace, not peer_timeout
+        counts.clear()
+        monkeypatch.setattr(publisher.publisher, 'get_subscription_count', lambda: 1)
+        assert publisher._readers_matched() and node.fault is None
 
 
 def test_a_one_node_remap_names_the_topic_and_the_node_it_lacks(config_path):

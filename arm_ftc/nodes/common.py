@@ -56,6 +56,9 @@ PROGRESS_PERIOD = 10.0  # s of wall time between the progress lines of a node ru
 WAIT_LOG_PERIOD = 5.0  # s of wall time between the lines of a node waiting for its first peers
 TEARDOWN_LIMIT = 5.0  # s for destroy_node and rclpy.shutdown once a node run on its own ended
 RECORDER = 'recorder'  # the recorder's node name: the reader each lockstep node stays for
+# s a first message waits for a reader listed but not matched once the expected ones are: a
+# reader whose process died stays listed until its lease ends, and is never matched
+LISTED_GRACE = 2.0
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw_dds_common's name for a node not yet discovered
 # s a node under way waits for a rejected message's publisher to be named (GraphNode.reject):
 # rmw_dds_common learns a remote node's name over ros_discovery_info, after its endpoints,
@@ -705,30 +708,37 @@ class GraphPublisher:
         if self.node.fault is not None:
             return False
         timeout = self.node.config['peer_timeout']
-        deadline = time.monotonic() + timeout
-        while self.publisher.get_subscription_count() < self._readers_due():
-            if time.monotonic() > deadline:
+        start = time.monotonic()
+        deadline, grace = start + timeout, start + min(LISTED_GRACE, timeout)
+        while True:
+            count = self.publisher.get_subscription_count()
+            needed, listed = self._readers_due()
+            if count >= max(needed, listed):
+                return True
+            now = time.monotonic()
+            if count >= needed and now > grace:
+                return True  # what is listed and still unmatched is taken as gone
+            if now > deadline:
                 gaps = '; '.join(self.node.topic_gaps(self.topic)) or (
-                    f'{self.publisher.topic_name} ({self.publisher.get_subscription_count()} '
-                    f'of {self._readers_due()} subscribers matched)')
+                    f'{self.publisher.topic_name} ({count} of {needed} subscribers matched)')
                 self.node.stop(f'{self.node.get_name()}: after {timeout:g} s (peer_timeout) '
                                f'its first message still lacks readers: {gaps}')
                 return False
             time.sleep(0.001)  # matching happens in the middleware's threads
-        return True
 
     def _readers_due(self):
         """
-        Return how many DDS readers must have matched this publisher before its first message.
+        Return (needed, listed): the DDS readers to match before a first message, and those seen.
 
-        The graph's expected readers, and every other reader the node sees on the topic that
-        can match it: a recorder not waited for, `ros2 topic echo`, the best-effort /clock
-        readers of use_sim_time. Fast DDS lists a reader in the graph before the writer has
-        matched it, and a volatile writer sends a reader nothing it wrote before that; so a
-        count that an extra reader fills would let the first message go while an expected
-        reader is listed but not yet matched, and that reader would never get it (a stall
-        at step 0). A reader of another type, or one asking a volatile writer for transient
-        local durability, never matches and is not waited for.
+        Needed: the graph's expected readers and the best-effort ones listed (the /clock readers
+        of use_sim_time), which are none of them. Listed: every reader the node sees on the
+        topic that can match it (a recorder not waited for, `ros2 topic echo`). Fast DDS lists a
+        reader before the writer has matched it, and a volatile writer sends a reader nothing it
+        wrote before that; so a count that an extra reader fills would let the first message go
+        while an expected reader is listed but not yet matched, and that reader would never get
+        it (a stall at step 0): the first message waits for every listed reader, up to
+        LISTED_GRACE once the needed ones have matched. A reader of another type, or one asking
+        a volatile writer for transient local durability, never matches and is not counted.
         """
         infos = self.node.get_subscriptions_info_by_topic(self.publisher.topic_name)
         volatile = self.publisher.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL
@@ -736,7 +746,7 @@ class GraphPublisher:
             volatile and i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL)]
         best_effort = sum(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE
                           for i in matchable)
-        return max(self.expected + best_effort, len(matchable))
+        return self.expected + best_effort, len(matchable)
 
 
 def graph_readers(node, name):
