@@ -61,6 +61,7 @@ from arm_ftc.core.compiled import elementwise
 from arm_ftc.core.integrator import rk4
 from arm_ftc.core.models.base import ArmModel
 from arm_ftc.core.models.urdf_text import read_urdf, UrdfError
+from arm_ftc.core.transforms import JointTransforms
 import numpy as np
 import pinocchio as pin
 
@@ -465,7 +466,8 @@ class UrdfArm(ArmModel):
         (locked, and mimic joints at their leader's q_m = multiplier q_leader + offset), so
         that joint_states poses the whole arm. `tf_static`: (parent link, child link, xyz,
         quaternion x y z w) of each fixed joint; `tf_moving`: (parent, child) of each movable
-        one, in the URDF's order, whose transform `transforms` gives.
+        one, in the URDF's order, whose transform `transforms` (core.transforms.JointTransforms)
+        gives at the positions of `state_names`.
         """
         full = self.full_model
         movable = _movable_joints(full)
@@ -500,11 +502,10 @@ class UrdfArm(ArmModel):
             rows.append((index[joint.name], joint.prismatic, np.array(joint.xyz), quaternion,
                          turned, rotation @ axis))
         # Per moving joint: its index in state_names, half its turn per unit (0 if prismatic),
-        # then the constants of `transforms`, as floats for a loop of plain arithmetic.
-        self._tf_rows = [(int(i), 0.0 if prismatic else 0.5, *map(float, xyz),
-                          *map(float, axis_slide * prismatic), *map(float, quaternion),
-                          *map(float, turned))
-                         for i, prismatic, xyz, quaternion, turned, axis_slide in rows]
+        # then the constants of the transform, as floats for a loop of plain arithmetic.
+        self.transforms = JointTransforms(
+            (i, 0.0 if prismatic else 0.5, *xyz, *(axis_slide * prismatic), *quaternion, *turned)
+            for i, prismatic, xyz, quaternion, turned, axis_slide in rows)
 
     def joint_state(self, q, qd):
         """Return the position and velocity of every joint of `state_names`, from q and q'."""
@@ -512,26 +513,6 @@ class UrdfArm(ArmModel):
             return q, qd
         return (np.concatenate([q, self._others_gain @ q + self._others_offset]),
                 np.concatenate([qd, self._others_gain @ qd]))
-
-    def transforms(self, positions):
-        """
-        Return each movable joint's transform (`tf_moving`): a list of (x, y, z, qx, qy, qz, qw).
-
-        From the URDF's joint origin T_o and axis u, as robot_state_publisher: T_o Rot(u, q)
-        for a revolute joint, T_o Trans(u q) for a prismatic one, at `positions` over
-        `state_names`. The quaternion is q_o (cos q/2, sin q/2 u), written as
-        cos(q/2) q_o + sin(q/2) (w_o u + v_o x u, -v_o . u) with the constants precomputed
-        (test/test_urdf_joints.py checks it against Pinocchio's forward kinematics). A loop of
-        float arithmetic: on a few joints it costs less than the numpy calls of the same sums.
-        """
-        out = []
-        for (i, turn, ox, oy, oz, sx, sy, sz, q0, q1, q2, q3, u0, u1, u2, u3) in self._tf_rows:
-            value = float(positions[i])
-            half = value * turn
-            c, s = math.cos(half), math.sin(half)
-            out.append((ox + sx * value, oy + sy * value, oz + sz * value,
-                        c * q0 + s * u0, c * q1 + s * u1, c * q2 + s * u2, c * q3 + s * u3))
-        return out
 
     def skeleton(self, q):
         """
