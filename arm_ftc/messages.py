@@ -403,6 +403,35 @@ class TransformCodec:
         return b''.join(parts)
 
 
+class TfMessages:
+    """
+    The /tf message of each joint_states message of a URDF arm: its movable joints' transforms.
+
+    Called with a joint_states message (bytes) and a stamp, it returns the TFMessage of
+    `frames`, (parent, child) per movable joint, at the message's positions through
+    `transforms` (core.transforms.JointTransforms), or None for a message in none of the
+    codec's own layouts. It pickles as its plain arguments, so that the recorder's bag writer
+    process makes /tf there (bag.writer.BagWriter.derive) with the same code.
+    """
+
+    def __init__(self, joint_names, state_names, frames, transforms):
+        self._arguments = (list(joint_names), list(state_names),
+                           [tuple(pair) for pair in frames], transforms)
+        self._positions = JointStateCodec(joint_names, state_names).positions
+        self._codec = TransformCodec(frames)
+        self._transforms = transforms
+
+    def __reduce__(self):
+        return type(self), self._arguments
+
+    def __call__(self, data, time_ns):
+        try:
+            positions = self._positions(data)
+        except KeyError:
+            return None
+        return self._codec.encode(time_ns, self._transforms(positions))
+
+
 class ArrayCodec:
     """
     Float64MultiArray with a labelled row-major layout, stamped or not.
@@ -550,6 +579,13 @@ def state_names(model):
 def joint_states_codec(model):
     """Return the codec of joint_states for `model` (every movable joint of a URDF arm)."""
     return JointStateCodec(model.joint_names, state_names(model))
+
+
+def tf_messages(model):
+    """Return the TfMessages of `model`'s movable joints, or None for a model without /tf."""
+    if not getattr(model, 'tf_moving', None):
+        return None
+    return TfMessages(model.joint_names, state_names(model), model.tf_moving, model.transforms)
 
 
 def codecs(model, stamped=False):

@@ -19,12 +19,15 @@ from arm_ftc.bag import (
     rosbag2,
 )
 from arm_ftc.bag.rosbag2 import INT64_MAX, parse_qos_profiles
+from arm_ftc.core.transforms import JointTransforms
 from arm_ftc.messages import (
     clock_message,
     decode_arrays,
     float64_multi_array_bytes,
     joint_state_bytes,
+    JointStateCodec,
     MessageError,
+    TfMessages,
 )
 from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError
 from conftest import ROOT, subprocess_env
@@ -307,6 +310,60 @@ def test_messages_are_the_bytes_mcaps_add_message_writes(tmp_path):
         assert len({(bag / name).read_bytes() for bag in bags}) == 1
     summary = make_reader(open(bags[0] / 'bag_0.mcap', 'rb')).get_summary()
     assert len(summary.chunk_indexes) > 10 and summary.statistics.message_count == 900
+
+
+def test_a_derived_topic_is_written_after_each_step_in_or_out_of_process(tmp_path):
+    """The recorder's /tf: write_steps makes it of joint_states, in the writer process too."""
+    rows = scenario(300)
+    names = ['/clock', '/joint_states', '/arm/command']
+    columns = [[data for topic, _, _, data in rows if topic == name] for name in names]
+    columns[1][7] = b'\x00\x01\x00\x00'  # in no layout of the codec's: no /tf of it
+    # two revolute joints about z (origin turned a quarter about x, then none), one prismatic
+    half = 0.5 ** 0.5
+    tf = TfMessages(NAMES, NAMES, [('base', 'a'), ('a', 'b'), ('b', 'c')], JointTransforms([
+        (0, 0.5, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, half, 0.0, 0.0, half, 0.0, -half, half, 0.0),
+        (1, 0.5, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0),
+        (2, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)]))
+    first_ns, period_ns = 3_000_000_000, 1_000_000
+    expected = []
+    for k, step in enumerate(zip(*columns)):
+        t = first_ns + k * period_ns
+        expected += [(name, data, t) for name, data in zip(names, step)]
+        if k != 7:
+            expected.append(('/tf', tf(step[1], t), t))
+    bags = []
+    for writer, how in ((BagWriter, 'rows'), (BagWriter, 'steps'), (BackgroundBagWriter, 'bg')):
+        bags.append(tmp_path / how / 'bag')
+        with writer(bags[-1], chunk_size=4096) as bag:
+            for topic, type_name in zip(names, (CLK, JS, FMA)):
+                bag.add_topic(topic, type_name, [QOS])
+            bag.add_topic('/tf', 'tf2_msgs/msg/TFMessage', [QOS])
+            if how == 'rows':
+                bag.write_many(expected)
+                continue
+            bag.derive('/tf', '/joint_states', tf)
+            for start, end in ((0, 5), (5, 300)):
+                bag.write_steps(names, [column[start:end] for column in columns],
+                                first_ns + start * period_ns, period_ns)
+    for name in ('bag_0.mcap', 'metadata.yaml'):
+        assert len({(bag / name).read_bytes() for bag in bags}) == 1
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    raw = [m for m in read_raw(bags[2]) if m.topic == '/tf']
+    assert len(raw) == 299 and raw[7].log_time_ns == first_ns + 8 * period_ns
+    got = store.deserialize_cdr(raw[7].data, 'tf2_msgs/msg/TFMessage').transforms
+    q = JointStateCodec(NAMES).positions(columns[1][8])
+    assert [(t.header.frame_id, t.child_frame_id, t.header.stamp.nanosec) for t in got] == [
+        ('base', 'a', 8 * period_ns), ('a', 'b', 8 * period_ns), ('b', 'c', 8 * period_ns)]
+    values = [[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z,
+               t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+               t.transform.rotation.w] for t in got]
+    c0, s0, c1, s1 = np.cos(q[0] / 2), np.sin(q[0] / 2), np.cos(q[1] / 2), np.sin(q[1] / 2)
+    # q_o (cos q/2, sin q/2 z) with q_o a quarter turn about x
+    np.testing.assert_allclose(values, [
+        [0.0, 0.0, 0.3, half * c0, -half * s0, half * s0, half * c0],
+        [0.2, 0.0, 0.0, 0.0, 0.0, s1, c1],
+        [0.1, 0.0, q[2], 0.0, 0.0, 0.0, 1.0]], rtol=0, atol=1e-15)
 
 
 def test_a_closed_or_wrong_call_is_refused(tmp_path):

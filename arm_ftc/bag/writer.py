@@ -183,6 +183,7 @@ class BagWriter(Bag):
         self._by_channel = {}  # channel id -> the same list
         self._start, self._duration = INT64_MAX, 0  # SequentialWriter's running min and span
         self._catalog_due = False
+        self._derived = []  # (topic, source topic, message_of), of `derive`
         try:
             self._file = open(self.mcap_path, 'wb')
         except BaseException:
@@ -248,11 +249,20 @@ class BagWriter(Bag):
         """
         Write steps of one message per topic: step k's are (names[i], columns[i][k]), in order.
 
-        All at first_ns + k period_ns; a None in a column is no message. Return how many.
+        All at first_ns + k period_ns; a None in a column is no message. After them, step k's
+        message of each derived topic (`derive`) whose source is among `names`. Return how many.
         """
-        channels = [self._channel_of(name) for name in names]
         steps = min(map(len, columns), default=0)
         first_ns, period_ns = int(first_ns), int(period_ns)
+        names, columns = list(names), list(columns)
+        for topic, source, message_of in self._derived:
+            if source in names:
+                column = columns[names.index(source)][:steps]
+                names.append(topic)
+                columns.append([None if data is None else
+                                message_of(data, first_ns + k * period_ns)
+                                for k, data in enumerate(column)])
+        channels = [self._channel_of(name) for name in names]
         if steps:
             _check(names[0], first_ns, first_ns + (steps - 1) * period_ns, 0)
         entries = []
@@ -264,6 +274,17 @@ class BagWriter(Bag):
                     append((channel, time_ns, time_ns, 0, data))
         self._write(entries)
         return len(entries)
+
+    def derive(self, topic, source, message_of):
+        """
+        Have write_steps add `topic`'s message message_of(source's message, time_ns) to a step.
+
+        In write_steps only, after the step's other messages, in the order of the derive calls;
+        None is no message. `topic` must have been added. The recorder's /tf (messages.TfMessages)
+        is derived from joint_states so, in the bag writer process (nodes.writer_process).
+        """
+        self._channel_of(topic)
+        self._derived.append((topic, source, message_of))
 
     def _channel_of(self, topic):
         entry = self._topics.get(topic)

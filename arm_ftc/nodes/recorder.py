@@ -10,7 +10,7 @@ from arm_ftc.bag.writer import (
     RUN_INFO_FILE,
     TOPICS_RECORD,
 )
-from arm_ftc.messages import clock_ns, joint_states_codec, TransformCodec
+from arm_ftc.messages import clock_ns, tf_messages, TransformCodec
 from arm_ftc.nodes.common import GraphNode, run_node
 from arm_ftc.nodes.rclpy_private import parameter_values
 from arm_ftc.nodes.stamps import Filing
@@ -63,7 +63,8 @@ class RecorderNode(GraphNode):
 
     For a URDF arm the recorder adds /tf_static (the fixed joints, once, after them) and /tf
     (every movable joint, after each step's messages), from the positions joint_states carries
-    through the model's `transforms`: it serialises, the model computes.
+    through the model's `transforms` (messages.TfMessages). In lockstep the bag writer process
+    makes /tf from the joint_states it writes (BagWriter.derive), off the stepping thread.
     """
 
     node_name = 'recorder'
@@ -155,34 +156,18 @@ class RecorderNode(GraphNode):
     def _add_tf(self, model):
         """Add /tf (and /tf_static) for a model with transforms (a URDF arm)."""
         self.tf_static = []  # (topic, bytes), written once before the first step
-        self.tf_codec = None
-        if not getattr(model, 'tf_moving', None):
+        self.tf = tf_messages(model)  # joint_states bytes, time -> /tf bytes (or None)
+        if self.tf is None:
             return
-        self.tf_codec = TransformCodec(model.tf_moving)
-        self.tf_positions = joint_states_codec(model).positions
-        self.tf_transforms = model.transforms
-        self.joint_states_at = topics.TOPICS.index(topics.JOINT_STATES)
-        self.joint_states_name = self.names[self.joint_states_at]
+        self.joint_states_name = self.names[topics.TOPICS.index(topics.JOINT_STATES)]
         self.bag.add_topic(topics.TF.name, topics.TF.type_name, [topics.TF_QOS])
+        self.bag.derive(topics.TF.name, self.joint_states_name, self.tf)  # in write_steps
         if model.tf_static:
             fixed = TransformCodec([(parent, child) for parent, child, *_ in model.tf_static])
             values = [list(xyz) + list(quaternion) for *_, xyz, quaternion in model.tf_static]
             self.bag.add_topic(topics.TF_STATIC.name, topics.TF_STATIC.type_name,
                                [topics.TF_STATIC_QOS])
             self.tf_static = [(topics.TF_STATIC.name, fixed.encode(0, values))]
-
-    def _tf(self, data, time_ns):
-        """Return the /tf message of a joint_states message, or None if in no known layout."""
-        try:
-            positions = self.tf_positions(data)
-        except KeyError:
-            return None
-        return self.tf_codec.encode(time_ns, self.tf_transforms(positions))
-
-    def _tf_row(self, data, time_ns):
-        """Return the /tf row of a joint_states message, or None if it is in no known layout."""
-        tf = self._tf(data, time_ns)
-        return None if tf is None else (topics.TF.name, tf, time_ns)
 
     @staticmethod
     def preflight(config):
@@ -247,10 +232,10 @@ class RecorderNode(GraphNode):
         self._write_static(self.clock_ns)
         self.bag.write(name, data, self.clock_ns)
         self.written[name] += 1
-        if self.tf_codec is not None and name == self.joint_states_name:
-            row = self._tf_row(data, self.clock_ns)
-            if row is not None:
-                self.bag.write(*row)
+        if self.tf is not None and name == self.joint_states_name:
+            tf = self.tf(data, self.clock_ns)
+            if tf is not None:
+                self.bag.write(topics.TF.name, tf, self.clock_ns)
         if self.written[self.clock_name] >= self.steps:
             self.done = True  # the plant's last step: what follows it is drained (run_node)
 
@@ -291,8 +276,8 @@ class RecorderNode(GraphNode):
         Write the queued steps that are whole, in one call to the bag (`now`: even the first).
 
         A step's messages go in the fixed order of topics.TOPICS, at the step's time, the /tf
-        a URDF arm's joint_states gives after them, and, ahead of the first step written, the
-        once-published topics and /tf_static.
+        a URDF arm's joint_states gives after them (the bag derives it: _add_tf), and, ahead of
+        the first step written, the once-published topics and /tf_static.
         """
         if self.bag_failed:
             for queue in self.columns:
@@ -309,11 +294,6 @@ class RecorderNode(GraphNode):
         for queue in self.columns:
             columns.append(queue[:count])
             del queue[:count]
-        names = self.names
-        if self.tf_codec is not None:
-            names = names + [topics.TF.name]
-            columns.append([self._tf(data, step_ns + k * self.period_ns)
-                            for k, data in enumerate(columns[self.joint_states_at])])
         for name in self.names:
             written[name] += count  # as the bag's batch log line counts them
         try:
@@ -321,7 +301,7 @@ class RecorderNode(GraphNode):
             if ahead:
                 self.bag.write_many([(n, data, step_ns) for n, data in ahead])
                 self.latched, self.tf_static = [], []
-            self.bag.write_steps(names, columns, step_ns, self.period_ns)
+            self.bag.write_steps(self.names, columns, step_ns, self.period_ns)
         except BagWriteError as error:
             for name in self.names:
                 written[name] -= count

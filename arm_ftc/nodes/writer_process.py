@@ -79,6 +79,16 @@ class BackgroundBagWriter(Bag):
         self.check_open()
         self._send('add_metadata', name, dict(data))
 
+    def derive(self, topic, source, message_of):
+        """
+        Derive `topic` from `source` in write_steps, as BagWriter.derive does.
+
+        `message_of` is pickled to the writer process, which calls it there: the steps' derived
+        messages cost the caller nothing.
+        """
+        self._check_topic(topic)
+        self._send('derive', topic, source, message_of)
+
     def write(self, topic, data, log_time_ns):
         """Write one serialized message (bytes)."""
         self.write_many([(topic, data, log_time_ns)])
