@@ -553,7 +553,8 @@ def test_a_waiting_plant_lets_a_later_graph_refuse_and_then_starts(graph_node):
 
     There at its first look, the other graph came first: the plant refuses. Coming after
     FIRST_LOOK, it came later and refuses on its side: the plant waits until it has left, then
-    starts (as two sims started a second apart).
+    starts (as two sims started a second apart). Unless it sends steps: seen late (discovery on
+    a loaded machine) but under way, the other graph came first, and the plant refuses.
     """
     from arm_ftc.nodes.plant import FIRST_LOOK, PlantNode
     other = ('2 nodes named /plant publish /clock: another graph runs on this ROS domain under '
@@ -579,3 +580,14 @@ def test_a_waiting_plant_lets_a_later_graph_refuse_and_then_starts(graph_node):
         else:
             plant._gather_peers(0.0)
             assert plant.fault == f'plant: {other}' and not plant.started
+    plant = graph_node(PlantNode)
+    plant.settle = 1e9  # discovery not yet settled: it keeps looking
+    plant.missing_peers = lambda: []
+    shown = iter(['', other])
+    plant.other_graph = lambda: next(shown)
+    plant._gather_peers(0.0)  # its first look: alone
+    assert (plant.fault, plant.started) == (None, False)
+    plant._first_look -= 2 * FIRST_LOOK
+    plant.rejected = 1  # the other graph's command of one of its steps
+    plant._gather_peers(0.0)
+    assert plant.fault == f'plant: {other}' and not plant.started

@@ -166,7 +166,9 @@ class PlantNode(GraphNode):
         if other:
             if self._came_later is None:
                 self._came_later = now - self._first_look > FIRST_LOOK
-            if not self._came_later:
+            # A message rejected before step 0 is another graph's step (a graph that came later
+            # sends none): that one is under way, so it came first, however late it was seen.
+            if not self._came_later or self.rejected:
                 self.stop(f'plant: {other}')
                 return
             missing = (f'{other}; that graph came after this one, which waits for it to '
