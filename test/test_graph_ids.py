@@ -554,7 +554,8 @@ def test_a_waiting_plant_lets_a_later_graph_refuse_and_then_starts(graph_node):
     There at its first look, the other graph came first: the plant refuses. Coming after
     FIRST_LOOK, it came later and refuses on its side: the plant waits until it has left, then
     starts (as two sims started a second apart). Unless it sends steps: seen late (discovery on
-    a loaded machine) but under way, the other graph came first, and the plant refuses.
+    a loaded machine) but under way, the other graph came first, and the plant refuses; as it
+    does when the other's commands come before discovery has shown its nodes at all.
     """
     from arm_ftc.nodes.plant import FIRST_LOOK, PlantNode
     other = ('2 nodes named /plant publish /clock: another graph runs on this ROS domain under '
@@ -591,3 +592,13 @@ def test_a_waiting_plant_lets_a_later_graph_refuse_and_then_starts(graph_node):
     plant.rejected = 1  # the other graph's command of one of its steps
     plant._gather_peers(0.0)
     assert plant.fault == f'plant: {other}' and not plant.started
+    # its commands came before discovery showed its nodes
+    plant = graph_node(PlantNode)
+    plant.missing_peers = lambda: []
+    plant.other_graph = lambda: ''
+    plant.rejected = 1
+    plant._gather_peers(0.0)
+    assert plant.fault == (
+        "plant: a command came on /effort_controller/commands before step 0, another graph's: "
+        'another graph runs on this ROS domain under the same names; give each graph its own '
+        'namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID') and not plant.started

@@ -163,11 +163,16 @@ class PlantNode(GraphNode):
         if self._first_look is None:
             self._first_look = now
         other = self.other_graph()
+        if not other and self.rejected:
+            # A command before this plant's step 0 is another graph's step (a graph that came
+            # later sends none): that one is under way, so it came first, however late
+            # discovery shows its nodes.
+            other = (f'a command came on {self.resolved(topics.EFFORT_COMMANDS)} before step 0, '
+                     "another graph's: another graph runs on this ROS domain under the same "
+                     'names; give each graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
         if other:
             if self._came_later is None:
                 self._came_later = now - self._first_look > FIRST_LOOK
-            # A message rejected before step 0 is another graph's step (a graph that came later
-            # sends none): that one is under way, so it came first, however late it was seen.
             if not self._came_later or self.rejected:
                 self.stop(f'plant: {other}')
                 return
