@@ -29,7 +29,8 @@ from arm_ftc.messages import (
     MessageError,
     TfMessages,
 )
-from arm_ftc.nodes.writer_process import BackgroundBagWriter, BagWriteError
+from arm_ftc.nodes.writer_process import (
+    _packed, _unpacked, BackgroundBagWriter, BagWriteError)
 from conftest import ROOT, subprocess_env
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
@@ -310,6 +311,16 @@ def test_messages_are_the_bytes_mcaps_add_message_writes(tmp_path):
         assert len({(bag / name).read_bytes() for bag in bags}) == 1
     summary = make_reader(open(bags[0] / 'bag_0.mcap', 'rb')).get_summary()
     assert len(summary.chunk_indexes) > 10 and summary.statistics.message_count == 900
+
+
+def test_the_pipe_carries_a_column_of_one_size_joined_and_any_other_as_it_is():
+    """A write_steps column goes to the writer process joined when of one size, else a list."""
+    same = [bytes([k]) * 5 for k in range(4)]
+    assert _packed(same) == (5, b''.join(same))
+    for column in (same, same[:1], same[:2] + [None], [b'ab', b'abc'], [b'', b''], []):
+        assert _unpacked(_packed(column)) == column
+    for column in (same[:2] + [None], [b'ab', b'abc'], [b'', b''], []):
+        assert _packed(column) is column
 
 
 def test_a_derived_topic_is_written_after_each_step_in_or_out_of_process(tmp_path):

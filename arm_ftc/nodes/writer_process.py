@@ -118,7 +118,8 @@ class BackgroundBagWriter(Bag):
         if self._rows:
             self._hand_over()
         if messages:
-            self._send('write_steps', names, columns, first_ns, period_ns)
+            self._send('write_steps', names, [_packed(column) for column in columns], first_ns,
+                       period_ns)
             if self.on_batch is not None:
                 self.on_batch(messages, first_ns, first_ns + (steps - 1) * period_ns)
         return messages
@@ -190,6 +191,29 @@ class BackgroundBagWriter(Bag):
             self.release()
 
 
+def _packed(column):
+    """
+    Return a write_steps column as the pipe carries it: (size, the messages joined), or the list.
+
+    A lockstep column is messages of one size (a topic's layout), and pickling one bytes object
+    costs the sender thread a fraction of pickling a list of many; a column with no message
+    somewhere (None) or of mixed sizes goes as it is. _unpacked restores the same list.
+    """
+    if column and None not in column:
+        size = len(column[0])
+        if size and len(set(map(len, column))) == 1:
+            return size, b''.join(column)
+    return column
+
+
+def _unpacked(column):
+    """Return the list of messages of a column made by _packed."""
+    if isinstance(column, tuple):
+        size, joined = column
+        return [joined[at:at + size] for at in range(0, len(joined), size)]
+    return column
+
+
 def serve():
     """Be a BackgroundBagWriter's writer process: make its calls, from stdin."""
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the caller ends the bag
@@ -213,6 +237,9 @@ def serve():
                 pass
             elif op == 'open':
                 bag = BagWriter(*args, **kwargs)
+            elif op == 'write_steps':
+                names, columns, *times = args
+                bag.write_steps(names, [_unpacked(column) for column in columns], *times)
             else:
                 getattr(bag, op)(*args, **kwargs)
         except Exception as exc:
