@@ -1,5 +1,6 @@
 """The graph with model urdf: the closed loop to the bit, the URDF in the bag, the arm drawn."""
 from pathlib import Path
+import time
 
 from arm_ftc import topics
 from arm_ftc.analysis.report import report
@@ -66,25 +67,32 @@ def test_a_late_reader_gets_the_urdf(config_path):
     """
     Deliver robot_description to a reader that subscribes after it was published.
 
-    The topic is transient local, as robot_state_publisher's.
+    The topic is transient local, as robot_state_publisher's: the plant serves it from start-up,
+    before any peer, so a reader made after the plant gets it (here, with the plant waiting
+    for its peers, no step run: the delivery does not race the run's end).
     """
+    from arm_ftc.nodes.plant import PlantNode
+    from arm_ftc.runner import graph_context
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from std_msgs.msg import String
     got = []
-
-    class LateReader(Node):
-        def __init__(self, context):
-            super().__init__('late_reader', context=context)
-            self.timer = self.create_timer(0.3, self.subscribe)
-
-        def subscribe(self):
-            self.timer.cancel()
-            self.create_subscription(String, topics.ROBOT_DESCRIPTION.name,
-                                     lambda message: got.append(message.data), topics.LATCHED_QOS)
-
-    result = run_graph(config_path('example1_urdf_proposed'), {'duration': 1.5},
-                       extra_nodes=[LateReader])
-    assert not result.fault
+    with graph_context(['--params-file', config_path('example1_urdf_proposed')]) as context:
+        plant = PlantNode(context=context)
+        reader = Node('late_reader', context=context)
+        reader.create_subscription(String, topics.ROBOT_DESCRIPTION.name,
+                                   lambda message: got.append(message.data), topics.LATCHED_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        for node in (plant, reader):
+            executor.add_node(node)
+        deadline = time.monotonic() + 60.0  # generous: ends as soon as it came
+        try:
+            while not got and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            executor.shutdown()
+            reader.destroy_node()
+            plant.destroy_node()
     assert got == [(ROOT / 'urdf' / 'two_link.urdf').read_text()]
 
 
