@@ -348,6 +348,14 @@ def test_each_node_rejects_a_message_for_another_step(graph_node):
     assert controller.fault == (
         'controller: rejected message in lockstep: joint_states: a message stamped 0 s ([0, 0]): '
         'for step 0, while none is awaited (a duplicate, or one from outside the graph)')
+    controller = graph_node(ControllerNode)
+    filter_state = arrays[topics.FILTER_STATE]
+    for ns in (0, PERIOD):  # no alpha1 sent yet: another graph's states, at its steps 0 and 1
+        controller._on_filter_state(filter_state.encode(np.zeros((2, 2)), stamp_ns=ns))
+    assert controller.fault == (
+        'controller: a command filter state arrived two steps ahead of the step it is for, so '
+        "from outside the graph: another graph on this graph's topics, or a probe; give each "
+        'graph its own namespace (-r __ns:=/arm2) or ROS_DOMAIN_ID')
 
     plant = graph_node(PlantNode)
     tau = arrays[topics.EFFORT_COMMANDS]

@@ -176,8 +176,12 @@ class ControllerNode(GraphNode):
             self.done = True  # the filter's answer to the last alpha1
             return
         if self.pending is None and self.filter_states:
+            # The filter answers each alpha1 once: a second state with no alpha1 sent is no
+            # state of this graph's (another graph at the same step stamps its states alike).
             self.stop('controller: a command filter state arrived two steps ahead of the step '
-                      'it is for')
+                      "it is for, so from outside the graph: another graph on this graph's "
+                      'topics, or a probe; give each graph its own namespace (-r __ns:=/arm2) '
+                      'or ROS_DOMAIN_ID')
             return
         self.filter_states.append((state[0], state[1]))  # (phi1, phi2)
         if self.pending is not None:
