@@ -1,6 +1,7 @@
 """The recorder node: every topic of the graph, as received, into a rosbag2 MCAP bag."""
 from functools import partial
 from pathlib import Path
+import time
 
 from arm_ftc import topics
 from arm_ftc.bag.writer import (
@@ -37,6 +38,9 @@ NOT_RECORDED = ('startup_timeout',)
 # batches of about as many messages as BackgroundBagWriter's own.
 HAND_OVER_STEPS = 128
 WATCH_PERIOD = 0.1  # s of wall time between two looks for whole steps not yet handed over
+# s of wall time between two warnings of messages kept apart; checked before the logger, whose
+# throttled call inspects the caller's frame for every message (another graph sends thousands)
+APART_WARN_PERIOD = 1.0
 
 
 class RecorderNode(GraphNode):
@@ -104,6 +108,7 @@ class RecorderNode(GraphNode):
         self.written = {}  # by recorded name: the messages handed to the bag
         self.clock_ns = 0
         self.bag_failed = False
+        self._apart_warned_at = -APART_WARN_PERIOD  # the first is said at once
         self.types = {}  # recorded topic name -> its type, for the '<topic>/rejected' topics
         self.names = []
         self.publisher_of = {}
@@ -347,9 +352,10 @@ class RecorderNode(GraphNode):
         if self.debug:
             self.get_logger().debug(f'kept apart {self.rejected} on {name}{REJECTED} '
                                     f'({len(data)} bytes): {reason}')
-        self.get_logger().warning(f'kept apart on {name}{REJECTED}: {reason}',
-                                  throttle_duration_sec=1.0,
-                                  throttle_time_source_type=self.steady_clock)
+        now = time.monotonic()
+        if now - self._apart_warned_at >= APART_WARN_PERIOD:
+            self._apart_warned_at = now
+            self.get_logger().warning(f'kept apart on {name}{REJECTED}: {reason}')
         if name + REJECTED not in self.types:
             self.types[name + REJECTED] = self.types[name]
             self.bag.add_topic(name + REJECTED, self.types[name], [topics.GRAPH_QOS])
